@@ -1,0 +1,1 @@
+"""The pure core: model, controllers, estimator, parameters.  No rclpy, no message packages."""

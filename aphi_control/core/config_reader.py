@@ -1,0 +1,248 @@
+"""Reading ``ros__parameters`` YAML into checked Python values.
+
+A parameter file has the ROS 2 layout::
+
+    /**:                      # or a node name
+      ros__parameters:
+        robot:
+          mass: 3.061
+
+:func:`load_ros_parameters` returns the merged ``ros__parameters`` mapping; :class:`Reader`
+walks it and raises :class:`~aphi_control.core.errors.ConfigError` naming the file, the dotted
+key, the value and what was expected, for every missing key, wrong type or bad value.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+
+from aphi_control.core.errors import ConfigError
+
+PACKAGE = "aphi"
+
+
+def config_dir() -> Path:
+    """The folder holding the package's parameter YAML.
+
+    Order: ``$APHI_CONFIG_DIR``; the source tree's ``config/`` (pip ``-e`` and checkouts);
+    ``share/aphi/config`` of the ament index (colcon install); ``<sys.prefix>/share/aphi/config``.
+    """
+    env = os.environ.get("APHI_CONFIG_DIR")
+    if env:
+        return Path(env)
+    src = Path(__file__).resolve().parents[2] / "config"
+    if (src / "robot.yaml").is_file():
+        return src
+    try:  # pragma: no cover - only on a full ROS install
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory(PACKAGE)) / "config"
+        if share.is_dir():
+            return share
+    except Exception:  # noqa: BLE001 - ament index absent or package not registered
+        pass
+    return Path(sys.prefix) / "share" / PACKAGE / "config"
+
+
+def load_ros_parameters(path: str | os.PathLike, node: str | None = None) -> dict:
+    """Merge the ``ros__parameters`` of ``/**`` and of ``node`` (if given) from one YAML file.
+
+    Raises ConfigError if the file is missing, is not YAML, or has no ``ros__parameters``.
+    """
+    source = str(path)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except FileNotFoundError:
+        raise ConfigError(source, "<file>", None, "an existing YAML file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "<file>", str(exc).splitlines()[0], "valid YAML") from None
+    if not isinstance(doc, Mapping):
+        raise ConfigError(source, "<top level>", doc, "a mapping of node names")
+    merged: dict = {}
+    found = False
+    for name in ("/**", node, f"/{node}" if node else None):
+        if name is None or name not in doc:
+            continue
+        section = doc[name]
+        if not isinstance(section, Mapping) or "ros__parameters" not in section:
+            raise ConfigError(source, f"{name}.ros__parameters", section, "a 'ros__parameters' mapping")
+        params = section["ros__parameters"]
+        if not isinstance(params, Mapping):
+            raise ConfigError(source, f"{name}.ros__parameters", params, "a mapping")
+        _deep_merge(merged, params)
+        found = True
+    if not found:
+        raise ConfigError(source, "<top level>", sorted(map(str, doc)), f"a '/**' or '{node}' section")
+    return merged
+
+
+def load_merged(paths: Iterable[str | os.PathLike], node: str | None = None) -> dict:
+    """Merge several parameter files in order (later files override earlier ones)."""
+    merged: dict = {}
+    for p in paths:
+        _deep_merge(merged, load_ros_parameters(p, node))
+    return merged
+
+
+def unflatten(flat: Mapping[str, Any]) -> dict:
+    """``{'robot.mass': 3.0}`` -> ``{'robot': {'mass': 3.0}}`` (ROS parameter names to nesting)."""
+    nested: dict = {}
+    for key, value in flat.items():
+        parts = key.split(".")
+        cur = nested
+        for part in parts[:-1]:
+            cur = cur.setdefault(part, {})
+        cur[parts[-1]] = value
+    return nested
+
+
+def flatten(nested: Mapping[str, Any], prefix: str = "") -> dict:
+    """Inverse of :func:`unflatten`: nested mapping -> dotted ROS parameter names."""
+    out: dict = {}
+    for key, value in nested.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _deep_merge(dst: dict, src: Mapping) -> None:
+    for key, value in src.items():
+        if isinstance(value, Mapping) and isinstance(dst.get(key), dict):
+            _deep_merge(dst[key], value)
+        elif isinstance(value, Mapping):
+            dst[key] = {}
+            _deep_merge(dst[key], value)
+        else:
+            dst[key] = value
+
+
+class Reader:
+    """Typed, checked access to one section of a parameter mapping.
+
+    ``Reader(params, source="config/robot.yaml", prefix="robot")`` reads ``robot.*`` keys;
+    every error names ``source`` and the full dotted key.
+    """
+
+    def __init__(self, params: Mapping, source: str, prefix: str = "") -> None:
+        self.source = source
+        self.prefix = prefix
+        if not isinstance(params, Mapping):
+            raise ConfigError(source, prefix or "<top level>", params, "a mapping")
+        self._params = params
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}.{name}" if self.prefix else name
+
+    def error(self, name: str, value: object, expected: str) -> ConfigError:
+        return ConfigError(self.source, self.key(name), value, expected)
+
+    def has(self, name: str) -> bool:
+        return name in self._params
+
+    def raw(self, name: str) -> Any:
+        if name not in self._params:
+            raise self.error(name, "<missing>", "this key to be present")
+        return self._params[name]
+
+    def section(self, name: str) -> "Reader":
+        value = self.raw(name)
+        if not isinstance(value, Mapping):
+            raise self.error(name, value, "a mapping")
+        return Reader(value, self.source, self.key(name))
+
+    def keys(self) -> list[str]:
+        return [str(k) for k in self._params]
+
+    def number(
+        self,
+        name: str,
+        *,
+        default: float | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+        lo: float | None = None,
+        hi: float | None = None,
+    ) -> float:
+        """A finite real number, optionally range-checked (``lo <= x <= hi``)."""
+        if default is not None and name not in self._params:
+            return float(default)
+        value = self.raw(name)
+        return self._check_number(name, value, positive, nonnegative, lo, hi)
+
+    def integer(self, name: str, *, default: int | None = None, lo: int | None = None, hi: int | None = None) -> int:
+        if default is not None and name not in self._params:
+            return int(default)
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, value, "an integer")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise self.error(name, value, f"an integer in [{lo}, {hi}]")
+        return int(value)
+
+    def boolean(self, name: str, *, default: bool | None = None) -> bool:
+        if default is not None and name not in self._params:
+            return bool(default)
+        value = self.raw(name)
+        if not isinstance(value, bool):
+            raise self.error(name, value, "true or false")
+        return value
+
+    def string(self, name: str, *, default: str | None = None, choices: Sequence[str] | None = None) -> str:
+        if default is not None and name not in self._params:
+            value: Any = default
+        else:
+            value = self.raw(name)
+        if not isinstance(value, str) or not value:
+            raise self.error(name, value, "a non-empty string")
+        if choices is not None and value not in choices:
+            raise self.error(name, value, f"one of {sorted(choices)}")
+        return value
+
+    def vector(
+        self,
+        name: str,
+        length: int | None = None,
+        *,
+        default: Sequence[float] | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+        lo: float | None = None,
+        hi: float | None = None,
+    ) -> tuple[float, ...]:
+        """A list of finite numbers of the given length, each optionally range-checked."""
+        if default is not None and name not in self._params:
+            return tuple(float(v) for v in default)
+        value = self.raw(name)
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+            raise self.error(name, value, f"a list of {length if length is not None else ''} numbers".replace("  ", " "))
+        if length is not None and len(value) != length:
+            raise self.error(name, value, f"a list of exactly {length} numbers (got {len(value)})")
+        if len(value) == 0:
+            raise self.error(name, value, "a non-empty list of numbers")
+        out = []
+        for i, item in enumerate(value):
+            out.append(self._check_number(f"{name}[{i}]", item, positive, nonnegative, lo, hi))
+        return tuple(out)
+
+    def _check_number(self, name, value, positive, nonnegative, lo, hi) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, value, "a number")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.error(name, value, "a finite number")
+        if positive and not x > 0.0:
+            raise self.error(name, value, "a number > 0")
+        if nonnegative and x < 0.0:
+            raise self.error(name, value, "a number >= 0")
+        if (lo is not None and x < lo) or (hi is not None and x > hi):
+            raise self.error(name, value, f"a number in [{lo}, {hi}]")
+        return x

@@ -1,0 +1,139 @@
+"""Attitude helpers: ZYX (yaw-pitch-roll) Euler angles, Eq. (2.4)-(2.5), and quaternions.
+
+eta = [phi, theta, psi] (roll, pitch, yaw, rad); R_world_body = Rz(psi) Ry(theta) Rx(phi);
+omega (body frame) = T(eta) eta_dot.  Quaternions are [w, x, y, z] (Hamilton, MuJoCo order).
+Functions named ``*_ca`` take CasADi symbols.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_y(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def euler_to_matrix(eta) -> np.ndarray:
+    """R_world_body (3, 3) from ZYX Euler angles eta = [roll, pitch, yaw] (rad)."""
+    phi, theta, psi = (float(v) for v in eta)
+    return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+
+
+def matrix_to_euler(R: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles [roll, pitch, yaw] (rad) of R_world_body; pitch in [-pi/2, pi/2]."""
+    R = np.asarray(R, dtype=float)
+    theta = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+    phi = math.atan2(R[2, 1], R[2, 2])
+    psi = math.atan2(R[1, 0], R[0, 0])
+    return np.array([phi, theta, psi])
+
+
+def euler_rate_matrix(eta) -> np.ndarray:
+    """T(eta) of Eq. (2.5): omega_body = T eta_dot."""
+    phi, theta = float(eta[0]), float(eta[1])
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    return np.array([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])
+
+
+def euler_rates(eta, omega_body) -> np.ndarray:
+    """eta_dot = T(eta)^-1 omega (closed form; singular at pitch = +-pi/2)."""
+    phi, theta = float(eta[0]), float(eta[1])
+    sp, cp, tt, ct = math.sin(phi), math.cos(phi), math.tan(theta), math.cos(theta)
+    Tinv = np.array([[1.0, sp * tt, cp * tt], [0.0, cp, -sp], [0.0, sp / ct, cp / ct]])
+    return Tinv @ np.asarray(omega_body, dtype=float)
+
+
+def wrap_angle(a):
+    """Wrapped difference atan2(sin a, cos a) in (-pi, pi] (SPEC decision "attitude error")."""
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """R (3, 3) from a unit quaternion [w, x, y, z]."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(R) -> np.ndarray:
+    """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix."""
+    R = np.asarray(R, dtype=float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def quat_to_euler(q) -> np.ndarray:
+    """ZYX Euler angles [roll, pitch, yaw] (rad) of a quaternion [w, x, y, z]."""
+    return matrix_to_euler(quat_to_matrix(q))
+
+
+def euler_to_quat(eta) -> np.ndarray:
+    """Quaternion [w, x, y, z] of ZYX Euler angles."""
+    return matrix_to_quat(euler_to_matrix(eta))
+
+
+def skew(v) -> np.ndarray:
+    """[v]x such that skew(v) @ u = v x u."""
+    x, y, z = (float(c) for c in v)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+# ----------------------------------------------------------------------------- CasADi
+
+
+def euler_to_matrix_ca(eta):
+    """CasADi version of :func:`euler_to_matrix` (eta a 3-vector SX/MX)."""
+    import casadi as ca
+
+    phi, theta, psi = eta[0], eta[1], eta[2]
+    cf, sf, ct, st, cs, ss = ca.cos(phi), ca.sin(phi), ca.cos(theta), ca.sin(theta), ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(
+        ca.horzcat(cs * ct, cs * st * sf - ss * cf, cs * st * cf + ss * sf),
+        ca.horzcat(ss * ct, ss * st * sf + cs * cf, ss * st * cf - cs * sf),
+        ca.horzcat(-st, ct * sf, ct * cf),
+    )
+
+
+def euler_rates_ca(eta, omega):
+    """CasADi version of :func:`euler_rates`."""
+    import casadi as ca
+
+    phi, theta = eta[0], eta[1]
+    sp, cp, tt, ct = ca.sin(phi), ca.cos(phi), ca.tan(theta), ca.cos(theta)
+    return ca.vertcat(
+        omega[0] + sp * tt * omega[1] + cp * tt * omega[2],
+        cp * omega[1] - sp * omega[2],
+        (sp * omega[1] + cp * omega[2]) / ct,
+    )

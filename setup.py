@@ -1,0 +1,50 @@
+"""ament_python package ``aphi``.
+
+The ROS 2 wheels (rclpy, *_msgs) are deliberately not in ``install_requires``: on a full ROS 2
+install they come from the distribution (package.xml declares them), and pip-installing the
+wheels there would shadow them.  The venv's ``requirements.txt`` is where the wheels belong.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "aphi"
+
+NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
+NODE_MODULES = {
+    "simulator": "aphi_sim.nodes.simulator_node",
+    "rotorcraft": "aphi_control.nodes.rotorcraft_node",
+    "pom": "aphi_control.nodes.pom_node",
+    "ft_bridge": "aphi_control.nodes.ft_bridge_node",
+    "maneuver": "aphi_control.nodes.maneuver_node",
+    "admittance": "aphi_control.nodes.admittance_node",
+    "nmpc": "aphi_control.nodes.nmpc_node",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={
+        "aphi_sim": ["models/*.xml", "models/*.j2"],
+        "aphi_control": ["core/qp/*.c"],
+        "aphi_msgs_doc": ["*.yaml", "*.md"],
+    },
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "casadi", "mujoco", "matplotlib"],
+    zip_safe=False,
+    maintainer="aphi developers",
+    maintainer_email="dev@aphi.invalid",
+    description="NMPC for contact-based aerial physical interaction with a fully-actuated hexarotor",
+    license="BSD-3-Clause",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [f"{n} = {NODE_MODULES[n]}:main" for n in NODES]
+        + ["aphi = aphi_control.cli:main"],
+    },
+)

@@ -1,0 +1,68 @@
+"""The admittance outer loop of the cascaded controller, Eqs. (3.1)-(3.2).
+
+    M dp_ddot + D dp_dot + K dp = R_S f_c          (per world axis, M, D, K diagonal)
+    p_r = p_d + dp,  p_dot_r = p_dot_d + dp_dot,  p_ddot_r = p_ddot_d + dp_ddot   (Eq. 2.27)
+
+f_c is the contact force on the robot in F_S (N).  Integrated exactly per sample: the
+second-order system is linear, so one step of length dt uses the matrix exponential of
+(3.2) with f_c held (zero-order hold), computed once per dt.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from aphi_control.core.nmpc_config import ImpedanceParams
+
+
+class Admittance:
+    """Stateful outer loop: ``update(f_c_surface, dt)`` then ``modify(p_d, v_d, a_d)``.
+
+    State per axis: [dp, dp_dot] (m, m/s), starting at rest (dp(0) = dp_dot(0) = 0).
+    """
+
+    def __init__(self, params: ImpedanceParams, R_S: np.ndarray | None = None) -> None:
+        self.params = params
+        self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
+        self.M = np.asarray(params.mass, dtype=float)
+        self.D = np.asarray(params.damping, dtype=float)
+        self.K = np.asarray(params.stiffness, dtype=float)
+        self._cache_dt: float | None = None
+        self._Phi = np.zeros((3, 2, 2))
+        self._Gam = np.zeros((3, 2))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to rest: dp = dp_dot = 0."""
+        self.dp = np.zeros(3)
+        self.dv = np.zeros(3)
+        self.da = np.zeros(3)
+
+    def _discretise(self, dt: float) -> None:
+        for i in range(3):
+            Ac = np.array([[0.0, 1.0], [-self.K[i] / self.M[i], -self.D[i] / self.M[i]]])
+            Bc = np.array([0.0, 1.0 / self.M[i]])
+            big = np.zeros((3, 3))
+            big[:2, :2] = Ac * dt
+            big[:2, 2] = Bc * dt
+            E = expm(big)
+            self._Phi[i] = E[:2, :2]
+            self._Gam[i] = E[:2, 2]
+        self._cache_dt = dt
+
+    def update(self, f_contact_surface: np.ndarray, dt: float) -> None:
+        """Advance (3.2) by ``dt`` (s) with the measured contact force (N, F_S) held."""
+        f_world = self.R_S @ np.asarray(f_contact_surface, dtype=float)
+        if not np.all(np.isfinite(f_world)):
+            return  # a non-finite force never enters the loop; the state holds
+        if self._cache_dt != dt:
+            self._discretise(dt)
+        z0 = self.dp.copy()
+        z1 = self.dv.copy()
+        self.dp = self._Phi[:, 0, 0] * z0 + self._Phi[:, 0, 1] * z1 + self._Gam[:, 0] * f_world
+        self.dv = self._Phi[:, 1, 0] * z0 + self._Phi[:, 1, 1] * z1 + self._Gam[:, 1] * f_world
+        self.da = (f_world - self.D * self.dv - self.K * self.dp) / self.M
+
+    def modify(self, p_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray):
+        """Reference = desired + modification (Eq. 2.27); arrays (..., 3) broadcast over a horizon."""
+        return p_d + self.dp, v_d + self.dv, a_d + self.da

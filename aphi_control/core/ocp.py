@@ -1,0 +1,275 @@
+"""OCP definition and its compiled linearisation, split the acados way:
+
+    model (dynamics.prediction_model) -> OcpDefinition (outputs, horizon, constants)
+    -> CompiledOcp (CasADi-generated C, gcc -O3, cached by a hash of the definition)
+
+Stage parameters (the same layout for every controller, ``NP`` = 22 values per stage k = 0..N):
+
+    P[0]      kappa (contact mode)       P[1:4]   p_r (m, F_W)        P[4:7]   p_dot_r (m/s)
+    P[7:10]   p_ddot_r (m/s^2)           P[10:13] eta_r (rad)         P[13:16] omega_r (rad/s, F_B)
+    P[16:19]  omega_dot_r (rad/s^2)      P[19:22] f_r (N, F_S)
+
+Cost: Gauss-Newton least squares on residual outputs h(x, P) (references folded in, so
+y_ref = 0), sum_k h_k' W_k h_k + u_k' R u_k, W_k diagonal (per-stage weights are runtime data).
+
+The compiled function ``lin(X, U, P, W)`` returns every QP matrix of the RTI step at once, laid
+out so that numpy views of the output buffers are the row-major (N, nx, nx) arrays of
+:class:`aphi_control.core.qp.ocp_qp.OcpQp` (outputs are transposed blocks, see ``_layout``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from aphi_control.core import dynamics as dyn
+from aphi_control.core.codegen import cache_dir, compile_shared_library
+from aphi_control.core.dynamics import Variant
+from aphi_control.core.nmpc_config import NmpcParams
+from aphi_control.core.params import RobotParams
+from aphi_control.core.rotation import euler_to_matrix_ca
+
+NP = 22
+KAPPA = 0
+P_R = slice(1, 4)
+V_R = slice(4, 7)
+A_R = slice(7, 10)
+ETA_R = slice(10, 13)
+OMEGA_R = slice(13, 16)
+OMEGA_DOT_R = slice(16, 19)
+F_R = slice(19, 22)
+
+#: Which prediction model each controller uses.
+MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID}
+
+#: Bump when the generated code changes meaning (part of the cache key).
+CODE_VERSION = "ocp-1"
+
+
+@dataclass(frozen=True)
+class OcpDefinition:
+    """Everything that determines the generated code (hashed for the cache)."""
+
+    controller: str
+    N: int
+    T_st: float
+    rk4_substeps: int
+    robot: dict
+    impedance_mass: tuple[float, float, float]
+    impedance_damping: tuple[float, float, float]
+    impedance_stiffness: tuple[float, float, float]
+    R_S: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+    @property
+    def variant(self) -> Variant:
+        return MODEL_OF[self.controller]
+
+    @property
+    def nx(self) -> int:
+        return self.variant.nx
+
+    @property
+    def ny(self) -> int:
+        return {"cascaded": 18, "impedance": 12, "hybrid": 21}[self.controller]
+
+    def key(self) -> str:
+        payload = json.dumps({"def": asdict(self), "casadi": ca.__version__, "code": CODE_VERSION,
+                              "sources": _model_sources_digest()}, sort_keys=True, default=str)
+        return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+    @staticmethod
+    def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None) -> "OcpDefinition":
+        return OcpDefinition(
+            controller=nmpc.controller,
+            N=nmpc.N,
+            T_st=nmpc.T_st,
+            rk4_substeps=nmpc.rk4_substeps,
+            robot=_robot_dict(robot),
+            impedance_mass=nmpc.impedance.mass,
+            impedance_damping=nmpc.impedance.damping,
+            impedance_stiffness=nmpc.impedance.stiffness,
+            R_S=tuple(float(v) for v in (np.eye(3) if R_S is None else np.asarray(R_S)).ravel()),
+        )
+
+
+def _model_sources_digest() -> str:
+    """Hash of the modules whose code shapes the generated C (so edits invalidate the cache)."""
+    from aphi_control.core import rotation
+
+    h = hashlib.sha256()
+    for mod in (dyn, rotation):
+        h.update(Path(mod.__file__).read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _robot_dict(robot: RobotParams) -> dict:
+    d = asdict(robot)
+    d.pop("source", None)
+    return d
+
+
+def _wrap_ca(a):
+    return ca.atan2(ca.sin(a), ca.cos(a))
+
+
+def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+    """Residual outputs ``h(x, P) -> y`` (ny,) of the controller (Eqs. 3.8, 3.14, 3.22)."""
+    R_S = np.array(defn.R_S).reshape(3, 3)
+    f = dyn.prediction_model(robot, defn.variant, R_S)
+    x = ca.SX.sym("x", defn.nx)
+    P = ca.SX.sym("P", NP)
+    kappa = P[KAPPA]
+    u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
+    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
+    _, p_ddot, omega_dot = f(x, u0, model_p)
+    e_eta = _wrap_ca(x[dyn.ETA] - P[ETA_R])
+    e_omega = x[dyn.OMEGA] - P[OMEGA_R]
+    e_omega_dot = omega_dot - P[OMEGA_DOT_R]
+    if defn.controller == "cascaded":
+        y = ca.vertcat(x[dyn.P] - P[P_R], x[dyn.V] - P[V_R], p_ddot - P[A_R], e_eta, e_omega, e_omega_dot)
+    elif defn.controller == "impedance":
+        M = ca.diag(ca.DM(defn.impedance_mass))
+        D = ca.diag(ca.DM(defn.impedance_damping))
+        K = ca.diag(ca.DM(defn.impedance_stiffness))
+        e_z = (ca.mtimes(M, P[A_R] - p_ddot) + ca.mtimes(D, P[V_R] - x[dyn.V]) + ca.mtimes(K, P[P_R] - x[dyn.P])
+               + ca.mtimes(ca.DM(R_S), x[dyn.FC]))
+        y = ca.vertcat(e_z, e_eta, e_omega, e_omega_dot)
+    else:  # hybrid
+        ey = ca.DM([0.0, 1.0, 0.0])
+        RS = ca.DM(R_S)
+        P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
+        S = ca.DM.eye(3) - kappa * P_n
+        S_bar = kappa * P_n
+        y = ca.vertcat(
+            ca.mtimes(S, x[dyn.P] - P[P_R]),
+            ca.mtimes(S, x[dyn.V] - P[V_R]),
+            ca.mtimes(S, p_ddot - P[A_R]),
+            e_eta,
+            e_omega,
+            e_omega_dot,
+            ca.mtimes(S_bar, x[dyn.FC] - P[F_R]),
+        )
+    return ca.Function("h", [x, P], [y], ["x", "P"], ["y"])
+
+
+def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+    """``lin(X, U, P, W) -> (At, Bt, phi, Q, q, cost)``, the whole RTI linearisation.
+
+    Inputs (CasADi column-major; numpy C-order (N+1, nx) arrays map onto them directly):
+    X (nx, N+1), U (nu, N), P (NP, N+1), W (ny, N+1) diagonal weights.
+    Outputs: At (nx, nx N) = [A_0' ... A_{N-1}'], Bt (nu, nx N) = [B_0' ...], phi (nx, N) the
+    RK4 successors, Q (nx, nx (N+1)) = [J_k' W_k J_k], q (nx, N+1) = J_k' W_k h_k, cost (1, 1).
+    """
+    R_S = np.array(defn.R_S).reshape(3, 3)
+    f = dyn.prediction_model(robot, defn.variant, R_S)
+    phi = dyn.rk4_step(f, defn.T_st, defn.rk4_substeps)
+    h = output_function(defn, robot)
+    nx, nu, ny, N = defn.nx, dyn.NU, defn.ny, defn.N
+
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    P = ca.SX.sym("P", NP)
+    w = ca.SX.sym("w", ny)
+    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
+    x_next = phi(x, u, model_p)
+    A = ca.jacobian(x_next, x)
+    B = ca.jacobian(x_next, u)
+    y = h(x, P)
+    J = ca.jacobian(y, x)
+    WJ = J * ca.repmat(w, 1, nx)  # diag(w) J
+    Q = ca.mtimes(J.T, WJ)
+    q = ca.mtimes(WJ.T, y)
+    c = ca.dot(w * y, y)
+    stage = ca.Function("stage", [x, u, P, w], [A.T, B.T, x_next, Q, q, c])
+    terminal = ca.Function("terminal", [x, P, w], [Q, q, c])
+
+    X = ca.MX.sym("X", nx, N + 1)
+    U = ca.MX.sym("U", nu, N)
+    PP = ca.MX.sym("P", NP, N + 1)
+    WW = ca.MX.sym("W", ny, N + 1)
+    smap = stage.map(N, "serial")
+    At, Bt, Phi, Qs, qs, cs = smap(X[:, :N], U, PP[:, :N], WW[:, :N])
+    QN, qN, cN = terminal(X[:, N], PP[:, N], WW[:, N])
+    return ca.Function(
+        "aphi_lin",
+        [X, U, PP, WW],
+        # densify: a buffered call writes only the structural nonzeros of each output
+        [ca.densify(v) for v in (At, Bt, Phi, ca.horzcat(Qs, QN), ca.horzcat(qs, qN), ca.sum2(cs) + cN)],
+        ["X", "U", "P", "W"],
+        ["At", "Bt", "phi", "Q", "q", "cost"],
+    )
+
+
+class CompiledOcp:
+    """The linearisation compiled to C and loaded, with preallocated buffers.
+
+    ``evaluate()`` reads ``X, U, P, W`` (numpy, row-major (N+1, nx) etc.) and fills ``A, B,
+    phi, Q, q`` as row-major (N, nx, nx) ... arrays; no allocation per call.
+    """
+
+    def __init__(self, defn: OcpDefinition, robot: RobotParams, *, compile_code: bool = True) -> None:
+        self.defn = defn
+        nx, nu, ny, N = defn.nx, dyn.NU, defn.ny, defn.N
+        self.function = self._load(defn, robot) if compile_code else build_linearisation(defn, robot)
+        self.compiled = compile_code
+        # Inputs (C-order views == CasADi column-major layouts).
+        self.X = np.zeros((N + 1, nx))
+        self.U = np.zeros((N, nu))
+        self.P = np.zeros((N + 1, NP))
+        self.W = np.zeros((N + 1, ny))
+        # Outputs.
+        self.A = np.zeros((N, nx, nx))
+        self.B = np.zeros((N, nx, nu))
+        self.phi = np.zeros((N, nx))
+        self.Q = np.zeros((N + 1, nx, nx))
+        self.q = np.zeros((N + 1, nx))
+        self.cost = np.zeros(1)
+        self._buf, self._eval = self.function.buffer()
+        self._bind()
+
+    def bind_outputs(self, *, A=None, B=None, Q=None, q=None) -> None:
+        """Write the linearisation straight into caller-owned arrays (e.g. the QP solver's)."""
+        for name, arr in (("A", A), ("B", B), ("Q", Q), ("q", q)):
+            if arr is None:
+                continue
+            ref = getattr(self, name)
+            if arr.shape != ref.shape or arr.dtype != np.float64 or not arr.flags.c_contiguous:
+                raise ValueError(f"bind_outputs: {name} must be C-contiguous float64 of shape {ref.shape}, "
+                                 f"got {arr.dtype} {arr.shape}")
+            setattr(self, name, arr)
+        self._bind()
+
+    def _bind(self) -> None:
+        for i, arr in enumerate((self.X, self.U, self.P, self.W)):
+            self._buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate((self.A, self.B, self.phi, self.Q, self.q, self.cost)):
+            self._buf.set_res(i, memoryview(arr))
+
+    def evaluate(self) -> None:
+        """Fill A, B, phi, Q, q, cost from X, U, P, W."""
+        self._eval()
+
+    @staticmethod
+    def _load(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+        key = defn.key()
+        tag = f"aphi_ocp_{defn.controller}"
+        marker = cache_dir() / f"{tag}-def-{key}.path"
+        if marker.is_file():
+            path = Path(marker.read_text().strip())
+            if path.is_file():
+                return ca.external("aphi_lin", str(path))
+        fun = build_linearisation(defn, robot)
+        gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False, "casadi_real": "double"})
+        gen.add(fun)
+        source = gen.dump()
+        path = compile_shared_library({f"{tag}.c": source}, tag=tag, extra_hash=key,
+                                      cflags=("-O3", "-march=native", "-fPIC", "-shared"))
+        tmp = marker.with_suffix(f".tmp{np.random.randint(1 << 30)}")
+        tmp.write_text(str(path))
+        tmp.replace(marker)
+        return ca.external("aphi_lin", str(path))

@@ -1,0 +1,137 @@
+"""Real-time iteration: one Gauss-Newton SQP iteration per control step (Section 4.2).
+
+Each ``step(x_hat, P, W)``:
+
+1. warm start: the previous solution shifted by T_s / T_st of a shooting interval
+   (``shift = interpolate``) with the first state replaced by the measurement x_hat
+   (initial-value embedding: the QP's stage-0 state deviation is zero);
+2. linearisation: the compiled CasADi function fills A_k, B_k, the RK4 successors and the
+   Gauss-Newton Q_k, q_k straight into the QP solver's arrays;
+3. the structured QP (HPIPM, direct C call or casadi.conic) in delta form, with the thrust
+   bounds on stages 1..N and the thrust-rate bounds evaluated at each stage's predicted gamma
+   (``rate_bounds = frozen``; exact at stage 0, where gamma_0 is known);
+4. full Newton step; the first control u_0 is the command.
+
+A failed QP or a non-finite result never raises: the step reports it and the caller applies
+the fallback.  Timing is split into linearisation, QP and the rest.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from aphi_control.core import dynamics as dyn
+from aphi_control.core.nmpc_config import NmpcParams
+from aphi_control.core.ocp import CompiledOcp, OcpDefinition
+from aphi_control.core.params import RobotParams
+from aphi_control.core.qp.ocp_qp import make_qp_solver
+from aphi_control.core.rotor_limits import thrust_rate_bounds
+
+GAMMA_IDX = np.arange(12, 18)
+
+
+@dataclass
+class RtiResult:
+    """Outcome of one RTI iteration."""
+
+    ok: bool
+    """True if the QP solved and the new iterate is finite."""
+    qp_status: int
+    """QP solver status (0 = solved)."""
+    qp_iterations: int
+    """Interior-point iterations."""
+    t_lin_s: float
+    """Linearisation time (s)."""
+    t_qp_s: float
+    """QP time (s)."""
+    t_total_s: float
+    """Whole iteration (s); the rest (bounds, update) is t_total_s - t_lin_s - t_qp_s."""
+    cost: float
+    """Gauss-Newton objective at the linearisation point."""
+
+
+class RtiSolver:
+    """The NLP (2.32)-(2.36) of one controller solved by RTI.
+
+    Attributes after a step: ``X`` (N+1, nx) and ``U`` (N, nu), the current iterate (the
+    predicted trajectory and controls).
+    """
+
+    def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
+                 qp_solver: str | None = None) -> None:
+        self.robot = robot
+        self.nmpc = nmpc
+        self.defn = OcpDefinition.from_params(robot, nmpc, R_S)
+        self.N = N = nmpc.N
+        self.nx = nx = self.defn.nx
+        self.nu = nu = dyn.NU
+        self.ny = self.defn.ny
+        self.ocp = CompiledOcp(self.defn, robot)
+        kind = qp_solver or nmpc.qp_solver
+        self.qp_solver = make_qp_solver(kind, N, nx, nu, GAMMA_IDX, 0, mode=nmpc.qp_mode,
+                                        max_iter=nmpc.qp_max_iter)
+        qp = self.qp_solver.qp
+        self.ocp.bind_outputs(A=qp.A, B=qp.B, Q=qp.Q, q=qp.q)
+        self._reg = nmpc.input_regularization
+        qp.R[:] = self._reg * np.eye(nu)
+        qp.S[:] = 0.0
+        qp.x0[:] = 0.0
+        self.gamma_min, self.gamma_max = robot.rotors.thrust_min_n, nmpc.thrust_max_n
+        self.X = self.ocp.X  # iterate lives in the linearisation's input buffers
+        self.U = self.ocp.U
+        self.P = self.ocp.P
+        self.W = self.ocp.W
+        self._alpha = nmpc.T_s / nmpc.T_st if nmpc.shift == "interpolate" else 0.0
+        self.initialized = False
+
+    # ------------------------------------------------------------------ iterate handling
+
+    def reset(self, x_hat: np.ndarray) -> None:
+        """Cold start: every stage at x_hat, every control zero."""
+        self.X[:] = np.asarray(x_hat, dtype=float)
+        self.U[:] = 0.0
+        self.initialized = True
+
+    def shift(self) -> None:
+        """Advance the iterate by T_s (a fraction alpha = T_s / T_st of a shooting interval)."""
+        a = self._alpha
+        if a <= 0.0:
+            return
+        X, U = self.X, self.U
+        X[:-1] += a * (X[1:] - X[:-1])
+        U[:-1] += a * (U[1:] - U[:-1])
+
+    # ------------------------------------------------------------------ one iteration
+
+    def iterate(self, x_hat: np.ndarray) -> RtiResult:
+        """One RTI iteration from the measured state x_hat (nx,); P and W must be filled."""
+        t0 = time.perf_counter()
+        if not self.initialized:
+            self.reset(x_hat)
+        X, U = self.X, self.U
+        X[0] = x_hat
+        self.ocp.evaluate()
+        t1 = time.perf_counter()
+        qp = self.qp_solver.qp
+        np.subtract(self.ocp.phi, X[1:], out=qp.b)
+        np.multiply(U, self._reg, out=qp.r)
+        g = X[:-1, 12:18]
+        lo, hi = thrust_rate_bounds(self.robot, g)
+        np.subtract(lo, U, out=qp.lbu)
+        np.subtract(hi, U, out=qp.ubu)
+        gx = X[1:, 12:18]
+        np.subtract(self.gamma_min, gx, out=qp.lbx)
+        np.subtract(self.gamma_max, gx, out=qp.ubx)
+        t2 = time.perf_counter()
+        sol = self.qp_solver.solve()
+        t3 = time.perf_counter()
+        ok = sol.status == 0 and bool(np.isfinite(sol.u).all()) and bool(np.isfinite(sol.x).all())
+        if ok:
+            X += sol.x
+            U += sol.u
+        t4 = time.perf_counter()
+        return RtiResult(ok=ok, qp_status=int(sol.status), qp_iterations=int(sol.iterations),
+                         t_lin_s=t1 - t0, t_qp_s=t3 - t2, t_total_s=t4 - t0,
+                         cost=float(self.ocp.cost[0]))

@@ -1,0 +1,57 @@
+"""Body (CoM) state <-> end-effector state conversions.
+
+The estimator works on the body: p_world_body, v_world_body (F_W), R_world_body, omega_body (F_B).
+The NMPC's linear states are those of the end-effector tip (Section 2.1.1):
+    p_world_ee = p_world_body + R o_BE,    v_world_ee = v_world_body + R (omega x o_BE).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aphi_control.core.rotation import matrix_to_euler, quat_to_matrix
+
+
+@dataclass
+class ControllerInput:
+    """What a controller is fed each step (all finite unless ``valid`` is False)."""
+
+    t: float
+    """Time of the estimate (s)."""
+    p_world_ee: np.ndarray
+    """End-effector position in F_W (m), (3,)."""
+    v_world_ee: np.ndarray
+    """End-effector velocity in F_W (m/s), (3,)."""
+    eta: np.ndarray
+    """ZYX Euler angles [roll, pitch, yaw] of F_B (rad), (3,)."""
+    omega_body: np.ndarray
+    """Angular velocity in F_B (rad/s), (3,)."""
+    f_contact_surface: np.ndarray
+    """Measured contact force on the robot in F_S (N), (3,)."""
+    valid: bool = True
+    """False if the estimator flagged the estimate invalid."""
+
+    def is_finite(self) -> bool:
+        return bool(np.isfinite(self.p_world_ee).all() and np.isfinite(self.v_world_ee).all()
+                    and np.isfinite(self.eta).all() and np.isfinite(self.omega_body).all()
+                    and np.isfinite(self.f_contact_surface).all())
+
+
+def ee_from_body(p_world_body, v_world_body, R_world_body, omega_body, o_body_ee):
+    """(p_world_ee, v_world_ee) from the body state; arrays (3,), R (3, 3)."""
+    R = np.asarray(R_world_body, dtype=float)
+    o = np.asarray(o_body_ee, dtype=float)
+    p = np.asarray(p_world_body, dtype=float) + R @ o
+    v = np.asarray(v_world_body, dtype=float) + R @ np.cross(np.asarray(omega_body, dtype=float), o)
+    return p, v
+
+
+def controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omega_body, f_contact_surface,
+                               o_body_ee, valid: bool = True) -> ControllerInput:
+    """Build a :class:`ControllerInput` from a body-frame estimate (q = [w, x, y, z])."""
+    R = quat_to_matrix(q_world_body)
+    p, v = ee_from_body(p_world_body, v_world_body, R, omega_body, o_body_ee)
+    return ControllerInput(t=float(t), p_world_ee=p, v_world_ee=v, eta=matrix_to_euler(R),
+                           omega_body=np.array(omega_body, dtype=float),
+                           f_contact_surface=np.array(f_contact_surface, dtype=float), valid=valid)

@@ -1,0 +1,145 @@
+"""Waypoint trajectories and reference horizons (the maneuver generator of Section 4.1).
+
+A trajectory is a list of waypoints (time, end-effector position in F_W, yaw); between two
+waypoints the position follows a rest-to-rest quintic (zero velocity and acceleration at both
+ends), so position, velocity and acceleration references are consistent.  Roll and pitch
+references are zero, angular velocity / acceleration references zero (as in the thesis).
+The force reference is piecewise constant (steps), in F_S (N); task phases are labelled by
+their start times.
+"""
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aphi_control.core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """One waypoint."""
+
+    t: float
+    """Time (s) at which the end-effector is at rest here."""
+    p_world_ee: tuple[float, float, float]
+    """End-effector position in F_W (m)."""
+    yaw_rad: float = 0.0
+    """Yaw reference (rad)."""
+
+
+@dataclass
+class ReferenceHorizon:
+    """N+1 reference points at t0 + k T_st, k = 0..N (arrays (N+1, 3))."""
+
+    t0: float
+    T_st: float
+    p_world_ee: np.ndarray
+    v_world_ee: np.ndarray
+    a_world_ee: np.ndarray
+    eta: np.ndarray
+    omega_body: np.ndarray
+    omega_dot_body: np.ndarray
+    f_contact_surface: np.ndarray
+
+    @property
+    def N(self) -> int:
+        return self.p_world_ee.shape[0] - 1
+
+    @staticmethod
+    def hold(p_world_ee, yaw_rad: float, N: int, T_st: float, t0: float = 0.0, f_ref=(0.0, 0.0, 0.0)):
+        """A constant reference at one point (hover)."""
+        z = np.zeros((N + 1, 3))
+        eta = z.copy()
+        eta[:, 2] = yaw_rad
+        return ReferenceHorizon(t0, T_st, np.tile(np.asarray(p_world_ee, float), (N + 1, 1)), z.copy(), z.copy(),
+                                eta, z.copy(), z.copy(), np.tile(np.asarray(f_ref, float), (N + 1, 1)))
+
+    def is_finite(self) -> bool:
+        return all(np.all(np.isfinite(a)) for a in (self.p_world_ee, self.v_world_ee, self.a_world_ee, self.eta,
+                                                     self.omega_body, self.omega_dot_body, self.f_contact_surface))
+
+
+def _quintic(s: float):
+    """Rest-to-rest blend and its first two derivatives in s in [0, 1]."""
+    s2 = s * s
+    s3 = s2 * s
+    b = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
+    db = 30 * s2 - 60 * s3 + 30 * s2 * s2
+    ddb = 60 * s - 180 * s2 + 120 * s3
+    return b, db, ddb
+
+
+@dataclass
+class WaypointTrajectory:
+    """Waypoints + force steps + phase labels -> references at any time."""
+
+    waypoints: list[Waypoint]
+    force_steps: list[tuple[float, tuple[float, float, float]]] = field(default_factory=list)
+    """(t, f_r in F_S (N)): the force reference from t on."""
+    phases: list[tuple[float, str]] = field(default_factory=list)
+    """(t_start, name): the task phase from t_start on."""
+    source: str = "<trajectory>"
+
+    def __post_init__(self) -> None:
+        if not self.waypoints:
+            raise ConfigError(self.source, "waypoints", [], "at least one waypoint")
+        times = [w.t for w in self.waypoints]
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise ConfigError(self.source, "waypoints", times, "strictly increasing waypoint times")
+        self._times = times
+        self._P = np.array([w.p_world_ee for w in self.waypoints], dtype=float)
+        self._yaw = np.array([w.yaw_rad for w in self.waypoints], dtype=float)
+        self.force_steps = sorted(self.force_steps, key=lambda s: s[0])
+        self._f_times = [s[0] for s in self.force_steps]
+        self._f_vals = [np.asarray(s[1], dtype=float) for s in self.force_steps]
+        self.phases = sorted(self.phases, key=lambda s: s[0])
+        self._ph_times = [s[0] for s in self.phases]
+
+    @property
+    def end_time(self) -> float:
+        return self._times[-1]
+
+    def sample(self, t: float):
+        """(p, v, a, yaw) at time t (clamped to the first / last waypoint)."""
+        T = self._times
+        if t <= T[0]:
+            return self._P[0].copy(), np.zeros(3), np.zeros(3), float(self._yaw[0])
+        if t >= T[-1]:
+            return self._P[-1].copy(), np.zeros(3), np.zeros(3), float(self._yaw[-1])
+        i = bisect.bisect_right(T, t) - 1
+        dt = T[i + 1] - T[i]
+        s = (t - T[i]) / dt
+        b, db, ddb = _quintic(s)
+        dp = self._P[i + 1] - self._P[i]
+        yaw = self._yaw[i] + b * (self._yaw[i + 1] - self._yaw[i])
+        return self._P[i] + b * dp, (db / dt) * dp, (ddb / dt ** 2) * dp, float(yaw)
+
+    def force(self, t: float) -> np.ndarray:
+        """f_r (3,) in F_S (N) at time t (zero before the first step)."""
+        i = bisect.bisect_right(self._f_times, t) - 1
+        return self._f_vals[i].copy() if i >= 0 else np.zeros(3)
+
+    def phase(self, t: float) -> str:
+        """The task phase at time t ('' before the first label)."""
+        i = bisect.bisect_right(self._ph_times, t) - 1
+        return self.phases[i][1] if i >= 0 else ""
+
+    def horizon(self, t0: float, N: int, T_st: float, out: ReferenceHorizon | None = None) -> ReferenceHorizon:
+        """The N+1 reference points at t0 + k T_st (reusing ``out``'s arrays if given)."""
+        if out is None or out.N != N:
+            out = ReferenceHorizon.hold(self._P[0], 0.0, N, T_st, t0)
+        out.t0 = t0
+        out.T_st = T_st
+        for k in range(N + 1):
+            t = t0 + k * T_st
+            p, v, a, yaw = self.sample(t)
+            out.p_world_ee[k] = p
+            out.v_world_ee[k] = v
+            out.a_world_ee[k] = a
+            out.eta[k] = (0.0, 0.0, yaw)
+            out.f_contact_surface[k] = self.force(t)
+        out.omega_body[:] = 0.0
+        out.omega_dot_body[:] = 0.0
+        return out

@@ -1,0 +1,55 @@
+# The three NMPC controllers (SPEC section 4) and the admittance outer loop.
+# Weights: Tables 5.1-5.3 of the thesis.  Zero weights of the tables are replaced by
+# `tiny_weight`, and `input_regularization` weighs u = gamma_dot, as SPEC section 4 allows;
+# both values are documented in the README.
+/**:
+  ros__parameters:
+    nmpc:
+      controller: hybrid                # cascaded | impedance | hybrid
+      T_s: 0.004                        # s, control period (250 Hz)
+      T_st: 0.1                         # s, shooting interval
+      N: 10                             # shooting intervals (horizon N T_st = 1 s)
+      rk4_substeps: 2                   # RK4 substeps per shooting interval
+      qp_solver: direct                 # direct (HPIPM C API) | conic (casadi.conic('hpipm'), baseline)
+      qp_mode: speed_abs                # HPIPM mode: speed_abs | speed | balance | robust
+      qp_max_iter: 50
+      rate_bounds: frozen               # frozen: thrust-rate box at each stage's predicted gamma
+      shift: interpolate                # warm start: interpolate by T_s / T_st | none
+      fallback: hold                    # on QP failure / bad input: hold | second_control
+      input_regularization: 1.0e-6      # weight on u = gamma_dot ((N/s)^-2)
+      tiny_weight: 1.0e-6               # replaces the zero weights of Tables 5.1-5.3
+      terminal_weight_scale: 1.0        # terminal weights = stage weights * this
+      thrust_max: 13.0                  # N, upper thrust bound used by the controller
+      weights:
+        cascaded:                       # Table 5.1
+          position: [0.1, 0.1, 0.1]
+          velocity: [0.01, 0.01, 0.01]
+          acceleration: [0.0, 0.0, 0.0]
+          attitude: [1.0, 1.0, 1.0]
+          angular_velocity: [0.01, 0.01, 0.01]
+          angular_acceleration: [0.0, 0.0, 0.0]
+        impedance:                      # Table 5.2
+          impedance_error: [0.1, 0.1, 0.1]
+          attitude: [1.0, 1.0, 1.0]
+          angular_velocity: [0.01, 0.01, 0.01]
+          angular_acceleration: [0.0, 0.0, 0.0]
+        hybrid:                         # Table 5.3
+          position: [0.1, 0.1, 0.1]
+          velocity: [0.01, 0.01, 0.01]
+          acceleration: [0.0, 0.0, 0.0]
+          attitude: [1.0, 1.0, 1.0]
+          angular_velocity: [0.01, 0.01, 0.01]
+          angular_acceleration: [0.0, 0.0, 0.0]
+          force: [0.1, 0.1, 0.1]
+      impedance:                        # desired impedance of Eq. (3.9), Section 5.2
+        mass: [1.5, 1.5, 1.5]           # kg
+        damping: [10.0, 10.0, 10.0]     # N s/m
+        stiffness: [6.0, 6.0, 6.0]      # N/m
+      contact_switch:                   # Section 3.4.3
+        force_threshold: 0.5            # N, a: contact when |f_c| > a ...
+        normal_error_threshold: 0.15    # m, b: ... and |e_n| <= b
+        hysteresis: 0.0                 # N, release when |f_c| < a - hysteresis (0 = thesis rule)
+    admittance:                         # outer loop of the cascaded controller, Eq. (3.1)-(3.2)
+      mass: [1.5, 1.5, 1.5]             # kg, M
+      damping: [10.0, 10.0, 10.0]       # N s/m, D
+      stiffness: [6.0, 6.0, 6.0]        # N/m, K

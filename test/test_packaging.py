@@ -1,0 +1,77 @@
+"""The package as a ROS 2 user sees it: colcon layout, console scripts, core/node boundary."""
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+
+NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
+FORBIDDEN = ("rclpy", "geometry_msgs", "sensor_msgs", "nav_msgs", "std_msgs", "std_srvs", "trajectory_msgs",
+             "diagnostic_msgs", "rosgraph_msgs", "visualization_msgs", "builtin_interfaces", "rosidl_runtime_py")
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_core_packages_import_no_ros():
+    core_files = list((REPO / "aphi_control" / "core").rglob("*.py")) + list((REPO / "aphi_sim" / "core").rglob("*.py"))
+    assert len(core_files) > 10
+    offenders = {str(p.relative_to(REPO)): sorted(_imports(p) & set(FORBIDDEN)) for p in core_files}
+    offenders = {k: v for k, v in offenders.items() if v}
+    assert not offenders, f"core modules import ROS: {offenders}"
+
+
+def test_package_xml_declares_runtime_dependencies():
+    root = ET.parse(REPO / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == "aphi"
+    deps = {e.text for e in root.findall("exec_depend")}
+    for dep in ("rclpy", "geometry_msgs", "sensor_msgs", "nav_msgs", "std_msgs", "std_srvs", "trajectory_msgs",
+                "diagnostic_msgs", "rosgraph_msgs"):
+        assert dep in deps, dep
+    assert root.find("export/build_type").text == "ament_python"
+    assert (REPO / "resource" / "aphi").is_file()
+
+
+def test_console_scripts_installed_in_venv():
+    bindir = Path(sys.executable).parent
+    for name in NODES + ["aphi"]:
+        assert (bindir / name).is_file(), f"console script {name} missing from {bindir}"
+
+
+def test_colcon_build_layout(tmp_path):
+    """colcon builds the package and installs the console scripts where `ros2 run` looks."""
+    src = tmp_path / "src" / "aphi"
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "out",
+                                                              "*.egg-info", "__pycache__", ".pytest_cache"))
+    colcon = str(Path(sys.executable).parent / "colcon")
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}:{env.get('PATH', '')}"
+    proc = subprocess.run([colcon, "build", "--base-paths", str(tmp_path / "src"),
+                           "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install"),
+                           "--event-handlers", "console_direct-"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    prefix = tmp_path / "install" / "aphi"
+    for name in NODES:
+        exe = prefix / "lib" / "aphi" / name
+        assert exe.is_file() and os.access(exe, os.X_OK), f"{exe} missing"
+    assert (prefix / "share" / "aphi" / "package.xml").is_file()
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "aphi").is_file()
+    assert (prefix / "share" / "aphi" / "config" / "robot.yaml").is_file()

@@ -1,0 +1,202 @@
+"""Closed loop in-process: any controller against the MuJoCo simulator core (no rclpy).
+
+The simulator steps at 1 kHz; the controller runs every T_s (4 ms = 4 physics steps) on
+either ground truth (``feedback = "truth"``) or the simulated sensors through the estimator and
+the F/T filter (``feedback = "estimated"``: the pom and ft_bridge cores, as in the graph).
+The command computed from the state at t is applied from t on (zero computational delay, as
+in the graph's lockstep mode).  Every control step is logged in preallocated arrays.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from aphi_control.core.params import RobotParams, SensorParams, WorldParams
+from aphi_control.core.rotation import quat_to_euler, quat_to_matrix
+from aphi_control.core.rotor_limits import thrust_rate_bounds
+from aphi_control.core.state import ControllerInput, controller_input_from_body
+from aphi_control.core.trajectory import ReferenceHorizon, WaypointTrajectory
+
+FEEDBACKS = ("truth", "estimated")
+
+
+@dataclass
+class ClosedLoopLog:
+    """Per control step (K steps) arrays; see :meth:`ClosedLoop.run`."""
+
+    t: np.ndarray                    # (K,) s
+    p_world_ee: np.ndarray           # (K, 3) truth
+    v_world_ee: np.ndarray           # (K, 3) truth
+    eta: np.ndarray                  # (K, 3) truth, rad
+    omega_body: np.ndarray           # (K, 3) truth
+    p_ref: np.ndarray                # (K, 3) reference at t (after admittance for cascaded)
+    p_des: np.ndarray                # (K, 3) desired (trajectory) at t
+    v_ref: np.ndarray                # (K, 3)
+    eta_ref: np.ndarray              # (K, 3)
+    f_ref: np.ndarray                # (K, 3) F_S
+    f_contact_truth: np.ndarray      # (K, 3) F_S, ground truth contact force on the robot
+    f_contact_meas: np.ndarray       # (K, 3) F_S, what the controller was fed
+    gamma_cmd: np.ndarray            # (K, 6) N, command after the step
+    gamma_prev: np.ndarray           # (K, 6) N, command before the step
+    u: np.ndarray                    # (K, 6) N/s
+    u_lo: np.ndarray                 # (K, 6) N/s exact rate bound at gamma_prev
+    u_hi: np.ndarray                 # (K, 6)
+    thrust_applied: np.ndarray       # (K, 6) N actually produced by the rotors
+    kappa: np.ndarray                # (K,)
+    t_solve_ms: np.ndarray           # (K,)
+    t_lin_ms: np.ndarray             # (K,)
+    t_qp_ms: np.ndarray              # (K,)
+    qp_iterations: np.ndarray        # (K,)
+    status: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    body_collision: np.ndarray | None = None   # (K,) bool
+    estimate_valid: np.ndarray | None = None   # (K,) bool
+    wall_time_s: float = 0.0
+    counters: dict = field(default_factory=dict)
+
+    @staticmethod
+    def allocate(K: int) -> "ClosedLoopLog":
+        z3 = lambda: np.full((K, 3), np.nan)  # noqa: E731
+        z6 = lambda: np.full((K, 6), np.nan)  # noqa: E731
+        return ClosedLoopLog(
+            t=np.full(K, np.nan), p_world_ee=z3(), v_world_ee=z3(), eta=z3(), omega_body=z3(), p_ref=z3(),
+            p_des=z3(), v_ref=z3(), eta_ref=z3(), f_ref=z3(), f_contact_truth=z3(), f_contact_meas=z3(),
+            gamma_cmd=z6(), gamma_prev=z6(), u=z6(), u_lo=z6(), u_hi=z6(), thrust_applied=z6(),
+            kappa=np.zeros(K, dtype=int), t_solve_ms=np.full(K, np.nan), t_lin_ms=np.full(K, np.nan),
+            t_qp_ms=np.full(K, np.nan), qp_iterations=np.zeros(K, dtype=int),
+            body_collision=np.zeros(K, dtype=bool), estimate_valid=np.ones(K, dtype=bool),
+        )
+
+    def trim(self, K: int) -> "ClosedLoopLog":
+        out = {}
+        for name, value in self.__dict__.items():
+            if isinstance(value, np.ndarray):
+                out[name] = value[:K]
+            elif isinstance(value, list):
+                out[name] = value[:K]
+            else:
+                out[name] = value
+        return ClosedLoopLog(**out)
+
+
+class ClosedLoop:
+    """Controller + simulator (+ estimator and F/T filter for ``feedback = "estimated"``)."""
+
+    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams, controller,
+                 trajectory: WaypointTrajectory, *, T_s: float, N: int, T_st: float, feedback: str = "truth",
+                 seed: int = 0, simulator=None, estimator=None, ft_filter=None) -> None:
+        if feedback not in FEEDBACKS:
+            raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+        from aphi_sim.core.simulator import Simulator
+
+        self.robot = robot
+        self.controller = controller
+        self.trajectory = trajectory
+        self.feedback = feedback
+        self.T_s, self.N, self.T_st = T_s, N, T_st
+        self.sim = simulator if simulator is not None else Simulator(robot, world, sensors, seed=seed)
+        steps = T_s / self.sim.dt
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"T_s = {T_s} must be a multiple of the physics step {self.sim.dt}")
+        self.sim_steps_per_control = int(round(steps))
+        self.o_be = robot.o_body_ee_array
+        self.estimator = estimator
+        self.ft_filter = ft_filter
+        if feedback == "estimated" and (estimator is None or ft_filter is None):
+            raise ValueError("feedback = 'estimated' needs an estimator and an F/T filter")
+        self._ref = ReferenceHorizon.hold(np.zeros(3), 0.0, N, T_st)
+
+    # ------------------------------------------------------------------ feedback
+
+    def _input_truth(self, out) -> ControllerInput:
+        tr = out.truth
+        return ControllerInput(t=out.t, p_world_ee=tr.p_world_ee.copy(), v_world_ee=tr.v_world_ee.copy(),
+                               eta=quat_to_euler(tr.q_world_body), omega_body=tr.omega_body.copy(),
+                               f_contact_surface=tr.f_contact_surface.copy())
+
+    def _feed_estimator(self, out) -> None:
+        est = self.estimator
+        if out.imu is not None:
+            est.predict(out.imu.t, out.imu.specific_force_body, out.imu.angular_rate_body)
+        if out.mocap is not None:
+            est.update_mocap(out.mocap.t_capture, out.mocap.p_world_body, out.mocap.q_world_body)
+        if out.ft is not None:
+            s = est.state()
+            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee,
+                                                   quat_to_matrix(s.q_world_body))
+
+    def _input_estimated(self, out) -> ControllerInput:
+        s = self.estimator.state()
+        f = self._ft_last.f_contact_surface if self._ft_last is not None else np.zeros(3)
+        return controller_input_from_body(out.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
+                                          f, self.o_be, valid=bool(s.valid))
+
+    # ------------------------------------------------------------------ run
+
+    def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
+        """Simulate ``duration_s`` seconds; returns the per-control-step log."""
+        K = int(round(duration_s / self.T_s))
+        log = ClosedLoopLog.allocate(K)
+        sim = self.sim
+        out = sim.last_output
+        self._ft_last = None
+        if self.feedback == "estimated":
+            tr = out.truth
+            self.estimator.initialize(out.t, tr.p_world_body, tr.q_world_body, tr.v_world_body)
+        wall0 = time.perf_counter()
+        k = 0
+        for k in range(K):
+            t = out.t
+            inp = self._input_truth(out) if self.feedback == "truth" else self._input_estimated(out)
+            ref = self.trajectory.horizon(t, self.N, self.T_st, self._ref)
+            gamma_prev = self.controller_gamma()
+            res = self.controller.step(inp, ref)
+            used_ref = getattr(self.controller, "_ref", None) or ref
+            lo, hi = thrust_rate_bounds(self.robot, gamma_prev)
+            tr = out.truth
+            log.t[k] = t
+            log.p_world_ee[k] = tr.p_world_ee
+            log.v_world_ee[k] = tr.v_world_ee
+            log.eta[k] = quat_to_euler(tr.q_world_body)
+            log.omega_body[k] = tr.omega_body
+            log.p_ref[k] = used_ref.p_world_ee[0]
+            log.p_des[k] = ref.p_world_ee[0]
+            log.v_ref[k] = used_ref.v_world_ee[0]
+            log.eta_ref[k] = ref.eta[0]
+            log.f_ref[k] = ref.f_contact_surface[0]
+            log.f_contact_truth[k] = tr.f_contact_surface
+            log.f_contact_meas[k] = inp.f_contact_surface
+            log.gamma_prev[k] = gamma_prev
+            log.gamma_cmd[k] = res.gamma_cmd_n
+            log.u[k] = res.u
+            log.u_lo[k] = lo
+            log.u_hi[k] = hi
+            log.thrust_applied[k] = tr.thrust_n
+            log.kappa[k] = res.kappa
+            log.t_solve_ms[k] = res.t_solve_ms
+            log.t_lin_ms[k] = res.t_lin_ms
+            log.t_qp_ms[k] = res.t_qp_ms
+            log.qp_iterations[k] = res.qp_iterations
+            log.status.append(res.status)
+            log.phase.append(self.trajectory.phase(t))
+            log.estimate_valid[k] = inp.valid
+            collided = False
+            for _ in range(self.sim_steps_per_control):
+                out = sim.step(res.rotor_speed_cmd_hz)
+                collided |= out.truth.body_collision
+                if self.feedback == "estimated":
+                    self._feed_estimator(out)
+            log.body_collision[k] = collided
+            if progress is not None and k % 250 == 0:
+                progress(out.t, time.perf_counter() - wall0)
+        log.wall_time_s = time.perf_counter() - wall0
+        log.counters = dict(getattr(self.controller, "counters").as_dict())
+        return log
+
+    def controller_gamma(self) -> np.ndarray:
+        c = self.controller
+        inner = getattr(c, "inner", c)
+        return inner.gamma_cmd.copy()

@@ -1,0 +1,47 @@
+"""``aphi``: the command line of the project (subcommands dispatch to their modules).
+
+    aphi run SCENARIO [--graph | --inprocess] [--out DIR] [--seed S]
+    aphi campaign [--jobs N] [--out DIR]
+    aphi bench [--json FILE] [...]
+    aphi launch SCENARIO [...]
+    aphi topics list | echo TOPIC | hz TOPIC
+    aphi faults [--out DIR]
+    aphi demo [--out DIR]
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    "run": ("aphi_control.experiments.run", "run one scenario, write metrics, figures (and run.mcap in graph mode)"),
+    "campaign": ("aphi_control.experiments.campaign", "run every scenario in-process and summarise"),
+    "bench": ("aphi_control.bench", "NMPC step-time benchmark (direct HPIPM vs casadi.conic)"),
+    "launch": ("aphi_control.tools.launcher", "start the node graph for a scenario, one process per node"),
+    "topics": ("aphi_control.tools.inspect", "list / echo / hz topics (stand-in for `ros2 topic`)"),
+    "faults": ("aphi_control.experiments.faults", "fault-injection campaign"),
+    "demo": ("aphi_control.experiments.demo", "the make-demo job"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: aphi COMMAND [ARGS]", "", "commands:"]
+    lines += [f"  {name:<9} {help_}" for name, (_, help_) in SUBCOMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in SUBCOMMANDS:
+        print(f"aphi: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(SUBCOMMANDS[name][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

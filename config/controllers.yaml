@@ -16,6 +16,7 @@
       rate_bounds: frozen               # frozen: thrust-rate box at each stage's predicted gamma
       shift: interpolate                # warm start: interpolate by T_s / T_st | none
       fallback: hold                    # on QP failure / bad input: hold | second_control
+      restart_on_switch: true           # re-simulate the warm start with the new contact mode
       input_regularization: 1.0e-6      # weight on u = gamma_dot ((N/s)^-2)
       tiny_weight: 1.0e-6               # replaces the zero weights of Tables 5.1-5.3
       terminal_weight_scale: 1.0        # terminal weights = stage weights * this

@@ -40,8 +40,9 @@ from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
 from aphi_control.core.trajectory import ReferenceHorizon
 
-#: Consecutive failed steps after which the warm start is discarded (cold start).
-COLD_START_AFTER = 25
+#: Consecutive failed steps after which the warm start is discarded (cold start at the
+#: measured state): at once, since a failed RTI iterate is a poor linearisation point.
+COLD_START_AFTER = 1
 #: Bound violations below this are numerical (interior point) and are not counted (N, N/s).
 BOUND_TOL = 1e-6
 
@@ -189,6 +190,8 @@ class NmpcController:
             self.kappa = self.switch.update(inp.f_contact_surface, inp.p_world_ee, ref.p_world_ee[0])
             if self.kappa != before:
                 self.counters.mode_switches += 1
+                if self.nmpc.restart_on_switch:
+                    self._restart_iterate(x)
         self._fill_parameters(ref)
 
         res = self.rti.iterate(x)
@@ -204,6 +207,13 @@ class NmpcController:
         u0 = self._guard(self.rti.U[0].copy())
         return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
                             res.t_lin_s, res.t_qp_s, res.cost)
+
+    def _restart_iterate(self, x_hat: np.ndarray) -> None:
+        """Warm start for a new contact mode: roll the previous controls out from x_hat with the
+        new model (a consistent, gap-free trajectory instead of one predicted by the old model)."""
+        if not self.rti.initialized:
+            return
+        self.rti.rollout(x_hat, float(self.kappa))
 
     def _fill_parameters(self, ref: ReferenceHorizon) -> None:
         P = self.rti.P

@@ -70,6 +70,8 @@ class NmpcParams:
     """Warm start: 'interpolate' (shift the previous solution by T_s / T_st) or 'none'."""
     fallback: str
     """On QP failure or bad input: 'hold' (zero-order hold) or 'second_control'."""
+    restart_on_switch: bool
+    """On a contact-mode switch, re-simulate the warm start with the new model (gap-free)."""
     input_regularization: float
     """Weight on u = gamma_dot ((N/s)^-2)."""
     tiny_weight: float
@@ -128,6 +130,7 @@ def nmpc_from_params(params: Mapping, source: str = "<dict>", controller: str | 
         rate_bounds=r.string("rate_bounds", choices=("frozen",)),
         shift=r.string("shift", choices=("interpolate", "none")),
         fallback=r.string("fallback", choices=("hold", "second_control")),
+        restart_on_switch=r.boolean("restart_on_switch"),
         input_regularization=r.number("input_regularization", positive=True),
         tiny_weight=r.number("tiny_weight", nonnegative=True),
         terminal_weight_scale=r.number("terminal_weight_scale", nonnegative=True),

@@ -30,6 +30,11 @@ from aphi_control.core.qp.ocp_qp import make_qp_solver
 from aphi_control.core.rotor_limits import thrust_rate_bounds
 
 GAMMA_IDX = np.arange(12, 18)
+#: A predicted trajectory beyond these is rejected as a failed iteration (the Euler-angle model
+#: is singular at pitch = 90 deg; the tasks of the thesis stay within a few degrees).
+MAX_TILT_RAD = np.deg2rad(60.0)
+MAX_SPEED_MPS = 20.0
+MAX_RATE_RADPS = 20.0
 
 
 @dataclass
@@ -84,6 +89,7 @@ class RtiSolver:
         self.P = self.ocp.P
         self.W = self.ocp.W
         self._alpha = nmpc.T_s / nmpc.T_st if nmpc.shift == "interpolate" else 0.0
+        self._phi = dyn.rk4_step(dyn.prediction_model(robot, self.defn.variant, R_S), nmpc.T_st, nmpc.rk4_substeps)
         self.initialized = False
 
     # ------------------------------------------------------------------ iterate handling
@@ -93,6 +99,27 @@ class RtiSolver:
         self.X[:] = np.asarray(x_hat, dtype=float)
         self.U[:] = 0.0
         self.initialized = True
+
+    def rollout(self, x_hat: np.ndarray, kappa: float) -> None:
+        """Re-simulate the iterate from x_hat with the current controls (clipped to the bounds)."""
+        X, U = self.X, self.U
+        X[0] = x_hat
+        p = [] if self.defn.variant.np_ == 0 else [kappa]
+        for k in range(self.N):
+            lo, hi = thrust_rate_bounds(self.robot, X[k, 12:18])
+            U[k] = np.clip(U[k], lo, hi)
+            nxt = np.asarray(self._phi(X[k], U[k], p)).ravel()
+            g = np.clip(nxt[12:18], self.gamma_min, self.gamma_max)
+            U[k] = (g - X[k, 12:18]) / self.nmpc.T_st  # keep gamma_{k+1} = gamma_k + T_st u_k inside bounds
+            nxt[12:18] = g
+            X[k + 1] = nxt
+        if not np.isfinite(X).all():
+            self.reset(x_hat)
+
+    def _plausible(self, X: np.ndarray) -> bool:
+        """Reject iterates that left the model's domain (Euler singularity, runaway speeds)."""
+        return bool(np.abs(X[:, 6:8]).max() < MAX_TILT_RAD and np.abs(X[:, 3:6]).max() < MAX_SPEED_MPS
+                    and np.abs(X[:, 9:12]).max() < MAX_RATE_RADPS)
 
     def shift(self) -> None:
         """Advance the iterate by T_s (a fraction alpha = T_s / T_st of a shooting interval)."""
@@ -129,8 +156,11 @@ class RtiSolver:
         t3 = time.perf_counter()
         ok = sol.status == 0 and bool(np.isfinite(sol.u).all()) and bool(np.isfinite(sol.x).all())
         if ok:
-            X += sol.x
-            U += sol.u
+            X_new = X + sol.x
+            ok = self._plausible(X_new)
+            if ok:
+                X[:] = X_new
+                U += sol.u
         t4 = time.perf_counter()
         return RtiResult(ok=ok, qp_status=int(sol.status), qp_iterations=int(sol.iterations),
                          t_lin_s=t1 - t0, t_qp_s=t3 - t2, t_total_s=t4 - t0,

@@ -13,6 +13,7 @@
       qp_solver: direct                 # direct (HPIPM C API) | conic (casadi.conic('hpipm'), baseline)
       qp_mode: speed_abs                # HPIPM mode: speed_abs | speed | balance | robust
       qp_max_iter: 50
+      qp_tol: 1.0e-8
       rate_bounds: frozen               # frozen: thrust-rate box at each stage's predicted gamma
       shift: interpolate                # warm start: interpolate by T_s / T_st | none
       fallback: hold                    # on QP failure / bad input: hold | second_control

@@ -245,16 +245,16 @@ class NmpcController:
     def _fallback(self, inp, status, qp_status, qp_iter, t0, t_lin=0.0, t_qp=0.0, cost=math.nan) -> StepResult:
         self.counters.fallbacks += 1
         self._consecutive_failures += 1
-        if self._consecutive_failures >= COLD_START_AFTER:
-            self.rti.initialized = False
-            self.counters.cold_starts += 1
-            self._consecutive_failures = 0
         mode = self.nmpc.fallback
         if mode == "second_control" and self.rti.initialized and np.isfinite(self.rti.U[1]).all():
             u0 = self._guard(self.rti.U[1].copy())
         else:
             mode = "hold"
             u0 = np.zeros(6)
+        if self._consecutive_failures >= COLD_START_AFTER:
+            self.rti.initialized = False
+            self.counters.cold_starts += 1
+            self._consecutive_failures = 0
         return self._finish(inp, u0, status, mode, qp_status, qp_iter, t0, t_lin, t_qp, cost)
 
     def _finish(self, inp, u0, status, fallback, qp_status, qp_iter, t0, t_lin, t_qp, cost) -> StepResult:

@@ -64,6 +64,8 @@ class NmpcParams:
     """HPIPM mode."""
     qp_max_iter: int
     """HPIPM iteration cap."""
+    qp_tol: float
+    """HPIPM tolerance (on the duality measure in speed_abs mode, on all residuals otherwise)."""
     rate_bounds: str
     """'frozen': thrust-rate bounds evaluated at each stage's predicted gamma (box on u)."""
     shift: str
@@ -127,6 +129,7 @@ def nmpc_from_params(params: Mapping, source: str = "<dict>", controller: str | 
         qp_solver=r.string("qp_solver", choices=("direct", "conic")),
         qp_mode=r.string("qp_mode", choices=("speed_abs", "speed", "balance", "robust")),
         qp_max_iter=r.integer("qp_max_iter", lo=1, hi=1000),
+        qp_tol=r.number("qp_tol", positive=True, hi=1e-2),
         rate_bounds=r.string("rate_bounds", choices=("frozen",)),
         shift=r.string("shift", choices=("interpolate", "none")),
         fallback=r.string("fallback", choices=("hold", "second_control")),

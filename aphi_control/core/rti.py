@@ -76,7 +76,7 @@ class RtiSolver:
         self.ocp = CompiledOcp(self.defn, robot)
         kind = qp_solver or nmpc.qp_solver
         self.qp_solver = make_qp_solver(kind, N, nx, nu, GAMMA_IDX, 0, mode=nmpc.qp_mode,
-                                        max_iter=nmpc.qp_max_iter)
+                                        max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol)
         qp = self.qp_solver.qp
         self.ocp.bind_outputs(A=qp.A, B=qp.B, Q=qp.Q, q=qp.q)
         self._reg = nmpc.input_regularization

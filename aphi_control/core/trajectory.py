@@ -143,3 +143,31 @@ class WaypointTrajectory:
         out.omega_body[:] = 0.0
         out.omega_dot_body[:] = 0.0
         return out
+
+
+@dataclass
+class StepTrajectory:
+    """A position step: p0 before t_step, p1 from t_step on (velocity / acceleration references zero)."""
+
+    p0: tuple[float, float, float]
+    p1: tuple[float, float, float]
+    t_step: float
+    yaw_rad: float = 0.0
+    f_ref: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def horizon(self, t0: float, N: int, T_st: float, out: ReferenceHorizon | None = None) -> ReferenceHorizon:
+        if out is None or out.N != N:
+            out = ReferenceHorizon.hold(self.p0, self.yaw_rad, N, T_st, t0)
+        out.t0, out.T_st = t0, T_st
+        for k in range(N + 1):
+            out.p_world_ee[k] = self.p1 if t0 + k * T_st >= self.t_step else self.p0
+        out.v_world_ee[:] = 0.0
+        out.a_world_ee[:] = 0.0
+        out.eta[:] = (0.0, 0.0, self.yaw_rad)
+        out.omega_body[:] = 0.0
+        out.omega_dot_body[:] = 0.0
+        out.f_contact_surface[:] = self.f_ref
+        return out
+
+    def phase(self, t: float) -> str:
+        return "step" if t >= self.t_step else "hover"

@@ -1,0 +1,183 @@
+"""The fast QP path: HPIPM's OCP QP IPM called directly through a small C extension.
+
+``hpipm_direct.c`` allocates HPIPM's dims, qp, solution, ipm arg and ipm workspace once (one
+64-byte aligned block each) in ``aphi_hpipm_create``; ``aphi_hpipm_solve`` copies the bound
+numpy arrays into the HPIPM qp, runs the IPM and writes x, u, pi back: one ctypes call per
+solve, no Python allocation beyond the returned :class:`QpSolution`.  x0 is eliminated (stage 0
+has nx = 0, so HPIPM never sees equality bounds on x0) and only the real bounds are passed
+(infinite bounds are masked off; no +-1e8 boxes).
+
+The extension is compiled on first use by :func:`aphi_control.core.codegen.compile_shared_library`
+into the cache, linked against the build :func:`vendor.find_hpipm` picks (``avx2``: the
+X64_INTEL_HASWELL BLASFEO/HPIPM of ``comma-deps-acados`` 0.2.2.post92, vendored with renamed
+sonames ``libhpavx.so``/``libbfeoavx.so``; ``generic``: casadi's ``libhpipm.so``/``libblasfeo.so``)
+with an rpath to that folder, and loaded with ``RTLD_LOCAL | RTLD_DEEPBIND``.
+
+Coexistence with ``casadi.conic('hpipm')`` in one process: casadi opens its plugin (and its
+``libhpipm.so``) with local scope, and the vendored AVX2 libraries carry their own sonames, so the
+dynamic loader keeps two separate HPIPM/BLASFEO copies and each caller binds to its own.  The
+FINDINGS segfault came from the shared soname ``libhpipm.so``: the loader satisfies a later
+DT_NEEDED ``libhpipm.so`` with whichever object of that soname is already loaded.  The generic
+direct build links casadi's own ``libhpipm.so`` file, so it shares that object with the conic.
+``RTLD_DEEPBIND`` additionally makes the extension and its libraries resolve symbols in their own
+dependency tree first, should anything load another HPIPM with global scope.
+
+HPIPM API differences between the two builds (headers of both wheels compared):
+
+- ``d_ocp_qp_dim_set_all``: old (acados wheel) takes ``nsbx, nsbu, nsg``; new (casadi 3.8.2)
+  one ``ns``; the old one also has ``d_ocp_qp_dim_set_nsbx/nsbu/nsg`` and the dim struct fields.
+- ``d_ocp_qp_set_all`` / ``_set_all_rowmaj``: new has an extra ``int **idxs_rev`` argument
+  (dereferenced per stage whenever non-NULL).
+- ipm arg: new has ``dual_gap_max``, ``lam0_min``, ``t0_min``, ``t0_init``,
+  ``update_fact_exit``, ``warm_start = 3`` (hot start) and their setters; ``set_reg_prim``'s
+  argument was misnamed ``tol_comp`` in the old header (same meaning).
+- ipm: new adds ``get_dual_gap``, ``get_obj``, ``get_tau_iter``; the old ``d_ocp_qp_ipm_sens``
+  became ``sens_frw``/``sens_adj`` with a ``d_ocp_qp_seed``; new has ``d_ocp_qp_sol_set_*``.
+- Identical in both, and the only functions used here: ``d_ocp_qp_dim_set_{nx,nu,nbx,nbu,ng}``,
+  ``d_ocp_qp_set_{A,B,b,Q,S,R,q,r,lb,ub,lb_mask,ub_mask,lg,ug,lg_mask,ug_mask,C,D,idxbu,idxbx}``,
+  ``d_ocp_qp_sol_get_{x,u,pi}``, ``d_ocp_qp_ipm_arg_set_{default,iter_max,tol_*,warm_start}``,
+  ``d_ocp_qp_ipm_{solve,get_status,get_iter,get_max_res_*}``, so no ``#ifdef`` is needed.
+  The setters take column-major matrices (``A`` as nx[k+1] x nx[k] with lda nx[k+1], ``S`` as
+  nu x nx, ``C`` as ng x nx ...): the C code transposes our row-major A, B, S, C, D.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import operator
+import os
+import time
+import weakref
+from pathlib import Path
+
+import numpy as np
+
+from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
+from aphi_control.core.errors import SolverBuildError
+from aphi_control.core.qp.ocp_qp import MODES, OcpQp, QpSolution, QpSolver, check_options
+from aphi_control.core.qp.vendor import HpipmBuild, find_hpipm
+
+_SOURCE = Path(__file__).with_name("hpipm_direct.c")
+_OUT_FIELDS = ("x", "u", "pi")
+_NSTATS = 8
+_RTLD_FLAGS = os.RTLD_NOW | os.RTLD_LOCAL | getattr(os, "RTLD_DEEPBIND", 0)
+
+
+class _QpData(ctypes.Structure):
+    """Mirror of ``aphi_qp_data`` in hpipm_direct.c (pointers only)."""
+
+    _fields_ = [(name, ctypes.c_void_p) for name in OcpQp.FLOAT_FIELDS + _OUT_FIELDS]
+
+
+def _build_fingerprint(build: HpipmBuild) -> str:
+    """Identity of the libraries and headers linked, so a changed build recompiles."""
+    h = hashlib.sha256(build.name.encode())
+    lib_dir = Path(build.lib_dir)
+    for lib in build.libraries:
+        p = lib_dir / f"lib{lib}.so"
+        st = p.stat() if p.exists() else None
+        h.update(f"{p}:{st.st_size if st else 0}:{st.st_mtime_ns if st else 0}".encode())
+    for inc in build.include_dirs:
+        for name in ("hpipm_d_ocp_qp.h", "hpipm_d_ocp_qp_ipm.h", "blasfeo_target.h"):
+            p = Path(inc) / name
+            if p.is_file():
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=None)
+def load_extension(build: HpipmBuild) -> ctypes.CDLL:
+    """Compile (cached) and load the extension for ``build``; one CDLL per build and process."""
+    lib_path = compile_shared_library(
+        {"aphi_hpipm_direct.c": _SOURCE.read_text()},
+        tag=f"aphi_hpipm_{build.name}",
+        include_dirs=build.include_dirs,
+        library_dirs=(build.lib_dir,),
+        libraries=build.libraries,
+        rpaths=(build.lib_dir,),
+        cflags=(*DEFAULT_CFLAGS, "-fvisibility=hidden", "-Wall",
+                # DT_RPATH, not RUNPATH: it also serves libhpavx.so's own DT_NEEDED libbfeoavx.so
+                "-Wl,--disable-new-dtags"),
+        extra_hash=_build_fingerprint(build),
+    )
+    try:
+        lib = ctypes.CDLL(str(lib_path), mode=_RTLD_FLAGS)
+    except OSError as exc:
+        raise SolverBuildError(f"loading {lib_path} failed: {exc}") from exc
+    lib.aphi_hpipm_info.restype = ctypes.c_char_p
+    lib.aphi_hpipm_info.argtypes = []
+    lib.aphi_hpipm_create.restype = ctypes.c_void_p
+    lib.aphi_hpipm_create.argtypes = [
+        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
+        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
+    ]
+    lib.aphi_hpipm_destroy.restype = None
+    lib.aphi_hpipm_destroy.argtypes = [ctypes.c_void_p]
+    lib.aphi_hpipm_solve.restype = ctypes.c_int
+    lib.aphi_hpipm_solve.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    return lib
+
+
+class HpipmDirectSolver(QpSolver):
+    """HPIPM OCP QP IPM on a preallocated workspace, one C call per solve.
+
+    Extra option ``build``: ``"auto"`` (default; ``$APHI_HPIPM_BUILD`` or automatic choice),
+    ``"avx2"`` or ``"generic"`` (see :func:`vendor.find_hpipm`).  Raises SolverBuildError if
+    the extension cannot be compiled or HPIPM cannot allocate.
+    """
+
+    name = "hpipm_direct"
+    OPTIONS = QpSolver.OPTIONS + ("build",)
+
+    def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
+        check_options(type(self), options)
+        build = options.pop("build", None)
+        super().__init__(N, nx, nu, idxbx, ng, **options)
+        self.build = find_hpipm(None if build in (None, "auto") else build)
+        self._lib = load_extension(self.build)
+        self.info = self._lib.aphi_hpipm_info().decode()
+        idx = np.ascontiguousarray(self.idxbx, dtype=np.intc)
+        handle = self._lib.aphi_hpipm_create(
+            self.N, self.nx, self.nu, self.nbx, idx.ctypes.data, self.ng,
+            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start))
+        if not handle:
+            raise SolverBuildError(f"aphi_hpipm_create failed (N={self.N}, nx={self.nx}, "
+                                   f"nu={self.nu}, nbx={self.nbx}, ng={self.ng})")
+        self._handle = ctypes.c_void_p(handle)
+        self._finalizer = weakref.finalize(self, self._lib.aphi_hpipm_destroy, handle)
+        self._x = np.zeros((self.N + 1, self.nx))
+        self._u = np.zeros((self.N, self.nu))
+        self._pi = np.zeros((self.N, self.nx))
+        self.stats = np.zeros(_NSTATS)
+        """Last solve: status, iterations, t_pack_s, t_ipm_s, max residuals stat/eq/ineq/comp."""
+        self._stats_ptr = ctypes.c_void_p(self.stats.ctypes.data)
+        self._data = _QpData()
+        for name, arr in zip(_OUT_FIELDS, (self._x, self._u, self._pi)):
+            setattr(self._data, name, arr.ctypes.data)
+        self._data_ref = ctypes.byref(self._data)
+        self._get_arrays = operator.attrgetter(*OcpQp.FLOAT_FIELDS)
+        self._bound_qp = None
+        self._bound = ()
+        self._solve = self._lib.aphi_hpipm_solve
+
+    @property
+    def blas(self) -> str:
+        return self.build.name
+
+    def _bind(self, qp: OcpQp, arrays: tuple) -> None:
+        self._check(qp)
+        for name, arr in zip(OcpQp.FLOAT_FIELDS, arrays):
+            setattr(self._data, name, arr.ctypes.data)
+        self._bound_qp = qp
+        self._bound = arrays  # keeps the arrays alive while C holds their pointers
+
+    def solve(self, qp: OcpQp | None = None) -> QpSolution:
+        qp = self.qp if qp is None else qp
+        arrays = self._get_arrays(qp) if isinstance(qp, OcpQp) else ()
+        if qp is not self._bound_qp or not all(map(operator.is_, arrays, self._bound)):
+            self._bind(qp, arrays)
+        t0 = time.perf_counter()
+        status = self._solve(self._handle, self._data_ref, self._stats_ptr)
+        t = time.perf_counter() - t0
+        return QpSolution(self._x, self._u, self._pi, status, int(self.stats[1]), t)

@@ -1,0 +1,285 @@
+"""The MuJoCo simulator of the FiberThex at the wall (no rclpy): rotor speeds in, sensor samples out.
+
+Time convention.  ``step(cmd)`` holds ``cmd`` over [t, t + dt), advances the physics to t + dt
+and returns every sample at the new time t + dt: positions, velocities and contacts of the new
+state, and the acceleration-dependent quantities (accelerometer, F/T sensor, contact forces)
+evaluated at t + dt with the command still applied (zero-order hold).  Internally: set ctrl,
+recompute only the acceleration stage for it (``mj_forwardSkip(mjSTAGE_VEL)``), integrate
+(``mj_Euler``), then ``mj_forward`` at t + dt.  So no returned quantity lags the returned time
+(after a plain ``mj_step`` qpos/qvel are at t + dt but kinematics, sensors and contacts are not).
+``reset()`` returns the samples of t = 0 with the hover command applied.
+
+Rotor model.  Speeds go through :class:`EscModel` (``use_esc=False`` applies them directly); the
+applied thrust is gamma = c_f w^2 of the actual speed and enters MuJoCo as the motor ctrl.
+``step(thrust_n=...)`` bypasses the ESC (tests).  Thrusts outside [gamma_min, gamma_max] are
+clipped (bypass) and every rotor-step outside the bounds is counted in ``thrust_violations``.
+
+Sensors (see :mod:`aphi_sim.core.sensors`).  IMU at the CoM and F/T at the tip every step
+(their configured rates), motion capture at 100 Hz with noise and latency.  The F/T reading is
+the tared external wrench ON the tip in F_E (a push on the +y wall reads about [0, -N, 0]).
+Ground truth contact comes from the contacts themselves (a MuJoCo ``contact`` sensor on the
+tip-wall pair, net force in F_W; another one counts main-body contacts = ``body_collision``),
+never from the F/T sensor.
+
+Randomness: one ``np.random.default_rng(seed)`` feeds all sensor noise, drawn in a fixed order
+(every step 12 normals for IMU and F/T, every mocap capture 6 more), so a seed fixes the run.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from aphi_control.core.allocation import hover_thrusts
+from aphi_control.core.errors import ConfigError
+from aphi_control.core.esc import EscModel
+from aphi_control.core.params import RobotParams, SensorParams, WorldParams
+from aphi_sim.core import mjcf
+from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, GroundTruth, ImuModel, ImuSample,
+                                   MocapModel, SimOutput)
+
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_OBJ_SITE = int(mujoco.mjtObj.mjOBJ_SITE)
+_ERR_EXACTLY_ONE = "step() takes exactly one of rotor_speed_cmd_hz and thrust_n"
+
+
+class Simulator:
+    """FiberThex + wall in MuJoCo at 1 kHz with the simulated sensors.
+
+    Parameters
+    ----------
+    robot, world, sensors : RobotParams, WorldParams, SensorParams
+        Platform, world (selected wall, contact settings) and sensor models.
+    seed : int
+        Seed of the one noise generator.
+    use_esc : bool
+        Rotor speed commands go through the ESC speed loop (True) or apply instantly (False).
+    """
+
+    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams,
+                 seed: int = 0, use_esc: bool = True) -> None:
+        self.robot = robot
+        self.world = world
+        self.sensors = sensors
+        self.use_esc = bool(use_esc)
+        self._model = mjcf.load_model(robot, world)
+        self._data = mujoco.MjData(self._model)
+        m = self._model
+        self.dt = float(m.opt.timestep)
+        self.n_rotors = robot.rotors.count
+        self._cf = robot.rotors.thrust_coefficient
+        self._tmin = robot.rotors.thrust_min_n
+        self._tmax = robot.rotors.thrust_max_n
+        self._wmin = robot.rotors.speed_min_hz
+        self._wmax = robot.rotors.speed_max_hz
+        self.esc = EscModel(robot)
+        self.hover_thrust_n = hover_thrusts(robot)
+        self.hover_speed_hz = np.sqrt(self.hover_thrust_n / self._cf)
+
+        # named indices, resolved once
+        self._body = m.body(mjcf.BODY).id
+        self._ee_site = m.site("ee").id
+        self._sensor_slices = {}
+        for name in ("accelerometer", "gyro", "ft_force", "ft_torque", "body_pos", "body_quat",
+                     mjcf.CONTACT_SENSOR, mjcf.CRASH_SENSOR):
+            s = m.sensor(name)
+            self._sensor_slices[name] = slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+        self._sl_acc = self._sensor_slices["accelerometer"]
+        self._sl_gyro = self._sensor_slices["gyro"]
+        self._sl_ftf = self._sensor_slices["ft_force"]
+        self._sl_ftt = self._sensor_slices["ft_torque"]
+        self._key = m.key(mjcf.KEYFRAME).id
+
+        # views into MjData (its arrays never move), resolved once
+        d = self._data
+        self._v_p_body = d.xpos[self._body]
+        self._v_q_body = d.xquat[self._body]
+        self._v_vel = d.qvel[0:3]
+        self._v_omega = d.qvel[3:6]
+        self._v_p_ee = d.site_xpos[self._ee_site]
+        self._v_acc = d.sensordata[self._sl_acc]
+        self._v_gyro = d.sensordata[self._sl_gyro]
+        self._v_ftf = d.sensordata[self._sl_ftf]
+        self._v_ftt = d.sensordata[self._sl_ftt]
+        self._v_ctrl = d.ctrl
+        sc = m.sensor(mjcf.CONTACT_SENSOR)
+        self._v_contact_force = d.sensordata[int(sc.adr[0]) + 1:int(sc.adr[0]) + 4]  # after "found"
+        self._v_crash = d.sensordata[int(m.sensor(mjcf.CRASH_SENSOR).adr[0]):][:1]
+
+        # preallocated buffers
+        self._thrust = self.hover_thrust_n.copy()
+        self._speed = self.hover_speed_hz.copy()
+        self._noise = np.zeros(12)
+        self._noise6 = np.zeros(6)
+        self._vel6 = np.zeros(6)
+
+        # sensor models; F/T tare = raw reading in level static hover without contact
+        self._imu = ImuModel(sensors, self.dt)
+        self._mocap = MocapModel(sensors, self.dt)
+        d0 = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d0, self._key)
+        mujoco.mj_forward(m, d0)
+        self._ft = FtModel(sensors, self.dt, d0.sensordata[self._sl_ftf], d0.sensordata[self._sl_ftt])
+        # the vector form of ImuModel.sample and FtModel.sample (same arithmetic, one pass)
+        if not (self._sl_acc.start == 0 and self._sl_gyro.start == 3 and self._sl_ftf.start == 6
+                and self._sl_ftt.start == 9):
+            raise ConfigError("mjcf", "sensor order", list(self._sensor_slices), "accelerometer, gyro, force, torque first")
+        self._v_sd12 = d.sensordata[0:12]
+        self._sens_sign = np.r_[np.ones(6), -np.ones(6)]
+        self._sens_bias = np.r_[np.zeros(6), self._ft.bias_force, self._ft.bias_torque]
+        self._sens_sigma = np.r_[np.full(3, sensors.imu.accel_noise_mps2), np.full(3, sensors.imu.gyro_noise_radps),
+                                 np.full(3, sensors.ft.force_noise_n), np.full(3, sensors.ft.torque_noise_nm)]
+
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.reset(seed)
+
+    # ------------------------------------------------------------------ accessors (dm_control style)
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The compiled MuJoCo model."""
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data (read it, do not step it behind the simulator's back)."""
+        return self._data
+
+    @property
+    def t(self) -> float:
+        """Simulation time (s)."""
+        return self._k * self.dt
+
+    def sensor(self, name: str) -> np.ndarray:
+        """Raw MuJoCo reading of the named sensor (a copy; no noise, no tare)."""
+        return self._data.sensordata[self._sensor_slices[name]].copy()
+
+    @property
+    def ft_bias(self) -> tuple[np.ndarray, np.ndarray]:
+        """The F/T tare (raw force, raw torque) subtracted from the readings."""
+        return self._ft.bias_force.copy(), self._ft.bias_torque.copy()
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warning counters that are non-zero, by name."""
+        out = {}
+        for i, w in enumerate(self._data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out
+
+    @property
+    def last_output(self) -> SimOutput:
+        """The output of the last ``step()`` (or of ``reset()``)."""
+        return self._last
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int | None = None, *, p_world_ee=None, yaw=None) -> SimOutput:
+        """Hover at rest at the start pose (or tip at ``p_world_ee``, level, yaw ``yaw`` rad).
+
+        ESC at the hover speed, ctrl = hover thrusts, t = 0.  ``seed`` re-seeds the noise
+        generator; None continues its stream.  Returns the samples at t = 0.
+        """
+        m, d = self._model, self._data
+        if seed is not None:
+            self._seed = seed
+            self._rng = np.random.default_rng(seed)
+        mujoco.mj_resetDataKeyframe(m, d, self._key)
+        if p_world_ee is not None or yaw is not None:
+            p = self.world.start_position_m if p_world_ee is None else p_world_ee
+            y = math.radians(self.world.start_yaw_deg) if yaw is None else float(yaw)
+            pb, qb = mjcf.start_body_pose(self.robot, p, y)
+            d.qpos[0:3] = pb
+            d.qpos[3:7] = qb
+        self._k = 0
+        d.time = 0.0
+        self._thrust[:] = self.hover_thrust_n
+        self._speed[:] = self.hover_speed_hz
+        self.esc.reset(self.hover_speed_hz, armed=True)
+        d.ctrl[:] = self._thrust
+        self.thrust_violations = 0
+        """Rotor-steps whose thrust (applied, or requested on the bypass) left [gamma_min, gamma_max]."""
+        self.rejected_thrust_commands = 0
+        """Non-finite elements of ``thrust_n`` replaced by the previous thrust."""
+        self.contact_steps = 0
+        self.body_collision_steps = 0
+        self._mocap.reset()
+        mujoco.mj_forward(m, d)
+        self._last = self._output()
+        return self._last
+
+    def step(self, rotor_speed_cmd_hz=None, *, thrust_n=None) -> SimOutput:
+        """Advance one physics step with rotor speed commands (Hz) or, bypassing the ESC, thrusts (N)."""
+        if (rotor_speed_cmd_hz is None) == (thrust_n is None):
+            raise ConfigError("Simulator.step", "rotor_speed_cmd_hz/thrust_n", None, _ERR_EXACTLY_ONE)
+        th = self._thrust
+        if thrust_n is None:
+            if self.use_esc:
+                w = self.esc.step(rotor_speed_cmd_hz, self.dt)
+            else:
+                w = np.asarray(rotor_speed_cmd_hz, dtype=float)
+                w = np.where(np.isfinite(w), w, self._speed)
+                w = np.clip(w, self._wmin, self._wmax)
+            np.multiply(w, w, out=th)
+            th *= self._cf
+            self._speed[:] = w
+            bad = (th < self._tmin - 1e-9) | (th > self._tmax + 1e-9)
+            if bad.any():
+                self.thrust_violations += int(np.count_nonzero(bad))
+        else:
+            g = np.asarray(thrust_n, dtype=float)
+            finite = np.isfinite(g)
+            if not finite.all():
+                self.rejected_thrust_commands += int(np.count_nonzero(~finite))
+                g = np.where(finite, g, th)
+            bad = (g < self._tmin - 1e-9) | (g > self._tmax + 1e-9)
+            if bad.any():
+                self.thrust_violations += int(np.count_nonzero(bad))
+            np.clip(g, self._tmin, self._tmax, out=th)
+            np.sqrt(th / self._cf, out=self._speed)
+        m, d = self._model, self._data
+        self._v_ctrl[:] = th
+        mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
+        mujoco.mj_checkAcc(m, d)
+        mujoco.mj_Euler(m, d)
+        self._k += 1
+        mujoco.mj_forward(m, d)
+        self._last = self._output()
+        return self._last
+
+    # ------------------------------------------------------------------ samples
+    def _output(self) -> SimOutput:
+        t = self._k * self.dt
+        k = self._k
+        noise = self._noise
+        self._rng.standard_normal(out=noise)
+        p_body = self._v_p_body.copy()
+        q_body = self._v_q_body.copy()
+        # IMU and F/T in one vector op: sensordata[0:12] = accelerometer, gyro, force, torque
+        y = self._v_sd12 * self._sens_sign
+        y += self._sens_bias
+        y += self._sens_sigma * noise
+        imu = ImuSample(t, y[0:3], y[3:6]) if k % self._imu.period == 0 else None
+        ft = FtSample(t, y[6:9], y[9:12]) if k % self._ft.period == 0 else None
+        if k % self._mocap.period == 0:
+            self._rng.standard_normal(out=self._noise6)
+            self._mocap.capture(t, p_body, q_body, self._noise6)
+        mocap = self._mocap.deliver(t)
+        if self._data.ncon:
+            # contact sensors (acceleration stage, after the solver and noslip): net force ON the
+            # tip from the wall in F_W = F_S axes; the wall is the plane y_W = const with y_S into it
+            f_c = self._v_contact_force.copy()
+            fn = -float(f_c[1])
+            if fn < 0.0:
+                fn = 0.0
+            coll = bool(self._v_crash[0] > 0.0)
+            in_contact = fn > CONTACT_THRESHOLD_N
+            self.contact_steps += in_contact
+            self.body_collision_steps += coll
+        else:
+            f_c, fn, coll, in_contact = np.zeros(3), 0.0, False, False
+        mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._ee_site, self._vel6, 0)
+        truth = GroundTruth(t, p_body, q_body, self._v_vel.copy(), self._v_omega.copy(),
+                            self._v_p_ee.copy(), self._vel6[3:].copy(), f_c, fn, bool(in_contact), coll,
+                            self._thrust.copy())
+        return SimOutput(t, imu, mocap, ft, self._speed.copy(), truth)

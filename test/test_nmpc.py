@@ -1,0 +1,229 @@
+"""The three NMPC controllers in closed loop with the MuJoCo simulator core (no sensor noise,
+ground-truth feedback), their fallbacks, and the agreement of the two QP paths."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aphi_control.core.admittance import Admittance
+from aphi_control.core.controllers import NmpcController, make_controller
+from aphi_control.core.nmpc_config import ImpedanceParams, load_admittance, load_nmpc
+from aphi_control.core.state import ControllerInput
+from aphi_control.core.trajectory import ReferenceHorizon, StepTrajectory, Waypoint, WaypointTrajectory
+from aphi_control.harness import ClosedLoop
+
+from conftest import CONFIG
+
+CONTROLLERS = ["cascaded", "impedance", "hybrid"]
+START = (0.0, 0.0, 1.5)
+
+
+@pytest.fixture(scope="module")
+def controllers(robot):
+    """One controller of each kind (compiled once per session; the code cache makes re-runs cheap)."""
+    adm = load_admittance(CONFIG / "controllers.yaml")
+    return {name: make_controller(robot, load_nmpc(CONFIG / "controllers.yaml", controller=name), adm)
+            for name in CONTROLLERS}
+
+
+def _run(robot, world, sensors, controller, trajectory, duration, wall="low"):
+    controller.reset()
+    n = load_nmpc(CONFIG / "controllers.yaml")
+    loop = ClosedLoop(robot, world.with_wall(wall), sensors.noiseless(), controller, trajectory,
+                      T_s=n.T_s, N=n.N, T_st=n.T_st, feedback="truth", seed=1)
+    return loop.run(duration)
+
+
+def _assert_bounds_respected(robot, log, thrust_max=13.0):
+    """Every applied command inside the thrust and thrust-rate bounds (tolerance 1e-6)."""
+    assert np.all(log.gamma_cmd >= robot.rotors.thrust_min_n - 1e-9)
+    assert np.all(log.gamma_cmd <= thrust_max + 1e-9)
+    rate = (log.gamma_cmd - log.gamma_prev) / 0.004
+    assert np.all(rate <= log.u_hi + 1e-6), np.max(rate - log.u_hi)
+    assert np.all(rate >= log.u_lo - 1e-6), np.max(log.u_lo - rate)
+    assert np.all(np.isfinite(log.gamma_cmd))
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_hover_holds_within_1cm(robot, world, sensors, controllers, name):
+    traj = WaypointTrajectory([Waypoint(0.0, START)])
+    log = _run(robot, world, sensors, controllers[name], traj, 5.0)
+    err = np.linalg.norm(log.p_world_ee - np.array(START), axis=1)
+    assert err.max() < 0.01, err.max()
+    assert np.rad2deg(np.abs(log.eta)).max() < 1.0
+    assert all(s == "ok" for s in log.status)
+    _assert_bounds_respected(robot, log)
+
+
+@pytest.mark.parametrize("name", ["cascaded", "hybrid"])
+def test_half_metre_step_settles_within_3s(robot, world, sensors, controllers, name):
+    """A 0.5 m step along x at t = 0.5 s (previewed over the horizon, as the NMPC sees a reference
+    trajectory) is inside a 2 cm band (4 %) 3 s later and stays there."""
+    target = (0.5, 0.0, 1.5)
+    log = _run(robot, world, sensors, controllers[name], StepTrajectory(START, target, 0.5), 6.0)
+    err = np.linalg.norm(log.p_world_ee - np.array(target), axis=1)
+    settled = log.t >= 3.5
+    assert err[settled].max() < 0.02, (name, err[settled].max())
+    _assert_bounds_respected(robot, log)
+
+
+def test_impedance_step_follows_its_desired_impedance(robot, world, sensors, controllers):
+    """The impedance controller has no position objective of its own: in free flight it moves as
+    its desired impedance M e'' + D e' + K e = 0 (M = 1.5, D = 10, K = 6: overdamped, slow time
+    constant 1.5 s), so a 0.5 m step cannot settle in 3 s by design.  It must follow that
+    response: at 3 s after the step the error is within a factor 2 of the analytic one, and it is
+    inside the 2 cm band 6.5 s after the step."""
+    target = (0.5, 0.0, 1.5)
+    log = _run(robot, world, sensors, controllers["impedance"], StepTrajectory(START, target, 0.5), 7.5)
+    err = np.linalg.norm(log.p_world_ee - np.array(target), axis=1)
+    M, D, K = 1.5, 10.0, 6.0
+    disc = np.sqrt(D * D - 4 * M * K)
+    s1, s2 = (-D + disc) / (2 * M), (-D - disc) / (2 * M)
+    e3 = 0.5 * (s2 * np.exp(s1 * 3.0) - s1 * np.exp(s2 * 3.0)) / (s2 - s1)
+    k3 = int(round(3.5 / 0.004))
+    assert 0.5 * e3 < err[k3] < 2.0 * e3, (err[k3], e3)
+    assert err[log.t >= 7.0].max() < 0.02
+    _assert_bounds_respected(robot, log)
+
+
+def _push_trajectory(y_contact_ref, f_ref=-4.0, t_end=14.0):
+    """Start 0.1 m from the wall, approach at <= 0.05 m/s, push until t_end."""
+    wps = [Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(1.0, (0.0, 2.4, 1.5)), Waypoint(5.0, (0.0, 2.49, 1.5)),
+           Waypoint(9.0, (0.0, y_contact_ref, 1.5)), Waypoint(t_end, (0.0, y_contact_ref, 1.5))]
+    return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, f_ref, 0.0))])
+
+
+def _run_near_wall(robot, world, sensors, controller, traj, duration):
+    from aphi_sim.core.simulator import Simulator
+
+    controller.reset()
+    n = load_nmpc(CONFIG / "controllers.yaml")
+    sim = Simulator(robot, world.with_wall("low"), sensors.noiseless(), seed=1)
+    sim.reset(p_world_ee=(0.0, 2.4, 1.5))
+    loop = ClosedLoop(robot, world, sensors.noiseless(), controller, traj, T_s=n.T_s, N=n.N, T_st=n.T_st,
+                      simulator=sim)
+    return loop.run(duration)
+
+
+def test_hybrid_push_tracks_force_reference(robot, world, sensors, controllers):
+    """f_r,y = -4 N on the low wall: within 0.2 N of the reference from 3 s after contact on."""
+    log = _run_near_wall(robot, world, sensors, controllers["hybrid"], _push_trajectory(2.55), 14.0)
+    f_n = -log.f_contact_truth[:, 1]
+    in_contact = f_n > 0.05
+    assert in_contact.any(), "never reached the wall"
+    t_contact = log.t[np.argmax(in_contact)]
+    window = log.t >= t_contact + 3.0
+    assert window.sum() > 500
+    err = np.abs(log.f_contact_truth[window, 1] - (-4.0))
+    assert err.max() < 0.2, err.max()
+    assert np.all(log.kappa[window] == 1)
+    _assert_bounds_respected(robot, log)
+
+
+def test_impedance_push_force_is_stiffness_times_penetration(robot, world, sensors, controllers):
+    """Steady state of Eq. (3.9): f_c,y = -K (p_r,y - p_y); reference 0.5 m beyond the wall."""
+    y_ref = 3.0
+    log = _run_near_wall(robot, world, sensors, controllers["impedance"], _push_trajectory(y_ref), 16.0)
+    K = load_nmpc(CONFIG / "controllers.yaml", controller="impedance").impedance.stiffness[1]
+    steady = log.t >= 13.0
+    penetration = y_ref - log.p_world_ee[steady, 1]
+    expected = -K * penetration
+    measured = log.f_contact_truth[steady, 1]
+    assert np.mean(np.abs(measured - expected)) < 0.1 * np.mean(np.abs(expected)), (measured.mean(), expected.mean())
+    _assert_bounds_respected(robot, log)
+
+
+def test_admittance_step_response_is_analytic():
+    """A constant force F on (3.2) from rest: dp(t) = F/K (1 - e^{-z w t}(cos w_d t + z w / w_d sin w_d t))."""
+    M, D, K = 1.5, 10.0, 6.0
+    adm = Admittance(ImpedanceParams((M,) * 3, (D,) * 3, (K,) * 3))
+    F = np.array([0.0, -4.0, 1.0])
+    dt = 0.004
+    wn = np.sqrt(K / M)
+    zeta = D / (2 * np.sqrt(K * M))
+    assert zeta > 1.0  # the thesis values give an overdamped response
+    s1, s2 = -wn * (zeta - np.sqrt(zeta ** 2 - 1)), -wn * (zeta + np.sqrt(zeta ** 2 - 1))
+    for k in range(1, 1501):
+        adm.update(F, dt)
+        t = k * dt
+        shape = 1 + (s2 * np.exp(s1 * t) - s1 * np.exp(s2 * t)) / (s1 - s2)
+        np.testing.assert_allclose(adm.dp, F / K * shape, atol=1e-12)
+    np.testing.assert_allclose(adm.dp, F / K, rtol=0.03)  # 6 s = 4 slow time constants
+    p, v, a = adm.modify(np.zeros((11, 3)), np.zeros((11, 3)), np.zeros((11, 3)))
+    np.testing.assert_allclose(p[5], adm.dp)
+    adm.update(np.array([np.nan, 0, 0]), dt)  # a non-finite force never enters the loop
+    assert np.all(np.isfinite(adm.dp))
+
+
+def _hover_input(t=0.0, **override):
+    values = dict(t=t, p_world_ee=np.array(START), v_world_ee=np.zeros(3), eta=np.zeros(3),
+                  omega_body=np.zeros(3), f_contact_surface=np.zeros(3))
+    values.update(override)
+    return ControllerInput(**values)
+
+
+def test_injected_qp_failure_and_nan_state_fall_back(robot):
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
+    for mode in ("hold", "second_control"):
+        ctl = NmpcController(robot, nmpc.with_overrides(fallback=mode))
+        ref = ReferenceHorizon.hold((0.1, 0.0, 1.5), 0.0, nmpc.N, nmpc.T_st)
+        for k in range(5):
+            res = ctl.step(_hover_input(0.004 * k), ref)
+            assert res.status == "ok"
+        gamma_before = res.gamma_cmd_n.copy()
+        ctl.fail_next_qp = 1
+        res = ctl.step(_hover_input(0.02), ref)
+        assert res.status == "qp_failed" and res.fallback == mode
+        assert np.all(np.isfinite(res.rotor_speed_cmd_hz))
+        if mode == "hold":
+            np.testing.assert_array_equal(res.gamma_cmd_n, gamma_before)
+        res = ctl.step(_hover_input(0.024, p_world_ee=np.array([np.nan, 0.0, 1.5])), ref)
+        assert res.status == "nonfinite_input" and res.fallback is not None
+        assert np.all(np.isfinite(res.gamma_cmd_n)) and np.all(np.isfinite(res.rotor_speed_cmd_hz))
+        bad_ref = ReferenceHorizon.hold((0.1, 0.0, 1.5), 0.0, nmpc.N, nmpc.T_st)
+        bad_ref.f_contact_surface[3, 1] = np.inf
+        res = ctl.step(_hover_input(0.028), bad_ref)
+        assert res.status == "nonfinite_reference"
+        c = ctl.counters
+        assert c.qp_failures == 1 and c.nonfinite_inputs == 2 and c.fallbacks == 3
+        res = ctl.step(_hover_input(0.032), ref)  # and it recovers
+        assert res.status == "ok" and np.all(np.isfinite(res.gamma_cmd_n))
+
+
+def test_bad_configuration_raises_at_construction(robot):
+    from aphi_control.core.errors import ConfigError
+
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
+    with pytest.raises(ConfigError, match="nmpc.thrust_max"):
+        NmpcController(robot, nmpc.with_overrides(thrust_max_n=20.0))
+    with pytest.raises(ConfigError, match="qp_solver|kind"):
+        NmpcController(robot, nmpc, qp_solver="osqp")
+
+
+def test_direct_and_conic_paths_agree(robot):
+    """The same RTI step through HPIPM's C API and through casadi.conic: same solution within 1e-6.
+
+    HPIPM mode 'speed' on both paths ('speed_abs', the default and fastest, stops on the duality
+    measure only and is accurate to about 1e-5 on active bounds).  From the same cold start the
+    two QPs are identical and the solutions agree to 1e-6.  On later steps (same iterate on both
+    sides) the RTI QPs are badly conditioned along weakly-weighted input directions (u weight
+    1e-6) and the plugin's +-1e6 boxes on every free variable shift the interior-point path: the
+    measured difference is up to 0.04 N/s on controls of ~30 N/s (1.3e-3 relative), so those steps
+    are compared at a relative 2e-3 (the QP-level tests in test_qp.py check 1e-6 on well-conditioned QPs)."""
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid").with_overrides(qp_mode="speed")
+    ctl_d = NmpcController(robot, nmpc, qp_solver="direct")
+    ctl_c = NmpcController(robot, nmpc, qp_solver="conic")
+    assert ctl_d.qp_info[0] == "hpipm_direct" and ctl_c.qp_info[0] == "hpipm_conic"
+    ref = ReferenceHorizon.hold((0.3, 0.1, 1.6), 0.1, nmpc.N, nmpc.T_st, f_ref=(0.0, -4.0, 0.0))
+    for k in range(6):
+        inp = _hover_input(0.004 * k, v_world_ee=np.array([0.05, -0.02, 0.0]))
+        ctl_c.rti.X[:], ctl_c.rti.U[:] = ctl_d.rti.X, ctl_d.rti.U  # the same QP on both sides
+        ctl_c.rti.initialized, ctl_c.gamma_cmd = ctl_d.rti.initialized, ctl_d.gamma_cmd.copy()
+        rd, rc = ctl_d.step(inp, ref), ctl_c.step(inp, ref)
+        assert rd.status == rc.status == "ok"
+        if k == 0:
+            np.testing.assert_allclose(rd.U_pred, rc.U_pred, atol=1e-6)
+            np.testing.assert_allclose(rd.X_pred, rc.X_pred, atol=1e-6)
+        else:
+            scale = np.abs(rd.U_pred).max()
+            np.testing.assert_allclose(rd.U_pred, rc.U_pred, atol=2e-3 * scale)

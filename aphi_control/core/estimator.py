@@ -1,0 +1,778 @@
+"""Error-state Kalman filter fusing a 1 kHz IMU with 100 Hz (possibly delayed) motion capture.
+
+The core of the ``pom`` node (pom-genom3).  Pure numpy, no rclpy.
+
+Nominal state: ``p_world_body`` (m, F_W), ``v_world_body`` (m/s, F_W), ``q_world_body``
+([w, x, y, z]), accelerometer bias ``ba`` (m/s^2, F_B) and gyro bias ``bg`` (rad/s, F_B).
+Error state (15): ``[dp, dv, dtheta, dba, dbg]`` with a *global* attitude error,
+``R_true = Exp(dtheta) R_world_body``, so ``dtheta`` and the attitude covariance are in F_W.
+
+Error dynamics (continuous)::
+
+    dp' = dv
+    dv' = -[R (f - ba)]x dtheta - R dba - R n_a
+    dtheta' = -R dbg - R n_g
+    dba' = n_ba,  dbg' = n_bg
+
+Speed.  :meth:`Eskf.predict` integrates only the nominal state (Python floats, no numpy
+temporaries) and appends one row to a history buffer.  The covariance is propagated in chunks of up
+to ``covariance_step_s`` (10 IMU samples by default) with one 15x15 transition matrix built from
+integrals of the stored samples (see :meth:`Eskf._propagate`).  The same buffer serves delayed
+motion capture: rewind to the stored state at ``t_capture``, update, and re-integrate the stored
+IMU samples to now (vectorised, the quaternion chain in a short Python loop).
+
+Integration of one IMU sample (f, w) over dt: ``q <- q (x) Exp((w - bg) dt)``; the specific force
+is rotated with the mean of the rotations before and after the step, ``a = (R0 + R1) / 2 (f - ba)
++ g``; ``p <- p + v dt + a dt^2 / 2``, ``v <- v + a dt``.
+
+Timing.  A capture newer than the latest IMU sample is applied at the latest IMU time; one older
+than the last applied capture or than ``history_length_s`` is rejected as stale.
+
+Validity (``EstimatorState.valid``): initialised, all finite, motion capture not older than
+``max_mocap_age_s`` and every position standard deviation below ``max_position_std_m``.  With the
+SPEC sensors the position std is 0.15 mm with motion capture and grows to 0.4 mm after 0.2 s and
+0.8 mm after 0.5 s without it (drift 0.7 mm after 0.5 s), so the 0.2 s default flags a dropout of
+20 missed frames while the estimate is still far inside the 5 mm budget, leaving 0.3 s of the
+0.5 s bridged window for the controller's hold-and-retract; 2 mm of std (a 3-sigma of 6 mm) is
+the uncertainty bound.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_control.core.errors import SensorDataError
+
+NODE_NAME = "pom"
+SECTION = "estimator"
+
+# Columns of the history buffer (one row per accepted IMU sample; row 0 after a reset holds the
+# initial state).  p, v, q are the nominal state *after* the sample.
+_T, _DT = 0, 1
+_F = slice(2, 5)  # specific force, F_B (m/s^2)
+_W = slice(5, 8)  # angular rate, F_B (rad/s)
+_P = slice(8, 11)
+_V = slice(11, 14)
+_Q = slice(14, 18)
+_A = slice(18, 21)  # mean specific force in F_W over the step, bias removed (m/s^2)
+_RB = slice(21, 30)  # mean rotation over the step, row-major (used for the bias Jacobians)
+_ONE = 30  # constant 1 (sums of the chunk weights come out of the same matrix product)
+_NCOL = 31
+
+_MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])  # H selects dp and dtheta
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Noise model, gating and validity bounds of the error-state Kalman filter."""
+
+    imu_rate_hz: float
+    """Nominal IMU sample rate (Hz); sizes the history buffer and converts the noise below."""
+    accel_noise_mps2: float
+    """Specific-force white noise, standard deviation per sample at ``imu_rate_hz`` (m/s^2)."""
+    gyro_noise_radps: float
+    """Angular-rate white noise, standard deviation per sample at ``imu_rate_hz`` (rad/s)."""
+    accel_bias_walk: float
+    """Accelerometer bias random walk (m/s^2 per sqrt(s), i.e. m/s^3/sqrt(Hz))."""
+    gyro_bias_walk: float
+    """Gyro bias random walk (rad/s per sqrt(s), i.e. rad/s^2/sqrt(Hz))."""
+    mocap_position_noise_m: float
+    """Motion-capture position noise, standard deviation per axis (m)."""
+    mocap_attitude_noise_deg: float
+    """Motion-capture attitude noise, standard deviation per axis of a small rotation (deg)."""
+    initial_position_std_m: float
+    """Initial position standard deviation per axis (m)."""
+    initial_velocity_std_mps: float
+    """Initial velocity standard deviation per axis (m/s)."""
+    initial_attitude_std_deg: float
+    """Initial attitude standard deviation per axis (deg)."""
+    initial_accel_bias_std_mps2: float
+    """Initial accelerometer-bias standard deviation per axis (m/s^2)."""
+    initial_gyro_bias_std_radps: float
+    """Initial gyro-bias standard deviation per axis (rad/s)."""
+    history_length_s: float
+    """Length of the stored state/IMU history; older motion capture is rejected as stale (s)."""
+    covariance_step_s: float
+    """Longest chunk over which the covariance is propagated with one transition matrix (s)."""
+    gate_chi2: float
+    """Mahalanobis gate on the 6-dof innovation (chi-square value; 22.458 = 0.999 quantile)."""
+    gate_reset_count: int
+    """Consecutive gated samples after which the filter re-initialises on motion capture (0: never)."""
+    max_mocap_age_s: float
+    """The estimate is flagged invalid when the last accepted motion capture is older than this (s)."""
+    max_position_std_m: float
+    """The estimate is flagged invalid when a position standard deviation exceeds this (m)."""
+    max_specific_force_mps2: float
+    """IMU samples with a larger specific-force norm are rejected as absurd (m/s^2)."""
+    max_angular_rate_radps: float
+    """IMU samples with a larger angular-rate norm are rejected as absurd (rad/s)."""
+    gravity_mps2: float = 9.81
+    """Gravitational acceleration g along -z_W (m/s^2); keep equal to ``robot.gravity``."""
+    source: str = field(default="<dict>", compare=False)
+    """File the parameters were read from (for error messages)."""
+
+    @property
+    def accel_noise_density(self) -> float:
+        """Specific-force noise density (m/s^2/sqrt(Hz)) = per-sample std * sqrt(1 / rate)."""
+        return self.accel_noise_mps2 / math.sqrt(self.imu_rate_hz)
+
+    @property
+    def gyro_noise_density(self) -> float:
+        """Angular-rate noise density (rad/s/sqrt(Hz))."""
+        return self.gyro_noise_radps / math.sqrt(self.imu_rate_hz)
+
+
+def estimator_params_from(params: Mapping, source: str = "<dict>") -> EstimatorParams:
+    """Build :class:`EstimatorParams` from a ``ros__parameters`` mapping holding ``estimator``."""
+    r = Reader(params, source).section(SECTION)
+    rate = r.number("imu_rate", positive=True, hi=100000.0)
+    history = r.number("history_length", positive=True, hi=10.0)
+    if history * rate < 2.0:
+        raise r.error("history_length", history, f"at least two IMU periods (>= {2.0 / rate} s)")
+    step = r.number("covariance_step", positive=True)
+    if not (1.0 / rate <= step < history):
+        raise r.error("covariance_step", step,
+                      f"a number in [1 / imu_rate, history_length) = [{1.0 / rate}, {history})")
+    max_f = r.number("max_specific_force", positive=True)
+    g = r.number("gravity", default=9.81, positive=True)
+    if max_f <= g:
+        raise r.error("max_specific_force", max_f, f"a number > gravity = {g} (hover reads g)")
+    return EstimatorParams(
+        imu_rate_hz=rate,
+        accel_noise_mps2=r.number("accel_noise", positive=True),
+        gyro_noise_radps=r.number("gyro_noise", positive=True),
+        accel_bias_walk=r.number("accel_bias_walk", nonnegative=True),
+        gyro_bias_walk=r.number("gyro_bias_walk", nonnegative=True),
+        mocap_position_noise_m=r.number("mocap_position_noise", positive=True),
+        mocap_attitude_noise_deg=r.number("mocap_attitude_noise_deg", positive=True, hi=90.0),
+        initial_position_std_m=r.number("initial_position_std", positive=True),
+        initial_velocity_std_mps=r.number("initial_velocity_std", positive=True),
+        initial_attitude_std_deg=r.number("initial_attitude_std_deg", positive=True, hi=180.0),
+        initial_accel_bias_std_mps2=r.number("initial_accel_bias_std", positive=True),
+        initial_gyro_bias_std_radps=r.number("initial_gyro_bias_std", positive=True),
+        history_length_s=history,
+        covariance_step_s=step,
+        gate_chi2=r.number("gate_chi2", positive=True),
+        gate_reset_count=r.integer("gate_reset_count", lo=0, hi=1000000),
+        max_mocap_age_s=r.number("max_mocap_age", positive=True),
+        max_position_std_m=r.number("max_position_std", positive=True),
+        max_specific_force_mps2=max_f,
+        max_angular_rate_radps=r.number("max_angular_rate", positive=True),
+        gravity_mps2=g,
+        source=source,
+    )
+
+
+def load_estimator_params(path: str | os.PathLike | None = None) -> EstimatorParams:
+    """Load the ``pom`` section of ``config/estimator.yaml`` (or ``path``); ConfigError on bad values."""
+    p = Path(path) if path is not None else config_dir() / "estimator.yaml"
+    return estimator_params_from(load_ros_parameters(p, NODE_NAME), str(p))
+
+
+# --------------------------------------------------------------------------- state
+
+
+@dataclass(frozen=True)
+class EstimatorState:
+    """One estimate.  Arrays are fresh copies; covariances of the error state (F_W attitude error)."""
+
+    t: float
+    """Time of the estimate: the latest accepted IMU sample (s)."""
+    p_world_body: np.ndarray
+    """Body (CoM) position in F_W (m), (3,)."""
+    q_world_body: np.ndarray
+    """Attitude quaternion [w, x, y, z] (w >= 0), F_B -> F_W, (4,)."""
+    v_world_body: np.ndarray
+    """Body velocity in F_W (m/s), (3,)."""
+    omega_body: np.ndarray
+    """Angular velocity in F_B: latest gyro sample minus the bias estimate (rad/s), (3,)."""
+    accel_world: np.ndarray
+    """Linear acceleration in F_W, gravity removed, from the latest IMU sample (m/s^2), (3,)."""
+    accel_bias: np.ndarray
+    """Accelerometer bias estimate in F_B (m/s^2), (3,)."""
+    gyro_bias: np.ndarray
+    """Gyro bias estimate in F_B (rad/s), (3,)."""
+    position_cov: np.ndarray
+    """Position covariance in F_W (m^2), (3, 3)."""
+    velocity_cov: np.ndarray
+    """Velocity covariance in F_W (m^2/s^2), (3, 3)."""
+    attitude_cov: np.ndarray
+    """Covariance of the small attitude error about the F_W axes (rad^2), (3, 3)."""
+    covariance: np.ndarray
+    """Full error-state covariance [dp, dv, dtheta, dba, dbg], (15, 15)."""
+    valid: bool
+    """Initialised, motion capture recent enough and position uncertainty within bounds."""
+    mocap_age_s: float
+    """``t`` minus the capture time of the last accepted motion capture (s); inf if none."""
+    imu_rejected: int
+    """IMU samples dropped: non-finite, absurd magnitude or non-increasing time."""
+    mocap_rejected_nonfinite: int
+    """Motion-capture samples dropped as non-finite (or a zero quaternion)."""
+    mocap_rejected_gate: int
+    """Motion-capture samples dropped by the Mahalanobis gate."""
+    mocap_rejected_stale: int
+    """Motion-capture samples dropped as older than the history or the last applied update."""
+    mocap_accepted: int
+    """Motion-capture samples fused."""
+    reinitializations: int
+    """Resets on motion capture after ``gate_reset_count`` consecutive gated samples."""
+
+
+# --------------------------------------------------------------------------- filter
+
+
+def _qq_to_r() -> np.ndarray:
+    """(16, 9): row-major R of a unit quaternion as a linear map of its outer product q q^T."""
+    C = np.zeros((16, 9))
+    w, x, y, z = range(4)
+
+    def put(entry, terms):
+        for coef, i, k in terms:
+            C[4 * i + k, entry] += coef
+
+    put(0, [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)])
+    put(1, [(2, x, y), (-2, w, z)])
+    put(2, [(2, x, z), (2, w, y)])
+    put(3, [(2, x, y), (2, w, z)])
+    put(4, [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)])
+    put(5, [(2, y, z), (-2, w, x)])
+    put(6, [(2, x, z), (-2, w, y)])
+    put(7, [(2, y, z), (2, w, x)])
+    put(8, [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)])
+    return C
+
+
+_QQ_TO_R = _qq_to_r()
+
+
+def _quat_to_tuple9(w, x, y, z):
+    return (
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )
+
+
+def _skew(v) -> np.ndarray:
+    x, y, z = v
+    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
+
+
+def _as3(name: str, v) -> list:
+    values = v.tolist() if isinstance(v, np.ndarray) else list(v)
+    if len(values) != 3:
+        raise SensorDataError(f"{name}: expected 3 numbers, got {len(values)}")
+    return values
+
+
+class Eskf:
+    """Error-state Kalman filter: IMU propagation, delayed motion-capture updates, validity.
+
+    ``predict`` at the IMU rate, ``update_mocap`` at the motion-capture rate (any latency up to
+    ``history_length_s``), ``state()`` whenever an estimate is needed (it does not change the
+    filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
+    """
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self.params = params
+        pr = params
+        self._g = pr.gravity_mps2
+        self._max_f2 = pr.max_specific_force_mps2 ** 2
+        self._max_w2 = pr.max_angular_rate_radps ** 2
+        dt_nom = 1.0 / pr.imu_rate_hz
+        self._cov_rows = max(1, int(round(pr.covariance_step_s / dt_nom)))
+        self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
+        self._h = np.zeros((2 * self._hist_rows, _NCOL))
+        # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
+        self._var_a = pr.accel_noise_mps2 ** 2
+        self._var_g = pr.gyro_noise_radps ** 2
+        self._var_ba = pr.accel_bias_walk ** 2
+        self._var_bg = pr.gyro_bias_walk ** 2
+        sp, sa = pr.mocap_position_noise_m, math.radians(pr.mocap_attitude_noise_deg)
+        self._R_meas = np.diag([sp * sp] * 3 + [sa * sa] * 3)
+        self._P0 = np.diag(np.repeat(np.array([
+            pr.initial_position_std_m, pr.initial_velocity_std_mps, math.radians(pr.initial_attitude_std_deg),
+            pr.initial_accel_bias_std_mps2, pr.initial_gyro_bias_std_radps]) ** 2, 3))
+        # Flat indices of Q's non-zero entries: 15 diagonal, then the p-v blocks (both triangles).
+        n = 15
+        diag = [i * n + i for i in range(n)]
+        pv = [i * n + i + 3 for i in range(3)] + [(i + 3) * n + i for i in range(3)]
+        self._q_idx = np.array(diag + pv)
+        self._phi = np.eye(n)
+        phi = self._phi
+        self._phi_blocks = (phi[0:3, 6:9], phi[0:3, 9:12], phi[3:6, 6:9], phi[3:6, 9:12], phi[6:9, 12:15])
+        self._initialized = False
+        self.imu_rejected = 0
+        self.mocap_rejected_nonfinite = 0
+        self.mocap_rejected_gate = 0
+        self.mocap_rejected_stale = 0
+        self.mocap_accepted = 0
+        self.reinitializations = 0
+        self._gate_run = 0
+        self._t_mocap = -math.inf
+
+    # ------------------------------------------------------------------ setup
+
+    @property
+    def initialized(self) -> bool:
+        """Whether a state exists (after :meth:`initialize` or the first motion capture)."""
+        return self._initialized
+
+    def initialize(self, t: float, p_world_body, q_world_body, v_world_body=None) -> None:
+        """Start (or restart) at time ``t`` (s) from a pose in F_W; biases zero, initial covariance.
+
+        Raises SensorDataError on a non-finite or malformed pose.
+        """
+        p = np.asarray(p_world_body, dtype=float).reshape(-1)
+        q = np.asarray(q_world_body, dtype=float).reshape(-1)
+        v = np.zeros(3) if v_world_body is None else np.asarray(v_world_body, dtype=float).reshape(-1)
+        if p.shape != (3,) or v.shape != (3,) or q.shape != (4,):
+            raise SensorDataError("initialize: expected p (3,), q (4,) and v (3,)")
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.all(np.isfinite(v)) and math.isfinite(t)):
+            raise SensorDataError("initialize: non-finite time or pose")
+        nq = float(np.linalg.norm(q))
+        if nq < 1e-6:
+            raise SensorDataError("initialize: zero quaternion")
+        q = q / nq
+        self._base = 0
+        self._m = 0
+        row = self._h[0]
+        row[:] = 0.0
+        row[_T] = t
+        row[_P], row[_V], row[_Q] = p, v, q
+        R = _quat_to_tuple9(*q.tolist())
+        row[_RB] = R
+        row[_ONE] = 1.0
+        self._R = R
+        self._t = float(t)
+        self._p = p.tolist()
+        self._v = v.tolist()
+        self._q = q.tolist()
+        self._ba = [0.0, 0.0, 0.0]
+        self._bg = [0.0, 0.0, 0.0]
+        self._w_last = [0.0, 0.0, 0.0]
+        self._snaps = [(0, self._P0.copy())]
+        self._cache = None
+        self._gate_run = 0
+        self._t_mocap = -math.inf
+        self._initialized = True
+
+    # ------------------------------------------------------------------ IMU
+
+    def predict(self, t: float, specific_force_body, angular_rate_body) -> bool:
+        """Propagate with one IMU sample at time ``t`` (s).
+
+        ``specific_force_body`` = R^T (a - g) in F_B (m/s^2; +g on z_B in level hover),
+        ``angular_rate_body`` in F_B (rad/s).  Returns False (and counts it) for a non-finite or
+        absurd sample or a time not after the previous one; False without counting before
+        initialisation.  Raises SensorDataError if a vector does not have 3 entries.
+        """
+        fx, fy, fz = _as3("specific_force_body", specific_force_body)
+        wx, wy, wz = _as3("angular_rate_body", angular_rate_body)
+        if not self._initialized:
+            return False
+        t = float(t)
+        # NaN fails every comparison, inf fails the bound: one test each rejects both.
+        if not (t > self._t
+                and fx * fx + fy * fy + fz * fz <= self._max_f2
+                and wx * wx + wy * wy + wz * wz <= self._max_w2):
+            self.imu_rejected += 1
+            self._cache = None
+            return False
+        dt = t - self._t
+        self._w_last = [wx, wy, wz]
+        bg = self._bg
+        ba = self._ba
+        # attitude: q <- q (x) Exp((w - bg) dt)
+        ax, ay, az = (wx - bg[0]) * dt, (wy - bg[1]) * dt, (wz - bg[2]) * dt
+        th2 = ax * ax + ay * ay + az * az
+        if th2 > 1e-12:
+            th = math.sqrt(th2)
+            s = math.sin(0.5 * th) / th
+            c = math.cos(0.5 * th)
+        else:
+            s = 0.5 - th2 / 48.0
+            c = 1.0 - th2 / 8.0
+        bx, by, bz = s * ax, s * ay, s * az
+        qw, qx, qy, qz = self._q
+        nw = qw * c - qx * bx - qy * by - qz * bz
+        nx = qw * bx + qx * c + qy * bz - qz * by
+        ny = qw * by - qx * bz + qy * c + qz * bx
+        nz = qw * bz + qx * by - qy * bx + qz * c
+        k = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        nw, nx, ny, nz = nw * k, nx * k, ny * k, nz * k
+        R1 = _quat_to_tuple9(nw, nx, ny, nz)
+        R0 = self._R
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (0.5 * (a + b) for a, b in zip(R0, R1))
+        ux, uy, uz = fx - ba[0], fy - ba[1], fz - ba[2]
+        sx = r00 * ux + r01 * uy + r02 * uz
+        sy = r10 * ux + r11 * uy + r12 * uz
+        sz = r20 * ux + r21 * uy + r22 * uz
+        gz = sz - self._g
+        p, v = self._p, self._v
+        h2 = 0.5 * dt * dt
+        px, py, pz = p[0] + v[0] * dt + sx * h2, p[1] + v[1] * dt + sy * h2, p[2] + v[2] * dt + gz * h2
+        vx, vy, vz = v[0] + sx * dt, v[1] + sy * dt, v[2] + gz * dt
+        self._p = [px, py, pz]
+        self._v = [vx, vy, vz]
+        self._q = [nw, nx, ny, nz]
+        self._R = R1
+        self._t = t
+        m = self._m + 1
+        i = m - self._base
+        if i >= self._h.shape[0]:
+            self._compact()
+            i = m - self._base
+        self._h[i] = (t, dt, fx, fy, fz, wx, wy, wz, px, py, pz, vx, vy, vz, nw, nx, ny, nz, sx, sy, sz,
+                      r00, r01, r02, r10, r11, r12, r20, r21, r22, 1.0)
+        self._m = m
+        self._cache = None
+        snap_idx, snap_P = self._snaps[-1]
+        if m - snap_idx >= self._cov_rows:
+            self._push_snapshot(m, self._propagate(snap_P, snap_idx, m))
+        return True
+
+    # ------------------------------------------------------------------ motion capture
+
+    def update_mocap(self, t_capture: float, p_world_body, q_world_body) -> bool:
+        """Fuse one motion-capture pose captured at ``t_capture`` (s): position in F_W (m), attitude
+        [w, x, y, z] (either sign).
+
+        A capture older than the latest IMU sample is applied at the stored state of that time and
+        the later IMU samples are re-integrated; one newer than the latest IMU sample is applied
+        now.  Returns False (and counts it) if rejected: non-finite, stale (before the history or
+        the last applied update) or gated.  Raises SensorDataError on a wrong shape.
+        """
+        self._cache = None  # counters change whatever happens
+        p_m = _as3("p_world_body", p_world_body)
+        qv = q_world_body.tolist() if isinstance(q_world_body, np.ndarray) else list(q_world_body)
+        if len(qv) != 4:
+            raise SensorDataError(f"q_world_body: expected 4 numbers, got {len(qv)}")
+        try:
+            t_c = float(t_capture)
+            vals = [float(x) for x in p_m + qv]
+        except (TypeError, ValueError):
+            self.mocap_rejected_nonfinite += 1
+            return False
+        nq = math.sqrt(sum(x * x for x in vals[3:]))
+        if not (math.isfinite(t_c) and all(math.isfinite(x) for x in vals) and 1e-6 < nq < 1e150):
+            self.mocap_rejected_nonfinite += 1
+            return False
+        p_m = np.array(vals[:3])
+        q_m = np.array(vals[3:]) / nq
+        if not self._initialized:
+            self.initialize(t_c, p_m, q_m)
+            self._t_mocap = t_c
+            self.mocap_accepted += 1
+            return True
+
+        j = self._row_at(t_c)
+        snaps = self._snaps
+        if j is None or j < snaps[0][0]:
+            self.mocap_rejected_stale += 1
+            return False
+        k = len(snaps) - 1
+        while snaps[k][0] > j:
+            k -= 1
+        s_idx, s_P = snaps[k]
+        P = self._propagate(s_P, s_idx, j) if j > s_idx else s_P
+        row = self._h[j - self._base]
+        p_j = row[_P]
+        q_j = row[_Q].tolist()
+
+        # innovation: position, and the F_W rotation from the estimate to the measurement
+        y = np.empty(6)
+        y[:3] = p_m - p_j
+        y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(q_j)))
+        PHt = P.take(_MEAS_IDX, axis=1)
+        S = PHt.take(_MEAS_IDX, axis=0) + self._R_meas
+        try:
+            X = np.linalg.solve(S, np.column_stack((y, PHt.T)))
+        except np.linalg.LinAlgError:
+            self.mocap_rejected_nonfinite += 1
+            return False
+        d2 = float(y @ X[:, 0])
+        if not math.isfinite(d2):
+            self.mocap_rejected_nonfinite += 1
+            return False
+        if d2 > self.params.gate_chi2:
+            self.mocap_rejected_gate += 1
+            self._gate_run += 1
+            if 0 < self.params.gate_reset_count <= self._gate_run:
+                self._reinitialize(j, p_m, q_m, t_c)
+            return False
+
+        dx = PHt @ X[:, 0]
+        P_post = P - PHt @ X[:, 1:]
+        dth = dx[6:9].tolist()
+        if dth[0] * dth[0] + dth[1] * dth[1] + dth[2] * dth[2] > 1e-6:
+            # reset Jacobian of the global attitude error, G = I + [dtheta / 2]x on the attitude
+            # block; below 1 mrad it changes P by < 0.05 % and is skipped
+            G = np.eye(15)
+            G[6:9, 6:9] += 0.5 * _skew(dth)
+            P_post = G @ P_post @ G.T
+        P_post = 0.5 * (P_post + P_post.T)
+        if not (math.isfinite(float(dx.sum())) and math.isfinite(float(P_post.sum()))):
+            self.mocap_rejected_nonfinite += 1
+            return False
+        p_new = p_j + dx[0:3]
+        v_new = row[_V] + dx[3:6]
+        q_new = _qmul(_qexp(dth), q_j)
+        k = 1.0 / math.sqrt(sum(c * c for c in q_new))
+        q_new = [c * k for c in q_new]
+        ba, bg = self._ba, self._bg
+        dbx, dby, dbz, dgx, dgy, dgz = dx[9:15].tolist()
+        self._ba = [ba[0] + dbx, ba[1] + dby, ba[2] + dbz]
+        self._bg = [bg[0] + dgx, bg[1] + dgy, bg[2] + dgz]
+        self._rewrite_from(j, p_new, v_new, q_new, P_post)
+        self._t_mocap = max(self._t_mocap, t_c)
+        self._gate_run = 0
+        self.mocap_accepted += 1
+        return True
+
+    # ------------------------------------------------------------------ output
+
+    def state(self) -> EstimatorState:
+        """The estimate at the latest IMU time (does not change the filter).
+
+        Raises SensorDataError before initialisation.
+        """
+        if not self._initialized:
+            raise SensorDataError("estimator not initialised: no pose yet")
+        if self._cache is not None:
+            return self._cache
+        s_idx, s_P = self._snaps[-1]
+        P = self._propagate(s_P, s_idx, self._m) if self._m > s_idx else s_P.copy()
+        row = self._h[self._m - self._base]
+        q = row[_Q].copy()
+        if q[0] < 0.0:
+            q = -q
+        omega = np.array(self._w_last) - np.array(self._bg)
+        if self._m > 0:
+            accel = row[_A].copy()
+            accel[2] -= self._g
+        else:
+            accel = np.zeros(3)
+        age = self._t - self._t_mocap
+        std_max = math.sqrt(max(P[0, 0], P[1, 1], P[2, 2]))
+        finite = math.isfinite(float(row.sum()) + float(P.sum()))
+        valid = finite and age <= self.params.max_mocap_age_s and std_max <= self.params.max_position_std_m
+        st = EstimatorState(
+            t=self._t,
+            p_world_body=row[_P].copy(),
+            q_world_body=q,
+            v_world_body=row[_V].copy(),
+            omega_body=omega,
+            accel_world=accel,
+            accel_bias=np.array(self._ba),
+            gyro_bias=np.array(self._bg),
+            position_cov=P[0:3, 0:3].copy(),
+            velocity_cov=P[3:6, 3:6].copy(),
+            attitude_cov=P[6:9, 6:9].copy(),
+            covariance=P,
+            valid=valid,
+            mocap_age_s=float(age),
+            imu_rejected=self.imu_rejected,
+            mocap_rejected_nonfinite=self.mocap_rejected_nonfinite,
+            mocap_rejected_gate=self.mocap_rejected_gate,
+            mocap_rejected_stale=self.mocap_rejected_stale,
+            mocap_accepted=self.mocap_accepted,
+            reinitializations=self.reinitializations,
+        )
+        self._cache = st
+        return st
+
+    # ------------------------------------------------------------------ internals
+
+    def _row_at(self, t_c: float) -> int | None:
+        """Global index of the stored state nearest to ``t_c`` (the latest if ``t_c`` is newer)."""
+        if t_c >= self._t:
+            return self._m
+        if t_c < self._t - self.params.history_length_s:
+            return None
+        lo = self._base
+        times = self._h[: self._m - lo + 1, _T]
+        i = int(np.searchsorted(times, t_c, side="right")) - 1
+        if i < 0:
+            return None
+        if i + 1 < times.shape[0] and times[i + 1] - t_c < t_c - times[i]:
+            i += 1
+        return i + lo
+
+    def _propagate(self, P: np.ndarray, g0: int, g1: int) -> np.ndarray:
+        """Covariance at row ``g1`` from ``P`` at row ``g0`` over the stored samples between.
+
+        One transition matrix for the whole chunk, built from the single and double integrals of
+        the F_W specific force (dv, W) and of the rotation (B, E) over the stored samples:
+        ``dp <- dv: T``, ``dp <- dtheta: -[W]x``, ``dp <- dba: -E``, ``dv <- dtheta: -[dv]x``,
+        ``dv <- dba: -B``, ``dtheta <- dbg: -B``.  The gyro-bias -> velocity/position terms inside
+        one chunk are of second order in its length (about 5e-4 of the dtheta <- dbg term over
+        10 ms) and are left out, as a first-order discretisation at the chunk length does.
+        """
+        H = self._h[g0 + 1 - self._base: g1 + 1 - self._base]
+        dt = H[:, _DT]
+        lever = (H[-1, _T] - H[:, _T]) + 0.5 * dt  # from the middle of each step to the chunk end
+        dt2 = dt * dt
+        s2l = dt2 * lever
+        M = np.array((dt, dt * lever, dt2, s2l, s2l * lever)) @ H[:, 18:31]
+        tc, _, s2, s2l, s2ll = M[:, 12].tolist()
+        dvx, dvy, dvz = M[0, 0:3].tolist()
+        wx, wy, wz = M[1, 0:3].tolist()
+        phi = self._phi
+        phi[0, 3] = phi[1, 4] = phi[2, 5] = tc
+        blk = self._phi_blocks
+        blk[0][:] = ((0.0, wz, -wy), (-wz, 0.0, wx), (wy, -wx, 0.0))  # -[W]x
+        np.negative(M[1, 3:12].reshape(3, 3), out=blk[1])  # -E
+        blk[2][:] = ((0.0, dvz, -dvy), (-dvz, 0.0, dvx), (dvy, -dvx, 0.0))  # -[dv]x
+        np.negative(M[0, 3:12].reshape(3, 3), out=blk[3])  # -B
+        blk[4][:] = blk[3]
+        Pn = phi @ P @ phi.T
+        sa = self._var_a
+        qpp, qvv, qpv = sa * s2ll, sa * s2, sa * s2l
+        qtt, qba, qbg = self._var_g * s2, self._var_ba * tc, self._var_bg * tc
+        Pn.flat[self._q_idx] += np.repeat(np.array((qpp, qvv, qtt, qba, qbg, qpv, qpv)), 3)
+        return Pn
+
+    def _push_snapshot(self, g: int, P: np.ndarray) -> None:
+        snaps = self._snaps
+        snaps.append((g, P))
+        # keep the newest snapshot at or before the history horizon, drop older ones
+        horizon = self._m - int(self.params.history_length_s * self.params.imu_rate_hz) - 1
+        while len(snaps) > 2 and snaps[1][0] <= horizon:
+            snaps.pop(0)
+
+    def _compact(self) -> None:
+        """Move the newest rows to the front of the buffer (amortised, once per buffer length)."""
+        keep = self._hist_rows
+        n = self._m - self._base + 1
+        new_base = self._m + 1 - keep
+        if self._snaps[0][0] < new_base:
+            # Unreachable by construction (the buffer outlasts the history plus one chunk); kept so
+            # that a snapshot never refers to a dropped row.
+            g, P = self._snaps[-1]
+            self._snaps = [(self._m, self._propagate(P, g, self._m) if self._m > g else P)]
+        self._h[:keep] = self._h[n - keep: n]
+        self._base = new_base
+
+    def _rewrite_from(self, j: int, p, v, q, P_j: np.ndarray) -> None:
+        """Set the state at row ``j``, re-integrate the later stored IMU samples, reset snapshots."""
+        b = self._base
+        h = self._h
+        row = h[j - b]
+        row[_P], row[_V], row[_Q] = p, v, q
+        n = self._m - j
+        if n > 0:
+            H = h[j + 1 - b: self._m + 1 - b]
+            dt = H[:, _DT]
+            rot = (H[:, _W] - np.array(self._bg)) * dt[:, None]
+            th = np.sqrt(np.einsum("ij,ij->i", rot, rot))
+            inc = np.empty((n, 4))
+            inc[:, 0] = np.cos(0.5 * th)
+            th = np.maximum(th, 1e-30)  # sin(th / 2) / th -> 1/2 at th = 0
+            np.multiply(rot, (np.sin(0.5 * th) / th)[:, None], out=inc[:, 1:])
+            qs = np.empty((n + 1, 4))
+            qw, qx, qy, qz = (float(x) for x in q)
+            qs[0] = (qw, qx, qy, qz)
+            for k, (c_, bx, by, bz) in enumerate(inc.tolist(), start=1):
+                nw = qw * c_ - qx * bx - qy * by - qz * bz
+                nx = qw * bx + qx * c_ + qy * bz - qz * by
+                ny = qw * by - qx * bz + qy * c_ + qz * bx
+                nz = qw * bz + qx * by - qy * bx + qz * c_
+                kk = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+                qw, qx, qy, qz = nw * kk, nx * kk, ny * kk, nz * kk
+                qs[k] = (qw, qx, qy, qz)
+            Rs = (qs[:, :, None] * qs[:, None, :]).reshape(n + 1, 16) @ _QQ_TO_R
+            Rb = 0.5 * (Rs[:-1] + Rs[1:])
+            u = H[:, _F] - np.array(self._ba)
+            a = np.matmul(Rb.reshape(n, 3, 3), u[:, :, None])[:, :, 0]
+            acc = a.copy()
+            acc[:, 2] -= self._g
+            dv = acc * dt[:, None]
+            vel = np.asarray(v, dtype=float) + np.cumsum(dv, axis=0)
+            # p_k = p_{k-1} + v_{k-1} dt + acc dt^2 / 2 = p_{k-1} + (v_k - dv / 2) dt
+            pos = np.asarray(p, dtype=float) + np.cumsum((vel - 0.5 * dv) * dt[:, None], axis=0)
+            H[:, _P] = pos
+            H[:, _V] = vel
+            H[:, _Q] = qs[1:]
+            H[:, _A] = a
+            H[:, _RB] = Rb
+            last = H[-1]
+            self._p = last[_P].tolist()
+            self._v = last[_V].tolist()
+            self._q = last[_Q].tolist()
+            self._R = tuple(Rs[-1].tolist())
+        else:
+            self._p = list(map(float, p))
+            self._v = list(map(float, v))
+            self._q = list(map(float, q))
+            self._R = _quat_to_tuple9(*self._q)
+        self._snaps = [(j, P_j)]
+        self._cache = None
+
+    def _reinitialize(self, j: int, p_m: np.ndarray, q_m: np.ndarray, t_c: float) -> None:
+        """Reset the pose at row ``j`` to the measurement with the initial covariance."""
+        row = self._h[j - self._base]
+        P = self._P0.copy()
+        self._rewrite_from(j, p_m, row[_V].copy(), q_m, P)
+        self._t_mocap = t_c
+        self._gate_run = 0
+        self.reinitializations += 1
+
+
+# --------------------------------------------------------------------------- quaternions
+
+
+def _qmul(a, b) -> list:
+    """Hamilton product of two quaternions [w, x, y, z] given as sequences of floats."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
+def _qconj(q) -> list:
+    return [q[0], -q[1], -q[2], -q[3]]
+
+
+def _qlog(q) -> list:
+    """Rotation vector (rad) of a unit quaternion; the sign ambiguity is resolved (angle <= pi)."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-12:
+        return [2.0 * x, 2.0 * y, 2.0 * z]
+    k = 2.0 * math.atan2(n, w) / n
+    return [k * x, k * y, k * z]
+
+
+def _qexp(r) -> list:
+    """Unit quaternion [w, x, y, z] of a rotation vector (rad)."""
+    x, y, z = r
+    th = math.sqrt(x * x + y * y + z * z)
+    if th < 1e-12:
+        return [1.0, 0.5 * x, 0.5 * y, 0.5 * z]
+    s = math.sin(0.5 * th) / th
+    return [math.cos(0.5 * th), s * x, s * y, s * z]
+
+
+__all__: Sequence[str] = (
+    "EstimatorParams",
+    "EstimatorState",
+    "Eskf",
+    "estimator_params_from",
+    "load_estimator_params",
+)

@@ -1,0 +1,289 @@
+"""F/T sensor processing for the ``ft_bridge`` node: reject, tare, rotate, low-pass.
+
+Pure numpy/scipy, no rclpy.  Per sample (raw wrench in F_E, whose axes are those of F_B):
+
+1. non-finite samples and spikes (a force jump larger than ``spike_threshold_n`` from the last
+   good sample, lasting at most ``spike_max_samples``) are rejected, counted and replaced by the
+   last good sample; a longer jump is a real step and is accepted;
+2. saturation (any raw force or torque component at or beyond the sensor range) is flagged;
+3. the tare bias (in F_E) is subtracted;
+4. the force is rotated into the surface frame, ``f_S = R_world_surface^T R_world_body f_E``;
+5. force (F_S) and torque (F_E) pass a streaming Butterworth low-pass designed once with
+   :func:`scipy.signal.butter` and run as second-order sections in plain Python floats (about
+   10x cheaper per sample than calling ``sosfilt`` on one sample).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from scipy import signal
+
+from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_control.core.errors import SensorDataError
+
+NODE_NAME = "ft_bridge"
+SECTION = "ft_filter"
+
+
+@dataclass(frozen=True)
+class FtFilterParams:
+    """Low-pass, rejection and tare settings of the F/T bridge."""
+
+    sample_rate_hz: float
+    """F/T sample rate the filter is designed for (Hz)."""
+    cutoff_hz: float
+    """Butterworth -3 dB frequency (Hz); below the Nyquist frequency sample_rate / 2."""
+    order: int
+    """Butterworth order (1..8)."""
+    spike_threshold_n: float
+    """A sample whose force differs from the last good one by more than this is a spike (N)."""
+    spike_max_samples: int
+    """Longest run of rejected spike samples; a jump lasting longer is accepted as a real step."""
+    saturation_force_n: float
+    """Sensor force range per axis; a raw component with |f| >= this is flagged saturated (N)."""
+    saturation_torque_nm: float
+    """Sensor torque range per axis; a raw component with |tau| >= this is flagged saturated (N m)."""
+    tare_samples: int
+    """Default number of raw samples averaged by :meth:`FtFilter.tare`."""
+    source: str = field(default="<dict>", compare=False)
+    """File the parameters were read from (for error messages)."""
+
+
+def ft_filter_params_from(params: Mapping, source: str = "<dict>") -> FtFilterParams:
+    """Build :class:`FtFilterParams` from a ``ros__parameters`` mapping holding ``ft_filter``."""
+    r = Reader(params, source).section(SECTION)
+    rate = r.number("sample_rate", positive=True, hi=100000.0)
+    cutoff = r.number("cutoff", positive=True)
+    if not cutoff < 0.5 * rate:
+        raise r.error("cutoff", cutoff, f"a number < sample_rate / 2 = {0.5 * rate} Hz (Nyquist)")
+    return FtFilterParams(
+        sample_rate_hz=rate,
+        cutoff_hz=cutoff,
+        order=r.integer("order", lo=1, hi=8),
+        spike_threshold_n=r.number("spike_threshold", positive=True),
+        spike_max_samples=r.integer("spike_max_samples", lo=1, hi=100000),
+        saturation_force_n=r.number("saturation_force", positive=True),
+        saturation_torque_nm=r.number("saturation_torque", positive=True),
+        tare_samples=r.integer("tare_samples", lo=1, hi=10000000),
+        source=source,
+    )
+
+
+def load_ft_filter_params(path: str | os.PathLike | None = None) -> FtFilterParams:
+    """Load the ``ft_bridge`` section of ``config/estimator.yaml`` (or ``path``)."""
+    p = Path(path) if path is not None else config_dir() / "estimator.yaml"
+    return ft_filter_params_from(load_ros_parameters(p, NODE_NAME), str(p))
+
+
+@dataclass(frozen=True)
+class FtOutput:
+    """One processed F/T sample."""
+
+    t: float
+    """Sample time (s)."""
+    f_contact_surface: np.ndarray
+    """Low-passed contact force in F_S (N), (3,)."""
+    f_contact_surface_raw: np.ndarray
+    """The same before the low-pass: tared, rotated, rejected samples held (N), (3,)."""
+    torque_ee: np.ndarray
+    """Low-passed, tared torque in F_E (N m), (3,)."""
+    saturated: bool
+    """A raw component of this sample was at or beyond the sensor range."""
+    held: bool
+    """This sample was rejected and the last good one used instead."""
+    samples: int
+    """Samples processed so far."""
+    rejected_nonfinite: int
+    """Samples rejected as non-finite (wrench or attitude) so far."""
+    rejected_spikes: int
+    """Samples rejected as spikes so far."""
+    saturated_samples: int
+    """Samples flagged saturated so far."""
+
+
+def _as3(name: str, v) -> list:
+    values = v.tolist() if isinstance(v, np.ndarray) else list(v)
+    if len(values) != 3:
+        raise SensorDataError(f"{name}: expected 3 numbers, got {len(values)}")
+    return values
+
+
+class FtFilter:
+    """Streaming F/T processing; one instance per sensor.  See the module docstring."""
+
+    def __init__(self, params: FtFilterParams) -> None:
+        self.params = params
+        sos = signal.butter(params.order, params.cutoff_hz, btype="low", fs=params.sample_rate_hz, output="sos")
+        self.sos = sos
+        """Second-order sections of the low-pass, (n_sections, 6), as scipy.signal returns them."""
+        self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
+        # state of a section for a unit constant input (steady state of the whole cascade)
+        self._zi_unit = signal.sosfilt_zi(sos).tolist()
+        self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
+        self._bias = [0.0] * 6
+        self._tare_left = 0
+        self._tare_n = 0
+        self._tare_sum = [0.0] * 6
+        self._last_good: list | None = None
+        self._last_fs_raw: list | None = None
+        self._spike_run = 0
+        self._last_t = 0.0
+        self.samples = 0
+        self.rejected_nonfinite = 0
+        self.rejected_spikes = 0
+        self.saturated_samples = 0
+
+    # ------------------------------------------------------------------ tare
+
+    @property
+    def is_taring(self) -> bool:
+        """Whether a tare is collecting samples."""
+        return self._tare_left > 0
+
+    @property
+    def bias(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bias subtracted from the raw wrench: (force (N), torque (N m)) in F_E."""
+        return np.array(self._bias[:3]), np.array(self._bias[3:])
+
+    def tare(self, n_samples: int | None = None) -> None:
+        """Average the next ``n_samples`` good raw samples (default ``tare_samples``) into the bias."""
+        n = self.params.tare_samples if n_samples is None else n_samples
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"tare: n_samples must be a positive integer, got {n!r}")
+        self._tare_left = n
+        self._tare_n = n
+        self._tare_sum = [0.0] * 6
+
+    def tare_now(self, force_bias_ee, torque_bias_ee=(0.0, 0.0, 0.0)) -> None:
+        """Set the bias explicitly: force (N) and torque (N m) in F_E; cancels a running tare."""
+        f = [float(x) for x in _as3("force_bias_ee", force_bias_ee)]
+        tq = [float(x) for x in _as3("torque_bias_ee", torque_bias_ee)]
+        if not all(math.isfinite(x) for x in f + tq):
+            raise SensorDataError("tare_now: non-finite bias")
+        self._set_bias(f + tq)
+        self._tare_left = 0
+
+    def _set_bias(self, bias: list) -> None:
+        self._bias = bias
+        self._z = None  # restart the low-pass at the next sample: no transient from the jump
+
+    # ------------------------------------------------------------------ processing
+
+    def process(self, t: float, force_ee, torque_ee, R_world_body, R_world_surface=None) -> FtOutput | None:
+        """Process one raw sample: force (N) and torque (N m) in F_E, the attitude R_world_body
+        (3, 3) and the surface frame R_world_surface (3, 3; identity if None).
+
+        Returns None only while no good sample has been seen (nothing to hold).  Raises
+        SensorDataError if a vector does not have 3 entries or a matrix is not 3x3.
+        """
+        f = _as3("force_ee", force_ee)
+        tq = _as3("torque_ee", torque_ee)
+        R = np.asarray(R_world_body, dtype=float)
+        if R.shape != (3, 3):
+            raise SensorDataError(f"R_world_body: expected a 3x3 matrix, got shape {R.shape}")
+        if R_world_surface is not None:
+            Rs = np.asarray(R_world_surface, dtype=float)
+            if Rs.shape != (3, 3):
+                raise SensorDataError(f"R_world_surface: expected a 3x3 matrix, got shape {Rs.shape}")
+            R = Rs.T @ R
+        self.samples += 1
+        p = self.params
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            t = math.nan
+        try:
+            fx, fy, fz, tx, ty, tz = (float(x) for x in f + tq)
+        except (TypeError, ValueError):
+            fx = fy = fz = tx = ty = tz = math.nan
+        held = False
+        s = fx + fy + fz + tx + ty + tz
+        saturated = False
+        if not math.isfinite(t):
+            t = self._last_t + 1.0 / p.sample_rate_hz  # keep the output time finite
+        if not math.isfinite(s):
+            self.rejected_nonfinite += 1
+            held = True
+        else:
+            fs, ts = p.saturation_force_n, p.saturation_torque_nm
+            saturated = (abs(fx) >= fs or abs(fy) >= fs or abs(fz) >= fs
+                         or abs(tx) >= ts or abs(ty) >= ts or abs(tz) >= ts)
+            if saturated:
+                self.saturated_samples += 1
+            last = self._last_good
+            if last is not None:
+                dx, dy, dz = fx - last[0], fy - last[1], fz - last[2]
+                if dx * dx + dy * dy + dz * dz > p.spike_threshold_n ** 2:
+                    self._spike_run += 1
+                    if self._spike_run <= p.spike_max_samples:
+                        self.rejected_spikes += 1
+                        held = True
+                    else:
+                        self._spike_run = 0  # a lasting jump: a real step, accept it
+                else:
+                    self._spike_run = 0
+        if held:
+            if self._last_good is None:
+                return None
+            fx, fy, fz, tx, ty, tz = self._last_good
+        else:
+            self._last_good = [fx, fy, fz, tx, ty, tz]
+            if self._tare_left > 0:
+                acc = self._tare_sum
+                for i, x in enumerate(self._last_good):
+                    acc[i] += x
+                self._tare_left -= 1
+                if self._tare_left == 0:
+                    self._set_bias([x / self._tare_n for x in acc])
+        b = self._bias
+        ex, ey, ez = fx - b[0], fy - b[1], fz - b[2]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        sx = r00 * ex + r01 * ey + r02 * ez
+        sy = r10 * ex + r11 * ey + r12 * ez
+        sz = r20 * ex + r21 * ey + r22 * ez
+        if not math.isfinite(sx + sy + sz):
+            # a non-finite attitude: hold the last good surface-frame force
+            if not held:
+                self.rejected_nonfinite += 1
+            held = True
+            if self._last_fs_raw is None:
+                return None
+            sx, sy, sz = self._last_fs_raw
+        self._last_fs_raw = [sx, sy, sz]
+        self._last_t = t
+        x = [sx, sy, sz, tx - b[3], ty - b[4], tz - b[5]]
+        y = self._lowpass(x)
+        return FtOutput(
+            t=t,
+            f_contact_surface=np.array(y[:3]),
+            f_contact_surface_raw=np.array(x[:3]),
+            torque_ee=np.array(y[3:]),
+            saturated=saturated,
+            held=held,
+            samples=self.samples,
+            rejected_nonfinite=self.rejected_nonfinite,
+            rejected_spikes=self.rejected_spikes,
+            saturated_samples=self.saturated_samples,
+        )
+
+    def _lowpass(self, x: list) -> list:
+        """One step of the cascade (transposed direct form II), six channels."""
+        z = self._z
+        if z is None:
+            # start at the steady state of the first input: no start-up transient
+            z = self._z = [[[zi[0] * v for v in x], [zi[1] * v for v in x]] for zi in self._zi_unit]
+        for (b0, b1, b2, a1, a2), (z1, z2) in zip(self._sections, z):
+            y = [0.0] * 6
+            for i in range(6):
+                xi = x[i]
+                yi = b0 * xi + z1[i]
+                z1[i] = b1 * xi - a1 * yi + z2[i]
+                z2[i] = b2 * xi - a2 * yi
+                y[i] = yi
+            x = y
+        return x

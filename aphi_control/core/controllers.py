@@ -167,13 +167,6 @@ class NmpcController:
         self.counters.steps += 1
         if ref.N != self.N:
             raise ValueError(f"reference horizon has N = {ref.N} points - 1, controller expects N = {self.N}")
-        if not inp.is_finite():
-            self.counters.nonfinite_inputs += 1
-            return self._fallback(inp, STATUS_NONFINITE_INPUT, -1, 0, t0)
-        if not ref.is_finite():
-            self.counters.nonfinite_inputs += 1
-            return self._fallback(inp, STATUS_NONFINITE_REFERENCE, -1, 0, t0)
-
         x = self._x_hat
         x[dyn.P] = inp.p_world_ee
         x[dyn.V] = inp.v_world_ee
@@ -185,6 +178,9 @@ class NmpcController:
         x[dyn.GAMMA] = self.gamma_cmd
         if self.nx == 21:
             x[dyn.FC] = inp.f_contact_surface
+        if not np.isfinite(x).all() or not np.isfinite(inp.f_contact_surface).all():
+            self.counters.nonfinite_inputs += 1
+            return self._fallback(inp, STATUS_NONFINITE_INPUT, -1, 0, t0)
         if self.switch is not None:
             before = self.switch.kappa
             self.kappa = self.switch.update(inp.f_contact_surface, inp.p_world_ee, ref.p_world_ee[0])
@@ -193,6 +189,9 @@ class NmpcController:
                 if self.nmpc.restart_on_switch:
                     self._restart_iterate(x)
         self._fill_parameters(ref)
+        if not np.isfinite(self.rti.P).all():  # one check of every reference value at once
+            self.counters.nonfinite_inputs += 1
+            return self._fallback(inp, STATUS_NONFINITE_REFERENCE, -1, 0, t0)
 
         res = self.rti.iterate(x)
         ok = res.ok

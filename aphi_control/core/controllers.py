@@ -119,6 +119,7 @@ class NmpcController:
         self.nx = self.rti.nx
         self.N = nmpc.N
         self.T_s = nmpc.T_s
+        self._inv_T_s = 1.0 / nmpc.T_s
         if self.name == "hybrid":
             self.switch: ContactModeSwitch | None = ContactModeSwitch(nmpc.contact_switch, self.R_S, True)
         elif self.name == "impedance":
@@ -227,19 +228,20 @@ class NmpcController:
 
     def _exact_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact bounds on u_0 at the current gamma: rate bounds and reaching the thrust bounds in T_s."""
-        lo, hi = thrust_rate_bounds(self.robot, self.gamma_cmd)
-        g_lo, g_hi = self.rti.gamma_min, self.rti.gamma_max
-        lo = np.maximum(lo, (g_lo - self.gamma_cmd) / self.T_s)
-        hi = np.minimum(hi, (g_hi - self.gamma_cmd) / self.T_s)
+        g = self.gamma_cmd
+        root = np.sqrt(g)
+        a, b, c, d = self.rti._rate_coeffs  # thrust_rate_bounds in closed form (see rti.py)
+        lo = np.maximum(-(c * root + d * g), (self.rti.gamma_min - g) * self._inv_T_s)
+        hi = np.minimum(a * root - b * g, (self.rti.gamma_max - g) * self._inv_T_s)
         return lo, np.maximum(hi, lo)
 
     def _guard(self, u0: np.ndarray) -> np.ndarray:
         """Keep u_0 inside the exact bounds; count anything beyond interior-point round-off."""
         lo, hi = self._exact_bounds()
-        excess = max(float(np.max(lo - u0)), float(np.max(u0 - hi)), 0.0)
+        excess = max(float((lo - u0).max()), float((u0 - hi).max()))
         if excess > BOUND_TOL:
             self.counters.bound_guard += 1
-        return np.clip(u0, lo, hi)
+        return np.minimum(np.maximum(u0, lo), hi)
 
     def _fallback(self, inp, status, qp_status, qp_iter, t0, t_lin=0.0, t_qp=0.0, cost=math.nan) -> StepResult:
         self.counters.fallbacks += 1
@@ -258,7 +260,7 @@ class NmpcController:
 
     def _finish(self, inp, u0, status, fallback, qp_status, qp_iter, t0, t_lin, t_qp, cost) -> StepResult:
         gamma = self.gamma_cmd + self.T_s * u0
-        np.clip(gamma, self.rti.gamma_min, self.rti.gamma_max, out=gamma)  # no-op after _guard
+        gamma = np.minimum(np.maximum(gamma, self.rti.gamma_min), self.rti.gamma_max)  # no-op after _guard
         self.gamma_cmd = gamma
         speed = speed_from_thrust(self.robot, gamma)
         X_pred = self.rti.X.copy()

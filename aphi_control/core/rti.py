@@ -17,6 +17,7 @@ the fallback.  Timing is split into linearisation, QP and the rest.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -89,6 +90,14 @@ class RtiSolver:
         self.P = self.ocp.P
         self.W = self.ocp.W
         self._alpha = nmpc.T_s / nmpc.T_st if nmpc.shift == "interpolate" else 0.0
+        q = robot.rotor_rate
+        root_cf = np.sqrt(robot.rotors.thrust_coefficient)
+        self._rate_coeffs = (2.0 * root_cf * q.accel_max_at_zero, 2.0 * q.accel_max_slope / q.speed_ref_hz,
+                             2.0 * root_cf * q.decel_max_at_zero, 2.0 * q.decel_max_slope / q.speed_ref_hz)
+        self._root = np.zeros((N, nu))
+        self._X_new = np.zeros((N + 1, nx))
+        #: |v|, |roll|, |pitch|, |yaw| (unbounded), |omega| limits of a plausible iterate (columns 3..11)
+        self._domain = np.array([MAX_SPEED_MPS] * 3 + [MAX_TILT_RAD, MAX_TILT_RAD, np.inf] + [MAX_RATE_RADPS] * 3)
         self._phi = dyn.rk4_step(dyn.prediction_model(robot, self.defn.variant, R_S), nmpc.T_st, nmpc.rk4_substeps)
         self.initialized = False
 
@@ -118,8 +127,7 @@ class RtiSolver:
 
     def _plausible(self, X: np.ndarray) -> bool:
         """Reject iterates that left the model's domain (Euler singularity, runaway speeds)."""
-        return bool(np.abs(X[:, 6:8]).max() < MAX_TILT_RAD and np.abs(X[:, 3:6]).max() < MAX_SPEED_MPS
-                    and np.abs(X[:, 9:12]).max() < MAX_RATE_RADPS)
+        return bool((np.abs(X[:, 3:12]) <= self._domain).all())
 
     def shift(self) -> None:
         """Advance the iterate by T_s (a fraction alpha = T_s / T_st of a shooting interval)."""
@@ -144,20 +152,26 @@ class RtiSolver:
         qp = self.qp_solver.qp
         np.subtract(self.ocp.phi, X[1:], out=qp.b)
         np.multiply(U, self._reg, out=qp.r)
+        # thrust-rate bounds at each stage's predicted gamma: hi = a sqrt(g) - b g, lo = -(c sqrt(g) + d g)
         g = X[:-1, 12:18]
-        lo, hi = thrust_rate_bounds(self.robot, g)
-        np.subtract(lo, U, out=qp.lbu)
-        np.subtract(hi, U, out=qp.ubu)
+        root = np.sqrt(g, out=self._root)
+        a, b, c, d = self._rate_coeffs
+        np.multiply(root, a, out=qp.ubu)
+        qp.ubu -= b * g
+        qp.ubu -= U
+        np.multiply(root, -c, out=qp.lbu)
+        qp.lbu -= d * g
+        qp.lbu -= U
         gx = X[1:, 12:18]
         np.subtract(self.gamma_min, gx, out=qp.lbx)
         np.subtract(self.gamma_max, gx, out=qp.ubx)
         t2 = time.perf_counter()
         sol = self.qp_solver.solve()
         t3 = time.perf_counter()
-        ok = sol.status == 0 and bool(np.isfinite(sol.u).all()) and bool(np.isfinite(sol.x).all())
+        ok = sol.status == 0 and math.isfinite(float(sol.u.sum()))
         if ok:
-            X_new = X + sol.x
-            ok = self._plausible(X_new)
+            X_new = np.add(X, sol.x, out=self._X_new)
+            ok = math.isfinite(float(X_new.sum())) and self._plausible(X_new)
             if ok:
                 X[:] = X_new
                 U += sol.u

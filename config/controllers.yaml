@@ -9,7 +9,7 @@
       T_s: 0.004                        # s, control period (250 Hz)
       T_st: 0.1                         # s, shooting interval
       N: 10                             # shooting intervals (horizon N T_st = 1 s)
-      rk4_substeps: 2                   # RK4 substeps per shooting interval
+      rk4_substeps: 1                   # RK4 substeps per T_st (1 and 2 gave the same closed loop; 1 halves the linearisation)
       qp_solver: direct                 # direct (HPIPM C API) | conic (casadi.conic('hpipm'), baseline)
       qp_mode: speed_abs                # HPIPM mode: speed_abs | speed | balance | robust
       qp_max_iter: 50

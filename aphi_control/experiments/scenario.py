@@ -1,0 +1,229 @@
+"""Experiment scenarios (config/scenarios/NAME.yaml): the runs of SPEC section 6.
+
+A scenario file has the ROS ``ros__parameters`` layout so the graph nodes can take it with
+``--params-file``; ROS parameters hold no nested lists, so waypoints, force steps and phases are
+parallel flat lists::
+
+    /**:
+      ros__parameters:
+        scenario:
+          name: hybrid_push_low          # must equal the file stem
+          controller: hybrid             # cascaded | impedance | hybrid
+          task: push                     # push | slide
+          wall: low                      # a wall of config/world.yaml
+          duration: 28.0                 # s
+          seed: 0
+          waypoints:
+            times: [0.0, 6.0, 14.0]      # s, strictly increasing, the first 0
+            positions: [0, 0, 1.5,  0, 2.3, 1.5,  0, 2.55, 1.5]   # m, F_W, 3 per waypoint
+            yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint
+          force_steps:
+            times: [0.0, 24.0]           # s
+            forces: [0, -4, 0,  0, 0, 0] # N, F_S, 3 per step (force ON the robot: push < 0)
+          phases:
+            names: [approach, push, retract]
+            times: [0.0, 11.0, 24.0]
+          overrides:                     # optional, each key optional
+            N: 10
+            T_st: 0.1
+            thrust_max: 13.0             # N, controller's upper thrust bound (gamma_max)
+
+:func:`load_scenario` returns a frozen :class:`Scenario`; every bad field raises
+:class:`~aphi_control.core.errors.ConfigError` naming it (``scenario.waypoints.positions``);
+an unknown name raises ConfigError listing the valid names.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_control.core.errors import ConfigError
+from aphi_control.core.nmpc_config import CONTROLLERS, NmpcParams
+from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
+
+TASKS = ("push", "slide")
+WALLS = ("low", "high")
+PHASES = ("approach", "push", "slide", "retract")
+SCENARIO_DIR_NAME = "scenarios"
+_KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "duration", "seed",
+               "waypoints", "force_steps", "phases", "overrides"}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max"}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment: controller, task, wall, references and NMPC overrides."""
+
+    name: str
+    """Scenario name (the file stem)."""
+    controller: str
+    """'cascaded', 'impedance' or 'hybrid'."""
+    task: str
+    """'push' or 'slide' (push-and-slide)."""
+    wall: str
+    """Wall variant ('low': mu = 0.1, 'high': mu = 1)."""
+    duration_s: float
+    """Simulated time (s)."""
+    seed: int
+    """Default seed of the sensor noise."""
+    waypoint_times_s: tuple[float, ...]
+    """Waypoint times (s)."""
+    waypoint_positions_m: tuple[tuple[float, float, float], ...]
+    """End-effector waypoints in F_W (m)."""
+    waypoint_yaws_deg: tuple[float, ...]
+    """Yaw reference per waypoint (deg)."""
+    force_steps: tuple[tuple[float, tuple[float, float, float]], ...]
+    """(t (s), f_r in F_S (N)): force reference from t on."""
+    phases: tuple[tuple[float, str], ...]
+    """(t_start (s), name): task phases."""
+    N: int | None = None
+    """Override of the number of shooting intervals (None: controllers.yaml)."""
+    T_st: float | None = None
+    """Override of the shooting interval (s)."""
+    thrust_max_n: float | None = None
+    """Override of the controller's upper thrust bound gamma_max (N)."""
+    description: str = ""
+    """What the run reproduces."""
+    thesis_figure: str = ""
+    """The thesis figure it corresponds to."""
+    source: str = "<dict>"
+    """File it was read from."""
+
+    # ------------------------------------------------------------------ derived
+
+    @property
+    def has_force_reference(self) -> bool:
+        """Only the hybrid controller tracks a force reference."""
+        return self.controller == "hybrid"
+
+    @property
+    def force_reference_y_n(self) -> float:
+        """The most negative f_r,y of the force steps (N): the commanded push."""
+        ys = [f[1] for _, f in self.force_steps]
+        return min(ys) if ys else 0.0
+
+    def phase_interval(self, name: str) -> tuple[float, float] | None:
+        """[start, end) of a phase (end = next phase start or the duration), None if absent."""
+        for i, (t0, n) in enumerate(self.phases):
+            if n == name:
+                t1 = self.phases[i + 1][0] if i + 1 < len(self.phases) else self.duration_s
+                return t0, t1
+        return None
+
+    def trajectory(self) -> WaypointTrajectory:
+        """The maneuver of this scenario."""
+        wps = [Waypoint(t, p, math.radians(y)) for t, p, y in
+               zip(self.waypoint_times_s, self.waypoint_positions_m, self.waypoint_yaws_deg)]
+        return WaypointTrajectory(wps, force_steps=list(self.force_steps), phases=list(self.phases),
+                                  source=self.source)
+
+    def apply_overrides(self, nmpc: NmpcParams) -> NmpcParams:
+        """``nmpc`` with this scenario's N, T_st and thrust_max applied."""
+        changes = {}
+        if self.N is not None:
+            changes["N"] = self.N
+        if self.T_st is not None:
+            if self.T_st < nmpc.T_s:
+                raise ConfigError(self.source, "scenario.overrides.T_st", self.T_st, f"a value >= T_s = {nmpc.T_s}")
+            changes["T_st"] = self.T_st
+        if self.thrust_max_n is not None:
+            changes["thrust_max_n"] = self.thrust_max_n
+        return nmpc.with_overrides(**changes) if changes else nmpc
+
+
+# ---------------------------------------------------------------------- loading
+
+
+def scenario_dir() -> Path:
+    """config/scenarios of the package."""
+    return config_dir() / SCENARIO_DIR_NAME
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenario files, sorted."""
+    d = scenario_dir()
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
+    """A scenario by name (config/scenarios/NAME.yaml) or by path to a YAML file."""
+    s = str(name_or_path)
+    path = Path(s)
+    if not (s.endswith((".yaml", ".yml")) or os.sep in s or path.is_file()):
+        path = scenario_dir() / f"{s}.yaml"
+        if not path.is_file():
+            raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()}")
+    return scenario_from_params(load_ros_parameters(path), str(path), expected_name=path.stem)
+
+
+def scenario_from_params(params, source: str = "<dict>", expected_name: str | None = None) -> Scenario:
+    """Build a :class:`Scenario` from a ``ros__parameters`` mapping holding ``scenario``."""
+    r = Reader(params, source).section("scenario")
+    for k in r.keys():
+        if k not in _KNOWN_KEYS:
+            raise r.error(k, r.raw(k), f"a known scenario key ({sorted(_KNOWN_KEYS)})")
+    name = r.string("name")
+    if expected_name is not None and name != expected_name:
+        raise r.error("name", name, f"the file stem {expected_name!r}")
+    controller = r.string("controller", choices=CONTROLLERS)
+    task = r.string("task", choices=TASKS)
+    wall = r.string("wall", choices=WALLS)
+    duration = r.number("duration", positive=True, hi=600.0)
+    seed = r.integer("seed", default=0, lo=0)
+
+    w = r.section("waypoints")
+    times = w.vector("times", nonnegative=True)
+    if times[0] != 0.0:
+        raise w.error("times", list(times), "a first waypoint at t = 0")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise w.error("times", list(times), "strictly increasing times")
+    if times[-1] > duration:
+        raise w.error("times", list(times), f"times within the duration {duration} s")
+    flat = w.vector("positions", 3 * len(times))
+    positions = tuple(tuple(flat[3 * i:3 * i + 3]) for i in range(len(times)))
+    yaws = w.vector("yaws_deg", len(times), lo=-180.0, hi=180.0)
+
+    fs = r.section("force_steps")
+    f_times = fs.vector("times", nonnegative=True)
+    if any(b <= a for a, b in zip(f_times, f_times[1:])):
+        raise fs.error("times", list(f_times), "strictly increasing times")
+    f_flat = fs.vector("forces", 3 * len(f_times), lo=-50.0, hi=50.0)
+    force_steps = tuple((f_times[i], tuple(f_flat[3 * i:3 * i + 3])) for i in range(len(f_times)))
+
+    ph = r.section("phases")
+    names = ph.raw("names")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ph.error("names", names, "a non-empty list of phase names")
+    for i, n in enumerate(names):
+        if n not in PHASES:
+            raise ph.error(f"names[{i}]", n, f"one of {list(PHASES)}")
+    p_times = ph.vector("times", len(names), nonnegative=True)
+    if any(b <= a for a, b in zip(p_times, p_times[1:])):
+        raise ph.error("times", list(p_times), "strictly increasing times")
+    needed = ("push",) if task == "push" else ("push", "slide")
+    for n in needed:
+        if n not in names:
+            raise ph.error("names", names, f"a '{n}' phase for task {task!r}")
+
+    N = T_st = thrust_max = None
+    if r.has("overrides"):
+        o = r.section("overrides")
+        for k in o.keys():
+            if k not in _OVERRIDE_KEYS:
+                raise o.error(k, o.raw(k), f"one of {sorted(_OVERRIDE_KEYS)}")
+        if o.has("N"):
+            N = o.integer("N", lo=1, hi=200)
+        if o.has("T_st"):
+            T_st = o.number("T_st", positive=True, hi=1.0)
+        if o.has("thrust_max"):
+            thrust_max = o.number("thrust_max", positive=True, hi=100.0)
+
+    description = r.string("description") if r.has("description") else ""
+    figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
+    return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
+                    waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
+                    force_steps=force_steps, phases=tuple(zip(p_times, names)), N=N, T_st=T_st,
+                    thrust_max_n=thrust_max, description=description, thesis_figure=figure, source=source)

@@ -1,0 +1,27 @@
+# Scenario hybrid_push_low: NMPC hybrid, f_r,y = -4 N push on the low-friction wall (mu = 0.1)
+# Thesis: Fig. 5.10a, 5.13.  Layout: see aphi_control/experiments/scenario.py.
+# Approach: to y = 2.3 m in 6 s, then a quintic to y = 2.55 m at t = 14 s; the tip meets the
+# wall face (y = 2.5 m) at about 11.4 s at 0.047 m/s (SPEC section 3: <= 0.05 m/s near contact).
+# Hybrid: the y reference stays 5 cm behind the wall face, inside the mode switch's
+# b = 0.15 m, so contact mode engages; the force step is used only in contact mode.
+/**:
+  ros__parameters:
+    scenario:
+      name: hybrid_push_low
+      description: "NMPC hybrid, f_r,y = -4 N push on the low-friction wall (mu = 0.1)"
+      thesis_figure: "Fig. 5.10a, 5.13"
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 28.0             # s
+      seed: 0
+      waypoints:                        # end-effector tip in F_W; rest-to-rest quintics between
+        times: [0.0, 6.0, 14.0, 24.0, 27.0]
+        positions: [0.0, 0.0, 1.5,  0.0, 2.3, 1.5,  0.0, 2.55, 1.5,  0.0, 2.55, 1.5,  0.0, 2.3, 1.5]
+        yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0]
+      force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
+        times: [0.0, 24.0]
+        forces: [0.0, -4.0, 0.0,  0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push, retract]
+        times: [0.0, 11.0, 24.0]

@@ -1,0 +1,144 @@
+"""The scenario files of issue 5: all 19 load, names and fields are checked, errors name things."""
+import math
+import re
+
+import numpy as np
+import pytest
+
+from aphi_control.core.errors import ConfigError
+from aphi_control.experiments.scenario import list_scenarios, load_scenario
+
+EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
+            for w in ("low", "high")} | {
+    "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
+    "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15"}
+WALL_Y = 2.5
+
+
+def test_the_19_scenarios_exist_and_load():
+    assert set(list_scenarios()) == EXPECTED
+    for name in EXPECTED:
+        s = load_scenario(name)
+        assert s.name == name
+        m = re.fullmatch(r"(cascaded|impedance|hybrid)_(push|slide)_(low|high|f10)(_.+)?", name)
+        assert m
+        c, t, w = m.group(1), m.group(2), m.group(3)
+        assert (s.controller, s.task) == (c, t)
+        assert s.wall == (w if w != "f10" else "low")  # Fig. 4.4: "any" wall
+        s.trajectory()  # builds
+
+
+def test_overrides_match_the_names():
+    assert load_scenario("hybrid_slide_high_constrained").thrust_max_n == pytest.approx(6.1)
+    assert load_scenario("hybrid_push_f10_n10_tst005").T_st == pytest.approx(0.05)
+    assert load_scenario("hybrid_push_f10_n5").N == 5
+    assert load_scenario("hybrid_push_f10_n15").N == 15
+    assert load_scenario("hybrid_push_f10_n10").force_reference_y_n == pytest.approx(-10.0)
+    assert load_scenario("hybrid_slide_high_f3").force_reference_y_n == pytest.approx(-3.0)
+    assert load_scenario("hybrid_slide_high_f2").force_reference_y_n == pytest.approx(-2.0)
+    assert load_scenario("hybrid_slide_low").force_reference_y_n == pytest.approx(-4.0)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_slow_approach_and_slide_of_one_metre(name):
+    """The reference crosses the wall face at <= 0.05 m/s (SPEC section 3); slides go 1 m along +x."""
+    s = load_scenario(name)
+    traj = s.trajectory()
+    ts = np.arange(0.0, s.duration_s, 0.002)
+    y = np.array([traj.sample(t)[0][1] for t in ts])
+    k = int(np.argmax(y >= WALL_Y))
+    assert y[k] >= WALL_Y
+    v = traj.sample(ts[k])[1][1]
+    assert 0.0 < v <= 0.05
+    push = s.phase_interval("push")
+    assert push[0] <= ts[k] <= push[1]
+    if s.task == "slide":
+        t0, t1 = s.phase_interval("slide")
+        assert traj.sample(t1 - 1e-6)[0][0] - traj.sample(t0)[0][0] == pytest.approx(1.0)
+    if s.controller == "hybrid":  # the y reference stays inside the contact switch's b = 0.15 m
+        assert np.all(y[(ts >= push[0]) & (ts < push[1])] - WALL_Y <= 0.15)
+
+
+def test_unknown_name_lists_the_valid_ones():
+    with pytest.raises(ConfigError) as e:
+        load_scenario("hybrid_push_nowhere")
+    msg = str(e.value)
+    assert "hybrid_push_nowhere" in msg
+    for name in EXPECTED:
+        assert name in msg
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(text)
+    return p
+
+
+GOOD = """/**:
+  ros__parameters:
+    scenario:
+      name: {name}
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 10.0
+      waypoints:
+        times: [0.0, 5.0]
+        positions: [{positions}]
+        yaws_deg: [0.0, 0.0]
+      force_steps:
+        times: [0.0]
+        forces: [0.0, -4.0, 0.0]
+      phases:
+        names: [approach, {phase}]
+        times: [0.0, 4.0]
+      overrides:
+        {override}
+"""
+
+
+def test_a_good_file_by_path(tmp_path):
+    p = _write(tmp_path, "mine", GOOD.format(name="mine", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push",
+                                                override="N: 8"))
+    s = load_scenario(p)
+    assert s.N == 8 and s.T_st is None and s.duration_s == 10.0
+
+
+@pytest.mark.parametrize("positions, phase, override, key", [
+    ("0, 0, 1.5,  0, 2.55", "push", "N: 8", "scenario.waypoints.positions"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "pushing", "N: 8", "scenario.phases.names[1]"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "N: 0", "scenario.overrides.N"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "horizon: 3", "scenario.overrides.horizon"),
+])
+def test_a_bad_field_is_named(tmp_path, positions, phase, override, key):
+    p = _write(tmp_path, "bad", GOOD.format(name="bad", positions=positions, phase=phase, override=override))
+    with pytest.raises(ConfigError) as e:
+        load_scenario(p)
+    assert e.value.key == key
+    assert key in str(e.value)
+
+
+def test_name_must_match_the_file(tmp_path):
+    p = _write(tmp_path, "other", GOOD.format(name="mine", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push",
+                                                 override="N: 8"))
+    with pytest.raises(ConfigError) as e:
+        load_scenario(p)
+    assert e.value.key == "scenario.name"
+
+
+def test_bad_controller_is_named(tmp_path):
+    text = GOOD.format(name="c", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push", override="N: 8")
+    p = _write(tmp_path, "c", text.replace("controller: hybrid", "controller: pid"))
+    with pytest.raises(ConfigError) as e:
+        load_scenario(p)
+    assert e.value.key == "scenario.controller"
+    assert "cascaded" in str(e.value)
+
+
+def test_apply_overrides():
+    from aphi_control.core.nmpc_config import load_nmpc
+
+    n = load_scenario("hybrid_push_f10_n10_tst005").apply_overrides(load_nmpc(controller="hybrid"))
+    assert (n.N, n.T_st) == (10, 0.05)
+    c = load_scenario("hybrid_slide_high_constrained").apply_overrides(load_nmpc(controller="hybrid"))
+    assert math.isclose(c.thrust_max_n, 6.1)

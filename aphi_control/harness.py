@@ -123,13 +123,12 @@ class ClosedLoop:
             est.predict(out.imu.t, out.imu.specific_force_body, out.imu.angular_rate_body)
         if out.mocap is not None:
             est.update_mocap(out.mocap.t_capture, out.mocap.p_world_body, out.mocap.q_world_body)
-        if out.ft is not None:
-            s = est.state()
-            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee,
-                                                   quat_to_matrix(s.q_world_body))
+        if out.ft is not None:  # the attitude of the latest estimate the controller used (<= T_s old)
+            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est)
 
     def _input_estimated(self, out) -> ControllerInput:
         s = self.estimator.state()
+        self._R_est = quat_to_matrix(s.q_world_body)
         f = self._ft_last.f_contact_surface if self._ft_last is not None else np.zeros(3)
         return controller_input_from_body(out.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
                                           f, self.o_be, valid=bool(s.valid))
@@ -146,6 +145,7 @@ class ClosedLoop:
         if self.feedback == "estimated":
             tr = out.truth
             self.estimator.initialize(out.t, tr.p_world_body, tr.q_world_body, tr.v_world_body)
+            self._R_est = quat_to_matrix(tr.q_world_body)
         wall0 = time.perf_counter()
         k = 0
         for k in range(K):

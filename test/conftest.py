@@ -1,5 +1,6 @@
-"""Shared fixtures.  Every test process gets its own ROS domain and a private compiled-code cache
-location is NOT used (the cache is content-addressed, sharing it is safe and saves compiles)."""
+"""Shared fixtures.  Every test process (each xdist worker) claims its own ROS domain, locked so
+parallel runs on the machine never cross-talk.  The compiled-code cache is shared: it is
+content-addressed and written atomically, so sharing is safe and saves compiles."""
 from __future__ import annotations
 
 import os
@@ -11,10 +12,12 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-_worker_index = int(_worker[2:]) if _worker.startswith("gw") and _worker[2:].isdigit() else 0
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + (os.getpid() % 50) * 2 + _worker_index % 2))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+if "ROS_DOMAIN_ID" not in os.environ:
+    from aphi_control.tools.ros_env import claim_domain_id
+
+    _DOMAIN = claim_domain_id()  # held (file lock) for the life of this test process
+    os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN.domain_id)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

@@ -1,0 +1,92 @@
+"""The admittance node: the outer loop of the cascaded controller (Eqs. 3.1-3.2, Section 3.2.1).
+
+For every period t_k it takes the desired horizon (maneuver, stamped t_k) and the measured contact
+force (ft_bridge, stamped t_k), advances the admittance M dp'' + D dp' + K dp = R_S f_c by T_s with
+that force and publishes the desired horizon with p, v, a modified by (dp, dp', dp'') (Eq. 2.27)
+on /aphi/admittance/reference, stamped t_k.  In lockstep the two inputs are joined on their stamps;
+in real-time mode the newest force is used when a desired horizon arrives.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from aphi_control import conversions as cv
+from aphi_control.core.admittance import Admittance
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.nmpc_config import admittance_from_params
+from aphi_control.core.trajectory import ReferenceHorizon
+from aphi_control.nodes import common as c
+
+
+class AdmittanceNode(c.AphiNode):
+    NAME = "admittance"
+    SECTIONS = ("admittance", "nmpc.T_s")
+    OWN_DEFAULTS = {"sim": {"mode": "lockstep"}}
+    OWNED = ("admittance",)
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        return dict(imp=admittance_from_params(params, src),
+                    T_s=Reader(params, src).section("nmpc").number("T_s", positive=True, hi=0.1),
+                    mode=self.sim_mode(params))
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.adm = Admittance(self.config["imp"])
+        self.lockstep = self.config["mode"] == "lockstep"
+        self.desired: dict[int, ReferenceHorizon] = {}
+        self.forces: dict[int, np.ndarray] = {}
+        self.last_force = np.zeros(3)
+        self.last_ns = -1
+        self.pub = self.publisher(MultiDOFJointTrajectory, c.REFERENCE)
+        self.subscription(MultiDOFJointTrajectory, c.DESIRED, self._on_desired)
+        self.subscription(WrenchStamped, c.CONTACT, self._on_force)
+
+    def _on_desired(self, msg) -> None:
+        try:
+            t_ns, ref = cv.horizon_from_msg(msg)
+        except ValueError as e:
+            self.get_logger().warning(f"rejected desired horizon: {e}", throttle_duration_sec=1.0)
+            return
+        self.desired[t_ns] = ref
+        self._try(t_ns)
+
+    def _on_force(self, msg) -> None:
+        try:
+            t_ns, f, _ = cv.wrench_from_msg(msg, cv.FRAME_SURFACE)
+        except ValueError as e:
+            self.get_logger().warning(f"rejected contact force: {e}", throttle_duration_sec=1.0)
+            return
+        self.forces[t_ns] = f
+        self.last_force = f
+        self._try(t_ns)
+
+    def _try(self, t_ns: int) -> None:
+        if t_ns <= self.last_ns or t_ns not in self.desired:
+            return
+        if self.lockstep:
+            if t_ns not in self.forces:
+                return
+            f = self.forces[t_ns]
+        else:
+            f = self.last_force
+        ref = self.desired.pop(t_ns)
+        for d in (self.desired, self.forces):
+            for k in [k for k in d if k <= t_ns]:
+                del d[k]
+        self.last_ns = t_ns
+        self.adm.update(f, self.config["T_s"])
+        p, v, a = self.adm.modify(ref.p_world_ee, ref.v_world_ee, ref.a_world_ee)
+        mod = ReferenceHorizon(ref.t0, ref.T_st, p, v, a, ref.eta, ref.omega_body, ref.omega_dot_body,
+                               ref.f_contact_surface)
+        self.pub.publish(cv.horizon_to_msg(t_ns, mod))
+
+
+def main(args=None):
+    return c.run_node(AdmittanceNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,254 @@
+"""What every aphi node shares: parameters from the config YAML, topic names and QoS, main().
+
+Parameters.  Each node declares the dotted names of the config sections it uses (``robot.mass``,
+``nmpc.T_s``, ...) with the packaged ``config/*.yaml`` values as defaults, so
+``--ros-args --params-file FILE`` overrides them.  The declared values are unflattened into the
+nested ``ros__parameters`` mapping and handed to the core's ``*_from_params`` (:meth:`AphiNode.build`),
+whose ConfigError names the key.  An override inside a declared section that the node does not know
+is an error too (a typo must not be ignored silently).  At runtime only the node's ``LIVE``
+prefixes may change; a change is re-validated by :meth:`build` on the would-be set and rejected with
+the reason, and every other parameter is rejected as read-only.
+"""
+from __future__ import annotations
+
+import array
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Mapping
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from aphi_control.core.config_reader import config_dir, flatten, unflatten
+from aphi_control.core.errors import AphiError, ConfigError
+from aphi_msgs_doc.contract import load_contract
+
+CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
+
+# Topic names (the contract test checks them against aphi_msgs_doc/topics.yaml).
+CLOCK = "/clock"
+IMU = "/aphi/sim/imu"
+MOCAP = "/aphi/sim/mocap/pose"
+FT_RAW = "/aphi/sim/ft/wrench"
+TRUTH_ODOM = "/aphi/sim/truth/odometry"
+TRUTH_WRENCH = "/aphi/sim/truth/contact_wrench"
+ROTOR_CMD = "/aphi/rotorcraft/command"
+ROTOR_MEAS = "/aphi/rotorcraft/measured"
+POM_ODOM = "/aphi/pom/odometry"
+POM_ACCEL = "/aphi/pom/accel"
+CONTACT = "/aphi/ft_bridge/contact_wrench"
+DESIRED = "/aphi/maneuver/desired"
+REFERENCE = "/aphi/admittance/reference"
+PREDICTION = "/aphi/nmpc/prediction"
+DIAGNOSTICS = "/diagnostics"
+
+MODES = ("lockstep", "realtime")
+SIM_DEFAULTS = {"sim": {"mode": "lockstep"}}
+
+_CONTRACT = load_contract()
+
+
+def qos(topic: str) -> QoSProfile:
+    """The publisher QoS of ``topic`` from topics.yaml."""
+    reliability, depth = _CONTRACT.qos(topic)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, durability=DurabilityPolicy.VOLATILE,
+                      reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable"
+                      else ReliabilityPolicy.BEST_EFFORT)
+
+
+def sub_qos(topic: str) -> QoSProfile:
+    """Subscriber QoS: reliable on reliable topics (lossless lockstep), best effort otherwise."""
+    return qos(topic)
+
+
+def packaged_defaults(node_name: str) -> dict:
+    """The merged ``ros__parameters`` of the packaged config files for ``node_name`` ('/**' + node)."""
+    merged: dict = {}
+    for fname in CONFIG_FILES:
+        p = Path(config_dir()) / fname
+        if not p.is_file():
+            continue
+        with open(p) as f:
+            doc = yaml.safe_load(f) or {}
+        for key in ("/**", node_name, f"/{node_name}"):
+            section = doc.get(key)
+            if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
+                _merge(merged, section["ros__parameters"])
+    return merged
+
+
+def _merge(dst: dict, src: Mapping) -> None:
+    for k, v in src.items():
+        if isinstance(v, Mapping):
+            _merge(dst.setdefault(k, {}), v)
+        else:
+            dst[k] = v
+
+
+def _select(nested: Mapping, prefix: str) -> dict:
+    """The flat parameters of ``nested`` under the dotted ``prefix`` (a section or one key)."""
+    flat = flatten(nested)
+    return {k: v for k, v in flat.items() if k == prefix or k.startswith(prefix + ".")}
+
+
+def _plain(value):
+    if isinstance(value, (array.array, tuple)):
+        return list(value)
+    if isinstance(value, list):
+        return list(value)
+    return value
+
+
+class AphiNode(Node):
+    """Base class: parameter declaration, validation and the live-change callback.
+
+    Subclasses set ``NAME``, ``SECTIONS`` (dotted prefixes read from the packaged config),
+    ``OWN_DEFAULTS`` (nested defaults of the node's own parameters), ``LIVE`` (prefixes that may
+    change at runtime) and implement :meth:`build` (nested params -> config, pure, raises
+    ConfigError) and optionally :meth:`apply_live`.
+    """
+
+    NAME = ""
+    SECTIONS: tuple = ()
+    OWN_DEFAULTS: Mapping = {}
+    LIVE: tuple = ()
+    OWNED: tuple = ()
+    """Top-level sections of OWN_DEFAULTS that only this node reads (unknown keys there are errors)."""
+    USE_SIM_TIME = True
+
+    def __init__(self, **kwargs) -> None:
+        overrides = list(kwargs.pop("parameter_overrides", []))
+        overrides.append(Parameter("use_sim_time", value=self.USE_SIM_TIME))
+        super().__init__(self.NAME, parameter_overrides=overrides, **kwargs)
+        self.finished = False
+        self.exit_code = 0
+        defaults = packaged_defaults(self.NAME)
+        flat: dict = {}
+        for prefix in self.SECTIONS:
+            sel = _select(defaults, prefix)
+            if not sel:
+                raise ConfigError(str(config_dir()), prefix, "<missing>", "a packaged default")
+            flat.update(sel)
+        flat.update(flatten(self.OWN_DEFAULTS))
+        owned = {p for p in self.SECTIONS if "." not in p} | set(self.OWNED)
+        for name in getattr(self, "_parameter_overrides", {}):
+            if name not in flat and name != "use_sim_time" and name.split(".")[0] in owned:
+                raise ConfigError(source(self.NAME), name, "<unknown>",
+                                  f"a known parameter (no such key in the '{name.split('.')[0]}' section)")
+        for name, value in flat.items():
+            self.declare_parameter(name, value, ParameterDescriptor(dynamic_typing=True))
+        self._flat = {n: _plain(self.get_parameter(n).value) for n in flat}
+        self.params = unflatten(self._flat)
+        self.config = self.build(self.params)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # ------------------------------------------------------------------ to override
+    def build(self, params: Mapping):
+        """Nested parameters -> the node's configuration (pure; raises ConfigError)."""
+        raise NotImplementedError
+
+    def apply_live(self, config) -> None:
+        """Take a validated configuration with changed LIVE parameters into use."""
+        self.config = config
+
+    # ------------------------------------------------------------------ helpers
+    def publisher(self, msg_type, topic: str):
+        """A publisher with the contract's QoS and no QoS-event handlers (each handler is one more
+        entity in every executor wait, which is what bounds the lockstep rate of an rclpy graph)."""
+        return self.create_publisher(msg_type, topic, qos(topic),
+                                     event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+
+    def subscription(self, msg_type, topic: str, callback):
+        """A subscription with the contract's QoS (see :meth:`publisher`)."""
+        return self.create_subscription(msg_type, topic, callback, sub_qos(topic),
+                                        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
+    def param(self, dotted: str):
+        return self._flat[dotted]
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        would = dict(self._flat)
+        for p in params:
+            if p.name == "use_sim_time":
+                if bool(p.value) != self.USE_SIM_TIME:
+                    return SetParametersResult(successful=False,
+                                               reason=f"use_sim_time is fixed to {self.USE_SIM_TIME} for {self.NAME}")
+                continue
+            if p.name not in would:
+                return SetParametersResult(successful=False, reason=f"unknown parameter '{p.name}'")
+            if not any(p.name == x or p.name.startswith(x + ".") for x in self.LIVE):
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{p.name}' is read-only at runtime; restart {self.NAME}")
+            would[p.name] = _plain(p.value)
+        try:
+            config = self.build(unflatten(would))
+        except (ConfigError, ValueError) as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        self._flat = would
+        self.params = unflatten(would)
+        self.apply_live(config)
+        return SetParametersResult(successful=True)
+
+    def sim_mode(self, params: Mapping) -> str:
+        from aphi_control.core.config_reader import Reader
+
+        return Reader(params, f"parameters of node '{self.NAME}'").section("sim").string("mode", choices=MODES)
+
+
+def source(node_name: str) -> str:
+    return f"parameters of node '{node_name}'"
+
+
+def make_executor():
+    """SingleThreadedExecutor, or rclpy's EventsExecutor (experimental in Jazzy, several times less
+    overhead per callback) when ``APHI_EXECUTOR=events``."""
+    if os.environ.get("APHI_EXECUTOR", "") == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run_node(cls, args=None) -> int:
+    """The Jazzy main(): init, construct, spin until done, clean up; exit 1 on bad parameters."""
+    rc = 0
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = cls()
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+        rc = node.exit_code
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, AphiError, ValueError, TypeError) as e:
+        print(f"[{cls.NAME}] error: invalid parameters: {e}", file=sys.stderr, flush=True)
+        rc = 1
+    except Exception as e:  # rcl errors (unparsable parameter file, ...)
+        print(f"[{cls.NAME}] error: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+        rc = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if rc:
+        sys.exit(rc)
+    return 0
+
+
+class WallTimer:
+    """Wall-clock helper (time.monotonic) for timeouts in lockstep mode."""
+
+    @staticmethod
+    def now() -> float:
+        return time.monotonic()

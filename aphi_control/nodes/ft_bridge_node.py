@@ -1,0 +1,126 @@
+"""The ft_bridge node: raw F/T wrench in F_E -> contact force in F_S (FtFilter), tare service.
+
+Each raw sample stamped t is rotated with the attitude of pom's odometry stamped at the last
+control instant before t (t_{k-1} for the samples of period k; the odometry of t = 0 for the very
+first one); in lockstep a sample waits until that odometry has arrived, so the result does not
+depend on arrival order.  In real-time mode the newest attitude is used.  The filtered contact
+force is published at every control instant t_k (the sample stamped t_k), frame ``surface``.
+Service /ft_bridge/tare (std_srvs/Trigger) starts a tare over ft_filter.tare_samples samples.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from std_srvs.srv import Trigger
+
+from aphi_control import conversions as cv
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
+from aphi_control.core.rotation import quat_to_matrix
+from aphi_control.nodes import common as c
+
+
+class FtBridgeNode(c.AphiNode):
+    NAME = "ft_bridge"
+    SECTIONS = ("ft_filter", "nmpc.T_s")
+    OWN_DEFAULTS = {"ft_bridge": {"diagnostics_every": 250}, "sim": {"mode": "lockstep"}}
+    OWNED = ("ft_bridge", "ft_filter")
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        r = Reader(params, src)
+        return dict(ft=ft_filter_params_from(params, src), T_s=r.section("nmpc").number("T_s", positive=True, hi=0.1),
+                    diagnostics_every=r.section("ft_bridge").integer("diagnostics_every", lo=1),
+                    mode=self.sim_mode(params))
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.filter = FtFilter(self.config["ft"])
+        self.period_ns = cv.sec_to_ns(self.config["T_s"])
+        self.lockstep = self.config["mode"] == "lockstep"
+        self.attitudes: deque = deque(maxlen=64)   # (stamp ns, R_world_body)
+        self.pending: deque = deque()              # raw samples waiting for their attitude
+        self.last = np.zeros(3)
+        self.last_torque = np.zeros(3)
+        self.published = 0
+        self.rejected_msgs = 0
+        self.pub = self.publisher(WrenchStamped, c.CONTACT)
+        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        self.subscription(Odometry, c.POM_ODOM, self._on_odom)
+        self.subscription(WrenchStamped, c.FT_RAW, self._on_raw)
+        self.create_service(Trigger, "/ft_bridge/tare", self._srv_tare)
+
+    def _srv_tare(self, request, response):
+        self.filter.tare()
+        response.success = True
+        response.message = f"taring over the next {self.config['ft'].tare_samples} samples"
+        return response
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            t_ns, _, q, _, _ = cv.odometry_from_msg(msg)
+        except ValueError as e:
+            self.get_logger().warning(f"rejected odometry: {e}", throttle_duration_sec=1.0)
+            return
+        self.attitudes.append((t_ns, quat_to_matrix(q)))
+        self._drain()
+
+    def _on_raw(self, msg: WrenchStamped) -> None:
+        try:
+            sample = cv.wrench_from_msg(msg, cv.FRAME_EE)
+        except ValueError as e:
+            # a malformed sample still counts as one (the filter holds the last good value)
+            self.rejected_msgs += 1
+            self.get_logger().warning(f"rejected raw wrench: {e}", throttle_duration_sec=1.0)
+            sample = (cv.stamp_to_ns(msg.header.stamp), np.full(3, np.nan), np.full(3, np.nan))
+        self.pending.append(sample)
+        self._drain()
+
+    def _attitude_for(self, t_ns: int):
+        if not self.attitudes:
+            return None
+        if not self.lockstep:
+            return self.attitudes[-1][1]
+        need = max(0, ((t_ns - 1) // self.period_ns) * self.period_ns) if t_ns > 0 else 0
+        if self.attitudes[-1][0] < need:
+            return None
+        for stamp, R in reversed(self.attitudes):
+            if stamp <= need:
+                return R
+        return self.attitudes[0][1]
+
+    def _drain(self) -> None:
+        while self.pending:
+            t_ns, f, tq = self.pending[0]
+            R = self._attitude_for(t_ns)
+            if R is None:
+                return
+            self.pending.popleft()
+            out = self.filter.process(t_ns * 1e-9, f, tq, R)
+            if out is not None:
+                self.last = out.f_contact_surface
+                self.last_torque = out.torque_ee
+            if t_ns % self.period_ns == 0:
+                self.pub.publish(cv.wrench_to_msg(t_ns, self.last, self.last_torque, cv.FRAME_SURFACE))
+                self.published += 1
+                if self.published % self.config["diagnostics_every"] == 1:
+                    f_ = self.filter
+                    values = dict(samples=f_.samples, rejected_nonfinite=f_.rejected_nonfinite,
+                                  rejected_spikes=f_.rejected_spikes, saturated_samples=f_.saturated_samples,
+                                  taring=f_.is_taring, rejected_msgs=self.rejected_msgs,
+                                  f_contact_n=float(np.linalg.norm(self.last)))
+                    level = "WARN" if f_.saturated_samples else "OK"
+                    self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: contact force", level,
+                                                                       "filtering", values)]))
+
+
+def main(args=None):
+    return c.run_node(FtBridgeNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""The maneuver node: scenario waypoints -> the reference horizon of N+1 points, every period.
+
+On every ``/clock`` tick t_k it publishes the horizon t_k + k T_st, k = 0..N, as a
+MultiDOFJointTrajectory stamped t_k (joint ``end_effector``: position, ZYX attitude with zero
+roll/pitch, velocity, acceleration; joint ``contact_force``: the force reference f_r in F_S per
+point, see aphi_control/conversions.py).  The task phase (approach, push, slide, retract, ...) is
+reported on /diagnostics when it changes.
+
+Parameters (flat arrays, so a scenario is one --params-file):
+``maneuver.times`` (s, strictly increasing), ``maneuver.positions`` (m, 3 per waypoint, end-effector
+in F_W), ``maneuver.yaws`` (rad, one per waypoint), ``maneuver.force_times`` (s),
+``maneuver.forces`` (N, 3 per step, F_S), ``maneuver.phase_times`` (s), ``maneuver.phase_names``.
+All may be changed at runtime (validated, the trajectory is rebuilt).
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from aphi_control import conversions as cv
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.errors import ConfigError
+from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
+from aphi_control.nodes import common as c
+
+DEFAULT_MANEUVER = {
+    "times": [0.0],
+    "positions": [0.0, 0.0, 1.5],
+    "yaws": [0.0],
+    "force_times": [0.0],
+    "forces": [0.0, 0.0, 0.0],
+    "phase_times": [0.0],
+    "phase_names": ["hover"],
+}
+
+
+def trajectory_from_params(params: Mapping, source: str = "<dict>") -> WaypointTrajectory:
+    """The ``maneuver`` section (flat arrays, see the module doc) -> WaypointTrajectory (pure)."""
+    r = Reader(params, source).section("maneuver")
+    times = r.vector("times")
+    n = len(times)
+    pos = r.vector("positions", 3 * n)
+    yaws = r.vector("yaws", n)
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise r.error("times", list(times), "strictly increasing times")
+    ft = r.vector("force_times")
+    forces = r.vector("forces", 3 * len(ft))
+    pt = r.vector("phase_times")
+    names = r.raw("phase_names")
+    if isinstance(names, str) or not isinstance(names, (list, tuple)) or len(names) != len(pt) \
+            or not all(isinstance(x, str) and x for x in names):
+        raise r.error("phase_names", names, f"a list of {len(pt)} non-empty names (one per phase_times entry)")
+    wps = [Waypoint(times[i], tuple(pos[3 * i:3 * i + 3]), yaws[i]) for i in range(n)]
+    steps = [(ft[i], tuple(forces[3 * i:3 * i + 3])) for i in range(len(ft))]
+    try:
+        return WaypointTrajectory(wps, steps, list(zip(pt, names)), source=source)
+    except ConfigError as e:
+        raise r.error("times", list(times), e.expected) from None
+
+
+class ManeuverNode(c.AphiNode):
+    NAME = "maneuver"
+    SECTIONS = ("nmpc.N", "nmpc.T_st")
+    OWN_DEFAULTS = {"maneuver": dict(DEFAULT_MANEUVER, diagnostics_every=250)}
+    OWNED = ("maneuver",)
+    LIVE = ("maneuver",)
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        n = Reader(params, src).section("nmpc")
+        return dict(trajectory=trajectory_from_params(params, src), N=n.integer("N", lo=1, hi=200),
+                    T_st=n.number("T_st", positive=True, hi=1.0),
+                    diagnostics_every=Reader(params, src).section("maneuver").integer("diagnostics_every", lo=1))
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.phase = None
+        self.ticks = 0
+        self._ref = None
+        self.pub = self.publisher(MultiDOFJointTrajectory, c.DESIRED)
+        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        self.subscription(Clock, c.CLOCK, self._on_clock)
+
+    def apply_live(self, config) -> None:
+        self.config = config
+        self._ref = None
+        self.get_logger().info("maneuver parameters changed: trajectory rebuilt")
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = cv.clock_from_msg(msg)
+        cfg = self.config
+        traj = cfg["trajectory"]
+        t = t_ns * 1e-9
+        self._ref = traj.horizon(t, cfg["N"], cfg["T_st"], self._ref)
+        self.pub.publish(cv.horizon_to_msg(t_ns, self._ref))
+        phase = traj.phase(t)
+        self.ticks += 1
+        if phase != self.phase or self.ticks % cfg["diagnostics_every"] == 0:
+            if phase != self.phase:
+                self.get_logger().info(f"t = {t:.3f} s: phase '{phase}'")
+            self.phase = phase
+            f = self._ref.f_contact_surface[0]
+            self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: phase", "OK", phase, dict(
+                phase=phase, t=t, end_time=traj.end_time, f_ref_x=f[0], f_ref_y=f[1], f_ref_z=f[2]))]))
+
+
+def main(args=None):
+    return c.run_node(ManeuverNode, args)
+
+
+if __name__ == "__main__":
+    main()

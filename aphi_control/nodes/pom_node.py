@@ -1,0 +1,171 @@
+"""The pom node (pom-genom3): the error-state Kalman filter on the 1 kHz IMU and the motion capture.
+
+Odometry (nav_msgs/Odometry, body, with covariances) and acceleration (AccelStamped) are published
+at every control instant t_k (IMU stamps that are multiples of T_s), stamped t_k, right after the
+IMU sample of t_k.  Motion capture is fused deterministically in lockstep: a pose delivered in the
+batch that ends at t_k (delivery = capture + sensors.mocap.latency) is applied once the IMU sample
+of t_k has been processed (through the filter's history rewind), so the result does not depend on
+the arrival order of the two topics.  In real-time mode poses are applied on arrival.
+
+Initialisation (``pom.init``): ``mocap`` (default) from the first motion-capture pose; ``given``
+from ``pom.initial_position`` (m, body CoM in F_W) and ``pom.initial_rpy_deg`` at the first IMU
+sample (used to test convergence from a wrong start).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import AccelStamped, PoseStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+from diagnostic_msgs.msg import DiagnosticArray
+
+from aphi_control import conversions as cv
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.estimator import Eskf, estimator_params_from
+from aphi_control.core.rotation import euler_to_quat
+from aphi_control.nodes import common as c
+
+
+class PomNode(c.AphiNode):
+    NAME = "pom"
+    SECTIONS = ("estimator", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep")
+    OWN_DEFAULTS = {"pom": {
+        "init": "mocap",                    # mocap | given
+        "initial_position": [0.0, 0.0, 0.0],
+        "initial_rpy_deg": [0.0, 0.0, 0.0],
+        "diagnostics_every": 250,           # periods
+    }, "sim": {"mode": "lockstep"}}
+    OWNED = ("pom", "estimator")
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        est = estimator_params_from(params, src)
+        r = Reader(params, src)
+        T_s = r.section("nmpc").number("T_s", positive=True, hi=0.1)
+        latency = r.section("sensors").section("mocap").number("latency", nonnegative=True, hi=0.5)
+        dt = r.section("contact").number("timestep", positive=True, hi=0.01)
+        p = r.section("pom")
+        return dict(est=est, T_s=T_s, latency=latency, dt=dt, init=p.string("init", choices=("mocap", "given")),
+                    p0=p.vector("initial_position", 3), rpy0=p.vector("initial_rpy_deg", 3, lo=-180, hi=180),
+                    diagnostics_every=p.integer("diagnostics_every", lo=1), mode=self.sim_mode(params))
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        cfg = self.config
+        self.eskf = Eskf(cfg["est"])
+        self.period_ns = cv.sec_to_ns(cfg["T_s"])
+        self.dt_ns = cv.sec_to_ns(cfg["dt"])
+        lat_ns = cv.sec_to_ns(cfg["latency"])
+        self.latency_ns = -(-lat_ns // self.dt_ns) * self.dt_ns  # rounded up to a physics step
+        self.lockstep = cfg["mode"] == "lockstep"
+        self.pending_imu: list = []
+        self.pending_mocap: list = []   # (closing instant ns, t_capture ns, p, q)
+        self.last_imu_ns = -1
+        self.last_pub_ns = -1
+        self.periods = 0
+        self.rejected_msgs = 0
+        self.pub_odom = self.publisher(Odometry, c.POM_ODOM)
+        self.pub_accel = self.publisher(AccelStamped, c.POM_ACCEL)
+        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        self.subscription(Imu, c.IMU, self._on_imu)
+        self.subscription(PoseStamped, c.MOCAP, self._on_mocap)
+
+    def _closing_instant(self, t_capture_ns: int) -> int:
+        t_del = t_capture_ns + self.latency_ns
+        return -(-t_del // self.period_ns) * self.period_ns
+
+    # ------------------------------------------------------------------ inputs
+    def _on_mocap(self, msg: PoseStamped) -> None:
+        try:
+            t_ns, p, q = cv.pose_from_msg(msg, cv.FRAME_WORLD)
+        except ValueError as e:
+            self.rejected_msgs += 1
+            self.get_logger().warning(f"rejected motion capture: {e}", throttle_duration_sec=1.0)
+            return
+        if not self.eskf.initialized:
+            if self.config["init"] != "mocap":
+                return
+            self.eskf.update_mocap(t_ns * 1e-9, p, q)  # initialises
+            self.last_imu_ns = t_ns
+            replay, self.pending_imu = self.pending_imu, []
+            for args in replay:
+                self._imu_sample(*args)
+            return
+        closing = self._closing_instant(t_ns)
+        if not self.lockstep or closing <= self.last_imu_ns:
+            self.eskf.update_mocap(t_ns * 1e-9, p, q)
+        else:
+            self.pending_mocap.append((closing, t_ns, p, q))
+
+    def _on_imu(self, msg: Imu) -> None:
+        try:
+            t_ns, f, w = cv.imu_from_msg(msg, cv.FRAME_BODY)
+        except ValueError as e:
+            self.rejected_msgs += 1
+            self.get_logger().warning(f"rejected IMU sample: {e}", throttle_duration_sec=1.0)
+            t_ns = cv.stamp_to_ns(msg.header.stamp)
+            f = w = None
+        if not self.eskf.initialized:
+            if self.config["init"] == "given" and f is not None:
+                q0 = euler_to_quat(np.radians(self.config["rpy0"]))
+                self.eskf.initialize(t_ns * 1e-9, self.config["p0"], q0)
+                self.last_imu_ns = t_ns
+            else:
+                self.pending_imu.append((t_ns, f, w))
+                del self.pending_imu[:-2000]
+                return
+        self._imu_sample(t_ns, f, w)
+
+    def _imu_sample(self, t_ns: int, f, w) -> None:
+        if f is not None and t_ns > self.last_imu_ns:
+            self.eskf.predict(t_ns * 1e-9, f, w)
+        self.last_imu_ns = max(self.last_imu_ns, t_ns)
+        if t_ns % self.period_ns == 0 and t_ns > self.last_pub_ns:
+            self._publish(t_ns)
+        if self.pending_mocap:
+            due = [m for m in self.pending_mocap if m[0] <= self.last_imu_ns]
+            if due:
+                self.pending_mocap = [m for m in self.pending_mocap if m[0] > self.last_imu_ns]
+                for _, tc, p, q in sorted(due, key=lambda m: m[1]):
+                    self.eskf.update_mocap(tc * 1e-9, p, q)
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, t_ns: int) -> None:
+        s = self.eskf.state()
+        P = s.covariance
+        pose_cov = np.zeros((6, 6))
+        pose_cov[:3, :3] = P[0:3, 0:3]
+        pose_cov[:3, 3:] = P[0:3, 6:9]
+        pose_cov[3:, :3] = P[6:9, 0:3]
+        pose_cov[3:, 3:] = P[6:9, 6:9]
+        twist_cov = np.zeros((6, 6))
+        twist_cov[:3, :3] = P[3:6, 3:6]
+        gn = self.config["est"].gyro_noise_radps
+        twist_cov[3:, 3:] = P[12:15, 12:15] + np.eye(3) * gn * gn
+        try:
+            self.pub_odom.publish(cv.odometry_to_msg(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
+                                                     s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1)))
+            self.pub_accel.publish(cv.accel_to_msg(t_ns, s.accel_world))
+        except ValueError as e:
+            self.get_logger().error(f"estimate not published: {e}", throttle_duration_sec=1.0)
+            return
+        self.last_pub_ns = t_ns
+        self.periods += 1
+        if self.periods % self.config["diagnostics_every"] == 1:
+            level = "OK" if s.valid else "WARN"
+            values = dict(valid=s.valid, mocap_age_s=s.mocap_age_s, position_std_m=math.sqrt(max(np.diag(P)[:3])),
+                          mocap_accepted=s.mocap_accepted, mocap_rejected_gate=s.mocap_rejected_gate,
+                          mocap_rejected_stale=s.mocap_rejected_stale, imu_rejected=s.imu_rejected,
+                          reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs)
+            self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level,
+                                                               "valid" if s.valid else "invalid", values)]))
+
+
+def main(args=None):
+    return c.run_node(PomNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""The rotorcraft node (rotorcraft-genom3 + the simulated ESCs): rotor commands in, measured speeds out.
+
+Per control period t_k (opened by ``/clock`` = t_k) the node takes the command stamped t_k, steps
+the :class:`~aphi_control.core.esc.EscModel` n = T_s / dt times and publishes the speed after each
+physics step as JointState stamped t_k + j dt (j = 1..n), which the simulator applies.  If no
+command for t_k arrives within ``rotorcraft.command_timeout`` wall seconds the last command is held
+(counted).  A non-finite command never reaches the ESC (the core keeps the previous one).
+
+States: ``running`` (tracking commands), ``starting`` (soft start: the command ramps from 0 to the
+idle speed w_min over robot.esc.soft_start_duration, commands ignored), ``stopped`` (disarmed,
+coasting), ``watchdog`` (the last command is older than ``rotorcraft.watchdog_timeout`` s of
+simulated time: the command ramps down to w_min over ``rotorcraft.ramp_down_duration``, then the
+rotors are disarmed; ERROR on /diagnostics; latched until /rotorcraft/start).
+Services: /rotorcraft/start and /rotorcraft/stop (std_srvs/Trigger).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock as Clock_, ClockType
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from aphi_control import conversions as cv
+from aphi_control.core.allocation import hover_thrusts
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.esc import EscModel
+from aphi_control.core.params import robot_from_params
+from aphi_control.nodes import common as c
+
+
+class RotorcraftNode(c.AphiNode):
+    NAME = "rotorcraft"
+    SECTIONS = ("robot", "nmpc.T_s", "contact.timestep")
+    OWN_DEFAULTS = {"rotorcraft": {
+        "start_armed": True,          # start running at the hover speeds (the simulation starts in hover)
+        "watchdog_timeout": 0.5,      # s (simulated): older commands trip the input watchdog
+        "ramp_down_duration": 1.0,    # s: watchdog ramp from the last command to w_min
+        "command_timeout": 2.0,       # wall s to wait for the command of an open period (then hold)
+        "first_command_timeout": 20.0,  # wall s to wait for the very first command (controller start-up)
+        "diagnostics_every": 25,      # periods
+    }, "sim": {"mode": "lockstep"}}
+    OWNED = ("rotorcraft",)
+    LIVE = ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration")
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        robot = robot_from_params(params, src)
+        r = Reader(params, src)
+        T_s = r.section("nmpc").number("T_s", positive=True, hi=0.1)
+        dt = r.section("contact").number("timestep", positive=True, hi=0.01)
+        if abs(T_s / dt - round(T_s / dt)) > 1e-9:
+            raise r.section("nmpc").error("T_s", T_s, f"a multiple of contact.timestep = {dt}")
+        q = r.section("rotorcraft")
+        return dict(robot=robot, T_s=T_s, dt=dt, start_armed=q.boolean("start_armed"),
+                    watchdog_timeout=q.number("watchdog_timeout", positive=True),
+                    ramp_down=q.number("ramp_down_duration", positive=True),
+                    command_timeout=q.number("command_timeout", positive=True),
+                    first_command_timeout=q.number("first_command_timeout", positive=True),
+                    diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params))
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        cfg = self.config
+        self.robot = cfg["robot"]
+        self.n = self.robot.rotors.count
+        self.names = cv.rotor_names(self.n)
+        self.esc = EscModel(self.robot)
+        self.w_min = self.robot.rotors.speed_min_hz
+        self.dt_ns = cv.sec_to_ns(cfg["dt"])
+        self.n_sub = int(round(cfg["T_s"] / cfg["dt"]))
+        self.period_ns = self.n_sub * self.dt_ns
+        hover = np.sqrt(hover_thrusts(self.robot) / self.robot.rotors.thrust_coefficient)
+        if cfg["start_armed"]:
+            self.esc.reset(hover, armed=True)
+            self.state = "running"
+            self.cmd = hover.copy()
+        else:
+            self.esc.reset(0.0, armed=False)
+            self.state = "stopped"
+            self.cmd = np.zeros(self.n)
+        self.last_cmd_ns = None      # stamp of the last command taken
+        self.t_start_ns = None       # first period seen
+        self.commands: dict[int, np.ndarray] = {}
+        self.open_ns = None          # period waiting for its command
+        self.open_wall = 0.0
+        self.next_ns = None          # the period to process next
+        self.ramp_t0 = 0
+        self.ramp_from = self.cmd.copy()
+        self.counters = dict(periods=0, commands=0, held_commands=0, rejected_commands=0, late_commands=0,
+                             watchdog_trips=0)
+        self.pub = self.publisher(JointState, c.ROTOR_MEAS)
+        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        self.subscription(JointState, c.ROTOR_CMD, self._on_command)
+        self.subscription(Clock, c.CLOCK, self._on_clock)
+        self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
+        self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
+        # one-shot wall-clock timeout of an open period (cancelled while not waiting: no wakeups)
+        self._timeout = self.create_timer(cfg["command_timeout"], self._on_wall_timer,
+                                          clock=Clock_(clock_type=ClockType.STEADY_TIME))
+        self._timeout.cancel()
+
+    # ------------------------------------------------------------------ services
+    def _srv_start(self, request, response):
+        if self.state == "running":
+            response.success, response.message = True, "already running"
+            return response
+        self.esc.arm()
+        self.state = "starting"
+        self.ramp_t0 = self.next_ns or 0
+        self.counters["commands_ignored_during_start"] = 0
+        response.success, response.message = True, f"soft start over {self.robot.esc.soft_start_duration_s} s"
+        self.get_logger().info(response.message)
+        return response
+
+    def _srv_stop(self, request, response):
+        self.esc.disarm()
+        self.state = "stopped"
+        response.success, response.message = True, "disarmed: rotors coasting down"
+        self.get_logger().info(response.message)
+        return response
+
+    # ------------------------------------------------------------------ inputs
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            t_ns, w = cv.rotor_speeds_from_msg(msg, self.n)
+        except ValueError as e:
+            self.counters["rejected_commands"] += 1
+            self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
+            return
+        if self.next_ns is not None and t_ns < self.next_ns:
+            self.counters["late_commands"] += 1
+            return
+        self.commands[t_ns] = w
+        if self.open_ns is not None and t_ns == self.open_ns:
+            self._process(self.open_ns)
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = cv.clock_from_msg(msg)
+        if self.t_start_ns is None:
+            self.t_start_ns = t_ns
+        if self.next_ns is not None and t_ns < self.next_ns:
+            return  # already processed (a command came before the clock)
+        self.open_ns, self.open_wall = t_ns, time.monotonic()
+        if t_ns in self.commands or self._stale(t_ns) or self.state != "running":
+            self._process(t_ns)
+        else:
+            self._timeout.reset()
+
+    def _on_wall_timer(self) -> None:
+        if (self.last_cmd_ns is None and self.state == "running" and self.open_ns is not None
+                and time.monotonic() - self.open_wall < self.config["first_command_timeout"]):
+            return  # keep waiting for the controller's first command (start-up is slow once)
+        self._timeout.cancel()
+        if self.open_ns is not None:
+            self.counters["held_commands"] += 1
+            self.get_logger().warning(f"no command for t = {self.open_ns * 1e-9:.3f} s within "
+                                      f"{time.monotonic() - self.open_wall:.3f} s: holding the last one",
+                                      throttle_duration_sec=1.0)
+            self._process(self.open_ns)
+
+    def _stale(self, t_ns: int) -> bool:
+        ref = self.last_cmd_ns if self.last_cmd_ns is not None else self.t_start_ns
+        return self.state == "running" and (t_ns - ref) * 1e-9 > self.config["watchdog_timeout"]
+
+    # ------------------------------------------------------------------ the period
+    def _process(self, t_ns: int) -> None:
+        self.open_ns = None
+        if not self._timeout.is_canceled():
+            self._timeout.cancel()
+        cmd = self.commands.pop(t_ns, None)
+        for k in [k for k in self.commands if k < t_ns]:
+            del self.commands[k]
+        if self.state == "running":
+            if cmd is not None:
+                self.cmd = cmd
+                self.last_cmd_ns = t_ns
+                self.counters["commands"] += 1
+            elif self._stale(t_ns):
+                self.state = "watchdog"
+                self.counters["watchdog_trips"] += 1
+                self.ramp_t0, self.ramp_from = t_ns, self.cmd.copy()
+                self.get_logger().error(f"input watchdog: last command {self._age(t_ns):.3f} s old; ramping down")
+                self._publish_diagnostics(t_ns)
+        if self.state == "watchdog":
+            s = min(1.0, (t_ns - self.ramp_t0) * 1e-9 / self.config["ramp_down"])
+            self.cmd = self.ramp_from + s * (np.full(self.n, self.w_min) - self.ramp_from)
+            if s >= 1.0 and self.esc.armed:
+                self.esc.disarm()
+        elif self.state == "starting":
+            s = min(1.0, (t_ns - self.ramp_t0) * 1e-9 / self.robot.esc.soft_start_duration_s)
+            self.cmd = np.full(self.n, s * self.w_min)
+            if s >= 1.0:
+                self.state = "running"
+                self.last_cmd_ns = t_ns
+        for j in range(1, self.n_sub + 1):
+            w = self.esc.step(self.cmd, self.config["dt"])
+            self.pub.publish(cv.rotor_speeds_to_msg(t_ns + j * self.dt_ns, w, self.names))
+        self.next_ns = t_ns + self.period_ns
+        self.counters["periods"] += 1
+        if self.counters["periods"] % self.config["diagnostics_every"] == 0:
+            self._publish_diagnostics(t_ns)
+
+    def _age(self, t_ns: int) -> float:
+        ref = self.last_cmd_ns if self.last_cmd_ns is not None else self.t_start_ns
+        return (t_ns - ref) * 1e-9
+
+    def _publish_diagnostics(self, t_ns: int) -> None:
+        if self.state == "watchdog":
+            level, text = "ERROR", f"input watchdog: no command for {self._age(t_ns):.3f} s, rotors ramped down"
+        elif self.state == "running":
+            level, text = "OK", "running"
+        else:
+            level, text = "WARN", self.state
+        values = dict(self.counters, state=self.state, armed=self.esc.armed,
+                      speed_min_hz=float(self.esc.speed_hz.min()), speed_max_hz=float(self.esc.speed_hz.max()),
+                      esc_rejected=self.esc.rejected_commands)
+        self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: esc", level, text, values)]))
+
+
+def main(args=None):
+    return c.run_node(RotorcraftNode, args)
+
+
+if __name__ == "__main__":
+    main()

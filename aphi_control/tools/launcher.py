@@ -1,0 +1,616 @@
+"""``aphi launch``: start the node graph of a scenario, one OS process per node.
+
+    aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
+                         [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
+
+Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
+the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
+console script next to the running Python (the venv).  Every node gets every file of config/
+and the scenario file as ``--params-file``, its name by remapping, ``use_sim_time:=true`` and
+the mode / seed overrides.  All processes share one private ROS domain (claimed from 1..101
+unless ``--domain-id`` is given) with loopback-only discovery.
+
+Output: each child's stdout / stderr line goes to the launcher's stdout / stderr prefixed with
+``[name] `` and to DIR/log/NAME.log; the launcher's own lines start with ``aphi: ``.
+DIR/launch.json holds the domain, the commands and, at the end, the status.  With recording on,
+``python -m aphi_control.tools.recorder`` writes DIR/run.mcap.
+
+The run ends at the scenario's duration in sim time (the launcher watches /clock), on Ctrl-C,
+or when a node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
+timeouts, and stops the recorder last so that it flushes everything.  Exit status: 0 when the
+scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock stalled
+(``aphi: node 'pom' exited with code -9``), 2 for usage errors.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from aphi_control.tools import ros_env
+
+PACKAGE = "aphi"
+NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")
+CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
+MODES = ("lockstep", "realtime")
+#: The overrides on the command line: the time mode goes to every node (those that do not
+#: declare it ignore it), the noise seed to the simulator, and use_sim_time:=true to every node
+#: but the simulator (it is the clock).
+MODE_PARAM = "sim.mode"
+SEED_PARAM = "sim.seed"
+CLOCK_OWNER = "simulator"
+RECORDER = "recorder"
+END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
+SCENARIO_PARAMS_FILE = "scenario_params.yaml"
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+ERR_NO_EXECUTABLE = ("no executable {name!r} of package {package!r}: not in <prefix>/lib/{package} "
+                     "of AMENT_PREFIX_PATH ({prefixes}) nor in {fallback}")
+ERR_NODE_EXIT = "node '{name}' exited with code {code}"
+ERR_NO_CLOCK = "no /clock after {wait:g} s: is the simulator running?"
+ERR_STALLED = "/clock stalled at t = {t:.3f} s for {wait:g} s"
+ERR_UNKNOWN_NODE = "unknown node {name!r}: the graph has {nodes}"
+
+
+class LaunchError(RuntimeError):
+    """A graph that cannot be started (missing executable, bad arguments)."""
+
+
+# --------------------------------------------------------------------------- commands
+
+def resolve_executable(name: str, package: str = PACKAGE, env: dict[str, str] | None = None,
+                       fallback_dir: str | Path | None = None) -> Path:
+    """The executable ``ros2 run package name`` would start, else the venv's console script.
+
+    ament: the first prefix of AMENT_PREFIX_PATH that registers ``package`` in its resource
+    index and has an executable ``<prefix>/lib/<package>/<name>``.  Fallback: ``name`` in
+    ``fallback_dir`` (default: the directory of ``sys.executable``, the venv's bin/).
+    """
+    env = os.environ if env is None else env
+    prefixes = [Path(p) for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for prefix in prefixes:
+        marker = prefix / "share" / "ament_index" / "resource_index" / "packages" / package
+        candidate = prefix / "lib" / package / name
+        if marker.is_file() and candidate.is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    bin_dir = Path(sys.executable).parent if fallback_dir is None else Path(fallback_dir)
+    candidate = bin_dir / name
+    if candidate.is_file() and os.access(candidate, os.X_OK):
+        return candidate
+    raise LaunchError(ERR_NO_EXECUTABLE.format(
+        name=name, package=package, prefixes=os.pathsep.join(map(str, prefixes)) or "empty",
+        fallback=bin_dir))
+
+
+def format_param(value: object) -> str:
+    """A Python value as a ``-p name:=value`` string (YAML as rcl parses it)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_param(v) for v in value) + "]"
+    return str(value)
+
+
+def node_command(name: str, executable: str | Path, param_files: list[Path],
+                 params: dict[str, object]) -> list[str]:
+    """``executable --ros-args -r __node:=name --params-file F ... -p k:=v ...``."""
+    cmd = [str(executable), "--ros-args", "-r", f"__node:={name}"]
+    for path in param_files:
+        cmd += ["--params-file", str(path)]
+    for key, value in params.items():
+        cmd += ["-p", f"{key}:={format_param(value)}"]
+    return cmd
+
+
+def config_files() -> list[Path]:
+    """The parameter files of config/ every node takes, in a fixed order."""
+    from aphi_control.core.config_reader import config_dir
+
+    directory = config_dir()
+    return [directory / f for f in CONFIG_FILES if (directory / f).is_file()]
+
+
+def scenario_parameters(sc) -> dict:
+    """The node parameters a scenario sets, as a ``/**: ros__parameters`` document.
+
+    The nodes read their own sections, not ``scenario``: the maneuver takes flat waypoint
+    arrays (yaw in rad), the NMPC its controller and the scenario's overrides, the simulator
+    the wall.  Every number is written as a float (rcl rejects mixed int/float lists).
+    """
+    maneuver = {
+        "times": [float(t) for t in sc.waypoint_times_s],
+        "positions": [float(x) for p in sc.waypoint_positions_m for x in p],
+        "yaws": [float(math.radians(y)) for y in sc.waypoint_yaws_deg],
+        "force_times": [float(t) for t, _ in sc.force_steps],
+        "forces": [float(x) for _, f in sc.force_steps for x in f],
+        "phase_times": [float(t) for t, _ in sc.phases],
+        "phase_names": [str(n) for _, n in sc.phases],
+    }
+    nmpc: dict[str, object] = {"controller": sc.controller}
+    if sc.N is not None:
+        nmpc["N"] = int(sc.N)
+    if sc.T_st is not None:
+        nmpc["T_st"] = float(sc.T_st)
+    if sc.thrust_max_n is not None:
+        nmpc["thrust_max"] = float(sc.thrust_max_n)
+    return {"/**": {"ros__parameters": {"maneuver": maneuver, "nmpc": nmpc,
+                                         "world": {"wall": sc.wall}}}}
+
+
+def node_params(name: str, *, mode: str, seed: int | None,
+                extra_params: dict[str, object] | None) -> dict[str, object]:
+    """The ``-p`` overrides of node ``name``."""
+    params: dict[str, object] = {}
+    if name != CLOCK_OWNER:
+        params["use_sim_time"] = True
+    params[MODE_PARAM] = mode
+    if seed is not None and name == CLOCK_OWNER:
+        params[SEED_PARAM] = int(seed)
+    params.update(extra_params or {})
+    return params
+
+
+@dataclass
+class ChildSpec:
+    """One process of the graph."""
+
+    name: str
+    cmd: list[str]
+    ready_marker: str | None = None
+    """A line fragment that says the process is ready (waited for before the next starts)."""
+
+
+def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
+                extra_params: dict[str, object] | None, mcap_path: Path | None) -> list[ChildSpec]:
+    """The recorder (if ``mcap_path``) then the nodes, as commands.
+
+    Parameter files: config/*.yaml, then ``scenario_files`` (later files win).
+    """
+    files = config_files() + [Path(f) for f in scenario_files]
+    specs = []
+    if mcap_path is not None:
+        from aphi_msgs_doc.contract import TOPICS_FILE
+
+        specs.append(ChildSpec(RECORDER, [sys.executable, "-m", "aphi_control.tools.recorder",
+                                          "--out", str(mcap_path), "--use-sim-time",
+                                          "--expect", str(TOPICS_FILE)],
+                               ready_marker="recorder: recording to"))
+    for name in nodes:
+        params = node_params(name, mode=mode, seed=seed, extra_params=extra_params)
+        specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
+    return specs
+
+
+# --------------------------------------------------------------------------- processes
+
+def _set_parent_death_signal() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+class _Output:
+    """Serialised, prefixed writing of child lines to the launcher's streams."""
+
+    def __init__(self, stdout, stderr, echo: bool) -> None:
+        self._streams = {"stdout": stdout, "stderr": stderr}
+        self._echo = echo
+        self._lock = threading.Lock()
+
+    def line(self, which: str, text: str) -> None:
+        if not self._echo:
+            return
+        with self._lock:
+            stream = self._streams[which]
+            stream.write(text if text.endswith("\n") else text + "\n")
+            stream.flush()
+
+    def say(self, text: str) -> None:
+        self.line("stderr", f"aphi: {text}")
+
+
+class Child:
+    """A started process with a reader thread on each of its output streams."""
+
+    def __init__(self, spec: ChildSpec, env: dict[str, str], log_dir: Path | None,
+                 output: _Output) -> None:
+        self.spec = spec
+        self.name = spec.name
+        self.ready = threading.Event()
+        self._log = open(log_dir / f"{spec.name}.log", "a", encoding="utf-8") if log_dir else None
+        self._log_lock = threading.Lock()
+        self._output = output
+        self.proc = subprocess.Popen(
+            spec.cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, process_group=0, preexec_fn=_set_parent_death_signal)
+        self._threads = [threading.Thread(target=self._read, args=(s, w), daemon=True)
+                         for s, w in ((self.proc.stdout, "stdout"), (self.proc.stderr, "stderr"))]
+        for t in self._threads:
+            t.start()
+
+    def _read(self, stream, which: str) -> None:
+        for raw in iter(stream.readline, b""):
+            text = raw.decode("utf-8", "replace").rstrip("\n")
+            if self.spec.ready_marker and self.spec.ready_marker in text:
+                self.ready.set()
+            line = f"[{self.name}] {text}"
+            if self._log is not None:
+                with self._log_lock:
+                    self._log.write(line + "\n")
+                    self._log.flush()
+            self._output.line(which, line)
+        stream.close()
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def cpu_seconds(self) -> float | None:
+        """User + system CPU time so far (Linux /proc), None once the process is gone."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def send(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def finish(self) -> None:
+        """Join the readers (after the process ended) and close the log."""
+        for t in self._threads:
+            t.join(timeout=2.0)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+
+def stop_children(children: list[Child], output: _Output, *, sigint_timeout: float = 5.0,
+                  sigterm_timeout: float = 3.0) -> None:
+    """SIGINT, wait, SIGTERM, wait, SIGKILL: the escalation of ``ros2 launch``."""
+    for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
+                         (signal.SIGKILL, 5.0)):
+        alive = [c for c in children if c.poll() is None]
+        if not alive:
+            return
+        if sig != signal.SIGINT:
+            output.say(f"{', '.join(repr(c.name) for c in alive)} still running: "
+                       f"sending {signal.Signals(sig).name}")
+        for c in alive:
+            c.send(sig)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and any(c.poll() is None for c in alive):
+            time.sleep(0.02)
+
+
+# --------------------------------------------------------------------------- the clock
+
+class _ClockWatch:
+    """A minimal rclpy node in the launcher that follows /clock."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        self._context = Context()
+        rclpy.init(context=self._context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self._node = rclpy.create_node("aphi_launch", context=self._context,
+                                       enable_rosout=False, start_parameter_services=False)
+        self.sim_time: float | None = None
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def _on_clock(self, msg) -> None:
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def spin(self, timeout: float) -> None:
+        self._executor.spin_once(timeout_sec=timeout)
+
+    def close(self) -> None:
+        self._executor.shutdown()
+        self._node.destroy_node()
+        self._context.try_shutdown()
+
+
+# --------------------------------------------------------------------------- supervision
+
+@dataclass
+class LaunchResult:
+    status: str
+    """'completed', 'interrupted' or 'failed'."""
+    exit_code: int
+    message: str = ""
+    failed_node: str | None = None
+    sim_time_s: float | None = None
+    wall_time_s: float = 0.0
+    """Wall time from the first process start to the end of the run (s)."""
+    clock_wall_time_s: float | None = None
+    """Wall time from the first /clock to the end of the run (s): the real-time factor's base."""
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    cpu_s: dict[str, float | None] = field(default_factory=dict)
+    """CPU seconds of each process, sampled when the run ended (before stopping)."""
+
+
+def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: float | None,
+              domain_id: int, log_dir: Path | None = None, echo: bool = True,
+              stdout=None, stderr=None, startup_timeout: float = 600.0,
+              stall_timeout: float = 60.0, ready_timeout: float = 15.0,
+              on_started=None) -> LaunchResult:
+    """Start ``specs`` in order, watch them, stop them; see the module docstring."""
+    output = _Output(stdout or sys.stdout, stderr or sys.stderr, echo)
+    state = {"interrupts": 0, "first": 0.0}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        # A second Ctrl-C kills everything; repeats within a second are one (a terminal, or
+        # a wrapper like timeout(1), may deliver the same interrupt twice).
+        now = time.monotonic()
+        if state["interrupts"] == 0:
+            state["first"] = now
+        elif now - state["first"] < 1.0:
+            return
+        state["interrupts"] += 1
+        if state["interrupts"] > 1:
+            for c in children:
+                c.send(signal.SIGKILL)
+
+    children: list[Child] = []
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = {}
+    if in_main:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
+    clock = _ClockWatch(domain_id) if until_sim_time is not None else None
+    t0 = time.monotonic()
+    result = LaunchResult("completed", EXIT_OK)
+    try:
+        for spec in specs:
+            if state["interrupts"]:
+                break
+            child = Child(spec, env, log_dir, output)
+            children.append(child)
+            if spec.ready_marker:
+                end = time.monotonic() + ready_timeout
+                while not child.ready.wait(0.05) and child.poll() is None:
+                    if time.monotonic() > end or state["interrupts"]:
+                        break
+        if on_started is not None:
+            on_started(children)
+        names = [c.name for c in children]
+        output.say(f"started {', '.join(names)} (ROS_DOMAIN_ID={domain_id})")
+        t_clock_change, last_clock, t_first_clock = time.monotonic(), None, None
+        while True:
+            if clock is not None:
+                clock.spin(0.05)
+            else:
+                time.sleep(0.05)
+            if state["interrupts"]:
+                result = LaunchResult("interrupted", EXIT_INTERRUPTED, "interrupted")
+                break
+            dead = next((c for c in children if c.poll() is not None), None)
+            if (dead is not None and dead.name == CLOCK_OWNER and dead.poll() == 0
+                    and clock is not None and clock.sim_time is not None
+                    and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
+                # the simulator ended the run itself (sim.duration) at the scenario's end
+                result = LaunchResult("completed", EXIT_OK,
+                                      f"scenario completed at t = {clock.sim_time:.3f} s")
+                break
+            if dead is not None:
+                result = LaunchResult("failed", EXIT_FAILED,
+                                      ERR_NODE_EXIT.format(name=dead.name, code=dead.poll()),
+                                      failed_node=dead.name)
+                break
+            if clock is None:
+                continue
+            now = time.monotonic()
+            if clock.sim_time != last_clock:
+                last_clock, t_clock_change = clock.sim_time, now
+                t_first_clock = now if t_first_clock is None else t_first_clock
+            if clock.sim_time is not None and clock.sim_time >= until_sim_time:
+                result = LaunchResult("completed", EXIT_OK,
+                                      f"scenario completed at t = {clock.sim_time:.3f} s")
+                break
+            if clock.sim_time is None and now - t0 > startup_timeout:
+                result = LaunchResult("failed", EXIT_FAILED,
+                                      ERR_NO_CLOCK.format(wait=startup_timeout))
+                break
+            if clock.sim_time is not None and now - t_clock_change > stall_timeout:
+                result = LaunchResult("failed", EXIT_FAILED,
+                                      ERR_STALLED.format(t=clock.sim_time, wait=stall_timeout))
+                break
+        if clock is not None and t_first_clock is not None:
+            result.clock_wall_time_s = time.monotonic() - t_first_clock
+        output.say(result.message + ": stopping")
+    finally:
+        cpu = {c.name: c.cpu_seconds() for c in children}
+        nodes = [c for c in children if c.name != RECORDER]
+        stop_children(nodes, output)
+        stop_children([c for c in children if c.name == RECORDER], output, sigint_timeout=20.0)
+        for c in children:
+            c.finish()
+        if clock is not None:
+            result.sim_time_s = clock.sim_time
+            clock.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    result.wall_time_s = time.monotonic() - t0
+    result.exit_codes = {c.name: c.poll() for c in children}
+    result.cpu_s = cpu
+    unclean = {n: rc for n, rc in result.exit_codes.items()
+               if rc not in (0, -signal.SIGINT, 128 + signal.SIGINT) and n != result.failed_node}
+    if unclean:
+        output.say("while stopping: " + ", ".join(
+            ERR_NODE_EXIT.format(name=n, code=rc) for n, rc in unclean.items()))
+    if result.status == "failed":
+        output.say(result.message)
+    return result
+
+
+# --------------------------------------------------------------------------- entry points
+
+def _parse_nodes(text: str | None) -> list[str]:
+    if not text:
+        return list(NODES)
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for n in names:
+        if n not in NODES:
+            raise LaunchError(ERR_UNKNOWN_NODE.format(name=n, nodes=", ".join(NODES)))
+    return names
+
+
+def _parse_param(text: str) -> tuple[str, object]:
+    import yaml
+
+    if ":=" not in text:
+        raise LaunchError(f"-p takes NAME:=VALUE, got {text!r}")
+    key, value = text.split(":=", 1)
+    return key, yaml.safe_load(value) if value else ""
+
+
+def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
+              mode: str = "lockstep", record: bool = True,
+              extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
+              domain_id: int | None = None, duration: float | None = None, echo: bool = True,
+              stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None
+              ) -> dict:
+    """Run ``scenario`` through the multi-process graph until its end; return what happened.
+
+    Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'), ``exit_code``,
+    ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None), ``log_dir``,
+    ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file), ``sim_time_s``,
+    ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first /clock),
+    ``real_time_factor`` (sim time / clock_wall_time_s), ``exit_codes`` and ``cpu_s`` (per process).
+    """
+    from aphi_control.experiments.scenario import load_scenario
+
+    if mode not in MODES:
+        raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
+    sc = load_scenario(scenario)
+    out = Path(out_dir)
+    log_dir = out / "log"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    mcap_path = out / "run.mcap" if record else None
+    if mcap_path is not None and mcap_path.exists():
+        mcap_path.unlink()
+    names = list(nodes) if nodes is not None else list(NODES)
+    seed = sc.seed if seed is None else int(seed)
+    import yaml
+
+    scenario_params = out / SCENARIO_PARAMS_FILE
+    scenario_params.write_text(
+        f"# Node parameters of scenario {sc.name} (written by aphi launch from {sc.source})\n"
+        + yaml.safe_dump(scenario_parameters(sc), sort_keys=False, default_flow_style=None))
+    specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
+                        extra_params=extra_params, mcap_path=mcap_path)
+    until = None
+    if "simulator" in names:
+        until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
+    with ros_env.claim_domain_id(domain_id) as claim:
+        env = ros_env.ros_env(claim.domain_id)
+        info = {"scenario": sc.name, "scenario_file": sc.source, "mode": mode, "seed": seed,
+                "domain_id": claim.domain_id, "until_sim_time_s": until,
+                "processes": {s.name: s.cmd for s in specs}, "status": "running"}
+        launch_json = out / "launch.json"
+        launch_json.write_text(json.dumps(info, indent=2) + "\n")
+
+        def started(children: list[Child]) -> None:
+            info["pids"] = {c.name: c.proc.pid for c in children}
+            launch_json.write_text(json.dumps(info, indent=2) + "\n")
+            if on_started is not None:
+                on_started(children)
+
+        res = supervise(specs, env, until_sim_time=until, domain_id=claim.domain_id,
+                        log_dir=log_dir, echo=echo, stall_timeout=stall_timeout,
+                        startup_timeout=startup_timeout, on_started=started)
+    rtf = (res.sim_time_s / res.clock_wall_time_s) if res.sim_time_s and res.clock_wall_time_s \
+        else None
+    summary = {
+        "status": res.status, "exit_code": res.exit_code, "message": res.message,
+        "failed_node": res.failed_node, "out_dir": str(out),
+        "mcap": str(mcap_path) if mcap_path is not None and mcap_path.exists() else None,
+        "log_dir": str(log_dir), "launch_json": str(launch_json), "domain_id": info["domain_id"],
+        "mode": mode, "seed": seed, "scenario": sc.source, "sim_time_s": res.sim_time_s,
+        "wall_time_s": res.wall_time_s, "clock_wall_time_s": res.clock_wall_time_s,
+        "real_time_factor": rtf, "exit_codes": res.exit_codes,
+        "cpu_s": res.cpu_s,
+    }
+    info.update({k: summary[k] for k in ("status", "exit_code", "message", "failed_node",
+                                          "sim_time_s", "wall_time_s", "clock_wall_time_s",
+                                          "real_time_factor",
+                                          "exit_codes", "cpu_s")})
+    launch_json.write_text(json.dumps(info, indent=2) + "\n")
+    return summary
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="aphi launch",
+                                description="start the node graph of a scenario, one process "
+                                            "per node")
+    p.add_argument("scenario", help="scenario name (config/scenarios/NAME.yaml) or YAML path")
+    p.add_argument("--out", default=None, help="output directory (default: out/launch/SCENARIO)")
+    p.add_argument("--mode", choices=MODES, default="lockstep")
+    p.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS domain (default: a free one in 1..101)")
+    p.add_argument("--no-record", action="store_true", help="do not write DIR/run.mcap")
+    p.add_argument("--nodes", default=None, help=f"comma-separated subset of {','.join(NODES)}")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after S seconds of sim time (default: the scenario's duration)")
+    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                   help="parameter override passed to every node")
+    p.add_argument("--stall-timeout", type=float, default=60.0,
+                   help="fail when /clock stops advancing for S wall seconds")
+    p.add_argument("--startup-timeout", type=float, default=600.0,
+                   help="fail when /clock has not started after S wall seconds")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from aphi_control.core.errors import ConfigError
+
+    try:
+        nodes = _parse_nodes(args.nodes)
+        extra = dict(_parse_param(t) for t in args.param)
+        out = args.out or str(Path("out") / "launch" / Path(args.scenario).stem)
+        summary = run_graph(args.scenario, out, args.seed, mode=args.mode,
+                            record=not args.no_record, extra_params=extra, nodes=nodes,
+                            domain_id=args.domain_id, duration=args.duration,
+                            stall_timeout=args.stall_timeout,
+                            startup_timeout=args.startup_timeout)
+    except (LaunchError, ConfigError, ValueError) as exc:
+        print(f"aphi: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if summary["real_time_factor"]:
+        print(f"aphi: {summary['sim_time_s']:.3f} s of sim time in "
+              f"{summary['clock_wall_time_s']:.1f} s (real-time factor "
+              f"{summary['real_time_factor']:.2f})", file=sys.stderr)
+    if summary["mcap"]:
+        print(f"aphi: recording in {summary['mcap']}", file=sys.stderr)
+    return summary["exit_code"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,361 @@
+"""Record every topic of the graph to an MCAP file (a stand-in for ``ros2 bag record -a -s mcap``).
+
+    python -m aphi_control.tools.recorder --out DIR/run.mcap [--domain-id N] [--use-sim-time]
+                                          [--include REGEX] [--exclude REGEX] [--expect TOPICS]
+
+Topics are discovered through the graph API every ``--discovery-period`` seconds and subscribed
+with the type the graph reports (and, with ``--expect aphi_msgs_doc/topics.yaml``, every
+documented topic at once, so that the first samples are not lost to discovery), in serialized
+form: the middleware hands over the CDR bytes (what ``rclpy.serialization.serialize_message``
+produces, up to the content of padding bytes), so nothing is decoded or re-encoded, and
+messages are taken in batches without an executor (see :class:`Recorder`).  The file follows the MCAP ``ros2`` profile as rosbag2_storage_mcap writes it:
+schema name ``pkg/msg/Type``, schema encoding ``ros2msg`` (the .msg text followed by every
+dependency, each after a line of 80 ``=`` and ``MSG: pkg/msg/Type``), message encoding ``cdr``.
+The schema text is built from the .msg files installed under ``<prefix>/share``, so
+``ros2 bag``, Foxglove and ``mcap_ros2.decoder`` can decode the file without the packages.
+
+Log times are the recorder's clock: sim time with ``--use-sim-time`` (0 before the first
+/clock), wall time otherwise.  SIGINT or SIGTERM stop the recording and finish the file.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import sys
+import time
+from pathlib import Path
+
+from aphi_control.tools import ros_env
+
+PRIMITIVE_TYPES = frozenset({
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+    "int32", "uint32", "int64", "uint64", "string", "wstring",
+})
+SCHEMA_DELIMITER = "=" * 80
+LIBRARY = "aphi recorder (mcap {mcap})"
+DEPTH = 1000  # keep-last depth of every recorder subscription
+DRAIN_LIMIT_S = 2.0  # wall seconds spent taking queued messages after the stop signal
+
+
+# --------------------------------------------------------------------------- schemas
+
+def _field_type_names(msg_text: str, package: str) -> list[str]:
+    """The non-primitive field types of a .msg text, as ``pkg/Type``, in order of appearance."""
+    names: list[str] = []
+    for raw in msg_text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        type_token = line.split()[0]
+        base = re.split(r"[\[<]", type_token, maxsplit=1)[0]
+        if base in PRIMITIVE_TYPES:
+            continue
+        parts = base.split("/")
+        if len(parts) == 1:
+            names.append(f"{package}/{parts[0]}")
+        else:
+            names.append(f"{parts[0]}/{parts[-1]}")
+    return names
+
+
+def message_definition(type_name: str, env: dict[str, str] | None = None) -> str:
+    """The complete ``ros2msg`` definition of ``type_name`` (e.g. ``'geometry_msgs/msg/Pose'``).
+
+    The type's own .msg text comes first; every type it depends on (recursively, each once,
+    depth-first) follows after the two-line delimiter rosbag2 uses.
+    """
+    pkg, kind, name = ros_env.split_type_name(type_name)
+    if kind != "msg":
+        raise ValueError(f"only message types have a ros2msg definition: {type_name!r}")
+
+    def text_of(p: str, n: str) -> str:
+        return ros_env.interface_file(p, "msg", n, env).read_text(encoding="utf-8")
+
+    top = text_of(pkg, name)
+    seen: set[str] = {f"{pkg}/{name}"}
+    order: list[tuple[str, str]] = []
+
+    def visit(text: str, package: str) -> None:
+        for dep in _field_type_names(text, package):
+            if dep in seen:
+                continue
+            seen.add(dep)
+            dep_pkg, dep_name = dep.split("/")
+            dep_text = text_of(dep_pkg, dep_name)
+            order.append((dep, dep_text))
+            visit(dep_text, dep_pkg)
+
+    visit(top, pkg)
+    pieces = [top.rstrip("\n")]
+    for dep, dep_text in order:
+        dep_pkg, dep_name = dep.split("/")
+        pieces.append(f"{SCHEMA_DELIMITER}\nMSG: {dep_pkg}/msg/{dep_name}\n{dep_text.rstrip()}")
+    return "\n".join(pieces) + "\n"
+
+
+# --------------------------------------------------------------------------- the file
+
+class McapFile:
+    """An MCAP file in the ros2 profile: one schema per type, one channel per topic.
+
+    No rclpy here: it takes CDR bytes, so it is usable (and tested) without a graph.
+    """
+
+    def __init__(self, path: str | Path, chunk_size: int = 1 << 20) -> None:
+        import mcap
+        from mcap.well_known import Profile
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = open(self.path, "wb")
+        self._writer = Writer(self._stream, chunk_size=chunk_size,
+                              compression=CompressionType.ZSTD)
+        self._writer.start(profile=Profile.ROS2,
+                           library=LIBRARY.format(mcap=getattr(mcap, "__version__", "?")))
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        self.message_count = 0
+        self._closed = False
+
+    def channel(self, topic: str, type_name: str) -> int:
+        """The channel id for ``topic`` (registering the schema and channel on first use)."""
+        from mcap.well_known import MessageEncoding, SchemaEncoding
+
+        if topic in self._channels:
+            return self._channels[topic]
+        pkg, _, name = ros_env.split_type_name(type_name)
+        full = f"{pkg}/msg/{name}"
+        if full not in self._schemas:
+            self._schemas[full] = self._writer.register_schema(
+                name=full, encoding=SchemaEncoding.ROS2,
+                data=message_definition(full).encode("utf-8"))
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding=MessageEncoding.CDR, schema_id=self._schemas[full])
+        self._channels[topic] = channel_id
+        self._sequence[channel_id] = 0
+        return channel_id
+
+    def write(self, channel_id: int, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        seq = self._sequence[channel_id]
+        self._sequence[channel_id] = seq + 1
+        self._writer.add_message(
+            channel_id=channel_id, log_time=log_time_ns, data=bytes(data),
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=seq)
+        self.message_count += 1
+
+    @property
+    def topics(self) -> list[str]:
+        return sorted(self._channels)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._writer.finish()
+            self._stream.close()
+
+
+# --------------------------------------------------------------------------- the recorder
+
+class Recorder:
+    """One rclpy node whose subscriptions are taken directly, in batches, into an McapFile.
+
+    Messages are not delivered through an executor: after each wait every subscription is
+    drained with ``take_message(raw=True)``, which costs a fraction of an executor callback
+    (the graph publishes some 5,000 messages per simulated second).  With ``use_sim_time``
+    the log time of a message is the last /clock taken before it (0 before the first).
+    """
+
+    def __init__(self, mcap_file: McapFile, *, include: str | None = None,
+                 exclude: str | None = None, use_sim_time: bool = False,
+                 expected: dict[str, tuple[str, bool]] | None = None, log=print) -> None:
+        import rclpy
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        self._rclpy = rclpy_implementation
+        self.file = mcap_file
+        self._log = log
+        self._include = re.compile(include) if include else None
+        self._exclude = re.compile(exclude) if exclude else None
+        self._use_sim_time = use_sim_time
+        self._sim_time_ns = 0
+        self.node = rclpy.create_node("recorder", enable_rosout=False,
+                                      start_parameter_services=False)
+        self._subs: list[tuple[object, int, bool]] = []  # (subscription, channel, is /clock)
+        self._topics: set[str] = set()
+        self._skipped: set[str] = set()
+        self._wait_set = None
+        for topic, (type_name, reliable) in (expected or {}).items():
+            if self._wanted(topic):
+                self._subscribe(topic, type_name, self._qos(reliable), "expected")
+
+    def _wanted(self, topic: str) -> bool:
+        if self._include and not self._include.search(topic):
+            return False
+        return not (self._exclude and self._exclude.search(topic))
+
+    @staticmethod
+    def _qos(reliable: bool):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        return QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE if reliable
+                          else ReliabilityPolicy.BEST_EFFORT)
+
+    def discover(self) -> None:
+        """Subscribe to every new topic that has a publisher (QoS matched to the publishers)."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._topics or topic in self._skipped or not self._wanted(topic):
+                continue
+            if not self.node.get_publishers_info_by_topic(topic):
+                continue  # subscribe once a publisher exists, so its QoS is known
+            if len(types) != 1:
+                self._log(f"recorder: skipping {topic}: more than one type {types}")
+                self._skipped.add(topic)
+                continue
+            self._subscribe(topic, types[0],
+                            ros_env.subscription_qos(self.node, topic, depth=DEPTH), "discovered")
+
+    def _subscribe(self, topic: str, type_name: str, qos, how: str) -> None:
+        try:
+            msg_type = ros_env.import_message_type(type_name)
+            channel_id = self.file.channel(topic, type_name)
+        except (ImportError, ValueError, FileNotFoundError) as exc:
+            self._log(f"recorder: skipping {topic} [{type_name}]: {exc}")
+            self._skipped.add(topic)
+            return
+        sub = self.node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
+        is_clock = topic == "/clock" and type_name.endswith("/Clock")
+        entry = (sub, channel_id, is_clock)
+        # /clock first, so that the messages of a batch get the latest sim time
+        self._subs.insert(0, entry) if is_clock else self._subs.append(entry)
+        self._topics.add(topic)
+        self._wait_set = None
+        self._log(f"recorder: + {topic} [{type_name}] ({how})")
+
+    def spin_once(self, timeout_s: float) -> int:
+        """Wait up to ``timeout_s`` for data, then take everything available; return the count."""
+        if not self._subs:
+            time.sleep(timeout_s)
+            return 0
+        if self._wait_set is None:
+            self._wait_set = self._rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0,
+                                                 self.node.context.handle)
+        ws = self._wait_set
+        ws.clear_entities()
+        for sub, _, _ in self._subs:
+            ws.add_subscription(sub.handle)
+        ws.wait(int(timeout_s * 1e9))
+        return self.take_all()
+
+    def take_all(self) -> int:
+        from rclpy.serialization import deserialize_message
+        from rosgraph_msgs.msg import Clock
+
+        n = 0
+        write = self.file.write
+        for sub, channel_id, is_clock in self._subs:
+            handle, msg_type = sub.handle, sub.msg_type
+            while True:
+                taken = handle.take_message(msg_type, True)
+                if taken is None:
+                    break
+                data = taken[0]
+                if is_clock and self._use_sim_time:
+                    c = deserialize_message(data, Clock).clock
+                    self._sim_time_ns = c.sec * 1_000_000_000 + c.nanosec
+                write(channel_id, data, self._sim_time_ns if self._use_sim_time
+                      else time.time_ns())
+                n += 1
+        return n
+
+    def close(self) -> None:
+        self._wait_set = None
+        self.node.destroy_node()
+
+
+def expected_topics(contract_file: str | Path) -> dict[str, tuple[str, bool]]:
+    """topic -> (type, reliable) of every topic of a topic contract (aphi_msgs_doc format)."""
+    from aphi_msgs_doc.contract import load_contract
+
+    return {name: (spec.type, spec.reliability == "reliable")
+            for name, spec in load_contract(contract_file).expected().items()}
+
+
+def record(out: str | Path, *, include: str | None = None, exclude: str | None = None,
+           use_sim_time: bool = False, discovery_period: float = 0.2,
+           duration: float | None = None, expect: str | Path | None = None) -> int:
+    """Record until SIGINT/SIGTERM (or ``duration`` wall seconds); return the message count.
+
+    ``expect``: a topic contract whose topics are subscribed at once, with their documented
+    type and reliability, so that nothing published from the first sample on is missed.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+
+    def log(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    mcap_file = McapFile(out)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    recorder = None
+    try:
+        expected = expected_topics(expect) if expect is not None else None
+        recorder = Recorder(mcap_file, include=include, exclude=exclude,
+                            use_sim_time=use_sim_time, expected=expected, log=log)
+        recorder.discover()
+        log(f"recorder: recording to {mcap_file.path}")
+        t_end = None if duration is None else time.monotonic() + duration
+        next_discovery = time.monotonic() + discovery_period
+        while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
+            recorder.spin_once(0.05)
+            if time.monotonic() >= next_discovery:
+                recorder.discover()
+                next_discovery = time.monotonic() + discovery_period
+        # Take what the middleware still holds (the launcher stops the nodes first).
+        drain_end = time.monotonic() + DRAIN_LIMIT_S
+        while time.monotonic() < drain_end and recorder.spin_once(0.1) > 0:
+            pass
+    finally:
+        mcap_file.close()
+        if recorder is not None:
+            recorder.close()
+        rclpy.try_shutdown()
+    log(f"recorder: wrote {mcap_file.message_count} messages on {len(mcap_file.topics)} "
+        f"topics to {mcap_file.path}")
+    return mcap_file.message_count
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="aphi-recorder", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", required=True, help="the .mcap file to write")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS domain (default: ROS_DOMAIN_ID)")
+    parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
+    parser.add_argument("--include", help="record only topics matching this regex")
+    parser.add_argument("--exclude", help="do not record topics matching this regex")
+    parser.add_argument("--discovery-period", type=float, default=0.2, help="seconds")
+    parser.add_argument("--duration", type=float, default=None, help="stop after S wall seconds")
+    parser.add_argument("--expect", default=None, metavar="TOPICS_YAML",
+                        help="subscribe to the topics of this contract from the start")
+    args = parser.parse_args(argv)
+    ros_env.apply_ros_env(args.domain_id)
+    record(args.out, include=args.include, exclude=args.exclude,
+           use_sim_time=args.use_sim_time, discovery_period=args.discovery_period,
+           duration=args.duration, expect=args.expect)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

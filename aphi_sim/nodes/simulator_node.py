@@ -1,0 +1,274 @@
+"""The simulator node: the MuJoCo core at 1 kHz, owner of /clock (see aphi_msgs_doc/README.md).
+
+Per control period T_s (n = T_s / dt physics steps) the node publishes, for the period just
+simulated, every IMU and F/T sample, any motion capture delivered, the ground truth of the last
+step and then ``/clock`` = t_k.  Rotor speeds come from the rotorcraft node as one JointState per
+physics step, stamped with the end of the step; the speed stamped t_k + j dt is applied over
+[t_k + (j-1) dt, t_k + j dt) (the core runs with ``use_esc=False``: the rotorcraft node is the ESC).
+
+Modes (``sim.mode``):
+- lockstep: period k+1 is simulated as soon as the speed stamped t_k + T_s has arrived (messages of
+  one writer arrive in order, so all n speeds of the period are there).  After
+  ``sim.lockstep_timeout`` wall seconds without it the missing speeds are held (the last one
+  applied) and the timeout is counted.
+- realtime: a wall timer steps every T_s / ``sim.real_time_factor``; speeds missing at the tick
+  are held and counted as deadline misses.
+
+``sim.rotor_input = hover`` applies the hover speeds open loop (no rotorcraft; estimator tests);
+the lockstep barrier is then pom's odometry stamped t_k.
+
+The node starts (publishes t = 0) once every lockstep topic of the contract has its documented
+endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``), plus ``sim.start_delay`` seconds.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from diagnostic_msgs.msg import DiagnosticArray
+
+from aphi_control import conversions as cv
+from aphi_control.core.config_reader import Reader
+from aphi_control.core.nmpc_config import CONTROLLERS
+from aphi_control.core.params import robot_from_params, sensors_from_params, world_from_params
+from aphi_control.nodes import common as c
+from aphi_msgs_doc.contract import load_contract
+
+FIRST_PERIOD_TIMEOUT_S = 30.0
+"""Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
+NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
+
+
+class SimulatorNode(c.AphiNode):
+    NAME = "simulator"
+    SECTIONS = ("robot", "sensors", "world", "contact", "nmpc.T_s", "nmpc.controller")
+    OWN_DEFAULTS = {"sim": {
+        "mode": "lockstep",
+        "seed": 0,
+        "duration": 0.0,            # s of simulated time; 0 = until stopped
+        "rotor_input": "measured",  # measured | hover
+        "lockstep_timeout": 5.0,    # wall s (backstop: the rotorcraft holds commands after its own timeout)
+        "real_time_factor": 1.0,
+        "start_delay": 0.5,         # wall s after the graph is complete
+        "wait_for_graph": True,
+        "graph_nodes": NODES,
+        "noiseless": False,
+        "diagnostics_every": 25,    # control periods
+    }}
+    OWNED = ("sim",)
+    USE_SIM_TIME = False  # the simulator is the clock; its stamps are the simulated time itself
+
+    def build(self, params):
+        src = c.source(self.NAME)
+        robot = robot_from_params(params, src)
+        sensors = sensors_from_params(params, src)
+        world = world_from_params(params, src)
+        n = Reader(params, src).section("nmpc")
+        T_s = n.number("T_s", positive=True, hi=0.1)
+        controller = n.string("controller", choices=CONTROLLERS)
+        s = Reader(params, src).section("sim")
+        cfg = dict(
+            robot=robot, sensors=sensors.noiseless() if s.boolean("noiseless") else sensors, world=world, T_s=T_s,
+            controller=controller, mode=s.string("mode", choices=c.MODES), seed=s.integer("seed", lo=0),
+            duration=s.number("duration", nonnegative=True), rotor_input=s.string("rotor_input", choices=("measured", "hover")),
+            lockstep_timeout=s.number("lockstep_timeout", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
+            start_delay=s.number("start_delay", nonnegative=True), wait_for_graph=s.boolean("wait_for_graph"),
+            graph_nodes=list(s.raw("graph_nodes")), diagnostics_every=s.integer("diagnostics_every", lo=1),
+        )
+        unknown = [x for x in cfg["graph_nodes"] if x not in NODES]
+        if unknown:
+            raise s.error("graph_nodes", cfg["graph_nodes"], f"node names from {NODES}")
+        steps = T_s / world.contact.timestep_s
+        if abs(steps - round(steps)) > 1e-9:
+            raise n.error("T_s", T_s, f"a multiple of contact.timestep = {world.contact.timestep_s}")
+        return cfg
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        from aphi_sim.core.simulator import Simulator
+
+        cfg = self.config
+        self.robot = cfg["robot"]
+        self.sim = Simulator(self.robot, cfg["world"], cfg["sensors"], seed=cfg["seed"], use_esc=False)
+        self.sim.reset(cfg["seed"])
+        self.dt_ns = cv.sec_to_ns(self.sim.dt)
+        self.n_sub = int(round(cfg["T_s"] / self.sim.dt))
+        self.period_ns = self.n_sub * self.dt_ns
+        self.n_rotors = self.robot.rotors.count
+        self.hover_speed = self.sim.hover_speed_hz.copy()
+        self.last_speed = self.hover_speed.copy()
+        self.mode = cfg["mode"]
+        s_imu, s_ft = cfg["sensors"].imu, cfg["sensors"].ft
+        self._imu_std = (s_imu.accel_noise_mps2, s_imu.gyro_noise_radps)
+        del s_ft
+        self.t_ns = 0                 # time of the state the last batch described
+        self.started = False
+        self.waiting_since = None     # wall time the last batch was published (lockstep)
+        self.speeds: dict[int, np.ndarray] = {}
+        self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0)
+        self._wall0 = None
+
+        self.pub_clock = self.publisher(Clock, c.CLOCK)
+        self.pub_imu = self.publisher(Imu, c.IMU)
+        self.pub_mocap = self.publisher(PoseStamped, c.MOCAP)
+        self.pub_ft = self.publisher(WrenchStamped, c.FT_RAW)
+        self.pub_truth = self.publisher(Odometry, c.TRUTH_ODOM)
+        self.pub_truth_w = self.publisher(WrenchStamped, c.TRUTH_WRENCH)
+        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        if cfg["rotor_input"] == "measured":
+            self.subscription(JointState, c.ROTOR_MEAS, self._on_speed)
+        elif self.mode == "lockstep":
+            self.subscription(Odometry, c.POM_ODOM, self._on_barrier_odom)
+        self._expected = self._expected_endpoints()
+        self._ready_at = None
+        self.create_timer(0.1, self._on_wall_timer)  # start gate and lockstep timeout (wall clock)
+        if self.mode == "realtime":
+            self.create_timer(cfg["T_s"] / cfg["rtf"], self._on_realtime_tick)
+        self.get_logger().info(f"MuJoCo at {1 / self.sim.dt:.0f} Hz, {self.n_sub} steps per period, mode {self.mode}, "
+                               f"rotor input {cfg['rotor_input']}, seed {cfg['seed']}")
+
+    # ------------------------------------------------------------------ start gate
+    def _expected_endpoints(self):
+        if not self.config["wait_for_graph"]:
+            return {}
+        nodes = set(self.config["graph_nodes"]) | {self.NAME}
+        exp = load_contract().expected({"nmpc.controller": self.config["controller"]}, nodes=nodes)
+        out = {}
+        for name, spec in exp.items():
+            if not spec.lockstep or not spec.publishers or not spec.subscribers:
+                continue
+            if self.config["rotor_input"] == "hover" and name == c.ROTOR_MEAS:
+                continue
+            out[name] = (spec.publishers, spec.subscribers)
+        return out
+
+    def _graph_complete(self) -> bool:
+        for topic, (pubs, subs) in self._expected.items():
+            have_p = {i.node_name for i in self.get_publishers_info_by_topic(topic)}
+            have_s = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            if not (pubs <= have_p and subs <= have_s):
+                return False
+        return True
+
+    def _on_wall_timer(self) -> None:
+        now = time.monotonic()
+        if not self.started:
+            if self._ready_at is None:
+                if self._graph_complete():
+                    self._ready_at = now + self.config["start_delay"]
+                return
+            if now >= self._ready_at:
+                self.started = True
+                self._wall0 = now
+                self.get_logger().info("graph complete: publishing t = 0")
+                self._publish_batch([self.sim.last_output])
+            return
+        timeout = self.config["lockstep_timeout"]
+        if self.counters["periods"] == 0:
+            timeout = max(timeout, FIRST_PERIOD_TIMEOUT_S)
+        if (self.mode == "lockstep" and self.waiting_since is not None and not self.finished
+                and now - self.waiting_since > timeout):
+            self.counters["lockstep_timeouts"] += 1
+            self._advance()
+
+    # ------------------------------------------------------------------ inputs
+    def _on_speed(self, msg: JointState) -> None:
+        try:
+            t_ns, w = cv.rotor_speeds_from_msg(msg, self.n_rotors)
+        except ValueError as e:
+            self.counters["rejected_speeds"] += 1
+            self.get_logger().warning(f"rejected rotor speeds: {e}", throttle_duration_sec=1.0)
+            return
+        if t_ns <= self.t_ns:
+            return  # late: that period was already simulated with held speeds
+        self.speeds[t_ns] = w
+        if self.mode == "lockstep" and self.started and t_ns == self.t_ns + self.period_ns:
+            self._advance()
+
+    def _on_barrier_odom(self, msg: Odometry) -> None:
+        if self.started and cv.stamp_to_ns(msg.header.stamp) == self.t_ns:
+            self._advance()
+
+    def _on_realtime_tick(self) -> None:
+        if self.started and not self.finished:
+            self._advance()
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self) -> None:
+        if self.finished:
+            return
+        outs = []
+        missing = 0
+        hover = self.config["rotor_input"] == "hover"
+        for j in range(1, self.n_sub + 1):
+            if hover:
+                w = self.hover_speed
+            else:
+                w = self.speeds.pop(self.t_ns + j * self.dt_ns, None)
+                if w is None:
+                    missing += 1
+                    w = self.last_speed
+            self.last_speed = w
+            outs.append(self.sim.step(w))
+        if missing:
+            self.counters["held_steps"] += missing
+            if self.mode == "realtime":
+                self.counters["deadline_misses"] += 1
+        self.t_ns += self.period_ns
+        for k in [k for k in self.speeds if k <= self.t_ns]:
+            del self.speeds[k]
+        self.counters["periods"] += 1
+        self._publish_batch(outs)
+
+    def _publish_batch(self, outs) -> None:
+        for out in outs:
+            if out.imu is not None:
+                self.pub_imu.publish(cv.imu_to_msg(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
+                                                   out.imu.angular_rate_body, cv.FRAME_BODY, *self._imu_std))
+            if out.mocap is not None:
+                self.pub_mocap.publish(cv.pose_to_msg(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
+                                                      out.mocap.q_world_body, cv.FRAME_WORLD))
+            if out.ft is not None:
+                self.pub_ft.publish(cv.wrench_to_msg(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
+                                                     cv.FRAME_EE))
+        last = outs[-1]
+        tr = last.truth
+        self.pub_truth.publish(cv.odometry_to_msg(self.t_ns, tr.p_world_body, tr.q_world_body, tr.v_world_body,
+                                                  tr.omega_body))
+        self.pub_truth_w.publish(cv.wrench_to_msg(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0), cv.FRAME_SURFACE))
+        if self.counters["periods"] % self.config["diagnostics_every"] == 0:
+            self._publish_diagnostics()
+        self.waiting_since = time.monotonic()
+        self.pub_clock.publish(cv.clock_to_msg(self.t_ns))
+        dur = self.config["duration"]
+        if dur > 0 and self.t_ns >= cv.sec_to_ns(dur):
+            self.finished = True
+            self.get_logger().info(f"scenario complete at t = {self.t_ns * 1e-9:.3f} s: {self.counters}, "
+                                   f"real-time factor {self.real_time_factor():.2f}")
+
+    def real_time_factor(self) -> float:
+        if self._wall0 is None:
+            return 0.0
+        wall = time.monotonic() - self._wall0
+        return self.t_ns * 1e-9 / wall if wall > 0 else 0.0
+
+    def _publish_diagnostics(self) -> None:
+        k = self.counters
+        level = "OK" if k["lockstep_timeouts"] == 0 and k["deadline_misses"] == 0 else "WARN"
+        values = dict(k, t=self.t_ns * 1e-9, real_time_factor=self.real_time_factor(),
+                      thrust_violations=self.sim.thrust_violations, contact_steps=self.sim.contact_steps,
+                      body_collision_steps=self.sim.body_collision_steps)
+        self.pub_diag.publish(cv.diagnostics_to_msg(self.t_ns, [(f"{self.NAME}: {self.mode}", level,
+                                                                 f"t = {self.t_ns * 1e-9:.3f} s", values)]))
+
+
+def main(args=None):
+    return c.run_node(SimulatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -17,6 +17,7 @@
       rate_bounds: frozen               # frozen: thrust-rate box at each stage's predicted gamma
       shift: interpolate                # warm start: interpolate by T_s / T_st | none
       fallback: hold                    # on QP failure / bad input: hold | second_control
+      contact_force_state: full         # f_c state: full (measured 3D force: the friction acts as a known disturbance) | normal
       restart_on_switch: true           # re-simulate the warm start with the new contact mode
       input_regularization: 1.0e-6      # weight on u = gamma_dot ((N/s)^-2)
       tiny_weight: 1.0e-6               # replaces the zero weights of Tables 5.1-5.3

@@ -127,6 +127,8 @@ class NmpcController:
         else:
             self.switch = None
         self.counters = ControllerCounters()
+        n_s = self.R_S @ np.array([0.0, 1.0, 0.0])
+        self._P_normal = self.R_S.T @ np.outer(n_s, n_s) @ self.R_S  # normal projector in F_S
         self._weights = self._weight_rows(nmpc)
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
@@ -178,7 +180,14 @@ class NmpcController:
         x[dyn.OMEGA] = inp.omega_body
         x[dyn.GAMMA] = self.gamma_cmd
         if self.nx == 21:
-            x[dyn.FC] = inp.f_contact_surface
+            if self.nmpc.contact_force_state == "normal":
+                # Section 2.4's contact model describes the normal force only.  Measured (truth,
+                # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
+                # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
+                # disturbance; 'normal' avoided the floor strike of the gamma_max = 6.1 N case.
+                x[dyn.FC] = self._P_normal @ inp.f_contact_surface
+            else:
+                x[dyn.FC] = inp.f_contact_surface
         if not np.isfinite(x).all() or not np.isfinite(inp.f_contact_surface).all():
             self.counters.nonfinite_inputs += 1
             return self._fallback(inp, STATUS_NONFINITE_INPUT, -1, 0, t0)

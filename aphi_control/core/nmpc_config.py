@@ -72,6 +72,9 @@ class NmpcParams:
     """Warm start: 'interpolate' (shift the previous solution by T_s / T_st) or 'none'."""
     fallback: str
     """On QP failure or bad input: 'hold' (zero-order hold) or 'second_control'."""
+    contact_force_state: str
+    """f_c fed to the impedance / hybrid models: 'normal' (its normal component, the part the
+    contact model of Section 2.4 describes) or 'full' (the measured 3D force)."""
     restart_on_switch: bool
     """On a contact-mode switch, re-simulate the warm start with the new model (gap-free)."""
     input_regularization: float
@@ -133,6 +136,7 @@ def nmpc_from_params(params: Mapping, source: str = "<dict>", controller: str | 
         rate_bounds=r.string("rate_bounds", choices=("frozen",)),
         shift=r.string("shift", choices=("interpolate", "none")),
         fallback=r.string("fallback", choices=("hold", "second_control")),
+        contact_force_state=r.string("contact_force_state", choices=("normal", "full")),
         restart_on_switch=r.boolean("restart_on_switch"),
         input_regularization=r.number("input_regularization", positive=True),
         tiny_weight=r.number("tiny_weight", nonnegative=True),

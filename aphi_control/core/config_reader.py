@@ -236,7 +236,10 @@ class Reader:
     def _check_number(self, name, value, positive, nonnegative, lo, hi) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(name, value, "a number")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond the float range (valid YAML, e.g. 10**400)
+            raise self.error(name, value, "a finite number") from None
         if not math.isfinite(x):
             raise self.error(name, value, "a finite number")
         if positive and not x > 0.0:

@@ -1,0 +1,552 @@
+"""Safety layer of the control stack: estimate supervisor, rotor-failure detector, input watchdog.
+
+Pure numpy, no rclpy: the same objects run in-process (``aphi faults``) and inside the nodes.
+
+:class:`SafetySupervisor` wraps any controller with the ``step(inp, ref)`` / ``counters`` /
+``reset`` interface of :class:`~aphi_control.core.controllers.NmpcController` (issue 6, item 4):
+
+- *fresh* estimate: ``now - inp.t <= max_estimate_age_s`` (20 ms); *good*: fresh, flagged valid
+  and finite.  ``now`` is the time the step is computed for: the ``now`` argument, else the
+  ``clock`` callable, else the supervisor's own clock (the previous ``now`` plus
+  ``control_period_s``; the first step starts it at ``inp.t``).
+- mode ``nominal``: good estimates go to the wrapped controller unchanged.
+- mode ``hold``: a stale, invalid or non-finite estimate: the last command is repeated
+  (zero-order hold, u = 0, the wrapped controller is not called).  A good estimate within
+  ``hold_time_s`` returns to ``nominal``.
+- mode ``safe_retract`` (latched until :meth:`SafetySupervisor.reset`, like a flight stack's
+  failsafe): entered when the estimate stayed bad for ``hold_time_s``, or at once on
+  :meth:`SafetySupervisor.notify_rotor_failure`.  The reference is replaced by a retract-and-hover
+  horizon: from the last good end-effector position, a rest-to-rest quintic over
+  ``retract_time_s`` to ``retract_distance_m`` along -y_S (away from the wall), then hover there;
+  force reference 0, yaw held.  The controller is fed the current estimate when it is fresh and
+  finite, even if flagged invalid (an IMU-bridged estimate during a motion-capture dropout drifts
+  by < 1 mm in 0.5 s, see :mod:`~aphi_control.core.estimator`).  When the estimate is stale (no
+  IMU: the estimate is frozen) or non-finite, the last command is held instead: a retract run
+  open-loop on a frozen state would accelerate away without bound.  Leaving a dead estimator is
+  the graph's job (pom's rate watchdog, rotorcraft's input watchdog).
+- every command: a non-finite (or wrongly shaped) rotor-speed command is replaced by the last
+  finite one and counted; the wrapped controller's thrust state is set back to the last finite
+  thrust command so the next step starts from a finite state.  A non-finite command never leaves
+  the supervisor.
+
+:class:`RotorFailureDetector` runs the ESC model on the commanded speeds and compares it with the
+measured speeds (one rotor stuck or off: issue 6, item 1).  :class:`InputWatchdog` is the
+rotorcraft's input watchdog (commands older than 0.5 s: ramp to idle over 1 s, then stop).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from aphi_control.core.errors import ConfigError
+from aphi_control.core.esc import EscModel
+from aphi_control.core.params import RobotParams
+from aphi_control.core.state import ControllerInput
+from aphi_control.core.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
+
+MODE_NOMINAL = "nominal"
+MODE_HOLD = "hold"
+MODE_SAFE_RETRACT = "safe_retract"
+MODES = (MODE_NOMINAL, MODE_HOLD, MODE_SAFE_RETRACT)
+
+STATUS_HOLD_STALE = "hold_stale_estimate"
+STATUS_HOLD_INVALID = "hold_invalid_estimate"
+STATUS_HOLD_NONFINITE = "hold_nonfinite_estimate"
+STATUS_COMMAND_BLOCKED = "nonfinite_command_blocked"
+
+_TIME_TOL = 1e-9
+
+
+def _check(source: str, key: str, value, ok: bool, expected: str) -> None:
+    if not ok:
+        raise ConfigError(source, key, value, expected)
+
+
+def _finite_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+# --------------------------------------------------------------------------- supervisor
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Thresholds and the safe behaviour of :class:`SafetySupervisor` (validated on construction)."""
+
+    max_estimate_age_s: float = 0.02
+    """An estimate older than this (``now - inp.t``) is stale (s); issue 6: 20 ms."""
+    hold_time_s: float = 0.1
+    """How long the last command is held on bad estimates before the safe retract (s)."""
+    retract_distance_m: float = 0.3
+    """Distance of the retract along -y_S from the last good end-effector position (m)."""
+    retract_time_s: float = 2.0
+    """Duration of the rest-to-rest retract (s); 0.3 m in 2 s peaks at 0.28 m/s."""
+    surface_normal_world: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """y_S in F_W, pointing into the wall (unit length after normalisation); the retract goes along -y_S."""
+    control_period_s: float = 0.004
+    """Step period of the supervisor's own clock, used when neither ``now`` nor a clock is given (s)."""
+    source: str = field(default="SafetyParams", compare=False)
+    """Where the values came from (for error messages)."""
+
+    def __post_init__(self) -> None:
+        s = self.source
+        for key in ("max_estimate_age_s", "hold_time_s", "retract_distance_m", "retract_time_s",
+                    "control_period_s"):
+            v = getattr(self, key)
+            _check(s, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+        _check(s, "retract_distance_m", self.retract_distance_m, self.retract_distance_m <= 5.0,
+               "a distance <= 5 m")
+        n = self.surface_normal_world
+        ok = (isinstance(n, (tuple, list)) and len(n) == 3 and all(_finite_number(x) for x in n)
+              and math.sqrt(sum(float(x) ** 2 for x in n)) > 1e-6)
+        _check(s, "surface_normal_world", n, ok, "3 finite numbers, not all zero")
+
+    @property
+    def retract_direction_world(self) -> np.ndarray:
+        """-y_S in F_W, unit (3,)."""
+        n = np.asarray(self.surface_normal_world, dtype=float)
+        return -n / np.linalg.norm(n)
+
+
+@dataclass
+class SafetyCounters:
+    """Supervisor events since construction / reset (control steps unless stated)."""
+
+    stale_estimates: int = 0
+    """Steps with an estimate older than ``max_estimate_age_s``."""
+    invalid_estimates: int = 0
+    """Steps with an estimate flagged invalid or non-finite."""
+    held_commands: int = 0
+    """Steps that repeated the last command instead of calling the controller."""
+    safe_mode_entries: int = 0
+    """Entries into ``safe_retract``."""
+    rotor_failures: int = 0
+    """Rotor failures reported through :meth:`SafetySupervisor.notify_rotor_failure`."""
+    nonfinite_commands_blocked: int = 0
+    """Non-finite commands replaced by the last finite one."""
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class SupervisedCounters:
+    """The wrapped controller's counters and the supervisor's, read as one object."""
+
+    def __init__(self, own: SafetyCounters, inner) -> None:
+        self._own = own
+        self._inner = inner
+
+    def __getattr__(self, name):
+        own = self.__dict__.get("_own")
+        if own is not None and hasattr(own, name):
+            return getattr(own, name)
+        return getattr(self.__dict__["_inner"], name)
+
+    def as_dict(self) -> dict:
+        inner = self._inner.as_dict() if self._inner is not None else {}
+        return {**inner, **self._own.as_dict()}
+
+
+def innermost(controller):
+    """Follow ``.inner`` down to the last object that has none (the NMPC, owner of ``gamma_cmd``).
+
+    Wrappers (cascaded controller, fault injector, this supervisor) all expose ``.inner``."""
+    c = controller
+    for _ in range(16):
+        nxt = c.__dict__.get("inner") if "inner" in getattr(c, "__dict__", {}) else None
+        if nxt is None and isinstance(getattr(type(c), "inner", None), property):
+            nxt = getattr(c, "inner")
+        if nxt is None or nxt is c:
+            return c
+        c = nxt
+    return c
+
+
+class SafetySupervisor:
+    """Estimate supervisor and command guard around a controller (see the module doc).
+
+    Parameters
+    ----------
+    controller
+        Any object with ``step(inp, ref) -> StepResult``, ``counters`` and ``reset``.
+    params : SafetyParams, optional
+        Thresholds and the retract (defaults: 20 ms, 0.1 s hold, 0.3 m in 2 s along -y_W).
+    clock : callable, optional
+        ``clock() -> now`` (s), used when :meth:`step` gets no ``now``.
+    initial_command_hz : array (n,), optional
+        Command held before the first finite command; default the wrapped NMPC's initial thrust
+        command converted to speed (hover).
+    """
+
+    def __init__(self, controller, params: SafetyParams | None = None, *,
+                 clock: Callable[[], float] | None = None, initial_command_hz=None) -> None:
+        self.controller = controller
+        self.params = params if params is not None else SafetyParams()
+        self.clock = clock
+        self.safety_counters = SafetyCounters()
+        self._initial_command_arg = initial_command_hz
+        self._initial_command = self._initial_speed(initial_command_hz)
+        self._clear_state()
+
+    # ------------------------------------------------------------------ interface
+
+    @property
+    def inner(self):
+        """The wrapped NMPC (owner of ``gamma_cmd``): what the harness reads the command from."""
+        return innermost(self.controller)
+
+    @property
+    def gamma_cmd(self) -> np.ndarray:
+        return self.inner.gamma_cmd
+
+    @property
+    def counters(self) -> SupervisedCounters:
+        return SupervisedCounters(self.safety_counters, getattr(self.controller, "counters", None))
+
+    @property
+    def _ref(self) -> ReferenceHorizon | None:
+        """The reference the controller actually used (the harness logs it)."""
+        inner_ref = getattr(self.controller, "_ref", None)
+        return inner_ref if inner_ref is not None else self._used_ref
+
+    @property
+    def retract_horizon_source(self) -> WaypointTrajectory | None:
+        """The retract trajectory of the current safe mode (None outside it)."""
+        return self._retract
+
+    def reset(self, gamma_n=None) -> None:
+        """Reset the wrapped controller, the counters and the mode (leaves ``safe_retract``)."""
+        self.controller.reset(gamma_n)
+        self.safety_counters = SafetyCounters()
+        self._initial_command = self._initial_speed(self._initial_command_arg if gamma_n is None else None)
+        self._clear_state()
+
+    def notify_rotor_failure(self, t: float, rotor: int | None = None) -> None:
+        """A rotor failure was detected at ``t`` (s): go to ``safe_retract`` now."""
+        self.safety_counters.rotor_failures += 1
+        self.failed_rotor = rotor
+        if self.mode != MODE_SAFE_RETRACT:
+            self._enter_safe(float(t), None)
+
+    # ------------------------------------------------------------------ the step
+
+    def step(self, inp: ControllerInput, ref: ReferenceHorizon, now: float | None = None):
+        """One supervised control step; returns the (possibly replaced) StepResult."""
+        now = self._now(inp, now)
+        age = now - float(inp.t)
+        fresh = math.isfinite(age) and age <= self.params.max_estimate_age_s + _TIME_TOL
+        finite = inp.is_finite()
+        valid = bool(inp.valid) and finite
+        c = self.safety_counters
+        if not fresh:
+            c.stale_estimates += 1
+        if not valid:
+            c.invalid_estimates += 1
+        self.last_estimate_age_s = age
+        good = fresh and valid
+        if good:
+            self._last_good = inp
+        status = STATUS_HOLD_STALE if not fresh else (STATUS_HOLD_INVALID if finite else STATUS_HOLD_NONFINITE)
+
+        if self.mode == MODE_SAFE_RETRACT:
+            if fresh and finite:
+                return self._run(inp, self._retract_horizon(now, ref))
+            return self._hold(inp, status)
+        if good:
+            self.mode = MODE_NOMINAL
+            self._t_bad = None
+            self._used_ref = None
+            return self._run(inp, ref)
+        if self._t_bad is None:
+            self._t_bad = now
+            self.t_first_bad = now if self.t_first_bad is None else self.t_first_bad
+        if now - self._t_bad >= self.params.hold_time_s - _TIME_TOL:
+            self._enter_safe(now, inp)
+            if fresh and finite:
+                return self._run(inp, self._retract_horizon(now, ref))
+            return self._hold(inp, status)
+        self.mode = MODE_HOLD
+        return self._hold(inp, status)
+
+    # ------------------------------------------------------------------ internals
+
+    def _clear_state(self) -> None:
+        self.mode = MODE_NOMINAL
+        self._t_bad: float | None = None
+        self._now_prev: float | None = None
+        self._last_good: ControllerInput | None = None
+        self._last_result = None
+        self._last_command = self._initial_command.copy()
+        inner = self.inner
+        g = getattr(inner, "gamma_cmd", None)
+        self._last_gamma = np.array(g, dtype=float) if g is not None else np.full(self._initial_command.shape, np.nan)
+        self._retract: WaypointTrajectory | None = None
+        self._retract_ref: ReferenceHorizon | None = None
+        self._used_ref: ReferenceHorizon | None = None
+        self.t_safe_entry: float | None = None
+        self.t_first_bad: float | None = None
+        self.failed_rotor: int | None = None
+        self.last_estimate_age_s = 0.0
+
+    def _initial_speed(self, initial_command_hz) -> np.ndarray:
+        if initial_command_hz is not None:
+            w = np.asarray(initial_command_hz, dtype=float).reshape(-1)
+        else:
+            inner = innermost(self.controller)
+            g, robot = getattr(inner, "gamma_cmd", None), getattr(inner, "robot", None)
+            if g is None or robot is None:
+                raise ConfigError("SafetySupervisor", "initial_command_hz", None,
+                                  "a command (the wrapped controller has no gamma_cmd / robot to derive it)")
+            w = np.sqrt(np.maximum(np.asarray(g, dtype=float), 0.0) / robot.rotors.thrust_coefficient)
+        if w.size == 0 or not np.isfinite(w).all() or (w < 0.0).any():
+            raise ConfigError("SafetySupervisor", "initial_command_hz", w.tolist(), "finite speeds >= 0 Hz")
+        return w
+
+    def _now(self, inp: ControllerInput, now: float | None) -> float:
+        if now is None and self.clock is not None:
+            now = self.clock()
+        if now is None:
+            now = float(inp.t) if self._now_prev is None else self._now_prev + self.params.control_period_s
+        now = float(now)
+        if not math.isfinite(now):  # a broken clock: keep counting on our own
+            now = (self._now_prev + self.params.control_period_s) if self._now_prev is not None else 0.0
+        self._now_prev = now
+        return now
+
+    def _enter_safe(self, now: float, inp: ControllerInput | None) -> None:
+        self.mode = MODE_SAFE_RETRACT
+        self.safety_counters.safe_mode_entries += 1
+        self.t_safe_entry = now
+        src = self._last_good if self._last_good is not None else inp
+        if src is not None and np.isfinite(src.p_world_ee).all():
+            p0 = np.array(src.p_world_ee, dtype=float)
+            yaw = float(src.eta[2]) if np.isfinite(src.eta[2]) else 0.0
+        else:  # nothing finite was ever seen: retract from the first point of the last reference
+            p0, yaw = None, 0.0
+        self._retract_p0, self._retract_yaw = p0, yaw
+        self._retract = None
+
+    def _retract_horizon(self, now: float, ref: ReferenceHorizon) -> ReferenceHorizon:
+        if self._retract is None:
+            p0 = self._retract_p0 if self._retract_p0 is not None else np.array(ref.p_world_ee[0], dtype=float)
+            if not np.isfinite(p0).all():
+                p0 = np.zeros(3)
+            t0 = self.t_safe_entry if self.t_safe_entry is not None else now
+            target = p0 + self.params.retract_distance_m * self.params.retract_direction_world
+            self._retract = WaypointTrajectory(
+                [Waypoint(t0, tuple(p0.tolist()), self._retract_yaw),
+                 Waypoint(t0 + self.params.retract_time_s, tuple(target.tolist()), self._retract_yaw)],
+                force_steps=[(t0, (0.0, 0.0, 0.0))], phases=[(t0, "retract")], source="safe_retract")
+        self._retract_ref = self._retract.horizon(now, ref.N, ref.T_st, self._retract_ref)
+        self._used_ref = self._retract_ref
+        return self._retract_ref
+
+    def _run(self, inp: ControllerInput, ref: ReferenceHorizon):
+        res = self.controller.step(inp, ref)
+        w = np.asarray(res.rotor_speed_cmd_hz, dtype=float)
+        g = np.asarray(res.gamma_cmd_n, dtype=float)
+        if w.shape != self._last_command.shape or not np.isfinite(w).all() or not np.isfinite(g).all():
+            self.safety_counters.nonfinite_commands_blocked += 1
+            inner = self.inner
+            if hasattr(inner, "gamma_cmd") and np.isfinite(self._last_gamma).all():
+                inner.gamma_cmd = self._last_gamma.copy()
+            res = dataclasses.replace(res, rotor_speed_cmd_hz=self._last_command.copy(),
+                                      gamma_cmd_n=self._last_gamma.copy(), u=np.zeros_like(self._last_command),
+                                      status=STATUS_COMMAND_BLOCKED, fallback="hold")
+        else:
+            self._last_command = w.copy()
+            self._last_gamma = g.copy()
+        self._last_result = res
+        return res
+
+    def _hold(self, inp: ControllerInput, status: str):
+        self.safety_counters.held_commands += 1
+        last = self._last_result
+        n = self._last_command.shape[0]
+        if last is not None:
+            res = dataclasses.replace(last, t=float(inp.t) if math.isfinite(float(inp.t)) else last.t,
+                                      u=np.zeros(n), gamma_cmd_n=self._last_gamma.copy(),
+                                      rotor_speed_cmd_hz=self._last_command.copy(), status=status, qp_status=-1,
+                                      qp_iterations=0, fallback="hold", t_solve_ms=0.0, t_lin_ms=0.0, t_qp_ms=0.0,
+                                      t_other_ms=0.0, cost=math.nan, counters=self.counters.as_dict())
+        else:
+            from aphi_control.core.controllers import StepResult
+
+            t = float(inp.t) if math.isfinite(float(inp.t)) else 0.0
+            res = StepResult(t=t, u=np.zeros(n), gamma_cmd_n=self._last_gamma.copy(),
+                             rotor_speed_cmd_hz=self._last_command.copy(), status=status, qp_status=-1,
+                             qp_iterations=0, kappa=0, fallback="hold", t_solve_ms=0.0, t_lin_ms=0.0, t_qp_ms=0.0,
+                             t_other_ms=0.0, cost=math.nan, X_pred=np.zeros((0, 0)), U_pred=np.zeros((0, 0)),
+                             counters=self.counters.as_dict())
+        return res
+
+
+# --------------------------------------------------------------------------- rotor failure
+
+
+@dataclass(frozen=True)
+class RotorFailureParams:
+    """Thresholds of :class:`RotorFailureDetector`."""
+
+    residual_threshold_hz: float = 8.0
+    """|measured - expected| speed above which a rotor is suspect (Hz); hover is about 65 Hz."""
+    persistence_s: float = 0.01
+    """A rotor is declared failed after being suspect this long without interruption (s)."""
+    source: str = field(default="RotorFailureParams", compare=False)
+
+    def __post_init__(self) -> None:
+        for key in ("residual_threshold_hz", "persistence_s"):
+            v = getattr(self, key)
+            _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+
+
+class RotorFailureDetector:
+    """One rotor stuck or off, from measured versus commanded speed.
+
+    The commanded speeds are run through the same ESC model as the rotorcraft (first order,
+    rate-limited), so a healthy rotor's residual is the model error only (0 in simulation); a
+    residual above ``residual_threshold_hz`` for ``persistence_s`` declares that rotor failed
+    (latched until :meth:`reset`).  Non-finite samples are ignored and counted.
+    """
+
+    def __init__(self, robot: RobotParams, params: RotorFailureParams | None = None) -> None:
+        self.params = params if params is not None else RotorFailureParams()
+        self._esc = EscModel(robot)
+        self._n = robot.rotors.count
+        self.reset()
+
+    def reset(self, speed_hz=None) -> None:
+        """Restart the model at ``speed_hz`` (scalar or (n,); default: the first measurement)."""
+        self._started = False
+        if speed_hz is not None:
+            self._esc.reset(speed_hz, armed=True)
+            self._started = True
+        self._suspect_since = [None] * self._n
+        self.failed_rotor: int | None = None
+        self.t_detect: float | None = None
+        self.residual_hz = np.zeros(self._n)
+        self.rejected_samples = 0
+
+    @property
+    def failed(self) -> bool:
+        return self.failed_rotor is not None
+
+    def update(self, t: float, command_hz, measured_hz, dt: float) -> int | None:
+        """Feed one ESC period: the command held over the last ``dt`` (s) and the speeds measured
+        at its end (Hz, (n,)).  Returns the failed rotor's index (0-based) or None."""
+        cmd = np.asarray(command_hz, dtype=float).reshape(-1)
+        meas = np.asarray(measured_hz, dtype=float).reshape(-1)
+        if cmd.shape != (self._n,) or meas.shape != (self._n,) or not (np.isfinite(cmd).all()
+                                                                      and np.isfinite(meas).all()
+                                                                      and math.isfinite(t) and dt > 0.0):
+            self.rejected_samples += 1
+            return self.failed_rotor
+        if not self._started:
+            self._esc.reset(meas, armed=True)
+            self._started = True
+            return self.failed_rotor
+        expected = self._esc.step(cmd, dt)
+        self.residual_hz = np.abs(meas - expected)
+        for i in range(self._n):
+            if self.residual_hz[i] > self.params.residual_threshold_hz:
+                if self._suspect_since[i] is None:
+                    self._suspect_since[i] = t
+                if (self.failed_rotor is None
+                        and t - self._suspect_since[i] >= self.params.persistence_s - _TIME_TOL):
+                    self.failed_rotor = i
+                    self.t_detect = t
+            else:
+                self._suspect_since[i] = None
+        return self.failed_rotor
+
+
+# --------------------------------------------------------------------------- input watchdog
+
+
+@dataclass(frozen=True)
+class InputWatchdogParams:
+    """Timing of the rotorcraft's input watchdog (issue 6, item 1)."""
+
+    timeout_s: float = 0.5
+    """A command older than this is stale (s)."""
+    ramp_s: float = 1.0
+    """Stale: the speeds ramp linearly from the last command to ``idle_speed_hz`` over this (s), then stop."""
+    idle_speed_hz: float = 16.0
+    """Idle speed at the end of the ramp (Hz); the SPEC's w_min."""
+    source: str = field(default="InputWatchdogParams", compare=False)
+
+    def __post_init__(self) -> None:
+        for key in ("timeout_s", "ramp_s", "idle_speed_hz"):
+            v = getattr(self, key)
+            _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+
+
+WATCHDOG_OK = "ok"
+WATCHDOG_RAMP = "ramp"
+WATCHDOG_STOPPED = "stopped"
+
+
+class InputWatchdog:
+    """Commands older than ``timeout_s``: ramp to idle over ``ramp_s``, then stop (speed 0).
+
+    :meth:`receive` stores a command (non-finite ones are dropped and counted: they do not refresh
+    the watchdog); :meth:`output` returns what to apply at time ``t``.  A fresh command ends a ramp
+    (``ok`` again); after a stop the rotors stay stopped until :meth:`reset` (re-arming).
+    """
+
+    def __init__(self, params: InputWatchdogParams | None = None, initial_command_hz=None, t0: float = 0.0) -> None:
+        self.params = params if params is not None else InputWatchdogParams()
+        self.reset(initial_command_hz, t0)
+
+    def reset(self, initial_command_hz=None, t0: float = 0.0) -> None:
+        self._cmd = None if initial_command_hz is None else np.asarray(initial_command_hz, dtype=float).copy()
+        self._t_cmd = float(t0)
+        self.state = WATCHDOG_OK
+        self._ramp_from: np.ndarray | None = None
+        self._t_ramp: float | None = None
+        self.t_trip: float | None = None
+        self.trips = 0
+        self.rejected_commands = 0
+
+    def receive(self, t: float, command_hz) -> bool:
+        """Store a command received at ``t`` (s); False (counted) if it is non-finite."""
+        cmd = np.asarray(command_hz, dtype=float).reshape(-1)
+        if cmd.size == 0 or not np.isfinite(cmd).all() or not math.isfinite(t) or (
+                self._cmd is not None and cmd.shape != self._cmd.shape):
+            self.rejected_commands += 1
+            return False
+        self._cmd = cmd.copy()
+        self._t_cmd = float(t)
+        if self.state == WATCHDOG_RAMP:
+            self.state = WATCHDOG_OK
+            self._ramp_from = None
+        return True
+
+    def age(self, t: float) -> float:
+        return float(t) - self._t_cmd
+
+    def output(self, t: float) -> np.ndarray | None:
+        """The speeds (Hz) to apply at ``t``: the last command, a ramp towards idle, or zeros."""
+        if self._cmd is None:
+            return None
+        p = self.params
+        if self.state == WATCHDOG_STOPPED:
+            return np.zeros_like(self._cmd)
+        if self.state == WATCHDOG_OK and self.age(t) > p.timeout_s + _TIME_TOL:
+            self.state = WATCHDOG_RAMP
+            self.trips += 1
+            self.t_trip = float(t)
+            self._ramp_from = self._cmd.copy()
+            self._t_ramp = float(t)
+        if self.state == WATCHDOG_RAMP:
+            s = (float(t) - self._t_ramp) / p.ramp_s
+            if s >= 1.0:
+                self.state = WATCHDOG_STOPPED
+                return np.zeros_like(self._cmd)
+            idle = np.minimum(self._ramp_from, p.idle_speed_hz)
+            return self._ramp_from + s * (idle - self._ramp_from)
+        return self._cmd.copy()

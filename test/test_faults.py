@@ -1,0 +1,277 @@
+"""Fault specs, the fault-injection wrappers on synthetic cases, and one short closed-loop fault run."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from aphi_control.core.errors import ConfigError
+from aphi_control.core.safety import InputWatchdog, SafetySupervisor
+from aphi_control.faults import (DEFAULT_DURATIONS_S, FAULT_NAMES, FaultSpec, FaultyController, FaultySimulator,
+                                 parse_fault, parse_faults)
+from aphi_sim.core.sensors import FtSample, GroundTruth, ImuSample, MocapSample, SimOutput
+
+DT = 0.001
+HOVER_HZ = 65.0
+
+
+# --------------------------------------------------------------------------- specs
+
+
+@pytest.mark.parametrize("spec, name, t, d", [
+    ("mocap_dropout@22:0.5", "mocap_dropout", 22.0, 0.5),
+    ("mocap_dropout@3", "mocap_dropout", 3.0, DEFAULT_DURATIONS_S["mocap_dropout"]),
+    ("ft_spike@1.5", "ft_spike", 1.5, 0.0),
+    (" qp_fail@0:0.02 ", "qp_fail", 0.0, 0.02),
+    ("rotor_loss@10", "rotor_loss", 10.0, math.inf),
+    ("rotor_loss@10:1", "rotor_loss", 10.0, 1.0),
+    ("node_kill@5", "node_kill", 5.0, math.inf),
+    ("imu_nan@1e1:5e-2", "imu_nan", 10.0, 0.05),
+])
+def test_parse_valid(spec, name, t, d):
+    f = parse_fault(spec)
+    assert (f.name, f.t_start_s, f.duration_s) == (name, t, d)
+    assert parse_fault(str(f)) == f  # str round-trips
+
+
+def test_every_name_parses():
+    assert [parse_fault(f"{n}@1").name for n in FAULT_NAMES] == list(FAULT_NAMES)
+    assert parse_faults(["ft_nan@1", FaultSpec("qp_fail", 2.0, 0.0)])[1].name == "qp_fail"
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("", "non-empty"),
+    ("   ", "non-empty"),
+    ("mocap_dropout", "'@'"),
+    ("mocap_dropout@1@2", "'@'"),
+    ("gps_loss@1", "one of"),
+    ("@1", "one of"),
+    ("ft_nan@", "number"),
+    ("ft_nan@abc", "number"),
+    ("ft_nan@-1", ">= 0"),
+    ("ft_nan@nan", "finite"),
+    ("ft_nan@inf", "finite"),
+    ("ft_nan@1:", "number"),
+    ("ft_nan@1:x", "number"),
+    ("ft_nan@1:-0.5", ">= 0"),
+    ("ft_nan@1:inf", "finite"),
+    ("ft_nan@1:2:3", "at most one ':'"),
+    ("ft_nan@1e9", "<="),
+    (None, "a string"),
+    (3, "a string"),
+])
+def test_parse_errors_name_the_problem(spec, words):
+    with pytest.raises(ConfigError) as exc:
+        parse_fault(spec)
+    assert words in str(exc.value)
+    assert "--fault" in str(exc.value)
+
+
+# --------------------------------------------------------------------------- a synthetic simulator
+
+
+class FakeEsc:
+    def step(self, cmd, dt):
+        return np.array(cmd, dtype=float)
+
+
+class FakeSim:
+    """Every step: IMU and F/T samples, motion capture every 10 steps, rotor speed = command."""
+
+    n_rotors = 6
+    use_esc = True
+
+    def __init__(self) -> None:
+        self.dt = DT
+        self.k = 0
+        self.esc = FakeEsc()
+        self.sent: list[np.ndarray] = []
+        self.last_output = self._out(np.full(6, HOVER_HZ))
+
+    @property
+    def t(self) -> float:
+        return self.k * DT
+
+    def _out(self, w) -> SimOutput:
+        t = self.t
+        z = np.zeros(3)
+        truth = GroundTruth(t, np.array([0.0, 1.8, 1.5]), np.array([1.0, 0, 0, 0]), z, z, np.array([0, 2.5, 1.5]),
+                            z, z, 0.0, False, False, np.full(6, 5.3))
+        mocap = MocapSample(t, t, np.array([0.0, 1.8, 1.5]), np.array([1.0, 0, 0, 0])) if self.k % 10 == 0 else None
+        return SimOutput(t, ImuSample(t, np.array([0, 0, 9.81]), np.zeros(3)), mocap,
+                         FtSample(t, np.array([0.0, -4.0, 0.0]), np.zeros(3)), np.array(w, float), truth)
+
+    def step(self, rotor_speed_cmd_hz=None, **kw):
+        w = self.esc.step(rotor_speed_cmd_hz, self.dt)
+        self.sent.append(np.array(rotor_speed_cmd_hz, float))
+        self.k += 1
+        self.last_output = self._out(w)
+        return self.last_output
+
+
+def run(fsim, steps, cmd=lambda k: np.full(6, HOVER_HZ + 0.01 * k)):
+    return [fsim.step(cmd(k)) for k in range(steps)]
+
+
+def t_of(outs, pred):
+    return [round(o.t, 6) for o in outs if pred(o)]
+
+
+def test_mocap_dropout_window():
+    outs = run(FaultySimulator(FakeSim(), ["mocap_dropout@0.1:0.05"]), 300)
+    dropped = [o for o in outs if 0.1 - 1e-9 <= o.t < 0.15 - 1e-9 and round(o.t * 1000) % 10 == 0]
+    assert dropped and all(o.mocap is None for o in dropped)
+    assert all(o.mocap is not None for o in outs if round(o.t * 1000) % 10 == 0 and not 0.1 <= o.t < 0.15)
+
+
+def test_mocap_jump_one_shot():
+    outs = run(FaultySimulator(FakeSim(), ["mocap_jump@0.095"]), 300)
+    jumped = t_of(outs, lambda o: o.mocap is not None and o.mocap.p_world_body[1] > 2.0)
+    assert jumped == [0.1]
+    o = [o for o in outs if round(o.t, 6) == 0.1][0]
+    np.testing.assert_allclose(o.mocap.p_world_body, [0.0, 2.3, 1.5])
+
+
+def test_imu_nan_and_ft_faults():
+    fsim = FaultySimulator(FakeSim(), ["imu_nan@0.05:0.01", "ft_spike@0.02", "ft_nan@0.1:0.003"])
+    outs = run(fsim, 200)
+    assert t_of(outs, lambda o: not np.isfinite(o.imu.specific_force_body).any()) == \
+        [round(0.05 + 0.001 * i, 6) for i in range(10)]
+    assert all(np.isnan(o.imu.angular_rate_body).all() for o in outs if 0.05 <= o.t < 0.06 - 1e-9)
+    spikes = [o for o in outs if o.ft.force_ee[1] < -100.0]
+    assert [round(o.t, 6) for o in spikes] == [0.02]
+    np.testing.assert_allclose(spikes[0].ft.force_ee, [0.0, -204.0, 0.0])
+    assert t_of(outs, lambda o: np.isnan(o.ft.force_ee).all() and np.isnan(o.ft.torque_ee).all()) == \
+        [0.1, 0.101, 0.102]
+    assert fsim.injected == {"imu_nan": 10, "ft_spike": 1, "ft_nan": 3}
+    assert fsim.first_injection_s("ft_spike") == pytest.approx(0.02)
+
+
+def test_command_stall_holds_the_previous_command():
+    sim = FakeSim()
+    fsim = FaultySimulator(sim, ["command_stall@0.1:0.05"])
+    run(fsim, 200)
+    sent = np.array([s[0] for s in sim.sent])
+    k0, k1 = 100, 150  # steps applied at t = k * dt
+    assert np.all(sent[k0:k1] == sent[k0 - 1])
+    assert sent[k1] == pytest.approx(HOVER_HZ + 0.01 * k1)
+    assert fsim.last_command_hz[0] == pytest.approx(HOVER_HZ + 0.01 * 199)  # what the controller sent
+
+
+def test_command_stall_trips_the_input_watchdog():
+    sim = FakeSim()
+    wd = InputWatchdog()
+    wd.reset(np.full(6, HOVER_HZ))
+    fsim = FaultySimulator(sim, ["command_stall@0.1:0.8"], watchdog=wd)
+    run(fsim, 1000, cmd=lambda k: np.full(6, HOVER_HZ))
+    sent = np.array([s[0] for s in sim.sent])
+    assert wd.trips == 1 and wd.t_trip == pytest.approx(0.1 + 0.501, abs=1.5e-3)
+    assert sent[800] == pytest.approx(HOVER_HZ + 0.2 * (16.0 - HOVER_HZ), abs=0.1)  # 0.2 s into the ramp
+    assert sent[950] == HOVER_HZ  # commands flow again after the stall
+
+
+@pytest.mark.parametrize("mode", ["off", "stuck"])
+def test_rotor_loss_on_a_synthetic_esc(mode):
+    sim = FakeSim()
+    outs = run(FaultySimulator(sim, ["rotor_loss@0.05"], rotor_index=2, rotor_mode=mode), 100)
+    before = [o for o in outs if o.t <= 0.05 - 1e-9]
+    after = [o for o in outs if o.t > 0.05 + 1e-9]
+    assert all(o.rotor_speed_hz[2] == pytest.approx(HOVER_HZ + 0.01 * round(o.t / DT - 1)) for o in before)
+    expected = 0.0 if mode == "off" else after[0].rotor_speed_hz[2]
+    assert all(o.rotor_speed_hz[2] == expected for o in after)
+    assert expected == 0.0 or expected > 60.0
+    assert all(o.rotor_speed_hz[0] > 60.0 for o in after)  # the others are untouched
+
+
+def test_rotor_loss_on_the_real_simulator(robot, world, sensors):
+    from aphi_sim.core.simulator import Simulator
+
+    sim = Simulator(robot, world, sensors.noiseless(), seed=0)
+    fsim = FaultySimulator(sim, ["rotor_loss@0.01"], rotor_index=0)
+    w_hover = sim.hover_speed_hz
+    for _ in range(20):
+        out = fsim.step(w_hover)
+    assert out.rotor_speed_hz[0] == 0.0 and out.truth.thrust_n[0] == 0.0
+    np.testing.assert_allclose(out.rotor_speed_hz[1:], w_hover[1:])
+
+
+def test_wrapper_argument_checks():
+    with pytest.raises(ConfigError):
+        FaultySimulator(FakeSim(), ["rotor_loss@1"], rotor_index=6)
+    with pytest.raises(ConfigError):
+        FaultySimulator(FakeSim(), ["rotor_loss@1"], rotor_mode="wobbly")
+    with pytest.raises(ConfigError):
+        FaultyController(object(), ["qp_fail@1"])
+    with pytest.raises(ConfigError):
+        FaultySimulator(FakeSim(), ["gps@1"])
+
+
+class FakeNmpc:
+    def __init__(self):
+        self.gamma_cmd = np.full(6, 5.3)
+        self.fail_next_qp = 0
+        self.seen: list[int] = []
+
+    def step(self, inp, ref):
+        self.seen.append(self.fail_next_qp)
+        self.fail_next_qp = 0
+        return "result"
+
+
+class Inp:
+    def __init__(self, t):
+        self.t = t
+
+
+def test_faulty_controller_sets_the_hook_in_the_window_only():
+    nmpc = FakeNmpc()
+    ctl = FaultyController(nmpc, ["qp_fail@0.1:0.02", "ft_nan@0.0"])
+    assert ctl.inner is nmpc
+    assert SafetySupervisor(ctl, initial_command_hz=np.full(6, HOVER_HZ)).inner is nmpc  # the harness's gamma_cmd
+    for k in range(60):
+        assert ctl.step(Inp(k * 0.004), None) == "result"
+    assert [k for k, v in enumerate(nmpc.seen) if v] == [25, 26, 27, 28, 29]
+    assert ctl.injected_qp_failures == 5
+    one = FakeNmpc()
+    c1 = FaultyController(one, ["qp_fail@0.1"])
+    for k in range(60):
+        c1.step(Inp(k * 0.004), None)
+    assert sum(one.seen) == 1 and c1.first_injection_s() == pytest.approx(0.1)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def test_closed_loop_mocap_dropout_is_detected_and_retracts(tmp_path):
+    """hybrid_slide_low's hover/approach start, 0.5 s motion-capture dropout at 0.8 s: detected by the
+    motion-capture age, the estimate flagged invalid at 0.2 s, hold 0.1 s, safe retract; no
+    non-finite command, no collision."""
+    from aphi_control.experiments.faults import run_fault
+    from aphi_control.experiments.scenario import load_scenario
+
+    row = run_fault(load_scenario("hybrid_slide_low"), "mocap_dropout@0.8:0.5", seed=0, end_s=2.0)
+    json.dumps(row)
+    assert row["detected"] is True
+    assert row["detector"] == "estimator.mocap_age"
+    assert 0.02 <= row["time_to_detect_s"] <= 0.05
+    assert row["detectors"]["estimator.invalid"] == pytest.approx(0.2, abs=0.012)
+    assert row["safe_retract_at_s"] == pytest.approx(0.3, abs=0.012)
+    assert row["nonfinite_commands"] == 0
+    assert row["collision"] is False
+    assert row["supervisor"]["nonfinite_commands_blocked"] == 0
+    assert set(["fault", "detected", "time_to_detect_s", "outcome", "nonfinite_commands", "collision"]) <= set(row)
+
+
+def test_closed_loop_qp_fail_and_node_kill_rows():
+    from aphi_control.experiments.faults import run_fault
+    from aphi_control.experiments.scenario import load_scenario
+
+    sc = load_scenario("hybrid_slide_low")
+    row = run_fault(sc, "qp_fail@0.5:0.02", seed=0, end_s=1.0)
+    assert row["detected"] and row["detector"] == "nmpc.qp_failures"
+    assert row["nmpc"]["qp_failures"] == 5 and row["nonfinite_commands"] == 0
+    assert row["outcome"] == "contact_kept" and row["collision"] is False  # free flight, task unaffected
+    kill = run_fault(sc, "node_kill@1", seed=0)
+    assert kill["detected"] is False and kill["applicable"] is False and kill["outcome"] is None

@@ -130,7 +130,7 @@ class ClosedLoop:
         s = self.estimator.state()
         self._R_est = quat_to_matrix(s.q_world_body)
         f = self._ft_last.f_contact_surface if self._ft_last is not None else np.zeros(3)
-        return controller_input_from_body(out.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
+        return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
                                           f, self.o_be, valid=bool(s.valid))
 
     # ------------------------------------------------------------------ run

@@ -100,12 +100,17 @@ def _unit_quat(field: str, q) -> np.ndarray:
 # --------------------------------------------------------------------------- time
 
 
-def ns_to_stamp(t_ns: int) -> Time:
-    """Integer nanoseconds (>= 0) -> builtin_interfaces/Time."""
+def _sec_nanosec(t_ns: int) -> tuple[int, int]:
     if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) or t_ns < 0:
         raise ConversionError(f"stamp: expected integer nanoseconds >= 0, got {t_ns!r}")
     t_ns = int(t_ns)
-    return Time(sec=t_ns // NS_PER_S, nanosec=t_ns % NS_PER_S)
+    return t_ns // NS_PER_S, t_ns % NS_PER_S
+
+
+def ns_to_stamp(t_ns: int) -> Time:
+    """Integer nanoseconds (>= 0) -> builtin_interfaces/Time."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def stamp_to_ns(stamp: Time) -> int:
@@ -140,12 +145,18 @@ def _xyz(v: Vector3) -> list:
     return [v.x, v.y, v.z]
 
 
-def _v3(field: str, a) -> Vector3:
+def _v3vals(field: str, a) -> tuple:
+    """Three finite floats from a 3-sequence (the checks of every 3-vector field)."""
     try:
         x, y, z = (float(v) for v in a)
     except (TypeError, ValueError):
         raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
     _f3(field, x, y, z)
+    return x, y, z
+
+
+def _v3(field: str, a) -> Vector3:
+    x, y, z = _v3vals(field, a)
     return Vector3(x=x, y=y, z=z)
 
 
@@ -331,7 +342,7 @@ def horizon_to_msg(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORL
     zero = Twist()
     P, F, V, A = ref.p_world_ee.tolist(), ref.f_contact_surface.tolist(), ref.v_world_ee.tolist(), ref.a_world_ee.tolist()
     W, WD = ref.omega_body.tolist(), ref.omega_dot_body.tolist()
-    Q = [euler_to_quat(e).tolist() for e in ref.eta]
+    Q = [_euler_to_quat_list(e) for e in ref.eta.tolist()]
     step = sec_to_ns(ref.T_st)
     pts = []
     for k in range(ref.N + 1):
@@ -385,7 +396,7 @@ def horizon_from_msg(msg: MultiDOFJointTrajectory, frame_id: str | None = FRAME_
     qn = np.linalg.norm(arrays["q"], axis=1)
     if np.any(qn < 1e-6):
         raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-    arrays["eta"] = np.array([quat_to_euler(q / nq) for q, nq in zip(arrays["q"], qn)])
+    arrays["eta"] = np.array([_quat_to_euler_cached(q / nq) for q, nq in zip(arrays["q"], qn)])
     steps = np.diff(times)
     if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
         raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
@@ -453,6 +464,515 @@ def _fmt(v) -> str:
     return str(v)
 
 
+
+# --------------------------------------------------------------------------- wire fast paths (CDR)
+#
+# The nodes of the graph publish and take the hot messages as serialized bytes (rclpy
+# ``publish(bytes)`` / ``create_subscription(..., raw=True)``): building and walking rclpy message
+# objects costs far more than the data (a 11-point reference horizon: ~0.6 ms to build and publish,
+# ~0.7 ms to take and convert).  ``*_to_cdr`` return exactly the bytes ``rclpy.serialization.
+# serialize_message(*_to_msg(...))`` returns (XCDR1 little endian, the rmw_fastrtps wire format;
+# test/test_conversions_cdr.py checks that byte for byte), after the same checks as ``*_to_msg``.
+# ``*_from_cdr`` parse the common well-formed layout directly and return what ``*_from_msg`` of the
+# deserialized message returns; anything unusual (another layout, a non-finite value, a wrong
+# frame, truncated bytes) goes through ``deserialize_message`` + ``*_from_msg``, which raises the
+# same ConversionError as for a message object.  So the topics carry the standard messages and
+# their meaning is unchanged; only the Python cost of producing and reading them is gone.
+
+import struct as _struct
+
+_ENCAPS = b"\x00\x01\x00\x00"          # CDR, little endian, no options
+_U32 = _struct.Struct("<I")
+_HEAD = _struct.Struct("<iII")         # stamp sec, nanosec, frame_id length (incl. NUL)
+_STAMP = _struct.Struct("<iI")
+
+
+class _Layout:
+    """A struct format with the CDR alignment made explicit (offsets after the encapsulation)."""
+
+    __slots__ = ("fmt", "off")
+
+    def __init__(self, off: int = 0) -> None:
+        self.fmt, self.off = ["<"], off
+
+    def align(self, a: int) -> "_Layout":
+        pad = (-self.off) % a
+        if pad:
+            self.fmt.append(f"{pad}x")
+            self.off += pad
+        return self
+
+    def u32(self, n: int = 1) -> "_Layout":
+        self.align(4).fmt.append(f"{n}I")
+        self.off += 4 * n
+        return self
+
+    def stamp(self) -> "_Layout":
+        self.align(4).fmt.append("iI")
+        self.off += 8
+        return self
+
+    def string(self, nbytes: int) -> "_Layout":
+        """A string of ``nbytes`` bytes including the NUL (packed as length + 's')."""
+        self.u32().fmt.append(f"{nbytes}s")
+        self.off += nbytes
+        return self
+
+    def doubles(self, n: int) -> "_Layout":
+        if n:
+            self.align(8).fmt.append(f"{n}d")
+            self.off += 8 * n
+        return self
+
+    def build(self) -> _struct.Struct:
+        return _struct.Struct("".join(self.fmt))
+
+
+_LAYOUTS: dict = {}
+
+
+def _layout(key, make) -> _struct.Struct:
+    st = _LAYOUTS.get(key)
+    if st is None:
+        st = _LAYOUTS[key] = make()
+    return st
+
+
+def _cstr(field: str, text: str) -> bytes:
+    return _frame(field, text).encode() + b"\x00"
+
+
+def _hdr_layout(frame: bytes) -> _Layout:
+    return _Layout().stamp().string(len(frame))
+
+
+_Q_CACHE: dict = {}
+_E_CACHE: dict = {}
+
+
+def _euler_to_quat_list(eta_row) -> list:
+    """euler_to_quat(eta).tolist(), memoised (a reference horizon repeats the same few attitudes)."""
+    key = tuple(eta_row)
+    q = _Q_CACHE.get(key)
+    if q is None:
+        if len(_Q_CACHE) > 4096:
+            _Q_CACHE.clear()
+        q = _Q_CACHE[key] = euler_to_quat(eta_row).tolist()
+    return q
+
+
+def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
+    key = tuple(q.tolist())
+    e = _E_CACHE.get(key)
+    if e is None:
+        if len(_E_CACHE) > 4096:
+            _E_CACHE.clear()
+        e = _E_CACHE[key] = quat_to_euler(q)
+    return e
+
+
+class _Slow(Exception):
+    """The fast parser does not handle this buffer: use deserialize_message + *_from_msg."""
+
+
+def _deserialize(data, msg_type):
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(bytes(data), msg_type)
+    except Exception as e:  # noqa: BLE001 - rclpy raises several types for a bad buffer
+        raise ConversionError(f"{msg_type.__name__}: malformed serialized message ({e})") from None
+
+
+def _parse_header(data, frame_id: str | None) -> tuple[int, int]:
+    """(t_ns, offset after the header) of a buffer starting with a std_msgs/Header; _Slow if odd."""
+    if data[:2] != b"\x00\x01":
+        raise _Slow
+    sec, nanosec, n = _HEAD.unpack_from(data, 4)
+    if n < 2 or data[15 + n] != 0:
+        raise _Slow  # empty frame_id (or not a string): the slow path names it
+    if frame_id is not None:
+        if data[16:15 + n] != frame_id.encode():
+            raise _Slow
+    return int(sec) * NS_PER_S + int(nanosec), 12 + n
+
+
+def _doubles_at(data, off: int, n: int) -> tuple:
+    off += (-off) % 8
+    return _struct.unpack_from(f"<{n}d", data, 4 + off)
+
+
+def _all_finite(vals) -> bool:
+    return all(map(_isfinite, vals))
+
+
+def stamp_from_cdr(data) -> int:
+    """The header stamp (integer ns) of a serialized message that starts with a std_msgs/Header."""
+    try:
+        if data[:2] != b"\x00\x01":
+            raise _Slow
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return int(sec) * NS_PER_S + int(nanosec)
+    except (_Slow, _struct.error, IndexError):
+        raise ConversionError("header.stamp: malformed serialized message") from None
+
+
+# ---- time
+
+
+def clock_to_cdr(t_ns: int) -> bytes:
+    sec, nanosec = _sec_nanosec(t_ns)
+    return _ENCAPS + _STAMP.pack(sec, nanosec)
+
+
+def clock_from_cdr(data) -> int:
+    try:
+        if data[:2] != b"\x00\x01" or len(data) < 12:
+            raise _Slow
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return int(sec) * NS_PER_S + int(nanosec)
+    except (_Slow, _struct.error):
+        return clock_from_msg(_deserialize(data, Clock))
+
+
+# ---- IMU / wrench / pose / accel (header + fixed doubles)
+
+
+def _fixed_layout(kind: str, frame: bytes, n: int) -> _struct.Struct:
+    return _layout((kind, frame), lambda: _hdr_layout(frame).doubles(n).build())
+
+
+def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str = FRAME_BODY,
+               accel_std: float = 0.0, gyro_std: float = 0.0) -> bytes:
+    """The serialized :func:`imu_to_msg`."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    f = _v3vals("linear_acceleration", specific_force_body)
+    w = _v3vals("angular_velocity", angular_rate_body)
+    va, vg = float(accel_std ** 2), float(gyro_std ** 2)
+    return _ENCAPS + _fixed_layout("imu", fr, 37).pack(
+        sec, nanosec, len(fr), fr, 0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        *w, vg, 0.0, 0.0, 0.0, vg, 0.0, 0.0, 0.0, vg, *f, va, 0.0, 0.0, 0.0, va, 0.0, 0.0, 0.0, va)
+
+
+def imu_from_cdr(data, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
+    """:func:`imu_from_msg` of serialized bytes."""
+    try:
+        t_ns, off = _parse_header(data, frame_id)
+        v = _doubles_at(data, off, 37)
+        w, f = v[13:16], v[25:28]
+        if not (_all_finite(w) and _all_finite(f)):
+            raise _Slow
+        return t_ns, np.array(f, dtype=float), np.array(w, dtype=float)
+    except (_Slow, _struct.error, IndexError):
+        return imu_from_msg(_deserialize(data, Imu), frame_id)
+
+
+def wrench_to_cdr(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAME_SURFACE) -> bytes:
+    """The serialized :func:`wrench_to_msg`."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    f = _v3vals("wrench.force", force)
+    tq = _v3vals("wrench.torque", torque)
+    return _ENCAPS + _fixed_layout("wrench", fr, 6).pack(sec, nanosec, len(fr), fr, *f, *tq)
+
+
+def wrench_from_cdr(data, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+    """:func:`wrench_from_msg` of serialized bytes."""
+    try:
+        t_ns, off = _parse_header(data, frame_id)
+        v = _doubles_at(data, off, 6)
+        if not _all_finite(v):
+            raise _Slow
+        return t_ns, np.array(v[:3], dtype=float), np.array(v[3:], dtype=float)
+    except (_Slow, _struct.error, IndexError):
+        return wrench_from_msg(_deserialize(data, WrenchStamped), frame_id)
+
+
+def pose_to_cdr(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> bytes:
+    """The serialized :func:`pose_to_msg`."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    p = _vec("pose.position", p, 3)
+    q = _unit_quat("pose.orientation", q_wxyz)
+    return _ENCAPS + _fixed_layout("pose", fr, 7).pack(
+        sec, nanosec, len(fr), fr, float(p[0]), float(p[1]), float(p[2]),
+        float(q[1]), float(q[2]), float(q[3]), float(q[0]))
+
+
+def pose_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
+    """:func:`pose_from_msg` of serialized bytes."""
+    try:
+        t_ns, off = _parse_header(data, frame_id)
+        v = _doubles_at(data, off, 7)
+        if not _all_finite(v):
+            raise _Slow
+        q = np.array([v[6], v[3], v[4], v[5]], dtype=float)
+        if float(np.linalg.norm(q)) < 1e-6:
+            raise _Slow
+        return t_ns, np.array(v[:3], dtype=float), _unit_quat("pose.orientation", q)
+    except (_Slow, _struct.error, IndexError):
+        return pose_from_msg(_deserialize(data, PoseStamped), frame_id)
+
+
+def accel_to_cdr(t_ns: int, accel_world, angular_accel=(0.0, 0.0, 0.0), frame_id: str = FRAME_WORLD) -> bytes:
+    """The serialized :func:`accel_to_msg`."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    a = _v3vals("accel.linear", accel_world)
+    b = _v3vals("accel.angular", angular_accel)
+    return _ENCAPS + _fixed_layout("accel", fr, 6).pack(sec, nanosec, len(fr), fr, *a, *b)
+
+
+# ---- odometry
+
+
+def _odom_layout(fr: bytes, child: bytes) -> _struct.Struct:
+    return _layout(("odom", fr, child), lambda: _hdr_layout(fr).string(len(child)).doubles(85).build())
+
+
+def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
+                    pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
+                    child_frame_id: str = FRAME_BODY) -> bytes:
+    """The serialized :func:`odometry_to_msg` (same checks, same arithmetic)."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    child = _cstr("odometry.child_frame_id", child_frame_id)
+    p = _vec("odometry.pose.position", p_world_body, 3)
+    q = _unit_quat("odometry.pose.orientation", q_world_body)
+    v = _vec("odometry.twist.linear", v_world_body, 3)
+    w = _vec("odometry.twist.angular", omega_body, 3)
+    R = quat_to_matrix(q)
+    qm = _unit_quat("odometry.pose.orientation", q)
+    lin = _v3vals("odometry.twist.linear", R.T @ v)
+    ang = _v3vals("odometry.twist.angular", w)
+    pc = _vec("odometry.pose.covariance", pose_cov, 36).tolist() if pose_cov is not None else _ZERO36
+    if twist_cov_world is not None:
+        C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
+        T = np.eye(6)
+        T[:3, :3] = R.T
+        tc = (T @ C @ T.T).reshape(-1).tolist()
+    else:
+        tc = _ZERO36
+    return _ENCAPS + _odom_layout(fr, child).pack(
+        sec, nanosec, len(fr), fr, len(child), child, float(p[0]), float(p[1]), float(p[2]),
+        float(qm[1]), float(qm[2]), float(qm[3]), float(qm[0]), *pc, *lin, *ang, *tc)
+
+
+_ZERO36 = [0.0] * 36
+
+
+def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
+    """:func:`odometry_from_msg` of serialized bytes."""
+    try:
+        t_ns, off = _parse_header(data, frame_id)
+        off += (-off) % 4
+        (n,) = _U32.unpack_from(data, 4 + off)
+        if n < 2 or data[4 + off + 3 + n] != 0:
+            raise _Slow
+        if child_frame_id is not None and data[8 + off:7 + off + n] != child_frame_id.encode():
+            raise _Slow
+        v = _doubles_at(data, off + 4 + n, 85)
+        pose, tw = v[:7], v[43:49]
+        if not (_all_finite(pose) and _all_finite(tw)):
+            raise _Slow
+        q = np.array([pose[6], pose[3], pose[4], pose[5]], dtype=float)
+        if float(np.linalg.norm(q)) < 1e-6:
+            raise _Slow
+        q = _unit_quat("odometry.pose.orientation", q)
+        v_body = np.array(tw[:3], dtype=float)
+        return (t_ns, np.array(pose[:3], dtype=float), q, quat_to_matrix(q) @ v_body,
+                np.array(tw[3:], dtype=float))
+    except (_Slow, _struct.error, IndexError):
+        return odometry_from_msg(_deserialize(data, Odometry), frame_id, child_frame_id)
+
+
+# ---- rotors
+
+
+def _names_blob(names: Sequence[str]) -> tuple:
+    return tuple(nm.encode() + b"\x00" for nm in names)
+
+
+def _joint_layout(fr: bytes, blobs: tuple) -> _struct.Struct:
+    def make():
+        lay = _hdr_layout(fr).u32()
+        for b in blobs:
+            lay.string(len(b))
+        return lay.u32().u32().doubles(len(blobs)).u32().build()
+    return _layout(("joint", fr, blobs), make)
+
+
+def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> bytes:
+    """The serialized :func:`rotor_speeds_to_msg`."""
+    w = np.asarray(speeds_hz, dtype=float).reshape(-1)
+    names = list(names) if names is not None else rotor_names(w.size)
+    w = _vec("joint_state.velocity", w, len(names))
+    if len(set(names)) != len(names) or not all(names):
+        raise ConversionError(f"joint_state.name: expected distinct non-empty names, got {names}")
+    sec, nanosec = _sec_nanosec(t_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    blobs = _names_blob(names)
+    vals = [sec, nanosec, len(fr), fr, len(blobs)]
+    for b in blobs:
+        vals += (len(b), b)
+    vals += (0, len(blobs))
+    vals += w.tolist()
+    vals.append(0)
+    return _ENCAPS + _joint_layout(fr, blobs).pack(*vals)
+
+
+def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
+    """:func:`rotor_speeds_from_msg` of serialized bytes."""
+    try:
+        t_ns, off = _parse_header(data, frame_id)
+        off += (-off) % 4
+        (count,) = _U32.unpack_from(data, 4 + off)
+        if count != n:
+            raise _Slow
+        off += 4
+        index = {}
+        for i in range(count):
+            off += (-off) % 4
+            (ln,) = _U32.unpack_from(data, 4 + off)
+            if ln < 2 or data[4 + off + 3 + ln] != 0:
+                raise _Slow
+            index[bytes(data[8 + off:7 + off + ln]).decode()] = i
+            off += 4 + ln
+        off += (-off) % 4
+        npos, nvel = _struct.unpack_from("<II", data, 4 + off)
+        if npos != 0 or nvel != n:
+            raise _Slow
+        v = _doubles_at(data, off + 8, n)
+        if not _all_finite(v):
+            raise _Slow
+        order = [index[name] for name in rotor_names(n)]
+        return t_ns, np.array(v, dtype=float)[order]
+    except (_Slow, _struct.error, IndexError, KeyError, UnicodeDecodeError):
+        return rotor_speeds_from_msg(_deserialize(data, JointState), n, frame_id)
+
+
+# ---- reference horizon
+
+_JOINTS = (JOINT_EE.encode() + b"\x00", JOINT_FORCE.encode() + b"\x00")
+_POINT_VALUES = 43   # per point: 2, 14 d, 2, 12 d, 2, 12 d, sec, nanosec
+
+
+def _points_layout(off: int, n: int) -> _Layout:
+    lay = _Layout(off)
+    for _ in range(n):
+        lay.u32().doubles(14).u32().doubles(12).u32().doubles(12).stamp()
+    return lay
+
+
+def _horizon_layout(fr: bytes, n: int) -> _struct.Struct:
+    def make():
+        lay = _hdr_layout(fr).u32()
+        for b in _JOINTS:
+            lay.string(len(b))
+        lay.u32()
+        tail = _points_layout(lay.off, n)
+        lay.fmt += tail.fmt[1:]
+        return lay.build()
+    return _layout(("horizon", fr, n), make)
+
+
+def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
+    """The serialized :func:`horizon_to_msg`."""
+    if not ref.is_finite():
+        raise ConversionError("horizon: non-finite reference")
+    if not (math.isfinite(ref.T_st) and ref.T_st > 0):
+        raise ConversionError(f"horizon.T_st: expected > 0, got {ref.T_st}")
+    sec, nanosec = _sec_nanosec(t0_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    P, F, V, A = ref.p_world_ee.tolist(), ref.f_contact_surface.tolist(), ref.v_world_ee.tolist(), ref.a_world_ee.tolist()
+    W, WD = ref.omega_body.tolist(), ref.omega_dot_body.tolist()
+    step = sec_to_ns(ref.T_st)
+    n = ref.N + 1
+    vals = [sec, nanosec, len(fr), fr, 2, len(_JOINTS[0]), _JOINTS[0], len(_JOINTS[1]), _JOINTS[1], n]
+    zero6 = (0.0,) * 6
+    for k, e in enumerate(ref.eta.tolist()):
+        q = _euler_to_quat_list(e)
+        ns = k * step
+        vals += (2, *P[k], q[1], q[2], q[3], q[0], *F[k], 0.0, 0.0, 0.0, 1.0,
+                 2, *V[k], *W[k], *zero6, 2, *A[k], *WD[k], *zero6, ns // NS_PER_S, ns % NS_PER_S)
+    return _ENCAPS + _horizon_layout(fr, n).pack(*vals)
+
+
+def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
+    """:func:`horizon_from_msg` of serialized bytes."""
+    try:
+        t0, off = _parse_header(data, frame_id)
+        off += (-off) % 4
+        (nj,) = _U32.unpack_from(data, 4 + off)
+        off += 4
+        if nj != 2:
+            raise _Slow
+        for b in _JOINTS:
+            off += (-off) % 4
+            (ln,) = _U32.unpack_from(data, 4 + off)
+            if ln != len(b) or data[8 + off:8 + off + ln] != b:
+                raise _Slow
+            off += 4 + ln
+        off += (-off) % 4
+        (n,) = _U32.unpack_from(data, 4 + off)
+        off += 4
+        if n < 2:
+            raise _Slow
+        st = _layout(("points", off % 8, n), lambda: _points_layout(off % 8, n).build())
+        if len(data) != 4 + off + st.size:
+            raise _Slow
+        a = np.array(st.unpack_from(data, 4 + off), dtype=float).reshape(n, _POINT_VALUES)
+        if not (np.all(a[:, 0] == 2) and np.all(a[:, 15] == 2) and np.all(a[:, 28] == 2)):
+            raise _Slow
+        vals = a[:, [1, 2, 3, 7, 4, 5, 6, 8, 9, 10, 16, 17, 18, 19, 20, 21, 29, 30, 31, 32, 33, 34]]
+        if not np.isfinite(vals).all():
+            raise _Slow
+        p, qwxyz, f = vals[:, 0:3].copy(), vals[:, 3:7].copy(), vals[:, 7:10].copy()
+        v, w = vals[:, 10:13].copy(), vals[:, 13:16].copy()
+        acc, wd = vals[:, 16:19].copy(), vals[:, 19:22].copy()
+        qn = np.linalg.norm(qwxyz, axis=1)
+        if np.any(qn < 1e-6):
+            raise _Slow
+        times = a[:, 41] + a[:, 42] * 1e-9
+        steps = np.diff(times)
+        if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
+            raise _Slow
+        eta = np.array([_quat_to_euler_cached(q / nq) for q, nq in zip(qwxyz, qn)])
+        return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), p, v, acc, eta, w, wd, f)
+    except (_Slow, _struct.error, IndexError):
+        return horizon_from_msg(_deserialize(data, MultiDOFJointTrajectory), frame_id)
+
+
+# ---- prediction
+
+
+def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
+    """The serialized :func:`path_to_msg`."""
+    P = np.asarray(p_world_ee, dtype=float)
+    E = np.asarray(eta, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] == 0 or E.shape != P.shape:
+        raise ConversionError(f"path.poses: expected (K, 3) positions and angles, got {P.shape}, {E.shape}")
+    step = sec_to_ns(T_st)
+    sec, nanosec = _sec_nanosec(t0_ns)
+    fr = _cstr("header.frame_id", frame_id)
+    K = P.shape[0]
+
+    def make():
+        lay = _hdr_layout(fr).u32()
+        for _ in range(K):
+            lay.stamp().string(len(fr)).doubles(7)
+        return lay.build()
+
+    vals = [sec, nanosec, len(fr), fr, K]
+    for k, (p, e) in enumerate(zip(P.tolist(), E.tolist())):
+        if not _all_finite(p):
+            _vec("pose.position", p, 3)  # raises, naming the field
+        q = _unit_quat("pose.orientation", euler_to_quat(e))
+        s, ns = _sec_nanosec(t0_ns + k * step)
+        vals += (s, ns, len(fr), fr, *p, float(q[1]), float(q[2]), float(q[3]), float(q[0]))
+    return _ENCAPS + _layout(("path", fr, K), make).pack(*vals)
+
 __all__ = [n for n in dir() if n.endswith(("_to_msg", "_from_msg")) or n in (
     "ConversionError", "rotor_names", "stamp_to_ns", "ns_to_stamp", "sec_to_ns", "ns_to_sec", "header",
-    "odometry_covariances")]
+    "odometry_covariances", "stamp_from_cdr")] + [n for n in dir() if n.endswith(("_to_cdr", "_from_cdr"))]

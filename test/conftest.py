@@ -13,11 +13,15 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-if "ROS_DOMAIN_ID" not in os.environ:
+# xdist workers inherit the controller process's environment, so a domain claimed there would be
+# shared by every worker (cross-talk between graphs); each process claims its own unless the
+# user fixed one explicitly (ROS_DOMAIN_ID set and not by us).
+if "ROS_DOMAIN_ID" not in os.environ or os.environ.get("APHI_TEST_DOMAIN_PID") not in (None, str(os.getpid())):
     from aphi_control.tools.ros_env import claim_domain_id
 
     _DOMAIN = claim_domain_id()  # held (file lock) for the life of this test process
     os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN.domain_id)
+    os.environ["APHI_TEST_DOMAIN_PID"] = str(os.getpid())
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

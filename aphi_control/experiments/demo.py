@@ -1,8 +1,11 @@
 """``aphi demo [--out DIR]`` (``make demo``): hybrid_slide_high through the node graph.
 
-Runs the scenario through the ROS 2 node graph (``aphi_control.tools.launcher.run_graph``,
-which also records run.mcap) when it is available, otherwise in-process with a clear note,
-then prints the paths of the figures, the metrics (and the MCAP file) and a three-line summary.
+Runs the scenario through the ROS 2 node graph in lockstep (``run_graph_mode``: the launcher
+starts the seven nodes and the recorder as processes; the metrics and figures come from the
+recording, :mod:`aphi_control.experiments.graph_log`), then prints the paths of the figures,
+the metrics and the MCAP file and a three-line summary.  There is no silent fallback: if the
+graph fails the demo says why (the launcher's message and the failed node's last log lines)
+and exits 1.  ``--inprocess`` runs the same scenario without ROS instead, on request only.
 """
 from __future__ import annotations
 
@@ -10,7 +13,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from aphi_control.experiments.run import run_graph_mode, run_inprocess, summary_lines
+from aphi_control.core.errors import AphiError
+from aphi_control.experiments.run import (GraphRunError, failure_tail, run_graph_mode, run_inprocess,
+                                          summary_lines)
 from aphi_control.experiments.scenario import load_scenario
 
 DEMO_SCENARIO = "hybrid_slide_high"
@@ -19,50 +24,38 @@ DEMO_SCENARIO = "hybrid_slide_high"
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="aphi demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    p.add_argument("--inprocess", action="store_true", help="skip the node graph")
+    p.add_argument("--inprocess", action="store_true", help="run in-process instead of the node graph (no MCAP)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--echo", action="store_true", help="show the nodes' log lines (always in DIR/log/)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     scenario = load_scenario(DEMO_SCENARIO)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    note = None
-    metrics = None
-    if not args.inprocess:
+    mcap = None
+    if args.inprocess:
+        metrics = run_inprocess(scenario, out, scenario.seed, progress=not args.no_progress)
+    else:
+        print(f"aphi demo: {scenario.name} through the node graph (lockstep, {scenario.duration_s:g} s simulated; "
+              f"node logs in {out / 'log'})", file=sys.stderr)
         try:
-            result = run_graph_mode(scenario, out, scenario.seed)
-        except Exception as exc:  # noqa: BLE001 - the demo falls back and says so
-            result = None
-            note = f"the node graph failed ({type(exc).__name__}: {exc}); ran in-process instead"
-        if result is not None:
-            summary, metrics = result
-            if summary.get("status") != "completed":
-                note = (f"the node graph run ended {summary.get('status')!r} ({summary.get('message')}); "
-                        "ran in-process instead")
-                metrics = None
-            elif metrics is None:
-                mcap_note = summary.get("mcap")
-                note = (f"the node graph ran (MCAP {mcap_note}) but wrote no metrics.json (no MCAP -> metrics "
-                        "step yet); metrics and figures below are from an in-process run of the same scenario")
-        elif note is None:
-            note = ("the node graph is not available yet (aphi_control.tools.launcher.run_graph missing); "
-                    "ran in-process instead (same core objects, no ROS, no MCAP)")
-    if metrics is None:
-        if note:
-            print(f"aphi demo: NOTE: {note}", file=sys.stderr)
-        mcap = out / "run.mcap"
-        keep = mcap.exists()
-        metrics = run_inprocess(scenario, out, scenario.seed)
-        if keep:
-            metrics["mode"] = "graph (MCAP) + inprocess (metrics)"
-    figs = sorted((out / "figures").glob("*.png"))
+            summary, metrics = run_graph_mode(scenario, out, scenario.seed, progress=not args.no_progress,
+                                              echo=args.echo)
+        except GraphRunError as exc:
+            print(f"aphi demo: FAILED: {exc}", file=sys.stderr)
+            for line in failure_tail(exc.summary):
+                print(line, file=sys.stderr)
+            print("aphi demo: no fallback; `aphi demo --inprocess` runs the scenario without ROS", file=sys.stderr)
+            return 1
+        except (AphiError, RuntimeError) as exc:  # launcher usage errors (LaunchError), bad configuration
+            print(f"aphi demo: FAILED: {exc}", file=sys.stderr)
+            return 1
+        mcap = summary["mcap"]
     print("")
     print(f"aphi demo: {scenario.name} ({metrics['mode']})")
-    for f in figs:
+    for f in metrics.get("figures", []):
         print(f"  figure:  {f}")
     print(f"  metrics: {out / 'metrics.json'}")
-    mcap = out / "run.mcap"
-    print(f"  mcap:    {mcap}" if mcap.exists() else "  mcap:    (none: in-process run)")
-    if note:
-        print(f"  note:    {note}")
+    print(f"  mcap:    {mcap}" if mcap else "  mcap:    (none: in-process run)")
     print("")
     for line in summary_lines(metrics):
         print(line)

@@ -4,15 +4,20 @@ Runs one scenario and writes ``DIR/metrics.json``, ``DIR/figures/*.png`` and ``D
 (the time series behind the figures); default DIR is ``out/<scenario>``.  In-process (the
 default) the controller runs against the MuJoCo core through the simulated sensors, the pom
 estimator and the F/T bridge filter (``--truth``: ground-truth feedback instead).  ``--graph``
-runs the node graph (``aphi_control.tools.launcher.run_graph``), which also writes run.mcap.
-A progress bar on stderr shows the simulated time and the real-time factor.
+runs the node graph (``aphi_control.tools.launcher.run_graph``, lockstep), which also writes
+DIR/run.mcap, DIR/launch.json, DIR/graph_run.json and DIR/log/; the metrics and figures then come
+from the recording (:mod:`aphi_control.experiments.graph_log`), and the exit status is 1 with the
+launcher's message if a node died or the clock stalled.  A progress bar on stderr shows the
+simulated time and the real-time factor.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -76,15 +81,42 @@ def write_json(obj, path: str | Path) -> None:
     Path(path).write_text(json.dumps(_clean(obj), indent=2, default=_json_default) + "\n")
 
 
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_world(scenario: Scenario):
+    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
+    scenario file sets beside ``scenario`` (e.g. ``world.start_position``).
+
+    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
+    reach its simulator; this gives the in-process run the same world.
+    """
+    from aphi_control.core.config_reader import config_dir, load_ros_parameters
+    from aphi_control.core.params import load_world, world_from_params
+
+    extra = {}
+    if scenario.source and Path(scenario.source).is_file():
+        params = load_ros_parameters(scenario.source)
+        extra = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+    if not extra:
+        return load_world(wall=scenario.wall)
+    base = load_ros_parameters(config_dir() / "world.yaml")
+    return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
+
+
 def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
     """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback."""
     from aphi_control.core.controllers import make_controller
     from aphi_control.core.nmpc_config import load_admittance, load_nmpc
-    from aphi_control.core.params import load_robot, load_sensors, load_world
+    from aphi_control.core.params import load_robot, load_sensors
     from aphi_control.harness import ClosedLoop
 
     robot = load_robot()
-    world = load_world(wall=scenario.wall)
+    world = scenario_world(scenario)
     sensors = load_sensors()
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
     controller = make_controller(robot, nmpc, load_admittance() if scenario.controller == "cascaded" else None)
@@ -128,22 +160,155 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
     return metrics
 
 
-def run_graph_mode(scenario: Scenario, out_dir: Path, seed: int):
-    """Run through the node graph (``aphi_control.tools.launcher.run_graph``).
+class GraphRunError(AphiError):
+    """The node graph did not complete (the launcher's message), or its recording is unusable."""
 
-    Returns (launch summary dict, metrics dict or None), or None if the launcher is missing.
-    The metrics come from DIR/metrics.json if the graph tooling wrote one (the MCAP -> metrics
-    step); otherwise None.
+    def __init__(self, message: str, summary: dict | None = None) -> None:
+        super().__init__(message)
+        self.summary = summary
+
+
+def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = None, *, progress: bool = True,
+                   figures: bool = True, mode: str = "lockstep", echo: bool = False,
+                   extra_params: dict | None = None, stall_timeout: float = 60.0) -> tuple[dict, dict]:
+    """Run ``scenario`` through the node graph; write DIR/metrics.json, DIR/figures/, DIR/series.npz.
+
+    run_graph (DIR/run.mcap, DIR/launch.json, DIR/log/) -> graph_log.read_mcap -> compute_metrics
+    (mode "graph") -> the in-process figures.  Returns (launch summary, metrics); raises
+    :class:`GraphRunError` with the launcher's message (e.g. ``node 'pom' exited with code -9``)
+    if the graph did not complete.  ``echo``: pass the nodes' log lines through (they are always
+    in DIR/log/NAME.log).  The progress line shows the simulated time from the recorder's file
+    growth is not available, so it follows the simulator's log; see :class:`_GraphProgress`.
     """
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi_control.core.params import load_robot
+    from aphi_control.experiments.figures import RunSeries, run_figures
+    from aphi_control.experiments.graph_log import GraphLogError, graph_metrics, read_mcap
+    from aphi_control.tools.launcher import run_graph
+
+    seed = scenario.seed if seed is None else int(seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("metrics.json", "series.npz"):
+        (out / stale).unlink(missing_ok=True)
+    bar = _GraphProgress(scenario, out, enabled=progress)
+    summary = None
     try:
-        from aphi_control.tools.launcher import run_graph
-    except ImportError:
-        return None
-    summary = run_graph(scenario.source, out_dir, seed)
-    write_json(summary, Path(out_dir) / "graph_run.json")
-    mpath = Path(out_dir) / "metrics.json"
-    metrics = json.loads(mpath.read_text()) if mpath.is_file() else None
+        summary = run_graph(scenario.source, out, seed, mode=mode, echo=echo, extra_params=extra_params,
+                            stall_timeout=stall_timeout, on_started=bar.start)
+    finally:
+        bar.stop(summary)
+    write_json(summary, out / "graph_run.json")
+    if summary.get("status") != "completed":
+        raise GraphRunError(f"the node graph run {summary.get('status')}: {summary.get('message')} "
+                            f"(node logs in {summary.get('log_dir')})", summary)
+    if not summary.get("mcap"):
+        raise GraphRunError(f"the node graph completed but wrote no recording in {out}", summary)
+    robot = load_robot()
+    nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
+    try:
+        rec = read_mcap(summary["mcap"], robot, nmpc.T_s, duration_s=scenario.duration_s,
+                        controller=scenario.controller, scenario=scenario)
+    except GraphLogError as exc:
+        raise GraphRunError(str(exc), summary) from exc
+    metrics = graph_metrics(rec, scenario, nmpc=nmpc, robot=robot, seed=seed, launch=summary)
+    metrics["mcap"] = summary["mcap"]
+    series = RunSeries.from_log(rec.log)
+    series.save(out / "series.npz")
+    if figures:
+        paths = run_figures(series, out / "figures", scenario=scenario, thrust_min_n=robot.rotors.thrust_min_n,
+                            thrust_max_n=nmpc.thrust_max_n)
+        metrics["figures"] = [str(p) for p in paths]
+    write_json(metrics, out / "metrics.json")
     return summary, metrics
+
+
+class _GraphProgress:
+    """The progress bar of a graph run: a /clock observer in the graph's domain, in a thread.
+
+    Started by the launcher's ``on_started`` hook (the domain is in DIR/launch.json by then);
+    one best-effort /clock subscriber more in the graph (the launcher has one already).  The bar
+    shows the simulated time and the real-time factor since the first /clock it saw.
+    """
+
+    def __init__(self, scenario: Scenario, out: Path, enabled: bool) -> None:
+        self.bar = ProgressBar(f"{scenario.name} (graph)", scenario.duration_s, enabled=enabled)
+        self.enabled = enabled
+        self.out = out
+        self.sim_time = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, children) -> None:  # noqa: ARG002 - the launcher's hook signature
+        if not self.enabled:
+            return
+        try:
+            domain = int(json.loads((self.out / "launch.json").read_text())["domain_id"])
+        except (OSError, ValueError, KeyError):
+            return
+        self._thread = threading.Thread(target=self._run, args=(domain,), daemon=True)
+        self._thread.start()
+
+    def _run(self, domain: int) -> None:
+        try:
+            import rclpy
+            from rclpy.context import Context
+            from rclpy.executors import SingleThreadedExecutor
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            from rclpy.signals import SignalHandlerOptions
+            from rosgraph_msgs.msg import Clock
+        except ImportError:
+            return
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("aphi_run_progress", context=ctx, enable_rosout=False,
+                                 start_parameter_services=False)
+        state = {"wall0": None}
+
+        def on_clock(msg) -> None:
+            self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+            if state["wall0"] is None:
+                state["wall0"] = time.perf_counter()
+
+        node.create_subscription(Clock, "/clock", on_clock,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        last = 0.0
+        try:
+            while not self._stop.is_set():
+                ex.spin_once(timeout_sec=0.1)
+                now = time.perf_counter()
+                if state["wall0"] is not None and now - last > 1.0:
+                    last = now
+                    self.bar(self.sim_time, now - state["wall0"])
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            ctx.try_shutdown()
+
+    def stop(self, summary: dict | None = None) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        if self.enabled and summary and summary.get("sim_time_s") and summary.get("clock_wall_time_s"):
+            self.bar.close(summary["sim_time_s"], summary["clock_wall_time_s"])
+        elif self.enabled and self._thread is not None:
+            self.bar.stream.write("\n")
+
+
+def failure_tail(summary: dict | None, n: int = 12) -> list[str]:
+    """The last ``n`` log lines of the node that made a graph run fail (none if unknown)."""
+    if not summary or not summary.get("failed_node") or not summary.get("log_dir"):
+        return []
+    path = Path(summary["log_dir"]) / f"{summary['failed_node']}.log"
+    if not path.is_file():
+        return []
+    lines = path.read_text(errors="replace").splitlines()[-n:]
+    if not lines:
+        return [f"aphi run: {path} is empty"]
+    return [f"aphi run: last lines of {path}:"] + [f"  {ln}" for ln in lines]
 
 
 def summary_lines(m: dict) -> list[str]:
@@ -176,6 +341,9 @@ def parse_args(argv):
     p.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
     p.add_argument("--truth", action="store_true", help="feed the controller ground truth instead of pom's estimate")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--echo", action="store_true", help="graph mode: show the nodes' log lines (always in DIR/log/)")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME@T[:DURATION]",
+                   help="inject a fault (repeatable; in-process, see aphi_control/faults.py)")
     return p.parse_args(argv)
 
 
@@ -189,30 +357,48 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path("out") / scenario.name
     seed = scenario.seed if args.seed is None else args.seed
     t0 = time.perf_counter()
+    if args.fault and (args.graph or args.truth):
+        print("aphi run: --fault runs in-process on the simulated sensors (not with --graph or --truth)",
+              file=sys.stderr)
+        return 2
     if args.graph:
         if args.truth:
             print("aphi run: --truth applies to in-process runs only", file=sys.stderr)
             return 2
-        out.mkdir(parents=True, exist_ok=True)
-        result = run_graph_mode(scenario, out, seed)
-        if result is None:
-            print("aphi run: graph mode is not available yet (aphi_control.tools.launcher.run_graph is missing); "
-                  "run in-process with --inprocess", file=sys.stderr)
+        try:
+            from aphi_control.tools.launcher import LaunchError
+        except ImportError as exc:
+            print(f"aphi run: graph mode is not available ({exc}); run in-process with --inprocess", file=sys.stderr)
             return 3
-        summary, metrics = result
-        print(f"graph run: {summary.get('status')} ({summary.get('message') or 'no message'}); "
-              f"mcap: {summary.get('mcap')}; launch summary: {out / 'graph_run.json'}")
-        if summary.get("status") != "completed":
+        try:
+            summary, metrics = run_graph_mode(scenario, out, seed, progress=not args.no_progress,
+                                              echo=args.echo)
+        except GraphRunError as exc:
+            print(f"aphi run: {exc}", file=sys.stderr)
+            for line in failure_tail(exc.summary):
+                print(line, file=sys.stderr)
             return 1
-        if metrics is None:
-            print("aphi run: the graph run wrote no metrics.json (the MCAP -> metrics step is not available); "
-                  "figures and metrics need an in-process run", file=sys.stderr)
-            return 4
+        except (LaunchError, ConfigError) as exc:
+            print(f"aphi run: {exc}", file=sys.stderr)
+            return 2
+        g = metrics.get("graph", {})
+        print(f"graph run: {summary.get('message')}; {g.get('lockstep_timeouts')} lockstep timeouts, "
+              f"{g.get('held_commands')} held commands, {g.get('unreported_steps')} steps without solver "
+              f"diagnostics; mcap: {summary.get('mcap')}")
+    elif args.fault:
+        from aphi_control.experiments.faults import run_with_faults
+
+        try:
+            metrics = run_with_faults(scenario, args.fault, out, seed, progress=not args.no_progress)
+        except ConfigError as exc:
+            print(f"aphi run: {exc}", file=sys.stderr)
+            return 2
     else:
         metrics = run_inprocess(scenario, out, seed, truth=args.truth, progress=not args.no_progress)
     for line in summary_lines(metrics):
         print(line)
-    print(f"wrote {out / 'metrics.json'} and {out / 'figures'}/ in {time.perf_counter() - t0:.1f} s")
+    extra = f" and {out / 'run.mcap'}" if args.graph else ""
+    print(f"wrote {out / 'metrics.json'}, {out / 'figures'}/{extra} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 

@@ -41,21 +41,21 @@ class AdmittanceNode(c.AphiNode):
         self.last_force = np.zeros(3)
         self.last_ns = -1
         self.pub = self.publisher(MultiDOFJointTrajectory, c.REFERENCE)
-        self.subscription(MultiDOFJointTrajectory, c.DESIRED, self._on_desired)
-        self.subscription(WrenchStamped, c.CONTACT, self._on_force)
+        self.subscription(MultiDOFJointTrajectory, c.DESIRED, self._on_desired, raw=True)
+        self.subscription(WrenchStamped, c.CONTACT, self._on_force, raw=True)
 
-    def _on_desired(self, msg) -> None:
+    def _on_desired(self, msg: bytes) -> None:
         try:
-            t_ns, ref = cv.horizon_from_msg(msg)
+            t_ns, ref = cv.horizon_from_cdr(msg)
         except ValueError as e:
             self.get_logger().warning(f"rejected desired horizon: {e}", throttle_duration_sec=1.0)
             return
         self.desired[t_ns] = ref
         self._try(t_ns)
 
-    def _on_force(self, msg) -> None:
+    def _on_force(self, msg: bytes) -> None:
         try:
-            t_ns, f, _ = cv.wrench_from_msg(msg, cv.FRAME_SURFACE)
+            t_ns, f, _ = cv.wrench_from_cdr(msg, cv.FRAME_SURFACE)
         except ValueError as e:
             self.get_logger().warning(f"rejected contact force: {e}", throttle_duration_sec=1.0)
             return
@@ -78,10 +78,14 @@ class AdmittanceNode(c.AphiNode):
                 del d[k]
         self.last_ns = t_ns
         self.adm.update(f, self.config["T_s"])
+        if not self.pub.get_subscription_count():
+            # nobody takes the reference (hybrid and impedance runs without a recorder): the
+            # admittance state advances as always, only the modified horizon is not built
+            return
         p, v, a = self.adm.modify(ref.p_world_ee, ref.v_world_ee, ref.a_world_ee)
         mod = ReferenceHorizon(ref.t0, ref.T_st, p, v, a, ref.eta, ref.omega_body, ref.omega_dot_body,
                                ref.f_contact_surface)
-        self.pub.publish(cv.horizon_to_msg(t_ns, mod))
+        self.pub.publish(cv.horizon_to_cdr(t_ns, mod))
 
 
 def main(args=None):

@@ -166,9 +166,13 @@ class AphiNode(Node):
         return self.create_publisher(msg_type, topic, qos(topic),
                                      event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
-    def subscription(self, msg_type, topic: str, callback):
-        """A subscription with the contract's QoS (see :meth:`publisher`)."""
-        return self.create_subscription(msg_type, topic, callback, sub_qos(topic),
+    def subscription(self, msg_type, topic: str, callback, raw: bool = False):
+        """A subscription with the contract's QoS (see :meth:`publisher`).
+
+        ``raw``: the callback gets the serialized bytes (parsed with the ``*_from_cdr`` fast paths of
+        aphi_control.conversions) instead of an rclpy message object, which is several times cheaper
+        to take than to deserialize into Python objects."""
+        return self.create_subscription(msg_type, topic, callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def param(self, dotted: str):
@@ -207,10 +211,17 @@ def source(node_name: str) -> str:
     return f"parameters of node '{node_name}'"
 
 
+EXECUTORS = ("events", "single")
+
+
 def make_executor():
-    """SingleThreadedExecutor, or rclpy's EventsExecutor (experimental in Jazzy, several times less
-    overhead per callback) when ``APHI_EXECUTOR=events``."""
-    if os.environ.get("APHI_EXECUTOR", "") == "events":
+    """rclpy's EventsExecutor (experimental in Jazzy; about 3x less CPU per delivered message than
+    the SingleThreadedExecutor: 57 vs 166 us for a WrenchStamped here), or the SingleThreadedExecutor
+    with ``APHI_EXECUTOR=single``."""
+    choice = os.environ.get("APHI_EXECUTOR", "") or "events"
+    if choice not in EXECUTORS:
+        raise ValueError(f"APHI_EXECUTOR={choice!r}: expected one of {EXECUTORS}")
+    if choice == "events":
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor()

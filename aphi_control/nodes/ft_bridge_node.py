@@ -50,8 +50,8 @@ class FtBridgeNode(c.AphiNode):
         self.rejected_msgs = 0
         self.pub = self.publisher(WrenchStamped, c.CONTACT)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Odometry, c.POM_ODOM, self._on_odom)
-        self.subscription(WrenchStamped, c.FT_RAW, self._on_raw)
+        self.subscription(Odometry, c.POM_ODOM, self._on_odom, raw=True)
+        self.subscription(WrenchStamped, c.FT_RAW, self._on_raw, raw=True)
         self.create_service(Trigger, "/ft_bridge/tare", self._srv_tare)
 
     def _srv_tare(self, request, response):
@@ -60,23 +60,27 @@ class FtBridgeNode(c.AphiNode):
         response.message = f"taring over the next {self.config['ft'].tare_samples} samples"
         return response
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg: bytes) -> None:
         try:
-            t_ns, _, q, _, _ = cv.odometry_from_msg(msg)
+            t_ns, _, q, _, _ = cv.odometry_from_cdr(msg)
         except ValueError as e:
             self.get_logger().warning(f"rejected odometry: {e}", throttle_duration_sec=1.0)
             return
         self.attitudes.append((t_ns, quat_to_matrix(q)))
         self._drain()
 
-    def _on_raw(self, msg: WrenchStamped) -> None:
+    def _on_raw(self, msg: bytes) -> None:
         try:
-            sample = cv.wrench_from_msg(msg, cv.FRAME_EE)
+            sample = cv.wrench_from_cdr(msg, cv.FRAME_EE)
         except ValueError as e:
             # a malformed sample still counts as one (the filter holds the last good value)
             self.rejected_msgs += 1
             self.get_logger().warning(f"rejected raw wrench: {e}", throttle_duration_sec=1.0)
-            sample = (cv.stamp_to_ns(msg.header.stamp), np.full(3, np.nan), np.full(3, np.nan))
+            try:
+                t_ns = cv.stamp_from_cdr(msg)
+            except ValueError:
+                return
+            sample = (t_ns, np.full(3, np.nan), np.full(3, np.nan))
         self.pending.append(sample)
         self._drain()
 
@@ -105,7 +109,7 @@ class FtBridgeNode(c.AphiNode):
                 self.last = out.f_contact_surface
                 self.last_torque = out.torque_ee
             if t_ns % self.period_ns == 0:
-                self.pub.publish(cv.wrench_to_msg(t_ns, self.last, self.last_torque, cv.FRAME_SURFACE))
+                self.pub.publish(cv.wrench_to_cdr(t_ns, self.last, self.last_torque, cv.FRAME_SURFACE))
                 self.published += 1
                 if self.published % self.config["diagnostics_every"] == 1:
                     f_ = self.filter

@@ -82,20 +82,20 @@ class ManeuverNode(c.AphiNode):
         self._ref = None
         self.pub = self.publisher(MultiDOFJointTrajectory, c.DESIRED)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Clock, c.CLOCK, self._on_clock)
+        self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
 
     def apply_live(self, config) -> None:
         self.config = config
         self._ref = None
         self.get_logger().info("maneuver parameters changed: trajectory rebuilt")
 
-    def _on_clock(self, msg: Clock) -> None:
-        t_ns = cv.clock_from_msg(msg)
+    def _on_clock(self, msg: bytes) -> None:
+        t_ns = cv.clock_from_cdr(msg)
         cfg = self.config
         traj = cfg["trajectory"]
         t = t_ns * 1e-9
         self._ref = traj.horizon(t, cfg["N"], cfg["T_st"], self._ref)
-        self.pub.publish(cv.horizon_to_msg(t_ns, self._ref))
+        self.pub.publish(cv.horizon_to_cdr(t_ns, self._ref))
         phase = traj.phase(t)
         self.ticks += 1
         if phase != self.phase or self.ticks % cfg["diagnostics_every"] == 0:

@@ -5,6 +5,12 @@ For every period t_k it joins pom's odometry, ft_bridge's contact force and the 
 t_k, runs one RTI step of :class:`~aphi_control.core.controllers.NmpcController` and publishes the
 rotor speed command stamped t_k (applied by the rotorcraft over [t_k, t_k + T_s)), the predicted
 end-effector path and, every ``nmpc_node.diagnostics_every`` periods, the solver diagnostics.
+The diagnostics also carry the per-step record of every step since the previous publication
+(keys ``steps_t_ns``, ``steps_t_solve_ms``, ``steps_t_lin_ms``, ``steps_t_qp_ms``, ``steps_kappa``,
+``steps_qp_iterations``, ``steps_status``: comma-separated, one entry per step, oldest first), so
+a recording has the solve time, kappa and status of every control step at the 10 Hz rate
+(:mod:`aphi_control.experiments.graph_log` reads them back); the steps after the last
+publication of a run are not recorded.
 In real-time mode a step runs when the odometry arrives, with the newest force and reference.
 The solver (C code, cached in ~/.cache/aphi) is built in the constructor, never in a callback.
 A command with a non-finite element is never published (counted, the rotorcraft holds).
@@ -57,13 +63,14 @@ class NmpcNode(c.AphiNode):
         self.last_ns = -1
         self.stats = dict(steps=0, unpublished_commands=0, rejected_msgs=0, t_solve_max_ms=0.0, t_solve_sum_ms=0.0)
         self.last_result = None
+        self.step_records: list[tuple] = []   # (t_ns, t_solve, t_lin, t_qp, kappa, qp_iterations, status)
         ref_topic = c.REFERENCE if self.nmpc.controller == "cascaded" else c.DESIRED
         self.pub_cmd = self.publisher(JointState, c.ROTOR_CMD)
         self.pub_path = self.publisher(Path, c.PREDICTION)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Odometry, c.POM_ODOM, self._on_odom)
-        self.subscription(WrenchStamped, c.CONTACT, self._on_force)
-        self.subscription(MultiDOFJointTrajectory, ref_topic, self._on_ref)
+        self.subscription(Odometry, c.POM_ODOM, self._on_odom, raw=True)
+        self.subscription(WrenchStamped, c.CONTACT, self._on_force, raw=True)
+        self.subscription(MultiDOFJointTrajectory, ref_topic, self._on_ref, raw=True)
         qp, blas = self.controller.qp_info
         self.get_logger().info(f"controller {self.nmpc.controller}, N = {self.nmpc.N}, T_st = {self.nmpc.T_st} s, "
                                f"QP {qp} ({blas}), reference from {ref_topic}")
@@ -75,7 +82,7 @@ class NmpcNode(c.AphiNode):
 
     def _on_odom(self, msg) -> None:
         try:
-            t_ns, p, q, v, w = cv.odometry_from_msg(msg)
+            t_ns, p, q, v, w = cv.odometry_from_cdr(msg)
         except ValueError as e:
             return self._reject("odometry", e)
         self.odom[t_ns] = (p, q, v, w)
@@ -83,7 +90,7 @@ class NmpcNode(c.AphiNode):
 
     def _on_force(self, msg) -> None:
         try:
-            t_ns, f, _ = cv.wrench_from_msg(msg, cv.FRAME_SURFACE)
+            t_ns, f, _ = cv.wrench_from_cdr(msg, cv.FRAME_SURFACE)
         except ValueError as e:
             return self._reject("contact force", e)
         self.forces[t_ns] = f
@@ -91,7 +98,7 @@ class NmpcNode(c.AphiNode):
 
     def _on_ref(self, msg) -> None:
         try:
-            t_ns, ref = cv.horizon_from_msg(msg)
+            t_ns, ref = cv.horizon_from_cdr(msg)
         except ValueError as e:
             return self._reject("reference horizon", e)
         if ref.N != self.nmpc.N:
@@ -132,18 +139,20 @@ class NmpcNode(c.AphiNode):
         st["steps"] += 1
         st["t_solve_max_ms"] = max(st["t_solve_max_ms"], res.t_solve_ms)
         st["t_solve_sum_ms"] += res.t_solve_ms
+        self.step_records.append((t_ns, res.t_solve_ms, res.t_lin_ms, res.t_qp_ms, res.kappa, res.qp_iterations,
+                                  res.status))
         try:
-            cmd = cv.rotor_speeds_to_msg(t_ns, res.rotor_speed_cmd_hz, self.names)
+            cmd = cv.rotor_speeds_to_cdr(t_ns, res.rotor_speed_cmd_hz, self.names)
         except ValueError as e:
             st["unpublished_commands"] += 1
             self.get_logger().error(f"command not published: {e}", throttle_duration_sec=1.0)
             cmd = None
         if cmd is not None:
             self.pub_cmd.publish(cmd)
-        if self.config["publish_prediction"]:
+        if self.config["publish_prediction"] and self.pub_path.get_subscription_count():
             X = res.X_pred
             if np.all(np.isfinite(X[:, :9])):
-                self.pub_path.publish(cv.path_to_msg(t_ns, self.nmpc.T_st, X[:, dyn.P], X[:, dyn.ETA]))
+                self.pub_path.publish(cv.path_to_cdr(t_ns, self.nmpc.T_st, X[:, dyn.P], X[:, dyn.ETA]))
         if st["steps"] % self.config["diagnostics_every"] == 1:
             self._publish_diagnostics(t_ns, res)
 
@@ -156,8 +165,22 @@ class NmpcNode(c.AphiNode):
                       t_qp_ms=res.t_qp_ms, t_solve_max_ms=st["t_solve_max_ms"],
                       t_solve_mean_ms=st["t_solve_sum_ms"] / max(1, st["steps"]),
                       unpublished_commands=st["unpublished_commands"], rejected_msgs=st["rejected_msgs"], **k)
+        values.update(step_record_values(self.step_records))
+        self.step_records = []
         self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: {self.nmpc.controller}", level,
                                                            res.status, values)]))
+
+
+STEP_KEYS = ("steps_t_ns", "steps_t_solve_ms", "steps_t_lin_ms", "steps_t_qp_ms", "steps_kappa",
+             "steps_qp_iterations", "steps_status")
+"""The per-step diagnostic keys, in the order of a step record."""
+
+
+def step_record_values(records) -> dict[str, str]:
+    """[(t_ns, t_solve_ms, t_lin_ms, t_qp_ms, kappa, qp_iterations, status)] -> {key: 'a,b,...'}."""
+    cols = list(zip(*records)) if records else [()] * len(STEP_KEYS)
+    fmt = (str, "{:.4f}".format, "{:.4f}".format, "{:.4f}".format, str, str, str)
+    return {key: ",".join(f(v) for v in col) for key, f, col in zip(STEP_KEYS, fmt, cols)}
 
 
 def main(args=None):

@@ -69,17 +69,17 @@ class PomNode(c.AphiNode):
         self.pub_odom = self.publisher(Odometry, c.POM_ODOM)
         self.pub_accel = self.publisher(AccelStamped, c.POM_ACCEL)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Imu, c.IMU, self._on_imu)
-        self.subscription(PoseStamped, c.MOCAP, self._on_mocap)
+        self.subscription(Imu, c.IMU, self._on_imu, raw=True)
+        self.subscription(PoseStamped, c.MOCAP, self._on_mocap, raw=True)
 
     def _closing_instant(self, t_capture_ns: int) -> int:
         t_del = t_capture_ns + self.latency_ns
         return -(-t_del // self.period_ns) * self.period_ns
 
     # ------------------------------------------------------------------ inputs
-    def _on_mocap(self, msg: PoseStamped) -> None:
+    def _on_mocap(self, msg: bytes) -> None:
         try:
-            t_ns, p, q = cv.pose_from_msg(msg, cv.FRAME_WORLD)
+            t_ns, p, q = cv.pose_from_cdr(msg, cv.FRAME_WORLD)
         except ValueError as e:
             self.rejected_msgs += 1
             self.get_logger().warning(f"rejected motion capture: {e}", throttle_duration_sec=1.0)
@@ -99,13 +99,16 @@ class PomNode(c.AphiNode):
         else:
             self.pending_mocap.append((closing, t_ns, p, q))
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, msg: bytes) -> None:
         try:
-            t_ns, f, w = cv.imu_from_msg(msg, cv.FRAME_BODY)
+            t_ns, f, w = cv.imu_from_cdr(msg, cv.FRAME_BODY)
         except ValueError as e:
             self.rejected_msgs += 1
             self.get_logger().warning(f"rejected IMU sample: {e}", throttle_duration_sec=1.0)
-            t_ns = cv.stamp_to_ns(msg.header.stamp)
+            try:
+                t_ns = cv.stamp_from_cdr(msg)
+            except ValueError:
+                return
             f = w = None
         if not self.eskf.initialized:
             if self.config["init"] == "given" and f is not None:
@@ -145,9 +148,11 @@ class PomNode(c.AphiNode):
         gn = self.config["est"].gyro_noise_radps
         twist_cov[3:, 3:] = P[12:15, 12:15] + np.eye(3) * gn * gn
         try:
-            self.pub_odom.publish(cv.odometry_to_msg(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
+            self.pub_odom.publish(cv.odometry_to_cdr(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
                                                      s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1)))
-            self.pub_accel.publish(cv.accel_to_msg(t_ns, s.accel_world))
+            accel = cv.accel_to_cdr(t_ns, s.accel_world)
+            if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
+                self.pub_accel.publish(accel)
         except ValueError as e:
             self.get_logger().error(f"estimate not published: {e}", throttle_duration_sec=1.0)
             return

@@ -94,8 +94,8 @@ class RotorcraftNode(c.AphiNode):
                              watchdog_trips=0)
         self.pub = self.publisher(JointState, c.ROTOR_MEAS)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(JointState, c.ROTOR_CMD, self._on_command)
-        self.subscription(Clock, c.CLOCK, self._on_clock)
+        self.subscription(JointState, c.ROTOR_CMD, self._on_command, raw=True)
+        self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
         self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
         self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
         # one-shot wall-clock timeout of an open period (cancelled while not waiting: no wakeups)
@@ -124,9 +124,9 @@ class RotorcraftNode(c.AphiNode):
         return response
 
     # ------------------------------------------------------------------ inputs
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: bytes) -> None:
         try:
-            t_ns, w = cv.rotor_speeds_from_msg(msg, self.n)
+            t_ns, w = cv.rotor_speeds_from_cdr(msg, self.n)
         except ValueError as e:
             self.counters["rejected_commands"] += 1
             self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
@@ -138,8 +138,8 @@ class RotorcraftNode(c.AphiNode):
         if self.open_ns is not None and t_ns == self.open_ns:
             self._process(self.open_ns)
 
-    def _on_clock(self, msg: Clock) -> None:
-        t_ns = cv.clock_from_msg(msg)
+    def _on_clock(self, msg: bytes) -> None:
+        t_ns = cv.clock_from_cdr(msg)
         if self.t_start_ns is None:
             self.t_start_ns = t_ns
         if self.next_ns is not None and t_ns < self.next_ns:
@@ -198,7 +198,7 @@ class RotorcraftNode(c.AphiNode):
                 self.last_cmd_ns = t_ns
         for j in range(1, self.n_sub + 1):
             w = self.esc.step(self.cmd, self.config["dt"])
-            self.pub.publish(cv.rotor_speeds_to_msg(t_ns + j * self.dt_ns, w, self.names))
+            self.pub.publish(cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
         self.next_ns = t_ns + self.period_ns
         self.counters["periods"] += 1
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:

@@ -120,9 +120,9 @@ class SimulatorNode(c.AphiNode):
         self.pub_truth_w = self.publisher(WrenchStamped, c.TRUTH_WRENCH)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         if cfg["rotor_input"] == "measured":
-            self.subscription(JointState, c.ROTOR_MEAS, self._on_speed)
+            self.subscription(JointState, c.ROTOR_MEAS, self._on_speed, raw=True)
         elif self.mode == "lockstep":
-            self.subscription(Odometry, c.POM_ODOM, self._on_barrier_odom)
+            self.subscription(Odometry, c.POM_ODOM, self._on_barrier_odom, raw=True)
         self._expected = self._expected_endpoints()
         self._ready_at = None
         self.create_timer(0.1, self._on_wall_timer)  # start gate and lockstep timeout (wall clock)
@@ -176,9 +176,9 @@ class SimulatorNode(c.AphiNode):
             self._advance()
 
     # ------------------------------------------------------------------ inputs
-    def _on_speed(self, msg: JointState) -> None:
+    def _on_speed(self, msg: bytes) -> None:
         try:
-            t_ns, w = cv.rotor_speeds_from_msg(msg, self.n_rotors)
+            t_ns, w = cv.rotor_speeds_from_cdr(msg, self.n_rotors)
         except ValueError as e:
             self.counters["rejected_speeds"] += 1
             self.get_logger().warning(f"rejected rotor speeds: {e}", throttle_duration_sec=1.0)
@@ -189,8 +189,12 @@ class SimulatorNode(c.AphiNode):
         if self.mode == "lockstep" and self.started and t_ns == self.t_ns + self.period_ns:
             self._advance()
 
-    def _on_barrier_odom(self, msg: Odometry) -> None:
-        if self.started and cv.stamp_to_ns(msg.header.stamp) == self.t_ns:
+    def _on_barrier_odom(self, msg: bytes) -> None:
+        try:
+            t_ns = cv.stamp_from_cdr(msg)
+        except ValueError:
+            return
+        if self.started and t_ns == self.t_ns:
             self._advance()
 
     def _on_realtime_tick(self) -> None:
@@ -225,25 +229,31 @@ class SimulatorNode(c.AphiNode):
         self._publish_batch(outs)
 
     def _publish_batch(self, outs) -> None:
+        # Messages go out serialized (conversions.*_to_cdr: the same bytes as the message objects,
+        # without building them).  Ground truth is for observers only: it is built and published
+        # every period while someone subscribes (a recorder, a test) and skipped otherwise.
         for out in outs:
             if out.imu is not None:
-                self.pub_imu.publish(cv.imu_to_msg(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
+                self.pub_imu.publish(cv.imu_to_cdr(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
                                                    out.imu.angular_rate_body, cv.FRAME_BODY, *self._imu_std))
             if out.mocap is not None:
-                self.pub_mocap.publish(cv.pose_to_msg(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
+                self.pub_mocap.publish(cv.pose_to_cdr(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
                                                       out.mocap.q_world_body, cv.FRAME_WORLD))
             if out.ft is not None:
-                self.pub_ft.publish(cv.wrench_to_msg(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
+                self.pub_ft.publish(cv.wrench_to_cdr(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
                                                      cv.FRAME_EE))
         last = outs[-1]
         tr = last.truth
-        self.pub_truth.publish(cv.odometry_to_msg(self.t_ns, tr.p_world_body, tr.q_world_body, tr.v_world_body,
-                                                  tr.omega_body))
-        self.pub_truth_w.publish(cv.wrench_to_msg(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0), cv.FRAME_SURFACE))
+        if self.pub_truth.get_subscription_count():
+            self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body, tr.v_world_body,
+                                                      tr.omega_body))
+        if self.pub_truth_w.get_subscription_count():
+            self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
+                                                      cv.FRAME_SURFACE))
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics()
         self.waiting_since = time.monotonic()
-        self.pub_clock.publish(cv.clock_to_msg(self.t_ns))
+        self.pub_clock.publish(cv.clock_to_cdr(self.t_ns))
         dur = self.config["duration"]
         if dur > 0 and self.t_ns >= cv.sec_to_ns(dur):
             self.finished = True

@@ -1,0 +1,206 @@
+"""Agreement of the node graph with the in-process loop (issue 4, point 6), and the MCAP -> log step.
+
+The agreement test runs one SHORT hybrid push twice with the same seed and estimated feedback
+(pom + ft_bridge cores in-process, the pom and ft_bridge nodes in the graph): in-process
+(``build_closed_loop``) and through the multi-process graph in lockstep (``run_graph_mode``:
+launcher, recorder, run.mcap -> ``graph_log.read_mcap`` -> metrics).  The scenario is a temporary
+file: hover 0.1 m in front of the low wall (``world.start_position`` in the same file, which the
+graph's simulator takes as a --params-file and the in-process loop through ``scenario_world``),
+a quintic to 5 cm behind the wall face in 5 s (the tip touches at about 2.96 s at 0.054 m/s),
+f_r,y = -4 N, 8 s simulated.
+
+Why the traces can differ at all (lockstep is deterministic, the same cores run in both):
+- the graph's simulator publishes the motion capture of a 4 ms batch at the end of the batch,
+  and pom applies it after the IMU sample that closes the batch (in-process: as it arrives);
+- ft_bridge rotates each raw F/T sample with the attitude of the odometry of t_{k-1}
+  (in-process: of the latest estimate the controller used, the same instant except at startup);
+- stamps are integer nanoseconds in the graph (float seconds in-process);
+- the ESC runs in the rotorcraft node on the commanded speeds (in-process inside the simulator);
+- a lockstep timeout (e.g. a first command later than the rotorcraft's 20 s first-command
+  timeout on a loaded machine) holds a command for one period.
+Each is at most one control period (4 ms) of delay or a sub-millinewton / sub-mm change of the
+estimate, so the tolerances are:
+- time of first contact: within 2 control periods (8 ms; a 4 ms shift of the approach moves
+  contact by one sample, two leaves room for a held first command);
+- steady push force (mean normal force over the last 2 s): within 0.05 N (1.25 % of the 4 N
+  reference, 2x the 0.1 N steady-state target of issue 5, far above the measured difference);
+- RMS of the normal-force difference from 0.5 s after first contact to the end: within 0.05 N
+  (the impact transient before that is one or two 4 ms samples of about 28 N whose height
+  depends on where inside a physics step the tip meets the wall; it is bounded separately and
+  loosely: peak within 3 N);
+- the tip position: within 1 mm over the whole run.
+Measured on this machine (2 cores, loaded; two graph runs, one of which had its first command
+held 20 s): first contact 2.956 s in both (difference 0), steady push force 4.0021 N graph vs
+4.0000 N in-process (0.0021 N), RMS after contact 0.0020 N (max 0.0021 N), impact peak 28.55 N
+vs 28.34 N, tip position within 0.09 mm.  The graph run is about 45 s of wall time at 0.2-0.3x
+real time plus startup; the in-process one about 6 s.
+"""
+from __future__ import annotations
+
+import importlib.util
+import textwrap
+
+import numpy as np
+import pytest
+
+from aphi_control.tools.launcher import NODES
+
+T_S = 0.004
+TOL_FIRST_CONTACT_S = 2 * T_S
+TOL_STEADY_FORCE_N = 0.05
+TOL_RMS_N = 0.05
+TOL_IMPACT_PEAK_N = 3.0
+TOL_POSITION_M = 1e-3
+AFTER_CONTACT_S = 0.5
+STEADY_WINDOW_S = 2.0
+
+SCENARIO_YAML = """\
+/**:
+  ros__parameters:
+    scenario:
+      name: {name}
+      description: "short hybrid -4 N push from 0.1 m in front of the low wall (graph agreement)"
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 8.0
+      seed: 0
+      waypoints:
+        times: [0.0, 5.0]
+        positions: [0.0, 2.4, 1.5,  0.0, 2.55, 1.5]
+        yaws_deg: [0.0, 0.0]
+      force_steps:
+        times: [0.0]
+        forces: [0.0, -4.0, 0.0]
+      phases:
+        names: [approach, push]
+        times: [0.0, 2.0]
+    world:
+      start_position: [0.0, 2.4, 1.5]
+"""
+
+NODE_MODULES = ["aphi_sim.nodes.simulator_node"] + [f"aphi_control.nodes.{n}_node" for n in NODES if n != "simulator"]
+
+
+def _scenario(tmp_path, name="hybrid_push_agree"):
+    from aphi_control.experiments.scenario import load_scenario
+
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(SCENARIO_YAML.format(name=name))
+    return load_scenario(str(path))
+
+
+def _normal(f):
+    return -np.asarray(f, dtype=float)[:, 1]
+
+
+def _first_contact(t, fn):
+    idx = np.flatnonzero(fn > 0.05)
+    return float(t[idx[0]]) if idx.size else None
+
+
+# --------------------------------------------------------------------------- fast, no graph
+
+def test_scenario_world_overrides_reach_the_inprocess_world(tmp_path):
+    from aphi_control.experiments.run import scenario_world
+
+    w = scenario_world(_scenario(tmp_path))
+    assert tuple(w.start_position_m) == (0.0, 2.4, 1.5)
+    assert w.wall.name == "low"
+
+
+def test_first_point_cdr_matches_rclpy(robot):
+    """The CDR fast path of graph_log reads point 0 exactly as rclpy + conversions do."""
+    from rclpy.serialization import serialize_message
+
+    from aphi_control import conversions as cv
+    from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
+    from aphi_control.experiments.graph_log import _first_point, _first_point_cdr
+
+    traj = WaypointTrajectory([Waypoint(0.0, (0.0, 0.0, 1.5), 0.0), Waypoint(3.0, (0.3, 2.0, 1.2), 0.4)],
+                              [(0.0, (0.0, -4.0, 0.0))], [(0.0, "push")])
+    for t in (0.0, 0.7, 1.9):
+        msg = cv.horizon_to_msg(cv.sec_to_ns(t), traj.horizon(t, 10, 0.1, None))
+        got = _first_point_cdr(serialize_message(msg))
+        assert got is not None
+        for a, b in zip(got, _first_point(msg)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert _first_point_cdr(b"\x00\x01\x00\x00") is None  # truncated: the caller deserialises
+
+
+def test_step_records_round_trip():
+    from aphi_control.experiments import graph_log
+    from aphi_control.nodes.nmpc_node import STEP_KEYS, step_record_values
+
+    assert graph_log.STEP_KEYS == STEP_KEYS
+    v = step_record_values([(4_000_000, 1.23456, 0.1, 0.5, 1, 3, "ok"), (8_000_000, 2.0, 0.2, 0.6, 0, 4, "qp_failed")])
+    assert v["steps_t_ns"] == "4000000,8000000"
+    assert v["steps_status"] == "ok,qp_failed"
+    assert [float(x) for x in v["steps_t_solve_ms"].split(",")] == [1.2346, 2.0]
+    assert step_record_values([])["steps_t_ns"] == ""
+
+
+# --------------------------------------------------------------------------- the graph
+
+def test_graph_agrees_with_inprocess(tmp_path):
+    missing = [m for m in NODE_MODULES if importlib.util.find_spec(m) is None]
+    if missing:
+        pytest.skip(f"the graph nodes are missing: {missing}")
+    from aphi_control.core.params import load_robot
+    from aphi_control.experiments.graph_log import UNREPORTED, read_mcap
+    from aphi_control.experiments.run import GraphRunError, build_closed_loop, run_graph_mode
+
+    sc = _scenario(tmp_path)
+    seed = 0
+    loop, robot, nmpc = build_closed_loop(sc, seed, truth=False)
+    ip = loop.run(sc.duration_s)
+
+    try:
+        summary, metrics = run_graph_mode(sc, tmp_path / "graph", seed, progress=False, figures=False,
+                                          stall_timeout=120.0)
+    except GraphRunError as exc:
+        logs = "\n".join(p.read_text()[-1500:] for p in sorted((tmp_path / "graph" / "log").glob("*.log")))
+        pytest.fail(f"{exc}\n{logs}")
+    rec = read_mcap(summary["mcap"], load_robot(), nmpc.T_s, duration_s=sc.duration_s, controller=sc.controller,
+                    scenario=sc)
+    g = rec.log
+    context = textwrap.dedent(f"""
+        graph: {summary['message']}, rtf {summary['real_time_factor']}, {metrics['graph']['lockstep_timeouts']} lockstep
+        timeouts, {metrics['graph']['held_commands']} held commands, missing {rec.missing}""")
+
+    # the log is complete: every control step, ground truth and commands throughout
+    assert len(g.t) == len(ip.t) == int(round(sc.duration_s / T_S))
+    assert rec.missing["truth"] == 0 and rec.missing["contact_truth"] == 0, context
+    assert rec.missing["desired"] <= 50 and rec.missing["contact_meas"] <= 50, context  # recorder start (graph_log)
+    assert rec.missing["command"] <= 1, context
+    # solver records are missing only after the nmpc node's last diagnostics (< 25 steps) and where
+    # the node did not step (no command recorded: e.g. t = 0 when ft_bridge's force(0) never came)
+    reported = [k for k, s in enumerate(g.status) if s != UNREPORTED]
+    assert reported and len(g.t) - 1 - reported[-1] < 25, context
+    assert all(np.isnan(g.gamma_cmd[k, 0]) for k in range(reported[-1]) if g.status[k] == UNREPORTED), context
+    assert all(s == "ok" for s in g.status if s != UNREPORTED), context
+    assert metrics["mode"] == "graph" and metrics["solver_failures"] == 0
+
+    t = ip.t
+    fn_ip, fn_g = _normal(ip.f_contact_truth), _normal(g.f_contact_truth)
+    t1_ip, t1_g = _first_contact(t, fn_ip), _first_contact(t, fn_g)
+    assert t1_ip is not None and t1_g is not None, context
+    d_first = abs(t1_g - t1_ip)
+    steady = t >= t[-1] - STEADY_WINDOW_S + 1e-9
+    d_steady = abs(fn_g[steady].mean() - fn_ip[steady].mean())
+    after = t >= max(t1_ip, t1_g) + AFTER_CONTACT_S
+    rms = float(np.sqrt(np.mean((fn_g[after] - fn_ip[after]) ** 2)))
+    d_peak = abs(fn_g.max() - fn_ip.max())
+    d_pos = float(np.nanmax(np.abs(g.p_world_ee - ip.p_world_ee)))
+    report = (f"first contact {t1_g:.3f} s graph / {t1_ip:.3f} s in-process (diff {d_first:.3f} s); steady force "
+              f"{fn_g[steady].mean():.4f} / {fn_ip[steady].mean():.4f} N (diff {d_steady:.4f} N); RMS after contact "
+              f"{rms:.4f} N; impact peak {fn_g.max():.2f} / {fn_ip.max():.2f} N; tip position max diff "
+              f"{d_pos * 1e3:.3f} mm" + context)
+    print(report)
+    assert d_first <= TOL_FIRST_CONTACT_S + 1e-9, report
+    assert d_steady <= TOL_STEADY_FORCE_N, report
+    assert rms <= TOL_RMS_N, report
+    assert d_peak <= TOL_IMPACT_PEAK_N, report
+    assert d_pos <= TOL_POSITION_M, report
+    # both hold the reference (issue 4: within 0.3 N; here much closer)
+    assert abs(fn_g[steady].mean() - 4.0) <= 0.1, report

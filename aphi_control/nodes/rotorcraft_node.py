@@ -98,10 +98,11 @@ class RotorcraftNode(c.AphiNode):
         self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
         self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
         self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
-        # one-shot wall-clock timeout of an open period (cancelled while not waiting: no wakeups)
-        self._timeout = self.create_timer(cfg["command_timeout"], self._on_wall_timer,
+        # wall-clock timeout of an open period: a free-running timer at half the timeout that checks
+        # the open period's age (never cancelled: cancelling a timer from another callback races
+        # with an executor that already picked it -- rclpy raises "timer is canceled")
+        self._timeout = self.create_timer(0.5 * cfg["command_timeout"], self._on_wall_timer,
                                           clock=Clock_(clock_type=ClockType.STEADY_TIME))
-        self._timeout.cancel()
 
     # ------------------------------------------------------------------ services
     def _srv_start(self, request, response):
@@ -147,14 +148,13 @@ class RotorcraftNode(c.AphiNode):
         self.open_ns, self.open_wall = t_ns, time.monotonic()
         if t_ns in self.commands or self._stale(t_ns) or self.state != "running":
             self._process(t_ns)
-        else:
-            self._timeout.reset()
 
     def _on_wall_timer(self) -> None:
+        if self.open_ns is None or time.monotonic() - self.open_wall < self.config["command_timeout"]:
+            return  # no period waiting for its command, or not for long enough
         if (self.last_cmd_ns is None and self.state == "running" and self.open_ns is not None
                 and time.monotonic() - self.open_wall < self.config["first_command_timeout"]):
             return  # keep waiting for the controller's first command (start-up is slow once)
-        self._timeout.cancel()
         if self.open_ns is not None:
             self.counters["held_commands"] += 1
             self.get_logger().warning(f"no command for t = {self.open_ns * 1e-9:.3f} s within "
@@ -169,8 +169,6 @@ class RotorcraftNode(c.AphiNode):
     # ------------------------------------------------------------------ the period
     def _process(self, t_ns: int) -> None:
         self.open_ns = None
-        if not self._timeout.is_canceled():
-            self._timeout.cancel()
         cmd = self.commands.pop(t_ns, None)
         for k in [k for k in self.commands if k < t_ns]:
             del self.commands[k]

@@ -47,6 +47,8 @@ FRAME_SURFACE = "surface"
 JOINT_EE = "end_effector"
 JOINT_FORCE = "contact_force"
 NS_PER_S = 1_000_000_000
+MAX_NS = 2 ** 31 * NS_PER_S - 1
+"""The last instant builtin_interfaces/Time and Duration (int32 sec) can carry."""
 
 LEVELS = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
 """Diagnostic level names -> DiagnosticStatus level values (the message stores them as one byte)."""
@@ -72,8 +74,8 @@ def _f3(field: str, x, y, z) -> list:
 def _vec(field: str, value, n: int) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ConversionError(f"{field}: expected {n} numbers, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
     if a.shape != (n,):
         raise ConversionError(f"{field}: expected {n} numbers, got {a.size}")
     if not np.all(np.isfinite(a)):
@@ -94,7 +96,21 @@ def _unit_quat(field: str, q) -> np.ndarray:
     n = float(np.linalg.norm(q))
     if n < 1e-6:
         raise ConversionError(f"{field}: zero quaternion")
+    if n == math.inf:  # the squares overflow (components beyond ~1.3e154): scale by max|q| first
+        q = q / float(np.max(np.abs(q)))
+        n = float(np.linalg.norm(q))
     return q / n
+
+
+def _unit_rows(Q: np.ndarray, qn: np.ndarray) -> np.ndarray:
+    """Quaternion rows Q (norms qn = np.linalg.norm(Q, axis=1), none zero) made unit; rows whose
+    squares overflow (components beyond ~1.3e154) are rescaled by max|q| before normalising."""
+    U = Q / qn[:, None]
+    if not np.isfinite(qn).all():
+        big = ~np.isfinite(qn)
+        S = Q[big] / np.max(np.abs(Q[big]), axis=1)[:, None]
+        U[big] = S / np.linalg.norm(S, axis=1)[:, None]
+    return U
 
 
 # --------------------------------------------------------------------------- time
@@ -104,6 +120,8 @@ def _sec_nanosec(t_ns: int) -> tuple[int, int]:
     if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) or t_ns < 0:
         raise ConversionError(f"stamp: expected integer nanoseconds >= 0, got {t_ns!r}")
     t_ns = int(t_ns)
+    if t_ns > MAX_NS:
+        raise ConversionError(f"stamp: {t_ns} ns is beyond the int32 seconds of builtin_interfaces/Time")
     return t_ns // NS_PER_S, t_ns % NS_PER_S
 
 
@@ -120,9 +138,18 @@ def stamp_to_ns(stamp: Time) -> int:
 
 def sec_to_ns(t: float) -> int:
     """Seconds (finite, >= 0) -> integer nanoseconds, rounded."""
-    if not isinstance(t, (int, float, np.floating)) or not math.isfinite(float(t)) or t < 0:
+    try:
+        ok = isinstance(t, (int, float, np.floating)) and math.isfinite(float(t)) and t >= 0
+    except OverflowError:
+        ok = False
+    if not ok:
         raise ConversionError(f"stamp: expected a finite time >= 0 s, got {t!r}")
-    return int(round(float(t) * NS_PER_S))
+    if float(t) > MAX_NS / NS_PER_S:
+        raise ConversionError(f"stamp: {t!r} s is beyond the int32 seconds of builtin_interfaces/Time")
+    ns = int(round(float(t) * NS_PER_S))
+    if ns > MAX_NS:
+        raise ConversionError(f"stamp: {t!r} s is beyond the int32 seconds of builtin_interfaces/Time")
+    return ns
 
 
 def ns_to_sec(t_ns: int) -> float:
@@ -149,7 +176,7 @@ def _v3vals(field: str, a) -> tuple:
     """Three finite floats from a 3-sequence (the checks of every 3-vector field)."""
     try:
         x, y, z = (float(v) for v in a)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
     _f3(field, x, y, z)
     return x, y, z
@@ -172,16 +199,30 @@ def _q_from_msg(field: str, q: Quaternion) -> np.ndarray:
 # --------------------------------------------------------------------------- IMU
 
 
+def _variance(field: str, std) -> float:
+    """std ** 2 of a finite standard deviation >= 0 (a real number), checked finite."""
+    if isinstance(std, bool) or not isinstance(std, (int, float, np.integer, np.floating)):
+        raise ConversionError(f"{field}: expected a standard deviation (a number), got {std!r:.100}")
+    try:
+        v = float(std ** 2)
+    except OverflowError:
+        v = math.inf
+    if not (std >= 0 and _isfinite(v)):
+        raise ConversionError(f"{field}: expected a finite standard deviation >= 0, got {std!r}")
+    return v
+
+
 def imu_to_msg(t_ns: int, specific_force_body, angular_rate_body, frame_id: str = FRAME_BODY,
                accel_std: float = 0.0, gyro_std: float = 0.0) -> Imu:
     """IMU sample -> sensor_msgs/Imu (no orientation: orientation_covariance[0] = -1)."""
     m = Imu(header=header(t_ns, frame_id))
     m.linear_acceleration = _v3("linear_acceleration", specific_force_body)
     m.angular_velocity = _v3("angular_velocity", angular_rate_body)
+    va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
     m.orientation_covariance[0] = -1.0
     for i in (0, 4, 8):
-        m.linear_acceleration_covariance[i] = accel_std ** 2
-        m.angular_velocity_covariance[i] = gyro_std ** 2
+        m.linear_acceleration_covariance[i] = va
+        m.angular_velocity_covariance[i] = vg
     return m
 
 
@@ -255,8 +296,24 @@ def odometry_to_msg(t_ns: int, p_world_body, q_world_body, v_world_body, omega_b
         C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
         T = np.eye(6)
         T[:3, :3] = R.T
-        m.twist.covariance = (T @ C @ T.T).reshape(-1).tolist()
+        m.twist.covariance = _rotated_twist_cov(T, C)
     return m
+
+
+def _rotated_twist_cov(T: np.ndarray, C: np.ndarray) -> list:
+    """T C T^T as a list, checked finite (finite entries near the float range can overflow)."""
+    R = T @ C @ T.T
+    if not np.isfinite(R).all():
+        raise ConversionError("odometry.twist.covariance: non-finite value after the rotation into the body frame")
+    return R.reshape(-1).tolist()
+
+
+def _world_velocity(R: np.ndarray, v_body: np.ndarray) -> np.ndarray:
+    """R v_body, checked finite (a finite body velocity near the float range can overflow)."""
+    v = R @ v_body
+    if not np.isfinite(v).all():
+        raise ConversionError(f"odometry.twist.linear: the world velocity of {v_body.tolist()} overflows")
+    return v
 
 
 def odometry_from_msg(msg: Odometry, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
@@ -268,7 +325,7 @@ def odometry_from_msg(msg: Odometry, frame_id: str | None = FRAME_WORLD, child_f
     q = _q_from_msg("odometry.pose.orientation", msg.pose.pose.orientation)
     v_body = _vec("odometry.twist.linear", _xyz(msg.twist.twist.linear), 3)
     w = _vec("odometry.twist.angular", _xyz(msg.twist.twist.angular), 3)
-    return stamp_to_ns(msg.header.stamp), p, q, quat_to_matrix(q) @ v_body, w
+    return stamp_to_ns(msg.header.stamp), p, q, _world_velocity(quat_to_matrix(q), v_body), w
 
 
 def odometry_covariances(msg: Odometry) -> tuple[np.ndarray, np.ndarray]:
@@ -298,13 +355,31 @@ def rotor_names(n: int) -> list[str]:
     return [f"rotor{i + 1}" for i in range(n)]
 
 
+def _rotor_inputs(speeds_hz, names) -> tuple[np.ndarray, list]:
+    """(speeds (n,) float, names) checked: numbers, one per name, distinct non-empty string names."""
+    if names is not None:
+        if isinstance(names, (str, bytes, Mapping)):
+            raise ConversionError(f"joint_state.name: expected a sequence of names, got {names!r:.200}")
+        try:
+            names = list(names)
+        except TypeError:
+            raise ConversionError(f"joint_state.name: expected a sequence of names, got {names!r:.200}") from None
+        if not all(isinstance(nm, str) and nm and "\x00" not in nm for nm in names) or len(set(names)) != len(names):
+            raise ConversionError(f"joint_state.name: expected distinct non-empty names, got {names!r:.200}")
+    if isinstance(speeds_hz, (str, bytes, Mapping)):
+        raise ConversionError(f"joint_state.velocity: expected numbers, got {speeds_hz!r:.200}")
+    try:
+        w = np.asarray(speeds_hz, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise ConversionError(f"joint_state.velocity: expected numbers, got {speeds_hz!r:.200}") from None
+    if names is None:
+        names = rotor_names(w.size)
+    return _vec("joint_state.velocity", w, len(names)), names
+
+
 def rotor_speeds_to_msg(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> JointState:
     """Rotor speeds (Hz) -> sensor_msgs/JointState (velocity in Hz; position/effort empty)."""
-    w = np.asarray(speeds_hz, dtype=float).reshape(-1)
-    names = list(names) if names is not None else rotor_names(w.size)
-    w = _vec("joint_state.velocity", w, len(names))
-    if len(set(names)) != len(names) or not all(names):
-        raise ConversionError(f"joint_state.name: expected distinct non-empty names, got {names}")
+    w, names = _rotor_inputs(speeds_hz, names)
     return JointState(header=header(t_ns, frame_id), name=names, velocity=w.tolist())
 
 
@@ -331,21 +406,57 @@ def _dur(t: float) -> Duration:
     return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
+_HORIZON_ARRAYS = ("p_world_ee", "v_world_ee", "a_world_ee", "eta", "omega_body", "omega_dot_body",
+                   "f_contact_surface")
+
+
+def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
+    """(points N+1, step ns, the arrays of _HORIZON_ARRAYS as lists of float rows), checked: every
+    array (N+1, 3) numbers, all finite, T_st a number > 0 of at least 1 ns, N T_st a Duration."""
+    arrays = []
+    for name in _HORIZON_ARRAYS:
+        a = getattr(ref, name, None)
+        if type(a) is not np.ndarray or a.dtype != np.float64:
+            try:
+                a = np.asarray(a, dtype=float)
+            except (TypeError, ValueError, OverflowError):
+                raise ConversionError(f"horizon.{name}: expected (N+1, 3) numbers, got {a!r:.100}") from None
+        arrays.append(a)
+    shape = arrays[0].shape
+    if len(shape) != 2 or shape[0] == 0 or shape[1] != 3 or any(a.shape != shape for a in arrays):
+        raise ConversionError(f"horizon: expected (N+1, 3) arrays, got shapes "
+                              f"{dict(zip(_HORIZON_ARRAYS, (a.shape for a in arrays)))}")
+    if not np.isfinite(arrays).all():
+        raise ConversionError("horizon: non-finite reference")
+    T = ref.T_st
+    try:
+        ok = not isinstance(T, bool) and isinstance(T, (int, float, np.integer, np.floating)) and (
+            math.isfinite(T) and T > 0)
+    except OverflowError:  # an int beyond the float range
+        ok = False
+    if not ok:
+        raise ConversionError(f"horizon.T_st: expected a finite number > 0, got {T!r:.100}")
+    n = shape[0]
+    try:
+        step = sec_to_ns(T)
+    except ConversionError:
+        raise ConversionError(f"horizon.T_st: {T!r} s is beyond the int32 seconds of a Duration") from None
+    if step < 1:
+        raise ConversionError(f"horizon.T_st: {T!r} s rounds to 0 ns")
+    if (n - 1) * step > MAX_NS:
+        raise ConversionError(f"horizon.T_st: N T_st = {n - 1} x {T!r} s is beyond the int32 seconds of a Duration")
+    return n, step, [a.tolist() for a in arrays]
+
+
 def horizon_to_msg(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> MultiDOFJointTrajectory:
     """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force)."""
-    if not ref.is_finite():
-        raise ConversionError("horizon: non-finite reference")
-    if not (math.isfinite(ref.T_st) and ref.T_st > 0):
-        raise ConversionError(f"horizon.T_st: expected > 0, got {ref.T_st}")
+    n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
     m = MultiDOFJointTrajectory(header=header(t0_ns, frame_id), joint_names=[JOINT_EE, JOINT_FORCE])
     ident = Quaternion(w=1.0)
     zero = Twist()
-    P, F, V, A = ref.p_world_ee.tolist(), ref.f_contact_surface.tolist(), ref.v_world_ee.tolist(), ref.a_world_ee.tolist()
-    W, WD = ref.omega_body.tolist(), ref.omega_dot_body.tolist()
-    Q = [_euler_to_quat_list(e) for e in ref.eta.tolist()]
-    step = sec_to_ns(ref.T_st)
+    Q = [_euler_to_quat_list(e) for e in ETA]
     pts = []
-    for k in range(ref.N + 1):
+    for k in range(n):
         p, f, v, a, w, wd, q = P[k], F[k], V[k], A[k], W[k], WD[k], Q[k]
         tr = Transform(translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(w=q[0], x=q[1], y=q[2], z=q[3]))
         tf = Transform(translation=Vector3(x=f[0], y=f[1], z=f[2]), rotation=ident)
@@ -396,7 +507,7 @@ def horizon_from_msg(msg: MultiDOFJointTrajectory, frame_id: str | None = FRAME_
     qn = np.linalg.norm(arrays["q"], axis=1)
     if np.any(qn < 1e-6):
         raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-    arrays["eta"] = np.array([_quat_to_euler_cached(q / nq) for q, nq in zip(arrays["q"], qn)])
+    arrays["eta"] = np.array([_quat_to_euler_cached(q) for q in _unit_rows(arrays["q"], qn)])
     steps = np.diff(times)
     if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
         raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
@@ -409,12 +520,24 @@ def horizon_from_msg(msg: MultiDOFJointTrajectory, frame_id: str | None = FRAME_
 # --------------------------------------------------------------------------- prediction / diagnostics
 
 
-def path_to_msg(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> Path:
-    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st."""
-    P = np.asarray(p_world_ee, dtype=float)
-    E = np.asarray(eta, dtype=float)
+def _path_arrays(p_world_ee, eta) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) positions and ZYX angles, as float arrays; the angles checked finite."""
+    try:
+        P = np.asarray(p_world_ee, dtype=float)
+        E = np.asarray(eta, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ConversionError(f"path.poses: expected (K, 3) positions and angles, got {p_world_ee!r:.100}, "
+                              f"{eta!r:.100}") from None
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] == 0 or E.shape != P.shape:
         raise ConversionError(f"path.poses: expected (K, 3) positions and angles, got {P.shape}, {E.shape}")
+    if not np.isfinite(E).all():
+        raise ConversionError(f"pose.orientation: non-finite angle in {E.tolist()}")
+    return P, E
+
+
+def path_to_msg(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> Path:
+    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st."""
+    P, E = _path_arrays(p_world_ee, eta)
     step = sec_to_ns(T_st)
     m = Path(header=header(t0_ns, frame_id))
     for k in range(P.shape[0]):
@@ -435,11 +558,27 @@ def diagnostics_to_msg(t_ns: int, statuses: Iterable[tuple[str, str, str, Mappin
                        hardware_id: str = "aphi") -> DiagnosticArray:
     """[(name, level 'OK'|'WARN'|'ERROR'|'STALE', message, {key: value})] -> DiagnosticArray."""
     m = DiagnosticArray(header=Header(stamp=ns_to_stamp(t_ns), frame_id=""))
-    for name, level, message, values in statuses:
+    if not isinstance(hardware_id, str):
+        raise ConversionError(f"diagnostics.status.hardware_id: expected a string, got {hardware_id!r:.100}")
+    if isinstance(statuses, (str, bytes, Mapping)):
+        raise ConversionError(f"diagnostics: expected a sequence of (name, level, message, values), got {statuses!r:.100}")
+    try:
+        statuses = list(statuses)
+    except TypeError:
+        raise ConversionError(f"diagnostics: expected a sequence of (name, level, message, values), "
+                              f"got {statuses!r:.100}") from None
+    for status in statuses:
+        if not isinstance(status, (tuple, list)) or len(status) != 4:
+            raise ConversionError(f"diagnostics.status: expected (name, level, message, values), got {status!r:.100}")
+        name, level, message, values = status
+        if not isinstance(name, str):
+            raise ConversionError(f"diagnostics.status.name: expected a string, got {name!r:.100}")
         if not name:
             raise ConversionError("diagnostics.status.name: empty name")
-        if level not in LEVELS:
-            raise ConversionError(f"diagnostics.status.level: {level!r} not in {sorted(LEVELS)}")
+        if not isinstance(level, str) or level not in LEVELS:
+            raise ConversionError(f"diagnostics.status.level: {level!r:.100} not in {sorted(LEVELS)}")
+        if not isinstance(values, Mapping):
+            raise ConversionError(f"diagnostics.status.values: expected a mapping, got {values!r:.100}")
         st = DiagnosticStatus(level=bytes([LEVELS[level]]), name=name, message=str(message), hardware_id=hardware_id)
         st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
         m.status.append(st)
@@ -589,8 +728,8 @@ def _parse_header(data, frame_id: str | None) -> tuple[int, int]:
     if data[:2] != b"\x00\x01":
         raise _Slow
     sec, nanosec, n = _HEAD.unpack_from(data, 4)
-    if n < 2 or data[15 + n] != 0:
-        raise _Slow  # empty frame_id (or not a string): the slow path names it
+    if n < 2 or data[15 + n] != 0 or b"\x00" in data[16:15 + n]:
+        raise _Slow  # empty frame_id (ROS reads a string up to its first NUL) or not a string: the slow path names it
     if frame_id is not None:
         if data[16:15 + n] != frame_id.encode():
             raise _Slow
@@ -649,7 +788,7 @@ def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str 
     fr = _cstr("header.frame_id", frame_id)
     f = _v3vals("linear_acceleration", specific_force_body)
     w = _v3vals("angular_velocity", angular_rate_body)
-    va, vg = float(accel_std ** 2), float(gyro_std ** 2)
+    va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
     return _ENCAPS + _fixed_layout("imu", fr, 37).pack(
         sec, nanosec, len(fr), fr, 0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
         *w, vg, 0.0, 0.0, 0.0, vg, 0.0, 0.0, 0.0, vg, *f, va, 0.0, 0.0, 0.0, va, 0.0, 0.0, 0.0, va)
@@ -751,7 +890,7 @@ def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_b
         C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
         T = np.eye(6)
         T[:3, :3] = R.T
-        tc = (T @ C @ T.T).reshape(-1).tolist()
+        tc = _rotated_twist_cov(T, C)
     else:
         tc = _ZERO36
     return _ENCAPS + _odom_layout(fr, child).pack(
@@ -768,7 +907,7 @@ def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: 
         t_ns, off = _parse_header(data, frame_id)
         off += (-off) % 4
         (n,) = _U32.unpack_from(data, 4 + off)
-        if n < 2 or data[4 + off + 3 + n] != 0:
+        if n < 2 or data[4 + off + 3 + n] != 0 or b"\x00" in data[8 + off:7 + off + n]:
             raise _Slow
         if child_frame_id is not None and data[8 + off:7 + off + n] != child_frame_id.encode():
             raise _Slow
@@ -780,8 +919,10 @@ def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: 
         if float(np.linalg.norm(q)) < 1e-6:
             raise _Slow
         q = _unit_quat("odometry.pose.orientation", q)
-        v_body = np.array(tw[:3], dtype=float)
-        return (t_ns, np.array(pose[:3], dtype=float), q, quat_to_matrix(q) @ v_body,
+        v_world = quat_to_matrix(q) @ np.array(tw[:3], dtype=float)
+        if not _all_finite(v_world.tolist()):
+            raise _Slow  # R v_body overflows: the slow path names the field
+        return (t_ns, np.array(pose[:3], dtype=float), q, v_world,
                 np.array(tw[3:], dtype=float))
     except (_Slow, _struct.error, IndexError):
         return odometry_from_msg(_deserialize(data, Odometry), frame_id, child_frame_id)
@@ -805,11 +946,7 @@ def _joint_layout(fr: bytes, blobs: tuple) -> _struct.Struct:
 
 def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> bytes:
     """The serialized :func:`rotor_speeds_to_msg`."""
-    w = np.asarray(speeds_hz, dtype=float).reshape(-1)
-    names = list(names) if names is not None else rotor_names(w.size)
-    w = _vec("joint_state.velocity", w, len(names))
-    if len(set(names)) != len(names) or not all(names):
-        raise ConversionError(f"joint_state.name: expected distinct non-empty names, got {names}")
+    w, names = _rotor_inputs(speeds_hz, names)
     sec, nanosec = _sec_nanosec(t_ns)
     fr = _cstr("header.frame_id", frame_id)
     blobs = _names_blob(names)
@@ -843,8 +980,15 @@ def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[in
         npos, nvel = _struct.unpack_from("<II", data, 4 + off)
         if npos != 0 or nvel != n:
             raise _Slow
-        v = _doubles_at(data, off + 8, n)
-        if not _all_finite(v):
+        off += 8
+        if n:
+            off += (-off) % 8
+            v = _struct.unpack_from(f"<{n}d", data, 4 + off)
+            off += 8 * n
+        else:
+            v = ()
+        (neffort,) = _U32.unpack_from(data, 4 + off)  # the effort sequence: expected empty
+        if neffort != 0 or not _all_finite(v):
             raise _Slow
         order = [index[name] for name in rotor_names(n)]
         return t_ns, np.array(v, dtype=float)[order]
@@ -879,19 +1023,12 @@ def _horizon_layout(fr: bytes, n: int) -> _struct.Struct:
 
 def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
     """The serialized :func:`horizon_to_msg`."""
-    if not ref.is_finite():
-        raise ConversionError("horizon: non-finite reference")
-    if not (math.isfinite(ref.T_st) and ref.T_st > 0):
-        raise ConversionError(f"horizon.T_st: expected > 0, got {ref.T_st}")
+    n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
     sec, nanosec = _sec_nanosec(t0_ns)
     fr = _cstr("header.frame_id", frame_id)
-    P, F, V, A = ref.p_world_ee.tolist(), ref.f_contact_surface.tolist(), ref.v_world_ee.tolist(), ref.a_world_ee.tolist()
-    W, WD = ref.omega_body.tolist(), ref.omega_dot_body.tolist()
-    step = sec_to_ns(ref.T_st)
-    n = ref.N + 1
     vals = [sec, nanosec, len(fr), fr, 2, len(_JOINTS[0]), _JOINTS[0], len(_JOINTS[1]), _JOINTS[1], n]
     zero6 = (0.0,) * 6
-    for k, e in enumerate(ref.eta.tolist()):
+    for k, e in enumerate(ETA):
         q = _euler_to_quat_list(e)
         ns = k * step
         vals += (2, *P[k], q[1], q[2], q[3], q[0], *F[k], 0.0, 0.0, 0.0, 1.0,
@@ -938,7 +1075,7 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
         steps = np.diff(times)
         if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
             raise _Slow
-        eta = np.array([_quat_to_euler_cached(q / nq) for q, nq in zip(qwxyz, qn)])
+        eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(qwxyz, qn)])
         return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), p, v, acc, eta, w, wd, f)
     except (_Slow, _struct.error, IndexError):
         return horizon_from_msg(_deserialize(data, MultiDOFJointTrajectory), frame_id)
@@ -949,10 +1086,7 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
 
 def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
     """The serialized :func:`path_to_msg`."""
-    P = np.asarray(p_world_ee, dtype=float)
-    E = np.asarray(eta, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] == 0 or E.shape != P.shape:
-        raise ConversionError(f"path.poses: expected (K, 3) positions and angles, got {P.shape}, {E.shape}")
+    P, E = _path_arrays(p_world_ee, eta)
     step = sec_to_ns(T_st)
     sec, nanosec = _sec_nanosec(t0_ns)
     fr = _cstr("header.frame_id", frame_id)

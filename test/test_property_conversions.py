@@ -25,10 +25,10 @@ overwritten bytes / doubles / length fields, junk appended, another type's bytes
 what deserialize_message + ``*_from_msg`` gives.  A last group checks round trips on valid random
 inputs (array -> message -> array equal within float tolerance).
 
-Known bugs (found by these properties, see the report of issue 6) are kept out of the
-malformed-input strategies and pinned each by one strict xfail in ``test_bug_*`` at the end;
-every exclusion in a strategy says which BUG it avoids.  When a bug is fixed, its xfail turns
-into an XPASS (strict: a failure): delete the xfail and the exclusion.
+Bugs found by these properties (see the report of issue 6; BUGS at the end says what each was)
+are fixed: the strategies no longer exclude their inputs, and ``test_bug_*`` at the end keeps
+the cases that first showed each one as regression tests.  A bug found later: pin it with a
+strict xfail and a commented exclusion (naming its BUG id) in the strategy until it is fixed.
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ NAN, INF = math.nan, math.inf
 FMAX = sys.float_info.max
 T0 = 1_234_000_000
 MAX_NS = 2 ** 31 * cv.NS_PER_S - 1
-"""The last instant builtin_interfaces/Time (int32 sec) can carry; beyond it: BUG-6."""
+"""The last instant builtin_interfaces/Time (int32 sec) can carry; beyond it: rejected."""
 
 # --------------------------------------------------------------------------- value strategies
 
@@ -70,24 +70,18 @@ SEED = st.integers(0, 2 ** 32 - 1)
 FINITE = st.floats(allow_nan=False, allow_infinity=False)
 NONFINITE = st.sampled_from([NAN, INF, -INF])
 HUGE = st.sampled_from([1e308, -1e308, FMAX, -FMAX, 5e-324, -5e-324, 2.2250738585072014e-308, -0.0])
-HUGE_SAFE = st.sampled_from([1e307, -1e307, 5e-324, -5e-324, 2.2250738585072014e-308, -0.0])
-"""Huge values that cannot overflow a rotation (|R x| <= sqrt(3) max|x|): BUG-2 / BUG-11 beyond."""
-HUGE_Q = st.sampled_from([1e150, -1e150, 5e-324, -0.0])
-"""Quaternion components whose squares still sum to a finite norm: BUG-1 beyond ~1.3e154."""
-Q_ANYFLOAT = st.floats(-1e150, 1e150) | NONFINITE
 
 _OBJ = object()
 JUNK = st.sampled_from([None, "", "abc", "1.5", "123", b"xyz", {}, {"x": 1.0}, [], [[1.0, 2.0], [3.0]], 1j,
                         _OBJ, True, 7, 2.5, set(), [1j, 0, 0], ["a", "b", "c"], [None, None, None],
-                        np.zeros((2, 2)), np.array(["1", "x"])])
-"""Wrong-typed whole values (huge Python ints excluded: BUG-4)."""
+                        np.zeros((2, 2)), np.array(["1", "x"]), 10 ** 400, [10 ** 400, 0, 0]])
+"""Wrong-typed whole values (Python ints beyond the float range included)."""
 JUNK_ELEM = st.sampled_from([None, "", "a", "1", "nan", "inf", b"1", [], [1.0], {}, 1j, _OBJ, True, 3,
-                             np.float32(2.0), np.int64(-4)])
-"""Wrong-typed elements of a vector (huge Python ints excluded: BUG-4)."""
+                             np.float32(2.0), np.int64(-4), 10 ** 400, -10 ** 400])
+"""Wrong-typed elements of a vector (Python ints beyond the float range included)."""
 JUNK_NP = st.sampled_from([None, True, 7, 2.5, [], [[1.0, 2.0], [3.0, 4.0]], np.zeros((2, 2)), [None, None]])
 JUNK_NP_ELEM = st.sampled_from([None, True, 3, "1.5", "nan", "inf", np.float32(2.0), np.int64(-4)])
-"""What np.asarray(..., dtype=float) can convert: rotor_speeds_to_msg / path_to_msg convert before
-validating and raise TypeError / plain ValueError on anything else (BUG-7, BUG-8)."""
+"""What np.asarray(..., dtype=float) can convert (elements of path arrays)."""
 
 
 class Bad(NamedTuple):
@@ -175,7 +169,7 @@ def bad_vec(draw, n, huge=HUGE, junk=JUNK, junk_elem=JUNK_ELEM):
             v[i] = draw(huge)
         return Bad(kind, v, False)
     if kind == "anyfloat":
-        v = draw(vec(n, Q_ANYFLOAT if huge is HUGE_Q else st.floats()))
+        v = draw(vec(n, st.floats()))
         return Bad(kind, v, not all(math.isfinite(x) for x in v))
     if kind == "numeric":  # other number types / containers of the right size: valid
         conv = pick(draw, ["tuple", "array", "float32", "int", "np_scalars", "row", "column"])
@@ -196,7 +190,7 @@ def bad_vec(draw, n, huge=HUGE, junk=JUNK, junk_elem=JUNK_ELEM):
 
 @st.composite
 def bad_quat(draw):
-    """A corrupted [w, x, y, z] (components beyond ~1e154 excluded: BUG-1)."""
+    """A corrupted [w, x, y, z]."""
     kind = pick(draw, ["zero", "tiny", "scaled", "vec"])
     q = draw(UNIT_Q)
     if kind == "zero":
@@ -204,8 +198,8 @@ def bad_quat(draw):
     if kind == "tiny":
         return Bad(kind, (np.asarray(q) * draw(st.floats(0.0, 9e-7))).tolist(), True)
     if kind == "scaled":
-        return Bad(kind, (np.asarray(q) * draw(st.floats(1e-5, 1e150))).tolist(), False)
-    return draw(bad_vec(4, huge=HUGE_Q))
+        return Bad(kind, (np.asarray(q) * draw(st.floats(1e-5, FMAX))).tolist(), False)
+    return draw(bad_vec(4))
 
 
 BAD_STAMP = st.one_of(
@@ -214,8 +208,11 @@ BAD_STAMP = st.one_of(
     st.sampled_from([True, False, None, "1", [1], b"1", np.float64(1e9), 1.0, 1e18]).map(
         lambda t: Bad("type", t, True)),
     st.sampled_from([0, MAX_NS, np.int64(5), np.uint32(7), np.int8(0)]).map(lambda t: Bad("edge", t, False)),
+    st.integers(min_value=MAX_NS + 1).map(lambda t: Bad("beyond int32 seconds", t, True)),
+    st.sampled_from([MAX_NS + 1, np.int64(MAX_NS + 1), np.uint64(2 ** 64 - 1), 10 ** 400]).map(
+        lambda t: Bad("beyond int32 seconds", t, True)),
 )
-"""Corrupted integer-nanosecond stamps (beyond MAX_NS excluded: BUG-6)."""
+"""Corrupted integer-nanosecond stamps."""
 STAMP = st.integers(0, MAX_NS)
 BAD_FRAME = st.one_of(st.sampled_from(["", None, 0, b"world", ["world"], 1.5]).map(lambda f: Bad("frame", f, True)),
                       NAME.map(lambda f: Bad("any-frame", f, False)))
@@ -417,7 +414,11 @@ def malformed_call(draw, params):
 
 STAMP_P = Param("t_ns", STAMP, BAD_STAMP, ("stamp",))
 FRAME_P = Param("frame_id", NAME, BAD_FRAME, ("frame_id",), keyword=True)
-STD = st.floats(-1e150, 1e150)  # NaN / inf / beyond 1e154 excluded: BUG-3
+STD = st.one_of(  # a standard deviation: a finite real number >= 0 (whose square is finite)
+    st.floats().map(lambda s: Bad("std", s, not (math.isfinite(s) and s >= 0))),
+    st.sampled_from([1e200, FMAX, 10 ** 400, 3, np.float32(0.1), np.int64(2)]).map(lambda s: Bad("std", s, False)),
+    st.sampled_from(["0.05", None, True, [0.1], 1j, b"1", _OBJ]).map(lambda s: Bad("std type", s, True)),
+)
 
 
 # --------------------------------------------------------------------------- builders: time
@@ -441,8 +442,10 @@ def test_stamp_builders_malformed(case):
 
 @MALFORMED
 @given(st.one_of(
-    (st.floats(max_value=1e299) | NONFINITE).map(lambda t: Bad("float", t, not (math.isfinite(t) and t >= 0))),
-    st.floats(0, 1e299).map(lambda t: Bad("big", t, False)),  # beyond ~1.8e299: BUG-5
+    (st.floats() | NONFINITE).map(lambda t: Bad("float", t, not (math.isfinite(t) and t >= 0))),
+    st.floats(0, FMAX).map(lambda t: Bad("big", t, False)),
+    st.sampled_from([MAX_NS / cv.NS_PER_S, 2.0 ** 31, 1e300, FMAX, 10 ** 400, 2 ** 31]).map(
+        lambda t: Bad("beyond int32 seconds", t, t >= 2 ** 31)),
     st.integers(-10 ** 12, 10 ** 12).map(lambda t: Bad("int", t, t < 0)),
     st.sampled_from([None, "1", [1.0], b"1", 1j, np.float32(0.5), np.float16(2.0), np.int64(3), True]).map(
         lambda t: Bad("type", t, False)),
@@ -478,9 +481,9 @@ def test_stamp_parsers_any_time_message(sec, nanosec):
 @MALFORMED
 @given(malformed_call([STAMP_P, Param("f", vec(3), bad_vec(3), ("linear_acceleration",)),
                        Param("w", vec(3), bad_vec(3), ("angular_velocity",)), FRAME_P,
-                       Param("accel_std", st.floats(0, 1), STD.map(lambda s: Bad("std", s, False)),
+                       Param("accel_std", st.floats(0, 1), STD,
                              ("accel_std", "covariance"), keyword=True),
-                       Param("gyro_std", st.floats(0, 1), STD.map(lambda s: Bad("std", s, False)),
+                       Param("gyro_std", st.floats(0, 1), STD,
                              ("gyro_std", "covariance"), keyword=True)]))
 def test_imu_to_msg_malformed(case):
     args, kw, slots = case
@@ -539,7 +542,7 @@ def _cov(kind, seed=0):
     Param("v", vec(3), bad_vec(3), ("odometry.twist.linear",)),  # |R^T v| may overflow: must be rejected
     Param("w", vec(3), bad_vec(3), ("odometry.twist.angular",)),
     Param("pose_cov", COV.map(_cov), bad_vec(36), ("odometry.pose.covariance",), keyword=True),
-    Param("twist_cov_world", COV.map(_cov), bad_vec(36, huge=HUGE_SAFE), ("odometry.twist.covariance",), keyword=True),
+    Param("twist_cov_world", COV.map(_cov), bad_vec(36), ("odometry.twist.covariance",), keyword=True),
     FRAME_P,
     Param("child_frame_id", NAME, BAD_FRAME, ("child_frame_id",), keyword=True),
 ]))
@@ -570,14 +573,18 @@ def rotor_call(draw):
     t_ns, frame = draw(STAMP), draw(NAME)
     slots = []
     for what in some(draw, ["speeds", "names", "stamp", "frame"]):
-        if what == "speeds":  # dicts, strings, ragged lists, complex excluded: BUG-7
-            b = draw(bad_vec(n, junk=JUNK_NP, junk_elem=JUNK_NP_ELEM))
+        if what == "speeds":
+            b = draw(bad_vec(n))
             speeds = b.value
             slots.append(Slot(("joint_state.velocity",), b))
-        elif what == "names":  # non-string names excluded: BUG-7
+        elif what == "names":
             k = len(names) if names is not None else n
-            kind = pick(draw, ["count", "duplicate", "empty", "custom"] if k >= 2 else ["count", "empty", "custom"])
-            if kind == "count":
+            kind = pick(draw, ["count", "duplicate", "empty", "custom", "nonstring"] if k >= 2 else
+                        ["count", "empty", "custom", "nonstring"])
+            if kind == "nonstring":
+                new = list(names or cv.rotor_names(k)) or ["rotor1"]
+                new[draw(st.integers(0, len(new) - 1))] = pick(draw, [1, None, b"rotor1", 2.5, ["rotor1"], True])
+            elif kind == "count":
                 m = draw(st.integers(0, k + 3).filter(lambda m: m != k))
                 new = cv.rotor_names(m)
             elif kind == "duplicate":
@@ -600,12 +607,19 @@ def rotor_call(draw):
             frame = b.value
             slots.append(Slot(("frame_id",), b))
     # judged on the final arguments: the speeds fix the rotor count unless names are given
-    flat = np.asarray(speeds, dtype=float).reshape(-1)  # JUNK_NP converts by construction
     reject = [s.bad for s in slots if s.labels == ("stamp",) or s.labels == ("frame_id",) if s.bad.invalid]
-    if names is not None and (len(names) != flat.size or len(set(names)) != len(names) or not all(names)):
+    try:
+        flat = np.asarray(speeds, dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):  # not numbers
+        flat = None
+        reject.append("joint_state.velocity")
+    if names is not None and not all(isinstance(nm, str) for nm in names):
+        reject.append("joint_state.name")
+    elif names is not None and (flat is None or len(names) != flat.size or len(set(names)) != len(names)
+                                or not all(names)):
         reject.append("joint_state.name")
         reject.append("joint_state.velocity")
-    if not np.isfinite(flat).all():
+    if flat is not None and not np.isfinite(flat).all():
         reject.append("joint_state.velocity")
     return (t_ns, speeds, names, frame), slots, reject
 
@@ -636,12 +650,27 @@ def _ref(seed, N, T_st, scale=1.0):
     return ref
 
 
-HORIZON_BAD_T_ST = st.one_of(  # strings, beyond 1e299, below 0.5 ns excluded: BUG-5, BUG-10
-    st.sampled_from([0.0, -0.0, NAN, INF, -INF]).map(lambda t: Bad("T_st", t, True)),
+HORIZON_BAD_T_ST = st.one_of(
+    st.sampled_from([0.0, -0.0, NAN, INF, -INF, "0.1", None, [0.1], True, 1j]).map(lambda t: Bad("T_st", t, True)),
     st.floats(max_value=-1e-300).map(lambda t: Bad("T_st<0", t, True)),
-    st.floats(1e-9, 1e6).map(lambda t: Bad("T_st valid", t, False)),  # N T_st < 2**31 s: BUG-6 beyond
-    st.sampled_from([1, np.float32(0.01), np.float64(0.02)]).map(lambda t: Bad("T_st type", t, False)),
+    st.floats(5e-324, 4.9e-10).map(lambda t: Bad("T_st rounds to 0 ns", t, True)),
+    st.floats(1e-9, FMAX).map(lambda t: Bad("T_st valid", t, False)),  # N T_st beyond int32 seconds: rejected
+    st.sampled_from([1, np.float32(0.01), np.float64(0.02), 1e300, 2.0 ** 31, 10 ** 400]).map(
+        lambda t: Bad("T_st type", t, False)),
 )
+
+
+def _bad_horizon_array(draw, ref):
+    """One array of ``ref`` of the wrong shape or type (rejected), or of another numeric dtype (valid)."""
+    name = pick(draw, HORIZON_ARRAYS)
+    a = getattr(ref, name)
+    kind = pick(draw, ["short", "long", "columns", "flat", "list", "int", "float32", "junk"])
+    value = {"short": a[:-1], "long": np.vstack([a, a[:1]]), "columns": a[:, :2], "flat": a.reshape(-1),
+             "list": a.tolist(), "int": np.round(np.clip(np.nan_to_num(a), -1e9, 1e9)).astype(int), "float32": a.astype(np.float32)}.get(kind)
+    if kind == "junk":
+        value = draw(JUNK)
+    setattr(ref, name, value)
+    return Slot(("horizon",), Bad(f"{kind} {name}", value, kind in ("short", "long", "columns", "flat")))
 
 
 @st.composite
@@ -650,14 +679,18 @@ def horizon_call(draw):
     ref = _ref(draw(SEED), N, draw(st.floats(1e-3, 1.0)))
     t_ns, frame = draw(STAMP), draw(NAME)
     slots = []
-    for what in some(draw, ["nonfinite", "huge", "T_st", "stamp", "frame"]):
+    for what in some(draw, ["nonfinite", "huge", "T_st", "stamp", "frame", "array"]):
         if what in ("nonfinite", "huge"):
             name = pick(draw, HORIZON_ARRAYS)
             a = getattr(ref, name)
+            if not (isinstance(a, np.ndarray) and a.dtype == float and a.shape == (N + 1, 3)):
+                continue
             k, i = draw(st.integers(0, N)), draw(st.integers(0, 2))
             a[k, i] = draw(NONFINITE if what == "nonfinite" else HUGE)
             slots.append(Slot(("horizon",), Bad(f"{what} {name}[{k},{i}]", a[k, i], what == "nonfinite")))
-        elif what == "T_st":  # strings, beyond 1e299, below 0.5 ns, wrong shapes / dtypes excluded: BUG-5, BUG-10
+        elif what == "array":
+            slots.append(_bad_horizon_array(draw, ref))
+        elif what == "T_st":
             b = draw(HORIZON_BAD_T_ST)
             ref.T_st = b.value
             slots.append(Slot(("horizon.T_st", "stamp"), b))
@@ -670,9 +703,20 @@ def horizon_call(draw):
             frame = b.value
             slots.append(Slot(("frame_id",), b))
     reject = [s.bad for s in slots if s.labels in (("stamp",), ("frame_id",)) and s.bad.invalid]
-    if not ref.is_finite():
+    try:
+        arrays = [np.asarray(getattr(ref, a), dtype=float) for a in HORIZON_ARRAYS]
+    except (TypeError, ValueError, OverflowError):
+        arrays = None
+    if arrays is None or arrays[0].ndim != 2 or any(a.shape != (N + 1, 3) for a in arrays):
         reject.append("horizon")
-    if not (math.isfinite(ref.T_st) and ref.T_st > 0):
+    elif not all(np.isfinite(a).all() for a in arrays):
+        reject.append("horizon")
+    T = ref.T_st
+    if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)):
+        reject.append("horizon.T_st")
+    elif isinstance(T, int) and T > 2 ** 31:  # beyond the float range (10**400) or a Duration
+        pass
+    elif not (math.isfinite(T) and T > 0) or round(min(float(T), 1.0) * cv.NS_PER_S) < 1:
         reject.append("horizon.T_st")
     return (t_ns, ref, frame), slots, reject
 
@@ -684,19 +728,19 @@ def test_horizon_to_msg_malformed(case):
     m = build(cv.horizon_to_msg, (t_ns, ref), {"frame_id": frame}, slots, reject)
     if m is not None:
         check_msg(m)
-        assert list(m.joint_names) == [cv.JOINT_EE, cv.JOINT_FORCE] and len(m.points) == ref.N + 1
+        assert list(m.joint_names) == [cv.JOINT_EE, cv.JOINT_FORCE] and len(m.points) == len(ref.p_world_ee)
         for k, pt in enumerate(m.points):
             tfs = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
             assert abs(tfs - k * float(ref.T_st)) <= k * (0.5e-9 + 1e-15 * float(ref.T_st)) + 1e-12
             assert_unit(pt.transforms[0].rotation, f"points[{k}].transforms[0].rotation")
 
 
-PATH_BAD_T_ST = st.one_of(  # beyond 1e299 / stamps beyond int32 seconds excluded: BUG-5, BUG-6
-    st.sampled_from([NAN, INF, -INF, -1e-9, -1.0, None, "0.1", [0.1]]).map(lambda t: Bad("T_st", t, True)),
-    st.floats(0, 1e7).map(lambda t: Bad("T_st valid", t, False)),
+PATH_BAD_T_ST = st.one_of(  # beyond int32 seconds (of T_st or of the stamps): rejected naming the stamp
+    st.sampled_from([NAN, INF, -INF, -1e-9, -1.0, None, "0.1", [0.1], 1e300, FMAX, 2.0 ** 31]).map(
+        lambda t: Bad("T_st", t, True)),
+    st.floats(0, FMAX).map(lambda t: Bad("T_st valid", t, False)),
 )
 PATH_BAD_STAMP = st.one_of(BAD_STAMP.filter(lambda b: b.invalid), st.just(Bad("edge", 10 ** 18, False)))
-ANGLE_JUNK_ELEM = JUNK_NP_ELEM.filter(lambda x: not (isinstance(x, str) and x == "inf"))  # BUG-8
 
 
 @st.composite
@@ -711,9 +755,9 @@ def path_call(draw):
             a = P if what == "P" else E
             label = ("pose.position",) if what == "P" else ("pose.orientation",)
             kind = pick(draw, ["nonfinite", "huge", "shape", "junk", "elem_junk"])
-            if kind == "nonfinite":  # +-inf Euler angles excluded: BUG-8
+            if kind == "nonfinite":
                 a = a.copy()
-                a[draw(st.integers(0, K - 1)), draw(st.integers(0, 2))] = NAN if what == "E" else draw(NONFINITE)
+                a[draw(st.integers(0, K - 1)), draw(st.integers(0, 2))] = draw(NONFINITE)
                 b = Bad(kind, a, True)
             elif kind == "huge":
                 a = a.copy()
@@ -723,12 +767,12 @@ def path_call(draw):
                 shape = pick(draw, [(K, 2), (K, 4), (K,), (0, 3), (K + 1, 3), (K, 3, 1), (3 * K,)])
                 b = Bad(f"shape {shape}", np.resize(a, shape), True)
                 label = ("path.poses",)
-            elif kind == "junk":  # strings and other types np.asarray cannot convert excluded: BUG-8
-                b = Bad(kind, draw(JUNK_NP), False)
+            elif kind == "junk":
+                b = Bad(kind, either(draw, JUNK_NP, JUNK), False)
                 label = ("path.poses",) + label
-            else:  # "inf" text in the angles excluded: BUG-8
+            else:
                 rows = a.tolist()
-                elem = draw(ANGLE_JUNK_ELEM if what == "E" else JUNK_NP_ELEM)
+                elem = either(draw, JUNK_NP_ELEM, JUNK_ELEM)
                 rows[draw(st.integers(0, K - 1))][draw(st.integers(0, 2))] = elem
                 b = Bad(kind, rows, False)
             if what == "P":
@@ -736,7 +780,7 @@ def path_call(draw):
             else:
                 E = b.value
             slots.append(Slot(label, b))
-        elif what == "T_st":  # beyond 1e299 / stamps beyond int32 seconds excluded: BUG-5, BUG-6
+        elif what == "T_st":
             b = draw(PATH_BAD_T_ST)
             T_st = b.value
             slots.append(Slot(("stamp", "T_st"), b))
@@ -749,7 +793,10 @@ def path_call(draw):
             frame = b.value
             slots.append(Slot(("frame_id",), b))
     reject = [s.bad for s in slots if s.labels in (("stamp",), ("stamp", "T_st"), ("frame_id",)) and s.bad.invalid]
-    Pa, Ea = np.asarray(P, dtype=float), np.asarray(E, dtype=float)  # JUNK_NP converts by construction
+    try:
+        Pa, Ea = np.asarray(P, dtype=float), np.asarray(E, dtype=float)
+    except (TypeError, ValueError, OverflowError):  # not numbers
+        Pa = Ea = np.zeros(0)
     if Pa.ndim != 2 or Pa.shape[1:] != (3,) or Pa.shape[0] == 0 or Ea.shape != Pa.shape:
         reject.append("path.poses")
     elif not np.isfinite(Pa).all():
@@ -783,11 +830,16 @@ STATUS = st.tuples(st.sampled_from(["nmpc: hybrid", "pom", "rotorcraft: esc"]) |
 
 
 DIAG_BAD_LEVEL = st.one_of(TEXT, st.sampled_from(["ok", "Ok", "FATAL", " OK", 0, 1, 2, 3, True, None, b"OK", 1.5,
-                                                  (0,)]))
+                                                  (0,), ["OK"], {"OK": 0}, {"OK"}]))
 DIAG_MESSAGE = st.one_of(FINITE, NONFINITE, st.none(), st.integers(), st.just(_OBJ), st.lists(st.floats(), max_size=3))
 DIAG_VALUES = st.dictionaries(st.one_of(TEXT, st.integers(), st.floats()),
                               st.one_of(st.floats(), st.none(), st.integers(), TEXT, st.just([1.0, NAN])),
                               min_size=1, max_size=4)
+DIAG_BAD_VALUES = st.sampled_from([None, [("k", 1)], "k=1", 5, [], ("k", "v")])
+"""Not a mapping: rejected."""
+DIAG_BAD_STATUS = st.sampled_from([None, (), ("nmpc", "OK"), ("nmpc", "OK", ""), ("nmpc", "OK", "", {}, "x"), "nmpc",
+                                   (5, "OK", "", {}), (None, "OK", "", {}), (b"nmpc", "OK", "", {}), {"nmpc": "OK"}])
+"""Not a (name: str, level, message, values) status: rejected."""
 
 
 @st.composite
@@ -795,7 +847,21 @@ def diagnostics_call(draw):
     statuses = [list(s) for s in draw(st.lists(STATUS, max_size=4))]
     t_ns, hw = draw(STAMP), draw(TEXT)
     slots = []
-    for what in some(draw, ["name", "level", "message", "values", "stamp", "many"]):
+    for what in some(draw, ["name", "level", "message", "values", "stamp", "many", "status", "statuses", "hw"]):
+        if what == "status":
+            b = Bad("status", draw(DIAG_BAD_STATUS), True)
+            statuses.insert(draw(st.integers(0, len(statuses))), b.value)
+            slots.append(Slot(("diagnostics",), b))
+            continue
+        if what == "statuses":
+            b = Bad("statuses", pick(draw, [None, 5, "nmpc", b"x", {"nmpc": ("OK", "", {})}, _OBJ]), True)
+            slots.append(Slot(("diagnostics",), b))
+            return (t_ns, b.value, hw), slots
+        if what == "hw":
+            b = Bad("hardware_id", pick(draw, [None, 5, b"aphi", ["aphi"], 1.5]), True)
+            hw = b.value
+            slots.append(Slot(("diagnostics",), b))
+            continue
         if what == "stamp":
             b = draw(BAD_STAMP)
             t_ns = b.value
@@ -806,25 +872,30 @@ def diagnostics_call(draw):
             statuses += [[f"{name} {i}", level, message, values] for i in range(draw(st.integers(5, 40)))]
             slots.append(Slot(("diagnostics",), Bad("many", len(statuses), False)))
             continue
-        if not statuses:
-            statuses.append(list(draw(STATUS)))
-        s = statuses[draw(st.integers(0, len(statuses) - 1))]
+        lists = [x for x in statuses if isinstance(x, list)]
+        if not lists:
+            lists = [list(draw(STATUS))]
+            statuses.append(lists[0])
+        s = lists[draw(st.integers(0, len(lists) - 1))]
         if what == "name":
             b = Bad("empty name", "", True)
             s[0] = b.value
             slots.append(Slot(("diagnostics.status.name",), b))
-        elif what == "level":  # unhashable levels excluded: BUG-9
+        elif what == "level":
             lvl = draw(DIAG_BAD_LEVEL)
-            b = Bad("level", lvl, lvl not in cv.LEVELS)
+            b = Bad("level", lvl, not (isinstance(lvl, str) and lvl in cv.LEVELS))
             s[1] = lvl
             slots.append(Slot(("diagnostics.status.level",), b))
         elif what == "message":  # any object: str() of it
             s[2] = draw(DIAG_MESSAGE)
             slots.append(Slot(("diagnostics.status.message",), Bad("message", s[2], False)))
-        else:  # values of any type (formatted as text); non-mapping values excluded: BUG-9
+        elif draw(st.booleans()):  # values of any type (formatted as text)
             s[3] = draw(DIAG_VALUES)
             slots.append(Slot(("diagnostics.status.values",), Bad("values", s[3], False)))
-    return (t_ns, [tuple(s) for s in statuses], hw), slots
+        else:
+            s[3] = draw(DIAG_BAD_VALUES)
+            slots.append(Slot(("diagnostics.status.values",), Bad("values", s[3], True)))
+    return (t_ns, [tuple(s) if isinstance(s, list) else s for s in statuses], hw), slots
 
 
 @MALFORMED
@@ -856,10 +927,9 @@ class MsgFrame(NamedTuple):
 
 
 def _scale(draw, q):
-    """A factor for a quaternion message: 0, 1e-7 (must be rejected) or up to components of 1e150
-    (beyond ~1.3e154: BUG-1)."""
+    """A factor for a quaternion message: 0, 1e-7 (must be rejected) or up to components of FMAX."""
     big = max([abs(c) for c in (q.w, q.x, q.y, q.z) if math.isfinite(c)] + [1.0])
-    return min((pick(draw, [0.0, 1e-7]) if draw(st.booleans()) else draw(st.floats(1e-5, 1e150))), 1e150 / big)
+    return min((pick(draw, [0.0, 1e-7]) if draw(st.booleans()) else draw(st.floats(1e-5, FMAX))), FMAX / big)
 
 
 def _qnorm(q):
@@ -880,7 +950,7 @@ def corrupted_msg(draw, base, fields, frames, quats=()):
             f = pick(draw, fields)
             kind = pick(draw, ["nonfinite", "huge", "any"])
             x = draw(NONFINITE if kind == "nonfinite" else f.huge if kind == "huge" else
-                     st.floats() if f.huge is HUGE else Q_ANYFLOAT)
+                     st.floats())
             set_path(msg, f.path, float(x))
             slots.append(Slot((f.label,), Bad(f"{kind} {f.path}", x, False)))
         elif op == "frame":
@@ -918,7 +988,7 @@ def _xyz_fields(prefix, label, read=True, huge=HUGE):
 
 
 def _wxyz_fields(prefix, label, read=True):
-    return [MsgField(f"{prefix}.{c}", label, read, HUGE_Q) for c in "wxyz"]  # beyond 1e154: BUG-1
+    return [MsgField(f"{prefix}.{c}", label, read) for c in "wxyz"]
 
 
 def parse(fn, case):
@@ -988,7 +1058,7 @@ ODOM_BASE = st.builds(lambda p, q, v, w, c: cv.odometry_to_msg(T0, p, q, v, w, _
                       vec(3), UNIT_Q, vec(3), vec(3), COV)
 ODOM_FIELDS = (_xyz_fields("pose.pose.position", "odometry.pose.position")
                + _wxyz_fields("pose.pose.orientation", "odometry.pose.orientation")
-               + _xyz_fields("twist.twist.linear", "odometry.twist.linear", huge=HUGE_SAFE)  # BUG-11 beyond
+               + _xyz_fields("twist.twist.linear", "odometry.twist.linear")
                + _xyz_fields("twist.twist.angular", "odometry.twist.angular")
                + [MsgField(f"{c}.{i}", f"odometry.{c.split('.')[0]}.covariance", False)
                   for c in ("pose.covariance", "twist.covariance") for i in (0, 7, 35)])
@@ -1236,7 +1306,7 @@ def path_msg(draw):
         if op in ("nonfinite", "huge") and k is not None:
             field = pick(draw, ["position", "orientation"])
             leaf = pick(draw, "xyz" if field == "position" else "wxyz")
-            x = draw(NONFINITE if op == "nonfinite" else HUGE if field == "position" else HUGE_Q)
+            x = draw(NONFINITE if op == "nonfinite" else HUGE)
             set_path(m.poses[k], f"pose.{field}.{leaf}", x)
             slots.append(Slot((f"pose.{field}",), Bad(op, x, op == "nonfinite")))
         elif op == "quat" and k is not None:
@@ -1408,40 +1478,6 @@ def _apply(ops, data):
     return bytes(b)
 
 
-def _bug_territory(msg) -> bool:
-    """A deserialized message in the ground of a pinned from_msg bug: quaternion components beyond
-    1e150 (BUG-1) or an odometry body velocity beyond 1e307 (BUG-11)."""
-    quats = []
-    for name in ("orientation", "pose"):
-        obj = getattr(msg, name, None)
-        while obj is not None and not hasattr(obj, "w") and hasattr(obj, "pose"):
-            obj = obj.pose
-        if obj is not None and hasattr(obj, "orientation"):
-            obj = obj.orientation
-        if obj is not None and hasattr(obj, "w"):
-            quats.append(obj)
-    for pt in getattr(msg, "points", ()):
-        quats += [tr.rotation for tr in pt.transforms]
-    if any(max(map(abs, (q.w, q.x, q.y, q.z))) > 1e150 for q in quats):
-        return True
-    lin = getattr(getattr(getattr(msg, "twist", None), "twist", None), "linear", None)
-    return lin is not None and max(map(abs, (lin.x, lin.y, lin.z))) > 1e307
-
-
-def _bug12(data, extra, result) -> bool:
-    """The buffer is one that a valid empty ``effort`` after some cut point turns into a JointState
-    that rotor_speeds_from_msg reads as ``result``: only the unread tail differs (BUG-12)."""
-    from sensor_msgs.msg import JointState
-
-    for cut in range(len(data), max(0, len(data) - 80), -1):
-        try:
-            if same(cv.rotor_speeds_from_msg(deserialize_message(data[:cut] + bytes(4), JointState), *extra), result):
-                return True
-        except Exception:  # noqa: BLE001 - not this cut
-            continue
-    return False
-
-
 def _outcome(call):
     try:
         return "value", call()
@@ -1454,8 +1490,8 @@ def _outcome(call):
 @given(corrupted_bytes())
 def test_from_cdr_parsers_on_corrupted_bytes(recipe):
     """Every *_from_cdr on a corrupted buffer of its own type (or another's): a ConversionError
-    or exactly what deserialize_message + *_from_msg gives (which, outside the pinned bugs, is
-    itself a ConversionError or a finite result)."""
+    or exactly what deserialize_message + *_from_msg gives (which is itself a ConversionError or
+    a finite result)."""
     variant, ops = recipe
     for name in CDR_NAMES:
         _, msg_type, data, extra = [b for b in CDR_BASES if b[0] == name][variant]
@@ -1467,24 +1503,11 @@ def test_from_cdr_parsers_on_corrupted_bytes(recipe):
             msg = None
         if msg is None:
             ref = ("rejected", None)
-        elif _bug_territory(msg):  # pinned bugs of *_from_msg: only the equivalence is checked
-            try:
-                ref = _outcome(lambda: slow(msg, *extra))
-            except (ZeroDivisionError, AssertionError) as exc:
-                ref = ("raises", type(exc))
         else:
             ref = _outcome(lambda: slow(msg, *extra))
             if ref[0] == "value":
                 assert_finite(ref[1], f"{name}_from_msg")
-        try:
-            got = _outcome(lambda: fast(data, *extra))
-        except ZeroDivisionError as exc:
-            got = ("raises", type(exc))
-        if (got[0], ref[0]) == ("value", "rejected") and msg is not None and "" in (
-                msg.header.frame_id, getattr(msg, "child_frame_id", None)):
-            continue  # excluded: BUG-13 (a frame_id of NUL bytes reads as empty to ROS, not to the fast path)
-        if (got[0], ref[0]) == ("value", "rejected") and name == "rotor_speeds" and _bug12(data, extra, got[1]):
-            continue  # excluded: BUG-12 (the effort sequence after the velocities is never read)
+        got = _outcome(lambda: fast(data, *extra))
         assert got[0] == ref[0] and same(got[1], ref[1]), \
             f"{name}_from_cdr: {got!r:.300}; deserialize_message + {name}_from_msg: {ref!r:.300}"
 
@@ -1611,7 +1634,7 @@ def test_round_trip_diagnostics(t_ns, statuses):
                 assert vals2[k] == str(v)
 
 
-# --------------------------------------------------------------------------- known bugs: one strict xfail each
+# --------------------------------------------------------------------------- fixed bugs: one regression case each
 
 
 def _contract(call, labels):
@@ -1655,9 +1678,9 @@ def _path_msg_with_q0(w):
     return wire(m)
 
 
-def _bug(bug, raises, *args, id):
-    """One known-bug case: a strict xfail that must fail with exactly ``raises``."""
-    return pytest.param(*args, id=id, marks=pytest.mark.xfail(strict=True, raises=raises, reason=f"{bug} {BUGS[bug]}"))
+def _fixed(bug, *args, id):
+    """One case of a fixed bug (BUGS says what it was): it must now meet the contract."""
+    return pytest.param(*args, id=f"{bug}-{id}")
 
 
 BUGS = {
@@ -1691,19 +1714,17 @@ BUGS = {
 
 
 @pytest.mark.parametrize("call, labels", [
-    _bug("BUG-1", AssertionError,
-         lambda: assert_unit(cv.pose_to_msg(T0, [0, 0, 0], [1e308, 1e308, 0.0, 0.0]).pose.orientation),
+    _fixed("BUG-1", lambda: assert_unit(cv.pose_to_msg(T0, [0, 0, 0], [1e308, 1e308, 0.0, 0.0]).pose.orientation),
          ["pose.orientation"], id="pose_to_msg-publishes-zero-quaternion"),
-    _bug("BUG-1", AssertionError, lambda: assert_unit(cv.pose_from_msg(_pose_msg_with_q(1e200, 1e200, 0.0, 0.0))[2]),
+    _fixed("BUG-1", lambda: assert_unit(cv.pose_from_msg(_pose_msg_with_q(1e200, 1e200, 0.0, 0.0))[2]),
          ["pose.orientation"], id="pose_from_msg-returns-zero-quaternion"),
-    _bug("BUG-1", ZeroDivisionError,
-         lambda: cv.odometry_to_msg(T0, [0, 0, 0], [1e200, 0.0, 0.0, 0.0], [0, 0, 0], [0, 0, 0]),
+    _fixed("BUG-1", lambda: cv.odometry_to_msg(T0, [0, 0, 0], [1e200, 0.0, 0.0, 0.0], [0, 0, 0], [0, 0, 0]),
          ["odometry.pose.orientation"], id="odometry_to_msg-ZeroDivisionError"),
-    _bug("BUG-1", ZeroDivisionError, lambda: cv.odometry_from_msg(_odom_msg(q=(1e200, 0.0, 0.0, 0.0))),
+    _fixed("BUG-1", lambda: cv.odometry_from_msg(_odom_msg(q=(1e200, 0.0, 0.0, 0.0))),
          ["odometry.pose.orientation"], id="odometry_from_msg-ZeroDivisionError"),
-    _bug("BUG-1", ZeroDivisionError, lambda: cv.horizon_from_msg(_horizon_msg_with_q0(1e200)),
+    _fixed("BUG-1", lambda: cv.horizon_from_msg(_horizon_msg_with_q0(1e200)),
          ["transforms[0].rotation"], id="horizon_from_msg-ZeroDivisionError"),
-    _bug("BUG-1", AssertionError, lambda: assert_unit(cv.path_from_msg(_path_msg_with_q0(1e200))[2][1]),
+    _fixed("BUG-1", lambda: assert_unit(cv.path_from_msg(_path_msg_with_q0(1e200))[2][1]),
          ["pose.orientation"], id="path_from_msg-returns-zero-quaternion"),
 ])
 def test_bug_1_huge_quaternion(call, labels):
@@ -1721,7 +1742,7 @@ def _q_axis_to_x():
 
 
 @pytest.mark.parametrize("call", [
-    _bug("BUG-2", AssertionError, lambda: cv.odometry_to_msg(T0, [0, 0, 0], _q_axis_to_x(), [0, 0, 0], [0, 0, 0],
+    _fixed("BUG-2", lambda: cv.odometry_to_msg(T0, [0, 0, 0], _q_axis_to_x(), [0, 0, 0], [0, 0, 0],
                                                               twist_cov_world=np.full(36, 1e308)), id="inf-covariance"),
 ])
 def test_bug_2_odometry_twist_covariance_overflow(call):
@@ -1729,9 +1750,9 @@ def test_bug_2_odometry_twist_covariance_overflow(call):
 
 
 @pytest.mark.parametrize("kw", [
-    _bug("BUG-3", AssertionError, {"accel_std": NAN}, id="nan-std-publishes-nan-covariance"),
-    _bug("BUG-3", OverflowError, {"gyro_std": 1e200}, id="huge-std-OverflowError"),
-    _bug("BUG-3", TypeError, {"accel_std": "0.05"}, id="str-std-TypeError"),
+    _fixed("BUG-3", {"accel_std": NAN}, id="nan-std-publishes-nan-covariance"),
+    _fixed("BUG-3", {"gyro_std": 1e200}, id="huge-std-OverflowError"),
+    _fixed("BUG-3", {"accel_std": "0.05"}, id="str-std-TypeError"),
 ])
 def test_bug_3_imu_std_not_validated(kw):
     _contract(lambda: cv.imu_to_msg(T0, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0], **kw),
@@ -1739,11 +1760,11 @@ def test_bug_3_imu_std_not_validated(kw):
 
 
 @pytest.mark.parametrize("call, labels", [
-    _bug("BUG-4", OverflowError, lambda: cv.imu_to_msg(T0, [10 ** 400, 0, 0], [0, 0, 0]), ["linear_acceleration"],
+    _fixed("BUG-4", lambda: cv.imu_to_msg(T0, [10 ** 400, 0, 0], [0, 0, 0]), ["linear_acceleration"],
          id="_v3-imu_to_msg"),
-    _bug("BUG-4", OverflowError, lambda: cv.pose_to_msg(T0, [10 ** 400, 0, 0], [1, 0, 0, 0]), ["pose.position"],
+    _fixed("BUG-4", lambda: cv.pose_to_msg(T0, [10 ** 400, 0, 0], [1, 0, 0, 0]), ["pose.position"],
          id="_vec-pose_to_msg"),
-    _bug("BUG-4", OverflowError, lambda: cv.rotor_speeds_to_msg(T0, [10 ** 400, 50.0]), ["joint_state.velocity"],
+    _fixed("BUG-4", lambda: cv.rotor_speeds_to_msg(T0, [10 ** 400, 50.0]), ["joint_state.velocity"],
          id="rotor_speeds_to_msg"),
 ])
 def test_bug_4_huge_python_int(call, labels):
@@ -1751,10 +1772,10 @@ def test_bug_4_huge_python_int(call, labels):
 
 
 @pytest.mark.parametrize("call", [
-    _bug("BUG-5", OverflowError, lambda: cv.sec_to_ns(1e300), id="sec_to_ns"),
-    _bug("BUG-5", OverflowError, lambda: cv.path_to_msg(T0, 1e300, np.zeros((2, 3)), np.zeros((2, 3))),
+    _fixed("BUG-5", lambda: cv.sec_to_ns(1e300), id="sec_to_ns"),
+    _fixed("BUG-5", lambda: cv.path_to_msg(T0, 1e300, np.zeros((2, 3)), np.zeros((2, 3))),
          id="path_to_msg"),
-    _bug("BUG-5", OverflowError, lambda: cv.horizon_to_msg(T0, ReferenceHorizon.hold([0, 0, 1.0], 0.0, 3, 1e300)),
+    _fixed("BUG-5", lambda: cv.horizon_to_msg(T0, ReferenceHorizon.hold([0, 0, 1.0], 0.0, 3, 1e300)),
          id="horizon_to_msg"),
 ])
 def test_bug_5_sec_to_ns_overflow(call):
@@ -1762,10 +1783,10 @@ def test_bug_5_sec_to_ns_overflow(call):
 
 
 @pytest.mark.parametrize("call", [
-    _bug("BUG-6", AssertionError, lambda: cv.ns_to_stamp(2 ** 31 * cv.NS_PER_S), id="ns_to_stamp"),
-    _bug("BUG-6", AssertionError, lambda: cv.path_to_msg(T0, 1e10, np.zeros((2, 3)), np.zeros((2, 3))),
+    _fixed("BUG-6", lambda: cv.ns_to_stamp(2 ** 31 * cv.NS_PER_S), id="ns_to_stamp"),
+    _fixed("BUG-6", lambda: cv.path_to_msg(T0, 1e10, np.zeros((2, 3)), np.zeros((2, 3))),
          id="path_to_msg"),
-    _bug("BUG-6", AssertionError, lambda: cv.horizon_to_msg(T0, ReferenceHorizon.hold([0, 0, 1.0], 0.0, 3, 1e9)),
+    _fixed("BUG-6", lambda: cv.horizon_to_msg(T0, ReferenceHorizon.hold([0, 0, 1.0], 0.0, 3, 1e9)),
          id="horizon_to_msg"),
 ])
 def test_bug_6_stamp_beyond_int32_seconds(call):
@@ -1773,30 +1794,30 @@ def test_bug_6_stamp_beyond_int32_seconds(call):
 
 
 @pytest.mark.parametrize("speeds, names", [
-    _bug("BUG-7", TypeError, {"rotor1": 50.0}, None, id="dict-TypeError"),
-    _bug("BUG-7", ValueError, "fast", None, id="str-plain-ValueError"),
-    _bug("BUG-7", ValueError, [[50.0, 50.0], [50.0]], None, id="ragged-plain-ValueError"),
-    _bug("BUG-7", TypeError, [50.0, 50.0], [1, 2], id="int-names-unpublishable"),
+    _fixed("BUG-7", {"rotor1": 50.0}, None, id="dict-TypeError"),
+    _fixed("BUG-7", "fast", None, id="str-plain-ValueError"),
+    _fixed("BUG-7", [[50.0, 50.0], [50.0]], None, id="ragged-plain-ValueError"),
+    _fixed("BUG-7", [50.0, 50.0], [1, 2], id="int-names-unpublishable"),
 ])
 def test_bug_7_rotor_speeds_to_msg_types(speeds, names):
     _contract(lambda: cv.rotor_speeds_to_msg(T0, speeds, names), ["joint_state.velocity", "joint_state.name"])
 
 
 @pytest.mark.parametrize("P, E", [
-    _bug("BUG-8", ValueError, np.zeros((1, 3)), [[0.0, 0.0, INF]], id="inf-angle-math-domain-error"),
-    _bug("BUG-8", ValueError, "abc", np.zeros((1, 3)), id="str-positions-plain-ValueError"),
+    _fixed("BUG-8", np.zeros((1, 3)), [[0.0, 0.0, INF]], id="inf-angle-math-domain-error"),
+    _fixed("BUG-8", "abc", np.zeros((1, 3)), id="str-positions-plain-ValueError"),
 ])
 def test_bug_8_path_to_msg_unchecked_arrays(P, E):
     _contract(lambda: cv.path_to_msg(T0, 0.1, P, E), ["path.poses", "pose.position", "pose.orientation"])
 
 
 @pytest.mark.parametrize("statuses, hw", [
-    _bug("BUG-9", TypeError, None, "aphi", id="None-TypeError"),
-    _bug("BUG-9", ValueError, [("nmpc", "OK")], "aphi", id="short-tuple-unpack-ValueError"),
-    _bug("BUG-9", AttributeError, [("nmpc", "OK", "", [("k", 1)])], "aphi", id="values-list-AttributeError"),
-    _bug("BUG-9", TypeError, [("nmpc", ["OK"], "", {})], "aphi", id="unhashable-level-TypeError"),
-    _bug("BUG-9", TypeError, [(5, "OK", "", {})], "aphi", id="int-name-unpublishable"),
-    _bug("BUG-9", TypeError, [("nmpc", "OK", "", {})], 5, id="int-hardware_id-unpublishable"),
+    _fixed("BUG-9", None, "aphi", id="None-TypeError"),
+    _fixed("BUG-9", [("nmpc", "OK")], "aphi", id="short-tuple-unpack-ValueError"),
+    _fixed("BUG-9", [("nmpc", "OK", "", [("k", 1)])], "aphi", id="values-list-AttributeError"),
+    _fixed("BUG-9", [("nmpc", ["OK"], "", {})], "aphi", id="unhashable-level-TypeError"),
+    _fixed("BUG-9", [(5, "OK", "", {})], "aphi", id="int-name-unpublishable"),
+    _fixed("BUG-9", [("nmpc", "OK", "", {})], 5, id="int-hardware_id-unpublishable"),
 ])
 def test_bug_9_diagnostics_to_msg_structure(statuses, hw):
     _contract(lambda: cv.diagnostics_to_msg(T0, statuses, hardware_id=hw), ["diagnostics"])
@@ -1810,11 +1831,11 @@ def _ref_with(**changes):
 
 
 @pytest.mark.parametrize("ref", [
-    _bug("BUG-10", AssertionError, _ref_with(p_world_ee=np.array([[1, 2, 3]] * 4)), id="int-array-corrupted-on-wire"),
-    _bug("BUG-10", IndexError, _ref_with(v_world_ee=lambda r: r.v_world_ee[:2]), id="short-v-IndexError"),
-    _bug("BUG-10", IndexError, _ref_with(p_world_ee=lambda r: r.p_world_ee[:, :2]), id="2-column-p-IndexError"),
-    _bug("BUG-10", TypeError, _ref_with(T_st="0.1"), id="str-T_st-TypeError"),
-    _bug("BUG-10", cv.ConversionError, _ref_with(T_st=1e-10), id="T_st-below-half-ns-unparseable"),
+    _fixed("BUG-10", _ref_with(p_world_ee=np.array([[1, 2, 3]] * 4)), id="int-array-corrupted-on-wire"),
+    _fixed("BUG-10", _ref_with(v_world_ee=lambda r: r.v_world_ee[:2]), id="short-v-IndexError"),
+    _fixed("BUG-10", _ref_with(p_world_ee=lambda r: r.p_world_ee[:, :2]), id="2-column-p-IndexError"),
+    _fixed("BUG-10", _ref_with(T_st="0.1"), id="str-T_st-TypeError"),
+    _fixed("BUG-10", _ref_with(T_st=1e-10), id="T_st-below-half-ns-unparseable"),
 ])
 def test_bug_10_horizon_to_msg_unchecked_shapes(ref):
     m = _contract(lambda: cv.horizon_to_msg(T0, ref), ["horizon"])
@@ -1823,7 +1844,7 @@ def test_bug_10_horizon_to_msg_unchecked_shapes(ref):
 
 
 @pytest.mark.parametrize("q, v_body", [
-    _bug("BUG-11", AssertionError, (math.cos(-math.pi / 8), 0.0, 0.0, math.sin(-math.pi / 8)), (1.5e308, 1.5e308, 0.0),
+    _fixed("BUG-11", (math.cos(-math.pi / 8), 0.0, 0.0, math.sin(-math.pi / 8)), (1.5e308, 1.5e308, 0.0),
          id="inf-world-velocity"),
 ])
 def test_bug_11_odometry_from_msg_velocity_overflow(q, v_body):
@@ -1840,8 +1861,8 @@ def _rotor_buffer_with_effort_length(length):
 
 
 @pytest.mark.parametrize("data", [
-    _bug("BUG-12", AssertionError, _rotor_buffer_with_effort_length(2 ** 32 - 1), id="effort-length-0xffffffff"),
-    _bug("BUG-12", AssertionError, _rotor_buffer_with_effort_length(None), id="effort-length-missing"),
+    _fixed("BUG-12", _rotor_buffer_with_effort_length(2 ** 32 - 1), id="effort-length-0xffffffff"),
+    _fixed("BUG-12", _rotor_buffer_with_effort_length(None), id="effort-length-missing"),
 ])
 def test_bug_12_rotor_speeds_from_cdr_ignores_effort(data):
     from sensor_msgs.msg import JointState
@@ -1861,10 +1882,10 @@ def _nul_frame(data, frame):
 
 
 @pytest.mark.parametrize("name, data, kwargs", [
-    _bug("BUG-13", AssertionError, "wrench",
+    _fixed("BUG-13", "wrench",
          _nul_frame(serialize_message(cv.wrench_to_msg(T0, [1.0, 2.0, 3.0], [0.0, 0.0, 0.0], "ee")), "ee"),
          {}, id="wrench_from_cdr"),
-    _bug("BUG-13", AssertionError, "imu",
+    _fixed("BUG-13", "imu",
          _nul_frame(serialize_message(cv.imu_to_msg(T0, [0.0, 0.0, 9.81], [0.0, 0.0, 0.0])), "body"),
          {"frame_id": None}, id="imu_from_cdr-no-expected-frame"),
 ])

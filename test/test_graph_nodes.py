@@ -232,7 +232,9 @@ def test_pom_converges_from_initial_error_and_tracks_hover(tmp_path, graph_facto
     est: list = []
     g.obs.create_subscription(Odometry, "/aphi/pom/odometry", est.append, 500)
     sim = g.nodes["simulator"]
-    assert g.spin_until(lambda: sim.finished, 120.0), "stalled"
+    # generous: this two-node lockstep graph runs at only ~0.04x real time in a shared
+    # MultiThreadedExecutor (one period per ~0.1 s, open issue) and slower on a loaded machine
+    assert g.spin_until(lambda: sim.finished, 400.0), "stalled"
     truth = {cv.stamp_to_ns(m.header.stamp): cv.odometry_from_msg(m) for m in g.truth}
     e0 = cv.odometry_from_msg(est[0])
     assert np.linalg.norm(e0[1] - truth[e0[0]][1]) > 0.09 and _angle(e0[2], truth[e0[0]][2]) > 9.0

@@ -35,7 +35,7 @@ from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_control.core.params import RobotParams
 from aphi_control.core.rotation import wrap_angle
-from aphi_control.core.rotor_limits import speed_from_thrust, thrust_rate_bounds
+from aphi_control.core.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
 from aphi_control.core.trajectory import ReferenceHorizon
@@ -239,7 +239,7 @@ class NmpcController:
         """Exact bounds on u_0 at the current gamma: rate bounds and reaching the thrust bounds in T_s."""
         g = self.gamma_cmd
         root = np.sqrt(g)
-        a, b, c, d = self.rti._rate_coeffs  # thrust_rate_bounds in closed form (see rti.py)
+        a, b, c, d = self.rti.rate_coeffs  # rotor_limits.thrust_rate_coefficients
         lo = np.maximum(-(c * root + d * g), (self.rti.gamma_min - g) * self._inv_T_s)
         hi = np.minimum(a * root - b * g, (self.rti.gamma_max - g) * self._inv_T_s)
         return lo, np.maximum(hi, lo)

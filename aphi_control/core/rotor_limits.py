@@ -36,14 +36,23 @@ def speed_accel_bounds(robot: RobotParams, speed_hz):
     return -(q.decel_max_at_zero + q.decel_max_slope * ratio), q.accel_max_at_zero - q.accel_max_slope * ratio
 
 
+def thrust_rate_coefficients(robot: RobotParams) -> tuple[float, float, float, float]:
+    """(a, b, c, d) of the closed form upper = a sqrt(gamma) - b gamma, lower = -(c sqrt(gamma) + d gamma).
+
+    The one definition of the bounds' arithmetic: :func:`thrust_rate_bounds`, the RTI's QP
+    bounds and the controller's output guard all evaluate it.
+    """
+    root_cf = float(np.sqrt(robot.rotors.thrust_coefficient))
+    q = robot.rotor_rate
+    return (2.0 * root_cf * q.accel_max_at_zero, 2.0 * q.accel_max_slope / q.speed_ref_hz,
+            2.0 * root_cf * q.decel_max_at_zero, 2.0 * q.decel_max_slope / q.speed_ref_hz)
+
+
 def thrust_rate_bounds(robot: RobotParams, thrust_n):
     """(dgamma_min, dgamma_max) in N/s at thrust gamma (N): Eq. (2.36)'s time-varying limits."""
-    cf = robot.rotors.thrust_coefficient
-    q = robot.rotor_rate
-    root = _sqrt(cf * thrust_n)  # = c_f w
-    upper = 2.0 * root * q.accel_max_at_zero - 2.0 * q.accel_max_slope * thrust_n / q.speed_ref_hz
-    lower = -(2.0 * root * q.decel_max_at_zero + 2.0 * q.decel_max_slope * thrust_n / q.speed_ref_hz)
-    return lower, upper
+    a, b, c, d = thrust_rate_coefficients(robot)
+    root = _sqrt(thrust_n)  # c_f w = sqrt(c_f gamma), folded into a and c
+    return -(c * root + d * thrust_n), a * root - b * thrust_n
 
 
 def thrust_rate_bounds_jacobian(robot: RobotParams, thrust_n: np.ndarray):

@@ -28,7 +28,7 @@ from aphi_control.core.nmpc_config import NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition
 from aphi_control.core.params import RobotParams
 from aphi_control.core.qp.ocp_qp import make_qp_solver
-from aphi_control.core.rotor_limits import thrust_rate_bounds
+from aphi_control.core.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
 GAMMA_IDX = np.arange(12, 18)
 #: A predicted trajectory beyond these is rejected as a failed iteration (the Euler-angle model
@@ -90,10 +90,7 @@ class RtiSolver:
         self.P = self.ocp.P
         self.W = self.ocp.W
         self._alpha = nmpc.T_s / nmpc.T_st if nmpc.shift == "interpolate" else 0.0
-        q = robot.rotor_rate
-        root_cf = np.sqrt(robot.rotors.thrust_coefficient)
-        self._rate_coeffs = (2.0 * root_cf * q.accel_max_at_zero, 2.0 * q.accel_max_slope / q.speed_ref_hz,
-                             2.0 * root_cf * q.decel_max_at_zero, 2.0 * q.decel_max_slope / q.speed_ref_hz)
+        self.rate_coeffs = thrust_rate_coefficients(robot)
         self._root = np.zeros((N, nu))
         self._X_new = np.zeros((N + 1, nx))
         #: |v|, |roll|, |pitch|, |yaw| (unbounded), |omega| limits of a plausible iterate (columns 3..11)
@@ -155,7 +152,7 @@ class RtiSolver:
         # thrust-rate bounds at each stage's predicted gamma: hi = a sqrt(g) - b g, lo = -(c sqrt(g) + d g)
         g = X[:-1, 12:18]
         root = np.sqrt(g, out=self._root)
-        a, b, c, d = self._rate_coeffs
+        a, b, c, d = self.rate_coeffs
         np.multiply(root, a, out=qp.ubu)
         qp.ubu -= b * g
         qp.ubu -= U

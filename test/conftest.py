@@ -12,6 +12,17 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
+
+def _node_modules() -> dict[str, str]:
+    """Node name -> module, from the installed console scripts (setup.py is the one source)."""
+    import importlib.metadata
+
+    scripts = importlib.metadata.distribution("aphi").entry_points
+    return {ep.name: ep.module for ep in scripts if ep.group == "console_scripts" and ep.name != "aphi"}
+
+
+NODE_MODULES = _node_modules()
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # xdist workers inherit the controller process's environment, so a domain claimed there would be
 # shared by every worker (cross-talk between graphs); each process claims its own unless the

@@ -43,7 +43,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from aphi_control.tools.launcher import NODES
+from conftest import NODE_MODULES
 
 T_S = 0.004
 TOL_FIRST_CONTACT_S = 2 * T_S
@@ -79,7 +79,7 @@ SCENARIO_YAML = """\
       start_position: [0.0, 2.4, 1.5]
 """
 
-NODE_MODULES = ["aphi_sim.nodes.simulator_node"] + [f"aphi_control.nodes.{n}_node" for n in NODES if n != "simulator"]
+
 
 
 def _scenario(tmp_path, name="hybrid_push_agree"):
@@ -143,7 +143,7 @@ def test_step_records_round_trip():
 # --------------------------------------------------------------------------- the graph
 
 def test_graph_agrees_with_inprocess(tmp_path):
-    missing = [m for m in NODE_MODULES if importlib.util.find_spec(m) is None]
+    missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
     if missing:
         pytest.skip(f"the graph nodes are missing: {missing}")
     from aphi_control.core.params import load_robot

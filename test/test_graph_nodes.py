@@ -26,19 +26,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from aphi_control import conversions as cv  # noqa: E402
 from aphi_control.core.rotation import quat_to_matrix  # noqa: E402
 from aphi_msgs_doc.contract import load_contract  # noqa: E402
-from conftest import CONFIG, REPO  # noqa: E402
+from conftest import CONFIG, NODE_MODULES, REPO  # noqa: E402
 
 CONFIG_FILES = ["robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml"]
 OBSERVER = "graph_test_observer"
-NODE_MODULES = {
-    "simulator": "aphi_sim.nodes.simulator_node",
-    "rotorcraft": "aphi_control.nodes.rotorcraft_node",
-    "pom": "aphi_control.nodes.pom_node",
-    "ft_bridge": "aphi_control.nodes.ft_bridge_node",
-    "maneuver": "aphi_control.nodes.maneuver_node",
-    "admittance": "aphi_control.nodes.admittance_node",
-    "nmpc": "aphi_control.nodes.nmpc_node",
-}
 
 
 def _node_classes():

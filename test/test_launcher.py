@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from aphi_control.tools import ros_env
+from conftest import NODE_MODULES
 from aphi_control.tools.launcher import (NODES, LaunchError, node_command, node_params,
                                          resolve_executable, scenario_parameters)
 
@@ -249,12 +250,11 @@ def test_a_killed_node_is_reported_by_name(dummy_prefix, tmp_path):
 
 # --------------------------------------------------------------------------- (c) the real graph
 
-NODE_MODULES = ["aphi_sim.nodes.simulator_node"] + [
-    f"aphi_control.nodes.{n}_node" for n in NODES if n != "simulator"]
+
 
 
 def _require_real_nodes() -> None:
-    missing = [m for m in NODE_MODULES if importlib.util.find_spec(m) is None]
+    missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
     if missing:
         pytest.skip(f"the real graph is not on disk yet: missing {', '.join(missing)}")
 

@@ -325,9 +325,8 @@ def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None
     ``aphi faults``), ``faults.json``, ``series.npz`` and ``figures/``; returns the metrics.
     Bad specs and graph-only faults (node_kill) raise ConfigError before anything runs.
     """
-    from aphi_control.experiments.figures import RunSeries, run_figures
     from aphi_control.experiments.metrics import compute_metrics
-    from aphi_control.experiments.run import ProgressBar
+    from aphi_control.experiments.run import ProgressBar, write_outputs
 
     faults = parse_faults(faults)
     for f in faults:
@@ -343,14 +342,8 @@ def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None
                               feedback="estimated", seed=seed)
     rows = [fault_row(f, run) for f in faults]
     metrics["faults"] = rows
-    series = RunSeries.from_log(run.log)
-    series.save(out / "series.npz")
-    if figures:
-        paths = run_figures(series, out / "figures", scenario=scenario, thrust_min_n=run.robot.rotors.thrust_min_n,
-                            thrust_max_n=run.nmpc.thrust_max_n)
-        metrics["figures"] = [str(p) for p in paths]
     write_json(rows, out / "faults.json")
-    write_json(metrics, out / "metrics.json")
+    write_outputs(metrics, run.log, out, scenario, run.robot, run.nmpc, figures)
     return metrics
 
 

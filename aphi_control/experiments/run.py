@@ -138,7 +138,6 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
 def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = None, truth: bool = False,
                   progress: bool = True, figures: bool = True) -> dict:
     """Run ``scenario`` in-process; write metrics.json, series.npz and figures; return the metrics."""
-    from aphi_control.experiments.figures import RunSeries, run_figures
     from aphi_control.experiments.metrics import compute_metrics
 
     seed = scenario.seed if seed is None else int(seed)
@@ -150,6 +149,14 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
     bar.close(len(log.t) * nmpc.T_s, log.wall_time_s)
     metrics = compute_metrics(log, scenario, nmpc=nmpc, robot=robot, mode="inprocess",
                               feedback="truth" if truth else "estimated", seed=seed)
+    write_outputs(metrics, log, out, scenario, robot, nmpc, figures)
+    return metrics
+
+
+def write_outputs(metrics: dict, log, out: Path, scenario: Scenario, robot, nmpc, figures: bool = True) -> None:
+    """DIR/series.npz, DIR/figures/*.png (listed in metrics["figures"]) and DIR/metrics.json of a run."""
+    from aphi_control.experiments.figures import RunSeries, run_figures
+
     series = RunSeries.from_log(log)
     series.save(out / "series.npz")
     if figures:
@@ -157,7 +164,6 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
                             thrust_max_n=nmpc.thrust_max_n)
         metrics["figures"] = [str(p) for p in paths]
     write_json(metrics, out / "metrics.json")
-    return metrics
 
 
 class GraphRunError(AphiError):
@@ -182,7 +188,6 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
     """
     from aphi_control.core.nmpc_config import load_nmpc
     from aphi_control.core.params import load_robot
-    from aphi_control.experiments.figures import RunSeries, run_figures
     from aphi_control.experiments.graph_log import GraphLogError, graph_metrics, read_mcap
     from aphi_control.tools.launcher import run_graph
 
@@ -213,13 +218,7 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
         raise GraphRunError(str(exc), summary) from exc
     metrics = graph_metrics(rec, scenario, nmpc=nmpc, robot=robot, seed=seed, launch=summary)
     metrics["mcap"] = summary["mcap"]
-    series = RunSeries.from_log(rec.log)
-    series.save(out / "series.npz")
-    if figures:
-        paths = run_figures(series, out / "figures", scenario=scenario, thrust_min_n=robot.rotors.thrust_min_n,
-                            thrust_max_n=nmpc.thrust_max_n)
-        metrics["figures"] = [str(p) for p in paths]
-    write_json(metrics, out / "metrics.json")
+    write_outputs(metrics, rec.log, out, scenario, robot, nmpc, figures)
     return summary, metrics
 
 

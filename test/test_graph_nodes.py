@@ -223,8 +223,9 @@ def test_pom_converges_from_initial_error_and_tracks_hover(tmp_path, graph_facto
     est: list = []
     g.obs.create_subscription(Odometry, "/aphi/pom/odometry", est.append, 500)
     sim = g.nodes["simulator"]
-    # generous: this two-node lockstep graph runs at only ~0.04x real time in a shared
-    # MultiThreadedExecutor (one period per ~0.1 s, open issue) and slower on a loaded machine
+    # generous: rclpy's MultiThreadedExecutor runs this two-node lockstep pair at 0.1-0.4x real
+    # time, erratically (3 s of simulation in 6-37 s wall, with 1, 2 or 4 threads), where a
+    # SingleThreadedExecutor takes 3 s; each callback costs it extra wait-set rebuilds
     assert g.spin_until(lambda: sim.finished, 400.0), "stalled"
     truth = {cv.stamp_to_ns(m.header.stamp): cv.odometry_from_msg(m) for m in g.truth}
     e0 = cv.odometry_from_msg(est[0])
@@ -273,6 +274,61 @@ def test_rotorcraft_watchdog_ramps_down_and_reports_error(tmp_path, graph_factor
     assert late and max(np.max(w) for w in late) < 0.9 * float(np.min(hover)), "rotors not ramped down"
     errors = [v for v in g.diag.get("rotorcraft: esc", []) if v[0] == "ERROR"]
     assert errors and "watchdog" in errors[-1][1]
+
+
+def test_a_lost_first_message_is_healed_by_one_resend(tmp_path, graph_factory):
+    """The t = 0 clock never reaches the controller (as when its reader had not matched the writer
+    yet): the simulator re-sends the period, the controller answers the re-sent clock, the
+    rotorcraft (still waiting for that command: a re-sent clock does not restart its timeout)
+    takes it, and the run completes with nothing held.  (In this harness's MultiThreadedExecutor
+    later periods can stall past resend_after too; those re-sends are answered by the nodes'
+    recorded outputs, see the Replay test.)"""
+    params = {"sim": {"duration": 0.2, "graph_nodes": ["simulator", "rotorcraft"], "resend_after": 0.3},
+              "rotorcraft": {"start_armed": True}}
+    g = graph_factory(["simulator", "rotorcraft"], _write_params(tmp_path, params))
+    meas: list = []
+    g.obs.create_subscription(JointState, "/aphi/rotorcraft/measured", meas.append, 1000)
+    pub = g.obs.create_publisher(JointState, "/aphi/rotorcraft/command", 10)
+    rc, sim = g.nodes["rotorcraft"], g.nodes["simulator"]
+    hover = sim.hover_speed
+    clocks: list = []
+
+    def on_clock(msg):  # a controller whose first input was lost
+        t = cv.clock_from_msg(msg)
+        clocks.append(t)
+        if len(clocks) > 1:
+            pub.publish(cv.rotor_speeds_to_msg(t, hover))
+
+    from rosgraph_msgs.msg import Clock
+    g.obs.create_subscription(Clock, "/clock", on_clock, 100)
+    assert g.spin_until(lambda: sim.finished, 60.0), "stalled"
+    assert clocks[:2] == [0, 0], "the t = 0 period was not re-sent"
+    assert sim.counters["resends"] >= 1 and sim.counters["lockstep_timeouts"] == 0
+    assert sim.counters["held_steps"] == 0 and rc.counters["held_commands"] == 0
+    assert rc.counters["commands"] >= sim.counters["periods"]
+    # the rotorcraft processed t = 0 once: its four speeds, no others before the second period
+    stamps = [cv.stamp_to_ns(m.header.stamp) for m in meas if cv.stamp_to_ns(m.header.stamp) <= 4_000_000]
+    assert sorted(set(stamps)) == [1_000_000, 2_000_000, 3_000_000, 4_000_000]
+
+
+def test_replay_resends_the_recorded_bytes_of_its_period_only():
+    from aphi_control.nodes.common import Replay
+
+    class Pub:
+        def __init__(self):
+            self.sent = []
+
+        def publish(self, data):
+            self.sent.append(data)
+
+    a, b = Pub(), Pub()
+    r = Replay()
+    r.publish(4, a, b"x")
+    r.publish(4, b, b"y")
+    assert not r.replay(0) and r.replays == 0
+    assert r.replay(4) and a.sent == [b"x", b"x"] and b.sent == [b"y", b"y"]
+    r.publish(8, a, b"z")          # a new period forgets the old one
+    assert not r.replay(4) and r.replay(8) and a.sent[-2:] == [b"z", b"z"] and b.sent == [b"y", b"y"]
 
 
 # --------------------------------------------------------------------------- malformed parameters

@@ -40,6 +40,7 @@ class AdmittanceNode(c.AphiNode):
         self.forces: dict[int, np.ndarray] = {}
         self.last_force = np.zeros(3)
         self.last_ns = -1
+        self.replay = c.Replay()
         self.pub = self.publisher(MultiDOFJointTrajectory, c.REFERENCE)
         self.subscription(MultiDOFJointTrajectory, c.DESIRED, self._on_desired, raw=True)
         self.subscription(WrenchStamped, c.CONTACT, self._on_force, raw=True)
@@ -50,7 +51,8 @@ class AdmittanceNode(c.AphiNode):
         except ValueError as e:
             self.get_logger().warning(f"rejected desired horizon: {e}", throttle_duration_sec=1.0)
             return
-        self.desired[t_ns] = ref
+        if t_ns > self.last_ns:
+            self.desired[t_ns] = ref
         self._try(t_ns)
 
     def _on_force(self, msg: bytes) -> None:
@@ -59,12 +61,16 @@ class AdmittanceNode(c.AphiNode):
         except ValueError as e:
             self.get_logger().warning(f"rejected contact force: {e}", throttle_duration_sec=1.0)
             return
-        self.forces[t_ns] = f
-        self.last_force = f
+        if t_ns > self.last_ns:
+            self.forces[t_ns] = f
+            self.last_force = f
         self._try(t_ns)
 
     def _try(self, t_ns: int) -> None:
-        if t_ns <= self.last_ns or t_ns not in self.desired:
+        if t_ns <= self.last_ns:  # a re-sent input of the period just processed (lockstep heal)
+            self.replay.replay(t_ns)
+            return
+        if t_ns not in self.desired:
             return
         if self.lockstep:
             if t_ns not in self.forces:
@@ -85,7 +91,7 @@ class AdmittanceNode(c.AphiNode):
         p, v, a = self.adm.modify(ref.p_world_ee, ref.v_world_ee, ref.a_world_ee)
         mod = ReferenceHorizon(ref.t0, ref.T_st, p, v, a, ref.eta, ref.omega_body, ref.omega_dot_body,
                                ref.f_contact_surface)
-        self.pub.publish(cv.horizon_to_cdr(t_ns, mod))
+        self.replay.publish(t_ns, self.pub, cv.horizon_to_cdr(t_ns, mod))
 
 
 def main(args=None):

@@ -257,6 +257,40 @@ def run_node(cls, args=None) -> int:
     return 0
 
 
+class Replay:
+    """The serialized outputs of the last lockstep period a node processed, re-sent on request.
+
+    The lockstep heal (aphi_msgs_doc/README.md, "Lost messages"): when the simulator has waited
+    ``sim.resend_after`` wall seconds for a period's rotor speeds it re-publishes that period's
+    batch; every node that already processed the period's stamp drops the duplicate input and
+    re-publishes the outputs it recorded here (the same bytes, nothing recomputed), so a message
+    lost on the way (a reader that had not matched its writer yet when t = 0 went out) is delivered
+    again and the run stays deterministic.
+    """
+
+    def __init__(self) -> None:
+        self.t_ns: int | None = None
+        self._msgs: list = []
+        self.replays = 0
+        """Times a recorded period was re-sent."""
+
+    def publish(self, t_ns: int, pub, data) -> None:
+        """Publish ``data`` (serialized bytes) on ``pub`` and record it as an output of period ``t_ns``."""
+        if t_ns != self.t_ns:
+            self.t_ns, self._msgs = t_ns, []
+        self._msgs.append((pub, data))
+        pub.publish(data)
+
+    def replay(self, t_ns: int) -> bool:
+        """Re-publish the outputs recorded for ``t_ns``; False if the last recorded period is another."""
+        if t_ns != self.t_ns or not self._msgs:
+            return False
+        for pub, data in self._msgs:
+            pub.publish(data)
+        self.replays += 1
+        return True
+
+
 class WallTimer:
     """Wall-clock helper (time.monotonic) for timeouts in lockstep mode."""
 

@@ -48,6 +48,8 @@ class FtBridgeNode(c.AphiNode):
         self.last_torque = np.zeros(3)
         self.published = 0
         self.rejected_msgs = 0
+        self.last_raw_ns = -1
+        self.replay = c.Replay()
         self.pub = self.publisher(WrenchStamped, c.CONTACT)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         self.subscription(Odometry, c.POM_ODOM, self._on_odom, raw=True)
@@ -66,6 +68,8 @@ class FtBridgeNode(c.AphiNode):
         except ValueError as e:
             self.get_logger().warning(f"rejected odometry: {e}", throttle_duration_sec=1.0)
             return
+        if self.attitudes and t_ns <= self.attitudes[-1][0]:
+            return  # a re-sent estimate (lockstep heal)
         self.attitudes.append((t_ns, quat_to_matrix(q)))
         self._drain()
 
@@ -81,6 +85,12 @@ class FtBridgeNode(c.AphiNode):
             except ValueError:
                 return
             sample = (t_ns, np.full(3, np.nan), np.full(3, np.nan))
+        if sample[0] <= self.last_raw_ns:
+            # a re-sent sample (lockstep heal): filtered once only; the force already published
+            # for that control instant is sent again
+            self.replay.replay(sample[0])
+            return
+        self.last_raw_ns = sample[0]
         self.pending.append(sample)
         self._drain()
 
@@ -109,13 +119,15 @@ class FtBridgeNode(c.AphiNode):
                 self.last = out.f_contact_surface
                 self.last_torque = out.torque_ee
             if t_ns % self.period_ns == 0:
-                self.pub.publish(cv.wrench_to_cdr(t_ns, self.last, self.last_torque, cv.FRAME_SURFACE))
+                self.replay.publish(t_ns, self.pub, cv.wrench_to_cdr(t_ns, self.last, self.last_torque,
+                                                                     cv.FRAME_SURFACE))
                 self.published += 1
                 if self.published % self.config["diagnostics_every"] == 1:
                     f_ = self.filter
                     values = dict(samples=f_.samples, rejected_nonfinite=f_.rejected_nonfinite,
                                   rejected_spikes=f_.rejected_spikes, saturated_samples=f_.saturated_samples,
                                   taring=f_.is_taring, rejected_msgs=self.rejected_msgs,
+                                  replays=self.replay.replays,
                                   f_contact_n=float(np.linalg.norm(self.last)))
                     level = "WARN" if f_.saturated_samples else "OK"
                     self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: contact force", level,

@@ -80,6 +80,8 @@ class ManeuverNode(c.AphiNode):
         self.phase = None
         self.ticks = 0
         self._ref = None
+        self.last_ns = -1
+        self.replay = c.Replay()
         self.pub = self.publisher(MultiDOFJointTrajectory, c.DESIRED)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
@@ -91,11 +93,15 @@ class ManeuverNode(c.AphiNode):
 
     def _on_clock(self, msg: bytes) -> None:
         t_ns = cv.clock_from_cdr(msg)
+        if t_ns <= self.last_ns:  # the simulator re-sent a period (lockstep heal): no recomputation
+            self.replay.replay(t_ns)
+            return
+        self.last_ns = t_ns
         cfg = self.config
         traj = cfg["trajectory"]
         t = t_ns * 1e-9
         self._ref = traj.horizon(t, cfg["N"], cfg["T_st"], self._ref)
-        self.pub.publish(cv.horizon_to_cdr(t_ns, self._ref))
+        self.replay.publish(t_ns, self.pub, cv.horizon_to_cdr(t_ns, self._ref))
         phase = traj.phase(t)
         self.ticks += 1
         if phase != self.phase or self.ticks % cfg["diagnostics_every"] == 0:

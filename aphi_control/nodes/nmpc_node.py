@@ -63,6 +63,7 @@ class NmpcNode(c.AphiNode):
         self.last_ns = -1
         self.stats = dict(steps=0, unpublished_commands=0, rejected_msgs=0, t_solve_max_ms=0.0, t_solve_sum_ms=0.0)
         self.last_result = None
+        self.replay = c.Replay()
         self.step_records: list[tuple] = []   # (t_ns, t_solve, t_lin, t_qp, kappa, qp_iterations, status)
         ref_topic = c.REFERENCE if self.nmpc.controller == "cascaded" else c.DESIRED
         self.pub_cmd = self.publisher(JointState, c.ROTOR_CMD)
@@ -112,6 +113,8 @@ class NmpcNode(c.AphiNode):
 
     def _try(self, t_ns: int, trigger: bool = False) -> None:
         if t_ns <= self.last_ns:
+            if trigger:  # pom re-sent the odometry of the period just stepped (lockstep heal)
+                self.replay.replay(t_ns)
             return
         if self.lockstep:
             if t_ns not in self.odom or t_ns not in self.forces or t_ns not in self.refs:
@@ -148,7 +151,7 @@ class NmpcNode(c.AphiNode):
             self.get_logger().error(f"command not published: {e}", throttle_duration_sec=1.0)
             cmd = None
         if cmd is not None:
-            self.pub_cmd.publish(cmd)
+            self.replay.publish(t_ns, self.pub_cmd, cmd)
         if self.config["publish_prediction"] and self.pub_path.get_subscription_count():
             X = res.X_pred
             if np.all(np.isfinite(X[:, :9])):
@@ -164,7 +167,8 @@ class NmpcNode(c.AphiNode):
                       fallback=res.fallback or "none", t_solve_ms=res.t_solve_ms, t_lin_ms=res.t_lin_ms,
                       t_qp_ms=res.t_qp_ms, t_solve_max_ms=st["t_solve_max_ms"],
                       t_solve_mean_ms=st["t_solve_sum_ms"] / max(1, st["steps"]),
-                      unpublished_commands=st["unpublished_commands"], rejected_msgs=st["rejected_msgs"], **k)
+                      unpublished_commands=st["unpublished_commands"], rejected_msgs=st["rejected_msgs"],
+                      replays=self.replay.replays, **k)
         values.update(step_record_values(self.step_records))
         self.step_records = []
         self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: {self.nmpc.controller}", level,

@@ -64,6 +64,9 @@ class PomNode(c.AphiNode):
         self.pending_mocap: list = []   # (closing instant ns, t_capture ns, p, q)
         self.last_imu_ns = -1
         self.last_pub_ns = -1
+        self.last_seen_imu_ns = -1
+        self.last_mocap_ns = -1
+        self.replay = c.Replay()
         self.periods = 0
         self.rejected_msgs = 0
         self.pub_odom = self.publisher(Odometry, c.POM_ODOM)
@@ -84,6 +87,9 @@ class PomNode(c.AphiNode):
             self.rejected_msgs += 1
             self.get_logger().warning(f"rejected motion capture: {e}", throttle_duration_sec=1.0)
             return
+        if t_ns <= self.last_mocap_ns:
+            return  # a re-sent pose (lockstep heal): fused once only
+        self.last_mocap_ns = t_ns
         if not self.eskf.initialized:
             if self.config["init"] != "mocap":
                 return
@@ -110,6 +116,12 @@ class PomNode(c.AphiNode):
             except ValueError:
                 return
             f = w = None
+        if t_ns <= self.last_seen_imu_ns:
+            # a re-sent sample (lockstep heal): propagated once only; the odometry of a control
+            # instant already published is sent again
+            self.replay.replay(t_ns)
+            return
+        self.last_seen_imu_ns = t_ns
         if not self.eskf.initialized:
             if self.config["init"] == "given" and f is not None:
                 q0 = euler_to_quat(np.radians(self.config["rpy0"]))
@@ -148,9 +160,10 @@ class PomNode(c.AphiNode):
         gn = self.config["est"].gyro_noise_radps
         twist_cov[3:, 3:] = P[12:15, 12:15] + np.eye(3) * gn * gn
         try:
-            self.pub_odom.publish(cv.odometry_to_cdr(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
-                                                     s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1)))
+            odom = cv.odometry_to_cdr(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
+                                      s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1))
             accel = cv.accel_to_cdr(t_ns, s.accel_world)
+            self.replay.publish(t_ns, self.pub_odom, odom)
             if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
                 self.pub_accel.publish(accel)
         except ValueError as e:
@@ -163,7 +176,8 @@ class PomNode(c.AphiNode):
             values = dict(valid=s.valid, mocap_age_s=s.mocap_age_s, position_std_m=math.sqrt(max(np.diag(P)[:3])),
                           mocap_accepted=s.mocap_accepted, mocap_rejected_gate=s.mocap_rejected_gate,
                           mocap_rejected_stale=s.mocap_rejected_stale, imu_rejected=s.imu_rejected,
-                          reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs)
+                          reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs,
+                          replays=self.replay.replays)
             self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level,
                                                                "valid" if s.valid else "invalid", values)]))
 

@@ -91,7 +91,8 @@ class RotorcraftNode(c.AphiNode):
         self.ramp_t0 = 0
         self.ramp_from = self.cmd.copy()
         self.counters = dict(periods=0, commands=0, held_commands=0, rejected_commands=0, late_commands=0,
-                             watchdog_trips=0)
+                             duplicate_commands=0, watchdog_trips=0)
+        self.replay = c.Replay()
         self.pub = self.publisher(JointState, c.ROTOR_MEAS)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         self.subscription(JointState, c.ROTOR_CMD, self._on_command, raw=True)
@@ -133,7 +134,9 @@ class RotorcraftNode(c.AphiNode):
             self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
             return
         if self.next_ns is not None and t_ns < self.next_ns:
-            self.counters["late_commands"] += 1
+            # a re-sent command of the period just processed (lockstep heal) or a late one
+            key = "duplicate_commands" if t_ns == self.next_ns - self.period_ns else "late_commands"
+            self.counters[key] += 1
             return
         self.commands[t_ns] = w
         if self.open_ns is not None and t_ns == self.open_ns:
@@ -144,8 +147,12 @@ class RotorcraftNode(c.AphiNode):
         if self.t_start_ns is None:
             self.t_start_ns = t_ns
         if self.next_ns is not None and t_ns < self.next_ns:
-            return  # already processed (a command came before the clock)
-        self.open_ns, self.open_wall = t_ns, time.monotonic()
+            # already processed (a command came before the clock), or the simulator re-sent the
+            # period (lockstep heal): send that period's speeds again
+            self.replay.replay(t_ns)
+            return
+        if t_ns != self.open_ns:  # (a re-sent clock of the open period keeps its start time)
+            self.open_ns, self.open_wall = t_ns, time.monotonic()
         if t_ns in self.commands or self._stale(t_ns) or self.state != "running":
             self._process(t_ns)
 
@@ -196,7 +203,7 @@ class RotorcraftNode(c.AphiNode):
                 self.last_cmd_ns = t_ns
         for j in range(1, self.n_sub + 1):
             w = self.esc.step(self.cmd, self.config["dt"])
-            self.pub.publish(cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
+            self.replay.publish(t_ns, self.pub, cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
         self.next_ns = t_ns + self.period_ns
         self.counters["periods"] += 1
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
@@ -213,7 +220,7 @@ class RotorcraftNode(c.AphiNode):
             level, text = "OK", "running"
         else:
             level, text = "WARN", self.state
-        values = dict(self.counters, state=self.state, armed=self.esc.armed,
+        values = dict(self.counters, replays=self.replay.replays, state=self.state, armed=self.esc.armed,
                       speed_min_hz=float(self.esc.speed_hz.min()), speed_max_hz=float(self.esc.speed_hz.max()),
                       esc_rejected=self.esc.rejected_commands)
         self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: esc", level, text, values)]))

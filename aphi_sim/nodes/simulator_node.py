@@ -52,6 +52,7 @@ class SimulatorNode(c.AphiNode):
         "duration": 0.0,            # s of simulated time; 0 = until stopped
         "rotor_input": "measured",  # measured | hover
         "lockstep_timeout": 5.0,    # wall s (backstop: the rotorcraft holds commands after its own timeout)
+        "resend_after": 1.0,        # wall s without the period's speeds: re-send its batch (lockstep heal)
         "real_time_factor": 1.0,
         "start_delay": 0.5,         # wall s after the graph is complete
         "wait_for_graph": True,
@@ -75,7 +76,8 @@ class SimulatorNode(c.AphiNode):
             robot=robot, sensors=sensors.noiseless() if s.boolean("noiseless") else sensors, world=world, T_s=T_s,
             controller=controller, mode=s.string("mode", choices=c.MODES), seed=s.integer("seed", lo=0),
             duration=s.number("duration", nonnegative=True), rotor_input=s.string("rotor_input", choices=("measured", "hover")),
-            lockstep_timeout=s.number("lockstep_timeout", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
+            lockstep_timeout=s.number("lockstep_timeout", positive=True),
+            resend_after=s.number("resend_after", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
             start_delay=s.number("start_delay", nonnegative=True), wait_for_graph=s.boolean("wait_for_graph"),
             graph_nodes=list(s.raw("graph_nodes")), diagnostics_every=s.integer("diagnostics_every", lo=1),
         )
@@ -109,7 +111,10 @@ class SimulatorNode(c.AphiNode):
         self.started = False
         self.waiting_since = None     # wall time the last batch was published (lockstep)
         self.speeds: dict[int, np.ndarray] = {}
-        self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0)
+        self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0,
+                             resends=0)
+        self._batch: list = []        # (publisher, bytes) of the last batch, re-sent by the lockstep heal
+        self._sent_at = 0.0           # wall time the last batch was (re-)sent
         self._wall0 = None
 
         self.pub_clock = self.publisher(Clock, c.CLOCK)
@@ -170,10 +175,28 @@ class SimulatorNode(c.AphiNode):
         timeout = self.config["lockstep_timeout"]
         if self.counters["periods"] == 0:
             timeout = max(timeout, FIRST_PERIOD_TIMEOUT_S)
-        if (self.mode == "lockstep" and self.waiting_since is not None and not self.finished
-                and now - self.waiting_since > timeout):
+        if self.mode != "lockstep" or self.waiting_since is None or self.finished:
+            return
+        if now - self.waiting_since > timeout:
             self.counters["lockstep_timeouts"] += 1
             self._advance()
+        elif now - self._sent_at > self.config["resend_after"]:
+            self._resend()
+
+    def _resend(self) -> None:
+        """The lockstep heal: publish the last batch again (see :class:`aphi_control.nodes.common.Replay`).
+
+        A message lost between two nodes (in practice only at t = 0, when a reader may not have
+        matched its writer yet although the graph API already lists both) stalls the loop; the
+        nodes that processed the batch drop the duplicates and re-send their recorded outputs, so
+        the period completes with the same data and the run stays deterministic."""
+        self.counters["resends"] += 1
+        self._sent_at = time.monotonic()
+        self.get_logger().warning(f"no rotor speeds for t = {self.t_ns * 1e-9:.3f} s after "
+                                  f"{self._sent_at - self.waiting_since:.1f} s: re-sending the period",
+                                  throttle_duration_sec=5.0)
+        for pub, data in self._batch:
+            pub.publish(data)
 
     # ------------------------------------------------------------------ inputs
     def _on_speed(self, msg: bytes) -> None:
@@ -231,29 +254,35 @@ class SimulatorNode(c.AphiNode):
     def _publish_batch(self, outs) -> None:
         # Messages go out serialized (conversions.*_to_cdr: the same bytes as the message objects,
         # without building them).  Ground truth is for observers only: it is built and published
-        # every period while someone subscribes (a recorder, a test) and skipped otherwise.
+        # every period while someone subscribes (a recorder, a test) and skipped otherwise; it is not
+        # part of the loop, so the lockstep heal does not re-send it.
+        batch = self._batch = []
+
+        def send(pub, data) -> None:
+            batch.append((pub, data))
+            pub.publish(data)
+
         for out in outs:
             if out.imu is not None:
-                self.pub_imu.publish(cv.imu_to_cdr(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
-                                                   out.imu.angular_rate_body, cv.FRAME_BODY, *self._imu_std))
+                send(self.pub_imu, cv.imu_to_cdr(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
+                                                 out.imu.angular_rate_body, cv.FRAME_BODY, *self._imu_std))
             if out.mocap is not None:
-                self.pub_mocap.publish(cv.pose_to_cdr(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
-                                                      out.mocap.q_world_body, cv.FRAME_WORLD))
+                send(self.pub_mocap, cv.pose_to_cdr(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
+                                                    out.mocap.q_world_body, cv.FRAME_WORLD))
             if out.ft is not None:
-                self.pub_ft.publish(cv.wrench_to_cdr(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
-                                                     cv.FRAME_EE))
-        last = outs[-1]
-        tr = last.truth
+                send(self.pub_ft, cv.wrench_to_cdr(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
+                                                   cv.FRAME_EE))
+        tr = outs[-1].truth
         if self.pub_truth.get_subscription_count():
-            self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body, tr.v_world_body,
-                                                      tr.omega_body))
+            self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body,
+                                                      tr.v_world_body, tr.omega_body))
         if self.pub_truth_w.get_subscription_count():
             self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
                                                       cv.FRAME_SURFACE))
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics()
-        self.waiting_since = time.monotonic()
-        self.pub_clock.publish(cv.clock_to_cdr(self.t_ns))
+        self.waiting_since = self._sent_at = time.monotonic()
+        send(self.pub_clock, cv.clock_to_cdr(self.t_ns))
         dur = self.config["duration"]
         if dur > 0 and self.t_ns >= cv.sec_to_ns(dur):
             self.finished = True

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import array
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from aphi_control.core.config_reader import config_dir, flatten, unflatten
@@ -229,15 +231,28 @@ def make_executor():
 
 
 def run_node(cls, args=None) -> int:
-    """The Jazzy main(): init, construct, spin until done, clean up; exit 1 on bad parameters."""
+    """The Jazzy main(): init, construct, spin until done, clean up; exit 1 on bad parameters.
+
+    SIGINT and SIGTERM end the spin loop between two callbacks (the node's own handler, not
+    rclpy's: rclpy's shuts the context down under a running callback, whose next publish then
+    fails with "publisher's context is invalid"); a second signal interrupts at once."""
     rc = 0
     node = None
+    stop = []
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        if stop:
+            raise KeyboardInterrupt
+        stop.append(signum)
+
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
         node = cls()
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
         rc = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):

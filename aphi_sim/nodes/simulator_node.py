@@ -40,6 +40,8 @@ from aphi_msgs_doc.contract import load_contract
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
 """Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
+MAX_CATCH_UP_PERIODS = 25
+"""Real-time mode: most periods stepped in one timer tick (0.1 s of simulated time at T_s = 4 ms)."""
 NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
 
 
@@ -112,7 +114,7 @@ class SimulatorNode(c.AphiNode):
         self.waiting_since = None     # wall time the last batch was published (lockstep)
         self.speeds: dict[int, np.ndarray] = {}
         self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0,
-                             resends=0)
+                             resends=0, catch_up_periods=0)
         self._batch: list = []        # (publisher, bytes) of the last batch, re-sent by the lockstep heal
         self._sent_at = 0.0           # wall time the last batch was (re-)sent
         self._wall0 = None
@@ -221,8 +223,21 @@ class SimulatorNode(c.AphiNode):
             self._advance()
 
     def _on_realtime_tick(self) -> None:
-        if self.started and not self.finished:
+        """Keep simulated time on the wall clock: step every period that is due by now.
+
+        A timer tick can come late (a busy core); the periods it missed are stepped at once, and
+        each of them whose speeds are not there yet counts as a deadline miss (``catch_up_periods``
+        counts the extra periods), so simulated time never drifts behind the wall clock."""
+        if not self.started or self.finished or not self.context.ok():
+            return
+        due = int((time.monotonic() - self._wall0) * self.config["rtf"] / self.config["T_s"])
+        behind = due - self.counters["periods"]
+        for i in range(min(behind, MAX_CATCH_UP_PERIODS)):
+            if i:
+                self.counters["catch_up_periods"] += 1
             self._advance()
+            if self.finished:
+                return
 
     # ------------------------------------------------------------------ stepping
     def _advance(self) -> None:

@@ -230,6 +230,21 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+PROFILE_ENV = "APHI_PROFILE_DIR"
+"""If set, every node profiles its spin loop with cProfile (CPU time) and writes DIR/NAME.prof at exit."""
+
+
+def _profiler():
+    if not os.environ.get(PROFILE_ENV):
+        return None
+    import cProfile
+
+    Path(os.environ[PROFILE_ENV]).mkdir(parents=True, exist_ok=True)
+    prof = cProfile.Profile(time.process_time)  # CPU time: wall time here is mostly waiting
+    prof.enable()
+    return prof
+
+
 def run_node(cls, args=None) -> int:
     """The Jazzy main(): init, construct, spin until done, clean up; exit 1 on bad parameters.
 
@@ -252,8 +267,12 @@ def run_node(cls, args=None) -> int:
         node = cls()
         executor = make_executor()
         executor.add_node(node)
+        profile = _profiler()
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
+        if profile is not None:
+            profile.disable()
+            profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) / f"{cls.NAME}.prof"))
         rc = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

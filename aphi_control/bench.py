@@ -3,8 +3,11 @@
 For each controller and N it runs a closed-loop push (start 0.1 m from the low wall, approach
 at <= 0.05 m/s, push at -4 N) against the MuJoCo core with ground-truth feedback for at least
 ``--steps`` control steps, and reports the distribution of the controller step time: mean,
-median, p99, max, steps over T_s, the first-call time and the split into linearisation and QP.
-Speed-ups are ratios inside one run (the machine is shared and noisy: compare ratios).
+median, p99, max, steps over T_s, the first-call time and the split into linearisation, QP and
+the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
+Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
+QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
+ratios inside one run (the machine is shared and noisy: compare ratios).
 """
 from __future__ import annotations
 
@@ -22,6 +25,10 @@ from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
 from aphi_control.harness import ClosedLoop
 
 
+#: ``--paths`` value -> (QP solver kind, ``fused`` of the controller).
+PATHS = {"direct": ("direct", None), "numpy": ("direct", False), "conic": ("conic", None)}
+
+
 def push_trajectory(duration_s: float) -> WaypointTrajectory:
     wps = [Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(1.0, (0.0, 2.4, 1.5)), Waypoint(5.0, (0.0, 2.49, 1.5)),
            Waypoint(9.0, (0.0, 2.55, 1.5)), Waypoint(max(duration_s, 10.0), (0.0, 2.55, 1.5))]
@@ -35,7 +42,8 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
     nmpc = load_nmpc(controller=controller).with_overrides(N=N)
     t0 = time.perf_counter()
-    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=path)
+    qp_solver, fused = PATHS[path]
+    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused)
     t_build = time.perf_counter() - t0
     sim = Simulator(robot, world, sensors, seed=seed)
     sim.reset(p_world_ee=(0.0, 2.4, 1.5))
@@ -50,7 +58,9 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> 
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
-        "qp_median_ms": float(np.median(log.t_qp_ms)), "qp_iter_median": float(np.median(log.qp_iterations)),
+        "qp_median_ms": float(np.median(log.t_qp_ms)),
+        "rest_median_ms": float(np.median(t - log.t_lin_ms - log.t_qp_ms)),
+        "qp_iter_median": float(np.median(log.qp_iterations)),
         "qp_failures": int(log.counters.get("qp_failures", 0)), "build_s": t_build,
         "realtime_factor": duration / log.wall_time_s,
     }
@@ -58,22 +68,23 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> 
 
 def table(rows: list[dict]) -> str:
     head = (f"{'controller':<10} {'N':>3} {'path':<6} {'blas':<7} {'steps':>6} {'mean':>7} {'median':>7} "
-            f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'iter':>4}")
+            f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
-                     f"{r['qp_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
-    lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget")
+                     f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
+    lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget; "
+                 "rest = step - lin - qp (median)")
     speedups = []
     for r in rows:
         if r["path"] != "direct":
             continue
         for c in rows:
-            if c["path"] == "conic" and c["controller"] == r["controller"] and c["N"] == r["N"]:
-                speedups.append(f"  {r['controller']} N={r['N']}: direct is {c['median_ms'] / r['median_ms']:.1f}x "
-                                f"faster than conic (median)")
+            if c["path"] != "direct" and c["controller"] == r["controller"] and c["N"] == r["N"]:
+                speedups.append(f"  {r['controller']} N={r['N']}: direct is {c['median_ms'] / r['median_ms']:.2f}x "
+                                f"faster than {c['path']} (median)")
     if speedups:
         lines += ["", "speed-up (same run):"] + speedups
     return "\n".join(lines)
@@ -83,10 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="aphi bench", description=__doc__.splitlines()[0])
     ap.add_argument("--controllers", default="cascaded,impedance,hybrid")
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
-    ap.add_argument("--paths", default="direct,conic")
+    ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
+    unknown = sorted(set(args.paths.split(",")) - set(PATHS))
+    if unknown:
+        ap.error(f"--paths: unknown {', '.join(unknown)} (known: {', '.join(PATHS)})")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):

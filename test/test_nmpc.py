@@ -1,5 +1,6 @@
 """The three NMPC controllers in closed loop with the MuJoCo simulator core (no sensor noise,
-ground-truth feedback), their fallbacks, and the agreement of the two QP paths."""
+ground-truth feedback), their fallbacks, the agreement of the two QP paths, and the agreement
+of the fused C RTI step with the numpy glue it replaces."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +8,9 @@ import pytest
 
 from aphi_control.core.admittance import Admittance
 from aphi_control.core.controllers import NmpcController, make_controller
+from aphi_control.core.errors import SolverBuildError
 from aphi_control.core.nmpc_config import ImpedanceParams, load_admittance, load_nmpc
+from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
 from aphi_control.core.trajectory import ReferenceHorizon, StepTrajectory, Waypoint, WaypointTrajectory
 from aphi_control.harness import ClosedLoop
@@ -162,10 +165,12 @@ def _hover_input(t=0.0, **override):
     return ControllerInput(**values)
 
 
-def test_injected_qp_failure_and_nan_state_fall_back(robot):
+@pytest.mark.parametrize("fused", [True, False])
+def test_injected_qp_failure_and_nan_state_fall_back(robot, fused):
     nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
     for mode in ("hold", "second_control"):
-        ctl = NmpcController(robot, nmpc.with_overrides(fallback=mode))
+        ctl = NmpcController(robot, nmpc.with_overrides(fallback=mode), fused=fused)
+        assert (ctl.rti.kernel is not None) == fused
         ref = ReferenceHorizon.hold((0.1, 0.0, 1.5), 0.0, nmpc.N, nmpc.T_st)
         for k in range(5):
             res = ctl.step(_hover_input(0.004 * k), ref)
@@ -227,3 +232,109 @@ def test_direct_and_conic_paths_agree(robot):
         else:
             scale = np.abs(rd.U_pred).max()
             np.testing.assert_allclose(rd.U_pred, rc.U_pred, atol=2e-3 * scale)
+
+
+class _Twin:
+    """The fused controller in the loop, the numpy-glue one stepped beside it on the same inputs;
+    every result compared.  ``faults`` = {step: "qp" | "nan_input" | "nan_reference"} injects
+    the same fault into both."""
+
+    def __init__(self, fused, numpy_glue, faults=None):
+        self.fused, self.numpy_glue, self.faults = fused, numpy_glue, faults or {}
+        self.k, self.max_diff = 0, 0.0
+
+    @property
+    def gamma_cmd(self):
+        return getattr(self.fused, "inner", self.fused).gamma_cmd
+
+    @property
+    def counters(self):
+        return self.fused.counters
+
+    def reset(self, gamma_n=None):
+        self.fused.reset(gamma_n)
+        self.numpy_glue.reset(gamma_n)
+
+    def step(self, inp, ref):
+        fault = self.faults.get(self.k)
+        self.k += 1
+        if fault == "qp":
+            for ctl in (self.fused, self.numpy_glue):
+                getattr(ctl, "inner", ctl).fail_next_qp = 1
+        elif fault == "nan_input":
+            inp = ControllerInput(**{**inp.__dict__, "omega_body": np.array([0.0, np.nan, 0.0])})
+        elif fault == "nan_reference":
+            ref = ReferenceHorizon(**{**ref.__dict__, "eta": np.where(np.arange(3) == 1, np.inf, ref.eta)})
+        a, b = self.fused.step(inp, ref), self.numpy_glue.step(inp, ref)
+        assert (a.status, a.fallback, a.qp_status, a.qp_iterations, a.kappa, a.counters) == (
+            b.status, b.fallback, b.qp_status, b.qp_iterations, b.kappa, b.counters), self.k
+        assert a.cost == b.cost or (np.isnan(a.cost) and np.isnan(b.cost))
+        for name in ("u", "gamma_cmd_n", "rotor_speed_cmd_hz", "X_pred", "U_pred"):
+            self.max_diff = max(self.max_diff, float(np.max(np.abs(getattr(a, name) - getattr(b, name)))))
+        return a
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name):
+    """The fused C step (bounds, QP, update, guard, command, shift in one call) against the numpy
+    code it replaces, on the same inputs every step: a push against the low wall (contact-mode
+    switches and warm-start restarts for the hybrid one) with an injected QP failure, a NaN state
+    and a NaN reference.  The arithmetic is the same operation by operation, so the results agree
+    to the last bit (measured); 1e-9 leaves room for a libm whose sin/cos differ from numpy's in
+    the last ulp (the Euler-angle unwrap)."""
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller=name).with_overrides(fallback="second_control")
+    adm = load_admittance(CONFIG / "controllers.yaml")
+    fused = make_controller(robot, nmpc, adm, fused=True)
+    numpy_glue = make_controller(robot, nmpc, adm, fused=False)
+    inner = getattr(fused, "inner", fused)
+    assert inner.rti.kernel is not None and getattr(numpy_glue, "inner", numpy_glue).rti.kernel is None
+    twin = _Twin(fused, numpy_glue, {300: "qp", 600: "nan_input", 601: "nan_reference", 602: "qp"})
+    duration = 9.0 if name == "hybrid" else 3.0  # the hybrid one into contact (mode switches)
+    log = _run_near_wall(robot, world, sensors, twin, _push_trajectory(2.55), duration)
+    c = inner.counters
+    assert c.qp_failures == 2 and c.nonfinite_inputs == 2 and c.fallbacks == 4
+    if name == "hybrid":
+        assert c.mode_switches >= 1
+    assert sum(s == "ok" for s in log.status) == len(log.status) - 4
+    assert twin.max_diff <= 1e-9, twin.max_diff
+
+
+@pytest.mark.parametrize("build", ["avx2", "generic"])
+def test_rti_iterate_fused_equals_numpy(robot, monkeypatch, build):
+    """RtiSolver.iterate on both paths (and both BLASFEO builds for the kernel): same RtiResult
+    and iterate from a cold start and three warm steps."""
+    from aphi_control.core.qp import find_hpipm
+
+    if build == "avx2":
+        try:
+            find_hpipm("avx2")
+        except SolverBuildError:
+            pytest.skip("AVX2 HPIPM not vendored or CPU lacks avx2/fma")
+    monkeypatch.setenv("APHI_HPIPM_BUILD", build)
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
+    solvers = [RtiSolver(robot, nmpc, fused=True), RtiSolver(robot, nmpc, fused=False)]
+    assert solvers[0].qp_solver.blas == build and solvers[0].kernel is not None and solvers[1].kernel is None
+    ref = ReferenceHorizon.hold((0.1, 0.0, 1.5), 0.0, nmpc.N, nmpc.T_st, f_ref=(0.0, -4.0, 0.0))
+    x = np.zeros(21)
+    x[0:3], x[12:18] = (0.0, 0.02, 1.5), 3.0
+    for s in solvers:
+        s.P[:, 0] = 1.0
+        s.P[:, 1:22] = np.hstack([ref.p_world_ee, ref.v_world_ee, ref.a_world_ee, ref.eta, ref.omega_body,
+                                  ref.omega_dot_body, ref.f_contact_surface])
+        s.W[:] = 1.0
+    for k in range(4):
+        x[3] += 0.01
+        ra, rb = (s.iterate(x) for s in solvers)
+        assert ra.ok and rb.ok
+        assert (ra.qp_status, ra.qp_iterations, ra.cost) == (rb.qp_status, rb.qp_iterations, rb.cost)
+        np.testing.assert_array_equal(solvers[0].X, solvers[1].X)
+        np.testing.assert_array_equal(solvers[0].U, solvers[1].U)
+        for s in solvers:
+            s.shift()
+
+
+def test_fused_step_needs_the_direct_solver(robot):
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
+    assert NmpcController(robot, nmpc, qp_solver="conic").rti.kernel is None
+    with pytest.raises(SolverBuildError, match="direct"):
+        NmpcController(robot, nmpc, qp_solver="conic", fused=True)

@@ -330,3 +330,58 @@ def test_soname_rename_is_an_in_place_round_trip(tmp_path):
     assert lib.read_bytes() == original
     with pytest.raises(SolverBuildError, match="lengths differ"):
         _rename_dynamic_strings(lib, {"libhpipm.so": "libhpipm2.so"})
+
+
+@pytest.mark.parametrize("mode", ["speed_abs", "speed"])
+@pytest.mark.parametrize("build", BUILDS)
+def test_without_multipliers_the_primal_solution_is_unchanged(build, mode):
+    """``multipliers=False`` (what the RTI uses): x and u equal to the bit, pi NaN."""
+    with_pi = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build=build, mode=mode)
+    without = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build=build, mode=mode, multipliers=False)
+    for seed, active in ((70, False), (71, True)):
+        qp = random_qp(seed=seed, ng=6, active=active)
+        a, b = _solve(with_pi, qp), _solve(without, qp)
+        assert a.status == b.status == 0 and a.iterations == b.iterations
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.u, b.u)
+        assert np.all(np.isfinite(a.pi)) and np.all(np.isnan(b.pi))
+    with pytest.raises(ConfigError, match="multipliers"):
+        make_qp_solver("direct", N, NX, NU, IDXBX, multipliers=1)
+
+
+def test_rti_kernel_struct_mirror_matches_the_c_layout():
+    from aphi_control.core.qp import rti_kernel
+
+    lib = rti_kernel.load_kernel()  # raises SolverBuildError on any mismatch
+    names = lib.aphi_rti_fields().decode().rstrip(",").split(",")
+    assert names == [name for name, _ in rti_kernel._RtiData._fields_]
+
+
+def test_cache_key_follows_the_c_sources(tmp_path, monkeypatch):
+    """A changed C source compiles into a new cache entry, and both extensions hash the text of
+    their own source files (so an edited .c is never served from a stale cache)."""
+    from aphi_control.core import codegen
+    from aphi_control.core.qp import hpipm_direct, rti_kernel
+
+    monkeypatch.setenv("APHI_CACHE_DIR", str(tmp_path))
+    one = codegen.compile_shared_library({"f.c": "int f(void) { return 1; }\n"}, tag="aphi_test")
+    two = codegen.compile_shared_library({"f.c": "int f(void) { return 2; }\n"}, tag="aphi_test")
+    assert one != two and one.is_file() and two.is_file()
+    assert codegen.compile_shared_library({"f.c": "int f(void) { return 1; }\n"}, tag="aphi_test") == one
+
+    class Stop(Exception):
+        pass
+
+    def capture(sources, **kwargs):
+        seen.update(sources)
+        raise Stop
+
+    for module, entry, args, name in (
+            (rti_kernel, rti_kernel.load_kernel, (), "rti_kernel.c"),
+            (hpipm_direct, hpipm_direct.load_extension, (find_hpipm("generic"),), "hpipm_direct.c")):
+        seen = {}
+        monkeypatch.setattr(module, "compile_shared_library", capture)
+        with pytest.raises(Stop):
+            entry.__wrapped__(*args)  # past the per-process lru_cache
+        source = (module._SOURCE.parent / name).read_text()
+        assert list(seen.values()) == [source]

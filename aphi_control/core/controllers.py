@@ -18,6 +18,12 @@ speed command w = sqrt(gamma / c_f) (Hz).
 Failures never raise out of ``step``: a non-finite input or reference, or a failed QP, applies
 the fallback (``hold``: keep the last command, u = 0; ``second_control``: the previous
 solution's second control, inside the exact bounds), is counted and reported.
+
+With the direct QP solver everything after the input checks, the contact-mode switch and the
+stage parameters is one C call (``rti.kernel``, :mod:`aphi_control.core.qp.rti_kernel`): the
+reference check, the RTI iteration, the output guard, the next command and the shift.
+``fused=False`` (and the conic path) keep the numpy code of ``_guard``/``_finish`` and
+``RtiSolver.iterate``; both give the same results (``test_nmpc.py``).
 """
 from __future__ import annotations
 
@@ -34,6 +40,7 @@ from aphi_control.core.allocation import hover_thrusts
 from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_control.core.params import RobotParams
+from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
 from aphi_control.core.rotation import wrap_angle
 from aphi_control.core.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
@@ -45,6 +52,12 @@ from aphi_control.core.trajectory import ReferenceHorizon
 COLD_START_AFTER = 1
 #: Bound violations below this are numerical (interior point) and are not counted (N, N/s).
 BOUND_TOL = 1e-6
+
+#: The reference columns of the stage parameters, p_r ... f_r in this order (ocp module doc).
+_REF_COLUMNS = slice(ocpdef.P_R.start, ocpdef.F_R.stop)
+if [ocpdef.P_R, ocpdef.V_R, ocpdef.A_R, ocpdef.ETA_R, ocpdef.OMEGA_R, ocpdef.OMEGA_DOT_R, ocpdef.F_R] != [
+        slice(i, i + 3) for i in range(_REF_COLUMNS.start, _REF_COLUMNS.stop, 3)]:
+    raise ImportError("controllers: the stage-parameter layout of ocp.py is not p_r ... f_r in contiguous 3-blocks")
 
 STATUS_OK = "ok"
 STATUS_QP_FAILED = "qp_failed"
@@ -109,13 +122,14 @@ class NmpcController:
     """One of the three NMPC controllers (see module doc)."""
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                 qp_solver: str | None = None) -> None:
+                 qp_solver: str | None = None, fused: bool | None = None) -> None:
         check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
         self.robot = robot
         self.nmpc = nmpc
         self.name = nmpc.controller
         self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver)
+        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused)
+        self._kernel = self.rti.kernel
         self.nx = self.rti.nx
         self.N = nmpc.N
         self.T_s = nmpc.T_s
@@ -132,7 +146,9 @@ class NmpcController:
         self._weights = self._weight_rows(nmpc)
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
-        self._x_hat = np.zeros(self.nx)
+        self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
+        self._normal_force_only = nmpc.contact_force_state == "normal"
+        self._P_ref = self.rti.P[:, _REF_COLUMNS]
         self._consecutive_failures = 0
         self.fail_next_qp = 0  # test hook: force the next n QP results to count as failed
         self.kappa = 0
@@ -170,17 +186,15 @@ class NmpcController:
         self.counters.steps += 1
         if ref.N != self.N:
             raise ValueError(f"reference horizon has N = {ref.N} points - 1, controller expects N = {self.N}")
+        kernel = self._kernel
         x = self._x_hat
         x[dyn.P] = inp.p_world_ee
         x[dyn.V] = inp.v_world_ee
-        eta = np.array(inp.eta, dtype=float)
-        if self.rti.initialized:  # keep the Euler angles continuous with the iterate
-            eta = self.rti.X[0, 6:9] + wrap_angle(eta - self.rti.X[0, 6:9])
-        x[dyn.ETA] = eta
+        x[dyn.ETA] = inp.eta
         x[dyn.OMEGA] = inp.omega_body
         x[dyn.GAMMA] = self.gamma_cmd
         if self.nx == 21:
-            if self.nmpc.contact_force_state == "normal":
+            if self._normal_force_only:
                 # Section 2.4's contact model describes the normal force only.  Measured (truth,
                 # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
                 # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
@@ -188,17 +202,20 @@ class NmpcController:
                 x[dyn.FC] = self._P_normal @ inp.f_contact_surface
             else:
                 x[dyn.FC] = inp.f_contact_surface
-        if not np.isfinite(x).all() or not np.isfinite(inp.f_contact_surface).all():
+        if kernel is None:
+            self._unwrap_eta(x)
+            finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()
+        else:  # the kernel unwraps eta itself; it checks x and the force in one pass
+            kernel.extra[:] = inp.f_contact_surface
+            finite = kernel.inputs_finite()
+        if not finite:
             self.counters.nonfinite_inputs += 1
             return self._fallback(inp, STATUS_NONFINITE_INPUT, -1, 0, t0)
         if self.switch is not None:
-            before = self.switch.kappa
-            self.kappa = self.switch.update(inp.f_contact_surface, inp.p_world_ee, ref.p_world_ee[0])
-            if self.kappa != before:
-                self.counters.mode_switches += 1
-                if self.nmpc.restart_on_switch:
-                    self._restart_iterate(x)
+            self._update_mode(inp, ref, x)
         self._fill_parameters(ref)
+        if kernel is not None:
+            return self._step_fused(inp, t0)
         if not np.isfinite(self.rti.P).all():  # one check of every reference value at once
             self.counters.nonfinite_inputs += 1
             return self._fallback(inp, STATUS_NONFINITE_REFERENCE, -1, 0, t0)
@@ -217,6 +234,57 @@ class NmpcController:
         return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
                             res.t_lin_s, res.t_qp_s, res.cost)
 
+    def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
+        """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
+        the output guard, the next command and the shift (rti_kernel.c; the numpy path's
+        P check, ``rti.iterate``, ``_guard`` and ``_finish`` in C)."""
+        kernel, rti, counters = self._kernel, self.rti, self.counters
+        flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
+        if self.fail_next_qp <= 0:
+            flags |= COMMAND
+        code = kernel.step(flags)
+        _, qp_status, qp_iter, t_lin, t_qp, cost, excess, _ = kernel.stats.tolist()
+        if code == BAD_PARAMETER:
+            counters.nonfinite_inputs += 1
+            return self._fallback(inp, STATUS_NONFINITE_REFERENCE, -1, 0, t0)
+        rti.initialized = True
+        if self.fail_next_qp > 0:
+            self.fail_next_qp -= 1
+            code = REJECTED
+        if code != ACCEPTED:
+            counters.qp_failures += 1
+            return self._fallback(inp, STATUS_QP_FAILED, qp_status, qp_iter, t0, t_lin, t_qp, cost)
+        self._consecutive_failures = 0
+        if excess > BOUND_TOL:
+            counters.bound_guard += 1
+        gamma = kernel.gamma_next.copy()
+        self.gamma_cmd = gamma
+        t_total = time.perf_counter() - t0
+        return StepResult(
+            t=float(inp.t), u=kernel.u0.copy(), gamma_cmd_n=gamma.copy(), rotor_speed_cmd_hz=kernel.speed.copy(),
+            status=STATUS_OK, qp_status=int(qp_status), qp_iterations=int(qp_iter), kappa=int(self.kappa),
+            fallback=None, t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
+            t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
+            U_pred=kernel.U_pred.copy(), counters=counters.as_dict(),
+        )
+
+    def _unwrap_eta(self, x: np.ndarray) -> None:
+        """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step)."""
+        if self.rti.initialized:
+            eta0 = self.rti.X[0, dyn.ETA]
+            x[dyn.ETA] = eta0 + wrap_angle(x[dyn.ETA] - eta0)
+
+    def _update_mode(self, inp: ControllerInput, ref: ReferenceHorizon, x: np.ndarray) -> None:
+        """The contact-mode switch; on a switch, the warm start restarted for the new mode."""
+        before = self.switch.kappa
+        self.kappa = self.switch.update(inp.f_contact_surface, inp.p_world_ee, ref.p_world_ee[0])
+        if self.kappa != before:
+            self.counters.mode_switches += 1
+            if self.nmpc.restart_on_switch:
+                if self._kernel is not None:
+                    self._unwrap_eta(x)  # the rollout starts from x; the kernel's unwrap is then exact
+                self._restart_iterate(x)
+
     def _restart_iterate(self, x_hat: np.ndarray) -> None:
         """Warm start for a new contact mode: roll the previous controls out from x_hat with the
         new model (a consistent, gap-free trajectory instead of one predicted by the old model)."""
@@ -225,15 +293,10 @@ class NmpcController:
         self.rti.rollout(x_hat, float(self.kappa))
 
     def _fill_parameters(self, ref: ReferenceHorizon) -> None:
-        P = self.rti.P
-        P[:, ocpdef.KAPPA] = float(self.kappa)
-        P[:, ocpdef.P_R] = ref.p_world_ee
-        P[:, ocpdef.V_R] = ref.v_world_ee
-        P[:, ocpdef.A_R] = ref.a_world_ee
-        P[:, ocpdef.ETA_R] = ref.eta
-        P[:, ocpdef.OMEGA_R] = ref.omega_body
-        P[:, ocpdef.OMEGA_DOT_R] = ref.omega_dot_body
-        P[:, ocpdef.F_R] = ref.f_contact_surface
+        self.rti.P[:, ocpdef.KAPPA] = float(self.kappa)
+        # P[:, 1:22] = [p_r v_r a_r eta_r omega_r omega_dot_r f_r] (ocp.P_R ... ocp.F_R) in one copy
+        np.concatenate((ref.p_world_ee, ref.v_world_ee, ref.a_world_ee, ref.eta, ref.omega_body,
+                        ref.omega_dot_body, ref.f_contact_surface), axis=1, out=self._P_ref)
 
     def _exact_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact bounds on u_0 at the current gamma: rate bounds and reaching the thrust bounds in T_s."""
@@ -290,10 +353,10 @@ class CascadedController:
     """Admittance outer loop + tracking NMPC, composed in-process (the graph splits them)."""
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceParams,
-                 R_S: np.ndarray | None = None, qp_solver: str | None = None) -> None:
+                 R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None) -> None:
         if nmpc.controller != "cascaded":
             raise ValueError(f"CascadedController needs nmpc.controller = 'cascaded', got {nmpc.controller!r}")
-        self.inner = NmpcController(robot, nmpc, R_S, qp_solver)
+        self.inner = NmpcController(robot, nmpc, R_S, qp_solver, fused)
         self.admittance = Admittance(admittance, R_S)
         self.name = "cascaded"
         self._ref: ReferenceHorizon | None = None
@@ -324,10 +387,11 @@ class CascadedController:
 
 
 def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceParams | None = None,
-                    R_S: np.ndarray | None = None, qp_solver: str | None = None):
-    """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop)."""
+                    R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None):
+    """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop);
+    ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`."""
     if nmpc.controller == "cascaded":
         if admittance is None:
             raise ValueError("the cascaded controller needs the admittance parameters")
-        return CascadedController(robot, nmpc, admittance, R_S, qp_solver)
-    return NmpcController(robot, nmpc, R_S, qp_solver)
+        return CascadedController(robot, nmpc, admittance, R_S, qp_solver, fused)
+    return NmpcController(robot, nmpc, R_S, qp_solver, fused)

@@ -18,10 +18,12 @@ out so that numpy views of the output buffers are the row-major (N, nx, nx) arra
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -29,6 +31,7 @@ import numpy as np
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
+from aphi_control.core.errors import SolverBuildError
 from aphi_control.core.nmpc_config import NmpcParams
 from aphi_control.core.params import RobotParams
 from aphi_control.core.rotation import euler_to_matrix_ca
@@ -205,17 +208,44 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     )
 
 
+class LinCEntry(NamedTuple):
+    """The generated ``aphi_lin`` as a C caller sees it (:meth:`CompiledOcp.c_entry`).
+
+    Call ``aphi_lin(arg, res, iw, w, 0)`` (CasADi's generated-code convention, casadi_int =
+    long long); ``arg``/``res`` hold the addresses of X, U, P, W and A, B, phi, Q, q, cost.
+    """
+
+    address: int
+    """Address of ``aphi_lin``."""
+    arg: ctypes.Array
+    """(sz_arg,) input pointers."""
+    res: ctypes.Array
+    """(sz_res,) output pointers."""
+    iw: ctypes.Array
+    """(max(sz_iw, 1),) integer work (long long)."""
+    w: ctypes.Array
+    """(max(sz_w, 1),) float work."""
+    library: ctypes.CDLL
+    """The loaded library (kept alive)."""
+
+
 class CompiledOcp:
     """The linearisation compiled to C and loaded, with preallocated buffers.
 
     ``evaluate()`` reads ``X, U, P, W`` (numpy, row-major (N+1, nx) etc.) and fills ``A, B,
-    phi, Q, q`` as row-major (N, nx, nx) ... arrays; no allocation per call.
+    phi, Q, q`` as row-major (N, nx, nx) ... arrays; no allocation per call.  ``library_path``
+    is the compiled library (None if ``compile_code`` is False).
     """
 
     def __init__(self, defn: OcpDefinition, robot: RobotParams, *, compile_code: bool = True) -> None:
         self.defn = defn
         nx, nu, ny, N = defn.nx, dyn.NU, defn.ny, defn.N
-        self.function = self._load(defn, robot) if compile_code else build_linearisation(defn, robot)
+        self.library_path: Path | None = None
+        if compile_code:
+            self.library_path = self._load(defn, robot)
+            self.function = ca.external("aphi_lin", str(self.library_path))
+        else:
+            self.function = build_linearisation(defn, robot)
         self.compiled = compile_code
         # Inputs (C-order views == CasADi column-major layouts).
         self.X = np.zeros((N + 1, nx))
@@ -254,15 +284,38 @@ class CompiledOcp:
         """Fill A, B, phi, Q, q, cost from X, U, P, W."""
         self._eval()
 
+    def c_entry(self) -> LinCEntry:
+        """The compiled ``aphi_lin`` with work arrays, bound to the current X, U, P, W and A, B,
+        phi, Q, q, cost (call again after :meth:`bind_outputs`).  Raises SolverBuildError if
+        the code is not compiled or its integer size is not 8 bytes."""
+        if self.library_path is None:
+            raise SolverBuildError("CompiledOcp.c_entry: the linearisation is not compiled (compile_code=False)")
+        lib = ctypes.CDLL(str(self.library_path))
+        int_size = getattr(lib, f"aphi_ocp_{self.defn.controller}_casadi_int_size")
+        int_size.restype = ctypes.c_int
+        if int_size() != ctypes.sizeof(ctypes.c_longlong):
+            raise SolverBuildError(f"{self.library_path}: casadi_int is {int_size()} bytes, expected 8")
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        lib.aphi_lin_work(*map(ctypes.byref, sizes))
+        n_arg, n_res, n_iw, n_w = (int(s.value) for s in sizes)
+        inputs = (self.X, self.U, self.P, self.W)
+        outputs = (self.A, self.B, self.phi, self.Q, self.q, self.cost)
+        arg = (ctypes.c_void_p * max(n_arg, len(inputs)))(*(a.ctypes.data for a in inputs))
+        res = (ctypes.c_void_p * max(n_res, len(outputs)))(*(a.ctypes.data for a in outputs))
+        iw = (ctypes.c_longlong * max(n_iw, 1))()
+        w = (ctypes.c_double * max(n_w, 1))()
+        return LinCEntry(ctypes.cast(lib.aphi_lin, ctypes.c_void_p).value, arg, res, iw, w, lib)
+
     @staticmethod
-    def _load(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+    def _load(defn: OcpDefinition, robot: RobotParams) -> Path:
+        """Path of the compiled linearisation (generated and compiled unless cached)."""
         key = defn.key()
         tag = f"aphi_ocp_{defn.controller}"
         marker = cache_dir() / f"{tag}-def-{key}.path"
         if marker.is_file():
             path = Path(marker.read_text().strip())
             if path.is_file():
-                return ca.external("aphi_lin", str(path))
+                return path
         fun = build_linearisation(defn, robot)
         gen = ca.CodeGenerator(f"{tag}.c", {"with_header": False, "casadi_real": "double"})
         gen.add(fun)
@@ -272,4 +325,4 @@ class CompiledOcp:
         tmp = marker.with_suffix(f".tmp{np.random.randint(1 << 30)}")
         tmp.write_text(str(path))
         tmp.replace(marker)
-        return ca.external("aphi_lin", str(path))
+        return path

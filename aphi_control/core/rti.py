@@ -14,20 +14,29 @@ Each ``step(x_hat, P, W)``:
 
 A failed QP or a non-finite result never raises: the step reports it and the caller applies
 the fallback.  Timing is split into linearisation, QP and the rest.
+
+Two implementations of the same step: with the direct QP solver, :attr:`RtiSolver.kernel` (a
+:class:`~aphi_control.core.qp.rti_kernel.RtiKernel`) does steps 1-4 (and the controller's
+output guard and shift) in one C call; with ``casadi.conic`` (or ``fused=False``) they are the
+numpy code of :meth:`RtiSolver._iterate_numpy`.  Both give the same iterate (bit for bit but for
+the Euler-angle wrap; ``test_nmpc.py`` checks it).
 """
 from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
+from aphi_control.core.errors import SolverBuildError
 from aphi_control.core.nmpc_config import NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition
 from aphi_control.core.params import RobotParams
 from aphi_control.core.qp.ocp_qp import make_qp_solver
+from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
 from aphi_control.core.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
 GAMMA_IDX = np.arange(12, 18)
@@ -62,11 +71,14 @@ class RtiSolver:
     """The NLP (2.32)-(2.36) of one controller solved by RTI.
 
     Attributes after a step: ``X`` (N+1, nx) and ``U`` (N, nu), the current iterate (the
-    predicted trajectory and controls).
+    predicted trajectory and controls).  ``fused``: use the C kernel (None: whenever the QP
+    solver is the direct one, falling back to numpy with a warning if the kernel cannot be
+    built; True: required, SolverBuildError otherwise; False: never).  The QP arrays are bound
+    into compiled code at construction: overwrite them in place, never replace them.
     """
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                 qp_solver: str | None = None) -> None:
+                 qp_solver: str | None = None, fused: bool | None = None) -> None:
         self.robot = robot
         self.nmpc = nmpc
         self.defn = OcpDefinition.from_params(robot, nmpc, R_S)
@@ -76,8 +88,9 @@ class RtiSolver:
         self.ny = self.defn.ny
         self.ocp = CompiledOcp(self.defn, robot)
         kind = qp_solver or nmpc.qp_solver
+        extra = {"multipliers": False} if kind == "direct" else {}  # the RTI never reads pi
         self.qp_solver = make_qp_solver(kind, N, nx, nu, GAMMA_IDX, 0, mode=nmpc.qp_mode,
-                                        max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol)
+                                        max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol, **extra)
         qp = self.qp_solver.qp
         self.ocp.bind_outputs(A=qp.A, B=qp.B, Q=qp.Q, q=qp.q)
         self._reg = nmpc.input_regularization
@@ -97,6 +110,28 @@ class RtiSolver:
         self._domain = np.array([MAX_SPEED_MPS] * 3 + [MAX_TILT_RAD, MAX_TILT_RAD, np.inf] + [MAX_RATE_RADPS] * 3)
         self._phi = dyn.rk4_step(dyn.prediction_model(robot, self.defn.variant, R_S), nmpc.T_st, nmpc.rk4_substeps)
         self.initialized = False
+        self.kernel = None if fused is False else self._make_kernel(required=fused is True)
+        """The fused C step (:class:`~aphi_control.core.qp.rti_kernel.RtiKernel`) or None."""
+
+    def _make_kernel(self, required: bool) -> RtiKernel | None:
+        if self.qp_solver.name != "hpipm_direct" or not self.ocp.compiled:
+            if required:
+                raise SolverBuildError(f"fused RTI step: needs the direct QP solver and compiled code, "
+                                       f"got {self.qp_solver.name}")
+            return None
+        consts = KernelConstants(
+            eta_offset=dyn.ETA.start, gamma_offset=int(GAMMA_IDX[0]), domain_offset=dyn.V.start,
+            domain=tuple(self._domain.tolist()), input_reg=self._reg, rate_coefficients=self.rate_coeffs,
+            gamma_min_n=self.gamma_min, gamma_max_n=self.gamma_max, T_s=self.nmpc.T_s, alpha=self._alpha,
+            thrust_coefficient=self.robot.rotors.thrust_coefficient)
+        try:
+            return RtiKernel(self.qp_solver.c_entry(), self.ocp.c_entry(), self.X, self.U, self.P,
+                             self.ocp.phi, self.ocp.cost, consts)
+        except SolverBuildError as exc:
+            if required:
+                raise
+            warnings.warn(f"fused RTI step unavailable, numpy path used: {exc}", RuntimeWarning, stacklevel=3)
+            return None
 
     # ------------------------------------------------------------------ iterate handling
 
@@ -139,6 +174,21 @@ class RtiSolver:
 
     def iterate(self, x_hat: np.ndarray) -> RtiResult:
         """One RTI iteration from the measured state x_hat (nx,); P and W must be filled."""
+        kernel = self.kernel
+        if kernel is None:
+            return self._iterate_numpy(x_hat)
+        t0 = time.perf_counter()
+        if x_hat is not kernel.x_hat:
+            kernel.x_hat[:] = x_hat
+        flags = 0 if self.initialized else RESET
+        self.initialized = True
+        kernel.step(flags)
+        code, status, iterations, t_lin, t_qp, cost, _, _ = kernel.stats.tolist()
+        return RtiResult(ok=code == ACCEPTED, qp_status=int(status), qp_iterations=int(iterations),
+                         t_lin_s=t_lin, t_qp_s=t_qp, t_total_s=time.perf_counter() - t0, cost=cost)
+
+    def _iterate_numpy(self, x_hat: np.ndarray) -> RtiResult:
+        """:meth:`iterate` in numpy around the two compiled calls (the conic path's)."""
         t0 = time.perf_counter()
         if not self.initialized:
             self.reset(x_hat)

@@ -3,6 +3,8 @@
 - :mod:`.ocp_qp`: :class:`OcpQp` data, :class:`QpSolution`, the :class:`QpSolver` interface and
   :func:`make_qp_solver` (``"direct"`` or ``"conic"``).
 - :mod:`.hpipm_direct`: HPIPM's C API called through a small cached C extension (fast path).
+- :mod:`.rti_kernel`: the whole RTI step of the direct path (linearisation call, QP vectors,
+  solve, update, output guard, shift) in one C call around the two compiled functions.
 - :mod:`.conic`: ``casadi.conic('hpipm')`` with the same interface (baseline/reference).
 - :mod:`.vendor`: finds, and vendors once, the AVX2 or generic BLASFEO/HPIPM build.
 

@@ -38,7 +38,7 @@ typedef struct {
 } aphi_qp_data;
 
 typedef struct {
-    int N, nx, nu, nbx, ng, warm_start, reset_warm_start;
+    int N, nx, nu, nbx, ng, warm_start, reset_warm_start, multipliers;
     int *idxbx, *idxbu;
     struct d_ocp_qp_dim *dim;
     struct d_ocp_qp *qp;
@@ -151,10 +151,13 @@ API void aphi_hpipm_destroy(void *handle)
     free(h);
 }
 
-/* mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (enum hpipm_mode).  Returns NULL on bad
- * arguments or allocation failure. */
+/* mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (enum hpipm_mode).  multipliers = 0: pi is
+ * not copied out (the solution's pi is NaN) and, in speed_abs mode (HPIPM's absolute
+ * formulation, the only one where comp_dual_sol_eq is optional: the other modes need it to
+ * converge, measured), not computed either: about 12 % of the IPM at N = 10, nx = 21.  Returns
+ * NULL on bad arguments or allocation failure. */
 API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, int ng, int mode,
-                            int iter_max, double tol, int warm_start)
+                            int iter_max, double tol, int warm_start, int multipliers)
 {
     if (N < 1 || nx < 1 || nu < 1 || nbx < 0 || nbx > nx || ng < 0 || mode < 0 || mode > 3 ||
         iter_max < 1 || !(tol > 0.0))
@@ -171,6 +174,7 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->nbx = nbx;
     h->ng = ng;
     h->warm_start = warm_start ? 1 : 0;
+    h->multipliers = multipliers ? 1 : 0;
     int nmat = nx * nx;
     if (nx * nu > nmat) nmat = nx * nu;
     if (ng * nx > nmat) nmat = ng * nx;
@@ -231,8 +235,8 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     d_ocp_qp_ipm_arg_set_tol_ineq(&tol, h->arg);
     d_ocp_qp_ipm_arg_set_tol_comp(&tol, h->arg);
     d_ocp_qp_ipm_arg_set_warm_start(&h->warm_start, h->arg);
-    int one = 1; /* pi is not computed in speed_abs mode otherwise */
-    d_ocp_qp_ipm_arg_set_comp_dual_sol_eq(&one, h->arg);
+    int dual = h->multipliers || mode != 0; /* speed_abs computes pi only if asked */
+    d_ocp_qp_ipm_arg_set_comp_dual_sol_eq(&dual, h->arg);
 
     h->block[4] = alloc_block(d_ocp_qp_ipm_ws_strsize(),
                               d_ocp_qp_ipm_ws_memsize(h->dim, h->arg), &mem);
@@ -376,10 +380,14 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
         d->x[i] = d->x0[i];
     for (int k = 1; k <= N; k++)
         d_ocp_qp_sol_get_x(k, h->sol, d->x + k * nx);
-    for (int k = 0; k < N; k++) {
+    for (int k = 0; k < N; k++)
         d_ocp_qp_sol_get_u(k, h->sol, d->u + k * nu);
-        d_ocp_qp_sol_get_pi(k, h->sol, d->pi + k * nx);
-    }
+    if (h->multipliers)
+        for (int k = 0; k < N; k++)
+            d_ocp_qp_sol_get_pi(k, h->sol, d->pi + k * nx);
+    else
+        for (int i = 0; i < N * nx; i++)
+            d->pi[i] = NAN;
     int finite = 1;
     for (int i = 0; i < (N + 1) * nx && finite; i++)
         finite = isfinite(d->x[i]);

@@ -3,7 +3,9 @@
 ``hpipm_direct.c`` allocates HPIPM's dims, qp, solution, ipm arg and ipm workspace once (one
 64-byte aligned block each) in ``aphi_hpipm_create``; ``aphi_hpipm_solve`` copies the bound
 numpy arrays into the HPIPM qp, runs the IPM and writes x, u, pi back: one ctypes call per
-solve, no Python allocation beyond the returned :class:`QpSolution`.  x0 is eliminated (stage 0
+solve, no Python allocation beyond the returned :class:`QpSolution`.  C callers (the fused RTI
+step, :mod:`.rti_kernel`) call ``aphi_hpipm_solve`` themselves through
+:meth:`HpipmDirectSolver.c_entry`; ``multipliers=False`` skips pi.  x0 is eliminated (stage 0
 has nx = 0, so HPIPM never sees equality bounds on x0) and only the real bounds are passed
 (infinite bounds are masked off; no +-1e8 boxes).
 
@@ -50,11 +52,12 @@ import os
 import time
 import weakref
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
-from aphi_control.core.errors import SolverBuildError
+from aphi_control.core.errors import ConfigError, SolverBuildError
 from aphi_control.core.qp.ocp_qp import MODES, OcpQp, QpSolution, QpSolver, check_options
 from aphi_control.core.qp.vendor import HpipmBuild, find_hpipm
 
@@ -62,6 +65,31 @@ _SOURCE = Path(__file__).with_name("hpipm_direct.c")
 _OUT_FIELDS = ("x", "u", "pi")
 _NSTATS = 8
 _RTLD_FLAGS = os.RTLD_NOW | os.RTLD_LOCAL | getattr(os, "RTLD_DEEPBIND", 0)
+
+
+class QpCEntry(NamedTuple):
+    """The bound solver as C sees it (:meth:`HpipmDirectSolver.c_entry`), for a C caller of
+    ``aphi_hpipm_solve(handle, data, stats)`` such as :mod:`.rti_kernel`."""
+
+    solve: int
+    """Address of ``aphi_hpipm_solve``."""
+    handle: int
+    """The HPIPM workspace (``aphi_hpipm_create``)."""
+    data: ctypes.Structure
+    """An ``aphi_qp_data`` of its own, bound to :attr:`arrays` (``solve(other_qp)`` re-binds
+    only the solver's)."""
+    stats: int
+    """Address of the solver's stats (8,)."""
+    arrays: OcpQp
+    """The bound QP (the solver's own :attr:`~.QpSolver.qp`)."""
+    idxbx: np.ndarray
+    """(nbx,) state-bound indices."""
+    x: np.ndarray
+    """(N+1, nx) solution buffer (x[0] = x0)."""
+    u: np.ndarray
+    """(N, nu) solution buffer."""
+    solver: "HpipmDirectSolver"
+    """The solver (held: it owns the handle and the pi buffer)."""
 
 
 class _QpData(ctypes.Structure):
@@ -110,7 +138,7 @@ def load_extension(build: HpipmBuild) -> ctypes.CDLL:
     lib.aphi_hpipm_create.restype = ctypes.c_void_p
     lib.aphi_hpipm_create.argtypes = [
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
-        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int,
+        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int,
     ]
     lib.aphi_hpipm_destroy.restype = None
     lib.aphi_hpipm_destroy.argtypes = [ctypes.c_void_p]
@@ -122,17 +150,24 @@ def load_extension(build: HpipmBuild) -> ctypes.CDLL:
 class HpipmDirectSolver(QpSolver):
     """HPIPM OCP QP IPM on a preallocated workspace, one C call per solve.
 
-    Extra option ``build``: ``"auto"`` (default; ``$APHI_HPIPM_BUILD`` or automatic choice),
-    ``"avx2"`` or ``"generic"`` (see :func:`vendor.find_hpipm`).  Raises SolverBuildError if
-    the extension cannot be compiled or HPIPM cannot allocate.
+    Extra options: ``build``: ``"auto"`` (default; ``$APHI_HPIPM_BUILD`` or automatic choice),
+    ``"avx2"`` or ``"generic"`` (see :func:`vendor.find_hpipm`); ``multipliers`` (default True):
+    False skips the multipliers (``QpSolution.pi`` is then NaN; in ``speed_abs`` mode HPIPM
+    then skips their computation, about 12 % of the IPM time of the NMPC's QP; x, u, the
+    status and the iterations are unchanged to the bit).  Raises SolverBuildError if the extension cannot be compiled or
+    HPIPM cannot allocate.
     """
 
     name = "hpipm_direct"
-    OPTIONS = QpSolver.OPTIONS + ("build",)
+    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers")
 
     def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
         check_options(type(self), options)
         build = options.pop("build", None)
+        multipliers = options.pop("multipliers", True)
+        if not isinstance(multipliers, bool):
+            raise ConfigError(f"{type(self).__name__} options", "multipliers", multipliers, "a bool")
+        self.multipliers = multipliers
         super().__init__(N, nx, nu, idxbx, ng, **options)
         self.build = find_hpipm(None if build in (None, "auto") else build)
         self._lib = load_extension(self.build)
@@ -140,7 +175,7 @@ class HpipmDirectSolver(QpSolver):
         idx = np.ascontiguousarray(self.idxbx, dtype=np.intc)
         handle = self._lib.aphi_hpipm_create(
             self.N, self.nx, self.nu, self.nbx, idx.ctypes.data, self.ng,
-            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start))
+            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start), int(multipliers))
         if not handle:
             raise SolverBuildError(f"aphi_hpipm_create failed (N={self.N}, nx={self.nx}, "
                                    f"nu={self.nu}, nbx={self.nbx}, ng={self.ng})")
@@ -171,6 +206,21 @@ class HpipmDirectSolver(QpSolver):
             setattr(self._data, name, arr.ctypes.data)
         self._bound_qp = qp
         self._bound = arrays  # keeps the arrays alive while C holds their pointers
+
+    def c_entry(self) -> QpCEntry:
+        """Bind :attr:`qp` (checked) and return what a C caller needs to solve it.
+
+        The entry holds the solver; overwrite :attr:`qp`'s arrays only in place.
+        """
+        qp = self.qp
+        self._check(qp)
+        data = _QpData()
+        for name, arr in zip(OcpQp.FLOAT_FIELDS + _OUT_FIELDS,
+                             self._get_arrays(qp) + (self._x, self._u, self._pi)):
+            setattr(data, name, arr.ctypes.data)
+        solve = ctypes.cast(self._solve, ctypes.c_void_p).value
+        return QpCEntry(solve, self._handle.value, data, self._stats_ptr.value, qp, self.idxbx,
+                        self._x, self._u, self)
 
     def solve(self, qp: OcpQp | None = None) -> QpSolution:
         qp = self.qp if qp is None else qp

@@ -1,0 +1,198 @@
+"""The fused RTI step of the direct path: one C call per control step, no numpy in between.
+
+``rti_kernel.c`` works on buffers bound once here and does, in one call, what
+:meth:`aphi_control.core.rti.RtiSolver.iterate` and the controller's output guard do in numpy
+on the other paths (casadi.conic, or ``fused=False``):
+
+1. ``CHECK_P``: refuse a non-finite stage parameter P (returns ``BAD_PARAMETER``, touches
+   nothing); ``RESET``: cold start (every stage at x_hat, U = 0), else ``UNWRAP``: continue
+   x_hat's Euler angles from the iterate's stage 0;
+2. X[0] = x_hat, then CasADi's generated ``aphi_lin`` (through its address) fills A, B, phi, Q,
+   q and the cost straight into the QP arrays;
+3. the QP vectors b = phi - X[1:], r = reg U, the thrust-rate box at each stage's predicted
+   gamma and the thrust box, then ``aphi_hpipm_solve`` (through its address; it copies into
+   HPIPM, solves, warm-start bookkeeping, NaN check);
+4. accept (QP solved, X + dx and U + du finite, |X[:, domain]| within ``domain``) and update
+   the iterate, else ``REJECTED`` and the iterate is unchanged;
+5. ``COMMAND`` (accepted only): u_0 clipped to its exact bounds at the current gamma, the next
+   gamma and rotor speeds, X_pred/U_pred (the iterate before the shift), then the warm-start
+   shift by alpha = T_s / T_st.
+
+The library links neither CasADi nor HPIPM, so one build serves both BLASFEO builds; it is
+compiled on first use into the code cache (:func:`codegen.compile_shared_library`, key = its
+source and flags) and never at install.  ``aphi_rti_fields``/``aphi_rti_layout`` let
+:func:`load_kernel` check the ctypes mirror :class:`_RtiData` against the C struct.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
+from aphi_control.core.errors import SolverBuildError
+
+_SOURCE = Path(__file__).with_name("rti_kernel.c")
+
+RESET, UNWRAP, CHECK_P, COMMAND = 1, 2, 4, 8
+"""Flags of :meth:`RtiKernel.step` (``APHI_RTI_*`` in rti_kernel.c)."""
+ACCEPTED, REJECTED, BAD_PARAMETER = 0, 1, 2
+"""Return codes of :meth:`RtiKernel.step`."""
+NSTATS = 8
+
+_P, _D, _I = ctypes.c_void_p, ctypes.c_double, ctypes.c_int
+_FIELDS = (
+    ("lin", _P), ("lin_arg", _P), ("lin_res", _P), ("lin_iw", _P), ("lin_w", _P),
+    ("qp_solve", _P), ("qp_handle", _P), ("qp_data", _P), ("qp_stats", _P),
+    ("N", _I), ("nx", _I), ("nu", _I), ("np", _I), ("n_extra", _I),
+    ("eta_offset", _I), ("gamma_offset", _I), ("domain_offset", _I), ("domain_n", _I),
+    ("X", _P), ("U", _P), ("P", _P), ("phi", _P), ("cost", _P), ("x_hat", _P),
+    ("b", _P), ("r", _P), ("lbu", _P), ("ubu", _P), ("lbx", _P), ("ubx", _P),
+    ("dx", _P), ("du", _P), ("domain", _P),
+    ("input_reg", _D), ("rate_a", _D), ("rate_b", _D), ("rate_c", _D), ("rate_d", _D),
+    ("gamma_min", _D), ("gamma_max", _D), ("T_s", _D), ("alpha", _D), ("thrust_coefficient", _D),
+    ("u0", _P), ("gamma_next", _P), ("speed", _P), ("X_pred", _P), ("U_pred", _P),
+)
+
+
+class _RtiData(ctypes.Structure):
+    """Mirror of ``aphi_rti_data`` in rti_kernel.c."""
+
+    _fields_ = list(_FIELDS)
+
+
+@dataclass(frozen=True)
+class KernelConstants:
+    """The per-controller constants of the fused step."""
+
+    eta_offset: int
+    """Index of the first of the 3 Euler angles (roll, pitch, yaw) in x."""
+    gamma_offset: int
+    """Index of the first of the nu thrust states gamma in x (also the QP's state bounds)."""
+    domain_offset: int
+    """Index of the first state whose magnitude is limited by ``domain``."""
+    domain: tuple[float, ...]
+    """Plausible |x[domain_offset + i]| of an accepted iterate (SI units of each state)."""
+    input_reg: float
+    """Input regularisation: R = input_reg I, r = input_reg U."""
+    rate_coefficients: tuple[float, float, float, float]
+    """(a, b, c, d): thrust-rate bounds a sqrt(gamma) - b gamma and -(c sqrt(gamma) + d gamma) in N/s."""
+    gamma_min_n: float
+    """Thrust lower bound (N)."""
+    gamma_max_n: float
+    """Thrust upper bound (N)."""
+    T_s: float
+    """Control period (s)."""
+    alpha: float
+    """Warm-start shift as a fraction of a shooting interval (T_s / T_st; 0: no shift)."""
+    thrust_coefficient: float
+    """c_f in gamma = c_f w^2 (N s^2, w in Hz)."""
+
+
+@functools.lru_cache(maxsize=None)
+def load_kernel() -> ctypes.CDLL:
+    """Compile (cached) and load the kernel library; check the struct mirror against it."""
+    path = compile_shared_library(
+        {"aphi_rti_kernel.c": _SOURCE.read_text()}, tag="aphi_rti_kernel",
+        cflags=(*DEFAULT_CFLAGS, "-ffp-contract=off", "-fvisibility=hidden", "-Wall"))
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise SolverBuildError(f"loading {path} failed: {exc}") from exc
+    lib.aphi_rti_fields.restype = ctypes.c_char_p
+    lib.aphi_rti_fields.argtypes = []
+    lib.aphi_rti_layout.restype = ctypes.c_size_t
+    lib.aphi_rti_layout.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.aphi_rti_inputs_finite.restype = ctypes.c_int
+    lib.aphi_rti_inputs_finite.argtypes = [ctypes.c_void_p]
+    lib.aphi_rti_step.restype = ctypes.c_int
+    lib.aphi_rti_step.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    names = lib.aphi_rti_fields().decode().rstrip(",").split(",")
+    offsets = (ctypes.c_size_t * len(names))()
+    size = lib.aphi_rti_layout(offsets, len(names))
+    mine = [(name, getattr(_RtiData, name).offset) for name, _ in _FIELDS]
+    if mine != list(zip(names, offsets)) or size != ctypes.sizeof(_RtiData):
+        raise SolverBuildError(f"{path}: aphi_rti_data does not match its ctypes mirror")
+    return lib
+
+
+def _ptr(arr: np.ndarray, shape: tuple, name: str) -> int:
+    if (not isinstance(arr, np.ndarray) or arr.shape != shape or arr.dtype != np.float64
+            or not arr.flags.c_contiguous):
+        raise ValueError(f"RtiKernel: {name} must be C-contiguous float64 of shape {shape}")
+    return arr.ctypes.data
+
+
+class RtiKernel:
+    """The fused step bound to one RTI solver's buffers (see the module docstring).
+
+    ``qp`` is the direct solver's :meth:`~.hpipm_direct.HpipmDirectSolver.c_entry` and ``lin``
+    the compiled OCP's :meth:`~aphi_control.core.ocp.CompiledOcp.c_entry`; both must already
+    be bound to the arrays passed here: X (N+1, nx), U (N, nu), P (N+1, np), phi (N, nx),
+    cost (1,) and the QP solver's OcpQp.  The QP must be the RTI's: R = input_reg I, S = 0,
+    x0 = 0, idxbx = the gamma states.  The bound arrays must never be replaced (only
+    overwritten in place).
+
+    Buffers owned here: ``x_hat`` (nx,) and ``extra`` (n_extra,) (one block: the inputs whose
+    finiteness :meth:`inputs_finite` checks), and the command outputs ``u0``, ``gamma_next``,
+    ``speed`` (nu,) (N/s, N, Hz), ``X_pred`` (N+1, nx), ``U_pred`` (N, nu); ``stats`` (8,), see
+    ``aphi_rti_step`` in rti_kernel.c.
+    """
+
+    def __init__(self, qp, lin, X: np.ndarray, U: np.ndarray, P: np.ndarray, phi: np.ndarray,
+                 cost: np.ndarray, consts: KernelConstants, n_extra: int = 3) -> None:
+        self._lib = load_kernel()
+        N1, nx = X.shape
+        N, nu = N1 - 1, U.shape[1]
+        go = consts.gamma_offset
+        if not np.array_equal(qp.idxbx, np.arange(go, go + nu)):
+            raise ValueError(f"RtiKernel: the QP's idxbx {qp.idxbx.tolist()} must be the gamma states")
+        for what, first, count in (("Euler angles", consts.eta_offset, 3), ("gamma", go, nu),
+                                   ("domain", consts.domain_offset, len(consts.domain))):
+            if first < 0 or first + count > nx:
+                raise ValueError(f"RtiKernel: {what} at x[{first}:{first + count}] outside nx = {nx}")
+        if P.ndim != 2 or P.shape[0] != N + 1:
+            raise ValueError(f"RtiKernel: P must be (N+1, np) = ({N + 1}, np), got {P.shape}")
+        self._inputs = np.zeros(nx + n_extra)
+        self.x_hat = self._inputs[:nx]
+        self.extra = self._inputs[nx:]
+        self.u0, self.gamma_next, self.speed = np.zeros(nu), np.zeros(nu), np.zeros(nu)
+        self.X_pred, self.U_pred = np.zeros((N + 1, nx)), np.zeros((N, nu))
+        self.stats = np.zeros(NSTATS)
+        self._domain = np.array(consts.domain, dtype=float)
+        self._keep = (qp, lin, X, U, P, phi, cost)  # everything C holds a pointer into
+        d = self._data = _RtiData()
+        d.lin, d.lin_arg, d.lin_res, d.lin_iw, d.lin_w = (
+            lin.address, ctypes.addressof(lin.arg), ctypes.addressof(lin.res),
+            ctypes.addressof(lin.iw), ctypes.addressof(lin.w))
+        d.qp_solve, d.qp_handle, d.qp_stats = qp.solve, qp.handle, qp.stats
+        d.qp_data = ctypes.addressof(qp.data)
+        d.N, d.nx, d.nu, d.np, d.n_extra = N, nx, nu, P.shape[1], n_extra
+        d.eta_offset, d.gamma_offset = consts.eta_offset, go
+        d.domain_offset, d.domain_n = consts.domain_offset, self._domain.size
+        d.X, d.U = _ptr(X, (N + 1, nx), "X"), _ptr(U, (N, nu), "U")
+        d.P, d.phi, d.cost = _ptr(P, P.shape, "P"), _ptr(phi, (N, nx), "phi"), _ptr(cost, (1,), "cost")
+        d.x_hat = self._inputs.ctypes.data
+        arrays = qp.arrays
+        for name, shape in (("b", (N, nx)), ("r", (N, nu)), ("lbu", (N, nu)), ("ubu", (N, nu)),
+                            ("lbx", (N, nu)), ("ubx", (N, nu))):
+            setattr(d, name, _ptr(getattr(arrays, name), shape, f"qp.{name}"))
+        d.dx, d.du = _ptr(qp.x, (N + 1, nx), "qp x"), _ptr(qp.u, (N, nu), "qp u")
+        d.domain = self._domain.ctypes.data
+        d.input_reg = consts.input_reg
+        d.rate_a, d.rate_b, d.rate_c, d.rate_d = consts.rate_coefficients
+        d.gamma_min, d.gamma_max = consts.gamma_min_n, consts.gamma_max_n
+        d.T_s, d.alpha, d.thrust_coefficient = consts.T_s, consts.alpha, consts.thrust_coefficient
+        d.u0, d.gamma_next, d.speed = self.u0.ctypes.data, self.gamma_next.ctypes.data, self.speed.ctypes.data
+        d.X_pred, d.U_pred = self.X_pred.ctypes.data, self.U_pred.ctypes.data
+        ref = ctypes.byref(d)
+        stats = ctypes.c_void_p(self.stats.ctypes.data)
+        step, finite = self._lib.aphi_rti_step, self._lib.aphi_rti_inputs_finite
+        # the hot calls as closures over pre-converted arguments (no attribute lookups per call)
+        self.step = lambda flags: step(ref, flags, stats)
+        """step(flags) -> return code; results in ``stats`` and the bound arrays."""
+        self.inputs_finite = lambda: finite(ref) == 1
+        """True if x_hat and extra are all finite."""

@@ -25,13 +25,18 @@ node_kill      graph only (a node process is killed): not applicable in-process 
 Only the first ``rotor_loss`` spec of a list is used (one failed rotor).  The simulator wrapper
 can also carry the rotorcraft's :class:`~aphi_control.core.safety.InputWatchdog` between the
 (possibly stalled) command stream and the ESC, as the rotorcraft node does.
+
+The node graph injects the same faults with the same sample logic: the simulator node's
+``sim.faults`` (:data:`SENSOR_FAULTS`, through :class:`SensorFaults`) and the rotorcraft node's
+``rotorcraft.faults`` (``rotor_loss``, through :class:`RotorLoss`), both parsed by
+:func:`parse_fault_parameter`.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -41,6 +46,10 @@ from aphi_control.core.safety import InputWatchdog, innermost
 FAULT_NAMES = ("mocap_dropout", "mocap_jump", "imu_nan", "ft_spike", "ft_nan", "qp_fail", "command_stall",
                "rotor_loss", "node_kill")
 SIMULATOR_FAULTS = ("mocap_dropout", "mocap_jump", "imu_nan", "ft_spike", "ft_nan", "command_stall", "rotor_loss")
+SENSOR_FAULTS = ("mocap_dropout", "mocap_jump", "imu_nan", "ft_spike", "ft_nan")
+"""The faults that act on one sensor sample (:func:`corrupt_output`; the simulator node's ``sim.faults``)."""
+ACTUATOR_FAULTS = ("rotor_loss",)
+"""The faults of the rotor speed loop (:class:`RotorLoss`; the rotorcraft node's ``rotorcraft.faults``)."""
 CONTROLLER_FAULTS = ("qp_fail",)
 GRAPH_ONLY_FAULTS = ("node_kill",)
 
@@ -61,6 +70,14 @@ MAX_FAULT_TIME_S = 1.0e6
 """Largest accepted T and DURATION (s)."""
 
 ROTOR_MODES = ("off", "stuck")
+DEFAULT_ROTOR_INDEX = 0
+"""The rotor of ``rotor_loss`` unless told otherwise (0-based)."""
+DEFAULT_ROTOR_MODE = "off"
+"""How the rotor of ``rotor_loss`` fails unless told otherwise (one of :data:`ROTOR_MODES`)."""
+DEFAULT_MOCAP_JUMP_M = (0.0, 0.5, 0.0)
+"""Offset of a jumped motion-capture position (m, F_W)."""
+DEFAULT_FT_SPIKE_N = (0.0, -200.0, 0.0)
+"""Offset of a spiked F/T force (N, F_E)."""
 _SOURCE = "--fault"
 
 
@@ -139,6 +156,29 @@ def parse_faults(specs: Iterable) -> list[FaultSpec]:
     return [s if isinstance(s, FaultSpec) else parse_fault(s) for s in specs]
 
 
+def parse_fault_parameter(specs, allowed: Sequence[str], source: str, key: str) -> list[FaultSpec]:
+    """A node parameter's list of ``NAME@T[:DURATION]`` strings -> FaultSpecs, each of ``allowed``.
+
+    ``None`` (an empty list in a ROS parameter file) is no fault.  Raises ConfigError naming
+    ``source``, ``key``, the offending value and the valid names.
+    """
+    if specs is None:
+        return []
+    if isinstance(specs, (str, bytes)) or not isinstance(specs, (list, tuple)):
+        raise ConfigError(source, key, specs, f"a list of NAME@T[:DURATION] strings, NAME one of {list(allowed)}")
+    out = []
+    for spec in specs:
+        try:
+            f = parse_fault(spec)
+        except ConfigError as e:
+            raise ConfigError(source, key, spec,
+                              f"NAME@T[:DURATION] with NAME one of {list(allowed)} ({e.expected})") from None
+        if f.name not in allowed:
+            raise ConfigError(source, key, spec, f"a fault this node injects, one of {list(allowed)}; got {f.name!r}")
+        out.append(f)
+    return out
+
+
 class _Trigger:
     """Per-fault window logic: windowed faults cover [T, T + D); one-shot faults fire once."""
 
@@ -160,31 +200,127 @@ class _Trigger:
         return ok
 
 
+class RotorLoss:
+    """One ``rotor_loss`` fault on a stream of rotor speeds: while it lasts, the speed of rotor
+    ``rotor_index`` (0-based) is 0 (``off``) or held at its value of the first affected step
+    (``stuck``).  Used by the in-process ESC wrapper and by the rotorcraft node (the graph's ESC)."""
+
+    def __init__(self, spec: FaultSpec, rotor_index: int = DEFAULT_ROTOR_INDEX, mode: str = DEFAULT_ROTOR_MODE,
+                 n_rotors: int = 6, source: str = "RotorLoss") -> None:
+        if spec.name != "rotor_loss":
+            raise ConfigError(source, "spec", str(spec), "a rotor_loss fault")
+        if isinstance(rotor_index, bool) or not isinstance(rotor_index, int) or not 0 <= rotor_index < n_rotors:
+            raise ConfigError(source, "rotor_index", rotor_index, f"an integer in [0, {n_rotors - 1}]")
+        if mode not in ROTOR_MODES:
+            raise ConfigError(source, "rotor_mode", mode, f"one of {list(ROTOR_MODES)}")
+        self.spec = spec
+        self.rotor_index = rotor_index
+        self.mode = mode
+        self.trigger = _Trigger(spec)
+        self._stuck: float | None = None
+
+    @property
+    def steps_affected(self) -> int:
+        """Speed samples changed so far."""
+        return self.trigger.fired
+
+    def apply(self, t: float, speed_hz: np.ndarray) -> np.ndarray:
+        """The speeds (Hz, (n,)) of the step starting at ``t`` (s) with the fault applied (in place)."""
+        if self.trigger.hit(t):
+            if self.mode == "off":
+                speed_hz[self.rotor_index] = 0.0
+            else:
+                if self._stuck is None:
+                    self._stuck = float(speed_hz[self.rotor_index])
+                speed_hz[self.rotor_index] = self._stuck
+        return speed_hz
+
+
 class _FaultyEsc:
     """ESC proxy: the real ESC model, with one rotor's speed forced to 0 or held while the fault lasts."""
 
-    def __init__(self, esc, owner: "FaultySimulator", trigger: _Trigger, rotor: int, mode: str) -> None:
+    def __init__(self, esc, owner: "FaultySimulator", loss: RotorLoss) -> None:
         self._esc = esc
         self._owner = owner
-        self._trigger = trigger
-        self._rotor = rotor
-        self._mode = mode
-        self._stuck: float | None = None
+        self._loss = loss
 
     def __getattr__(self, name):
         return getattr(self.__dict__["_esc"], name)
 
     def step(self, cmd_hz, dt: float) -> np.ndarray:
         w = self._esc.step(cmd_hz, dt)
-        t = self._owner.t  # the step applies over [t, t + dt)
-        if self._trigger.hit(t):
-            if self._mode == "off":
-                w[self._rotor] = 0.0
-            else:
-                if self._stuck is None:
-                    self._stuck = float(w[self._rotor])
-                w[self._rotor] = self._stuck
-        return w
+        return self._loss.apply(self._owner.t, w)  # the step applies over [t, t + dt)
+
+
+def corrupt_output(out, hit: Callable[[str, float], bool], mocap_jump_m=DEFAULT_MOCAP_JUMP_M,
+                   ft_spike_n=DEFAULT_FT_SPIKE_N):
+    """One simulator output (``SimOutput``) with the sensor faults that ``hit(name, out.t)`` says
+    are active applied: motion capture dropped (None) or offset by ``mocap_jump_m`` (m, F_W); IMU
+    specific force and angular rate NaN; F/T force and torque NaN, or force offset by
+    ``ft_spike_n`` (N, F_E).  ``hit`` is asked only for a sample that exists, so a one-shot fault
+    takes the first sample of its sensor at or after T."""
+    changes = {}
+    if out.mocap is not None:
+        if hit("mocap_dropout", out.t):
+            changes["mocap"] = None
+        elif hit("mocap_jump", out.t):
+            jumped = out.mocap.p_world_body + np.asarray(mocap_jump_m, dtype=float)
+            changes["mocap"] = dataclasses.replace(out.mocap, p_world_body=jumped)
+    if out.imu is not None and hit("imu_nan", out.t):
+        nan3 = np.full(3, np.nan)
+        changes["imu"] = dataclasses.replace(out.imu, specific_force_body=nan3, angular_rate_body=nan3.copy())
+    if out.ft is not None:
+        if hit("ft_nan", out.t):
+            nan3 = np.full(3, np.nan)
+            changes["ft"] = dataclasses.replace(out.ft, force_ee=nan3, torque_ee=nan3.copy())
+        elif hit("ft_spike", out.t):
+            changes["ft"] = dataclasses.replace(out.ft, force_ee=out.ft.force_ee + np.asarray(ft_spike_n, dtype=float))
+    return dataclasses.replace(out, **changes) if changes else out
+
+
+class SensorFaults:
+    """The sensor faults of a spec list applied to simulator outputs one at a time (the
+    simulator node's ``sim.faults``): the same windows and sample logic as :class:`FaultySimulator`.
+
+    Parameters
+    ----------
+    faults : iterable of FaultSpec or str
+        Faults; those that are not :data:`SENSOR_FAULTS` are ignored here.
+    mocap_jump_m, ft_spike_n : 3 floats
+        Offset of a jumped motion-capture position (m, F_W) and of a spiked F/T force (N, F_E).
+    """
+
+    def __init__(self, faults: Iterable, *, mocap_jump_m: Sequence[float] = DEFAULT_MOCAP_JUMP_M,
+                 ft_spike_n: Sequence[float] = DEFAULT_FT_SPIKE_N) -> None:
+        self.faults = [f for f in parse_faults(faults) if f.name in SENSOR_FAULTS]
+        self._triggers = {f.name: [] for f in self.faults}
+        for f in self.faults:
+            self._triggers[f.name].append(_Trigger(f))
+        self.mocap_jump_m = np.asarray(mocap_jump_m, dtype=float)
+        self.ft_spike_n = np.asarray(ft_spike_n, dtype=float)
+        if self.mocap_jump_m.shape != (3,) or self.ft_spike_n.shape != (3,):
+            raise ConfigError("SensorFaults", "mocap_jump_m/ft_spike_n", None, "3 numbers each")
+        self.injected = {f.name: 0 for f in self.faults}
+        """Samples affected so far, per fault name."""
+
+    def _hit(self, name: str, t: float) -> bool:
+        hit = False
+        for tr in self._triggers.get(name, ()):
+            hit |= tr.hit(t)
+        if hit:
+            self.injected[name] += 1
+        return hit
+
+    def first_injection_s(self, name: str) -> float | None:
+        """Time of the first sample the named fault affected, None if none yet."""
+        times = [tr.t_first for tr in self._triggers.get(name, []) if tr.t_first is not None]
+        return min(times) if times else None
+
+    def apply(self, out):
+        """``out`` (SimOutput) with the active sensor faults applied (``out`` itself if none)."""
+        if not self.faults:
+            return out
+        return corrupt_output(out, self._hit, self.mocap_jump_m, self.ft_spike_n)
 
 
 class FaultySimulator:
@@ -204,9 +340,9 @@ class FaultySimulator:
         The rotorcraft's input watchdog, placed between the command stream and the ESC.
     """
 
-    def __init__(self, sim, faults: Iterable, *, mocap_jump_m: Sequence[float] = (0.0, 0.5, 0.0),
-                 ft_spike_n: Sequence[float] = (0.0, -200.0, 0.0), rotor_index: int = 0, rotor_mode: str = "off",
-                 watchdog: InputWatchdog | None = None) -> None:
+    def __init__(self, sim, faults: Iterable, *, mocap_jump_m: Sequence[float] = DEFAULT_MOCAP_JUMP_M,
+                 ft_spike_n: Sequence[float] = DEFAULT_FT_SPIKE_N, rotor_index: int = DEFAULT_ROTOR_INDEX,
+                 rotor_mode: str = DEFAULT_ROTOR_MODE, watchdog: InputWatchdog | None = None) -> None:
         self._sim = sim
         self.faults = [f for f in parse_faults(faults) if f.name in SIMULATOR_FAULTS]
         self._triggers = {f.name: [] for f in self.faults}
@@ -234,7 +370,9 @@ class FaultySimulator:
             if not getattr(sim, "use_esc", False):
                 raise ConfigError("FaultySimulator", "rotor_loss", None, "a simulator with the ESC model (use_esc)")
             self.rotor_index, self.rotor_mode = rotor_index, rotor_mode
-            sim.esc = _FaultyEsc(sim.esc, self, self._triggers["rotor_loss"][0], rotor_index, rotor_mode)
+            loss = RotorLoss(self._triggers["rotor_loss"][0].spec, rotor_index, rotor_mode, n, source="FaultySimulator")
+            self._triggers["rotor_loss"] = [loss.trigger]  # one failed rotor: the first spec's window
+            sim.esc = _FaultyEsc(sim.esc, self, loss)
         self._last = sim.last_output
 
     def __getattr__(self, name):
@@ -296,23 +434,7 @@ class FaultySimulator:
         return self._last
 
     def _corrupt(self, out):
-        changes = {}
-        if out.mocap is not None:
-            if self._hit("mocap_dropout", out.t):
-                changes["mocap"] = None
-            elif self._hit("mocap_jump", out.t):
-                jumped = out.mocap.p_world_body + self.mocap_jump_m
-                changes["mocap"] = dataclasses.replace(out.mocap, p_world_body=jumped)
-        if out.imu is not None and self._hit("imu_nan", out.t):
-            nan3 = np.full(3, np.nan)
-            changes["imu"] = dataclasses.replace(out.imu, specific_force_body=nan3, angular_rate_body=nan3.copy())
-        if out.ft is not None:
-            if self._hit("ft_nan", out.t):
-                nan3 = np.full(3, np.nan)
-                changes["ft"] = dataclasses.replace(out.ft, force_ee=nan3, torque_ee=nan3.copy())
-            elif self._hit("ft_spike", out.t):
-                changes["ft"] = dataclasses.replace(out.ft, force_ee=out.ft.force_ee + self.ft_spike_n)
-        return dataclasses.replace(out, **changes) if changes else out
+        return corrupt_output(out, self._hit, self.mocap_jump_m, self.ft_spike_n)
 
 
 class FaultyController:

@@ -6,6 +6,12 @@ first one); in lockstep a sample waits until that odometry has arrived, so the r
 depend on arrival order.  In real-time mode the newest attitude is used.  The filtered contact
 force is published at every control instant t_k (the sample stamped t_k), frame ``surface``.
 Service /ft_bridge/tare (std_srvs/Trigger) starts a tare over ft_filter.tare_samples samples.
+
+Diagnostics ``ft_bridge: contact force``: every ``ft_bridge.diagnostics_every`` periods, and at the
+first control instant at least ``URGENT_MIN_PERIODS`` periods after the previous publication when
+a rejection or saturation counter has changed since it: ``rejected_nonfinite`` (NaN / inf samples,
+held), ``rejected_spikes`` (held), ``saturated_samples`` (WARN from the first one on, latched),
+``rejected_msgs`` (raw messages that did not convert, a subset of ``rejected_nonfinite``).
 """
 from __future__ import annotations
 
@@ -22,6 +28,9 @@ from aphi_control.core.config_reader import Reader
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
 from aphi_control.core.rotation import quat_to_matrix
 from aphi_control.nodes import common as c
+
+URGENT_MIN_PERIODS = 25
+"""Fewest control periods between two diagnostics published for a changed counter (0.1 s at 4 ms)."""
 
 
 class FtBridgeNode(c.AphiNode):
@@ -48,6 +57,9 @@ class FtBridgeNode(c.AphiNode):
         self.last_torque = np.zeros(3)
         self.published = 0
         self.rejected_msgs = 0
+        self.rejected_odometry = 0
+        self._diag_counters: tuple | None = None   # the counters of the last diagnostics published
+        self._diag_at = 0                          # self.published at that publication
         self.last_raw_ns = -1
         self.replay = c.Replay()
         self.pub = self.publisher(WrenchStamped, c.CONTACT)
@@ -66,6 +78,7 @@ class FtBridgeNode(c.AphiNode):
         try:
             t_ns, _, q, _, _ = cv.odometry_from_cdr(msg)
         except ValueError as e:
+            self.rejected_odometry += 1
             self.get_logger().warning(f"rejected odometry: {e}", throttle_duration_sec=1.0)
             return
         if self.attitudes and t_ns <= self.attitudes[-1][0]:
@@ -122,16 +135,33 @@ class FtBridgeNode(c.AphiNode):
                 self.replay.publish(t_ns, self.pub, cv.wrench_to_cdr(t_ns, self.last, self.last_torque,
                                                                      cv.FRAME_SURFACE))
                 self.published += 1
-                if self.published % self.config["diagnostics_every"] == 1:
-                    f_ = self.filter
-                    values = dict(samples=f_.samples, rejected_nonfinite=f_.rejected_nonfinite,
-                                  rejected_spikes=f_.rejected_spikes, saturated_samples=f_.saturated_samples,
-                                  taring=f_.is_taring, rejected_msgs=self.rejected_msgs,
-                                  replays=self.replay.replays,
-                                  f_contact_n=float(np.linalg.norm(self.last)))
-                    level = "WARN" if f_.saturated_samples else "OK"
-                    self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: contact force", level,
-                                                                       "filtering", values)]))
+                self._maybe_publish_diagnostics(t_ns)
+
+    def _counters(self) -> tuple:
+        f_ = self.filter
+        return (f_.rejected_nonfinite, f_.rejected_spikes, f_.saturated_samples, self.rejected_msgs,
+                self.rejected_odometry)
+
+    def _maybe_publish_diagnostics(self, t_ns: int) -> None:
+        counters = self._counters()
+        urgent = (counters != self._diag_counters and self._diag_counters is not None
+                  and self.published - self._diag_at >= URGENT_MIN_PERIODS)
+        if not urgent and self.published % self.config["diagnostics_every"] != 1:
+            return
+        self._diag_counters, self._diag_at = counters, self.published
+        f_ = self.filter
+        values = dict(samples=f_.samples, rejected_nonfinite=f_.rejected_nonfinite,
+                      rejected_spikes=f_.rejected_spikes, saturated_samples=f_.saturated_samples,
+                      taring=f_.is_taring, rejected_msgs=self.rejected_msgs, rejected_odometry=self.rejected_odometry,
+                      replays=self.replay.replays, f_contact_n=float(np.linalg.norm(self.last)))
+        level = "WARN" if f_.saturated_samples else "OK"
+        text = "filtering"
+        events = [f"{n} {what}" for n, what in ((f_.saturated_samples, "samples saturated"),
+                                                (f_.rejected_spikes, "spikes rejected"),
+                                                (f_.rejected_nonfinite, "non-finite samples rejected")) if n]
+        if events:
+            text += " (" + ", ".join(events) + ")"
+        self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: contact force", level, text, values)]))
 
 
 def main(args=None):

@@ -10,6 +10,14 @@ the arrival order of the two topics.  In real-time mode poses are applied on arr
 Initialisation (``pom.init``): ``mocap`` (default) from the first motion-capture pose; ``given``
 from ``pom.initial_position`` (m, body CoM in F_W) and ``pom.initial_rpy_deg`` at the first IMU
 sample (used to test convergence from a wrong start).
+
+Diagnostics: ``pom: estimate`` (OK when the estimate is valid, WARN when not; value ``valid``) every
+``pom.diagnostics_every`` periods and at once, stamped t_k and published before the odometry
+stamped t_k, whenever the validity of the estimate changes (recorded for the lockstep heal like the
+odometry).  A motion-capture dropout is bridged by the IMU with a growing covariance and flagged
+invalid past ``estimator.max_mocap_age`` / ``estimator.max_position_std``; jumps are gated
+(``mocap_rejected_gate``); messages that do not convert (non-finite values) are dropped and
+counted (``imu_rejected_msgs``, ``mocap_rejected_msgs``).
 """
 from __future__ import annotations
 
@@ -18,6 +26,7 @@ import math
 import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from diagnostic_msgs.msg import DiagnosticArray
 
@@ -68,7 +77,12 @@ class PomNode(c.AphiNode):
         self.last_mocap_ns = -1
         self.replay = c.Replay()
         self.periods = 0
-        self.rejected_msgs = 0
+        self.rejected_msgs = 0           # both streams
+        self.imu_rejected_msgs = 0       # IMU messages that did not convert (non-finite, malformed)
+        self.mocap_rejected_msgs = 0     # motion-capture messages that did not convert
+        self.invalid_periods = 0         # odometry published with the estimate flagged invalid
+        self.validity_changes = 0
+        self.valid: bool | None = None   # validity of the last published estimate
         self.pub_odom = self.publisher(Odometry, c.POM_ODOM)
         self.pub_accel = self.publisher(AccelStamped, c.POM_ACCEL)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
@@ -85,6 +99,7 @@ class PomNode(c.AphiNode):
             t_ns, p, q = cv.pose_from_cdr(msg, cv.FRAME_WORLD)
         except ValueError as e:
             self.rejected_msgs += 1
+            self.mocap_rejected_msgs += 1
             self.get_logger().warning(f"rejected motion capture: {e}", throttle_duration_sec=1.0)
             return
         if t_ns <= self.last_mocap_ns:
@@ -110,6 +125,7 @@ class PomNode(c.AphiNode):
             t_ns, f, w = cv.imu_from_cdr(msg, cv.FRAME_BODY)
         except ValueError as e:
             self.rejected_msgs += 1
+            self.imu_rejected_msgs += 1
             self.get_logger().warning(f"rejected IMU sample: {e}", throttle_duration_sec=1.0)
             try:
                 t_ns = cv.stamp_from_cdr(msg)
@@ -163,23 +179,46 @@ class PomNode(c.AphiNode):
             odom = cv.odometry_to_cdr(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
                                       s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1))
             accel = cv.accel_to_cdr(t_ns, s.accel_world)
-            self.replay.publish(t_ns, self.pub_odom, odom)
-            if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
-                self.pub_accel.publish(accel)
         except ValueError as e:
             self.get_logger().error(f"estimate not published: {e}", throttle_duration_sec=1.0)
             return
+        changed = s.valid != self.valid
+        if changed:
+            if self.valid is not None:
+                self.validity_changes += 1
+                text = (f"at t = {t_ns * 1e-9:.3f} s (motion capture {s.mocap_age_s:.3f} s old, position std "
+                        f"{math.sqrt(max(np.diag(P)[:3])) * 1e3:.2f} mm)")
+                if s.valid:
+                    self.get_logger().info(f"estimate valid again {text}")
+                else:
+                    self.get_logger().warning(f"estimate invalid {text}")
+            self.valid = s.valid
+        if not s.valid:
+            self.invalid_periods += 1
+        if changed:  # before the odometry of t_k, and re-sent with it by the lockstep heal
+            self.replay.publish(t_ns, self.pub_diag, serialize_message(self._diagnostics(t_ns, s)))
+        self.replay.publish(t_ns, self.pub_odom, odom)
+        if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
+            self.pub_accel.publish(accel)
         self.last_pub_ns = t_ns
         self.periods += 1
-        if self.periods % self.config["diagnostics_every"] == 1:
-            level = "OK" if s.valid else "WARN"
-            values = dict(valid=s.valid, mocap_age_s=s.mocap_age_s, position_std_m=math.sqrt(max(np.diag(P)[:3])),
-                          mocap_accepted=s.mocap_accepted, mocap_rejected_gate=s.mocap_rejected_gate,
-                          mocap_rejected_stale=s.mocap_rejected_stale, imu_rejected=s.imu_rejected,
-                          reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs,
-                          replays=self.replay.replays)
-            self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level,
-                                                               "valid" if s.valid else "invalid", values)]))
+        if not changed and self.periods % self.config["diagnostics_every"] == 1:
+            self.pub_diag.publish(self._diagnostics(t_ns, s))
+
+    def _diagnostics(self, t_ns: int, s) -> DiagnosticArray:
+        """The ``pom: estimate`` status of the estimate ``s`` (EstimatorState) published for t_k."""
+        level = "OK" if s.valid else "WARN"
+        values = dict(valid=s.valid, mocap_age_s=s.mocap_age_s,
+                      position_std_m=math.sqrt(max(np.diag(s.covariance)[:3])),
+                      mocap_accepted=s.mocap_accepted, mocap_rejected_gate=s.mocap_rejected_gate,
+                      mocap_rejected_stale=s.mocap_rejected_stale,
+                      mocap_rejected_nonfinite=s.mocap_rejected_nonfinite, imu_rejected=s.imu_rejected,
+                      reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs,
+                      imu_rejected_msgs=self.imu_rejected_msgs, mocap_rejected_msgs=self.mocap_rejected_msgs,
+                      invalid_periods=self.invalid_periods, validity_changes=self.validity_changes,
+                      replays=self.replay.replays)
+        return cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level, "valid" if s.valid else "invalid",
+                                             values)])
 
 
 def main(args=None):

@@ -12,6 +12,25 @@ coasting), ``watchdog`` (the last command is older than ``rotorcraft.watchdog_ti
 simulated time: the command ramps down to w_min over ``rotorcraft.ramp_down_duration``, then the
 rotors are disarmed; ERROR on /diagnostics; latched until /rotorcraft/start).
 Services: /rotorcraft/start and /rotorcraft/stop (std_srvs/Trigger).
+
+Rate watchdogs (:class:`~aphi_control.core.rate_watchdog.RateWatchdog`, simulated time, judged at
+every period t_k): the IMU stream (``/aphi/sim/imu``, taken raw, only its stamp is read; nominal
+``sensors.imu.rate``; over the window ending at t_{k-1}: the samples of the period just simulated
+may still be on their way) and the rotor commands (nominal 1 / nmpc.T_s; window ending at t_k).
+A rate over the last ``rotorcraft.rate_window`` s below ``rotorcraft.rate_min_fraction`` of
+nominal puts ``rotorcraft: esc`` at ERROR with the stream, the measured and the nominal rate
+(counted as ``imu_rate_trips`` / ``command_rate_trips``), published at once and until the rate is
+back.
+
+Rotor failure: a :class:`~aphi_control.core.safety.RotorFailureDetector` compares the measured
+speed of every physics step with the ESC model run on the command, while the ESC is armed.  On
+detection (latched) the status ``rotorcraft: rotor failure`` (ERROR, values ``failed_rotor``,
+0-based, and ``t_detect_s``) is published at once and then with every diagnostics publication.
+Fault injection (this node is the graph's ESC): ``rotorcraft.faults`` (``rotor_loss@T[:DURATION]``,
+aphi_control/faults.py) makes the measured speed of rotor ``rotorcraft.fault_rotor`` (0-based) 0
+(``rotorcraft.fault_rotor_mode`` = off) or held (stuck) while it lasts; the simulator applies the
+measured speeds, so the rotor really fails.  A stuck rotor is found only once the command moves
+more than the detector's threshold (8 Hz) away from the stuck speed.
 """
 from __future__ import annotations
 
@@ -21,20 +40,27 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as Clock_, ClockType
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from aphi_control import conversions as cv
+from aphi_control import faults as fl
 from aphi_control.core.allocation import hover_thrusts
 from aphi_control.core.config_reader import Reader
+from aphi_control.core.errors import ConfigError
 from aphi_control.core.esc import EscModel
 from aphi_control.core.params import robot_from_params
+from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
+from aphi_control.core.safety import RotorFailureDetector
 from aphi_control.nodes import common as c
+
+ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
+"""Name of the DiagnosticStatus of a detected rotor failure (values ``failed_rotor``, ``t_detect_s``)."""
 
 
 class RotorcraftNode(c.AphiNode):
     NAME = "rotorcraft"
-    SECTIONS = ("robot", "nmpc.T_s", "contact.timestep")
+    SECTIONS = ("robot", "nmpc.T_s", "contact.timestep", "sensors.imu.rate")
     OWN_DEFAULTS = {"rotorcraft": {
         "start_armed": True,          # start running at the hover speeds (the simulation starts in hover)
         "watchdog_timeout": 0.5,      # s (simulated): older commands trip the input watchdog
@@ -42,6 +68,11 @@ class RotorcraftNode(c.AphiNode):
         "command_timeout": 2.0,       # wall s to wait for the command of an open period (then hold)
         "first_command_timeout": 20.0,  # wall s to wait for the very first command (controller start-up)
         "diagnostics_every": 25,      # periods
+        "rate_window": 0.1,           # s (simulated): sliding window of the IMU and command rate watchdogs
+        "rate_min_fraction": 0.8,     # a measured rate below this fraction of nominal is an ERROR
+        "faults": [],                 # rotor_loss@T[:DURATION] (aphi_control/faults.py); empty = none
+        "fault_rotor": fl.DEFAULT_ROTOR_INDEX,       # 0-based rotor of rotor_loss
+        "fault_rotor_mode": fl.DEFAULT_ROTOR_MODE,   # off (speed 0) | stuck (speed held)
     }, "sim": {"mode": "lockstep"}}
     OWNED = ("rotorcraft",)
     LIVE = ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration")
@@ -55,12 +86,33 @@ class RotorcraftNode(c.AphiNode):
         if abs(T_s / dt - round(T_s / dt)) > 1e-9:
             raise r.section("nmpc").error("T_s", T_s, f"a multiple of contact.timestep = {dt}")
         q = r.section("rotorcraft")
+        imu_rate = r.section("sensors").section("imu").number("rate", positive=True)
+        window = q.number("rate_window", positive=True, hi=10.0)
+        fraction = q.number("rate_min_fraction", positive=True, hi=1.0)
+        rates = {}
+        for stream, nominal in (("imu", imu_rate), ("command", 1.0 / T_s)):
+            try:
+                rates[stream] = RateWatchdogParams(nominal, window, fraction, source=src)
+            except ConfigError as e:
+                raise q.error("rate_window", window, f"{e.expected} (the {stream} stream)") from None
+        faults = fl.parse_fault_parameter(q.raw("faults"), fl.ACTUATOR_FAULTS, src, "rotorcraft.faults")
+        if len(faults) > 1:
+            raise q.error("faults", q.raw("faults"), "at most one rotor_loss spec (one failed rotor)")
+        n = robot.rotors.count
+        loss = None
+        if faults:
+            loss = (faults[0], q.integer("fault_rotor", lo=0, hi=n - 1),
+                    q.string("fault_rotor_mode", choices=fl.ROTOR_MODES))
+        else:  # still validated: a typo must not wait for the day a fault is configured
+            q.integer("fault_rotor", lo=0, hi=n - 1)
+            q.string("fault_rotor_mode", choices=fl.ROTOR_MODES)
         return dict(robot=robot, T_s=T_s, dt=dt, start_armed=q.boolean("start_armed"),
                     watchdog_timeout=q.number("watchdog_timeout", positive=True),
                     ramp_down=q.number("ramp_down_duration", positive=True),
                     command_timeout=q.number("command_timeout", positive=True),
                     first_command_timeout=q.number("first_command_timeout", positive=True),
-                    diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params))
+                    diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params),
+                    rates=rates, rotor_loss=loss)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -91,12 +143,25 @@ class RotorcraftNode(c.AphiNode):
         self.ramp_t0 = 0
         self.ramp_from = self.cmd.copy()
         self.counters = dict(periods=0, commands=0, held_commands=0, rejected_commands=0, late_commands=0,
-                             duplicate_commands=0, watchdog_trips=0)
+                             duplicate_commands=0, watchdog_trips=0, rejected_imu=0, imu_rate_trips=0,
+                             command_rate_trips=0, rotor_failures=0)
+        self.imu_rate = RateWatchdog(cfg["rates"]["imu"], "imu")
+        self.command_rate = RateWatchdog(cfg["rates"]["command"], "command")
+        self.detector = RotorFailureDetector(self.robot)
+        self._detector_live = False   # the detector's ESC model runs (restarted whenever the ESC arms)
+        self.failure: tuple[int, float] | None = None
+        """(failed rotor, 0-based; detection time, s): latched for the life of the node."""
+        self.rotor_loss = None
+        if cfg["rotor_loss"] is not None:
+            spec, rotor, mode = cfg["rotor_loss"]
+            self.rotor_loss = fl.RotorLoss(spec, rotor, mode, self.n, source=c.source(self.NAME))
+            self.get_logger().warning(f"fault injection: {spec} on rotor {rotor} ({mode})")
         self.replay = c.Replay()
         self.pub = self.publisher(JointState, c.ROTOR_MEAS)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         self.subscription(JointState, c.ROTOR_CMD, self._on_command, raw=True)
         self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
+        self.subscription(Imu, c.IMU, self._on_imu, raw=True)
         self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
         self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
         # wall-clock timeout of an open period: a free-running timer at half the timeout that checks
@@ -133,6 +198,7 @@ class RotorcraftNode(c.AphiNode):
             self.counters["rejected_commands"] += 1
             self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
             return
+        self.command_rate.sample(t_ns * 1e-9)  # a repeated stamp is not counted twice
         if self.next_ns is not None and t_ns < self.next_ns:
             # a re-sent command of the period just processed (lockstep heal) or a late one
             key = "duplicate_commands" if t_ns == self.next_ns - self.period_ns else "late_commands"
@@ -141,6 +207,15 @@ class RotorcraftNode(c.AphiNode):
         self.commands[t_ns] = w
         if self.open_ns is not None and t_ns == self.open_ns:
             self._process(self.open_ns)
+
+    def _on_imu(self, msg: bytes) -> None:
+        # the stamp only: this callback runs at 1 kHz and must stay cheap
+        try:
+            t_ns = cv.stamp_from_cdr(msg)
+        except ValueError:
+            self.counters["rejected_imu"] += 1
+            return
+        self.imu_rate.sample(t_ns * 1e-9)
 
     def _on_clock(self, msg: bytes) -> None:
         t_ns = cv.clock_from_cdr(msg)
@@ -176,6 +251,7 @@ class RotorcraftNode(c.AphiNode):
     # ------------------------------------------------------------------ the period
     def _process(self, t_ns: int) -> None:
         self.open_ns = None
+        urgent = False  # publish the diagnostics of this period now (a new error or a recovery)
         cmd = self.commands.pop(t_ns, None)
         for k in [k for k in self.commands if k < t_ns]:
             del self.commands[k]
@@ -189,7 +265,7 @@ class RotorcraftNode(c.AphiNode):
                 self.counters["watchdog_trips"] += 1
                 self.ramp_t0, self.ramp_from = t_ns, self.cmd.copy()
                 self.get_logger().error(f"input watchdog: last command {self._age(t_ns):.3f} s old; ramping down")
-                self._publish_diagnostics(t_ns)
+                urgent = True
         if self.state == "watchdog":
             s = min(1.0, (t_ns - self.ramp_t0) * 1e-9 / self.config["ramp_down"])
             self.cmd = self.ramp_from + s * (np.full(self.n, self.w_min) - self.ramp_from)
@@ -201,13 +277,58 @@ class RotorcraftNode(c.AphiNode):
             if s >= 1.0:
                 self.state = "running"
                 self.last_cmd_ns = t_ns
+        dt = self.config["dt"]
         for j in range(1, self.n_sub + 1):
-            w = self.esc.step(self.cmd, self.config["dt"])
+            w = self.esc.step(self.cmd, dt)
+            if self.rotor_loss is not None:  # the step covers [t_k + (j-1) dt, t_k + j dt)
+                w = self.rotor_loss.apply((t_ns + (j - 1) * self.dt_ns) * 1e-9, w)
+            urgent |= self._detect(t_ns + j * self.dt_ns, w)
             self.replay.publish(t_ns, self.pub, cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
         self.next_ns = t_ns + self.period_ns
         self.counters["periods"] += 1
-        if self.counters["periods"] % self.config["diagnostics_every"] == 0:
+        urgent |= self._check_rates(t_ns)
+        if urgent or self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics(t_ns)
+
+    def _detect(self, t_end_ns: int, measured_hz: np.ndarray) -> bool:
+        """Feed one physics step (measured speeds at its end) to the rotor-failure detector;
+        True when a failure is detected now."""
+        if self.failure is not None:
+            return False
+        if not self.esc.armed:  # disarmed rotors coast: nothing to compare with a command
+            self._detector_live = False
+            return False
+        if not self._detector_live:
+            self.detector.reset()  # restarts its ESC model at the next measurement
+            self._detector_live = True
+        rotor = self.detector.update(t_end_ns * 1e-9, self.cmd, measured_hz, self.config["dt"])
+        if rotor is None:
+            return False
+        self.failure = (int(rotor), float(self.detector.t_detect))
+        self.counters["rotor_failures"] += 1
+        self.get_logger().error(f"rotor failure: rotor {rotor} (0-based) at t = {self.failure[1]:.3f} s, "
+                                f"residual {self.detector.residual_hz[rotor]:.1f} Hz between measured and "
+                                f"commanded speed")
+        return True
+
+    def _check_rates(self, t_ns: int) -> bool:
+        """Judge the rates at period t_k; True when either changed (trip or recovery).
+
+        Commands over the window ending at t_k (the command of t_k, if any, has just been taken);
+        the IMU over the window ending at t_{k-1}: the samples of (t_{k-1}, t_k] travel on their own
+        topic and may still be on their way, those of the period before have been delivered."""
+        changed = False
+        for wd, key, now_ns in ((self.imu_rate, "imu_rate_trips", t_ns - self.period_ns),
+                                (self.command_rate, "command_rate_trips", t_ns)):
+            if now_ns < 0 or not wd.update(now_ns * 1e-9):
+                continue
+            changed = True
+            if wd.low:
+                self.counters[key] += 1
+                self.get_logger().error(f"rate watchdog: {wd.describe()}")
+            else:
+                self.get_logger().info(f"rate watchdog: {wd.describe()} again")
+        return changed
 
     def _age(self, t_ns: int) -> float:
         ref = self.last_cmd_ns if self.last_cmd_ns is not None else self.t_start_ns
@@ -220,10 +341,25 @@ class RotorcraftNode(c.AphiNode):
             level, text = "OK", "running"
         else:
             level, text = "WARN", self.state
+        low = [wd for wd in (self.imu_rate, self.command_rate) if wd.low]
+        if low:
+            level = "ERROR"
+            text = "; ".join([text] + [f"rate watchdog: {wd.describe()}" for wd in low])
         values = dict(self.counters, replays=self.replay.replays, state=self.state, armed=self.esc.armed,
                       speed_min_hz=float(self.esc.speed_hz.min()), speed_max_hz=float(self.esc.speed_hz.max()),
-                      esc_rejected=self.esc.rejected_commands)
-        self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: esc", level, text, values)]))
+                      esc_rejected=self.esc.rejected_commands,
+                      imu_rate_hz=self.imu_rate.rate_hz, imu_rate_nominal_hz=self.imu_rate.params.nominal_rate_hz,
+                      command_rate_hz=self.command_rate.rate_hz,
+                      command_rate_nominal_hz=self.command_rate.params.nominal_rate_hz)
+        if self.rotor_loss is not None:
+            values["fault_steps"] = self.rotor_loss.steps_affected
+        statuses = [(f"{self.NAME}: esc", level, text, values)]
+        if self.failure is not None:
+            rotor, t_detect = self.failure
+            statuses.append((ROTOR_FAILURE_STATUS, "ERROR",
+                             f"rotor {rotor} (0-based, {self.names[rotor]}) failed: measured speed off the "
+                             f"commanded one", {"failed_rotor": rotor, "t_detect_s": t_detect}))
+        self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, statuses))
 
 
 def main(args=None):

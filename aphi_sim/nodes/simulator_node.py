@@ -19,6 +19,14 @@ the lockstep barrier is then pom's odometry stamped t_k.
 
 The node starts (publishes t = 0) once every lockstep topic of the contract has its documented
 endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``), plus ``sim.start_delay`` seconds.
+
+Sensor faults (``sim.faults``, ``NAME@T[:DURATION]`` strings of aphi_control/faults.py, one of
+mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan): applied to each physics step's samples by
+:class:`aphi_control.faults.SensorFaults`, the same windows, magnitudes and sample logic as the
+in-process :class:`~aphi_control.faults.FaultySimulator`, so deterministic in lockstep.  A dropped
+pose is not published; a NaN sample is: the ``conversions.*_to_cdr`` refuse non-finite values by
+design, so it is built as a message object and serialized with ``rclpy.serialization``
+(:func:`_nonfinite_imu_cdr`, :func:`_nonfinite_wrench_cdr`) and the receivers' rejection sees it.
 """
 from __future__ import annotations
 
@@ -32,6 +40,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aphi_control import conversions as cv
+from aphi_control import faults as fl
 from aphi_control.core.config_reader import Reader
 from aphi_control.core.nmpc_config import CONTROLLERS
 from aphi_control.core.params import robot_from_params, sensors_from_params, world_from_params
@@ -61,6 +70,7 @@ class SimulatorNode(c.AphiNode):
         "graph_nodes": NODES,
         "noiseless": False,
         "diagnostics_every": 25,    # control periods
+        "faults": [],               # sensor faults NAME@T[:DURATION] (aphi_control/faults.py); empty = none
     }}
     OWNED = ("sim",)
     USE_SIM_TIME = False  # the simulator is the clock; its stamps are the simulated time itself
@@ -82,6 +92,7 @@ class SimulatorNode(c.AphiNode):
             resend_after=s.number("resend_after", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
             start_delay=s.number("start_delay", nonnegative=True), wait_for_graph=s.boolean("wait_for_graph"),
             graph_nodes=list(s.raw("graph_nodes")), diagnostics_every=s.integer("diagnostics_every", lo=1),
+            faults=fl.parse_fault_parameter(s.raw("faults"), fl.SENSOR_FAULTS, src, "sim.faults"),
         )
         unknown = [x for x in cfg["graph_nodes"] if x not in NODES]
         if unknown:
@@ -109,6 +120,10 @@ class SimulatorNode(c.AphiNode):
         s_imu, s_ft = cfg["sensors"].imu, cfg["sensors"].ft
         self._imu_std = (s_imu.accel_noise_mps2, s_imu.gyro_noise_radps)
         del s_ft
+        self.faults = fl.SensorFaults(cfg["faults"])
+        self._nan_faults = any(f.name in ("imu_nan", "ft_nan") for f in cfg["faults"])
+        if cfg["faults"]:
+            self.get_logger().warning(f"fault injection: {', '.join(str(f) for f in cfg['faults'])}")
         self.t_ns = 0                 # time of the state the last batch described
         self.started = False
         self.waiting_since = None     # wall time the last batch was published (lockstep)
@@ -172,7 +187,7 @@ class SimulatorNode(c.AphiNode):
                 self.started = True
                 self._wall0 = now
                 self.get_logger().info("graph complete: publishing t = 0")
-                self._publish_batch([self.sim.last_output])
+                self._publish_batch([self.faults.apply(self.sim.last_output)])
             return
         timeout = self.config["lockstep_timeout"]
         if self.counters["periods"] == 0:
@@ -255,7 +270,7 @@ class SimulatorNode(c.AphiNode):
                     missing += 1
                     w = self.last_speed
             self.last_speed = w
-            outs.append(self.sim.step(w))
+            outs.append(self.faults.apply(self.sim.step(w)))
         if missing:
             self.counters["held_steps"] += missing
             if self.mode == "realtime":
@@ -277,16 +292,19 @@ class SimulatorNode(c.AphiNode):
             batch.append((pub, data))
             pub.publish(data)
 
+        nan = self._nan_faults  # (the finiteness check only when a fault can make a sample NaN)
         for out in outs:
             if out.imu is not None:
-                send(self.pub_imu, cv.imu_to_cdr(cv.sec_to_ns(out.imu.t), out.imu.specific_force_body,
-                                                 out.imu.angular_rate_body, cv.FRAME_BODY, *self._imu_std))
+                t, f, w = cv.sec_to_ns(out.imu.t), out.imu.specific_force_body, out.imu.angular_rate_body
+                send(self.pub_imu, _nonfinite_imu_cdr(t, f, w, *self._imu_std) if nan and not _finite(f, w)
+                     else cv.imu_to_cdr(t, f, w, cv.FRAME_BODY, *self._imu_std))
             if out.mocap is not None:
                 send(self.pub_mocap, cv.pose_to_cdr(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
                                                     out.mocap.q_world_body, cv.FRAME_WORLD))
             if out.ft is not None:
-                send(self.pub_ft, cv.wrench_to_cdr(cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee,
-                                                   cv.FRAME_EE))
+                t, f, tq = cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee
+                send(self.pub_ft, _nonfinite_wrench_cdr(t, f, tq) if nan and not _finite(f, tq)
+                     else cv.wrench_to_cdr(t, f, tq, cv.FRAME_EE))
         tr = outs[-1].truth
         if self.pub_truth.get_subscription_count():
             self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body,
@@ -315,9 +333,41 @@ class SimulatorNode(c.AphiNode):
         level = "OK" if k["lockstep_timeouts"] == 0 and k["deadline_misses"] == 0 else "WARN"
         values = dict(k, t=self.t_ns * 1e-9, real_time_factor=self.real_time_factor(),
                       thrust_violations=self.sim.thrust_violations, contact_steps=self.sim.contact_steps,
-                      body_collision_steps=self.sim.body_collision_steps)
+                      body_collision_steps=self.sim.body_collision_steps,
+                      **{f"injected_{name}": n for name, n in self.faults.injected.items()})
         self.pub_diag.publish(cv.diagnostics_to_msg(self.t_ns, [(f"{self.NAME}: {self.mode}", level,
                                                                  f"t = {self.t_ns * 1e-9:.3f} s", values)]))
+
+
+def _finite(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.isfinite(a).all() and np.isfinite(b).all())
+
+
+def _nonfinite_imu_cdr(t_ns: int, specific_force_body, angular_rate_body, accel_std: float, gyro_std: float) -> bytes:
+    """A fault-injected IMU sample with non-finite values, serialized (imu_to_cdr refuses those):
+    the message of imu_to_msg with the sample's specific force (F_B, m/s^2) and angular rate
+    (F_B, rad/s) written in afterwards."""
+    from geometry_msgs.msg import Vector3
+    from rclpy.serialization import serialize_message
+
+    msg = cv.imu_to_msg(t_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), cv.FRAME_BODY, accel_std, gyro_std)
+    msg.linear_acceleration = Vector3(x=float(specific_force_body[0]), y=float(specific_force_body[1]),
+                                      z=float(specific_force_body[2]))
+    msg.angular_velocity = Vector3(x=float(angular_rate_body[0]), y=float(angular_rate_body[1]),
+                                   z=float(angular_rate_body[2]))
+    return serialize_message(msg)
+
+
+def _nonfinite_wrench_cdr(t_ns: int, force_ee, torque_ee) -> bytes:
+    """A fault-injected F/T sample with non-finite values (N, N m in F_E), serialized (wrench_to_cdr
+    refuses those)."""
+    from geometry_msgs.msg import Vector3
+    from rclpy.serialization import serialize_message
+
+    msg = cv.wrench_to_msg(t_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), cv.FRAME_EE)
+    msg.wrench.force = Vector3(x=float(force_ee[0]), y=float(force_ee[1]), z=float(force_ee[2]))
+    msg.wrench.torque = Vector3(x=float(torque_ee[0]), y=float(torque_ee[1]), z=float(torque_ee[2]))
+    return serialize_message(msg)
 
 
 def main(args=None):

@@ -34,7 +34,7 @@ topics:
     rate: 1000
     qos: {reliability: reliable, depth: 100}
     publisher: [simulator]
-    subscribers: [pom]
+    subscribers: [pom, rotorcraft]
     lockstep: true
     units: {linear_acceleration: "m/s^2, specific force in F_B (+g on z in level hover)", angular_velocity: "rad/s in F_B", orientation: "unused (orientation_covariance[0] = -1)"}
   /aphi/sim/mocap/pose:
@@ -151,6 +151,6 @@ topics:
     rate: 10
     qos: {reliability: reliable, depth: 10}
     publisher: [simulator, rotorcraft, pom, ft_bridge, maneuver, nmpc]
-    subscribers: []
+    subscribers: [nmpc]
     lockstep: false
-    units: {status: "one per node, name '<node>: <what>'; values as text (ms, counts, N)"}
+    units: {status: "one per node, name '<node>: <what>'; values as text (ms, counts, N); nmpc reads 'pom: estimate' (validity) and 'rotorcraft: rotor failure'"}

@@ -273,5 +273,94 @@ def test_closed_loop_qp_fail_and_node_kill_rows():
     assert row["detected"] and row["detector"] == "nmpc.qp_failures"
     assert row["nmpc"]["qp_failures"] == 5 and row["nonfinite_commands"] == 0
     assert row["outcome"] == "contact_kept" and row["collision"] is False  # free flight, task unaffected
-    kill = run_fault(sc, "node_kill@1", seed=0)
+    assert row["mode"] == "inprocess"
+    kill = run_fault(sc, "node_kill@1", seed=0)  # the in-process loop has no processes: aphi faults uses the graph
     assert kill["detected"] is False and kill["applicable"] is False and kill["outcome"] is None
+
+
+# --------------------------------------------------------------------------- graph rows
+
+
+def _diag(t_s, **values):
+    return (int(round(t_s * 1e9)), {k: str(v) for k, v in values.items()})
+
+
+def test_graph_detections_from_recorded_diagnostics():
+    from aphi_control.experiments.faults import _nmpc_safe_entry, graph_detections
+
+    history = {
+        "nmpc: hybrid": [_diag(21.9, level="OK", qp_failures=0, reference_down_events=0, stale_references=0,
+                               safe_mode_entries=0, t_safe_entry_s="none", mode="nominal"),
+                         _diag(22.004, level="WARN", qp_failures=0, reference_down_events=1, stale_references=0,
+                               safe_mode_entries=0, t_safe_entry_s="none", mode="nominal"),
+                         _diag(22.052, level="ERROR", qp_failures=0, reference_down_events=1, stale_references=1,
+                               safe_mode_entries=1, t_safe_entry_s=22.052, mode="safe_retract")],
+        # a counter that grew before T is no detection; validity lost after T is
+        "pom: estimate": [_diag(21.0, level="OK", mocap_rejected_gate=3, mocap_age_s=0.004),
+                          _diag(22.5, level="WARN", mocap_rejected_gate=3, mocap_age_s=0.21)],
+        "rotorcraft: rotor failure": [_diag(23.0, level="ERROR", failed_rotor=0, t_detect_s=22.991)],
+    }
+    found = graph_detections(history, 22.0)
+    assert found == {"nmpc.reference_down": pytest.approx(22.004), "supervisor.stale_references": pytest.approx(22.052),
+                     "supervisor.safe_mode_entries": pytest.approx(22.052), "estimator.invalid": pytest.approx(22.5),
+                     "estimator.mocap_age": pytest.approx(22.5), "rotor_failure_detector": pytest.approx(22.991)}
+    t_safe, last = _nmpc_safe_entry(history, 22.0)
+    assert t_safe == pytest.approx(22.052) and last["mode"] == "safe_retract"
+    assert graph_detections(history, 30.0) == {}
+
+
+def test_summary_markdown_shows_graph_rows_and_failed_runs():
+    from aphi_control.experiments.faults import graph_fault_row, summary_markdown
+
+    failed = graph_fault_row(parse_fault("node_kill@22"), {"status": "failed", "message": "node 'pom' exited"},
+                             None, 0.004)
+    assert failed["mode"] == "graph" and failed["outcome"] is None and "node 'pom' exited" in failed["error"]
+    assert {"fault", "detected", "time_to_detect_s", "outcome", "nonfinite_commands", "collision"} <= set(failed)
+    md = summary_markdown([failed], "hybrid_slide_low", 0, None)
+    assert "| `node_kill@22` | graph | no |" in md and "node 'pom' exited" in md
+
+
+KILL_SCENARIO = """/**:
+  ros__parameters:
+    scenario:
+      name: kill_hover
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 1.5
+      seed: 0
+      waypoints:
+        times: [0.0, 1.5]
+        positions: [0.0, 2.3, 1.5,  0.0, 2.3, 1.5]
+        yaws_deg: [0.0, 0.0]
+      force_steps:
+        times: [0.0]
+        forces: [0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push]
+        times: [0.0, 1.4]
+    world:
+      start_position: [0.0, 2.3, 1.5]
+"""
+
+
+def test_campaign_runs_node_kill_through_the_graph(tmp_path):
+    """``aphi faults --only node_kill@0.5`` on a 1.5 s hover: a real multi-process graph run, the
+    maneuver node killed at 0.5 s, the row classified from the recording (mode graph)."""
+    pytest.importorskip("rclpy")
+    from aphi_control.experiments.faults import main
+
+    scenario = tmp_path / "kill_hover.yaml"
+    scenario.write_text(KILL_SCENARIO)
+    out = tmp_path / "faults"
+    assert main(["--out", str(out), "--scenario", str(scenario), "--only", "node_kill@0.5", "--no-baseline"]) == 0
+    rows = json.loads((out / "summary.json").read_text())
+    assert len(rows) == 1
+    row = rows[0]
+    assert {"fault", "detected", "time_to_detect_s", "outcome", "nonfinite_commands", "collision"} <= set(row)
+    assert row["mode"] == "graph" and row["fault"] == "node_kill@0.5" and row["killed_node"] == "maneuver"
+    assert row["detected"] is True and row["detector"] == "nmpc.reference_down", row
+    assert row["final_mode"] == "safe_retract" and row["safe_reason"] == "stale_reference"
+    assert row["nonfinite_commands"] == 0 and row["collision"] is False
+    assert (out / "graph" / "node_kill" / "run.mcap").is_file()
+    assert "| `node_kill@0.5` | graph | yes |" in (out / "summary.md").read_text()

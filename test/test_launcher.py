@@ -328,3 +328,113 @@ def _tails(log_dir: str, n: int = 15) -> str:
     for p in sorted(Path(log_dir).glob("*.log")):
         parts.append("\n".join(p.read_text().splitlines()[-n:]))
     return "\n".join(parts)
+
+
+# --------------------------------------------------------------------------- (d) faults
+
+
+def test_faults_go_to_the_node_that_injects_them():
+    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, fault_parameters, graph_specs
+
+    plan = fault_parameters(["mocap_dropout@22:0.5", "ft_nan@22", "rotor_loss@22", "qp_fail@22:0.02",
+                             "command_stall@22", "node_kill@22"])
+    assert plan.node_params == {
+        "simulator": {"sim.faults": ["mocap_dropout@22:0.5", "ft_nan@22"]},
+        "rotorcraft": {"rotorcraft.faults": ["rotor_loss@22"], "rotorcraft.command_timeout": 0.1},
+        "nmpc": {"nmpc_node.faults": ["qp_fail@22:0.02", "command_stall@22:0.6"]}}
+    assert plan.kills == ((DEFAULT_KILL_NODE, 22.0, "node_kill@22"),) and DEFAULT_KILL_NODE == "maneuver"
+    # a -p override of the stall's command timeout wins
+    own = fault_parameters(["command_stall@1"], extra_params={"rotorcraft.command_timeout": 0.5})
+    assert "rotorcraft.command_timeout" not in own.node_params.get("rotorcraft", {})
+    specs = {s.name: s.cmd for s in graph_specs([], mode="lockstep", seed=0, nodes=list(NODES), extra_params=None,
+                                                mcap_path=None, node_extra=plan.node_params)}
+    assert "sim.faults:=['mocap_dropout@22:0.5', 'ft_nan@22']" in specs["simulator"]
+    assert "nmpc_node.faults:=['qp_fail@22:0.02', 'command_stall@22:0.6']" in specs["nmpc"]
+    assert not any("faults" in a for a in specs["pom"]) and not any("sim.faults" in a for a in specs["nmpc"])
+
+
+def test_fault_routing_rejects_what_cannot_run(tmp_path):
+    from aphi_control.core.errors import ConfigError
+    from aphi_control.tools.launcher import fault_parameters, run_graph
+
+    with pytest.raises(LaunchError, match="cannot be killed"):
+        fault_parameters(["node_kill@1"], kill_node="simulator")
+    with pytest.raises(ConfigError, match="--fault"):
+        fault_parameters(["gps_loss@1"])
+    with pytest.raises(LaunchError, match="'pom'"):
+        run_graph(SCENARIO, tmp_path / "run", nodes=["simulator", "nmpc"], faults=["node_kill@1"], kill_node="pom")
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+
+
+def test_a_planned_kill_is_reported_and_the_run_goes_on(dummy_prefix, tmp_path):
+    out = tmp_path / "run"
+    proc = _launch(dummy_prefix, out, "--duration", "0.6", "--fault", "node_kill@0.2")
+    stdout, stderr = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 0, stderr
+    killed = [ln for ln in stderr.splitlines() if ln.startswith("aphi: fault node_kill@0.2: killed node 'maneuver'")]
+    assert killed and "(planned: the run goes on)" in killed[0]
+    assert "aphi: scenario completed at t = " in stderr and "node 'maneuver' killed at t = " in stderr
+    assert "[maneuver] maneuver stopping" not in stdout            # SIGKILL: no clean exit
+    assert "[nmpc] nmpc stopping" in stdout and "while stopping" not in stderr
+    info = json.loads((out / "launch.json").read_text())
+    assert info["status"] == "completed" and info["failed_node"] is None
+    assert set(info["killed"]) == {"maneuver"} and 0.2 <= info["killed"]["maneuver"] < 0.6
+    assert info["exit_codes"]["maneuver"] == -signal.SIGKILL
+    assert info["kills"] == [{"node": "maneuver", "t_s": 0.2, "spec": "node_kill@0.2"}]
+
+
+KILL_SCENARIO = """/**:
+  ros__parameters:
+    scenario:
+      name: {name}
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 2.0
+      seed: 0
+      waypoints:
+        times: [0.0, 2.0]
+        positions: [0.0, 2.3, 1.5,  0.0, 2.3, 1.5]
+        yaws_deg: [0.0, 0.0]
+      force_steps:
+        times: [0.0]
+        forces: [0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push]
+        times: [0.0, 1.9]
+    world:
+      start_position: [0.0, 2.3, 1.5]
+"""
+
+
+def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path):
+    """``aphi launch --fault node_kill@0.8``: 2 s of hover 20 cm from the wall; the launcher kills the
+    maneuver node at 0.8 s, says so, and the run goes on to its end; the nmpc node stops waiting for
+    the reference, finds it stale and retracts (read back from the recording)."""
+    _require_real_nodes()
+    from aphi_control.core.params import load_robot
+    from aphi_control.experiments.faults import graph_fault_row
+    from aphi_control.experiments.graph_log import read_mcap
+    from aphi_control.faults import parse_fault
+
+    scenario = tmp_path / "kill_hover.yaml"
+    scenario.write_text(KILL_SCENARIO.format(name="kill_hover"))
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "aphi_control.cli", "launch", str(scenario), "--out", str(out),
+         "--domain-id", str(_domain()), "--fault", "node_kill@0.8", "--stall-timeout", str(WAIT_S)],
+        capture_output=True, text=True, timeout=10 * WAIT_S)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert any(ln.startswith("aphi: fault node_kill@0.8: killed node 'maneuver' at t = ")
+               for ln in proc.stderr.splitlines()), proc.stderr[-3000:]
+    info = json.loads((out / "launch.json").read_text())
+    assert info["status"] == "completed" and set(info["killed"]) == {"maneuver"}
+    assert info["sim_time_s"] >= 2.0 - 0.1
+    rec = read_mcap(out / "run.mcap", load_robot(), 0.004)
+    nmpc = rec.history["nmpc: hybrid"]
+    last = nmpc[-1][1]
+    assert last["mode"] == "safe_retract" and last["safe_reason"] == "stale_reference", last
+    assert last["inputs_down"] == "reference" and last["level"] == "ERROR"
+    row = graph_fault_row(parse_fault("node_kill@0.8"), info | {"mcap": str(out / "run.mcap")}, rec, 0.004)
+    assert row["detected"] and row["killed_node"] == "maneuver" and row["final_mode"] == "safe_retract"
+    assert 0.0 <= row["safe_retract_at_s"] < 0.2 and row["nonfinite_commands"] == 0 and row["collision"] is False

@@ -203,16 +203,19 @@ def test_nan_first_command_falls_back_to_the_initial_command():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.tuples(st.booleans(), st.booleans(), st.integers(0, 8)), min_size=1, max_size=60))
+@given(st.lists(st.tuples(st.booleans(), st.booleans(), st.integers(0, 8), st.integers(0, 16), st.integers(0, 8)),
+                min_size=1, max_size=60))
 def test_random_faults_never_give_a_nonfinite_command(events):
-    """Any mix of NaN commands, invalid and stale estimates: every output command is finite."""
+    """Any mix of NaN commands, invalid and stale estimates, stale references and forces: every
+    output command is finite."""
     sup, ctl = supervisor()
     t_est = 0.0
-    for k, (nan_cmd, valid, lag) in enumerate(events):
+    for k, (nan_cmd, valid, lag, ref_lag, force_lag) in enumerate(events):
         now = k * T_S
         t_est = max(t_est, now - lag * T_S)
         ctl.nan_next = int(nan_cmd)
-        res = sup.step(make_input(t_est, valid=valid), ref_at(now), now=now)
+        res = sup.step(make_input(t_est, valid=valid), ref_at(now - ref_lag * T_S), now=now,
+                       force_t=now - force_lag * T_S)
         assert res.rotor_speed_cmd_hz.shape == (6,)
         assert np.all(np.isfinite(res.rotor_speed_cmd_hz))
 
@@ -243,12 +246,77 @@ def test_rotor_failure_notification_goes_straight_to_safe_retract():
     assert sup.mode == MODE_NOMINAL and sup.counters.safe_mode_entries == 0
 
 
+def test_stale_reference_retracts_at_once_on_the_live_estimate():
+    sup, ctl = supervisor(max_reference_age_s=0.05)
+    run_good(sup, 0, 10)
+    ref_frozen = ref_at(9 * T_S)  # the reference source died after t = 36 ms
+    modes = []
+    for k in range(10, 30):
+        t = k * T_S
+        sup.step(make_input(t), ref_frozen, now=t)
+        modes.append(sup.mode)
+    # ages 4..48 ms are fine (the last horizon is flown), 52 ms (k = 22) is stale: retract, no hold
+    assert modes[:12] == [MODE_NOMINAL] * 12 and modes[12:] == [MODE_SAFE_RETRACT] * 8
+    assert sup.t_safe_entry == pytest.approx(22 * T_S) and sup.safe_reason == "stale_reference"
+    assert sup.counters.stale_references == 8 and sup.counters.held_commands == 0
+    assert sup.bad_since is None  # the estimate never went bad
+    _, ref = ctl.calls[-1]
+    assert np.all(ref.f_contact_surface == 0.0) and ref.p_world_ee[-1, 1] < ref.p_world_ee[0, 1]
+    assert ref is not ref_frozen
+
+
+def test_stale_force_retracts_with_the_force_taken_as_zero():
+    sup, ctl = supervisor(max_force_age_s=0.02)
+    for k in range(10):  # the force may lag the estimate by up to 20 ms
+        t = k * T_S
+        sup.step(make_input(t), ref_at(t), now=t, force_t=max(0.0, t - 0.02))
+    assert sup.mode == MODE_NOMINAL and sup.counters.stale_forces == 0
+    assert np.all(ctl.calls[-1][0].f_contact_surface == [0.0, -4.0, 0.0])
+    t = 10 * T_S
+    sup.step(make_input(t), ref_at(t), now=t, force_t=t - 0.024)
+    assert sup.mode == MODE_SAFE_RETRACT and sup.safe_reason == "stale_force"
+    inp, ref = ctl.calls[-1]
+    assert np.all(inp.f_contact_surface == 0.0) and np.all(ref.f_contact_surface == 0.0)
+    sup2, _ = supervisor()
+    sup2.step(make_input(0.0), ref_at(0.0), now=0.0, force_t=-math.inf)  # never measured
+    assert sup2.mode == MODE_SAFE_RETRACT and sup2.counters.stale_forces == 1
+
+
+def test_a_dead_estimator_holds_first_even_when_its_downstream_goes_stale():
+    """pom dead: the estimate and everything derived from it (the F/T bridge's force) stop together;
+    the estimate's hold comes first and the entry reason is the estimate."""
+    sup, ctl = supervisor()
+    run_good(sup, 0, 10)
+    t_est = 9 * T_S
+    for k in range(10, 45):
+        t = k * T_S
+        sup.step(make_input(t_est), ref_at(t), now=t, force_t=t_est)
+    assert sup.safe_reason == "stale_estimate"
+    assert sup.bad_since == pytest.approx(15 * T_S)
+    assert sup.t_safe_entry == pytest.approx(15 * T_S + 0.1)
+    assert sup.counters.stale_forces > 0
+
+
+def test_safe_reason_names_the_cause():
+    sup, _ = supervisor()
+    run_good(sup, 0, 2)
+    assert sup.safe_reason is None
+    for k in range(2, 40):
+        t = k * T_S
+        sup.step(make_input(t, valid=False), ref_at(t), now=t)
+    assert sup.safe_reason == "invalid_estimate"
+    sup.reset()
+    assert sup.safe_reason is None and sup.bad_since is None
+    sup.notify_rotor_failure(0.1, 4)
+    assert sup.safe_reason == "rotor_failure"
+
+
 def test_counters_dict_merges_controller_and_supervisor():
     sup, _ = supervisor()
     run_good(sup, 0, 2)
     d = sup.counters.as_dict()
     for k in ("steps", "qp_failures", "stale_estimates", "invalid_estimates", "safe_mode_entries",
-              "nonfinite_commands_blocked"):
+              "nonfinite_commands_blocked", "stale_references", "stale_forces"):
         assert k in d
     assert all(isinstance(v, int) for v in d.values())
 
@@ -258,6 +326,7 @@ def test_counters_dict_merges_controller_and_supervisor():
     {"retract_distance_m": math.inf}, {"retract_distance_m": 50.0}, {"retract_time_s": "2"},
     {"surface_normal_world": (0.0, 0.0, 0.0)}, {"surface_normal_world": (0.0, 1.0)},
     {"surface_normal_world": (0.0, math.nan, 1.0)}, {"control_period_s": True},
+    {"max_reference_age_s": 0.0}, {"max_force_age_s": -0.02}, {"max_force_age_s": math.inf},
 ])
 def test_params_are_validated(kw):
     with pytest.raises(ConfigError):

@@ -14,8 +14,17 @@ Pure numpy, no rclpy: the same objects run in-process (``aphi faults``) and insi
   (zero-order hold, u = 0, the wrapped controller is not called).  A good estimate within
   ``hold_time_s`` returns to ``nominal``.
 - mode ``safe_retract`` (latched until :meth:`SafetySupervisor.reset`, like a flight stack's
-  failsafe): entered when the estimate stayed bad for ``hold_time_s``, or at once on
-  :meth:`SafetySupervisor.notify_rotor_failure`.  The reference is replaced by a retract-and-hover
+  failsafe): entered when the estimate stayed bad for ``hold_time_s``; at once on
+  :meth:`SafetySupervisor.notify_rotor_failure`; with a good estimate, at once on a *stale
+  reference* (``now - ref.t0 > max_reference_age_s``: the task's reference source is dead, the
+  last horizon no longer describes the task) or a *stale force* (``now - force_t >
+  max_force_age_s`` when :meth:`SafetySupervisor.step` is given the force's time ``force_t``: the
+  F/T source is dead, contact control is blind).  (With a bad estimate the estimate's hold comes
+  first: when the estimator stalls, everything downstream of it goes stale with it, and an
+  estimate back within ``hold_time_s`` must not find the mode latched.)  A stale force is
+  replaced by 0 (out of contact: the retract leaves the wall, and a frozen push force would keep
+  a contact-mode controller pushing).  ``safe_reason`` names the cause
+  (:data:`SAFE_REASONS`).  The reference is replaced by a retract-and-hover
   horizon: from the last good end-effector position, a rest-to-rest quintic over
   ``retract_time_s`` to ``retract_distance_m`` along -y_S (away from the wall), then hover there;
   force reference 0, yaw held.  The controller is fed the current estimate when it is fresh and
@@ -58,6 +67,18 @@ STATUS_HOLD_INVALID = "hold_invalid_estimate"
 STATUS_HOLD_NONFINITE = "hold_nonfinite_estimate"
 STATUS_COMMAND_BLOCKED = "nonfinite_command_blocked"
 
+REASON_STALE_ESTIMATE = "stale_estimate"
+REASON_INVALID_ESTIMATE = "invalid_estimate"
+REASON_NONFINITE_ESTIMATE = "nonfinite_estimate"
+REASON_STALE_REFERENCE = "stale_reference"
+REASON_STALE_FORCE = "stale_force"
+REASON_ROTOR_FAILURE = "rotor_failure"
+SAFE_REASONS = (REASON_STALE_ESTIMATE, REASON_INVALID_ESTIMATE, REASON_NONFINITE_ESTIMATE, REASON_STALE_REFERENCE,
+                REASON_STALE_FORCE, REASON_ROTOR_FAILURE)
+"""Why ``safe_retract`` was entered (``SafetySupervisor.safe_reason``)."""
+_HOLD_REASON = {STATUS_HOLD_STALE: REASON_STALE_ESTIMATE, STATUS_HOLD_INVALID: REASON_INVALID_ESTIMATE,
+                STATUS_HOLD_NONFINITE: REASON_NONFINITE_ESTIMATE}
+
 _TIME_TOL = 1e-9
 
 
@@ -81,6 +102,12 @@ class SafetyParams:
     """An estimate older than this (``now - inp.t``) is stale (s); issue 6: 20 ms."""
     hold_time_s: float = 0.1
     """How long the last command is held on bad estimates before the safe retract (s)."""
+    max_reference_age_s: float = 0.05
+    """A reference horizon whose start ``ref.t0`` is older than this is stale: safe retract at once (s).
+    12 control periods: one lost or late horizon is tolerated, a dead reference source is not."""
+    max_force_age_s: float = 0.02
+    """A contact force older than this (``now - force_t``) is stale: safe retract at once, force
+    treated as 0 (s)."""
     retract_distance_m: float = 0.3
     """Distance of the retract along -y_S from the last good end-effector position (m)."""
     retract_time_s: float = 2.0
@@ -94,8 +121,8 @@ class SafetyParams:
 
     def __post_init__(self) -> None:
         s = self.source
-        for key in ("max_estimate_age_s", "hold_time_s", "retract_distance_m", "retract_time_s",
-                    "control_period_s"):
+        for key in ("max_estimate_age_s", "hold_time_s", "max_reference_age_s", "max_force_age_s",
+                    "retract_distance_m", "retract_time_s", "control_period_s"):
             v = getattr(self, key)
             _check(s, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
         _check(s, "retract_distance_m", self.retract_distance_m, self.retract_distance_m <= 5.0,
@@ -120,6 +147,10 @@ class SafetyCounters:
     """Steps with an estimate older than ``max_estimate_age_s``."""
     invalid_estimates: int = 0
     """Steps with an estimate flagged invalid or non-finite."""
+    stale_references: int = 0
+    """Steps with a reference horizon older than ``max_reference_age_s``."""
+    stale_forces: int = 0
+    """Steps with a contact force older than ``max_force_age_s``."""
     held_commands: int = 0
     """Steps that repeated the last command instead of calling the controller."""
     safe_mode_entries: int = 0
@@ -214,6 +245,12 @@ class SafetySupervisor:
         return inner_ref if inner_ref is not None else self._used_ref
 
     @property
+    def bad_since(self) -> float | None:
+        """Start (s) of the current run of bad estimates (kept once ``safe_retract`` is latched);
+        None while the estimate is good."""
+        return self._t_bad
+
+    @property
     def retract_horizon_source(self) -> WaypointTrajectory | None:
         """The retract trajectory of the current safe mode (None outside it)."""
         return self._retract
@@ -230,18 +267,42 @@ class SafetySupervisor:
         self.safety_counters.rotor_failures += 1
         self.failed_rotor = rotor
         if self.mode != MODE_SAFE_RETRACT:
-            self._enter_safe(float(t), None)
+            self._enter_safe(float(t), None, REASON_ROTOR_FAILURE)
 
     # ------------------------------------------------------------------ the step
 
-    def step(self, inp: ControllerInput, ref: ReferenceHorizon, now: float | None = None):
-        """One supervised control step; returns the (possibly replaced) StepResult."""
+    def step(self, inp: ControllerInput, ref: ReferenceHorizon, now: float | None = None,
+             force_t: float | None = None):
+        """One supervised control step; returns the (possibly replaced) StepResult.
+
+        Parameters
+        ----------
+        inp : ControllerInput
+            The estimate (stamped ``inp.t``, s) and the measured contact force (F_S, N).
+        ref : ReferenceHorizon
+            The task's reference horizon, starting at ``ref.t0`` (s).
+        now : float, optional
+            The time the step is computed for (s); see the module doc for the default.
+        force_t : float, optional
+            The time of ``inp.f_contact_surface`` (s) if it can differ from the estimate's (the
+            graph joins two streams); None: the force is as fresh as the estimate.
+        """
         now = self._now(inp, now)
         age = now - float(inp.t)
         fresh = math.isfinite(age) and age <= self.params.max_estimate_age_s + _TIME_TOL
+        c = self.safety_counters
+        ref_age = now - float(ref.t0)
+        ref_stale = not (math.isfinite(ref_age) and ref_age <= self.params.max_reference_age_s + _TIME_TOL)
+        force_age = 0.0 if force_t is None else now - float(force_t)
+        force_stale = not (math.isfinite(force_age) and force_age <= self.params.max_force_age_s + _TIME_TOL)
+        self.last_reference_age_s, self.last_force_age_s = ref_age, force_age
+        if ref_stale:
+            c.stale_references += 1
+        if force_stale:
+            c.stale_forces += 1
+            inp = dataclasses.replace(inp, f_contact_surface=np.zeros(3))  # out of contact (module doc)
         finite = inp.is_finite()
         valid = bool(inp.valid) and finite
-        c = self.safety_counters
         if not fresh:
             c.stale_estimates += 1
         if not valid:
@@ -251,6 +312,8 @@ class SafetySupervisor:
         if good:
             self._last_good = inp
         status = STATUS_HOLD_STALE if not fresh else (STATUS_HOLD_INVALID if finite else STATUS_HOLD_NONFINITE)
+        if self.mode != MODE_SAFE_RETRACT and good and (ref_stale or force_stale):
+            self._enter_safe(now, inp, REASON_STALE_REFERENCE if ref_stale else REASON_STALE_FORCE)
 
         if self.mode == MODE_SAFE_RETRACT:
             if fresh and finite:
@@ -265,7 +328,7 @@ class SafetySupervisor:
             self._t_bad = now
             self.t_first_bad = now if self.t_first_bad is None else self.t_first_bad
         if now - self._t_bad >= self.params.hold_time_s - _TIME_TOL:
-            self._enter_safe(now, inp)
+            self._enter_safe(now, inp, _HOLD_REASON[status])
             if fresh and finite:
                 return self._run(inp, self._retract_horizon(now, ref))
             return self._hold(inp, status)
@@ -290,7 +353,11 @@ class SafetySupervisor:
         self.t_safe_entry: float | None = None
         self.t_first_bad: float | None = None
         self.failed_rotor: int | None = None
+        self.safe_reason: str | None = None
+        """Why ``safe_retract`` was entered, one of :data:`SAFE_REASONS` (None outside it)."""
         self.last_estimate_age_s = 0.0
+        self.last_reference_age_s = 0.0
+        self.last_force_age_s = 0.0
 
     def _initial_speed(self, initial_command_hz) -> np.ndarray:
         if initial_command_hz is not None:
@@ -317,10 +384,11 @@ class SafetySupervisor:
         self._now_prev = now
         return now
 
-    def _enter_safe(self, now: float, inp: ControllerInput | None) -> None:
+    def _enter_safe(self, now: float, inp: ControllerInput | None, reason: str) -> None:
         self.mode = MODE_SAFE_RETRACT
         self.safety_counters.safe_mode_entries += 1
         self.t_safe_entry = now
+        self.safe_reason = reason
         src = self._last_good if self._last_good is not None else inp
         if src is not None and np.isfinite(src.p_world_ee).all():
             p0 = np.array(src.p_world_ee, dtype=float)

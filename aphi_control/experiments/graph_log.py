@@ -55,7 +55,10 @@ unreported steps beside them.
 
 The log ends with the last t_k that has ground-truth odometry (the run's length), at most
 ``duration_s / T_s`` steps when given.  :func:`read_mcap` also returns the last diagnostics of
-every node and per-topic message counts (lockstep timeouts, held commands, ...).
+every node, every diagnostic in stamp order (``history``: what the fault campaign reads its
+detectors from), per-topic message counts (lockstep timeouts, held commands, ...) and the number
+of recorded rotor commands with a non-finite speed (``nonfinite_commands``; such a command is
+never published, so this must be 0; it is left out of the log as missing).
 """
 from __future__ import annotations
 
@@ -88,6 +91,8 @@ STEP_KEYS = ("steps_t_ns", "steps_t_solve_ms", "steps_t_lin_ms", "steps_t_qp_ms"
              "steps_qp_iterations", "steps_status")
 """The nmpc node's per-step diagnostic keys (aphi_control.nodes.nmpc_node.STEP_KEYS)."""
 UNREPORTED = "unreported"
+HOLD_PREFIX = "hold_"
+"""Status prefix of the safety supervisor's held steps (aphi_control.core.safety STATUS_HOLD_*)."""
 UNKNOWN_PHASE = "unknown"
 
 
@@ -106,6 +111,10 @@ class GraphRecording:
     """{topic: messages read}."""
     missing: dict = field(default_factory=dict)
     """{field: number of control steps without data}."""
+    history: dict = field(default_factory=dict)
+    """{status name: [(stamp ns, {key: value, 'level': ..., 'message': ...}), ...]} in stamp order."""
+    nonfinite_commands: int = 0
+    """Recorded /aphi/rotorcraft/command messages with a non-finite speed."""
 
 
 def _msg_class(schema_name: str):
@@ -265,6 +274,7 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
     per: dict[str, dict[int, object]] = {t: {} for t in TOPICS if t != DIAGNOSTICS}
     counts = {t: 0 for t in TOPICS}
     diag_last: dict[str, dict] = {}
+    history: dict[str, list[tuple[int, dict]]] = {}
     phases: list[tuple[int, str]] = []
     collisions: list[tuple[int, int]] = []
     rtf: tuple[int, float] | None = None
@@ -291,6 +301,7 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
         t_ns = cv.stamp_to_ns(msg.header.stamp)
         for name, (_level, message, values) in cv.diagnostics_from_msg(msg).items():
             diag_last[name] = dict(values, level=_level, message=message, stamp_ns=t_ns)
+            history.setdefault(name, []).append((t_ns, diag_last[name]))
             if name == "maneuver: phase":
                 phases.append((t_ns, values.get("phase", message)))
             elif name.startswith("simulator: "):
@@ -309,6 +320,9 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
                                               float(row[5]), row[6])
 
     phases.sort(key=lambda x: x[0])  # read in file order, not log-time order
+    for series in history.values():
+        series.sort(key=lambda x: x[0])
+    nonfinite_commands = 0
     collisions.sort(key=lambda x: x[0])
     truth = per[TRUTH_ODOM]
     if not truth:
@@ -379,6 +393,9 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
         log.gamma_prev[k] = gamma_prev
         log.u_lo[k], log.u_hi[k] = thrust_rate_bounds(robot, gamma_prev)
         m = _get(per[ROTOR_CMD].get(t_ns))
+        if m is not None and not np.isfinite(np.asarray(m.velocity, dtype=float)).all():
+            nonfinite_commands += 1
+            m = None
         if m is not None:
             _, speed = cv.rotor_speeds_from_msg(m, n_rot)
             g = cf * speed * speed
@@ -430,7 +447,8 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
         log.counters = {k: int(last[k]) for k in ControllerCounters().as_dict() if k in last}
     if ref_topic == DESIRED:
         missing.pop("reference")
-    return GraphRecording(log=log, diagnostics=diag_last, counts=counts, missing=missing)
+    return GraphRecording(log=log, diagnostics=diag_last, counts=counts, missing=missing, history=history,
+                          nonfinite_commands=nonfinite_commands)
 
 
 def _get(lazy):
@@ -453,7 +471,8 @@ def graph_metrics(rec: GraphRecording, scenario, *, nmpc, robot, seed: int, laun
     """compute_metrics(mode="graph") of a recording, with the graph's own counts beside.
 
     solver_failures counts the reported non-ok statuses only (the steps after the nmpc node's
-    last diagnostics have no status; they are ``graph.unreported_steps``).  ``launch``: the
+    last diagnostics have no status; they are ``graph.unreported_steps``), and not the safety
+    supervisor's held steps (``hold_*``: the controller was not called; ``graph.supervisor_holds``).  ``launch``: the
     run_graph summary (its clock_wall_time_s replaces the log's wall time).
     """
     from aphi_control.experiments.metrics import compute_metrics
@@ -462,7 +481,9 @@ def graph_metrics(rec: GraphRecording, scenario, *, nmpc, robot, seed: int, laun
     if launch and launch.get("clock_wall_time_s"):
         log.wall_time_s = float(launch["clock_wall_time_s"])
     m = compute_metrics(log, scenario, nmpc=nmpc, robot=robot, mode="graph", feedback="estimated", seed=seed)
-    m["solver_failures"] = int(sum(1 for s in log.status if s not in ("ok", UNREPORTED)))
+    holds = int(sum(1 for s in log.status if s.startswith(HOLD_PREFIX)))
+    m["solver_failures"] = int(sum(1 for s in log.status if s not in ("ok", UNREPORTED)
+                                   and not s.startswith(HOLD_PREFIX)))
     sim = next((v for k, v in rec.diagnostics.items() if k.startswith("simulator: ")), {})
     rc = rec.diagnostics.get("rotorcraft: esc", {})
 
@@ -474,6 +495,7 @@ def graph_metrics(rec: GraphRecording, scenario, *, nmpc, robot, seed: int, laun
 
     m["graph"] = {
         "unreported_steps": int(sum(1 for s in log.status if s == UNREPORTED)),
+        "supervisor_holds": holds,
         "missing_steps": dict(rec.missing),
         "lockstep_timeouts": count(sim, "lockstep_timeouts"),
         "held_steps": count(sim, "held_steps"),

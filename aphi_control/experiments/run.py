@@ -9,6 +9,14 @@ DIR/run.mcap, DIR/launch.json, DIR/graph_run.json and DIR/log/; the metrics and 
 from the recording (:mod:`aphi_control.experiments.graph_log`), and the exit status is 1 with the
 launcher's message if a node died or the clock stalled.  A progress bar on stderr shows the
 simulated time and the real-time factor.
+
+``--fault NAME@T[:DURATION]`` (repeatable): in-process through the fault wrappers
+(:func:`aphi_control.experiments.faults.run_with_faults`); with ``--graph`` the launcher routes
+each fault to the node that injects it (sensor faults: ``sim.faults``, rotor_loss:
+``rotorcraft.faults``, qp_fail / command_stall: ``nmpc_node.faults``) and kills ``--kill-node``
+(default maneuver) for node_kill, a planned kill after which the run goes on to its end
+(aphi_control/tools/launcher.py).  The rows of ``aphi faults`` for the run's faults are then in
+``metrics.json`` (``faults``) and DIR/faults.json.
 """
 from __future__ import annotations
 
@@ -176,31 +184,34 @@ class GraphRunError(AphiError):
 
 def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = None, *, progress: bool = True,
                    figures: bool = True, mode: str = "lockstep", echo: bool = False,
-                   extra_params: dict | None = None, stall_timeout: float = 60.0) -> tuple[dict, dict]:
+                   extra_params: dict | None = None, stall_timeout: float = 60.0, faults=(),
+                   kill_node: str | None = None) -> tuple[dict, dict]:
     """Run ``scenario`` through the node graph; write DIR/metrics.json, DIR/figures/, DIR/series.npz.
 
     run_graph (DIR/run.mcap, DIR/launch.json, DIR/log/) -> graph_log.read_mcap -> compute_metrics
     (mode "graph") -> the in-process figures.  Returns (launch summary, metrics); raises
     :class:`GraphRunError` with the launcher's message (e.g. ``node 'pom' exited with code -9``)
     if the graph did not complete.  ``echo``: pass the nodes' log lines through (they are always
-    in DIR/log/NAME.log).  The progress line shows the simulated time from the recorder's file
-    growth is not available, so it follows the simulator's log; see :class:`_GraphProgress`.
+    in DIR/log/NAME.log).  ``faults`` / ``kill_node``: see the module doc; their rows are
+    ``metrics["faults"]`` and DIR/faults.json.  The progress line follows /clock; see
+    :class:`_GraphProgress`.
     """
     from aphi_control.core.nmpc_config import load_nmpc
     from aphi_control.core.params import load_robot
     from aphi_control.experiments.graph_log import GraphLogError, graph_metrics, read_mcap
-    from aphi_control.tools.launcher import run_graph
+    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, run_graph
 
     seed = scenario.seed if seed is None else int(seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("metrics.json", "series.npz"):
+    for stale in ("metrics.json", "series.npz", "faults.json"):
         (out / stale).unlink(missing_ok=True)
     bar = _GraphProgress(scenario, out, enabled=progress)
     summary = None
     try:
         summary = run_graph(scenario.source, out, seed, mode=mode, echo=echo, extra_params=extra_params,
-                            stall_timeout=stall_timeout, on_started=bar.start)
+                            stall_timeout=stall_timeout, on_started=bar.start, faults=faults,
+                            kill_node=kill_node or DEFAULT_KILL_NODE)
     finally:
         bar.stop(summary)
     write_json(summary, out / "graph_run.json")
@@ -218,6 +229,11 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
         raise GraphRunError(str(exc), summary) from exc
     metrics = graph_metrics(rec, scenario, nmpc=nmpc, robot=robot, seed=seed, launch=summary)
     metrics["mcap"] = summary["mcap"]
+    if faults:
+        from aphi_control.experiments.faults import graph_fault_rows
+
+        metrics["faults"] = graph_fault_rows(faults, summary, rec, nmpc.T_s)
+        write_json(metrics["faults"], out / "faults.json")
     write_outputs(metrics, rec.log, out, scenario, robot, nmpc, figures)
     return summary, metrics
 
@@ -342,7 +358,9 @@ def parse_args(argv):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--echo", action="store_true", help="graph mode: show the nodes' log lines (always in DIR/log/)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME@T[:DURATION]",
-                   help="inject a fault (repeatable; in-process, see aphi_control/faults.py)")
+                   help="inject a fault (repeatable; see aphi_control/faults.py); node_kill needs --graph")
+    p.add_argument("--kill-node", default=None, metavar="NAME",
+                   help="graph mode: the node node_kill kills (default maneuver; not the simulator)")
     return p.parse_args(argv)
 
 
@@ -356,9 +374,11 @@ def main(argv=None) -> int:
     out = Path(args.out) if args.out else Path("out") / scenario.name
     seed = scenario.seed if args.seed is None else args.seed
     t0 = time.perf_counter()
-    if args.fault and (args.graph or args.truth):
-        print("aphi run: --fault runs in-process on the simulated sensors (not with --graph or --truth)",
-              file=sys.stderr)
+    if args.fault and args.truth:
+        print("aphi run: --fault runs on the simulated sensors (not with --truth)", file=sys.stderr)
+        return 2
+    if args.kill_node is not None and not args.graph:
+        print("aphi run: --kill-node applies to --graph runs (node_kill kills a node process)", file=sys.stderr)
         return 2
     if args.graph:
         if args.truth:
@@ -370,8 +390,11 @@ def main(argv=None) -> int:
             print(f"aphi run: graph mode is not available ({exc}); run in-process with --inprocess", file=sys.stderr)
             return 3
         try:
+            from aphi_control.faults import parse_faults
+
+            parse_faults(args.fault)  # a bad spec is a usage error before anything starts
             summary, metrics = run_graph_mode(scenario, out, seed, progress=not args.no_progress,
-                                              echo=args.echo)
+                                              echo=args.echo, faults=args.fault, kill_node=args.kill_node)
         except GraphRunError as exc:
             print(f"aphi run: {exc}", file=sys.stderr)
             for line in failure_tail(exc.summary):
@@ -384,6 +407,10 @@ def main(argv=None) -> int:
         print(f"graph run: {summary.get('message')}; {g.get('lockstep_timeouts')} lockstep timeouts, "
               f"{g.get('held_commands')} held commands, {g.get('unreported_steps')} steps without solver "
               f"diagnostics; mcap: {summary.get('mcap')}")
+        for row in metrics.get("faults", []):
+            print(f"fault {row['fault']}: detected {row['detected']} after {row['time_to_detect_s']} s by "
+                  f"{row.get('detector')}, outcome {row['outcome']}, {row['nonfinite_commands']} non-finite "
+                  f"commands, collision {row['collision']}")
     elif args.fault:
         from aphi_control.experiments.faults import run_with_faults
 

@@ -2,6 +2,7 @@
 
     aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
                          [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
+                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME]
 
 Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
 the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
@@ -20,6 +21,29 @@ or when a node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SI
 timeouts, and stops the recorder last so that it flushes everything.  Exit status: 0 when the
 scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock stalled
 (``aphi: node 'pom' exited with code -9``), 2 for usage errors.
+
+Faults (``--fault NAME@T[:DURATION]``, repeatable, the grammar of aphi_control/faults.py) go to the
+node that injects them (:func:`fault_parameters`): the sensor faults (mocap_dropout, mocap_jump,
+imu_nan, ft_spike, ft_nan) to the simulator's ``sim.faults``, rotor_loss to ``rotorcraft.faults``,
+qp_fail and command_stall to ``nmpc_node.faults``; node_kill is the launcher's own.  For
+command_stall the rotorcraft's wall-clock ``rotorcraft.command_timeout`` becomes
+:data:`STALL_COMMAND_TIMEOUT_S` (unless ``-p`` sets it): in lockstep each stalled period waits that
+long for its command, and the 0.5 s input watchdog is 125 periods away (2 s each by default).
+
+``node_kill@T`` kills ``--kill-node`` (default :data:`DEFAULT_KILL_NODE`) with SIGKILL once /clock
+has reached T (the launcher's clock watch: within a period or two of T), and says so on stderr
+(``aphi: fault node_kill@22: killed node 'maneuver' at t = 22.004 s``).  A planned kill is not a
+failure: the run goes on to its end, so what the rest of the graph does can be measured; the
+summary (and DIR/launch.json) names the node and the kill time (``killed``), and the exit status
+is that of the rest of the run (0 when it completes).  Any other death is still a failure (exit
+1, naming the node).  The default victim is the maneuver node: it is the one node whose loss
+leaves every feedback path intact (estimate, contact force, actuation), so the stack can survive
+it by itself: the nmpc node stops waiting for the reference after ``nmpc_node.input_timeout``,
+finds it stale after ``nmpc_node.max_reference_age`` and flies the supervisor's retract on live
+feedback to a hover off the wall.  (Killing ft_bridge is survivable the same way, through the
+stale-force retract; killing pom leaves no estimate, the rotorcraft no actuation: nothing in the
+stack can fly on, so those measure detection only.)  The simulator cannot be killed: it is the
+clock, nothing after its death could be measured.
 """
 from __future__ import annotations
 
@@ -60,6 +84,26 @@ ERR_NODE_EXIT = "node '{name}' exited with code {code}"
 ERR_NO_CLOCK = "no /clock after {wait:g} s: is the simulator running?"
 ERR_STALLED = "/clock stalled at t = {t:.3f} s for {wait:g} s"
 ERR_UNKNOWN_NODE = "unknown node {name!r}: the graph has {nodes}"
+ERR_KILL_NODE = ("--kill-node {name!r}: expected one of {nodes} (the simulator is the clock and "
+                 "cannot be killed; the node must be in the graph)")
+MSG_KILLED = "fault {spec}: killed node '{name}' at t = {t:.3f} s (planned: the run goes on)"
+
+DEFAULT_KILL_NODE = "maneuver"
+#: Nodes node_kill may kill: all but the clock owner.
+KILLABLE = tuple(n for n in NODES if n != CLOCK_OWNER)
+SIM_FAULTS_PARAM = "sim.faults"
+ROTORCRAFT_FAULTS_PARAM = "rotorcraft.faults"
+NMPC_FAULTS_PARAM = "nmpc_node.faults"
+#: Which node's parameter takes each fault (node_kill: the launcher itself).
+FAULT_TARGETS = {
+    "mocap_dropout": (CLOCK_OWNER, SIM_FAULTS_PARAM), "mocap_jump": (CLOCK_OWNER, SIM_FAULTS_PARAM),
+    "imu_nan": (CLOCK_OWNER, SIM_FAULTS_PARAM), "ft_spike": (CLOCK_OWNER, SIM_FAULTS_PARAM),
+    "ft_nan": (CLOCK_OWNER, SIM_FAULTS_PARAM), "rotor_loss": ("rotorcraft", ROTORCRAFT_FAULTS_PARAM),
+    "qp_fail": ("nmpc", NMPC_FAULTS_PARAM), "command_stall": ("nmpc", NMPC_FAULTS_PARAM),
+}
+STALL_TIMEOUT_PARAM = "rotorcraft.command_timeout"
+STALL_COMMAND_TIMEOUT_S = 0.1
+"""``rotorcraft.command_timeout`` (wall s) of a run with command_stall (see the module doc)."""
 
 
 class LaunchError(RuntimeError):
@@ -97,8 +141,50 @@ def format_param(value: object) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(format_param(v) for v in value) + "]"
+        return "[" + ", ".join(_quoted(v) if isinstance(v, str) else format_param(v) for v in value) + "]"
     return str(value)
+
+
+def _quoted(text: str) -> str:
+    """A YAML single-quoted string (``NAME@T:D`` inside a flow list must not be read as a mapping)."""
+    return "'" + text.replace("'", "''") + "'"
+
+
+@dataclass(frozen=True)
+class FaultPlan:
+    """Where the faults of a graph run go (see :func:`fault_parameters`)."""
+
+    node_params: dict
+    """{node: {parameter: value}} to add to that node's ``-p`` overrides."""
+    kills: tuple
+    """((node, T (s), spec text), ...) for the launcher to kill."""
+    specs: tuple
+    """Every fault as its spec text, in the given order."""
+
+
+def fault_parameters(faults, kill_node: str = DEFAULT_KILL_NODE,
+                     extra_params: dict[str, object] | None = None) -> FaultPlan:
+    """Route ``faults`` (spec strings or FaultSpecs) to the nodes that inject them (module doc).
+
+    Raises ConfigError for a bad spec and LaunchError for a node that cannot be killed.
+    """
+    from aphi_control.faults import parse_faults
+
+    specs = parse_faults(faults)
+    if kill_node not in KILLABLE:
+        raise LaunchError(ERR_KILL_NODE.format(name=kill_node, nodes=", ".join(KILLABLE)))
+    per_node: dict[str, dict[str, list[str]]] = {}
+    kills = []
+    for f in specs:
+        if f.name == "node_kill":
+            kills.append((kill_node, f.t_start_s, str(f)))
+            continue
+        node, param = FAULT_TARGETS[f.name]
+        per_node.setdefault(node, {}).setdefault(param, []).append(str(f))
+    params: dict[str, dict[str, object]] = {n: dict(p) for n, p in per_node.items()}
+    if any(f.name == "command_stall" for f in specs) and STALL_TIMEOUT_PARAM not in (extra_params or {}):
+        params.setdefault("rotorcraft", {})[STALL_TIMEOUT_PARAM] = STALL_COMMAND_TIMEOUT_S
+    return FaultPlan(params, tuple(kills), tuple(str(f) for f in specs))
 
 
 def node_command(name: str, executable: str | Path, param_files: list[Path],
@@ -148,14 +234,16 @@ def scenario_parameters(sc) -> dict:
 
 
 def node_params(name: str, *, mode: str, seed: int | None,
-                extra_params: dict[str, object] | None) -> dict[str, object]:
-    """The ``-p`` overrides of node ``name``."""
+                extra_params: dict[str, object] | None,
+                own_params: dict[str, object] | None = None) -> dict[str, object]:
+    """The ``-p`` overrides of node ``name``; ``own_params``: this node's only (its faults)."""
     params: dict[str, object] = {}
     if name != CLOCK_OWNER:
         params["use_sim_time"] = True
     params[MODE_PARAM] = mode
     if seed is not None and name == CLOCK_OWNER:
         params[SEED_PARAM] = int(seed)
+    params.update(own_params or {})
     params.update(extra_params or {})
     return params
 
@@ -171,10 +259,12 @@ class ChildSpec:
 
 
 def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
-                extra_params: dict[str, object] | None, mcap_path: Path | None) -> list[ChildSpec]:
+                extra_params: dict[str, object] | None, mcap_path: Path | None,
+                node_extra: dict[str, dict[str, object]] | None = None) -> list[ChildSpec]:
     """The recorder (if ``mcap_path``) then the nodes, as commands.
 
-    Parameter files: config/*.yaml, then ``scenario_files`` (later files win).
+    Parameter files: config/*.yaml, then ``scenario_files`` (later files win); ``node_extra``:
+    per-node overrides (the faults of :func:`fault_parameters`).
     """
     files = config_files() + [Path(f) for f in scenario_files]
     specs = []
@@ -186,7 +276,8 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
                                           "--expect", str(TOPICS_FILE)],
                                ready_marker="recorder: recording to"))
     for name in nodes:
-        params = node_params(name, mode=mode, seed=seed, extra_params=extra_params)
+        params = node_params(name, mode=mode, seed=seed, extra_params=extra_params,
+                             own_params=(node_extra or {}).get(name))
         specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
     return specs
 
@@ -352,15 +443,23 @@ class LaunchResult:
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     cpu_s: dict[str, float | None] = field(default_factory=dict)
     """CPU seconds of each process, sampled when the run ended (before stopping)."""
+    killed: dict[str, float] = field(default_factory=dict)
+    """{node: sim time (s) of its planned kill (node_kill)}."""
 
 
 def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: float | None,
               domain_id: int, log_dir: Path | None = None, echo: bool = True,
               stdout=None, stderr=None, startup_timeout: float = 600.0,
               stall_timeout: float = 60.0, ready_timeout: float = 15.0,
-              on_started=None) -> LaunchResult:
-    """Start ``specs`` in order, watch them, stop them; see the module docstring."""
+              on_started=None, kills=()) -> LaunchResult:
+    """Start ``specs`` in order, watch them, stop them; see the module docstring.
+
+    ``kills``: ((node, T (s), spec text), ...): planned kills once /clock has reached T (needs
+    ``until_sim_time``, i.e. a clock watch).
+    """
     output = _Output(stdout or sys.stdout, stderr or sys.stderr, echo)
+    pending_kills = sorted(kills, key=lambda k: k[1])
+    killed: dict[str, float] = {}
     state = {"interrupts": 0, "first": 0.0}
 
     def on_signal(signum, frame):  # noqa: ARG001
@@ -409,13 +508,16 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
             if state["interrupts"]:
                 result = LaunchResult("interrupted", EXIT_INTERRUPTED, "interrupted")
                 break
-            dead = next((c for c in children if c.poll() is not None), None)
+            if pending_kills and clock is not None and clock.sim_time is not None:
+                _kill_due(pending_kills, killed, children, clock.sim_time, output)
+            dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
             if (dead is not None and dead.name == CLOCK_OWNER and dead.poll() == 0
                     and clock is not None and clock.sim_time is not None
                     and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
                 # the simulator ended the run itself (sim.duration) at the scenario's end
                 result = LaunchResult("completed", EXIT_OK,
-                                      f"scenario completed at t = {clock.sim_time:.3f} s")
+                                      f"scenario completed at t = {clock.sim_time:.3f} s"
+                                      + _killed_note(killed))
                 break
             if dead is not None:
                 result = LaunchResult("failed", EXIT_FAILED,
@@ -430,7 +532,8 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
                 t_first_clock = now if t_first_clock is None else t_first_clock
             if clock.sim_time is not None and clock.sim_time >= until_sim_time:
                 result = LaunchResult("completed", EXIT_OK,
-                                      f"scenario completed at t = {clock.sim_time:.3f} s")
+                                      f"scenario completed at t = {clock.sim_time:.3f} s"
+                                      + _killed_note(killed))
                 break
             if clock.sim_time is None and now - t0 > startup_timeout:
                 result = LaunchResult("failed", EXIT_FAILED,
@@ -438,7 +541,8 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
                 break
             if clock.sim_time is not None and now - t_clock_change > stall_timeout:
                 result = LaunchResult("failed", EXIT_FAILED,
-                                      ERR_STALLED.format(t=clock.sim_time, wait=stall_timeout))
+                                      ERR_STALLED.format(t=clock.sim_time, wait=stall_timeout)
+                                      + _killed_note(killed))
                 break
         if clock is not None and t_first_clock is not None:
             result.clock_wall_time_s = time.monotonic() - t_first_clock
@@ -458,14 +562,32 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
     result.wall_time_s = time.monotonic() - t0
     result.exit_codes = {c.name: c.poll() for c in children}
     result.cpu_s = cpu
+    result.killed = dict(killed)
     unclean = {n: rc for n, rc in result.exit_codes.items()
-               if rc not in (0, -signal.SIGINT, 128 + signal.SIGINT) and n != result.failed_node}
+               if rc not in (0, -signal.SIGINT, 128 + signal.SIGINT) and n != result.failed_node
+               and n not in killed}
     if unclean:
         output.say("while stopping: " + ", ".join(
             ERR_NODE_EXIT.format(name=n, code=rc) for n, rc in unclean.items()))
     if result.status == "failed":
         output.say(result.message)
     return result
+
+
+def _kill_due(pending: list, killed: dict, children: list, sim_time: float, output: _Output) -> None:
+    """SIGKILL every planned kill whose time has come (removed from ``pending``, added to ``killed``)."""
+    while pending and sim_time >= pending[0][1] - 1e-9:
+        name, _t, spec = pending.pop(0)
+        child = next((c for c in children if c.name == name), None)
+        if child is None or name in killed:
+            continue
+        child.send(signal.SIGKILL)
+        killed[name] = sim_time
+        output.say(MSG_KILLED.format(spec=spec, name=name, t=sim_time))
+
+
+def _killed_note(killed: dict) -> str:
+    return "".join(f"; node '{n}' killed at t = {t:.3f} s (node_kill)" for n, t in killed.items())
 
 
 # --------------------------------------------------------------------------- entry points
@@ -493,28 +615,36 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               mode: str = "lockstep", record: bool = True,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
-              stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None
-              ) -> dict:
+              stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
+              faults=(), kill_node: str = DEFAULT_KILL_NODE) -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
-    Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'), ``exit_code``,
-    ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None), ``log_dir``,
-    ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file), ``sim_time_s``,
-    ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first /clock),
-    ``real_time_factor`` (sim time / clock_wall_time_s), ``exit_codes`` and ``cpu_s`` (per process).
+    ``faults``: ``NAME@T[:DURATION]`` specs, routed by :func:`fault_parameters`; ``kill_node``:
+    the node of node_kill.  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
+    ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
+    ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
+    /clock), ``real_time_factor`` (sim time / clock_wall_time_s), ``exit_codes`` and ``cpu_s`` (per
+    process), ``faults`` (the specs) and ``killed`` ({node: sim time of its planned kill, s}).
     """
     from aphi_control.experiments.scenario import load_scenario
 
     if mode not in MODES:
         raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
     sc = load_scenario(scenario)
+    names = list(nodes) if nodes is not None else list(NODES)
+    plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
+    for node, _t, _spec in plan.kills:
+        if node not in names:
+            raise LaunchError(ERR_KILL_NODE.format(name=node, nodes=", ".join(n for n in names if n in KILLABLE)))
+    if plan.kills and CLOCK_OWNER not in names:
+        raise LaunchError("node_kill needs the simulator in the graph (the kill time is its /clock)")
     out = Path(out_dir)
     log_dir = out / "log"
     log_dir.mkdir(parents=True, exist_ok=True)
     mcap_path = out / "run.mcap" if record else None
     if mcap_path is not None and mcap_path.exists():
         mcap_path.unlink()
-    names = list(nodes) if nodes is not None else list(NODES)
     seed = sc.seed if seed is None else int(seed)
     import yaml
 
@@ -523,14 +653,15 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         f"# Node parameters of scenario {sc.name} (written by aphi launch from {sc.source})\n"
         + yaml.safe_dump(scenario_parameters(sc), sort_keys=False, default_flow_style=None))
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
-                        extra_params=extra_params, mcap_path=mcap_path)
+                        extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
     with ros_env.claim_domain_id(domain_id) as claim:
         env = ros_env.ros_env(claim.domain_id)
         info = {"scenario": sc.name, "scenario_file": sc.source, "mode": mode, "seed": seed,
-                "domain_id": claim.domain_id, "until_sim_time_s": until,
+                "domain_id": claim.domain_id, "until_sim_time_s": until, "faults": list(plan.specs),
+                "kills": [{"node": n, "t_s": t, "spec": sp} for n, t, sp in plan.kills],
                 "processes": {s.name: s.cmd for s in specs}, "status": "running"}
         launch_json = out / "launch.json"
         launch_json.write_text(json.dumps(info, indent=2) + "\n")
@@ -543,7 +674,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 
         res = supervise(specs, env, until_sim_time=until, domain_id=claim.domain_id,
                         log_dir=log_dir, echo=echo, stall_timeout=stall_timeout,
-                        startup_timeout=startup_timeout, on_started=started)
+                        startup_timeout=startup_timeout, on_started=started, kills=plan.kills)
     rtf = (res.sim_time_s / res.clock_wall_time_s) if res.sim_time_s and res.clock_wall_time_s \
         else None
     summary = {
@@ -554,12 +685,12 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         "mode": mode, "seed": seed, "scenario": sc.source, "sim_time_s": res.sim_time_s,
         "wall_time_s": res.wall_time_s, "clock_wall_time_s": res.clock_wall_time_s,
         "real_time_factor": rtf, "exit_codes": res.exit_codes,
-        "cpu_s": res.cpu_s,
+        "cpu_s": res.cpu_s, "faults": list(plan.specs), "killed": res.killed,
     }
     info.update({k: summary[k] for k in ("status", "exit_code", "message", "failed_node",
                                           "sim_time_s", "wall_time_s", "clock_wall_time_s",
                                           "real_time_factor",
-                                          "exit_codes", "cpu_s")})
+                                          "exit_codes", "cpu_s", "killed")})
     launch_json.write_text(json.dumps(info, indent=2) + "\n")
     return summary
 
@@ -584,6 +715,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fail when /clock stops advancing for S wall seconds")
     p.add_argument("--startup-timeout", type=float, default=600.0,
                    help="fail when /clock has not started after S wall seconds")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME@T[:DURATION]",
+                   help="inject a fault (repeatable): sensor faults -> sim.faults, rotor_loss -> "
+                        "rotorcraft.faults, qp_fail/command_stall -> nmpc_node.faults, node_kill -> "
+                        "the launcher kills --kill-node at T (the run goes on)")
+    p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
+                   help=f"the node node_kill kills (default {DEFAULT_KILL_NODE}: the stack must retract)")
     return p
 
 
@@ -599,7 +736,8 @@ def main(argv: list[str] | None = None) -> int:
                             record=not args.no_record, extra_params=extra, nodes=nodes,
                             domain_id=args.domain_id, duration=args.duration,
                             stall_timeout=args.stall_timeout,
-                            startup_timeout=args.startup_timeout)
+                            startup_timeout=args.startup_timeout, faults=args.fault,
+                            kill_node=args.kill_node)
     except (LaunchError, ConfigError, ValueError) as exc:
         print(f"aphi: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -220,9 +220,12 @@ def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_facto
     assert nmpc.stats["stalled_commands"] >= 100
     stamps = [t for t, _ in _assert_finite_commands(cmds)]
     assert not [t for t in stamps if 300_000_000 <= t < 900_000_000], "a command was published during the stall"
-    assert rc.counters["watchdog_trips"] >= 1 and rc.state == "watchdog"
+    # tripped at 0.8 s (0.5 s after the last command); the commands resumed at 0.9 s, inside the
+    # 1 s ramp-down, which ends the ramp (the InputWatchdog rule): tracking again, armed
+    assert rc.counters["watchdog_trips"] >= 1 and rc.counters["watchdog_recoveries"] >= 1
+    assert rc.state == "running" and rc.esc.armed
     errors = [v for v in g.diag.get("rotorcraft: esc", []) if v[0] == "ERROR"]
-    assert errors and "watchdog" in errors[-1][1]
+    assert errors and any("watchdog" in e[1] for e in errors)
     assert nmpc.supervisor.mode == MODE_NOMINAL  # the controller itself saw nothing wrong
 
 

@@ -365,9 +365,15 @@ class NmpcNode(c.AphiNode):
         self._add(ODOMETRY, t_ns, (p, q, v, w))
         if self.lockstep:
             self._try()
-        else:
+        elif self._realtime_started():
             self.join.open(t_ns, self._now_wall())
             self._step_period(*self.join.take())
+
+    def _realtime_started(self) -> bool:
+        """Real time: the first step waits until every stream has delivered once (the odometry
+        comes first; a step before the first force or reference would find them 'stale' and
+        latch the safe retract at t = 0).  The rotorcraft holds the hover speeds meanwhile."""
+        return all(self.join.latest[s] is not None for s in self.join.streams)
 
     def _on_force(self, msg) -> None:
         try:
@@ -396,7 +402,8 @@ class NmpcNode(c.AphiNode):
             return self._reject("clock", e)
         if not self.lockstep:
             prev = t_ns - self.period_ns
-            if prev > self.join.last_ns and prev >= 0:  # the odometry of t_{k-1} never came
+            if prev > self.join.last_ns and prev >= 0 and self._realtime_started():
+                # the odometry of t_{k-1} never came
                 self.join.open(prev, self._now_wall())
                 self._step_period(*self.join.take())
             return

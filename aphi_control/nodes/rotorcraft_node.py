@@ -4,13 +4,19 @@ Per control period t_k (opened by ``/clock`` = t_k) the node takes the command s
 the :class:`~aphi_control.core.esc.EscModel` n = T_s / dt times and publishes the speed after each
 physics step as JointState stamped t_k + j dt (j = 1..n), which the simulator applies.  If no
 command for t_k arrives within ``rotorcraft.command_timeout`` wall seconds the last command is held
-(counted).  A non-finite command never reaches the ESC (the core keeps the previous one).
+(counted) and the command stream is marked down: later periods are processed on their clock
+without waiting until a command arrives again (a dead controller costs one wall timeout, not one
+per period).  In real-time mode a period is processed on its clock with the newest command that
+has arrived (one period of latency: the command of t_k is computed after t_k's samples).
+A non-finite command never reaches the ESC (the core keeps the previous one).
 
 States: ``running`` (tracking commands), ``starting`` (soft start: the command ramps from 0 to the
 idle speed w_min over robot.esc.soft_start_duration, commands ignored), ``stopped`` (disarmed,
 coasting), ``watchdog`` (the last command is older than ``rotorcraft.watchdog_timeout`` s of
 simulated time: the command ramps down to w_min over ``rotorcraft.ramp_down_duration``, then the
-rotors are disarmed; ERROR on /diagnostics; latched until /rotorcraft/start).
+rotors are disarmed; ERROR on /diagnostics; a fresh command during the ramp ends it (counted as
+``watchdog_recoveries``, the in-process :class:`~aphi_control.core.safety.InputWatchdog` rule);
+once disarmed, latched until /rotorcraft/start).
 Services: /rotorcraft/start and /rotorcraft/stop (std_srvs/Trigger).
 
 Rate watchdogs (:class:`~aphi_control.core.rate_watchdog.RateWatchdog`, simulated time, judged at
@@ -140,10 +146,12 @@ class RotorcraftNode(c.AphiNode):
         self.open_ns = None          # period waiting for its command
         self.open_wall = 0.0
         self.next_ns = None          # the period to process next
+        self.lockstep = cfg["mode"] == "lockstep"
+        self.commands_down = False   # a command wait timed out: periods go on at once until one comes
         self.ramp_t0 = 0
         self.ramp_from = self.cmd.copy()
         self.counters = dict(periods=0, commands=0, held_commands=0, rejected_commands=0, late_commands=0,
-                             duplicate_commands=0, watchdog_trips=0, rejected_imu=0, imu_rate_trips=0,
+                             duplicate_commands=0, watchdog_trips=0, watchdog_recoveries=0, rejected_imu=0, imu_rate_trips=0,
                              command_rate_trips=0, rotor_failures=0)
         self.imu_rate = RateWatchdog(cfg["rates"]["imu"], "imu")
         self.command_rate = RateWatchdog(cfg["rates"]["command"], "command")
@@ -199,13 +207,19 @@ class RotorcraftNode(c.AphiNode):
             self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
             return
         self.command_rate.sample(t_ns * 1e-9)  # a repeated stamp is not counted twice
-        if self.next_ns is not None and t_ns < self.next_ns:
+        if self.commands_down:
+            self.commands_down = False
+            self.get_logger().info(f"commands are back (t = {t_ns * 1e-9:.3f} s): waited for again")
+        if self.lockstep and self.next_ns is not None and t_ns < self.next_ns:
             # a re-sent command of the period just processed (lockstep heal) or a late one
             key = "duplicate_commands" if t_ns == self.next_ns - self.period_ns else "late_commands"
             self.counters[key] += 1
             return
+        if self.last_cmd_ns is not None and t_ns <= self.last_cmd_ns:
+            self.counters["late_commands"] += 1
+            return
         self.commands[t_ns] = w
-        if self.open_ns is not None and t_ns == self.open_ns:
+        if self.lockstep and self.open_ns is not None and t_ns == self.open_ns:
             self._process(self.open_ns)
 
     def _on_imu(self, msg: bytes) -> None:
@@ -228,8 +242,14 @@ class RotorcraftNode(c.AphiNode):
             return
         if t_ns != self.open_ns:  # (a re-sent clock of the open period keeps its start time)
             self.open_ns, self.open_wall = t_ns, time.monotonic()
-        if t_ns in self.commands or self._stale(t_ns) or self.state != "running":
+        if (not self.lockstep or self.commands_down or t_ns in self.commands or self._stale(t_ns)
+                or not self._takes_commands()):
             self._process(t_ns)
+
+    def _takes_commands(self) -> bool:
+        """Running, or in the input watchdog's ramp (a fresh command ends it, as in
+        :class:`~aphi_control.core.safety.InputWatchdog`); not once the rotors are stopped."""
+        return self.state == "running" or (self.state == "watchdog" and self.esc.armed)
 
     def _on_wall_timer(self) -> None:
         if self.open_ns is None or time.monotonic() - self.open_wall < self.config["command_timeout"]:
@@ -239,9 +259,10 @@ class RotorcraftNode(c.AphiNode):
             return  # keep waiting for the controller's first command (start-up is slow once)
         if self.open_ns is not None:
             self.counters["held_commands"] += 1
+            self.commands_down = True
             self.get_logger().warning(f"no command for t = {self.open_ns * 1e-9:.3f} s within "
-                                      f"{time.monotonic() - self.open_wall:.3f} s: holding the last one",
-                                      throttle_duration_sec=1.0)
+                                      f"{time.monotonic() - self.open_wall:.3f} s: holding the last one; "
+                                      f"not waiting for commands until one comes", throttle_duration_sec=1.0)
             self._process(self.open_ns)
 
     def _stale(self, t_ns: int) -> bool:
@@ -252,13 +273,23 @@ class RotorcraftNode(c.AphiNode):
     def _process(self, t_ns: int) -> None:
         self.open_ns = None
         urgent = False  # publish the diagnostics of this period now (a new error or a recovery)
-        cmd = self.commands.pop(t_ns, None)
+        if self.lockstep:
+            t_cmd = t_ns if t_ns in self.commands else None
+        else:  # real time: the newest command that has arrived (usually the one of t_{k-1})
+            t_cmd = max((k for k in self.commands if k <= t_ns), default=None)
+        cmd = self.commands.pop(t_cmd) if t_cmd is not None else None
         for k in [k for k in self.commands if k < t_ns]:
             del self.commands[k]
+        if self.state == "watchdog" and cmd is not None and self.esc.armed:
+            self.state = "running"
+            self.counters["watchdog_recoveries"] += 1
+            self.get_logger().warning(f"input watchdog: commands resumed at t = {t_ns * 1e-9:.3f} s during the "
+                                      f"ramp-down: tracking them again")
+            urgent = True
         if self.state == "running":
             if cmd is not None:
                 self.cmd = cmd
-                self.last_cmd_ns = t_ns
+                self.last_cmd_ns = t_cmd
                 self.counters["commands"] += 1
             elif self._stale(t_ns):
                 self.state = "watchdog"

@@ -19,7 +19,7 @@ ft_nan         F/T force and torque are NaN                                     
 qp_fail        the NMPC's QP result counts as failed (``fail_next_qp`` hook)         FaultyController
 command_stall  the command stream stops: the rotors keep the last command received   FaultySimulator
 rotor_loss     one rotor (``rotor_index``, 0-based) stops (``off``) or is ``stuck``  FaultySimulator
-node_kill      graph only (a node process is killed): not applicable in-process      --
+node_kill      graph only: the launcher SIGKILLs a node (default maneuver) at T      launcher
 =============  ====================================================================  ==============
 
 Only the first ``rotor_loss`` spec of a list is used (one failed rotor).  The simulator wrapper

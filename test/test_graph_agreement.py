@@ -176,7 +176,7 @@ def test_graph_agrees_with_inprocess(tmp_path):
     # solver records are missing only after the nmpc node's last diagnostics (< 25 steps) and where
     # the node did not step (no command recorded: e.g. t = 0 when ft_bridge's force(0) never came)
     reported = [k for k, s in enumerate(g.status) if s != UNREPORTED]
-    assert reported and len(g.t) - 1 - reported[-1] < 25, context
+    assert reported and len(g.t) - 1 - reported[-1] <= 1, context  # the last records: nmpc on_exit
     assert all(np.isnan(g.gamma_cmd[k, 0]) for k in range(reported[-1]) if g.status[k] == UNREPORTED), context
     assert all(s == "ok" for s in g.status if s != UNREPORTED), context
     assert metrics["mode"] == "graph" and metrics["solver_failures"] == 0

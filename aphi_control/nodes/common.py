@@ -157,6 +157,10 @@ class AphiNode(Node):
         """Nested parameters -> the node's configuration (pure; raises ConfigError)."""
         raise NotImplementedError
 
+    def on_exit(self) -> None:
+        """Called once when the spin loop ends normally (end of run, SIGINT, SIGTERM), before the
+        node is destroyed; publish what must not be lost here."""
+
     def apply_live(self, config) -> None:
         """Take a validated configuration with changed LIVE parameters into use."""
         self.config = config
@@ -270,6 +274,9 @@ def run_node(cls, args=None) -> int:
         profile = _profiler()
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            node.on_exit()
+            executor.spin_once(timeout_sec=0.05)  # let the last messages go out
         if profile is not None:
             profile.disable()
             profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) / f"{cls.NAME}.prof"))

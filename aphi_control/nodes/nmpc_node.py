@@ -13,7 +13,7 @@ The diagnostics also carry the per-step record of every step since the previous 
 ``steps_qp_iterations``, ``steps_status``: comma-separated, one entry per step, oldest first), so
 a recording has the solve time, kappa and status of every control step at the 10 Hz rate
 (:mod:`aphi_control.experiments.graph_log` reads them back); the steps after the last
-publication of a run are not recorded.  The solver (C code, cached in ~/.cache/aphi) is built in
+publication are sent when the node stops (:meth:`NmpcNode.on_exit`).  The solver (C code, cached in ~/.cache/aphi) is built in
 the constructor, never in a callback.
 
 The period and the bounded wait (lockstep).  A period t_k opens with ``/clock`` = t_k (or the first
@@ -523,6 +523,12 @@ class NmpcNode(c.AphiNode):
                                              else ""))
         if self._event or st["steps"] % self.config["diagnostics_every"] == 1:
             self._publish_diagnostics(t_ns, res)
+
+    def on_exit(self) -> None:
+        """At the end of a run: publish the step records since the last diagnostics, so a
+        recording has every step (the launcher stops the recorder after the nodes)."""
+        if self.step_records and self.last_result is not None:
+            self._publish_diagnostics(self.step_records[-1][0], self.last_result)
 
     def _publish_diagnostics(self, t_ns, res) -> None:
         st, sup, join = self.stats, self.supervisor, self.join

@@ -112,6 +112,20 @@ def test_scenario_parameters_are_what_the_nodes_read():
     assert p["nmpc"]["controller"] == sc.controller and p["world"]["wall"] == sc.wall
 
 
+def test_scenario_overrides_reach_the_nmpc_node():
+    """thrust_max and the weight override of the constrained case are what the nmpc node builds."""
+    from aphi_control.core.nmpc_config import nmpc_from_params
+    from aphi_control.experiments.scenario import load_scenario
+    from aphi_control.nodes.common import _merge, packaged_defaults
+
+    sc = load_scenario("hybrid_slide_high_constrained")
+    params = packaged_defaults("nmpc")
+    _merge(params, scenario_parameters(sc)["/**"]["ros__parameters"])
+    nmpc = nmpc_from_params(params, "test")
+    assert nmpc.controller == "hybrid" and nmpc.thrust_max_n == 6.1
+    assert nmpc.weights[-3:] == (1e-4, 1e-4, 1e-4)  # the force group comes last (Table 5.3 order)
+
+
 def test_claimed_domains_are_distinct_and_in_range():
     a, b = ros_env.claim_domain_id(), ros_env.claim_domain_id()
     try:

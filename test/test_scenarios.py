@@ -109,6 +109,12 @@ def test_a_good_file_by_path(tmp_path):
     ("0, 0, 1.5,  0, 2.55, 1.5", "pushing", "N: 8", "scenario.phases.names[1]"),
     ("0, 0, 1.5,  0, 2.55, 1.5", "push", "N: 0", "scenario.overrides.N"),
     ("0, 0, 1.5,  0, 2.55, 1.5", "push", "horizon: 3", "scenario.overrides.horizon"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "weights:\n          force: [0.1, 0.1]", "scenario.overrides.weights.force"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "weights:\n          force: [0.1, -0.1, 0.1]",
+     "scenario.overrides.weights.force[1]"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "weights:\n          impedance_error: [1, 1, 1]",
+     "scenario.overrides.weights.impedance_error"),
+    ("0, 0, 1.5,  0, 2.55, 1.5", "push", "weights: 3", "scenario.overrides.weights"),
 ])
 def test_a_bad_field_is_named(tmp_path, positions, phase, override, key):
     p = _write(tmp_path, "bad", GOOD.format(name="bad", positions=positions, phase=phase, override=override))
@@ -142,3 +148,24 @@ def test_apply_overrides():
     assert (n.N, n.T_st) == (10, 0.05)
     c = load_scenario("hybrid_slide_high_constrained").apply_overrides(load_nmpc(controller="hybrid"))
     assert math.isclose(c.thrust_max_n, 6.1)
+
+
+def test_weight_override_replaces_only_its_group(tmp_path):
+    from aphi_control.core.nmpc_config import WEIGHT_GROUPS, load_nmpc
+
+    base = load_nmpc(controller="hybrid")
+    s = load_scenario("hybrid_slide_high_constrained")
+    assert s.weights == (("force", (1e-4, 1e-4, 1e-4)),)
+    n = s.apply_overrides(base)
+    i = 3 * WEIGHT_GROUPS["hybrid"].index("force")
+    assert n.weights[i:i + 3] == (1e-4, 1e-4, 1e-4)
+    assert n.weights[:i] == base.weights[:i] and n.weights[i + 3:] == base.weights[i + 3:]
+    assert s.nmpc_parameters() == {"controller": "hybrid", "thrust_max": 6.1,
+                                   "weights": {"hybrid": {"force": [1e-4, 1e-4, 1e-4]}}}
+    assert load_scenario("hybrid_slide_high").apply_overrides(base) is base  # nothing to override
+    with pytest.raises(ConfigError) as e:  # the weights belong to the scenario's controller
+        s.apply_overrides(load_nmpc(controller="cascaded"))
+    assert e.value.key == "scenario.overrides.weights"
+    p = _write(tmp_path, "w", GOOD.format(name="w", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push",
+                                              override="weights:\n          attitude: [2, 2, 0.5]"))
+    assert load_scenario(p).weights == (("attitude", (2.0, 2.0, 0.5)),)

@@ -198,7 +198,10 @@ class NmpcController:
                 # Section 2.4's contact model describes the normal force only.  Measured (truth,
                 # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
                 # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
-                # disturbance; 'normal' avoided the floor strike of the gamma_max = 6.1 N case.
+                # disturbance.  With Table 5.3's weights (estimated feedback, seed 0) 'normal'
+                # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
+                # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
+                # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
                 x[dyn.FC] = self._P_normal @ inp.f_contact_surface
             else:
                 x[dyn.FC] = inp.f_contact_surface

@@ -27,10 +27,19 @@ parallel flat lists::
             N: 10
             T_st: 0.1
             thrust_max: 13.0             # N, controller's upper thrust bound (gamma_max)
+            weights:                     # output-weight groups of this controller, each optional
+              force: [1.0e-4, 1.0e-4, 1.0e-4]   # replaces nmpc.weights.<controller>.force
 
 :func:`load_scenario` returns a frozen :class:`Scenario`; every bad field raises
 :class:`~aphi_control.core.errors.ConfigError` naming it (``scenario.waypoints.positions``);
 an unknown name raises ConfigError listing the valid names.
+
+``overrides.weights`` replaces whole weight groups (3 values each, the units of
+config/controllers.yaml) of the scenario's own controller; the group names are those of
+:data:`~aphi_control.core.nmpc_config.WEIGHT_GROUPS` for that controller (a hybrid scenario
+may set ``force``, a cascaded one may not).  It exists for runs whose task the thesis weights
+cannot serve as the thesis describes (each use is documented in its scenario file);
+:meth:`Scenario.nmpc_parameters` gives every override as ``nmpc`` node parameters.
 """
 from __future__ import annotations
 
@@ -41,7 +50,7 @@ from pathlib import Path
 
 from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
 from aphi_control.core.errors import ConfigError
-from aphi_control.core.nmpc_config import CONTROLLERS, NmpcParams
+from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
 
 TASKS = ("push", "slide")
@@ -50,7 +59,7 @@ PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
 _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "duration", "seed",
                "waypoints", "force_steps", "phases", "overrides"}
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max"}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "weights"}
 
 
 @dataclass(frozen=True)
@@ -85,6 +94,9 @@ class Scenario:
     """Override of the shooting interval (s)."""
     thrust_max_n: float | None = None
     """Override of the controller's upper thrust bound gamma_max (N)."""
+    weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
+    config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
     description: str = ""
     """What the run reproduces."""
     thesis_figure: str = ""
@@ -121,8 +133,19 @@ class Scenario:
                                   source=self.source)
 
     def apply_overrides(self, nmpc: NmpcParams) -> NmpcParams:
-        """``nmpc`` with this scenario's N, T_st and thrust_max applied."""
+        """``nmpc`` with this scenario's N, T_st, thrust_max and weight groups applied."""
         changes = {}
+        if self.weights:
+            if nmpc.controller != self.controller:
+                raise ConfigError(self.source, "scenario.overrides.weights", dict(self.weights),
+                                  f"NMPC parameters of the scenario's controller {self.controller!r} "
+                                  f"(got {nmpc.controller!r})")
+            w = list(nmpc.weights)
+            groups = WEIGHT_GROUPS[self.controller]
+            for group, values in self.weights:
+                i = 3 * groups.index(group)
+                w[i:i + 3] = values
+            changes["weights"] = tuple(w)
         if self.N is not None:
             changes["N"] = self.N
         if self.T_st is not None:
@@ -132,6 +155,20 @@ class Scenario:
         if self.thrust_max_n is not None:
             changes["thrust_max_n"] = self.thrust_max_n
         return nmpc.with_overrides(**changes) if changes else nmpc
+
+    def nmpc_parameters(self) -> dict:
+        """The ``nmpc`` node parameters this scenario sets: the controller and every override
+        (``weights`` nested as in config/controllers.yaml: ``weights.<controller>.<group>``)."""
+        out: dict = {"controller": self.controller}
+        if self.N is not None:
+            out["N"] = int(self.N)
+        if self.T_st is not None:
+            out["T_st"] = float(self.T_st)
+        if self.thrust_max_n is not None:
+            out["thrust_max"] = float(self.thrust_max_n)
+        if self.weights:
+            out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
+        return out
 
 
 # ---------------------------------------------------------------------- loading
@@ -209,6 +246,7 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
             raise ph.error("names", names, f"a '{n}' phase for task {task!r}")
 
     N = T_st = thrust_max = None
+    weights: list[tuple[str, tuple[float, float, float]]] = []
     if r.has("overrides"):
         o = r.section("overrides")
         for k in o.keys():
@@ -220,10 +258,21 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
             T_st = o.number("T_st", positive=True, hi=1.0)
         if o.has("thrust_max"):
             thrust_max = o.number("thrust_max", positive=True, hi=100.0)
+        if o.has("weights"):
+            wr = o.section("weights")
+            groups = WEIGHT_GROUPS[controller]
+            if not wr.keys():
+                raise o.error("weights", {}, f"a mapping of weight groups of the {controller} controller "
+                                             f"({list(groups)})")
+            for g in wr.keys():
+                if g not in groups:
+                    raise wr.error(g, wr.raw(g), f"a weight group of the {controller} controller ({list(groups)})")
+                weights.append((g, wr.vector(g, 3, nonnegative=True)))
 
     description = r.string("description") if r.has("description") else ""
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
     return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
                     waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
                     force_steps=force_steps, phases=tuple(zip(p_times, names)), N=N, T_st=T_st,
-                    thrust_max_n=thrust_max, description=description, thesis_figure=figure, source=source)
+                    thrust_max_n=thrust_max, weights=tuple(weights), description=description,
+                    thesis_figure=figure, source=source)

@@ -222,13 +222,7 @@ def scenario_parameters(sc) -> dict:
         "phase_times": [float(t) for t, _ in sc.phases],
         "phase_names": [str(n) for _, n in sc.phases],
     }
-    nmpc: dict[str, object] = {"controller": sc.controller}
-    if sc.N is not None:
-        nmpc["N"] = int(sc.N)
-    if sc.T_st is not None:
-        nmpc["T_st"] = float(sc.T_st)
-    if sc.thrust_max_n is not None:
-        nmpc["thrust_max"] = float(sc.thrust_max_n)
+    nmpc = sc.nmpc_parameters()  # the controller and every override (N, T_st, thrust_max, weights)
     return {"/**": {"ros__parameters": {"maneuver": maneuver, "nmpc": nmpc,
                                          "world": {"wall": sc.wall}}}}
 

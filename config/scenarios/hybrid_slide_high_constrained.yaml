@@ -8,6 +8,29 @@
 # slide_final_error_m is read at the end of the slide phase (t = 32 s).
 # Constraint response: with gamma_max = 6.1 N the -4 N push is not reachable at level attitude;
 # the expected outcome is a force shortfall (reported), no bound violation, attitude held.
+# What the thrust bounds [0.32, 6.1] N allow in steady state (static allocation with this G):
+# a push of at most 0.79 N at level attitude (gamma_1 = gamma_4 = 6.1 N, the others 4.94 N),
+# 1.84 N at -2 deg roll, 3.39 N at -5 deg; while sliding on mu = 1 at most 0.39 N level
+# (0.65 N at the best tilt).
+# Decision (force weight, departs from the thesis's "same weights as Section 5.4"): Q_f =
+# 1e-4 N^-2 here instead of Table 5.3's 0.1.  With an unreachable force reference the
+# quadratic objective has no priorities: it spreads the shortfall over the outputs by weight
+# and sensitivity.  The force error answers the thrusts at once, the altitude only through a
+# double integration over the 1 s horizon, so with Q_f = 0.1 the cheapest way to push harder is
+# to drop: the first contact-mode plans (t = 11.7-11.9 s) reach -4 N by predicting a fall
+# from 1.49 to 0.77 m and -7 deg of roll within the horizon; the robot sank to the floor five
+# times (z down to 0.03 m, body on the floor; 19-20 contact losses, attitude 17.4 deg).
+# Section 5.5's outcome (attitude and altitude held, gamma_1 and gamma_4 saturated, force short)
+# needs the force weight far below the attitude's and the altitude's.  Measured (estimated
+# feedback, controllers.yaml's weights otherwise, seeds 0 / 1 / 2):
+#   Q_f = 1e-4: 0 / 0 / 0 losses, attitude max 2.2 / 2.4 / 2.3 deg, mean normal force
+#               0.71 / 0.79 / 0.68 N, slide final error 2 / 4 / 5 mm;
+#   Q_f = 2e-4: 0 / 2 / 3 losses, 2.0 / 5.2 / 4.8 deg;  4e-4: 8 losses, 8.4 deg (seed 0);
+#   Q_f = 0.1 (Table 5.3): 19 losses, 17.0 deg (seed 0).  With Table 5.3's position weights
+#   (Q_p = 0.1 I): Q_f = 1e-3: 10 losses, 7.5 deg; 0.01: fails too; 0.1: 20 losses, 17.5 deg.
+# With 1e-4, seed 0: gamma_1 at 6.1 N through the push, about 0.96 N pushed (0.58 N while
+# sliding), roll -0.5 deg towards the wall (the thesis reports about -2 deg), altitude within
+# 13 mm; the slide's |f_c| of 0.6-0.8 N is near the switch threshold a = 0.5 N: 80 mode switches.
 /**:
   ros__parameters:
     scenario:
@@ -31,3 +54,5 @@
         times: [0.0, 11.0, 20.0, 32.0]
       overrides:
         thrust_max: 6.1                   # N, < 50 % of the 13 N rotor limit (hover 5.33 N)
+        weights:
+          force: [1.0e-4, 1.0e-4, 1.0e-4]  # N^-2, Q_f (Table 5.3: 0.1); see the decision above

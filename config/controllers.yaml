@@ -36,19 +36,8 @@
           attitude: [1.0, 1.0, 1.0]
           angular_velocity: [0.01, 0.01, 0.01]
           angular_acceleration: [0.0, 0.0, 0.0]
-        hybrid:                         # Table 5.3, but for the tangential position weights:
-          # Decision: Q_p = diag(0.3, 0.1, 0.3), x_S and z_S 3x Table 5.3's 0.1.  In contact mode
-          # only the surface-tangential axes are position-controlled.  Sliding on the mu = 1 wall
-          # at 4 N needs a steady tilt of at least 6.8 deg (the 4 N friction and its 2.8 N m yaw
-          # torque drive rotor 3 to its 0.32 N floor); with Q_p = 0.1 against Q_eta = 1 the NMPC
-          # stopped at (-3.7, 5.8, -1.3) deg, just short of it, and stuck 0.15 m short in x and
-          # 0.05 m high (hybrid_slide_high final error 0.154 / 0.165 / 0.177 m, seeds 0 / 1 / 2).
-          # 0.3 gives 0.023 / 0.006 / 0.036 m (0.2: 0.030 / 0.055 / 0.065 m).  The normal (y)
-          # weight only acts in free flight (the approach): kept at 0.1, since 0.3 there raised
-          # the first-contact impact from 24 to 42 N; x alone at 0.3 (z 0.1) left 0.08-0.12 m and
-          # lost contact 2-3 times.  Cost: the -10 N pushes (beyond the 7.9 N a level robot can
-          # push, SPEC section 2) lose contact more often (N = 10: 1 / 4 / 2 -> 11 / 5 / 9 losses).
-          position: [0.3, 0.1, 0.3]
+        hybrid:                         # Table 5.3 (the mu = 1 slides override position: config/scenarios/hybrid_slide_high*.yaml)
+          position: [0.1, 0.1, 0.1]
           velocity: [0.01, 0.01, 0.01]
           acceleration: [0.0, 0.0, 0.0]
           attitude: [1.0, 1.0, 1.0]

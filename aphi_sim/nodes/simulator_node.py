@@ -133,6 +133,7 @@ class SimulatorNode(c.AphiNode):
         self._batch: list = []        # (publisher, bytes) of the last batch, re-sent by the lockstep heal
         self._sent_at = 0.0           # wall time the last batch was (re-)sent
         self._wall0 = None
+        self._tick0 = None            # real time: wall time of the tick before the first one
 
         self.pub_clock = self.publisher(Clock, c.CLOCK)
         self.pub_imu = self.publisher(Imu, c.IMU)
@@ -245,7 +246,11 @@ class SimulatorNode(c.AphiNode):
         counts the extra periods), so simulated time never drifts behind the wall clock."""
         if not self.started or self.finished or not self.context.ok():
             return
-        due = int((time.monotonic() - self._wall0) * self.config["rtf"] / self.config["T_s"])
+        now = time.monotonic()
+        period_wall = self.config["T_s"] / self.config["rtf"]
+        if self._tick0 is None:  # the schedule is anchored on the timer's own ticks, so a tick a
+            self._tick0 = now - period_wall  # little early or late is still the period it is for
+        due = int((now - self._tick0) / period_wall + 0.5)
         behind = due - self.counters["periods"]
         for i in range(min(behind, MAX_CATCH_UP_PERIODS)):
             if i:

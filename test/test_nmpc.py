@@ -215,9 +215,10 @@ def test_direct_and_conic_paths_agree(robot):
     1e-6) and the plugin's +-1e6 boxes on every free variable shift the interior-point path: the
     measured difference is up to 0.04 N/s on controls of ~30 N/s (1.3e-3 relative), so those steps
     are compared at a relative 2e-3 (the QP-level tests in test_qp.py check 1e-6 on well-conditioned QPs).
-    Both paths stop at qp_tol = 1e-10 here: with the hybrid position weights diag(0.3, 0.1, 0.3)
-    the configured 1e-8 stops one interior-point iteration early on this cold start, leaving
-    1.2e-3 N/s between the paths (1e-7 at 1e-10; with Table 5.3's 0.1 both gave 2e-9)."""
+    Both paths stop at qp_tol = 1e-10 here: the configured 1e-8 can stop one interior-point
+    iteration early on this cold start (measured with the high-wall slides' position weights
+    diag(0.3, 0.1, 0.3): 1.2e-3 N/s between the paths, 1e-7 at 1e-10; with Table 5.3's 0.1 both
+    tolerances gave 2e-9)."""
     nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid").with_overrides(qp_mode="speed", qp_tol=1e-10)
     ctl_d = NmpcController(robot, nmpc, qp_solver="direct")
     ctl_c = NmpcController(robot, nmpc, qp_solver="conic")

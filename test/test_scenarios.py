@@ -155,14 +155,19 @@ def test_weight_override_replaces_only_its_group(tmp_path):
 
     base = load_nmpc(controller="hybrid")
     s = load_scenario("hybrid_slide_high_constrained")
-    assert s.weights == (("force", (1e-4, 1e-4, 1e-4)),)
+    assert s.weights == (("position", (0.3, 0.1, 0.3)), ("force", (1e-4, 1e-4, 1e-4)))
     n = s.apply_overrides(base)
-    i = 3 * WEIGHT_GROUPS["hybrid"].index("force")
-    assert n.weights[i:i + 3] == (1e-4, 1e-4, 1e-4)
-    assert n.weights[:i] == base.weights[:i] and n.weights[i + 3:] == base.weights[i + 3:]
+    groups = WEIGHT_GROUPS["hybrid"]
+    for g, vals in (("position", (0.3, 0.1, 0.3)), ("force", (1e-4, 1e-4, 1e-4))):
+        i = 3 * groups.index(g)
+        assert n.weights[i:i + 3] == vals
+    untouched = [k for g in groups if g not in ("position", "force")
+                 for k in range(3 * groups.index(g), 3 * groups.index(g) + 3)]
+    assert [n.weights[k] for k in untouched] == [base.weights[k] for k in untouched]
     assert s.nmpc_parameters() == {"controller": "hybrid", "thrust_max": 6.1,
-                                   "weights": {"hybrid": {"force": [1e-4, 1e-4, 1e-4]}}}
-    assert load_scenario("hybrid_slide_high").apply_overrides(base) is base  # nothing to override
+                                   "weights": {"hybrid": {"position": [0.3, 0.1, 0.3],
+                                                          "force": [1e-4, 1e-4, 1e-4]}}}
+    assert load_scenario("hybrid_push_low").apply_overrides(base) is base  # nothing to override
     with pytest.raises(ConfigError) as e:  # the weights belong to the scenario's controller
         s.apply_overrides(load_nmpc(controller="cascaded"))
     assert e.value.key == "scenario.overrides.weights"

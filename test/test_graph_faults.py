@@ -209,7 +209,7 @@ def test_reported_rotor_failure_goes_to_safe_retract(tmp_path, graph_factory):
 
 
 def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_factory):
-    # command_timeout: the wall wait of each stalled lockstep period (the launcher's value for a stall)
+    # command_timeout: the wall wait before the rotorcraft marks the stalled command stream down
     params = _params(1.0, nmpc_node={"faults": ["command_stall@0.3:0.6"]},
                      rotorcraft={"command_timeout": 0.1, "diagnostics_every": 5})
     g = graph_factory(NAMES, _write_params(tmp_path, params))
@@ -217,7 +217,10 @@ def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_facto
     sim, nmpc, rc = g.nodes["simulator"], g.nodes["nmpc"], g.nodes["rotorcraft"]
     assert g.spin_until(lambda: sim.finished, WALL_S), "graph stalled"
     print(f"\nstalled commands {nmpc.stats['stalled_commands']}; rotorcraft {rc.counters}, state {rc.state}")
-    assert nmpc.stats["stalled_commands"] >= 100
+    # the nmpc kept stepping without publishing (how many of the 150 stalled periods it saw
+    # depends on timing: the rotorcraft stops waiting for a dead command stream after one
+    # command_timeout, and the nmpc skips the periods that went by meanwhile)
+    assert nmpc.stats["stalled_commands"] >= 1
     stamps = [t for t, _ in _assert_finite_commands(cmds)]
     assert not [t for t in stamps if 300_000_000 <= t < 900_000_000], "a command was published during the stall"
     # tripped at 0.8 s (0.5 s after the last command); the commands resumed at 0.9 s, inside the

@@ -278,7 +278,37 @@ def corrupt_output(out, hit: Callable[[str, float], bool], mocap_jump_m=DEFAULT_
     return dataclasses.replace(out, **changes) if changes else out
 
 
-class SensorFaults:
+class _FaultWindows:
+    """Bookkeeping shared by :class:`SensorFaults` and :class:`FaultySimulator`: the fault
+    windows per name, the samples each affected, and the sensor offsets (validated)."""
+
+    def _init_windows(self, faults: list, mocap_jump_m, ft_spike_n, source: str) -> None:
+        self.faults = faults
+        self._triggers = {f.name: [] for f in faults}
+        for f in faults:
+            self._triggers[f.name].append(_Trigger(f))
+        self.mocap_jump_m = np.asarray(mocap_jump_m, dtype=float)
+        self.ft_spike_n = np.asarray(ft_spike_n, dtype=float)
+        if self.mocap_jump_m.shape != (3,) or self.ft_spike_n.shape != (3,):
+            raise ConfigError(source, "mocap_jump_m/ft_spike_n", None, "3 numbers each")
+        self.injected = {f.name: 0 for f in faults}
+        """Samples (or steps) affected so far, per fault name."""
+
+    def _hit(self, name: str, t: float) -> bool:
+        hit = False
+        for tr in self._triggers.get(name, ()):
+            hit |= tr.hit(t)
+        if hit:
+            self.injected[name] += 1
+        return hit
+
+    def first_injection_s(self, name: str) -> float | None:
+        """Time of the first sample (or step) the named fault affected, None if none yet."""
+        times = [tr.t_first for tr in self._triggers.get(name, []) if tr.t_first is not None]
+        return min(times) if times else None
+
+
+class SensorFaults(_FaultWindows):
     """The sensor faults of a spec list applied to simulator outputs one at a time (the
     simulator node's ``sim.faults``): the same windows and sample logic as :class:`FaultySimulator`.
 
@@ -292,29 +322,8 @@ class SensorFaults:
 
     def __init__(self, faults: Iterable, *, mocap_jump_m: Sequence[float] = DEFAULT_MOCAP_JUMP_M,
                  ft_spike_n: Sequence[float] = DEFAULT_FT_SPIKE_N) -> None:
-        self.faults = [f for f in parse_faults(faults) if f.name in SENSOR_FAULTS]
-        self._triggers = {f.name: [] for f in self.faults}
-        for f in self.faults:
-            self._triggers[f.name].append(_Trigger(f))
-        self.mocap_jump_m = np.asarray(mocap_jump_m, dtype=float)
-        self.ft_spike_n = np.asarray(ft_spike_n, dtype=float)
-        if self.mocap_jump_m.shape != (3,) or self.ft_spike_n.shape != (3,):
-            raise ConfigError("SensorFaults", "mocap_jump_m/ft_spike_n", None, "3 numbers each")
-        self.injected = {f.name: 0 for f in self.faults}
-        """Samples affected so far, per fault name."""
-
-    def _hit(self, name: str, t: float) -> bool:
-        hit = False
-        for tr in self._triggers.get(name, ()):
-            hit |= tr.hit(t)
-        if hit:
-            self.injected[name] += 1
-        return hit
-
-    def first_injection_s(self, name: str) -> float | None:
-        """Time of the first sample the named fault affected, None if none yet."""
-        times = [tr.t_first for tr in self._triggers.get(name, []) if tr.t_first is not None]
-        return min(times) if times else None
+        self._init_windows([f for f in parse_faults(faults) if f.name in SENSOR_FAULTS], mocap_jump_m,
+                           ft_spike_n, "SensorFaults")
 
     def apply(self, out):
         """``out`` (SimOutput) with the active sensor faults applied (``out`` itself if none)."""
@@ -323,7 +332,7 @@ class SensorFaults:
         return corrupt_output(out, self._hit, self.mocap_jump_m, self.ft_spike_n)
 
 
-class FaultySimulator:
+class FaultySimulator(_FaultWindows):
     """A simulator whose outputs and actuators suffer the given faults (see the module table).
 
     Parameters
@@ -344,16 +353,9 @@ class FaultySimulator:
                  ft_spike_n: Sequence[float] = DEFAULT_FT_SPIKE_N, rotor_index: int = DEFAULT_ROTOR_INDEX,
                  rotor_mode: str = DEFAULT_ROTOR_MODE, watchdog: InputWatchdog | None = None) -> None:
         self._sim = sim
-        self.faults = [f for f in parse_faults(faults) if f.name in SIMULATOR_FAULTS]
-        self._triggers = {f.name: [] for f in self.faults}
-        for f in self.faults:
-            self._triggers[f.name].append(_Trigger(f))
-        self.mocap_jump_m = np.asarray(mocap_jump_m, dtype=float)
-        self.ft_spike_n = np.asarray(ft_spike_n, dtype=float)
-        if self.mocap_jump_m.shape != (3,) or self.ft_spike_n.shape != (3,):
-            raise ConfigError("FaultySimulator", "mocap_jump_m/ft_spike_n", None, "3 numbers each")
+        self._init_windows([f for f in parse_faults(faults) if f.name in SIMULATOR_FAULTS], mocap_jump_m,
+                           ft_spike_n, "FaultySimulator")
         self.watchdog = watchdog
-        self.injected = {f.name: 0 for f in self.faults}
         self.last_command_hz: np.ndarray | None = None
         """What the controller sent last (before any stall or watchdog)."""
         self.applied_command_hz: np.ndarray | None = None
@@ -385,19 +387,6 @@ class FaultySimulator:
     @property
     def last_output(self):
         return self._last
-
-    def first_injection_s(self, name: str) -> float | None:
-        """Time of the first sample (or step) the named fault affected, None if none yet."""
-        times = [tr.t_first for tr in self._triggers.get(name, []) if tr.t_first is not None]
-        return min(times) if times else None
-
-    def _hit(self, name: str, t: float) -> bool:
-        hit = False
-        for tr in self._triggers.get(name, ()):
-            hit |= tr.hit(t)
-        if hit:
-            self.injected[name] += 1
-        return hit
 
     # ------------------------------------------------------------------ step
 

@@ -199,16 +199,18 @@ def test_avx2_and_generic_builds_agree_in_one_process(solvers, ng):
 
 @pytest.mark.skipif(not AVX2, reason="AVX2 HPIPM not vendored or CPU lacks avx2/fma")
 def test_avx2_loaded_before_casadi_conic_in_a_fresh_process():
-    """The load order that segfaulted with two libhpipm.so of one soname: AVX2 first."""
+    """The load order that segfaulted with two libhpipm.so of one soname: AVX2 first.  Mode
+    "speed" on both: its relative residuals make the two agree to 1e-6 on an active QP (in
+    "speed_abs" they agree to about 1e-5 only: 2.0e-6 on an AMD EPYC, see the tests above)."""
     code = textwrap.dedent(f"""
         import numpy as np, sys
         sys.path.insert(0, {os.path.dirname(__file__)!r})
         from test_qp import random_qp, N, NX, NU, IDXBX
         from aphi_control.core.qp import make_qp_solver
         qp = random_qp(seed=5, ng=6, active=True)
-        d = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build="avx2")
+        d = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build="avx2", mode="speed")
         a = d.solve(qp).copy()
-        c = make_qp_solver("conic", N, NX, NU, IDXBX, 6)
+        c = make_qp_solver("conic", N, NX, NU, IDXBX, 6, mode="speed")
         b = c.solve(qp).copy()
         a2 = d.solve(qp).copy()
         maps = open("/proc/self/maps").read()

@@ -21,13 +21,13 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m aphi_control.cli demo --out $(OUT)
+	$(PY) -m aphi.cli demo --out $(OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(JOBS) test
 
 bench: $(STAMP)
-	$(PY) -m aphi_control.cli bench
+	$(PY) -m aphi.cli bench
 
 clean:
 	rm -rf $(VENV) build install log out .pytest_cache

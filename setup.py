@@ -45,6 +45,6 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [f"{n} = {NODE_MODULES[n]}:main" for n in NODES]
-        + ["aphi = aphi_control.cli:main"],
+        + ["aphi = aphi.cli:main"],
     },
 )

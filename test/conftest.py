@@ -28,7 +28,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # shared by every worker (cross-talk between graphs); each process claims its own unless the
 # user fixed one explicitly (ROS_DOMAIN_ID set and not by us).
 if "ROS_DOMAIN_ID" not in os.environ or os.environ.get("APHI_TEST_DOMAIN_PID") not in (None, str(os.getpid())):
-    from aphi_control.tools.ros_env import claim_domain_id
+    from aphi.tools.ros_env import claim_domain_id
 
     _DOMAIN = claim_domain_id()  # held (file lock) for the life of this test process
     os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN.domain_id)
@@ -38,21 +38,21 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 @pytest.fixture(scope="session")
 def robot():
-    from aphi_control.core.params import load_robot
+    from aphi_base.params import load_robot
 
     return load_robot(CONFIG / "robot.yaml")
 
 
 @pytest.fixture(scope="session")
 def sensors():
-    from aphi_control.core.params import load_sensors
+    from aphi_base.params import load_sensors
 
     return load_sensors(CONFIG / "sensors.yaml")
 
 
 @pytest.fixture(scope="session")
 def world():
-    from aphi_control.core.params import load_world
+    from aphi_base.params import load_world
 
     return load_world(CONFIG / "world.yaml")
 

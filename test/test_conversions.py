@@ -1,4 +1,4 @@
-"""aphi_control.conversions: round trips and rejections (NaN, inf, wrong lengths, empty frames)."""
+"""aphi_ros.conversions: round trips and rejections (NaN, inf, wrong lengths, empty frames)."""
 from __future__ import annotations
 
 import math
@@ -8,9 +8,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from aphi_control import conversions as cv  # noqa: E402
-from aphi_control.core.rotation import euler_to_quat  # noqa: E402
-from aphi_control.core.trajectory import ReferenceHorizon  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
+from aphi_base.rotation import euler_to_quat  # noqa: E402
+from aphi_base.trajectory import ReferenceHorizon  # noqa: E402
 
 BAD = [math.nan, math.inf, -math.inf]
 T = 1_234_000_000
@@ -112,7 +112,7 @@ def test_odometry_round_trip_twist_in_body_frame(rng):
     assert t == T
     assert np.allclose(p, p2, atol=0) and np.allclose(q, q2, atol=1e-15)
     assert np.allclose(v, v2, atol=1e-14) and np.array_equal(w, w2)
-    from aphi_control.core.rotation import quat_to_matrix
+    from aphi_base.rotation import quat_to_matrix
 
     R = quat_to_matrix(q)
     lin = m.twist.twist.linear

@@ -1,4 +1,4 @@
-"""The serialized fast paths of aphi_control.conversions: the bytes of rclpy's serialization of the
+"""The serialized fast paths of aphi_ros.conversions: the bytes of rclpy's serialization of the
 message objects (up to the alignment padding, which rclpy leaves uninitialised), and the same results
 and rejections as the ``*_from_msg`` functions."""
 from __future__ import annotations
@@ -16,8 +16,8 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
-from aphi_control import conversions as cv  # noqa: E402
-from aphi_control.core.trajectory import ReferenceHorizon  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
+from aphi_base.trajectory import ReferenceHorizon  # noqa: E402
 
 T = 1_234_000_000
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from aphi_control.core.esc import EscModel
-from aphi_control.core.params import load_robot
-from aphi_control.core.rotor_limits import speed_accel_bounds
+from aphi_base.params import load_robot
+from aphi_base.rotor_limits import speed_accel_bounds
 
 DT = 0.001
 

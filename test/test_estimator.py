@@ -14,10 +14,10 @@ import pytest
 import yaml
 from scipy.stats import chi2
 
-from aphi_control.core.config_reader import config_dir, load_ros_parameters
-from aphi_control.core.errors import ConfigError, SensorDataError
+from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.errors import ConfigError, SensorDataError
 from aphi_control.core.estimator import Eskf, estimator_params_from, load_estimator_params
-from aphi_control.core.rotation import euler_to_quat, matrix_to_quat
+from aphi_base.rotation import euler_to_quat, matrix_to_quat
 
 G = 9.81
 IMU_RATE = 1000.0

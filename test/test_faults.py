@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.safety import InputWatchdog, SafetySupervisor
-from aphi_control.faults import (DEFAULT_DURATIONS_S, FAULT_NAMES, FaultSpec, FaultyController, FaultySimulator,
+from aphi_faults import (DEFAULT_DURATIONS_S, FAULT_NAMES, FaultSpec, FaultyController, FaultySimulator,
                                  parse_fault, parse_faults)
 from aphi_sim.core.sensors import FtSample, GroundTruth, ImuSample, MocapSample, SimOutput
 
@@ -248,8 +248,8 @@ def test_closed_loop_mocap_dropout_is_detected_and_retracts(tmp_path):
     """hybrid_slide_low's hover/approach start, 0.5 s motion-capture dropout at 0.8 s: detected by the
     motion-capture age, the estimate flagged invalid at 0.2 s, hold 0.1 s, safe retract; no
     non-finite command, no collision."""
-    from aphi_control.experiments.faults import run_fault
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.experiments.faults import run_fault
+    from aphi.scenario import load_scenario
 
     row = run_fault(load_scenario("hybrid_slide_low"), "mocap_dropout@0.8:0.5", seed=0, end_s=2.0)
     json.dumps(row)
@@ -265,8 +265,8 @@ def test_closed_loop_mocap_dropout_is_detected_and_retracts(tmp_path):
 
 
 def test_closed_loop_qp_fail_and_node_kill_rows():
-    from aphi_control.experiments.faults import run_fault
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.experiments.faults import run_fault
+    from aphi.scenario import load_scenario
 
     sc = load_scenario("hybrid_slide_low")
     row = run_fault(sc, "qp_fail@0.5:0.02", seed=0, end_s=1.0)
@@ -286,7 +286,7 @@ def _diag(t_s, **values):
 
 
 def test_graph_detections_from_recorded_diagnostics():
-    from aphi_control.experiments.faults import _nmpc_safe_entry, graph_detections
+    from aphi.experiments.faults import _nmpc_safe_entry, graph_detections
 
     history = {
         "nmpc: hybrid": [_diag(21.9, level="OK", qp_failures=0, reference_down_events=0, stale_references=0,
@@ -310,7 +310,7 @@ def test_graph_detections_from_recorded_diagnostics():
 
 
 def test_summary_markdown_shows_graph_rows_and_failed_runs():
-    from aphi_control.experiments.faults import graph_fault_row, summary_markdown
+    from aphi.experiments.faults import graph_fault_row, summary_markdown
 
     failed = graph_fault_row(parse_fault("node_kill@22"), {"status": "failed", "message": "node 'pom' exited"},
                              None, 0.004)
@@ -348,7 +348,7 @@ def test_campaign_runs_node_kill_through_the_graph(tmp_path):
     """``aphi faults --only node_kill@0.5`` on a 1.5 s hover: a real multi-process graph run, the
     maneuver node killed at 0.5 s, the row classified from the recording (mode graph)."""
     pytest.importorskip("rclpy")
-    from aphi_control.experiments.faults import main
+    from aphi.experiments.faults import main
 
     scenario = tmp_path / "kill_hover.yaml"
     scenario.write_text(KILL_SCENARIO)

@@ -1,8 +1,8 @@
 """Figures render: the run figure (Figs. 5.4/5.10), the inputs figure (5.6/5.13), Figs. 4.3 and 4.4."""
 import numpy as np
 
-from aphi_control.experiments import figures as F
-from aphi_control.experiments.scenario import load_scenario
+from aphi.experiments import figures as F
+from aphi.scenario import load_scenario
 
 MIN_BYTES = 20_000
 

@@ -8,10 +8,10 @@ import pytest
 import yaml
 from scipy import signal
 
-from aphi_control.core.config_reader import config_dir, load_ros_parameters
-from aphi_control.core.errors import ConfigError, SensorDataError
+from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.errors import ConfigError, SensorDataError
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from, load_ft_filter_params
-from aphi_control.core.rotation import euler_to_matrix
+from aphi_base.rotation import euler_to_matrix
 
 I3 = np.eye(3)
 ZERO = np.zeros(3)

@@ -83,7 +83,7 @@ SCENARIO_YAML = """\
 
 
 def _scenario(tmp_path, name="hybrid_push_agree"):
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.scenario import load_scenario
 
     path = tmp_path / f"{name}.yaml"
     path.write_text(SCENARIO_YAML.format(name=name))
@@ -102,7 +102,7 @@ def _first_contact(t, fn):
 # --------------------------------------------------------------------------- fast, no graph
 
 def test_scenario_world_overrides_reach_the_inprocess_world(tmp_path):
-    from aphi_control.experiments.run import scenario_world
+    from aphi.experiments.loop import scenario_world
 
     w = scenario_world(_scenario(tmp_path))
     assert tuple(w.start_position_m) == (0.0, 2.4, 1.5)
@@ -113,9 +113,9 @@ def test_first_point_cdr_matches_rclpy(robot):
     """The CDR fast path of graph_log reads point 0 exactly as rclpy + conversions do."""
     from rclpy.serialization import serialize_message
 
-    from aphi_control import conversions as cv
-    from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
-    from aphi_control.experiments.graph_log import _first_point, _first_point_cdr
+    from aphi_ros import conversions as cv
+    from aphi_base.trajectory import Waypoint, WaypointTrajectory
+    from aphi.experiments.graph_log import _first_point, _first_point_cdr
 
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 0.0, 1.5), 0.0), Waypoint(3.0, (0.3, 2.0, 1.2), 0.4)],
                               [(0.0, (0.0, -4.0, 0.0))], [(0.0, "push")])
@@ -129,7 +129,7 @@ def test_first_point_cdr_matches_rclpy(robot):
 
 
 def test_step_records_round_trip():
-    from aphi_control.experiments import graph_log
+    from aphi.experiments import graph_log
     from aphi_control.nodes.nmpc_node import STEP_KEYS, step_record_values
 
     assert graph_log.STEP_KEYS == STEP_KEYS
@@ -146,9 +146,10 @@ def test_graph_agrees_with_inprocess(tmp_path):
     missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
     if missing:
         pytest.skip(f"the graph nodes are missing: {missing}")
-    from aphi_control.core.params import load_robot
-    from aphi_control.experiments.graph_log import UNREPORTED, read_mcap
-    from aphi_control.experiments.run import GraphRunError, build_closed_loop, run_graph_mode
+    from aphi_base.params import load_robot
+    from aphi.experiments.graph_log import UNREPORTED, read_mcap
+    from aphi.experiments.loop import build_closed_loop
+    from aphi.experiments.run import GraphRunError, run_graph_mode
 
     sc = _scenario(tmp_path)
     seed = 0

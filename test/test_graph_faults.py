@@ -19,8 +19,8 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from aphi_control import conversions as cv  # noqa: E402
-from aphi_control.core.errors import ConfigError  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
+from aphi_base.errors import ConfigError  # noqa: E402
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT  # noqa: E402
 from aphi_control.nodes.nmpc_node import (FORCE, ODOMETRY, REFERENCE, PeriodJoin, estimate_validity,  # noqa: E402
                                           node_faults_from_params, rotor_failure)

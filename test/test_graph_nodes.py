@@ -23,8 +23,8 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from aphi_control import conversions as cv  # noqa: E402
-from aphi_control.core.rotation import quat_to_matrix  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
+from aphi_base.rotation import quat_to_matrix  # noqa: E402
 from aphi_msgs_doc.contract import load_contract  # noqa: E402
 from conftest import CONFIG, NODE_MODULES, REPO  # noqa: E402
 
@@ -166,7 +166,7 @@ def test_hybrid_push_lockstep_holds_force(tmp_path, graph_factory):
 
 
 def test_topic_contract_matches_running_graph(tmp_path, graph_factory):
-    from aphi_control.nodes import common
+    from aphi_ros import node as common
 
     contract = load_contract()
     # the names the nodes use are the documented ones
@@ -312,7 +312,7 @@ def test_a_lost_first_message_is_healed_by_one_resend(tmp_path, graph_factory):
 
 
 def test_replay_resends_the_recorded_bytes_of_its_period_only():
-    from aphi_control.nodes.common import Replay
+    from aphi_ros.node import Replay
 
     class Pub:
         def __init__(self):

@@ -20,7 +20,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from aphi_control import conversions as cv  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
 from test_graph_nodes import graph_factory  # noqa: E402,F401  (the fixture)
 
 WALL_TIMEOUT_S = 400.0
@@ -300,7 +300,7 @@ def test_ft_spike_and_nan_are_rejected_counted_and_the_force_stays_finite(tmp_pa
 
 
 def test_the_graph_injects_sensor_faults_exactly_as_the_in_process_wrapper():
-    from aphi_control.faults import FaultySimulator, SensorFaults
+    from aphi_faults import FaultySimulator, SensorFaults
     from test_faults import FakeSim
 
     specs = ["mocap_dropout@0.02:0.03", "mocap_jump@0.06", "imu_nan@0.05:0.01", "ft_spike@0.02",
@@ -322,7 +322,7 @@ def test_the_graph_injects_sensor_faults_exactly_as_the_in_process_wrapper():
 
 @pytest.mark.parametrize("mode", ["off", "stuck"])
 def test_rotor_loss_changes_one_rotor_while_it_lasts(mode):
-    from aphi_control.faults import RotorLoss, parse_fault
+    from aphi_faults import RotorLoss, parse_fault
 
     loss = RotorLoss(parse_fault("rotor_loss@0.01:0.005"), rotor_index=4, mode=mode)
     out = [(k * 1e-3, loss.apply(k * 1e-3, np.full(6, 60.0 + k))) for k in range(20)]

@@ -10,8 +10,8 @@ import time
 import pytest
 import yaml
 
-from aphi_control.tools import ros_env
-from aphi_control.tools.inspect import rate_statistics, to_plain, to_yaml
+from aphi.tools import ros_env
+from aphi.tools.inspect import rate_statistics, to_plain, to_yaml
 
 WAIT_S = 60.0  # bound on subprocess runs (not a timing assert)
 TOPIC = "/inspect_test/wrench"
@@ -20,7 +20,7 @@ _CLAIMS: list = []
 
 def _topics(domain_id: int, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "aphi_control.cli", "topics", *args, "--domain-id", str(domain_id)],
+        [sys.executable, "-m", "aphi.cli", "topics", *args, "--domain-id", str(domain_id)],
         env=ros_env.ros_env(domain_id), capture_output=True, text=True, timeout=WAIT_S)
 
 

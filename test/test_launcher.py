@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from aphi_control.tools import ros_env
+from aphi.tools import ros_env
 from conftest import NODE_MODULES
-from aphi_control.tools.launcher import (NODES, LaunchError, node_command, node_params,
+from aphi.tools.launcher import (NODES, LaunchError, node_command, node_params,
                                          resolve_executable, scenario_parameters)
 
 WAIT_S = 120.0  # bound on waits for processes (not a timing assert)
@@ -98,7 +98,7 @@ def test_node_command_and_overrides():
 
 
 def test_scenario_parameters_are_what_the_nodes_read():
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.scenario import load_scenario
 
     sc = load_scenario(SCENARIO)
     p = scenario_parameters(sc)["/**"]["ros__parameters"]
@@ -115,8 +115,8 @@ def test_scenario_parameters_are_what_the_nodes_read():
 def test_scenario_overrides_reach_the_nmpc_node():
     """thrust_max and the weight override of the constrained case are what the nmpc node builds."""
     from aphi_control.core.nmpc_config import nmpc_from_params
-    from aphi_control.experiments.scenario import load_scenario
-    from aphi_control.nodes.common import _merge, packaged_defaults
+    from aphi.scenario import load_scenario
+    from aphi_ros.node import _merge, packaged_defaults
 
     sc = load_scenario("hybrid_slide_high_constrained")
     params = packaged_defaults("nmpc")
@@ -183,7 +183,7 @@ def dummy_prefix(tmp_path):
 def _launch(prefix: Path, out: Path, *args: str) -> subprocess.Popen:
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
     return subprocess.Popen(
-        [sys.executable, "-m", "aphi_control.cli", "launch", SCENARIO, "--out", str(out),
+        [sys.executable, "-m", "aphi.cli", "launch", SCENARIO, "--out", str(out),
          "--domain-id", str(_domain()), *args],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -291,8 +291,8 @@ def test_real_graph_hybrid_push_reaches_contact_and_holds_the_force(tmp_path):
     over the last 2 s the 0.1 s moving mean of the true contact force stays within 0.3 N of it.
     """
     _require_real_nodes()
-    from aphi_control.experiments.scenario import load_scenario
-    from aphi_control.tools.launcher import run_graph
+    from aphi.scenario import load_scenario
+    from aphi.tools.launcher import run_graph
 
     sc = load_scenario(SCENARIO)
     f_ref = sc.force_reference_y_n
@@ -317,7 +317,7 @@ def test_real_graph_killed_node_is_reported(tmp_path):
     _require_real_nodes()
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "aphi_control.cli", "launch", SCENARIO, "--out", str(out),
+        [sys.executable, "-m", "aphi.cli", "launch", SCENARIO, "--out", str(out),
          "--no-record", "--domain-id", str(_domain())],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -348,7 +348,7 @@ def _tails(log_dir: str, n: int = 15) -> str:
 
 
 def test_faults_go_to_the_node_that_injects_them():
-    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, fault_parameters, graph_specs
+    from aphi.tools.launcher import DEFAULT_KILL_NODE, fault_parameters, graph_specs
 
     plan = fault_parameters(["mocap_dropout@22:0.5", "ft_nan@22", "rotor_loss@22", "qp_fail@22:0.02",
                              "command_stall@22", "node_kill@22"])
@@ -368,8 +368,8 @@ def test_faults_go_to_the_node_that_injects_them():
 
 
 def test_fault_routing_rejects_what_cannot_run(tmp_path):
-    from aphi_control.core.errors import ConfigError
-    from aphi_control.tools.launcher import fault_parameters, run_graph
+    from aphi_base.errors import ConfigError
+    from aphi.tools.launcher import fault_parameters, run_graph
 
     with pytest.raises(LaunchError, match="cannot be killed"):
         fault_parameters(["node_kill@1"], kill_node="simulator")
@@ -426,16 +426,16 @@ def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path
     maneuver node at 0.8 s, says so, and the run goes on to its end; the nmpc node stops waiting for
     the reference, finds it stale and retracts (read back from the recording)."""
     _require_real_nodes()
-    from aphi_control.core.params import load_robot
-    from aphi_control.experiments.faults import graph_fault_row
-    from aphi_control.experiments.graph_log import read_mcap
-    from aphi_control.faults import parse_fault
+    from aphi_base.params import load_robot
+    from aphi.experiments.faults import graph_fault_row
+    from aphi.experiments.graph_log import read_mcap
+    from aphi_faults import parse_fault
 
     scenario = tmp_path / "kill_hover.yaml"
     scenario.write_text(KILL_SCENARIO.format(name="kill_hover"))
     out = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, "-m", "aphi_control.cli", "launch", str(scenario), "--out", str(out),
+        [sys.executable, "-m", "aphi.cli", "launch", str(scenario), "--out", str(out),
          "--domain-id", str(_domain()), "--fault", "node_kill@0.8", "--stall-timeout", str(WAIT_S)],
         capture_output=True, text=True, timeout=10 * WAIT_S)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from aphi_control.experiments import metrics as M
+from aphi.experiments import metrics as M
 
 DT = 0.004
 

@@ -5,9 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from aphi_control.core.allocation import hover_thrusts, rotor_positions, thrust_axes, wrench_map
-from aphi_control.core.params import load_robot, load_world
-from aphi_control.core.rotation import euler_to_quat, quat_to_matrix
+from aphi_base.allocation import hover_thrusts, rotor_positions, thrust_axes, wrench_map
+from aphi_base.params import load_robot, load_world
+from aphi_base.rotation import euler_to_quat, quat_to_matrix
 from aphi_sim.core import mjcf
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from aphi_control.core import dynamics as dyn
-from aphi_control.core.allocation import allocate, hover_thrusts, thrust_axes, wrench_map
+from aphi_base.allocation import allocate, hover_thrusts, thrust_axes, wrench_map
 from aphi_control.core.dynamics import ModelConstants, Variant, prediction_model, prediction_model_np
-from aphi_control.core.rotation import euler_rate_matrix, euler_rates, euler_to_matrix, matrix_to_euler, \
+from aphi_base.rotation import euler_rate_matrix, euler_rates, euler_to_matrix, matrix_to_euler, \
     euler_to_quat, quat_to_euler, wrap_angle
-from aphi_control.core.rotor_limits import speed_from_thrust, thrust_from_speed, thrust_rate_bounds, \
+from aphi_base.rotor_limits import speed_from_thrust, thrust_from_speed, thrust_rate_bounds, \
     thrust_rate_bounds_jacobian
 
 

@@ -8,12 +8,12 @@ import pytest
 
 from aphi_control.core.admittance import Admittance
 from aphi_control.core.controllers import NmpcController, make_controller
-from aphi_control.core.errors import SolverBuildError
+from aphi_base.errors import SolverBuildError
 from aphi_control.core.nmpc_config import ImpedanceParams, load_admittance, load_nmpc
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
-from aphi_control.core.trajectory import ReferenceHorizon, StepTrajectory, Waypoint, WaypointTrajectory
-from aphi_control.harness import ClosedLoop
+from aphi_base.trajectory import ReferenceHorizon, StepTrajectory, Waypoint, WaypointTrajectory
+from aphi.harness import ClosedLoop
 
 from conftest import CONFIG
 
@@ -196,7 +196,7 @@ def test_injected_qp_failure_and_nan_state_fall_back(robot, fused):
 
 
 def test_bad_configuration_raises_at_construction(robot):
-    from aphi_control.core.errors import ConfigError
+    from aphi_base.errors import ConfigError
 
     nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
     with pytest.raises(ConfigError, match="nmpc.thrust_max"):

@@ -30,7 +30,8 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_core_packages_import_no_ros():
-    core_files = list((REPO / "aphi_control" / "core").rglob("*.py")) + list((REPO / "aphi_sim" / "core").rglob("*.py"))
+    core_files = [p for d in (REPO / "aphi_control" / "core", REPO / "aphi_sim" / "core", REPO / "aphi_base",
+                              REPO / "aphi_faults") for p in d.rglob("*.py")]
     assert len(core_files) > 10
     offenders = {str(p.relative_to(REPO)): sorted(_imports(p) & set(FORBIDDEN)) for p in core_files}
     offenders = {k: v for k, v in offenders.items() if v}

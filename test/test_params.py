@@ -7,9 +7,9 @@ import copy
 import pytest
 import yaml
 
-from aphi_control.core.config_reader import load_ros_parameters, unflatten, flatten
-from aphi_control.core.errors import ConfigError
-from aphi_control.core.params import load_robot, load_sensors, load_world
+from aphi_base.config_reader import load_ros_parameters, unflatten, flatten
+from aphi_base.errors import ConfigError
+from aphi_base.params import load_robot, load_sensors, load_world
 
 from conftest import CONFIG
 

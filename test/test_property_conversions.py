@@ -1,4 +1,4 @@
-"""Property-based tests of every message conversion in aphi_control.conversions (issue 6, item 6).
+"""Property-based tests of every message conversion in aphi_ros.conversions (issue 6, item 6).
 
 Each builder (``*_to_msg``, ``ns_to_stamp``, ``header``, ``sec_to_ns``) and each parser
 (``*_from_msg``, ``stamp_to_ns``, ``odometry_covariances``) gets at least 1,000 malformed inputs:
@@ -46,9 +46,9 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
-from aphi_control import conversions as cv  # noqa: E402
-from aphi_control.core.rotation import euler_to_matrix, euler_to_quat, quat_to_matrix  # noqa: E402
-from aphi_control.core.trajectory import ReferenceHorizon  # noqa: E402
+from aphi_ros import conversions as cv  # noqa: E402
+from aphi_base.rotation import euler_to_matrix, euler_to_quat, quat_to_matrix  # noqa: E402
+from aphi_base.trajectory import ReferenceHorizon  # noqa: E402
 
 EXAMPLES = 1000
 MALFORMED = settings(max_examples=EXAMPLES, deadline=None,
@@ -1733,7 +1733,7 @@ def test_bug_1_huge_quaternion(call, labels):
 
 def _q_axis_to_x():
     """A rotation whose R^T maps (1, 1, 1)/sqrt(3) onto the x axis."""
-    from aphi_control.core.rotation import matrix_to_quat
+    from aphi_base.rotation import matrix_to_quat
 
     x = np.ones(3) / math.sqrt(3)
     y = np.cross([0.0, 0.0, 1.0], x)

@@ -18,13 +18,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from aphi_control.core.config_reader import load_ros_parameters
-from aphi_control.core.errors import ConfigError
+from aphi_base.config_reader import load_ros_parameters
+from aphi_base.errors import ConfigError
 from aphi_control.core.estimator import estimator_params_from
 from aphi_control.core.ft_filter import ft_filter_params_from
 from aphi_control.core.nmpc_config import admittance_from_params, nmpc_from_params
-from aphi_control.core.params import robot_from_params, sensors_from_params, world_from_params
-from aphi_control.experiments.scenario import scenario_from_params
+from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
+from aphi.scenario import scenario_from_params
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 EXAMPLES = 1000
@@ -214,7 +214,7 @@ _SCENARIO_TEXT = (CONFIG / "scenarios" / "hybrid_slide_low.yaml").read_text()
 @given(cut=st.integers(0, len(_SCENARIO_TEXT)), insert=st.text(max_size=8), pos=st.integers(0, len(_SCENARIO_TEXT)))
 def test_scenario_file_loader_on_corrupted_text(tmp_path_factory, cut, insert, pos):
     """load_scenario on a truncated / garbled YAML file: ConfigError or a finite scenario."""
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.scenario import load_scenario
 
     text = _SCENARIO_TEXT[:pos] + insert + _SCENARIO_TEXT[pos:]
     text = text[:max(cut, 0)] if cut < len(text) // 2 else text

@@ -10,7 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from aphi_control.core.errors import ConfigError, SolverBuildError
+from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.qp import OcpQp, QpStatus, find_hpipm, make_qp_solver
 
 N, NX, NU = 10, 21, 6

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.rate_watchdog import MAX_RATE_FACTOR, RateWatchdog, RateWatchdogParams
 
 NS = 1_000_000_000

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from aphi_control.tools import ros_env
-from aphi_control.tools.inspect import to_plain
-from aphi_control.tools.recorder import McapFile, message_definition
+from aphi.tools import ros_env
+from aphi.tools.inspect import to_plain
+from aphi.tools.recorder import McapFile, message_definition
 
 WAIT_S = 60.0  # generous bound on waits for discovery / process exit (not a timing assert)
 
@@ -180,7 +180,7 @@ def test_recorder_process_records_published_messages(tmp_path, ros_context):
     pub_j = node.create_publisher(JointState, "/test/joints", qos)
     out = tmp_path / "rec" / "run.mcap"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "aphi_control.tools.recorder", "--out", str(out),
+        [sys.executable, "-m", "aphi.tools.recorder", "--out", str(out),
          "--domain-id", str(domain_id), "--include", "^/test/", "--discovery-period", "0.1"],
         env=ros_env.ros_env(domain_id), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     lines: list[str] = []

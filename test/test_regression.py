@@ -27,9 +27,9 @@ from pathlib import Path
 
 import pytest
 
-from aphi_control.experiments.metrics import compute_metrics
-from aphi_control.experiments.run import build_closed_loop
-from aphi_control.experiments.scenario import load_scenario
+from aphi.experiments.metrics import compute_metrics
+from aphi.experiments.loop import build_closed_loop
+from aphi.scenario import load_scenario
 
 GOLDEN = Path(__file__).parent / "data" / "regression_push_low.json"
 CONTROLLERS = ("cascaded", "impedance", "hybrid")

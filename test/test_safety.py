@@ -9,13 +9,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aphi_control.core.controllers import ControllerCounters, StepResult
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
 from aphi_control.core.safety import (MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, InputWatchdog,
                                       InputWatchdogParams, RotorFailureDetector, RotorFailureParams, SafetyParams,
                                       SafetySupervisor)
 from aphi_control.core.state import ControllerInput
-from aphi_control.core.trajectory import ReferenceHorizon
+from aphi_base.trajectory import ReferenceHorizon
 
 T_S = 0.004
 N, T_ST = 10, 0.1

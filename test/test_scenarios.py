@@ -5,8 +5,8 @@ import re
 import numpy as np
 import pytest
 
-from aphi_control.core.errors import ConfigError
-from aphi_control.experiments.scenario import list_scenarios, load_scenario
+from aphi_base.errors import ConfigError
+from aphi.scenario import list_scenarios, load_scenario
 
 EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
             for w in ("low", "high")} | {

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from aphi_control.core.allocation import allocate
-from aphi_control.core.params import load_robot, load_sensors, load_world
-from aphi_control.core.rotation import quat_to_matrix
-from aphi_sim.core.hover_push import EePdController
+from aphi_base.allocation import allocate
+from aphi_base.params import load_robot, load_sensors, load_world
+from aphi_base.rotation import quat_to_matrix
+from hover_push_check import EePdController
 from aphi_sim.core.simulator import Simulator
 
 
@@ -217,7 +217,7 @@ def test_every_returned_quantity_belongs_to_the_returned_time(robot, quiet):
 
 
 def test_hover_push_check_meets_its_force_reference(tmp_path):
-    from aphi_sim.core.hover_push import run_hover_push
+    from hover_push_check import run_hover_push
 
     metrics = run_hover_push(tmp_path, seed=0, push_duration_s=3.0)
     assert abs(metrics["mean_normal_force_N"] - 4.0) < 0.08

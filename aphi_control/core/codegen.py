@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from aphi_control.core.errors import SolverBuildError
+from aphi_base.errors import SolverBuildError
 
 DEFAULT_CFLAGS = ("-O3", "-march=native", "-fPIC", "-shared", "-std=c99")
 

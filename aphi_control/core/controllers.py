@@ -36,16 +36,16 @@ import numpy as np
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
-from aphi_control.core.allocation import hover_thrusts
+from aphi_base.allocation import hover_thrusts
 from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
-from aphi_control.core.params import RobotParams
+from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
-from aphi_control.core.rotation import wrap_angle
-from aphi_control.core.rotor_limits import speed_from_thrust
+from aphi_base.rotation import wrap_angle
+from aphi_base.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
-from aphi_control.core.trajectory import ReferenceHorizon
+from aphi_base.trajectory import ReferenceHorizon
 
 #: Consecutive failed steps after which the warm start is discarded (cold start at the
 #: measured state): at once, since a failed RTI iterate is a poor linearisation point.

@@ -22,9 +22,9 @@ from enum import Enum
 import casadi as ca
 import numpy as np
 
-from aphi_control.core.allocation import wrench_map
-from aphi_control.core.params import RobotParams
-from aphi_control.core.rotation import euler_rates, euler_rates_ca, euler_to_matrix, euler_to_matrix_ca
+from aphi_base.allocation import wrench_map
+from aphi_base.params import RobotParams
+from aphi_base.rotation import euler_rates, euler_rates_ca, euler_to_matrix, euler_to_matrix_ca
 
 # Index slices into the state vector.
 P = slice(0, 3)

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
-from aphi_control.core.params import RobotParams
+from aphi_base.errors import ConfigError
+from aphi_base.params import RobotParams
 
 #: Below this speed (Hz) a disarmed rotor is considered stopped.
 STOP_SPEED_HZ = 0.05

@@ -46,8 +46,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
-from aphi_control.core.errors import SensorDataError
+from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.errors import SensorDataError
 
 NODE_NAME = "pom"
 SECTION = "estimator"

@@ -23,8 +23,8 @@ from typing import Mapping
 import numpy as np
 from scipy import signal
 
-from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
-from aphi_control.core.errors import SensorDataError
+from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.errors import SensorDataError
 
 NODE_NAME = "ft_bridge"
 SECTION = "ft_filter"

@@ -6,8 +6,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
-from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
-from aphi_control.core.errors import ConfigError
+from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.errors import ConfigError
 
 CONTROLLERS = ("cascaded", "impedance", "hybrid")
 

@@ -31,10 +31,9 @@ import numpy as np
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
-from aphi_control.core.errors import SolverBuildError
+from aphi_base.errors import SolverBuildError
 from aphi_control.core.nmpc_config import NmpcParams
-from aphi_control.core.params import RobotParams
-from aphi_control.core.rotation import euler_to_matrix_ca
+from aphi_base.params import RobotParams
 
 NP = 22
 KAPPA = 0
@@ -101,7 +100,7 @@ class OcpDefinition:
 
 def _model_sources_digest() -> str:
     """Hash of the modules whose code shapes the generated C (so edits invalidate the cache)."""
-    from aphi_control.core import rotation
+    from aphi_base import rotation
 
     h = hashlib.sha256()
     for mod in (dyn, rotation):

@@ -20,7 +20,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 
 MAX_RATE_FACTOR = 4
 """Measured rates are capped at this multiple of the nominal rate (bounds the stored stamps)."""

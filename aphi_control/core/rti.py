@@ -31,13 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
-from aphi_control.core.errors import SolverBuildError
+from aphi_base.errors import SolverBuildError
 from aphi_control.core.nmpc_config import NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition
-from aphi_control.core.params import RobotParams
-from aphi_control.core.qp.ocp_qp import make_qp_solver
+from aphi_base.params import RobotParams
+from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
-from aphi_control.core.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
+from aphi_base.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
 GAMMA_IDX = np.arange(12, 18)
 #: A predicted trajectory beyond these is rejected as a failed iteration (the Euler-angle model

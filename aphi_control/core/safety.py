@@ -51,11 +51,11 @@ from typing import Callable
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
-from aphi_control.core.params import RobotParams
+from aphi_base.params import RobotParams
 from aphi_control.core.state import ControllerInput
-from aphi_control.core.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
+from aphi_base.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
 
 MODE_NOMINAL = "nominal"
 MODE_HOLD = "hold"

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aphi_control.core.rotation import matrix_to_euler, quat_to_matrix
+from aphi_base.rotation import matrix_to_euler, quat_to_matrix
 
 
 @dataclass

@@ -12,12 +12,12 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from aphi_control import conversions as cv
+from aphi_ros import conversions as cv
 from aphi_control.core.admittance import Admittance
-from aphi_control.core.config_reader import Reader
+from aphi_base.config_reader import Reader
 from aphi_control.core.nmpc_config import admittance_from_params
-from aphi_control.core.trajectory import ReferenceHorizon
-from aphi_control.nodes import common as c
+from aphi_base.trajectory import ReferenceHorizon
+from aphi_ros import node as c
 
 
 class AdmittanceNode(c.AphiNode):

@@ -23,11 +23,11 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import Trigger
 
-from aphi_control import conversions as cv
-from aphi_control.core.config_reader import Reader
+from aphi_ros import conversions as cv
+from aphi_base.config_reader import Reader
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
-from aphi_control.core.rotation import quat_to_matrix
-from aphi_control.nodes import common as c
+from aphi_base.rotation import quat_to_matrix
+from aphi_ros import node as c
 
 URGENT_MIN_PERIODS = 25
 """Fewest control periods between two diagnostics published for a changed counter (0.1 s at 4 ms)."""

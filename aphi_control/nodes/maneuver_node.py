@@ -3,7 +3,7 @@
 On every ``/clock`` tick t_k it publishes the horizon t_k + k T_st, k = 0..N, as a
 MultiDOFJointTrajectory stamped t_k (joint ``end_effector``: position, ZYX attitude with zero
 roll/pitch, velocity, acceleration; joint ``contact_force``: the force reference f_r in F_S per
-point, see aphi_control/conversions.py).  The task phase (approach, push, slide, retract, ...) is
+point, see aphi_ros/conversions.py).  The task phase (approach, push, slide, retract, ...) is
 reported on /diagnostics when it changes.
 
 Parameters (flat arrays, so a scenario is one --params-file):
@@ -20,11 +20,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from aphi_control import conversions as cv
-from aphi_control.core.config_reader import Reader
-from aphi_control.core.errors import ConfigError
-from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
-from aphi_control.nodes import common as c
+from aphi_ros import conversions as cv
+from aphi_base.config_reader import Reader
+from aphi_base.errors import ConfigError
+from aphi_base.trajectory import Waypoint, WaypointTrajectory
+from aphi_ros import node as c
 
 DEFAULT_MANEUVER = {
     "times": [0.0],

@@ -12,7 +12,7 @@ The diagnostics also carry the per-step record of every step since the previous 
 (keys ``steps_t_ns``, ``steps_t_solve_ms``, ``steps_t_lin_ms``, ``steps_t_qp_ms``, ``steps_kappa``,
 ``steps_qp_iterations``, ``steps_status``: comma-separated, one entry per step, oldest first), so
 a recording has the solve time, kappa and status of every control step at the 10 Hz rate
-(:mod:`aphi_control.experiments.graph_log` reads them back); the steps after the last
+(:mod:`aphi.experiments.graph_log` reads them back); the steps after the last
 publication are sent when the node stops (:meth:`NmpcNode.on_exit`).  The solver (C code, cached in ~/.cache/aphi) is built in
 the constructor, never in a callback.
 
@@ -55,7 +55,7 @@ the supervisor's clock is the period's simulated time t_k.
   replaced by the supervisor and, as the last guard, never published (the converter refuses it,
   ``unpublished_commands`` counts it, the rotorcraft holds).
 
-Injected faults (``nmpc_node.faults``, a list of ``NAME@T[:DURATION]``, see aphi_control/faults.py):
+Injected faults (``nmpc_node.faults``, a list of ``NAME@T[:DURATION]``, see aphi_faults/):
 ``qp_fail`` (the QPs of the covered steps count as failed) and ``command_stall`` (the covered
 periods are stepped but their commands are not published: the rotorcraft's input watchdog must
 catch it).  Any other fault name is a parameter error.
@@ -74,18 +74,18 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from aphi_control import conversions as cv
+from aphi_ros import conversions as cv
 from aphi_control.core import dynamics as dyn
-from aphi_control.core.config_reader import Reader
+from aphi_base.config_reader import Reader
 from aphi_control.core.controllers import NmpcController
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.nmpc_config import check_thrust_max, nmpc_from_params
-from aphi_control.core.params import robot_from_params
+from aphi_base.params import robot_from_params
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetyParams, SafetySupervisor
 from aphi_control.core.state import ControllerInput, controller_input_from_body
-from aphi_control.core.trajectory import ReferenceHorizon
-from aphi_control.faults import FaultyController, parse_fault
-from aphi_control.nodes import common as c
+from aphi_base.trajectory import ReferenceHorizon
+from aphi_faults import FaultyController, parse_fault
+from aphi_ros import node as c
 
 NODE_FAULTS = ("qp_fail", "command_stall")
 """Faults ``nmpc_node.faults`` accepts."""

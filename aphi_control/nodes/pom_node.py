@@ -30,11 +30,11 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from diagnostic_msgs.msg import DiagnosticArray
 
-from aphi_control import conversions as cv
-from aphi_control.core.config_reader import Reader
+from aphi_ros import conversions as cv
+from aphi_base.config_reader import Reader
 from aphi_control.core.estimator import Eskf, estimator_params_from
-from aphi_control.core.rotation import euler_to_quat
-from aphi_control.nodes import common as c
+from aphi_base.rotation import euler_to_quat
+from aphi_ros import node as c
 
 
 class PomNode(c.AphiNode):

@@ -33,7 +33,7 @@ speed of every physics step with the ESC model run on the command, while the ESC
 detection (latched) the status ``rotorcraft: rotor failure`` (ERROR, values ``failed_rotor``,
 0-based, and ``t_detect_s``) is published at once and then with every diagnostics publication.
 Fault injection (this node is the graph's ESC): ``rotorcraft.faults`` (``rotor_loss@T[:DURATION]``,
-aphi_control/faults.py) makes the measured speed of rotor ``rotorcraft.fault_rotor`` (0-based) 0
+aphi_faults/) makes the measured speed of rotor ``rotorcraft.fault_rotor`` (0-based) 0
 (``rotorcraft.fault_rotor_mode`` = off) or held (stuck) while it lasts; the simulator applies the
 measured speeds, so the rotor really fails.  A stuck rotor is found only once the command moves
 more than the detector's threshold (8 Hz) away from the stuck speed.
@@ -49,16 +49,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
-from aphi_control import conversions as cv
-from aphi_control import faults as fl
-from aphi_control.core.allocation import hover_thrusts
-from aphi_control.core.config_reader import Reader
-from aphi_control.core.errors import ConfigError
+from aphi_ros import conversions as cv
+import aphi_faults as fl
+from aphi_base.allocation import hover_thrusts
+from aphi_base.config_reader import Reader
+from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
-from aphi_control.core.params import robot_from_params
+from aphi_base.params import robot_from_params
 from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
 from aphi_control.core.safety import RotorFailureDetector
-from aphi_control.nodes import common as c
+from aphi_ros import node as c
 
 ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 """Name of the DiagnosticStatus of a detected rotor failure (values ``failed_rotor``, ``t_detect_s``)."""
@@ -76,7 +76,7 @@ class RotorcraftNode(c.AphiNode):
         "diagnostics_every": 25,      # periods
         "rate_window": 0.1,           # s (simulated): sliding window of the IMU and command rate watchdogs
         "rate_min_fraction": 0.8,     # a measured rate below this fraction of nominal is an ERROR
-        "faults": [],                 # rotor_loss@T[:DURATION] (aphi_control/faults.py); empty = none
+        "faults": [],                 # rotor_loss@T[:DURATION] (aphi_faults/); empty = none
         "fault_rotor": fl.DEFAULT_ROTOR_INDEX,       # 0-based rotor of rotor_loss
         "fault_rotor_mode": fl.DEFAULT_ROTOR_MODE,   # off (speed 0) | stuck (speed held)
     }, "sim": {"mode": "lockstep"}}

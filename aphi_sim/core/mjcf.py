@@ -25,9 +25,9 @@ import math
 import mujoco
 import numpy as np
 
-from aphi_control.core.allocation import hover_thrusts, rotor_positions, thrust_axes
-from aphi_control.core.errors import ConfigError
-from aphi_control.core.params import RobotParams, WorldParams
+from aphi_base.allocation import hover_thrusts, rotor_positions, thrust_axes
+from aphi_base.errors import ConfigError
+from aphi_base.params import RobotParams, WorldParams
 
 ROBOT_FILE = "fiberthex.xml"
 BODY = "fiberthex"

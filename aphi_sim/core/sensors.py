@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aphi_control.core.params import SensorParams
+from aphi_base.params import SensorParams
 
 
 @dataclass(frozen=True)

@@ -31,10 +31,10 @@ import math
 import mujoco
 import numpy as np
 
-from aphi_control.core.allocation import hover_thrusts
-from aphi_control.core.errors import ConfigError
+from aphi_base.allocation import hover_thrusts
+from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
-from aphi_control.core.params import RobotParams, SensorParams, WorldParams
+from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_sim.core import mjcf
 from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, GroundTruth, ImuModel, ImuSample,
                                    MocapModel, SimOutput)

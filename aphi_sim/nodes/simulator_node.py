@@ -20,10 +20,10 @@ the lockstep barrier is then pom's odometry stamped t_k.
 The node starts (publishes t = 0) once every lockstep topic of the contract has its documented
 endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``), plus ``sim.start_delay`` seconds.
 
-Sensor faults (``sim.faults``, ``NAME@T[:DURATION]`` strings of aphi_control/faults.py, one of
+Sensor faults (``sim.faults``, ``NAME@T[:DURATION]`` strings of aphi_faults/, one of
 mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan): applied to each physics step's samples by
-:class:`aphi_control.faults.SensorFaults`, the same windows, magnitudes and sample logic as the
-in-process :class:`~aphi_control.faults.FaultySimulator`, so deterministic in lockstep.  A dropped
+:class:`aphi_faults.SensorFaults`, the same windows, magnitudes and sample logic as the
+in-process :class:`~aphi_faults.FaultySimulator`, so deterministic in lockstep.  A dropped
 pose is not published; a NaN sample is: the ``conversions.*_to_cdr`` refuse non-finite values by
 design, so it is built as a message object and serialized with ``rclpy.serialization``
 (:func:`_nonfinite_imu_cdr`, :func:`_nonfinite_wrench_cdr`) and the receivers' rejection sees it.
@@ -39,12 +39,12 @@ from sensor_msgs.msg import Imu, JointState
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from diagnostic_msgs.msg import DiagnosticArray
 
-from aphi_control import conversions as cv
-from aphi_control import faults as fl
-from aphi_control.core.config_reader import Reader
+from aphi_ros import conversions as cv
+import aphi_faults as fl
+from aphi_base.config_reader import Reader
 from aphi_control.core.nmpc_config import CONTROLLERS
-from aphi_control.core.params import robot_from_params, sensors_from_params, world_from_params
-from aphi_control.nodes import common as c
+from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
+from aphi_ros import node as c
 from aphi_msgs_doc.contract import load_contract
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
@@ -70,7 +70,7 @@ class SimulatorNode(c.AphiNode):
         "graph_nodes": NODES,
         "noiseless": False,
         "diagnostics_every": 25,    # control periods
-        "faults": [],               # sensor faults NAME@T[:DURATION] (aphi_control/faults.py); empty = none
+        "faults": [],               # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
     }}
     OWNED = ("sim",)
     USE_SIM_TIME = False  # the simulator is the clock; its stamps are the simulated time itself
@@ -202,7 +202,7 @@ class SimulatorNode(c.AphiNode):
             self._resend()
 
     def _resend(self) -> None:
-        """The lockstep heal: publish the last batch again (see :class:`aphi_control.nodes.common.Replay`).
+        """The lockstep heal: publish the last batch again (see :class:`aphi_ros.node.Replay`).
 
         A message lost between two nodes (in practice only at t = 0, when a reader may not have
         matched its writer yet although the graph API already lists both) stalls the loop; the

@@ -1,5 +1,5 @@
 # Scenario hybrid_push_high: NMPC hybrid, f_r,y = -4 N push on the high-friction wall (mu = 1)
-# Thesis: Fig. 5.10b, 5.13.  Layout: see aphi_control/experiments/scenario.py.
+# Thesis: Fig. 5.10b, 5.13.  Layout: see aphi/experiments/scenario.py.
 # Approach: to y = 2.3 m in 6 s, then a quintic to y = 2.55 m at t = 14 s; the tip meets the
 # wall face (y = 2.5 m) at about 11.4 s at 0.047 m/s (SPEC section 3: <= 0.05 m/s near contact).
 # Hybrid: the y reference stays 5 cm behind the wall face, inside the mode switch's

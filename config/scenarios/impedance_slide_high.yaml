@@ -1,5 +1,5 @@
 # Scenario impedance_slide_high: NMPC impedance, push-and-slide on the high-friction wall (mu = 1)
-# Thesis: Fig. 5.8b, 5.9.  Layout: see aphi_control/experiments/scenario.py.
+# Thesis: Fig. 5.8b, 5.9.  Layout: see aphi/experiments/scenario.py.
 # Approach: to y = 2.3 m in 6 s, then a quintic to y = 2.55 m at t = 14 s; the tip meets the
 # wall face (y = 2.5 m) at about 11.4 s at 0.047 m/s (SPEC section 3: <= 0.05 m/s near contact).
 # No force reference: the force comes from pushing the reference into the wall.  After contact

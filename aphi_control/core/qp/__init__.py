@@ -1,7 +1,7 @@
 """Structured OCP QP layer of the RTI solver (pure core: no rclpy, no ROS messages).
 
-- :mod:`.ocp_qp`: :class:`OcpQp` data, :class:`QpSolution`, the :class:`QpSolver` interface and
-  :func:`make_qp_solver` (``"direct"`` or ``"conic"``).
+- :mod:`.ocp_qp`: :class:`OcpQp` data, :class:`QpSolution` and the :class:`QpSolver` interface.
+- :mod:`.factory`: :func:`make_qp_solver` (``"direct"`` or ``"conic"``).
 - :mod:`.hpipm_direct`: HPIPM's C API called through a small cached C extension (fast path).
 - :mod:`.rti_kernel`: the whole RTI step of the direct path (linearisation call, QP vectors,
   solve, update, output guard, shift) in one C call around the two compiled functions.
@@ -17,8 +17,8 @@ from aphi_control.core.qp.ocp_qp import (
     QpSolution,
     QpSolver,
     QpStatus,
-    make_qp_solver,
 )
+from aphi_control.core.qp.factory import make_qp_solver
 
 
 def __getattr__(name):

@@ -57,7 +57,7 @@ from typing import NamedTuple
 import numpy as np
 
 from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
-from aphi_control.core.errors import ConfigError, SolverBuildError
+from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.qp.ocp_qp import MODES, OcpQp, QpSolution, QpSolver, check_options
 from aphi_control.core.qp.vendor import HpipmBuild, find_hpipm
 

@@ -23,13 +23,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 
 MODES = ("speed_abs", "speed", "balance", "robust")
 """HPIPM modes (``enum hpipm_mode`` order): fastest first, most robust last."""
 
 KINDS = ("direct", "conic")
-"""Solver kinds accepted by :func:`make_qp_solver`."""
+"""Solver kinds accepted by :func:`~aphi_control.core.qp.factory.make_qp_solver`."""
 
 
 class QpStatus(enum.IntEnum):
@@ -183,7 +183,7 @@ class QpSolution:
 
 
 class QpSolver:
-    """Interface of the structured QP solvers (:func:`make_qp_solver` builds one).
+    """Interface of the structured QP solvers (:func:`~aphi_control.core.qp.factory.make_qp_solver` builds one).
 
     Construction allocates everything; :attr:`qp` is a preallocated :class:`OcpQp` the
     caller fills in place every step; :meth:`solve` never raises on numerical failure (NaN
@@ -234,20 +234,6 @@ class QpSolver:
         if not isinstance(qp, OcpQp):
             raise ValueError(f"expected an OcpQp, got {type(qp).__name__}")
         qp.check(self.N, self.nx, self.nu, self.idxbx, self.ng)
-
-
-def make_qp_solver(kind: str, N: int, nx: int, nu: int, idxbx, ng: int = 0,
-                   **options) -> QpSolver:
-    """Build a QP solver: ``kind`` ``"direct"`` (HPIPM C API, the fast path; extra option
-    ``build`` = ``"auto"``/``"avx2"``/``"generic"``) or ``"conic"`` (``casadi.conic('hpipm')``
-    baseline).  Raises ConfigError on an unknown kind or option."""
-    if kind == "direct":
-        from aphi_control.core.qp.hpipm_direct import HpipmDirectSolver
-        return HpipmDirectSolver(N, nx, nu, idxbx, ng, **options)
-    if kind == "conic":
-        from aphi_control.core.qp.conic import CasadiConicSolver
-        return CasadiConicSolver(N, nx, nu, idxbx, ng, **options)
-    raise ConfigError("make_qp_solver", "kind", kind, f"one of {', '.join(KINDS)}")
 
 
 def check_options(cls: type, options: dict) -> None:

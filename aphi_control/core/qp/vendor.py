@@ -38,7 +38,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from aphi_control.core.errors import ConfigError, SolverBuildError
+from aphi_base.errors import ConfigError, SolverBuildError
 
 WHEEL_NAME = "comma-deps-acados"
 WHEEL_VERSION = "0.2.2.post92"

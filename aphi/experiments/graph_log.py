@@ -1,10 +1,10 @@
-"""A graph run's MCAP recording -> the :class:`~aphi_control.harness.ClosedLoopLog` of the harness.
+"""A graph run's MCAP recording -> the :class:`~aphi.harness.ClosedLoopLog` of the harness.
 
 ``log_from_mcap(path, robot, nmpc_T_s)`` samples the recorded topics on the control grid
 t_k = k T_s (integer nanoseconds, the stamps the lockstep handshake joins on), so
-:func:`~aphi_control.experiments.metrics.compute_metrics` and the figures work on a graph run
+:func:`~aphi.experiments.metrics.compute_metrics` and the figures work on a graph run
 exactly as on an in-process one.  Field by field (topics of aphi_msgs_doc/topics.yaml, decoded
-with :mod:`aphi_control.conversions`):
+with :mod:`aphi_ros.conversions`):
 
 ==================  ==========================================================================
 field               source (message stamped t_k unless said otherwise)
@@ -70,11 +70,11 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_control import conversions as cv
-from aphi_control.core.rotation import quat_to_euler, quat_to_matrix
-from aphi_control.core.rotor_limits import thrust_rate_bounds
+from aphi_ros import conversions as cv
+from aphi_base.rotation import quat_to_euler, quat_to_matrix
+from aphi_base.rotor_limits import thrust_rate_bounds
 from aphi_control.core.state import ee_from_body
-from aphi_control.harness import ClosedLoopLog
+from aphi.harness import ClosedLoopLog
 
 TRUTH_ODOM = "/aphi/sim/truth/odometry"
 TRUTH_WRENCH = "/aphi/sim/truth/contact_wrench"
@@ -258,7 +258,7 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
 
     ``controller``: the controller of the run (``cascaded`` takes p_ref / v_ref from the
     admittance reference); default: from the nmpc node's diagnostics name.  ``scenario``: the
-    run's :class:`~aphi_control.experiments.scenario.Scenario`; if given, desired-horizon points
+    run's :class:`~aphi.scenario.Scenario`; if given, desired-horizon points
     and phases the recording lacks are taken from its trajectory (what the maneuver node
     publishes: ``trajectory.horizon(t)[0]`` and ``trajectory.phase(t)``), counted in
     ``missing['desired_from_scenario']`` / ``missing['phase_from_scenario']``.
@@ -456,7 +456,7 @@ def _get(lazy):
 
 
 def _hover_thrusts(robot):
-    from aphi_control.core.allocation import hover_thrusts
+    from aphi_base.allocation import hover_thrusts
 
     return hover_thrusts(robot)
 
@@ -475,7 +475,7 @@ def graph_metrics(rec: GraphRecording, scenario, *, nmpc, robot, seed: int, laun
     supervisor's held steps (``hold_*``: the controller was not called; ``graph.supervisor_holds``).  ``launch``: the
     run_graph summary (its clock_wall_time_s replaces the log's wall time).
     """
-    from aphi_control.experiments.metrics import compute_metrics
+    from aphi.experiments.metrics import compute_metrics
 
     log = rec.log
     if launch and launch.get("clock_wall_time_s"):

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aphi_control.core.params import RobotParams
+from aphi_base.params import RobotParams
 
 E3 = np.array([0.0, 0.0, 1.0])
 

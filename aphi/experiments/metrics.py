@@ -26,7 +26,7 @@ Definitions (the issue's, made precise here):
   at the previous command (0 when none).
 
 All functions take plain arrays (testable on synthetic signals); :func:`compute_metrics` maps a
-:class:`~aphi_control.harness.ClosedLoopLog` onto them.
+:class:`~aphi.harness.ClosedLoopLog` onto them.
 """
 from __future__ import annotations
 

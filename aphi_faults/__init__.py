@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 from aphi_control.core.safety import InputWatchdog, innermost
 
 FAULT_NAMES = ("mocap_dropout", "mocap_jump", "imu_nan", "ft_spike", "ft_nan", "qp_fail", "command_stall",

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aphi_control.core.params import RobotParams
+from aphi_base.params import RobotParams
 
 
 def _sqrt(x):

@@ -8,7 +8,7 @@ A parameter file has the ROS 2 layout::
           mass: 3.061
 
 :func:`load_ros_parameters` returns the merged ``ros__parameters`` mapping; :class:`Reader`
-walks it and raises :class:`~aphi_control.core.errors.ConfigError` naming the file, the dotted
+walks it and raises :class:`~aphi_base.errors.ConfigError` naming the file, the dotted
 key, the value and what was expected, for every missing key, wrong type or bad value.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 
 PACKAGE = "aphi"
 
@@ -35,7 +35,7 @@ def config_dir() -> Path:
     env = os.environ.get("APHI_CONFIG_DIR")
     if env:
         return Path(env)
-    src = Path(__file__).resolve().parents[2] / "config"
+    src = Path(__file__).resolve().parents[1] / "config"
     if (src / "robot.yaml").is_file():
         return src
     try:  # pragma: no cover - only on a full ROS install

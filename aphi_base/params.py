@@ -14,8 +14,8 @@ from typing import Mapping
 
 import numpy as np
 
-from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
-from aphi_control.core.errors import ConfigError
+from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.errors import ConfigError
 
 
 @dataclass(frozen=True)

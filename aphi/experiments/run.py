@@ -4,35 +4,35 @@ Runs one scenario and writes ``DIR/metrics.json``, ``DIR/figures/*.png`` and ``D
 (the time series behind the figures); default DIR is ``out/<scenario>``.  In-process (the
 default) the controller runs against the MuJoCo core through the simulated sensors, the pom
 estimator and the F/T bridge filter (``--truth``: ground-truth feedback instead).  ``--graph``
-runs the node graph (``aphi_control.tools.launcher.run_graph``, lockstep), which also writes
+runs the node graph (``aphi.tools.launcher.run_graph``, lockstep), which also writes
 DIR/run.mcap, DIR/launch.json, DIR/graph_run.json and DIR/log/; the metrics and figures then come
-from the recording (:mod:`aphi_control.experiments.graph_log`), and the exit status is 1 with the
+from the recording (:mod:`aphi.experiments.graph_log`), and the exit status is 1 with the
 launcher's message if a node died or the clock stalled.  A progress bar on stderr shows the
 simulated time and the real-time factor.
 
 ``--fault NAME@T[:DURATION]`` (repeatable): in-process through the fault wrappers
-(:func:`aphi_control.experiments.faults.run_with_faults`); with ``--graph`` the launcher routes
+(:func:`aphi.experiments.faults.run_with_faults`); with ``--graph`` the launcher routes
 each fault to the node that injects it (sensor faults: ``sim.faults``, rotor_loss:
 ``rotorcraft.faults``, qp_fail / command_stall: ``nmpc_node.faults``) and kills ``--kill-node``
 (default maneuver) for node_kill, a planned kill after which the run goes on to its end
-(aphi_control/tools/launcher.py).  The rows of ``aphi faults`` for the run's faults are then in
+(aphi/tools/launcher.py).  The rows of ``aphi faults`` for the run's faults are then in
 ``metrics.json`` (``faults``) and DIR/faults.json.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import threading
 import time
 from pathlib import Path
 
-import numpy as np
 
-from aphi_control.core.errors import AphiError, ConfigError
-from aphi_control.experiments.scenario import Scenario, load_scenario
+from aphi_base.errors import AphiError, ConfigError
+from aphi.experiments.loop import build_closed_loop
+from aphi.experiments.results import write_json, write_outputs
+from aphi.scenario import Scenario, load_scenario
 
 BAR_WIDTH = 28
 
@@ -66,87 +66,10 @@ class ProgressBar:
             self.stream.flush()
 
 
-def _json_default(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(f"not JSON serialisable: {type(x)}")
-
-
-def _clean(x):
-    """NaN/inf -> None, recursively (JSON has no NaN)."""
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (float, np.floating)) and not math.isfinite(float(x)):
-        return None
-    return x
-
-
-def write_json(obj, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(_clean(obj), indent=2, default=_json_default) + "\n")
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def scenario_world(scenario: Scenario):
-    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
-    scenario file sets beside ``scenario`` (e.g. ``world.start_position``).
-
-    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
-    reach its simulator; this gives the in-process run the same world.
-    """
-    from aphi_control.core.config_reader import config_dir, load_ros_parameters
-    from aphi_control.core.params import load_world, world_from_params
-
-    extra = {}
-    if scenario.source and Path(scenario.source).is_file():
-        params = load_ros_parameters(scenario.source)
-        extra = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
-    if not extra:
-        return load_world(wall=scenario.wall)
-    base = load_ros_parameters(config_dir() / "world.yaml")
-    return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
-
-
-def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
-    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback."""
-    from aphi_control.core.controllers import make_controller
-    from aphi_control.core.nmpc_config import load_admittance, load_nmpc
-    from aphi_control.core.params import load_robot, load_sensors
-    from aphi_control.harness import ClosedLoop
-
-    robot = load_robot()
-    world = scenario_world(scenario)
-    sensors = load_sensors()
-    nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
-    controller = make_controller(robot, nmpc, load_admittance() if scenario.controller == "cascaded" else None)
-    kwargs = {}
-    if not truth:
-        try:
-            from aphi_control.core.estimator import Eskf, load_estimator_params
-            from aphi_control.core.ft_filter import FtFilter, load_ft_filter_params
-        except ImportError as exc:  # pragma: no cover - only while the estimator is being written
-            raise AphiError(f"estimated feedback needs the pom and ft_bridge cores ({exc}); use --truth") from exc
-        ft = FtFilter(load_ft_filter_params())
-        ft.tare()  # average the first tare_samples raw samples (level hover, no contact) into the bias
-        kwargs = {"estimator": Eskf(load_estimator_params()), "ft_filter": ft}
-    loop = ClosedLoop(robot, world, sensors, controller, scenario.trajectory(), T_s=nmpc.T_s, N=nmpc.N,
-                      T_st=nmpc.T_st, feedback="truth" if truth else "estimated", seed=seed, **kwargs)
-    return loop, robot, nmpc
-
-
 def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = None, truth: bool = False,
                   progress: bool = True, figures: bool = True) -> dict:
     """Run ``scenario`` in-process; write metrics.json, series.npz and figures; return the metrics."""
-    from aphi_control.experiments.metrics import compute_metrics
+    from aphi.experiments.metrics import compute_metrics
 
     seed = scenario.seed if seed is None else int(seed)
     out = Path(out_dir)
@@ -159,19 +82,6 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
                               feedback="truth" if truth else "estimated", seed=seed)
     write_outputs(metrics, log, out, scenario, robot, nmpc, figures)
     return metrics
-
-
-def write_outputs(metrics: dict, log, out: Path, scenario: Scenario, robot, nmpc, figures: bool = True) -> None:
-    """DIR/series.npz, DIR/figures/*.png (listed in metrics["figures"]) and DIR/metrics.json of a run."""
-    from aphi_control.experiments.figures import RunSeries, run_figures
-
-    series = RunSeries.from_log(log)
-    series.save(out / "series.npz")
-    if figures:
-        paths = run_figures(series, out / "figures", scenario=scenario, thrust_min_n=robot.rotors.thrust_min_n,
-                            thrust_max_n=nmpc.thrust_max_n)
-        metrics["figures"] = [str(p) for p in paths]
-    write_json(metrics, out / "metrics.json")
 
 
 class GraphRunError(AphiError):
@@ -197,9 +107,9 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
     :class:`_GraphProgress`.
     """
     from aphi_control.core.nmpc_config import load_nmpc
-    from aphi_control.core.params import load_robot
-    from aphi_control.experiments.graph_log import GraphLogError, graph_metrics, read_mcap
-    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, run_graph
+    from aphi_base.params import load_robot
+    from aphi.experiments.graph_log import GraphLogError, graph_metrics, read_mcap
+    from aphi.tools.launcher import DEFAULT_KILL_NODE, run_graph
 
     seed = scenario.seed if seed is None else int(seed)
     out = Path(out_dir)
@@ -230,7 +140,7 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
     metrics = graph_metrics(rec, scenario, nmpc=nmpc, robot=robot, seed=seed, launch=summary)
     metrics["mcap"] = summary["mcap"]
     if faults:
-        from aphi_control.experiments.faults import graph_fault_rows
+        from aphi.experiments.faults import graph_fault_rows
 
         metrics["faults"] = graph_fault_rows(faults, summary, rec, nmpc.T_s)
         write_json(metrics["faults"], out / "faults.json")
@@ -358,7 +268,7 @@ def parse_args(argv):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--echo", action="store_true", help="graph mode: show the nodes' log lines (always in DIR/log/)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME@T[:DURATION]",
-                   help="inject a fault (repeatable; see aphi_control/faults.py); node_kill needs --graph")
+                   help="inject a fault (repeatable; see aphi_faults/); node_kill needs --graph")
     p.add_argument("--kill-node", default=None, metavar="NAME",
                    help="graph mode: the node node_kill kills (default maneuver; not the simulator)")
     return p.parse_args(argv)
@@ -385,12 +295,12 @@ def main(argv=None) -> int:
             print("aphi run: --truth applies to in-process runs only", file=sys.stderr)
             return 2
         try:
-            from aphi_control.tools.launcher import LaunchError
+            from aphi.tools.launcher import LaunchError
         except ImportError as exc:
             print(f"aphi run: graph mode is not available ({exc}); run in-process with --inprocess", file=sys.stderr)
             return 3
         try:
-            from aphi_control.faults import parse_faults
+            from aphi_faults import parse_faults
 
             parse_faults(args.fault)  # a bad spec is a usage error before anything starts
             summary, metrics = run_graph_mode(scenario, out, seed, progress=not args.no_progress,
@@ -412,7 +322,7 @@ def main(argv=None) -> int:
                   f"{row.get('detector')}, outcome {row['outcome']}, {row['nonfinite_commands']} non-finite "
                   f"commands, collision {row['collision']}")
     elif args.fault:
-        from aphi_control.experiments.faults import run_with_faults
+        from aphi.experiments.faults import run_with_faults
 
         try:
             metrics = run_with_faults(scenario, args.fault, out, seed, progress=not args.no_progress)

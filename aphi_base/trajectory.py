@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
+from aphi_base.errors import ConfigError
 
 
 @dataclass(frozen=True)

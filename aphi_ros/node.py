@@ -29,8 +29,8 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from aphi_control.core.config_reader import config_dir, flatten, unflatten
-from aphi_control.core.errors import AphiError, ConfigError
+from aphi_base.config_reader import config_dir, flatten, unflatten
+from aphi_base.errors import AphiError, ConfigError
 from aphi_msgs_doc.contract import load_contract
 
 CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
@@ -176,7 +176,7 @@ class AphiNode(Node):
         """A subscription with the contract's QoS (see :meth:`publisher`).
 
         ``raw``: the callback gets the serialized bytes (parsed with the ``*_from_cdr`` fast paths of
-        aphi_control.conversions) instead of an rclpy message object, which is several times cheaper
+        aphi_ros.conversions) instead of an rclpy message object, which is several times cheaper
         to take than to deserialize into Python objects."""
         return self.create_subscription(msg_type, topic, callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
@@ -208,7 +208,7 @@ class AphiNode(Node):
         return SetParametersResult(successful=True)
 
     def sim_mode(self, params: Mapping) -> str:
-        from aphi_control.core.config_reader import Reader
+        from aphi_base.config_reader import Reader
 
         return Reader(params, f"parameters of node '{self.NAME}'").section("sim").string("mode", choices=MODES)
 

@@ -14,11 +14,11 @@ from typing import Callable
 
 import numpy as np
 
-from aphi_control.core.params import RobotParams, SensorParams, WorldParams
-from aphi_control.core.rotation import quat_to_euler, quat_to_matrix
-from aphi_control.core.rotor_limits import thrust_rate_bounds
+from aphi_base.params import RobotParams, SensorParams, WorldParams
+from aphi_base.rotation import quat_to_euler, quat_to_matrix
+from aphi_base.rotor_limits import thrust_rate_bounds
 from aphi_control.core.state import ControllerInput, controller_input_from_body
-from aphi_control.core.trajectory import ReferenceHorizon, WaypointTrajectory
+from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
 
 FEEDBACKS = ("truth", "estimated")
 

@@ -2,7 +2,7 @@
 
 Runs the scenario through the ROS 2 node graph in lockstep (``run_graph_mode``: the launcher
 starts the seven nodes and the recorder as processes; the metrics and figures come from the
-recording, :mod:`aphi_control.experiments.graph_log`), then prints the paths of the figures,
+recording, :mod:`aphi.experiments.graph_log`), then prints the paths of the figures,
 the metrics and the MCAP file and a three-line summary.  There is no silent fallback: if the
 graph fails the demo says why (the launcher's message and the failed node's last log lines)
 and exits 1.  ``--inprocess`` runs the same scenario without ROS instead, on request only.
@@ -13,10 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from aphi_control.core.errors import AphiError
-from aphi_control.experiments.run import (GraphRunError, failure_tail, run_graph_mode, run_inprocess,
+from aphi_base.errors import AphiError
+from aphi.experiments.run import (GraphRunError, failure_tail, run_graph_mode, run_inprocess,
                                           summary_lines)
-from aphi_control.experiments.scenario import load_scenario
+from aphi.scenario import load_scenario
 
 DEMO_SCENARIO = "hybrid_slide_high"
 

@@ -14,13 +14,13 @@ import importlib
 import sys
 
 SUBCOMMANDS = {
-    "run": ("aphi_control.experiments.run", "run one scenario, write metrics, figures (and run.mcap in graph mode)"),
-    "campaign": ("aphi_control.experiments.campaign", "run every scenario in-process and summarise"),
-    "bench": ("aphi_control.bench", "NMPC step-time benchmark (direct HPIPM vs casadi.conic)"),
-    "launch": ("aphi_control.tools.launcher", "start the node graph for a scenario, one process per node"),
-    "topics": ("aphi_control.tools.inspect", "list / echo / hz topics (stand-in for `ros2 topic`)"),
-    "faults": ("aphi_control.experiments.faults", "fault-injection campaign"),
-    "demo": ("aphi_control.experiments.demo", "the make-demo job"),
+    "run": ("aphi.experiments.run", "run one scenario, write metrics, figures (and run.mcap in graph mode)"),
+    "campaign": ("aphi.experiments.campaign", "run every scenario in-process and summarise"),
+    "bench": ("aphi.bench", "NMPC step-time benchmark (direct HPIPM vs casadi.conic)"),
+    "launch": ("aphi.tools.launcher", "start the node graph for a scenario, one process per node"),
+    "topics": ("aphi.tools.inspect", "list / echo / hz topics (stand-in for `ros2 topic`)"),
+    "faults": ("aphi.experiments.faults", "fault-injection campaign"),
+    "demo": ("aphi.experiments.demo", "the make-demo job"),
 }
 
 

@@ -37,8 +37,8 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from aphi_control.core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
-from aphi_control.core.trajectory import ReferenceHorizon
+from aphi_base.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from aphi_base.trajectory import ReferenceHorizon
 
 FRAME_WORLD = "world"
 FRAME_BODY = "body"

@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from aphi_control.experiments.run import write_json
-from aphi_control.experiments.scenario import list_scenarios, load_scenario
+from aphi.experiments.results import write_json
+from aphi.scenario import list_scenarios, load_scenario
 
 MAIN_ORDER = [f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
               for w in ("low", "high")]
@@ -32,7 +32,7 @@ RTF_TARGET = 5.0
 
 def _worker(job):
     name, out_dir, seed, truth = job
-    from aphi_control.experiments.run import run_inprocess
+    from aphi.experiments.run import run_inprocess
 
     scenario = load_scenario(name)
     t0 = time.perf_counter()
@@ -150,7 +150,7 @@ def summary_markdown(metrics: list[dict], targets: list[dict], wall_s: float | N
     lines += ["", "f_n = -f_c,y (N, ground truth).  Force errors only for the hybrid controller (the others have no "
               "force reference).  Overshoot: from 50 ms into the first contact spell of >= 0.2 s (the collision "
               "impulse of the first touch and bounces left out); impact peak: largest f_n in the first 0.5 s "
-              "after first contact.  Solve times and real-time factors depend on the machine's load.  Definitions: aphi_control/experiments/metrics.py.",
+              "after first contact.  Solve times and real-time factors depend on the machine's load.  Definitions: aphi/experiments/metrics.py.",
               "", "## Targets (issue 5)", "", "| target | scenario | value | limit | result |", "|---|---|---|---|---|"]
     for r in targets:
         v = r["value"]
@@ -164,7 +164,7 @@ def summary_markdown(metrics: list[dict], targets: list[dict], wall_s: float | N
 
 def campaign_figures(out: Path, names: list[str], T_s_ms: float) -> list[Path]:
     """Fig. 4.3 box plots and the Fig. 4.4 panels from the saved series."""
-    from aphi_control.experiments.figures import RunSeries, plot_horizon_study, plot_solve_times
+    from aphi.experiments.figures import RunSeries, plot_horizon_study, plot_solve_times
 
     def series(name):
         p = out / "runs" / name / "series.npz"

@@ -28,10 +28,10 @@ hovering (out of contact, |v| < :data:`HOVER_SPEED_MPS`); ``contact_kept`` other
 ``--kill-node``, default the maneuver node, at T and the run goes on until
 :data:`POST_FAULT_S` after it).  ``--graph`` runs every fault that way (the sensor faults through
 the simulator's ``sim.faults``, rotor_loss through ``rotorcraft.faults``, qp_fail and command_stall
-through ``nmpc_node.faults``; see aphi_control/tools/launcher.py).  A graph row has
+through ``nmpc_node.faults``; see aphi/tools/launcher.py).  A graph row has
 ``mode = "graph"`` (in-process rows ``"inprocess"``) and is classified by the same
 :func:`classify` on the log read back from DIR/graph/NAME/run.mcap
-(:mod:`~aphi_control.experiments.graph_log`); its detectors are the recorded diagnostics
+(:mod:`~aphi.experiments.graph_log`); its detectors are the recorded diagnostics
 (:data:`GRAPH_COUNTER_DETECTORS`, :func:`graph_detections`): a counter that grows or a flag that
 rises after T, at the stamp of the diagnostic that shows it (the nmpc node publishes at once on
 every safety event, the other nodes at their own diagnostics rate), or at the time the value
@@ -53,15 +53,16 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_control.core.errors import ConfigError
-from aphi_control.core.rotation import quat_to_matrix
+from aphi_base.errors import ConfigError
+from aphi_base.rotation import quat_to_matrix
 from aphi_control.core.safety import InputWatchdog, RotorFailureDetector, SafetyParams, SafetySupervisor
 from aphi_control.core.state import controller_input_from_body
-from aphi_control.experiments.run import build_closed_loop, write_json
-from aphi_control.experiments.scenario import Scenario, load_scenario
-from aphi_control.faults import FaultSpec, FaultyController, FaultySimulator, GRAPH_ONLY_FAULTS, parse_fault, \
+from aphi.experiments.loop import build_closed_loop
+from aphi.experiments.results import write_json
+from aphi.scenario import Scenario, load_scenario
+from aphi_faults import FaultSpec, FaultyController, FaultySimulator, GRAPH_ONLY_FAULTS, parse_fault, \
     parse_faults
-from aphi_control.harness import ClosedLoop
+from aphi.harness import ClosedLoop
 
 MODE_INPROCESS = "inprocess"
 MODE_GRAPH = "graph"
@@ -343,8 +344,8 @@ def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None
     ``aphi faults``), ``faults.json``, ``series.npz`` and ``figures/``; returns the metrics.
     Bad specs and graph-only faults (node_kill) raise ConfigError before anything runs.
     """
-    from aphi_control.experiments.metrics import compute_metrics
-    from aphi_control.experiments.run import ProgressBar, write_outputs
+    from aphi.experiments.metrics import compute_metrics
+    from aphi.experiments.run import ProgressBar, write_outputs
 
     faults = parse_faults(faults)
     for f in faults:
@@ -475,7 +476,7 @@ def recorded_rows(log):
     The recorder takes the ground truth best effort, so under load a graph log can miss a sample:
     its row is NaN (graph_log invents nothing), which :func:`classify` would read as a blown-up
     state.  Those rows are left out (the state is not known there, so nothing is concluded from it)."""
-    from aphi_control.harness import ClosedLoopLog
+    from aphi.harness import ClosedLoopLog
 
     have = np.isfinite(np.asarray(log.p_world_ee)).all(axis=1) & np.isfinite(np.asarray(log.eta)).all(axis=1) \
         & np.isfinite(np.asarray(log.f_contact_truth)).all(axis=1)
@@ -550,8 +551,8 @@ def graph_fault_row(spec: FaultSpec, summary: dict, rec, T_s: float, t_end: floa
 def read_graph_recording(summary: dict, scenario: Scenario):
     """(GraphRecording or None, robot, nmpc) of a graph run's run.mcap."""
     from aphi_control.core.nmpc_config import load_nmpc
-    from aphi_control.core.params import load_robot
-    from aphi_control.experiments.graph_log import GraphLogError, read_mcap
+    from aphi_base.params import load_robot
+    from aphi.experiments.graph_log import GraphLogError, read_mcap
 
     robot = load_robot()
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
@@ -577,7 +578,7 @@ def run_graph_fault(scenario: Scenario, spec, seed: int, out_dir, *, kill_node: 
 
     The run lasts until :func:`fault_end_time` (or ``end_s``); ``kill_node`` is the node of
     node_kill (default: the launcher's, the maneuver node)."""
-    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, LaunchError, run_graph
+    from aphi.tools.launcher import DEFAULT_KILL_NODE, LaunchError, run_graph
 
     spec = spec if isinstance(spec, FaultSpec) else parse_fault(spec)
     end = fault_end_time(spec) if end_s is None else float(end_s)
@@ -645,7 +646,7 @@ def summary_markdown(rows: list[dict], scenario: str, seed: int, baseline: dict 
 
 
 def parse_args(argv):
-    from aphi_control.tools.launcher import DEFAULT_KILL_NODE, KILLABLE
+    from aphi.tools.launcher import DEFAULT_KILL_NODE, KILLABLE
 
     p = argparse.ArgumentParser(prog="aphi faults",
                                 description="Fault-injection campaign: in-process, node_kill (or with --graph "

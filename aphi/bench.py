@@ -20,9 +20,9 @@ import numpy as np
 
 from aphi_control.core.controllers import make_controller
 from aphi_control.core.nmpc_config import load_admittance, load_nmpc
-from aphi_control.core.params import load_robot, load_sensors, load_world
-from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
-from aphi_control.harness import ClosedLoop
+from aphi_base.params import load_robot, load_sensors, load_world
+from aphi_base.trajectory import Waypoint, WaypointTrajectory
+from aphi.harness import ClosedLoop
 
 
 #: ``--paths`` value -> (QP solver kind, ``fused`` of the controller).

@@ -31,7 +31,7 @@ parallel flat lists::
               force: [1.0e-4, 1.0e-4, 1.0e-4]   # replaces nmpc.weights.<controller>.force
 
 :func:`load_scenario` returns a frozen :class:`Scenario`; every bad field raises
-:class:`~aphi_control.core.errors.ConfigError` naming it (``scenario.waypoints.positions``);
+:class:`~aphi_base.errors.ConfigError` naming it (``scenario.waypoints.positions``);
 an unknown name raises ConfigError listing the valid names.
 
 ``overrides.weights`` replaces whole weight groups (3 values each, the units of
@@ -48,10 +48,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from aphi_control.core.config_reader import Reader, config_dir, load_ros_parameters
-from aphi_control.core.errors import ConfigError
+from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.errors import ConfigError
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
-from aphi_control.core.trajectory import Waypoint, WaypointTrajectory
+from aphi_base.trajectory import Waypoint, WaypointTrajectory
 
 TASKS = ("push", "slide")
 WALLS = ("low", "high")

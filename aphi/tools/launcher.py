@@ -14,7 +14,7 @@ unless ``--domain-id`` is given) with loopback-only discovery.
 Output: each child's stdout / stderr line goes to the launcher's stdout / stderr prefixed with
 ``[name] `` and to DIR/log/NAME.log; the launcher's own lines start with ``aphi: ``.
 DIR/launch.json holds the domain, the commands and, at the end, the status.  With recording on,
-``python -m aphi_control.tools.recorder`` writes DIR/run.mcap.
+``python -m aphi.tools.recorder`` writes DIR/run.mcap.
 
 The run ends at the scenario's duration in sim time (the launcher watches /clock), on Ctrl-C,
 or when a node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
@@ -22,7 +22,7 @@ timeouts, and stops the recorder last so that it flushes everything.  Exit statu
 scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock stalled
 (``aphi: node 'pom' exited with code -9``), 2 for usage errors.
 
-Faults (``--fault NAME@T[:DURATION]``, repeatable, the grammar of aphi_control/faults.py) go to the
+Faults (``--fault NAME@T[:DURATION]``, repeatable, the grammar of aphi_faults/) go to the
 node that injects them (:func:`fault_parameters`): the sensor faults (mocap_dropout, mocap_jump,
 imu_nan, ft_spike, ft_nan) to the simulator's ``sim.faults``, rotor_loss to ``rotorcraft.faults``,
 qp_fail and command_stall to ``nmpc_node.faults``; node_kill is the launcher's own.  For
@@ -60,7 +60,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from aphi_control.tools import ros_env
+from aphi.tools import ros_env
 
 PACKAGE = "aphi"
 NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")
@@ -168,7 +168,7 @@ def fault_parameters(faults, kill_node: str = DEFAULT_KILL_NODE,
 
     Raises ConfigError for a bad spec and LaunchError for a node that cannot be killed.
     """
-    from aphi_control.faults import parse_faults
+    from aphi_faults import parse_faults
 
     specs = parse_faults(faults)
     if kill_node not in KILLABLE:
@@ -200,7 +200,7 @@ def node_command(name: str, executable: str | Path, param_files: list[Path],
 
 def config_files() -> list[Path]:
     """The parameter files of config/ every node takes, in a fixed order."""
-    from aphi_control.core.config_reader import config_dir
+    from aphi_base.config_reader import config_dir
 
     directory = config_dir()
     return [directory / f for f in CONFIG_FILES if (directory / f).is_file()]
@@ -265,7 +265,7 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
     if mcap_path is not None:
         from aphi_msgs_doc.contract import TOPICS_FILE
 
-        specs.append(ChildSpec(RECORDER, [sys.executable, "-m", "aphi_control.tools.recorder",
+        specs.append(ChildSpec(RECORDER, [sys.executable, "-m", "aphi.tools.recorder",
                                           "--out", str(mcap_path), "--use-sim-time",
                                           "--expect", str(TOPICS_FILE)],
                                ready_marker="recorder: recording to"))
@@ -621,7 +621,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     /clock), ``real_time_factor`` (sim time / clock_wall_time_s), ``exit_codes`` and ``cpu_s`` (per
     process), ``faults`` (the specs) and ``killed`` ({node: sim time of its planned kill, s}).
     """
-    from aphi_control.experiments.scenario import load_scenario
+    from aphi.scenario import load_scenario
 
     if mode not in MODES:
         raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
@@ -720,7 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from aphi_control.core.errors import ConfigError
+    from aphi_base.errors import ConfigError
 
     try:
         nodes = _parse_nodes(args.nodes)

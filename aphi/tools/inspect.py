@@ -16,7 +16,7 @@ import math
 import sys
 import time
 
-from aphi_control.tools import ros_env
+from aphi.tools import ros_env
 
 ERR_NO_TOPIC = "aphi topics: no publisher of {topic} after {wait:g} s"
 ERR_TYPES = "aphi topics: {topic} has more than one type: {types}"

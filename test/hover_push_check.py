@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_control.core.allocation import wrench_map
-from aphi_control.core.params import RobotParams, load_robot, load_sensors, load_world
-from aphi_control.core.rotation import matrix_to_euler, quat_to_matrix, wrap_angle
+from aphi_base.allocation import wrench_map
+from aphi_base.params import RobotParams, load_robot, load_sensors, load_world
+from aphi_base.rotation import matrix_to_euler, quat_to_matrix, wrap_angle
 from aphi_sim.core.sensors import GroundTruth
 
 

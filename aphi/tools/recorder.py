@@ -1,6 +1,6 @@
 """Record every topic of the graph to an MCAP file (a stand-in for ``ros2 bag record -a -s mcap``).
 
-    python -m aphi_control.tools.recorder --out DIR/run.mcap [--domain-id N] [--use-sim-time]
+    python -m aphi.tools.recorder --out DIR/run.mcap [--domain-id N] [--use-sim-time]
                                           [--include REGEX] [--exclude REGEX] [--expect TOPICS]
 
 Topics are discovered through the graph API every ``--discovery-period`` seconds and subscribed
@@ -26,7 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-from aphi_control.tools import ros_env
+from aphi.tools import ros_env
 
 PRIMITIVE_TYPES = frozenset({
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",

@@ -1,0 +1,61 @@
+"""The in-process closed loop of a scenario: its world, controller, estimator and F/T filter."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from aphi_base.errors import AphiError
+from aphi.scenario import Scenario
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_world(scenario: Scenario):
+    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
+    scenario file sets beside ``scenario`` (e.g. ``world.start_position``).
+
+    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
+    reach its simulator; this gives the in-process run the same world.
+    """
+    from aphi_base.config_reader import config_dir, load_ros_parameters
+    from aphi_base.params import load_world, world_from_params
+
+    extra = {}
+    if scenario.source and Path(scenario.source).is_file():
+        params = load_ros_parameters(scenario.source)
+        extra = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+    if not extra:
+        return load_world(wall=scenario.wall)
+    base = load_ros_parameters(config_dir() / "world.yaml")
+    return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
+
+
+def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
+    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback."""
+    from aphi_control.core.controllers import make_controller
+    from aphi_control.core.nmpc_config import load_admittance, load_nmpc
+    from aphi_base.params import load_robot, load_sensors
+    from aphi.harness import ClosedLoop
+
+    robot = load_robot()
+    world = scenario_world(scenario)
+    sensors = load_sensors()
+    nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
+    controller = make_controller(robot, nmpc, load_admittance() if scenario.controller == "cascaded" else None)
+    kwargs = {}
+    if not truth:
+        try:
+            from aphi_control.core.estimator import Eskf, load_estimator_params
+            from aphi_control.core.ft_filter import FtFilter, load_ft_filter_params
+        except ImportError as exc:  # pragma: no cover - only while the estimator is being written
+            raise AphiError(f"estimated feedback needs the pom and ft_bridge cores ({exc}); use --truth") from exc
+        ft = FtFilter(load_ft_filter_params())
+        ft.tare()  # average the first tare_samples raw samples (level hover, no contact) into the bias
+        kwargs = {"estimator": Eskf(load_estimator_params()), "ft_filter": ft}
+    loop = ClosedLoop(robot, world, sensors, controller, scenario.trajectory(), T_s=nmpc.T_s, N=nmpc.N,
+                      T_st=nmpc.T_st, feedback="truth" if truth else "estimated", seed=seed, **kwargs)
+    return loop, robot, nmpc

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from aphi_base.errors import ConfigError
-from aphi_control.core.safety import InputWatchdog, SafetySupervisor
-from aphi_faults import (DEFAULT_DURATIONS_S, FAULT_NAMES, FaultSpec, FaultyController, FaultySimulator,
-                                 parse_fault, parse_faults)
+from aphi_control.core.safety import SafetySupervisor
+from aphi_faults import (DEFAULT_DURATIONS_S, FAULT_NAMES, GRAPH_ONLY_FAULTS, CommandStall, FaultSpec,
+                         FaultyController, RotorLoss, SensorFaults, parse_fault, parse_fault_parameter, parse_faults)
 from aphi_sim.core.sensors import FtSample, GroundTruth, ImuSample, MocapSample, SimOutput
 
 DT = 0.001
@@ -69,50 +69,44 @@ def test_parse_errors_name_the_problem(spec, words):
     assert "--fault" in str(exc.value)
 
 
-# --------------------------------------------------------------------------- a synthetic simulator
+# --------------------------------------------------------------------------- the routing table
 
 
-class FakeEsc:
-    def step(self, cmd, dt):
-        return np.array(cmd, dtype=float)
+def test_every_fault_has_one_route_and_every_node_parameter_names_its_own():
+    from aphi_faults import ROUTES, faults_for
+
+    assert tuple(ROUTES) == FAULT_NAMES
+    assert faults_for("simulator") == ("mocap_dropout", "mocap_jump", "imu_nan", "ft_spike", "ft_nan")
+    assert faults_for("rotorcraft") == ("rotor_loss",) and faults_for("nmpc") == ("qp_fail", "command_stall")
+    assert GRAPH_ONLY_FAULTS == ("node_kill",) and ROUTES["node_kill"].parameter is None
+    with pytest.raises(ConfigError) as exc:
+        parse_fault_parameter(["rotor_loss@1"], "simulator", "parameters of node 'simulator'")
+    assert "sim.faults" in str(exc.value) and "injected by the rotorcraft node" in str(exc.value)
+
+
+# --------------------------------------------------------------------------- sensor faults on synthetic samples
 
 
 class FakeSim:
-    """Every step: IMU and F/T samples, motion capture every 10 steps, rotor speed = command."""
-
-    n_rotors = 6
-    use_esc = True
+    """Every step: IMU and F/T samples, motion capture every 10 steps."""
 
     def __init__(self) -> None:
-        self.dt = DT
         self.k = 0
-        self.esc = FakeEsc()
-        self.sent: list[np.ndarray] = []
-        self.last_output = self._out(np.full(6, HOVER_HZ))
 
-    @property
-    def t(self) -> float:
-        return self.k * DT
-
-    def _out(self, w) -> SimOutput:
-        t = self.t
+    def step(self) -> SimOutput:
+        self.k += 1
+        t = self.k * DT
         z = np.zeros(3)
         truth = GroundTruth(t, np.array([0.0, 1.8, 1.5]), np.array([1.0, 0, 0, 0]), z, z, np.array([0, 2.5, 1.5]),
                             z, z, 0.0, False, False, np.full(6, 5.3))
         mocap = MocapSample(t, t, np.array([0.0, 1.8, 1.5]), np.array([1.0, 0, 0, 0])) if self.k % 10 == 0 else None
         return SimOutput(t, ImuSample(t, np.array([0, 0, 9.81]), np.zeros(3)), mocap,
-                         FtSample(t, np.array([0.0, -4.0, 0.0]), np.zeros(3)), np.array(w, float), truth)
-
-    def step(self, rotor_speed_cmd_hz=None, **kw):
-        w = self.esc.step(rotor_speed_cmd_hz, self.dt)
-        self.sent.append(np.array(rotor_speed_cmd_hz, float))
-        self.k += 1
-        self.last_output = self._out(w)
-        return self.last_output
+                         FtSample(t, np.array([0.0, -4.0, 0.0]), np.zeros(3)), np.full(6, HOVER_HZ), truth)
 
 
-def run(fsim, steps, cmd=lambda k: np.full(6, HOVER_HZ + 0.01 * k)):
-    return [fsim.step(cmd(k)) for k in range(steps)]
+def run(faults: SensorFaults, steps: int) -> list:
+    sim = FakeSim()
+    return [faults.apply(sim.step()) for _ in range(steps)]
 
 
 def t_of(outs, pred):
@@ -120,14 +114,14 @@ def t_of(outs, pred):
 
 
 def test_mocap_dropout_window():
-    outs = run(FaultySimulator(FakeSim(), ["mocap_dropout@0.1:0.05"]), 300)
+    outs = run(SensorFaults(["mocap_dropout@0.1:0.05"]), 300)
     dropped = [o for o in outs if 0.1 - 1e-9 <= o.t < 0.15 - 1e-9 and round(o.t * 1000) % 10 == 0]
     assert dropped and all(o.mocap is None for o in dropped)
     assert all(o.mocap is not None for o in outs if round(o.t * 1000) % 10 == 0 and not 0.1 <= o.t < 0.15)
 
 
 def test_mocap_jump_one_shot():
-    outs = run(FaultySimulator(FakeSim(), ["mocap_jump@0.095"]), 300)
+    outs = run(SensorFaults(["mocap_jump@0.095"]), 300)
     jumped = t_of(outs, lambda o: o.mocap is not None and o.mocap.p_world_body[1] > 2.0)
     assert jumped == [0.1]
     o = [o for o in outs if round(o.t, 6) == 0.1][0]
@@ -135,8 +129,8 @@ def test_mocap_jump_one_shot():
 
 
 def test_imu_nan_and_ft_faults():
-    fsim = FaultySimulator(FakeSim(), ["imu_nan@0.05:0.01", "ft_spike@0.02", "ft_nan@0.1:0.003"])
-    outs = run(fsim, 200)
+    faults = SensorFaults(["imu_nan@0.05:0.01", "ft_spike@0.02", "ft_nan@0.1:0.003", "qp_fail@0.1"])
+    outs = run(faults, 200)
     assert t_of(outs, lambda o: not np.isfinite(o.imu.specific_force_body).any()) == \
         [round(0.05 + 0.001 * i, 6) for i in range(10)]
     assert all(np.isnan(o.imu.angular_rate_body).all() for o in outs if 0.05 <= o.t < 0.06 - 1e-9)
@@ -145,67 +139,70 @@ def test_imu_nan_and_ft_faults():
     np.testing.assert_allclose(spikes[0].ft.force_ee, [0.0, -204.0, 0.0])
     assert t_of(outs, lambda o: np.isnan(o.ft.force_ee).all() and np.isnan(o.ft.torque_ee).all()) == \
         [0.1, 0.101, 0.102]
-    assert fsim.injected == {"imu_nan": 10, "ft_spike": 1, "ft_nan": 3}
-    assert fsim.first_injection_s("ft_spike") == pytest.approx(0.02)
+    assert faults.injected == {"imu_nan": 10, "ft_spike": 1, "ft_nan": 3}  # qp_fail is not a sensor fault
+    assert faults.first_injection_s("ft_spike") == pytest.approx(0.02)
 
 
-def test_command_stall_holds_the_previous_command():
-    sim = FakeSim()
-    fsim = FaultySimulator(sim, ["command_stall@0.1:0.05"])
-    run(fsim, 200)
-    sent = np.array([s[0] for s in sim.sent])
-    k0, k1 = 100, 150  # steps applied at t = k * dt
-    assert np.all(sent[k0:k1] == sent[k0 - 1])
-    assert sent[k1] == pytest.approx(HOVER_HZ + 0.01 * k1)
-    assert fsim.last_command_hz[0] == pytest.approx(HOVER_HZ + 0.01 * 199)  # what the controller sent
+# --------------------------------------------------------------------------- command stall and rotor loss
 
 
-def test_command_stall_trips_the_input_watchdog():
-    sim = FakeSim()
-    wd = InputWatchdog()
-    wd.reset(np.full(6, HOVER_HZ))
-    fsim = FaultySimulator(sim, ["command_stall@0.1:0.8"], watchdog=wd)
-    run(fsim, 1000, cmd=lambda k: np.full(6, HOVER_HZ))
-    sent = np.array([s[0] for s in sim.sent])
-    assert wd.trips == 1 and wd.t_trip == pytest.approx(0.1 + 0.501, abs=1.5e-3)
-    assert sent[800] == pytest.approx(HOVER_HZ + 0.2 * (16.0 - HOVER_HZ), abs=0.1)  # 0.2 s into the ramp
-    assert sent[950] == HOVER_HZ  # commands flow again after the stall
+def test_command_stall_blocks_the_periods_of_its_window_once_each():
+    stall = CommandStall(["command_stall@0.1:0.05", "ft_nan@0.1"])
+    blocked = [k for k in range(100) if stall.blocks(k * 0.004)]
+    assert blocked == list(range(25, 38))  # [0.1, 0.15): periods 25..37
+    assert stall.injected == {"command_stall": 13} and stall.first_injection_s("command_stall") == pytest.approx(0.1)
+    one = CommandStall(["command_stall@0.101:0"])
+    assert [k for k in range(100) if one.blocks(k * 0.004)] == [26]
+    assert not CommandStall([]).blocks(0.1)
 
 
 @pytest.mark.parametrize("mode", ["off", "stuck"])
-def test_rotor_loss_on_a_synthetic_esc(mode):
-    sim = FakeSim()
-    outs = run(FaultySimulator(sim, ["rotor_loss@0.05"], rotor_index=2, rotor_mode=mode), 100)
-    before = [o for o in outs if o.t <= 0.05 - 1e-9]
-    after = [o for o in outs if o.t > 0.05 + 1e-9]
-    assert all(o.rotor_speed_hz[2] == pytest.approx(HOVER_HZ + 0.01 * round(o.t / DT - 1)) for o in before)
-    expected = 0.0 if mode == "off" else after[0].rotor_speed_hz[2]
-    assert all(o.rotor_speed_hz[2] == expected for o in after)
-    assert expected == 0.0 or expected > 60.0
-    assert all(o.rotor_speed_hz[0] > 60.0 for o in after)  # the others are untouched
+def test_rotor_loss_on_the_rotorcraft_speeds(robot, mode):
+    from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
+
+    params = load_rotorcraft_params(control_period_s=0.004, physics_step_s=DT, imu_rate_hz=1000.0)
+    rc = Rotorcraft(robot, params, rotor_loss=RotorLoss(parse_fault("rotor_loss@0.05"), 2, mode))
+    hover = rc.hover_hz
+    rows = [(k * 0.004 + j * DT, w) for k in range(25) for j, w in enumerate(rc.period(k * 0.004, hover + 0.01 * k))]
+    before = [w for t, w in rows if t < 0.05 - 1e-9]
+    after = [w for t, w in rows if t >= 0.05 - 1e-9]
+    assert all(w[2] > 60.0 for w in before)
+    expected = 0.0 if mode == "off" else after[0][2]
+    assert all(w[2] == expected for w in after) and (expected == 0.0 or expected > 60.0)
+    assert all(w[0] > 60.0 for w in after)  # the others are untouched
+    assert rc.rotor_loss.steps_affected == len(after)
+    if mode == "off":  # the detector sees it: the rule's own failure report
+        assert rc.failure is not None and rc.failure[0] == 2 and rc.counters["rotor_failures"] == 1
 
 
-def test_rotor_loss_on_the_real_simulator(robot, world, sensors):
+def test_rotor_loss_off_gives_no_thrust_on_the_real_simulator(robot, world, sensors):
+    from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
     from aphi_sim.core.simulator import Simulator
 
     sim = Simulator(robot, world, sensors.noiseless(), seed=0)
-    fsim = FaultySimulator(sim, ["rotor_loss@0.01"], rotor_index=0)
+    params = load_rotorcraft_params(control_period_s=0.004, physics_step_s=sim.dt, imu_rate_hz=1000.0)
+    rc = Rotorcraft(robot, params, rotor_loss=RotorLoss(parse_fault("rotor_loss@0.01"), 0))
     w_hover = sim.hover_speed_hz
-    for _ in range(20):
-        out = fsim.step(w_hover)
+    for k in range(5):
+        for w in rc.period(k * 0.004, w_hover):
+            out = sim.step(w)
     assert out.rotor_speed_hz[0] == 0.0 and out.truth.thrust_n[0] == 0.0
     np.testing.assert_allclose(out.rotor_speed_hz[1:], w_hover[1:])
 
 
-def test_wrapper_argument_checks():
+def test_injector_argument_checks():
     with pytest.raises(ConfigError):
-        FaultySimulator(FakeSim(), ["rotor_loss@1"], rotor_index=6)
+        RotorLoss(parse_fault("rotor_loss@1"), rotor_index=6)
     with pytest.raises(ConfigError):
-        FaultySimulator(FakeSim(), ["rotor_loss@1"], rotor_mode="wobbly")
+        RotorLoss(parse_fault("rotor_loss@1"), 0, "wobbly")
+    with pytest.raises(ConfigError):
+        RotorLoss(parse_fault("qp_fail@1"))
     with pytest.raises(ConfigError):
         FaultyController(object(), ["qp_fail@1"])
     with pytest.raises(ConfigError):
-        FaultySimulator(FakeSim(), ["gps@1"])
+        SensorFaults(["gps@1"])
+    with pytest.raises(ConfigError):
+        SensorFaults([], mocap_jump_m=(0.0, 1.0))
 
 
 class FakeNmpc:

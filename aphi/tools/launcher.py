@@ -60,11 +60,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from aphi_base.config_reader import CONFIG_FILES
 from aphi.tools import ros_env
 
 PACKAGE = "aphi"
 NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")
-CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
 MODES = ("lockstep", "realtime")
 #: The overrides on the command line: the time mode goes to every node (those that do not
 #: declare it ignore it), the noise seed to the simulator, and use_sim_time:=true to every node
@@ -91,16 +91,6 @@ MSG_KILLED = "fault {spec}: killed node '{name}' at t = {t:.3f} s (planned: the 
 DEFAULT_KILL_NODE = "maneuver"
 #: Nodes node_kill may kill: all but the clock owner.
 KILLABLE = tuple(n for n in NODES if n != CLOCK_OWNER)
-SIM_FAULTS_PARAM = "sim.faults"
-ROTORCRAFT_FAULTS_PARAM = "rotorcraft.faults"
-NMPC_FAULTS_PARAM = "nmpc_node.faults"
-#: Which node's parameter takes each fault (node_kill: the launcher itself).
-FAULT_TARGETS = {
-    "mocap_dropout": (CLOCK_OWNER, SIM_FAULTS_PARAM), "mocap_jump": (CLOCK_OWNER, SIM_FAULTS_PARAM),
-    "imu_nan": (CLOCK_OWNER, SIM_FAULTS_PARAM), "ft_spike": (CLOCK_OWNER, SIM_FAULTS_PARAM),
-    "ft_nan": (CLOCK_OWNER, SIM_FAULTS_PARAM), "rotor_loss": ("rotorcraft", ROTORCRAFT_FAULTS_PARAM),
-    "qp_fail": ("nmpc", NMPC_FAULTS_PARAM), "command_stall": ("nmpc", NMPC_FAULTS_PARAM),
-}
 STALL_TIMEOUT_PARAM = "rotorcraft.command_timeout"
 STALL_COMMAND_TIMEOUT_S = 0.1
 """``rotorcraft.command_timeout`` (wall s) of a run with command_stall (see the module doc)."""
@@ -168,7 +158,7 @@ def fault_parameters(faults, kill_node: str = DEFAULT_KILL_NODE,
 
     Raises ConfigError for a bad spec and LaunchError for a node that cannot be killed.
     """
-    from aphi_faults import parse_faults
+    from aphi_faults import ROUTES, parse_faults
 
     specs = parse_faults(faults)
     if kill_node not in KILLABLE:
@@ -179,7 +169,8 @@ def fault_parameters(faults, kill_node: str = DEFAULT_KILL_NODE,
         if f.name == "node_kill":
             kills.append((kill_node, f.t_start_s, str(f)))
             continue
-        node, param = FAULT_TARGETS[f.name]
+        route = ROUTES[f.name]
+        node, param = route.node, route.parameter
         per_node.setdefault(node, {}).setdefault(param, []).append(str(f))
     params: dict[str, dict[str, object]] = {n: dict(p) for n, p in per_node.items()}
     if any(f.name == "command_stall" for f in specs) and STALL_TIMEOUT_PARAM not in (extra_params or {}):

@@ -1,10 +1,15 @@
-"""Closed loop in-process: any controller against the MuJoCo simulator core (no rclpy).
+"""Closed loop in-process: controller, safety supervisor, rotorcraft and simulator, as the graph runs them.
 
-The simulator steps at 1 kHz; the controller runs every T_s (4 ms = 4 physics steps) on
-either ground truth (``feedback = "truth"``) or the simulated sensors through the estimator and
-the F/T filter (``feedback = "estimated"``: the pom and ft_bridge cores, as in the graph).
-The command computed from the state at t is applied from t on (zero computational delay, as
-in the graph's lockstep mode).  Every control step is logged in preallocated arrays.
+Per control period t_k (T_s = 4 ms): the feedback (ground truth, ``feedback = "truth"``, or the
+simulated sensors through the pom estimator and the F/T filter, ``"estimated"``), the task's
+reference horizon, one supervised controller step (:class:`~aphi_control.core.safety.SafetySupervisor`
+around the controller), the command through the
+:class:`~aphi_control.core.rotorcraft.Rotorcraft` (ESC, input and rate watchdogs, rotor-failure
+detector), whose measured speeds the MuJoCo simulator applies for the T_s / dt physics steps.
+The same rule objects as the nodes of the graph: the command computed from the state at t_k is
+applied from t_k on (zero computational delay, as in the graph's lockstep mode).  Faults are
+injected at the stage their node injects them in the graph (:mod:`aphi_faults.routing`).  Every
+control step is logged in preallocated arrays (:class:`ClosedLoopLog`).
 """
 from __future__ import annotations
 
@@ -14,11 +19,15 @@ from typing import Callable
 
 import numpy as np
 
+from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_base.rotation import quat_to_euler, quat_to_matrix
 from aphi_base.rotor_limits import thrust_rate_bounds
-from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
+from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
+from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost
+from aphi_control.core.state import ControllerInput, controller_input_from_body
+from aphi_faults import GRAPH_ONLY_FAULTS, CommandStall, FaultyController, SensorFaults, parse_faults, rotor_loss_from
 
 FEEDBACKS = ("truth", "estimated")
 
@@ -83,17 +92,33 @@ class ClosedLoopLog:
 
 
 class ClosedLoop:
-    """Controller + simulator (+ estimator and F/T filter for ``feedback = "estimated"``)."""
+    """Controller, supervisor, rotorcraft and simulator (+ estimator and F/T filter for
+    ``feedback = "estimated"``) in one process.
+
+    Parameters
+    ----------
+    controller
+        ``step(inp, ref) -> StepResult``, ``counters``, ``reset``: an NMPC controller (or the
+        cascaded controller around one).
+    safety : SafetyParams, optional
+        The supervisor's thresholds (default: the packaged ones, at this T_s).
+    rotorcraft : Rotorcraft, optional
+        The rotorcraft rule (default: the packaged parameters).
+    faults : iterable of FaultSpec or str
+        Faults injected at their stage (the graph's node-level faults; ``node_kill`` is graph only).
+    observers : iterable of callables
+        ``observer(loop, t, inp)`` is called every control step after the feedback is read.
+    """
 
     def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams, controller,
                  trajectory: WaypointTrajectory, *, T_s: float, N: int, T_st: float, feedback: str = "truth",
-                 seed: int = 0, simulator=None, estimator=None, ft_filter=None) -> None:
+                 seed: int = 0, simulator=None, estimator=None, ft_filter=None, safety: SafetyParams | None = None,
+                 rotorcraft: Rotorcraft | None = None, faults=(), observers=()) -> None:
         if feedback not in FEEDBACKS:
             raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
         from aphi_sim.core.simulator import Simulator
 
         self.robot = robot
-        self.controller = controller
         self.trajectory = trajectory
         self.feedback = feedback
         self.T_s, self.N, self.T_st = T_s, N, T_st
@@ -107,6 +132,24 @@ class ClosedLoop:
         self.ft_filter = ft_filter
         if feedback == "estimated" and (estimator is None or ft_filter is None):
             raise ValueError("feedback = 'estimated' needs an estimator and an F/T filter")
+        faults = parse_faults(faults)
+        graph_only = [str(f) for f in faults if f.name in GRAPH_ONLY_FAULTS]
+        if graph_only:
+            raise ConfigError("ClosedLoop", "faults", graph_only, "in-process faults (these need the node graph)")
+        self.sensor_faults = SensorFaults(faults)
+        self.command_stall = CommandStall(faults)
+        self.faulty = FaultyController(controller, faults, target=innermost(controller))
+        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None
+                                           else SafetyParams(control_period_s=T_s))
+        self.controller = self.supervisor
+        self.rotorcraft = rotorcraft if rotorcraft is not None else Rotorcraft(
+            robot, load_rotorcraft_params(control_period_s=T_s, physics_step_s=self.sim.dt,
+                                          imu_rate_hz=sensors.imu.rate_hz))
+        if self.rotorcraft.rotor_loss is None:
+            self.rotorcraft.rotor_loss = rotor_loss_from(faults, n_rotors=robot.rotors.count)
+        self.observers = list(observers)
+        self.nonfinite_commands = 0
+        """Commands with a non-finite element that reached the command stream (the supervisor blocks them)."""
         self._ref = ReferenceHorizon.hold(np.zeros(3), 0.0, N, T_st)
 
     # ------------------------------------------------------------------ feedback
@@ -117,7 +160,13 @@ class ClosedLoop:
                                eta=quat_to_euler(tr.q_world_body), omega_body=tr.omega_body.copy(),
                                f_contact_surface=tr.f_contact_surface.copy())
 
-    def _feed_estimator(self, out) -> None:
+    def _feed_sensors(self, out) -> None:
+        """One physics step's samples to the rotorcraft's IMU rate watchdog and (estimated
+        feedback) the estimator and the F/T filter."""
+        if out.imu is not None:
+            self.rotorcraft.note_imu(out.imu.t)
+        if self.feedback != "estimated":
+            return
         est = self.estimator
         if out.imu is not None:
             est.predict(out.imu.t, out.imu.specific_force_body, out.imu.angular_rate_body)
@@ -135,68 +184,93 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------ run
 
-    def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
-        """Simulate ``duration_s`` seconds; returns the per-control-step log."""
-        K = int(round(duration_s / self.T_s))
-        log = ClosedLoopLog.allocate(K)
-        sim = self.sim
-        out = sim.last_output
+    def _start(self):
+        out = self.sim.last_output
         self._ft_last = None
         if self.feedback == "estimated":
             tr = out.truth
             self.estimator.initialize(out.t, tr.p_world_body, tr.q_world_body, tr.v_world_body)
             self._R_est = quat_to_matrix(tr.q_world_body)
+        return out
+
+    def _command(self, t: float, res):
+        """The command the rotorcraft receives for period ``t``: None while a command stall holds it."""
+        w = np.asarray(res.rotor_speed_cmd_hz, dtype=float)
+        if self.command_stall.blocks(t):
+            return None
+        if not np.isfinite(w).all():
+            self.nonfinite_commands += 1
+        self.rotorcraft.note_command(t)
+        return w
+
+    def _actuate(self, t: float, cmd) -> tuple[object, bool]:
+        """The rotorcraft's period and the physics steps with its speeds; (last output, body collided)."""
+        speeds = self.rotorcraft.period(t, cmd)
+        self.rotorcraft.events.clear()
+        if self.rotorcraft.failure is not None and self.supervisor.failed_rotor is None:
+            rotor, t_detect = self.rotorcraft.failure
+            self.supervisor.notify_rotor_failure(t_detect, rotor)
+        collided = False
+        out = None
+        for w in speeds:
+            out = self.sensor_faults.apply(self.sim.step(w))
+            collided |= out.truth.body_collision
+            self._feed_sensors(out)
+        return out, collided
+
+    def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
+        """Simulate ``duration_s`` seconds; returns the per-control-step log."""
+        K = int(round(duration_s / self.T_s))
+        log = ClosedLoopLog.allocate(K)
+        out = self._start()
         wall0 = time.perf_counter()
-        k = 0
         for k in range(K):
             t = out.t
             inp = self._input_truth(out) if self.feedback == "truth" else self._input_estimated(out)
+            for observer in self.observers:
+                observer(self, t, inp)
             ref = self.trajectory.horizon(t, self.N, self.T_st, self._ref)
             gamma_prev = self.controller_gamma()
-            res = self.controller.step(inp, ref)
-            used_ref = getattr(self.controller, "_ref", None) or ref
-            lo, hi = thrust_rate_bounds(self.robot, gamma_prev)
-            tr = out.truth
-            log.t[k] = t
-            log.p_world_ee[k] = tr.p_world_ee
-            log.v_world_ee[k] = tr.v_world_ee
-            log.eta[k] = quat_to_euler(tr.q_world_body)
-            log.omega_body[k] = tr.omega_body
-            log.p_ref[k] = used_ref.p_world_ee[0]
-            log.p_des[k] = ref.p_world_ee[0]
-            log.v_ref[k] = used_ref.v_world_ee[0]
-            log.eta_ref[k] = ref.eta[0]
-            log.f_ref[k] = ref.f_contact_surface[0]
-            log.f_contact_truth[k] = tr.f_contact_surface
-            log.f_contact_meas[k] = inp.f_contact_surface
-            log.gamma_prev[k] = gamma_prev
-            log.gamma_cmd[k] = res.gamma_cmd_n
-            log.u[k] = res.u
-            log.u_lo[k] = lo
-            log.u_hi[k] = hi
-            log.thrust_applied[k] = tr.thrust_n
-            log.kappa[k] = res.kappa
-            log.t_solve_ms[k] = res.t_solve_ms
-            log.t_lin_ms[k] = res.t_lin_ms
-            log.t_qp_ms[k] = res.t_qp_ms
-            log.qp_iterations[k] = res.qp_iterations
-            log.status.append(res.status)
-            log.phase.append(self.trajectory.phase(t))
-            log.estimate_valid[k] = inp.valid
-            collided = False
-            for _ in range(self.sim_steps_per_control):
-                out = sim.step(res.rotor_speed_cmd_hz)
-                collided |= out.truth.body_collision
-                if self.feedback == "estimated":
-                    self._feed_estimator(out)
-            log.body_collision[k] = collided
+            res = self.controller.step(inp, ref, now=t)
+            self._log_step(log, k, out, inp, ref, gamma_prev, res)
+            out, log.body_collision[k] = self._actuate(t, self._command(t, res))
             if progress is not None and k % 250 == 0:
                 progress(out.t, time.perf_counter() - wall0)
         log.wall_time_s = time.perf_counter() - wall0
-        log.counters = dict(getattr(self.controller, "counters").as_dict())
+        log.counters = dict(self.controller.counters.as_dict())
         return log
 
+    def _log_step(self, log: ClosedLoopLog, k: int, out, inp: ControllerInput, ref: ReferenceHorizon,
+                  gamma_prev: np.ndarray, res) -> None:
+        used_ref = getattr(self.controller, "_ref", None) or ref
+        lo, hi = thrust_rate_bounds(self.robot, gamma_prev)
+        tr = out.truth
+        log.t[k] = out.t
+        log.p_world_ee[k] = tr.p_world_ee
+        log.v_world_ee[k] = tr.v_world_ee
+        log.eta[k] = quat_to_euler(tr.q_world_body)
+        log.omega_body[k] = tr.omega_body
+        log.p_ref[k] = used_ref.p_world_ee[0]
+        log.p_des[k] = ref.p_world_ee[0]
+        log.v_ref[k] = used_ref.v_world_ee[0]
+        log.eta_ref[k] = ref.eta[0]
+        log.f_ref[k] = ref.f_contact_surface[0]
+        log.f_contact_truth[k] = tr.f_contact_surface
+        log.f_contact_meas[k] = inp.f_contact_surface
+        log.gamma_prev[k] = gamma_prev
+        log.gamma_cmd[k] = res.gamma_cmd_n
+        log.u[k] = res.u
+        log.u_lo[k] = lo
+        log.u_hi[k] = hi
+        log.thrust_applied[k] = tr.thrust_n
+        log.kappa[k] = res.kappa
+        log.t_solve_ms[k] = res.t_solve_ms
+        log.t_lin_ms[k] = res.t_lin_ms
+        log.t_qp_ms[k] = res.t_qp_ms
+        log.qp_iterations[k] = res.qp_iterations
+        log.status.append(res.status)
+        log.phase.append(self.trajectory.phase(out.t))
+        log.estimate_valid[k] = inp.valid
+
     def controller_gamma(self) -> np.ndarray:
-        c = self.controller
-        inner = getattr(c, "inner", c)
-        return inner.gamma_cmd.copy()
+        return self.supervisor.inner.gamma_cmd.copy()

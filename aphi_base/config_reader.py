@@ -26,6 +26,10 @@ from aphi_base.errors import ConfigError
 PACKAGE = "aphi"
 
 
+CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml", "rotorcraft.yaml")
+"""The packaged parameter files every node is started with (in this order; later files win)."""
+
+
 def config_dir() -> Path:
     """The folder holding the package's parameter YAML.
 

@@ -29,11 +29,10 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from aphi_base.config_reader import config_dir, flatten, unflatten
+from aphi_base.config_reader import CONFIG_FILES, config_dir, flatten, unflatten
 from aphi_base.errors import AphiError, ConfigError
 from aphi_msgs_doc.contract import load_contract
 
-CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
 
 # Topic names (the contract test checks them against aphi_msgs_doc/topics.yaml).
 CLOCK = "/clock"

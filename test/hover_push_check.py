@@ -117,11 +117,14 @@ def run_hover_push(out_dir, seed: int = 0, *, wall: str | None = None, push_forc
     about 15 % of the approach speed), "max_attitude_deg" (largest |roll|, |pitch|, |yaw error|),
     "figure", ...}``.
     """
+    from aphi_control.core.esc import EscModel
     from aphi_sim.core.simulator import Simulator
 
     robot = load_robot()
     world = load_world(wall=wall)
-    sim = Simulator(robot, world, load_sensors(), seed=seed, use_esc=True)
+    sim = Simulator(robot, world, load_sensors(), seed=seed)
+    esc = EscModel(robot)  # the rotorcraft's speed loop between the commands and the rotors
+    esc.reset(sim.hover_speed_hz, armed=True)
     ctl = EePdController(robot)
     cf = robot.rotors.thrust_coefficient
     y_wall = world.wall_plane_y_m
@@ -195,7 +198,7 @@ def run_hover_push(out_dir, seed: int = 0, *, wall: str | None = None, push_forc
             break
         wrench = ctl.wrench_body(tr, p_ref, v_ref, yaw0, f_ref, axes)
         gamma = ctl.thrusts(wrench)
-        out = sim.step(np.sqrt(gamma / cf))
+        out = sim.step(esc.step(np.sqrt(gamma / cf), dt))
 
     t_arr = np.array(log["t"])
     phases = np.array(log["phase"])

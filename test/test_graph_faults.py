@@ -210,7 +210,10 @@ def test_reported_rotor_failure_goes_to_safe_retract(tmp_path, graph_factory):
 
 def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_factory):
     # command_timeout: the wall wait before the rotorcraft marks the stalled command stream down
-    params = _params(1.0, nmpc_node={"faults": ["command_stall@0.3:0.6"]},
+    # 1.6 s: the commands resume at 0.9 s, while the 1 s ramp that began at 0.8 s still has 0.9 s
+    # to go; the run must cover the nmpc catching up with the clock (it skipped the periods the
+    # rotorcraft ran through without waiting for commands), however loaded the machine.
+    params = _params(1.6, nmpc_node={"faults": ["command_stall@0.3:0.6"]},
                      rotorcraft={"command_timeout": 0.1, "diagnostics_every": 5})
     g = graph_factory(NAMES, _write_params(tmp_path, params))
     cmds = _record_commands(g)
@@ -224,7 +227,7 @@ def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_facto
     stamps = [t for t, _ in _assert_finite_commands(cmds)]
     assert not [t for t in stamps if 300_000_000 <= t < 900_000_000], "a command was published during the stall"
     # tripped at 0.8 s (0.5 s after the last command); the commands resumed at 0.9 s, inside the
-    # 1 s ramp-down, which ends the ramp (the InputWatchdog rule): tracking again, armed
+    # 1 s ramp-down, which ends the ramp (the rotorcraft rule): tracking again, armed
     assert rc.counters["watchdog_trips"] >= 1 and rc.counters["watchdog_recoveries"] >= 1
     assert rc.state == "running" and rc.esc.armed
     errors = [v for v in g.diag.get("rotorcraft: esc", []) if v[0] == "ERROR"]
@@ -298,7 +301,7 @@ def test_diagnostics_readers():
 
 @pytest.mark.parametrize("value, words", [
     ("qp_fail@1", "a list"),
-    (["mocap_dropout@1"], "a controller fault"),
+    (["mocap_dropout@1"], "the nmpc node injects"),
     (["qp_fail@"], "number"),
     ([3], "a string"),
 ])

@@ -23,12 +23,12 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from aphi_base.config_reader import CONFIG_FILES
 from aphi_ros import conversions as cv  # noqa: E402
 from aphi_base.rotation import quat_to_matrix  # noqa: E402
 from aphi_msgs_doc.contract import load_contract  # noqa: E402
 from conftest import CONFIG, NODE_MODULES, REPO  # noqa: E402
 
-CONFIG_FILES = ["robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml"]
 OBSERVER = "graph_test_observer"
 
 
@@ -396,7 +396,7 @@ def test_runtime_parameter_change_is_validated(tmp_path, graph_factory):
     rc = g.nodes["rotorcraft"]
     assert not rc.set_parameters([Parameter("rotorcraft.watchdog_timeout", value=-1.0)])[0].successful
     assert rc.set_parameters([Parameter("rotorcraft.watchdog_timeout", value=0.3)])[0].successful
-    assert rc.config["watchdog_timeout"] == 0.3
+    assert rc.core.params.watchdog_timeout_s == 0.3  # the rule itself takes the new value
 
 
 def test_lockstep_is_deterministic_for_a_seed(tmp_path, graph_factory):

@@ -129,7 +129,7 @@ def test_rotorcraft_rate_watchdog_names_a_half_rate_imu_and_is_ok_at_full_rate(t
     # (500 Hz unless a sample of the window was still on its way when the period was judged)
     assert float(values["imu_rate_hz"]) == pytest.approx(500.0, abs=20.0)
     assert float(values["imu_rate_nominal_hz"]) == 1000.0
-    assert rc.imu_rate.low and rc.imu_rate.rate_hz == pytest.approx(500.0, abs=20.0)
+    assert rc.core.imu_rate.low and rc.core.imu_rate.rate_hz == pytest.approx(500.0, abs=20.0)
     g.close()
 
     g, diag = _rotorcraft_graph(tmp_path, graph_factory, "full.yaml", {})
@@ -297,27 +297,6 @@ def test_ft_spike_and_nan_are_rejected_counted_and_the_force_stays_finite(tmp_pa
 
 
 # --------------------------------------------------------------------------- the fault parameters
-
-
-def test_the_graph_injects_sensor_faults_exactly_as_the_in_process_wrapper():
-    from aphi_faults import FaultySimulator, SensorFaults
-    from test_faults import FakeSim
-
-    specs = ["mocap_dropout@0.02:0.03", "mocap_jump@0.06", "imu_nan@0.05:0.01", "ft_spike@0.02",
-             "ft_nan@0.1:0.003"]
-    wrapped, plain, faults = FaultySimulator(FakeSim(), specs), FakeSim(), SensorFaults(specs)
-    for k in range(150):
-        cmd = np.full(6, 65.0 + 0.01 * k)
-        a, b = wrapped.step(cmd), faults.apply(plain.step(cmd))
-        assert (a.mocap is None) == (b.mocap is None)
-        if a.mocap is not None:
-            np.testing.assert_array_equal(a.mocap.p_world_body, b.mocap.p_world_body)
-        for x, y in ((a.imu.specific_force_body, b.imu.specific_force_body),
-                     (a.imu.angular_rate_body, b.imu.angular_rate_body),
-                     (a.ft.force_ee, b.ft.force_ee), (a.ft.torque_ee, b.ft.torque_ee)):
-            np.testing.assert_array_equal(x, y)  # NaN where the other has NaN
-    assert faults.injected == {k: v for k, v in wrapped.injected.items()}
-    assert faults.injected == {"mocap_dropout": 3, "mocap_jump": 1, "imu_nan": 10, "ft_spike": 1, "ft_nan": 3}
 
 
 @pytest.mark.parametrize("mode", ["off", "stuck"])

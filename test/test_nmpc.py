@@ -248,8 +248,13 @@ class _Twin:
         self.k, self.max_diff = 0, 0.0
 
     @property
+    def inner(self):
+        """The fused NMPC (the loop's supervisor reads its thrust command and robot)."""
+        return getattr(self.fused, "inner", self.fused)
+
+    @property
     def gamma_cmd(self):
-        return getattr(self.fused, "inner", self.fused).gamma_cmd
+        return self.inner.gamma_cmd
 
     @property
     def counters(self):

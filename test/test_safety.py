@@ -1,4 +1,4 @@
-"""SafetySupervisor, RotorFailureDetector and InputWatchdog on synthetic inputs (no simulator)."""
+"""SafetySupervisor and RotorFailureDetector on synthetic inputs (no simulator)."""
 from __future__ import annotations
 
 import math
@@ -11,9 +11,8 @@ from hypothesis import strategies as st
 from aphi_control.core.controllers import ControllerCounters, StepResult
 from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
-from aphi_control.core.safety import (MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, InputWatchdog,
-                                      InputWatchdogParams, RotorFailureDetector, RotorFailureParams, SafetyParams,
-                                      SafetySupervisor)
+from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
+from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetyParams, SafetySupervisor
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon
 
@@ -61,7 +60,9 @@ def ref_at(t) -> ReferenceHorizon:
 
 
 def supervisor(**kw):
+    """A supervisor judging the validity flag from the first step (the start-up settle has its own test)."""
     ctl = FakeController()
+    kw.setdefault("validity_settle_s", 0.0)
     return SafetySupervisor(ctl, SafetyParams(**kw), initial_command_hz=np.full(6, HOVER_HZ)), ctl
 
 
@@ -120,6 +121,22 @@ def test_stale_estimate_holds_then_safe_retract_and_waits_for_fresh_data():
     assert np.all(ref.f_contact_surface == 0.0)
     assert ref.p_world_ee[0, 1] <= 2.5 + 1e-12
     assert ref.p_world_ee[-1, 1] < ref.p_world_ee[0, 1]  # moving away from the wall (-y_S)
+
+
+def test_an_invalid_flag_counts_only_after_the_start_up_settle():
+    sup, ctl = supervisor(validity_settle_s=0.2)
+    for k in range(50):  # 0.2 s flagged invalid from the first step on: pom's start-up convergence
+        t = k * T_S
+        sup.step(make_input(t, valid=False), ref_at(t), now=t)
+        assert sup.mode == MODE_NOMINAL
+    assert len(ctl.calls) == 50 and sup.safety_counters.invalid_estimates == 0
+    t = 50 * T_S
+    res = sup.step(make_input(t, valid=False), ref_at(t), now=t)
+    assert sup.mode == MODE_HOLD and res.status == "hold_invalid_estimate"
+    nan = make_input(0.0, valid=True)
+    sup2, _ = supervisor(validity_settle_s=0.2)
+    nan.p_world_ee[0] = math.nan  # the settle never excuses a non-finite estimate
+    assert sup2.step(nan, ref_at(0.0), now=0.0).status == "hold_nonfinite_estimate"
 
 
 def test_invalid_estimate_holds_then_retracts_along_minus_y():
@@ -393,33 +410,3 @@ def test_rotor_detector_finds_a_stuck_rotor_and_ignores_nan(robot):
     n = det.rejected_samples
     det.update(1.0, np.full(6, math.nan), np.full(6, HOVER_HZ), 0.001)
     assert det.rejected_samples == n + 1
-
-
-# --------------------------------------------------------------------------- input watchdog
-
-
-def test_input_watchdog_ramps_to_idle_then_stops():
-    wd = InputWatchdog(InputWatchdogParams(timeout_s=0.5, ramp_s=1.0, idle_speed_hz=16.0))
-    wd.receive(0.0, np.full(6, HOVER_HZ))
-    np.testing.assert_array_equal(wd.output(0.5), np.full(6, HOVER_HZ))
-    assert wd.state == "ok"
-    w = wd.output(0.501)
-    assert wd.state == "ramp" and wd.trips == 1
-    np.testing.assert_allclose(wd.output(1.001), HOVER_HZ + 0.5 * (16.0 - HOVER_HZ))
-    np.testing.assert_array_equal(wd.output(1.502), np.zeros(6))
-    assert wd.state == "stopped"
-    assert w.shape == (6,)
-    wd.receive(2.0, np.full(6, HOVER_HZ))  # stays stopped until reset (re-arming)
-    np.testing.assert_array_equal(wd.output(2.0), np.zeros(6))
-
-
-def test_input_watchdog_fresh_command_ends_a_ramp_and_nan_does_not_refresh():
-    wd = InputWatchdog()
-    wd.receive(0.0, np.full(6, HOVER_HZ))
-    assert not wd.receive(0.4, np.full(6, math.nan))
-    assert wd.rejected_commands == 1
-    wd.output(0.6)
-    assert wd.state == "ramp"
-    wd.receive(0.7, np.full(6, 60.0))
-    np.testing.assert_array_equal(wd.output(0.7), np.full(6, 60.0))
-    assert wd.state == "ok"

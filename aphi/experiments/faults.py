@@ -54,14 +54,11 @@ from pathlib import Path
 import numpy as np
 
 from aphi_base.errors import ConfigError
-from aphi_base.rotation import quat_to_matrix
-from aphi_control.core.safety import InputWatchdog, RotorFailureDetector, SafetyParams, SafetySupervisor
-from aphi_control.core.state import controller_input_from_body
+from aphi_control.core.safety import SafetyParams, SafetySupervisor
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.results import write_json
 from aphi.scenario import Scenario, load_scenario
-from aphi_faults import FaultSpec, FaultyController, FaultySimulator, GRAPH_ONLY_FAULTS, parse_fault, \
-    parse_faults
+from aphi_faults import GRAPH_ONLY_FAULTS, FaultSpec, parse_fault, parse_faults
 from aphi.harness import ClosedLoop
 
 MODE_INPROCESS = "inprocess"
@@ -130,25 +127,35 @@ class DetectorMonitor:
         return sorted(self.first.items(), key=lambda kv: (kv[1], kv[0]))
 
 
-class MonitoredLoop(ClosedLoop):
-    """The harness's loop with the estimate time stamped as the estimator's (not the simulator's),
-    detectors sampled each control step, and the rotor-failure detector fed each physics step."""
+class DetectorObserver:
+    """The in-process detectors, sampled every control step (a :class:`~aphi.harness.ClosedLoop`
+    observer): the counters and flags of the estimator, the F/T filter, the NMPC, the supervisor
+    and the rotorcraft (input watchdog, rotor-failure detector), fed to one
+    :class:`DetectorMonitor` per fault start."""
 
-    def attach(self, supervisor: SafetySupervisor, rotor_detector: RotorFailureDetector | None,
-               watchdog: InputWatchdog | None, monitors: list[DetectorMonitor]) -> None:
-        self.supervisor = supervisor
-        self.rotor_detector = rotor_detector
-        self.watchdog = watchdog
+    def __init__(self, monitors: list[DetectorMonitor]) -> None:
         self.monitors = {m.t_fault: m for m in monitors}
+        self._failure_seen = False
 
     def monitor_for(self, t_fault: float) -> DetectorMonitor:
         return self.monitors[t_fault]
 
-    def _detector_values(self, s) -> dict:
-        ft = self.ft_filter
-        nc = self.supervisor.controller.counters.as_dict()
-        sc = self.supervisor.safety_counters
-        det = self.rotor_detector
+    def __call__(self, loop, t: float, inp) -> None:
+        values = self.values(loop)
+        for m in self.monitors.values():
+            m.sample(t, values)
+        failure = loop.rotorcraft.failure
+        if failure is not None and not self._failure_seen:
+            self._failure_seen = True
+            for m in self.monitors.values():
+                m.set_time("rotor_failure_detector", failure[1])
+
+    @staticmethod
+    def values(loop) -> dict:
+        s = loop.estimator.state()
+        ft = loop.ft_filter
+        nc = loop.faulty.counters.as_dict()
+        sc = loop.supervisor.safety_counters
         return {
             "estimator.imu_rejected": s.imu_rejected,
             "estimator.mocap_rejected_gate": s.mocap_rejected_gate,
@@ -164,64 +171,62 @@ class MonitoredLoop(ClosedLoop):
             "supervisor.stale_estimates": sc.stale_estimates,
             "supervisor.invalid_estimates": sc.invalid_estimates,
             "supervisor.safe_mode_entries": sc.safe_mode_entries,
-            "input_watchdog.trips": self.watchdog.trips if self.watchdog is not None else 0,
-            "rotor_failure_detector": int(det is not None and det.failed),
+            "input_watchdog.trips": loop.rotorcraft.counters["watchdog_trips"],
+            "rotor_failure_detector": int(loop.rotorcraft.failure is not None),
         }
-
-    def _input_estimated(self, out):
-        s = self.estimator.state()
-        self._R_est = quat_to_matrix(s.q_world_body)
-        f = self._ft_last.f_contact_surface if self._ft_last is not None else np.zeros(3)
-        values = self._detector_values(s)
-        for m in self.monitors.values():
-            m.sample(out.t, values)
-        return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
-                                          f, self.o_be, valid=bool(s.valid))
-
-    def _feed_estimator(self, out) -> None:
-        super()._feed_estimator(out)
-        det = self.rotor_detector
-        if det is not None and not det.failed:
-            if det.update(out.t, self.sim.last_command_hz, out.rotor_speed_hz, self.sim.dt) is not None:
-                for m in self.monitors.values():
-                    m.set_time("rotor_failure_detector", det.t_detect)
-                self.supervisor.notify_rotor_failure(det.t_detect, det.failed_rotor)
 
 
 @dataclass
 class FaultRun:
     """Everything one fault run produced."""
 
-    loop: MonitoredLoop
+    loop: ClosedLoop
+    observer: DetectorObserver
     log: object
     robot: object
     nmpc: object
     faults: list
-    sim: FaultySimulator
-    controller: FaultyController
-    supervisor: SafetySupervisor
+
+    @property
+    def supervisor(self) -> SafetySupervisor:
+        return self.loop.supervisor
+
+    def first_injection_s(self, name: str) -> float | None:
+        """Time the fault ``name`` first acted on a sample or step (None if never)."""
+        loop = self.loop
+        if name == "qp_fail":
+            return loop.faulty.first_injection_s()
+        if name == "command_stall":
+            return loop.command_stall.first_injection_s(name)
+        if name == "rotor_loss":
+            loss = loop.rotorcraft.rotor_loss
+            return None if loss is None else loss.trigger.t_first
+        return loop.sensor_faults.first_injection_s(name)
+
+    def injected(self) -> dict:
+        """Samples (or steps) each fault affected."""
+        loop = self.loop
+        out = dict(loop.sensor_faults.injected)
+        out.update(loop.command_stall.injected)
+        if loop.rotorcraft.rotor_loss is not None:
+            out["rotor_loss"] = loop.rotorcraft.rotor_loss.steps_affected
+        if loop.faulty.faults:
+            out["qp_fail"] = loop.faulty.injected_qp_failures
+        return out
 
 
 def build_fault_loop(scenario: Scenario, faults, seed: int, safety: SafetyParams | None = None,
-                     t_watch: float | None = None):
-    """(MonitoredLoop, robot, nmpc) for ``scenario`` with ``faults`` injected and the supervisor on.
+                     t_watch: float | None = None) -> tuple[ClosedLoop, DetectorObserver, object, object]:
+    """(loop, detector observer, robot, nmpc) for ``scenario`` with ``faults`` injected.
 
     One detector monitor per distinct fault start (or at ``t_watch`` only) compares with the
     values just before that time; with several faults, a reaction is attributed by time."""
     faults = parse_faults(faults)
-    base, robot, nmpc = build_closed_loop(scenario, seed, truth=False)
-    watchdog = InputWatchdog()
-    sim = FaultySimulator(base.sim, faults, watchdog=watchdog)
-    ctl = FaultyController(base.controller, faults)
     starts = sorted({f.t_start_s for f in faults}) if t_watch is None else [float(t_watch)]
-    supervisor = SafetySupervisor(ctl, safety if safety is not None else SafetyParams(control_period_s=nmpc.T_s),
-                                  clock=lambda: sim.t)
-    watchdog.reset(sim.last_output.rotor_speed_hz, t0=sim.t)
-    loop = MonitoredLoop(robot, None, None, supervisor, base.trajectory, T_s=nmpc.T_s, N=nmpc.N, T_st=nmpc.T_st,
-                         feedback="estimated", seed=seed, simulator=sim, estimator=base.estimator,
-                         ft_filter=base.ft_filter)
-    loop.attach(supervisor, RotorFailureDetector(robot), watchdog, [DetectorMonitor(t) for t in starts])
-    return loop, robot, nmpc
+    observer = DetectorObserver([DetectorMonitor(t) for t in starts])
+    loop, robot, nmpc = build_closed_loop(scenario, seed, truth=False, faults=faults, observers=[observer],
+                                          safety=safety)
+    return loop, observer, robot, nmpc
 
 
 def _tilt_deg(eta: np.ndarray) -> np.ndarray:
@@ -272,10 +277,10 @@ def run_faults(scenario: Scenario, faults, seed: int, end_s: float | None = None
                t_watch: float | None = None) -> FaultRun:
     """Run ``scenario`` with ``faults`` until ``end_s`` (default the scenario's duration)."""
     faults = parse_faults(faults)
-    loop, robot, nmpc = build_fault_loop(scenario, faults, seed, t_watch=t_watch)
+    loop, observer, robot, nmpc = build_fault_loop(scenario, faults, seed, t_watch=t_watch)
     duration = scenario.duration_s if end_s is None else float(end_s)
     log = loop.run(duration, progress=progress)
-    return FaultRun(loop, log, robot, nmpc, faults, loop.sim, loop.supervisor.controller, loop.supervisor)
+    return FaultRun(loop, observer, log, robot, nmpc, faults)
 
 
 def fault_end_time(spec: FaultSpec, post_s: float = POST_FAULT_S) -> float:
@@ -294,20 +299,19 @@ def fault_row(spec: FaultSpec, run: FaultRun) -> dict:
     """The summary object of one fault run."""
     sup = run.supervisor
     sc = sup.safety_counters
-    order = run.loop.monitor_for(spec.t_start_s).ordered()
+    order = run.observer.monitor_for(spec.t_start_s).ordered()
     detector, t_det = order[0] if order else (None, None)
     t_safe = sup.t_safe_entry
     safe_after = t_safe is not None and t_safe >= spec.t_start_s - 1e-9
     cls = classify(run.log, spec.t_start_s, run.nmpc.T_s, safe_after, t_end=fault_end_time(spec))
-    injected_at = (run.controller.first_injection_s() if spec.name == "qp_fail"
-                   else run.sim.first_injection_s(spec.name))
-    det = run.loop.rotor_detector
+    injected_at = run.first_injection_s(spec.name)
+    failure = run.loop.rotorcraft.failure
     return {
         "fault": str(spec),
         "detected": detector is not None,
         "time_to_detect_s": None if t_det is None else round(t_det - spec.t_start_s, 6),
         "outcome": cls["outcome"],
-        "nonfinite_commands": int(run.sim.nonfinite_commands),
+        "nonfinite_commands": int(run.loop.nonfinite_commands),
         "collision": cls["collision"],
         "applicable": True,
         "mode": MODE_INPROCESS,
@@ -316,11 +320,10 @@ def fault_row(spec: FaultSpec, run: FaultRun) -> dict:
         "first_injection_s": injected_at,
         "safe_retract_at_s": round(t_safe - spec.t_start_s, 6) if safe_after else None,
         "final_mode": sup.mode,
-        "failed_rotor": None if det is None or det.failed_rotor is None else det.failed_rotor + 1,
+        "failed_rotor": None if failure is None else failure[0] + 1,
         "supervisor": sc.as_dict(),
-        "nmpc": {k: int(v) for k, v in run.supervisor.controller.counters.as_dict().items()},
-        "injected_samples": dict(run.sim.injected, **({"qp_fail": run.controller.injected_qp_failures}
-                                                      if spec.name == "qp_fail" else {})),
+        "nmpc": {k: int(v) for k, v in run.loop.faulty.counters.as_dict().items()},
+        "injected_samples": run.injected(),
         "run": {k: v for k, v in cls.items() if k not in ("outcome", "collision")},
         "sim_end_s": float(len(run.log.t) * run.nmpc.T_s),
         "wall_time_s": round(float(run.log.wall_time_s), 2),

@@ -34,8 +34,10 @@ def scenario_world(scenario: Scenario):
     return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
 
 
-def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
-    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback."""
+def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, faults=(), observers=(),
+                      safety=None):
+    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback, with
+    ``faults`` injected and ``observers`` called every step (see :class:`~aphi.harness.ClosedLoop`)."""
     from aphi_control.core.controllers import make_controller
     from aphi_control.core.nmpc_config import load_admittance, load_nmpc
     from aphi_base.params import load_robot, load_sensors
@@ -57,5 +59,6 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
         ft.tare()  # average the first tare_samples raw samples (level hover, no contact) into the bias
         kwargs = {"estimator": Eskf(load_estimator_params()), "ft_filter": ft}
     loop = ClosedLoop(robot, world, sensors, controller, scenario.trajectory(), T_s=nmpc.T_s, N=nmpc.N,
-                      T_st=nmpc.T_st, feedback="truth" if truth else "estimated", seed=seed, **kwargs)
+                      T_st=nmpc.T_st, feedback="truth" if truth else "estimated", seed=seed, faults=faults,
+                      observers=observers, safety=safety, **kwargs)
     return loop, robot, nmpc

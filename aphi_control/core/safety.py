@@ -1,12 +1,12 @@
-"""Safety layer of the control stack: estimate supervisor, rotor-failure detector, input watchdog.
+"""The safety supervisor of the control stack: stale or invalid estimates, dead references, rotor failures.
 
-Pure numpy, no rclpy: the same objects run in-process (``aphi faults``) and inside the nodes.
+Pure numpy, no rclpy: the same object runs in the in-process loop and inside the nmpc node.
 
 :class:`SafetySupervisor` wraps any controller with the ``step(inp, ref)`` / ``counters`` /
 ``reset`` interface of :class:`~aphi_control.core.controllers.NmpcController` (issue 6, item 4):
 
 - *fresh* estimate: ``now - inp.t <= max_estimate_age_s`` (20 ms); *good*: fresh, flagged valid
-  and finite.  ``now`` is the time the step is computed for: the ``now`` argument, else the
+  (the flag counts from ``validity_settle_s`` after the first step on) and finite.  ``now`` is the time the step is computed for: the ``now`` argument, else the
   ``clock`` callable, else the supervisor's own clock (the previous ``now`` plus
   ``control_period_s``; the first step starts it at ``inp.t``).
 - mode ``nominal``: good estimates go to the wrapped controller unchanged.
@@ -37,10 +37,6 @@ Pure numpy, no rclpy: the same objects run in-process (``aphi faults``) and insi
   finite one and counted; the wrapped controller's thrust state is set back to the last finite
   thrust command so the next step starts from a finite state.  A non-finite command never leaves
   the supervisor.
-
-:class:`RotorFailureDetector` runs the ESC model on the commanded speeds and compares it with the
-measured speeds (one rotor stuck or off: issue 6, item 1).  :class:`InputWatchdog` is the
-rotorcraft's input watchdog (commands older than 0.5 s: ramp to idle over 1 s, then stop).
 """
 from __future__ import annotations
 
@@ -52,8 +48,6 @@ from typing import Callable
 import numpy as np
 
 from aphi_base.errors import ConfigError
-from aphi_control.core.esc import EscModel
-from aphi_base.params import RobotParams
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
 
@@ -116,6 +110,11 @@ class SafetyParams:
     """y_S in F_W, pointing into the wall (unit length after normalisation); the retract goes along -y_S."""
     control_period_s: float = 0.004
     """Step period of the supervisor's own clock, used when neither ``now`` nor a clock is given (s)."""
+    validity_settle_s: float = 0.2
+    """For this long after the first step an estimate flagged invalid (but fresh and finite) counts
+    as valid: pom's estimate converges from its initialisation first (seen: invalid from 4 to 16 ms
+    while the initial velocity covariance inflates the position std past its bound), which is not a
+    loss of the estimate (s; 0 = judge the flag from the first step)."""
     source: str = field(default="SafetyParams", compare=False)
     """Where the values came from (for error messages)."""
 
@@ -125,6 +124,8 @@ class SafetyParams:
                     "retract_distance_m", "retract_time_s", "control_period_s"):
             v = getattr(self, key)
             _check(s, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+        v = self.validity_settle_s
+        _check(s, "validity_settle_s", v, _finite_number(v) and 0.0 <= v <= 10.0, "a number in [0, 10] s")
         _check(s, "retract_distance_m", self.retract_distance_m, self.retract_distance_m <= 5.0,
                "a distance <= 5 m")
         n = self.surface_normal_world
@@ -302,7 +303,10 @@ class SafetySupervisor:
             c.stale_forces += 1
             inp = dataclasses.replace(inp, f_contact_surface=np.zeros(3))  # out of contact (module doc)
         finite = inp.is_finite()
-        valid = bool(inp.valid) and finite
+        if self._t_first_step is None:
+            self._t_first_step = now
+        settling = now - self._t_first_step < self.params.validity_settle_s - _TIME_TOL
+        valid = (bool(inp.valid) or settling) and finite
         if not fresh:
             c.stale_estimates += 1
         if not valid:
@@ -341,6 +345,7 @@ class SafetySupervisor:
         self.mode = MODE_NOMINAL
         self._t_bad: float | None = None
         self._now_prev: float | None = None
+        self._t_first_step: float | None = None
         self._last_good: ControllerInput | None = None
         self._last_result = None
         self._last_command = self._initial_command.copy()
@@ -451,170 +456,3 @@ class SafetySupervisor:
                              t_other_ms=0.0, cost=math.nan, X_pred=np.zeros((0, 0)), U_pred=np.zeros((0, 0)),
                              counters=self.counters.as_dict())
         return res
-
-
-# --------------------------------------------------------------------------- rotor failure
-
-
-@dataclass(frozen=True)
-class RotorFailureParams:
-    """Thresholds of :class:`RotorFailureDetector`."""
-
-    residual_threshold_hz: float = 8.0
-    """|measured - expected| speed above which a rotor is suspect (Hz); hover is about 65 Hz."""
-    persistence_s: float = 0.01
-    """A rotor is declared failed after being suspect this long without interruption (s)."""
-    source: str = field(default="RotorFailureParams", compare=False)
-
-    def __post_init__(self) -> None:
-        for key in ("residual_threshold_hz", "persistence_s"):
-            v = getattr(self, key)
-            _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
-
-
-class RotorFailureDetector:
-    """One rotor stuck or off, from measured versus commanded speed.
-
-    The commanded speeds are run through the same ESC model as the rotorcraft (first order,
-    rate-limited), so a healthy rotor's residual is the model error only (0 in simulation); a
-    residual above ``residual_threshold_hz`` for ``persistence_s`` declares that rotor failed
-    (latched until :meth:`reset`).  Non-finite samples are ignored and counted.
-    """
-
-    def __init__(self, robot: RobotParams, params: RotorFailureParams | None = None) -> None:
-        self.params = params if params is not None else RotorFailureParams()
-        self._esc = EscModel(robot)
-        self._n = robot.rotors.count
-        self.reset()
-
-    def reset(self, speed_hz=None) -> None:
-        """Restart the model at ``speed_hz`` (scalar or (n,); default: the first measurement)."""
-        self._started = False
-        if speed_hz is not None:
-            self._esc.reset(speed_hz, armed=True)
-            self._started = True
-        self._suspect_since = [None] * self._n
-        self.failed_rotor: int | None = None
-        self.t_detect: float | None = None
-        self.residual_hz = np.zeros(self._n)
-        self.rejected_samples = 0
-
-    @property
-    def failed(self) -> bool:
-        return self.failed_rotor is not None
-
-    def update(self, t: float, command_hz, measured_hz, dt: float) -> int | None:
-        """Feed one ESC period: the command held over the last ``dt`` (s) and the speeds measured
-        at its end (Hz, (n,)).  Returns the failed rotor's index (0-based) or None."""
-        cmd = np.asarray(command_hz, dtype=float).reshape(-1)
-        meas = np.asarray(measured_hz, dtype=float).reshape(-1)
-        if cmd.shape != (self._n,) or meas.shape != (self._n,) or not (np.isfinite(cmd).all()
-                                                                      and np.isfinite(meas).all()
-                                                                      and math.isfinite(t) and dt > 0.0):
-            self.rejected_samples += 1
-            return self.failed_rotor
-        if not self._started:
-            self._esc.reset(meas, armed=True)
-            self._started = True
-            return self.failed_rotor
-        expected = self._esc.step(cmd, dt)
-        self.residual_hz = np.abs(meas - expected)
-        for i in range(self._n):
-            if self.residual_hz[i] > self.params.residual_threshold_hz:
-                if self._suspect_since[i] is None:
-                    self._suspect_since[i] = t
-                if (self.failed_rotor is None
-                        and t - self._suspect_since[i] >= self.params.persistence_s - _TIME_TOL):
-                    self.failed_rotor = i
-                    self.t_detect = t
-            else:
-                self._suspect_since[i] = None
-        return self.failed_rotor
-
-
-# --------------------------------------------------------------------------- input watchdog
-
-
-@dataclass(frozen=True)
-class InputWatchdogParams:
-    """Timing of the rotorcraft's input watchdog (issue 6, item 1)."""
-
-    timeout_s: float = 0.5
-    """A command older than this is stale (s)."""
-    ramp_s: float = 1.0
-    """Stale: the speeds ramp linearly from the last command to ``idle_speed_hz`` over this (s), then stop."""
-    idle_speed_hz: float = 16.0
-    """Idle speed at the end of the ramp (Hz); the SPEC's w_min."""
-    source: str = field(default="InputWatchdogParams", compare=False)
-
-    def __post_init__(self) -> None:
-        for key in ("timeout_s", "ramp_s", "idle_speed_hz"):
-            v = getattr(self, key)
-            _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
-
-
-WATCHDOG_OK = "ok"
-WATCHDOG_RAMP = "ramp"
-WATCHDOG_STOPPED = "stopped"
-
-
-class InputWatchdog:
-    """Commands older than ``timeout_s``: ramp to idle over ``ramp_s``, then stop (speed 0).
-
-    :meth:`receive` stores a command (non-finite ones are dropped and counted: they do not refresh
-    the watchdog); :meth:`output` returns what to apply at time ``t``.  A fresh command ends a ramp
-    (``ok`` again); after a stop the rotors stay stopped until :meth:`reset` (re-arming).
-    """
-
-    def __init__(self, params: InputWatchdogParams | None = None, initial_command_hz=None, t0: float = 0.0) -> None:
-        self.params = params if params is not None else InputWatchdogParams()
-        self.reset(initial_command_hz, t0)
-
-    def reset(self, initial_command_hz=None, t0: float = 0.0) -> None:
-        self._cmd = None if initial_command_hz is None else np.asarray(initial_command_hz, dtype=float).copy()
-        self._t_cmd = float(t0)
-        self.state = WATCHDOG_OK
-        self._ramp_from: np.ndarray | None = None
-        self._t_ramp: float | None = None
-        self.t_trip: float | None = None
-        self.trips = 0
-        self.rejected_commands = 0
-
-    def receive(self, t: float, command_hz) -> bool:
-        """Store a command received at ``t`` (s); False (counted) if it is non-finite."""
-        cmd = np.asarray(command_hz, dtype=float).reshape(-1)
-        if cmd.size == 0 or not np.isfinite(cmd).all() or not math.isfinite(t) or (
-                self._cmd is not None and cmd.shape != self._cmd.shape):
-            self.rejected_commands += 1
-            return False
-        self._cmd = cmd.copy()
-        self._t_cmd = float(t)
-        if self.state == WATCHDOG_RAMP:
-            self.state = WATCHDOG_OK
-            self._ramp_from = None
-        return True
-
-    def age(self, t: float) -> float:
-        return float(t) - self._t_cmd
-
-    def output(self, t: float) -> np.ndarray | None:
-        """The speeds (Hz) to apply at ``t``: the last command, a ramp towards idle, or zeros."""
-        if self._cmd is None:
-            return None
-        p = self.params
-        if self.state == WATCHDOG_STOPPED:
-            return np.zeros_like(self._cmd)
-        if self.state == WATCHDOG_OK and self.age(t) > p.timeout_s + _TIME_TOL:
-            self.state = WATCHDOG_RAMP
-            self.trips += 1
-            self.t_trip = float(t)
-            self._ramp_from = self._cmd.copy()
-            self._t_ramp = float(t)
-        if self.state == WATCHDOG_RAMP:
-            s = (float(t) - self._t_ramp) / p.ramp_s
-            if s >= 1.0:
-                self.state = WATCHDOG_STOPPED
-                return np.zeros_like(self._cmd)
-            idle = np.minimum(self._ramp_from, p.idle_speed_hz)
-            return self._ramp_from + s * (idle - self._ramp_from)
-        return self._cmd.copy()

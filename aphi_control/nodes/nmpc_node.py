@@ -78,17 +78,14 @@ from aphi_ros import conversions as cv
 from aphi_control.core import dynamics as dyn
 from aphi_base.config_reader import Reader
 from aphi_control.core.controllers import NmpcController
-from aphi_base.errors import ConfigError
 from aphi_control.core.nmpc_config import check_thrust_max, nmpc_from_params
 from aphi_base.params import robot_from_params
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetyParams, SafetySupervisor
 from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon
-from aphi_faults import FaultyController, parse_fault
+import aphi_faults as fl
 from aphi_ros import node as c
 
-NODE_FAULTS = ("qp_fail", "command_stall")
-"""Faults ``nmpc_node.faults`` accepts."""
 ODOMETRY, FORCE, REFERENCE = "odometry", "force", "reference"
 STREAMS = (ODOMETRY, FORCE, REFERENCE)
 POM_STATUS = "pom: estimate"
@@ -140,24 +137,8 @@ def rotor_failure(statuses: dict) -> tuple[int | None, float | None] | None:
 
 
 def node_faults_from_params(value, source: str) -> list:
-    """``nmpc_node.faults`` (a list of ``NAME@T[:DURATION]``; None = none) -> [FaultSpec]; ConfigError
-    naming the key for anything else (a non-list, a bad spec, a fault this node does not inject)."""
-    key = "nmpc_node.faults"
-    if value is None:  # an empty list in a ROS parameter file
-        return []
-    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-        raise ConfigError(source, key, value, "a list of fault specs NAME@T[:DURATION]")
-    specs = []
-    for item in value:
-        try:
-            spec = parse_fault(item)
-        except ConfigError as e:
-            raise ConfigError(source, key, item, e.expected) from None
-        if spec.name not in NODE_FAULTS:
-            raise ConfigError(source, key, item, f"a controller fault, one of {list(NODE_FAULTS)} (the "
-                                                 f"simulator, rotorcraft and launcher inject the others)")
-        specs.append(spec)
-    return specs
+    """``nmpc_node.faults`` -> [FaultSpec] of the faults this node injects (aphi_faults.routing)."""
+    return fl.parse_fault_parameter(value, NmpcNode.NAME, source)
 
 
 class PeriodJoin:
@@ -242,16 +223,6 @@ class PeriodJoin:
         return [s for s in self.streams if not self.up[s]]
 
 
-def _covers(spec, t: float, fired: set) -> bool:
-    """A windowed spec covers [T, T + D); a one-shot spec (D = 0) the first period at or after T."""
-    if spec.one_shot:
-        if spec in fired or t < spec.t_start_s - 1e-9:
-            return False
-        fired.add(spec)
-        return True
-    return spec.covers(t)
-
-
 # --------------------------------------------------------------------------- the node
 
 
@@ -298,10 +269,9 @@ class NmpcNode(c.AphiNode):
         cfg = self.config
         self.robot, self.nmpc = cfg["robot"], cfg["nmpc"]
         self.controller = NmpcController(self.robot, self.nmpc)  # compiles (or loads the cache)
-        self.faulty = FaultyController(self.controller, cfg["faults"])
+        self.faulty = fl.FaultyController(self.controller, cfg["faults"])
         self.supervisor = SafetySupervisor(self.faulty, cfg["safety"])
-        self.stall_specs = [f for f in cfg["faults"] if f.name == "command_stall"]
-        self._fired: set = set()
+        self.stall = fl.CommandStall(cfg["faults"])
         self.o_be = self.robot.o_body_ee_array
         self.names = cv.rotor_names(self.robot.rotors.count)
         self.period_ns = cv.sec_to_ns(self.nmpc.T_s)
@@ -497,7 +467,7 @@ class NmpcNode(c.AphiNode):
         st["t_solve_sum_ms"] += res.t_solve_ms
         self.step_records.append((t_ns, res.t_solve_ms, res.t_lin_ms, res.t_qp_ms, res.kappa, res.qp_iterations,
                                   res.status))
-        if any(_covers(s, t, self._fired) for s in self.stall_specs):
+        if self.stall.blocks(t):
             st["stalled_commands"] += 1  # injected command_stall: stepped, not published
         else:
             try:  # the last guard: the converter refuses a non-finite command

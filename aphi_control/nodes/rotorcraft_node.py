@@ -1,48 +1,27 @@
 """The rotorcraft node (rotorcraft-genom3 + the simulated ESCs): rotor commands in, measured speeds out.
 
-Per control period t_k (opened by ``/clock`` = t_k) the node takes the command stamped t_k, steps
-the :class:`~aphi_control.core.esc.EscModel` n = T_s / dt times and publishes the speed after each
-physics step as JointState stamped t_k + j dt (j = 1..n), which the simulator applies.  If no
-command for t_k arrives within ``rotorcraft.command_timeout`` wall seconds the last command is held
-(counted) and the command stream is marked down: later periods are processed on their clock
-without waiting until a command arrives again (a dead controller costs one wall timeout, not one
-per period).  In real-time mode a period is processed on its clock with the newest command that
-has arrived (one period of latency: the command of t_k is computed after t_k's samples).
-A non-finite command never reaches the ESC (the core keeps the previous one).
+The rule is :class:`~aphi_control.core.rotorcraft.Rotorcraft` (ESC speed loop, soft start, input
+watchdog, IMU and command rate watchdogs, rotor-failure detector; the in-process loop runs the
+same object).  This node adds the lockstep wait and the messages:
 
-States: ``running`` (tracking commands), ``starting`` (soft start: the command ramps from 0 to the
-idle speed w_min over robot.esc.soft_start_duration, commands ignored), ``stopped`` (disarmed,
-coasting), ``watchdog`` (the last command is older than ``rotorcraft.watchdog_timeout`` s of
-simulated time: the command ramps down to w_min over ``rotorcraft.ramp_down_duration``, then the
-rotors are disarmed; ERROR on /diagnostics; a fresh command during the ramp ends it (counted as
-``watchdog_recoveries``, the in-process :class:`~aphi_control.core.safety.InputWatchdog` rule);
-once disarmed, latched until /rotorcraft/start).
-Services: /rotorcraft/start and /rotorcraft/stop (std_srvs/Trigger).
-
-Rate watchdogs (:class:`~aphi_control.core.rate_watchdog.RateWatchdog`, simulated time, judged at
-every period t_k): the IMU stream (``/aphi/sim/imu``, taken raw, only its stamp is read; nominal
-``sensors.imu.rate``; over the window ending at t_{k-1}: the samples of the period just simulated
-may still be on their way) and the rotor commands (nominal 1 / nmpc.T_s; window ending at t_k).
-A rate over the last ``rotorcraft.rate_window`` s below ``rotorcraft.rate_min_fraction`` of
-nominal puts ``rotorcraft: esc`` at ERROR with the stream, the measured and the nominal rate
-(counted as ``imu_rate_trips`` / ``command_rate_trips``), published at once and until the rate is
-back.
-
-Rotor failure: a :class:`~aphi_control.core.safety.RotorFailureDetector` compares the measured
-speed of every physics step with the ESC model run on the command, while the ESC is armed.  On
-detection (latched) the status ``rotorcraft: rotor failure`` (ERROR, values ``failed_rotor``,
-0-based, and ``t_detect_s``) is published at once and then with every diagnostics publication.
-Fault injection (this node is the graph's ESC): ``rotorcraft.faults`` (``rotor_loss@T[:DURATION]``,
-aphi_faults/) makes the measured speed of rotor ``rotorcraft.fault_rotor`` (0-based) 0
-(``rotorcraft.fault_rotor_mode`` = off) or held (stuck) while it lasts; the simulator applies the
-measured speeds, so the rotor really fails.  A stuck rotor is found only once the command moves
-more than the detector's threshold (8 Hz) away from the stuck speed.
+- in: ``/aphi/rotorcraft/command`` (JointState, rotor speeds in Hz, stamped t_k), ``/clock``,
+  ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog); services ``/rotorcraft/start`` and
+  ``/rotorcraft/stop`` (std_srvs/Trigger).
+- out: ``/aphi/rotorcraft/measured`` (JointState, the speed after each physics step, stamped
+  t_k + j dt, j = 1..T_s/dt, which the simulator applies); ``/diagnostics`` (``rotorcraft: esc``
+  every ``rotorcraft.diagnostics_every`` periods and at once on every event of the rule;
+  ``rotorcraft: rotor failure`` once a failure is detected).
+- lockstep: period t_k opens with ``/clock`` = t_k and is processed when its command arrives;
+  after ``rotorcraft.command_timeout`` wall seconds (``first_command_timeout`` for the first
+  period) the last command is held (``held_commands``) and the command stream is not waited for
+  until a command comes again.  A period the rule does not take a command for (stopped,
+  starting, a watchdog trip due anyway) is processed at once.  Real time: each period on its
+  clock with the newest command that has arrived.
+- faults: ``rotorcraft.faults`` (``rotor_loss@T[:DURATION]``) on rotor ``rotorcraft.fault_rotor``
+  (0-based), ``rotorcraft.fault_rotor_mode`` off | stuck (:class:`aphi_faults.RotorLoss`).
 """
 from __future__ import annotations
 
-import time
-
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as Clock_, ClockType
 from rosgraph_msgs.msg import Clock
@@ -51,14 +30,11 @@ from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
 import aphi_faults as fl
-from aphi_base.allocation import hover_thrusts
 from aphi_base.config_reader import Reader
-from aphi_base.errors import ConfigError
-from aphi_control.core.esc import EscModel
 from aphi_base.params import robot_from_params
-from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
-from aphi_control.core.safety import RotorFailureDetector
+from aphi_control.core.rotorcraft import RUNNING, WATCHDOG, Rotorcraft, rotorcraft_params_from
 from aphi_ros import node as c
+from aphi_ros.lockstep import PeriodJoin, Replay, wall_now
 
 ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 """Name of the DiagnosticStatus of a detected rotor failure (values ``failed_rotor``, ``t_detect_s``)."""
@@ -66,21 +42,8 @@ ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 
 class RotorcraftNode(c.AphiNode):
     NAME = "rotorcraft"
-    SECTIONS = ("robot", "nmpc.T_s", "contact.timestep", "sensors.imu.rate")
-    OWN_DEFAULTS = {"rotorcraft": {
-        "start_armed": True,          # start running at the hover speeds (the simulation starts in hover)
-        "watchdog_timeout": 0.5,      # s (simulated): older commands trip the input watchdog
-        "ramp_down_duration": 1.0,    # s: watchdog ramp from the last command to w_min
-        "command_timeout": 2.0,       # wall s to wait for the command of an open period (then hold)
-        "first_command_timeout": 20.0,  # wall s to wait for the very first command (controller start-up)
-        "diagnostics_every": 25,      # periods
-        "rate_window": 0.1,           # s (simulated): sliding window of the IMU and command rate watchdogs
-        "rate_min_fraction": 0.8,     # a measured rate below this fraction of nominal is an ERROR
-        "faults": [],                 # rotor_loss@T[:DURATION] (aphi_faults/); empty = none
-        "fault_rotor": fl.DEFAULT_ROTOR_INDEX,       # 0-based rotor of rotor_loss
-        "fault_rotor_mode": fl.DEFAULT_ROTOR_MODE,   # off (speed 0) | stuck (speed held)
-    }, "sim": {"mode": "lockstep"}}
-    OWNED = ("rotorcraft",)
+    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate")
+    OWN_DEFAULTS = {"sim": {"mode": "lockstep"}}
     LIVE = ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration")
 
     def build(self, params):
@@ -91,34 +54,20 @@ class RotorcraftNode(c.AphiNode):
         dt = r.section("contact").number("timestep", positive=True, hi=0.01)
         if abs(T_s / dt - round(T_s / dt)) > 1e-9:
             raise r.section("nmpc").error("T_s", T_s, f"a multiple of contact.timestep = {dt}")
-        q = r.section("rotorcraft")
         imu_rate = r.section("sensors").section("imu").number("rate", positive=True)
-        window = q.number("rate_window", positive=True, hi=10.0)
-        fraction = q.number("rate_min_fraction", positive=True, hi=1.0)
-        rates = {}
-        for stream, nominal in (("imu", imu_rate), ("command", 1.0 / T_s)):
-            try:
-                rates[stream] = RateWatchdogParams(nominal, window, fraction, source=src)
-            except ConfigError as e:
-                raise q.error("rate_window", window, f"{e.expected} (the {stream} stream)") from None
-        faults = fl.parse_fault_parameter(q.raw("faults"), fl.ACTUATOR_FAULTS, src, "rotorcraft.faults")
+        core = rotorcraft_params_from(params, src, control_period_s=T_s, physics_step_s=dt, imu_rate_hz=imu_rate)
+        q = r.section("rotorcraft")
+        faults = fl.parse_fault_parameter(q.raw("faults"), self.NAME, src)
         if len(faults) > 1:
             raise q.error("faults", q.raw("faults"), "at most one rotor_loss spec (one failed rotor)")
         n = robot.rotors.count
-        loss = None
-        if faults:
-            loss = (faults[0], q.integer("fault_rotor", lo=0, hi=n - 1),
-                    q.string("fault_rotor_mode", choices=fl.ROTOR_MODES))
-        else:  # still validated: a typo must not wait for the day a fault is configured
-            q.integer("fault_rotor", lo=0, hi=n - 1)
-            q.string("fault_rotor_mode", choices=fl.ROTOR_MODES)
-        return dict(robot=robot, T_s=T_s, dt=dt, start_armed=q.boolean("start_armed"),
-                    watchdog_timeout=q.number("watchdog_timeout", positive=True),
-                    ramp_down=q.number("ramp_down_duration", positive=True),
+        rotor = q.integer("fault_rotor", lo=0, hi=n - 1)  # validated without a fault too: a typo must
+        mode = q.string("fault_rotor_mode", choices=fl.ROTOR_MODES)  # not wait for the day a fault is set
+        return dict(robot=robot, core=core, T_s=T_s, dt=dt,
                     command_timeout=q.number("command_timeout", positive=True),
                     first_command_timeout=q.number("first_command_timeout", positive=True),
                     diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params),
-                    rates=rates, rotor_loss=loss)
+                    rotor_loss=(faults[0], rotor, mode) if faults else None)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -126,45 +75,19 @@ class RotorcraftNode(c.AphiNode):
         self.robot = cfg["robot"]
         self.n = self.robot.rotors.count
         self.names = cv.rotor_names(self.n)
-        self.esc = EscModel(self.robot)
-        self.w_min = self.robot.rotors.speed_min_hz
         self.dt_ns = cv.sec_to_ns(cfg["dt"])
-        self.n_sub = int(round(cfg["T_s"] / cfg["dt"]))
-        self.period_ns = self.n_sub * self.dt_ns
-        hover = np.sqrt(hover_thrusts(self.robot) / self.robot.rotors.thrust_coefficient)
-        if cfg["start_armed"]:
-            self.esc.reset(hover, armed=True)
-            self.state = "running"
-            self.cmd = hover.copy()
-        else:
-            self.esc.reset(0.0, armed=False)
-            self.state = "stopped"
-            self.cmd = np.zeros(self.n)
-        self.last_cmd_ns = None      # stamp of the last command taken
-        self.t_start_ns = None       # first period seen
-        self.commands: dict[int, np.ndarray] = {}
-        self.open_ns = None          # period waiting for its command
-        self.open_wall = 0.0
-        self.next_ns = None          # the period to process next
+        self.period_ns = int(round(cfg["T_s"] / cfg["dt"])) * self.dt_ns
         self.lockstep = cfg["mode"] == "lockstep"
-        self.commands_down = False   # a command wait timed out: periods go on at once until one comes
-        self.ramp_t0 = 0
-        self.ramp_from = self.cmd.copy()
-        self.counters = dict(periods=0, commands=0, held_commands=0, rejected_commands=0, late_commands=0,
-                             duplicate_commands=0, watchdog_trips=0, watchdog_recoveries=0, rejected_imu=0, imu_rate_trips=0,
-                             command_rate_trips=0, rotor_failures=0)
-        self.imu_rate = RateWatchdog(cfg["rates"]["imu"], "imu")
-        self.command_rate = RateWatchdog(cfg["rates"]["command"], "command")
-        self.detector = RotorFailureDetector(self.robot)
-        self._detector_live = False   # the detector's ESC model runs (restarted whenever the ESC arms)
-        self.failure: tuple[int, float] | None = None
-        """(failed rotor, 0-based; detection time, s): latched for the life of the node."""
-        self.rotor_loss = None
+        loss = None
         if cfg["rotor_loss"] is not None:
             spec, rotor, mode = cfg["rotor_loss"]
-            self.rotor_loss = fl.RotorLoss(spec, rotor, mode, self.n, source=c.source(self.NAME))
+            loss = fl.RotorLoss(spec, rotor, mode, self.n, source=c.source(self.NAME))
             self.get_logger().warning(f"fault injection: {spec} on rotor {rotor} ({mode})")
-        self.replay = c.Replay()
+        self.core = Rotorcraft(self.robot, cfg["core"], rotor_loss=loss)
+        self.join = PeriodJoin(("command",), cfg["command_timeout"], cfg["first_command_timeout"])
+        self.node_counters = dict(held_commands=0, rejected_command_msgs=0, late_commands=0, duplicate_commands=0,
+                                  rejected_imu=0)
+        self.replay = Replay()
         self.pub = self.publisher(JointState, c.ROTOR_MEAS)
         self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
         self.subscription(JointState, c.ROTOR_CMD, self._on_command, raw=True)
@@ -178,23 +101,39 @@ class RotorcraftNode(c.AphiNode):
         self._timeout = self.create_timer(0.5 * cfg["command_timeout"], self._on_wall_timer,
                                           clock=Clock_(clock_type=ClockType.STEADY_TIME))
 
+    # ------------------------------------------------------------------ the rule's state, for tests and diagnostics
+    @property
+    def state(self) -> str:
+        return self.core.state
+
+    @property
+    def esc(self):
+        return self.core.esc
+
+    @property
+    def failure(self):
+        return self.core.failure
+
+    @property
+    def counters(self) -> dict:
+        """The rule's counters and the node's (lockstep) counters."""
+        return {**self.core.counters, **self.node_counters}
+
+    def apply_live(self, config) -> None:
+        self.config = config
+        self.core.params = config["core"]
+
     # ------------------------------------------------------------------ services
+    def _next_ns(self) -> int:
+        return self.join.last_ns + self.period_ns if self.join.last_ns >= 0 else 0
+
     def _srv_start(self, request, response):
-        if self.state == "running":
-            response.success, response.message = True, "already running"
-            return response
-        self.esc.arm()
-        self.state = "starting"
-        self.ramp_t0 = self.next_ns or 0
-        self.counters["commands_ignored_during_start"] = 0
-        response.success, response.message = True, f"soft start over {self.robot.esc.soft_start_duration_s} s"
+        response.success, response.message = True, self.core.start(self._next_ns() * 1e-9)
         self.get_logger().info(response.message)
         return response
 
     def _srv_stop(self, request, response):
-        self.esc.disarm()
-        self.state = "stopped"
-        response.success, response.message = True, "disarmed: rotors coasting down"
+        response.success, response.message = True, self.core.stop()
         self.get_logger().info(response.message)
         return response
 
@@ -203,190 +142,100 @@ class RotorcraftNode(c.AphiNode):
         try:
             t_ns, w = cv.rotor_speeds_from_cdr(msg, self.n)
         except ValueError as e:
-            self.counters["rejected_commands"] += 1
+            self.node_counters["rejected_command_msgs"] += 1
             self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
             return
-        self.command_rate.sample(t_ns * 1e-9)  # a repeated stamp is not counted twice
-        if self.commands_down:
-            self.commands_down = False
+        self.core.note_command(t_ns * 1e-9)  # a repeated stamp is not counted twice
+        if self.join.add("command", t_ns, w, wall_now(), open_period=False):
             self.get_logger().info(f"commands are back (t = {t_ns * 1e-9:.3f} s): waited for again")
-        if self.lockstep and self.next_ns is not None and t_ns < self.next_ns:
+        if t_ns <= self.join.last_ns:
             # a re-sent command of the period just processed (lockstep heal) or a late one
-            key = "duplicate_commands" if t_ns == self.next_ns - self.period_ns else "late_commands"
-            self.counters[key] += 1
+            key = "duplicate_commands" if t_ns == self.join.last_ns else "late_commands"
+            self.node_counters[key] += 1
             return
-        if self.last_cmd_ns is not None and t_ns <= self.last_cmd_ns:
-            self.counters["late_commands"] += 1
-            return
-        self.commands[t_ns] = w
-        if self.lockstep and self.open_ns is not None and t_ns == self.open_ns:
-            self._process(self.open_ns)
+        if self.lockstep and self.join.open_ns == t_ns:
+            self._process(t_ns)
 
     def _on_imu(self, msg: bytes) -> None:
         # the stamp only: this callback runs at 1 kHz and must stay cheap
         try:
             t_ns = cv.stamp_from_cdr(msg)
         except ValueError:
-            self.counters["rejected_imu"] += 1
+            self.node_counters["rejected_imu"] += 1
             return
-        self.imu_rate.sample(t_ns * 1e-9)
+        self.core.note_imu(t_ns * 1e-9)
 
     def _on_clock(self, msg: bytes) -> None:
         t_ns = cv.clock_from_cdr(msg)
-        if self.t_start_ns is None:
-            self.t_start_ns = t_ns
-        if self.next_ns is not None and t_ns < self.next_ns:
+        if t_ns <= self.join.last_ns:
             # already processed (a command came before the clock), or the simulator re-sent the
             # period (lockstep heal): send that period's speeds again
             self.replay.replay(t_ns)
             return
-        if t_ns != self.open_ns:  # (a re-sent clock of the open period keeps its start time)
-            self.open_ns, self.open_wall = t_ns, time.monotonic()
-        if (not self.lockstep or self.commands_down or t_ns in self.commands or self._stale(t_ns)
-                or not self._takes_commands()):
+        self.join.open(t_ns, wall_now())
+        t = t_ns * 1e-9
+        if (not self.lockstep or not self.join.up["command"] or self.join.has("command", t_ns)
+                or self.core.stale(t) or not self.core.takes_commands()):
             self._process(t_ns)
 
-    def _takes_commands(self) -> bool:
-        """Running, or in the input watchdog's ramp (a fresh command ends it, as in
-        :class:`~aphi_control.core.safety.InputWatchdog`); not once the rotors are stopped."""
-        return self.state == "running" or (self.state == "watchdog" and self.esc.armed)
-
     def _on_wall_timer(self) -> None:
-        if self.open_ns is None or time.monotonic() - self.open_wall < self.config["command_timeout"]:
+        t_ns = self.join.open_ns
+        if t_ns is None or not self.join.expire(wall_now()):
             return  # no period waiting for its command, or not for long enough
-        if (self.last_cmd_ns is None and self.state == "running" and self.open_ns is not None
-                and time.monotonic() - self.open_wall < self.config["first_command_timeout"]):
-            return  # keep waiting for the controller's first command (start-up is slow once)
-        if self.open_ns is not None:
-            self.counters["held_commands"] += 1
-            self.commands_down = True
-            self.get_logger().warning(f"no command for t = {self.open_ns * 1e-9:.3f} s within "
-                                      f"{time.monotonic() - self.open_wall:.3f} s: holding the last one; "
-                                      f"not waiting for commands until one comes", throttle_duration_sec=1.0)
-            self._process(self.open_ns)
-
-    def _stale(self, t_ns: int) -> bool:
-        ref = self.last_cmd_ns if self.last_cmd_ns is not None else self.t_start_ns
-        return self.state == "running" and (t_ns - ref) * 1e-9 > self.config["watchdog_timeout"]
+        self.node_counters["held_commands"] += 1
+        self.get_logger().warning(f"no command for t = {t_ns * 1e-9:.3f} s within "
+                                  f"{self.join.waited(wall_now()):.3f} s: holding the last one; "
+                                  f"not waiting for commands until one comes", throttle_duration_sec=1.0)
+        self._process(t_ns)
 
     # ------------------------------------------------------------------ the period
     def _process(self, t_ns: int) -> None:
-        self.open_ns = None
-        urgent = False  # publish the diagnostics of this period now (a new error or a recovery)
         if self.lockstep:
-            t_cmd = t_ns if t_ns in self.commands else None
+            got = self.join.newest_at("command", t_ns)
+            cmd = got[1] if got is not None and got[0] == t_ns else None
         else:  # real time: the newest command that has arrived (usually the one of t_{k-1})
-            t_cmd = max((k for k in self.commands if k <= t_ns), default=None)
-        cmd = self.commands.pop(t_cmd) if t_cmd is not None else None
-        for k in [k for k in self.commands if k < t_ns]:
-            del self.commands[k]
-        if self.state == "watchdog" and cmd is not None and self.esc.armed:
-            self.state = "running"
-            self.counters["watchdog_recoveries"] += 1
-            self.get_logger().warning(f"input watchdog: commands resumed at t = {t_ns * 1e-9:.3f} s during the "
-                                      f"ramp-down: tracking them again")
-            urgent = True
-        if self.state == "running":
-            if cmd is not None:
-                self.cmd = cmd
-                self.last_cmd_ns = t_cmd
-                self.counters["commands"] += 1
-            elif self._stale(t_ns):
-                self.state = "watchdog"
-                self.counters["watchdog_trips"] += 1
-                self.ramp_t0, self.ramp_from = t_ns, self.cmd.copy()
-                self.get_logger().error(f"input watchdog: last command {self._age(t_ns):.3f} s old; ramping down")
-                urgent = True
-        if self.state == "watchdog":
-            s = min(1.0, (t_ns - self.ramp_t0) * 1e-9 / self.config["ramp_down"])
-            self.cmd = self.ramp_from + s * (np.full(self.n, self.w_min) - self.ramp_from)
-            if s >= 1.0 and self.esc.armed:
-                self.esc.disarm()
-        elif self.state == "starting":
-            s = min(1.0, (t_ns - self.ramp_t0) * 1e-9 / self.robot.esc.soft_start_duration_s)
-            self.cmd = np.full(self.n, s * self.w_min)
-            if s >= 1.0:
-                self.state = "running"
-                self.last_cmd_ns = t_ns
-        dt = self.config["dt"]
-        for j in range(1, self.n_sub + 1):
-            w = self.esc.step(self.cmd, dt)
-            if self.rotor_loss is not None:  # the step covers [t_k + (j-1) dt, t_k + j dt)
-                w = self.rotor_loss.apply((t_ns + (j - 1) * self.dt_ns) * 1e-9, w)
-            urgent |= self._detect(t_ns + j * self.dt_ns, w)
+            got = self.join.newest_at("command", t_ns)
+            cmd = got[1] if got is not None else None
+        self.join.drop_through(t_ns)
+        speeds = self.core.period(t_ns * 1e-9, cmd)
+        for j, w in enumerate(speeds, start=1):
             self.replay.publish(t_ns, self.pub, cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
-        self.next_ns = t_ns + self.period_ns
-        self.counters["periods"] += 1
-        urgent |= self._check_rates(t_ns)
-        if urgent or self.counters["periods"] % self.config["diagnostics_every"] == 0:
+        events, self.core.events = self.core.events, []
+        for ev in events:  # (one call site per severity: rclpy's logger requires it)
+            if ev.level == "ERROR":
+                self.get_logger().error(ev.text)
+            elif ev.level == "WARN":
+                self.get_logger().warning(ev.text)
+            else:
+                self.get_logger().info(ev.text)
+        if events or self.core.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics(t_ns)
 
-    def _detect(self, t_end_ns: int, measured_hz: np.ndarray) -> bool:
-        """Feed one physics step (measured speeds at its end) to the rotor-failure detector;
-        True when a failure is detected now."""
-        if self.failure is not None:
-            return False
-        if not self.esc.armed:  # disarmed rotors coast: nothing to compare with a command
-            self._detector_live = False
-            return False
-        if not self._detector_live:
-            self.detector.reset()  # restarts its ESC model at the next measurement
-            self._detector_live = True
-        rotor = self.detector.update(t_end_ns * 1e-9, self.cmd, measured_hz, self.config["dt"])
-        if rotor is None:
-            return False
-        self.failure = (int(rotor), float(self.detector.t_detect))
-        self.counters["rotor_failures"] += 1
-        self.get_logger().error(f"rotor failure: rotor {rotor} (0-based) at t = {self.failure[1]:.3f} s, "
-                                f"residual {self.detector.residual_hz[rotor]:.1f} Hz between measured and "
-                                f"commanded speed")
-        return True
-
-    def _check_rates(self, t_ns: int) -> bool:
-        """Judge the rates at period t_k; True when either changed (trip or recovery).
-
-        Commands over the window ending at t_k (the command of t_k, if any, has just been taken);
-        the IMU over the window ending at t_{k-1}: the samples of (t_{k-1}, t_k] travel on their own
-        topic and may still be on their way, those of the period before have been delivered."""
-        changed = False
-        for wd, key, now_ns in ((self.imu_rate, "imu_rate_trips", t_ns - self.period_ns),
-                                (self.command_rate, "command_rate_trips", t_ns)):
-            if now_ns < 0 or not wd.update(now_ns * 1e-9):
-                continue
-            changed = True
-            if wd.low:
-                self.counters[key] += 1
-                self.get_logger().error(f"rate watchdog: {wd.describe()}")
-            else:
-                self.get_logger().info(f"rate watchdog: {wd.describe()} again")
-        return changed
-
-    def _age(self, t_ns: int) -> float:
-        ref = self.last_cmd_ns if self.last_cmd_ns is not None else self.t_start_ns
-        return (t_ns - ref) * 1e-9
-
     def _publish_diagnostics(self, t_ns: int) -> None:
-        if self.state == "watchdog":
-            level, text = "ERROR", f"input watchdog: no command for {self._age(t_ns):.3f} s, rotors ramped down"
-        elif self.state == "running":
+        core = self.core
+        if core.state == WATCHDOG:
+            level = "ERROR"
+            text = f"input watchdog: no command for {core.command_age_s(t_ns * 1e-9):.3f} s, rotors ramped down"
+        elif core.state == RUNNING:
             level, text = "OK", "running"
         else:
-            level, text = "WARN", self.state
-        low = [wd for wd in (self.imu_rate, self.command_rate) if wd.low]
+            level, text = "WARN", core.state
+        low = [wd for wd in (core.imu_rate, core.command_rate) if wd.low]
         if low:
             level = "ERROR"
             text = "; ".join([text] + [f"rate watchdog: {wd.describe()}" for wd in low])
-        values = dict(self.counters, replays=self.replay.replays, state=self.state, armed=self.esc.armed,
-                      speed_min_hz=float(self.esc.speed_hz.min()), speed_max_hz=float(self.esc.speed_hz.max()),
-                      esc_rejected=self.esc.rejected_commands,
-                      imu_rate_hz=self.imu_rate.rate_hz, imu_rate_nominal_hz=self.imu_rate.params.nominal_rate_hz,
-                      command_rate_hz=self.command_rate.rate_hz,
-                      command_rate_nominal_hz=self.command_rate.params.nominal_rate_hz)
-        if self.rotor_loss is not None:
-            values["fault_steps"] = self.rotor_loss.steps_affected
+        esc = core.esc
+        values = dict(self.counters, replays=self.replay.replays, state=core.state, armed=esc.armed,
+                      speed_min_hz=float(esc.speed_hz.min()), speed_max_hz=float(esc.speed_hz.max()),
+                      esc_rejected=esc.rejected_commands,
+                      imu_rate_hz=core.imu_rate.rate_hz, imu_rate_nominal_hz=core.imu_rate.params.nominal_rate_hz,
+                      command_rate_hz=core.command_rate.rate_hz,
+                      command_rate_nominal_hz=core.command_rate.params.nominal_rate_hz)
+        if core.rotor_loss is not None:
+            values["fault_steps"] = core.rotor_loss.steps_affected
         statuses = [(f"{self.NAME}: esc", level, text, values)]
-        if self.failure is not None:
-            rotor, t_detect = self.failure
+        if core.failure is not None:
+            rotor, t_detect = core.failure
             statuses.append((ROTOR_FAILURE_STATUS, "ERROR",
                              f"rotor {rotor} (0-based, {self.names[rotor]}) failed: measured speed off the "
                              f"commanded one", {"failed_rotor": rotor, "t_detect_s": t_detect}))

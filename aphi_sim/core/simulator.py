@@ -9,10 +9,13 @@ recompute only the acceleration stage for it (``mj_forwardSkip(mjSTAGE_VEL)``), 
 (after a plain ``mj_step`` qpos/qvel are at t + dt but kinematics, sensors and contacts are not).
 ``reset()`` returns the samples of t = 0 with the hover command applied.
 
-Rotor model.  Speeds go through :class:`EscModel` (``use_esc=False`` applies them directly); the
-applied thrust is gamma = c_f w^2 of the actual speed and enters MuJoCo as the motor ctrl.
-``step(thrust_n=...)`` bypasses the ESC (tests).  Thrusts outside [gamma_min, gamma_max] are
-clipped (bypass) and every rotor-step outside the bounds is counted in ``thrust_violations``.
+Rotors.  ``step(w)`` takes the actual rotor speeds w (Hz) over the step: the ESC speed loop is
+the rotorcraft's (:mod:`aphi_control.core.rotorcraft`, the rotorcraft node in the graph), whose
+measured speeds the simulator applies.  A non-finite speed keeps that rotor's previous one
+(counted in ``rejected_speeds``); speeds are clipped to [0, w_max] (a stopped or failed rotor
+gives no thrust).  The thrust is gamma = c_f w^2 and enters MuJoCo as the motor ctrl.
+``step(thrust_n=...)`` sets the thrusts directly (tests), clipped to [gamma_min, gamma_max].
+Every rotor-step whose thrust leaves [gamma_min, gamma_max] is counted in ``thrust_violations``.
 
 Sensors (see :mod:`aphi_sim.core.sensors`).  IMU at the CoM and F/T at the tip every step
 (their configured rates), motion capture at 100 Hz with noise and latency.  The F/T reading is
@@ -33,7 +36,6 @@ import numpy as np
 
 from aphi_base.allocation import hover_thrusts
 from aphi_base.errors import ConfigError
-from aphi_control.core.esc import EscModel
 from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_sim.core import mjcf
 from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, GroundTruth, ImuModel, ImuSample,
@@ -41,7 +43,7 @@ from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, Groun
 
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _OBJ_SITE = int(mujoco.mjtObj.mjOBJ_SITE)
-_ERR_EXACTLY_ONE = "step() takes exactly one of rotor_speed_cmd_hz and thrust_n"
+_ERR_EXACTLY_ONE = "step() takes exactly one of rotor_speed_hz and thrust_n"
 
 
 class Simulator:
@@ -53,16 +55,12 @@ class Simulator:
         Platform, world (selected wall, contact settings) and sensor models.
     seed : int
         Seed of the one noise generator.
-    use_esc : bool
-        Rotor speed commands go through the ESC speed loop (True) or apply instantly (False).
     """
 
-    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams,
-                 seed: int = 0, use_esc: bool = True) -> None:
+    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams, seed: int = 0) -> None:
         self.robot = robot
         self.world = world
         self.sensors = sensors
-        self.use_esc = bool(use_esc)
         self._model = mjcf.load_model(robot, world)
         self._data = mujoco.MjData(self._model)
         m = self._model
@@ -71,9 +69,7 @@ class Simulator:
         self._cf = robot.rotors.thrust_coefficient
         self._tmin = robot.rotors.thrust_min_n
         self._tmax = robot.rotors.thrust_max_n
-        self._wmin = robot.rotors.speed_min_hz
         self._wmax = robot.rotors.speed_max_hz
-        self.esc = EscModel(robot)
         self.hover_thrust_n = hover_thrusts(robot)
         self.hover_speed_hz = np.sqrt(self.hover_thrust_n / self._cf)
 
@@ -177,7 +173,7 @@ class Simulator:
     def reset(self, seed: int | None = None, *, p_world_ee=None, yaw=None) -> SimOutput:
         """Hover at rest at the start pose (or tip at ``p_world_ee``, level, yaw ``yaw`` rad).
 
-        ESC at the hover speed, ctrl = hover thrusts, t = 0.  ``seed`` re-seeds the noise
+        Rotors at the hover speed, ctrl = hover thrusts, t = 0.  ``seed`` re-seeds the noise
         generator; None continues its stream.  Returns the samples at t = 0.
         """
         m, d = self._model, self._data
@@ -195,12 +191,13 @@ class Simulator:
         d.time = 0.0
         self._thrust[:] = self.hover_thrust_n
         self._speed[:] = self.hover_speed_hz
-        self.esc.reset(self.hover_speed_hz, armed=True)
         d.ctrl[:] = self._thrust
         self.thrust_violations = 0
         """Rotor-steps whose thrust (applied, or requested on the bypass) left [gamma_min, gamma_max]."""
         self.rejected_thrust_commands = 0
         """Non-finite elements of ``thrust_n`` replaced by the previous thrust."""
+        self.rejected_speeds = 0
+        """Non-finite elements of the rotor speeds replaced by the previous speed."""
         self.contact_steps = 0
         self.body_collision_steps = 0
         self._mocap.reset()
@@ -208,18 +205,20 @@ class Simulator:
         self._last = self._output()
         return self._last
 
-    def step(self, rotor_speed_cmd_hz=None, *, thrust_n=None) -> SimOutput:
-        """Advance one physics step with rotor speed commands (Hz) or, bypassing the ESC, thrusts (N)."""
-        if (rotor_speed_cmd_hz is None) == (thrust_n is None):
-            raise ConfigError("Simulator.step", "rotor_speed_cmd_hz/thrust_n", None, _ERR_EXACTLY_ONE)
+    def step(self, rotor_speed_hz=None, *, thrust_n=None) -> SimOutput:
+        """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,))."""
+        if (rotor_speed_hz is None) == (thrust_n is None):
+            raise ConfigError("Simulator.step", "rotor_speed_hz/thrust_n", None, _ERR_EXACTLY_ONE)
         th = self._thrust
         if thrust_n is None:
-            if self.use_esc:
-                w = self.esc.step(rotor_speed_cmd_hz, self.dt)
-            else:
-                w = np.asarray(rotor_speed_cmd_hz, dtype=float)
-                w = np.where(np.isfinite(w), w, self._speed)
-                w = np.clip(w, self._wmin, self._wmax)
+            w = np.asarray(rotor_speed_hz, dtype=float)
+            if w.shape != (self.n_rotors,):
+                raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
+            finite = np.isfinite(w)
+            if not finite.all():
+                self.rejected_speeds += int(np.count_nonzero(~finite))
+                w = np.where(finite, w, self._speed)
+            w = np.clip(w, 0.0, self._wmax)
             np.multiply(w, w, out=th)
             th *= self._cf
             self._speed[:] = w

@@ -4,7 +4,7 @@ Per control period T_s (n = T_s / dt physics steps) the node publishes, for the 
 simulated, every IMU and F/T sample, any motion capture delivered, the ground truth of the last
 step and then ``/clock`` = t_k.  Rotor speeds come from the rotorcraft node as one JointState per
 physics step, stamped with the end of the step; the speed stamped t_k + j dt is applied over
-[t_k + (j-1) dt, t_k + j dt) (the core runs with ``use_esc=False``: the rotorcraft node is the ESC).
+[t_k + (j-1) dt, t_k + j dt) (the rotorcraft node is the ESC).
 
 Modes (``sim.mode``):
 - lockstep: period k+1 is simulated as soon as the speed stamped t_k + T_s has arrived (messages of
@@ -23,7 +23,7 @@ endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``), plus ``sim.start_d
 Sensor faults (``sim.faults``, ``NAME@T[:DURATION]`` strings of aphi_faults/, one of
 mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan): applied to each physics step's samples by
 :class:`aphi_faults.SensorFaults`, the same windows, magnitudes and sample logic as the
-in-process :class:`~aphi_faults.FaultySimulator`, so deterministic in lockstep.  A dropped
+in-process loop, so deterministic in lockstep.  A dropped
 pose is not published; a NaN sample is: the ``conversions.*_to_cdr`` refuse non-finite values by
 design, so it is built as a message object and serialized with ``rclpy.serialization``
 (:func:`_nonfinite_imu_cdr`, :func:`_nonfinite_wrench_cdr`) and the receivers' rejection sees it.
@@ -92,7 +92,7 @@ class SimulatorNode(c.AphiNode):
             resend_after=s.number("resend_after", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
             start_delay=s.number("start_delay", nonnegative=True), wait_for_graph=s.boolean("wait_for_graph"),
             graph_nodes=list(s.raw("graph_nodes")), diagnostics_every=s.integer("diagnostics_every", lo=1),
-            faults=fl.parse_fault_parameter(s.raw("faults"), fl.SENSOR_FAULTS, src, "sim.faults"),
+            faults=fl.parse_fault_parameter(s.raw("faults"), self.NAME, src),
         )
         unknown = [x for x in cfg["graph_nodes"] if x not in NODES]
         if unknown:
@@ -108,7 +108,7 @@ class SimulatorNode(c.AphiNode):
 
         cfg = self.config
         self.robot = cfg["robot"]
-        self.sim = Simulator(self.robot, cfg["world"], cfg["sensors"], seed=cfg["seed"], use_esc=False)
+        self.sim = Simulator(self.robot, cfg["world"], cfg["sensors"], seed=cfg["seed"])
         self.sim.reset(cfg["seed"])
         self.dt_ns = cv.sec_to_ns(self.sim.dt)
         self.n_sub = int(round(cfg["T_s"] / self.sim.dt))

@@ -56,6 +56,7 @@ class ClosedLoopLog:
     estimate_valid: np.ndarray | None = None   # (K,) bool
     wall_time_s: float = 0.0
     counters: dict = field(default_factory=dict)
+    u_solver: np.ndarray | None = None         # (K, 6) N/s, u_0 before the controller's output guard (NaN: not reported)
 
     @staticmethod
     def allocate(K: int) -> "ClosedLoopLog":
@@ -67,7 +68,7 @@ class ClosedLoopLog:
             gamma_cmd=z6(), gamma_prev=z6(), u=z6(), u_lo=z6(), u_hi=z6(), thrust_applied=z6(),
             kappa=np.zeros(K, dtype=int), t_solve_ms=np.full(K, np.nan), t_lin_ms=np.full(K, np.nan),
             t_qp_ms=np.full(K, np.nan), qp_iterations=np.zeros(K, dtype=int),
-            body_collision=np.zeros(K, dtype=bool), estimate_valid=np.ones(K, dtype=bool),
+            body_collision=np.zeros(K, dtype=bool), estimate_valid=np.ones(K, dtype=bool), u_solver=z6(),
         )
 
     def trim(self, K: int) -> "ClosedLoopLog":
@@ -172,6 +173,7 @@ class ClosedLoop:
             log.gamma_prev[k] = gamma_prev
             log.gamma_cmd[k] = res.gamma_cmd_n
             log.u[k] = res.u
+            log.u_solver[k] = res.u_solver if getattr(res, "u_solver", None) is not None else np.nan
             log.u_lo[k] = lo
             log.u_hi[k] = hi
             log.thrust_applied[k] = tr.thrust_n

@@ -21,6 +21,8 @@ gamma_cmd           /aphi/rotorcraft/command: gamma = c_f w^2 (w in Hz)
 gamma_prev          the previous recorded command; before the first one the controller's
                     initial command, the hover thrusts (NmpcController starts from them)
 u, u_lo, u_hi       (gamma_cmd - gamma_prev) / T_s; thrust_rate_bounds(gamma_prev)
+u_solver            NaN: the nmpc node does not publish its pre-guard u_0 yet (the bound
+                    metrics before the guard are then null)
 thrust_applied      /aphi/rotorcraft/measured: c_f w^2 of the speed stamped t_k (the speed over
                     the physics step ending at t_k, as the harness's truth.thrust_n)
 t_solve_ms, t_lin,  the per-step records the nmpc node adds to its /diagnostics (keys

@@ -13,7 +13,10 @@
 
 The gamma states are the controller's own thrust commands (integrated u), so stage 0's
 thrust-rate bounds are exact.  The applied command is gamma <- gamma + T_s u_0 and the rotor
-speed command w = sqrt(gamma / c_f) (Hz).
+speed command w = sqrt(gamma / c_f) (Hz).  The output guard clamps u_0 to its exact bounds at
+the current gamma (and counts ``bound_guard`` when it had to, beyond round-off); the result's
+``u`` is the clamped value and ``u_solver`` the one before the guard, so a bound check can read
+what the solver asked for (aphi/experiments/metrics.py).
 
 Failures never raise out of ``step``: a non-finite input or reference, or a failed QP, applies
 the fallback (``hold``: keep the last command, u = 0; ``second_control``: the previous
@@ -116,6 +119,11 @@ class StepResult:
     U_pred: np.ndarray
     """Predicted controls (N, 6)."""
     counters: dict = field(default_factory=dict)
+    u_solver: np.ndarray | None = None
+    """u_0 before the output guard (N/s), (6,): the QP's u_0 on an accepted step, the fallback's
+    candidate otherwise (zeros for ``hold``, the previous solution's second control for
+    ``second_control``); ``u`` is it clamped to the exact bounds.  None from a producer that
+    did not run the controller (the safety supervisor's held steps)."""
 
 
 class NmpcController:
@@ -233,9 +241,10 @@ class NmpcController:
             return self._fallback(inp, STATUS_QP_FAILED, res.qp_status, res.qp_iterations, t0,
                                   res.t_lin_s, res.t_qp_s, res.cost)
         self._consecutive_failures = 0
-        u0 = self._guard(self.rti.U[0].copy())
+        u_solver = self.rti.U[0].copy()
+        u0 = self._guard(u_solver)
         return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
-                            res.t_lin_s, res.t_qp_s, res.cost)
+                            res.t_lin_s, res.t_qp_s, res.cost, u_solver)
 
     def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
         """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
@@ -268,7 +277,7 @@ class NmpcController:
             status=STATUS_OK, qp_status=int(qp_status), qp_iterations=int(qp_iter), kappa=int(self.kappa),
             fallback=None, t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
-            U_pred=kernel.U_pred.copy(), counters=counters.as_dict(),
+            U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
         )
 
     def _unwrap_eta(self, x: np.ndarray) -> None:
@@ -323,17 +332,20 @@ class NmpcController:
         self._consecutive_failures += 1
         mode = self.nmpc.fallback
         if mode == "second_control" and self.rti.initialized and np.isfinite(self.rti.U[1]).all():
-            u0 = self._guard(self.rti.U[1].copy())
+            u_solver = self.rti.U[1].copy()
+            u0 = self._guard(u_solver)
         else:
             mode = "hold"
+            u_solver = np.zeros(6)
             u0 = np.zeros(6)
         if self._consecutive_failures >= COLD_START_AFTER:
             self.rti.initialized = False
             self.counters.cold_starts += 1
             self._consecutive_failures = 0
-        return self._finish(inp, u0, status, mode, qp_status, qp_iter, t0, t_lin, t_qp, cost)
+        return self._finish(inp, u0, status, mode, qp_status, qp_iter, t0, t_lin, t_qp, cost, u_solver)
 
-    def _finish(self, inp, u0, status, fallback, qp_status, qp_iter, t0, t_lin, t_qp, cost) -> StepResult:
+    def _finish(self, inp, u0, status, fallback, qp_status, qp_iter, t0, t_lin, t_qp, cost,
+                u_solver) -> StepResult:
         gamma = self.gamma_cmd + self.T_s * u0
         gamma = np.minimum(np.maximum(gamma, self.rti.gamma_min), self.rti.gamma_max)  # no-op after _guard
         self.gamma_cmd = gamma
@@ -348,7 +360,7 @@ class NmpcController:
             qp_status=int(qp_status), qp_iterations=int(qp_iter), kappa=int(self.kappa), fallback=fallback,
             t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=X_pred, U_pred=U_pred,
-            counters=self.counters.as_dict(),
+            counters=self.counters.as_dict(), u_solver=u_solver,
         )
 
 

@@ -440,7 +440,8 @@ class SafetySupervisor:
                                       u=np.zeros(n), gamma_cmd_n=self._last_gamma.copy(),
                                       rotor_speed_cmd_hz=self._last_command.copy(), status=status, qp_status=-1,
                                       qp_iterations=0, fallback="hold", t_solve_ms=0.0, t_lin_ms=0.0, t_qp_ms=0.0,
-                                      t_other_ms=0.0, cost=math.nan, counters=self.counters.as_dict())
+                                      t_other_ms=0.0, cost=math.nan, counters=self.counters.as_dict(),
+                                      u_solver=None)  # the controller was not called
         else:
             from aphi_control.core.controllers import StepResult
 

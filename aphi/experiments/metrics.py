@@ -1,32 +1,49 @@
-"""Run metrics (the ``metrics.json`` of issue 5), computed from ground truth.
+"""Run metrics (the ``metrics.json`` of issues 5 and 11), computed from ground truth.
 
-Definitions (the issue's, made precise here):
+Definitions (reasoning and measurements: docs/METRICS.md).  Every array is per control step
+(T_s = 4 ms); a spell of n samples lasts n T_s; f_n = -f_c,y (F_S; pushing gives f_c,y < 0).
 
-- in contact: normal force f_n = -f_c,y (F_S; pushing gives f_c,y < 0) above 0.05 N;
-- loss: a maximal spell out of contact lasting at least 10 ms inside the push or slide phase
-  and from 1 s after the first contact on (spells cut by the window count by their part inside;
-  the log is per control step, so a spell lasts n T_s);
-- force window: the push and slide phases from 2 s after the first contact; force_rmse_N and
-  mean_normal_force_N over it; force_ss_error_N = mean of f_c,y - f_r,y over the last 2 s of the
-  push phase (> 0: pushing less than asked); force_overshoot_N = the largest |f_c,y| - |f_r,y|
-  (>= 0) in the push phase once contact is established: from 50 ms into the first spell of
-  continuous contact lasting at least 0.2 s.  That leaves out the collision impulse of the first
-  touch and of the bounces (no force controller acts on them: at the 0.045 m/s approach the
-  first touch is one 4 ms step of about 24 N, before any force feedback); they are reported
-  beside as impact_peak_N (largest f_n in the first 0.5 s after the first contact), and the
-  literal whole-phase value as force_overshoot_incl_impact_N.  Force errors are null for
-  controllers without a force reference;
-- position errors on the unconstrained axes against the desired trajectory: all three axes
-  outside contact phases, x and z in the push and slide phases; position_rmse_m is the RMS
-  of that error norm over the whole run; slide_final_error_m is the x/z error averaged over the
-  last 0.1 s of the slide phase; attitude_max_deg is the largest |eta - eta_r| (wrapped) of any
-  angle over the run;
-- violations: the largest amount by which an applied command exceeded a bound: the thrust
-  command gamma against [thrust_min, gamma_max] and u = gamma_dot against the exact rate bounds
-  at the previous command (0 when none).
+- in contact: f_n > 0.05 N.  first_contact_s: the first sample in contact (null: never).
+- established: contact_established_s = the start of the first continuous contact spell lasting
+  >= 0.2 s (null: never).  A task has a contact phase (push, slide); when it never touches or
+  never establishes contact, every contact value below is null and every contact target fails.
+- touchdown, from first contact to established (to the end of the contact phases if never
+  established): touchdown_bounces = the out-of-contact spells in it (any length),
+  touchdown_out_of_contact_s = their total time, touchdown_longest_spell_s = the longest,
+  touchdown_duration_s = contact_established_s - first_contact_s.
+- loss: an out-of-contact spell inside the contact phases after establishment lasting >= 10 ms
+  (3 control steps; a spell cut by a phase boundary counts its part inside).  losses, longest_loss_s;
+  the shorter spells (1-2 steps) are contact_flickers; time_out_of_contact_s = all time out of
+  contact in that window, flickers included.
+- expected normal force: hybrid: -f_r,y; cascaded and impedance: the desired compliance (admittance
+  or impedance M, D, K on the wall normal) with the tip held at the wall face y_W:
+  f_exp = max(0, K d + D d' + M d''), d = p_d,y - y_W the commanded depth of the desired
+  trajectory (d', d'' by finite differences of p_d,y); at a hold it is the static K d.
+- force window: the contact phases from 2 s after first contact.  mean_normal_force_N and
+  expected_normal_force_N are means over it, normal_force_error_N their difference,
+  normal_force_rmse_N the RMS of f_n - f_exp over it; normal_force_rmse_settling_N the same from
+  establishment to the force window (how the force settles after the touchdown).  Steady
+  window: the last 2 s of the push phase; normal_force_ss_N and expected_normal_force_ss_N are
+  means over it.
+- hybrid only (a force reference): force_rmse_N (f_c,y - f_r,y over the force window),
+  force_ss_error_N (its mean over the steady window; > 0: pushing less than asked),
+  force_overshoot_N = the largest |f_c,y| - |f_r,y| (>= 0) in the push phase from establishment,
+  force_overshoot_incl_touchdown_N the same from first contact; impact_peak_N (every controller)
+  = the largest f_n in the first 0.5 s after first contact.
+- tracking: position errors on the unconstrained axes against the desired trajectory (all three
+  outside the contact phases, x and z in them): position_rmse_m over the run, slide_final_error_m
+  (x/z over the last 0.1 s of the slide phase); attitude_max_deg = the largest wrapped |eta - eta_r|.
+- bounds before the guard (``u_solver``, the controller's u_0 before its output guard):
+  thrust_excess_before_guard_max_N = the largest excess of gamma_prev + T_s u_solver over
+  [thrust_min, gamma_max], thrust_rate_excess_before_guard_max_Nps = the largest excess of
+  u_solver over the exact rate bounds at gamma_prev (null if not recorded), guard_steps = the
+  controller's ``bound_guard`` count; thrust_applied_excess_N = the largest excess of the
+  thrust the rotors produced over [thrust_min, gamma_max].  After the guard (applied commands,
+  0 by construction in-process): thrust_violation_max_N, thrust_rate_violation_max_Nps.
 
 All functions take plain arrays (testable on synthetic signals); :func:`compute_metrics` maps a
-:class:`~aphi.harness.ClosedLoopLog` onto them.
+:class:`~aphi.harness.ClosedLoopLog` onto them.  ``METRICS_VERSION`` is stamped into every
+metrics.json and bumped whenever a definition changes.
 """
 from __future__ import annotations
 
@@ -35,23 +52,27 @@ from typing import Sequence
 
 import numpy as np
 
+METRICS_VERSION = 2
+"""1 (unstamped): the issue-5 definitions (losses from 1 s after first contact, overshoot from
+50 ms into the established spell, bounds on the applied commands); 2: these."""
 CONTACT_THRESHOLD_N = 0.05
 LOSS_MIN_DURATION_S = 0.010
-LOSS_GRACE_S = 1.0
 FORCE_WINDOW_DELAY_S = 2.0
 SS_WINDOW_S = 2.0
 SLIDE_FINAL_WINDOW_S = 0.1
 IMPACT_WINDOW_S = 0.5
 ESTABLISHED_SPELL_S = 0.2
-ESTABLISHED_DELAY_S = 0.05
 CONTACT_PHASES = ("push", "slide")
+NORMAL_AXIS = 1
+"""y_S = y_W: the wall normal (SPEC section 3)."""
 
-
-def _none_if_nan(x) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return None if not math.isfinite(x) else x
+#: Keys of the contact block that are null when contact is never established.
+CONTACT_KEYS = ("losses", "longest_loss_s", "contact_flickers", "time_out_of_contact_s", "mean_normal_force_N",
+                "expected_normal_force_N", "normal_force_error_N", "normal_force_rmse_N",
+                "normal_force_rmse_settling_N", "normal_force_ss_N",
+                "expected_normal_force_ss_N", "force_rmse_N", "force_ss_error_N", "force_overshoot_N",
+                "force_overshoot_incl_touchdown_N", "max_normal_force_N", "force_reference_N",
+                "force_shortfall_push_N", "force_shortfall_slide_N")
 
 
 def phase_mask(phase: Sequence[str], names: Sequence[str]) -> np.ndarray:
@@ -84,14 +105,6 @@ def count_losses(t: np.ndarray, contact: np.ndarray, window: np.ndarray, dt: flo
     return sum(1 for a, b in spells(out) if (b - a) * dt >= min_duration_s - 1e-9)
 
 
-def loss_window(t: np.ndarray, phase_contact: np.ndarray, t_first: float | None,
-                grace_s: float = LOSS_GRACE_S) -> np.ndarray:
-    """Push/slide samples from ``grace_s`` after the first contact (empty if no contact)."""
-    if t_first is None:
-        return np.zeros_like(phase_contact, dtype=bool)
-    return phase_contact & (t >= t_first + grace_s - 1e-9)
-
-
 def last_window(t: np.ndarray, mask: np.ndarray, length_s: float) -> np.ndarray:
     """The samples of ``mask`` within ``length_s`` of its last sample."""
     idx = np.flatnonzero(mask)
@@ -102,12 +115,53 @@ def last_window(t: np.ndarray, mask: np.ndarray, length_s: float) -> np.ndarray:
 
 
 def established_contact_time(t: np.ndarray, contact: np.ndarray, dt: float,
-                             spell_s: float = ESTABLISHED_SPELL_S, delay_s: float = ESTABLISHED_DELAY_S):
-    """``delay_s`` after the start of the first continuous contact spell lasting ``spell_s`` (None if none)."""
+                             spell_s: float = ESTABLISHED_SPELL_S) -> float | None:
+    """Start of the first continuous contact spell lasting ``spell_s`` (None if none)."""
     for a, b in spells(contact):
         if (b - a) * dt >= spell_s - 1e-9:
-            return float(t[a]) + delay_s
+            return float(t[a])
     return None
+
+
+def touchdown(t: np.ndarray, contact: np.ndarray, t_first: float, t_est: float | None, in_cp: np.ndarray,
+              dt: float) -> dict:
+    """The out-of-contact spells from ``t_first`` to ``t_est`` (to the last contact-phase sample
+    if None): {touchdown_bounces, touchdown_out_of_contact_s, touchdown_longest_spell_s,
+    touchdown_duration_s (None if never established)}."""
+    if t_est is not None:
+        window = (t >= t_first - 1e-9) & (t < t_est - 1e-9)
+    else:
+        idx = np.flatnonzero(in_cp)
+        t_end = float(t[idx[-1]]) if idx.size else float(t[-1])
+        window = (t >= t_first - 1e-9) & (t <= t_end + 1e-9)
+    lengths = [(b - a) * dt for a, b in spells(window & ~contact)]
+    return {"touchdown_bounces": len(lengths), "touchdown_out_of_contact_s": float(sum(lengths)),
+            "touchdown_longest_spell_s": float(max(lengths, default=0.0)),
+            "touchdown_duration_s": None if t_est is None else t_est - t_first}
+
+
+def losses_after(contact: np.ndarray, window: np.ndarray, dt: float,
+                 min_duration_s: float = LOSS_MIN_DURATION_S) -> dict:
+    """{losses, longest_loss_s, contact_flickers, time_out_of_contact_s} of the out-of-contact
+    spells inside ``window`` (a loss lasts at least ``min_duration_s``, a flicker less)."""
+    lengths = [(b - a) * dt for a, b in spells(np.asarray(window, bool) & ~np.asarray(contact, bool))]
+    lost = [x for x in lengths if x >= min_duration_s - 1e-9]
+    return {"losses": len(lost), "longest_loss_s": float(max(lost, default=0.0)),
+            "contact_flickers": len(lengths) - len(lost), "time_out_of_contact_s": float(sum(lengths))}
+
+
+def expected_normal_force(t: np.ndarray, p_des_normal_m: np.ndarray, wall_normal_m: float,
+                          compliance: tuple[float, float, float]) -> np.ndarray:
+    """f_exp = max(0, K d + D d' + M d'') (N), d = p_d,n - wall (m), (K,) arrays; ``compliance`` = (M, D, K)
+    on the wall normal.  The force the desired compliance gives with the tip held at the wall face."""
+    M, D, K = compliance
+    d = np.asarray(p_des_normal_m, dtype=float) - wall_normal_m
+    t = np.asarray(t, dtype=float)
+    if t.size < 3:
+        return np.maximum(0.0, K * d)
+    v = np.gradient(d, t)
+    a = np.gradient(v, t)
+    return np.maximum(0.0, K * d + D * v + M * a)
 
 
 def force_overshoot(f_y: np.ndarray, f_ref_y: np.ndarray, window: np.ndarray) -> float | None:
@@ -123,6 +177,10 @@ def rms(x: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
+def _mean(x: np.ndarray, mask: np.ndarray) -> float | None:
+    return float(np.mean(x[mask])) if mask.any() else None
+
+
 def bound_violation(value: np.ndarray, lo, hi) -> float:
     """Largest amount by which ``value`` leaves [lo, hi] (0 when inside; NaN samples ignored)."""
     v = np.asarray(value, dtype=float)
@@ -131,50 +189,76 @@ def bound_violation(value: np.ndarray, lo, hi) -> float:
     return max(0.0, float(np.max(excess))) if excess.size else 0.0
 
 
+def bound_excess(value: np.ndarray, lo, hi) -> float | None:
+    """:func:`bound_violation`, but None when ``value`` has no finite sample (not recorded)."""
+    v = np.asarray(value, dtype=float)
+    return bound_violation(v, lo, hi) if np.isfinite(v).any() else None
+
+
 def wrap(a: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-def contact_metrics(t, f_contact, f_ref, phase, *, dt: float, has_force_reference: bool) -> dict:
-    """The ``contact`` block (plus extra keys) from F_S contact forces and references."""
+def _force_block(t, f_y, fr_y, f_exp, fw, ss, settling, push, slide, t_first, t_est,
+                 has_force_reference) -> dict:
+    """The force values of an established contact (see the module doc)."""
+    f_n = -f_y
+    out = {"mean_normal_force_N": _mean(f_n, fw), "expected_normal_force_N": _mean(f_exp, fw),
+           "normal_force_rmse_N": rms((f_n - f_exp)[fw]) if fw.any() else None,
+           "normal_force_rmse_settling_N": rms((f_n - f_exp)[settling]) if settling.any() else None,
+           "normal_force_ss_N": _mean(f_n, ss), "expected_normal_force_ss_N": _mean(f_exp, ss)}
+    m, e = out["mean_normal_force_N"], out["expected_normal_force_N"]
+    out["normal_force_error_N"] = None if m is None or e is None else m - e
+    if has_force_reference:
+        err = f_y - fr_y
+        out["force_rmse_N"] = rms(err[fw]) if fw.any() else None
+        out["force_ss_error_N"] = _mean(err, ss)
+        out["force_overshoot_N"] = force_overshoot(f_y, fr_y, push & (t >= t_est - 1e-9))
+        out["force_overshoot_incl_touchdown_N"] = force_overshoot(f_y, fr_y, push & (t >= t_first - 1e-9))
+        # force shortfall: how much less than asked was pushed (N, > 0 = short), per phase
+        for name, mk in (("push", push & fw), ("slide", slide & fw)):
+            out[f"force_shortfall_{name}_N"] = _mean(np.abs(fr_y) - f_n, mk)
+        out["force_reference_N"] = float(fr_y[fw][0]) if fw.any() else None
+    return out
+
+
+def contact_metrics(t, f_contact, f_ref, phase, *, dt: float, has_force_reference: bool, p_des=None,
+                    wall_normal_m: float | None = None, compliance: tuple[float, float, float] | None = None) -> dict:
+    """The ``contact`` block from F_S contact forces (K, 3), references (K, 3) and phase labels (K,).
+
+    ``p_des`` (K, 3) F_W, ``wall_normal_m`` and ``compliance`` (M, D, K on the normal) give the
+    expected force of cascaded / impedance runs (without them: the force reference)."""
     t = np.asarray(t, dtype=float)
-    f_y = np.asarray(f_contact, dtype=float)[:, 1]
-    fr_y = np.asarray(f_ref, dtype=float)[:, 1]
+    f_y = np.asarray(f_contact, dtype=float)[:, NORMAL_AXIS]
+    fr_y = np.asarray(f_ref, dtype=float)[:, NORMAL_AXIS]
     contact = in_contact(f_y)
     t_first = first_contact_time(t, contact)
     in_cp = phase_mask(phase, CONTACT_PHASES)
     push = phase_mask(phase, ("push",))
     slide = phase_mask(phase, ("slide",))
-    lw = loss_window(t, in_cp, t_first)
-    losses = count_losses(t, contact, lw, dt)
-    loss_spells = [(a, b) for a, b in spells(lw & ~contact) if (b - a) * dt >= LOSS_MIN_DURATION_S - 1e-9]
-    out = {"first_contact_s": t_first, "losses": int(losses), "mean_normal_force_N": None, "force_rmse_N": None,
-           "force_ss_error_N": None, "force_overshoot_N": None}
+    t_est = established_contact_time(t, contact, dt) if t_first is not None else None
+    out = {"first_contact_s": t_first, "contact_established_s": t_est, "contact_established": t_est is not None,
+           **{k: None for k in CONTACT_KEYS}, "impact_peak_N": None}
     if t_first is None:
-        out.update(time_out_of_contact_s=None, longest_loss_s=0.0)
+        out.update(touchdown_bounces=None, touchdown_out_of_contact_s=None, touchdown_longest_spell_s=None,
+                   touchdown_duration_s=None)
         return out
-    fw = in_cp & (t >= t_first + FORCE_WINDOW_DELAY_S - 1e-9)
-    if fw.any():
-        out["mean_normal_force_N"] = float(np.mean(-f_y[fw]))
-    out["time_out_of_contact_s"] = float(np.sum(lw & ~contact) * dt)
-    out["longest_loss_s"] = float(max(((b - a) * dt for a, b in loss_spells), default=0.0))
-    out["max_normal_force_N"] = float(np.max(-f_y[in_cp])) if in_cp.any() else None
-    imp = (t >= t_first) & (t < t_first + IMPACT_WINDOW_S)
+    out.update(touchdown(t, contact, t_first, t_est, in_cp, dt))
+    imp = (t >= t_first - 1e-9) & (t < t_first + IMPACT_WINDOW_S - 1e-9)
     out["impact_peak_N"] = float(np.max(-f_y[imp]))
-    if has_force_reference:
-        err = f_y - fr_y
-        out["force_rmse_N"] = rms(err[fw]) if fw.any() else None
-        ss = last_window(t, push & (t >= t_first), SS_WINDOW_S)
-        out["force_ss_error_N"] = float(np.mean(err[ss])) if ss.any() else None
-        t_est = established_contact_time(t, contact, dt)
-        out["contact_established_s"] = t_est
-        if t_est is not None:
-            out["force_overshoot_N"] = force_overshoot(f_y, fr_y, push & (t >= t_est - 1e-9))
-        out["force_overshoot_incl_impact_N"] = force_overshoot(f_y, fr_y, push & (t >= t_first))
-        # force shortfall: how much less than asked was pushed (N, > 0 = short), per phase
-        for name, m in (("push", push & fw), ("slide", slide & fw)):
-            out[f"force_shortfall_{name}_N"] = (float(np.mean(np.abs(fr_y[m]) - (-f_y[m]))) if m.any() else None)
-        out["force_reference_N"] = float(fr_y[fw][0]) if fw.any() else None
+    if t_est is None:
+        return out
+    out.update(losses_after(contact, in_cp & (t >= t_est - 1e-9), dt))
+    out["max_normal_force_N"] = float(np.max(-f_y[in_cp])) if in_cp.any() else None
+    if compliance is not None and p_des is not None and wall_normal_m is not None:
+        f_exp = expected_normal_force(t, np.asarray(p_des, dtype=float)[:, NORMAL_AXIS], wall_normal_m, compliance)
+    else:
+        f_exp = np.abs(fr_y)
+    fw = in_cp & (t >= t_first + FORCE_WINDOW_DELAY_S - 1e-9)
+    ss = last_window(t, push & (t >= t_first - 1e-9), SS_WINDOW_S)
+    settling = in_cp & (t >= t_est - 1e-9) & ~fw & (t >= t_first)
+    out.update(_force_block(t, f_y, fr_y, f_exp, fw, ss, settling, push, slide, t_first, t_est,
+                            has_force_reference))
     return out
 
 
@@ -202,16 +286,35 @@ def tracking_metrics(t, p, p_des, eta, eta_ref, phase) -> dict:
 
 
 def constraint_metrics(gamma_cmd, u, u_lo, u_hi, thrust_min_n: float, thrust_max_n: float,
-                       thrust_applied=None) -> dict:
-    """The ``constraints`` block: largest bound excesses of the applied commands (0 when none)."""
+                       thrust_applied=None, *, u_solver=None, gamma_prev=None, T_s: float | None = None,
+                       guard_steps: int | None = None) -> dict:
+    """The ``constraints`` block, arrays (K, 6): N for gamma, N/s for u and its bounds.
+
+    Before the guard (``u_solver``, with ``gamma_prev`` and ``T_s``): the excess of the solver's
+    u_0 over the rate bounds [u_lo, u_hi] and of the thrust it gives over [thrust_min_n,
+    thrust_max_n]; after it: the applied commands ``gamma_cmd`` and ``u``; ``thrust_applied``
+    against the same thrust bounds.  Excesses are >= 0, None when the input was not recorded."""
     g = np.asarray(gamma_cmd, dtype=float)
     out = {"thrust_violation_max_N": bound_violation(g, thrust_min_n, thrust_max_n),
            "thrust_rate_violation_max_Nps": bound_violation(u, u_lo, u_hi),
-           "thrust_max_bound_N": float(thrust_max_n),
+           "thrust_excess_before_guard_max_N": None, "thrust_rate_excess_before_guard_max_Nps": None,
+           "guard_steps": None if guard_steps is None else int(guard_steps),
+           "thrust_min_bound_N": float(thrust_min_n), "thrust_max_bound_N": float(thrust_max_n),
            "thrust_cmd_max_N": float(np.nanmax(g)), "thrust_cmd_min_N": float(np.nanmin(g)),
-           "steps_at_thrust_max": int(np.sum(np.any(g >= thrust_max_n - 1e-6, axis=1)))}
-    if thrust_applied is not None:
-        out["thrust_applied_max_N"] = float(np.nanmax(thrust_applied))
+           "steps_at_thrust_max": int(np.sum(np.any(g >= thrust_max_n - 1e-6, axis=1))),
+           "thrust_applied_max_N": None, "thrust_applied_min_N": None, "thrust_applied_excess_N": None}
+    if u_solver is not None:
+        us = np.asarray(u_solver, dtype=float)
+        out["thrust_rate_excess_before_guard_max_Nps"] = bound_excess(us, u_lo, u_hi)
+        if gamma_prev is None or T_s is None:
+            raise ValueError("constraint_metrics: u_solver needs gamma_prev and T_s for the thrust excess")
+        out["thrust_excess_before_guard_max_N"] = bound_excess(np.asarray(gamma_prev, dtype=float) + T_s * us,
+                                                               thrust_min_n, thrust_max_n)
+    if thrust_applied is not None and np.isfinite(np.asarray(thrust_applied, dtype=float)).any():
+        ta = np.asarray(thrust_applied, dtype=float)
+        out["thrust_applied_max_N"] = float(np.nanmax(ta))
+        out["thrust_applied_min_N"] = float(np.nanmin(ta))
+        out["thrust_applied_excess_N"] = bound_excess(ta, thrust_min_n, thrust_max_n)
     return out
 
 
@@ -226,22 +329,53 @@ def solve_time_metrics(t_solve_ms: np.ndarray, T_s: float) -> tuple[dict, int]:
     return stats, int(np.sum(x > T_s * 1e3))
 
 
-def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, seed: int) -> dict:
-    """The metrics.json object of one run (issue 5 keys first, extras beside them)."""
+def scenario_compliance(scenario, nmpc, admittance=None) -> tuple[float, float, float] | None:
+    """(M, D, K) on the wall normal of the compliance that sets a cascaded (``admittance``, default
+    config/controllers.yaml) or impedance (``nmpc.impedance``) run's force; None for hybrid."""
+    if scenario.controller == "cascaded":
+        if admittance is None:
+            from aphi_control.core.nmpc_config import load_admittance
+
+            admittance = load_admittance()
+        p = admittance
+    elif scenario.controller == "impedance":
+        p = nmpc.impedance
+    else:
+        return None
+    return float(p.mass[NORMAL_AXIS]), float(p.damping[NORMAL_AXIS]), float(p.stiffness[NORMAL_AXIS])
+
+
+def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, seed: int,
+                    admittance=None, wall_normal_m: float | None = None) -> dict:
+    """The metrics.json object of one run (issue 5 keys first, extras beside them).
+
+    ``admittance`` (the cascaded run's outer-loop parameters) and ``wall_normal_m`` (the wall
+    face y_W, m) default to config/controllers.yaml and the scenario's world."""
     dt = nmpc.T_s
     sim_time = float(len(log.t) * dt)
     solve, misses = solve_time_metrics(log.t_solve_ms, dt)
     failures = int(sum(1 for s in log.status if s != "ok"))
+    compliance = scenario_compliance(scenario, nmpc, admittance)
+    if compliance is not None and wall_normal_m is None:
+        from aphi.experiments.loop import scenario_world
+
+        wall_normal_m = scenario_world(scenario).wall_plane_y_m
     contact = contact_metrics(log.t, log.f_contact_truth, log.f_ref, log.phase, dt=dt,
-                              has_force_reference=scenario.has_force_reference)
+                              has_force_reference=scenario.has_force_reference, p_des=log.p_des,
+                              wall_normal_m=wall_normal_m, compliance=compliance)
+    contact["compliance_MDK"] = list(compliance) if compliance is not None else None
+    contact["wall_normal_m"] = wall_normal_m
     tracking = tracking_metrics(log.t, log.p_world_ee, log.p_des, log.eta, log.eta_ref, log.phase)
     if scenario.task != "slide":
         tracking["slide_final_error_m"] = None
+    counters = {k: int(v) for k, v in dict(log.counters).items()}
     cons = constraint_metrics(log.gamma_cmd, log.u, log.u_lo, log.u_hi, robot.rotors.thrust_min_n,
-                              nmpc.thrust_max_n, log.thrust_applied)
+                              nmpc.thrust_max_n, log.thrust_applied, u_solver=getattr(log, "u_solver", None),
+                              gamma_prev=log.gamma_prev, T_s=dt, guard_steps=counters.get("bound_guard"))
     wall = float(log.wall_time_s)
     collision = np.asarray(log.body_collision, dtype=bool) if log.body_collision is not None else np.zeros(0, bool)
     return {
+        "metrics_version": METRICS_VERSION,
         "scenario": scenario.name,
         "controller": scenario.controller,
         "task": scenario.task,
@@ -264,5 +398,5 @@ def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, see
         "body_collision_steps": int(collision.sum()),
         "estimate_invalid_steps": int(np.sum(~np.asarray(log.estimate_valid, dtype=bool)))
         if log.estimate_valid is not None else 0,
-        "counters": {k: int(v) for k, v in dict(log.counters).items()},
+        "counters": counters,
     }

@@ -237,22 +237,27 @@ def failure_tail(summary: dict | None, n: int = 12) -> list[str]:
 
 
 def summary_lines(m: dict) -> list[str]:
-    """Three lines summarising a metrics object."""
+    """Four lines summarising a metrics object."""
     c, tr, st = m["contact"], m["tracking"], m["solve_time_ms"]
 
     def f(x, fmt="{:.3f}"):
         return "n/a" if x is None else fmt.format(x)
 
+    cons = m["constraints"]
     return [
         f"{m['scenario']} ({m['mode']}, {m.get('feedback', '?')} feedback): {m['sim_time_s']:.1f} s simulated in "
         f"{m['wall_time_s']:.1f} s ({f(m['realtime_factor'], '{:.1f}')}x real time)",
-        f"contact at {f(c['first_contact_s'], '{:.2f}')} s, {c['losses']} losses, mean normal force "
-        f"{f(c['mean_normal_force_N'], '{:.2f}')} N, force RMSE {f(c['force_rmse_N'])} N, "
-        f"ss error {f(c['force_ss_error_N'])} N, overshoot {f(c['force_overshoot_N'])} N",
+        f"contact at {f(c['first_contact_s'], '{:.2f}')} s, established at {f(c.get('contact_established_s'), '{:.2f}')} s "
+        f"after {f(c.get('touchdown_bounces'), '{}')} bounces ({f(c.get('touchdown_out_of_contact_s'))} s off the wall), "
+        f"{f(c['losses'], '{}')} losses since",
+        f"mean normal force {f(c['mean_normal_force_N'], '{:.2f}')} N (expected {f(c.get('expected_normal_force_N'), '{:.2f}')} N), "
+        f"force RMSE {f(c['force_rmse_N'])} N, ss error {f(c['force_ss_error_N'])} N, overshoot "
+        f"{f(c['force_overshoot_N'])} N ({f(c.get('force_overshoot_incl_touchdown_N'))} N incl. touchdown)",
         f"slide final error {f(tr['slide_final_error_m'])} m, attitude max {f(tr['attitude_max_deg'], '{:.2f}')} deg, "
         f"solve {f(st['median'])} ms median / {f(st['max'])} ms max, {m['deadline_misses']} deadline misses, "
-        f"{m['solver_failures']} solver failures, violations {m['constraints']['thrust_violation_max_N']:.2g} N / "
-        f"{m['constraints']['thrust_rate_violation_max_Nps']:.2g} N/s",
+        f"{m['solver_failures']} solver failures, before the guard {f(cons.get('thrust_excess_before_guard_max_N'), '{:.2g}')} N / "
+        f"{f(cons.get('thrust_rate_excess_before_guard_max_Nps'), '{:.2g}')} N/s beyond the bounds "
+        f"({f(cons.get('guard_steps'), '{}')} steps clamped)",
     ]
 
 

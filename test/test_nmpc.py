@@ -240,8 +240,10 @@ def test_direct_and_conic_paths_agree(robot):
 
 class _Twin:
     """The fused controller in the loop, the numpy-glue one stepped beside it on the same inputs;
-    every result compared.  ``faults`` = {step: "qp" | "nan_input" | "nan_reference"} injects
-    the same fault into both."""
+    every result compared.  ``faults`` = {step: "qp" | "nan_input" | "nan_reference" |
+    "wild_second_control"} injects the same fault into both; the last one writes a second
+    control far beyond the rate bound into both iterates, then a NaN reference, so the
+    ``second_control`` fallback hands it to the output guard, which must clamp it."""
 
     def __init__(self, fused, numpy_glue, faults=None):
         self.fused, self.numpy_glue, self.faults = fused, numpy_glue, faults or {}
@@ -267,13 +269,18 @@ class _Twin:
                 getattr(ctl, "inner", ctl).fail_next_qp = 1
         elif fault == "nan_input":
             inp = ControllerInput(**{**inp.__dict__, "omega_body": np.array([0.0, np.nan, 0.0])})
-        elif fault == "nan_reference":
+        elif fault in ("nan_reference", "wild_second_control"):
             ref = ReferenceHorizon(**{**ref.__dict__, "eta": np.where(np.arange(3) == 1, np.inf, ref.eta)})
+            if fault == "wild_second_control":
+                for ctl in (self.fused, self.numpy_glue):
+                    getattr(ctl, "inner", ctl).rti.U[1, 2] = 500.0
         a, b = self.fused.step(inp, ref), self.numpy_glue.step(inp, ref)
+        if fault == "wild_second_control":
+            assert a.u_solver[2] == 500.0 and a.u[2] < 500.0 and a.fallback == "second_control"
         assert (a.status, a.fallback, a.qp_status, a.qp_iterations, a.kappa, a.counters) == (
             b.status, b.fallback, b.qp_status, b.qp_iterations, b.kappa, b.counters), self.k
         assert a.cost == b.cost or (np.isnan(a.cost) and np.isnan(b.cost))
-        for name in ("u", "gamma_cmd_n", "rotor_speed_cmd_hz", "X_pred", "U_pred"):
+        for name in ("u", "u_solver", "gamma_cmd_n", "rotor_speed_cmd_hz", "X_pred", "U_pred"):
             self.max_diff = max(self.max_diff, float(np.max(np.abs(getattr(a, name) - getattr(b, name)))))
         return a
 
@@ -292,15 +299,54 @@ def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name):
     numpy_glue = make_controller(robot, nmpc, adm, fused=False)
     inner = getattr(fused, "inner", fused)
     assert inner.rti.kernel is not None and getattr(numpy_glue, "inner", numpy_glue).rti.kernel is None
-    twin = _Twin(fused, numpy_glue, {300: "qp", 600: "nan_input", 601: "nan_reference", 602: "qp"})
+    twin = _Twin(fused, numpy_glue, {300: "qp", 600: "nan_input", 601: "nan_reference", 602: "qp",
+                                     700: "wild_second_control"})
     duration = 9.0 if name == "hybrid" else 3.0  # the hybrid one into contact (mode switches)
     log = _run_near_wall(robot, world, sensors, twin, _push_trajectory(2.55), duration)
     c = inner.counters
-    assert c.qp_failures == 2 and c.nonfinite_inputs == 2 and c.fallbacks == 4
+    assert c.qp_failures == 2 and c.nonfinite_inputs == 3 and c.fallbacks == 5
+    assert c.bound_guard >= 1  # the wild second control was clamped (on both paths: counters compared)
     if name == "hybrid":
         assert c.mode_switches >= 1
-    assert sum(s == "ok" for s in log.status) == len(log.status) - 4
+    assert sum(s == "ok" for s in log.status) == len(log.status) - 5
     assert twin.max_diff <= 1e-9, twin.max_diff
+    # the log holds the command before the guard: on every ok step the QP's u_0 (U_pred[0])
+    ok = np.array([s == "ok" for s in log.status])
+    assert np.all(np.isfinite(log.u_solver)) and np.array_equal(log.u_solver[ok], log.u[ok])
+    assert log.u_solver[700, 2] == 500.0 and log.u[700, 2] < 500.0
+
+
+def test_a_clamping_guard_shows_before_the_guard_and_fails_the_bound_targets(robot, world, sensors):
+    """The numpy path's QP u_0 pushed 100 N/s beyond its rate bound every step: the applied
+    commands stay inside the bounds (the guard), the logged u_solver and the metrics built on it
+    show the excess, and the campaign's bound targets fail on it."""
+    from aphi.experiments import campaign
+    from aphi.experiments.metrics import constraint_metrics
+
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
+    ctl = NmpcController(robot, nmpc, fused=False)
+    iterate = ctl.rti.iterate
+
+    def wild(x_hat):
+        res = iterate(x_hat)
+        ctl.rti.U[0, 2] += 100.0
+        return res
+
+    ctl.rti.iterate = wild
+    log = _run(robot, world, sensors, ctl, WaypointTrajectory([Waypoint(0.0, START)]), 0.2)
+    assert ctl.counters.bound_guard == len(log.t)
+    _assert_bounds_respected(robot, log)
+    cons = constraint_metrics(log.gamma_cmd, log.u, log.u_lo, log.u_hi, robot.rotors.thrust_min_n,
+                              nmpc.thrust_max_n, log.thrust_applied, u_solver=log.u_solver,
+                              gamma_prev=log.gamma_prev, T_s=nmpc.T_s, guard_steps=ctl.counters.bound_guard)
+    assert cons["thrust_rate_violation_max_Nps"] <= 1e-6
+    assert cons["thrust_rate_excess_before_guard_max_Nps"] > 60.0
+    rows = [campaign._judge(spec, "hybrid_push_low", {"constraints": cons}, None) for spec in campaign._bound_specs()]
+    assert {r["target"]: r["pass"] for r in rows} == {
+        "bounds before the guard: thrust excess <= 1e-6 N": True,  # 5.3 N + 0.4 N: inside [0.32, 13] N
+        "bounds before the guard: thrust-rate excess <= 1e-6 N/s": False,
+        "output guard never clamped (bound_guard = 0)": False,
+        "applied thrusts within [thrust_min, gamma_max] (excess <= 1e-6 N)": True}
 
 
 @pytest.mark.parametrize("build", ["avx2", "generic"])

@@ -1,4 +1,4 @@
-"""``aphi campaign [--jobs N] [--out DIR] [--truth] [--scenarios A,B,...]``.
+"""``aphi campaign [--jobs N] [--out DIR] [--truth] [--scenarios A,B,...] [--reuse] [--no-fail]``.
 
 Runs every scenario in-process, in parallel (multiprocessing, spawn: each worker builds its own
 controller; the compiled solver code in ~/.cache/aphi is shared), with a progress bar, and
@@ -9,6 +9,14 @@ writes into DIR (default out/campaign):
   wall, then the variants) with the key metrics, and the issue's targets with pass/fail;
 - targets.json: the targets evaluated;
 - fig4_3_solve_times.png (Fig. 4.3) and fig4_4_horizon.png (Fig. 4.4).
+
+The judge (:func:`evaluate_targets`): every requested run gets its targets; a run that failed
+or left no metrics fails all of them, and a run that never established contact fails every
+contact target.  Exit status: 2 on bad usage or stale ``--reuse`` files (``metrics_version``
+other than :data:`~aphi.experiments.metrics.METRICS_VERSION`), 1 if a run failed or a quality
+target failed (``--no-fail``: not for targets), else 0.  Speed and timing targets (real-time
+factor, deadline misses, campaign wall time) measure the machine and its load as much as the
+code, so they are benchmark rows: reported with their verdict, never in the exit status.
 """
 from __future__ import annotations
 
@@ -19,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from aphi.experiments.metrics import LOSS_MIN_DURATION_S, METRICS_VERSION
 from aphi.experiments.results import write_json
 from aphi.scenario import list_scenarios, load_scenario
 
@@ -58,74 +67,161 @@ def _fmt(x, spec="{:.2f}"):
     return "-" if x is None else spec.format(x)
 
 
-def evaluate_targets(by_name: dict, campaign_wall_s: float | None) -> list[dict]:
-    """The issue-5 targets, each {target, scenario, value, limit, pass}."""
+QUALITY, BENCHMARK, REPORT = "quality", "benchmark", "report"
+"""Kinds of target: quality targets judge the run and set the exit code; benchmark targets
+(real-time factor, deadline misses, campaign wall time) depend on the machine and its load and
+are reported with their verdict but never fail the campaign; report rows carry no verdict."""
+THESIS_TASKS = MAIN_ORDER + ["hybrid_slide_high_f3", "hybrid_slide_high_f2"]
+"""The runs whose contact is judged in full (touchdown, losses, force against its expectation)."""
+FORCE_TOLERANCE_REL = 0.10
+"""|mean f_n - expected| allowed, relative to the expected force (docs/METRICS.md)."""
+BOUND_TOL = 1e-6
+"""Bound excesses below this are interior-point round-off (N, N/s; as the guard's count)."""
+
+
+def _contact_problem(m: dict) -> str | None:
+    """Why a run's contact targets cannot pass (None: contact established)."""
+    c = m["contact"]
+    if c.get("first_contact_s") is None:
+        return "no contact: the task has a contact phase but never touched the wall"
+    if c.get("contact_established_s") is None:
+        return "contact never established (no continuous contact spell of 0.2 s)"
+    return None
+
+
+def _ok(value, test) -> bool:
+    return value is not None and bool(test(value))
+
+
+def _within(a, b, rel) -> bool:
+    return a is not None and b is not None and abs(a - b) <= rel * abs(b)
+
+
+def _bound_specs() -> list:
+    return [
+        ("bounds before the guard: thrust excess <= 1e-6 N", QUALITY, False,
+         lambda m: (m["constraints"].get("thrust_excess_before_guard_max_N"), BOUND_TOL)),
+        ("bounds before the guard: thrust-rate excess <= 1e-6 N/s", QUALITY, False,
+         lambda m: (m["constraints"].get("thrust_rate_excess_before_guard_max_Nps"), BOUND_TOL)),
+        ("output guard never clamped (bound_guard = 0)", QUALITY, False,
+         lambda m: (m["constraints"].get("guard_steps"), 0)),
+        ("applied thrusts within [thrust_min, gamma_max] (excess <= 1e-6 N)", QUALITY, False,
+         lambda m: (m["constraints"].get("thrust_applied_excess_N"), BOUND_TOL)),
+    ]
+
+
+def _contact_specs(name: str) -> list:
+    """Touchdown, losses and force against its expectation (every one needs established contact)."""
+    specs = [("contact established (first touch, then a contact spell >= 0.2 s)", QUALITY, True,
+              lambda m: (m["contact"]["contact_established_s"], None, True))]
+    judged = QUALITY if name in THESIS_TASKS else REPORT
+    specs += [
+        ("touchdown: no out-of-contact spell >= 10 ms after the first touch", judged, True,
+         lambda m: (m["contact"]["touchdown_longest_spell_s"], LOSS_MIN_DURATION_S,
+                    _ok(m["contact"]["touchdown_longest_spell_s"], lambda v: v < LOSS_MIN_DURATION_S - 1e-9))),
+        ("touchdown bounces / time out of contact (s)", REPORT, True,
+         lambda m: ([m["contact"]["touchdown_bounces"], m["contact"]["touchdown_out_of_contact_s"]], None)),
+        ("0 losses after contact is established", judged, True, lambda m: (m["contact"]["losses"], 0)),
+    ]
+    if name in THESIS_TASKS:
+        specs.append((f"mean f_n within {FORCE_TOLERANCE_REL:.0%} of the expected (N: mean, expected)", QUALITY,
+                      True, lambda m: ([m["contact"]["mean_normal_force_N"], m["contact"]["expected_normal_force_N"]],
+                                       None, _within(m["contact"]["mean_normal_force_N"],
+                                                     m["contact"]["expected_normal_force_N"], FORCE_TOLERANCE_REL))))
+    return specs
+
+
+def _task_specs(name: str) -> list:
+    """The issue-5 targets of particular runs."""
+    c = lambda m: m["contact"]  # noqa: E731
+    if name in ("hybrid_push_low", "hybrid_push_high"):
+        return [("hybrid push |force_ss_error_N| <= 0.1", QUALITY, True,
+                 lambda m: (c(m)["force_ss_error_N"], 0.1, _ok(c(m)["force_ss_error_N"], lambda v: abs(v) <= 0.1))),
+                ("hybrid push force_overshoot_N (from establishment) <= 1.5", QUALITY, True,
+                 lambda m: (c(m)["force_overshoot_N"], 1.5)),
+                ("hybrid push overshoot incl. touchdown (N)", REPORT, True,
+                 lambda m: (c(m)["force_overshoot_incl_touchdown_N"], None))]
+    if name in ("hybrid_slide_low", "hybrid_slide_high"):
+        lim = 0.3 if name.endswith("low") else 0.8
+        return [(f"hybrid slide ({name.rsplit('_', 1)[1]}) force_rmse_N <= {lim}", QUALITY, True,
+                 lambda m: (c(m)["force_rmse_N"], lim)),
+                ("hybrid slide slide_final_error_m <= 0.05", QUALITY, True,
+                 lambda m: (m["tracking"]["slide_final_error_m"], 0.05))]
+    if name == "hybrid_slide_high_constrained":
+        return [("constrained: attitude_max_deg <= 5", QUALITY, False, lambda m: (m["tracking"]["attitude_max_deg"], 5.0)),
+                ("constrained: force shortfall reported (push / slide, N)", REPORT, True,
+                 lambda m: ([c(m)["force_shortfall_push_N"], c(m)["force_shortfall_slide_N"]], None))]
+    return []
+
+
+def _benchmark_specs(m: dict | None) -> list:
+    specs = []
+    if m is not None and m["controller"] == "hybrid" and m["nmpc"]["N"] == 10:
+        specs.append(("hybrid N = 10: 0 deadline misses in-process", BENCHMARK, False, lambda m: (m["deadline_misses"], 0)))
+    specs.append((f"in-process >= {RTF_TARGET:g}x real time", BENCHMARK, False,
+                  lambda m: (m["realtime_factor"], RTF_TARGET,
+                             _ok(m["realtime_factor"], lambda v: v >= RTF_TARGET))))
+    return specs
+
+
+def _judge(spec, name: str, m: dict | None, error: str | None) -> dict:
+    """One target row: {target, scenario, value, limit, pass, kind, reason}."""
+    label, kind, needs_contact, fn = spec
+    row = {"target": label, "scenario": name, "value": None, "limit": None, "kind": kind, "reason": None}
+    if m is None:
+        row.update({"pass": None if kind == REPORT else False,
+                    "reason": f"run failed: {error}" if error else "run missing: no metrics"})
+        return row
+    problem = _contact_problem(m) if needs_contact else None
+    if problem is not None:
+        row.update({"pass": None if kind == REPORT else False, "reason": problem})
+        return row
+    out = fn(m)
+    value, limit = out[0], out[1]
+    if kind == REPORT:
+        ok, limit = None, None
+    elif len(out) == 3:
+        ok = bool(out[2])
+    elif value is None:
+        ok, row["reason"] = False, "not recorded"
+    else:
+        ok = value <= limit
+    row.update({"value": value, "limit": limit, "pass": ok})
+    return row
+
+
+def evaluate_targets(by_name: dict, campaign_wall_s: float | None, *, names=None, errors: dict | None = None) -> list[dict]:
+    """The targets of issues 5 and 11, one row {target, scenario, value, limit, pass, kind, reason}
+    each, for every run of ``names`` (default: those of ``by_name`` and ``errors``).
+
+    A run missing from ``by_name`` (its error in ``errors``) fails every target it would have
+    had; a run whose contact was never established fails every contact target.  ``pass`` is None
+    for report rows.  Only ``kind == "quality"`` rows count towards the campaign's exit code."""
+    errors = dict(errors or {})
+    names = list(dict.fromkeys([*by_name, *errors])) if names is None else list(names)
     rows = []
-
-    def add(target, scen, value, limit, ok):
-        rows.append({"target": target, "scenario": scen, "value": value, "limit": limit,
-                     "pass": None if ok is None else bool(ok)})
-
-    def get(name):
-        return by_name.get(name)
-
-    for w in ("low", "high"):
-        n = f"hybrid_push_{w}"
-        m = get(n)
-        if m:
-            c = m["contact"]
-            ss = c["force_ss_error_N"]
-            add("hybrid push |force_ss_error_N| <= 0.1", n, ss, 0.1, ss is not None and abs(ss) <= 0.1)
-            ov = c["force_overshoot_N"]
-            add("hybrid push force_overshoot_N <= 1.5", n, ov, 1.5, ov is not None and ov <= 1.5)
-            add("hybrid push 0 losses", n, c["losses"], 0, c["losses"] == 0)
-    for w, lim in (("low", 0.3), ("high", 0.8)):
-        n = f"hybrid_slide_{w}"
-        m = get(n)
-        if m:
-            c, tr = m["contact"], m["tracking"]
-            r = c["force_rmse_N"]
-            add(f"hybrid slide ({w}) force_rmse_N <= {lim}", n, r, lim, r is not None and r <= lim)
-            add("hybrid slide 0 losses", n, c["losses"], 0, c["losses"] == 0)
-            e = tr["slide_final_error_m"]
-            add("hybrid slide slide_final_error_m <= 0.05", n, e, 0.05, e is not None and e <= 0.05)
-    for ctrl in ("cascaded", "impedance"):
-        for t in ("push", "slide"):
-            for w in ("low", "high"):
-                n = f"{ctrl}_{t}_{w}"
-                m = get(n)
-                if m:
-                    add(f"{ctrl} 0 losses", n, m["contact"]["losses"], 0, m["contact"]["losses"] == 0)
-    n = "hybrid_slide_high_constrained"
-    m = get(n)
-    if m:
-        cons = m["constraints"]
-        v = max(cons["thrust_violation_max_N"], cons["thrust_rate_violation_max_Nps"])
-        add("constrained: no bound violation", n, v, 0.0, v == 0.0)
-        a = m["tracking"]["attitude_max_deg"]
-        add("constrained: attitude_max_deg <= 5", n, a, 5.0, a <= 5.0)
-        c = m["contact"]
-        add("constrained: force shortfall reported (push / slide, N)", n,
-            [c.get("force_shortfall_push_N"), c.get("force_shortfall_slide_N")], None, None)
-    for n, m in by_name.items():
-        cons = m["constraints"]
-        add("every run: thrust violation 0", n, cons["thrust_violation_max_N"], 0.0, cons["thrust_violation_max_N"] == 0)
-        add("every run: thrust-rate violation 0", n, cons["thrust_rate_violation_max_Nps"], 0.0,
-            cons["thrust_rate_violation_max_Nps"] == 0)
-        if m["controller"] == "hybrid" and m["nmpc"]["N"] == 10:
-            add("hybrid N = 10: 0 deadline misses in-process", n, m["deadline_misses"], 0, m["deadline_misses"] == 0)
-        rtf = m["realtime_factor"]
-        add(f"in-process >= {RTF_TARGET:g}x real time", n, rtf, RTF_TARGET, rtf is not None and rtf >= RTF_TARGET)
+    for name in names:
+        m = by_name.get(name)
+        specs = _contact_specs(name) + _task_specs(name) + _bound_specs() + _benchmark_specs(m)
+        rows += [_judge(spec, name, m, errors.get(name)) for spec in specs]
     if campaign_wall_s is not None:
-        add(f"campaign (--jobs 2) under {CAMPAIGN_BUDGET_S:g} s", "campaign", campaign_wall_s, CAMPAIGN_BUDGET_S,
-            campaign_wall_s < CAMPAIGN_BUDGET_S)
+        rows.append({"target": f"campaign (--jobs 2) under {CAMPAIGN_BUDGET_S:g} s", "scenario": "campaign",
+                     "value": campaign_wall_s, "limit": CAMPAIGN_BUDGET_S, "kind": BENCHMARK, "reason": None,
+                     "pass": campaign_wall_s < CAMPAIGN_BUDGET_S})
     return rows
 
 
+def failed_quality_targets(rows: list[dict]) -> list[dict]:
+    """The rows that fail the campaign (quality targets with pass False)."""
+    return [r for r in rows if r["kind"] == QUALITY and r["pass"] is False]
+
+
 def summary_markdown(metrics: list[dict], targets: list[dict], wall_s: float | None, jobs: int) -> str:
-    head = ("| scenario | controller | task | wall | first contact (s) | losses | mean f_n (N) | force RMSE (N) "
-            "| f ss err (N) | overshoot (N) | impact peak (N) | slide final err (m) | pos RMSE (m) | att max (deg) "
-            "| solve median / p99 / max (ms) | deadline misses | solver failures | thrust / rate viol. | RTF |")
+    head = ("| scenario | first contact (s) | touchdown bounces / out (s) / longest (s) | losses (flickers) "
+            "| mean f_n / expected (N) | settled f_n / expected (N) | force RMSE (N) | f ss err (N) "
+            "| overshoot settled / incl. touchdown (N) | impact peak (N) | slide final err (m) | att max (deg) "
+            "| solver failures | excess before guard: thrust (N) / rate (N/s) | guard steps | solve median / p99 (ms) "
+            "| RTF |")
     sep = "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"
     lines = ["# Campaign summary", ""]
     if metrics:
@@ -137,29 +233,53 @@ def summary_markdown(metrics: list[dict], targets: list[dict], wall_s: float | N
         lines.append("")
     lines += [head, sep]
     for m in metrics:
-        c, tr, st, cons = m["contact"], m["tracking"], m["solve_time_ms"], m["constraints"]
-        lines.append(
-            f"| {m['scenario']} | {m['controller']} | {m['task']} | {m['wall']} | {_fmt(c['first_contact_s'])} "
-            f"| {c['losses']} | {_fmt(c['mean_normal_force_N'])} | {_fmt(c['force_rmse_N'], '{:.3f}')} "
-            f"| {_fmt(c['force_ss_error_N'], '{:.3f}')} | {_fmt(c['force_overshoot_N'], '{:.2f}')} "
-            f"| {_fmt(c.get('impact_peak_N'), '{:.1f}')} | {_fmt(tr['slide_final_error_m'], '{:.3f}')} "
-            f"| {_fmt(tr['position_rmse_m'], '{:.3f}')} | {_fmt(tr['attitude_max_deg'])} "
-            f"| {_fmt(st['median'])} / {_fmt(st['p99'])} / {_fmt(st['max'], '{:.1f}')} | {m['deadline_misses']} "
-            f"| {m['solver_failures']} | {cons['thrust_violation_max_N']:.2g} / "
-            f"{cons['thrust_rate_violation_max_Nps']:.2g} | {_fmt(m['realtime_factor'], '{:.1f}')} |")
-    lines += ["", "f_n = -f_c,y (N, ground truth).  Force errors only for the hybrid controller (the others have no "
-              "force reference).  Overshoot: from 50 ms into the first contact spell of >= 0.2 s (the collision "
-              "impulse of the first touch and bounces left out); impact peak: largest f_n in the first 0.5 s "
-              "after first contact.  Solve times and real-time factors depend on the machine's load.  Definitions: aphi/experiments/metrics.py.",
-              "", "## Targets (issue 5)", "", "| target | scenario | value | limit | result |", "|---|---|---|---|---|"]
+        lines.append(_summary_row(m))
+    lines += ["", "f_n = -f_c,y (N, ground truth).  Touchdown: first touch to established contact (the first contact "
+              "spell of >= 0.2 s); losses: spells >= 10 ms out of contact after it (shorter ones: flickers).  Expected "
+              "f_n: the force reference (hybrid) or the desired compliance with the tip held at the wall face "
+              "(cascaded, impedance).  Excess before the guard: the solver's u_0 against the bounds before the output "
+              "guard clamps it.  Solve times and real-time factors depend on the machine's load.  Definitions: "
+              "aphi/experiments/metrics.py, docs/METRICS.md.",
+              "", "## Targets (issues 5 and 11)", "",
+              "Quality targets set the exit code; benchmark targets (machine-bound) are reported only.", "",
+              "| target | scenario | kind | value | limit | result |", "|---|---|---|---|---|---|"]
     for r in targets:
-        v = r["value"]
-        vs = ("[" + ", ".join(_fmt(x, "{:.3g}") for x in v) + "]") if isinstance(v, list) else (
-            _fmt(v, "{:.3g}") if isinstance(v, float) else str(v))
-        res = "reported" if r["pass"] is None else ("pass" if r["pass"] else "**FAIL**")
-        lines.append(f"| {r['target']} | {r['scenario']} | {vs} | {'-' if r['limit'] is None else r['limit']} "
-                     f"| {res} |")
+        lines.append(_target_row(r))
     return "\n".join(lines) + "\n"
+
+
+def _summary_row(m: dict) -> str:
+    c, tr, st, cons = m["contact"], m["tracking"], m["solve_time_ms"], m["constraints"]
+    g = lambda k, spec="{:.2f}": _fmt(c.get(k), spec)  # noqa: E731
+    flick = "-" if c.get("losses") is None else f"{c['losses']} ({c.get('contact_flickers')})"
+    bounces = "-" if c.get("touchdown_bounces") is None else str(c["touchdown_bounces"])
+    return (f"| {m['scenario']} | {g('first_contact_s', '{:.3f}')} "
+            f"| {bounces} / {g('touchdown_out_of_contact_s', '{:.3f}')} / {g('touchdown_longest_spell_s', '{:.3f}')} "
+            f"| {flick} | {g('mean_normal_force_N')} / {g('expected_normal_force_N')} "
+            f"| {g('normal_force_ss_N')} / {g('expected_normal_force_ss_N')} | {g('force_rmse_N', '{:.3f}')} "
+            f"| {g('force_ss_error_N', '{:.3f}')} | {g('force_overshoot_N')} / {g('force_overshoot_incl_touchdown_N')} "
+            f"| {g('impact_peak_N', '{:.1f}')} | {_fmt(tr['slide_final_error_m'], '{:.3f}')} "
+            f"| {_fmt(tr['attitude_max_deg'])} | {m['solver_failures']} "
+            f"| {_fmt(cons.get('thrust_excess_before_guard_max_N'), '{:.2g}')} / "
+            f"{_fmt(cons.get('thrust_rate_excess_before_guard_max_Nps'), '{:.2g}')} "
+            f"| {_fmt(cons.get('guard_steps'), '{}')} | {_fmt(st['median'])} / {_fmt(st['p99'])} "
+            f"| {_fmt(m['realtime_factor'], '{:.1f}')} |")
+
+
+def _target_row(r: dict) -> str:
+    v = r["value"]
+    vs = ("[" + ", ".join(_fmt(x, "{:.3g}") for x in v) + "]") if isinstance(v, list) else (
+        _fmt(v, "{:.3g}") if isinstance(v, float) else ("-" if v is None else str(v)))
+    if r["pass"] is None:
+        res = "reported"
+    elif r["pass"]:
+        res = "pass"
+    else:
+        res = "**FAIL**" if r["kind"] == QUALITY else "fail (benchmark)"
+    if r.get("reason"):
+        res += f": {r['reason']}"
+    return (f"| {r['target']} | {r['scenario']} | {r['kind']} | {vs} | {'-' if r['limit'] is None else r['limit']} "
+            f"| {res} |")
 
 
 def campaign_figures(out: Path, names: list[str], T_s_ms: float) -> list[Path]:
@@ -206,8 +326,33 @@ def parse_args(argv):
     p.add_argument("--truth", action="store_true", help="ground-truth feedback instead of pom's estimate")
     p.add_argument("--scenarios", help="comma-separated subset (default: all)")
     p.add_argument("--reuse", action="store_true",
-                   help="keep runs whose runs/<name>/metrics.json exists (re-summarise without re-running them)")
+                   help="keep runs whose runs/<name>/metrics.json exists (re-summarise without re-running them); "
+                        f"refused unless every such file has metrics_version {METRICS_VERSION}")
+    p.add_argument("--no-fail", action="store_true",
+                   help="exit 0 even when a quality target fails (a failed run still exits 1)")
     return p.parse_args(argv)
+
+
+def load_reusable(out: Path, names: list[str]) -> tuple[dict, list[str]]:
+    """({name: metrics} of the stored runs/<name>/metrics.json, [problems]): a file whose
+    ``metrics_version`` is missing or not :data:`METRICS_VERSION` is a problem (stale)."""
+    results, problems = {}, []
+    for n in names:
+        path = out / "runs" / n / "metrics.json"
+        if not path.is_file():
+            continue
+        try:
+            m = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            problems.append(f"{path}: unreadable ({exc})")
+            continue
+        version = m.get("metrics_version") if isinstance(m, dict) else None
+        if version != METRICS_VERSION:
+            problems.append(f"{path}: metrics_version {version if version is not None else 'missing'} "
+                            f"(current {METRICS_VERSION})")
+            continue
+        results[n] = m
+    return results, problems
 
 
 def main(argv=None) -> int:
@@ -222,10 +367,12 @@ def main(argv=None) -> int:
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results, errors = {}, {}
     if args.reuse:
-        for n in names:
-            mp_ = out / "runs" / n / "metrics.json"
-            if mp_.is_file():
-                results[n] = json.loads(mp_.read_text())
+        results, problems = load_reusable(out, names)
+        if problems:
+            print("aphi campaign: --reuse refused, stale metrics (computed with other definitions):\n  "
+                  + "\n  ".join(problems) + "\nre-run those scenarios without --reuse (or delete the files)",
+                  file=sys.stderr)
+            return 2
     todo = [n for n in names if n not in results]
     jobs = [(n, str(out), args.seed, args.truth) for n in sorted(todo, key=_cost, reverse=True)]
     n_jobs = max(1, min(args.jobs, len(jobs))) if jobs else 0
@@ -264,7 +411,7 @@ def main(argv=None) -> int:
     by_name = {m["scenario"]: m for m in ordered}
     full = set(names) == set(valid)
     timed = full and args.jobs == 2 and not args.reuse
-    targets = evaluate_targets(by_name, wall if timed else None)
+    targets = evaluate_targets(by_name, wall if timed else None, names=_order(names), errors=errors)
     write_json(ordered, out / "summary.json")
     write_json(targets, out / "targets.json")
     T_s_ms = ordered[0]["nmpc"]["T_s"] * 1e3 if ordered else 4.0
@@ -277,11 +424,18 @@ def main(argv=None) -> int:
     print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}, {out / 'targets.json'}")
     for p in figs:
         print(f"wrote {p}")
-    failed = [r for r in targets if r["pass"] is False]
-    print(f"targets: {sum(1 for r in targets if r['pass'])} pass, {len(failed)} fail")
+    failed = failed_quality_targets(targets)
+    bench = [r for r in targets if r["kind"] == BENCHMARK and r["pass"] is False]
+    print(f"targets: {sum(1 for r in targets if r['pass'])} pass, {len(failed)} quality targets fail, "
+          f"{len(bench)} benchmark targets fail (machine-bound, not judged)")
+    for r in failed:
+        print(f"FAIL {r['scenario']}: {r['target']} (value {r['value']}, limit {r['limit']}"
+              f"{'; ' + r['reason'] if r.get('reason') else ''})")
     for n, e in errors.items():
         print(f"run {n} failed: {e}", file=sys.stderr)
-    return 1 if errors else 0
+    if errors:
+        return 1
+    return 1 if failed and not args.no_fail else 0
 
 
 if __name__ == "__main__":

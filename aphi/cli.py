@@ -1,7 +1,8 @@
 """``aphi``: the command line of the project (subcommands dispatch to their modules).
 
     aphi run SCENARIO [--graph | --inprocess] [--out DIR] [--seed S]
-    aphi campaign [--jobs N] [--out DIR]
+    aphi campaign [--jobs N] [--out DIR] [--no-fail]
+    aphi golden [--update] [--runs A,B]
     aphi bench [--json FILE] [...]
     aphi launch SCENARIO [...]
     aphi topics list | echo TOPIC | hz TOPIC
@@ -16,6 +17,7 @@ import sys
 SUBCOMMANDS = {
     "run": ("aphi.experiments.run", "run one scenario, write metrics, figures (and run.mcap in graph mode)"),
     "campaign": ("aphi.experiments.campaign", "run every scenario in-process and summarise"),
+    "golden": ("aphi.experiments.golden", "golden regression runs: check (or --update) the stored numbers"),
     "bench": ("aphi.bench", "NMPC step-time benchmark (direct HPIPM vs casadi.conic)"),
     "launch": ("aphi.tools.launcher", "start the node graph for a scenario, one process per node"),
     "topics": ("aphi.tools.inspect", "list / echo / hz topics (stand-in for `ros2 topic`)"),

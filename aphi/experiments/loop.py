@@ -14,9 +14,10 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def scenario_world(scenario: Scenario):
+def scenario_world(scenario: Scenario, extra: dict | None = None):
     """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
-    scenario file sets beside ``scenario`` (e.g. ``world.start_position``).
+    scenario file sets beside ``scenario`` (e.g. ``world.start_position``), then ``extra``
+    (the same layout, e.g. ``{"world": {"start_position": [0, 2.4, 1.5]}}``) over them.
 
     The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
     reach its simulator; this gives the in-process run the same world.
@@ -24,28 +25,35 @@ def scenario_world(scenario: Scenario):
     from aphi_base.config_reader import config_dir, load_ros_parameters
     from aphi_base.params import load_world, world_from_params
 
-    extra = {}
+    found = {}
     if scenario.source and Path(scenario.source).is_file():
         params = load_ros_parameters(scenario.source)
-        extra = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+        found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+    extra = _merge(found, extra or {})
     if not extra:
         return load_world(wall=scenario.wall)
     base = load_ros_parameters(config_dir() / "world.yaml")
     return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
 
 
-def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False):
-    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback."""
+def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, world_extra: dict | None = None,
+                      admittance=None):
+    """(ClosedLoop, robot, nmpc) for ``scenario``: its controller, wall, overrides and feedback.
+
+    ``world_extra``: world parameters over the scenario's (:func:`scenario_world`);
+    ``admittance``: the cascaded controller's outer-loop parameters instead of config's."""
     from aphi_control.core.controllers import make_controller
     from aphi_control.core.nmpc_config import load_admittance, load_nmpc
     from aphi_base.params import load_robot, load_sensors
     from aphi.harness import ClosedLoop
 
     robot = load_robot()
-    world = scenario_world(scenario)
+    world = scenario_world(scenario, world_extra)
     sensors = load_sensors()
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
-    controller = make_controller(robot, nmpc, load_admittance() if scenario.controller == "cascaded" else None)
+    if scenario.controller == "cascaded" and admittance is None:
+        admittance = load_admittance()
+    controller = make_controller(robot, nmpc, admittance if scenario.controller == "cascaded" else None)
     kwargs = {}
     if not truth:
         try:

@@ -28,7 +28,7 @@ from aphi.experiments import golden as G
 from aphi_control.core.nmpc_config import WEIGHT_GROUPS, load_admittance, load_nmpc
 
 T_S = 0.004
-DELAY_STEPS = 5  # 20 ms at T_s = 4 ms
+DELAY_STEPS = round(0.020 / T_S)  # 20 ms: 5 control steps
 
 
 @functools.lru_cache(maxsize=None)

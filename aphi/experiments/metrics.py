@@ -47,7 +47,6 @@ metrics.json and bumped whenever a definition changes.
 """
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np

@@ -35,6 +35,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/config/schema", glob("config/schema/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "casadi", "mujoco", "matplotlib"],
     zip_safe=False,

@@ -1,0 +1,213 @@
+# Schema of the NMPC controllers (values: config/controllers.yaml).  Format: aphi_base/schema.py.
+# The choices of nmpc.controller are aphi_control.core.nmpc_config.CONTROLLERS (a test keeps them equal).
+nmpc:
+  controller:
+    type: string
+    unit: "-"
+    description: The NMPC controller of the run.
+    validation: {one_of: [cascaded, impedance, hybrid]}
+  T_s:
+    type: double
+    unit: s
+    description: Control period (the lockstep period of the graph).
+    validation: {gt: 0.0, le: 0.1, custom: [period_multiple_of_timestep]}
+  T_st:
+    type: double
+    unit: s
+    description: Shooting interval of the horizon.
+    validation: {gt: 0.0, le: 1.0, custom: [shooting_interval]}
+  N:
+    type: integer
+    unit: "1"
+    description: Number of shooting intervals (horizon N T_st).
+    validation: {ge: 1, le: 200}
+  rk4_substeps:
+    type: integer
+    unit: "1"
+    description: RK4 substeps per shooting interval.
+    validation: {ge: 1, le: 20}
+  qp_solver:
+    type: string
+    unit: "-"
+    description: QP solver, direct (HPIPM C API) or conic (casadi.conic('hpipm'), the baseline).
+    validation: {one_of: [direct, conic]}
+  qp_mode:
+    type: string
+    unit: "-"
+    description: HPIPM mode.
+    validation: {one_of: [speed_abs, speed, balance, robust]}
+  qp_max_iter:
+    type: integer
+    unit: "1"
+    description: HPIPM iteration cap.
+    validation: {ge: 1, le: 1000}
+  qp_tol:
+    type: double
+    unit: "1"
+    description: HPIPM tolerance (duality measure in speed_abs mode, all residuals otherwise).
+    validation: {gt: 0.0, le: 0.01}
+  rate_bounds:
+    type: string
+    unit: "-"
+    description: Thrust-rate bounds, frozen = a box on u at each stage's predicted gamma.
+    validation: {one_of: [frozen]}
+  shift:
+    type: string
+    unit: "-"
+    description: Warm start, interpolate (shift the previous solution by T_s / T_st) or none.
+    validation: {one_of: [interpolate, none]}
+  fallback:
+    type: string
+    unit: "-"
+    description: On a QP failure or bad input, hold (zero-order hold) or second_control.
+    validation: {one_of: [hold, second_control]}
+  contact_force_state:
+    type: string
+    unit: "-"
+    description: Contact force fed to the impedance and hybrid models, full (measured 3D) or normal.
+    validation: {one_of: [normal, full]}
+  restart_on_switch:
+    type: bool
+    unit: "-"
+    description: On a contact-mode switch, re-simulate the warm start with the new contact model.
+  input_regularization:
+    type: double
+    unit: (N/s)^-2
+    description: Weight on the input u = gamma_dot.
+    validation: {gt: 0.0}
+  tiny_weight:
+    type: double
+    unit: "1"
+    description: Value replacing the zero weights of Tables 5.1-5.3 (in the unit of each weight).
+    validation: {ge: 0.0}
+  terminal_weight_scale:
+    type: double
+    unit: "1"
+    description: Terminal weights = stage weights times this.
+    validation: {ge: 0.0}
+  thrust_max:
+    type: double
+    unit: N
+    description: Upper thrust bound gamma_max used by the controller (may be below the robot's).
+    validation: {gt: 0.0, le: 100.0, custom: [thrust_within_robot]}
+  weights:
+    cascaded:
+      position:
+        type: double_array
+        unit: m^-2
+        description: Diagonal weight of the end-effector position error (F_W), cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+      velocity:
+        type: double_array
+        unit: (m/s)^-2
+        description: Diagonal weight of the end-effector velocity error (F_W), cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+      acceleration:
+        type: double_array
+        unit: (m/s^2)^-2
+        description: Diagonal weight of the end-effector acceleration error (F_W), cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+      attitude:
+        type: double_array
+        unit: rad^-2
+        description: Diagonal weight of the attitude (ZYX Euler) error, cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+      angular_velocity:
+        type: double_array
+        unit: (rad/s)^-2
+        description: Diagonal weight of the angular velocity error (F_B), cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+      angular_acceleration:
+        type: double_array
+        unit: (rad/s^2)^-2
+        description: Diagonal weight of the angular acceleration error (F_B), cascaded controller (Table 5.1).
+        validation: {length: 3, ge: 0.0}
+    impedance:
+      impedance_error:
+        type: double_array
+        unit: N^-2
+        description: Diagonal weight of the impedance error of Eq. (3.9) (F_W), impedance controller (Table 5.2).
+        validation: {length: 3, ge: 0.0}
+      attitude:
+        type: double_array
+        unit: rad^-2
+        description: Diagonal weight of the attitude (ZYX Euler) error, impedance controller (Table 5.2).
+        validation: {length: 3, ge: 0.0}
+      angular_velocity:
+        type: double_array
+        unit: (rad/s)^-2
+        description: Diagonal weight of the angular velocity error (F_B), impedance controller (Table 5.2).
+        validation: {length: 3, ge: 0.0}
+      angular_acceleration:
+        type: double_array
+        unit: (rad/s^2)^-2
+        description: Diagonal weight of the angular acceleration error (F_B), impedance controller (Table 5.2).
+        validation: {length: 3, ge: 0.0}
+    hybrid:
+      position:
+        type: double_array
+        unit: m^-2
+        description: Diagonal weight of the end-effector position error (F_W), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      velocity:
+        type: double_array
+        unit: (m/s)^-2
+        description: Diagonal weight of the end-effector velocity error (F_W), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      acceleration:
+        type: double_array
+        unit: (m/s^2)^-2
+        description: Diagonal weight of the end-effector acceleration error (F_W), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      attitude:
+        type: double_array
+        unit: rad^-2
+        description: Diagonal weight of the attitude (ZYX Euler) error, hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      angular_velocity:
+        type: double_array
+        unit: (rad/s)^-2
+        description: Diagonal weight of the angular velocity error (F_B), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      angular_acceleration:
+        type: double_array
+        unit: (rad/s^2)^-2
+        description: Diagonal weight of the angular acceleration error (F_B), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+      force:
+        type: double_array
+        unit: N^-2
+        description: Diagonal weight of the contact force error (F_S), hybrid controller (Table 5.3).
+        validation: {length: 3, ge: 0.0}
+  impedance:
+    mass:
+      type: double_array
+      unit: kg
+      description: Desired impedance mass M per world axis (Eq. 3.9).
+      validation: {length: 3, gt: 0.0}
+    damping:
+      type: double_array
+      unit: N s/m
+      description: Desired impedance damping D per world axis (Eq. 3.9).
+      validation: {length: 3, gt: 0.0}
+    stiffness:
+      type: double_array
+      unit: N/m
+      description: Desired impedance stiffness K per world axis (Eq. 3.9).
+      validation: {length: 3, ge: 0.0}
+  contact_switch:
+    force_threshold:
+      type: double
+      unit: N
+      description: Contact-mode switch threshold a, contact when |f_c| > a (Section 3.4.3).
+      validation: {gt: 0.0}
+    normal_error_threshold:
+      type: double
+      unit: m
+      description: Contact-mode switch threshold b, contact requires |e_n| <= b (normal position error).
+      validation: {gt: 0.0}
+    hysteresis:
+      type: double
+      unit: N
+      description: Release when |f_c| < a - hysteresis (0 = the thesis rule).
+      validation: {ge: 0.0, custom: [switch_hysteresis]}

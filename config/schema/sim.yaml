@@ -1,0 +1,65 @@
+# Schema of the simulator node (values: config/nodes.yaml; sim.mode under /**, the rest under simulator).
+sim:
+  mode:
+    type: string
+    unit: "-"
+    description: Time mode of the graph, lockstep (deterministic) or realtime (every node reads it).
+    validation: {one_of: [lockstep, realtime]}
+  seed:
+    type: integer
+    unit: "1"
+    description: Seed of the sensor noise.
+    validation: {ge: 0}
+  duration:
+    type: double
+    unit: s
+    description: Simulated time of the run (0 = until stopped).
+    validation: {ge: 0.0}
+  rotor_input:
+    type: string
+    unit: "-"
+    description: Rotor speeds from the rotorcraft (measured) or the hover speeds open loop (hover, no rotorcraft).
+    validation: {one_of: [measured, hover]}
+  lockstep_timeout:
+    type: double
+    unit: s
+    description: Wall time without a period's rotor speeds before they are held (lockstep backstop).
+    validation: {gt: 0.0}
+  resend_after:
+    type: double
+    unit: s
+    description: Wall time without a period's rotor speeds before its batch is re-sent (lockstep heal).
+    validation: {gt: 0.0}
+  real_time_factor:
+    type: double
+    unit: "1"
+    description: Simulated seconds per wall second in realtime mode.
+    validation: {gt: 0.0, le: 100.0}
+  start_delay:
+    type: double
+    unit: s
+    description: Wall time between a complete graph and the first period.
+    validation: {ge: 0.0}
+  wait_for_graph:
+    type: bool
+    unit: "-"
+    description: Start once every lockstep topic has its documented endpoints among graph_nodes.
+  graph_nodes:
+    type: string_array
+    unit: "-"
+    description: The nodes of the graph the start waits for.
+    validation: {one_of: [simulator, rotorcraft, pom, ft_bridge, maneuver, admittance, nmpc]}
+  noiseless:
+    type: bool
+    unit: "-"
+    description: Set every sensor noise to zero (exact tests).
+  diagnostics_every:
+    type: integer
+    unit: "1"
+    description: Diagnostics every this many control periods.
+    validation: {ge: 1}
+  faults:
+    type: string_array
+    unit: "-"
+    description: Injected sensor faults NAME@T[:DURATION] (mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan).
+    validation: {custom: [fault_specs]}

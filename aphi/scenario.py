@@ -34,6 +34,11 @@ parallel flat lists::
 :class:`~aphi_base.errors.ConfigError` naming it (``scenario.waypoints.positions``);
 an unknown name raises ConfigError listing the valid names.
 
+Each override is checked against the schema entry of the ``nmpc`` parameter it replaces
+(config/schema/nmpc.yaml: ``N`` as ``nmpc.N``, a weight group as ``nmpc.weights.<controller>.<group>``)
+when the file is loaded, and the overridden NMPC parameters are validated again, cross-field rules
+included, when :meth:`Scenario.apply_overrides` applies them.
+
 ``overrides.weights`` replaces whole weight groups (3 values each, the units of
 config/controllers.yaml) of the scenario's own controller; the group names are those of
 :data:`~aphi_control.core.nmpc_config.WEIGHT_GROUPS` for that controller (a hybrid scenario
@@ -50,6 +55,7 @@ from pathlib import Path
 
 from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 
@@ -133,7 +139,9 @@ class Scenario:
                                   source=self.source)
 
     def apply_overrides(self, nmpc: NmpcParams) -> NmpcParams:
-        """``nmpc`` with this scenario's N, T_st, thrust_max and weight groups applied."""
+        """``nmpc`` with this scenario's N, T_st, thrust_max and weight groups applied, validated
+        again (:meth:`NmpcParams.with_overrides`: the schema and the cross-field rules, e.g.
+        T_st >= T_s); ConfigError names this scenario file and the ``scenario.overrides`` key."""
         changes = {}
         if self.weights:
             if nmpc.controller != self.controller:
@@ -149,12 +157,15 @@ class Scenario:
         if self.N is not None:
             changes["N"] = self.N
         if self.T_st is not None:
-            if self.T_st < nmpc.T_s:
-                raise ConfigError(self.source, "scenario.overrides.T_st", self.T_st, f"a value >= T_s = {nmpc.T_s}")
             changes["T_st"] = self.T_st
         if self.thrust_max_n is not None:
             changes["thrust_max_n"] = self.thrust_max_n
-        return nmpc.with_overrides(**changes) if changes else nmpc
+        if not changes:
+            return nmpc
+        try:
+            return nmpc.with_overrides(source=self.source, **changes)
+        except ConfigError as e:
+            raise ConfigError(self.source, _override_key(e.key), e.value, e.expected) from None
 
     def nmpc_parameters(self) -> dict:
         """The ``nmpc`` node parameters this scenario sets: the controller and every override
@@ -169,6 +180,17 @@ class Scenario:
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
         return out
+
+
+def _override_key(key: str) -> str:
+    """An ``nmpc.*`` parameter as the ``scenario.overrides`` key that sets it."""
+    for k in ("N", "T_st", "thrust_max"):
+        if key == f"nmpc.{k}":
+            return f"scenario.overrides.{k}"
+    parts = key.split(".")
+    if key.startswith("nmpc.weights.") and len(parts) >= 4:
+        return "scenario.overrides.weights." + ".".join(parts[3:])
+    return key
 
 
 # ---------------------------------------------------------------------- loading
@@ -209,7 +231,7 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     task = r.string("task", choices=TASKS)
     wall = r.string("wall", choices=WALLS)
     duration = r.number("duration", positive=True, hi=600.0)
-    seed = r.integer("seed", default=0, lo=0)
+    seed = r.integer("seed", lo=0)
 
     w = r.section("waypoints")
     times = w.vector("times", nonnegative=True)
@@ -252,12 +274,13 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
         for k in o.keys():
             if k not in _OVERRIDE_KEYS:
                 raise o.error(k, o.raw(k), f"one of {sorted(_OVERRIDE_KEYS)}")
+        schema = load_schema()
         if o.has("N"):
-            N = o.integer("N", lo=1, hi=200)
+            N = schema.check_value("nmpc.N", o.raw("N"), source, o.key("N"))
         if o.has("T_st"):
-            T_st = o.number("T_st", positive=True, hi=1.0)
+            T_st = schema.check_value("nmpc.T_st", o.raw("T_st"), source, o.key("T_st"))
         if o.has("thrust_max"):
-            thrust_max = o.number("thrust_max", positive=True, hi=100.0)
+            thrust_max = schema.check_value("nmpc.thrust_max", o.raw("thrust_max"), source, o.key("thrust_max"))
         if o.has("weights"):
             wr = o.section("weights")
             groups = WEIGHT_GROUPS[controller]
@@ -267,7 +290,8 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
             for g in wr.keys():
                 if g not in groups:
                     raise wr.error(g, wr.raw(g), f"a weight group of the {controller} controller ({list(groups)})")
-                weights.append((g, wr.vector(g, 3, nonnegative=True)))
+                values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
+                weights.append((g, tuple(values)))
 
     description = r.string("description") if r.has("description") else ""
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""

@@ -24,6 +24,9 @@ import yaml
 from aphi_base.errors import ConfigError
 
 PACKAGE = "aphi"
+CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml", "nodes.yaml")
+"""The packaged parameter files, in load order: every parameter's default value is in exactly one of
+them (under ``/**`` or the node's name); types, units and validation are in ``config/schema/``."""
 
 
 def config_dir() -> Path:
@@ -90,6 +93,24 @@ def load_merged(paths: Iterable[str | os.PathLike], node: str | None = None) -> 
     return merged
 
 
+def packaged_parameters(node: str | None = None, directory: str | os.PathLike | None = None) -> dict:
+    """The merged ``ros__parameters`` of the packaged :data:`CONFIG_FILES` that apply to ``node``
+    (its ``/**`` sections, then its own, file by file); files without either are skipped."""
+    merged: dict = {}
+    d = Path(directory) if directory is not None else config_dir()
+    for fname in CONFIG_FILES:
+        path = d / fname
+        if not path.is_file():
+            continue
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh) or {}
+        for key in ("/**", node, f"/{node}" if node else None):
+            section = doc.get(key) if key else None
+            if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
+                _deep_merge(merged, section["ros__parameters"])
+    return merged
+
+
 def unflatten(flat: Mapping[str, Any]) -> dict:
     """``{'robot.mass': 3.0}`` -> ``{'robot': {'mass': 3.0}}`` (ROS parameter names to nesting)."""
     nested: dict = {}
@@ -126,10 +147,11 @@ def _deep_merge(dst: dict, src: Mapping) -> None:
 
 
 class Reader:
-    """Typed, checked access to one section of a parameter mapping.
+    """Typed, checked access to one section of a mapping that has no schema (scenario files).
 
-    ``Reader(params, source="config/robot.yaml", prefix="robot")`` reads ``robot.*`` keys;
-    every error names ``source`` and the full dotted key.
+    ``Reader(params, source="config/scenarios/x.yaml", prefix="scenario")`` reads ``scenario.*``
+    keys; every error names ``source`` and the full dotted key.  There are no defaults: a missing
+    key is an error.  Parameters of the nodes are checked by :mod:`aphi_base.schema` instead.
     """
 
     def __init__(self, params: Mapping, source: str, prefix: str = "") -> None:
@@ -166,21 +188,16 @@ class Reader:
         self,
         name: str,
         *,
-        default: float | None = None,
         positive: bool = False,
         nonnegative: bool = False,
         lo: float | None = None,
         hi: float | None = None,
     ) -> float:
         """A finite real number, optionally range-checked (``lo <= x <= hi``)."""
-        if default is not None and name not in self._params:
-            return float(default)
         value = self.raw(name)
         return self._check_number(name, value, positive, nonnegative, lo, hi)
 
-    def integer(self, name: str, *, default: int | None = None, lo: int | None = None, hi: int | None = None) -> int:
-        if default is not None and name not in self._params:
-            return int(default)
+    def integer(self, name: str, *, lo: int | None = None, hi: int | None = None) -> int:
         value = self.raw(name)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, value, "an integer")
@@ -188,19 +205,14 @@ class Reader:
             raise self.error(name, value, f"an integer in [{lo}, {hi}]")
         return int(value)
 
-    def boolean(self, name: str, *, default: bool | None = None) -> bool:
-        if default is not None and name not in self._params:
-            return bool(default)
+    def boolean(self, name: str) -> bool:
         value = self.raw(name)
         if not isinstance(value, bool):
             raise self.error(name, value, "true or false")
         return value
 
-    def string(self, name: str, *, default: str | None = None, choices: Sequence[str] | None = None) -> str:
-        if default is not None and name not in self._params:
-            value: Any = default
-        else:
-            value = self.raw(name)
+    def string(self, name: str, *, choices: Sequence[str] | None = None) -> str:
+        value = self.raw(name)
         if not isinstance(value, str) or not value:
             raise self.error(name, value, "a non-empty string")
         if choices is not None and value not in choices:
@@ -212,15 +224,12 @@ class Reader:
         name: str,
         length: int | None = None,
         *,
-        default: Sequence[float] | None = None,
         positive: bool = False,
         nonnegative: bool = False,
         lo: float | None = None,
         hi: float | None = None,
     ) -> tuple[float, ...]:
         """A list of finite numbers of the given length, each optionally range-checked."""
-        if default is not None and name not in self._params:
-            return tuple(float(v) for v in default)
         value = self.raw(name)
         if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
             raise self.error(name, value, f"a list of {length if length is not None else ''} numbers".replace("  ", " "))

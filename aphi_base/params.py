@@ -1,7 +1,8 @@
 """Typed, validated, frozen parameters of the robot, the sensors and the world.
 
-One source of truth: the ``config/*.yaml`` files in the ROS ``ros__parameters`` layout, which the
-nodes also load with ``--ros-args --params-file``.  Vectors are stored as tuples (hashable,
+One source of truth: the values are the ``config/*.yaml`` files in the ROS ``ros__parameters``
+layout, which the nodes also load with ``--ros-args --params-file``; types, units, bounds and the
+cross-field rules are the schema's (``config/schema/``, :mod:`aphi_base.schema`).  Vectors are stored as tuples (hashable,
 immutable); the ``*_array`` helpers return fresh numpy copies.
 """
 from __future__ import annotations
@@ -14,8 +15,9 @@ from typing import Mapping
 
 import numpy as np
 
-from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.config_reader import config_dir, load_ros_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import section_values
 
 
 @dataclass(frozen=True)
@@ -256,74 +258,45 @@ class WorldParams:
 
 
 # --------------------------------------------------------------------------- readers
+# Types, bounds and the cross-field rules are the schema's (config/schema/, aphi_base.schema).
 
 
 def robot_from_params(params: Mapping, source: str = "<dict>") -> RobotParams:
     """Build :class:`RobotParams` from a ``ros__parameters`` mapping holding ``robot``."""
-    r = Reader(params, source).section("robot")
-    mass = r.number("mass", positive=True)
-    inertia = r.vector("inertia", 9)
-    J = np.array(inertia).reshape(3, 3)
-    if not np.allclose(J, J.T, atol=1e-12):
-        raise r.error("inertia", list(inertia), "a symmetric 3x3 matrix (row-major, 9 numbers)")
-    if np.min(np.linalg.eigvalsh(J)) <= 0.0:
-        raise r.error("inertia", list(inertia), "a positive definite matrix (all eigenvalues > 0)")
-    gravity = r.number("gravity", positive=True)
-
-    rr = r.section("rotors")
-    count = rr.integer("count", lo=1, hi=16)
-    tmin = rr.number("thrust_min", nonnegative=True)
-    tmax = rr.number("thrust_max", positive=True)
-    if not tmin < tmax:
-        raise rr.error("thrust_max", tmax, f"a number > thrust_min = {tmin} (limits reversed)")
+    v = section_values(params, "robot", source)
     rotors = RotorParams(
-        count=count,
-        arm_length_m=rr.number("arm_length", positive=True),
-        arm_angles_deg=rr.vector("arm_angles_deg", count),
-        tilt_deg=rr.number("tilt_deg", lo=-89.0, hi=89.0),
-        tilt_signs=_signs(rr, "tilt_signs", count),
-        spin_signs=_signs(rr, "spin_signs", count),
-        thrust_coefficient=rr.number("thrust_coefficient", positive=True),
-        drag_coefficient=rr.number("drag_coefficient", positive=True),
-        thrust_to_drag_m=rr.number("thrust_to_drag", positive=True),
-        thrust_min_n=tmin,
-        thrust_max_n=tmax,
+        count=v["robot.rotors.count"],
+        arm_length_m=v["robot.rotors.arm_length"],
+        arm_angles_deg=tuple(v["robot.rotors.arm_angles_deg"]),
+        tilt_deg=v["robot.rotors.tilt_deg"],
+        tilt_signs=tuple(v["robot.rotors.tilt_signs"]),
+        spin_signs=tuple(v["robot.rotors.spin_signs"]),
+        thrust_coefficient=v["robot.rotors.thrust_coefficient"],
+        drag_coefficient=v["robot.rotors.drag_coefficient"],
+        thrust_to_drag_m=v["robot.rotors.thrust_to_drag"],
+        thrust_min_n=v["robot.rotors.thrust_min"],
+        thrust_max_n=v["robot.rotors.thrust_max"],
     )
-    if count != 6:
-        raise rr.error("count", count, "6 (the model library covers the fixed-tilt hexarotor)")
-
-    q = r.section("rotor_rate")
     rate = RotorRateParams(
-        speed_ref_hz=q.number("speed_ref", positive=True),
-        accel_max_at_zero=q.number("accel_max_at_zero", positive=True),
-        accel_max_slope=q.number("accel_max_slope"),
-        decel_max_at_zero=q.number("decel_max_at_zero", positive=True),
-        decel_max_slope=q.number("decel_max_slope"),
+        speed_ref_hz=v["robot.rotor_rate.speed_ref"],
+        accel_max_at_zero=v["robot.rotor_rate.accel_max_at_zero"],
+        accel_max_slope=v["robot.rotor_rate.accel_max_slope"],
+        decel_max_at_zero=v["robot.rotor_rate.decel_max_at_zero"],
+        decel_max_slope=v["robot.rotor_rate.decel_max_slope"],
     )
-    if rate.accel_max_at_zero - rate.accel_max_slope * rotors.speed_max_hz / rate.speed_ref_hz <= 0.0:
-        raise q.error("accel_max_slope", rate.accel_max_slope,
-                      "a slope leaving a positive acceleration bound at the maximum speed")
-    if rate.decel_max_at_zero + rate.decel_max_slope * rotors.speed_min_hz / rate.speed_ref_hz <= 0.0:
-        raise q.error("decel_max_slope", rate.decel_max_slope,
-                      "a slope leaving a positive deceleration bound at the minimum speed")
-
-    e = r.section("esc")
     esc = EscParams(
-        time_constant_s=e.number("time_constant", positive=True),
-        soft_start_duration_s=e.number("soft_start_duration", positive=True),
+        time_constant_s=v["robot.esc.time_constant"],
+        soft_start_duration_s=v["robot.esc.soft_start_duration"],
     )
-    ee = r.section("end_effector")
     end_effector = EndEffectorParams(
-        offset_m=ee.vector("offset", 3),  # type: ignore[arg-type]
-        tip_mass_kg=ee.number("tip_mass", positive=True),
-        tip_radius_m=ee.number("tip_radius", positive=True),
+        offset_m=tuple(v["robot.end_effector.offset"]),  # type: ignore[arg-type]
+        tip_mass_kg=v["robot.end_effector.tip_mass"],
+        tip_radius_m=v["robot.end_effector.tip_radius"],
     )
-    if end_effector.tip_mass_kg >= 0.1 * mass:
-        raise ee.error("tip_mass", end_effector.tip_mass_kg, f"a mass < 10 % of robot.mass = {mass}")
     return RobotParams(
-        mass_kg=mass,
-        inertia_kgm2=inertia,
-        gravity_mps2=gravity,
+        mass_kg=v["robot.mass"],
+        inertia_kgm2=tuple(v["robot.inertia"]),
+        gravity_mps2=v["robot.gravity"],
         rotors=rotors,
         rotor_rate=rate,
         esc=esc,
@@ -334,75 +307,53 @@ def robot_from_params(params: Mapping, source: str = "<dict>") -> RobotParams:
 
 def sensors_from_params(params: Mapping, source: str = "<dict>") -> SensorParams:
     """Build :class:`SensorParams` from a mapping holding ``sensors``."""
-    s = Reader(params, source).section("sensors")
-    m = s.section("mocap")
-    i = s.section("imu")
-    f = s.section("ft")
+    v = section_values(params, "sensors", source)
     return SensorParams(
         mocap=MocapParams(
-            rate_hz=m.number("rate", positive=True, hi=1000.0),
-            position_noise_m=m.number("position_noise", nonnegative=True),
-            attitude_noise_deg=m.number("attitude_noise_deg", nonnegative=True),
-            latency_s=m.number("latency", nonnegative=True, hi=0.5),
+            rate_hz=v["sensors.mocap.rate"],
+            position_noise_m=v["sensors.mocap.position_noise"],
+            attitude_noise_deg=v["sensors.mocap.attitude_noise_deg"],
+            latency_s=v["sensors.mocap.latency"],
         ),
         imu=ImuParams(
-            rate_hz=i.number("rate", positive=True, hi=1000.0),
-            accel_noise_mps2=i.number("accel_noise", nonnegative=True),
-            gyro_noise_radps=i.number("gyro_noise", nonnegative=True),
+            rate_hz=v["sensors.imu.rate"],
+            accel_noise_mps2=v["sensors.imu.accel_noise"],
+            gyro_noise_radps=v["sensors.imu.gyro_noise"],
         ),
         ft=FtParams(
-            rate_hz=f.number("rate", positive=True, hi=1000.0),
-            force_noise_n=f.number("force_noise", nonnegative=True),
-            torque_noise_nm=f.number("torque_noise", nonnegative=True),
+            rate_hz=v["sensors.ft.rate"],
+            force_noise_n=v["sensors.ft.force_noise"],
+            torque_noise_nm=v["sensors.ft.torque_noise"],
         ),
     )
 
 
 def world_from_params(params: Mapping, source: str = "<dict>") -> WorldParams:
     """Build :class:`WorldParams` from a mapping holding ``world`` and ``contact``."""
-    root = Reader(params, source)
-    w = root.section("world")
-    ws = w.section("walls")
-    walls = []
-    for name in ws.keys():
-        walls.append(WallParams(name=name, friction=ws.section(name).number("friction", nonnegative=True, hi=10.0)))
-    if not walls:
-        raise w.error("walls", {}, "at least one wall variant")
-    selected = w.string("wall")
+    v = section_values(params, ("world", "contact"), source)
+    walls = tuple(WallParams(name=k.split(".")[2], friction=x) for k, x in v.items()
+                  if k.startswith("world.walls.") and k.endswith(".friction"))
     by_name = {x.name: x for x in walls}
-    if selected not in by_name:
-        raise w.error("wall", selected, f"one of the defined walls {sorted(by_name)}")
-    c = root.section("contact")
     contact = ContactParams(
-        timestep_s=c.number("timestep", positive=True, hi=0.01),
-        cone=c.string("cone", choices=("elliptic", "pyramidal")),
-        impratio=c.number("impratio", positive=True),
-        noslip_iterations=c.integer("noslip_iterations", lo=0, hi=1000),
-        condim=c.integer("condim", lo=1, hi=6),
-        torsional_friction_m=c.number("torsional_friction", nonnegative=True),
-        rolling_friction_m=c.number("rolling_friction", nonnegative=True),
-        solref=c.vector("solref", 2),  # type: ignore[arg-type]
-        solimp=c.vector("solimp", 5),  # type: ignore[arg-type]
-        solreffriction=c.vector("solreffriction", 2),  # type: ignore[arg-type]
+        timestep_s=v["contact.timestep"],
+        cone=v["contact.cone"],
+        impratio=v["contact.impratio"],
+        noslip_iterations=v["contact.noslip_iterations"],
+        condim=v["contact.condim"],
+        torsional_friction_m=v["contact.torsional_friction"],
+        rolling_friction_m=v["contact.rolling_friction"],
+        solref=tuple(v["contact.solref"]),  # type: ignore[arg-type]
+        solimp=tuple(v["contact.solimp"]),  # type: ignore[arg-type]
+        solreffriction=tuple(v["contact.solreffriction"]),  # type: ignore[arg-type]
     )
-    if contact.condim not in (1, 3, 4, 6):
-        raise c.error("condim", contact.condim, "one of 1, 3, 4, 6")
     return WorldParams(
-        wall=by_name[selected],
-        walls=tuple(walls),
-        wall_plane_y_m=w.number("wall_plane_y"),
-        start_position_m=w.vector("start_position", 3),  # type: ignore[arg-type]
-        start_yaw_deg=w.number("start_yaw_deg", lo=-180.0, hi=180.0),
+        wall=by_name[v["world.wall"]],
+        walls=walls,
+        wall_plane_y_m=v["world.wall_plane_y"],
+        start_position_m=tuple(v["world.start_position"]),  # type: ignore[arg-type]
+        start_yaw_deg=v["world.start_yaw_deg"],
         contact=contact,
     )
-
-
-def _signs(r: Reader, name: str, count: int) -> tuple[int, ...]:
-    values = r.vector(name, count)
-    for k, v in enumerate(values):
-        if v not in (-1.0, 1.0):
-            raise r.error(f"{name}[{k}]", v, "-1 or +1")
-    return tuple(int(v) for v in values)
 
 
 # --------------------------------------------------------------------------- file loaders

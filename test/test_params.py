@@ -54,7 +54,7 @@ def test_dataclasses_are_frozen(robot):
         (lambda r: r["rotors"].__setitem__("thrust_max", 0.2), "robot.rotors.thrust_max", "reversed"),
         (lambda r: r["rotors"].__setitem__("thrust_min", -0.5), "robot.rotors.thrust_min", ">= 0"),
         (lambda r: r["rotors"].__setitem__("tilt_signs", [1, -1, 1]), "robot.rotors.tilt_signs", "exactly 6"),
-        (lambda r: r["rotors"].__setitem__("spin_signs", [1, -1, 1, -1, 1, 2]), "robot.rotors.spin_signs[5]", "-1 or +1"),
+        (lambda r: r["rotors"].__setitem__("spin_signs", [1, -1, 1, -1, 1, 2]), "robot.rotors.spin_signs[5]", "one of [-1, 1]"),
         (lambda r: r["end_effector"].__setitem__("offset", [0.0, 0.7]), "robot.end_effector.offset", "exactly 3"),
         (lambda r: r["rotors"].__setitem__("count", 6.5), "robot.rotors.count", "an integer"),
         (lambda r: r["rotor_rate"].__setitem__("speed_ref", float("nan")), "robot.rotor_rate.speed_ref", "finite"),

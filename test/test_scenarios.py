@@ -82,6 +82,7 @@ GOOD = """/**:
       task: push
       wall: low
       duration: 10.0
+      seed: 0
       waypoints:
         times: [0.0, 5.0]
         positions: [{positions}]
@@ -139,6 +140,42 @@ def test_bad_controller_is_named(tmp_path):
         load_scenario(p)
     assert e.value.key == "scenario.controller"
     assert "cascaded" in str(e.value)
+
+
+def test_missing_seed_is_named(tmp_path):
+    text = GOOD.format(name="s", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push", override="N: 8")
+    p = _write(tmp_path, "s", text.replace("      seed: 0\n", ""))
+    with pytest.raises(ConfigError) as e:  # no defaults outside config/: the seed is part of the scenario
+        load_scenario(p)
+    assert e.value.key == "scenario.seed"
+
+
+@pytest.mark.parametrize("override, key, expected", [
+    ("T_st: 0.001", "scenario.overrides.T_st", ">= T_s"),            # a cross-field rule, at apply time
+    ("thrust_max: 150.0", "scenario.overrides.thrust_max", "(0, 100]"),  # the schema's bound of nmpc.thrust_max
+    ("N: 250", "scenario.overrides.N", "[1, 200]"),                    # the schema's bound of nmpc.N
+])
+def test_a_bad_override_names_the_scenario_file_and_key(tmp_path, override, key, expected):
+    from aphi_control.core.nmpc_config import load_nmpc
+
+    p = _write(tmp_path, "o", GOOD.format(name="o", positions="0, 0, 1.5,  0, 2.55, 1.5", phase="push",
+                                              override=override))
+    with pytest.raises(ConfigError) as e:
+        load_scenario(p).apply_overrides(load_nmpc(controller="hybrid"))
+    assert e.value.key == key and str(p) in str(e.value) and expected in str(e.value), str(e.value)
+
+
+def test_apply_overrides_validates_again():
+    """NmpcParams.with_overrides (the scenario path) re-validates: it used to replace fields unchecked."""
+    from aphi_control.core.nmpc_config import load_nmpc
+
+    n = load_nmpc(controller="hybrid")
+    for bad, key in ((dict(N=0), "nmpc.N"), (dict(T_st=0.002), "nmpc.T_st"), (dict(qp_mode="fast"), "nmpc.qp_mode"),
+                     (dict(weights=(1.0,) * 3), "nmpc.weights.hybrid"), (dict(N=10.0), "nmpc.N")):
+        with pytest.raises(ConfigError) as e:
+            n.with_overrides(**bad)
+        assert e.value.key == key, (bad, str(e.value))
+    assert n.with_overrides(N=5).N == 5 and n.with_overrides(N=5).weights == n.weights
 
 
 def test_apply_overrides():

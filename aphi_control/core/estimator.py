@@ -46,8 +46,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.config_reader import config_dir, load_ros_parameters
 from aphi_base.errors import SensorDataError
+from aphi_base.schema import section_values
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -115,7 +116,7 @@ class EstimatorParams:
     """IMU samples with a larger specific-force norm are rejected as absurd (m/s^2)."""
     max_angular_rate_radps: float
     """IMU samples with a larger angular-rate norm are rejected as absurd (rad/s)."""
-    gravity_mps2: float = 9.81
+    gravity_mps2: float
     """Gravitational acceleration g along -z_W (m/s^2); keep equal to ``robot.gravity``."""
     source: str = field(default="<dict>", compare=False)
     """File the parameters were read from (for error messages)."""
@@ -132,44 +133,24 @@ class EstimatorParams:
 
 
 def estimator_params_from(params: Mapping, source: str = "<dict>") -> EstimatorParams:
-    """Build :class:`EstimatorParams` from a ``ros__parameters`` mapping holding ``estimator``."""
-    r = Reader(params, source).section(SECTION)
-    rate = r.number("imu_rate", positive=True, hi=100000.0)
-    history = r.number("history_length", positive=True, hi=10.0)
-    if history * rate < 2.0:
-        raise r.error("history_length", history, f"at least two IMU periods (>= {2.0 / rate} s)")
-    step = r.number("covariance_step", positive=True)
-    if not (1.0 / rate <= step < history):
-        raise r.error("covariance_step", step,
-                      f"a number in [1 / imu_rate, history_length) = [{1.0 / rate}, {history})")
-    max_f = r.number("max_specific_force", positive=True)
-    g = r.number("gravity", default=9.81, positive=True)
-    if max_f <= g:
-        raise r.error("max_specific_force", max_f, f"a number > gravity = {g} (hover reads g)")
-    return EstimatorParams(
-        imu_rate_hz=rate,
-        accel_noise_mps2=r.number("accel_noise", positive=True),
-        gyro_noise_radps=r.number("gyro_noise", positive=True),
-        accel_bias_walk=r.number("accel_bias_walk", nonnegative=True),
-        gyro_bias_walk=r.number("gyro_bias_walk", nonnegative=True),
-        mocap_position_noise_m=r.number("mocap_position_noise", positive=True),
-        mocap_attitude_noise_deg=r.number("mocap_attitude_noise_deg", positive=True, hi=90.0),
-        initial_position_std_m=r.number("initial_position_std", positive=True),
-        initial_velocity_std_mps=r.number("initial_velocity_std", positive=True),
-        initial_attitude_std_deg=r.number("initial_attitude_std_deg", positive=True, hi=180.0),
-        initial_accel_bias_std_mps2=r.number("initial_accel_bias_std", positive=True),
-        initial_gyro_bias_std_radps=r.number("initial_gyro_bias_std", positive=True),
-        history_length_s=history,
-        covariance_step_s=step,
-        gate_chi2=r.number("gate_chi2", positive=True),
-        gate_reset_count=r.integer("gate_reset_count", lo=0, hi=1000000),
-        max_mocap_age_s=r.number("max_mocap_age", positive=True),
-        max_position_std_m=r.number("max_position_std", positive=True),
-        max_specific_force_mps2=max_f,
-        max_angular_rate_radps=r.number("max_angular_rate", positive=True),
-        gravity_mps2=g,
-        source=source,
-    )
+    """Build :class:`EstimatorParams` from a ``ros__parameters`` mapping holding ``estimator``
+    (types, bounds and rules: config/schema/estimator.yaml)."""
+    v = section_values(params, SECTION, source)
+    return EstimatorParams(**{field: v[f"{SECTION}.{key}"] for field, key in _FIELD_KEYS.items()}, source=source)
+
+
+_FIELD_KEYS = {  # EstimatorParams field -> its parameter under estimator.
+    "imu_rate_hz": "imu_rate", "accel_noise_mps2": "accel_noise", "gyro_noise_radps": "gyro_noise",
+    "accel_bias_walk": "accel_bias_walk", "gyro_bias_walk": "gyro_bias_walk",
+    "mocap_position_noise_m": "mocap_position_noise", "mocap_attitude_noise_deg": "mocap_attitude_noise_deg",
+    "initial_position_std_m": "initial_position_std", "initial_velocity_std_mps": "initial_velocity_std",
+    "initial_attitude_std_deg": "initial_attitude_std_deg", "initial_accel_bias_std_mps2": "initial_accel_bias_std",
+    "initial_gyro_bias_std_radps": "initial_gyro_bias_std", "history_length_s": "history_length",
+    "covariance_step_s": "covariance_step", "gate_chi2": "gate_chi2", "gate_reset_count": "gate_reset_count",
+    "max_mocap_age_s": "max_mocap_age", "max_position_std_m": "max_position_std",
+    "max_specific_force_mps2": "max_specific_force", "max_angular_rate_radps": "max_angular_rate",
+    "gravity_mps2": "gravity",
+}
 
 
 def load_estimator_params(path: str | os.PathLike | None = None) -> EstimatorParams:

@@ -23,8 +23,9 @@ from typing import Mapping
 import numpy as np
 from scipy import signal
 
-from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.config_reader import config_dir, load_ros_parameters
 from aphi_base.errors import SensorDataError
+from aphi_base.schema import section_values
 
 NODE_NAME = "ft_bridge"
 SECTION = "ft_filter"
@@ -55,21 +56,18 @@ class FtFilterParams:
 
 
 def ft_filter_params_from(params: Mapping, source: str = "<dict>") -> FtFilterParams:
-    """Build :class:`FtFilterParams` from a ``ros__parameters`` mapping holding ``ft_filter``."""
-    r = Reader(params, source).section(SECTION)
-    rate = r.number("sample_rate", positive=True, hi=100000.0)
-    cutoff = r.number("cutoff", positive=True)
-    if not cutoff < 0.5 * rate:
-        raise r.error("cutoff", cutoff, f"a number < sample_rate / 2 = {0.5 * rate} Hz (Nyquist)")
+    """Build :class:`FtFilterParams` from a ``ros__parameters`` mapping holding ``ft_filter``
+    (types, bounds and rules: config/schema/ft_filter.yaml)."""
+    v = section_values(params, SECTION, source)
     return FtFilterParams(
-        sample_rate_hz=rate,
-        cutoff_hz=cutoff,
-        order=r.integer("order", lo=1, hi=8),
-        spike_threshold_n=r.number("spike_threshold", positive=True),
-        spike_max_samples=r.integer("spike_max_samples", lo=1, hi=100000),
-        saturation_force_n=r.number("saturation_force", positive=True),
-        saturation_torque_nm=r.number("saturation_torque", positive=True),
-        tare_samples=r.integer("tare_samples", lo=1, hi=10000000),
+        sample_rate_hz=v["ft_filter.sample_rate"],
+        cutoff_hz=v["ft_filter.cutoff"],
+        order=v["ft_filter.order"],
+        spike_threshold_n=v["ft_filter.spike_threshold"],
+        spike_max_samples=v["ft_filter.spike_max_samples"],
+        saturation_force_n=v["ft_filter.saturation_force"],
+        saturation_torque_nm=v["ft_filter.saturation_torque"],
+        tare_samples=v["ft_filter.tare_samples"],
         source=source,
     )
 

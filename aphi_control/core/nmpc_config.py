@@ -1,4 +1,6 @@
-"""Typed, validated parameters of the NMPC controllers and the admittance loop (config/controllers.yaml)."""
+"""Typed, validated parameters of the NMPC controllers and the admittance loop (config/controllers.yaml).
+
+Types, units and bounds: config/schema/nmpc.yaml and admittance.yaml (:mod:`aphi_base.schema`)."""
 from __future__ import annotations
 
 import os
@@ -6,8 +8,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
-from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.config_reader import config_dir, load_ros_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.param_rules import check_thrust_bound
+from aphi_base.schema import load_schema, section_values
 
 CONTROLLERS = ("cascaded", "impedance", "hybrid")
 
@@ -99,72 +103,85 @@ class NmpcParams:
         return len(self.weights)
 
     def with_overrides(self, **changes) -> "NmpcParams":
-        """A copy with fields replaced (no re-validation of the replaced values beyond types)."""
-        return replace(self, **changes)
+        """A copy with fields replaced, validated again like a file (schema and cross-field rules).
+
+        ``source`` among the changes names where the new values come from (a scenario file);
+        ConfigError names the ``nmpc.*`` parameter of a bad value."""
+        new = replace(self, **changes)
+        flat = nmpc_to_flat(new)
+        values = load_schema().select(("nmpc",)).validate(flat, new.source, partial=True)
+        return _nmpc_from_values(values, new.controller, new.source)
+
+
+def nmpc_to_flat(p: NmpcParams) -> dict:
+    """The flat ``nmpc.*`` parameters that :func:`nmpc_from_params` read to build ``p`` (the weights of
+    its own controller only); a weight vector of the wrong length is a ConfigError on ``nmpc.weights``."""
+    flat = {f"nmpc.{key}": getattr(p, field) for field, key in _FIELD_KEYS.items()}
+    groups = WEIGHT_GROUPS.get(p.controller)
+    if groups is None:
+        raise ConfigError(p.source, "nmpc.controller", p.controller, f"one of {list(CONTROLLERS)}")
+    w = list(p.weights)
+    if len(w) != 3 * len(groups):
+        raise ConfigError(p.source, f"nmpc.weights.{p.controller}", w,
+                          f"{3 * len(groups)} weights ({', '.join(groups)}: 3 each)")
+    for i, g in enumerate(groups):
+        flat[f"nmpc.weights.{p.controller}.{g}"] = w[3 * i:3 * i + 3]
+    for k in ("mass", "damping", "stiffness"):
+        flat[f"nmpc.impedance.{k}"] = list(getattr(p.impedance, k))
+    cs = p.contact_switch
+    flat["nmpc.contact_switch.force_threshold"] = cs.force_threshold_n
+    flat["nmpc.contact_switch.normal_error_threshold"] = cs.normal_error_threshold_m
+    flat["nmpc.contact_switch.hysteresis"] = cs.hysteresis_n
+    return flat
+
+
+_FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
+    "controller": "controller", "T_s": "T_s", "T_st": "T_st", "N": "N", "rk4_substeps": "rk4_substeps",
+    "qp_solver": "qp_solver", "qp_mode": "qp_mode", "qp_max_iter": "qp_max_iter", "qp_tol": "qp_tol",
+    "rate_bounds": "rate_bounds", "shift": "shift", "fallback": "fallback",
+    "contact_force_state": "contact_force_state", "restart_on_switch": "restart_on_switch",
+    "input_regularization": "input_regularization", "tiny_weight": "tiny_weight",
+    "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max",
+}
 
 
 def nmpc_from_params(params: Mapping, source: str = "<dict>", controller: str | None = None) -> NmpcParams:
     """Build :class:`NmpcParams` from a mapping holding ``nmpc``; ``controller`` overrides nmpc.controller."""
-    r = Reader(params, source).section("nmpc")
-    name = controller if controller is not None else r.string("controller", choices=CONTROLLERS)
-    if name not in CONTROLLERS:
-        raise r.error("controller", name, f"one of {list(CONTROLLERS)}")
-    T_s = r.number("T_s", positive=True, hi=0.1)
-    T_st = r.number("T_st", positive=True, hi=1.0)
-    if T_st < T_s:
-        raise r.error("T_st", T_st, f"a shooting interval >= T_s = {T_s} (Eq. 4.12)")
-    wr = r.section("weights").section(name)
+    values = section_values(params, "nmpc", source)
+    if controller is not None:
+        values["nmpc.controller"] = load_schema().check_value("nmpc.controller", controller, source)
+    return _nmpc_from_values(values, values["nmpc.controller"], source)
+
+
+def _nmpc_from_values(v: Mapping, name: str, source: str) -> NmpcParams:
     weights: list[float] = []
     for group in WEIGHT_GROUPS[name]:
-        weights.extend(wr.vector(group, 3, nonnegative=True))
-    imp = r.section("impedance")
-    cs = r.section("contact_switch")
-    a = cs.number("force_threshold", positive=True)
-    hyst = cs.number("hysteresis", nonnegative=True)
-    if hyst >= a:
-        raise cs.error("hysteresis", hyst, f"a value < force_threshold = {a}")
+        weights.extend(v[f"nmpc.weights.{name}.{group}"])
     return NmpcParams(
+        **{field: v[f"nmpc.{key}"] for field, key in _FIELD_KEYS.items() if field != "controller"},
         controller=name,
-        T_s=T_s,
-        T_st=T_st,
-        N=r.integer("N", lo=1, hi=200),
-        rk4_substeps=r.integer("rk4_substeps", lo=1, hi=20),
-        qp_solver=r.string("qp_solver", choices=("direct", "conic")),
-        qp_mode=r.string("qp_mode", choices=("speed_abs", "speed", "balance", "robust")),
-        qp_max_iter=r.integer("qp_max_iter", lo=1, hi=1000),
-        qp_tol=r.number("qp_tol", positive=True, hi=1e-2),
-        rate_bounds=r.string("rate_bounds", choices=("frozen",)),
-        shift=r.string("shift", choices=("interpolate", "none")),
-        fallback=r.string("fallback", choices=("hold", "second_control")),
-        contact_force_state=r.string("contact_force_state", choices=("normal", "full")),
-        restart_on_switch=r.boolean("restart_on_switch"),
-        input_regularization=r.number("input_regularization", positive=True),
-        tiny_weight=r.number("tiny_weight", nonnegative=True),
-        terminal_weight_scale=r.number("terminal_weight_scale", nonnegative=True),
-        thrust_max_n=r.number("thrust_max", positive=True),
         weights=tuple(weights),
-        impedance=impedance_from_reader(imp),
+        impedance=_impedance(v, "nmpc.impedance"),
         contact_switch=ContactSwitchParams(
-            force_threshold_n=a,
-            normal_error_threshold_m=cs.number("normal_error_threshold", positive=True),
-            hysteresis_n=hyst,
+            force_threshold_n=v["nmpc.contact_switch.force_threshold"],
+            normal_error_threshold_m=v["nmpc.contact_switch.normal_error_threshold"],
+            hysteresis_n=v["nmpc.contact_switch.hysteresis"],
         ),
         source=source,
     )
 
 
-def impedance_from_reader(r: Reader) -> ImpedanceParams:
-    """Read mass/damping/stiffness (3 positive numbers each)."""
+def _impedance(v: Mapping, prefix: str) -> ImpedanceParams:
     return ImpedanceParams(
-        mass=r.vector("mass", 3, positive=True),  # type: ignore[arg-type]
-        damping=r.vector("damping", 3, positive=True),  # type: ignore[arg-type]
-        stiffness=r.vector("stiffness", 3, nonnegative=True),  # type: ignore[arg-type]
+        mass=tuple(v[f"{prefix}.mass"]),  # type: ignore[arg-type]
+        damping=tuple(v[f"{prefix}.damping"]),  # type: ignore[arg-type]
+        stiffness=tuple(v[f"{prefix}.stiffness"]),  # type: ignore[arg-type]
     )
 
 
 def admittance_from_params(params: Mapping, source: str = "<dict>") -> ImpedanceParams:
     """The admittance outer loop's M, D, K from a mapping holding ``admittance``."""
-    return impedance_from_reader(Reader(params, source).section("admittance"))
+    return _impedance(section_values(params, "admittance", source), "admittance")
 
 
 def load_nmpc(path: str | os.PathLike | None = None, controller: str | None = None) -> NmpcParams:
@@ -180,7 +197,6 @@ def load_admittance(path: str | os.PathLike | None = None) -> ImpedanceParams:
 
 
 def check_thrust_max(params: NmpcParams, thrust_min_n: float, robot_thrust_max_n: float) -> None:
-    """ConfigError unless thrust_min < nmpc.thrust_max <= the robot's upper bound."""
-    if not thrust_min_n < params.thrust_max_n <= robot_thrust_max_n:
-        raise ConfigError(params.source, "nmpc.thrust_max", params.thrust_max_n,
-                          f"a bound in ({thrust_min_n}, {robot_thrust_max_n}] N")
+    """ConfigError unless thrust_min < nmpc.thrust_max <= the robot's upper bound (the schema rule
+    ``thrust_within_robot``, here for a controller built from objects)."""
+    check_thrust_bound(params.source, params.thrust_max_n, thrust_min_n, robot_thrust_max_n)

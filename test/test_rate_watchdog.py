@@ -1,12 +1,14 @@
 """RateWatchdog on synthetic stamp streams (integer nanoseconds, as in the lockstep graph)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 
 from aphi_base.errors import ConfigError
-from aphi_control.core.rate_watchdog import MAX_RATE_FACTOR, RateWatchdog, RateWatchdogParams
+from aphi_control.core.rate_watchdog import (MAX_RATE_FACTOR, RateWatchdog, RateWatchdogParams,
+                                             load_rate_watchdog_params)
 
 NS = 1_000_000_000
 PERIOD_NS = 4_000_000  # the control period the rotorcraft evaluates at
@@ -26,7 +28,7 @@ def _run(wd: RateWatchdog, stamps_ns, t_end_ns: int, t_begin_ns: int = 0) -> lis
 
 
 def _imu(rate_hz: float = 1000.0, **kw) -> RateWatchdog:
-    return RateWatchdog(RateWatchdogParams(rate_hz, **kw), "imu")
+    return RateWatchdog(dataclasses.replace(load_rate_watchdog_params(rate_hz), **kw), "imu")
 
 
 def test_a_stream_at_the_nominal_rate_is_never_low():
@@ -160,5 +162,5 @@ def test_reset_starts_a_new_first_window():
 ])
 def test_bad_parameters_name_the_key(kwargs, key):
     with pytest.raises(ConfigError) as e:
-        RateWatchdogParams(source="test.yaml", **kwargs)
+        dataclasses.replace(load_rate_watchdog_params(1000.0), source="test.yaml", **kwargs)
     assert e.value.key == key and "test.yaml" in str(e.value)

@@ -1,6 +1,7 @@
 """SafetySupervisor, RotorFailureDetector and InputWatchdog on synthetic inputs (no simulator)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,8 +13,8 @@ from aphi_control.core.controllers import ControllerCounters, StepResult
 from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
 from aphi_control.core.safety import (MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, InputWatchdog,
-                                      InputWatchdogParams, RotorFailureDetector, RotorFailureParams, SafetyParams,
-                                      SafetySupervisor)
+                                      InputWatchdogParams, RotorFailureDetector, RotorFailureParams,
+                                      SafetySupervisor, load_safety_params)
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon
 
@@ -62,7 +63,8 @@ def ref_at(t) -> ReferenceHorizon:
 
 def supervisor(**kw):
     ctl = FakeController()
-    return SafetySupervisor(ctl, SafetyParams(**kw), initial_command_hz=np.full(6, HOVER_HZ)), ctl
+    params = dataclasses.replace(load_safety_params(), **kw)  # the packaged values, some replaced
+    return SafetySupervisor(ctl, params, initial_command_hz=np.full(6, HOVER_HZ)), ctl
 
 
 def run_good(sup, k0, k1):
@@ -330,7 +332,7 @@ def test_counters_dict_merges_controller_and_supervisor():
 ])
 def test_params_are_validated(kw):
     with pytest.raises(ConfigError):
-        SafetyParams(**kw)
+        dataclasses.replace(load_safety_params(), **kw)  # replace() runs the validation again
 
 
 def test_supervisor_needs_an_initial_command_it_can_derive():

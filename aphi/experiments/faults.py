@@ -45,6 +45,7 @@ row with ``outcome = null`` and the launcher's message in ``error``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -55,7 +56,8 @@ import numpy as np
 
 from aphi_base.errors import ConfigError
 from aphi_base.rotation import quat_to_matrix
-from aphi_control.core.safety import InputWatchdog, RotorFailureDetector, SafetyParams, SafetySupervisor
+from aphi_control.core.safety import InputWatchdog, RotorFailureDetector, SafetyParams, SafetySupervisor, \
+    load_safety_params
 from aphi_control.core.state import controller_input_from_body
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.results import write_json
@@ -214,7 +216,8 @@ def build_fault_loop(scenario: Scenario, faults, seed: int, safety: SafetyParams
     sim = FaultySimulator(base.sim, faults, watchdog=watchdog)
     ctl = FaultyController(base.controller, faults)
     starts = sorted({f.t_start_s for f in faults}) if t_watch is None else [float(t_watch)]
-    supervisor = SafetySupervisor(ctl, safety if safety is not None else SafetyParams(control_period_s=nmpc.T_s),
+    supervisor = SafetySupervisor(ctl, safety if safety is not None
+                                  else dataclasses.replace(load_safety_params(), control_period_s=nmpc.T_s),
                                   clock=lambda: sim.t)
     watchdog.reset(sim.last_output.rotor_speed_hz, t0=sim.t)
     loop = MonitoredLoop(robot, None, None, supervisor, base.trajectory, T_s=nmpc.T_s, N=nmpc.N, T_st=nmpc.T_st,

@@ -19,8 +19,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Mapping
 
+from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import section_values
 
 MAX_RATE_FACTOR = 4
 """Measured rates are capped at this multiple of the nominal rate (bounds the stored stamps)."""
@@ -39,9 +42,9 @@ class RateWatchdogParams:
 
     nominal_rate_hz: float
     """Rate the stream should have (Hz, in simulated time), e.g. 1000 for the IMU."""
-    window_s: float = 0.1
+    window_s: float
     """Length of the sliding window the rate is measured over (s, simulated time)."""
-    min_fraction: float = 0.8
+    min_fraction: float
     """The stream is low below this fraction of the nominal rate, in (0, 1]."""
     source: str = field(default="RateWatchdogParams", compare=False)
     """Where the values came from (for error messages)."""
@@ -64,6 +67,19 @@ class RateWatchdogParams:
     def threshold_hz(self) -> float:
         """Rate below which the stream is low (Hz)."""
         return self.min_fraction * self.nominal_rate_hz
+
+
+def rate_watchdog_params_from(params: Mapping, nominal_rate_hz: float, source: str = "<dict>") -> RateWatchdogParams:
+    """:class:`RateWatchdogParams` of a stream of ``nominal_rate_hz`` with the rotorcraft node's window
+    and threshold (``rotorcraft.rate_window``, ``rotorcraft.rate_min_fraction``)."""
+    v = section_values(params, ("rotorcraft.rate_window", "rotorcraft.rate_min_fraction"), source)
+    return RateWatchdogParams(nominal_rate_hz, v["rotorcraft.rate_window"], v["rotorcraft.rate_min_fraction"],
+                              source=source)
+
+
+def load_rate_watchdog_params(nominal_rate_hz: float) -> RateWatchdogParams:
+    """The packaged window and threshold (the rotorcraft node's parameters in config/)."""
+    return rate_watchdog_params_from(packaged_parameters("rotorcraft"), nominal_rate_hz, str(config_dir()))
 
 
 class RateWatchdog:

@@ -47,13 +47,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
+from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import section_values
 from aphi_control.core.esc import EscModel
-from aphi_base.params import RobotParams
+from aphi_base.params import RobotParams, robot_from_params
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
 
@@ -98,23 +100,23 @@ def _finite_number(x) -> bool:
 class SafetyParams:
     """Thresholds and the safe behaviour of :class:`SafetySupervisor` (validated on construction)."""
 
-    max_estimate_age_s: float = 0.02
+    max_estimate_age_s: float
     """An estimate older than this (``now - inp.t``) is stale (s); issue 6: 20 ms."""
-    hold_time_s: float = 0.1
+    hold_time_s: float
     """How long the last command is held on bad estimates before the safe retract (s)."""
-    max_reference_age_s: float = 0.05
+    max_reference_age_s: float
     """A reference horizon whose start ``ref.t0`` is older than this is stale: safe retract at once (s).
     12 control periods: one lost or late horizon is tolerated, a dead reference source is not."""
-    max_force_age_s: float = 0.02
+    max_force_age_s: float
     """A contact force older than this (``now - force_t``) is stale: safe retract at once, force
     treated as 0 (s)."""
-    retract_distance_m: float = 0.3
+    retract_distance_m: float
     """Distance of the retract along -y_S from the last good end-effector position (m)."""
-    retract_time_s: float = 2.0
+    retract_time_s: float
     """Duration of the rest-to-rest retract (s); 0.3 m in 2 s peaks at 0.28 m/s."""
-    surface_normal_world: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    surface_normal_world: tuple[float, float, float]
     """y_S in F_W, pointing into the wall (unit length after normalisation); the retract goes along -y_S."""
-    control_period_s: float = 0.004
+    control_period_s: float
     """Step period of the supervisor's own clock, used when neither ``now`` nor a clock is given (s)."""
     source: str = field(default="SafetyParams", compare=False)
     """Where the values came from (for error messages)."""
@@ -137,6 +139,26 @@ class SafetyParams:
         """-y_S in F_W, unit (3,)."""
         n = np.asarray(self.surface_normal_world, dtype=float)
         return -n / np.linalg.norm(n)
+
+
+SURFACE_NORMAL_WORLD = (0.0, 1.0, 0.0)
+"""y_S in F_W: the wall face is the plane y_W = world.wall_plane_y, y_S = +y_W points into it."""
+
+
+def safety_params_from(params: Mapping, source: str = "<dict>") -> SafetyParams:
+    """:class:`SafetyParams` from the ``nmpc_node`` thresholds and ``nmpc.T_s`` (the step of the
+    supervisor's own clock) of a ``ros__parameters`` mapping (schema: config/schema/nmpc_node.yaml)."""
+    v = section_values(params, ("nmpc_node", "nmpc.T_s"), source)
+    q = "nmpc_node."
+    return SafetyParams(max_estimate_age_s=v[q + "max_estimate_age"], hold_time_s=v[q + "hold_time"],
+                        max_reference_age_s=v[q + "max_reference_age"], max_force_age_s=v[q + "max_force_age"],
+                        retract_distance_m=v[q + "retract_distance"], retract_time_s=v[q + "retract_time"],
+                        surface_normal_world=SURFACE_NORMAL_WORLD, control_period_s=v["nmpc.T_s"], source=source)
+
+
+def load_safety_params() -> SafetyParams:
+    """The packaged :class:`SafetyParams` (the nmpc node's parameters in config/)."""
+    return safety_params_from(packaged_parameters("nmpc"), str(config_dir()))
 
 
 @dataclass
@@ -216,7 +238,7 @@ class SafetySupervisor:
     def __init__(self, controller, params: SafetyParams | None = None, *,
                  clock: Callable[[], float] | None = None, initial_command_hz=None) -> None:
         self.controller = controller
-        self.params = params if params is not None else SafetyParams()
+        self.params = params if params is not None else load_safety_params()
         self.clock = clock
         self.safety_counters = SafetyCounters()
         self._initial_command_arg = initial_command_hz
@@ -460,9 +482,9 @@ class SafetySupervisor:
 class RotorFailureParams:
     """Thresholds of :class:`RotorFailureDetector`."""
 
-    residual_threshold_hz: float = 8.0
+    residual_threshold_hz: float
     """|measured - expected| speed above which a rotor is suspect (Hz); hover is about 65 Hz."""
-    persistence_s: float = 0.01
+    persistence_s: float
     """A rotor is declared failed after being suspect this long without interruption (s)."""
     source: str = field(default="RotorFailureParams", compare=False)
 
@@ -470,6 +492,18 @@ class RotorFailureParams:
         for key in ("residual_threshold_hz", "persistence_s"):
             v = getattr(self, key)
             _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+
+
+def rotor_failure_params_from(params: Mapping, source: str = "<dict>") -> RotorFailureParams:
+    """:class:`RotorFailureParams` from ``rotorcraft.failure_*`` of a ``ros__parameters`` mapping."""
+    v = section_values(params, ("rotorcraft.failure_residual_threshold", "rotorcraft.failure_persistence"), source)
+    return RotorFailureParams(residual_threshold_hz=v["rotorcraft.failure_residual_threshold"],
+                              persistence_s=v["rotorcraft.failure_persistence"], source=source)
+
+
+def load_rotor_failure_params() -> RotorFailureParams:
+    """The packaged :class:`RotorFailureParams` (the rotorcraft node's parameters in config/)."""
+    return rotor_failure_params_from(packaged_parameters("rotorcraft"), str(config_dir()))
 
 
 class RotorFailureDetector:
@@ -482,7 +516,7 @@ class RotorFailureDetector:
     """
 
     def __init__(self, robot: RobotParams, params: RotorFailureParams | None = None) -> None:
-        self.params = params if params is not None else RotorFailureParams()
+        self.params = params if params is not None else load_rotor_failure_params()
         self._esc = EscModel(robot)
         self._n = robot.rotors.count
         self.reset()
@@ -539,11 +573,11 @@ class RotorFailureDetector:
 class InputWatchdogParams:
     """Timing of the rotorcraft's input watchdog (issue 6, item 1)."""
 
-    timeout_s: float = 0.5
+    timeout_s: float
     """A command older than this is stale (s)."""
-    ramp_s: float = 1.0
+    ramp_s: float
     """Stale: the speeds ramp linearly from the last command to ``idle_speed_hz`` over this (s), then stop."""
-    idle_speed_hz: float = 16.0
+    idle_speed_hz: float
     """Idle speed at the end of the ramp (Hz); the SPEC's w_min."""
     source: str = field(default="InputWatchdogParams", compare=False)
 
@@ -551,6 +585,20 @@ class InputWatchdogParams:
         for key in ("timeout_s", "ramp_s", "idle_speed_hz"):
             v = getattr(self, key)
             _check(self.source, key, v, _finite_number(v) and v > 0.0, "a finite number > 0")
+
+
+def input_watchdog_params_from(params: Mapping, source: str = "<dict>") -> InputWatchdogParams:
+    """:class:`InputWatchdogParams` of the in-process loop from the rotorcraft node's watchdog
+    parameters (``rotorcraft.watchdog_timeout``, ``rotorcraft.ramp_down_duration``) and the robot's
+    minimum rotor speed (the idle speed w_min)."""
+    v = section_values(params, ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration"), source)
+    return InputWatchdogParams(timeout_s=v["rotorcraft.watchdog_timeout"], ramp_s=v["rotorcraft.ramp_down_duration"],
+                               idle_speed_hz=robot_from_params(params, source).rotors.speed_min_hz, source=source)
+
+
+def load_input_watchdog_params() -> InputWatchdogParams:
+    """The packaged :class:`InputWatchdogParams` (the rotorcraft node's parameters in config/)."""
+    return input_watchdog_params_from(packaged_parameters("rotorcraft"), str(config_dir()))
 
 
 WATCHDOG_OK = "ok"
@@ -567,7 +615,7 @@ class InputWatchdog:
     """
 
     def __init__(self, params: InputWatchdogParams | None = None, initial_command_hz=None, t0: float = 0.0) -> None:
-        self.params = params if params is not None else InputWatchdogParams()
+        self.params = params if params is not None else load_input_watchdog_params()
         self.reset(initial_command_hz, t0)
 
     def reset(self, initial_command_hz=None, t0: float = 0.0) -> None:

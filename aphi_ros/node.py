@@ -1,13 +1,17 @@
-"""What every aphi node shares: parameters from the config YAML, topic names and QoS, main().
+"""What every aphi node shares: parameters from the schema and the config YAML, topic names and QoS, main().
 
-Parameters.  Each node declares the dotted names of the config sections it uses (``robot.mass``,
-``nmpc.T_s``, ...) with the packaged ``config/*.yaml`` values as defaults, so
-``--ros-args --params-file FILE`` overrides them.  The declared values are unflattened into the
-nested ``ros__parameters`` mapping and handed to the core's ``*_from_params`` (:meth:`AphiNode.build`),
-whose ConfigError names the key.  An override inside a declared section that the node does not know
-is an error too (a typo must not be ignored silently).  At runtime only the node's ``LIVE``
-prefixes may change; a change is re-validated by :meth:`build` on the would-be set and rejected with
-the reason, and every other parameter is rejected as read-only.
+Parameters.  Each node declares the parameters of the schema (``config/schema/``,
+:mod:`aphi_base.schema`) named by its ``SECTIONS`` (dotted prefixes: ``robot``, ``nmpc.T_s``, ...),
+each with a typed ``ParameterDescriptor`` built from its entry (description with the unit, range,
+additional constraints, read_only); the packaged ``config/*.yaml`` values are the defaults, so
+``--ros-args --params-file FILE`` and ``-p`` override them.  The values given are validated by the
+schema (ConfigError naming the key) and then by :meth:`AphiNode.build`, which hands the nested
+``ros__parameters`` mapping to the core's ``*_from_params``.  An override inside a section the node
+reads that is no parameter of the schema is an error too (a typo must not be ignored silently).
+At runtime (the ros2/demos set_parameters_callback pattern) the on-set callback only validates
+(read-only parameters are refused with the reason, a new value must pass the schema and ``build``
+on the would-be set) and the post-set callback applies (:meth:`AphiNode.apply_live`).
+``use_sim_time`` is the node's ``USE_SIM_TIME``: set when not given, an error when given otherwise.
 """
 from __future__ import annotations
 
@@ -20,8 +24,7 @@ from pathlib import Path
 from typing import Mapping
 
 import rclpy
-import yaml
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -29,11 +32,10 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from aphi_base.config_reader import config_dir, flatten, unflatten
+from aphi_base.config_reader import CONFIG_FILES, config_dir, flatten, packaged_parameters, unflatten
 from aphi_base.errors import AphiError, ConfigError
+from aphi_base.schema import Entry, Schema, load_schema
 from aphi_msgs_doc.contract import load_contract
-
-CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
 
 # Topic names (the contract test checks them against aphi_msgs_doc/topics.yaml).
 CLOCK = "/clock"
@@ -53,7 +55,6 @@ PREDICTION = "/aphi/nmpc/prediction"
 DIAGNOSTICS = "/diagnostics"
 
 MODES = ("lockstep", "realtime")
-SIM_DEFAULTS = {"sim": {"mode": "lockstep"}}
 
 _CONTRACT = load_contract()
 
@@ -73,18 +74,7 @@ def sub_qos(topic: str) -> QoSProfile:
 
 def packaged_defaults(node_name: str) -> dict:
     """The merged ``ros__parameters`` of the packaged config files for ``node_name`` ('/**' + node)."""
-    merged: dict = {}
-    for fname in CONFIG_FILES:
-        p = Path(config_dir()) / fname
-        if not p.is_file():
-            continue
-        with open(p) as f:
-            doc = yaml.safe_load(f) or {}
-        for key in ("/**", node_name, f"/{node_name}"):
-            section = doc.get(key)
-            if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
-                _merge(merged, section["ros__parameters"])
-    return merged
+    return packaged_parameters(node_name)
 
 
 def _merge(dst: dict, src: Mapping) -> None:
@@ -95,12 +85,6 @@ def _merge(dst: dict, src: Mapping) -> None:
             dst[k] = v
 
 
-def _select(nested: Mapping, prefix: str) -> dict:
-    """The flat parameters of ``nested`` under the dotted ``prefix`` (a section or one key)."""
-    flat = flatten(nested)
-    return {k: v for k, v in flat.items() if k == prefix or k.startswith(prefix + ".")}
-
-
 def _plain(value):
     if isinstance(value, (array.array, tuple)):
         return list(value)
@@ -109,48 +93,99 @@ def _plain(value):
     return value
 
 
-class AphiNode(Node):
-    """Base class: parameter declaration, validation and the live-change callback.
+ROS_TYPES = {"bool": Parameter.Type.BOOL, "integer": Parameter.Type.INTEGER, "double": Parameter.Type.DOUBLE,
+             "string": Parameter.Type.STRING, "integer_array": Parameter.Type.INTEGER_ARRAY,
+             "double_array": Parameter.Type.DOUBLE_ARRAY, "string_array": Parameter.Type.STRING_ARRAY}
+"""Schema type -> ROS parameter type."""
 
-    Subclasses set ``NAME``, ``SECTIONS`` (dotted prefixes read from the packaged config),
-    ``OWN_DEFAULTS`` (nested defaults of the node's own parameters), ``LIVE`` (prefixes that may
-    change at runtime) and implement :meth:`build` (nested params -> config, pure, raises
+
+def descriptor(entry: Entry) -> ParameterDescriptor:
+    """The ROS descriptor of a schema entry: type, description with the unit, the inclusive range of a
+    scalar with two bounds, every other validation as text, read_only.  (ROS ranges are inclusive: a
+    strict bound is given as the inclusive range and enforced by the node, its text says so.)"""
+    d = ParameterDescriptor(name=entry.name, type=ROS_TYPES[entry.type].value,
+                            description=f"{entry.description.rstrip('.')} [{entry.unit}]",
+                            additional_constraints=entry.constraints(), read_only=entry.read_only)
+    r = entry.range()
+    if r is not None and entry.type == "double":
+        d.floating_point_range = [FloatingPointRange(from_value=r[0], to_value=r[1], step=0.0)]
+    elif r is not None:
+        d.integer_range = [IntegerRange(from_value=r[0], to_value=r[1], step=1)]
+    return d
+
+
+def _given(p: Parameter, entry: Entry):
+    """The value of an override for ``entry`` as plain Python (an empty YAML list arrives NOT_SET)."""
+    if p.type_ == Parameter.Type.NOT_SET:
+        return [] if entry.is_array else None
+    return _plain(p.value)
+
+
+class AphiNode(Node):
+    """Base class: parameter declaration from the schema, validation and the live-change callbacks.
+
+    Subclasses set ``NAME``, ``SECTIONS`` (dotted prefixes of the schema: the node declares every
+    parameter under them; those whose entry says ``read_only: false`` may change at runtime),
+    ``USE_SIM_TIME`` and implement :meth:`build` (nested params -> config, pure, raises
     ConfigError) and optionally :meth:`apply_live`.
     """
 
     NAME = ""
     SECTIONS: tuple = ()
-    OWN_DEFAULTS: Mapping = {}
-    LIVE: tuple = ()
-    OWNED: tuple = ()
-    """Top-level sections of OWN_DEFAULTS that only this node reads (unknown keys there are errors)."""
     USE_SIM_TIME = True
+    """True: the node runs on the simulator's /clock; False: the node is the clock (the simulator)."""
 
     def __init__(self, **kwargs) -> None:
-        overrides = list(kwargs.pop("parameter_overrides", []))
-        overrides.append(Parameter("use_sim_time", value=self.USE_SIM_TIME))
-        super().__init__(self.NAME, parameter_overrides=overrides, **kwargs)
+        super().__init__(self.NAME, **kwargs)
         self.finished = False
         self.exit_code = 0
-        defaults = packaged_defaults(self.NAME)
-        flat: dict = {}
-        for prefix in self.SECTIONS:
-            sel = _select(defaults, prefix)
-            if not sel:
-                raise ConfigError(str(config_dir()), prefix, "<missing>", "a packaged default")
-            flat.update(sel)
-        flat.update(flatten(self.OWN_DEFAULTS))
-        owned = {p for p in self.SECTIONS if "." not in p} | set(self.OWNED)
-        for name in getattr(self, "_parameter_overrides", {}):
-            if name not in flat and name != "use_sim_time" and name.split(".")[0] in owned:
-                raise ConfigError(source(self.NAME), name, "<unknown>",
+        src = source(self.NAME)
+        self._use_sim_time(src)
+        full = load_schema()
+        self.schema: Schema = full.select(self.SECTIONS)
+        overrides = dict(getattr(self, "_parameter_overrides", {}))
+        read = {p.split(".")[0] for p in self.SECTIONS}
+        for name, p in overrides.items():
+            if name not in full and name.split(".")[0] in read:
+                raise ConfigError(src, name, _plain(p.value),
                                   f"a known parameter (no such key in the '{name.split('.')[0]}' section)")
-        for name, value in flat.items():
-            self.declare_parameter(name, value, ParameterDescriptor(dynamic_typing=True))
-        self._flat = {n: _plain(self.get_parameter(n).value) for n in flat}
+        packaged = flatten(packaged_parameters(self.NAME))
+        given: dict = {}
+        for entry in self.schema:
+            if entry.name in overrides:
+                given[entry.name] = _given(overrides[entry.name], entry)
+            elif entry.name in packaged:
+                given[entry.name] = packaged[entry.name]
+            else:
+                raise ConfigError(str(config_dir()), entry.name, "<missing>", f"a packaged value for node '{self.NAME}'")
+        self._flat = self.schema.validate(given, src)
+        self._declare(self._flat)
         self.params = unflatten(self._flat)
         self.config = self.build(self.params)
+        self._pending = None
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+
+    def _declare(self, values: Mapping) -> None:
+        """Declare every parameter typed as its schema entry says.  (rclpy's declare_parameter infers
+        the type from the value, and an empty list is a BYTE_ARRAY to it: an empty string array such
+        as ``faults: []`` could not be declared statically typed; hence the typed Parameter objects.)"""
+        params = [Parameter(n, ROS_TYPES[self.schema[n].type], v) for n, v in values.items()]
+        self._declare_parameter_common(params, {n: descriptor(self.schema[n]) for n in values})
+
+    def _use_sim_time(self, src: str) -> None:
+        given = getattr(self, "_parameter_overrides", {}).get("use_sim_time")
+        if given is not None and given.type_ != Parameter.Type.NOT_SET:
+            if given.value is not self.USE_SIM_TIME:
+                raise ConfigError(src, "use_sim_time", given.value, self._sim_time_expected())
+        elif self.get_parameter("use_sim_time").value is not self.USE_SIM_TIME:
+            self.set_parameters([Parameter("use_sim_time", value=self.USE_SIM_TIME)])
+
+    def _sim_time_expected(self) -> str:
+        if self.USE_SIM_TIME:
+            return f"true ({self.NAME} runs on the simulator's /clock: use_sim_time must be true)"
+        return f"false (the {self.NAME} is the clock, it publishes /clock: use_sim_time must be false)"
 
     # ------------------------------------------------------------------ to override
     def build(self, params: Mapping):
@@ -162,7 +197,7 @@ class AphiNode(Node):
         node is destroyed; publish what must not be lost here."""
 
     def apply_live(self, config) -> None:
-        """Take a validated configuration with changed LIVE parameters into use."""
+        """Take a validated configuration with changed live parameters into use (post-set)."""
         self.config = config
 
     # ------------------------------------------------------------------ helpers
@@ -184,33 +219,70 @@ class AphiNode(Node):
     def param(self, dotted: str):
         return self._flat[dotted]
 
+    def _coerce_parameters(self, params: list) -> list:
+        """Pre-set: an integer given for a double (``ros2 param set ... 1``) becomes that double, an
+        empty list the schema's array type; everything else is left to the checks that follow."""
+        out = []
+        for p in params:
+            entry = self.schema.entries.get(p.name)
+            if entry is not None and p.type_ != Parameter.Type.NOT_SET:
+                value = _plain(p.value)
+                if entry.type == "double" and p.type_ == Parameter.Type.INTEGER:
+                    p = Parameter(p.name, Parameter.Type.DOUBLE, float(value))
+                elif entry.type == "double_array" and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                    p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in value])
+                elif entry.is_array and isinstance(value, (list, bytes)) and len(value) == 0:
+                    p = Parameter(p.name, ROS_TYPES[entry.type], [])
+            out.append(p)
+        return out
+
     def _on_set_parameters(self, params) -> SetParametersResult:
+        """On-set: validate only (read-only, the schema, then build() on the would-be set)."""
         would = dict(self._flat)
+        changed = False
         for p in params:
             if p.name == "use_sim_time":
-                if bool(p.value) != self.USE_SIM_TIME:
-                    return SetParametersResult(successful=False,
-                                               reason=f"use_sim_time is fixed to {self.USE_SIM_TIME} for {self.NAME}")
+                if p.value is not self.USE_SIM_TIME:
+                    return SetParametersResult(successful=False, reason=f"use_sim_time = {p.value!r}: expected "
+                                                                        f"{self._sim_time_expected()}")
                 continue
-            if p.name not in would:
+            entry = self.schema.entries.get(p.name)
+            if entry is None:
                 return SetParametersResult(successful=False, reason=f"unknown parameter '{p.name}'")
-            if not any(p.name == x or p.name.startswith(x + ".") for x in self.LIVE):
+            if entry.read_only:
                 return SetParametersResult(successful=False,
-                                           reason=f"parameter '{p.name}' is read-only at runtime; restart {self.NAME}")
+                                           reason=f"parameter '{p.name}' is read-only while {self.NAME} runs: "
+                                                  f"set it at start (--params-file or -p)")
             would[p.name] = _plain(p.value)
+            changed = True
+        if not changed:
+            return SetParametersResult(successful=True)
         try:
-            config = self.build(unflatten(would))
+            flat = self.schema.validate(would, source(self.NAME))
+            config = self.build(unflatten(flat))
         except (ConfigError, ValueError) as e:
             return SetParametersResult(successful=False, reason=str(e))
-        self._flat = would
-        self.params = unflatten(would)
-        self.apply_live(config)
+        self._pending = (params, flat, config)
         return SetParametersResult(successful=True)
 
-    def sim_mode(self, params: Mapping) -> str:
-        from aphi_base.config_reader import Reader
+    def _post_set_parameters(self, params) -> None:
+        """Post-set: take the set validated by the on-set callback into use."""
+        pending, self._pending = self._pending, None
+        if pending is not None and pending[0] is params:
+            _, flat, config = pending
+        else:  # not validated by our on-set callback (none of our parameters, or another caller)
+            mine = {p.name: _plain(p.value) for p in params if p.name in self.schema.entries}
+            if not mine:
+                return
+            flat = self.schema.validate({**self._flat, **mine}, source(self.NAME))
+            config = self.build(unflatten(flat))
+        self._flat = flat
+        self.params = unflatten(flat)
+        self.apply_live(config)
 
-        return Reader(params, f"parameters of node '{self.NAME}'").section("sim").string("mode", choices=MODES)
+    def sim_mode(self, params: Mapping) -> str:
+        """``sim.mode`` (validated by the schema)."""
+        return params["sim"]["mode"]
 
 
 def source(node_name: str) -> str:

@@ -61,10 +61,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
+from aphi_base.config_reader import CONFIG_FILES
 
 PACKAGE = "aphi"
 NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")
-CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml")
 MODES = ("lockstep", "realtime")
 #: The overrides on the command line: the time mode goes to every node (those that do not
 #: declare it ignore it), the noise seed to the simulator, and use_sim_time:=true to every node

@@ -14,7 +14,6 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from aphi_ros import conversions as cv
 from aphi_control.core.admittance import Admittance
-from aphi_base.config_reader import Reader
 from aphi_control.core.nmpc_config import admittance_from_params
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_ros import node as c
@@ -22,15 +21,11 @@ from aphi_ros import node as c
 
 class AdmittanceNode(c.AphiNode):
     NAME = "admittance"
-    SECTIONS = ("admittance", "nmpc.T_s")
-    OWN_DEFAULTS = {"sim": {"mode": "lockstep"}}
-    OWNED = ("admittance",)
+    SECTIONS = ("admittance", "nmpc.T_s", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        return dict(imp=admittance_from_params(params, src),
-                    T_s=Reader(params, src).section("nmpc").number("T_s", positive=True, hi=0.1),
-                    mode=self.sim_mode(params))
+        return dict(imp=admittance_from_params(params, src), T_s=params["nmpc"]["T_s"], mode=self.sim_mode(params))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -24,7 +24,6 @@ from nav_msgs.msg import Odometry
 from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
-from aphi_base.config_reader import Reader
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
 from aphi_base.rotation import quat_to_matrix
 from aphi_ros import node as c
@@ -35,16 +34,12 @@ URGENT_MIN_PERIODS = 25
 
 class FtBridgeNode(c.AphiNode):
     NAME = "ft_bridge"
-    SECTIONS = ("ft_filter", "nmpc.T_s")
-    OWN_DEFAULTS = {"ft_bridge": {"diagnostics_every": 250}, "sim": {"mode": "lockstep"}}
-    OWNED = ("ft_bridge", "ft_filter")
+    SECTIONS = ("ft_filter", "ft_bridge", "nmpc.T_s", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        r = Reader(params, src)
-        return dict(ft=ft_filter_params_from(params, src), T_s=r.section("nmpc").number("T_s", positive=True, hi=0.1),
-                    diagnostics_every=r.section("ft_bridge").integer("diagnostics_every", lo=1),
-                    mode=self.sim_mode(params))
+        return dict(ft=ft_filter_params_from(params, src), T_s=params["nmpc"]["T_s"],
+                    diagnostics_every=params["ft_bridge"]["diagnostics_every"], mode=self.sim_mode(params))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -21,59 +21,35 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from aphi_ros import conversions as cv
-from aphi_base.config_reader import Reader
+from aphi_base.schema import section_values
 from aphi_base.errors import ConfigError
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 from aphi_ros import node as c
 
-DEFAULT_MANEUVER = {
-    "times": [0.0],
-    "positions": [0.0, 0.0, 1.5],
-    "yaws": [0.0],
-    "force_times": [0.0],
-    "forces": [0.0, 0.0, 0.0],
-    "phase_times": [0.0],
-    "phase_names": ["hover"],
-}
-
-
 def trajectory_from_params(params: Mapping, source: str = "<dict>") -> WaypointTrajectory:
-    """The ``maneuver`` section (flat arrays, see the module doc) -> WaypointTrajectory (pure)."""
-    r = Reader(params, source).section("maneuver")
-    times = r.vector("times")
+    """The ``maneuver`` section (flat arrays, see the module doc) -> WaypointTrajectory (pure; types,
+    lengths and the increasing times: config/schema/maneuver.yaml)."""
+    v = section_values(params, "maneuver", source)
+    times, pos, yaws = v["maneuver.times"], v["maneuver.positions"], v["maneuver.yaws"]
+    ft, forces = v["maneuver.force_times"], v["maneuver.forces"]
+    pt, names = v["maneuver.phase_times"], v["maneuver.phase_names"]
     n = len(times)
-    pos = r.vector("positions", 3 * n)
-    yaws = r.vector("yaws", n)
-    if any(b <= a for a, b in zip(times, times[1:])):
-        raise r.error("times", list(times), "strictly increasing times")
-    ft = r.vector("force_times")
-    forces = r.vector("forces", 3 * len(ft))
-    pt = r.vector("phase_times")
-    names = r.raw("phase_names")
-    if isinstance(names, str) or not isinstance(names, (list, tuple)) or len(names) != len(pt) \
-            or not all(isinstance(x, str) and x for x in names):
-        raise r.error("phase_names", names, f"a list of {len(pt)} non-empty names (one per phase_times entry)")
     wps = [Waypoint(times[i], tuple(pos[3 * i:3 * i + 3]), yaws[i]) for i in range(n)]
     steps = [(ft[i], tuple(forces[3 * i:3 * i + 3])) for i in range(len(ft))]
     try:
         return WaypointTrajectory(wps, steps, list(zip(pt, names)), source=source)
     except ConfigError as e:
-        raise r.error("times", list(times), e.expected) from None
+        raise ConfigError(source, "maneuver.times", list(times), e.expected) from None
 
 
 class ManeuverNode(c.AphiNode):
     NAME = "maneuver"
-    SECTIONS = ("nmpc.N", "nmpc.T_st")
-    OWN_DEFAULTS = {"maneuver": dict(DEFAULT_MANEUVER, diagnostics_every=250)}
-    OWNED = ("maneuver",)
-    LIVE = ("maneuver",)
+    SECTIONS = ("maneuver", "nmpc.N", "nmpc.T_st")
 
     def build(self, params):
         src = c.source(self.NAME)
-        n = Reader(params, src).section("nmpc")
-        return dict(trajectory=trajectory_from_params(params, src), N=n.integer("N", lo=1, hi=200),
-                    T_st=n.number("T_st", positive=True, hi=1.0),
-                    diagnostics_every=Reader(params, src).section("maneuver").integer("diagnostics_every", lo=1))
+        return dict(trajectory=trajectory_from_params(params, src), N=params["nmpc"]["N"],
+                    T_st=params["nmpc"]["T_st"], diagnostics_every=params["maneuver"]["diagnostics_every"])
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -76,12 +76,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from aphi_ros import conversions as cv
 from aphi_control.core import dynamics as dyn
-from aphi_base.config_reader import Reader
 from aphi_control.core.controllers import NmpcController
 from aphi_base.errors import ConfigError
-from aphi_control.core.nmpc_config import check_thrust_max, nmpc_from_params
+from aphi_control.core.nmpc_config import nmpc_from_params
 from aphi_base.params import robot_from_params
-from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetyParams, SafetySupervisor
+from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetySupervisor, safety_params_from
 from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_faults import FaultyController, parse_fault
@@ -257,41 +256,16 @@ def _covers(spec, t: float, fired: set) -> bool:
 
 class NmpcNode(c.AphiNode):
     NAME = "nmpc"
-    SECTIONS = ("robot", "nmpc")
-    OWN_DEFAULTS = {"nmpc_node": {
-        "diagnostics_every": 25,       # periods
-        "publish_prediction": True,
-        "input_timeout": 1.5,          # wall s to wait for a period's input before marking its stream down
-        "first_input_timeout": 15.0,   # wall s, the very first period (start-up)
-        "faults": [],                  # qp_fail / command_stall specs NAME@T[:DURATION]
-        "max_estimate_age": 0.02,      # s (simulated): older estimates are stale
-        "hold_time": 0.1,              # s: hold on bad estimates before the safe retract
-        "max_reference_age": 0.05,     # s: older reference horizons: safe retract
-        "max_force_age": 0.02,         # s: older contact forces: safe retract, force taken as 0
-        "retract_distance": 0.3,       # m along -y_S
-        "retract_time": 2.0,           # s
-    }, "sim": {"mode": "lockstep"}}
-    OWNED = ("nmpc_node",)
+    SECTIONS = ("robot", "nmpc", "nmpc_node", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        robot = robot_from_params(params, src)
-        nmpc = nmpc_from_params(params, src)
-        check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
-        q = Reader(params, src).section("nmpc_node")
-        safety = SafetyParams(
-            max_estimate_age_s=q.number("max_estimate_age", positive=True, hi=1.0),
-            hold_time_s=q.number("hold_time", positive=True, hi=10.0),
-            max_reference_age_s=q.number("max_reference_age", positive=True, hi=10.0),
-            max_force_age_s=q.number("max_force_age", positive=True, hi=10.0),
-            retract_distance_m=q.number("retract_distance", positive=True, hi=5.0),
-            retract_time_s=q.number("retract_time", positive=True, hi=60.0),
-            control_period_s=nmpc.T_s, source=src)
-        return dict(robot=robot, nmpc=nmpc, diagnostics_every=q.integer("diagnostics_every", lo=1),
-                    publish_prediction=q.boolean("publish_prediction"), mode=self.sim_mode(params),
-                    input_timeout=q.number("input_timeout", positive=True, hi=60.0),
-                    first_input_timeout=q.number("first_input_timeout", positive=True, hi=600.0),
-                    faults=node_faults_from_params(q.raw("faults"), src), safety=safety)
+        q = params["nmpc_node"]
+        return dict(robot=robot_from_params(params, src), nmpc=nmpc_from_params(params, src),
+                    diagnostics_every=q["diagnostics_every"], publish_prediction=q["publish_prediction"],
+                    mode=self.sim_mode(params), input_timeout=q["input_timeout"],
+                    first_input_timeout=q["first_input_timeout"], faults=node_faults_from_params(q["faults"], src),
+                    safety=safety_params_from(params, src))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -31,7 +31,6 @@ from sensor_msgs.msg import Imu
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aphi_ros import conversions as cv
-from aphi_base.config_reader import Reader
 from aphi_control.core.estimator import Eskf, estimator_params_from
 from aphi_base.rotation import euler_to_quat
 from aphi_ros import node as c
@@ -39,26 +38,15 @@ from aphi_ros import node as c
 
 class PomNode(c.AphiNode):
     NAME = "pom"
-    SECTIONS = ("estimator", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep")
-    OWN_DEFAULTS = {"pom": {
-        "init": "mocap",                    # mocap | given
-        "initial_position": [0.0, 0.0, 0.0],
-        "initial_rpy_deg": [0.0, 0.0, 0.0],
-        "diagnostics_every": 250,           # periods
-    }, "sim": {"mode": "lockstep"}}
-    OWNED = ("pom", "estimator")
+    SECTIONS = ("estimator", "pom", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        est = estimator_params_from(params, src)
-        r = Reader(params, src)
-        T_s = r.section("nmpc").number("T_s", positive=True, hi=0.1)
-        latency = r.section("sensors").section("mocap").number("latency", nonnegative=True, hi=0.5)
-        dt = r.section("contact").number("timestep", positive=True, hi=0.01)
-        p = r.section("pom")
-        return dict(est=est, T_s=T_s, latency=latency, dt=dt, init=p.string("init", choices=("mocap", "given")),
-                    p0=p.vector("initial_position", 3), rpy0=p.vector("initial_rpy_deg", 3, lo=-180, hi=180),
-                    diagnostics_every=p.integer("diagnostics_every", lo=1), mode=self.sim_mode(params))
+        p = params["pom"]
+        return dict(est=estimator_params_from(params, src), T_s=params["nmpc"]["T_s"],
+                    latency=params["sensors"]["mocap"]["latency"], dt=params["contact"]["timestep"], init=p["init"],
+                    p0=tuple(p["initial_position"]), rpy0=tuple(p["initial_rpy_deg"]),
+                    diagnostics_every=p["diagnostics_every"], mode=self.sim_mode(params))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

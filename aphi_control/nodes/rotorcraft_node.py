@@ -52,12 +52,11 @@ from std_srvs.srv import Trigger
 from aphi_ros import conversions as cv
 import aphi_faults as fl
 from aphi_base.allocation import hover_thrusts
-from aphi_base.config_reader import Reader
 from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
 from aphi_base.params import robot_from_params
-from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
-from aphi_control.core.safety import RotorFailureDetector
+from aphi_control.core.rate_watchdog import RateWatchdog, rate_watchdog_params_from
+from aphi_control.core.safety import RotorFailureDetector, rotor_failure_params_from
 from aphi_ros import node as c
 
 ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
@@ -66,59 +65,28 @@ ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 
 class RotorcraftNode(c.AphiNode):
     NAME = "rotorcraft"
-    SECTIONS = ("robot", "nmpc.T_s", "contact.timestep", "sensors.imu.rate")
-    OWN_DEFAULTS = {"rotorcraft": {
-        "start_armed": True,          # start running at the hover speeds (the simulation starts in hover)
-        "watchdog_timeout": 0.5,      # s (simulated): older commands trip the input watchdog
-        "ramp_down_duration": 1.0,    # s: watchdog ramp from the last command to w_min
-        "command_timeout": 2.0,       # wall s to wait for the command of an open period (then hold)
-        "first_command_timeout": 20.0,  # wall s to wait for the very first command (controller start-up)
-        "diagnostics_every": 25,      # periods
-        "rate_window": 0.1,           # s (simulated): sliding window of the IMU and command rate watchdogs
-        "rate_min_fraction": 0.8,     # a measured rate below this fraction of nominal is an ERROR
-        "faults": [],                 # rotor_loss@T[:DURATION] (aphi_faults/); empty = none
-        "fault_rotor": fl.DEFAULT_ROTOR_INDEX,       # 0-based rotor of rotor_loss
-        "fault_rotor_mode": fl.DEFAULT_ROTOR_MODE,   # off (speed 0) | stuck (speed held)
-    }, "sim": {"mode": "lockstep"}}
-    OWNED = ("rotorcraft",)
-    LIVE = ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration")
+    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        robot = robot_from_params(params, src)
-        r = Reader(params, src)
-        T_s = r.section("nmpc").number("T_s", positive=True, hi=0.1)
-        dt = r.section("contact").number("timestep", positive=True, hi=0.01)
-        if abs(T_s / dt - round(T_s / dt)) > 1e-9:
-            raise r.section("nmpc").error("T_s", T_s, f"a multiple of contact.timestep = {dt}")
-        q = r.section("rotorcraft")
-        imu_rate = r.section("sensors").section("imu").number("rate", positive=True)
-        window = q.number("rate_window", positive=True, hi=10.0)
-        fraction = q.number("rate_min_fraction", positive=True, hi=1.0)
+        q = params["rotorcraft"]
+        T_s, dt = params["nmpc"]["T_s"], params["contact"]["timestep"]
         rates = {}
-        for stream, nominal in (("imu", imu_rate), ("command", 1.0 / T_s)):
+        for stream, nominal in (("imu", params["sensors"]["imu"]["rate"]), ("command", 1.0 / T_s)):
             try:
-                rates[stream] = RateWatchdogParams(nominal, window, fraction, source=src)
+                rates[stream] = rate_watchdog_params_from(params, nominal, src)
             except ConfigError as e:
-                raise q.error("rate_window", window, f"{e.expected} (the {stream} stream)") from None
-        faults = fl.parse_fault_parameter(q.raw("faults"), fl.ACTUATOR_FAULTS, src, "rotorcraft.faults")
+                raise ConfigError(src, "rotorcraft.rate_window", q["rate_window"],
+                                  f"{e.expected} (the {stream} stream)") from None
+        faults = fl.parse_fault_parameter(q["faults"], fl.ACTUATOR_FAULTS, src, "rotorcraft.faults")
         if len(faults) > 1:
-            raise q.error("faults", q.raw("faults"), "at most one rotor_loss spec (one failed rotor)")
-        n = robot.rotors.count
-        loss = None
-        if faults:
-            loss = (faults[0], q.integer("fault_rotor", lo=0, hi=n - 1),
-                    q.string("fault_rotor_mode", choices=fl.ROTOR_MODES))
-        else:  # still validated: a typo must not wait for the day a fault is configured
-            q.integer("fault_rotor", lo=0, hi=n - 1)
-            q.string("fault_rotor_mode", choices=fl.ROTOR_MODES)
-        return dict(robot=robot, T_s=T_s, dt=dt, start_armed=q.boolean("start_armed"),
-                    watchdog_timeout=q.number("watchdog_timeout", positive=True),
-                    ramp_down=q.number("ramp_down_duration", positive=True),
-                    command_timeout=q.number("command_timeout", positive=True),
-                    first_command_timeout=q.number("first_command_timeout", positive=True),
-                    diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params),
-                    rates=rates, rotor_loss=loss)
+            raise ConfigError(src, "rotorcraft.faults", q["faults"], "at most one rotor_loss spec (one failed rotor)")
+        loss = (faults[0], q["fault_rotor"], q["fault_rotor_mode"]) if faults else None
+        return dict(robot=robot_from_params(params, src), T_s=T_s, dt=dt, start_armed=q["start_armed"],
+                    watchdog_timeout=q["watchdog_timeout"], ramp_down=q["ramp_down_duration"],
+                    command_timeout=q["command_timeout"], first_command_timeout=q["first_command_timeout"],
+                    diagnostics_every=q["diagnostics_every"], mode=self.sim_mode(params),
+                    rates=rates, rotor_loss=loss, rotor_failure=rotor_failure_params_from(params, src))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -155,7 +123,7 @@ class RotorcraftNode(c.AphiNode):
                              command_rate_trips=0, rotor_failures=0)
         self.imu_rate = RateWatchdog(cfg["rates"]["imu"], "imu")
         self.command_rate = RateWatchdog(cfg["rates"]["command"], "command")
-        self.detector = RotorFailureDetector(self.robot)
+        self.detector = RotorFailureDetector(self.robot, cfg["rotor_failure"])
         self._detector_live = False   # the detector's ESC model runs (restarted whenever the ESC arms)
         self.failure: tuple[int, float] | None = None
         """(failed rotor, 0-based; detection time, s): latched for the life of the node."""

@@ -41,8 +41,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from aphi_ros import conversions as cv
 import aphi_faults as fl
-from aphi_base.config_reader import Reader
-from aphi_control.core.nmpc_config import CONTROLLERS
 from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
 from aphi_ros import node as c
 from aphi_msgs_doc.contract import load_contract
@@ -51,56 +49,26 @@ FIRST_PERIOD_TIMEOUT_S = 30.0
 """Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
 MAX_CATCH_UP_PERIODS = 25
 """Real-time mode: most periods stepped in one timer tick (0.1 s of simulated time at T_s = 4 ms)."""
-NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
 
 
 class SimulatorNode(c.AphiNode):
     NAME = "simulator"
-    SECTIONS = ("robot", "sensors", "world", "contact", "nmpc.T_s", "nmpc.controller")
-    OWN_DEFAULTS = {"sim": {
-        "mode": "lockstep",
-        "seed": 0,
-        "duration": 0.0,            # s of simulated time; 0 = until stopped
-        "rotor_input": "measured",  # measured | hover
-        "lockstep_timeout": 5.0,    # wall s (backstop: the rotorcraft holds commands after its own timeout)
-        "resend_after": 1.0,        # wall s without the period's speeds: re-send its batch (lockstep heal)
-        "real_time_factor": 1.0,
-        "start_delay": 0.5,         # wall s after the graph is complete
-        "wait_for_graph": True,
-        "graph_nodes": NODES,
-        "noiseless": False,
-        "diagnostics_every": 25,    # control periods
-        "faults": [],               # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
-    }}
-    OWNED = ("sim",)
+    SECTIONS = ("robot", "sensors", "world", "contact", "sim", "nmpc.T_s", "nmpc.controller")
     USE_SIM_TIME = False  # the simulator is the clock; its stamps are the simulated time itself
 
     def build(self, params):
         src = c.source(self.NAME)
-        robot = robot_from_params(params, src)
         sensors = sensors_from_params(params, src)
-        world = world_from_params(params, src)
-        n = Reader(params, src).section("nmpc")
-        T_s = n.number("T_s", positive=True, hi=0.1)
-        controller = n.string("controller", choices=CONTROLLERS)
-        s = Reader(params, src).section("sim")
-        cfg = dict(
-            robot=robot, sensors=sensors.noiseless() if s.boolean("noiseless") else sensors, world=world, T_s=T_s,
-            controller=controller, mode=s.string("mode", choices=c.MODES), seed=s.integer("seed", lo=0),
-            duration=s.number("duration", nonnegative=True), rotor_input=s.string("rotor_input", choices=("measured", "hover")),
-            lockstep_timeout=s.number("lockstep_timeout", positive=True),
-            resend_after=s.number("resend_after", positive=True), rtf=s.number("real_time_factor", positive=True, hi=100.0),
-            start_delay=s.number("start_delay", nonnegative=True), wait_for_graph=s.boolean("wait_for_graph"),
-            graph_nodes=list(s.raw("graph_nodes")), diagnostics_every=s.integer("diagnostics_every", lo=1),
-            faults=fl.parse_fault_parameter(s.raw("faults"), fl.SENSOR_FAULTS, src, "sim.faults"),
+        s = params["sim"]
+        return dict(
+            robot=robot_from_params(params, src), sensors=sensors.noiseless() if s["noiseless"] else sensors,
+            world=world_from_params(params, src), T_s=params["nmpc"]["T_s"], controller=params["nmpc"]["controller"],
+            mode=s["mode"], seed=s["seed"], duration=s["duration"], rotor_input=s["rotor_input"],
+            lockstep_timeout=s["lockstep_timeout"], resend_after=s["resend_after"], rtf=s["real_time_factor"],
+            start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], graph_nodes=list(s["graph_nodes"]),
+            diagnostics_every=s["diagnostics_every"],
+            faults=fl.parse_fault_parameter(s["faults"], fl.SENSOR_FAULTS, src, "sim.faults"),
         )
-        unknown = [x for x in cfg["graph_nodes"] if x not in NODES]
-        if unknown:
-            raise s.error("graph_nodes", cfg["graph_nodes"], f"node names from {NODES}")
-        steps = T_s / world.contact.timestep_s
-        if abs(steps - round(steps)) > 1e-9:
-            raise n.error("T_s", T_s, f"a multiple of contact.timestep = {world.contact.timestep_s}")
-        return cfg
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -7,6 +7,7 @@
     aphi topics list | echo TOPIC | hz TOPIC
     aphi faults [--out DIR]
     aphi demo [--out DIR]
+    aphi params [--node NAME] [--markdown]
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ SUBCOMMANDS = {
     "topics": ("aphi.tools.inspect", "list / echo / hz topics (stand-in for `ros2 topic`)"),
     "faults": ("aphi.experiments.faults", "fault-injection campaign"),
     "demo": ("aphi.experiments.demo", "the make-demo job"),
+    "params": ("aphi.tools.params", "the parameter reference of the nodes (docs/PARAMETERS.md)"),
 }
 
 

@@ -176,8 +176,9 @@ class Entry:
                     int(math.ceil(hi)) - 1 if hi_strict else int(math.floor(hi)))
         return float(lo), float(hi)
 
-    def constraints(self) -> str:
-        """Human text of every validation (the descriptor's ``additional_constraints``)."""
+    def constraints(self, keys: Iterable[str] | None = None) -> str:
+        """Human text of every validation (the descriptor's ``additional_constraints``); with ``keys``
+        (the parameters a node declares) only the custom rules that run on them."""
         parts = []
         each = "each element " if self.is_array else ""
         if self.is_array:
@@ -185,11 +186,10 @@ class Entry:
                 parts.append(f"exactly {self.length} elements")
             elif self.min_length is not None:
                 parts.append(f"at least {self.min_length} element{'s' if self.min_length > 1 else ''}")
+        b = self.bounds_text()
         if self.element_type == "double":
-            b = self.bounds_text()
             parts.append(f"{each}finite{', ' + b if b else ''}")
-        elif self.element_type == "integer":
-            b = self.bounds_text()
+        elif self.element_type == "integer" and (b or self.one_of is None):
             parts.append(f"{each}an integer{' ' + b if b else ''}")
         elif self.element_type == "bool":
             parts.append("true or false")
@@ -199,8 +199,11 @@ class Entry:
             parts.append(f"{each}one of {list(self.one_of)}")
         if self.increasing:
             parts.append("strictly increasing")
+        known = None if keys is None else set(keys)
         for name in self.custom:
-            parts.append(RULES[name].text)
+            rule = RULES[name]
+            if known is None or all(k in known for k in rule.keys):
+                parts.append(rule.text)
         return "; ".join(parts)
 
 

@@ -99,13 +99,14 @@ ROS_TYPES = {"bool": Parameter.Type.BOOL, "integer": Parameter.Type.INTEGER, "do
 """Schema type -> ROS parameter type."""
 
 
-def descriptor(entry: Entry) -> ParameterDescriptor:
+def descriptor(entry: Entry, keys=None) -> ParameterDescriptor:
     """The ROS descriptor of a schema entry: type, description with the unit, the inclusive range of a
-    scalar with two bounds, every other validation as text, read_only.  (ROS ranges are inclusive: a
-    strict bound is given as the inclusive range and enforced by the node, its text says so.)"""
+    scalar with two bounds, every other validation as text (the custom rules that run on ``keys``,
+    the node's parameters), read_only.  (ROS ranges are inclusive: a strict bound is given as the
+    inclusive range and enforced by the node, its text says so.)"""
     d = ParameterDescriptor(name=entry.name, type=ROS_TYPES[entry.type].value,
                             description=f"{entry.description.rstrip('.')} [{entry.unit}]",
-                            additional_constraints=entry.constraints(), read_only=entry.read_only)
+                            additional_constraints=entry.constraints(keys), read_only=entry.read_only)
     r = entry.range()
     if r is not None and entry.type == "double":
         d.floating_point_range = [FloatingPointRange(from_value=r[0], to_value=r[1], step=0.0)]
@@ -172,7 +173,7 @@ class AphiNode(Node):
         the type from the value, and an empty list is a BYTE_ARRAY to it: an empty string array such
         as ``faults: []`` could not be declared statically typed; hence the typed Parameter objects.)"""
         params = [Parameter(n, ROS_TYPES[self.schema[n].type], v) for n, v in values.items()]
-        self._declare_parameter_common(params, {n: descriptor(self.schema[n]) for n in values})
+        self._declare_parameter_common(params, {n: descriptor(self.schema[n], values) for n in values})
 
     def _use_sim_time(self, src: str) -> None:
         given = getattr(self, "_parameter_overrides", {}).get("use_sim_time")

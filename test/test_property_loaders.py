@@ -1,4 +1,5 @@
-"""Property-based tests of the parameter and scenario loaders (issue 6, item 6).
+"""Property-based tests of the parameter and scenario loaders (issue 6, item 6), all schema-driven
+(config/schema/, aphi_base.schema) except the scenario's own fields.
 
 Each loader gets at least 1,000 malformed inputs built from the real config dicts: one to three
 mutations of a deep copy (a value replaced by a wrong type, NaN, inf, a huge number, an empty
@@ -18,13 +19,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from aphi_base.config_reader import load_ros_parameters
+from aphi_base.config_reader import load_ros_parameters, packaged_parameters
 from aphi_base.errors import ConfigError
 from aphi_control.core.estimator import estimator_params_from
 from aphi_control.core.ft_filter import ft_filter_params_from
 from aphi_control.core.nmpc_config import admittance_from_params, nmpc_from_params
 from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
-from aphi.scenario import scenario_from_params
+from aphi.scenario import load_scenario, scenario_from_params
+from aphi.tools.launcher import scenario_parameters
+from aphi_control.core.rate_watchdog import rate_watchdog_params_from
+from aphi_control.core.safety import input_watchdog_params_from, rotor_failure_params_from, safety_params_from
+from aphi_control.nodes.maneuver_node import trajectory_from_params
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 EXAMPLES = 1000
@@ -38,6 +43,13 @@ BASE = {
     "estimator": load_ros_parameters(CONFIG / "estimator.yaml", "pom"),
     "ft_filter": load_ros_parameters(CONFIG / "estimator.yaml", "ft_bridge"),
     "scenario": load_ros_parameters(CONFIG / "scenarios" / "hybrid_slide_low.yaml"),
+    # the nodes' own parameters (config/nodes.yaml) and the sections their loaders also read
+    "safety": {"nmpc_node": packaged_parameters("nmpc")["nmpc_node"],
+               "nmpc": {"T_s": packaged_parameters("nmpc")["nmpc"]["T_s"]}},
+    "rotorcraft": {k: packaged_parameters("rotorcraft")[k] for k in ("robot", "rotorcraft")},
+    "maneuver": {"maneuver": dict(packaged_parameters("maneuver")["maneuver"],
+                                  **scenario_parameters(load_scenario("hybrid_slide_low"))["/**"]["ros__parameters"]
+                                  ["maneuver"])},
 }
 
 HUGE_INTS = [10 ** 400, -(10 ** 400)]  # valid YAML integers beyond the float range
@@ -152,6 +164,10 @@ LOADERS = {
     "estimator": lambda p: estimator_params_from(p, "estimator.yaml"),
     "ft_filter": lambda p: ft_filter_params_from(p, "estimator.yaml"),
     "scenario": lambda p: scenario_from_params(p, "hybrid_slide_low.yaml", expected_name="hybrid_slide_low"),
+    "safety": lambda p: safety_params_from(p, "nodes.yaml"),
+    "rotorcraft": lambda p: (rotor_failure_params_from(p, "nodes.yaml"), input_watchdog_params_from(p, "nodes.yaml"),
+                             rate_watchdog_params_from(p, 1000.0, "nodes.yaml")),
+    "maneuver": lambda p: trajectory_from_params(p, "nodes.yaml"),
 }
 
 
@@ -195,6 +211,24 @@ def test_ft_filter_loader(params):
 @given(mutated(BASE["scenario"]))
 def test_scenario_loader(params):
     check(LOADERS["scenario"], params)
+
+
+@SETTINGS
+@given(mutated(BASE["safety"]))
+def test_safety_loader(params):
+    check(LOADERS["safety"], params)
+
+
+@SETTINGS
+@given(mutated(BASE["rotorcraft"]))
+def test_rotorcraft_loaders(params):
+    check(LOADERS["rotorcraft"], params)
+
+
+@SETTINGS
+@given(mutated(BASE["maneuver"]))
+def test_maneuver_loader(params):
+    check(LOADERS["maneuver"], params)
 
 
 @SETTINGS

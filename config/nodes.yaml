@@ -1,14 +1,13 @@
-# The nodes' own parameters, keyed by node name (sim.mode, which every node but the maneuver
-# reads, under /**).  Units, ranges and descriptions: config/schema/<section>.yaml and
-# docs/PARAMETERS.md.  Loaded by every node with --params-file like the other config files.
+# The nodes' own parameters, one section per node (sim.mode is read by every node but the
+# maneuver).  Units, ranges and descriptions: config/schema/<section>.yaml and docs/PARAMETERS.md.
+# Loaded by every node with --params-file like the other config files; each node declares only its
+# sections.  Keyed /** (not by node name) so that a later /** file, such as a scenario's
+# parameters, overrides these values: rcl gives a node-name key precedence over /** whatever the
+# file order.
 /**:
   ros__parameters:
-    sim:
+    sim:                                # the simulator (sim.mode: every node but the maneuver)
       mode: lockstep                    # lockstep | realtime
-
-simulator:
-  ros__parameters:
-    sim:
       seed: 0
       duration: 0.0                     # s of simulated time; 0 = until stopped
       rotor_input: measured             # measured | hover
@@ -21,10 +20,7 @@ simulator:
       noiseless: false
       diagnostics_every: 25             # control periods
       faults: []                        # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
-
-rotorcraft:
-  ros__parameters:
-    rotorcraft:
+    rotorcraft:                         # the rotorcraft node
       start_armed: true                 # start running at the hover speeds (the simulation starts in hover)
       watchdog_timeout: 0.5             # s (simulated): older commands trip the input watchdog
       ramp_down_duration: 1.0           # s: watchdog ramp from the last command to w_min
@@ -38,22 +34,13 @@ rotorcraft:
       faults: []                        # rotor_loss@T[:DURATION] (aphi_faults/); empty = none
       fault_rotor: 0                    # 0-based rotor of rotor_loss
       fault_rotor_mode: "off"           # off (speed 0) | stuck (speed held)
-
-pom:
-  ros__parameters:
-    pom:
+    pom:                                # the pom node
       init: mocap                       # mocap | given
       initial_position: [0.0, 0.0, 0.0] # m, body CoM in F_W (init = given)
       initial_rpy_deg: [0.0, 0.0, 0.0]  # deg (init = given)
       diagnostics_every: 250            # periods
-
-ft_bridge:
-  ros__parameters:
-    ft_bridge:
+    ft_bridge:                          # the ft_bridge node
       diagnostics_every: 250            # periods
-
-maneuver:
-  ros__parameters:
     maneuver:                           # a hover at the start position; a scenario replaces it
       times: [0.0]
       positions: [0.0, 0.0, 1.5]
@@ -63,10 +50,7 @@ maneuver:
       phase_times: [0.0]
       phase_names: [hover]
       diagnostics_every: 250            # periods
-
-nmpc:
-  ros__parameters:
-    nmpc_node:
+    nmpc_node:                          # the nmpc node
       diagnostics_every: 25             # periods
       publish_prediction: true
       input_timeout: 1.5                # wall s to wait for a period's input before marking its stream down

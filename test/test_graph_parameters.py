@@ -143,3 +143,28 @@ def test_a_bad_override_names_the_parameter_at_start(capsys):
     assert exc.value.code == 1
     err = capsys.readouterr().err
     assert "'rotorcraft.rate_min_fraction' = 0.0: expected a number in (0, 1]" in err, err
+
+
+def test_the_launchers_files_reach_the_nodes_in_order(tmp_path):
+    """The launcher passes every config file, then the scenario's parameters, then -p: config/nodes.yaml
+    is keyed /** so that the scenario's maneuver and a -p value override it (rcl ranks a node-name key
+    above /** whatever the file order)."""
+    import yaml
+
+    from aphi.scenario import load_scenario
+    from aphi.tools.launcher import config_files, scenario_parameters
+    from aphi_control.nodes.maneuver_node import ManeuverNode
+
+    sc = load_scenario("hybrid_push_low")
+    path = tmp_path / "scenario_params.yaml"
+    path.write_text(yaml.safe_dump(scenario_parameters(sc)))
+    args = ["--ros-args"] + [a for f in config_files() + [path] for a in ("--params-file", str(f))]
+    ctx = rclpy.Context()
+    rclpy.init(args=args + ["-p", "maneuver.diagnostics_every:=7"], context=ctx)
+    try:
+        m = ManeuverNode(context=ctx)
+        assert m.config["trajectory"].end_time == sc.waypoint_times_s[-1]
+        assert m.config["diagnostics_every"] == 7
+        m.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

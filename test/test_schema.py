@@ -216,12 +216,13 @@ def test_loaders_read_the_packaged_config():
     load_robot(), load_sensors(), load_world(), load_nmpc(), load_admittance()
     load_estimator_params(), load_ft_filter_params()
     nodes = yaml.safe_load((CONFIG / "nodes.yaml").read_text())
-    q = nodes["nmpc"]["ros__parameters"]["nmpc_node"]
+    own = nodes["/**"]["ros__parameters"]
+    q = own["nmpc_node"]
     sp = load_safety_params()
     assert (sp.max_estimate_age_s, sp.hold_time_s, sp.retract_distance_m) == (q["max_estimate_age"], q["hold_time"],
                                                                              q["retract_distance"])
     assert sp.control_period_s == load_nmpc().T_s
-    r = nodes["rotorcraft"]["ros__parameters"]["rotorcraft"]
+    r = own["rotorcraft"]
     wd = load_input_watchdog_params()
     assert (wd.timeout_s, wd.ramp_s) == (r["watchdog_timeout"], r["ramp_down_duration"])
     assert wd.idle_speed_hz == pytest.approx(load_robot().rotors.speed_min_hz)

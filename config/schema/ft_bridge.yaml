@@ -1,4 +1,4 @@
-# Schema of the ft_bridge node's own parameters (values: config/nodes.yaml, key ft_bridge).
+# Schema of the ft_bridge node's own parameters (values: config/nodes.yaml).
 ft_bridge:
   diagnostics_every:
     type: integer

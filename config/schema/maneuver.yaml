@@ -1,4 +1,4 @@
-# Schema of the maneuver node (values: config/nodes.yaml, key maneuver; a scenario sets them).
+# Schema of the maneuver node (values: config/nodes.yaml; a scenario sets them).
 # Every maneuver parameter may change while the node runs: the trajectory is rebuilt.
 maneuver:
   times:

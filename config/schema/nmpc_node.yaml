@@ -1,4 +1,4 @@
-# Schema of the nmpc node's own parameters (values: config/nodes.yaml, key nmpc).
+# Schema of the nmpc node's own parameters (values: config/nodes.yaml).
 nmpc_node:
   diagnostics_every:
     type: integer

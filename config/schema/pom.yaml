@@ -1,4 +1,4 @@
-# Schema of the pom node's own parameters (values: config/nodes.yaml, key pom).
+# Schema of the pom node's own parameters (values: config/nodes.yaml).
 pom:
   init:
     type: string

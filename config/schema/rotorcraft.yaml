@@ -1,4 +1,4 @@
-# Schema of the rotorcraft node's own parameters (values: config/nodes.yaml, key rotorcraft).
+# Schema of the rotorcraft node's own parameters (values: config/nodes.yaml).
 rotorcraft:
   start_armed:
     type: bool

@@ -1,4 +1,4 @@
-# Schema of the simulator node (values: config/nodes.yaml; sim.mode under /**, the rest under simulator).
+# Schema of the simulator node (values: config/nodes.yaml; sim.mode is read by every node but the maneuver).
 sim:
   mode:
     type: string

@@ -13,6 +13,7 @@ control step is logged in preallocated arrays (:class:`ClosedLoopLog`).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -25,7 +26,7 @@ from aphi_base.rotation import quat_to_euler, quat_to_matrix
 from aphi_base.rotor_limits import thrust_rate_bounds
 from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
 from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
-from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost
+from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost, load_safety_params
 from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_faults import GRAPH_ONLY_FAULTS, CommandStall, FaultyController, SensorFaults, parse_faults, rotor_loss_from
 
@@ -141,7 +142,7 @@ class ClosedLoop:
         self.command_stall = CommandStall(faults)
         self.faulty = FaultyController(controller, faults, target=innermost(controller))
         self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None
-                                           else SafetyParams(control_period_s=T_s))
+                                           else dataclasses.replace(load_safety_params(), control_period_s=T_s))
         self.controller = self.supervisor
         self.rotorcraft = rotorcraft if rotorcraft is not None else Rotorcraft(
             robot, load_rotorcraft_params(control_period_s=T_s, physics_step_s=self.sim.dt,

@@ -1,6 +1,7 @@
 """SafetySupervisor and RotorFailureDetector on synthetic inputs (no simulator)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from aphi_control.core.controllers import ControllerCounters, StepResult
 from aphi_base.errors import ConfigError
 from aphi_control.core.esc import EscModel
 from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
-from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetyParams, SafetySupervisor
+from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetySupervisor, load_safety_params
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon
 
@@ -63,7 +64,8 @@ def supervisor(**kw):
     """A supervisor judging the validity flag from the first step (the start-up settle has its own test)."""
     ctl = FakeController()
     kw.setdefault("validity_settle_s", 0.0)
-    return SafetySupervisor(ctl, SafetyParams(**kw), initial_command_hz=np.full(6, HOVER_HZ)), ctl
+    params = dataclasses.replace(load_safety_params(), **kw)  # the packaged values, some replaced
+    return SafetySupervisor(ctl, params, initial_command_hz=np.full(6, HOVER_HZ)), ctl
 
 
 def run_good(sup, k0, k1):
@@ -347,7 +349,7 @@ def test_counters_dict_merges_controller_and_supervisor():
 ])
 def test_params_are_validated(kw):
     with pytest.raises(ConfigError):
-        SafetyParams(**kw)
+        dataclasses.replace(load_safety_params(), **kw)  # replace() runs the validation again
 
 
 def test_supervisor_needs_an_initial_command_it_can_derive():
@@ -379,7 +381,7 @@ def _esc_run(robot, det, cmd_fn, fault_fn, steps, dt=0.001):
 
 
 def test_rotor_detector_quiet_on_healthy_rotors(robot):
-    det = RotorFailureDetector(robot)
+    det = RotorFailureDetector(robot, RotorFailureParams(residual_threshold_hz=8.0, persistence_s=0.01))
     _esc_run(robot, det, lambda t: np.full(6, HOVER_HZ) + 10 * math.sin(20 * t), lambda t, w: w, 1000)
     assert not det.failed and det.residual_hz.max() < 1e-9
 
@@ -398,7 +400,7 @@ def test_rotor_detector_finds_a_rotor_off(robot):
 
 
 def test_rotor_detector_finds_a_stuck_rotor_and_ignores_nan(robot):
-    det = RotorFailureDetector(robot)
+    det = RotorFailureDetector(robot, RotorFailureParams(residual_threshold_hz=8.0, persistence_s=0.01))
 
     def stuck(t, w):
         if t >= 0.1:

@@ -13,10 +13,9 @@ flag that rises, compared with its value just before T), sampled every control s
 estimator counters (IMU rejected, motion capture gated / non-finite), the motion-capture age
 (> :data:`MOCAP_AGE_ALERT_S`), the estimate's validity flag, the F/T filter counters (spikes,
 non-finite, saturation), the NMPC's QP failures, the supervisor (stale / invalid estimates,
-safe mode), the :class:`~aphi_control.core.safety.RotorFailureDetector` (measured versus
-commanded rotor speeds, per physics step; a detection sends the supervisor to safe_retract) and
-the rotorcraft's :class:`~aphi_control.core.safety.InputWatchdog` (between the command stream and
-the ESC).  ``time_to_detect_s`` = detection time - T.
+safe mode) and the rotorcraft rule (:class:`~aphi_control.core.rotorcraft.Rotorcraft`: its input
+watchdog trips, and its rotor-failure detector, measured versus commanded speeds per physics step;
+a detection sends the supervisor to safe_retract).  ``time_to_detect_s`` = detection time - T.
 
 Outcome: ``lost`` if the body collided, the tilt exceeded :data:`LOST_TILT_DEG`, or contact was
 lost for more than :data:`CONTACT_LOSS_TOLERANCE_S` without a safe retract, or a safe retract did

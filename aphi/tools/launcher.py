@@ -60,8 +60,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from aphi_base.config_reader import CONFIG_FILES
 from aphi.tools import ros_env
+from aphi_base.config_reader import CONFIG_FILES
 
 PACKAGE = "aphi"
 NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")

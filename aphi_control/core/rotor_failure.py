@@ -22,9 +22,9 @@ def _finite_number(x) -> bool:
 class RotorFailureParams:
     """Thresholds of :class:`RotorFailureDetector`."""
 
-    residual_threshold_hz: float = 8.0
+    residual_threshold_hz: float
     """|measured - expected| speed above which a rotor is suspect (Hz); hover is about 65 Hz."""
-    persistence_s: float = 0.01
+    persistence_s: float
     """A rotor is declared failed after being suspect this long without interruption (s)."""
     source: str = field(default="RotorFailureParams", compare=False)
 
@@ -44,8 +44,8 @@ class RotorFailureDetector:
     (latched until :meth:`reset`).  Non-finite samples are ignored and counted.
     """
 
-    def __init__(self, robot: RobotParams, params: RotorFailureParams | None = None) -> None:
-        self.params = params if params is not None else RotorFailureParams()
+    def __init__(self, robot: RobotParams, params: RotorFailureParams) -> None:
+        self.params = params
         self._esc = EscModel(robot)
         self._n = robot.rotors.count
         self.reset()

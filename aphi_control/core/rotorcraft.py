@@ -18,20 +18,19 @@ against commanded speed, every physics step while armed).  What changed is in :a
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
 from aphi_base.allocation import hover_thrusts
-from aphi_base.config_reader import Reader, config_dir, load_ros_parameters
+from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import section_values
 from aphi_base.params import RobotParams
 from aphi_control.core.esc import EscModel
 from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
-from aphi_control.core.rotor_failure import RotorFailureDetector
+from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
 
 STOPPED = "stopped"
 STARTING = "starting"
@@ -62,6 +61,8 @@ class RotorcraftParams:
     """A measured rate below this fraction of nominal is low, in (0, 1]."""
     imu_rate_hz: float
     """Nominal IMU rate (Hz)."""
+    failure: RotorFailureParams
+    """Thresholds of the rotor-failure detector."""
     source: str = field(default="RotorcraftParams", compare=False)
     """Where the values came from (for error messages)."""
 
@@ -86,32 +87,36 @@ class RotorcraftParams:
         return int(round(self.control_period_s / self.physics_step_s))
 
 
-def rotorcraft_params_from(params: Mapping, source: str, *, control_period_s: float, physics_step_s: float,
-                           imu_rate_hz: float) -> RotorcraftParams:
-    """The ``rotorcraft`` section of a ``ros__parameters`` mapping -> RotorcraftParams (ConfigError
-    naming the key); the period, the physics step and the IMU rate come from their own sections."""
-    q = Reader(params, source).section("rotorcraft")
-    window = q.number("rate_window", positive=True, hi=10.0)
-    fraction = q.number("rate_min_fraction", positive=True, hi=1.0)
-    for stream, nominal in (("imu", imu_rate_hz), ("command", 1.0 / control_period_s)):
+def rotorcraft_params_from(params: Mapping, source: str, *, control_period_s: float | None = None,
+                           physics_step_s: float | None = None, imu_rate_hz: float | None = None) -> RotorcraftParams:
+    """The rule's parameters from a ``ros__parameters`` mapping (validated by the schema,
+    config/schema/rotorcraft.yaml): the ``rotorcraft`` section, ``nmpc.T_s``, ``contact.timestep``
+    and ``sensors.imu.rate``; the keyword arguments replace the last three (the in-process loop
+    passes its own period, physics step and IMU rate)."""
+    v = section_values(params, ("rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate"), source)
+    q = "rotorcraft."
+    T_s = v["nmpc.T_s"] if control_period_s is None else control_period_s
+    imu = v["sensors.imu.rate"] if imu_rate_hz is None else imu_rate_hz
+    for stream, nominal in (("imu", imu), ("command", 1.0 / T_s)):
         try:
-            RateWatchdogParams(nominal, window, fraction, source=source)
+            RateWatchdogParams(nominal, v[q + "rate_window"], v[q + "rate_min_fraction"], source=source)
         except ConfigError as e:
-            raise q.error("rate_window", window, f"{e.expected} (the {stream} stream)") from None
+            raise ConfigError(source, q + "rate_window", v[q + "rate_window"],
+                              f"{e.expected} (the {stream} stream)") from None
     return RotorcraftParams(
-        control_period_s=control_period_s, physics_step_s=physics_step_s, start_armed=q.boolean("start_armed"),
-        watchdog_timeout_s=q.number("watchdog_timeout", positive=True),
-        ramp_down_s=q.number("ramp_down_duration", positive=True), rate_window_s=window,
-        rate_min_fraction=fraction, imu_rate_hz=imu_rate_hz,
+        control_period_s=T_s, physics_step_s=v["contact.timestep"] if physics_step_s is None else physics_step_s,
+        start_armed=v[q + "start_armed"], watchdog_timeout_s=v[q + "watchdog_timeout"],
+        ramp_down_s=v[q + "ramp_down_duration"], rate_window_s=v[q + "rate_window"],
+        rate_min_fraction=v[q + "rate_min_fraction"], imu_rate_hz=imu,
+        failure=RotorFailureParams(residual_threshold_hz=v[q + "failure_residual_threshold"],
+                                   persistence_s=v[q + "failure_persistence"], source=source),
         source=source)
 
 
-def load_rotorcraft_params(*, control_period_s: float, physics_step_s: float, imu_rate_hz: float,
-                           path: str | os.PathLike | None = None) -> RotorcraftParams:
-    """The packaged ``config/rotorcraft.yaml`` (or ``path``) -> RotorcraftParams."""
-    p = Path(path) if path is not None else config_dir() / "rotorcraft.yaml"
-    return rotorcraft_params_from(load_ros_parameters(p), str(p), control_period_s=control_period_s,
-                                  physics_step_s=physics_step_s, imu_rate_hz=imu_rate_hz)
+def load_rotorcraft_params(**overrides) -> RotorcraftParams:
+    """The packaged parameters of the rotorcraft node (config/nodes.yaml and the sections it reads);
+    ``overrides`` as in :func:`rotorcraft_params_from`."""
+    return rotorcraft_params_from(packaged_parameters("rotorcraft"), str(config_dir()), **overrides)
 
 
 @dataclass(frozen=True)
@@ -148,7 +153,7 @@ class Rotorcraft:
         self.w_min = robot.rotors.speed_min_hz
         self.hover_hz = np.sqrt(hover_thrusts(robot) / robot.rotors.thrust_coefficient)
         self.esc = EscModel(robot)
-        self.detector = RotorFailureDetector(robot)
+        self.detector = RotorFailureDetector(robot, params.failure)
         self.rotor_loss = rotor_loss
         window, fraction = params.rate_window_s, params.rate_min_fraction
         self.imu_rate = RateWatchdog(RateWatchdogParams(params.imu_rate_hz, window, fraction, source=params.source),

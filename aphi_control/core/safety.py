@@ -43,11 +43,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
+from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
+from aphi_base.schema import section_values
 from aphi_control.core.state import ControllerInput
 from aphi_base.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
 
@@ -92,25 +94,25 @@ def _finite_number(x) -> bool:
 class SafetyParams:
     """Thresholds and the safe behaviour of :class:`SafetySupervisor` (validated on construction)."""
 
-    max_estimate_age_s: float = 0.02
+    max_estimate_age_s: float
     """An estimate older than this (``now - inp.t``) is stale (s); issue 6: 20 ms."""
-    hold_time_s: float = 0.1
+    hold_time_s: float
     """How long the last command is held on bad estimates before the safe retract (s)."""
-    max_reference_age_s: float = 0.05
+    max_reference_age_s: float
     """A reference horizon whose start ``ref.t0`` is older than this is stale: safe retract at once (s).
     12 control periods: one lost or late horizon is tolerated, a dead reference source is not."""
-    max_force_age_s: float = 0.02
+    max_force_age_s: float
     """A contact force older than this (``now - force_t``) is stale: safe retract at once, force
     treated as 0 (s)."""
-    retract_distance_m: float = 0.3
+    retract_distance_m: float
     """Distance of the retract along -y_S from the last good end-effector position (m)."""
-    retract_time_s: float = 2.0
+    retract_time_s: float
     """Duration of the rest-to-rest retract (s); 0.3 m in 2 s peaks at 0.28 m/s."""
-    surface_normal_world: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    surface_normal_world: tuple[float, float, float]
     """y_S in F_W, pointing into the wall (unit length after normalisation); the retract goes along -y_S."""
-    control_period_s: float = 0.004
+    control_period_s: float
     """Step period of the supervisor's own clock, used when neither ``now`` nor a clock is given (s)."""
-    validity_settle_s: float = 0.2
+    validity_settle_s: float
     """For this long after the first step an estimate flagged invalid (but fresh and finite) counts
     as valid: pom's estimate converges from its initialisation first (seen: invalid from 4 to 16 ms
     while the initial velocity covariance inflates the position std past its bound), which is not a
@@ -138,6 +140,27 @@ class SafetyParams:
         """-y_S in F_W, unit (3,)."""
         n = np.asarray(self.surface_normal_world, dtype=float)
         return -n / np.linalg.norm(n)
+
+
+SURFACE_NORMAL_WORLD = (0.0, 1.0, 0.0)
+"""y_S in F_W: the wall face is the plane y_W = world.wall_plane_y, y_S = +y_W points into it."""
+
+
+def safety_params_from(params: Mapping, source: str = "<dict>") -> SafetyParams:
+    """:class:`SafetyParams` from the ``nmpc_node`` thresholds and ``nmpc.T_s`` (the step of the
+    supervisor's own clock) of a ``ros__parameters`` mapping (schema: config/schema/nmpc_node.yaml)."""
+    v = section_values(params, ("nmpc_node", "nmpc.T_s"), source)
+    q = "nmpc_node."
+    return SafetyParams(max_estimate_age_s=v[q + "max_estimate_age"], hold_time_s=v[q + "hold_time"],
+                        max_reference_age_s=v[q + "max_reference_age"], max_force_age_s=v[q + "max_force_age"],
+                        retract_distance_m=v[q + "retract_distance"], retract_time_s=v[q + "retract_time"],
+                        surface_normal_world=SURFACE_NORMAL_WORLD, control_period_s=v["nmpc.T_s"],
+                        validity_settle_s=v[q + "validity_settle"], source=source)
+
+
+def load_safety_params() -> SafetyParams:
+    """The packaged :class:`SafetyParams` (the nmpc node's parameters in config/)."""
+    return safety_params_from(packaged_parameters("nmpc"), str(config_dir()))
 
 
 @dataclass
@@ -217,7 +240,7 @@ class SafetySupervisor:
     def __init__(self, controller, params: SafetyParams | None = None, *,
                  clock: Callable[[], float] | None = None, initial_command_hz=None) -> None:
         self.controller = controller
-        self.params = params if params is not None else SafetyParams()
+        self.params = params if params is not None else load_safety_params()
         self.clock = clock
         self.safety_counters = SafetyCounters()
         self._initial_command_arg = initial_command_hz

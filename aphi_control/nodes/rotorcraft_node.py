@@ -30,9 +30,9 @@ from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
 import aphi_faults as fl
-from aphi_base.config_reader import Reader
 from aphi_base.params import robot_from_params
 from aphi_control.core.rotorcraft import RUNNING, WATCHDOG, Rotorcraft, rotorcraft_params_from
+from aphi_base.errors import ConfigError
 from aphi_ros import node as c
 from aphi_ros.lockstep import PeriodJoin, Replay, wall_now
 
@@ -42,32 +42,19 @@ ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 
 class RotorcraftNode(c.AphiNode):
     NAME = "rotorcraft"
-    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate")
-    OWN_DEFAULTS = {"sim": {"mode": "lockstep"}}
-    LIVE = ("rotorcraft.watchdog_timeout", "rotorcraft.ramp_down_duration")
+    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
-        robot = robot_from_params(params, src)
-        r = Reader(params, src)
-        T_s = r.section("nmpc").number("T_s", positive=True, hi=0.1)
-        dt = r.section("contact").number("timestep", positive=True, hi=0.01)
-        if abs(T_s / dt - round(T_s / dt)) > 1e-9:
-            raise r.section("nmpc").error("T_s", T_s, f"a multiple of contact.timestep = {dt}")
-        imu_rate = r.section("sensors").section("imu").number("rate", positive=True)
-        core = rotorcraft_params_from(params, src, control_period_s=T_s, physics_step_s=dt, imu_rate_hz=imu_rate)
-        q = r.section("rotorcraft")
-        faults = fl.parse_fault_parameter(q.raw("faults"), self.NAME, src)
+        q = params["rotorcraft"]
+        faults = fl.parse_fault_parameter(q["faults"], self.NAME, src)
         if len(faults) > 1:
-            raise q.error("faults", q.raw("faults"), "at most one rotor_loss spec (one failed rotor)")
-        n = robot.rotors.count
-        rotor = q.integer("fault_rotor", lo=0, hi=n - 1)  # validated without a fault too: a typo must
-        mode = q.string("fault_rotor_mode", choices=fl.ROTOR_MODES)  # not wait for the day a fault is set
-        return dict(robot=robot, core=core, T_s=T_s, dt=dt,
-                    command_timeout=q.number("command_timeout", positive=True),
-                    first_command_timeout=q.number("first_command_timeout", positive=True),
-                    diagnostics_every=q.integer("diagnostics_every", lo=1), mode=self.sim_mode(params),
-                    rotor_loss=(faults[0], rotor, mode) if faults else None)
+            raise ConfigError(src, "rotorcraft.faults", q["faults"], "at most one rotor_loss spec (one failed rotor)")
+        return dict(robot=robot_from_params(params, src), core=rotorcraft_params_from(params, src),
+                    T_s=params["nmpc"]["T_s"], dt=params["contact"]["timestep"],
+                    command_timeout=q["command_timeout"], first_command_timeout=q["first_command_timeout"],
+                    diagnostics_every=q["diagnostics_every"], mode=self.sim_mode(params),
+                    rotor_loss=(faults[0], q["fault_rotor"], q["fault_rotor_mode"]) if faults else None)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -5,21 +5,16 @@ install they come from the distribution (package.xml declares them), and pip-ins
 wheels there would shadow them.  The venv's ``requirements.txt`` is where the wheels belong.
 """
 from glob import glob
+from pathlib import Path
 
+import yaml
 from setuptools import find_packages, setup
 
 PACKAGE = "aphi"
 
-NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
-NODE_MODULES = {
-    "simulator": "aphi_sim.nodes.simulator_node",
-    "rotorcraft": "aphi_control.nodes.rotorcraft_node",
-    "pom": "aphi_control.nodes.pom_node",
-    "ft_bridge": "aphi_control.nodes.ft_bridge_node",
-    "maneuver": "aphi_control.nodes.maneuver_node",
-    "admittance": "aphi_control.nodes.admittance_node",
-    "nmpc": "aphi_control.nodes.nmpc_node",
-}
+# The nodes and their modules: the topic contract is their one list (aphi_msgs_doc/topics.yaml).
+with open(Path(__file__).resolve().parent / "aphi_msgs_doc" / "topics.yaml", encoding="utf-8") as f:
+    NODE_MODULES = yaml.safe_load(f)["nodes"]
 
 setup(
     name=PACKAGE,
@@ -45,7 +40,7 @@ setup(
     license="BSD-3-Clause",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": [f"{n} = {NODE_MODULES[n]}:main" for n in NODES]
+        "console_scripts": [f"{n} = {m}:main" for n, m in NODE_MODULES.items()]
         + ["aphi = aphi.cli:main"],
     },
 )

@@ -202,3 +202,7 @@ def _rotor_index(v: Values, source: str) -> None:
 _documented("fault_specs", (), "each NAME@T[:DURATION] of a fault this node injects (grammar and names: aphi_faults, "
                                "checked when the node parses them)")
 _documented("rate_window", (), "holds at least one sample of the monitored streams (checked by RateWatchdogParams)")
+_documented("output_file", (), "empty (none) or a file the node writes when it stops (its folder is created; a "
+                               "file that cannot be written is an error then)")
+_documented("contract_nodes", (), "node names of the topic contract, aphi_msgs_doc/topics.yaml (checked by the "
+                                  "simulator)")

@@ -4,6 +4,8 @@
 >>> c = load_contract()
 >>> c.expected({"nmpc.controller": "hybrid"})["/aphi/pom/odometry"].subscribers
 frozenset({'ft_bridge', 'nmpc'})
+>>> TOPICS.pom_odometry
+'/aphi/pom/odometry'
 
 No rclpy here: the launcher, the inspector and the tests share it.
 """
@@ -32,11 +34,24 @@ class TopicSpec:
     """'reliable' or 'best_effort' (publisher side)."""
     depth: int
     """keep_last history depth."""
+    durability: str
+    """'volatile' or 'transient_local' (the last message is kept for late joiners)."""
     publishers: frozenset
     subscribers: frozenset
     lockstep: bool
     """On the lockstep path: the simulator waits for these endpoints before t = 0."""
     units: Mapping
+
+
+class TopicNames:
+    """The topic names by their ``id`` (``TOPICS.pom_odometry == "/aphi/pom/odometry"``)."""
+
+    def __init__(self, ids: Mapping[str, str], source: str) -> None:
+        self.__dict__.update(ids)
+        self._source = source
+
+    def __getattr__(self, name: str):
+        raise AttributeError(f"{self._source}: no topic with id {name!r}")
 
 
 class Contract:
@@ -45,21 +60,39 @@ class Contract:
     def __init__(self, doc: Mapping, source: str = str(TOPICS_FILE)) -> None:
         self.source = source
         self.ignored = frozenset(doc.get("ignored", ()))
-        self.nodes = tuple(doc["nodes"])
+        self.node_modules: dict[str, str] = dict(doc["nodes"])
+        """{node name: module of its main()}."""
+        self.nodes = tuple(self.node_modules)
         self._raw = doc["topics"]
+        ids = {}
         for name, t in self._raw.items():
-            for key in ("type", "frame", "rate", "qos", "publisher", "subscribers", "lockstep", "units"):
+            for key in ("id", "type", "frame", "rate", "qos", "publisher", "subscribers", "lockstep", "units"):
                 if key not in t:
                     raise ValueError(f"{source}: topic {name}: missing '{key}'")
+            if t["id"] in ids:
+                raise ValueError(f"{source}: topic {name}: id {t['id']!r} is {ids[t['id']]}'s already")
+            ids[t["id"]] = name
+            unknown = set(t["publisher"]) - set(self.nodes)
+            if unknown:
+                raise ValueError(f"{source}: topic {name}: publisher(s) {sorted(unknown)} not among the nodes")
+        self.ids = TopicNames(ids, source)
+        """The topic names by id."""
 
     @property
     def topic_names(self) -> list[str]:
         return list(self._raw)
 
-    def qos(self, topic: str) -> tuple[str, int]:
-        """(reliability, depth) of a topic's publisher."""
+    def qos(self, topic: str) -> tuple[str, int, str]:
+        """(reliability, depth, durability) of a topic's publisher."""
         q = self._raw[topic]["qos"]
-        return str(q["reliability"]), int(q["depth"])
+        return str(q["reliability"]), int(q["depth"]), str(q.get("durability", "volatile"))
+
+    def layout(self, topic: str) -> Mapping:
+        """The documented ``layout`` of an array topic (``fields``, ``units``, ``codes``)."""
+        try:
+            return self._raw[topic]["layout"]
+        except KeyError:
+            raise KeyError(f"{self.source}: topic {topic} has no layout") from None
 
     def expected(self, params: Mapping | None = None, nodes: Iterable[str] | None = None) -> dict[str, TopicSpec]:
         """The topics with their endpoints for a graph with parameters ``params`` (dotted names,
@@ -86,7 +119,8 @@ class Contract:
                 continue
             q = t["qos"]
             out[name] = TopicSpec(name=name, type=t["type"], frame=t["frame"], rate=t["rate"],
-                                  reliability=str(q["reliability"]), depth=int(q["depth"]), publishers=pubs,
+                                  reliability=str(q["reliability"]), depth=int(q["depth"]),
+                                  durability=str(q.get("durability", "volatile")), publishers=pubs,
                                   subscribers=frozenset(subs), lockstep=bool(t["lockstep"]), units=t["units"])
         return out
 
@@ -96,3 +130,11 @@ def load_contract(path: str | Path | None = None) -> Contract:
     p = Path(path) if path is not None else TOPICS_FILE
     with open(p) as f:
         return Contract(yaml.safe_load(f), str(p))
+
+
+CONTRACT = load_contract()
+"""The packaged contract."""
+TOPICS = CONTRACT.ids
+"""The packaged topic names by id."""
+NODES = CONTRACT.nodes
+"""The nodes of the graph, in launch order."""

@@ -1110,3 +1110,50 @@ def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_
 __all__ = [n for n in dir() if n.endswith(("_to_msg", "_from_msg")) or n in (
     "ConversionError", "rotor_names", "stamp_to_ns", "ns_to_stamp", "sec_to_ns", "ns_to_sec", "header",
     "odometry_covariances", "stamp_from_cdr")] + [n for n in dir() if n.endswith(("_to_cdr", "_from_cdr"))]
+
+
+# --------------------------------------------------------------------------- control data (aphi_msgs_doc/topics.yaml)
+
+
+def rows_to_msg(rows, fields: Sequence[str]):
+    """A (n, F) array of per-step rows -> std_msgs/Float64MultiArray with layout dims ``step`` and
+    the comma-joined ``fields`` (so a recording names its columns); NaN is allowed (not solved)."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    a = np.asarray(rows, dtype=float).reshape(-1, len(fields))
+    n, f = a.shape
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label="step", size=n, stride=n * f),
+                                   MultiArrayDimension(label=",".join(fields), size=f, stride=f)], data_offset=0)
+    return Float64MultiArray(layout=layout, data=a.ravel().tolist())
+
+
+def rows_from_msg(msg, fields: Sequence[str]) -> np.ndarray:
+    """The (n, F) rows of a :func:`rows_to_msg` message; ConversionError if its layout is not ``fields``."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 2 or dims[0].label != "step" or dims[1].label != ",".join(fields):
+        raise ConversionError(f"layout: expected dims [step, {','.join(fields)}], got "
+                              f"{[d.label for d in dims]}")
+    n, f = int(dims[0].size), int(dims[1].size)
+    data = np.asarray(msg.data, dtype=float)
+    if f != len(fields) or data.size != n * f or msg.layout.data_offset != 0:
+        raise ConversionError(f"data: expected {n} x {len(fields)} values, got {data.size}")
+    return data.reshape(n, f)
+
+
+def rotor_failure_to_msg(t_detect_ns: int, rotor: int, measured_hz: float, names: Sequence[str]) -> JointState:
+    """The rotor-failure report: JointState stamped with the detection time, the failed rotor's name
+    and its measured speed (Hz) at detection."""
+    if not 0 <= int(rotor) < len(names):
+        raise ConversionError(f"rotor: expected an index in [0, {len(names) - 1}], got {rotor}")
+    speed = float(measured_hz)
+    if not math.isfinite(speed):
+        raise ConversionError(f"velocity: expected a finite speed, got {speed}")
+    return JointState(header=header(t_detect_ns, FRAME_BODY), name=[names[int(rotor)]], velocity=[speed])
+
+
+def rotor_failure_from_msg(msg: JointState, names: Sequence[str]) -> tuple[int, int, float]:
+    """(detection time ns, failed rotor 0-based, measured speed Hz) of a rotor-failure report."""
+    if len(msg.name) != 1 or msg.name[0] not in names:
+        raise ConversionError(f"name: expected one rotor of {list(names)}, got {list(msg.name)}")
+    speed = float(msg.velocity[0]) if len(msg.velocity) == 1 else math.nan
+    return stamp_to_ns(msg.header.stamp), list(names).index(msg.name[0]), speed

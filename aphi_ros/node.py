@@ -35,35 +35,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from aphi_base.config_reader import config_dir, flatten, packaged_parameters, unflatten
 from aphi_base.errors import AphiError, ConfigError
 from aphi_base.schema import Entry, Schema, load_schema
-from aphi_msgs_doc.contract import load_contract
+from aphi_msgs_doc.contract import CONTRACT, TOPICS
 
 
-# Topic names (the contract test checks them against aphi_msgs_doc/topics.yaml).
-CLOCK = "/clock"
-IMU = "/aphi/sim/imu"
-MOCAP = "/aphi/sim/mocap/pose"
-FT_RAW = "/aphi/sim/ft/wrench"
-TRUTH_ODOM = "/aphi/sim/truth/odometry"
-TRUTH_WRENCH = "/aphi/sim/truth/contact_wrench"
-ROTOR_CMD = "/aphi/rotorcraft/command"
-ROTOR_MEAS = "/aphi/rotorcraft/measured"
-POM_ODOM = "/aphi/pom/odometry"
-POM_ACCEL = "/aphi/pom/accel"
-CONTACT = "/aphi/ft_bridge/contact_wrench"
-DESIRED = "/aphi/maneuver/desired"
-REFERENCE = "/aphi/admittance/reference"
-PREDICTION = "/aphi/nmpc/prediction"
-DIAGNOSTICS = "/diagnostics"
+T = TOPICS
+"""The topic names by id (aphi_msgs_doc/topics.yaml is their one source)."""
 
 MODES = ("lockstep", "realtime")
 
-_CONTRACT = load_contract()
-
-
 def qos(topic: str) -> QoSProfile:
     """The publisher QoS of ``topic`` from topics.yaml."""
-    reliability, depth = _CONTRACT.qos(topic)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, durability=DurabilityPolicy.VOLATILE,
+    reliability, depth, durability = CONTRACT.qos(topic)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
+                      else DurabilityPolicy.VOLATILE,
                       reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable"
                       else ReliabilityPolicy.BEST_EFFORT)
 
@@ -370,45 +355,3 @@ def run_node(cls, args=None) -> int:
     if rc:
         sys.exit(rc)
     return 0
-
-
-class Replay:
-    """The serialized outputs of the last lockstep period a node processed, re-sent on request.
-
-    The lockstep heal (aphi_msgs_doc/README.md, "Lost messages"): when the simulator has waited
-    ``sim.resend_after`` wall seconds for a period's rotor speeds it re-publishes that period's
-    batch; every node that already processed the period's stamp drops the duplicate input and
-    re-publishes the outputs it recorded here (the same bytes, nothing recomputed), so a message
-    lost on the way (a reader that had not matched its writer yet when t = 0 went out) is delivered
-    again and the run stays deterministic.
-    """
-
-    def __init__(self) -> None:
-        self.t_ns: int | None = None
-        self._msgs: list = []
-        self.replays = 0
-        """Times a recorded period was re-sent."""
-
-    def publish(self, t_ns: int, pub, data) -> None:
-        """Publish ``data`` (serialized bytes) on ``pub`` and record it as an output of period ``t_ns``."""
-        if t_ns != self.t_ns:
-            self.t_ns, self._msgs = t_ns, []
-        self._msgs.append((pub, data))
-        pub.publish(data)
-
-    def replay(self, t_ns: int) -> bool:
-        """Re-publish the outputs recorded for ``t_ns``; False if the last recorded period is another."""
-        if t_ns != self.t_ns or not self._msgs:
-            return False
-        for pub, data in self._msgs:
-            pub.publish(data)
-        self.replays += 1
-        return True
-
-
-class WallTimer:
-    """Wall-clock helper (time.monotonic) for timeouts in lockstep mode."""
-
-    @staticmethod
-    def now() -> float:
-        return time.monotonic()

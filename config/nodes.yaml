@@ -16,10 +16,11 @@
       real_time_factor: 1.0
       start_delay: 0.5                  # wall s after the graph is complete
       wait_for_graph: true
-      graph_nodes: [simulator, rotorcraft, pom, ft_bridge, maneuver, admittance, nmpc]
+      graph_nodes: []                   # the nodes the start waits for; [] = every node of aphi_msgs_doc/topics.yaml
       noiseless: false
       diagnostics_every: 25             # control periods
       faults: []                        # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
+      truth_log: ""                     # npz file of the ground truth of every period, written at the end; "" = none
     rotorcraft:                         # the rotorcraft node
       start_armed: true                 # start running at the hover speeds (the simulation starts in hover)
       watchdog_timeout: 0.5             # s (simulated): older commands trip the input watchdog

@@ -128,16 +128,33 @@ def test_first_point_cdr_matches_rclpy(robot):
     assert _first_point_cdr(b"\x00\x01\x00\x00") is None  # truncated: the caller deserialises
 
 
-def test_step_records_round_trip():
-    from aphi.experiments import graph_log
-    from aphi_control.nodes.nmpc_node import STEP_KEYS, step_record_values
+def test_step_records_round_trip_through_the_topic_layout():
+    """/aphi/nmpc/steps: a StepResult -> row -> Float64MultiArray -> rows -> the same values back."""
+    from types import SimpleNamespace
 
-    assert graph_log.STEP_KEYS == STEP_KEYS
-    v = step_record_values([(4_000_000, 1.23456, 0.1, 0.5, 1, 3, "ok"), (8_000_000, 2.0, 0.2, 0.6, 0, 4, "qp_failed")])
-    assert v["steps_t_ns"] == "4000000,8000000"
-    assert v["steps_status"] == "ok,qp_failed"
-    assert [float(x) for x in v["steps_t_solve_ms"].split(",")] == [1.2346, 2.0]
-    assert step_record_values([])["steps_t_ns"] == ""
+    from aphi_control.core import controllers, safety
+    from aphi_ros import conversions as cv, step_records as sr
+
+    res = SimpleNamespace(t_solve_ms=1.23456, t_lin_ms=0.1, t_qp_ms=0.5, qp_status=0, qp_iterations=3, kappa=1,
+                          cost=2.5, status="qp_failed", fallback="hold", u_solver=np.arange(6.0))
+    held = SimpleNamespace(**{**res.__dict__, "status": "hold_stale_estimate", "qp_status": -1,
+                              "cost": float("nan"), "fallback": None, "u_solver": None})
+    msg = cv.rows_to_msg(np.array([sr.step_row(4_000_000, res, "nominal"), sr.step_row(8_000_000, held, "hold")]),
+                         sr.FIELDS)
+    assert [d.label for d in msg.layout.dim] == ["step", ",".join(sr.FIELDS)]
+    cols = sr.decode(cv.rows_from_msg(msg, sr.FIELDS))
+    assert list(cols["t_s"]) == [0.004, 0.008] and list(cols["t_solve_ms"]) == [1.23456, 1.23456]
+    assert cols["status"] == ["qp_failed", "hold_stale_estimate"] and cols["fallback"] == ["hold", "none"]
+    assert cols["mode"] == ["nominal", "hold"] and list(cols["kappa"]) == [1, 1]
+    np.testing.assert_array_equal(cols["u_solver"][0], np.arange(6.0))
+    assert np.isnan(cols["u_solver"][1]).all() and np.isnan(cols["cost"][1])
+    # every status the controller and the supervisor can give has a code, every mode too
+    statuses = {v for m in (controllers, safety) for k, v in vars(m).items() if k.startswith("STATUS_")}
+    assert statuses == set(sr.CODES["status"]) and set(safety.MODES) == set(sr.CODES["mode"])
+    with pytest.raises(ValueError, match="codes"):
+        sr.step_row(0, SimpleNamespace(**{**res.__dict__, "status": "brand_new"}), "nominal")
+    with pytest.raises(ValueError, match="layout"):
+        cv.rows_from_msg(msg, sr.FIELDS[:-1])
 
 
 # --------------------------------------------------------------------------- the graph
@@ -171,6 +188,8 @@ def test_graph_agrees_with_inprocess(tmp_path):
 
     # the log is complete: every control step, ground truth and commands throughout
     assert len(g.t) == len(ip.t) == int(round(sc.duration_s / T_S))
+    # ground truth from the simulator's own log (lossless): every period, none missing
+    assert rec.truth_from_log and summary["truth_log"], context
     assert rec.missing["truth"] == 0 and rec.missing["contact_truth"] == 0, context
     assert rec.missing["desired"] <= 50 and rec.missing["contact_meas"] <= 50, context  # recorder start (graph_log)
     assert rec.missing["command"] <= 1, context

@@ -15,15 +15,15 @@ import pytest
 
 from test_graph_nodes import _write_params, graph_factory  # noqa: F401  (graph_factory is a fixture)
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
 
 from aphi_ros import conversions as cv  # noqa: E402
 from aphi_base.errors import ConfigError  # noqa: E402
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT  # noqa: E402
-from aphi_control.nodes.nmpc_node import (FORCE, ODOMETRY, REFERENCE, PeriodJoin, estimate_validity,  # noqa: E402
-                                          node_faults_from_params, rotor_failure)
+from aphi_control.nodes.nmpc_node import FORCE, ODOMETRY, REFERENCE, node_faults_from_params  # noqa: E402
+from aphi_msgs_doc.contract import TOPICS as T  # noqa: E402
 
 NAMES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "nmpc"]  # hybrid: no admittance
 WALL_S = 400.0   # bound on the wall time of one graph (not a timing assert)
@@ -74,19 +74,32 @@ def _stop_node_at(g, name: str, t_ns: int):
     return cond, state
 
 
-def _publish_status_at(g, t_ns: int, name: str, level: str, message: str, values: dict) -> dict:
-    """The observer publishes one DiagnosticStatus on /diagnostics, stamped with the first /clock >= t_ns."""
-    pub = g.obs.create_publisher(DiagnosticArray, "/diagnostics", 10)
+def _publish_at(g, t_ns: int, msg_type, topic: str, make) -> dict:
+    """The observer publishes ``make(t)`` on ``topic`` (the contract's QoS) at the first /clock t >= t_ns."""
+    from aphi_ros.node import qos
+
+    pub = g.obs.create_publisher(msg_type, topic, qos(topic))
     sent: dict = {}
 
     def on_clock(msg) -> None:
         t = cv.clock_from_msg(msg)
         if "t_ns" not in sent and t >= t_ns:
-            pub.publish(cv.diagnostics_to_msg(t, [(name, level, message, values)]))
+            pub.publish(make(t))
             sent["t_ns"] = t
 
     g.obs.create_subscription(Clock, "/clock", on_clock, 100)
     return sent
+
+
+def _record_steps(g) -> list:
+    """Every /aphi/nmpc/steps message, decoded ({column: values})."""
+    from aphi_ros import step_records
+
+    got: list = []
+    g.obs.create_subscription(Float64MultiArray, T.nmpc_steps,
+                              lambda m: got.append(step_records.decode(cv.rows_from_msg(m, step_records.FIELDS))),
+                              100)
+    return got
 
 
 def _assert_finite_commands(cmds) -> list:
@@ -135,7 +148,8 @@ def test_invalid_estimate_status_holds_then_retracts_and_qp_fail_falls_back(tmp_
     params = _params(0.7, nmpc_node={"faults": ["qp_fail@0.15:0.02"]})
     g = graph_factory(NAMES, _write_params(tmp_path, params))
     cmds = _record_commands(g)
-    sent = _publish_status_at(g, T_FAULT_NS, "pom: estimate", "WARN", "invalid", {"valid": False})
+    steps = _record_steps(g)
+    sent = _publish_at(g, T_FAULT_NS, Bool, T.estimate_valid, lambda t: Bool(data=False))
     sim, nmpc = g.nodes["simulator"], g.nodes["nmpc"]
     assert g.spin_until(lambda: sim.finished, WALL_S), "graph stalled"
     sup = nmpc.supervisor
@@ -143,11 +157,12 @@ def test_invalid_estimate_status_holds_then_retracts_and_qp_fail_falls_back(tmp_
           f"{nmpc.controller.counters}")
     # qp_fail: 5 injected failures, the controller's fallback, back to nominal before the status
     assert nmpc.faulty.injected_qp_failures == 5 and nmpc.controller.counters.qp_failures >= 5
-    statuses = [s for v in g.diag.get(STATUS, []) for s in v[2]["steps_status"].split(",") if s]
-    assert "qp_failed" in statuses
-    # the status stamped t_s applies from the next period on; 0.1 s of hold, then the retract
+    statuses = [s for rec in steps for s in rec["status"]]
+    assert "qp_failed" in statuses and statuses.count("qp_failed") == nmpc.controller.counters.qp_failures
+    # the flag published at t_s applies from the next step the node takes after it arrives
+    # (a topic of its own: no stamp orders it against the period's inputs); 0.1 s of hold, then the retract
     t_s = sent["t_ns"] * 1e-9
-    assert t_s + T_S - 1e-9 <= sup.bad_since < t_s + 0.1
+    assert t_s - 1e-9 <= sup.bad_since < t_s + 0.1
     assert sup.mode == MODE_SAFE_RETRACT and sup.safe_reason == "invalid_estimate"
     assert sup.t_safe_entry - sup.bad_since == pytest.approx(0.1, abs=1e-6)
     assert MODE_HOLD in _modes(g)
@@ -191,8 +206,9 @@ def test_dead_reference_source_retracts_from_the_wall(tmp_path, graph_factory):
 def test_reported_rotor_failure_goes_to_safe_retract(tmp_path, graph_factory):
     g = graph_factory(NAMES, _write_params(tmp_path, _params(0.5)))
     cmds = _record_commands(g)
-    sent = _publish_status_at(g, T_FAULT_NS, "rotorcraft: rotor failure", "ERROR", "rotor 3 failed",
-                              {"failed_rotor": 2, "t_detect_s": 0.3})
+    names = cv.rotor_names(6)
+    sent = _publish_at(g, T_FAULT_NS, JointState, T.rotor_failure,
+                       lambda t: cv.rotor_failure_to_msg(300_000_000, 2, 0.0, names))
     sim, nmpc = g.nodes["simulator"], g.nodes["nmpc"]
     assert g.spin_until(lambda: sim.finished, WALL_S), "graph stalled"
     sup = nmpc.supervisor
@@ -238,65 +254,18 @@ def test_command_stall_trips_the_rotorcraft_input_watchdog(tmp_path, graph_facto
 # --------------------------------------------------------------------------- pure pieces
 
 
-def test_period_join_waits_for_live_streams_and_not_for_down_ones():
-    j = PeriodJoin(timeout_s=1.5, first_timeout_s=15.0)
-    j.open(0, wall=0.0)
-    j.add(ODOMETRY, 0, "o0", 0.1)
-    j.add(FORCE, 0, "f0", 0.1)
-    assert not j.ready() and j.expire(10.0) == []  # the first period waits up to 15 s
-    j.add(REFERENCE, 0, "r0", 0.2)
-    assert j.ready()
-    t, got = j.take()
-    assert t == 0 and got == {ODOMETRY: (0, "o0"), FORCE: (0, "f0"), REFERENCE: (0, "r0")}
-    # period 4 ms: the reference never comes; after 1.5 s wall it goes down, the newest one is used
-    j.open(4_000_000, wall=1.0)
-    j.add(ODOMETRY, 4_000_000, "o1", 1.0)
-    j.add(FORCE, 4_000_000, "f1", 1.0)
-    assert not j.ready() and j.expire(2.4) == []
-    assert j.expire(2.6) == [REFERENCE] and j.down() == [REFERENCE]
-    t, got = j.take()
-    assert t == 4_000_000 and got[REFERENCE] == (0, "r0") and got[ODOMETRY] == (4_000_000, "o1")
-    # period 8 ms: ready without the down stream, no wait
-    j.open(8_000_000, wall=3.0)
-    j.add(ODOMETRY, 8_000_000, "o2", 3.0)
-    j.add(FORCE, 8_000_000, "f2", 3.0)
-    assert j.ready()
-    j.take()
-    # the stream comes back (a late message counts): waited for again
-    assert j.add(REFERENCE, 8_000_000, "r2", 3.1) is True
-    assert j.up[REFERENCE] and j.down_events[REFERENCE] == 1 and j.latest[REFERENCE] == (8_000_000, "r2")
-    j.add(ODOMETRY, 12_000_000, "o3", 3.2)  # an input opens its period too
-    j.add(FORCE, 12_000_000, "f3", 3.2)
-    assert j.open_ns == 12_000_000 and not j.ready()
-    # a newer period abandons the open one
-    j.open(16_000_000, wall=3.3)
-    assert j.skipped_periods == 1 and j.open_ns == 16_000_000
-    with pytest.raises(ValueError):
-        PeriodJoin(0.0, 1.0)
-
-
-def test_period_join_without_any_message_gives_none():
-    j = PeriodJoin(1.0, 1.0)
-    j.open(0, 0.0)
-    assert j.expire(1.5) == [ODOMETRY, FORCE, REFERENCE]
-    assert j.ready()  # nothing is up: nothing to wait for
-    _, got = j.take()
-    assert got == {ODOMETRY: None, FORCE: None, REFERENCE: None}
-    with pytest.raises(RuntimeError):
-        j.take()
-
-
-def test_diagnostics_readers():
-    assert estimate_validity({}) is None
-    assert estimate_validity({"pom: estimate": ("OK", "valid", {"valid": "True"})}) is True
-    assert estimate_validity({"pom: estimate": ("WARN", "invalid", {"valid": "False"})}) is False
-    assert estimate_validity({"pom: estimate": ("WARN", "?", {})}) is False
-    assert estimate_validity({"pom: estimate": ("OK", "?", {})}) is True
-    assert rotor_failure({}) is None
-    assert rotor_failure({"rotorcraft: rotor failure": ("OK", "", {"failed_rotor": "1"})}) is None
-    assert rotor_failure({"rotorcraft: rotor failure": ("ERROR", "", {"failed_rotor": "1",
-                                                                      "t_detect_s": "22.011"})}) == (1, 22.011)
-    assert rotor_failure({"rotorcraft: rotor failure": ("ERROR", "", {"t_detect_s": "nan"})}) == (None, None)
+def test_rotor_failure_report_round_trip_and_rejection():
+    names = cv.rotor_names(6)
+    msg = cv.rotor_failure_to_msg(22_011_000_000, 1, 3.5, names)
+    assert msg.name == ["rotor2"] and msg.header.frame_id == cv.FRAME_BODY
+    assert cv.rotor_failure_from_msg(msg, names) == (22_011_000_000, 1, 3.5)
+    msg.name = ["rotor9"]
+    with pytest.raises(ValueError, match="name"):
+        cv.rotor_failure_from_msg(msg, names)
+    with pytest.raises(ValueError, match="rotor"):
+        cv.rotor_failure_to_msg(0, 6, 0.0, names)
+    with pytest.raises(ValueError, match="velocity"):
+        cv.rotor_failure_to_msg(0, 1, math.nan, names)
 
 
 @pytest.mark.parametrize("value, words", [

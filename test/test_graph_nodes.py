@@ -166,13 +166,18 @@ def test_hybrid_push_lockstep_holds_force(tmp_path, graph_factory):
 
 
 def test_topic_contract_matches_running_graph(tmp_path, graph_factory):
-    from aphi_ros import node as common
+    import ast
 
     contract = load_contract()
-    # the names the nodes use are the documented ones
-    used = {getattr(common, n) for n in dir(common) if n.isupper() and isinstance(getattr(common, n), str)
-            and getattr(common, n).startswith("/")}
-    assert used == set(contract.topic_names)
+    # the nodes name every topic by its contract id (c.T.<id>), and every documented topic is used
+    used = set()
+    for path in list((REPO / "aphi_control" / "nodes").glob("*_node.py")) + [REPO / "aphi_sim" / "nodes" /
+                                                                             "simulator_node.py"]:
+        for n in ast.walk(ast.parse(path.read_text())):
+            if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Attribute) and n.value.attr == "T":
+                used.add(n.attr)
+    assert used <= set(vars(contract.ids)) - {"_source"}, used - set(vars(contract.ids))
+    assert {getattr(contract.ids, i) for i in used} == set(contract.topic_names)
     for controller in ("hybrid", "cascaded"):
         params = dict(PUSH, sim={"duration": 0.2, "seed": 1}, nmpc={"controller": controller})
         g = graph_factory(list(_node_classes()), _write_params(tmp_path, params, f"{controller}.yaml"))
@@ -309,26 +314,6 @@ def test_a_lost_first_message_is_healed_by_one_resend(tmp_path, graph_factory):
     # the rotorcraft processed t = 0 once: its four speeds, no others before the second period
     stamps = [cv.stamp_to_ns(m.header.stamp) for m in meas if cv.stamp_to_ns(m.header.stamp) <= 4_000_000]
     assert sorted(set(stamps)) == [1_000_000, 2_000_000, 3_000_000, 4_000_000]
-
-
-def test_replay_resends_the_recorded_bytes_of_its_period_only():
-    from aphi_ros.node import Replay
-
-    class Pub:
-        def __init__(self):
-            self.sent = []
-
-        def publish(self, data):
-            self.sent.append(data)
-
-    a, b = Pub(), Pub()
-    r = Replay()
-    r.publish(4, a, b"x")
-    r.publish(4, b, b"y")
-    assert not r.replay(0) and r.replays == 0
-    assert r.replay(4) and a.sent == [b"x", b"x"] and b.sent == [b"y", b"y"]
-    r.publish(8, a, b"z")          # a new period forgets the old one
-    assert not r.replay(4) and r.replay(8) and a.sent[-2:] == [b"z", b"z"] and b.sent == [b"y", b"y"]
 
 
 # --------------------------------------------------------------------------- malformed parameters

@@ -13,7 +13,7 @@ import pytest
 
 from conftest import REPO
 
-NODES = ["simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"]
+from aphi_msgs_doc.contract import NODES  # noqa: E402  (the one list of the nodes)
 FORBIDDEN = ("rclpy", "geometry_msgs", "sensor_msgs", "nav_msgs", "std_msgs", "std_srvs", "trajectory_msgs",
              "diagnostic_msgs", "rosgraph_msgs", "visualization_msgs", "builtin_interfaces", "rosidl_runtime_py")
 
@@ -52,7 +52,7 @@ def test_package_xml_declares_runtime_dependencies():
 
 def test_console_scripts_installed_in_venv():
     bindir = Path(sys.executable).parent
-    for name in NODES + ["aphi"]:
+    for name in [*NODES, "aphi"]:
         assert (bindir / name).is_file(), f"console script {name} missing from {bindir}"
 
 

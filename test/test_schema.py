@@ -234,11 +234,13 @@ def test_loaders_read_the_packaged_config():
 
 def test_choice_lists_agree_with_the_code():
     from aphi.tools.launcher import CONFIG_FILES as LAUNCHED, NODES
+    from aphi_msgs_doc.contract import load_contract
     from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS
 
     s = load_schema()
     assert s["nmpc.controller"].one_of == CONTROLLERS
-    assert s["sim.graph_nodes"].one_of == NODES
+    assert s["sim.graph_nodes"].custom == ("contract_nodes",) and s["sim.graph_nodes"].one_of is None
+    assert NODES == load_contract().nodes  # the launcher's list is the contract's
     for controller, groups in WEIGHT_GROUPS.items():
         assert [e.name.split(".")[-1] for e in s.select((f"nmpc.weights.{controller}",))] == list(groups)
     assert LAUNCHED is CONFIG_FILES

@@ -9,10 +9,11 @@ with :mod:`aphi_ros.conversions`):
 ==================  ==========================================================================
 field               source (message stamped t_k unless said otherwise)
 ==================  ==========================================================================
-p_world_ee,         /aphi/sim/truth/odometry: body pose and twist -> tip with o_BE
-v_world_ee, eta,    (:func:`~aphi_control.core.state.ee_from_body`), ZYX angles of R_world_body,
-omega_body          omega in F_B
-f_contact_truth     /aphi/sim/truth/contact_wrench (F_S)
+p_world_ee,         the simulator's truth log (DIR/truth.npz, every period, lossless; without it
+v_world_ee, eta,    /aphi/sim/truth/odometry, best effort): body pose and twist -> tip with o_BE
+omega_body          (:func:`~aphi_control.core.state.ee_from_body`), ZYX angles, omega in F_B;
+                    a state gone non-finite stays NaN (a diverged run is never cut short)
+f_contact_truth     the truth log (else /aphi/sim/truth/contact_wrench), F_S
 f_contact_meas      /aphi/ft_bridge/contact_wrench (F_S, what the nmpc node joined for t_k)
 p_des, eta_ref,     first point of /aphi/maneuver/desired (joint end_effector; joint
 f_ref               contact_force for f_ref)
@@ -21,19 +22,16 @@ gamma_cmd           /aphi/rotorcraft/command: gamma = c_f w^2 (w in Hz)
 gamma_prev          the previous recorded command; before the first one the controller's
                     initial command, the hover thrusts (NmpcController starts from them)
 u, u_lo, u_hi       (gamma_cmd - gamma_prev) / T_s; thrust_rate_bounds(gamma_prev)
-u_solver            NaN: the nmpc node does not publish its pre-guard u_0 yet (the bound
-                    metrics before the guard are then null)
 thrust_applied      /aphi/rotorcraft/measured: c_f w^2 of the speed stamped t_k (the speed over
                     the physics step ending at t_k, as the harness's truth.thrust_n)
-t_solve_ms, t_lin,  the per-step records the nmpc node adds to its /diagnostics (keys
-t_qp, kappa,        ``steps_*``, see aphi_control/nodes/nmpc_node.py)
+t_solve_ms, t_lin,  /aphi/nmpc/steps: the nmpc node's record of every step (layout in
+t_qp, kappa,        aphi_msgs_doc/topics.yaml, :mod:`aphi_ros.step_records`)
 qp_iterations,
-status
+status, u_solver
 phase               /diagnostics ``maneuver: phase``: the latest phase stamped <= t_k
-body_collision      /diagnostics ``simulator: <mode>``: body_collision_steps is a cumulative
-                    count at 10 Hz; the step of the diagnostic where it grew is marked (so
-                    ``any()`` is exact up to the last diagnostic, the per-step count is a
-                    lower bound)
+body_collision      the truth log (a main-body contact in the period); without it /diagnostics
+                    ``simulator: <mode>`` body_collision_steps (a cumulative count at 10 Hz:
+                    the step of the diagnostic where it grew is marked)
 estimate_valid      /aphi/pom/odometry stamped t_k exists (the graph's nmpc does not use a
                     validity flag; pom's own ``valid`` is on its 10 Hz diagnostics)
 wall_time_s         t / real_time_factor of the simulator's last diagnostic (the caller may
@@ -72,26 +70,26 @@ from pathlib import Path
 
 import numpy as np
 
+from aphi_msgs_doc.contract import TOPICS as T
 from aphi_ros import conversions as cv
+from aphi_ros import step_records
+from aphi_sim.core.truth_log import TRUTH_LOG_FILE, load_truth_log
 from aphi_base.rotation import quat_to_euler, quat_to_matrix
 from aphi_base.rotor_limits import thrust_rate_bounds
 from aphi_control.core.state import ee_from_body
 from aphi.harness import ClosedLoopLog
 
-TRUTH_ODOM = "/aphi/sim/truth/odometry"
-TRUTH_WRENCH = "/aphi/sim/truth/contact_wrench"
-CONTACT = "/aphi/ft_bridge/contact_wrench"
-POM_ODOM = "/aphi/pom/odometry"
-DESIRED = "/aphi/maneuver/desired"
-REFERENCE = "/aphi/admittance/reference"
-ROTOR_CMD = "/aphi/rotorcraft/command"
-ROTOR_MEAS = "/aphi/rotorcraft/measured"
-DIAGNOSTICS = "/diagnostics"
-TOPICS = (TRUTH_ODOM, TRUTH_WRENCH, CONTACT, POM_ODOM, DESIRED, REFERENCE, ROTOR_CMD, ROTOR_MEAS, DIAGNOSTICS)
-
-STEP_KEYS = ("steps_t_ns", "steps_t_solve_ms", "steps_t_lin_ms", "steps_t_qp_ms", "steps_kappa",
-             "steps_qp_iterations", "steps_status")
-"""The nmpc node's per-step diagnostic keys (aphi_control.nodes.nmpc_node.STEP_KEYS)."""
+TRUTH_ODOM = T.truth_odometry
+TRUTH_WRENCH = T.truth_contact_wrench
+CONTACT = T.contact_wrench
+POM_ODOM = T.pom_odometry
+DESIRED = T.desired
+REFERENCE = T.reference
+ROTOR_CMD = T.rotor_command
+ROTOR_MEAS = T.rotor_measured
+STEPS = T.nmpc_steps
+DIAGNOSTICS = T.diagnostics
+TOPICS = (TRUTH_ODOM, TRUTH_WRENCH, CONTACT, POM_ODOM, DESIRED, REFERENCE, ROTOR_CMD, ROTOR_MEAS, STEPS, DIAGNOSTICS)
 UNREPORTED = "unreported"
 HOLD_PREFIX = "hold_"
 """Status prefix of the safety supervisor's held steps (aphi_control.core.safety STATUS_HOLD_*)."""
@@ -117,6 +115,8 @@ class GraphRecording:
     """{status name: [(stamp ns, {key: value, 'level': ..., 'message': ...}), ...]} in stamp order."""
     nonfinite_commands: int = 0
     """Recorded /aphi/rotorcraft/command messages with a non-finite speed."""
+    truth_from_log: bool = False
+    """Ground truth came from the simulator's truth log (lossless), not from the recording."""
 
 
 def _msg_class(schema_name: str):
@@ -250,207 +250,275 @@ class _Horizons:
         return _first_point(lazy.get())
 
 
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.split(",")] if text else []
+@dataclass
+class _Messages:
+    """What one pass over the recording gathers (see :func:`_read_messages`)."""
+
+    per: dict = field(default_factory=dict)
+    """{topic: {stamp ns: _Lazy}}: the first message of each control-grid stamp."""
+    counts: dict = field(default_factory=dict)
+    diag_last: dict = field(default_factory=dict)
+    history: dict = field(default_factory=dict)
+    phases: list = field(default_factory=list)
+    collisions: list = field(default_factory=list)
+    rtf: tuple | None = None
+    steps: dict = field(default_factory=dict)
+    """{stamp ns: decoded step record} from /aphi/nmpc/steps."""
+    nmpc_name: str | None = None
 
 
-def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | None = None,
-              controller: str | None = None, scenario=None) -> GraphRecording:
-    """Read a graph run's run.mcap into a :class:`GraphRecording` (see the module docstring).
-
-    ``controller``: the controller of the run (``cascaded`` takes p_ref / v_ref from the
-    admittance reference); default: from the nmpc node's diagnostics name.  ``scenario``: the
-    run's :class:`~aphi.scenario.Scenario`; if given, desired-horizon points
-    and phases the recording lacks are taken from its trajectory (what the maneuver node
-    publishes: ``trajectory.horizon(t)[0]`` and ``trajectory.phase(t)``), counted in
-    ``missing['desired_from_scenario']`` / ``missing['phase_from_scenario']``.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise GraphLogError(f"no recording at {path}")
-    period = cv.sec_to_ns(nmpc_T_s)
-    n_rot = robot.rotors.count
-    cf = robot.rotors.thrust_coefficient
-    o_be = robot.o_body_ee_array
-
-    per: dict[str, dict[int, object]] = {t: {} for t in TOPICS if t != DIAGNOSTICS}
-    counts = {t: 0 for t in TOPICS}
-    diag_last: dict[str, dict] = {}
-    history: dict[str, list[tuple[int, dict]]] = {}
-    phases: list[tuple[int, str]] = []
-    collisions: list[tuple[int, int]] = []
-    rtf: tuple[int, float] | None = None
-    steps: dict[int, tuple] = {}
-    nmpc_name = None
-
+def _read_messages(path: Path, period: int) -> _Messages:
+    """One pass over the recording: the grid samples of every topic, the diagnostics and the steps."""
+    m = _Messages(per={t: {} for t in TOPICS if t not in (DIAGNOSTICS, STEPS)}, counts={t: 0 for t in TOPICS})
     classes: dict[str, type] = {}
     for topic, schema_name, stamp, data in _iter_raw(path, TOPICS):
-        counts[topic] += 1
+        m.counts[topic] += 1
         cls = classes.get(schema_name)
         if cls is None:
             cls = classes[schema_name] = _msg_class(schema_name)
-        if topic != DIAGNOSTICS:
+        if topic == DIAGNOSTICS:
+            _take_diagnostics(m, _Lazy(cls, data).get())
+        elif topic == STEPS:
+            _take_steps(m, _Lazy(cls, data).get())
+        else:
+            msg = _Lazy(cls, data)
             if stamp is None:  # not little-endian CDR: decode to read the stamp
-                msg = _Lazy(cls, data)
                 stamp = cv.stamp_to_ns(msg.get().header.stamp)
-            elif stamp % period:
-                continue  # only the samples on the control grid are used (rotor speeds at 1 kHz)
-            else:
-                msg = _Lazy(cls, data)
-            per[topic].setdefault(stamp, msg)  # the first message of a stamp (none are expected twice)
-            continue
-        msg = _Lazy(cls, data).get()
-        t_ns = cv.stamp_to_ns(msg.header.stamp)
-        for name, (_level, message, values) in cv.diagnostics_from_msg(msg).items():
-            diag_last[name] = dict(values, level=_level, message=message, stamp_ns=t_ns)
-            history.setdefault(name, []).append((t_ns, diag_last[name]))
-            if name == "maneuver: phase":
-                phases.append((t_ns, values.get("phase", message)))
-            elif name.startswith("simulator: "):
-                if "body_collision_steps" in values:
-                    collisions.append((t_ns, int(values["body_collision_steps"])))
-                try:
-                    rtf = (t_ns, float(values.get("real_time_factor", "nan")))
-                except ValueError:
-                    pass
-            elif name.startswith("nmpc: "):
-                nmpc_name = name
-                if values.get(STEP_KEYS[0]):
-                    cols = [values.get(k, "").split(",") for k in STEP_KEYS]
-                    for row in zip(*cols):
-                        steps[int(row[0])] = (float(row[1]), float(row[2]), float(row[3]), float(row[4]),
-                                              float(row[5]), row[6])
-
-    phases.sort(key=lambda x: x[0])  # read in file order, not log-time order
-    for series in history.values():
+            if stamp % period == 0:  # only the samples on the control grid (rotor speeds come at 1 kHz)
+                m.per[topic].setdefault(stamp, msg)  # the first message of a stamp (none are expected twice)
+    m.phases.sort(key=lambda x: x[0])  # read in file order, not log-time order
+    m.collisions.sort(key=lambda x: x[0])
+    for series in m.history.values():
         series.sort(key=lambda x: x[0])
-    nonfinite_commands = 0
-    collisions.sort(key=lambda x: x[0])
-    truth = per[TRUTH_ODOM]
-    if not truth:
-        raise GraphLogError(f"{path}: no {TRUTH_ODOM} messages (was the simulator recorded?)")
-    grid = sorted(t for t in truth if t % period == 0)
-    K = grid[-1] // period + 1
-    if duration_s is not None:
-        K = min(K, int(round(duration_s / nmpc_T_s)))
-    if controller is None and nmpc_name is not None:
-        controller = nmpc_name.split(": ", 1)[1]
-    ref_topic = REFERENCE if controller == "cascaded" else DESIRED
+    return m
 
-    log = ClosedLoopLog.allocate(K)
-    first_desired, first_reference = _Horizons(), _Horizons()
-    traj = scenario.trajectory() if scenario is not None else None
-    log.kappa = np.full(K, np.nan)
-    log.qp_iterations = np.full(K, np.nan)
-    log.estimate_valid = np.zeros(K, dtype=bool)
-    log.t = np.arange(K) * nmpc_T_s
-    missing = {k: 0 for k in ("truth", "contact_truth", "contact_meas", "desired", "reference", "command",
-                              "measured", "nmpc_record", "phase", "desired_from_scenario", "phase_from_scenario")}
-    gamma_prev = np.asarray(_hover_thrusts(robot), dtype=float)
-    phase_i, phase = 0, UNKNOWN_PHASE
-    coll_i, coll_prev = 0, 0
-    nan3 = np.full(3, np.nan)
+
+def _take_diagnostics(m: _Messages, msg) -> None:
+    t_ns = cv.stamp_to_ns(msg.header.stamp)
+    for name, (level, message, values) in cv.diagnostics_from_msg(msg).items():
+        m.diag_last[name] = dict(values, level=level, message=message, stamp_ns=t_ns)
+        m.history.setdefault(name, []).append((t_ns, m.diag_last[name]))
+        if name == "maneuver: phase":
+            m.phases.append((t_ns, values.get("phase", message)))
+        elif name.startswith("simulator: "):
+            if "body_collision_steps" in values:
+                m.collisions.append((t_ns, int(values["body_collision_steps"])))
+            try:
+                m.rtf = (t_ns, float(values.get("real_time_factor", "nan")))
+            except ValueError:
+                pass
+        elif name.startswith("nmpc: "):
+            m.nmpc_name = name
+
+
+def _take_steps(m: _Messages, msg) -> None:
+    cols = step_records.decode(cv.rows_from_msg(msg, step_records.FIELDS))
+    for i, t_s in enumerate(cols["t_s"]):
+        m.steps[cv.sec_to_ns(float(t_s))] = {k: v[i] for k, v in cols.items()}
+
+
+def _grid_length(m: _Messages, truth: dict | None, period: int, duration_s: float | None, T_s: float,
+                 path: Path) -> int:
+    """The number of control steps: the periods of the truth log (else the last recorded ground
+    truth), at most ``duration_s / T_s``."""
+    if truth is not None:
+        K = len(truth["t_ns"])
+    else:
+        grid = sorted(m.per[TRUTH_ODOM])
+        if not grid:
+            raise GraphLogError(f"{path}: no {TRUTH_ODOM} messages and no truth log (was the simulator recorded?)")
+        K = grid[-1] // period + 1
+    if duration_s is not None:
+        K = min(K, int(round(duration_s / T_s)))
+    return K
+
+
+def _fill_truth(log: ClosedLoopLog, m: _Messages, truth: dict | None, period: int, o_be, missing: dict) -> None:
+    """Ground truth: from the truth log when there is one (every period; NaN kept), else the recording."""
+    K = len(log.t)
+    if truth is not None:
+        if not np.array_equal(truth["t_ns"][:K], np.arange(K, dtype=np.int64) * period):
+            raise GraphLogError("truth log: its periods are not t_k = k T_s")
+        for k in range(K):
+            p, q, v, w = (truth[f][k] for f in ("p_world_body", "q_world_body", "v_world_body", "omega_body"))
+            _set_state(log, k, p, q, v, w, o_be)
+        log.f_contact_truth[:] = truth["f_contact_surface"][:K]
+        log.body_collision[:] = truth["body_collision"][:K]
+        return
     for k in range(K):
-        t_ns = k * period
-        m = _get(truth.get(t_ns))
-        if m is not None:
-            _, p, q, v, w = cv.odometry_from_msg(m)
-            R = quat_to_matrix(q)
-            log.p_world_ee[k], log.v_world_ee[k] = ee_from_body(p, v, R, w, o_be)
-            log.eta[k] = quat_to_euler(q)
-            log.omega_body[k] = w
-        else:
+        msg = _get(m.per[TRUTH_ODOM].get(k * period))
+        if msg is None:
             missing["truth"] += 1
-        m = _get(per[TRUTH_WRENCH].get(t_ns))
-        if m is not None:
-            log.f_contact_truth[k] = cv.wrench_from_msg(m, cv.FRAME_SURFACE)[1]
         else:
+            _, p, q, v, w = cv.odometry_from_msg(msg)
+            _set_state(log, k, p, q, v, w, o_be)
+        msg = _get(m.per[TRUTH_WRENCH].get(k * period))
+        if msg is None:
             missing["contact_truth"] += 1
-        m = _get(per[CONTACT].get(t_ns))
-        if m is not None:
-            log.f_contact_meas[k] = cv.wrench_from_msg(m, cv.FRAME_SURFACE)[1]
+        else:
+            log.f_contact_truth[k] = cv.wrench_from_msg(msg, cv.FRAME_SURFACE)[1]
+    _fill_collisions_from_diagnostics(log, m, period)
+
+
+def _set_state(log: ClosedLoopLog, k: int, p, q, v, w, o_be) -> None:
+    q = np.asarray(q, dtype=float)
+    if np.isfinite(q).all() and np.linalg.norm(q) > 0:
+        R = quat_to_matrix(q / np.linalg.norm(q))
+        log.p_world_ee[k], log.v_world_ee[k] = ee_from_body(p, v, R, w, o_be)
+        log.eta[k] = quat_to_euler(q / np.linalg.norm(q))
+    log.omega_body[k] = w  # a non-finite state stays NaN (the allocation's fill)
+
+
+def _fill_collisions_from_diagnostics(log: ClosedLoopLog, m: _Messages, period: int) -> None:
+    i, prev = 0, 0
+    for k in range(len(log.t)):
+        while i < len(m.collisions) and m.collisions[i][0] <= k * period:
+            if m.collisions[i][1] > prev:
+                log.body_collision[k] = True
+            prev = max(prev, m.collisions[i][1])
+            i += 1
+
+
+def _fill_references(log: ClosedLoopLog, m: _Messages, period: int, ref_topic: str, traj, T_s: float,
+                     missing: dict) -> None:
+    """The desired (maneuver) and used (admittance for cascaded) first points and the measured force."""
+    first_desired, first_reference = _Horizons(), _Horizons()
+    nan3 = np.full(3, np.nan)
+    for k in range(len(log.t)):
+        t_ns = k * period
+        msg = _get(m.per[CONTACT].get(t_ns))
+        if msg is not None:
+            log.f_contact_meas[k] = cv.wrench_from_msg(msg, cv.FRAME_SURFACE)[1]
         else:
             missing["contact_meas"] += 1
-        m = per[DESIRED].get(t_ns)
-        if m is not None:
-            p_d, v_d, eta_d, f_d = first_desired(m)
+        lazy = m.per[DESIRED].get(t_ns)
+        if lazy is not None:
+            p_d, v_d, eta_d, f_d = first_desired(lazy)
             log.p_des[k], log.eta_ref[k], log.f_ref[k] = p_d, eta_d, f_d
         else:
             missing["desired"] += 1
             p_d = v_d = nan3
             if traj is not None:
-                h = traj.horizon(t_ns * 1e-9, 1, nmpc_T_s, None)
+                h = traj.horizon(t_ns * 1e-9, 1, T_s, None)
                 p_d, v_d = h.p_world_ee[0], h.v_world_ee[0]
                 log.p_des[k], log.eta_ref[k], log.f_ref[k] = p_d, h.eta[0], h.f_contact_surface[0]
                 missing["desired_from_scenario"] += 1
         if ref_topic == DESIRED:
             log.p_ref[k], log.v_ref[k] = p_d, v_d
+            continue
+        lazy = m.per[REFERENCE].get(t_ns)
+        if lazy is not None:
+            p_r, v_r, _, _ = first_reference(lazy)
+            log.p_ref[k], log.v_ref[k] = p_r, v_r
         else:
-            m = per[REFERENCE].get(t_ns)
-            if m is not None:
-                p_r, v_r, _, _ = first_reference(m)
-                log.p_ref[k], log.v_ref[k] = p_r, v_r
-            else:
-                missing["reference"] += 1
+            missing["reference"] += 1
+
+
+def _fill_commands(log: ClosedLoopLog, m: _Messages, period: int, robot, T_s: float, missing: dict) -> int:
+    """Commands, their rates and bounds, the applied thrusts; returns the non-finite commands seen."""
+    n_rot, cf = robot.rotors.count, robot.rotors.thrust_coefficient
+    gamma_prev = np.asarray(_hover_thrusts(robot), dtype=float)
+    nonfinite = 0
+    for k in range(len(log.t)):
+        t_ns = k * period
         log.gamma_prev[k] = gamma_prev
         log.u_lo[k], log.u_hi[k] = thrust_rate_bounds(robot, gamma_prev)
-        m = _get(per[ROTOR_CMD].get(t_ns))
-        if m is not None and not np.isfinite(np.asarray(m.velocity, dtype=float)).all():
-            nonfinite_commands += 1
-            m = None
-        if m is not None:
-            _, speed = cv.rotor_speeds_from_msg(m, n_rot)
+        msg = _get(m.per[ROTOR_CMD].get(t_ns))
+        if msg is not None and not np.isfinite(np.asarray(msg.velocity, dtype=float)).all():
+            nonfinite += 1
+            msg = None
+        if msg is not None:
+            _, speed = cv.rotor_speeds_from_msg(msg, n_rot)
             g = cf * speed * speed
             log.gamma_cmd[k] = g
-            log.u[k] = (g - gamma_prev) / nmpc_T_s
+            log.u[k] = (g - gamma_prev) / T_s
             gamma_prev = g
         else:
             missing["command"] += 1
-        m = _get(per[ROTOR_MEAS].get(t_ns))
-        if m is not None:
-            _, speed = cv.rotor_speeds_from_msg(m, n_rot)
+        msg = _get(m.per[ROTOR_MEAS].get(t_ns))
+        if msg is not None:
+            _, speed = cv.rotor_speeds_from_msg(msg, n_rot)
             log.thrust_applied[k] = cf * speed * speed
         else:
             missing["measured"] += 1
-        rec = steps.get(t_ns)
+        log.estimate_valid[k] = t_ns in m.per[POM_ODOM]
+    return nonfinite
+
+
+def _fill_steps_and_phases(log: ClosedLoopLog, m: _Messages, period: int, traj, missing: dict) -> None:
+    phase_i, phase = 0, UNKNOWN_PHASE
+    for k in range(len(log.t)):
+        t_ns = k * period
+        rec = m.steps.get(t_ns)
         if rec is not None:
-            (log.t_solve_ms[k], log.t_lin_ms[k], log.t_qp_ms[k], log.kappa[k], log.qp_iterations[k],
-             status) = rec
+            for name in ("t_solve_ms", "t_lin_ms", "t_qp_ms", "kappa", "qp_iterations"):
+                getattr(log, name)[k] = rec[name]
+            log.u_solver[k] = rec["u_solver"]
+            log.status.append(rec["status"])
         else:
             missing["nmpc_record"] += 1
-            status = UNREPORTED
-        log.status.append(status)
-        while phase_i < len(phases) and phases[phase_i][0] <= t_ns:
-            phase = phases[phase_i][1]
+            log.status.append(UNREPORTED)
+        while phase_i < len(m.phases) and m.phases[phase_i][0] <= t_ns:
+            phase = m.phases[phase_i][1]
             phase_i += 1
         if phase_i == 0:  # no phase diagnostic stamped <= t_k in the recording
             missing["phase"] += 1
             if traj is not None:
                 missing["phase_from_scenario"] += 1
                 log.phase.append(traj.phase(t_ns * 1e-9))
-            else:
-                log.phase.append(UNKNOWN_PHASE)
+                continue
+            log.phase.append(UNKNOWN_PHASE)
         else:
             log.phase.append(phase)
-        while coll_i < len(collisions) and collisions[coll_i][0] <= t_ns:
-            if collisions[coll_i][1] > coll_prev:
-                log.body_collision[k] = True
-            coll_prev = max(coll_prev, collisions[coll_i][1])
-            coll_i += 1
-        log.estimate_valid[k] = t_ns in per[POM_ODOM]
-    if rtf is not None and rtf[1] > 0 and math.isfinite(rtf[1]):
-        log.wall_time_s = rtf[0] * 1e-9 / rtf[1]
-    else:
-        log.wall_time_s = math.nan
-    if nmpc_name is not None:
+
+
+def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | None = None,
+              controller: str | None = None, scenario=None, truth_log: str | Path | None = None) -> GraphRecording:
+    """Read a graph run's run.mcap (and the simulator's truth log) into a :class:`GraphRecording`.
+
+    ``controller``: the controller of the run (``cascaded`` takes p_ref / v_ref from the
+    admittance reference); default: from the nmpc node's diagnostics name.  ``scenario``: the
+    run's :class:`~aphi.scenario.Scenario`; if given, desired-horizon points and phases the
+    recording lacks are taken from its trajectory (counted in ``missing['desired_from_scenario']``
+    / ``missing['phase_from_scenario']``).  ``truth_log``: the simulator's ground truth (default
+    DIR/truth.npz beside the recording, if it exists; see the module doc).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise GraphLogError(f"no recording at {path}")
+    truth_path = Path(truth_log) if truth_log is not None else path.with_name(TRUTH_LOG_FILE)
+    truth = load_truth_log(truth_path) if truth_path.is_file() else None
+    if truth_log is not None and truth is None:
+        raise GraphLogError(f"no truth log at {truth_path}")
+    period = cv.sec_to_ns(nmpc_T_s)
+    m = _read_messages(path, period)
+    K = _grid_length(m, truth, period, duration_s, nmpc_T_s, path)
+    if controller is None and m.nmpc_name is not None:
+        controller = m.nmpc_name.split(": ", 1)[1]
+    ref_topic = REFERENCE if controller == "cascaded" else DESIRED
+    log = ClosedLoopLog.allocate(K)
+    log.kappa = np.full(K, np.nan)
+    log.qp_iterations = np.full(K, np.nan)
+    log.estimate_valid = np.zeros(K, dtype=bool)
+    log.t = np.arange(K) * nmpc_T_s
+    missing = {k: 0 for k in ("truth", "contact_truth", "contact_meas", "desired", "reference", "command",
+                              "measured", "nmpc_record", "phase", "desired_from_scenario", "phase_from_scenario")}
+    traj = scenario.trajectory() if scenario is not None else None
+    _fill_truth(log, m, truth, period, robot.o_body_ee_array, missing)
+    _fill_references(log, m, period, ref_topic, traj, nmpc_T_s, missing)
+    nonfinite = _fill_commands(log, m, period, robot, nmpc_T_s, missing)
+    _fill_steps_and_phases(log, m, period, traj, missing)
+    rtf = m.rtf
+    log.wall_time_s = rtf[0] * 1e-9 / rtf[1] if rtf is not None and rtf[1] > 0 and math.isfinite(rtf[1]) else math.nan
+    if m.nmpc_name is not None:
         from aphi_control.core.controllers import ControllerCounters
 
-        last = diag_last[nmpc_name]
+        last = m.diag_last[m.nmpc_name]
         log.counters = {k: int(last[k]) for k in ControllerCounters().as_dict() if k in last}
     if ref_topic == DESIRED:
         missing.pop("reference")
-    return GraphRecording(log=log, diagnostics=diag_last, counts=counts, missing=missing, history=history,
-                          nonfinite_commands=nonfinite_commands)
+    return GraphRecording(log=log, diagnostics=m.diag_last, counts=m.counts, missing=missing, history=m.history,
+                          nonfinite_commands=nonfinite, truth_from_log=truth is not None)
 
 
 def _get(lazy):

@@ -61,10 +61,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
+from aphi_msgs_doc.contract import NODES as CONTRACT_NODES
+from aphi_sim.core.truth_log import TRUTH_LOG_FILE
 from aphi_base.config_reader import CONFIG_FILES
 
 PACKAGE = "aphi"
-NODES = ("simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc")
+NODES = CONTRACT_NODES
 MODES = ("lockstep", "realtime")
 #: The overrides on the command line: the time mode goes to every node (those that do not
 #: declare it ignore it), the noise seed to the simulator, and use_sim_time:=true to every node
@@ -75,6 +77,7 @@ CLOCK_OWNER = "simulator"
 RECORDER = "recorder"
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
+TRUTH_LOG_PARAM = "sim.truth_log"
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -631,6 +634,10 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     if mcap_path is not None and mcap_path.exists():
         mcap_path.unlink()
     seed = sc.seed if seed is None else int(seed)
+    truth_path = out / TRUTH_LOG_FILE  # the simulator's lossless ground truth (the recording's is best effort)
+    truth_path.unlink(missing_ok=True)
+    if CLOCK_OWNER in names:
+        plan.node_params.setdefault(CLOCK_OWNER, {})[TRUTH_LOG_PARAM] = str(truth_path)
     import yaml
 
     scenario_params = out / SCENARIO_PARAMS_FILE
@@ -666,6 +673,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         "status": res.status, "exit_code": res.exit_code, "message": res.message,
         "failed_node": res.failed_node, "out_dir": str(out),
         "mcap": str(mcap_path) if mcap_path is not None and mcap_path.exists() else None,
+        "truth_log": str(truth_path) if truth_path.exists() else None,
         "log_dir": str(log_dir), "launch_json": str(launch_json), "domain_id": info["domain_id"],
         "mode": mode, "seed": seed, "scenario": sc.source, "sim_time_s": res.sim_time_s,
         "wall_time_s": res.wall_time_s, "clock_wall_time_s": res.clock_wall_time_s,

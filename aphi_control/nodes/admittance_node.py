@@ -17,6 +17,7 @@ from aphi_control.core.admittance import Admittance
 from aphi_control.core.nmpc_config import admittance_from_params
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_ros import node as c
+from aphi_ros.lockstep import Replay
 
 
 class AdmittanceNode(c.AphiNode):
@@ -35,10 +36,10 @@ class AdmittanceNode(c.AphiNode):
         self.forces: dict[int, np.ndarray] = {}
         self.last_force = np.zeros(3)
         self.last_ns = -1
-        self.replay = c.Replay()
-        self.pub = self.publisher(MultiDOFJointTrajectory, c.REFERENCE)
-        self.subscription(MultiDOFJointTrajectory, c.DESIRED, self._on_desired, raw=True)
-        self.subscription(WrenchStamped, c.CONTACT, self._on_force, raw=True)
+        self.replay = Replay()
+        self.pub = self.publisher(MultiDOFJointTrajectory, c.T.reference)
+        self.subscription(MultiDOFJointTrajectory, c.T.desired, self._on_desired, raw=True)
+        self.subscription(WrenchStamped, c.T.contact_wrench, self._on_force, raw=True)
 
     def _on_desired(self, msg: bytes) -> None:
         try:

@@ -27,6 +27,7 @@ from aphi_ros import conversions as cv
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
 from aphi_base.rotation import quat_to_matrix
 from aphi_ros import node as c
+from aphi_ros.lockstep import Replay
 
 URGENT_MIN_PERIODS = 25
 """Fewest control periods between two diagnostics published for a changed counter (0.1 s at 4 ms)."""
@@ -56,11 +57,11 @@ class FtBridgeNode(c.AphiNode):
         self._diag_counters: tuple | None = None   # the counters of the last diagnostics published
         self._diag_at = 0                          # self.published at that publication
         self.last_raw_ns = -1
-        self.replay = c.Replay()
-        self.pub = self.publisher(WrenchStamped, c.CONTACT)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Odometry, c.POM_ODOM, self._on_odom, raw=True)
-        self.subscription(WrenchStamped, c.FT_RAW, self._on_raw, raw=True)
+        self.replay = Replay()
+        self.pub = self.publisher(WrenchStamped, c.T.contact_wrench)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
+        self.subscription(WrenchStamped, c.T.ft_raw, self._on_raw, raw=True)
         self.create_service(Trigger, "/ft_bridge/tare", self._srv_tare)
 
     def _srv_tare(self, request, response):

@@ -25,6 +25,7 @@ from aphi_base.schema import section_values
 from aphi_base.errors import ConfigError
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 from aphi_ros import node as c
+from aphi_ros.lockstep import Replay
 
 def trajectory_from_params(params: Mapping, source: str = "<dict>") -> WaypointTrajectory:
     """The ``maneuver`` section (flat arrays, see the module doc) -> WaypointTrajectory (pure; types,
@@ -57,10 +58,10 @@ class ManeuverNode(c.AphiNode):
         self.ticks = 0
         self._ref = None
         self.last_ns = -1
-        self.replay = c.Replay()
-        self.pub = self.publisher(MultiDOFJointTrajectory, c.DESIRED)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
+        self.replay = Replay()
+        self.pub = self.publisher(MultiDOFJointTrajectory, c.T.desired)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
 
     def apply_live(self, config) -> None:
         self.config = config

@@ -1,64 +1,32 @@
 """The nmpc node: one of the three controllers (``nmpc.controller``: cascaded, impedance, hybrid).
 
-For every period t_k it joins pom's odometry, ft_bridge's contact force and the reference horizon
+Per period t_k it joins pom's odometry, ft_bridge's contact force and the reference horizon
 (maneuver's desired horizon, or the admittance node's reference for ``cascaded``), all stamped
-t_k, runs one RTI step of :class:`~aphi_control.core.controllers.NmpcController` inside the
-:class:`~aphi_control.core.safety.SafetySupervisor` and publishes the rotor speed command stamped
-t_k (applied by the rotorcraft over [t_k, t_k + T_s)), the predicted end-effector path and, every
-``nmpc_node.diagnostics_every`` periods and at once on every event (a supervisor mode change, a
-stream going down or coming back, a rotor-failure report, a change of the step status), the
-diagnostics.
-The diagnostics also carry the per-step record of every step since the previous publication
-(keys ``steps_t_ns``, ``steps_t_solve_ms``, ``steps_t_lin_ms``, ``steps_t_qp_ms``, ``steps_kappa``,
-``steps_qp_iterations``, ``steps_status``: comma-separated, one entry per step, oldest first), so
-a recording has the solve time, kappa and status of every control step at the 10 Hz rate
-(:mod:`aphi.experiments.graph_log` reads them back); the steps after the last
-publication are sent when the node stops (:meth:`NmpcNode.on_exit`).  The solver (C code, cached in ~/.cache/aphi) is built in
-the constructor, never in a callback.
+t_k (:class:`aphi_ros.lockstep.PeriodJoin`), runs one RTI step of
+:class:`~aphi_control.core.controllers.NmpcController` inside the
+:class:`~aphi_control.core.safety.SafetySupervisor` (the in-process loop runs the same two objects)
+with the period's simulated time as its clock, and publishes:
 
-The period and the bounded wait (lockstep).  A period t_k opens with ``/clock`` = t_k (or the first
-input stamped t_k).  It is stepped as soon as every input stream that is *up* has its message
-stamped t_k, so a normal run is deterministic exactly as before.  A stream that has not delivered
-within ``nmpc_node.input_timeout`` wall seconds (``first_input_timeout`` for the very first
-period) is marked *down* (WARN, counted) and the period is stepped with the newest message of
-that stream; a down stream is not waited for until any message of it arrives again, so an outage
-costs one wall timeout, not one per period.  The timeout (1.5 s) is longer than the simulator's
-``sim.resend_after`` (1 s: the lockstep heal re-sends a lost message first) and shorter than the
-rotorcraft's ``command_timeout`` (2 s: the command still arrives before the rotorcraft holds).
-In real-time mode a step runs when the odometry arrives (newest force and reference), and on
-``/clock`` = t_k for the period t_{k-1} if its odometry never came.
+- ``/aphi/rotorcraft/command`` (rotor speeds in Hz, stamped t_k, applied over [t_k, t_k + T_s));
+  a non-finite command is never published (``unpublished_commands``; the rotorcraft holds);
+- ``/aphi/nmpc/prediction`` (the predicted end-effector path) while someone listens;
+- ``/aphi/nmpc/steps``: the solver record of every step (layout in aphi_msgs_doc/topics.yaml,
+  :mod:`aphi_ros.step_records`), every ``nmpc_node.diagnostics_every`` steps and when it stops;
+- ``/diagnostics`` (``nmpc: <controller>``, monitoring) on the same schedule and at once on every
+  event (a supervisor mode change, a stream going down or back, a change of the step status).
 
-Safety (issue 6; thresholds ``nmpc_node.*``, see :class:`~aphi_control.core.safety.SafetyParams`):
-the supervisor's clock is the period's simulated time t_k.
+Control inputs besides the joined streams: ``/aphi/pom/estimate_valid`` (pom's validity, the
+newest value applies to the next step; the supervisor ignores an invalid flag during its start-up
+settle, ``nmpc_node.validity_settle``) and ``/aphi/rotorcraft/rotor_failure`` (the supervisor's
+safe retract).  The safety thresholds are ``nmpc_node.*`` (:class:`~aphi_control.core.safety.SafetyParams`).
 
-- estimate older than ``max_estimate_age`` (20 ms; pom dead or late), or flagged invalid: hold the
-  last command, after ``hold_time`` (0.1 s) safe_retract (retract 0.3 m from the wall in 2 s and
-  hover; latched).  With no fresh estimate the retract holds the last command (see safety.py).
-- validity comes from pom's /diagnostics status ``pom: estimate`` (value ``valid``, else the level:
-  OK = valid, WARN/ERROR = invalid).  A status stamped t_s applies to the periods after t_s (never
-  to t_s itself, whose step may already have run): the arrival order of the status and the
-  period's inputs then cannot change a run.  The validity check arms :data:`VALIDITY_SETTLE_S`
-  after the first step: pom's estimate converges from its initialisation first (seen: valid at
-  t = 0, invalid from 4 to 16 ms while the initial velocity covariance inflates the position std
-  past the 2 mm bound, valid again after the next motion-capture pose), which is not a loss of the
-  estimate, and the in-process loop flies through it too.  The estimate's age is watched from the
-  start.
-- reference older than ``max_reference_age`` (50 ms; maneuver or admittance dead): safe_retract
-  at once, the controller flies the supervisor's retract horizon on the live estimate.
-- contact force older than ``max_force_age`` (20 ms; ft_bridge dead): safe_retract at once and the
-  force is taken as 0 (out of contact): without force feedback contact control is blind, and a
-  frozen push force would keep a contact-mode controller pushing.  (Both act with a good estimate;
-  when pom dies, ft_bridge's force stops with it and the estimate's hold comes first.)
-- rotor failure: the status ``rotorcraft: rotor failure`` (level ERROR, values ``failed_rotor``
-  0-based and ``t_detect_s``) on /diagnostics calls ``notify_rotor_failure``: safe_retract.
-- solver failures fall back inside the controller (``nmpc.fallback``); a non-finite command is
-  replaced by the supervisor and, as the last guard, never published (the converter refuses it,
-  ``unpublished_commands`` counts it, the rotorcraft holds).
-
-Injected faults (``nmpc_node.faults``, a list of ``NAME@T[:DURATION]``, see aphi_faults/):
-``qp_fail`` (the QPs of the covered steps count as failed) and ``command_stall`` (the covered
-periods are stepped but their commands are not published: the rotorcraft's input watchdog must
-catch it).  Any other fault name is a parameter error.
+Lockstep: a period is stepped as soon as every input stream that is up has its message of t_k;
+a stream silent for ``nmpc_node.input_timeout`` wall seconds (``first_input_timeout`` for the first
+period) is marked down and the period is stepped with its newest message (the supervisor then
+judges it stale).  Real time: a step runs when the odometry arrives, with the newest force and
+reference, and on ``/clock`` = t_k for the period t_{k-1} if its odometry never came.
+Injected faults (``nmpc_node.faults``): ``qp_fail`` and ``command_stall`` (aphi_faults).
+The solver (C code, cached in ~/.cache/aphi) is built in the constructor, never in a callback.
 """
 from __future__ import annotations
 
@@ -69,8 +37,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool, Float64MultiArray
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -84,143 +52,16 @@ from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon
 import aphi_faults as fl
 from aphi_ros import node as c
+from aphi_ros.lockstep import PeriodJoin, Replay, wall_now
+from aphi_ros.step_records import FIELDS as STEP_FIELDS, step_row
 
 ODOMETRY, FORCE, REFERENCE = "odometry", "force", "reference"
 STREAMS = (ODOMETRY, FORCE, REFERENCE)
-POM_STATUS = "pom: estimate"
-ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
-_WATCHED = (POM_STATUS.encode(), ROTOR_FAILURE_STATUS.encode())
-_TRUE = ("true", "1", "yes")
-_FALSE = ("false", "0", "no")
-
-
-# --------------------------------------------------------------------------- pure helpers (no rclpy)
-
-
-def estimate_validity(statuses: dict) -> bool | None:
-    """pom's validity from ``cv.diagnostics_from_msg`` output; None if it has no ``pom: estimate``.
-
-    The value ``valid`` decides ('True' / 'False'); without it, level OK is valid and WARN /
-    ERROR / STALE invalid."""
-    st = statuses.get(POM_STATUS)
-    if st is None:
-        return None
-    level, _message, values = st
-    v = str(values.get("valid", "")).strip().lower()
-    if v in _TRUE:
-        return True
-    if v in _FALSE:
-        return False
-    return level == "OK"
-
-
-def rotor_failure(statuses: dict) -> tuple[int | None, float | None] | None:
-    """(failed rotor 0-based or None, t_detect_s or None) of an ERROR ``rotorcraft: rotor failure``
-    status, None without one (or at another level)."""
-    st = statuses.get(ROTOR_FAILURE_STATUS)
-    if st is None or st[0] != "ERROR":
-        return None
-    values = st[2]
-    try:
-        rotor = int(values["failed_rotor"])
-    except (KeyError, ValueError):
-        rotor = None
-    try:
-        t = float(values["t_detect_s"])
-        t = t if math.isfinite(t) else None
-    except (KeyError, ValueError):
-        t = None
-    return rotor, t
 
 
 def node_faults_from_params(value, source: str) -> list:
     """``nmpc_node.faults`` -> [FaultSpec] of the faults this node injects (aphi_faults.routing)."""
     return fl.parse_fault_parameter(value, NmpcNode.NAME, source)
-
-
-class PeriodJoin:
-    """The lockstep join of the nmpc's input streams per period, with a bounded wall wait.
-
-    Pure bookkeeping (wall times are passed in, no rclpy).  A period opens on :meth:`open`
-    (``/clock``) or on the first input stamped after the last stepped period; a newer period
-    opening while one is still open abandons the older one (``skipped_periods``: the rotorcraft
-    has moved on).  :meth:`ready`: every stream that is up has its message of the open period.
-    :meth:`expire`: after the wait, the streams still missing go down.  :meth:`take` closes the
-    period and returns the newest message of every stream (None if it never delivered).
-    """
-
-    def __init__(self, timeout_s: float, first_timeout_s: float, streams=STREAMS) -> None:
-        if not (timeout_s > 0 and first_timeout_s > 0):
-            raise ValueError(f"PeriodJoin: timeouts must be > 0 s, got {timeout_s}, {first_timeout_s}")
-        self.timeout_s, self.first_timeout_s = float(timeout_s), float(first_timeout_s)
-        self.streams = tuple(streams)
-        self.pending: dict[str, dict[int, object]] = {s: {} for s in self.streams}
-        self.latest: dict[str, tuple[int, object] | None] = {s: None for s in self.streams}
-        self.up = {s: True for s in self.streams}
-        self.down_events = {s: 0 for s in self.streams}
-        self.last_ns = -1
-        """The last period taken (ns)."""
-        self.open_ns: int | None = None
-        self.open_wall = 0.0
-        self.skipped_periods = 0
-
-    def open(self, t_ns: int, wall: float) -> None:
-        """Period ``t_ns`` has begun (its ``/clock``, or an input of it)."""
-        if t_ns <= self.last_ns or (self.open_ns is not None and t_ns <= self.open_ns):
-            return
-        if self.open_ns is not None:
-            self.skipped_periods += 1
-        self.open_ns, self.open_wall = t_ns, wall
-
-    def add(self, stream: str, t_ns: int, value, wall: float, open_period: bool = True) -> bool:
-        """Take a message of ``stream`` stamped ``t_ns`` (and open its period unless told not to);
-        True if the stream was down and is back."""
-        back = not self.up[stream]
-        self.up[stream] = True
-        latest = self.latest[stream]
-        if latest is None or t_ns >= latest[0]:
-            self.latest[stream] = (t_ns, value)
-        if t_ns > self.last_ns:
-            self.pending[stream][t_ns] = value
-            if open_period:
-                self.open(t_ns, wall)
-        return back
-
-    def ready(self) -> bool:
-        t = self.open_ns
-        return t is not None and all(t in self.pending[s] for s in self.streams if self.up[s])
-
-    def expire(self, wall: float) -> list[str]:
-        """The streams marked down because the open period waited longer than the timeout."""
-        t = self.open_ns
-        limit = self.first_timeout_s if self.last_ns < 0 else self.timeout_s
-        if t is None or wall - self.open_wall <= limit:
-            return []
-        down = [s for s in self.streams if self.up[s] and t not in self.pending[s]]
-        for s in down:
-            self.up[s] = False
-            self.down_events[s] += 1
-        return down
-
-    def take(self) -> tuple[int, dict[str, tuple[int, object] | None]]:
-        """Close the open period: (t_k ns, {stream: (stamp ns, value) of its newest message or None})."""
-        t = self.open_ns
-        if t is None:
-            raise RuntimeError("PeriodJoin.take: no open period")
-        got = {}
-        for s in self.streams:
-            msg = self.pending[s].get(t)
-            got[s] = (t, msg) if msg is not None else self.latest[s]
-            for k in [k for k in self.pending[s] if k <= t]:
-                del self.pending[s][k]
-        self.last_ns, self.open_ns = t, None
-        return t, got
-
-    def down(self) -> list[str]:
-        return [s for s in self.streams if not self.up[s]]
-
-
-# --------------------------------------------------------------------------- the node
 
 
 class NmpcNode(c.AphiNode):
@@ -248,27 +89,27 @@ class NmpcNode(c.AphiNode):
         self.names = cv.rotor_names(self.robot.rotors.count)
         self.period_ns = cv.sec_to_ns(self.nmpc.T_s)
         self.lockstep = cfg["mode"] == "lockstep"
-        self.join = PeriodJoin(cfg["input_timeout"], cfg["first_input_timeout"])
-        self.validity: list[tuple[int, bool]] = []   # (stamp ns, valid) of pom's statuses, by stamp
-        self.pom_valid = True        # pom's last applicable status
-        self.estimate_valid = True   # what the supervisor is given
+        self.join = PeriodJoin(STREAMS, cfg["input_timeout"], cfg["first_input_timeout"])
+        self.pom_valid = True        # pom's newest validity (/aphi/pom/estimate_valid)
         self.stats = dict(steps=0, unpublished_commands=0, rejected_msgs=0, t_solve_max_ms=0.0, t_solve_sum_ms=0.0,
                           stalled_commands=0, stream_returns=0)
         self.last_result = None
-        self.replay = c.Replay()
-        self.step_records: list[tuple] = []   # (t_ns, t_solve, t_lin, t_qp, kappa, qp_iterations, status)
+        self.replay = Replay()
+        self.step_rows: list[np.ndarray] = []   # the steps since the last /aphi/nmpc/steps message
         self._reported = (MODE_NOMINAL, ())   # (mode, streams down) at the last diagnostics
         self._last_status = "ok"
         self._event = False
-        ref_topic = c.REFERENCE if self.nmpc.controller == "cascaded" else c.DESIRED
-        self.pub_cmd = self.publisher(JointState, c.ROTOR_CMD)
-        self.pub_path = self.publisher(Path, c.PREDICTION)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Odometry, c.POM_ODOM, self._on_odom, raw=True)
-        self.subscription(WrenchStamped, c.CONTACT, self._on_force, raw=True)
+        ref_topic = c.T.reference if self.nmpc.controller == "cascaded" else c.T.desired
+        self.pub_cmd = self.publisher(JointState, c.T.rotor_command)
+        self.pub_path = self.publisher(Path, c.T.prediction)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self.pub_steps = self.publisher(Float64MultiArray, c.T.nmpc_steps)
+        self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
+        self.subscription(WrenchStamped, c.T.contact_wrench, self._on_force, raw=True)
         self.subscription(MultiDOFJointTrajectory, ref_topic, self._on_ref, raw=True)
-        self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
-        self.subscription(DiagnosticArray, c.DIAGNOSTICS, self._on_diagnostics, raw=True)
+        self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
+        self.subscription(Bool, c.T.estimate_valid, self._on_validity)
+        self.subscription(JointState, c.T.rotor_failure, self._on_rotor_failure)
         if self.lockstep:
             period = min(0.25, max(0.01, 0.25 * cfg["input_timeout"]))
             self._wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -280,7 +121,7 @@ class NmpcNode(c.AphiNode):
 
     # ------------------------------------------------------------------ inputs
     def _now_wall(self) -> float:
-        return c.WallTimer.now()
+        return wall_now()
 
     def _reject(self, what, e) -> None:
         self.stats["rejected_msgs"] += 1
@@ -354,38 +195,18 @@ class NmpcNode(c.AphiNode):
         self.join.open(t_ns, self._now_wall())
         self._try()
 
-    def _on_diagnostics(self, msg: bytes) -> None:
-        if not any(name in msg for name in _WATCHED):
-            return  # cheap: most diagnostics are other nodes' (and our own)
-        try:
-            t_ns = cv.stamp_from_cdr(msg)
-            statuses = cv.diagnostics_from_msg(deserialize_message(msg, DiagnosticArray))
-        except (ValueError, TypeError, RuntimeError) as e:
-            return self._reject("diagnostics", e)
-        valid = estimate_validity(statuses)
-        if valid is not None:
-            self.validity.append((t_ns, valid))
-            self.validity.sort(key=lambda x: x[0])
-        failure = rotor_failure(statuses)
-        if failure is not None and self.supervisor.failed_rotor is None \
-                and self.supervisor.safety_counters.rotor_failures == 0:
-            rotor, t_detect = failure
-            t = t_detect if t_detect is not None else t_ns * 1e-9
-            self.get_logger().error(f"rotor failure reported (rotor {rotor}, t = {t:.3f} s): safe retract")
-            self.supervisor.notify_rotor_failure(t, rotor)
-            self._event = True
+    def _on_validity(self, msg: Bool) -> None:
+        self.pom_valid = bool(msg.data)
 
-    def _valid_at(self, t_ns: int) -> bool:
-        """The estimate's validity for period t_ns: pom's last status stamped before t_ns, once the
-        check is armed (module doc)."""
-        valid, keep = self.pom_valid, 0
-        for i, (t, v) in enumerate(self.validity):
-            if t >= t_ns:
-                break
-            valid, keep = v, i
-        del self.validity[:keep]
-        self.pom_valid = valid
-        return valid
+    def _on_rotor_failure(self, msg: JointState) -> None:
+        try:
+            t_ns, rotor, _speed = cv.rotor_failure_from_msg(msg, self.names)
+        except ValueError as e:
+            return self._reject("rotor failure report", e)
+        if self.supervisor.failed_rotor is None and self.supervisor.safety_counters.rotor_failures == 0:
+            self.get_logger().error(f"rotor failure reported (rotor {rotor}, t = {t_ns * 1e-9:.3f} s): safe retract")
+            self.supervisor.notify_rotor_failure(t_ns * 1e-9, rotor)
+            self._event = True
 
     def _try(self) -> None:
         if self.join.ready():
@@ -422,8 +243,7 @@ class NmpcNode(c.AphiNode):
         return inp, force_t, ref
 
     def _step_period(self, t_ns: int, got) -> None:
-        self.estimate_valid = self._valid_at(t_ns)
-        inp, force_t, ref = self._input(got, self.estimate_valid)
+        inp, force_t, ref = self._input(got, self.pom_valid)
         t = t_ns * 1e-9
         res = self.supervisor.step(inp, ref, now=t, force_t=force_t)
         self.last_result = res
@@ -431,8 +251,7 @@ class NmpcNode(c.AphiNode):
         st["steps"] += 1
         st["t_solve_max_ms"] = max(st["t_solve_max_ms"], res.t_solve_ms)
         st["t_solve_sum_ms"] += res.t_solve_ms
-        self.step_records.append((t_ns, res.t_solve_ms, res.t_lin_ms, res.t_qp_ms, res.kappa, res.qp_iterations,
-                                  res.status))
+        self.step_rows.append(step_row(t_ns, res, self.supervisor.mode))
         if self.stall.blocks(t):
             st["stalled_commands"] += 1  # injected command_stall: stepped, not published
         else:
@@ -457,14 +276,20 @@ class NmpcNode(c.AphiNode):
                 self.get_logger().warning(f"t = {t:.3f} s: supervisor {self._reported[0]} -> {state[0]}"
                                           + (f" ({self.supervisor.safe_reason})" if state[0] == MODE_SAFE_RETRACT
                                              else ""))
+        if len(self.step_rows) >= self.config["diagnostics_every"]:
+            self._publish_steps()
         if self._event or st["steps"] % self.config["diagnostics_every"] == 1:
             self._publish_diagnostics(t_ns, res)
 
+    def _publish_steps(self) -> None:
+        if self.step_rows:
+            self.pub_steps.publish(cv.rows_to_msg(np.array(self.step_rows), STEP_FIELDS))
+            self.step_rows = []
+
     def on_exit(self) -> None:
-        """At the end of a run: publish the step records since the last diagnostics, so a
-        recording has every step (the launcher stops the recorder after the nodes)."""
-        if self.step_records and self.last_result is not None:
-            self._publish_diagnostics(self.step_records[-1][0], self.last_result)
+        """At the end of a run: the step records not yet published, so a recording has every
+        step (the launcher stops the recorder after the nodes)."""
+        self._publish_steps()
 
     def _publish_diagnostics(self, t_ns, res) -> None:
         st, sup, join = self.stats, self.supervisor, self.join
@@ -488,30 +313,16 @@ class NmpcNode(c.AphiNode):
             t_safe_entry_s=sup.t_safe_entry if sup.t_safe_entry is not None else "none",
             t_bad_since_s=sup.bad_since if sup.bad_since is not None else "none",
             failed_rotor=sup.failed_rotor if sup.failed_rotor is not None else "none",
-            estimate_valid=self.estimate_valid, pom_valid=self.pom_valid,
+            pom_valid=self.pom_valid,
             estimate_age_ms=1e3 * sup.last_estimate_age_s,
             reference_age_ms=1e3 * sup.last_reference_age_s, force_age_ms=1e3 * sup.last_force_age_s,
             inputs_down=",".join(down) or "none", skipped_periods=join.skipped_periods,
             stalled_commands=st["stalled_commands"], stream_returns=st["stream_returns"],
             injected_qp_failures=self.faulty.injected_qp_failures,
             **{f"{s}_down_events": n for s, n in join.down_events.items()})
-        values.update(step_record_values(self.step_records))
-        self.step_records = []
         message = res.status if sup.mode == MODE_NOMINAL else f"{sup.mode}: {sup.safe_reason or res.status}"
         self.pub_diag.publish(cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: {self.nmpc.controller}", level,
                                                            message, values)]))
-
-
-STEP_KEYS = ("steps_t_ns", "steps_t_solve_ms", "steps_t_lin_ms", "steps_t_qp_ms", "steps_kappa",
-             "steps_qp_iterations", "steps_status")
-"""The per-step diagnostic keys, in the order of a step record."""
-
-
-def step_record_values(records) -> dict[str, str]:
-    """[(t_ns, t_solve_ms, t_lin_ms, t_qp_ms, kappa, qp_iterations, status)] -> {key: 'a,b,...'}."""
-    cols = list(zip(*records)) if records else [()] * len(STEP_KEYS)
-    fmt = (str, "{:.4f}".format, "{:.4f}".format, "{:.4f}".format, str, str, str)
-    return {key: ",".join(f(v) for v in col) for key, f, col in zip(STEP_KEYS, fmt, cols)}
 
 
 def main(args=None):

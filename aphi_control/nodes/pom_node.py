@@ -11,13 +11,13 @@ Initialisation (``pom.init``): ``mocap`` (default) from the first motion-capture
 from ``pom.initial_position`` (m, body CoM in F_W) and ``pom.initial_rpy_deg`` at the first IMU
 sample (used to test convergence from a wrong start).
 
-Diagnostics: ``pom: estimate`` (OK when the estimate is valid, WARN when not; value ``valid``) every
-``pom.diagnostics_every`` periods and at once, stamped t_k and published before the odometry
-stamped t_k, whenever the validity of the estimate changes (recorded for the lockstep heal like the
-odometry).  A motion-capture dropout is bridged by the IMU with a growing covariance and flagged
-invalid past ``estimator.max_mocap_age`` / ``estimator.max_position_std``; jumps are gated
-(``mocap_rejected_gate``); messages that do not convert (non-finite values) are dropped and
-counted (``imu_rejected_msgs``, ``mocap_rejected_msgs``).
+Validity: ``/aphi/pom/estimate_valid`` (std_msgs/Bool, latched) on every change of the estimate's
+validity, published before the odometry of that period and re-sent with it by the lockstep heal;
+the nmpc takes it.  Diagnostics (monitoring): ``pom: estimate`` every ``pom.diagnostics_every``
+periods and at once on a change (value ``valid``, counters).  A motion-capture dropout is
+bridged by the IMU with a growing covariance and flagged invalid past ``estimator.max_mocap_age``
+/ ``estimator.max_position_std``; jumps are gated (``mocap_rejected_gate``); messages that do not
+convert (non-finite values) are dropped and counted (``imu_rejected_msgs``, ``mocap_rejected_msgs``).
 """
 from __future__ import annotations
 
@@ -28,12 +28,14 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aphi_ros import conversions as cv
 from aphi_control.core.estimator import Eskf, estimator_params_from
 from aphi_base.rotation import euler_to_quat
 from aphi_ros import node as c
+from aphi_ros.lockstep import Replay
 
 
 class PomNode(c.AphiNode):
@@ -63,7 +65,7 @@ class PomNode(c.AphiNode):
         self.last_pub_ns = -1
         self.last_seen_imu_ns = -1
         self.last_mocap_ns = -1
-        self.replay = c.Replay()
+        self.replay = Replay()
         self.periods = 0
         self.rejected_msgs = 0           # both streams
         self.imu_rejected_msgs = 0       # IMU messages that did not convert (non-finite, malformed)
@@ -71,11 +73,12 @@ class PomNode(c.AphiNode):
         self.invalid_periods = 0         # odometry published with the estimate flagged invalid
         self.validity_changes = 0
         self.valid: bool | None = None   # validity of the last published estimate
-        self.pub_odom = self.publisher(Odometry, c.POM_ODOM)
-        self.pub_accel = self.publisher(AccelStamped, c.POM_ACCEL)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(Imu, c.IMU, self._on_imu, raw=True)
-        self.subscription(PoseStamped, c.MOCAP, self._on_mocap, raw=True)
+        self.pub_odom = self.publisher(Odometry, c.T.pom_odometry)
+        self.pub_accel = self.publisher(AccelStamped, c.T.pom_accel)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self.pub_valid = self.publisher(Bool, c.T.estimate_valid)
+        self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
+        self.subscription(PoseStamped, c.T.mocap, self._on_mocap, raw=True)
 
     def _closing_instant(self, t_capture_ns: int) -> int:
         t_del = t_capture_ns + self.latency_ns
@@ -184,7 +187,8 @@ class PomNode(c.AphiNode):
         if not s.valid:
             self.invalid_periods += 1
         if changed:  # before the odometry of t_k, and re-sent with it by the lockstep heal
-            self.replay.publish(t_ns, self.pub_diag, serialize_message(self._diagnostics(t_ns, s)))
+            self.replay.publish(t_ns, self.pub_valid, serialize_message(Bool(data=bool(s.valid))))
+            self.pub_diag.publish(self._diagnostics(t_ns, s))
         self.replay.publish(t_ns, self.pub_odom, odom)
         if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
             self.pub_accel.publish(accel)

@@ -8,8 +8,10 @@ same object).  This node adds the lockstep wait and the messages:
   ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog); services ``/rotorcraft/start`` and
   ``/rotorcraft/stop`` (std_srvs/Trigger).
 - out: ``/aphi/rotorcraft/measured`` (JointState, the speed after each physics step, stamped
-  t_k + j dt, j = 1..T_s/dt, which the simulator applies); ``/diagnostics`` (``rotorcraft: esc``
-  every ``rotorcraft.diagnostics_every`` periods and at once on every event of the rule;
+  t_k + j dt, j = 1..T_s/dt, which the simulator applies); ``/aphi/rotorcraft/rotor_failure``
+  (JointState, latched: the detection time, the failed rotor and its measured speed; the nmpc's
+  supervisor retracts on it); ``/diagnostics`` (monitoring: ``rotorcraft: esc`` every
+  ``rotorcraft.diagnostics_every`` periods and at once on every event of the rule;
   ``rotorcraft: rotor failure`` once a failure is detected).
 - lockstep: period t_k opens with ``/clock`` = t_k and is processed when its command arrives;
   after ``rotorcraft.command_timeout`` wall seconds (``first_command_timeout`` for the first
@@ -75,11 +77,12 @@ class RotorcraftNode(c.AphiNode):
         self.node_counters = dict(held_commands=0, rejected_command_msgs=0, late_commands=0, duplicate_commands=0,
                                   rejected_imu=0)
         self.replay = Replay()
-        self.pub = self.publisher(JointState, c.ROTOR_MEAS)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
-        self.subscription(JointState, c.ROTOR_CMD, self._on_command, raw=True)
-        self.subscription(Clock, c.CLOCK, self._on_clock, raw=True)
-        self.subscription(Imu, c.IMU, self._on_imu, raw=True)
+        self.pub = self.publisher(JointState, c.T.rotor_measured)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self.pub_failure = self.publisher(JointState, c.T.rotor_failure)
+        self.subscription(JointState, c.T.rotor_command, self._on_command, raw=True)
+        self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
+        self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
         self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
         self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
         # wall-clock timeout of an open period: a free-running timer at half the timeout that checks
@@ -188,6 +191,11 @@ class RotorcraftNode(c.AphiNode):
         for j, w in enumerate(speeds, start=1):
             self.replay.publish(t_ns, self.pub, cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
         events, self.core.events = self.core.events, []
+        for ev in events:
+            if ev.kind == "rotor_failure":  # the control report (latched) for the nmpc's supervisor
+                rotor, t_detect = self.core.failure
+                self.pub_failure.publish(cv.rotor_failure_to_msg(cv.sec_to_ns(t_detect), rotor,
+                                                                 speeds[-1, rotor], self.names))
         for ev in events:  # (one call site per severity: rclpy's logger requires it)
             if ev.level == "ERROR":
                 self.get_logger().error(ev.text)

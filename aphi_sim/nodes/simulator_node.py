@@ -43,7 +43,9 @@ from aphi_ros import conversions as cv
 import aphi_faults as fl
 from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
 from aphi_ros import node as c
-from aphi_msgs_doc.contract import load_contract
+from aphi_base.errors import ConfigError
+from aphi_msgs_doc.contract import NODES, load_contract
+from aphi_sim.core.truth_log import TruthLog
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
 """Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
@@ -65,9 +67,9 @@ class SimulatorNode(c.AphiNode):
             world=world_from_params(params, src), T_s=params["nmpc"]["T_s"], controller=params["nmpc"]["controller"],
             mode=s["mode"], seed=s["seed"], duration=s["duration"], rotor_input=s["rotor_input"],
             lockstep_timeout=s["lockstep_timeout"], resend_after=s["resend_after"], rtf=s["real_time_factor"],
-            start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], graph_nodes=list(s["graph_nodes"]),
+            start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], graph_nodes=_graph_nodes(s["graph_nodes"], src),
             diagnostics_every=s["diagnostics_every"],
-            faults=fl.parse_fault_parameter(s["faults"], self.NAME, src),
+            faults=fl.parse_fault_parameter(s["faults"], self.NAME, src), truth_log=s["truth_log"],
         )
 
     def __init__(self, **kwargs) -> None:
@@ -97,23 +99,24 @@ class SimulatorNode(c.AphiNode):
         self.waiting_since = None     # wall time the last batch was published (lockstep)
         self.speeds: dict[int, np.ndarray] = {}
         self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0,
-                             resends=0, catch_up_periods=0)
+                             resends=0, catch_up_periods=0, nonfinite_truth=0)
         self._batch: list = []        # (publisher, bytes) of the last batch, re-sent by the lockstep heal
         self._sent_at = 0.0           # wall time the last batch was (re-)sent
         self._wall0 = None
         self._tick0 = None            # real time: wall time of the tick before the first one
+        self.truth_log = TruthLog() if cfg["truth_log"] else None
 
-        self.pub_clock = self.publisher(Clock, c.CLOCK)
-        self.pub_imu = self.publisher(Imu, c.IMU)
-        self.pub_mocap = self.publisher(PoseStamped, c.MOCAP)
-        self.pub_ft = self.publisher(WrenchStamped, c.FT_RAW)
-        self.pub_truth = self.publisher(Odometry, c.TRUTH_ODOM)
-        self.pub_truth_w = self.publisher(WrenchStamped, c.TRUTH_WRENCH)
-        self.pub_diag = self.publisher(DiagnosticArray, c.DIAGNOSTICS)
+        self.pub_clock = self.publisher(Clock, c.T.clock)
+        self.pub_imu = self.publisher(Imu, c.T.imu)
+        self.pub_mocap = self.publisher(PoseStamped, c.T.mocap)
+        self.pub_ft = self.publisher(WrenchStamped, c.T.ft_raw)
+        self.pub_truth = self.publisher(Odometry, c.T.truth_odometry)
+        self.pub_truth_w = self.publisher(WrenchStamped, c.T.truth_contact_wrench)
+        self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         if cfg["rotor_input"] == "measured":
-            self.subscription(JointState, c.ROTOR_MEAS, self._on_speed, raw=True)
+            self.subscription(JointState, c.T.rotor_measured, self._on_speed, raw=True)
         elif self.mode == "lockstep":
-            self.subscription(Odometry, c.POM_ODOM, self._on_barrier_odom, raw=True)
+            self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
         self._expected = self._expected_endpoints()
         self._ready_at = None
         self.create_timer(0.1, self._on_wall_timer)  # start gate and lockstep timeout (wall clock)
@@ -132,7 +135,7 @@ class SimulatorNode(c.AphiNode):
         for name, spec in exp.items():
             if not spec.lockstep or not spec.publishers or not spec.subscribers:
                 continue
-            if self.config["rotor_input"] == "hover" and name == c.ROTOR_MEAS:
+            if self.config["rotor_input"] == "hover" and name == c.T.rotor_measured:
                 continue
             out[name] = (spec.publishers, spec.subscribers)
         return out
@@ -279,12 +282,9 @@ class SimulatorNode(c.AphiNode):
                 send(self.pub_ft, _nonfinite_wrench_cdr(t, f, tq) if nan and not _finite(f, tq)
                      else cv.wrench_to_cdr(t, f, tq, cv.FRAME_EE))
         tr = outs[-1].truth
-        if self.pub_truth.get_subscription_count():
-            self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body,
-                                                      tr.v_world_body, tr.omega_body))
-        if self.pub_truth_w.get_subscription_count():
-            self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
-                                                      cv.FRAME_SURFACE))
+        if self.truth_log is not None:
+            self.truth_log.append(self.t_ns, tr, any(o.truth.body_collision for o in outs))
+        self._publish_truth(tr)
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics()
         self.waiting_since = self._sent_at = time.monotonic()
@@ -294,6 +294,27 @@ class SimulatorNode(c.AphiNode):
             self.finished = True
             self.get_logger().info(f"scenario complete at t = {self.t_ns * 1e-9:.3f} s: {self.counters}, "
                                    f"real-time factor {self.real_time_factor():.2f}")
+
+    def _publish_truth(self, tr) -> None:
+        """The ground truth of t_k for observers (best effort); a state gone non-finite (a diverged
+        run) cannot be a message: it is in the truth log only, and counted."""
+        try:
+            if self.pub_truth.get_subscription_count():
+                self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body,
+                                                          tr.v_world_body, tr.omega_body))
+            if self.pub_truth_w.get_subscription_count():
+                self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
+                                                          cv.FRAME_SURFACE))
+        except ValueError as e:
+            self.counters["nonfinite_truth"] += 1
+            self.get_logger().error(f"ground truth at t = {self.t_ns * 1e-9:.3f} s not published: {e}",
+                                    throttle_duration_sec=1.0)
+
+    def on_exit(self) -> None:
+        """Write the truth log (``sim.truth_log``) when the run ends."""
+        if self.truth_log is not None and len(self.truth_log):
+            path = self.truth_log.save(self.config["truth_log"])
+            self.get_logger().info(f"ground truth of {len(self.truth_log)} periods written to {path}")
 
     def real_time_factor(self) -> float:
         if self._wall0 is None:
@@ -310,6 +331,14 @@ class SimulatorNode(c.AphiNode):
                       **{f"injected_{name}": n for name, n in self.faults.injected.items()})
         self.pub_diag.publish(cv.diagnostics_to_msg(self.t_ns, [(f"{self.NAME}: {self.mode}", level,
                                                                  f"t = {self.t_ns * 1e-9:.3f} s", values)]))
+
+
+def _graph_nodes(names, source: str) -> list[str]:
+    """``sim.graph_nodes``: nodes of the topic contract; empty = all of them."""
+    unknown = [n for n in names if n not in NODES]
+    if unknown:
+        raise ConfigError(source, "sim.graph_nodes", list(names), f"node names of the topic contract, {list(NODES)}")
+    return list(names) if names else list(NODES)
 
 
 def _finite(a: np.ndarray, b: np.ndarray) -> bool:

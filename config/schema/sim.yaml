@@ -47,8 +47,8 @@ sim:
   graph_nodes:
     type: string_array
     unit: "-"
-    description: The nodes of the graph the start waits for.
-    validation: {one_of: [simulator, rotorcraft, pom, ft_bridge, maneuver, admittance, nmpc]}
+    description: The nodes of the graph the start waits for; empty = every node of the topic contract.
+    validation: {custom: [contract_nodes]}
   noiseless:
     type: bool
     unit: "-"
@@ -63,3 +63,8 @@ sim:
     unit: "-"
     description: Injected sensor faults NAME@T[:DURATION] (mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan).
     validation: {custom: [fault_specs]}
+  truth_log:
+    type: string
+    unit: "-"
+    description: File the simulator writes the ground truth of every period to when it stops (npz; the lossless record the graph's metrics read), empty = none.
+    validation: {custom: [output_file]}

@@ -17,28 +17,38 @@ Conventions (aphi_msgs_doc/README.md):
   rotation identity, velocity and acceleration zero); ``time_from_start`` = k T_st;
   ``header.stamp`` = t0 of the horizon.
 
-Every ``*_from_msg`` validates what it reads and raises :class:`ConversionError` (a ValueError)
-naming the field for non-finite values, wrong lengths and empty frame ids; every ``*_to_msg``
-validates its inputs the same way, so a non-finite value is never published.
+One codec per message type: ``*_to_cdr`` / ``*_from_cdr`` map arrays to the serialized standard
+message and back (the bytes of ``rclpy.serialization.serialize_message``, XCDR1 little endian, up
+to the alignment padding), laid out from the type's own definition by :mod:`aphi_ros.cdr`.  The
+message-object functions are that codec through rclpy: ``*_to_msg`` = ``deserialize_message`` of
+``*_to_cdr``, ``*_from_msg(msg)`` = ``*_from_cdr(serialize_message(msg))``.  Diagnostics (10 Hz,
+text) are the exception: built and read as message objects.  Costs and reasons: docs/CODEC.md.
+
+Every decoder validates what it reads and raises :class:`ConversionError` (a ValueError) naming
+the field for non-finite values, wrong lengths, empty or unexpected frame ids, zero quaternions and
+malformed bytes; every encoder validates its inputs the same way, so a non-finite value is never
+published -- unless asked with ``allow_nonfinite=True`` (imu / wrench: fault injection).
 """
 from __future__ import annotations
 
 import math
+import struct
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import (AccelStamped, PoseStamped, Quaternion, Transform, Twist, Vector3,
-                               WrenchStamped)
+from geometry_msgs.msg import AccelStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from aphi_base.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 from aphi_base.trajectory import ReferenceHorizon
+from aphi_ros import cdr
 
 FRAME_WORLD = "world"
 FRAME_BODY = "body"
@@ -58,17 +68,21 @@ class ConversionError(ValueError):
     """A message (or the data for one) is malformed; the text names the field."""
 
 
-# --------------------------------------------------------------------------- checks
+# --------------------------------------------------------------------------- checks (inputs and decoded values)
 
 
 _isfinite = math.isfinite
 
 
-def _f3(field: str, x, y, z) -> list:
-    """Three floats, checked finite (the fast path for message fields)."""
-    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
+def _v3vals(field: str, a, finite: bool = True) -> tuple:
+    """Three floats from a 3-sequence (the checks of every Vector3 input), finite unless told."""
+    try:
+        x, y, z = (float(v) for v in a)
+    except (TypeError, ValueError, OverflowError):
+        raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
+    if finite and not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
         raise ConversionError(f"{field}: non-finite value {[x, y, z]}")
-    return [x, y, z]
+    return x, y, z
 
 
 def _vec(field: str, value, n: int) -> np.ndarray:
@@ -81,6 +95,15 @@ def _vec(field: str, value, n: int) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ConversionError(f"{field}: non-finite value {a.tolist()}")
     return a
+
+
+def _finite(field: str, vals: list, n: int | None = None) -> np.ndarray:
+    """Decoded floats as an array, checked: ``n`` of them if given, all finite."""
+    if n is not None and len(vals) != n:
+        raise ConversionError(f"{field}: expected {n} numbers, got {len(vals)}")
+    if not all(map(_isfinite, vals)):
+        raise ConversionError(f"{field}: non-finite value {list(vals)}")
+    return np.array(vals, dtype=float)
 
 
 def _frame(field: str, frame_id: str, expected: str | None = None) -> str:
@@ -111,6 +134,14 @@ def _unit_rows(Q: np.ndarray, qn: np.ndarray) -> np.ndarray:
         S = Q[big] / np.max(np.abs(Q[big]), axis=1)[:, None]
         U[big] = S / np.linalg.norm(S, axis=1)[:, None]
     return U
+
+
+def _xyzw(q_wxyz) -> list:
+    return [float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0])]
+
+
+def _wxyz(q_xyzw) -> list:
+    return [q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]]
 
 
 # --------------------------------------------------------------------------- time
@@ -160,43 +191,62 @@ def header(t_ns: int, frame_id: str) -> Header:
     return Header(stamp=ns_to_stamp(t_ns), frame_id=_frame("header.frame_id", frame_id))
 
 
+# --------------------------------------------------------------------------- records (aphi_ros.cdr)
+
+
+def _head(t_ns: int, frame_id: str) -> list:
+    """The std_msgs/Header part of a record, [sec, nanosec, frame_id], checked."""
+    sec, nanosec = _sec_nanosec(t_ns)
+    return [sec, nanosec, _frame("header.frame_id", frame_id)]
+
+
+def _ns(record: list) -> int:
+    """The stamp (integer ns) of a record that starts with a std_msgs/Header (or is a Time)."""
+    return record[0] * NS_PER_S + record[1]
+
+
+def _read(layout: cdr.Layout, data) -> list:
+    try:
+        return layout.unpack(data)
+    except cdr.Malformed as e:
+        raise ConversionError(str(e)) from None
+
+
+_STAMP = struct.Struct("<iI")
+
+
+def stamp_from_cdr(data) -> int:
+    """The header stamp (integer ns) of a serialized message that starts with a std_msgs/Header."""
+    if data[:2] != b"\x00\x01" or len(data) < 12:
+        raise ConversionError("header.stamp: malformed serialized message")
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+_CLOCK = cdr.layout(Clock)
+
+
+def clock_to_cdr(t_ns: int) -> bytes:
+    return _CLOCK.pack(list(_sec_nanosec(t_ns)))
+
+
+def clock_from_cdr(data) -> int:
+    return _ns(_read(_CLOCK, data))
+
+
 def clock_to_msg(t_ns: int) -> Clock:
-    return Clock(clock=ns_to_stamp(t_ns))
+    return deserialize_message(clock_to_cdr(t_ns), Clock)
 
 
 def clock_from_msg(msg: Clock) -> int:
     return stamp_to_ns(msg.clock)
 
 
-def _xyz(v: Vector3) -> list:
-    return [v.x, v.y, v.z]
-
-
-def _v3vals(field: str, a) -> tuple:
-    """Three finite floats from a 3-sequence (the checks of every 3-vector field)."""
-    try:
-        x, y, z = (float(v) for v in a)
-    except (TypeError, ValueError, OverflowError):
-        raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
-    _f3(field, x, y, z)
-    return x, y, z
-
-
-def _v3(field: str, a) -> Vector3:
-    x, y, z = _v3vals(field, a)
-    return Vector3(x=x, y=y, z=z)
-
-
-def _q_to_msg(field: str, q_wxyz) -> Quaternion:
-    q = _unit_quat(field, q_wxyz)
-    return Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3]))
-
-
-def _q_from_msg(field: str, q: Quaternion) -> np.ndarray:
-    return _unit_quat(field, [q.w, q.x, q.y, q.z])
-
-
 # --------------------------------------------------------------------------- IMU
+
+
+_IMU = cdr.layout(Imu)
+_ORIENTATION_UNKNOWN = [-1.0] + [0.0] * 8
 
 
 def _variance(field: str, std) -> float:
@@ -212,92 +262,131 @@ def _variance(field: str, std) -> float:
     return v
 
 
+def _diag3(v: float) -> list:
+    return [v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v]
+
+
+def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str = FRAME_BODY,
+               accel_std: float = 0.0, gyro_std: float = 0.0, *, allow_nonfinite: bool = False) -> bytes:
+    """IMU sample -> sensor_msgs/Imu (no orientation: orientation_covariance[0] = -1).
+
+    ``allow_nonfinite``: a NaN / inf sample is encoded as it is (fault injection), not refused."""
+    head = _head(t_ns, frame_id)
+    f = _v3vals("linear_acceleration", specific_force_body, not allow_nonfinite)
+    w = _v3vals("angular_velocity", angular_rate_body, not allow_nonfinite)
+    va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
+    return _IMU.encode({"header": head, "orientation_covariance": _ORIENTATION_UNKNOWN,
+                        "angular_velocity": w, "angular_velocity_covariance": _diag3(vg),
+                        "linear_acceleration": f, "linear_acceleration_covariance": _diag3(va)})
+
+
+def imu_from_cdr(data, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
+    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s))."""
+    r = _read(_IMU, data)
+    _frame("imu.header.frame_id", r[2], frame_id)
+    f = _finite("imu.linear_acceleration", r[_IMU.at["linear_acceleration"]])
+    w = _finite("imu.angular_velocity", r[_IMU.at["angular_velocity"]])
+    return _ns(r), f, w
+
+
 def imu_to_msg(t_ns: int, specific_force_body, angular_rate_body, frame_id: str = FRAME_BODY,
                accel_std: float = 0.0, gyro_std: float = 0.0) -> Imu:
-    """IMU sample -> sensor_msgs/Imu (no orientation: orientation_covariance[0] = -1)."""
-    m = Imu(header=header(t_ns, frame_id))
-    m.linear_acceleration = _v3("linear_acceleration", specific_force_body)
-    m.angular_velocity = _v3("angular_velocity", angular_rate_body)
-    va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
-    m.orientation_covariance[0] = -1.0
-    for i in (0, 4, 8):
-        m.linear_acceleration_covariance[i] = va
-        m.angular_velocity_covariance[i] = vg
-    return m
+    return deserialize_message(imu_to_cdr(t_ns, specific_force_body, angular_rate_body, frame_id,
+                                          accel_std, gyro_std), Imu)
 
 
 def imu_from_msg(msg: Imu, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
-    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s))."""
-    _frame("imu.header.frame_id", msg.header.frame_id, frame_id)
-    f = _vec("imu.linear_acceleration", _xyz(msg.linear_acceleration), 3)
-    w = _vec("imu.angular_velocity", _xyz(msg.angular_velocity), 3)
-    return stamp_to_ns(msg.header.stamp), f, w
+    return imu_from_cdr(serialize_message(msg), frame_id)
 
 
-# --------------------------------------------------------------------------- pose / wrench
+# --------------------------------------------------------------------------- pose / wrench / accel
+
+
+_POSE = cdr.layout(PoseStamped)
+_WRENCH = cdr.layout(WrenchStamped)
+_ACCEL = cdr.layout(AccelStamped)
+
+
+def _pose_record(t_ns: int, p, q_wxyz, frame_id: str) -> list:
+    head = _head(t_ns, frame_id)
+    p = _vec("pose.position", p, 3)
+    return head + p.tolist() + _xyzw(_unit_quat("pose.orientation", q_wxyz))
+
+
+def _pose_values(r: list, frame_id: str | None) -> tuple[int, np.ndarray, np.ndarray]:
+    _frame("pose.header.frame_id", r[2], frame_id)
+    p = _finite("pose.position", r[_POSE.at["pose.position"]])
+    return _ns(r), p, _unit_quat("pose.orientation", _wxyz(r[_POSE.at["pose.orientation"]]))
+
+
+def pose_to_cdr(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> bytes:
+    return _POSE.pack(_pose_record(t_ns, p, q_wxyz, frame_id))
+
+
+def pose_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
+    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised)."""
+    return _pose_values(_read(_POSE, data), frame_id)
 
 
 def pose_to_msg(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> PoseStamped:
-    m = PoseStamped(header=header(t_ns, frame_id))
-    p = _vec("pose.position", p, 3)
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in p)
-    m.pose.orientation = _q_to_msg("pose.orientation", q_wxyz)
-    return m
+    return deserialize_message(pose_to_cdr(t_ns, p, q_wxyz, frame_id), PoseStamped)
 
 
 def pose_from_msg(msg: PoseStamped, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised)."""
-    _frame("pose.header.frame_id", msg.header.frame_id, frame_id)
-    pp = msg.pose.position
-    p = _vec("pose.position", [pp.x, pp.y, pp.z], 3)
-    return stamp_to_ns(msg.header.stamp), p, _q_from_msg("pose.orientation", msg.pose.orientation)
+    return pose_from_cdr(serialize_message(msg), frame_id)
+
+
+def wrench_to_cdr(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAME_SURFACE, *,
+                  allow_nonfinite: bool = False) -> bytes:
+    """Force (N), torque (N m) -> geometry_msgs/WrenchStamped; ``allow_nonfinite`` as imu_to_cdr."""
+    head = _head(t_ns, frame_id)
+    f = _v3vals("wrench.force", force, not allow_nonfinite)
+    tq = _v3vals("wrench.torque", torque, not allow_nonfinite)
+    return _WRENCH.encode({"header": head, "wrench.force": f, "wrench.torque": tq})
+
+
+def wrench_from_cdr(data, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``."""
+    r = _read(_WRENCH, data)
+    _frame("wrench.header.frame_id", r[2], frame_id)
+    return (_ns(r), _finite("wrench.force", r[_WRENCH.at["wrench.force"]]),
+            _finite("wrench.torque", r[_WRENCH.at["wrench.torque"]]))
 
 
 def wrench_to_msg(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAME_SURFACE) -> WrenchStamped:
-    m = WrenchStamped(header=header(t_ns, frame_id))
-    m.wrench.force = _v3("wrench.force", force)
-    m.wrench.torque = _v3("wrench.torque", torque)
-    return m
+    return deserialize_message(wrench_to_cdr(t_ns, force, torque, frame_id), WrenchStamped)
 
 
 def wrench_from_msg(msg: WrenchStamped, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``."""
-    _frame("wrench.header.frame_id", msg.header.frame_id, frame_id)
-    f = _vec("wrench.force", _xyz(msg.wrench.force), 3)
-    tq = _vec("wrench.torque", _xyz(msg.wrench.torque), 3)
-    return stamp_to_ns(msg.header.stamp), f, tq
+    return wrench_from_cdr(serialize_message(msg), frame_id)
 
 
-# --------------------------------------------------------------------------- odometry / accel
+def accel_to_cdr(t_ns: int, accel_world, angular_accel=(0.0, 0.0, 0.0), frame_id: str = FRAME_WORLD) -> bytes:
+    head = _head(t_ns, frame_id)
+    a, b = _v3vals("accel.linear", accel_world), _v3vals("accel.angular", angular_accel)
+    return _ACCEL.encode({"header": head, "accel.linear": a, "accel.angular": b})
 
 
-def odometry_to_msg(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
-                    pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
-                    child_frame_id: str = FRAME_BODY) -> Odometry:
-    """Body state -> nav_msgs/Odometry (twist in the body frame, REP 105).
+def accel_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
+    r = _read(_ACCEL, data)
+    _frame("accel.header.frame_id", r[2], frame_id)
+    return (_ns(r), _finite("accel.linear", r[_ACCEL.at["accel.linear"]]),
+            _finite("accel.angular", r[_ACCEL.at["accel.angular"]]))
 
-    ``pose_cov``: 6x6 over [position in F_W, rotation about the F_W axes]; ``twist_cov_world``:
-    6x6 over [v in F_W, omega in F_B]; the velocity block is rotated into F_B.
-    """
-    m = Odometry(header=header(t_ns, frame_id), child_frame_id=_frame("odometry.child_frame_id", child_frame_id))
-    p = _vec("odometry.pose.position", p_world_body, 3)
-    q = _unit_quat("odometry.pose.orientation", q_world_body)
-    v = _vec("odometry.twist.linear", v_world_body, 3)
-    w = _vec("odometry.twist.angular", omega_body, 3)
-    R = quat_to_matrix(q)
-    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(x) for x in p)
-    m.pose.pose.orientation = _q_to_msg("odometry.pose.orientation", q)
-    m.twist.twist.linear = _v3("odometry.twist.linear", R.T @ v)
-    m.twist.twist.angular = _v3("odometry.twist.angular", w)
-    if pose_cov is not None:
-        C = _vec("odometry.pose.covariance", pose_cov, 36)
-        m.pose.covariance = C.tolist()
-    if twist_cov_world is not None:
-        C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
-        T = np.eye(6)
-        T[:3, :3] = R.T
-        m.twist.covariance = _rotated_twist_cov(T, C)
-    return m
+
+def accel_to_msg(t_ns: int, accel_world, angular_accel=(0.0, 0.0, 0.0), frame_id: str = FRAME_WORLD) -> AccelStamped:
+    return deserialize_message(accel_to_cdr(t_ns, accel_world, angular_accel, frame_id), AccelStamped)
+
+
+def accel_from_msg(msg: AccelStamped, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
+    return accel_from_cdr(serialize_message(msg), frame_id)
+
+
+# --------------------------------------------------------------------------- odometry
+
+
+_ODOM = cdr.layout(Odometry)
+_ZERO36 = [0.0] * 36
 
 
 def _rotated_twist_cov(T: np.ndarray, C: np.ndarray) -> list:
@@ -316,38 +405,69 @@ def _world_velocity(R: np.ndarray, v_body: np.ndarray) -> np.ndarray:
     return v
 
 
-def odometry_from_msg(msg: Odometry, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
+def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
+                    pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
+                    child_frame_id: str = FRAME_BODY) -> bytes:
+    """Body state -> nav_msgs/Odometry (twist in the body frame, REP 105).
+
+    ``pose_cov``: 6x6 over [position in F_W, rotation about the F_W axes]; ``twist_cov_world``:
+    6x6 over [v in F_W, omega in F_B]; the velocity block is rotated into F_B.
+    """
+    head = _head(t_ns, frame_id)
+    child = _frame("odometry.child_frame_id", child_frame_id)
+    p = _vec("odometry.pose.position", p_world_body, 3)
+    q = _unit_quat("odometry.pose.orientation", q_world_body)
+    v = _vec("odometry.twist.linear", v_world_body, 3)
+    w = _vec("odometry.twist.angular", omega_body, 3)
+    R = quat_to_matrix(q)
+    fields = {"header": head, "child_frame_id": child, "pose.pose.position": p.tolist(),
+              "pose.pose.orientation": _xyzw(_unit_quat("odometry.pose.orientation", q)),
+              "twist.twist.linear": _v3vals("odometry.twist.linear", R.T @ v),
+              "twist.twist.angular": _v3vals("odometry.twist.angular", w)}
+    if pose_cov is not None:
+        fields["pose.covariance"] = _vec("odometry.pose.covariance", pose_cov, 36).tolist()
+    if twist_cov_world is not None:
+        C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
+        T = np.eye(6)
+        T[:3, :3] = R.T
+        fields["twist.covariance"] = _rotated_twist_cov(T, C)
+    return _ODOM.encode(fields)
+
+
+def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
     """nav_msgs/Odometry -> (t_ns, p_world_body, q_world_body [w,x,y,z], v_world_body, omega_body)."""
-    _frame("odometry.header.frame_id", msg.header.frame_id, frame_id)
-    _frame("odometry.child_frame_id", msg.child_frame_id, child_frame_id)
-    pp = msg.pose.pose.position
-    p = _vec("odometry.pose.position", [pp.x, pp.y, pp.z], 3)
-    q = _q_from_msg("odometry.pose.orientation", msg.pose.pose.orientation)
-    v_body = _vec("odometry.twist.linear", _xyz(msg.twist.twist.linear), 3)
-    w = _vec("odometry.twist.angular", _xyz(msg.twist.twist.angular), 3)
-    return stamp_to_ns(msg.header.stamp), p, q, _world_velocity(quat_to_matrix(q), v_body), w
+    r, at = _read(_ODOM, data), _ODOM.at
+    _frame("odometry.header.frame_id", r[2], frame_id)
+    _frame("odometry.child_frame_id", r[at["child_frame_id"]], child_frame_id)
+    p = _finite("odometry.pose.position", r[at["pose.pose.position"]])
+    q = _unit_quat("odometry.pose.orientation", _wxyz(r[at["pose.pose.orientation"]]))
+    v_body = _finite("odometry.twist.linear", r[at["twist.twist.linear"]])
+    w = _finite("odometry.twist.angular", r[at["twist.twist.angular"]])
+    return _ns(r), p, q, _world_velocity(quat_to_matrix(q), v_body), w
 
 
 def odometry_covariances(msg: Odometry) -> tuple[np.ndarray, np.ndarray]:
     """(pose covariance 6x6, twist covariance 6x6 in the child frame) of an Odometry."""
-    return (_vec("odometry.pose.covariance", msg.pose.covariance, 36).reshape(6, 6),
-            _vec("odometry.twist.covariance", msg.twist.covariance, 36).reshape(6, 6))
+    r = _read(_ODOM, serialize_message(msg))
+    return (_finite("odometry.pose.covariance", r[_ODOM.at["pose.covariance"]]).reshape(6, 6),
+            _finite("odometry.twist.covariance", r[_ODOM.at["twist.covariance"]]).reshape(6, 6))
 
 
-def accel_to_msg(t_ns: int, accel_world, angular_accel=(0.0, 0.0, 0.0), frame_id: str = FRAME_WORLD) -> AccelStamped:
-    m = AccelStamped(header=header(t_ns, frame_id))
-    m.accel.linear = _v3("accel.linear", accel_world)
-    m.accel.angular = _v3("accel.angular", angular_accel)
-    return m
+def odometry_to_msg(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
+                    pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
+                    child_frame_id: str = FRAME_BODY) -> Odometry:
+    return deserialize_message(odometry_to_cdr(t_ns, p_world_body, q_world_body, v_world_body, omega_body,
+                                               pose_cov, twist_cov_world, frame_id, child_frame_id), Odometry)
 
 
-def accel_from_msg(msg: AccelStamped, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
-    _frame("accel.header.frame_id", msg.header.frame_id, frame_id)
-    return (stamp_to_ns(msg.header.stamp), _vec("accel.linear", _xyz(msg.accel.linear), 3),
-            _vec("accel.angular", _xyz(msg.accel.angular), 3))
+def odometry_from_msg(msg: Odometry, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
+    return odometry_from_cdr(serialize_message(msg), frame_id, child_frame_id)
 
 
 # --------------------------------------------------------------------------- rotors
+
+
+_JOINTS = cdr.layout(JointState)
 
 
 def rotor_names(n: int) -> list[str]:
@@ -377,37 +497,72 @@ def _rotor_inputs(speeds_hz, names) -> tuple[np.ndarray, list]:
     return _vec("joint_state.velocity", w, len(names)), names
 
 
-def rotor_speeds_to_msg(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> JointState:
+def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> bytes:
     """Rotor speeds (Hz) -> sensor_msgs/JointState (velocity in Hz; position/effort empty)."""
     w, names = _rotor_inputs(speeds_hz, names)
-    return JointState(header=header(t_ns, frame_id), name=names, velocity=w.tolist())
+    return _JOINTS.encode({"header": _head(t_ns, frame_id), "name": names, "velocity": w.tolist()})
 
 
-def rotor_speeds_from_msg(msg: JointState, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
+def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
     """sensor_msgs/JointState -> (t_ns, speeds (n,) Hz ordered rotor1..rotorN, whatever the msg order)."""
-    _frame("joint_state.header.frame_id", msg.header.frame_id, frame_id)
-    names = list(msg.name)
+    r = _read(_JOINTS, data)
+    _frame("joint_state.header.frame_id", r[2], frame_id)
+    names = r[_JOINTS.at["name"]]
     if len(names) != n:
         raise ConversionError(f"joint_state.name: expected {n} rotors, got {len(names)}")
-    v = _vec("joint_state.velocity", list(msg.velocity), n)
+    v = _finite("joint_state.velocity", r[_JOINTS.at["velocity"]], n)
     index = {name: i for i, name in enumerate(names)}
     try:
         order = [index[name] for name in rotor_names(n)]
     except KeyError as e:
         raise ConversionError(f"joint_state.name: missing {e.args[0]!r} (got {names})") from None
-    return stamp_to_ns(msg.header.stamp), v[order]
+    return _ns(r), v[order]
+
+
+def rotor_speeds_to_msg(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> JointState:
+    return deserialize_message(rotor_speeds_to_cdr(t_ns, speeds_hz, names, frame_id), JointState)
+
+
+def rotor_speeds_from_msg(msg: JointState, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
+    return rotor_speeds_from_cdr(serialize_message(msg), n, frame_id)
 
 
 # --------------------------------------------------------------------------- reference horizon
 
 
-def _dur(t: float) -> Duration:
-    ns = sec_to_ns(t)
-    return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-
-
+_HORIZON = cdr.layout(MultiDOFJointTrajectory)
 _HORIZON_ARRAYS = ("p_world_ee", "v_world_ee", "a_world_ee", "eta", "omega_body", "omega_dot_body",
                    "f_contact_surface")
+_ZERO6 = [0.0] * 6
+_IDENTITY_XYZW = [0.0, 0.0, 0.0, 1.0]
+_HORIZON_COLUMNS = (  # columns of horizon_from_cdr's per-point rows, in the order they are checked
+    ("transforms[0].translation", slice(0, 3)), ("velocities[0].linear", slice(10, 13)),
+    ("accelerations[0].linear", slice(16, 19)), ("transforms[0].rotation", slice(3, 7)),
+    ("velocities[0].angular", slice(13, 16)), ("accelerations[0].angular", slice(19, 22)),
+    ("transforms[1].translation", slice(7, 10)))
+_Q_CACHE: dict = {}
+_E_CACHE: dict = {}
+
+
+def _euler_to_quat_list(eta_row) -> list:
+    """euler_to_quat(eta).tolist(), memoised (a reference horizon repeats the same few attitudes)."""
+    key = tuple(eta_row)
+    q = _Q_CACHE.get(key)
+    if q is None:
+        if len(_Q_CACHE) > 4096:
+            _Q_CACHE.clear()
+        q = _Q_CACHE[key] = euler_to_quat(eta_row).tolist()
+    return q
+
+
+def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
+    key = tuple(q.tolist())
+    e = _E_CACHE.get(key)
+    if e is None:
+        if len(_E_CACHE) > 4096:
+            _E_CACHE.clear()
+        e = _E_CACHE[key] = quat_to_euler(q)
+    return e
 
 
 def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
@@ -448,76 +603,73 @@ def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
     return n, step, [a.tolist() for a in arrays]
 
 
-def horizon_to_msg(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> MultiDOFJointTrajectory:
+def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
     """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force)."""
     n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
-    m = MultiDOFJointTrajectory(header=header(t0_ns, frame_id), joint_names=[JOINT_EE, JOINT_FORCE])
-    ident = Quaternion(w=1.0)
-    zero = Twist()
-    Q = [_euler_to_quat_list(e) for e in ETA]
-    pts = []
+    head = _head(t0_ns, frame_id)
+    points = []  # records in .msg field order: transforms, velocities, accelerations, time_from_start
     for k in range(n):
-        p, f, v, a, w, wd, q = P[k], F[k], V[k], A[k], W[k], WD[k], Q[k]
-        tr = Transform(translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(w=q[0], x=q[1], y=q[2], z=q[3]))
-        tf = Transform(translation=Vector3(x=f[0], y=f[1], z=f[2]), rotation=ident)
-        vel = Twist(linear=Vector3(x=v[0], y=v[1], z=v[2]), angular=Vector3(x=w[0], y=w[1], z=w[2]))
-        acc = Twist(linear=Vector3(x=a[0], y=a[1], z=a[2]), angular=Vector3(x=wd[0], y=wd[1], z=wd[2]))
-        ns = k * step
-        pts.append(MultiDOFJointTrajectoryPoint(transforms=[tr, tf], velocities=[vel, zero], accelerations=[acc, zero],
-                                                time_from_start=Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
-    m.points = pts
-    return m
+        q, ns = _euler_to_quat_list(ETA[k]), k * step
+        points.append([[P[k] + [q[1], q[2], q[3], q[0]], F[k] + _IDENTITY_XYZW], [V[k] + W[k], _ZERO6],
+                       [A[k] + WD[k], _ZERO6], ns // NS_PER_S, ns % NS_PER_S])
+    return _HORIZON.encode({"header": head, "joint_names": [JOINT_EE, JOINT_FORCE], "points": points})
 
 
-def horizon_from_msg(msg: MultiDOFJointTrajectory, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
+def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
     """MultiDOFJointTrajectory -> (t0_ns, ReferenceHorizon); T_st from the points' time_from_start."""
-    _frame("horizon.header.frame_id", msg.header.frame_id, frame_id)
-    names = list(msg.joint_names)
+    r = _read(_HORIZON, data)
+    _frame("horizon.header.frame_id", r[2], frame_id)
+    names = r[_HORIZON.at["joint_names"]]
     if names != [JOINT_EE, JOINT_FORCE]:
         raise ConversionError(f"horizon.joint_names: expected {[JOINT_EE, JOINT_FORCE]}, got {names}")
-    n = len(msg.points)
-    if n < 2:
-        raise ConversionError(f"horizon.points: expected at least 2 points, got {n}")
-    rows = {k: [] for k in ("p", "v", "a", "q", "w", "wd", "f")}
-    times = np.zeros(n)
-    for k, pt in enumerate(msg.points):
-        if len(pt.transforms) != 2 or len(pt.velocities) != 2 or len(pt.accelerations) != 2:
+    points = r[_HORIZON.at["points"]]
+    if len(points) < 2:
+        raise ConversionError(f"horizon.points: expected at least 2 points, got {len(points)}")
+    rows, times = [], []
+    for k, (tfs, vels, accs, sec, nanosec) in enumerate(points):
+        if len(tfs) != 2 or len(vels) != 2 or len(accs) != 2:
             raise ConversionError(f"horizon.points[{k}]: expected 2 transforms, velocities and accelerations")
-        tr, tf = pt.transforms
-        vel, acc = pt.velocities[0], pt.accelerations[0]
-        rows["p"].append(_xyz(tr.translation))
-        r = tr.rotation
-        rows["q"].append([r.w, r.x, r.y, r.z])
-        rows["f"].append(_xyz(tf.translation))
-        rows["v"].append(_xyz(vel.linear))
-        rows["w"].append(_xyz(vel.angular))
-        rows["a"].append(_xyz(acc.linear))
-        rows["wd"].append(_xyz(acc.angular))
-        times[k] = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
-    names = {"p": "transforms[0].translation", "q": "transforms[0].rotation", "f": "transforms[1].translation",
-             "v": "velocities[0].linear", "w": "velocities[0].angular", "a": "accelerations[0].linear",
-             "wd": "accelerations[0].angular"}
-    arrays = {}
-    for key, rws in rows.items():
-        a = np.array(rws, dtype=float)
-        bad = ~np.isfinite(a).all(axis=1)
-        if bad.any():
-            raise ConversionError(f"horizon.points[{int(np.argmax(bad))}].{names[key]}: non-finite value")
-        arrays[key] = a
-    qn = np.linalg.norm(arrays["q"], axis=1)
+        rows.append(tfs[0] + tfs[1][:3] + vels[0] + accs[0])
+        times.append(sec + nanosec * 1e-9)
+    a = np.array(rows, dtype=float)
+    ok = np.isfinite(a)
+    if not ok.all():
+        for name, cols in _HORIZON_COLUMNS:
+            bad = ~ok[:, cols].all(axis=1)
+            if bad.any():
+                raise ConversionError(f"horizon.points[{int(np.argmax(bad))}].{name}: non-finite value")
+    Q = a[:, [6, 3, 4, 5]]
+    qn = np.linalg.norm(Q, axis=1)
     if np.any(qn < 1e-6):
         raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-    arrays["eta"] = np.array([_quat_to_euler_cached(q) for q in _unit_rows(arrays["q"], qn)])
+    times = np.array(times)
     steps = np.diff(times)
     if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
         raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
-    t0 = stamp_to_ns(msg.header.stamp)
-    ref = ReferenceHorizon(t0 * 1e-9, float(steps.mean()), arrays["p"], arrays["v"], arrays["a"], arrays["eta"],
-                           arrays["w"], arrays["wd"], arrays["f"])
-    return t0, ref
+    eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
+    t0 = _ns(r)
+    return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), a[:, 0:3].copy(), a[:, 10:13].copy(),
+                                a[:, 16:19].copy(), eta, a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
 
 
-# --------------------------------------------------------------------------- prediction / diagnostics
+def horizon_first_point_from_cdr(data, frame_id: str | None = FRAME_WORLD):
+    """(p, v, eta, f) of point 0 of a serialized horizon (validated as by horizon_from_cdr)."""
+    _, ref = horizon_from_cdr(data, frame_id)
+    return ref.p_world_ee[0], ref.v_world_ee[0], ref.eta[0], ref.f_contact_surface[0]
+
+
+def horizon_to_msg(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> MultiDOFJointTrajectory:
+    return deserialize_message(horizon_to_cdr(t0_ns, ref, frame_id), MultiDOFJointTrajectory)
+
+
+def horizon_from_msg(msg: MultiDOFJointTrajectory, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
+    return horizon_from_cdr(serialize_message(msg), frame_id)
+
+
+# --------------------------------------------------------------------------- prediction
+
+
+_PATH = cdr.layout(Path)
 
 
 def _path_arrays(p_world_ee, eta) -> tuple[np.ndarray, np.ndarray]:
@@ -535,23 +687,35 @@ def _path_arrays(p_world_ee, eta) -> tuple[np.ndarray, np.ndarray]:
     return P, E
 
 
-def path_to_msg(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> Path:
+def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
     """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st."""
     P, E = _path_arrays(p_world_ee, eta)
     step = sec_to_ns(T_st)
-    m = Path(header=header(t0_ns, frame_id))
-    for k in range(P.shape[0]):
-        m.poses.append(pose_to_msg(t0_ns + k * step, P[k], euler_to_quat(E[k]), frame_id))
-    return m
+    head = _head(t0_ns, frame_id)
+    poses = [_pose_record(t0_ns + k * step, P[k], _euler_to_quat_list(E[k]), frame_id) for k in range(len(P))]
+    return _PATH.encode({"header": head, "poses": poses})
+
+
+def path_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """nav_msgs/Path -> (stamps ns (K,), positions (K, 3), quaternions (K, 4))."""
+    r = _read(_PATH, data)
+    _frame("path.header.frame_id", r[2], frame_id)
+    poses = r[_PATH.at["poses"]]
+    if not poses:
+        raise ConversionError("path.poses: empty path")
+    rows = [_pose_values(p, frame_id) for p in poses]
+    return (np.array([x[0] for x in rows]), np.array([x[1] for x in rows]), np.array([x[2] for x in rows]))
+
+
+def path_to_msg(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> Path:
+    return deserialize_message(path_to_cdr(t0_ns, T_st, p_world_ee, eta, frame_id), Path)
 
 
 def path_from_msg(msg: Path, frame_id: str | None = FRAME_WORLD) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """nav_msgs/Path -> (stamps ns (K,), positions (K, 3), quaternions (K, 4))."""
-    _frame("path.header.frame_id", msg.header.frame_id, frame_id)
-    if not msg.poses:
-        raise ConversionError("path.poses: empty path")
-    rows = [pose_from_msg(p, frame_id) for p in msg.poses]
-    return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+    return path_from_cdr(serialize_message(msg), frame_id)
+
+
+# --------------------------------------------------------------------------- diagnostics (message objects)
 
 
 def diagnostics_to_msg(t_ns: int, statuses: Iterable[tuple[str, str, str, Mapping[str, object]]],
@@ -603,510 +767,6 @@ def _fmt(v) -> str:
     return str(v)
 
 
-
-# --------------------------------------------------------------------------- wire fast paths (CDR)
-#
-# The nodes of the graph publish and take the hot messages as serialized bytes (rclpy
-# ``publish(bytes)`` / ``create_subscription(..., raw=True)``): building and walking rclpy message
-# objects costs far more than the data (a 11-point reference horizon: ~0.6 ms to build and publish,
-# ~0.7 ms to take and convert).  ``*_to_cdr`` return exactly the bytes ``rclpy.serialization.
-# serialize_message(*_to_msg(...))`` returns (XCDR1 little endian, the rmw_fastrtps wire format;
-# test/test_conversions_cdr.py checks that byte for byte), after the same checks as ``*_to_msg``.
-# ``*_from_cdr`` parse the common well-formed layout directly and return what ``*_from_msg`` of the
-# deserialized message returns; anything unusual (another layout, a non-finite value, a wrong
-# frame, truncated bytes) goes through ``deserialize_message`` + ``*_from_msg``, which raises the
-# same ConversionError as for a message object.  So the topics carry the standard messages and
-# their meaning is unchanged; only the Python cost of producing and reading them is gone.
-
-import struct as _struct
-
-_ENCAPS = b"\x00\x01\x00\x00"          # CDR, little endian, no options
-_U32 = _struct.Struct("<I")
-_HEAD = _struct.Struct("<iII")         # stamp sec, nanosec, frame_id length (incl. NUL)
-_STAMP = _struct.Struct("<iI")
-
-
-class _Layout:
-    """A struct format with the CDR alignment made explicit (offsets after the encapsulation)."""
-
-    __slots__ = ("fmt", "off")
-
-    def __init__(self, off: int = 0) -> None:
-        self.fmt, self.off = ["<"], off
-
-    def align(self, a: int) -> "_Layout":
-        pad = (-self.off) % a
-        if pad:
-            self.fmt.append(f"{pad}x")
-            self.off += pad
-        return self
-
-    def u32(self, n: int = 1) -> "_Layout":
-        self.align(4).fmt.append(f"{n}I")
-        self.off += 4 * n
-        return self
-
-    def stamp(self) -> "_Layout":
-        self.align(4).fmt.append("iI")
-        self.off += 8
-        return self
-
-    def string(self, nbytes: int) -> "_Layout":
-        """A string of ``nbytes`` bytes including the NUL (packed as length + 's')."""
-        self.u32().fmt.append(f"{nbytes}s")
-        self.off += nbytes
-        return self
-
-    def doubles(self, n: int) -> "_Layout":
-        if n:
-            self.align(8).fmt.append(f"{n}d")
-            self.off += 8 * n
-        return self
-
-    def build(self) -> _struct.Struct:
-        return _struct.Struct("".join(self.fmt))
-
-
-_LAYOUTS: dict = {}
-
-
-def _layout(key, make) -> _struct.Struct:
-    st = _LAYOUTS.get(key)
-    if st is None:
-        st = _LAYOUTS[key] = make()
-    return st
-
-
-def _cstr(field: str, text: str) -> bytes:
-    return _frame(field, text).encode() + b"\x00"
-
-
-def _hdr_layout(frame: bytes) -> _Layout:
-    return _Layout().stamp().string(len(frame))
-
-
-_Q_CACHE: dict = {}
-_E_CACHE: dict = {}
-
-
-def _euler_to_quat_list(eta_row) -> list:
-    """euler_to_quat(eta).tolist(), memoised (a reference horizon repeats the same few attitudes)."""
-    key = tuple(eta_row)
-    q = _Q_CACHE.get(key)
-    if q is None:
-        if len(_Q_CACHE) > 4096:
-            _Q_CACHE.clear()
-        q = _Q_CACHE[key] = euler_to_quat(eta_row).tolist()
-    return q
-
-
-def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
-    key = tuple(q.tolist())
-    e = _E_CACHE.get(key)
-    if e is None:
-        if len(_E_CACHE) > 4096:
-            _E_CACHE.clear()
-        e = _E_CACHE[key] = quat_to_euler(q)
-    return e
-
-
-class _Slow(Exception):
-    """The fast parser does not handle this buffer: use deserialize_message + *_from_msg."""
-
-
-def _deserialize(data, msg_type):
-    from rclpy.serialization import deserialize_message
-
-    try:
-        return deserialize_message(bytes(data), msg_type)
-    except Exception as e:  # noqa: BLE001 - rclpy raises several types for a bad buffer
-        raise ConversionError(f"{msg_type.__name__}: malformed serialized message ({e})") from None
-
-
-def _parse_header(data, frame_id: str | None) -> tuple[int, int]:
-    """(t_ns, offset after the header) of a buffer starting with a std_msgs/Header; _Slow if odd."""
-    if data[:2] != b"\x00\x01":
-        raise _Slow
-    sec, nanosec, n = _HEAD.unpack_from(data, 4)
-    if n < 2 or data[15 + n] != 0 or b"\x00" in data[16:15 + n]:
-        raise _Slow  # empty frame_id (ROS reads a string up to its first NUL) or not a string: the slow path names it
-    if frame_id is not None:
-        if data[16:15 + n] != frame_id.encode():
-            raise _Slow
-    return int(sec) * NS_PER_S + int(nanosec), 12 + n
-
-
-def _doubles_at(data, off: int, n: int) -> tuple:
-    off += (-off) % 8
-    return _struct.unpack_from(f"<{n}d", data, 4 + off)
-
-
-def _all_finite(vals) -> bool:
-    return all(map(_isfinite, vals))
-
-
-def stamp_from_cdr(data) -> int:
-    """The header stamp (integer ns) of a serialized message that starts with a std_msgs/Header."""
-    try:
-        if data[:2] != b"\x00\x01":
-            raise _Slow
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        return int(sec) * NS_PER_S + int(nanosec)
-    except (_Slow, _struct.error, IndexError):
-        raise ConversionError("header.stamp: malformed serialized message") from None
-
-
-# ---- time
-
-
-def clock_to_cdr(t_ns: int) -> bytes:
-    sec, nanosec = _sec_nanosec(t_ns)
-    return _ENCAPS + _STAMP.pack(sec, nanosec)
-
-
-def clock_from_cdr(data) -> int:
-    try:
-        if data[:2] != b"\x00\x01" or len(data) < 12:
-            raise _Slow
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        return int(sec) * NS_PER_S + int(nanosec)
-    except (_Slow, _struct.error):
-        return clock_from_msg(_deserialize(data, Clock))
-
-
-# ---- IMU / wrench / pose / accel (header + fixed doubles)
-
-
-def _fixed_layout(kind: str, frame: bytes, n: int) -> _struct.Struct:
-    return _layout((kind, frame), lambda: _hdr_layout(frame).doubles(n).build())
-
-
-def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str = FRAME_BODY,
-               accel_std: float = 0.0, gyro_std: float = 0.0) -> bytes:
-    """The serialized :func:`imu_to_msg`."""
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    f = _v3vals("linear_acceleration", specific_force_body)
-    w = _v3vals("angular_velocity", angular_rate_body)
-    va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
-    return _ENCAPS + _fixed_layout("imu", fr, 37).pack(
-        sec, nanosec, len(fr), fr, 0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        *w, vg, 0.0, 0.0, 0.0, vg, 0.0, 0.0, 0.0, vg, *f, va, 0.0, 0.0, 0.0, va, 0.0, 0.0, 0.0, va)
-
-
-def imu_from_cdr(data, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
-    """:func:`imu_from_msg` of serialized bytes."""
-    try:
-        t_ns, off = _parse_header(data, frame_id)
-        v = _doubles_at(data, off, 37)
-        w, f = v[13:16], v[25:28]
-        if not (_all_finite(w) and _all_finite(f)):
-            raise _Slow
-        return t_ns, np.array(f, dtype=float), np.array(w, dtype=float)
-    except (_Slow, _struct.error, IndexError):
-        return imu_from_msg(_deserialize(data, Imu), frame_id)
-
-
-def wrench_to_cdr(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAME_SURFACE) -> bytes:
-    """The serialized :func:`wrench_to_msg`."""
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    f = _v3vals("wrench.force", force)
-    tq = _v3vals("wrench.torque", torque)
-    return _ENCAPS + _fixed_layout("wrench", fr, 6).pack(sec, nanosec, len(fr), fr, *f, *tq)
-
-
-def wrench_from_cdr(data, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-    """:func:`wrench_from_msg` of serialized bytes."""
-    try:
-        t_ns, off = _parse_header(data, frame_id)
-        v = _doubles_at(data, off, 6)
-        if not _all_finite(v):
-            raise _Slow
-        return t_ns, np.array(v[:3], dtype=float), np.array(v[3:], dtype=float)
-    except (_Slow, _struct.error, IndexError):
-        return wrench_from_msg(_deserialize(data, WrenchStamped), frame_id)
-
-
-def pose_to_cdr(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> bytes:
-    """The serialized :func:`pose_to_msg`."""
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    p = _vec("pose.position", p, 3)
-    q = _unit_quat("pose.orientation", q_wxyz)
-    return _ENCAPS + _fixed_layout("pose", fr, 7).pack(
-        sec, nanosec, len(fr), fr, float(p[0]), float(p[1]), float(p[2]),
-        float(q[1]), float(q[2]), float(q[3]), float(q[0]))
-
-
-def pose_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
-    """:func:`pose_from_msg` of serialized bytes."""
-    try:
-        t_ns, off = _parse_header(data, frame_id)
-        v = _doubles_at(data, off, 7)
-        if not _all_finite(v):
-            raise _Slow
-        q = np.array([v[6], v[3], v[4], v[5]], dtype=float)
-        if float(np.linalg.norm(q)) < 1e-6:
-            raise _Slow
-        return t_ns, np.array(v[:3], dtype=float), _unit_quat("pose.orientation", q)
-    except (_Slow, _struct.error, IndexError):
-        return pose_from_msg(_deserialize(data, PoseStamped), frame_id)
-
-
-def accel_to_cdr(t_ns: int, accel_world, angular_accel=(0.0, 0.0, 0.0), frame_id: str = FRAME_WORLD) -> bytes:
-    """The serialized :func:`accel_to_msg`."""
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    a = _v3vals("accel.linear", accel_world)
-    b = _v3vals("accel.angular", angular_accel)
-    return _ENCAPS + _fixed_layout("accel", fr, 6).pack(sec, nanosec, len(fr), fr, *a, *b)
-
-
-# ---- odometry
-
-
-def _odom_layout(fr: bytes, child: bytes) -> _struct.Struct:
-    return _layout(("odom", fr, child), lambda: _hdr_layout(fr).string(len(child)).doubles(85).build())
-
-
-def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
-                    pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
-                    child_frame_id: str = FRAME_BODY) -> bytes:
-    """The serialized :func:`odometry_to_msg` (same checks, same arithmetic)."""
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    child = _cstr("odometry.child_frame_id", child_frame_id)
-    p = _vec("odometry.pose.position", p_world_body, 3)
-    q = _unit_quat("odometry.pose.orientation", q_world_body)
-    v = _vec("odometry.twist.linear", v_world_body, 3)
-    w = _vec("odometry.twist.angular", omega_body, 3)
-    R = quat_to_matrix(q)
-    qm = _unit_quat("odometry.pose.orientation", q)
-    lin = _v3vals("odometry.twist.linear", R.T @ v)
-    ang = _v3vals("odometry.twist.angular", w)
-    pc = _vec("odometry.pose.covariance", pose_cov, 36).tolist() if pose_cov is not None else _ZERO36
-    if twist_cov_world is not None:
-        C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
-        T = np.eye(6)
-        T[:3, :3] = R.T
-        tc = _rotated_twist_cov(T, C)
-    else:
-        tc = _ZERO36
-    return _ENCAPS + _odom_layout(fr, child).pack(
-        sec, nanosec, len(fr), fr, len(child), child, float(p[0]), float(p[1]), float(p[2]),
-        float(qm[1]), float(qm[2]), float(qm[3]), float(qm[0]), *pc, *lin, *ang, *tc)
-
-
-_ZERO36 = [0.0] * 36
-
-
-def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
-    """:func:`odometry_from_msg` of serialized bytes."""
-    try:
-        t_ns, off = _parse_header(data, frame_id)
-        off += (-off) % 4
-        (n,) = _U32.unpack_from(data, 4 + off)
-        if n < 2 or data[4 + off + 3 + n] != 0 or b"\x00" in data[8 + off:7 + off + n]:
-            raise _Slow
-        if child_frame_id is not None and data[8 + off:7 + off + n] != child_frame_id.encode():
-            raise _Slow
-        v = _doubles_at(data, off + 4 + n, 85)
-        pose, tw = v[:7], v[43:49]
-        if not (_all_finite(pose) and _all_finite(tw)):
-            raise _Slow
-        q = np.array([pose[6], pose[3], pose[4], pose[5]], dtype=float)
-        if float(np.linalg.norm(q)) < 1e-6:
-            raise _Slow
-        q = _unit_quat("odometry.pose.orientation", q)
-        v_world = quat_to_matrix(q) @ np.array(tw[:3], dtype=float)
-        if not _all_finite(v_world.tolist()):
-            raise _Slow  # R v_body overflows: the slow path names the field
-        return (t_ns, np.array(pose[:3], dtype=float), q, v_world,
-                np.array(tw[3:], dtype=float))
-    except (_Slow, _struct.error, IndexError):
-        return odometry_from_msg(_deserialize(data, Odometry), frame_id, child_frame_id)
-
-
-# ---- rotors
-
-
-def _names_blob(names: Sequence[str]) -> tuple:
-    return tuple(nm.encode() + b"\x00" for nm in names)
-
-
-def _joint_layout(fr: bytes, blobs: tuple) -> _struct.Struct:
-    def make():
-        lay = _hdr_layout(fr).u32()
-        for b in blobs:
-            lay.string(len(b))
-        return lay.u32().u32().doubles(len(blobs)).u32().build()
-    return _layout(("joint", fr, blobs), make)
-
-
-def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None, frame_id: str = FRAME_BODY) -> bytes:
-    """The serialized :func:`rotor_speeds_to_msg`."""
-    w, names = _rotor_inputs(speeds_hz, names)
-    sec, nanosec = _sec_nanosec(t_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    blobs = _names_blob(names)
-    vals = [sec, nanosec, len(fr), fr, len(blobs)]
-    for b in blobs:
-        vals += (len(b), b)
-    vals += (0, len(blobs))
-    vals += w.tolist()
-    vals.append(0)
-    return _ENCAPS + _joint_layout(fr, blobs).pack(*vals)
-
-
-def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
-    """:func:`rotor_speeds_from_msg` of serialized bytes."""
-    try:
-        t_ns, off = _parse_header(data, frame_id)
-        off += (-off) % 4
-        (count,) = _U32.unpack_from(data, 4 + off)
-        if count != n:
-            raise _Slow
-        off += 4
-        index = {}
-        for i in range(count):
-            off += (-off) % 4
-            (ln,) = _U32.unpack_from(data, 4 + off)
-            if ln < 2 or data[4 + off + 3 + ln] != 0:
-                raise _Slow
-            index[bytes(data[8 + off:7 + off + ln]).decode()] = i
-            off += 4 + ln
-        off += (-off) % 4
-        npos, nvel = _struct.unpack_from("<II", data, 4 + off)
-        if npos != 0 or nvel != n:
-            raise _Slow
-        off += 8
-        if n:
-            off += (-off) % 8
-            v = _struct.unpack_from(f"<{n}d", data, 4 + off)
-            off += 8 * n
-        else:
-            v = ()
-        (neffort,) = _U32.unpack_from(data, 4 + off)  # the effort sequence: expected empty
-        if neffort != 0 or not _all_finite(v):
-            raise _Slow
-        order = [index[name] for name in rotor_names(n)]
-        return t_ns, np.array(v, dtype=float)[order]
-    except (_Slow, _struct.error, IndexError, KeyError, UnicodeDecodeError):
-        return rotor_speeds_from_msg(_deserialize(data, JointState), n, frame_id)
-
-
-# ---- reference horizon
-
-_JOINTS = (JOINT_EE.encode() + b"\x00", JOINT_FORCE.encode() + b"\x00")
-_POINT_VALUES = 43   # per point: 2, 14 d, 2, 12 d, 2, 12 d, sec, nanosec
-
-
-def _points_layout(off: int, n: int) -> _Layout:
-    lay = _Layout(off)
-    for _ in range(n):
-        lay.u32().doubles(14).u32().doubles(12).u32().doubles(12).stamp()
-    return lay
-
-
-def _horizon_layout(fr: bytes, n: int) -> _struct.Struct:
-    def make():
-        lay = _hdr_layout(fr).u32()
-        for b in _JOINTS:
-            lay.string(len(b))
-        lay.u32()
-        tail = _points_layout(lay.off, n)
-        lay.fmt += tail.fmt[1:]
-        return lay.build()
-    return _layout(("horizon", fr, n), make)
-
-
-def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
-    """The serialized :func:`horizon_to_msg`."""
-    n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
-    sec, nanosec = _sec_nanosec(t0_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    vals = [sec, nanosec, len(fr), fr, 2, len(_JOINTS[0]), _JOINTS[0], len(_JOINTS[1]), _JOINTS[1], n]
-    zero6 = (0.0,) * 6
-    for k, e in enumerate(ETA):
-        q = _euler_to_quat_list(e)
-        ns = k * step
-        vals += (2, *P[k], q[1], q[2], q[3], q[0], *F[k], 0.0, 0.0, 0.0, 1.0,
-                 2, *V[k], *W[k], *zero6, 2, *A[k], *WD[k], *zero6, ns // NS_PER_S, ns % NS_PER_S)
-    return _ENCAPS + _horizon_layout(fr, n).pack(*vals)
-
-
-def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
-    """:func:`horizon_from_msg` of serialized bytes."""
-    try:
-        t0, off = _parse_header(data, frame_id)
-        off += (-off) % 4
-        (nj,) = _U32.unpack_from(data, 4 + off)
-        off += 4
-        if nj != 2:
-            raise _Slow
-        for b in _JOINTS:
-            off += (-off) % 4
-            (ln,) = _U32.unpack_from(data, 4 + off)
-            if ln != len(b) or data[8 + off:8 + off + ln] != b:
-                raise _Slow
-            off += 4 + ln
-        off += (-off) % 4
-        (n,) = _U32.unpack_from(data, 4 + off)
-        off += 4
-        if n < 2:
-            raise _Slow
-        st = _layout(("points", off % 8, n), lambda: _points_layout(off % 8, n).build())
-        if len(data) != 4 + off + st.size:
-            raise _Slow
-        a = np.array(st.unpack_from(data, 4 + off), dtype=float).reshape(n, _POINT_VALUES)
-        if not (np.all(a[:, 0] == 2) and np.all(a[:, 15] == 2) and np.all(a[:, 28] == 2)):
-            raise _Slow
-        vals = a[:, [1, 2, 3, 7, 4, 5, 6, 8, 9, 10, 16, 17, 18, 19, 20, 21, 29, 30, 31, 32, 33, 34]]
-        if not np.isfinite(vals).all():
-            raise _Slow
-        p, qwxyz, f = vals[:, 0:3].copy(), vals[:, 3:7].copy(), vals[:, 7:10].copy()
-        v, w = vals[:, 10:13].copy(), vals[:, 13:16].copy()
-        acc, wd = vals[:, 16:19].copy(), vals[:, 19:22].copy()
-        qn = np.linalg.norm(qwxyz, axis=1)
-        if np.any(qn < 1e-6):
-            raise _Slow
-        times = a[:, 41] + a[:, 42] * 1e-9
-        steps = np.diff(times)
-        if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
-            raise _Slow
-        eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(qwxyz, qn)])
-        return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), p, v, acc, eta, w, wd, f)
-    except (_Slow, _struct.error, IndexError):
-        return horizon_from_msg(_deserialize(data, MultiDOFJointTrajectory), frame_id)
-
-
-# ---- prediction
-
-
-def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
-    """The serialized :func:`path_to_msg`."""
-    P, E = _path_arrays(p_world_ee, eta)
-    step = sec_to_ns(T_st)
-    sec, nanosec = _sec_nanosec(t0_ns)
-    fr = _cstr("header.frame_id", frame_id)
-    K = P.shape[0]
-
-    def make():
-        lay = _hdr_layout(fr).u32()
-        for _ in range(K):
-            lay.stamp().string(len(fr)).doubles(7)
-        return lay.build()
-
-    vals = [sec, nanosec, len(fr), fr, K]
-    for k, (p, e) in enumerate(zip(P.tolist(), E.tolist())):
-        if not _all_finite(p):
-            _vec("pose.position", p, 3)  # raises, naming the field
-        q = _unit_quat("pose.orientation", euler_to_quat(e))
-        s, ns = _sec_nanosec(t0_ns + k * step)
-        vals += (s, ns, len(fr), fr, *p, float(q[1]), float(q[2]), float(q[3]), float(q[0]))
-    return _ENCAPS + _layout(("path", fr, K), make).pack(*vals)
-
-__all__ = [n for n in dir() if n.endswith(("_to_msg", "_from_msg")) or n in (
+__all__ = [n for n in dir() if n.endswith(("_to_msg", "_from_msg", "_to_cdr", "_from_cdr")) or n in (
     "ConversionError", "rotor_names", "stamp_to_ns", "ns_to_stamp", "sec_to_ns", "ns_to_sec", "header",
-    "odometry_covariances", "stamp_from_cdr")] + [n for n in dir() if n.endswith(("_to_cdr", "_from_cdr"))]
+    "odometry_covariances")]

@@ -1,20 +1,23 @@
 """Serialized ROS 2 messages (XCDR1, little endian) <-> records, laid out from the message type itself.
 
-A :class:`Layout` is built once per message type from its rosidl introspection
-(``SLOT_TYPES``: the .msg definition, so field order, types and array sizes are never written by
-hand).  It packs a *record* into the bytes ``rclpy.serialization.serialize_message`` writes for the
-same message (up to the alignment padding, which rclpy leaves uninitialised and we write as 0)
-and unpacks such bytes into a record.  A record is a flat list of the message's fields in
-definition order: one number per primitive (nested messages and fixed arrays inlined), one
-``str`` per string, one list per sequence (of numbers, of strings, or of element records).
-``Layout.at`` maps a field path (``"pose.pose.orientation"``) to its index or slice.
+A :class:`Layout` is built once per message type from its rosidl introspection (``SLOT_TYPES``,
+i.e. the .msg definition: field order, types and array sizes are never written by hand).  It
+packs a *record* into the bytes ``rclpy.serialization.serialize_message`` writes for the same
+message (up to the alignment padding, which rclpy leaves uninitialised and this writes as 0) and
+unpacks such bytes into a record.  A record is a flat list of the message's fields in definition
+order: one number per primitive (nested messages and fixed arrays inlined), one ``str`` per
+string, one list per sequence (of numbers, of strings, or of element records; elements of a fixed
+size are tuples when unpacked).  ``Layout.at`` maps a field path (``"pose.pose.orientation"``) to
+its index (a primitive, string or sequence) or slice (a nested message or array) in the record.
 
-A ``struct`` format (CDR alignment relative to the end of the 4-byte encapsulation header) is
-built and cached per *shape*, the lengths of the strings and sequences in the buffer.
+Per *shape* (the lengths of the strings and sequences) the layout is compiled once, ~50 us per
+value, and cached: a ``struct`` format with the CDR alignment (relative to the end of the 4-byte
+encapsulation header), the positions of the length fields, and a generated reader and writer (the
+genpy approach of ROS 1, generated from the layout and the shape's integers only).
 :meth:`Layout.unpack` reads directly only what it reads exactly as rmw does (the little-endian
-encapsulation, strings NUL-terminated with no inner NUL and valid UTF-8, everything inside the
-buffer); any other buffer is handed once to ``deserialize_message``, which decides what ROS
-makes of it (:class:`Malformed` if nothing), and read again from ``serialize_message`` of that.
+encapsulation, strings NUL-terminated with no inner NUL and valid UTF-8, all inside the buffer);
+any other buffer goes once through ``deserialize_message``, which decides what ROS makes of it
+(:class:`Malformed` if nothing), and is read again from ``serialize_message`` of the result.
 """
 from __future__ import annotations
 
@@ -22,13 +25,18 @@ import importlib
 import struct
 from operator import itemgetter
 
+from rclpy.serialization import deserialize_message, serialize_message
+
 ENCAPSULATION = b"\x00\x01\x00\x00"
 """CDR, little endian, no options: what rmw_fastrtps writes."""
 _U32 = struct.Struct("<I")
 _CODES = {"double": "d", "float": "f", "int8": "b", "uint8": "B", "char": "B", "octet": "B",
           "boolean": "?", "int16": "h", "uint16": "H", "int32": "i", "uint32": "I", "int64": "q",
           "uint64": "Q"}
-_RUN, _STR, _SEQ, _SEQ_STR, _SEQ_MSG = range(5)  # op kinds
+_STRINGS = ("UnboundedString", "BoundedString")
+_RUN, _STR, _SEQ, _SEQ_STR, _SEQ_MSG = range(5)
+"""Op kinds: a run of primitives (nested messages and fixed arrays inlined), a string, a sequence
+of primitives, of strings, of messages."""
 _CACHE_MAX = 256
 
 
@@ -44,111 +52,99 @@ def _align(off: int, size: int) -> int:
     return (-off) % min(size, 8)
 
 
-class _Shape:
-    """The struct of one shape, and the positions of its length fields among the unpacked values."""
-
-    __slots__ = ("struct", "lengths")
-
-    def __init__(self, fmt: str, length_positions: list) -> None:
-        self.struct = struct.Struct(fmt)
-        if not length_positions:
-            self.lengths = lambda vals: ()
-        elif len(length_positions) == 1:
-            p = length_positions[0]
-            self.lengths = lambda vals: (vals[p],)
-        else:
-            self.lengths = itemgetter(*length_positions)
-
-
 class Layout:
-    """The CDR layout of one message type (see the module docstring)."""
+    """The CDR layout of one message type (see the module docstring); get it with :func:`layout`."""
 
     def __init__(self, msg_type) -> None:
         self.msg_type = msg_type
-        self.ops: list = []
+        self.ops: list = []        # (_RUN, [(code, count), ...], items) | (_STR,) | (_SEQ, code, size) | ...
         self.at: dict = {}
         self.size = 0              # items in a record
-        self.min_bytes = 0         # a lower bound of the serialized size (no padding, empty strings)
+        self.min_bytes = 0         # a lower bound of the serialized size
         self._fields(msg_type, "")
         self.fixed = all(op[0] == _RUN for op in self.ops)
+        self._index, i = [], 0     # record index of each op
+        for op in self.ops:
+            self._index.append(i)
+            i += op[2] if op[0] == _RUN else 1
+        variable = [(op, i) for op, i in zip(self.ops, self._index) if op[0] != _RUN]
+        # the shape of a record is the lengths of these items if all are sequences of numbers or of
+        # fixed-size elements (a horizon point); None: walk it
+        self._lens = [i for op, i in variable] if all(
+            op[0] == _SEQ or (op[0] == _SEQ_MSG and op[1].fixed) for op, _ in variable) else None
         self._shapes: dict = {}
-        self._last = None
+        self._last = None          # the shape of the last buffer read: tried first
         self._default = None
-
-    # ------------------------------------------------------------------ building from rosidl
 
     def _fields(self, msg_type, prefix: str) -> None:
         for name, slot in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
             start = self.size
             self._field(slot, prefix + name)
-            self.at[prefix + name] = slice(start, self.size) if _is_struct(slot) else start
+            nested = type(slot).__name__ in ("NamespacedType", "Array")
+            self.at[prefix + name] = slice(start, self.size) if nested else start
 
     def _field(self, slot, path: str) -> None:
         kind = type(slot).__name__
+        value = getattr(slot, "value_type", None)
+        vkind = type(value).__name__
         if kind == "BasicType":
             self._prim(_CODES[slot.typename], 1)
-        elif kind in ("UnboundedString", "BoundedString"):
-            self._op((_STR,), 4)
+        elif kind in _STRINGS:
+            self._op((_STR,))
         elif kind == "NamespacedType":
             self._fields(_message_class(slot), path + ".")
+        elif kind == "Array" and vkind == "BasicType":
+            self._prim(_CODES[value.typename], slot.size)
         elif kind == "Array":
-            vt = slot.value_type
-            if type(vt).__name__ == "BasicType":
-                self._prim(_CODES[vt.typename], slot.size)
-            else:
-                for i in range(slot.size):
-                    self._field(vt, f"{path}[{i}]")
+            for i in range(slot.size):
+                self._field(value, f"{path}[{i}]")
+        elif kind in ("UnboundedSequence", "BoundedSequence") and vkind == "BasicType":
+            code = _CODES[value.typename]
+            self._op((_SEQ, code, struct.calcsize(code)))
+        elif kind in ("UnboundedSequence", "BoundedSequence") and vkind in _STRINGS:
+            self._op((_SEQ_STR,))
         elif kind in ("UnboundedSequence", "BoundedSequence"):
-            vt, vk = slot.value_type, type(slot.value_type).__name__
-            if vk == "BasicType":
-                self._op((_SEQ, _CODES[vt.typename], struct.calcsize(_CODES[vt.typename])), 4)
-            elif vk in ("UnboundedString", "BoundedString"):
-                self._op((_SEQ_STR,), 4)
-            else:
-                self._op((_SEQ_MSG, layout(_message_class(vt))), 4)
+            self._op((_SEQ_MSG, layout(_message_class(value))))
         else:
             raise TypeError(f"{self.msg_type.__name__}.{path}: {kind} is not supported")
 
     def _prim(self, code: str, count: int) -> None:
         self.min_bytes += struct.calcsize(code) * count
         self.size += count
-        if self.ops and self.ops[-1][0] == _RUN:
-            pieces = self.ops[-1][1]
-            if pieces[-1][0] == code:
-                pieces[-1] = (code, pieces[-1][1] + count)
-            else:
-                pieces.append((code, count))
-            self.ops[-1] = (_RUN, pieces, self.ops[-1][2] + count)
+        if not self.ops or self.ops[-1][0] != _RUN:
+            self.ops.append((_RUN, [], 0))
+        _, pieces, n = self.ops[-1]
+        if pieces and pieces[-1][0] == code:
+            pieces[-1] = (code, pieces[-1][1] + count)
         else:
-            self.ops.append((_RUN, [(code, count)], count))
+            pieces.append((code, count))
+        self.ops[-1] = (_RUN, pieces, n + count)
 
-    def _op(self, op: tuple, nbytes: int) -> None:
+    def _op(self, op: tuple) -> None:
         self.ops.append(op)
         self.size += 1
-        self.min_bytes += nbytes
+        self.min_bytes += 4
 
     # ------------------------------------------------------------------ records <-> bytes
 
     def default(self) -> list:
-        """The record of a default-constructed message (the .msg defaults, e.g. a unit quaternion)."""
+        """The record of a default-constructed message (the .msg defaults, e.g. a unit quaternion);
+        a new list, whose nested lists are shared: replace items, do not mutate them."""
         if self._default is None:
-            from rclpy.serialization import serialize_message
-
             self._default = self.unpack(serialize_message(self.msg_type()))
         return list(self._default)
 
     def encode(self, fields: dict) -> bytes:
-        """The bytes of the default message with ``fields`` (path -> value, see ``at``) set."""
-        rec = self.default()
-        at = self.at
+        """The bytes of the default message with ``fields`` ({path of ``at``: value}) set."""
+        record, at = self.default(), self.at
         for path, value in fields.items():
-            rec[at[path]] = value
-        return self.pack(rec)
+            record[at[path]] = value
+        return self.pack(record)
 
-    def pack(self, record: list) -> bytes:
-        values, shape = [], []
-        self._flatten(record, values, shape)
-        return ENCAPSULATION + self._shape(tuple(shape)).struct.pack(*values)
+    def pack(self, record) -> bytes:
+        shape: list = []
+        self._shape_of(record, shape)
+        return ENCAPSULATION + self._compiled(tuple(shape)).pack(record)
 
     def unpack(self, data) -> list:
         """The record of serialized bytes; :class:`Malformed` if ROS cannot read them either."""
@@ -156,94 +152,48 @@ class Layout:
             return self._read(data)
         except _Irregular:
             pass
-        from rclpy.serialization import deserialize_message, serialize_message
-
         try:
             msg = deserialize_message(bytes(data), self.msg_type)
         except Exception as e:  # noqa: BLE001 - rclpy raises several types for a bad buffer
             raise Malformed(f"{self.msg_type.__name__}: malformed serialized message ({e})") from None
         try:
             return self._read(serialize_message(msg))
-        except _Irregular:  # cannot happen for rclpy's own bytes; named, not hidden, if it does
+        except _Irregular:  # never for rclpy's own bytes; named, not hidden, if it happens
             raise Malformed(f"{self.msg_type.__name__}: serialized message not readable") from None
 
     def _read(self, data) -> list:
         if data[:2] != b"\x00\x01":
             raise _Irregular
-        shape = self._last
-        if shape is not None:  # the shape of the previous buffer: most topics never change it
-            entry = self._shapes[shape]
-            if entry.struct.size <= len(data) - 4:
-                vals = entry.struct.unpack_from(data, 4)
-                if entry.lengths(vals) == shape:
-                    return self._nest(vals)
-        shape = []
+        if self._last is not None:  # most topics never change shape
+            c = self._shapes[self._last]
+            if c.struct.size <= len(data) - 4:
+                values = c.struct.unpack_from(data, 4)
+                if c.lengths(values) == self._last:
+                    return c.record(values)
+        shape: list = []
         try:
             end = self._scan(data, 0, shape)
         except struct.error:
             raise _Irregular from None
         if end > len(data) - 4:
             raise _Irregular
-        shape = tuple(shape)
-        vals = self._shape(shape).struct.unpack_from(data, 4)
-        self._last = shape
-        return self._nest(vals)
+        c = self._compiled(tuple(shape))
+        self._last = tuple(shape)
+        return c.record(c.struct.unpack_from(data, 4))
 
-    def _shape(self, shape: tuple) -> _Shape:
-        entry = self._shapes.get(shape)
-        if entry is None:
+    def _compiled(self, shape: tuple) -> _Compiled:
+        c = self._shapes.get(shape)
+        if c is None:
             if len(self._shapes) >= _CACHE_MAX:
                 self._shapes.clear()
                 self._last = None
-            fmt, lengths = ["<"], []
-            self._format(iter(shape), fmt, lengths, [0, 0])
-            entry = self._shapes[shape] = _Shape("".join(fmt), lengths)
-        return entry
+            c = self._shapes[shape] = _Compiled(self, shape)
+        return c
 
-    # ------------------------------------------------------------------ the walks over the ops
-
-    def _format(self, shape, fmt: list, lengths: list, pos: list) -> None:
-        """Append the struct format of this layout for ``shape`` (pos = [byte offset, value index])."""
-        def emit(code: str, count: int) -> None:
-            size = struct.calcsize(code)
-            pad = _align(pos[0], size)
-            if pad:
-                fmt.append(f"{pad}x")
-            fmt.append(f"{count}{code}" if count != 1 else code)
-            pos[0] += pad + size * count
-            pos[1] += count
-
-        def count() -> int:
-            emit("I", 1)
-            lengths.append(pos[1] - 1)
-            return next(shape)
-
-        for op in self.ops:
-            kind = op[0]
-            if kind == _RUN:
-                for code, n in op[1]:
-                    emit(code, n)
-            elif kind == _STR:
-                n = count()
-                fmt.append(f"{n}s")
-                pos[0] += n
-                pos[1] += 1
-            elif kind == _SEQ:
-                n = count()
-                if n:
-                    emit(op[1], n)
-            elif kind == _SEQ_STR:
-                for _ in range(count()):
-                    n = count()
-                    fmt.append(f"{n}s")
-                    pos[0] += n
-                    pos[1] += 1
-            else:
-                for _ in range(count()):
-                    op[1]._format(shape, fmt, lengths, pos)
+    # ------------------------------------------------------------------ shapes
 
     def _scan(self, data, off: int, shape: list) -> int:
-        """The shape of the buffer (lengths appended to ``shape``); the offset after this layout."""
+        """The shape of a buffer (lengths appended to ``shape``); the offset after this layout."""
         limit = len(data) - 4
         for op in self.ops:
             kind = op[0]
@@ -258,11 +208,10 @@ class Layout:
             shape.append(n)
             if kind == _STR:
                 if n == 0:
-                    raise _Irregular  # rmw reads "" without the NUL: rare, left to rclpy
+                    raise _Irregular  # rmw reads "" without any byte: rare, left to rclpy
                 off += n
             elif kind == _SEQ:
-                if n:
-                    off += _align(off, op[2]) + op[2] * n
+                off += (_align(off, op[2]) + op[2] * n) if n else 0
             elif kind == _SEQ_STR:
                 if 4 * n > limit - off:
                     raise _Irregular
@@ -282,93 +231,143 @@ class Layout:
                 raise _Irregular
         return off
 
-    def _flatten(self, record, values: list, shape: list) -> None:
-        i = 0
-        for op in self.ops:
+    def _shape_of(self, record, shape: list) -> None:
+        """The shape of a record (appended to ``shape``)."""
+        for op, i in zip(self.ops, self._index):
             kind = op[0]
             if kind == _RUN:
-                values += record[i:i + op[2]]
-                i += op[2]
                 continue
             item = record[i]
-            i += 1
             if kind == _STR:
-                b = item.encode() + b"\x00"
-                values += (len(b), b)
-                shape.append(len(b))
-            elif kind == _SEQ:
-                values.append(len(item))
-                values += item
-                shape.append(len(item))
-            elif kind == _SEQ_STR:
-                values.append(len(item))
-                shape.append(len(item))
-                for s in item:
-                    b = s.encode() + b"\x00"
-                    values += (len(b), b)
-                    shape.append(len(b))
-            else:
-                values.append(len(item))
-                shape.append(len(item))
+                shape.append(_cstr(item)[0])
+                continue
+            shape.append(len(item))
+            if kind == _SEQ_STR:
+                shape += [_cstr(s)[0] for s in item]
+            elif kind == _SEQ_MSG and not op[1].fixed:
                 sub = op[1]
-                if sub.fixed:
-                    for e in item:
-                        values += e
+                if sub._lens is not None:
+                    shape += [len(e[k]) for e in item for k in sub._lens]
                 else:
                     for e in item:
-                        sub._flatten(e, values, shape)
+                        sub._shape_of(e, shape)
 
-    def _nest(self, vals: tuple) -> list:
-        record: list = []
-        self._nest_into(vals, 0, record)
-        return record
-
-    def _nest_into(self, vals: tuple, j: int, record: list) -> int:
-        for op in self.ops:
-            kind = op[0]
+    def _compile(self, shape, c: _Compiler, ref: str) -> list:
+        """Compile this layout (record ``ref``) for ``shape`` into ``c``; returns the writer's
+        argument expressions (the reader's record items go to ``c.items``)."""
+        args = []
+        for op, i in zip(self.ops, self._index):
+            kind, item = op[0], f"{ref}[{i}]"
             if kind == _RUN:
-                record += vals[j:j + op[2]]
-                j += op[2]
+                start = c.j
+                for code, n in op[1]:
+                    c.emit(code, n)
+                args.append(f"*{ref}" if self.fixed else f"*{ref}[{i}:{i + op[2]}]")
+                c.items.append(f"*v[{start}:{c.j}]")
             elif kind == _STR:
-                record.append(_text(vals[j + 1]))
-                j += 2
+                c.items.append(c.string(shape))
+                args.append(f"*c({item})")
             elif kind == _SEQ:
-                n = vals[j]
-                record.append(list(vals[j + 1:j + 1 + n]))
-                j += 1 + n
+                n = c.count(shape)
+                start = c.j
+                if n:
+                    c.emit(op[1], n)
+                args.append(f"{n}, *{item}")
+                c.items.append(f"list(v[{start}:{c.j}])")
             elif kind == _SEQ_STR:
-                n = vals[j]
-                record.append([_text(vals[j + 2 + 2 * k]) for k in range(n)])
-                j += 1 + 2 * n
+                n = c.count(shape)
+                c.items.append(f"[{', '.join(c.string(shape) for _ in range(n))}]")
+                args.append(", ".join([str(n)] + [f"*c({item}[{k}])" for k in range(n)]))
             else:
-                n, sub = vals[j], op[1]
-                j += 1
-                if sub.fixed:
-                    m = sub.size
-                    record.append([list(vals[j + m * k:j + m * (k + 1)]) for k in range(n)])
-                    j += m * n
-                else:
-                    items = []
-                    for _ in range(n):
-                        e: list = []
-                        j = sub._nest_into(vals, j, e)
-                        items.append(e)
-                    record.append(items)
-        return j
+                n = c.count(shape)
+                args.append(str(n))
+                outer, elements = c.items, []
+                for k in range(n):
+                    c.items = []
+                    args += op[1]._compile(shape, c, f"{item}[{k}]")
+                    # a fixed-size element is one run: its tuple slice of the unpacked values
+                    elements.append(c.items[0][1:] if op[1].fixed else f"[{', '.join(c.items)}]")
+                c.items = outer
+                outer.append(f"[{', '.join(elements)}]")
+        return args
+
+
+class _Compiled:
+    """One shape of a layout: its struct, the positions of its length fields among the unpacked
+    values, the reader (unpacked values -> record) and the writer (record -> packed bytes)."""
+
+    __slots__ = ("struct", "lengths", "record", "pack")
+
+    def __init__(self, layout: Layout, shape: tuple) -> None:
+        c = _Compiler()
+        args = layout._compile(iter(shape), c, "r")
+        self.struct = struct.Struct("".join(c.fmt))
+        p = c.lengths
+        self.lengths = (lambda v: ()) if not p else (lambda v: (v[p[0]],)) if len(p) == 1 else itemgetter(*p)
+        self.record = eval(f"lambda v: [{', '.join(c.items)}]", {"t": _text})  # noqa: S307
+        self.pack = eval(f"lambda r: pack({', '.join(args)})", {"pack": self.struct.pack, "c": _cstr})  # noqa: S307
+
+
+class _Compiler:
+    """The state of compiling a shape: struct format, length positions, reader items, byte offset
+    and value index."""
+
+    __slots__ = ("fmt", "lengths", "items", "off", "j")
+
+    def __init__(self) -> None:
+        self.fmt, self.lengths, self.items, self.off, self.j = ["<"], [], [], 0, 0
+
+    def emit(self, code: str, count: int) -> None:
+        size = struct.calcsize(code)
+        pad = _align(self.off, size)
+        if pad:
+            self.fmt.append(f"{pad}x")
+        self.fmt.append(f"{count}{code}" if count != 1 else code)
+        self.off += pad + size * count
+        self.j += count
+
+    def count(self, shape) -> int:
+        self.emit("I", 1)
+        self.lengths.append(self.j - 1)
+        return next(shape)
+
+    def string(self, shape) -> str:
+        """A string's length and bytes (with the NUL); returns the reader's expression of its text."""
+        n = self.count(shape)
+        self.fmt.append(f"{n}s")
+        self.off += n
+        self.j += 1
+        return f"t(v[{self.j - 1}])"
+
+
+_TEXT: dict = {}
+_CSTR: dict = {}
 
 
 def _text(b: bytes) -> str:
     """A CDR string's bytes (with the NUL) as rmw reads them; _Irregular where rmw would differ."""
-    if b.find(b"\x00") != len(b) - 1:
-        raise _Irregular
-    try:
-        return b[:-1].decode()
-    except UnicodeDecodeError:
-        raise _Irregular from None
+    s = _TEXT.get(b)
+    if s is None:
+        if b.find(b"\x00") != len(b) - 1:
+            raise _Irregular
+        try:
+            s = b[:-1].decode()
+        except UnicodeDecodeError:
+            raise _Irregular from None
+        if len(_TEXT) < _CACHE_MAX:  # frame ids and joint names: a few, in every message
+            _TEXT[b] = s
+    return s
 
 
-def _is_struct(slot) -> bool:
-    return type(slot).__name__ in ("NamespacedType", "Array")
+def _cstr(s: str) -> tuple[int, bytes]:
+    """(length with the NUL, bytes with the NUL) of a string."""
+    v = _CSTR.get(s)
+    if v is None:
+        b = s.encode() + b"\x00"
+        v = (len(b), b)
+        if len(_CSTR) < _CACHE_MAX:
+            _CSTR[s] = v
+    return v
 
 
 def _message_class(t):
@@ -379,7 +378,7 @@ _LAYOUTS: dict = {}
 
 
 def layout(msg_type) -> Layout:
-    """The (shared) layout of a message type."""
+    """The layout of a message type (one per type, shared)."""
     lay = _LAYOUTS.get(msg_type)
     if lay is None:
         lay = _LAYOUTS[msg_type] = Layout(msg_type)

@@ -110,22 +110,23 @@ def test_scenario_world_overrides_reach_the_inprocess_world(tmp_path):
 
 
 def test_first_point_cdr_matches_rclpy(robot):
-    """The CDR fast path of graph_log reads point 0 exactly as rclpy + conversions do."""
+    """graph_log reads point 0 of a horizon's bytes exactly as rclpy + conversions do."""
     from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from aphi_ros import conversions as cv
     from aphi_base.trajectory import Waypoint, WaypointTrajectory
-    from aphi.experiments.graph_log import _first_point, _first_point_cdr
+    from aphi.experiments.graph_log import _first_point, _Horizons, _Lazy
 
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 0.0, 1.5), 0.0), Waypoint(3.0, (0.3, 2.0, 1.2), 0.4)],
                               [(0.0, (0.0, -4.0, 0.0))], [(0.0, "push")])
     for t in (0.0, 0.7, 1.9):
         msg = cv.horizon_to_msg(cv.sec_to_ns(t), traj.horizon(t, 10, 0.1, None))
-        got = _first_point_cdr(serialize_message(msg))
-        assert got is not None
-        for a, b in zip(got, _first_point(msg)):
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
-    assert _first_point_cdr(b"\x00\x01\x00\x00") is None  # truncated: the caller deserialises
+        got = _Horizons()(_Lazy(MultiDOFJointTrajectory, serialize_message(msg)))
+        for a, b in zip(got, _first_point(msg), strict=True):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(cv.ConversionError, match="malformed"):  # truncated
+        _Horizons()(_Lazy(MultiDOFJointTrajectory, b"\x00\x01\x00\x00"))
 
 
 def test_step_records_round_trip():

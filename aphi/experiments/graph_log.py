@@ -168,83 +168,12 @@ def _first_point(msg):
     return ref.p_world_ee[0], ref.v_world_ee[0], ref.eta[0], ref.f_contact_surface[0]
 
 
-_U32 = struct.Struct("<I")
-_D3 = struct.Struct("<3d")
-_D7 = struct.Struct("<7d")
-
-
-def _first_point_cdr(data: bytes):
-    """(p, v, eta, f) of point 0 of a serialized MultiDOFJointTrajectory, read straight from the CDR.
-
-    Deserialising a whole horizon (N+1 points of 2 transforms and 4 twists) costs ~1 ms in
-    rclpy; only point 0 is needed.  Little-endian XCDR1 as rmw writes it: primitives aligned to
-    their size relative to the payload (after the 4-byte encapsulation header).  Returns None if
-    the layout does not parse (the caller then deserialises); checked against
-    :func:`_first_point` on the first message of every recording.
-    """
-    try:
-        pos = 4 + 8                                   # encapsulation, header.stamp
-        pos = _skip_string(data, pos)                 # header.frame_id
-        pos = _align(pos, 4)
-        (n_names,) = _U32.unpack_from(data, pos)
-        pos += 4
-        for _ in range(n_names):
-            pos = _skip_string(data, pos)
-        pos = _align(pos, 4)
-        (n_points,) = _U32.unpack_from(data, pos)
-        pos = _align(pos + 4, 4)
-        (n_tf,) = _U32.unpack_from(data, pos)
-        if n_points < 1 or n_tf != 2:
-            return None
-        pos = _align(pos + 4, 8)
-        tf0 = _D7.unpack_from(data, pos)              # translation xyz, rotation xyzw
-        pos = _align(pos + 56, 8)
-        tf1 = _D7.unpack_from(data, pos)
-        pos = _align(pos + 56, 4)
-        (n_vel,) = _U32.unpack_from(data, pos)
-        if n_vel < 1:
-            return None
-        pos = _align(pos + 4, 8)
-        v = _D3.unpack_from(data, pos)
-    except struct.error:
-        return None
-    vals = np.array(tf0 + tf1[:3] + v)
-    if not np.all(np.isfinite(vals)):
-        return None
-    q = np.array([tf0[6], tf0[3], tf0[4], tf0[5]])
-    nq = float(np.linalg.norm(q))
-    if nq < 1e-6:
-        return None
-    return vals[:3], vals[10:13], quat_to_euler(q / nq), vals[7:10]
-
-
-def _align(pos: int, n: int) -> int:
-    rel = pos - 4
-    return pos + (-rel) % n
-
-
-def _skip_string(data: bytes, pos: int) -> int:
-    pos = _align(pos, 4)
-    (length,) = _U32.unpack_from(data, pos)
-    return pos + 4 + length
-
-
 class _Horizons:
-    """Point 0 of the horizons of one topic: the CDR fast path, verified once against rclpy."""
-
-    def __init__(self) -> None:
-        self.fast: bool | None = None
+    """Point 0 of the horizons of one topic: from the serialized bytes when they are at hand."""
 
     def __call__(self, lazy: "_Lazy"):
-        if self.fast is not False and lazy.data is not None:
-            got = _first_point_cdr(lazy.data)
-            if self.fast is None:
-                ref = _first_point(lazy.get())
-                self.fast = got is not None and all(np.allclose(a, b, rtol=0, atol=1e-12)
-                                                    for a, b in zip(got, ref))
-                return ref
-            if got is not None:
-                return got
+        if lazy.data is not None:
+            return cv.horizon_first_point_from_cdr(lazy.data)
         return _first_point(lazy.get())
 
 

@@ -349,30 +349,14 @@ def _finite(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _nonfinite_imu_cdr(t_ns: int, specific_force_body, angular_rate_body, accel_std: float, gyro_std: float) -> bytes:
-    """A fault-injected IMU sample with non-finite values, serialized (imu_to_cdr refuses those):
-    the message of imu_to_msg with the sample's specific force (F_B, m/s^2) and angular rate
-    (F_B, rad/s) written in afterwards."""
-    from geometry_msgs.msg import Vector3
-    from rclpy.serialization import serialize_message
-
-    msg = cv.imu_to_msg(t_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), cv.FRAME_BODY, accel_std, gyro_std)
-    msg.linear_acceleration = Vector3(x=float(specific_force_body[0]), y=float(specific_force_body[1]),
-                                      z=float(specific_force_body[2]))
-    msg.angular_velocity = Vector3(x=float(angular_rate_body[0]), y=float(angular_rate_body[1]),
-                                   z=float(angular_rate_body[2]))
-    return serialize_message(msg)
+    """A fault-injected IMU sample with non-finite values (F_B: m/s^2, rad/s), serialized as it is."""
+    return cv.imu_to_cdr(t_ns, specific_force_body, angular_rate_body, cv.FRAME_BODY, accel_std, gyro_std,
+                         allow_nonfinite=True)
 
 
 def _nonfinite_wrench_cdr(t_ns: int, force_ee, torque_ee) -> bytes:
-    """A fault-injected F/T sample with non-finite values (N, N m in F_E), serialized (wrench_to_cdr
-    refuses those)."""
-    from geometry_msgs.msg import Vector3
-    from rclpy.serialization import serialize_message
-
-    msg = cv.wrench_to_msg(t_ns, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), cv.FRAME_EE)
-    msg.wrench.force = Vector3(x=float(force_ee[0]), y=float(force_ee[1]), z=float(force_ee[2]))
-    msg.wrench.torque = Vector3(x=float(torque_ee[0]), y=float(torque_ee[1]), z=float(torque_ee[2]))
-    return serialize_message(msg)
+    """A fault-injected F/T sample with non-finite values (N, N m in F_E), serialized as it is."""
+    return cv.wrench_to_cdr(t_ns, force_ee, torque_ee, cv.FRAME_EE, allow_nonfinite=True)
 
 
 def main(args=None):

@@ -15,7 +15,7 @@ value, and cached: a ``struct`` format with the CDR alignment (relative to the e
 encapsulation header), the positions of the length fields, and a generated reader and writer (the
 genpy approach of ROS 1, generated from the layout and the shape's integers only).
 :meth:`Layout.unpack` reads directly only what it reads exactly as rmw does (the little-endian
-encapsulation, strings NUL-terminated with no inner NUL and valid UTF-8, all inside the buffer);
+encapsulation, strings NUL-terminated (or empty) with no inner NUL and valid UTF-8, all inside the buffer);
 any other buffer goes once through ``deserialize_message``, which decides what ROS makes of it
 (:class:`Malformed` if nothing), and is read again from ``serialize_message`` of the result.
 """
@@ -207,9 +207,7 @@ class Layout:
             off += 4
             shape.append(n)
             if kind == _STR:
-                if n == 0:
-                    raise _Irregular  # rmw reads "" without any byte: rare, left to rclpy
-                off += n
+                off += n  # n == 0: "" (rmw reads no byte)
             elif kind == _SEQ:
                 off += (_align(off, op[2]) + op[2] * n) if n else 0
             elif kind == _SEQ_STR:
@@ -218,8 +216,6 @@ class Layout:
                 for _ in range(n):
                     off += (-off) % 4
                     (m,) = _U32.unpack_from(data, 4 + off)
-                    if m == 0:
-                        raise _Irregular
                     shape.append(m)
                     off += 4 + m
             else:
@@ -345,7 +341,8 @@ _CSTR: dict = {}
 
 
 def _text(b: bytes) -> str:
-    """A CDR string's bytes (with the NUL) as rmw reads them; _Irregular where rmw would differ."""
+    """A CDR string's bytes (with the NUL; b"" for length 0) as rmw reads them; _Irregular where
+    rmw would read them differently (no NUL at the end, an inner NUL, not UTF-8)."""
     s = _TEXT.get(b)
     if s is None:
         if b.find(b"\x00") != len(b) - 1:

@@ -1,187 +1,185 @@
-"""The serialized fast paths of aphi_ros.conversions: the bytes of rclpy's serialization of the
-message objects (up to the alignment padding, which rclpy leaves uninitialised), and the same results
-and rejections as the ``*_from_msg`` functions."""
+"""aphi_ros.cdr, the layouts the codec is built on: for random messages of many types (every field
+kind rosidl has but wstrings) the bytes are serialize_message's, every ``at`` path addresses its
+field, and buffers that are not rmw's usual layout are read exactly as rclpy reads them."""
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Odometry, Path  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Imu, JointState, PointCloud2  # noqa: E402
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+from geometry_msgs.msg import AccelStamped, PoseStamped, WrenchStamped  # noqa: E402
 
+from aphi_ros import cdr  # noqa: E402
 from aphi_ros import conversions as cv  # noqa: E402
-from aphi_base.trajectory import ReferenceHorizon  # noqa: E402
 
-T = 1_234_000_000
-
-
-def _eq(a, b):
-    if isinstance(a, tuple):
-        return all(_eq(x, y) for x, y in zip(a, b)) and len(a) == len(b)
-    if isinstance(a, np.ndarray):
-        return a.shape == b.shape and np.array_equal(a, b)
-    if isinstance(a, ReferenceHorizon):
-        return all(_eq(getattr(a, k), getattr(b, k)) for k in
-                   ("t0", "T_st", "p_world_ee", "v_world_ee", "a_world_ee", "eta", "omega_body",
-                    "omega_dot_body", "f_contact_surface"))
-    return a == b
+TYPES = [Clock, Imu, WrenchStamped, PoseStamped, AccelStamped, Odometry, JointState, MultiDOFJointTrajectory,
+         Path, DiagnosticArray, CameraInfo, PointCloud2]
+INTS = {"int8": (-128, 127), "uint8": (0, 255), "int16": (-2 ** 15, 2 ** 15 - 1), "uint16": (0, 2 ** 16 - 1),
+        "int32": (-2 ** 31, 2 ** 31 - 1), "uint32": (0, 2 ** 32 - 1), "int64": (-2 ** 63, 2 ** 63 - 1),
+        "uint64": (0, 2 ** 64 - 1)}
 
 
-def _horizon(rng, N=10):
-    z = lambda: rng.normal(size=(N + 1, 3))  # noqa: E731
-    eta = rng.uniform(-0.5, 0.5, size=(N + 1, 3))
-    return ReferenceHorizon(0.0, 0.1, z(), z(), z(), eta, z(), z(), z())
+def _value(slot, rng):
+    kind = type(slot).__name__
+    if kind == "BasicType":
+        t = slot.typename
+        if t in ("double", "float"):
+            return float(np.float32(rng.normal() * 10.0 ** rng.integers(-3, 4))) if t == "float" else float(
+                rng.normal() * 10.0 ** rng.integers(-300, 300))
+        if t == "boolean":
+            return bool(rng.integers(2))
+        if t == "octet":
+            return bytes([int(rng.integers(256))])
+        lo, hi = INTS[t]
+        return int(rng.integers(lo, hi, endpoint=True, dtype=np.int64 if lo < 0 else np.uint64))
+    if kind == "UnboundedString":
+        return "".join(rng.choice(list("abcxyz_/é0"), size=int(rng.integers(0, 9))))
+    if kind == "NamespacedType":
+        return random_msg(cdr._message_class(slot), rng)
+    n = slot.size if kind == "Array" else int(rng.integers(0, 4))
+    return [_value(slot.value_type, rng) for _ in range(n)]
 
 
-@pytest.mark.parametrize("frame", ["world", "ee", "a_long_frame_name", "b"])
-def test_to_cdr_is_serialize_message_byte_for_byte(rng, frame):
-    for t in (0, 4_000_000, T, 12_345_678_901):
-        f, w, p = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
-        q = rng.normal(size=4)
-        C = rng.normal(size=36)
-        cases = [
-            (cv.clock_to_cdr(t), cv.clock_to_msg(t)),
-            (cv.imu_to_cdr(t, f, w, frame, 0.05, 0.005), cv.imu_to_msg(t, f, w, frame, 0.05, 0.005)),
-            (cv.wrench_to_cdr(t, f, w, frame), cv.wrench_to_msg(t, f, w, frame)),
-            (cv.pose_to_cdr(t, p, q, frame), cv.pose_to_msg(t, p, q, frame)),
-            (cv.accel_to_cdr(t, f, w, frame), cv.accel_to_msg(t, f, w, frame)),
-            (cv.odometry_to_cdr(t, p, q, f, w, frame_id=frame), cv.odometry_to_msg(t, p, q, f, w, frame_id=frame)),
-            (cv.odometry_to_cdr(t, p, q, f, w, C, C, frame, "bo"), cv.odometry_to_msg(t, p, q, f, w, C, C, frame, "bo")),
-            (cv.rotor_speeds_to_cdr(t, rng.uniform(0, 100, 6), cv.rotor_names(6), frame),
-             None),
-            (cv.horizon_to_cdr(t, _horizon(rng), frame), cv.horizon_to_msg(t, _horizon(rng), frame)),
-            (cv.path_to_cdr(t, 0.1, rng.normal(size=(11, 3)), rng.normal(size=(11, 3)), frame), None),
-        ]
-        for data, msg in cases:
-            if msg is not None and not isinstance(msg, type(None)):
-                pass
-        # pairs built from the same inputs
-        s = np.random.default_rng(t)
-        wr = s.uniform(0, 100, 6)
-        H = _horizon(s)
-        P, E = s.normal(size=(11, 3)), s.normal(size=(11, 3))
-        pairs = [(data, msg) for data, msg in cases if msg is not None and not isinstance(msg, ReferenceHorizon)]
-        pairs = pairs[:-1] + [
-            (cv.rotor_speeds_to_cdr(t, wr, cv.rotor_names(6), frame), cv.rotor_speeds_to_msg(t, wr, cv.rotor_names(6), frame)),
-            (cv.horizon_to_cdr(t, H, frame), cv.horizon_to_msg(t, H, frame)),
-            (cv.path_to_cdr(t, 0.1, P, E, frame), cv.path_to_msg(t, 0.1, P, E, frame)),
-        ]
-        for data, msg in pairs:
-            ref = serialize_message(msg)
-            # rclpy's length is its size estimate (a JointState gets trailing slack); ours is exact
-            assert len(data) <= len(ref) and (len(data) == len(ref) or isinstance(msg, JointState)), \
-                type(msg).__name__
-            assert deserialize_message(data, type(msg)) == msg, type(msg).__name__
-            # the bytes agree except in the alignment padding (rclpy leaves it uninitialised; ours is 0)
-            diff = [i for i, (a, b) in enumerate(zip(data, ref)) if a != b]
-            assert all(data[i] == 0 for i in diff), type(msg).__name__
+def random_msg(msg_type, rng):
+    """A message with every field random (sequences of 0-3 elements, floats over the whole range)."""
+    msg = msg_type()
+    for name, slot in zip(msg_type.get_fields_and_field_types(), msg_type.SLOT_TYPES):
+        setattr(msg, name, _value(slot, rng))
+    return msg
 
 
-def test_from_cdr_matches_from_msg(rng):
-    for _ in range(20):
-        t = int(rng.integers(0, 10**11))
-        f, w, p, q = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), rng.normal(size=4)
-        m = cv.imu_to_msg(t, f, w, "body", 0.1, 0.2)
-        assert _eq(cv.imu_from_cdr(serialize_message(m)), cv.imu_from_msg(m))
-        m = cv.wrench_to_msg(t, f, w, "ee")
-        assert _eq(cv.wrench_from_cdr(serialize_message(m), "ee"), cv.wrench_from_msg(m, "ee"))
-        assert _eq(cv.wrench_from_cdr(serialize_message(m)), cv.wrench_from_msg(m))
-        m = cv.pose_to_msg(t, p, q)
-        assert _eq(cv.pose_from_cdr(serialize_message(m)), cv.pose_from_msg(m))
-        m = cv.odometry_to_msg(t, p, q, f, w, rng.normal(size=36), rng.normal(size=36))
-        assert _eq(cv.odometry_from_cdr(serialize_message(m)), cv.odometry_from_msg(m))
-        m = cv.rotor_speeds_to_msg(t, rng.uniform(0, 100, 6), ["rotor3", "rotor1", "rotor2", "rotor6", "rotor5", "rotor4"])
-        assert _eq(cv.rotor_speeds_from_cdr(serialize_message(m), 6), cv.rotor_speeds_from_msg(m, 6))
-        m = cv.horizon_to_msg(t, _horizon(rng, N=int(rng.integers(1, 20))))
-        assert _eq(cv.horizon_from_cdr(serialize_message(m)), cv.horizon_from_msg(m))
-        assert cv.stamp_from_cdr(serialize_message(m)) == t
-        assert cv.clock_from_cdr(serialize_message(cv.clock_to_msg(t))) == t
+def same_bytes(data: bytes, ref: bytes) -> None:
+    """Equal but in the alignment padding (0 here, uninitialised in rclpy) and rclpy's slack."""
+    assert len(data) <= len(ref)
+    assert all(a == b or a == 0 for a, b in zip(data, ref))
 
 
-def _raises_same(fast, slow, data, msg_type, *args):
-    with pytest.raises(cv.ConversionError) as e1:
-        fast(data, *args)
-    with pytest.raises(cv.ConversionError) as e2:
-        slow(deserialize_message(data, msg_type), *args)
-    assert str(e1.value) == str(e2.value)
+@pytest.mark.parametrize("msg_type", TYPES, ids=[t.__name__ for t in TYPES])
+def test_random_messages_pack_to_serialize_message(msg_type):
+    rng = np.random.default_rng(7)
+    lay = cdr.layout(msg_type)
+    for _ in range(30):
+        msg = random_msg(msg_type, rng)
+        ref = serialize_message(msg)
+        record = lay.unpack(ref)
+        data = lay.pack(record)
+        same_bytes(data, ref)
+        assert deserialize_message(data, msg_type) == msg
+        assert lay.unpack(data) == record
+    assert deserialize_message(lay.pack(lay.default()), msg_type) == msg_type()
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
-def test_from_cdr_rejects_like_from_msg(bad):
-    m = cv.imu_to_msg(T, [0.0, 0.0, 9.8], [0.0, 0.0, 0.0])
-    m.angular_velocity.y = bad
-    _raises_same(cv.imu_from_cdr, cv.imu_from_msg, serialize_message(m), Imu)
-    m = cv.imu_to_msg(T, [0.0, 0.0, 9.8], [0.0, 0.0, 0.0], "world")
-    _raises_same(cv.imu_from_cdr, cv.imu_from_msg, serialize_message(m), Imu)   # wrong frame
-    m.header.frame_id = ""
-    _raises_same(cv.imu_from_cdr, cv.imu_from_msg, serialize_message(m), Imu)   # empty frame
-    w = cv.wrench_to_msg(T, [1.0, 2.0, 3.0])
-    w.wrench.torque.z = bad
-    _raises_same(cv.wrench_from_cdr, cv.wrench_from_msg, serialize_message(w), WrenchStamped)
-    p = cv.pose_to_msg(T, [1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0])
-    p.pose.position.x = bad
-    _raises_same(cv.pose_from_cdr, cv.pose_from_msg, serialize_message(p), PoseStamped)
-    p = cv.pose_to_msg(T, [1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0])
-    p.pose.orientation.w = 0.0
-    _raises_same(cv.pose_from_cdr, cv.pose_from_msg, serialize_message(p), PoseStamped)   # zero quaternion
-    o = cv.odometry_to_msg(T, [1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3)
-    o.twist.twist.angular.x = bad
-    _raises_same(cv.odometry_from_cdr, cv.odometry_from_msg, serialize_message(o), Odometry)
-    o = cv.odometry_to_msg(T, [1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3)
-    o.child_frame_id = ""
-    _raises_same(cv.odometry_from_cdr, cv.odometry_from_msg, serialize_message(o), Odometry)
-    j = cv.rotor_speeds_to_msg(T, [50.0] * 6)
-    j.velocity[2] = bad
-    _raises_same(cv.rotor_speeds_from_cdr, cv.rotor_speeds_from_msg, serialize_message(j), JointState, 6)
-    j = cv.rotor_speeds_to_msg(T, [50.0] * 5)
-    _raises_same(cv.rotor_speeds_from_cdr, cv.rotor_speeds_from_msg, serialize_message(j), JointState, 6)
-    j = cv.rotor_speeds_to_msg(T, [50.0] * 6, ["rotor1", "rotor2", "rotor3", "rotor4", "rotor5", "rotorX"])
-    _raises_same(cv.rotor_speeds_from_cdr, cv.rotor_speeds_from_msg, serialize_message(j), JointState, 6)
-    rng = np.random.default_rng(1)
-    h = cv.horizon_to_msg(T, _horizon(rng))
-    h.points[3].velocities[0].angular.y = bad
-    _raises_same(cv.horizon_from_cdr, cv.horizon_from_msg, serialize_message(h), MultiDOFJointTrajectory)
-    h = cv.horizon_to_msg(T, _horizon(rng))
-    h.points[2].time_from_start.nanosec += 1000
-    _raises_same(cv.horizon_from_cdr, cv.horizon_from_msg, serialize_message(h), MultiDOFJointTrajectory)
-    h = cv.horizon_to_msg(T, _horizon(rng))
-    h.points[1].transforms = h.points[1].transforms[:1]
-    _raises_same(cv.horizon_from_cdr, cv.horizon_from_msg, serialize_message(h), MultiDOFJointTrajectory)
-    h.joint_names = ["end_effector", "x"]
-    _raises_same(cv.horizon_from_cdr, cv.horizon_from_msg, serialize_message(h), MultiDOFJointTrajectory)
+def _get(msg, path):
+    for part in path.replace("[", ".").replace("]", "").split("."):
+        msg = msg[int(part)] if part.isdigit() else getattr(msg, part)
+    return msg
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_to_cdr_rejects_like_to_msg(bad):
-    for fast, slow, args in [
-        (cv.imu_to_cdr, cv.imu_to_msg, (T, [0.0, bad, 0.0], [0.0] * 3)),
-        (cv.wrench_to_cdr, cv.wrench_to_msg, (T, [0.0, 0.0], [0.0] * 3)),
-        (cv.wrench_to_cdr, cv.wrench_to_msg, (T, [0.0, 0.0, 0.0], [0.0] * 3, "")),
-        (cv.pose_to_cdr, cv.pose_to_msg, (T, [0.0, 0.0, bad], [1.0, 0, 0, 0])),
-        (cv.odometry_to_cdr, cv.odometry_to_msg, (T, [0.0] * 3, [0.0] * 4, [0.0] * 3, [0.0] * 3)),
-        (cv.odometry_to_cdr, cv.odometry_to_msg, (T, [0.0] * 3, [1.0, 0, 0, 0], [0.0, bad, 0.0], [0.0] * 3)),
-        (cv.rotor_speeds_to_cdr, cv.rotor_speeds_to_msg, (T, [50.0, bad, 50.0, 50.0, 50.0, 50.0])),
-        (cv.rotor_speeds_to_cdr, cv.rotor_speeds_to_msg, (-1, [50.0] * 6)),
-        (cv.clock_to_cdr, cv.clock_to_msg, (1.5,)),
-        (cv.path_to_cdr, cv.path_to_msg, (T, 0.1, [[0.0, 0.0, 0.0], [0.0, bad, 0.0]], [[0.0] * 3] * 2)),
-    ]:
-        with pytest.raises(cv.ConversionError) as e1:
-            fast(*args)
-        with pytest.raises(cv.ConversionError) as e2:
-            slow(*args)
-        assert str(e1.value) == str(e2.value)
+def _leaves(value) -> list:
+    """The record items of a message field (message objects and arrays flattened)."""
+    if hasattr(type(value), "get_fields_and_field_types"):
+        return [x for name in type(value).get_fields_and_field_types() for x in _leaves(getattr(value, name))]
+    if isinstance(value, (list, tuple, np.ndarray)) and not isinstance(value, str):
+        return [x for v in value for x in _leaves(v)]
+    return [value]
 
 
-def test_truncated_bytes_are_a_conversion_error():
-    data = serialize_message(cv.wrench_to_msg(T, [1.0, 2.0, 3.0]))
-    with pytest.raises(cv.ConversionError):
-        cv.wrench_from_cdr(data[:30])
-    with pytest.raises(cv.ConversionError):
-        cv.horizon_from_cdr(b"\x00\x01\x00\x00\x01")
+@pytest.mark.parametrize("msg_type", [Imu, Odometry, CameraInfo, PointCloud2], ids=lambda t: t.__name__)
+def test_every_path_addresses_its_field(msg_type):
+    rng = np.random.default_rng(3)
+    lay = cdr.layout(msg_type)
+    msg = random_msg(msg_type, rng)
+    record = lay.unpack(serialize_message(msg))
+    assert len(record) == lay.size and set(lay.at) >= set(msg_type.get_fields_and_field_types())
+    for path, where in lay.at.items():
+        value = _get(msg, path)
+        if isinstance(where, slice):
+            assert record[where] == _leaves(value), path
+        elif isinstance(record[where], list):  # a sequence
+            assert [x for e in record[where] for x in _leaves(e)] == _leaves(list(value)), path
+        else:
+            assert record[where] == (value[0] if isinstance(value, bytes) else value), path
+
+
+def _outcome(call):
+    try:
+        return "value", call()
+    except cdr.Malformed:
+        return "rejected", None
+
+
+def _rclpy_reading(lay, data):
+    """What ROS makes of the bytes, as a record (or rejected)."""
+    try:
+        msg = deserialize_message(data, lay.msg_type)
+    except Exception:  # noqa: BLE001 - rclpy raises several types for a bad buffer
+        return "rejected", None
+    return "value", lay.unpack(serialize_message(msg))
+
+
+def _frame_edit(data: bytes, frame: bytes, new: bytes) -> bytes:
+    at = data.index(frame)
+    return data[:at] + new + data[at + len(new):]
+
+
+_JS = serialize_message(cv.rotor_speeds_to_msg(1234, [50.0, 60.0], frame_id="base"))
+_IMU = serialize_message(cv.imu_to_msg(1234, [0.0, 0.0, 9.8], [0.1, 0.2, 0.3]))
+_CLOCK_BE = b"\x00\x00\x00\x00" + struct.pack(">iI", 12, 345)
+IRREGULAR = {
+    "big endian": (Clock, _CLOCK_BE),
+    "big endian imu": (Imu, b"\x00\x00" + _IMU[2:]),
+    "other encapsulation": (Clock, b"\x00\x02" + _CLOCK_BE[2:]),
+    "inner NUL": (JointState, _frame_edit(_JS, b"base\x00", b"ba\x00e")),
+    "no NUL": (JointState, _frame_edit(_JS, b"base\x00", b"based")),
+    "invalid UTF-8": (JointState, _frame_edit(_JS, b"base\x00", b"\xff\xfe")),
+    "name invalid UTF-8": (JointState, _frame_edit(_JS, b"rotor2\x00", b"\xc3")),
+    "zero-length string": (JointState, _JS[:12] + b"\x00" * 4 + _JS[24:]),  # frame_id "" without its NUL
+    "trailing junk": (JointState, _JS + b"\x01\x02\x03"),
+    "truncated": (JointState, _JS[:-20]),
+    "truncated string": (Imu, _IMU[:18]),
+    "huge count": (JointState, _JS[:24] + struct.pack("<I", 2 ** 32 - 1) + _JS[28:]),
+    "empty": (Clock, b""),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IRREGULAR))
+def test_irregular_buffers_read_as_rclpy_reads_them(case):
+    msg_type, data = IRREGULAR[case]
+    lay = cdr.layout(msg_type)
+    got, ref = _outcome(lambda: lay.unpack(data)), _rclpy_reading(lay, data)
+    assert got[0] == ref[0] and got[1] == ref[1], (got, ref)
+
+
+def test_the_usual_layout_is_read_without_rclpy(monkeypatch):
+    rec = cdr.layout(JointState).unpack(_JS)
+    monkeypatch.setattr(cdr, "deserialize_message", None)  # any fallback would fail
+    assert cdr.layout(JointState).unpack(_JS) == rec
+    assert cdr.layout(JointState).unpack(_JS + b"\x01\x02\x03") == rec  # rmw ignores trailing bytes too
+
+
+def test_nonfinite_samples_only_when_asked():
+    nan, inf = math.nan, math.inf
+    for bad in ([nan, 0.0, 9.8], [0.0, inf, 0.0]):
+        with pytest.raises(cv.ConversionError):
+            cv.imu_to_cdr(1, bad, [0.0] * 3)
+        with pytest.raises(cv.ConversionError):
+            cv.wrench_to_cdr(1, [0.0] * 3, bad)
+        m = deserialize_message(cv.imu_to_cdr(1, bad, bad, allow_nonfinite=True), Imu)
+        a = m.linear_acceleration
+        assert np.array_equal([a.x, a.y, a.z], bad, equal_nan=True)
+        w = deserialize_message(cv.wrench_to_cdr(1, bad, [1.0, 2.0, 3.0], "ee", allow_nonfinite=True), WrenchStamped)
+        assert np.array_equal([w.wrench.force.x, w.wrench.force.y, w.wrench.force.z], bad, equal_nan=True)
+        with pytest.raises(cv.ConversionError, match="imu.linear_acceleration"):  # and the receivers refuse them
+            cv.imu_from_cdr(cv.imu_to_cdr(1, bad, [0.0] * 3, allow_nonfinite=True))
+    with pytest.raises(cv.ConversionError, match="linear_acceleration: expected 3"):  # lengths still checked
+        cv.imu_to_cdr(1, [nan], [0.0] * 3, allow_nonfinite=True)

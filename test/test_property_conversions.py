@@ -16,14 +16,14 @@ The contract checked for every input (the module docstring of conversions.py):
 - or a result that is entirely finite; a message must also survive the wire unchanged
   (serialise -> deserialise -> equal), quaternions the functions call normalised must be unit.
 
-Any other exception fails.  Where conversions.py has a serialized-bytes twin (``*_to_cdr`` /
-``*_from_cdr``, documented to do the same checks and return the same thing), every example also
-runs the twin: ``*_to_cdr`` must reject alike or return bytes that deserialize to the very message,
-``*_from_cdr`` of the serialized message must reject alike or return exactly the same result; and
-test_from_cdr_parsers_on_corrupted_bytes feeds every ``*_from_cdr`` corrupted buffers (truncated,
-overwritten bytes / doubles / length fields, junk appended, another type's bytes), which must give
-what deserialize_message + ``*_from_msg`` gives.  A last group checks round trips on valid random
-inputs (array -> message -> array equal within float tolerance).
+Any other exception fails.  Each message type has one codec (``*_to_cdr`` / ``*_from_cdr``; the
+message-object functions are it through rclpy.serialization), and that is what is tested: a builder's
+bytes must be rclpy's own bytes of the message they carry (up to the alignment padding), all finite,
+with the inputs in their fields; a parser reads the corrupted message's bytes and must return its
+fields.  test_from_cdr_parsers_on_corrupted_bytes feeds every ``*_from_cdr`` corrupted buffers
+(truncated, overwritten bytes / doubles / length fields, junk appended, another type's bytes): its
+direct reading must be what rclpy reads (deserialize_message, then the same parser).  A last group
+checks round trips on valid random inputs (array -> bytes -> array equal within float tolerance).
 
 Bugs found by these properties (see the report of issue 6; BUGS at the end says what each was)
 are fixed: the strategies no longer exclude their inputs, and ``test_bug_*`` at the end keeps
@@ -32,7 +32,6 @@ strict xfail and a commented exclusion (naming its BUG id) in the strategy until
 """
 from __future__ import annotations
 
-import array
 import math
 import sys
 from typing import NamedTuple
@@ -46,6 +45,16 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import AccelStamped, PoseStamped, WrenchStamped  # noqa: E402
+from nav_msgs.msg import Odometry, Path  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+from std_msgs.msg import Header  # noqa: E402
+from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+
+from aphi_ros import cdr  # noqa: E402
 from aphi_ros import conversions as cv  # noqa: E402
 from aphi_base.rotation import euler_to_matrix, euler_to_quat, quat_to_matrix  # noqa: E402
 from aphi_base.trajectory import ReferenceHorizon  # noqa: E402
@@ -237,74 +246,41 @@ def expect(call, slots, must_reject=None):
     return out
 
 
-_FIELDS: dict = {}
-
-
-def _fields(t):
-    if t not in _FIELDS:
-        _FIELDS[t] = tuple(t.get_fields_and_field_types()) if hasattr(t, "get_fields_and_field_types") else ()
-    return _FIELDS[t]
-
-
-def _finite(obj) -> bool:
-    """Every float reachable from ``obj`` (message fields, sequences, arrays) is finite (fast path:
-    no per-field asserts or path strings; _walk_finite says where when this is False)."""
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    if isinstance(obj, (list, tuple)):
-        return all(map(_finite, obj))
-    if isinstance(obj, np.ndarray):
-        if obj.dtype.kind in "fc":
-            return bool(np.isfinite(obj).all())
-        return obj.dtype != object or _finite(obj.tolist())
-    if isinstance(obj, array.array):
-        return obj.typecode not in "fd" or all(map(math.isfinite, obj))
-    return all(_finite(getattr(obj, f)) for f in _fields(type(obj)))
-
-
-def _walk_finite(obj, where):
-    if _finite(obj):
-        return
-    _walk_finite_slow(obj, where)
-
-
-def _walk_finite_slow(obj, where):
-    if _fields(type(obj)):
-        for f in _fields(type(obj)):
-            _walk_finite(getattr(obj, f), f"{where}.{f}")
-    elif isinstance(obj, float):
-        assert math.isfinite(obj), f"{where} = {obj!r}"
-    elif isinstance(obj, (list, tuple)):
-        for i, x in enumerate(obj):
-            _walk_finite(x, f"{where}[{i}]")
-    elif isinstance(obj, np.ndarray):
-        if obj.dtype.kind in "fc":
-            assert np.isfinite(obj).all(), f"{where} has a non-finite value: {obj}"
-        elif obj.dtype == object:
-            _walk_finite(obj.tolist(), where)
-    elif isinstance(obj, array.array):
-        if obj.typecode in "fd":
-            assert all(map(math.isfinite, obj)), f"{where} has a non-finite value: {obj}"
-
-
-def check_msg(m):
-    """A message that is all finite and survives the wire unchanged (types, ranges)."""
-    _walk_finite(m, type(m).__name__)
-    back = deserialize_message(serialize_message(m), type(m))
-    assert back == m, f"changes on the wire:\n{m}\n->\n{back}"
-    return m
-
-
 def assert_finite(obj, where="result"):
-    """Every number in a parser's result is finite."""
+    """Every number in a record or a parser's result (lists, tuples, arrays, dicts, horizons) is finite."""
     if isinstance(obj, ReferenceHorizon):
         for k, v in vars(obj).items():
             assert_finite(v, f"{where}.{k}")
     elif isinstance(obj, dict):
         for k, v in obj.items():
             assert_finite(v, f"{where}[{k!r}]")
-    else:
-        _walk_finite(obj, where)
+    elif isinstance(obj, (list, tuple)):
+        for i, x in enumerate(obj):
+            assert_finite(x, f"{where}[{i}]")
+    elif isinstance(obj, np.ndarray):
+        assert obj.dtype.kind not in "fc" or np.isfinite(obj).all(), f"{where} has a non-finite value: {obj}"
+    elif isinstance(obj, float):
+        assert math.isfinite(obj), f"{where} = {obj!r}"
+
+
+def check_cdr(data: bytes, msg_type):
+    """Bytes of a builder: rclpy's own bytes of the message they carry (but the padding: rclpy's is
+    uninitialised, ours 0; a JointState gets trailing slack), every number finite; that message."""
+    m = deserialize_message(data, msg_type)
+    ref = serialize_message(m)
+    assert len(data) <= len(ref) and all(a == b or a == 0 for a, b in zip(data, ref)), \
+        f"not the bytes rclpy writes for {msg_type.__name__}"
+    assert_finite(cdr.layout(msg_type).unpack(data), msg_type.__name__)
+    return m
+
+
+def check_msg(m):
+    """A message object that is all finite and survives the wire unchanged (types, ranges)."""
+    data = serialize_message(m)
+    assert_finite(cdr.layout(type(m)).unpack(data), type(m).__name__)
+    back = deserialize_message(data, type(m))
+    assert back == m, f"changes on the wire:\n{m}\n->\n{back}"
+    return m
 
 
 def assert_unit(q, where="quaternion"):
@@ -312,6 +288,10 @@ def assert_unit(q, where="quaternion"):
         q = [q.w, q.x, q.y, q.z]
     n = math.sqrt(sum(float(c) ** 2 for c in q))
     assert abs(n - 1.0) < 1e-9, f"{where} {list(q)} is not a unit quaternion (norm {n})"
+
+
+def _xyz(v) -> list:
+    return [v.x, v.y, v.z]
 
 
 def wire(m):
@@ -336,25 +316,21 @@ def get_path(obj, path):
     return obj
 
 
-def twin(fn):
-    """The serialized-bytes fast path of a *_to_msg / *_from_msg (``*_to_cdr`` / ``*_from_cdr``), if
-    conversions.py has one; it is documented to do the same checks and return the same thing."""
-    name = fn.__name__
-    return getattr(cv, name.replace("_msg", "_cdr"), None) if name.endswith("_msg") else None
+def build(encode, msg_type, args, kwargs, slots, must_reject=None):
+    """``encode(*args, **kwargs)`` (a ``*_to_cdr``) under the contract: a ConversionError naming a
+    corrupted field, or bytes that :func:`check_cdr` accepts; returns their message (or None)."""
+    data = expect(lambda: encode(*args, **kwargs), slots, must_reject)
+    return None if data is None else check_cdr(data, msg_type)
 
 
-def build(fn, args, kwargs, slots, must_reject=None):
-    """``fn(*args, **kwargs)`` under the contract, and its ``*_to_cdr`` twin on the same input:
-    the same rejection, or bytes that deserialize to the very message ``fn`` returns."""
-    m = expect(lambda: fn(*args, **kwargs), slots, must_reject)
-    fast = twin(fn)
-    if fast is not None:
-        data = expect(lambda: fast(*args, **kwargs), slots, must_reject)
-        assert (data is None) == (m is None), f"{fast.__name__} / {fn.__name__} disagree: {data!r:.200} / {m!r:.300}"
-        if m is not None:
-            assert deserialize_message(bytes(data), type(m)) == m, \
-                f"{fast.__name__} bytes are not {fn.__name__}'s message"
-    return m
+def same_values(got, value) -> bool:
+    """The message's numbers are the input's (as floats, flattened)."""
+    return [float(x) for x in got] == np.asarray(value, dtype=float).reshape(-1).tolist()
+
+
+def same_v3(got, value) -> bool:
+    """The message's Vector3 is the input's three numbers (as a Vector3 input is read: one by one)."""
+    return [float(x) for x in got] == [float(x) for x in value]
 
 
 def same(a, b) -> bool:
@@ -372,18 +348,12 @@ def same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
-def parse_call(fn, msg, args, kwargs, slots, must_reject):
-    """``fn(msg, *args, **kwargs)`` under the contract, and its ``*_from_cdr`` twin on the
-    serialized message: the same rejection or exactly the same result."""
-    out = expect(lambda: fn(msg, *args, **kwargs), slots, must_reject)
+def parse_call(decode, msg, args, kwargs, slots, must_reject):
+    """``decode`` (a ``*_from_cdr``) of the message's bytes under the contract; a result is all finite."""
+    data = serialize_message(msg)
+    out = expect(lambda: decode(data, *args, **kwargs), slots, must_reject)
     if out is not None:
         assert_finite(out)
-    fast = twin(fn)
-    if fast is not None:
-        data = serialize_message(msg)
-        got = expect(lambda: fast(data, *args, **kwargs), slots, must_reject)
-        assert (got is None) == (out is None) and (out is None or same(got, out)), \
-            f"{fast.__name__} returns {got!r:.300}, {fn.__name__} {out!r:.300}"
     return out
 
 
@@ -427,13 +397,15 @@ STD = st.one_of(  # a standard deviation: a finite real number >= 0 (whose squar
 @MALFORMED
 @given(malformed_call([STAMP_P, FRAME_P]))
 def test_stamp_builders_malformed(case):
-    """ns_to_stamp, clock_to_msg, header: ConversionError naming stamp / frame_id, or a wire-exact message."""
+    """ns_to_stamp, clock_to_cdr, header: ConversionError naming stamp / frame_id, or a wire-exact message."""
     (t_ns,), kw, slots = case
-    stamp_slots = [s for s in slots if "stamp" in s.labels]
-    for fn in (cv.ns_to_stamp, cv.clock_to_msg):
-        out = build(fn, (t_ns,), {}, stamp_slots or [Slot(("stamp",), Bad("valid", t_ns, False))])
-        if out is not None:
-            check_msg(out)
+    stamp_slots = [s for s in slots if "stamp" in s.labels] or [Slot(("stamp",), Bad("valid", t_ns, False))]
+    out = expect(lambda: cv.ns_to_stamp(t_ns), stamp_slots)
+    if out is not None:
+        assert cv.stamp_to_ns(check_msg(out)) == int(t_ns)
+    out = build(cv.clock_to_cdr, Clock, (t_ns,), {}, stamp_slots)
+    if out is not None:
+        assert cv.stamp_to_ns(out.clock) == int(t_ns)
     out = expect(lambda: cv.header(t_ns, kw["frame_id"]), slots)
     if out is not None:
         check_msg(out)
@@ -459,20 +431,13 @@ def test_sec_to_ns_malformed(bad):
 @MALFORMED
 @given(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1))
 def test_stamp_parsers_any_time_message(sec, nanosec):
-    """stamp_to_ns / clock_from_msg on any Time the wire can carry (negative seconds and
+    """stamp_to_ns / clock_from_* / stamp_from_cdr on any Time the wire can carry (negative seconds and
     nanosec >= 1e9 included: not checked, not documented as checked): an exact integer."""
-    from builtin_interfaces.msg import Time
-    from rosgraph_msgs.msg import Clock
-
-    from std_msgs.msg import Header
-
     t = wire(Time(sec=sec, nanosec=nanosec))
     assert cv.stamp_to_ns(t) == sec * cv.NS_PER_S + nanosec
     assert cv.clock_from_msg(wire(Clock(clock=t))) == sec * cv.NS_PER_S + nanosec
-    if hasattr(cv, "clock_from_cdr"):  # the serialized-bytes twins
-        assert cv.clock_from_cdr(serialize_message(Clock(clock=t))) == sec * cv.NS_PER_S + nanosec
-    if hasattr(cv, "stamp_from_cdr"):
-        assert cv.stamp_from_cdr(serialize_message(Header(stamp=t, frame_id="world"))) == sec * cv.NS_PER_S + nanosec
+    assert cv.clock_from_cdr(serialize_message(Clock(clock=t))) == sec * cv.NS_PER_S + nanosec
+    assert cv.stamp_from_cdr(serialize_message(Header(stamp=t, frame_id="world"))) == sec * cv.NS_PER_S + nanosec
 
 
 # --------------------------------------------------------------------------- builders: vectors
@@ -485,43 +450,43 @@ def test_stamp_parsers_any_time_message(sec, nanosec):
                              ("accel_std", "covariance"), keyword=True),
                        Param("gyro_std", st.floats(0, 1), STD,
                              ("gyro_std", "covariance"), keyword=True)]))
-def test_imu_to_msg_malformed(case):
+def test_imu_to_cdr_malformed(case):
     args, kw, slots = case
-    m = build(cv.imu_to_msg, args, kw, slots)
+    m = build(cv.imu_to_cdr, Imu, args, kw, slots)
     if m is not None:
-        check_msg(m)
-        assert m.orientation_covariance[0] == -1.0
+        assert m.orientation_covariance[0] == -1.0 and m.header.frame_id == kw["frame_id"]
+        assert same_v3(_xyz(m.linear_acceleration), args[1]) and same_v3(_xyz(m.angular_velocity), args[2])
 
 
 @MALFORMED
 @given(malformed_call([STAMP_P, Param("p", vec(3), bad_vec(3), ("pose.position",)),
                        Param("q", UNIT_Q, bad_quat(), ("pose.orientation",)), FRAME_P]))
-def test_pose_to_msg_malformed(case):
+def test_pose_to_cdr_malformed(case):
     args, kw, slots = case
-    m = build(cv.pose_to_msg, args, kw, slots)
+    m = build(cv.pose_to_cdr, PoseStamped, args, kw, slots)
     if m is not None:
-        check_msg(m)
         assert_unit(m.pose.orientation, "pose.orientation")
+        assert same_values(_xyz(m.pose.position), args[1])
 
 
 @MALFORMED
 @given(malformed_call([STAMP_P, Param("force", vec(3), bad_vec(3), ("wrench.force",)),
                        Param("torque", vec(3), bad_vec(3), ("wrench.torque",)), FRAME_P]))
-def test_wrench_to_msg_malformed(case):
+def test_wrench_to_cdr_malformed(case):
     args, kw, slots = case
-    m = build(cv.wrench_to_msg, args, kw, slots)
+    m = build(cv.wrench_to_cdr, WrenchStamped, args, kw, slots)
     if m is not None:
-        check_msg(m)
+        assert same_v3(_xyz(m.wrench.force), args[1]) and same_v3(_xyz(m.wrench.torque), args[2])
 
 
 @MALFORMED
 @given(malformed_call([STAMP_P, Param("a", vec(3), bad_vec(3), ("accel.linear",)),
                        Param("alpha", vec(3), bad_vec(3), ("accel.angular",)), FRAME_P]))
-def test_accel_to_msg_malformed(case):
+def test_accel_to_cdr_malformed(case):
     args, kw, slots = case
-    m = build(cv.accel_to_msg, args, kw, slots)
+    m = build(cv.accel_to_cdr, AccelStamped, args, kw, slots)
     if m is not None:
-        check_msg(m)
+        assert same_v3(_xyz(m.accel.linear), args[1]) and same_v3(_xyz(m.accel.angular), args[2])
 
 
 COV = st.sampled_from([None, "eye", "rand"])
@@ -546,12 +511,13 @@ def _cov(kind, seed=0):
     FRAME_P,
     Param("child_frame_id", NAME, BAD_FRAME, ("child_frame_id",), keyword=True),
 ]))
-def test_odometry_to_msg_malformed(case):
+def test_odometry_to_cdr_malformed(case):
     args, kw, slots = case
-    m = build(cv.odometry_to_msg, args, kw, slots)
+    m = build(cv.odometry_to_cdr, Odometry, args, kw, slots)
     if m is not None:
-        check_msg(m)
         assert_unit(m.pose.pose.orientation, "odometry.pose.orientation")
+        assert same_values(_xyz(m.pose.pose.position), args[1]) and same_values(_xyz(m.twist.twist.angular), args[4])
+        assert m.header.frame_id == kw["frame_id"] and m.child_frame_id == kw["child_frame_id"]
 
 
 # --------------------------------------------------------------------------- builders: rotors
@@ -626,12 +592,12 @@ def rotor_call(draw):
 
 @MALFORMED
 @given(rotor_call())
-def test_rotor_speeds_to_msg_malformed(case):
+def test_rotor_speeds_to_cdr_malformed(case):
     (t_ns, speeds, names, frame), slots, reject = case
-    m = build(cv.rotor_speeds_to_msg, (t_ns, speeds, names), {"frame_id": frame}, slots, reject)
+    m = build(cv.rotor_speeds_to_cdr, JointState, (t_ns, speeds, names), {"frame_id": frame}, slots, reject)
     if m is not None:
-        check_msg(m)
         assert len(m.name) == len(m.velocity) and not m.position and not m.effort
+        assert same_values(m.velocity, speeds) and cv.stamp_to_ns(m.header.stamp) == int(t_ns)
         if names is not None:
             assert list(m.name) == list(names)
 
@@ -723,16 +689,18 @@ def horizon_call(draw):
 
 @MALFORMED
 @given(horizon_call())
-def test_horizon_to_msg_malformed(case):
+def test_horizon_to_cdr_malformed(case):
     (t_ns, ref, frame), slots, reject = case
-    m = build(cv.horizon_to_msg, (t_ns, ref), {"frame_id": frame}, slots, reject)
+    m = build(cv.horizon_to_cdr, MultiDOFJointTrajectory, (t_ns, ref), {"frame_id": frame}, slots, reject)
     if m is not None:
-        check_msg(m)
         assert list(m.joint_names) == [cv.JOINT_EE, cv.JOINT_FORCE] and len(m.points) == len(ref.p_world_ee)
         for k, pt in enumerate(m.points):
             tfs = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9
             assert abs(tfs - k * float(ref.T_st)) <= k * (0.5e-9 + 1e-15 * float(ref.T_st)) + 1e-12
             assert_unit(pt.transforms[0].rotation, f"points[{k}].transforms[0].rotation")
+            for path, name in (("transforms.0.translation", "p_world_ee"), ("transforms.1.translation", "f_contact_surface"),
+                               ("velocities.0.linear", "v_world_ee"), ("accelerations.0.angular", "omega_dot_body")):
+                assert same_values(_xyz(get_path(pt, path)), np.asarray(getattr(ref, name), dtype=float)[k]), path
 
 
 PATH_BAD_T_ST = st.one_of(  # beyond int32 seconds (of T_st or of the stamps): rejected naming the stamp
@@ -808,11 +776,11 @@ def path_call(draw):
 
 @MALFORMED
 @given(path_call())
-def test_path_to_msg_malformed(case):
+def test_path_to_cdr_malformed(case):
     (t_ns, T_st, P, E, frame), slots, reject = case
-    m = build(cv.path_to_msg, (t_ns, T_st, P, E), {"frame_id": frame}, slots, reject)
+    m = build(cv.path_to_cdr, Path, (t_ns, T_st, P, E), {"frame_id": frame}, slots, reject)
     if m is not None:
-        check_msg(m)
+        assert same_values([x for p in m.poses for x in _xyz(p.pose.position)], P)
         stamps = [cv.stamp_to_ns(p.header.stamp) for p in m.poses]
         assert len(m.poses) == len(P) and stamps[0] == t_ns and all(b >= a for a, b in zip(stamps, stamps[1:]))
         for k, p in enumerate(m.poses):
@@ -902,7 +870,7 @@ def diagnostics_call(draw):
 @given(diagnostics_call())
 def test_diagnostics_to_msg_malformed(case):
     (t_ns, statuses, hw), slots = case
-    m = build(cv.diagnostics_to_msg, (t_ns, statuses), {"hardware_id": hw}, slots)
+    m = expect(lambda: cv.diagnostics_to_msg(t_ns, statuses, hardware_id=hw), slots)
     if m is not None:
         check_msg(m)
         assert len(m.status) == len(statuses)
@@ -991,9 +959,20 @@ def _wxyz_fields(prefix, label, read=True):
     return [MsgField(f"{prefix}.{c}", label, read) for c in "wxyz"]
 
 
-def parse(fn, case):
+def parse(decode, case):
+    """``decode`` (a ``*_from_cdr``) of the corrupted message; (message, result or None)."""
     msg, kwargs, slots, reject = case
-    return parse_call(fn, msg, (), kwargs, slots, reject)
+    out = parse_call(decode, msg, (), kwargs, slots, reject)
+    if out is not None:
+        assert out[0] == cv.stamp_to_ns(msg.header.stamp)
+    return msg, out
+
+
+def _unit_of(q):
+    """A Quaternion message as a unit [w, x, y, z] (components up to the float range)."""
+    q = np.array([q.w, q.x, q.y, q.z])
+    q = q / np.max(np.abs(q))
+    return q / np.linalg.norm(q)
 
 
 IMU_BASE = st.builds(lambda f, w, s: cv.imu_to_msg(T0, f, w, accel_std=s, gyro_std=s), vec(3), vec(3), st.floats(0, 1))
@@ -1007,10 +986,10 @@ IMU_FRAMES = [MsgFrame("header.frame_id", "imu.header.frame_id", "frame_id", cv.
 
 @MALFORMED
 @given(corrupted_msg(IMU_BASE, IMU_FIELDS, IMU_FRAMES))
-def test_imu_from_msg_malformed(case):
-    out = parse(cv.imu_from_msg, case)
+def test_imu_from_cdr_malformed(case):
+    m, out = parse(cv.imu_from_cdr, case)
     if out is not None:
-        assert out[1].shape == out[2].shape == (3,)
+        assert out[1].tolist() == _xyz(m.linear_acceleration) and out[2].tolist() == _xyz(m.angular_velocity)
 
 
 POSE_BASE = st.builds(lambda p, q, f: cv.pose_to_msg(T0, p, q, f), vec(3), UNIT_Q, st.sampled_from(["world", "ee"]))
@@ -1020,11 +999,12 @@ POSE_FRAMES = [MsgFrame("header.frame_id", "pose.header.frame_id", "frame_id", c
 
 @MALFORMED
 @given(corrupted_msg(POSE_BASE, POSE_FIELDS, POSE_FRAMES, quats=[("pose.orientation", "pose.orientation")]))
-def test_pose_from_msg_malformed(case):
-    out = parse(cv.pose_from_msg, case)
+def test_pose_from_cdr_malformed(case):
+    m, out = parse(cv.pose_from_cdr, case)
     if out is not None:
-        assert out[1].shape == (3,)
-        assert_unit(out[2], "pose_from_msg q")
+        assert out[1].tolist() == _xyz(m.pose.position)
+        assert_unit(out[2], "pose_from_cdr q")
+        assert np.allclose(out[2], _unit_of(m.pose.orientation), rtol=0, atol=1e-12)
 
 
 WRENCH_BASE = st.builds(lambda f, t, fr: cv.wrench_to_msg(T0, f, t, fr), vec(3), vec(3),
@@ -1035,10 +1015,10 @@ WRENCH_BASE = st.builds(lambda f, t, fr: cv.wrench_to_msg(T0, f, t, fr), vec(3),
 @given(corrupted_msg(WRENCH_BASE,
                      _xyz_fields("wrench.force", "wrench.force") + _xyz_fields("wrench.torque", "wrench.torque"),
                      [MsgFrame("header.frame_id", "wrench.header.frame_id", "frame_id", None)]))
-def test_wrench_from_msg_malformed(case):
-    out = parse(cv.wrench_from_msg, case)
+def test_wrench_from_cdr_malformed(case):
+    m, out = parse(cv.wrench_from_cdr, case)
     if out is not None:
-        assert out[1].shape == out[2].shape == (3,)
+        assert out[1].tolist() == _xyz(m.wrench.force) and out[2].tolist() == _xyz(m.wrench.torque)
 
 
 ACCEL_BASE = st.builds(lambda a, b: cv.accel_to_msg(T0, a, b), vec(3), vec(3))
@@ -1048,10 +1028,10 @@ ACCEL_BASE = st.builds(lambda a, b: cv.accel_to_msg(T0, a, b), vec(3), vec(3))
 @given(corrupted_msg(ACCEL_BASE,
                      _xyz_fields("accel.linear", "accel.linear") + _xyz_fields("accel.angular", "accel.angular"),
                      [MsgFrame("header.frame_id", "accel.header.frame_id", "frame_id", cv.FRAME_WORLD)]))
-def test_accel_from_msg_malformed(case):
-    out = parse(cv.accel_from_msg, case)
+def test_accel_from_cdr_malformed(case):
+    m, out = parse(cv.accel_from_cdr, case)
     if out is not None:
-        assert out[1].shape == out[2].shape == (3,)
+        assert out[1].tolist() == _xyz(m.accel.linear) and out[2].tolist() == _xyz(m.accel.angular)
 
 
 ODOM_BASE = st.builds(lambda p, q, v, w, c: cv.odometry_to_msg(T0, p, q, v, w, _cov(c, 1), _cov(c, 2)),
@@ -1069,21 +1049,28 @@ ODOM_FRAMES = [MsgFrame("header.frame_id", "odometry.header.frame_id", "frame_id
 @MALFORMED
 @given(corrupted_msg(ODOM_BASE, ODOM_FIELDS, ODOM_FRAMES,
                      quats=[("pose.pose.orientation", "odometry.pose.orientation")]))
-def test_odometry_from_msg_malformed(case):
-    out = parse(cv.odometry_from_msg, case)
+def test_odometry_from_cdr_malformed(case):
+    m, out = parse(cv.odometry_from_cdr, case)
     if out is not None:
         _, p, q, v, w = out
-        assert p.shape == v.shape == w.shape == (3,)
-        assert_unit(q, "odometry_from_msg q")
+        assert p.tolist() == _xyz(m.pose.pose.position) and w.tolist() == _xyz(m.twist.twist.angular)
+        assert_unit(q, "odometry_from_cdr q")
+        assert np.allclose(q, _unit_of(m.pose.pose.orientation), rtol=0, atol=1e-12)
+        v_body = np.array(_xyz(m.twist.twist.linear))
+        s = max(float(np.abs(v).max()), 1e-300)  # scaled: near the float range R^T v overflows
+        assert np.allclose(quat_to_matrix(q).T @ (v / s), v_body / s, rtol=0, atol=1e-9)
 
 
 @MALFORMED
 @given(corrupted_msg(ODOM_BASE, [MsgField(f"{c}.{i}", f"odometry.{c.split('.')[0]}.covariance")
                                  for c in ("pose.covariance", "twist.covariance") for i in range(36)], []))
 def test_odometry_covariances_malformed(case):
-    out = parse(cv.odometry_covariances, case)
+    m, kwargs, slots, reject = case
+    out = parse_call(lambda data: cv.odometry_covariances(deserialize_message(data, Odometry)), m, (), kwargs,
+                     slots, reject)
     if out is not None:
-        assert out[0].shape == out[1].shape == (6, 6)
+        assert out[0].reshape(-1).tolist() == list(m.pose.covariance)
+        assert out[1].reshape(-1).tolist() == list(m.twist.covariance)
 
 
 # --------------------------------------------------------------------------- parsers: rotors
@@ -1158,9 +1145,9 @@ def rotor_msg(draw):
 
 @MALFORMED
 @given(rotor_msg())
-def test_rotor_speeds_from_msg_malformed(case):
+def test_rotor_speeds_from_cdr_malformed(case):
     m, n, frame, slots, reject = case
-    out = parse_call(cv.rotor_speeds_from_msg, m, (n,), {"frame_id": frame}, slots, reject)
+    out = parse_call(cv.rotor_speeds_from_cdr, m, (n,), {"frame_id": frame}, slots, reject)
     if out is not None:
         speeds = out[1]
         assert speeds.shape == (n,)
@@ -1281,13 +1268,20 @@ def _horizon_must_reject(m, frame_arg):
 
 @MALFORMED
 @given(horizon_msg())
-def test_horizon_from_msg_malformed(case):
+def test_horizon_from_cdr_malformed(case):
     m, frame, slots, reject = case
-    out = parse_call(cv.horizon_from_msg, m, (), {"frame_id": frame}, slots, reject)
+    out = parse_call(cv.horizon_from_cdr, m, (), {"frame_id": frame}, slots, reject)
     if out is not None:
         t0, ref = out
-        assert ref.N >= 1 and ref.T_st > 0 and ref.N + 1 == len(m.points)
+        assert ref.N >= 1 and ref.T_st > 0 and ref.N + 1 == len(m.points) and t0 == cv.stamp_to_ns(m.header.stamp)
         assert all(getattr(ref, a).shape == (ref.N + 1, 3) for a in HORIZON_ARRAYS)
+        for k, pt in enumerate(m.points):
+            for path, name in (("transforms.0.translation", "p_world_ee"), ("transforms.1.translation", "f_contact_surface"),
+                               ("velocities.0.linear", "v_world_ee"), ("velocities.0.angular", "omega_body"),
+                               ("accelerations.0.linear", "a_world_ee"), ("accelerations.0.angular", "omega_dot_body")):
+                assert getattr(ref, name)[k].tolist() == _xyz(get_path(pt, path)), (k, path)
+            R = quat_to_matrix(_unit_of(pt.transforms[0].rotation))
+            assert np.allclose(euler_to_matrix(ref.eta[k]), R, rtol=0, atol=1e-9), k
 
 
 PATH_BASE = st.builds(lambda K, seed, f: cv.path_to_msg(T0, 0.1, np.random.default_rng(seed).normal(size=(K, 3)),
@@ -1346,13 +1340,15 @@ def path_msg(draw):
 
 @MALFORMED
 @given(path_msg())
-def test_path_from_msg_malformed(case):
+def test_path_from_cdr_malformed(case):
     m, frame, slots, reject = case
-    out = parse_call(cv.path_from_msg, m, (), {"frame_id": frame}, slots, reject)
+    out = parse_call(cv.path_from_cdr, m, (), {"frame_id": frame}, slots, reject)
     if out is not None:
         stamps, P, Q = out
         K = len(m.poses)
         assert stamps.shape == (K,) and P.shape == (K, 3) and Q.shape == (K, 4)
+        assert stamps.tolist() == [cv.stamp_to_ns(p.header.stamp) for p in m.poses]
+        assert P.tolist() == [_xyz(p.pose.position) for p in m.poses]
         for k in range(K):
             assert_unit(Q[k], f"path_from_msg q[{k}]")
 
@@ -1363,7 +1359,7 @@ WORD_PAIRS = st.lists(st.tuples(WORDS, WORDS), max_size=2)
 
 @st.composite
 def diagnostics_msg(draw):
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
     statuses, slots = [], []
     for _ in range(draw(st.integers(1, 5))):
@@ -1379,7 +1375,8 @@ def diagnostics_msg(draw):
 @given(diagnostics_msg())
 def test_diagnostics_from_msg_malformed(case):
     m, slots = case
-    out = parse_call(cv.diagnostics_from_msg, m, (), {}, slots, None)
+    out = parse_call(lambda data: cv.diagnostics_from_msg(deserialize_message(data, DiagnosticArray)), m, (), {},
+                     slots, None)
     if out is not None:
         assert set(out) == {s.name for s in m.status}
         for level, message, values in out.values():
@@ -1391,12 +1388,6 @@ def test_diagnostics_from_msg_malformed(case):
 
 def _cdr_bases():
     """A few valid serialized messages per type a *_from_cdr parses: (type name, msg type, bytes, extra args)."""
-    from geometry_msgs.msg import AccelStamped, PoseStamped, WrenchStamped
-    from nav_msgs.msg import Odometry
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Imu, JointState
-    from trajectory_msgs.msg import MultiDOFJointTrajectory
-
     rng = np.random.default_rng(7)
     out = []
     for k in range(3):
@@ -1411,14 +1402,14 @@ def _cdr_bases():
             ("rotor_speeds", JointState, cv.rotor_speeds_to_msg(T0 + k, speeds, frame_id="body"), (6,)),
             ("horizon", MultiDOFJointTrajectory, cv.horizon_to_msg(T0 + k, _ref(k, 2 + 3 * k, 0.1)), ()),
             ("clock", Clock, cv.clock_to_msg(T0 + k), ()),
+            ("path", Path, cv.path_to_msg(T0 + k, 0.1, rng.normal(size=(k + 1, 3)), rng.normal(size=(k + 1, 3))), ()),
         ]
         out += [(name, msg_type, serialize_message(msg), extra) for name, msg_type, msg, extra in msgs]
     return out
 
 
 CDR_BASES = _cdr_bases()
-CDR_NAMES = sorted({b[0] for b in CDR_BASES if hasattr(cv, f"{b[0]}_from_cdr")})
-"""The parsers with a serialized-bytes twin (the fast path is being added to conversions.py)."""
+CDR_NAMES = sorted({b[0] for b in CDR_BASES})
 SPECIAL_DOUBLES = st.sampled_from([NAN, INF, -INF, 1e308, -1e308, 1e200, 0.0, 5e-324])
 SPECIAL_U32 = st.sampled_from([0, 1, 2, 7, 255, 2 ** 31, 2 ** 32 - 1])
 
@@ -1490,13 +1481,13 @@ def _outcome(call):
 @given(corrupted_bytes())
 def test_from_cdr_parsers_on_corrupted_bytes(recipe):
     """Every *_from_cdr on a corrupted buffer of its own type (or another's): a ConversionError
-    or exactly what deserialize_message + *_from_msg gives (which is itself a ConversionError or
-    a finite result)."""
+    or exactly what it gives on rclpy's reading of the buffer (deserialize_message, then
+    serialize_message: rmw's usual layout), which is itself a ConversionError or a finite result."""
     variant, ops = recipe
     for name in CDR_NAMES:
         _, msg_type, data, extra = [b for b in CDR_BASES if b[0] == name][variant]
         data = _apply(ops, data)
-        slow, fast = getattr(cv, f"{name}_from_msg"), getattr(cv, f"{name}_from_cdr")
+        parse = getattr(cv, f"{name}_from_cdr")
         try:
             msg = deserialize_message(data, msg_type)
         except Exception:  # noqa: BLE001 - rclpy raises several types for a bad buffer
@@ -1504,12 +1495,12 @@ def test_from_cdr_parsers_on_corrupted_bytes(recipe):
         if msg is None:
             ref = ("rejected", None)
         else:
-            ref = _outcome(lambda: slow(msg, *extra))
+            ref = _outcome(lambda: parse(serialize_message(msg), *extra))
             if ref[0] == "value":
-                assert_finite(ref[1], f"{name}_from_msg")
-        got = _outcome(lambda: fast(data, *extra))
+                assert_finite(ref[1], f"{name}_from_cdr")
+        got = _outcome(lambda: parse(data, *extra))
         assert got[0] == ref[0] and same(got[1], ref[1]), \
-            f"{name}_from_cdr: {got!r:.300}; deserialize_message + {name}_from_msg: {ref!r:.300}"
+            f"{name}_from_cdr: {got!r:.300}; of rclpy's reading: {ref!r:.300}"
 
 
 # --------------------------------------------------------------------------- round trips on valid inputs
@@ -1523,7 +1514,7 @@ Q_ANY = st.lists(st.floats(-1e100, 1e100), min_size=4, max_size=4).filter(lambda
 @given(STAMP, NAME, st.floats(0, 1e6))
 def test_round_trip_time(t_ns, frame, t):
     assert cv.stamp_to_ns(wire(cv.ns_to_stamp(t_ns))) == t_ns
-    assert cv.clock_from_msg(wire(cv.clock_to_msg(t_ns))) == t_ns
+    assert cv.clock_from_cdr(valid(cv.clock_to_cdr(t_ns), Clock)) == t_ns
     h = wire(cv.header(t_ns, frame))
     assert cv.stamp_to_ns(h.stamp) == t_ns and h.frame_id == frame
     assert abs(cv.ns_to_sec(cv.sec_to_ns(t)) - t) <= 0.5e-9 + 1e-15 * t
@@ -1532,12 +1523,18 @@ def test_round_trip_time(t_ns, frame, t):
 @ROUND_TRIP
 @given(STAMP, VEC_ANY, VEC_ANY, VEC_ANY, VEC_ANY, VEC_ANY, VEC_ANY)
 def test_round_trip_imu_wrench_accel(t_ns, f, w, force, torque, a, alpha):
-    t, f2, w2 = cv.imu_from_msg(wire(check_msg(cv.imu_to_msg(t_ns, f, w))))
+    t, f2, w2 = cv.imu_from_cdr(valid(cv.imu_to_cdr(t_ns, f, w), Imu))
     assert t == t_ns and f2.tolist() == f and w2.tolist() == w
-    t, force2, torque2 = cv.wrench_from_msg(wire(check_msg(cv.wrench_to_msg(t_ns, force, torque))), "surface")
+    t, force2, torque2 = cv.wrench_from_cdr(valid(cv.wrench_to_cdr(t_ns, force, torque), WrenchStamped), "surface")
     assert t == t_ns and force2.tolist() == force and torque2.tolist() == torque
-    t, a2, alpha2 = cv.accel_from_msg(wire(check_msg(cv.accel_to_msg(t_ns, a, alpha))))
+    t, a2, alpha2 = cv.accel_from_cdr(valid(cv.accel_to_cdr(t_ns, a, alpha), AccelStamped))
     assert t == t_ns and a2.tolist() == a and alpha2.tolist() == alpha
+
+
+def valid(data: bytes, msg_type) -> bytes:
+    """The bytes, after :func:`check_cdr`."""
+    check_cdr(data, msg_type)
+    return data
 
 
 def _close_q(q, q_expected):
@@ -1548,7 +1545,7 @@ def _close_q(q, q_expected):
 @ROUND_TRIP
 @given(STAMP, VEC_ANY, Q_ANY)
 def test_round_trip_pose(t_ns, p, q):
-    t, p2, q2 = cv.pose_from_msg(wire(check_msg(cv.pose_to_msg(t_ns, p, q))))
+    t, p2, q2 = cv.pose_from_cdr(valid(cv.pose_to_cdr(t_ns, p, q), PoseStamped))
     assert t == t_ns and p2.tolist() == p
     _close_q(q2, q)
 
@@ -1558,8 +1555,9 @@ def test_round_trip_pose(t_ns, p, q):
 def test_round_trip_odometry(t_ns, p, q, v, w, seed):
     A = np.random.default_rng(seed).normal(size=(6, 6))
     pose_cov, twist_cov = A @ A.T, A.T @ A
-    m = wire(check_msg(cv.odometry_to_msg(t_ns, p, q, v, w, pose_cov.reshape(-1), twist_cov.reshape(-1))))
-    t, p2, q2, v2, w2 = cv.odometry_from_msg(m)
+    data = cv.odometry_to_cdr(t_ns, p, q, v, w, pose_cov.reshape(-1), twist_cov.reshape(-1))
+    m = check_cdr(data, Odometry)
+    t, p2, q2, v2, w2 = cv.odometry_from_cdr(data)
     assert t == t_ns and p2.tolist() == p and w2.tolist() == w
     _close_q(q2, q)
     tol = 1e-12 * np.abs(v).max() + 1e-300
@@ -1578,10 +1576,10 @@ def test_round_trip_odometry(t_ns, p, q, v, w, seed):
 @given(st.integers(0, 12).flatmap(lambda n: st.tuples(vec(n, FINITE), st.permutations(range(n)))), STAMP)
 def test_round_trip_rotor_speeds_any_order(speeds_perm, t_ns):
     speeds, perm = speeds_perm
-    m = check_msg(cv.rotor_speeds_to_msg(t_ns, speeds))
+    m = check_cdr(cv.rotor_speeds_to_cdr(t_ns, speeds), JointState)
     assert list(m.name) == cv.rotor_names(len(speeds))
     m.name, m.velocity = [m.name[i] for i in perm], [m.velocity[i] for i in perm]
-    t, speeds2 = cv.rotor_speeds_from_msg(wire(m), len(speeds))
+    t, speeds2 = cv.rotor_speeds_from_cdr(serialize_message(m), len(speeds))
     assert t == t_ns and speeds2.tolist() == speeds
 
 
@@ -1591,7 +1589,7 @@ def test_round_trip_rotor_speeds_any_order(speeds_perm, t_ns):
 def test_round_trip_horizon(N, seed, T_st, t0_ns, scale):
     ref = _ref(seed, N, T_st, scale)
     ref.eta = np.random.default_rng(seed + 1).uniform(-10, 10, size=(N + 1, 3))
-    t0, r2 = cv.horizon_from_msg(wire(check_msg(cv.horizon_to_msg(t0_ns, ref))))
+    t0, r2 = cv.horizon_from_cdr(valid(cv.horizon_to_cdr(t0_ns, ref), MultiDOFJointTrajectory))
     assert t0 == t0_ns and r2.N == N and abs(r2.t0 - t0_ns * 1e-9) <= 1e-9 * max(1.0, r2.t0)
     assert abs(r2.T_st - T_st) <= 0.5e-9 + 1e-12
     for name in HORIZON_ARRAYS:
@@ -1606,7 +1604,7 @@ def test_round_trip_horizon(N, seed, T_st, t0_ns, scale):
 def test_round_trip_path(K, seed, T_st, t0_ns):
     rng = np.random.default_rng(seed)
     P, E = rng.normal(size=(K, 3)) * 10.0 ** rng.uniform(-300, 300), rng.uniform(-10, 10, size=(K, 3))
-    stamps, P2, Q2 = cv.path_from_msg(wire(check_msg(cv.path_to_msg(t0_ns, T_st, P, E))))
+    stamps, P2, Q2 = cv.path_from_cdr(valid(cv.path_to_cdr(t0_ns, T_st, P, E), Path))
     assert stamps.tolist() == [t0_ns + k * cv.sec_to_ns(T_st) for k in range(K)]
     assert np.array_equal(P2, P)
     for e, q in zip(E, Q2):
@@ -1865,10 +1863,6 @@ def _rotor_buffer_with_effort_length(length):
     _fixed("BUG-12", _rotor_buffer_with_effort_length(None), id="effort-length-missing"),
 ])
 def test_bug_12_rotor_speeds_from_cdr_ignores_effort(data):
-    from sensor_msgs.msg import JointState
-
-    if not hasattr(cv, "rotor_speeds_from_cdr"):
-        pytest.skip("no serialized-bytes fast path")
     with pytest.raises(Exception):  # noqa: B017 - what ROS makes of the buffer: not a JointState
         deserialize_message(data, JointState)
     expect(lambda: cv.rotor_speeds_from_cdr(data, 6),
@@ -1890,12 +1884,7 @@ def _nul_frame(data, frame):
          {"frame_id": None}, id="imu_from_cdr-no-expected-frame"),
 ])
 def test_bug_13_from_cdr_nul_frame_id(name, data, kwargs):
-    from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import Imu
-
-    fast = getattr(cv, f"{name}_from_cdr", None)
-    if fast is None:
-        pytest.skip("no serialized-bytes fast path")
+    fast = getattr(cv, f"{name}_from_cdr")
     msg = deserialize_message(data, {"wrench": WrenchStamped, "imu": Imu}[name])
     assert msg.header.frame_id == ""  # what every ROS reader sees
     with pytest.raises(cv.ConversionError, match="empty frame_id"):

@@ -92,7 +92,7 @@ def _vec(field: str, value, n: int) -> np.ndarray:
         raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
     if a.shape != (n,):
         raise ConversionError(f"{field}: expected {n} numbers, got {a.size}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ConversionError(f"{field}: non-finite value {a.tolist()}")
     return a
 

@@ -13,11 +13,14 @@ sample, encode (arrays -> serialized bytes) and decode (bytes -> validated array
 
 Medians over ``--repeats`` runs of ~``--budget`` seconds each, in microseconds per message, and
 the cost per simulated second at the topic's rate: rate x (encode + subscribers x decode).
-The machine is shared: compare ratios within one run.
+The machine is shared: compare ratios within one run.  ``--conversions FILE`` measures another
+version of aphi_ros/conversions.py in its place (e.g. the hand-laid one of issue 10:
+``git show dfcc3dc:aphi_ros/conversions.py > /tmp/handlaid.py``).
 """
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import statistics
 import time
 
@@ -375,7 +378,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=7, help="runs per measurement (median)")
     ap.add_argument("--budget", type=float, default=0.02, help="seconds per run")
     ap.add_argument("-N", type=int, default=10, help="horizon steps (N+1 points, poses)")
+    ap.add_argument("--conversions", metavar="FILE", help="another version of aphi_ros/conversions.py")
     args = ap.parse_args(argv)
+    if args.conversions:
+        global cv
+        spec = importlib.util.spec_from_file_location("conversions_under_test", args.conversions)
+        cv = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(cv)
     print(table(run(args.repeats, args.budget, args.N)))
     return 0
 

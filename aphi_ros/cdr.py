@@ -164,12 +164,12 @@ class Layout:
     def _read(self, data) -> list:
         if data[:2] != b"\x00\x01":
             raise _Irregular
-        if self._last is not None:  # most topics never change shape
-            c = self._shapes[self._last]
-            if c.struct.size <= len(data) - 4:
-                values = c.struct.unpack_from(data, 4)
-                if c.lengths(values) == self._last:
-                    return c.record(values)
+        last = self._last  # most topics never change shape: try the last one first
+        c = self._shapes.get(last) if last is not None else None
+        if c is not None and c.struct.size <= len(data) - 4:
+            values = c.struct.unpack_from(data, 4)
+            if c.lengths(values) == last:
+                return c.record(values)
         shape: list = []
         try:
             end = self._scan(data, 0, shape)

@@ -17,11 +17,13 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence, TypeVar
 
 import yaml
 
 from aphi_base.errors import ConfigError
+
+_T = TypeVar("_T")
 
 PACKAGE = "aphi"
 CONFIG_FILES = ("robot.yaml", "sensors.yaml", "world.yaml", "controllers.yaml", "estimator.yaml", "nodes.yaml")
@@ -84,6 +86,15 @@ def load_ros_parameters(path: str | os.PathLike, node: str | None = None) -> dic
     if not found:
         raise ConfigError(source, "<top level>", sorted(map(str, doc)), f"a '/**' or '{node}' section")
     return merged
+
+
+def load_config(build: Callable[..., _T], default_name: str, path: str | os.PathLike | None = None,
+                node: str | None = None, **options: Any) -> _T:
+    """``build(params, source, **options)`` on the ``ros__parameters`` of ``path`` (default:
+    ``config_dir() / default_name``) for ``node`` (:func:`load_ros_parameters`); ``source`` is
+    the file's path, for error messages.  The one rule of every ``load_*`` of the core."""
+    p = Path(path) if path is not None else config_dir() / default_name
+    return build(load_ros_parameters(p, node), str(p), **options)
 
 
 def load_merged(paths: Iterable[str | os.PathLike], node: str | None = None) -> dict:

@@ -10,12 +10,11 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.config_reader import load_config
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
 
@@ -359,29 +358,26 @@ def world_from_params(params: Mapping, source: str = "<dict>") -> WorldParams:
 # --------------------------------------------------------------------------- file loaders
 
 
-def _path(path: str | os.PathLike | None, default_name: str) -> Path:
-    return Path(path) if path is not None else config_dir() / default_name
-
-
 def load_robot(path: str | os.PathLike | None = None) -> RobotParams:
     """Load ``config/robot.yaml`` (or ``path``); ConfigError on any bad value."""
-    p = _path(path, "robot.yaml")
-    return robot_from_params(load_ros_parameters(p), str(p))
+    return load_config(robot_from_params, "robot.yaml", path)
 
 
 def load_sensors(path: str | os.PathLike | None = None) -> SensorParams:
     """Load ``config/sensors.yaml`` (or ``path``)."""
-    p = _path(path, "sensors.yaml")
-    return sensors_from_params(load_ros_parameters(p), str(p))
+    return load_config(sensors_from_params, "sensors.yaml", path)
 
 
 def load_world(path: str | os.PathLike | None = None, wall: str | None = None) -> WorldParams:
     """Load ``config/world.yaml`` (or ``path``), optionally selecting another wall variant."""
-    p = _path(path, "world.yaml")
-    world = world_from_params(load_ros_parameters(p), str(p))
+    return load_config(_world_with_wall, "world.yaml", path, wall=wall)
+
+
+def _world_with_wall(params: Mapping, source: str, wall: str | None) -> WorldParams:
+    world = world_from_params(params, source)
     if wall is not None:
         try:
             world = world.with_wall(wall)
         except ConfigError:
-            raise ConfigError(str(p), "world.wall", wall, f"one of {sorted(w.name for w in world.walls)}") from None
+            raise ConfigError(source, "world.wall", wall, f"one of {sorted(w.name for w in world.walls)}") from None
     return world

@@ -41,12 +41,11 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError
 from aphi_base.schema import section_values
 
@@ -155,8 +154,7 @@ _FIELD_KEYS = {  # EstimatorParams field -> its parameter under estimator.
 
 def load_estimator_params(path: str | os.PathLike | None = None) -> EstimatorParams:
     """Load the ``pom`` section of ``config/estimator.yaml`` (or ``path``); ConfigError on bad values."""
-    p = Path(path) if path is not None else config_dir() / "estimator.yaml"
-    return estimator_params_from(load_ros_parameters(p, NODE_NAME), str(p))
+    return load_config(estimator_params_from, "estimator.yaml", path, NODE_NAME)
 
 
 # --------------------------------------------------------------------------- state

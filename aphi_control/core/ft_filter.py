@@ -17,13 +17,12 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 from scipy import signal
 
-from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError
 from aphi_base.schema import section_values
 
@@ -74,8 +73,7 @@ def ft_filter_params_from(params: Mapping, source: str = "<dict>") -> FtFilterPa
 
 def load_ft_filter_params(path: str | os.PathLike | None = None) -> FtFilterParams:
     """Load the ``ft_bridge`` section of ``config/estimator.yaml`` (or ``path``)."""
-    p = Path(path) if path is not None else config_dir() / "estimator.yaml"
-    return ft_filter_params_from(load_ros_parameters(p, NODE_NAME), str(p))
+    return load_config(ft_filter_params_from, "estimator.yaml", path, NODE_NAME)
 
 
 @dataclass(frozen=True)

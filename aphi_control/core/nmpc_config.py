@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Mapping
 
-from aphi_base.config_reader import config_dir, load_ros_parameters
+from aphi_base.config_reader import load_config
 from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
@@ -186,14 +185,12 @@ def admittance_from_params(params: Mapping, source: str = "<dict>") -> Impedance
 
 def load_nmpc(path: str | os.PathLike | None = None, controller: str | None = None) -> NmpcParams:
     """Load config/controllers.yaml (or ``path``)."""
-    p = Path(path) if path is not None else config_dir() / "controllers.yaml"
-    return nmpc_from_params(load_ros_parameters(p), str(p), controller)
+    return load_config(nmpc_from_params, "controllers.yaml", path, controller=controller)
 
 
 def load_admittance(path: str | os.PathLike | None = None) -> ImpedanceParams:
     """Load the admittance parameters from config/controllers.yaml (or ``path``)."""
-    p = Path(path) if path is not None else config_dir() / "controllers.yaml"
-    return admittance_from_params(load_ros_parameters(p), str(p))
+    return load_config(admittance_from_params, "controllers.yaml", path)
 
 
 def check_thrust_max(params: NmpcParams, thrust_min_n: float, robot_thrust_max_n: float) -> None:

@@ -1,40 +1,24 @@
 """Error-state Kalman filter fusing a 1 kHz IMU with 100 Hz (possibly delayed) motion capture.
 
-The core of the ``pom`` node (pom-genom3).  Pure numpy, no rclpy.
+The core of the ``pom`` node (pom-genom3).  Pure numpy, no rclpy.  In: IMU samples
+(:meth:`Eskf.predict`: specific force in F_B, m/s^2; angular rate in F_B, rad/s) and motion-capture
+poses stamped with their capture time (:meth:`Eskf.update_mocap`: position in F_W, m; attitude
+[w, x, y, z]).  Out: :meth:`Eskf.state`, an :class:`EstimatorState` at the latest IMU time.
 
 Nominal state: ``p_world_body`` (m, F_W), ``v_world_body`` (m/s, F_W), ``q_world_body``
 ([w, x, y, z]), accelerometer bias ``ba`` (m/s^2, F_B) and gyro bias ``bg`` (rad/s, F_B).
 Error state (15): ``[dp, dv, dtheta, dba, dbg]`` with a *global* attitude error,
 ``R_true = Exp(dtheta) R_world_body``, so ``dtheta`` and the attitude covariance are in F_W.
 
-Error dynamics (continuous)::
-
-    dp' = dv
-    dv' = -[R (f - ba)]x dtheta - R dba - R n_a
-    dtheta' = -R dbg - R n_g
-    dba' = n_ba,  dbg' = n_bg
-
-Speed.  :meth:`Eskf.predict` integrates only the nominal state (Python floats, no numpy
-temporaries) and appends one row to a history buffer.  The covariance is propagated in chunks of up
-to ``covariance_step_s`` (10 IMU samples by default) with one 15x15 transition matrix built from
-integrals of the stored samples (see :meth:`Eskf._propagate`).  The same buffer serves delayed
-motion capture: rewind to the stored state at ``t_capture``, update, and re-integrate the stored
-IMU samples to now (vectorised, the quaternion chain in a short Python loop).
-
-Integration of one IMU sample (f, w) over dt: ``q <- q (x) Exp((w - bg) dt)``; the specific force
-is rotated with the mean of the rotations before and after the step, ``a = (R0 + R1) / 2 (f - ba)
-+ g``; ``p <- p + v dt + a dt^2 / 2``, ``v <- v + a dt``.
-
-Timing.  A capture newer than the latest IMU sample is applied at the latest IMU time; one older
-than the last applied capture or than ``history_length_s`` is rejected as stale.
+Timing.  A capture newer than the latest IMU sample is applied at the latest IMU time; an older
+one at the stored state of its time, re-integrating the later IMU samples; one older than the
+last applied capture or than ``history_length_s`` is rejected as stale.
 
 Validity (``EstimatorState.valid``): initialised, all finite, motion capture not older than
-``max_mocap_age_s`` and every position standard deviation below ``max_position_std_m``.  With the
-SPEC sensors the position std is 0.15 mm with motion capture and grows to 0.4 mm after 0.2 s and
-0.8 mm after 0.5 s without it (drift 0.7 mm after 0.5 s), so the 0.2 s default flags a dropout of
-20 missed frames while the estimate is still far inside the 5 mm budget, leaving 0.3 s of the
-0.5 s bridged window for the controller's hold-and-retract; 2 mm of std (a 3-sigma of 6 mm) is
-the uncertainty bound.
+``max_mocap_age_s`` and every position standard deviation below ``max_position_std_m``.
+
+The error dynamics, the integration of a sample, how the filter is made fast and the
+measurements behind the validity defaults: docs/ESTIMATOR.md.
 """
 from __future__ import annotations
 
@@ -382,13 +366,7 @@ class Eskf:
             s = 0.5 - th2 / 48.0
             c = 1.0 - th2 / 8.0
         bx, by, bz = s * ax, s * ay, s * az
-        qw, qx, qy, qz = self._q
-        nw = qw * c - qx * bx - qy * by - qz * bz
-        nx = qw * bx + qx * c + qy * bz - qz * by
-        ny = qw * by - qx * bz + qy * c + qz * bx
-        nz = qw * bz + qx * by - qy * bx + qz * c
-        k = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-        nw, nx, ny, nz = nw * k, nx * k, ny * k, nz * k
+        nw, nx, ny, nz = _qmul_unit(self._q, (c, bx, by, bz))
         R1 = _quat_to_tuple9(nw, nx, ny, nz)
         R0 = self._R
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = (0.5 * (a + b) for a, b in zip(R0, R1))
@@ -432,22 +410,11 @@ class Eskf:
         the last applied update) or gated.  Raises SensorDataError on a wrong shape.
         """
         self._cache = None  # counters change whatever happens
-        p_m = _as3("p_world_body", p_world_body)
-        qv = q_world_body.tolist() if isinstance(q_world_body, np.ndarray) else list(q_world_body)
-        if len(qv) != 4:
-            raise SensorDataError(f"q_world_body: expected 4 numbers, got {len(qv)}")
-        try:
-            t_c = float(t_capture)
-            vals = [float(x) for x in p_m + qv]
-        except (TypeError, ValueError):
+        pose = _finite_pose(t_capture, p_world_body, q_world_body)
+        if pose is None:
             self.mocap_rejected_nonfinite += 1
             return False
-        nq = math.sqrt(sum(x * x for x in vals[3:]))
-        if not (math.isfinite(t_c) and all(math.isfinite(x) for x in vals) and 1e-6 < nq < 1e150):
-            self.mocap_rejected_nonfinite += 1
-            return False
-        p_m = np.array(vals[:3])
-        q_m = np.array(vals[3:]) / nq
+        t_c, p_m, q_m = pose
         if not self._initialized:
             self.initialize(t_c, p_m, q_m)
             self._t_mocap = t_c
@@ -455,23 +422,15 @@ class Eskf:
             return True
 
         j = self._row_at(t_c)
-        snaps = self._snaps
-        if j is None or j < snaps[0][0]:
+        if j is None or j < self._snaps[0][0]:
             self.mocap_rejected_stale += 1
             return False
-        k = len(snaps) - 1
-        while snaps[k][0] > j:
-            k -= 1
-        s_idx, s_P = snaps[k]
-        P = self._propagate(s_P, s_idx, j) if j > s_idx else s_P
+        P = self._covariance_at(j)
         row = self._h[j - self._base]
-        p_j = row[_P]
-        q_j = row[_Q].tolist()
-
         # innovation: position, and the F_W rotation from the estimate to the measurement
         y = np.empty(6)
-        y[:3] = p_m - p_j
-        y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(q_j)))
+        y[:3] = p_m - row[_P]
+        y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(row[_Q].tolist())))
         PHt = P.take(_MEAS_IDX, axis=1)
         S = PHt.take(_MEAS_IDX, axis=0) + self._R_meas
         try:
@@ -489,34 +448,37 @@ class Eskf:
             if 0 < self.params.gate_reset_count <= self._gate_run:
                 self._reinitialize(j, p_m, q_m, t_c)
             return False
-
-        dx = PHt @ X[:, 0]
-        P_post = P - PHt @ X[:, 1:]
-        dth = dx[6:9].tolist()
-        if dth[0] * dth[0] + dth[1] * dth[1] + dth[2] * dth[2] > 1e-6:
-            # reset Jacobian of the global attitude error, G = I + [dtheta / 2]x on the attitude
-            # block; below 1 mrad it changes P by < 0.05 % and is skipped
-            G = np.eye(15)
-            G[6:9, 6:9] += 0.5 * _skew(dth)
-            P_post = G @ P_post @ G.T
-        P_post = 0.5 * (P_post + P_post.T)
+        dx, P_post = _corrected(P, PHt, X)
         if not (math.isfinite(float(dx.sum())) and math.isfinite(float(P_post.sum()))):
             self.mocap_rejected_nonfinite += 1
             return False
-        p_new = p_j + dx[0:3]
+        self._apply_correction(j, dx, P_post)
+        self._t_mocap = max(self._t_mocap, t_c)
+        self._gate_run = 0
+        self.mocap_accepted += 1
+        return True
+
+    def _covariance_at(self, j: int) -> np.ndarray:
+        """The covariance at row ``j``: the newest snapshot at or before it, propagated to ``j``."""
+        snaps = self._snaps
+        k = len(snaps) - 1
+        while snaps[k][0] > j:
+            k -= 1
+        s_idx, s_P = snaps[k]
+        return self._propagate(s_P, s_idx, j) if j > s_idx else s_P
+
+    def _apply_correction(self, j: int, dx: np.ndarray, P_post: np.ndarray) -> None:
+        """Add the error-state correction ``dx`` to the state at row ``j`` (attitude error on the
+        left, in F_W) and to the biases, then re-integrate from there with ``P_post``."""
+        row = self._h[j - self._base]
+        p_new = row[_P] + dx[0:3]
         v_new = row[_V] + dx[3:6]
-        q_new = _qmul(_qexp(dth), q_j)
-        k = 1.0 / math.sqrt(sum(c * c for c in q_new))
-        q_new = [c * k for c in q_new]
+        q_new = _qmul_unit(_qexp(dx[6:9].tolist()), row[_Q].tolist())
         ba, bg = self._ba, self._bg
         dbx, dby, dbz, dgx, dgy, dgz = dx[9:15].tolist()
         self._ba = [ba[0] + dbx, ba[1] + dby, ba[2] + dbz]
         self._bg = [bg[0] + dgx, bg[1] + dgy, bg[2] + dgz]
         self._rewrite_from(j, p_new, v_new, q_new, P_post)
-        self._t_mocap = max(self._t_mocap, t_c)
-        self._gate_run = 0
-        self.mocap_accepted += 1
-        return True
 
     # ------------------------------------------------------------------ output
 
@@ -659,16 +621,11 @@ class Eskf:
             th = np.maximum(th, 1e-30)  # sin(th / 2) / th -> 1/2 at th = 0
             np.multiply(rot, (np.sin(0.5 * th) / th)[:, None], out=inc[:, 1:])
             qs = np.empty((n + 1, 4))
-            qw, qx, qy, qz = (float(x) for x in q)
-            qs[0] = (qw, qx, qy, qz)
-            for k, (c_, bx, by, bz) in enumerate(inc.tolist(), start=1):
-                nw = qw * c_ - qx * bx - qy * by - qz * bz
-                nx = qw * bx + qx * c_ + qy * bz - qz * by
-                ny = qw * by - qx * bz + qy * c_ + qz * bx
-                nz = qw * bz + qx * by - qy * bx + qz * c_
-                kk = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-                qw, qx, qy, qz = nw * kk, nx * kk, ny * kk, nz * kk
-                qs[k] = (qw, qx, qy, qz)
+            q_k = [float(x) for x in q]
+            qs[0] = q_k
+            for k, b in enumerate(inc.tolist(), start=1):
+                q_k = _qmul_unit(q_k, b)
+                qs[k] = q_k
             Rs = (qs[:, :, None] * qs[:, None, :]).reshape(n + 1, 16) @ _QQ_TO_R
             Rb = 0.5 * (Rs[:-1] + Rs[1:])
             u = H[:, _F] - np.array(self._ba)
@@ -707,6 +664,38 @@ class Eskf:
         self.reinitializations += 1
 
 
+def _finite_pose(t_capture, p_world_body, q_world_body):
+    """(t (s), p (3,), unit q (4,)) of a motion-capture sample, or None if it is non-finite (or a
+    zero quaternion).  Raises SensorDataError on a wrong number of entries."""
+    p_m = _as3("p_world_body", p_world_body)
+    qv = q_world_body.tolist() if isinstance(q_world_body, np.ndarray) else list(q_world_body)
+    if len(qv) != 4:
+        raise SensorDataError(f"q_world_body: expected 4 numbers, got {len(qv)}")
+    try:
+        t_c = float(t_capture)
+        vals = [float(x) for x in p_m + qv]
+    except (TypeError, ValueError):
+        return None
+    nq = math.sqrt(sum(x * x for x in vals[3:]))
+    if not (math.isfinite(t_c) and all(math.isfinite(x) for x in vals) and 1e-6 < nq < 1e150):
+        return None
+    return t_c, np.array(vals[:3]), np.array(vals[3:]) / nq
+
+
+def _corrected(P: np.ndarray, PHt: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Kalman correction dx (15,) and the posterior covariance from ``X = S^-1 [y, H P]``."""
+    dx = PHt @ X[:, 0]
+    P_post = P - PHt @ X[:, 1:]
+    dth = dx[6:9].tolist()
+    if dth[0] * dth[0] + dth[1] * dth[1] + dth[2] * dth[2] > 1e-6:
+        # reset Jacobian of the global attitude error, G = I + [dtheta / 2]x on the attitude
+        # block, skipped below 1 mrad (docs/ESTIMATOR.md)
+        G = np.eye(15)
+        G[6:9, 6:9] += 0.5 * _skew(dth)
+        P_post = G @ P_post @ G.T
+    return dx, 0.5 * (P_post + P_post.T)
+
+
 # --------------------------------------------------------------------------- quaternions
 
 
@@ -720,6 +709,13 @@ def _qmul(a, b) -> list:
         aw * by - ax * bz + ay * bw + az * bx,
         aw * bz + ax * by - ay * bx + az * bw,
     ]
+
+
+def _qmul_unit(a, b) -> list:
+    """``_qmul(a, b)`` renormalised to unit length (one step of the attitude integration)."""
+    w, x, y, z = _qmul(a, b)
+    k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return [w * k, x * k, y * k, z * k]
 
 
 def _qconj(q) -> list:

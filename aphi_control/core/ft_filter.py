@@ -109,6 +109,34 @@ def _as3(name: str, v) -> list:
     return values
 
 
+def _R_surface_body(R_world_body, R_world_surface) -> np.ndarray:
+    """``R_world_surface^T R_world_body`` (R_world_body if the surface is None); SensorDataError
+    unless both are 3x3."""
+    R = np.asarray(R_world_body, dtype=float)
+    if R.shape != (3, 3):
+        raise SensorDataError(f"R_world_body: expected a 3x3 matrix, got shape {R.shape}")
+    if R_world_surface is not None:
+        Rs = np.asarray(R_world_surface, dtype=float)
+        if Rs.shape != (3, 3):
+            raise SensorDataError(f"R_world_surface: expected a 3x3 matrix, got shape {Rs.shape}")
+        R = Rs.T @ R
+    return R
+
+
+def _six_floats(values: list) -> list:
+    """The six wrench components as floats; all NaN if any is not a number."""
+    try:
+        return [float(x) for x in values]
+    except (TypeError, ValueError):
+        return [math.nan] * 6
+
+
+def _rotate(R: np.ndarray, x: float, y: float, z: float) -> list:
+    """``R @ [x, y, z]`` in Python floats."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    return [r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z]
+
+
 class FtFilter:
     """Streaming F/T processing; one instance per sensor.  See the module docstring."""
 
@@ -179,80 +207,30 @@ class FtFilter:
         """
         f = _as3("force_ee", force_ee)
         tq = _as3("torque_ee", torque_ee)
-        R = np.asarray(R_world_body, dtype=float)
-        if R.shape != (3, 3):
-            raise SensorDataError(f"R_world_body: expected a 3x3 matrix, got shape {R.shape}")
-        if R_world_surface is not None:
-            Rs = np.asarray(R_world_surface, dtype=float)
-            if Rs.shape != (3, 3):
-                raise SensorDataError(f"R_world_surface: expected a 3x3 matrix, got shape {Rs.shape}")
-            R = Rs.T @ R
+        R = _R_surface_body(R_world_body, R_world_surface)
         self.samples += 1
-        p = self.params
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            t = math.nan
-        try:
-            fx, fy, fz, tx, ty, tz = (float(x) for x in f + tq)
-        except (TypeError, ValueError):
-            fx = fy = fz = tx = ty = tz = math.nan
-        held = False
-        s = fx + fy + fz + tx + ty + tz
-        saturated = False
-        if not math.isfinite(t):
-            t = self._last_t + 1.0 / p.sample_rate_hz  # keep the output time finite
-        if not math.isfinite(s):
-            self.rejected_nonfinite += 1
-            held = True
-        else:
-            fs, ts = p.saturation_force_n, p.saturation_torque_nm
-            saturated = (abs(fx) >= fs or abs(fy) >= fs or abs(fz) >= fs
-                         or abs(tx) >= ts or abs(ty) >= ts or abs(tz) >= ts)
-            if saturated:
-                self.saturated_samples += 1
-            last = self._last_good
-            if last is not None:
-                dx, dy, dz = fx - last[0], fy - last[1], fz - last[2]
-                if dx * dx + dy * dy + dz * dz > p.spike_threshold_n ** 2:
-                    self._spike_run += 1
-                    if self._spike_run <= p.spike_max_samples:
-                        self.rejected_spikes += 1
-                        held = True
-                    else:
-                        self._spike_run = 0  # a lasting jump: a real step, accept it
-                else:
-                    self._spike_run = 0
+        t = self._sample_time(t)
+        w = _six_floats(f + tq)
+        held, saturated = self._screen(w)
         if held:
             if self._last_good is None:
                 return None
-            fx, fy, fz, tx, ty, tz = self._last_good
+            w = self._last_good
         else:
-            self._last_good = [fx, fy, fz, tx, ty, tz]
-            if self._tare_left > 0:
-                acc = self._tare_sum
-                for i, x in enumerate(self._last_good):
-                    acc[i] += x
-                self._tare_left -= 1
-                if self._tare_left == 0:
-                    self._set_bias([x / self._tare_n for x in acc])
+            self._keep_good(w)
         b = self._bias
-        ex, ey, ez = fx - b[0], fy - b[1], fz - b[2]
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-        sx = r00 * ex + r01 * ey + r02 * ez
-        sy = r10 * ex + r11 * ey + r12 * ez
-        sz = r20 * ex + r21 * ey + r22 * ez
-        if not math.isfinite(sx + sy + sz):
+        fs = _rotate(R, w[0] - b[0], w[1] - b[1], w[2] - b[2])
+        if not math.isfinite(fs[0] + fs[1] + fs[2]):
             # a non-finite attitude: hold the last good surface-frame force
             if not held:
                 self.rejected_nonfinite += 1
             held = True
             if self._last_fs_raw is None:
                 return None
-            sx, sy, sz = self._last_fs_raw
-        self._last_fs_raw = [sx, sy, sz]
+            fs = self._last_fs_raw
+        self._last_fs_raw = fs
         self._last_t = t
-        x = [sx, sy, sz, tx - b[3], ty - b[4], tz - b[5]]
+        x = [fs[0], fs[1], fs[2], w[3] - b[3], w[4] - b[4], w[5] - b[5]]
         y = self._lowpass(x)
         return FtOutput(
             t=t,
@@ -266,6 +244,55 @@ class FtFilter:
             rejected_spikes=self.rejected_spikes,
             saturated_samples=self.saturated_samples,
         )
+
+    def _sample_time(self, t) -> float:
+        """``t`` as a float; a non-finite one becomes one sample period after the last output."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            t = math.nan
+        if not math.isfinite(t):
+            t = self._last_t + 1.0 / self.params.sample_rate_hz  # keep the output time finite
+        return t
+
+    def _screen(self, w: list) -> tuple[bool, bool]:
+        """(held, saturated) of the raw wrench ``w``: rule 1 (non-finite or spike: held) and rule 2
+        of the module docstring, each counted."""
+        p = self.params
+        fx, fy, fz, tx, ty, tz = w
+        if not math.isfinite(fx + fy + fz + tx + ty + tz):
+            self.rejected_nonfinite += 1
+            return True, False
+        fs, ts = p.saturation_force_n, p.saturation_torque_nm
+        saturated = (abs(fx) >= fs or abs(fy) >= fs or abs(fz) >= fs
+                     or abs(tx) >= ts or abs(ty) >= ts or abs(tz) >= ts)
+        if saturated:
+            self.saturated_samples += 1
+        held = False
+        last = self._last_good
+        if last is not None:
+            dx, dy, dz = fx - last[0], fy - last[1], fz - last[2]
+            if dx * dx + dy * dy + dz * dz > p.spike_threshold_n ** 2:
+                self._spike_run += 1
+                if self._spike_run <= p.spike_max_samples:
+                    self.rejected_spikes += 1
+                    held = True
+                else:
+                    self._spike_run = 0  # a lasting jump: a real step, accept it
+            else:
+                self._spike_run = 0
+        return held, saturated
+
+    def _keep_good(self, w: list) -> None:
+        """``w`` becomes the last good sample; a running tare adds it to its average."""
+        self._last_good = w
+        if self._tare_left > 0:
+            acc = self._tare_sum
+            for i, x in enumerate(w):
+                acc[i] += x
+            self._tare_left -= 1
+            if self._tare_left == 0:
+                self._set_bias([x / self._tare_n for x in acc])
 
     def _lowpass(self, x: list) -> list:
         """One step of the cascade (transposed direct form II), six channels."""

@@ -38,7 +38,36 @@ class CasadiConicSolver(QpSolver):
         inf_value = float(options.pop("inf_value", 1e6))
         super().__init__(N, nx, nu, idxbx, ng, **options)
         N, nx, nu, ng = self.N, self.nx, self.nu, self.ng
-        # variable offsets
+        self._lay_out_variables()
+        h_pat, a_pat = self._sparsity_patterns()
+        # nonzeros in casadi's column-major order
+        self._h_idx = _ccs_order(h_pat)
+        self._a_idx = _ccs_order(a_pat)
+        h_sp = ca.Sparsity.triplet(self.nz, self.nz, *map(list, self._h_idx))
+        a_sp = ca.Sparsity.triplet(self.nc, self.nz, *map(list, self._a_idx))
+        self._h_sp, self._a_sp = h_sp, a_sp
+        self._H = np.zeros((self.nz, self.nz))
+        self._Acon = np.zeros((self.nc, self.nz))
+        for k in range(N):
+            xn = self._slice_x(k + 1)
+            self._Acon[self._rg[k]:self._rg[k] + nx, xn] = -np.eye(nx)
+        self._g = np.zeros(self.nz)
+        self._lbz = np.full(self.nz, -np.inf)
+        self._ubz = np.full(self.nz, np.inf)
+        self._lba = np.zeros(self.nc)
+        self._uba = np.zeros(self.nc)
+        self._z0 = np.zeros(self.nz)
+        self._lam_z0 = np.zeros(self.nz)
+        self._lam_a0 = np.zeros(self.nc)
+        self._solver = ca.conic("aphi_qp", "hpipm", {"h": h_sp, "a": a_sp}, self._conic_options(inf_value))
+        self._x = np.zeros((N + 1, nx))
+        self._u = np.zeros((N, nu))
+        self._pi = np.zeros((N, nx))
+
+    def _lay_out_variables(self) -> None:
+        """Offsets of u_k and x_k in z (``_ou``, ``_ox``; x0 is eliminated), the first gap and
+        lincon rows of each stage (``_rg``, ``_rc``), and the sizes ``nz``, ``nc``."""
+        N, nx, nu, ng = self.N, self.nx, self.nu, self.ng
         self._ou = np.zeros(N, dtype=int)
         self._ox = np.zeros(N + 1, dtype=int)  # _ox[0] unused (x0 eliminated)
         off = 0
@@ -54,6 +83,10 @@ class CasadiConicSolver(QpSolver):
         self._rc = self._rg + nx              # first lincon row of stage k
         self.nc = N * (nx + ng)
 
+    def _sparsity_patterns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The nonzero patterns of the Hessian (nz, nz) and of the constraint matrix (nc, nz): the
+        blocks :meth:`_assemble` fills, plus the constant -I of x_{k+1} in each gap row."""
+        N, nx, ng = self.N, self.nx, self.ng
         h_pat = np.zeros((self.nz, self.nz), dtype=bool)
         a_pat = np.zeros((self.nc, self.nz), dtype=bool)
         for k in range(N + 1):
@@ -76,26 +109,12 @@ class CasadiConicSolver(QpSolver):
                 a_pat[g, x] = True
                 a_pat[c, x] = True
             a_pat[g, xn] = np.eye(nx, dtype=bool)
-        # nonzeros in casadi's column-major order
-        self._h_idx = _ccs_order(h_pat)
-        self._a_idx = _ccs_order(a_pat)
-        h_sp = ca.Sparsity.triplet(self.nz, self.nz, *map(list, self._h_idx))
-        a_sp = ca.Sparsity.triplet(self.nc, self.nz, *map(list, self._a_idx))
-        self._h_sp, self._a_sp = h_sp, a_sp
-        self._H = np.zeros((self.nz, self.nz))
-        self._Acon = np.zeros((self.nc, self.nz))
-        for k in range(N):
-            xn = self._slice_x(k + 1)
-            self._Acon[self._rg[k]:self._rg[k] + nx, xn] = -np.eye(nx)
-        self._g = np.zeros(self.nz)
-        self._lbz = np.full(self.nz, -np.inf)
-        self._ubz = np.full(self.nz, np.inf)
-        self._lba = np.zeros(self.nc)
-        self._uba = np.zeros(self.nc)
-        self._z0 = np.zeros(self.nz)
-        self._lam_z0 = np.zeros(self.nz)
-        self._lam_a0 = np.zeros(self.nc)
+        return h_pat, a_pat
 
+    def _conic_options(self, inf_value: float) -> dict:
+        """The options of ``casadi.conic('hpipm')``: stage sizes (nx[0] = 0), no error on failure,
+        and HPIPM's mode, iterations, tolerances and warm start from the :class:`QpSolver` options."""
+        N, nx, nu, ng = self.N, self.nx, self.nu, self.ng
         hpipm_opts = {
             "mode": self.mode,
             "iter_max": self.max_iter,
@@ -107,7 +126,7 @@ class CasadiConicSolver(QpSolver):
             "warm_start": int(self.warm_start),
             "comp_dual_sol_eq": 1,  # pi is not computed in speed_abs mode otherwise
         }
-        opts = {
+        return {
             "N": N,
             "nx": [0] + [nx] * N,
             "nu": [nu] * N + [0],
@@ -116,10 +135,6 @@ class CasadiConicSolver(QpSolver):
             "error_on_fail": False,
             "hpipm": hpipm_opts,
         }
-        self._solver = ca.conic("aphi_qp", "hpipm", {"h": h_sp, "a": a_sp}, opts)
-        self._x = np.zeros((N + 1, nx))
-        self._u = np.zeros((N, nu))
-        self._pi = np.zeros((N, nx))
 
     @property
     def blas(self) -> str:

@@ -232,27 +232,49 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     wall = r.string("wall", choices=WALLS)
     duration = r.number("duration", positive=True, hi=600.0)
     seed = r.integer("seed", lo=0)
+    times, positions, yaws = _waypoints(r.section("waypoints"), duration)
+    force_steps = _force_steps(r.section("force_steps"))
+    phases = _phases(r.section("phases"), task)
+    overrides = _overrides(r.section("overrides"), controller, source) if r.has("overrides") else {}
+    description = r.string("description") if r.has("description") else ""
+    figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
+    return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
+                    waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
+                    force_steps=force_steps, phases=phases, **overrides, description=description,
+                    thesis_figure=figure, source=source)
 
-    w = r.section("waypoints")
+
+def _increasing(section: Reader, key: str, times) -> None:
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise section.error(key, list(times), "strictly increasing times")
+
+
+def _waypoints(w: Reader, duration: float):
+    """(times (s), positions in F_W (m), yaws (deg)) of ``scenario.waypoints``: the first at
+    t = 0, strictly increasing, within the duration, 3 positions and one yaw per time."""
     times = w.vector("times", nonnegative=True)
     if times[0] != 0.0:
         raise w.error("times", list(times), "a first waypoint at t = 0")
-    if any(b <= a for a, b in zip(times, times[1:])):
-        raise w.error("times", list(times), "strictly increasing times")
+    _increasing(w, "times", times)
     if times[-1] > duration:
         raise w.error("times", list(times), f"times within the duration {duration} s")
     flat = w.vector("positions", 3 * len(times))
     positions = tuple(tuple(flat[3 * i:3 * i + 3]) for i in range(len(times)))
     yaws = w.vector("yaws_deg", len(times), lo=-180.0, hi=180.0)
+    return times, positions, yaws
 
-    fs = r.section("force_steps")
+
+def _force_steps(fs: Reader):
+    """((t (s), f_r in F_S (N)), ...) of ``scenario.force_steps``, times strictly increasing."""
     f_times = fs.vector("times", nonnegative=True)
-    if any(b <= a for a, b in zip(f_times, f_times[1:])):
-        raise fs.error("times", list(f_times), "strictly increasing times")
+    _increasing(fs, "times", f_times)
     f_flat = fs.vector("forces", 3 * len(f_times), lo=-50.0, hi=50.0)
-    force_steps = tuple((f_times[i], tuple(f_flat[3 * i:3 * i + 3])) for i in range(len(f_times)))
+    return tuple((f_times[i], tuple(f_flat[3 * i:3 * i + 3])) for i in range(len(f_times)))
 
-    ph = r.section("phases")
+
+def _phases(ph: Reader, task: str):
+    """((t_start (s), name), ...) of ``scenario.phases``: known names, times strictly
+    increasing, and the phases the task needs (push; push and slide)."""
     names = ph.raw("names")
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise ph.error("names", names, "a non-empty list of phase names")
@@ -260,43 +282,37 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
         if n not in PHASES:
             raise ph.error(f"names[{i}]", n, f"one of {list(PHASES)}")
     p_times = ph.vector("times", len(names), nonnegative=True)
-    if any(b <= a for a, b in zip(p_times, p_times[1:])):
-        raise ph.error("times", list(p_times), "strictly increasing times")
+    _increasing(ph, "times", p_times)
     needed = ("push",) if task == "push" else ("push", "slide")
     for n in needed:
         if n not in names:
             raise ph.error("names", names, f"a '{n}' phase for task {task!r}")
+    return tuple(zip(p_times, names))
 
-    N = T_st = thrust_max = None
-    weights: list[tuple[str, tuple[float, float, float]]] = []
-    if r.has("overrides"):
-        o = r.section("overrides")
-        for k in o.keys():
-            if k not in _OVERRIDE_KEYS:
-                raise o.error(k, o.raw(k), f"one of {sorted(_OVERRIDE_KEYS)}")
-        schema = load_schema()
-        if o.has("N"):
-            N = schema.check_value("nmpc.N", o.raw("N"), source, o.key("N"))
-        if o.has("T_st"):
-            T_st = schema.check_value("nmpc.T_st", o.raw("T_st"), source, o.key("T_st"))
-        if o.has("thrust_max"):
-            thrust_max = schema.check_value("nmpc.thrust_max", o.raw("thrust_max"), source, o.key("thrust_max"))
-        if o.has("weights"):
-            wr = o.section("weights")
-            groups = WEIGHT_GROUPS[controller]
-            if not wr.keys():
-                raise o.error("weights", {}, f"a mapping of weight groups of the {controller} controller "
-                                             f"({list(groups)})")
-            for g in wr.keys():
-                if g not in groups:
-                    raise wr.error(g, wr.raw(g), f"a weight group of the {controller} controller ({list(groups)})")
-                values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
-                weights.append((g, tuple(values)))
 
-    description = r.string("description") if r.has("description") else ""
-    figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
-    return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
-                    waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
-                    force_steps=force_steps, phases=tuple(zip(p_times, names)), N=N, T_st=T_st,
-                    thrust_max_n=thrust_max, weights=tuple(weights), description=description,
-                    thesis_figure=figure, source=source)
+def _overrides(o: Reader, controller: str, source: str) -> dict:
+    """The :class:`Scenario` fields set by ``scenario.overrides`` (``N``, ``T_st``,
+    ``thrust_max_n``, ``weights``), each checked against the schema entry of the ``nmpc``
+    parameter it replaces."""
+    for k in o.keys():
+        if k not in _OVERRIDE_KEYS:
+            raise o.error(k, o.raw(k), f"one of {sorted(_OVERRIDE_KEYS)}")
+    schema = load_schema()
+    out: dict = {}
+    for key, field_name in (("N", "N"), ("T_st", "T_st"), ("thrust_max", "thrust_max_n")):
+        if o.has(key):
+            out[field_name] = schema.check_value(f"nmpc.{key}", o.raw(key), source, o.key(key))
+    if o.has("weights"):
+        wr = o.section("weights")
+        groups = WEIGHT_GROUPS[controller]
+        if not wr.keys():
+            raise o.error("weights", {}, f"a mapping of weight groups of the {controller} controller "
+                                         f"({list(groups)})")
+        weights = []
+        for g in wr.keys():
+            if g not in groups:
+                raise wr.error(g, wr.raw(g), f"a weight group of the {controller} controller ({list(groups)})")
+            values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
+            weights.append((g, tuple(values)))
+        out["weights"] = tuple(weights)
+    return out

@@ -377,6 +377,29 @@ def main(argv=None) -> int:
     jobs = [(n, str(out), args.seed, args.truth) for n in sorted(todo, key=_cost, reverse=True)]
     n_jobs = max(1, min(args.jobs, len(jobs))) if jobs else 0
     t0 = time.perf_counter()
+    _run_jobs(jobs, n_jobs, t0, results, errors)
+    wall = time.perf_counter() - t0
+    sys.stderr.write("\n")
+    timed = set(names) == set(valid) and args.jobs == 2 and not args.reuse
+    targets, figs = _write_summaries(out, results, errors, names, wall if timed else None,
+                                     wall if not args.reuse else None, n_jobs)
+    print(f"campaign: {len(results)} of {len(jobs)} runs in {wall:.0f} s (--jobs {n_jobs})")
+    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}, {out / 'targets.json'}")
+    for p in figs:
+        print(f"wrote {p}")
+    failed = failed_quality_targets(targets)
+    _print_verdicts(targets, failed, errors)
+    if errors:
+        return 1
+    return 1 if failed and not args.no_fail else 0
+
+
+def _run_jobs(jobs: list, n_jobs: int, t0: float, results: dict, errors: dict) -> None:
+    """Run ``jobs`` ((name, out, seed, truth), ...) on ``n_jobs`` spawned workers, with a progress
+    bar on stderr (elapsed time from ``t0``); each run's metrics go into ``results``, a failed
+    run's error text into ``errors``, by scenario name, in the order the runs end."""
+    if not jobs:
+        return
     bar_w = 24
 
     def show(done, last):
@@ -385,46 +408,48 @@ def main(argv=None) -> int:
         sys.stderr.write(f"\rcampaign [{'#' * k}{'.' * (bar_w - k)}] {done}/{len(jobs)} runs  {el:5.0f} s  {last:<48}")
         sys.stderr.flush()
 
-    if jobs:
-        show(0, "")
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(n_jobs) as pool:
-            it = pool.imap_unordered(_worker, jobs, chunksize=1)
-            done, last = 0, ""
-            while done < len(jobs):
-                try:
-                    name, m, err, _ = it.next(timeout=1.0)
-                except mp.TimeoutError:
-                    show(done, last)  # keep the elapsed time ticking
-                    continue
-                done += 1
-                if err is None:
-                    results[name] = m
-                    last = f"{name} {m['realtime_factor']:.1f}x"
-                else:
-                    errors[name] = err
-                    last = f"{name} FAILED"
-                show(done, last)
-    wall = time.perf_counter() - t0
-    sys.stderr.write("\n")
+    show(0, "")
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(n_jobs) as pool:
+        it = pool.imap_unordered(_worker, jobs, chunksize=1)
+        done, last = 0, ""
+        while done < len(jobs):
+            try:
+                name, m, err, _ = it.next(timeout=1.0)
+            except mp.TimeoutError:
+                show(done, last)  # keep the elapsed time ticking
+                continue
+            done += 1
+            if err is None:
+                results[name] = m
+                last = f"{name} {m['realtime_factor']:.1f}x"
+            else:
+                errors[name] = err
+                last = f"{name} FAILED"
+            show(done, last)
+
+
+def _write_summaries(out: Path, results: dict, errors: dict, names: list[str], targets_wall_s: float | None,
+                     summary_wall_s: float | None, n_jobs: int) -> tuple[list[dict], list[Path]]:
+    """Judge the runs (the campaign wall time ``targets_wall_s`` only for a full, timed campaign)
+    and write summary.json, targets.json, the campaign figures and summary.md (with
+    ``summary_wall_s`` and the failed runs); returns (the targets, the figure paths)."""
     ordered = [results[n] for n in _order(list(results))]
     by_name = {m["scenario"]: m for m in ordered}
-    full = set(names) == set(valid)
-    timed = full and args.jobs == 2 and not args.reuse
-    targets = evaluate_targets(by_name, wall if timed else None, names=_order(names), errors=errors)
+    targets = evaluate_targets(by_name, targets_wall_s, names=_order(names), errors=errors)
     write_json(ordered, out / "summary.json")
     write_json(targets, out / "targets.json")
     T_s_ms = ordered[0]["nmpc"]["T_s"] * 1e3 if ordered else 4.0
     figs = campaign_figures(out, list(results), T_s_ms)
-    md = summary_markdown(ordered, targets, wall if not args.reuse else None, n_jobs)
+    md = summary_markdown(ordered, targets, summary_wall_s, n_jobs)
     if errors:
         md += "\n## Failed runs\n\n" + "".join(f"- {n}: {e}\n" for n, e in errors.items())
     (out / "summary.md").write_text(md)
-    print(f"campaign: {len(results)} of {len(jobs)} runs in {wall:.0f} s (--jobs {n_jobs})")
-    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}, {out / 'targets.json'}")
-    for p in figs:
-        print(f"wrote {p}")
-    failed = failed_quality_targets(targets)
+    return targets, figs
+
+
+def _print_verdicts(targets: list[dict], failed: list[dict], errors: dict) -> None:
+    """The target counts, each failed quality target on stdout, each failed run on stderr."""
     bench = [r for r in targets if r["kind"] == BENCHMARK and r["pass"] is False]
     print(f"targets: {sum(1 for r in targets if r['pass'])} pass, {len(failed)} quality targets fail, "
           f"{len(bench)} benchmark targets fail (machine-bound, not judged)")
@@ -433,9 +458,6 @@ def main(argv=None) -> int:
               f"{'; ' + r['reason'] if r.get('reason') else ''})")
     for n, e in errors.items():
         print(f"run {n} failed: {e}", file=sys.stderr)
-    if errors:
-        return 1
-    return 1 if failed and not args.no_fail else 0
 
 
 if __name__ == "__main__":

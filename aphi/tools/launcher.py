@@ -25,25 +25,12 @@ scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock st
 Faults (``--fault NAME@T[:DURATION]``, repeatable, the grammar of aphi_faults/) go to the
 node that injects them (:func:`fault_parameters`): the sensor faults (mocap_dropout, mocap_jump,
 imu_nan, ft_spike, ft_nan) to the simulator's ``sim.faults``, rotor_loss to ``rotorcraft.faults``,
-qp_fail and command_stall to ``nmpc_node.faults``; node_kill is the launcher's own.  For
-command_stall the rotorcraft's wall-clock ``rotorcraft.command_timeout`` becomes
-:data:`STALL_COMMAND_TIMEOUT_S` (unless ``-p`` sets it): in lockstep each stalled period waits that
-long for its command, and the 0.5 s input watchdog is 125 periods away (2 s each by default).
-
-``node_kill@T`` kills ``--kill-node`` (default :data:`DEFAULT_KILL_NODE`) with SIGKILL once /clock
-has reached T (the launcher's clock watch: within a period or two of T), and says so on stderr
-(``aphi: fault node_kill@22: killed node 'maneuver' at t = 22.004 s``).  A planned kill is not a
-failure: the run goes on to its end, so what the rest of the graph does can be measured; the
-summary (and DIR/launch.json) names the node and the kill time (``killed``), and the exit status
-is that of the rest of the run (0 when it completes).  Any other death is still a failure (exit
-1, naming the node).  The default victim is the maneuver node: it is the one node whose loss
-leaves every feedback path intact (estimate, contact force, actuation), so the stack can survive
-it by itself: the nmpc node stops waiting for the reference after ``nmpc_node.input_timeout``,
-finds it stale after ``nmpc_node.max_reference_age`` and flies the supervisor's retract on live
-feedback to a hover off the wall.  (Killing ft_bridge is survivable the same way, through the
-stale-force retract; killing pom leaves no estimate, the rotorcraft no actuation: nothing in the
-stack can fly on, so those measure detection only.)  The simulator cannot be killed: it is the
-clock, nothing after its death could be measured.
+qp_fail and command_stall to ``nmpc_node.faults``; with command_stall ``rotorcraft.command_timeout``
+becomes :data:`STALL_COMMAND_TIMEOUT_S` unless ``-p`` sets it.  ``node_kill@T`` is the launcher's
+own: it SIGKILLs ``--kill-node`` (default :data:`DEFAULT_KILL_NODE`; never the simulator) once
+/clock has reached T and says so on stderr.  A planned kill is not a failure: the run goes on to
+its end, the summary and DIR/launch.json name the node and the kill time (``killed``), and the exit
+status is that of the rest of the run.  Why these choices: docs/LAUNCHER.md.
 """
 from __future__ import annotations
 
@@ -93,7 +80,7 @@ DEFAULT_KILL_NODE = "maneuver"
 KILLABLE = tuple(n for n in NODES if n != CLOCK_OWNER)
 STALL_TIMEOUT_PARAM = "rotorcraft.command_timeout"
 STALL_COMMAND_TIMEOUT_S = 0.1
-"""``rotorcraft.command_timeout`` (wall s) of a run with command_stall (see the module doc)."""
+"""``rotorcraft.command_timeout`` (wall s) of a run with command_stall (why: docs/LAUNCHER.md)."""
 
 
 class LaunchError(RuntimeError):
@@ -445,92 +432,21 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
     output = _Output(stdout or sys.stdout, stderr or sys.stderr, echo)
     pending_kills = sorted(kills, key=lambda k: k[1])
     killed: dict[str, float] = {}
-    state = {"interrupts": 0, "first": 0.0}
-
-    def on_signal(signum, frame):  # noqa: ARG001
-        # A second Ctrl-C kills everything; repeats within a second are one (a terminal, or
-        # a wrapper like timeout(1), may deliver the same interrupt twice).
-        now = time.monotonic()
-        if state["interrupts"] == 0:
-            state["first"] = now
-        elif now - state["first"] < 1.0:
-            return
-        state["interrupts"] += 1
-        if state["interrupts"] > 1:
-            for c in children:
-                c.send(signal.SIGKILL)
-
     children: list[Child] = []
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = {}
-    if in_main:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, on_signal)
+    interrupts = _Interrupts(children)
+    interrupts.install()
     clock = _ClockWatch(domain_id) if until_sim_time is not None else None
     t0 = time.monotonic()
     result = LaunchResult("completed", EXIT_OK)
     try:
-        for spec in specs:
-            if state["interrupts"]:
-                break
-            child = Child(spec, env, log_dir, output)
-            children.append(child)
-            if spec.ready_marker:
-                end = time.monotonic() + ready_timeout
-                while not child.ready.wait(0.05) and child.poll() is None:
-                    if time.monotonic() > end or state["interrupts"]:
-                        break
+        _start_in_order(specs, env, log_dir, output, ready_timeout, interrupts, children)
         if on_started is not None:
             on_started(children)
         names = [c.name for c in children]
         output.say(f"started {', '.join(names)} (ROS_DOMAIN_ID={domain_id})")
-        t_clock_change, last_clock, t_first_clock = time.monotonic(), None, None
-        while True:
-            if clock is not None:
-                clock.spin(0.05)
-            else:
-                time.sleep(0.05)
-            if state["interrupts"]:
-                result = LaunchResult("interrupted", EXIT_INTERRUPTED, "interrupted")
-                break
-            if pending_kills and clock is not None and clock.sim_time is not None:
-                _kill_due(pending_kills, killed, children, clock.sim_time, output)
-            dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
-            if (dead is not None and dead.name == CLOCK_OWNER and dead.poll() == 0
-                    and clock is not None and clock.sim_time is not None
-                    and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
-                # the simulator ended the run itself (sim.duration) at the scenario's end
-                result = LaunchResult("completed", EXIT_OK,
-                                      f"scenario completed at t = {clock.sim_time:.3f} s"
-                                      + _killed_note(killed))
-                break
-            if dead is not None:
-                result = LaunchResult("failed", EXIT_FAILED,
-                                      ERR_NODE_EXIT.format(name=dead.name, code=dead.poll()),
-                                      failed_node=dead.name)
-                break
-            if clock is None:
-                continue
-            now = time.monotonic()
-            if clock.sim_time != last_clock:
-                last_clock, t_clock_change = clock.sim_time, now
-                t_first_clock = now if t_first_clock is None else t_first_clock
-            if clock.sim_time is not None and clock.sim_time >= until_sim_time:
-                result = LaunchResult("completed", EXIT_OK,
-                                      f"scenario completed at t = {clock.sim_time:.3f} s"
-                                      + _killed_note(killed))
-                break
-            if clock.sim_time is None and now - t0 > startup_timeout:
-                result = LaunchResult("failed", EXIT_FAILED,
-                                      ERR_NO_CLOCK.format(wait=startup_timeout))
-                break
-            if clock.sim_time is not None and now - t_clock_change > stall_timeout:
-                result = LaunchResult("failed", EXIT_FAILED,
-                                      ERR_STALLED.format(t=clock.sim_time, wait=stall_timeout)
-                                      + _killed_note(killed))
-                break
-        if clock is not None and t_first_clock is not None:
-            result.clock_wall_time_s = time.monotonic() - t_first_clock
+        result = _watch(children, clock, interrupts, output, until_sim_time=until_sim_time, t0=t0,
+                        startup_timeout=startup_timeout, stall_timeout=stall_timeout,
+                        pending_kills=pending_kills, killed=killed)
         output.say(result.message + ": stopping")
     finally:
         cpu = {c.name: c.cpu_seconds() for c in children}
@@ -542,8 +458,7 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
         if clock is not None:
             result.sim_time_s = clock.sim_time
             clock.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        interrupts.restore()
     result.wall_time_s = time.monotonic() - t0
     result.exit_codes = {c.name: c.poll() for c in children}
     result.cpu_s = cpu
@@ -557,6 +472,125 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
     if result.status == "failed":
         output.say(result.message)
     return result
+
+
+class _Interrupts:
+    """SIGINT / SIGTERM while supervising (handlers only in the main thread): the first ends the
+    run, a second SIGKILLs every child; repeats within a second are one (a terminal, or a
+    wrapper like timeout(1), may deliver the same interrupt twice)."""
+
+    def __init__(self, children: list[Child]) -> None:
+        self.count = 0
+        """Interrupts so far (0: none)."""
+        self._first = 0.0
+        self._children = children
+        self._previous: dict = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        now = time.monotonic()
+        if self.count == 0:
+            self._first = now
+        elif now - self._first < 1.0:
+            return
+        self.count += 1
+        if self.count > 1:
+            for c in self._children:
+                c.send(signal.SIGKILL)
+
+
+def _start_in_order(specs: list[ChildSpec], env: dict[str, str], log_dir: Path | None, output: _Output,
+                    ready_timeout: float, interrupts: _Interrupts, children: list[Child]) -> None:
+    """Start ``specs`` one after the other, appending each to ``children``; one with a ready
+    marker is waited for (until it is ready or exits, ``ready_timeout`` s or an interrupt)
+    before the next starts.  An interrupt stops the starting."""
+    for spec in specs:
+        if interrupts.count:
+            break
+        child = Child(spec, env, log_dir, output)
+        children.append(child)
+        if spec.ready_marker:
+            end = time.monotonic() + ready_timeout
+            while not child.ready.wait(0.05) and child.poll() is None:
+                if time.monotonic() > end or interrupts.count:
+                    break
+
+
+def _watch(children: list[Child], clock: _ClockWatch | None, interrupts: _Interrupts, output: _Output, *,
+           until_sim_time: float | None, t0: float, startup_timeout: float, stall_timeout: float,
+           pending_kills: list, killed: dict) -> LaunchResult:
+    """Every 50 ms until the run ends: follow /clock, carry out the planned kills that are due,
+    and end on an interrupt, a node's exit (:func:`_exit_result`) or the clock
+    (:func:`_clock_result`); the result carries the wall time since the first /clock."""
+    t_clock_change, last_clock, t_first_clock = time.monotonic(), None, None
+    while True:
+        if clock is not None:
+            clock.spin(0.05)
+        else:
+            time.sleep(0.05)
+        if interrupts.count:
+            result = LaunchResult("interrupted", EXIT_INTERRUPTED, "interrupted")
+            break
+        if pending_kills and clock is not None and clock.sim_time is not None:
+            _kill_due(pending_kills, killed, children, clock.sim_time, output)
+        result = _exit_result(children, killed, clock, until_sim_time)
+        if result is not None:
+            break
+        if clock is None:
+            continue
+        now = time.monotonic()
+        if clock.sim_time != last_clock:
+            last_clock, t_clock_change = clock.sim_time, now
+            t_first_clock = now if t_first_clock is None else t_first_clock
+        result = _clock_result(clock.sim_time, now - t0, now - t_clock_change, until_sim_time,
+                               startup_timeout, stall_timeout, killed)
+        if result is not None:
+            break
+    if clock is not None and t_first_clock is not None:
+        result.clock_wall_time_s = time.monotonic() - t_first_clock
+    return result
+
+
+def _exit_result(children: list[Child], killed: dict, clock: _ClockWatch | None,
+                 until_sim_time: float | None) -> LaunchResult | None:
+    """The end of the run if a child has exited (a planned kill does not count): completed when
+    it is the simulator exiting 0 at the scenario's end (its own sim.duration), else failed."""
+    dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
+    if dead is None:
+        return None
+    if (dead.name == CLOCK_OWNER and dead.poll() == 0
+            and clock is not None and clock.sim_time is not None
+            and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
+        return _completed(clock.sim_time, killed)
+    return LaunchResult("failed", EXIT_FAILED, ERR_NODE_EXIT.format(name=dead.name, code=dead.poll()),
+                        failed_node=dead.name)
+
+
+def _clock_result(sim_time: float | None, since_start_s: float, since_change_s: float,
+                  until_sim_time: float, startup_timeout: float, stall_timeout: float,
+                  killed: dict) -> LaunchResult | None:
+    """The end of the run by the clock: the scenario's end reached, no /clock within
+    ``startup_timeout`` of the start, or /clock unchanged for ``stall_timeout`` (wall s)."""
+    if sim_time is not None and sim_time >= until_sim_time:
+        return _completed(sim_time, killed)
+    if sim_time is None and since_start_s > startup_timeout:
+        return LaunchResult("failed", EXIT_FAILED, ERR_NO_CLOCK.format(wait=startup_timeout))
+    if sim_time is not None and since_change_s > stall_timeout:
+        return LaunchResult("failed", EXIT_FAILED,
+                            ERR_STALLED.format(t=sim_time, wait=stall_timeout) + _killed_note(killed))
+    return None
+
+
+def _completed(sim_time: float, killed: dict) -> LaunchResult:
+    return LaunchResult("completed", EXIT_OK, f"scenario completed at t = {sim_time:.3f} s" + _killed_note(killed))
 
 
 def _kill_due(pending: list, killed: dict, children: list, sim_time: float, output: _Output) -> None:
@@ -619,11 +653,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     sc = load_scenario(scenario)
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
-    for node, _t, _spec in plan.kills:
-        if node not in names:
-            raise LaunchError(ERR_KILL_NODE.format(name=node, nodes=", ".join(n for n in names if n in KILLABLE)))
-    if plan.kills and CLOCK_OWNER not in names:
-        raise LaunchError("node_kill needs the simulator in the graph (the kill time is its /clock)")
+    _check_kills(plan, names)
     out = Path(out_dir)
     log_dir = out / "log"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -631,29 +661,24 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     if mcap_path is not None and mcap_path.exists():
         mcap_path.unlink()
     seed = sc.seed if seed is None else int(seed)
-    import yaml
-
-    scenario_params = out / SCENARIO_PARAMS_FILE
-    scenario_params.write_text(
-        f"# Node parameters of scenario {sc.name} (written by aphi launch from {sc.source})\n"
-        + yaml.safe_dump(scenario_parameters(sc), sort_keys=False, default_flow_style=None))
+    scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
                         extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
+    launch_json = out / "launch.json"
     with ros_env.claim_domain_id(domain_id) as claim:
         env = ros_env.ros_env(claim.domain_id)
         info = {"scenario": sc.name, "scenario_file": sc.source, "mode": mode, "seed": seed,
                 "domain_id": claim.domain_id, "until_sim_time_s": until, "faults": list(plan.specs),
                 "kills": [{"node": n, "t_s": t, "spec": sp} for n, t, sp in plan.kills],
                 "processes": {s.name: s.cmd for s in specs}, "status": "running"}
-        launch_json = out / "launch.json"
-        launch_json.write_text(json.dumps(info, indent=2) + "\n")
+        _write_info(launch_json, info)
 
         def started(children: list[Child]) -> None:
             info["pids"] = {c.name: c.proc.pid for c in children}
-            launch_json.write_text(json.dumps(info, indent=2) + "\n")
+            _write_info(launch_json, info)
             if on_started is not None:
                 on_started(children)
 
@@ -672,12 +697,38 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         "real_time_factor": rtf, "exit_codes": res.exit_codes,
         "cpu_s": res.cpu_s, "faults": list(plan.specs), "killed": res.killed,
     }
-    info.update({k: summary[k] for k in ("status", "exit_code", "message", "failed_node",
-                                          "sim_time_s", "wall_time_s", "clock_wall_time_s",
-                                          "real_time_factor",
-                                          "exit_codes", "cpu_s", "killed")})
-    launch_json.write_text(json.dumps(info, indent=2) + "\n")
+    info.update({k: summary[k] for k in _END_KEYS})
+    _write_info(launch_json, info)
     return summary
+
+
+_END_KEYS = ("status", "exit_code", "message", "failed_node", "sim_time_s", "wall_time_s",
+             "clock_wall_time_s", "real_time_factor", "exit_codes", "cpu_s", "killed")
+"""The keys of run_graph's summary that DIR/launch.json gets at the end of the run."""
+
+
+def _check_kills(plan: FaultPlan, names: list[str]) -> None:
+    """LaunchError unless every planned kill names a killable node of the graph and the
+    simulator (whose /clock times the kill) is in it."""
+    for node, _t, _spec in plan.kills:
+        if node not in names:
+            raise LaunchError(ERR_KILL_NODE.format(name=node, nodes=", ".join(n for n in names if n in KILLABLE)))
+    if plan.kills and CLOCK_OWNER not in names:
+        raise LaunchError("node_kill needs the simulator in the graph (the kill time is its /clock)")
+
+
+def _write_scenario_parameters(sc, path: Path) -> Path:
+    """Write :func:`scenario_parameters` of ``sc`` to ``path`` (a ``--params-file``)."""
+    import yaml
+
+    path.write_text(
+        f"# Node parameters of scenario {sc.name} (written by aphi launch from {sc.source})\n"
+        + yaml.safe_dump(scenario_parameters(sc), sort_keys=False, default_flow_style=None))
+    return path
+
+
+def _write_info(path: Path, info: dict) -> None:
+    path.write_text(json.dumps(info, indent=2) + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

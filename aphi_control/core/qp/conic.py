@@ -24,10 +24,8 @@ from aphi_control.core.qp.ocp_qp import OcpQp, QpSolution, QpSolver, QpStatus, c
 class CasadiConicSolver(QpSolver):
     """``casadi.conic('hpipm')`` with the :class:`QpSolver` interface.
 
-    Extra option ``inf_value`` (default 1e6): the box casadi's plugin puts on unbounded
-    variables.  The plugin's own default 1e8 keeps the relative-residual modes (``speed``,
-    ``balance``, ``robust``) from ever meeting the tolerance (MAX_ITER with the right
-    solution, measured); 1e6 converges in 2-3 iterations there and changes nothing else.
+    Extra option ``inf_value`` (default 1e6, not the plugin's 1e8: docs/SOLVER.md): the box
+    casadi's plugin puts on unbounded variables.
     """
 
     name = "hpipm_conic"

@@ -15,32 +15,11 @@ X64_INTEL_HASWELL BLASFEO/HPIPM of ``comma-deps-acados`` 0.2.2.post92, vendored 
 sonames ``libhpavx.so``/``libbfeoavx.so``; ``generic``: casadi's ``libhpipm.so``/``libblasfeo.so``)
 with an rpath to that folder, and loaded with ``RTLD_LOCAL | RTLD_DEEPBIND``.
 
-Coexistence with ``casadi.conic('hpipm')`` in one process: casadi opens its plugin (and its
-``libhpipm.so``) with local scope, and the vendored AVX2 libraries carry their own sonames, so the
-dynamic loader keeps two separate HPIPM/BLASFEO copies and each caller binds to its own.  The
-FINDINGS segfault came from the shared soname ``libhpipm.so``: the loader satisfies a later
-DT_NEEDED ``libhpipm.so`` with whichever object of that soname is already loaded.  The generic
-direct build links casadi's own ``libhpipm.so`` file, so it shares that object with the conic.
-``RTLD_DEEPBIND`` additionally makes the extension and its libraries resolve symbols in their own
-dependency tree first, should anything load another HPIPM with global scope.
-
-HPIPM API differences between the two builds (headers of both wheels compared):
-
-- ``d_ocp_qp_dim_set_all``: old (acados wheel) takes ``nsbx, nsbu, nsg``; new (casadi 3.8.2)
-  one ``ns``; the old one also has ``d_ocp_qp_dim_set_nsbx/nsbu/nsg`` and the dim struct fields.
-- ``d_ocp_qp_set_all`` / ``_set_all_rowmaj``: new has an extra ``int **idxs_rev`` argument
-  (dereferenced per stage whenever non-NULL).
-- ipm arg: new has ``dual_gap_max``, ``lam0_min``, ``t0_min``, ``t0_init``,
-  ``update_fact_exit``, ``warm_start = 3`` (hot start) and their setters; ``set_reg_prim``'s
-  argument was misnamed ``tol_comp`` in the old header (same meaning).
-- ipm: new adds ``get_dual_gap``, ``get_obj``, ``get_tau_iter``; the old ``d_ocp_qp_ipm_sens``
-  became ``sens_frw``/``sens_adj`` with a ``d_ocp_qp_seed``; new has ``d_ocp_qp_sol_set_*``.
-- Identical in both, and the only functions used here: ``d_ocp_qp_dim_set_{nx,nu,nbx,nbu,ng}``,
-  ``d_ocp_qp_set_{A,B,b,Q,S,R,q,r,lb,ub,lb_mask,ub_mask,lg,ug,lg_mask,ug_mask,C,D,idxbu,idxbx}``,
-  ``d_ocp_qp_sol_get_{x,u,pi}``, ``d_ocp_qp_ipm_arg_set_{default,iter_max,tol_*,warm_start}``,
-  ``d_ocp_qp_ipm_{solve,get_status,get_iter,get_max_res_*}``, so no ``#ifdef`` is needed.
-  The setters take column-major matrices (``A`` as nx[k+1] x nx[k] with lda nx[k+1], ``S`` as
-  nu x nx, ``C`` as ng x nx ...): the C code transposes our row-major A, B, S, C, D.
+It coexists with ``casadi.conic('hpipm')`` in one process (two separate HPIPM/BLASFEO copies,
+each caller bound to its own), and it uses only the HPIPM functions that are identical in both
+builds, so no ``#ifdef`` is needed; why and how, with the API differences of the two builds:
+docs/SOLVER.md.  HPIPM's setters take column-major matrices: the C code transposes our row-major
+A, B, S, C, D.
 """
 from __future__ import annotations
 

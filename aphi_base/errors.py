@@ -33,3 +33,12 @@ class SolverBuildError(AphiError, RuntimeError):
 
 class SensorDataError(AphiError, ValueError):
     """A sensor sample is malformed: non-finite, out of range or of the wrong shape."""
+
+
+def sample_values(name: str, v, n: int) -> list:
+    """The entries of the sensor vector ``v`` (a numpy array or a sequence) as a list;
+    SensorDataError naming ``name`` unless there are ``n`` of them."""
+    values = v.tolist() if hasattr(v, "tolist") else list(v)
+    if len(values) != n:
+        raise SensorDataError(f"{name}: expected {n} numbers, got {len(values)}")
+    return values

@@ -30,7 +30,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from aphi_base.config_reader import load_config
-from aphi_base.errors import SensorDataError
+from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 
 NODE_NAME = "pom"
@@ -230,13 +230,6 @@ def _skew(v) -> np.ndarray:
     return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 
-def _as3(name: str, v) -> list:
-    values = v.tolist() if isinstance(v, np.ndarray) else list(v)
-    if len(values) != 3:
-        raise SensorDataError(f"{name}: expected 3 numbers, got {len(values)}")
-    return values
-
-
 class Eskf:
     """Error-state Kalman filter: IMU propagation, delayed motion-capture updates, validity.
 
@@ -339,8 +332,8 @@ class Eskf:
         absurd sample or a time not after the previous one; False without counting before
         initialisation.  Raises SensorDataError if a vector does not have 3 entries.
         """
-        fx, fy, fz = _as3("specific_force_body", specific_force_body)
-        wx, wy, wz = _as3("angular_rate_body", angular_rate_body)
+        fx, fy, fz = sample_values("specific_force_body", specific_force_body, 3)
+        wx, wy, wz = sample_values("angular_rate_body", angular_rate_body, 3)
         if not self._initialized:
             return False
         t = float(t)
@@ -667,10 +660,8 @@ class Eskf:
 def _finite_pose(t_capture, p_world_body, q_world_body):
     """(t (s), p (3,), unit q (4,)) of a motion-capture sample, or None if it is non-finite (or a
     zero quaternion).  Raises SensorDataError on a wrong number of entries."""
-    p_m = _as3("p_world_body", p_world_body)
-    qv = q_world_body.tolist() if isinstance(q_world_body, np.ndarray) else list(q_world_body)
-    if len(qv) != 4:
-        raise SensorDataError(f"q_world_body: expected 4 numbers, got {len(qv)}")
+    p_m = sample_values("p_world_body", p_world_body, 3)
+    qv = sample_values("q_world_body", q_world_body, 4)
     try:
         t_c = float(t_capture)
         vals = [float(x) for x in p_m + qv]

@@ -23,7 +23,7 @@ import numpy as np
 from scipy import signal
 
 from aphi_base.config_reader import load_config
-from aphi_base.errors import SensorDataError
+from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 
 NODE_NAME = "ft_bridge"
@@ -102,13 +102,6 @@ class FtOutput:
     """Samples flagged saturated so far."""
 
 
-def _as3(name: str, v) -> list:
-    values = v.tolist() if isinstance(v, np.ndarray) else list(v)
-    if len(values) != 3:
-        raise SensorDataError(f"{name}: expected 3 numbers, got {len(values)}")
-    return values
-
-
 def _R_surface_body(R_world_body, R_world_surface) -> np.ndarray:
     """``R_world_surface^T R_world_body`` (R_world_body if the surface is None); SensorDataError
     unless both are 3x3."""
@@ -185,8 +178,8 @@ class FtFilter:
 
     def tare_now(self, force_bias_ee, torque_bias_ee=(0.0, 0.0, 0.0)) -> None:
         """Set the bias explicitly: force (N) and torque (N m) in F_E; cancels a running tare."""
-        f = [float(x) for x in _as3("force_bias_ee", force_bias_ee)]
-        tq = [float(x) for x in _as3("torque_bias_ee", torque_bias_ee)]
+        f = [float(x) for x in sample_values("force_bias_ee", force_bias_ee, 3)]
+        tq = [float(x) for x in sample_values("torque_bias_ee", torque_bias_ee, 3)]
         if not all(math.isfinite(x) for x in f + tq):
             raise SensorDataError("tare_now: non-finite bias")
         self._set_bias(f + tq)
@@ -205,8 +198,8 @@ class FtFilter:
         Returns None only while no good sample has been seen (nothing to hold).  Raises
         SensorDataError if a vector does not have 3 entries or a matrix is not 3x3.
         """
-        f = _as3("force_ee", force_ee)
-        tq = _as3("torque_ee", torque_ee)
+        f = sample_values("force_ee", force_ee, 3)
+        tq = sample_values("torque_ee", torque_ee, 3)
         R = _R_surface_body(R_world_body, R_world_surface)
         self.samples += 1
         t = self._sample_time(t)

@@ -88,6 +88,20 @@ def load_ros_parameters(path: str | os.PathLike, node: str | None = None) -> dic
     return merged
 
 
+def is_finite_number(x) -> bool:
+    """``x`` is an int or a float (not a bool) and finite."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def check_positive(source: str, obj: object, keys: Iterable[str]) -> None:
+    """ConfigError naming ``source`` and the first attribute of ``keys`` on ``obj`` (a parameter
+    dataclass checking itself) that is not a finite number > 0."""
+    for key in keys:
+        v = getattr(obj, key)
+        if not (is_finite_number(v) and v > 0.0):
+            raise ConfigError(source, key, v, "a finite number > 0")
+
+
 def load_config(build: Callable[..., _T], default_name: str, path: str | os.PathLike | None = None,
                 node: str | None = None, **options: Any) -> _T:
     """``build(params, source, **options)`` on the ``ros__parameters`` of ``path`` (default:

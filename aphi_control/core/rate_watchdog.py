@@ -21,7 +21,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from aphi_base.config_reader import config_dir, packaged_parameters
+from aphi_base.config_reader import check_positive, config_dir, is_finite_number, packaged_parameters
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
 
@@ -30,10 +30,6 @@ MAX_RATE_FACTOR = 4
 
 _TIME_TOL_S = 1e-9
 """Window boundaries are compared with this tolerance (stamps are integer nanoseconds in the graph)."""
-
-
-def _finite_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass(frozen=True)
@@ -51,12 +47,9 @@ class RateWatchdogParams:
 
     def __post_init__(self) -> None:
         s = self.source
-        for key in ("nominal_rate_hz", "window_s"):
-            v = getattr(self, key)
-            if not (_finite_number(v) and v > 0.0):
-                raise ConfigError(s, key, v, "a finite number > 0")
+        check_positive(s, self, ("nominal_rate_hz", "window_s"))
         f = self.min_fraction
-        if not (_finite_number(f) and 0.0 < f <= 1.0):
+        if not (is_finite_number(f) and 0.0 < f <= 1.0):
             raise ConfigError(s, "min_fraction", f, "a number in (0, 1]")
         if self.nominal_rate_hz * self.window_s < 1.0 - 1e-9:
             raise ConfigError(s, "window_s", self.window_s,
@@ -131,7 +124,7 @@ class RateWatchdog:
     def sample(self, t_s: float) -> bool:
         """Count one sample stamped ``t_s`` (s); False (not counted) for a repeated, older or
         non-finite stamp."""
-        if not _finite_number(t_s):
+        if not is_finite_number(t_s):
             self.rejected += 1
             return False
         t = float(t_s)
@@ -151,7 +144,7 @@ class RateWatchdog:
         Returns True when the judgement changed at this call (normal -> low or low -> normal).
         A ``now_s`` before the previous one, or non-finite, changes nothing (returns False).
         """
-        if not _finite_number(now_s) or (self._t_now is not None and now_s < self._t_now):
+        if not is_finite_number(now_s) or (self._t_now is not None and now_s < self._t_now):
             return False
         now = float(now_s)
         self._t_now = now

@@ -6,15 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aphi_base.errors import ConfigError
+from aphi_base.config_reader import check_positive
 from aphi_base.params import RobotParams
 from aphi_control.core.esc import EscModel
 
 _TIME_TOL = 1e-9
-
-
-def _finite_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 
@@ -29,10 +25,7 @@ class RotorFailureParams:
     source: str = field(default="RotorFailureParams", compare=False)
 
     def __post_init__(self) -> None:
-        for key in ("residual_threshold_hz", "persistence_s"):
-            v = getattr(self, key)
-            if not (_finite_number(v) and v > 0.0):
-                raise ConfigError(self.source, key, v, "a finite number > 0")
+        check_positive(self.source, self, ("residual_threshold_hz", "persistence_s"))
 
 
 class RotorFailureDetector:

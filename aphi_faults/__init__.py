@@ -23,12 +23,13 @@ node_kill      graph only: the launcher SIGKILLs a node (default maneuver) at T
 =============  ====================================================================
 
 Modules: :mod:`.spec` (names, defaults, the parser), :mod:`.routing` (the one table: which node
-injects which fault through which parameter, at which stage), :mod:`.windows` (when a fault
-acts), :mod:`.injectors` (one injector per stage).
+injects which fault through which parameter, at which stage, and which detectors must see it),
+:mod:`.windows` (when a fault acts), :mod:`.injectors` (one injector per stage).
 """
 from aphi_faults.injectors import (CommandStall, FaultyController, RotorLoss, SensorFaults, corrupt_output,
                                    rotor_loss_from)
-from aphi_faults.routing import GRAPH_ONLY_FAULTS, ROUTES, Route, faults_at, faults_for
+from aphi_faults.routing import (GRAPH_ONLY_FAULTS, KILL_DETECTORS, ROUTES, Route, expected_detectors, faults_at,
+                                faults_for)
 from aphi_faults.spec import (DEFAULT_DURATIONS_S, DEFAULT_FT_SPIKE_N, DEFAULT_MOCAP_JUMP_M, DEFAULT_ROTOR_INDEX,
                               DEFAULT_ROTOR_MODE, FAULT_NAMES, MAX_FAULT_TIME_S, ROTOR_MODES, FaultSpec, parse_fault,
                               parse_fault_parameter, parse_faults)
@@ -37,6 +38,7 @@ from aphi_faults.windows import FaultWindows, Trigger
 __all__ = [
     "CommandStall", "DEFAULT_DURATIONS_S", "DEFAULT_FT_SPIKE_N", "DEFAULT_MOCAP_JUMP_M", "DEFAULT_ROTOR_INDEX",
     "DEFAULT_ROTOR_MODE", "FAULT_NAMES", "FaultSpec", "FaultWindows", "FaultyController", "GRAPH_ONLY_FAULTS",
-    "MAX_FAULT_TIME_S", "ROTOR_MODES", "ROUTES", "RotorLoss", "Route", "SensorFaults", "Trigger", "corrupt_output",
-    "faults_at", "faults_for", "parse_fault", "parse_fault_parameter", "parse_faults", "rotor_loss_from",
+    "KILL_DETECTORS", "MAX_FAULT_TIME_S", "ROTOR_MODES", "ROUTES", "RotorLoss", "Route", "SensorFaults", "Trigger",
+    "corrupt_output", "expected_detectors", "faults_at", "faults_for", "parse_fault", "parse_fault_parameter",
+    "parse_faults", "rotor_loss_from",
 ]

@@ -450,5 +450,7 @@ def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path
     assert last["mode"] == "safe_retract" and last["safe_reason"] == "stale_reference", last
     assert last["inputs_down"] == "reference" and last["level"] == "ERROR"
     row = graph_fault_row(parse_fault("node_kill@0.8"), info | {"mcap": str(out / "run.mcap")}, rec, 0.004)
-    assert row["detected"] and row["killed_node"] == "maneuver" and row["final_mode"] == "safe_retract"
+    # no baseline run here: the expected detector's reaction is measured, not judged (aphi faults judges)
+    assert row["detected"] is None and row["reason"] == "no baseline" and row["detector"] == "nmpc.reference_down"
+    assert row["killed_node"] == "maneuver" and row["final_mode"] == "safe_retract"
     assert 0.0 <= row["safe_retract_at_s"] < 0.2 and row["nonfinite_commands"] == 0 and row["collision"] is False

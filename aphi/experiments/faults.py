@@ -5,22 +5,43 @@ of the slide along the wall) in-process, with estimated feedback (pom's estimato
 bridge's filter) and the :class:`~aphi_control.core.safety.SafetySupervisor` around the NMPC;
 the run ends :data:`POST_FAULT_S` after the fault (or its end).  Writes ``DIR/summary.json`` (a
 list, one object per fault, with the keys ``fault``, ``detected``, ``time_to_detect_s``,
-``outcome``, ``nonfinite_commands``, ``collision`` and extras), ``DIR/summary.md`` and
-``DIR/baseline.json`` (the same detectors on a run without fault: what reacts on its own).
+``outcome``, ``nonfinite_commands``, ``collision``, ``expected_detectors``, ``detector``,
+``detectors``, ``in_contact_at_fault`` and extras), ``DIR/summary.md`` and ``DIR/baseline.json``
+({mode: the same detectors on the run without fault}).
 
-Detection: the first detector that reacts after the fault start T (a counter that increases or a
-flag that rises, compared with its value just before T), sampled every control step:
-estimator counters (IMU rejected, motion capture gated / non-finite), the motion-capture age
-(> :data:`MOCAP_AGE_ALERT_S`), the estimate's validity flag, the F/T filter counters (spikes,
-non-finite, saturation), the NMPC's QP failures, the supervisor (stale / invalid estimates,
-safe mode) and the rotorcraft rule (:class:`~aphi_control.core.rotorcraft.Rotorcraft`: its input
-watchdog trips, and its rotor-failure detector, measured versus commanded speeds per physics step;
-a detection sends the supervisor to safe_retract).  ``time_to_detect_s`` = detection time - T.
+Detectors, sampled every control step: estimator counters (IMU rejected, motion capture gated /
+non-finite), the motion-capture age (> :data:`MOCAP_AGE_ALERT_S`), the estimate's validity flag,
+the F/T filter counters (spikes, non-finite, saturation), the NMPC's QP failures, the supervisor
+(stale / invalid estimates, safe mode) and the rotorcraft rule
+(:class:`~aphi_control.core.rotorcraft.Rotorcraft`: its input watchdog trips, and its
+rotor-failure detector, measured versus commanded speeds per physics step; a detection sends the
+supervisor to safe_retract).  A detector reacts when its counter increases or its flag rises
+(compared with the sample before); ``detectors`` lists every detector's first reaction at or
+after the fault start T (s after T).
 
-Outcome: ``lost`` if the body collided, the tilt exceeded :data:`LOST_TILT_DEG`, or contact was
-lost for more than :data:`CONTACT_LOSS_TOLERANCE_S` without a safe retract, or a safe retract did
-not end hovering out of contact; ``safe_retract`` if the supervisor retracted and the robot ended
-hovering (out of contact, |v| < :data:`HOVER_SPEED_MPS`); ``contact_kept`` otherwise.
+Judging (:func:`judge`): each fault has its expected detectors
+(:func:`aphi_faults.expected_detectors`, next to the routing table).  The judged window is
+[``first_injection_s``, end of the run): from the time the fault first acted (a one-shot fault:
+the first sample at or after T) to :data:`POST_FAULT_S` after the fault ends.  ``detected`` is
+True when an expected detector reacted in that window and did not react over the same window in
+the run without fault (same scenario and seed: ``aphi faults`` runs one per mode, in-process and,
+for graph rows, through the graph); ``detector`` is the first such, ``time_to_detect_s`` its
+reaction - ``first_injection_s`` (``time_to_detect_from_T_s``: - T).  An expected detector that
+also reacts in the baseline is listed in ``baseline_false_positive`` and does not count.  Other
+detectors never make a detection.  ``detected`` is None (with ``reason``) when it cannot be
+judged: no baseline (``--no-baseline``, ``aphi run --fault``; ``detector`` is then the first
+expected detector that reacted, unjudged), a baseline that does not cover the window, a fault
+that never acted, a graph run without recording.
+
+Outcome (:func:`classify`, in [T, end of the run)): ``diverged`` if a ground-truth sample (tip
+position and velocity, attitude, contact force) is not finite (``diverged_at_s``: its time; the
+run's rows and samples are kept); else ``lost`` if the body collided, the tilt exceeded
+:data:`LOST_TILT_DEG`, or, in contact at the fault, contact was lost for more than
+:data:`CONTACT_LOSS_TOLERANCE_S` without a safe retract, or a safe retract did not end hovering
+out of contact; ``safe_retract`` if the supervisor retracted and the robot ended hovering (out of
+contact, |v| < :data:`HOVER_SPEED_MPS`); otherwise ``contact_kept`` if the robot was in contact at
+the fault (``in_contact_at_fault``: the contact force of the step before T), ``free_flight_kept``
+if it was flying free (a fault in free flight cannot keep a contact it did not have).
 
 ``node_kill`` is graph-only (a node process is killed): it runs through the node graph
 (:func:`run_graph_fault`: the multi-process launcher, lockstep, recorded; the launcher kills
@@ -31,12 +52,15 @@ through ``nmpc_node.faults``; see aphi/tools/launcher.py).  A graph row has
 ``mode = "graph"`` (in-process rows ``"inprocess"``) and is classified by the same
 :func:`classify` on the log read back from DIR/graph/NAME/run.mcap
 (:mod:`~aphi.experiments.graph_log`); its detectors are the recorded diagnostics
-(:data:`GRAPH_COUNTER_DETECTORS`, :func:`graph_detections`): a counter that grows or a flag that
+(:data:`GRAPH_COUNTER_DETECTORS`, :func:`graph_events`): a counter that grows or a flag that
 rises after T, at the stamp of the diagnostic that shows it (the nmpc node publishes at once on
 every safety event, the other nodes at their own diagnostics rate), or at the time the value
-itself carries (``t_safe_entry_s``, ``t_detect_s``).  ``nonfinite_commands`` of a graph row counts
-the recorded rotor commands with a non-finite speed.  A graph run that does not complete gives a
-row with ``outcome = null`` and the launcher's message in ``error``.
+itself carries (``t_safe_entry_s``, ``t_detect_s``).  A graph row's ``first_injection_s`` is the
+kill time for node_kill, T otherwise (the nodes report how many samples a fault affected, not
+when).  ``nonfinite_commands`` of a graph row counts the recorded rotor commands with a non-finite
+speed.  A graph run that does not complete gives a row with ``outcome = null`` and the launcher's
+message in ``error``.  Every control step of the recording is classified: a NaN ground-truth
+sample is a divergence, so graph_log must give NaN only where the truth is non-finite.
 
 :func:`run_with_faults` is the in-process ``aphi run SCENARIO --fault NAME@T[:DURATION]``;
 :func:`graph_fault_rows` gives the rows of ``aphi run SCENARIO --graph --fault ...``.
@@ -57,14 +81,13 @@ from aphi_control.core.safety import SafetyParams, SafetySupervisor
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.results import write_json
 from aphi.scenario import Scenario, load_scenario
-from aphi_faults import GRAPH_ONLY_FAULTS, FaultSpec, parse_fault, parse_faults
+from aphi_faults import GRAPH_ONLY_FAULTS, FaultSpec, expected_detectors, parse_fault, parse_faults
 from aphi.harness import ClosedLoop
 
 MODE_INPROCESS = "inprocess"
 MODE_GRAPH = "graph"
 
 SCENARIO = "hybrid_slide_low"
-FAULT_TIME_S = 22.0
 CAMPAIGN = (
     "mocap_dropout@22:0.5",   # the longest bridged dropout: invalid after 0.2 s, hold 0.1 s, retract
     "mocap_jump@22",          # one 0.5 m jump: gated
@@ -93,34 +116,40 @@ _COUNTER_DETECTORS = (
     "supervisor.invalid_estimates", "supervisor.safe_mode_entries", "input_watchdog.trips",
 )
 _FLAG_DETECTORS = ("estimator.mocap_age", "estimator.invalid", "rotor_failure_detector")
+INPROCESS_DETECTORS = _COUNTER_DETECTORS + _FLAG_DETECTORS
+"""The names of the in-process detectors (:meth:`DetectorObserver.values`)."""
 
 
 @dataclass
 class DetectorMonitor:
-    """First reaction after ``t_fault`` of every detector (counters increase, flags rise)."""
+    """Every reaction at or after ``t_fault`` of every detector: a counter that increases or a flag
+    that rises, compared with the sample before (the first one with the last sample before
+    ``t_fault``)."""
 
     t_fault: float
-    baseline: dict | None = None
     previous: dict | None = None
-    first: dict = field(default_factory=dict)
+    events: dict = field(default_factory=dict)
+    """{detector: [times (s) it reacted, ascending]}."""
 
     def sample(self, t: float, values: dict) -> None:
-        if t < self.t_fault - 1e-9:
-            self.previous = values
-            return
-        if self.baseline is None:
-            self.baseline = self.previous if self.previous is not None else {k: 0 for k in values}
-        for k, v in values.items():
-            if k in self.first:
-                continue
-            b = self.baseline.get(k, 0)
-            if v > b:
-                self.first[k] = float(t)
+        if t >= self.t_fault - 1e-9:
+            before = self.previous if self.previous is not None else {}
+            for k, v in values.items():
+                if v > before.get(k, 0):
+                    self.events.setdefault(k, []).append(float(t))
+        self.previous = values
 
     def set_time(self, name: str, t: float) -> None:
-        """A detector with its own time stamp (finer than the control step)."""
-        if t >= self.t_fault - 1e-9 and (name not in self.first or t < self.first[name]):
-            self.first[name] = float(t)
+        """A reaction of a detector with its own time stamp (finer than the control step)."""
+        if t >= self.t_fault - 1e-9:
+            times = self.events.setdefault(name, [])
+            times.append(float(t))
+            times.sort()
+
+    @property
+    def first(self) -> dict[str, float]:
+        """{detector: its first reaction (s)}."""
+        return {k: v[0] for k, v in self.events.items() if v}
 
     def ordered(self) -> list[tuple[str, float]]:
         return sorted(self.first.items(), key=lambda kv: (kv[1], kv[0]))
@@ -141,6 +170,7 @@ class DetectorObserver:
 
     def __call__(self, loop, t: float, inp) -> None:
         values = self.values(loop)
+        del values["rotor_failure_detector"]   # latched; reported once below, at its own time
         for m in self.monitors.values():
             m.sample(t, values)
         failure = loop.rotorcraft.failure
@@ -173,6 +203,109 @@ class DetectorObserver:
             "input_watchdog.trips": loop.rotorcraft.counters["watchdog_trips"],
             "rotor_failure_detector": int(loop.rotorcraft.failure is not None),
         }
+
+
+# --------------------------------------------------------------------------- judging
+
+
+BASELINE_END_SLACK_S = 0.02
+"""A baseline that ends this much before a judged window still judges it (s): a graph recording
+ends with its last ground-truth sample, which can come a step or two early."""
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """What the detectors did in the run without fault (same scenario, seed and detectors): the
+    reference a detection is judged against."""
+
+    mode: str
+    """``inprocess`` or ``graph``: the rows it judges."""
+    t_from: float
+    """Start of the watch (s)."""
+    t_to: float
+    """End of the run (s)."""
+    events: dict
+    """{detector: [times (s) it reacted]} in [t_from, t_to)."""
+
+    def covers(self, t0: float, t1: float) -> bool:
+        """Whether [t0, t1) (s) lies inside the watched window (up to :data:`BASELINE_END_SLACK_S`
+        at its end)."""
+        return t0 >= self.t_from - 1e-9 and t1 <= self.t_to + BASELINE_END_SLACK_S + 1e-9
+
+    def fired(self, name: str, t0: float, t1: float) -> bool:
+        """Whether detector ``name`` reacted in [t0, t1) (s)."""
+        return _first_in(self.events.get(name, ()), t0, t1) is not None
+
+
+REASON_NOT_APPLICABLE = "not applicable in-process (graph only)"
+REASON_NOT_INJECTED = "the fault never acted"
+REASON_NO_RECORDING = "no recording"
+REASON_NO_BASELINE = "no baseline"
+REASON_BASELINE_SHORT = "the baseline does not cover [{t0:.3f}, {t1:.3f}) s"
+REASON_NONE_FIRED = "no expected detector ({expected}) fired in [{t0:.3f}, {t1:.3f}) s"
+REASON_FALSE_POSITIVE = "expected detector {names} also fired in the baseline"
+
+
+def _first_in(times, t0: float, t1: float) -> float | None:
+    """The first of ``times`` in [t0, t1) (s), None if none."""
+    return next((t for t in sorted(times) if t0 - 1e-9 <= t < t1 - 1e-9), None)
+
+
+def judge(expected, events: dict, t_injection: float | None, t_end: float, baseline: Baseline | None) -> dict:
+    """Whether one fault was detected (see the module doc).
+
+    ``expected``: the fault's expected detectors (:func:`aphi_faults.expected_detectors`);
+    ``events``: {detector: [reaction times (s)]} of the fault run; ``t_injection``: when the fault
+    first acted (s, None: never); ``t_end``: end of the judged window (s); ``baseline``: the run
+    without fault (None: not run).  Returns ``detected`` (True, False, or None when it cannot be
+    judged), ``detector`` and ``t_detect_s`` (the first expected detector that reacted in
+    [t_injection, t_end) and not in the baseline's same window; without a baseline the first that
+    reacted, unjudged), ``baseline_false_positive`` (the expected detectors that reacted in the
+    baseline's window; None without a baseline) and ``reason`` (why detected is not True)."""
+    out = {"detected": None, "detector": None, "t_detect_s": None, "baseline_false_positive": None, "reason": None}
+    if t_injection is None:
+        out["reason"] = REASON_NOT_INJECTED
+        return out
+    window = {"t0": t_injection, "t1": t_end}
+    fired = {}
+    for d in expected:
+        t = _first_in(events.get(d, ()), t_injection, t_end)
+        if t is not None:
+            fired[d] = t
+    if baseline is None or not baseline.covers(t_injection, t_end):
+        out["reason"] = REASON_NO_BASELINE if baseline is None else REASON_BASELINE_SHORT.format(**window)
+    else:
+        fp = [d for d in expected if baseline.fired(d, t_injection, t_end)]
+        out["baseline_false_positive"] = fp
+        fired = {d: t for d, t in fired.items() if d not in fp}
+        out["detected"] = bool(fired)
+        if not fired:
+            out["reason"] = (REASON_FALSE_POSITIVE.format(names=", ".join(fp)) if fp else
+                             REASON_NONE_FIRED.format(expected=", ".join(expected) or "none", **window))
+    if fired:
+        out["detector"], out["t_detect_s"] = min(fired.items(), key=lambda kv: (kv[1], kv[0]))
+    return out
+
+
+def detection_fields(spec: FaultSpec, expected, events: dict, t_injection: float | None, t_end: float,
+                     baseline: Baseline | None) -> dict:
+    """The detection keys of a row: the verdict of :func:`judge`, its times from the first
+    injection and from T, the expected detectors and every detector's first reaction after T."""
+    v = judge(expected, events, t_injection, t_end, baseline)
+    t = v["t_detect_s"]
+    first = sorted(((k, min(ts)) for k, ts in events.items() if ts and min(ts) >= spec.t_start_s - 1e-9),
+                   key=lambda kv: (kv[1], kv[0]))
+    return {
+        "detected": v["detected"],
+        "time_to_detect_s": None if t is None else round(t - t_injection, 6),
+        "detector": v["detector"],
+        "expected_detectors": list(expected),
+        "time_to_detect_from_T_s": None if t is None else round(t - spec.t_start_s, 6),
+        "baseline_false_positive": v["baseline_false_positive"],
+        "reason": v["reason"],
+        "judged_window_s": None if t_injection is None else [t_injection, t_end],
+        "detectors": {k: round(t0 - spec.t_start_s, 6) for k, t0 in first},
+    }
 
 
 @dataclass
@@ -236,28 +369,38 @@ def classify(log, t_fault: float, T_s: float, safe_entered: bool, t_end: float |
     """Outcome of a run in [t_fault, t_end) (see the module doc) with the numbers behind it.
 
     ``t_end`` defaults to the end of the log; contact losses count only inside the scenario's
-    contact phases (push, slide)."""
+    contact phases (push, slide).  A ground-truth sample (``p_world_ee``, ``v_world_ee``, ``eta``,
+    ``f_contact_truth``) that is not finite in the window is a divergence: the outcome is
+    ``diverged`` at its time (``diverged_at_s``) and the other numbers cover the samples before it."""
     k_end = len(log.t) if t_end is None else int(np.searchsorted(np.asarray(log.t), t_end - 1e-9))
     log = log.trim(max(k_end, 1))
     t = np.asarray(log.t)
     k0 = int(np.searchsorted(t, t_fault - 1e-9))
+    truth_finite = np.ones(len(t), dtype=bool)
+    for name in ("p_world_ee", "v_world_ee", "eta", "f_contact_truth"):
+        truth_finite &= np.isfinite(np.asarray(getattr(log, name), dtype=float)).all(axis=1)
+    bad = np.flatnonzero(~truth_finite[k0:])
+    diverged_at = float(t[k0 + bad[0]]) if bad.size else None
+    k_stop = k0 + int(bad[0]) if bad.size else len(t)   # the finite part of the window
     fn = -np.asarray(log.f_contact_truth)[:, 1]
     contact = fn > CONTACT_THRESHOLD_N
     collision = bool(np.asarray(log.body_collision).any())
-    after = slice(k0, len(t))
-    tilt = _tilt_deg(np.asarray(log.eta)[after]) if k0 < len(t) else np.zeros(0)
-    finite = bool(np.isfinite(np.asarray(log.p_world_ee)[after]).all())
+    after = slice(k0, k_stop)
+    tilt = _tilt_deg(np.asarray(log.eta)[after])
     longest, run = 0, 0
     contact_phase = np.array([p in ("push", "slide") for p in log.phase], dtype=bool)
     for c, phase_ok in zip(contact[after], contact_phase[after]):
         run = 0 if (c or not phase_ok) else run + 1
         longest = max(longest, run)
-    in_contact_at_fault = bool(contact[k0 - 1]) if k0 > 0 else False
+    in_contact_at_fault = bool(contact[k0 - 1]) if 0 < k0 <= len(t) else False
     n_end = max(1, int(round(HOVER_WINDOW_S / T_s)))
-    end_speed = float(np.linalg.norm(np.asarray(log.v_world_ee)[-1])) if len(t) else math.nan
-    end_out_of_contact = bool(not contact[-n_end:].any()) if len(t) else False
+    kept = k_stop > k0
+    end_speed = float(np.linalg.norm(np.asarray(log.v_world_ee)[k_stop - 1])) if kept else math.nan
+    end_out_of_contact = bool(not contact[max(k0, k_stop - n_end):k_stop].any()) if kept else False
     tilt_max = float(tilt.max()) if tilt.size else 0.0
-    if collision or not finite or tilt_max > LOST_TILT_DEG:
+    if diverged_at is not None:
+        outcome = "diverged"
+    elif collision or tilt_max > LOST_TILT_DEG:
         outcome = "lost"
     elif safe_entered:
         outcome = "safe_retract" if end_out_of_contact and end_speed < HOVER_SPEED_MPS else "lost"
@@ -265,11 +408,12 @@ def classify(log, t_fault: float, T_s: float, safe_entered: bool, t_end: float |
                                   or (contact_phase[-1] and not contact[-1])):
         outcome = "lost"
     else:
-        outcome = "contact_kept"
+        outcome = "contact_kept" if in_contact_at_fault else "free_flight_kept"
     return {"outcome": outcome, "collision": collision, "in_contact_at_fault": in_contact_at_fault,
+            "diverged_at_s": diverged_at, "nonfinite_truth_steps": int(bad.size),
             "longest_contact_loss_s": longest * T_s, "tilt_max_deg": tilt_max, "end_speed_mps": end_speed,
             "end_out_of_contact": end_out_of_contact,
-            "max_normal_force_N": float(fn[after].max()) if k0 < len(t) else 0.0}
+            "max_normal_force_N": float(fn[after].max()) if kept else 0.0}
 
 
 def run_faults(scenario: Scenario, faults, seed: int, end_s: float | None = None, progress=None,
@@ -288,34 +432,39 @@ def fault_end_time(spec: FaultSpec, post_s: float = POST_FAULT_S) -> float:
 
 
 def not_applicable_row(spec: FaultSpec) -> dict:
-    return {"fault": str(spec), "detected": False, "time_to_detect_s": None, "outcome": None,
+    return {"fault": str(spec), "detected": None, "time_to_detect_s": None, "outcome": None,
             "nonfinite_commands": 0, "collision": False, "applicable": False, "mode": MODE_INPROCESS,
+            "expected_detectors": [], "reason": REASON_NOT_APPLICABLE,
             "note": "graph only: a node process is killed; the in-process loop has no processes. "
                     "aphi faults runs it through the node graph."}
 
 
-def fault_row(spec: FaultSpec, run: FaultRun) -> dict:
-    """The summary object of one fault run."""
+def fault_row(spec: FaultSpec, run: FaultRun, baseline: Baseline | None = None) -> dict:
+    """The summary object of one fault run, judged against ``baseline`` (the in-process run
+    without fault; None: not judged, ``detected`` is None)."""
     sup = run.supervisor
     sc = sup.safety_counters
-    order = run.observer.monitor_for(spec.t_start_s).ordered()
-    detector, t_det = order[0] if order else (None, None)
+    T_s = run.nmpc.T_s
+    t_end = min(fault_end_time(spec), len(run.log.t) * T_s)
     t_safe = sup.t_safe_entry
     safe_after = t_safe is not None and t_safe >= spec.t_start_s - 1e-9
-    cls = classify(run.log, spec.t_start_s, run.nmpc.T_s, safe_after, t_end=fault_end_time(spec))
+    cls = classify(run.log, spec.t_start_s, T_s, safe_after, t_end=t_end)
     injected_at = run.first_injection_s(spec.name)
+    detection = detection_fields(spec, expected_detectors(spec.name), run.observer.monitor_for(spec.t_start_s).events,
+                                 injected_at, t_end, baseline)
     failure = run.loop.rotorcraft.failure
     return {
         "fault": str(spec),
-        "detected": detector is not None,
-        "time_to_detect_s": None if t_det is None else round(t_det - spec.t_start_s, 6),
+        "detected": detection.pop("detected"),
+        "time_to_detect_s": detection.pop("time_to_detect_s"),
         "outcome": cls["outcome"],
         "nonfinite_commands": int(run.loop.nonfinite_commands),
         "collision": cls["collision"],
         "applicable": True,
         "mode": MODE_INPROCESS,
-        "detector": detector,
-        "detectors": {k: round(v - spec.t_start_s, 6) for k, v in order},
+        "in_contact_at_fault": cls["in_contact_at_fault"],
+        "diverged_at_s": cls["diverged_at_s"],
+        **detection,
         "first_injection_s": injected_at,
         "safe_retract_at_s": round(t_safe - spec.t_start_s, 6) if safe_after else None,
         "final_mode": sup.mode,
@@ -324,18 +473,43 @@ def fault_row(spec: FaultSpec, run: FaultRun) -> dict:
         "nmpc": {k: int(v) for k, v in run.loop.faulty.counters.as_dict().items()},
         "injected_samples": run.injected(),
         "run": {k: v for k, v in cls.items() if k not in ("outcome", "collision")},
-        "sim_end_s": float(len(run.log.t) * run.nmpc.T_s),
+        "sim_end_s": float(len(run.log.t) * T_s),
         "wall_time_s": round(float(run.log.wall_time_s), 2),
     }
 
 
-def run_fault(scenario: Scenario, spec, seed: int, end_s: float | None = None) -> dict:
-    """One fault on ``scenario``; returns its summary object."""
+def run_fault(scenario: Scenario, spec, seed: int, end_s: float | None = None,
+              baseline: Baseline | None = None) -> dict:
+    """One fault on ``scenario``, judged against ``baseline`` (:func:`run_baseline`); its summary object."""
     spec = spec if isinstance(spec, FaultSpec) else parse_fault(spec)
     if spec.name in GRAPH_ONLY_FAULTS:
         return not_applicable_row(spec)
     run = run_faults(scenario, [spec], seed, end_s=fault_end_time(spec) if end_s is None else end_s)
-    return fault_row(spec, run)
+    return fault_row(spec, run, baseline)
+
+
+def baseline_row(baseline: Baseline, cls: dict | None, **extra) -> dict:
+    """baseline.json's object for one baseline: its window, every detector that reacted (first
+    time, number of reactions) and the run's outcome."""
+    return {"mode": baseline.mode, "fault": f"none (watched from {baseline.t_from:g} s)",
+            "window_s": [baseline.t_from, baseline.t_to],
+            "detectors": {k: {"first_s": round(v[0], 6), "reactions": len(v)}
+                          for k, v in sorted(baseline.events.items(), key=lambda kv: (kv[1][0], kv[0])) if v},
+            "outcome": None if cls is None else cls["outcome"],
+            "run": None if cls is None else {k: v for k, v in cls.items() if k != "outcome"}, **extra}
+
+
+def run_baseline(scenario: Scenario, seed: int, t_from: float, t_to: float) -> tuple[Baseline, dict]:
+    """The in-process run of ``scenario`` without fault until ``t_to``, its detectors watched from
+    ``t_from`` (s): (the Baseline, its baseline.json object)."""
+    run = run_faults(scenario, [], seed, end_s=t_to, t_watch=t_from)
+    T_s = run.nmpc.T_s
+    t_run = len(run.log.t) * T_s
+    baseline = Baseline(MODE_INPROCESS, float(t_from), float(t_run),
+                        {k: list(v) for k, v in run.observer.monitor_for(float(t_from)).events.items()})
+    safe = run.supervisor.t_safe_entry is not None and run.supervisor.t_safe_entry >= t_from - 1e-9
+    return baseline, baseline_row(baseline, classify(run.log, t_from, T_s, safe), final_mode=run.supervisor.mode,
+                                  wall_time_s=round(float(run.log.wall_time_s), 2))
 
 
 def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None, progress: bool = True,
@@ -343,7 +517,8 @@ def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None
     """``aphi run SCENARIO --fault ...`` in-process: the whole scenario with the faults and the supervisor.
 
     Writes ``metrics.json`` (the run metrics plus ``faults``: one summary object per fault, as in
-    ``aphi faults``), ``faults.json``, ``series.npz`` and ``figures/``; returns the metrics.
+    ``aphi faults`` but not judged: no baseline), ``faults.json``, ``series.npz`` and ``figures/``;
+    returns the metrics.
     Bad specs and graph-only faults (node_kill) raise ConfigError before anything runs.
     """
     from aphi.experiments.metrics import compute_metrics
@@ -394,8 +569,11 @@ GRAPH_COUNTER_DETECTORS = (
     ("rotorcraft: esc", "watchdog_trips", "input_watchdog.trips"),
     ("rotorcraft: esc", "imu_rate_trips", "rotorcraft.imu_rate_trips"),
     ("rotorcraft: esc", "command_rate_trips", "rotorcraft.command_rate_trips"),
+    ("simulator: ", "lockstep_timeouts", "simulator.lockstep_timeouts"),
 )
 """(status name, or a prefix ending in ': ', value key, detector name) of the graph's counters."""
+GRAPH_DETECTORS = tuple(d for _s, _k, d in GRAPH_COUNTER_DETECTORS) + _FLAG_DETECTORS
+"""The names of the graph's detectors (:func:`graph_events`): the counters and the same flags."""
 ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 POM_STATUS = "pom: estimate"
 GRAPH_STALL_TIMEOUT_S = 120.0
@@ -417,46 +595,52 @@ def _series(history: dict, name: str) -> list[tuple[int, dict]]:
     return list(history.get(name, ()))
 
 
-def graph_detections(history: dict, t_fault: float) -> dict[str, float]:
-    """{detector: first reaction time (s) at or after ``t_fault``} from a recording's diagnostics
-    (``GraphRecording.history``, {status name: [(stamp ns, values)]}); see the module doc."""
-    t_fault_ns = int(round(t_fault * 1e9))
-    first: dict[str, float] = {}
+def graph_events(history: dict, t_from: float) -> dict[str, list[float]]:
+    """{detector: [reaction times (s) at or after ``t_from``]} from a recording's diagnostics
+    (``GraphRecording.history``, {status name: [(stamp ns, values)]}; see the module doc): a
+    counter that grew since the diagnostic before, a flag that rose."""
+    t_from_ns = int(round(t_from * 1e9))
+    events: dict[str, list[float]] = {}
 
     def note(name: str, t: float) -> None:
-        if t >= t_fault - 1e-9 and (name not in first or t < first[name]):
-            first[name] = float(t)
+        if t >= t_from - 1e-9:
+            events.setdefault(name, []).append(float(t))
 
     for status, key, det in GRAPH_COUNTER_DETECTORS:
-        baseline = 0.0
+        before = 0.0
         for t_ns, values in _series(history, status):
             v = _number(values.get(key))
             if v is None:
                 continue
-            if t_ns < t_fault_ns:
-                baseline = v
-            elif v > baseline:
+            if t_ns >= t_from_ns and v > before:
                 exact = _number(values.get("t_safe_entry_s")) if key == "safe_mode_entries" else None
                 note(det, exact if exact is not None else t_ns * 1e-9)
-                break
+            before = v
     before_invalid = before_old = False
     for t_ns, values in _series(history, POM_STATUS):
         invalid = values.get("level") != "OK"
         age = _number(values.get("mocap_age_s"))
         old = age is not None and age > MOCAP_AGE_ALERT_S
-        if t_ns < t_fault_ns:
-            before_invalid, before_old = invalid, old
-            continue
-        if invalid and not before_invalid:
-            note("estimator.invalid", t_ns * 1e-9)
-        if old and not before_old:
-            note("estimator.mocap_age", t_ns * 1e-9)
+        if t_ns >= t_from_ns:
+            if invalid and not before_invalid:
+                note("estimator.invalid", t_ns * 1e-9)
+            if old and not before_old:
+                note("estimator.mocap_age", t_ns * 1e-9)
+        before_invalid, before_old = invalid, old
+    reported = set()
     for t_ns, values in _series(history, ROTOR_FAILURE_STATUS):
         if values.get("level") == "ERROR":
             t = _number(values.get("t_detect_s"))
-            note("rotor_failure_detector", t if t is not None else t_ns * 1e-9)
-            break
-    return first
+            t = t if t is not None else t_ns * 1e-9
+            if t not in reported:
+                reported.add(t)
+                note("rotor_failure_detector", t)
+    return {k: sorted(v) for k, v in events.items()}
+
+
+def graph_detections(history: dict, t_fault: float) -> dict[str, float]:
+    """{detector: first reaction time (s) at or after ``t_fault``} (:func:`graph_events`)."""
+    return {k: v[0] for k, v in graph_events(history, t_fault).items()}
 
 
 def _nmpc_safe_entry(history: dict, t_fault: float) -> tuple[float | None, dict]:
@@ -472,68 +656,50 @@ def _nmpc_safe_entry(history: dict, t_fault: float) -> tuple[float | None, dict]
     return t_safe, last
 
 
-def recorded_rows(log):
-    """(the log without its control steps that lack ground truth, number dropped).
-
-    The recorder takes the ground truth best effort, so under load a graph log can miss a sample:
-    its row is NaN (graph_log invents nothing), which :func:`classify` would read as a blown-up
-    state.  Those rows are left out (the state is not known there, so nothing is concluded from it)."""
-    from aphi.harness import ClosedLoopLog
-
-    have = np.isfinite(np.asarray(log.p_world_ee)).all(axis=1) & np.isfinite(np.asarray(log.eta)).all(axis=1) \
-        & np.isfinite(np.asarray(log.f_contact_truth)).all(axis=1)
-    if have.all():
-        return log, 0
-    K = len(have)
-    fields = {}
-    for name, value in log.__dict__.items():
-        if isinstance(value, np.ndarray) and value.shape[:1] == (K,):
-            fields[name] = value[have]
-        elif isinstance(value, list) and len(value) == K:
-            fields[name] = [v for v, h in zip(value, have) if h]
-        else:
-            fields[name] = value
-    return ClosedLoopLog(**fields), int(K - have.sum())
-
-
 def _ints(values: dict, keys) -> dict[str, int]:
     return {k: int(v) for k, v in ((k, _number(values.get(k))) for k in keys) if v is not None}
 
 
-def graph_fault_row(spec: FaultSpec, summary: dict, rec, T_s: float, t_end: float | None = None) -> dict:
+def graph_fault_row(spec: FaultSpec, summary: dict, rec, T_s: float, t_end: float | None = None,
+                    baseline: Baseline | None = None) -> dict:
     """The summary object of one fault of a graph run.
 
     ``summary``: run_graph's; ``rec``: the GraphRecording of its run.mcap (None if there is
-    none); ``T_s``: control period (s); ``t_end``: end of the classified window (s)."""
+    none); ``T_s``: control period (s); ``t_end``: end of the classified and judged window (s,
+    default the end of the recording); ``baseline``: the graph run without fault
+    (:func:`run_graph_baseline`; None: not judged, ``detected`` is None)."""
     killed = summary.get("killed") or {}
     kill = spec.name == "node_kill"
-    row = {"fault": str(spec), "detected": False, "time_to_detect_s": None, "outcome": None,
+    killed_node = next(iter(killed), None) if kill else None
+    t_injection = next(iter(killed.values()), None) if kill else spec.t_start_s
+    row = {"fault": str(spec), "detected": None, "time_to_detect_s": None, "outcome": None,
            "nonfinite_commands": None if rec is None else int(rec.nonfinite_commands),
-           "collision": False, "applicable": True, "mode": MODE_GRAPH,
-           "killed_node": next(iter(killed), None) if kill else None,
-           "first_injection_s": next(iter(killed.values()), None) if kill else None,
+           "collision": False, "applicable": True, "mode": MODE_GRAPH, "in_contact_at_fault": None,
+           "diverged_at_s": None, "detector": None,
+           "expected_detectors": list(expected_detectors(spec.name, graph=True, killed_node=killed_node)),
+           "killed_node": killed_node, "first_injection_s": t_injection,
            "graph": {k: summary.get(k) for k in ("status", "message", "out_dir", "mcap", "exit_code",
                                                   "sim_time_s", "real_time_factor")}}
     completed = summary.get("status") == "completed"
     if not completed:
         row["error"] = f"graph run {summary.get('status')}: {summary.get('message')}"
     if rec is None:
-        row.setdefault("error", "no recording")
+        row.setdefault("error", REASON_NO_RECORDING)
+        row["reason"] = REASON_NO_RECORDING
         return row
-    order = sorted(graph_detections(rec.history, spec.t_start_s).items(), key=lambda kv: (kv[1], kv[0]))
+    t_rec = len(rec.log.t) * T_s
+    t_end = t_rec if t_end is None else min(float(t_end), t_rec)
+    detection = detection_fields(spec, row["expected_detectors"], graph_events(rec.history, spec.t_start_s),
+                                 t_injection, t_end, baseline)
     t_safe, nmpc = _nmpc_safe_entry(rec.history, spec.t_start_s)
-    log, dropped = recorded_rows(rec.log)
-    cls = classify(log, spec.t_start_s, T_s, t_safe is not None, t_end=t_end)
-    cls["steps_without_truth"] = dropped
-    detector, t_det = order[0] if order else (None, None)
+    cls = classify(rec.log, spec.t_start_s, T_s, t_safe is not None, t_end=t_end)
     failed = _number(nmpc.get("failed_rotor"))
+    row.update(detection)
     row.update({
-        "detected": detector is not None,
-        "time_to_detect_s": None if t_det is None else round(t_det - spec.t_start_s, 6),
         "outcome": cls["outcome"] if completed else None,
         "collision": cls["collision"],
-        "detector": detector,
-        "detectors": {k: round(v - spec.t_start_s, 6) for k, v in order},
+        "in_contact_at_fault": cls["in_contact_at_fault"],
+        "diverged_at_s": cls["diverged_at_s"],
         "safe_retract_at_s": None if t_safe is None else round(t_safe - spec.t_start_s, 6),
         "final_mode": nmpc.get("mode"),
         "safe_reason": nmpc.get("safe_reason"),
@@ -544,7 +710,7 @@ def graph_fault_row(spec: FaultSpec, summary: dict, rec, T_s: float, t_end: floa
         "nmpc": _ints(nmpc, ("steps", "qp_failures", "fallbacks", "nonfinite_inputs", "unpublished_commands",
                              "stalled_commands", "injected_qp_failures", "skipped_periods")),
         "run": {k: v for k, v in cls.items() if k not in ("outcome", "collision")},
-        "sim_end_s": float(len(rec.log.t) * T_s),
+        "sim_end_s": float(t_rec),
         "wall_time_s": round(float(summary.get("wall_time_s") or math.nan), 2),
     })
     return row
@@ -569,28 +735,55 @@ def read_graph_recording(summary: dict, scenario: Scenario):
 
 def graph_fault_rows(faults, summary: dict, rec, T_s: float) -> list[dict]:
     """The rows of the faults of one graph run (``aphi run SCENARIO --graph --fault ...``), each
-    classified from its T to the end of the recording."""
+    classified from its T to the end of the recording, not judged (no baseline)."""
     return [graph_fault_row(f, summary, rec, T_s) for f in parse_faults(faults)]
 
 
 def run_graph_fault(scenario: Scenario, spec, seed: int, out_dir, *, kill_node: str | None = None,
                     echo: bool = False, end_s: float | None = None,
-                    stall_timeout: float = GRAPH_STALL_TIMEOUT_S) -> dict:
-    """One fault on ``scenario`` through the node graph (recorded in ``out_dir``); its summary object.
+                    stall_timeout: float = GRAPH_STALL_TIMEOUT_S, baseline: Baseline | None = None) -> dict:
+    """One fault on ``scenario`` through the node graph (recorded in ``out_dir``); its summary
+    object, judged against ``baseline`` (:func:`run_graph_baseline`).
 
     The run lasts until :func:`fault_end_time` (or ``end_s``); ``kill_node`` is the node of
     node_kill (default: the launcher's, the maneuver node)."""
-    from aphi.tools.launcher import DEFAULT_KILL_NODE, LaunchError, run_graph
-
     spec = spec if isinstance(spec, FaultSpec) else parse_fault(spec)
     end = fault_end_time(spec) if end_s is None else float(end_s)
-    try:
-        summary = run_graph(scenario.source, out_dir, seed, duration=end, echo=echo, stall_timeout=stall_timeout,
-                            faults=[spec], kill_node=kill_node or DEFAULT_KILL_NODE)
-    except LaunchError as exc:
-        summary = {"status": "failed", "message": str(exc), "out_dir": str(out_dir)}
+    summary = _run_graph(scenario, seed, out_dir, end, [spec], kill_node, echo, stall_timeout)
     rec, _robot, nmpc = read_graph_recording(summary, scenario)
-    return graph_fault_row(spec, summary, rec, nmpc.T_s, t_end=end)
+    return graph_fault_row(spec, summary, rec, nmpc.T_s, t_end=end, baseline=baseline)
+
+
+def run_graph_baseline(scenario: Scenario, seed: int, out_dir, t_from: float, t_to: float, *, echo: bool = False,
+                       stall_timeout: float = GRAPH_STALL_TIMEOUT_S) -> tuple[Baseline | None, dict]:
+    """The graph run of ``scenario`` without fault until ``t_to`` (recorded in ``out_dir``), its
+    detectors watched from ``t_from`` (s): (the Baseline, or None if the run did not complete or
+    left no recording; its baseline.json object)."""
+    summary = _run_graph(scenario, seed, out_dir, t_to, [], None, echo, stall_timeout)
+    rec, _robot, nmpc = read_graph_recording(summary, scenario)
+    graph = {k: summary.get(k) for k in ("status", "message", "mcap", "wall_time_s")}
+    if summary.get("status") != "completed" or rec is None:
+        error = f"graph baseline run {summary.get('status')}: {summary.get('message')}" + \
+            ("" if rec is not None else f"; {REASON_NO_RECORDING}")
+        return None, {"mode": MODE_GRAPH, "fault": f"none (watched from {t_from:g} s)", "error": error,
+                      "graph": graph}
+    baseline = Baseline(MODE_GRAPH, float(t_from), float(len(rec.log.t) * nmpc.T_s),
+                        graph_events(rec.history, t_from))
+    t_safe, _last = _nmpc_safe_entry(rec.history, t_from)
+    return baseline, baseline_row(baseline, classify(rec.log, t_from, nmpc.T_s, t_safe is not None, t_end=t_to),
+                                  graph=graph)
+
+
+def _run_graph(scenario: Scenario, seed: int, out_dir, end: float, faults, kill_node, echo: bool,
+               stall_timeout: float) -> dict:
+    """run_graph's summary (a failed launch as a summary with status ``failed``)."""
+    from aphi.tools.launcher import DEFAULT_KILL_NODE, LaunchError, run_graph
+
+    try:
+        return run_graph(scenario.source, out_dir, seed, duration=end, echo=echo, stall_timeout=stall_timeout,
+                         faults=faults, kill_node=kill_node or DEFAULT_KILL_NODE)
+    except LaunchError as exc:
+        return {"status": "failed", "message": str(exc), "out_dir": str(out_dir)}
 
 
 # --------------------------------------------------------------------------- summary
@@ -606,20 +799,43 @@ def _fmt(x, fmt="{:.3f}") -> str:
     return str(x)
 
 
-def summary_markdown(rows: list[dict], scenario: str, seed: int, baseline: dict | None) -> str:
+def _flags(r: dict) -> str:
+    """The summary table's flags of row ``r``: a baseline false positive, why it is not detected,
+    a divergence."""
+    out = []
+    if r.get("baseline_false_positive"):
+        out.append("baseline false positive: " + ", ".join(r["baseline_false_positive"]))
+    if r.get("detected") is not True and r.get("reason") and not r.get("baseline_false_positive"):
+        out.append(r["reason"])
+    if r.get("diverged_at_s") is not None:
+        out.append(f"diverged at t = {r['diverged_at_s']:.3f} s")
+    return "; ".join(out)
+
+
+def summary_markdown(rows: list[dict], scenario: str, seed: int, baselines: dict | None) -> str:
+    """summary.md: the table, one line of details per fault and the baselines (``baselines``:
+    {mode: baseline.json object}; None or empty: no baseline was run)."""
     lines = [f"# Fault campaign: {scenario}, estimated feedback, seed {seed}", "",
              "Each fault starts at T (the spec's time); the run ends "
-             f"{POST_FAULT_S:g} s after the fault ends.  time_to_detect = first detector reaction - T.  "
-             "mode: inprocess (the harness loop) or graph (the multi-process node graph in lockstep, "
-             "classified from its recording).", "",
-             "| fault | mode | detected | time to detect (s) | detector | outcome | non-finite commands | collision |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"{POST_FAULT_S:g} s after the fault ends.  detected: one of the fault's expected detectors reacted "
+             "at or after the fault first acted and before the run's end, and did not react over the same window "
+             "in the run without fault (same scenario, seed; n/a: not judged, see flags).  time to detect = that "
+             "reaction - the fault's first injection.  Outcome: diverged (non-finite ground truth), lost, "
+             "safe_retract, contact_kept (in contact at the fault, kept) or free_flight_kept (in free flight at "
+             "the fault, flight went on).  mode: inprocess (the harness loop) or graph (the multi-process node "
+             "graph in lockstep, classified from its recording).", "",
+             "| fault | mode | detected | expected detector | time to detect (s) | detector | outcome | "
+             "in contact at fault | non-finite commands | collision | flags |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         outcome = r["outcome"] or ("n/a (graph only)" if not r.get("applicable", True) else "n/a")
-        lines.append(f"| `{r['fault']}` | {r.get('mode', MODE_INPROCESS)} | {_fmt(r['detected'])} | "
+        expected = ", ".join(r.get("expected_detectors") or ()) or "n/a"
+        lines.append(f"| `{r['fault']}` | {r.get('mode', MODE_INPROCESS)} | {_fmt(r['detected'])} | {expected} | "
                      f"{_fmt(r['time_to_detect_s'])} | {r.get('detector') or 'n/a'} | {outcome} | "
-                     f"{_fmt(r['nonfinite_commands'])} | {_fmt(r['collision'])} |")
-    lines += ["", "Details (supervisor: safe retract entered after T; rotor: failed rotor, 1-based):", ""]
+                     f"{_fmt(r.get('in_contact_at_fault'))} | {_fmt(r['nonfinite_commands'])} | "
+                     f"{_fmt(r['collision'])} | {_flags(r)} |")
+    lines += ["", "Details (detectors: every reaction, s after T; supervisor: safe retract entered after T; "
+                  "rotor: failed rotor, 1-based):", ""]
     for r in rows:
         mode = r.get("mode", MODE_INPROCESS)
         if not r.get("applicable", True):
@@ -636,14 +852,23 @@ def summary_markdown(rows: list[dict], scenario: str, seed: int, baseline: dict 
                         if r.get("killed_node") else "")
                      + (f"; safe reason {r['safe_reason']}" if r.get("safe_reason") not in (None, "none") else "")
                      + (f"; error: {r['error']}" if r.get("error") else ""))
-        lines.append(f"- `{r['fault']}` ({mode}): detectors {r['detectors']}; safe retract at "
+        lines.append(f"- `{r['fault']}` ({mode}): first injection at t = {_fmt(r.get('first_injection_s'))} s; "
+                     f"detectors {r['detectors']}; safe retract at "
                      f"{_fmt(r['safe_retract_at_s'])} s; final mode {r['final_mode']}; longest contact loss "
                      f"{run['longest_contact_loss_s']:.3f} s; max tilt {run['tilt_max_deg']:.1f} deg; "
-                     f"end speed {run['end_speed_mps']:.3f} m/s; max normal force {run['max_normal_force_N']:.1f} N"
+                     f"end speed {_fmt(run['end_speed_mps'])} m/s; max normal force {run['max_normal_force_N']:.1f} N"
                      + (f"; failed rotor {r['failed_rotor']}" if r.get("failed_rotor") else "") + extra)
-    if baseline is not None:
-        lines += ["", f"Baseline (no fault, same window, in-process): detectors that reacted on their own: "
-                      f"{baseline.get('detectors') or 'none'}; outcome {baseline.get('outcome')}."]
+    lines.append("")
+    if not baselines:
+        lines.append("No baseline run (--no-baseline): no detection is judged (detected n/a).")
+    for mode, b in (baselines or {}).items():
+        if b.get("error"):
+            lines.append(f"Baseline ({mode}): {b['error']}: the {mode} rows are not judged (detected n/a).")
+            continue
+        t0, t1 = b["window_s"]
+        reacted = {k: v["first_s"] for k, v in b["detectors"].items()}
+        lines.append(f"Baseline (no fault, {mode}, watched in [{t0:g}, {t1:g}) s): detectors that reacted on their "
+                     f"own (first time, s): {reacted or 'none'}; outcome {b.get('outcome')}.")
     return "\n".join(lines) + "\n"
 
 
@@ -657,7 +882,8 @@ def parse_args(argv):
     p.add_argument("--scenario", default=SCENARIO, help=f"scenario (default {SCENARIO})")
     p.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
     p.add_argument("--only", nargs="+", metavar="FAULT", help="run only these faults (names or full specs)")
-    p.add_argument("--no-baseline", action="store_true", help="skip the run without fault")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="skip the runs without fault: no detection is judged (detected null, reason 'no baseline')")
     p.add_argument("--graph", action="store_true",
                    help="run every fault through the node graph (DIR/graph/NAME/; several minutes each)")
     p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
@@ -694,27 +920,41 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    graph_specs = [s for s in specs if args.graph or s.name in GRAPH_ONLY_FAULTS]
+    inproc_specs = [s for s in specs if s not in graph_specs]
+    baselines: dict[str, Baseline | None] = {}
+    baseline_rows: dict[str, dict] = {}
+    if not args.no_baseline:
+        for mode, chosen in ((MODE_INPROCESS, inproc_specs), (MODE_GRAPH, graph_specs)):
+            if not chosen:
+                continue
+            t_from = min(s.t_start_s for s in chosen)
+            t_to = max(fault_end_time(s) for s in chosen)
+            if mode == MODE_INPROCESS:
+                baselines[mode], baseline_rows[mode] = run_baseline(scenario, seed, t_from, t_to)
+            else:
+                baselines[mode], baseline_rows[mode] = run_graph_baseline(
+                    scenario, seed, out / "graph" / "baseline", t_from, t_to, echo=args.echo)
+            print(f"baseline ({mode}, no fault, [{t_from:g}, {t_to:g}) s): "
+                  f"{baseline_rows[mode].get('error') or list(baseline_rows[mode]['detectors']) or 'no detector'}",
+                  flush=True)
+        write_json(baseline_rows, out / "baseline.json")
     rows = []
     for spec in specs:
-        if args.graph or spec.name in GRAPH_ONLY_FAULTS:
+        if spec in graph_specs:
             row = run_graph_fault(scenario, spec, seed, out / "graph" / spec.name, kill_node=args.kill_node,
-                                  echo=args.echo)
+                                  echo=args.echo, baseline=baselines.get(MODE_GRAPH))
         else:
-            row = run_fault(scenario, spec, seed)
+            row = run_fault(scenario, spec, seed, baseline=baselines.get(MODE_INPROCESS))
         rows.append(row)
         print(f"{row['fault']:<24} {row['mode']:<9} detected={_fmt(row['detected']):<3} "
               f"t_detect={_fmt(row['time_to_detect_s']):>7} s "
-              f"by {row.get('detector') or 'n/a':<32} outcome={row['outcome'] or 'n/a':<13} "
-              f"nonfinite={row['nonfinite_commands']} collision={_fmt(row['collision'])}", flush=True)
-    baseline = None
-    if not args.no_baseline:
-        t_f = min(s.t_start_s for s in specs) if specs else FAULT_TIME_S
-        run = run_faults(scenario, [], seed, end_s=t_f + POST_FAULT_S + 0.5, t_watch=t_f)
-        baseline = fault_row(FaultSpec("none", t_f, 0.0), run)
-        baseline["fault"] = f"none (watched from {t_f:g} s)"
-        write_json(baseline, out / "baseline.json")
+              f"by {row.get('detector') or 'n/a':<32} outcome={row['outcome'] or 'n/a':<16} "
+              f"in_contact={_fmt(row.get('in_contact_at_fault'))} "
+              f"nonfinite={row['nonfinite_commands']} collision={_fmt(row['collision'])}"
+              + (f" [{_flags(row)}]" if _flags(row) else ""), flush=True)
     write_json(rows, out / "summary.json")
-    (out / "summary.md").write_text(summary_markdown(rows, scenario.name, seed, baseline))
+    (out / "summary.md").write_text(summary_markdown(rows, scenario.name, seed, baseline_rows))
     print(f"wrote {out / 'summary.json'} and {out / 'summary.md'} in {time.perf_counter() - t0:.1f} s")
     return 0
 

@@ -16,7 +16,8 @@ each fault to the node that injects it (sensor faults: ``sim.faults``, rotor_los
 ``rotorcraft.faults``, qp_fail / command_stall: ``nmpc_node.faults``) and kills ``--kill-node``
 (default maneuver) for node_kill, a planned kill after which the run goes on to its end
 (aphi/tools/launcher.py).  The rows of ``aphi faults`` for the run's faults are then in
-``metrics.json`` (``faults``) and DIR/faults.json.
+``metrics.json`` (``faults``) and DIR/faults.json, not judged (``detected`` null: there is no run
+without fault to judge against; ``aphi faults`` judges).
 """
 from __future__ import annotations
 
@@ -323,9 +324,10 @@ def main(argv=None) -> int:
               f"{g.get('held_commands')} held commands, {g.get('unreported_steps')} steps without solver "
               f"diagnostics; mcap: {summary.get('mcap')}")
         for row in metrics.get("faults", []):
-            print(f"fault {row['fault']}: detected {row['detected']} after {row['time_to_detect_s']} s by "
-                  f"{row.get('detector')}, outcome {row['outcome']}, {row['nonfinite_commands']} non-finite "
-                  f"commands, collision {row['collision']}")
+            print(f"fault {row['fault']}: detected {row['detected']} ({row.get('reason') or 'judged'}), expected "
+                  f"{row.get('expected_detectors')}: {row.get('detector')} after {row['time_to_detect_s']} s, "
+                  f"outcome {row['outcome']}, {row['nonfinite_commands']} non-finite commands, "
+                  f"collision {row['collision']}")
     elif args.fault:
         from aphi.experiments.faults import run_with_faults
 

@@ -37,6 +37,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from aphi_base.rotation import euler_to_quat, quat_to_euler
 from aphi_base.trajectory import ReferenceHorizon
+from aphi_msgs_doc.contract import TOPICS
 from aphi_ros import conversions as cv
 
 T = 1_234_000_000
@@ -267,9 +268,8 @@ def _samples(N: int = 10):
     ref = ReferenceHorizon.hold([0.0, 2.4, 1.5], 0.3, N, 0.1, t0=T * 1e-9, f_ref=(0.0, -4.0, 0.0))
     ref.v_world_ee[:] = rng.normal(size=ref.v_world_ee.shape)
     P, E = rng.normal(size=(N + 1, 3)), rng.uniform(-0.3, 0.3, size=(N + 1, 3))
-    steps = ",".join(str(4_000_000 * k) for k in range(25))
     statuses = [("nmpc: hybrid", "OK", "ok", dict(steps=1234, t_solve_max_ms=1.25, t_solve_mean_ms=0.75,
-                                                  steps_t_ns=steps, steps_t_solve_ms=steps, steps_status=steps))]
+                                                  qp_failures=0, mode="nominal", inputs_down="none"))]
     v_body = f.tolist()
 
     def codec(topic, rate, subs, enc, dec, r_enc, r_dec):
@@ -277,39 +277,39 @@ def _samples(N: int = 10):
         return topic, rate, subs, enc, lambda: dec(data), r_enc, (lambda: r_dec(data))
 
     return [
-        codec("/aphi/sim/imu (Imu)", 1000, 1, lambda: cv.imu_to_cdr(T, f, w, cv.FRAME_BODY, 0.05, 0.005),
+        codec(f"{TOPICS.imu} (Imu)", 1000, 1, lambda: cv.imu_to_cdr(T, f, w, cv.FRAME_BODY, 0.05, 0.005),
               lambda d: cv.imu_from_cdr(d, cv.FRAME_BODY), lambda: _rclpy_imu(T, f, w, cv.FRAME_BODY, 0.05, 0.005),
               lambda d: _rclpy_imu_read(d, cv.FRAME_BODY)),
-        codec("/aphi/sim/ft/wrench (WrenchStamped)", 1000, 1, lambda: cv.wrench_to_cdr(T, f, w, cv.FRAME_EE),
+        codec(f"{TOPICS.ft_raw} (WrenchStamped)", 1000, 1, lambda: cv.wrench_to_cdr(T, f, w, cv.FRAME_EE),
               lambda d: cv.wrench_from_cdr(d, cv.FRAME_EE), lambda: _rclpy_wrench(T, f, w, cv.FRAME_EE),
               lambda d: _rclpy_wrench_read(d, cv.FRAME_EE)),
-        codec("/aphi/ft_bridge/contact_wrench (WrenchStamped)", 250, 2,
+        codec(f"{TOPICS.contact_wrench} (WrenchStamped)", 250, 2,
               lambda: cv.wrench_to_cdr(T, f, w, cv.FRAME_SURFACE), lambda d: cv.wrench_from_cdr(d, cv.FRAME_SURFACE),
               lambda: _rclpy_wrench(T, f, w, cv.FRAME_SURFACE), lambda d: _rclpy_wrench_read(d, cv.FRAME_SURFACE)),
-        codec("/aphi/rotorcraft/measured (JointState, 6)", 1000, 1,
+        codec(f"{TOPICS.rotor_measured} (JointState, 6)", 1000, 1,
               lambda: cv.rotor_speeds_to_cdr(T, speeds, names), lambda d: cv.rotor_speeds_from_cdr(d, 6),
               lambda: _rclpy_joints(T, speeds, names), lambda d: _rclpy_joints_read(d, 6)),
-        codec("/aphi/rotorcraft/command (JointState, 6)", 250, 1,
+        codec(f"{TOPICS.rotor_command} (JointState, 6)", 250, 1,
               lambda: cv.rotor_speeds_to_cdr(T, speeds, names), lambda d: cv.rotor_speeds_from_cdr(d, 6),
               lambda: _rclpy_joints(T, speeds, names), lambda d: _rclpy_joints_read(d, 6)),
-        codec("/aphi/pom/odometry (Odometry)", 250, 2, lambda: cv.odometry_to_cdr(T, p, q, v_body, w, C, C),
+        codec(f"{TOPICS.pom_odometry} (Odometry)", 250, 2, lambda: cv.odometry_to_cdr(T, p, q, v_body, w, C, C),
               cv.odometry_from_cdr, lambda: _rclpy_odometry(T, p, q, v_body, w, C, C), _rclpy_odometry_read),
-        codec("/aphi/sim/truth/odometry (Odometry)", 250, 0, lambda: cv.odometry_to_cdr(T, p, q, v_body, w),
+        codec(f"{TOPICS.truth_odometry} (Odometry)", 250, 0, lambda: cv.odometry_to_cdr(T, p, q, v_body, w),
               cv.odometry_from_cdr, lambda: _rclpy_odometry(T, p, q, v_body, w, [0.0] * 36, [0.0] * 36),
               _rclpy_odometry_read),
-        codec("/aphi/sim/mocap/pose (PoseStamped)", 100, 1, lambda: cv.pose_to_cdr(T, p, q, cv.FRAME_WORLD),
+        codec(f"{TOPICS.mocap} (PoseStamped)", 100, 1, lambda: cv.pose_to_cdr(T, p, q, cv.FRAME_WORLD),
               lambda d: cv.pose_from_cdr(d, cv.FRAME_WORLD), lambda: _rclpy_pose(T, p, q, cv.FRAME_WORLD),
               lambda d: _rclpy_pose_read(d, cv.FRAME_WORLD)),
-        codec("/aphi/pom/accel (AccelStamped)", 250, 0, lambda: cv.accel_to_cdr(T, f, (0.0, 0.0, 0.0)),
+        codec(f"{TOPICS.pom_accel} (AccelStamped)", 250, 0, lambda: cv.accel_to_cdr(T, f, (0.0, 0.0, 0.0)),
               _accel_from_cdr, lambda: _rclpy_accel(T, f, (0.0, 0.0, 0.0), cv.FRAME_WORLD),
               lambda d: _rclpy_accel_read(d, cv.FRAME_WORLD)),
-        codec("/clock (Clock)", 250, 6, lambda: cv.clock_to_cdr(T), cv.clock_from_cdr, lambda: _rclpy_clock(T),
+        codec(f"{TOPICS.clock} (Clock)", 250, 6, lambda: cv.clock_to_cdr(T), cv.clock_from_cdr, lambda: _rclpy_clock(T),
               _rclpy_clock_read),
-        codec(f"/aphi/maneuver/desired (MultiDOFJointTrajectory, {N + 1})", 250, 2, lambda: cv.horizon_to_cdr(T, ref),
+        codec(f"{TOPICS.desired} (MultiDOFJointTrajectory, {N + 1})", 250, 2, lambda: cv.horizon_to_cdr(T, ref),
               cv.horizon_from_cdr, lambda: _rclpy_horizon(T, ref), _rclpy_horizon_read),
-        codec(f"/aphi/nmpc/prediction (Path, {N + 1})", 250, 0, lambda: cv.path_to_cdr(T, 0.1, P, E),
+        codec(f"{TOPICS.prediction} (Path, {N + 1})", 250, 0, lambda: cv.path_to_cdr(T, 0.1, P, E),
               _path_from_cdr, lambda: _rclpy_path(T, 0.1, P, E), _rclpy_path_read),
-        codec("/diagnostics (DiagnosticArray, nmpc)", 60, 1,
+        codec(f"{TOPICS.diagnostics} (DiagnosticArray, nmpc)", 60, 1,
               lambda: serialize_message(cv.diagnostics_to_msg(T, statuses)),
               lambda d: cv.diagnostics_from_msg(deserialize_message(d, DiagnosticArray)),
               lambda: _rclpy_diagnostics(T, statuses), _rclpy_diagnostics_read),

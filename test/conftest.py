@@ -1,6 +1,15 @@
-"""Shared fixtures.  Every test process (each xdist worker) claims its own ROS domain, locked so
-parallel runs on the machine never cross-talk.  The compiled-code cache is shared: it is
-content-addressed and written atomically, so sharing is safe and saves compiles."""
+"""Shared fixtures and the rules of the suite.
+
+- Every test process (each xdist worker) claims its own ROS domain, locked so parallel runs on
+  the machine never cross-talk.  The compiled-code cache is shared: it is content-addressed and
+  written atomically, so sharing is safe and saves compiles.
+- No silent skips: a skipped test fails the run, unless its reason starts with ``hardware:``
+  (e.g. a CPU without avx2 cannot run the AVX2 solver).  A missing rclpy or a missing node is a
+  failure, never a skip.
+- Hypothesis is derandomized (profile ``ci``, the default: every run draws the same examples, so
+  a property test cannot pass one run and fail the next); ``APHI_HYPOTHESIS_PROFILE=random``
+  explores new examples on request.
+"""
 from __future__ import annotations
 
 import os
@@ -8,6 +17,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile("random", derandomize=False)
+settings.load_profile(os.environ.get("APHI_HYPOTHESIS_PROFILE", "ci"))
+
+HARDWARE_SKIP = "hardware:"
+"""The one accepted prefix of a skip reason."""
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
@@ -60,3 +77,15 @@ def world():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A skip is a failure unless the reason is the hardware's (see the module doc)."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        if not reason.removeprefix("Skipped: ").startswith(HARDWARE_SKIP):
+            report.outcome = "failed"
+            report.longrepr = f"skipped tests fail this suite (only '{HARDWARE_SKIP}' skips are allowed): {reason}"

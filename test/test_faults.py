@@ -599,7 +599,6 @@ def test_campaign_runs_node_kill_through_the_graph(tmp_path):
     """``aphi faults --only node_kill@0.5`` on a 1.5 s hover: a real multi-process graph run, the
     maneuver node killed at 0.5 s, the row classified from the recording (mode graph) and judged
     against a graph run without fault."""
-    pytest.importorskip("rclpy")
     from aphi.experiments.faults import main
 
     scenario = tmp_path / "kill_hover.yaml"

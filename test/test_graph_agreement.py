@@ -162,8 +162,7 @@ def test_step_records_round_trip_through_the_topic_layout():
 
 def test_graph_agrees_with_inprocess(tmp_path):
     missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
-    if missing:
-        pytest.skip(f"the graph nodes are missing: {missing}")
+    assert not missing, f"the graph nodes are not installed: {missing}"
     from aphi_base.params import load_robot
     from aphi.experiments.graph_log import UNREPORTED, read_mcap
     from aphi.experiments.loop import build_closed_loop

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (a missing rclpy fails the run, never skips it)
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
@@ -355,8 +355,7 @@ def test_unknown_parameter_is_an_error(tmp_path, capsys):
 
 def test_console_script_exits_nonzero_on_bad_file(tmp_path):
     exe = Path(sys.executable).with_name("maneuver")
-    if not exe.exists():
-        pytest.skip("console scripts not installed")
+    assert exe.exists(), f"console script {exe} not installed (make venv installs it)"
     bad = _write_params(tmp_path, {"maneuver": {"times": [0.0, -1.0], "yaws": [0.0, 0.0],
                                                 "positions": [0.0] * 6}}, "bad.yaml")
     r = subprocess.run([str(exe)] + _args(bad), capture_output=True, text=True, timeout=60, env=dict(os.environ))

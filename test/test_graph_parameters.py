@@ -9,7 +9,7 @@ import importlib
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (a missing rclpy fails the run, never skips it)
 
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters, SetParametersAtomically  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402

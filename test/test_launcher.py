@@ -269,8 +269,7 @@ def test_a_killed_node_is_reported_by_name(dummy_prefix, tmp_path):
 
 def _require_real_nodes() -> None:
     missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
-    if missing:
-        pytest.skip(f"the real graph is not on disk yet: missing {', '.join(missing)}")
+    assert not missing, f"the graph's nodes are not installed: {', '.join(missing)}"
 
 
 def _series(mcap_path: Path, topic: str):

@@ -364,7 +364,10 @@ def test_rti_iterate_fused_equals_numpy(robot, monkeypatch, build):
         try:
             find_hpipm("avx2")
         except SolverBuildError:
-            pytest.skip("AVX2 HPIPM not vendored or CPU lacks avx2/fma")
+            from aphi_control.core.qp.vendor import cpu_has_avx2_fma
+
+            assert not cpu_has_avx2_fma(), "the CPU has avx2/fma but the AVX2 HPIPM is not vendored"
+            pytest.skip("hardware: this CPU lacks avx2/fma (the AVX2 HPIPM cannot run here)")
     monkeypatch.setenv("APHI_HPIPM_BUILD", build)
     nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid")
     solvers = [RtiSolver(robot, nmpc, fused=True), RtiSolver(robot, nmpc, fused=False)]

@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+import rclpy  # noqa: E402,F401  (the venv has it: a missing rclpy is a failure, not a skip)
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

@@ -12,6 +12,7 @@ import pytest
 
 from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.qp import OcpQp, QpStatus, find_hpipm, make_qp_solver
+from aphi_control.core.qp.vendor import cpu_has_avx2_fma
 
 N, NX, NU = 10, 21, 6
 IDXBX = np.arange(12, 18)
@@ -27,8 +28,10 @@ def _avx2_available() -> bool:
 
 
 AVX2 = _avx2_available()
-BUILDS = ["generic", pytest.param("avx2", marks=pytest.mark.skipif(
-    not AVX2, reason="AVX2 HPIPM not vendored or CPU lacks avx2/fma"))]
+CPU_AVX2 = cpu_has_avx2_fma()
+NO_AVX2 = "hardware: this CPU lacks avx2/fma (the AVX2 HPIPM cannot run here)"
+assert AVX2 or not CPU_AVX2, "the CPU has avx2/fma but the AVX2 HPIPM is not vendored (make venv vendors it)"
+BUILDS = ["generic", pytest.param("avx2", marks=pytest.mark.skipif(not AVX2, reason=NO_AVX2))]
 
 
 def random_qp(seed: int, ng: int = 0, active: bool = False) -> OcpQp:
@@ -178,7 +181,7 @@ def test_active_bounds_in_speed_abs_mode_are_close(solvers, kind, ng):
     np.testing.assert_allclose(sol.u, ref.u, rtol=0, atol=3e-5)
 
 
-@pytest.mark.skipif(not AVX2, reason="AVX2 HPIPM not vendored or CPU lacks avx2/fma")
+@pytest.mark.skipif(not AVX2, reason=NO_AVX2)
 @pytest.mark.parametrize("ng", [0, 6])
 def test_avx2_and_generic_builds_agree_in_one_process(solvers, ng):
     assert solvers["avx2", ng].blas == "avx2" and solvers["generic", ng].blas == "generic"
@@ -197,7 +200,7 @@ def test_avx2_and_generic_builds_agree_in_one_process(solvers, ng):
         np.testing.assert_allclose(a.x, g.x, rtol=0, atol=1e-8)
 
 
-@pytest.mark.skipif(not AVX2, reason="AVX2 HPIPM not vendored or CPU lacks avx2/fma")
+@pytest.mark.skipif(not AVX2, reason=NO_AVX2)
 def test_avx2_loaded_before_casadi_conic_in_a_fresh_process():
     """The load order that segfaulted with two libhpipm.so of one soname: AVX2 first.  Mode
     "speed" on both: its relative residuals make the two agree to 1e-6 on an active QP (in
@@ -362,7 +365,7 @@ def test_rti_kernel_struct_mirror_matches_the_c_layout():
 def test_cache_key_follows_the_c_sources(tmp_path, monkeypatch):
     """A changed C source compiles into a new cache entry, and both extensions hash the text of
     their own source files (so an edited .c is never served from a stale cache)."""
-    from aphi_control.core import codegen
+    from aphi_control.core.qp import codegen
     from aphi_control.core.qp import hpipm_direct, rti_kernel
 
     monkeypatch.setenv("APHI_CACHE_DIR", str(tmp_path))

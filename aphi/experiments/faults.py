@@ -522,7 +522,8 @@ def run_with_faults(scenario: Scenario, faults, out_dir, seed: int | None = None
     Bad specs and graph-only faults (node_kill) raise ConfigError before anything runs.
     """
     from aphi.experiments.metrics import compute_metrics
-    from aphi.experiments.run import ProgressBar, write_outputs
+    from aphi.experiments.progress import ProgressBar
+    from aphi.experiments.results import write_outputs
 
     faults = parse_faults(faults)
     for f in faults:

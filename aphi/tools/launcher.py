@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
-from aphi_msgs_doc.contract import NODES as CONTRACT_NODES
+from aphi_msgs_doc.contract import NODES as CONTRACT_NODES, TOPICS
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE
 from aphi_base.config_reader import CONFIG_FILES
 
@@ -385,7 +385,7 @@ class _ClockWatch:
                                        enable_rosout=False, start_parameter_services=False)
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        self._node.create_subscription(Clock, TOPICS.clock, self._on_clock, qos)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 

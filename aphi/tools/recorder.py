@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from aphi_msgs_doc.contract import TOPICS
 from aphi.tools import ros_env
 
 PRIMITIVE_TYPES = frozenset({
@@ -228,7 +229,7 @@ class Recorder:
             self._skipped.add(topic)
             return
         sub = self.node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
-        is_clock = topic == "/clock" and type_name.endswith("/Clock")
+        is_clock = topic == TOPICS.clock and type_name.endswith("/Clock")
         entry = (sub, channel_id, is_clock)
         # /clock first, so that the messages of a batch get the latest sim time
         self._subs.insert(0, entry) if is_clock else self._subs.append(entry)

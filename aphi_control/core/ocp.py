@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
-from aphi_control.core.codegen import cache_dir, compile_shared_library
+from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
 from aphi_base.errors import SolverBuildError
 from aphi_control.core.nmpc_config import NmpcParams

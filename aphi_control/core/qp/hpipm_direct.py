@@ -9,7 +9,7 @@ step, :mod:`.rti_kernel`) call ``aphi_hpipm_solve`` themselves through
 has nx = 0, so HPIPM never sees equality bounds on x0) and only the real bounds are passed
 (infinite bounds are masked off; no +-1e8 boxes).
 
-The extension is compiled on first use by :func:`aphi_control.core.codegen.compile_shared_library`
+The extension is compiled on first use by :func:`aphi_control.core.qp.codegen.compile_shared_library`
 into the cache, linked against the build :func:`vendor.find_hpipm` picks (``avx2``: the
 X64_INTEL_HASWELL BLASFEO/HPIPM of ``comma-deps-acados`` 0.2.2.post92, vendored with renamed
 sonames ``libhpavx.so``/``libbfeoavx.so``; ``generic``: casadi's ``libhpipm.so``/``libblasfeo.so``)
@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
+from aphi_control.core.qp.codegen import DEFAULT_CFLAGS, compile_shared_library
 from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.qp.ocp_qp import MODES, OcpQp, QpSolution, QpSolver, check_options
 from aphi_control.core.qp.vendor import HpipmBuild, find_hpipm

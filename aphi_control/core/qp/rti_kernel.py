@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_control.core.codegen import DEFAULT_CFLAGS, compile_shared_library
+from aphi_control.core.qp.codegen import DEFAULT_CFLAGS, compile_shared_library
 from aphi_base.errors import SolverBuildError
 
 _SOURCE = Path(__file__).with_name("rti_kernel.c")

@@ -11,6 +11,8 @@
   <maintainer email="dev@aphi.invalid">aphi developers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <build_depend>python3-yaml</build_depend>  <!-- setup.py reads the node list from aphi_msgs_doc/topics.yaml -->
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

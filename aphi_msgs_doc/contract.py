@@ -87,6 +87,10 @@ class Contract:
         q = self._raw[topic]["qos"]
         return str(q["reliability"]), int(q["depth"]), str(q.get("durability", "volatile"))
 
+    def rate(self, topic: str):
+        """A topic's nominal rate (Hz) or ``'event'``."""
+        return self._raw[topic]["rate"]
+
     def layout(self, topic: str) -> Mapping:
         """The documented ``layout`` of an array topic (``fields``, ``units``, ``codes``)."""
         try:
@@ -138,3 +142,6 @@ TOPICS = CONTRACT.ids
 """The packaged topic names by id."""
 NODES = CONTRACT.nodes
 """The nodes of the graph, in launch order."""
+RECORDER_NODE = "recorder"
+"""The node name of the graph's recorder (aphi/tools/recorder.py): the simulator's start gate can
+wait for its subscriptions (``sim.wait_for_recorder``)."""

@@ -10,7 +10,10 @@
 #   qos          publisher QoS: reliability (reliable | best_effort), history keep_last depth,
 #                durability (volatile unless transient_local is given: the last message is
 #                kept for late joiners).  A reliable publisher also serves best-effort
-#                subscribers (observers, recorders).
+#                subscribers (observers, recorders).  The 250 Hz topics keep 100 samples
+#                (0.4 s): a reliable writer drops what a slow reader (the recorder) has not
+#                acknowledged once its history is full.  The latched state topics (rate:
+#                event) are transient_local on both sides: a late reader gets the newest value.
 #   publisher    publishing node(s)
 #   subscribers  subscribing node(s); an entry {node: X, when: {param: [values]}} only exists
 #                when parameter `param` of the graph has one of the values
@@ -95,7 +98,7 @@ topics:
     type: sensor_msgs/msg/JointState
     frame: body
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [nmpc]
     subscribers: [rotorcraft]
     lockstep: true
@@ -115,7 +118,7 @@ topics:
     type: nav_msgs/msg/Odometry
     frame: world -> body
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [pom]
     subscribers: [ft_bridge, nmpc]
     lockstep: true
@@ -125,7 +128,7 @@ topics:
     type: geometry_msgs/msg/AccelStamped
     frame: world
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [pom]
     subscribers: []
     lockstep: false
@@ -135,7 +138,7 @@ topics:
     type: geometry_msgs/msg/WrenchStamped
     frame: surface
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [ft_bridge]
     subscribers: [admittance, nmpc]
     lockstep: true
@@ -145,7 +148,7 @@ topics:
     type: trajectory_msgs/msg/MultiDOFJointTrajectory
     frame: world
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [maneuver]
     subscribers: [admittance, {node: nmpc, when: {nmpc.controller: [hybrid, impedance]}}]
     lockstep: true
@@ -155,7 +158,7 @@ topics:
     type: trajectory_msgs/msg/MultiDOFJointTrajectory
     frame: world
     rate: 250
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [admittance]
     subscribers: [{node: nmpc, when: {nmpc.controller: [cascaded]}}]
     lockstep: true
@@ -217,7 +220,7 @@ topics:
     type: diagnostic_msgs/msg/DiagnosticArray
     frame: ''
     rate: 10
-    qos: {reliability: reliable, depth: 10}
+    qos: {reliability: reliable, depth: 100}
     publisher: [simulator, rotorcraft, pom, ft_bridge, maneuver, nmpc]
     subscribers: []
     lockstep: false

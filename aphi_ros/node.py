@@ -54,8 +54,13 @@ def qos(topic: str) -> QoSProfile:
 
 
 def sub_qos(topic: str) -> QoSProfile:
-    """Subscriber QoS: reliable on reliable topics (lossless lockstep), best effort otherwise."""
-    return qos(topic)
+    """Subscriber QoS: the publisher's reliability and depth; transient local only on the latched
+    state topics (rate ``event``: the newest value on joining), volatile on streams, so that any
+    publisher (``ros2 topic pub``, a test) matches the nodes' readers."""
+    p = qos(topic)
+    if CONTRACT.rate(topic) != "event":
+        p.durability = DurabilityPolicy.VOLATILE
+    return p
 
 
 def packaged_defaults(node_name: str) -> dict:

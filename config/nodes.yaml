@@ -16,6 +16,7 @@
       real_time_factor: 1.0
       start_delay: 0.5                  # wall s after the graph is complete
       wait_for_graph: true
+      wait_for_recorder: false          # the launcher sets it when it records
       graph_nodes: []                   # the nodes the start waits for; [] = every node of aphi_msgs_doc/topics.yaml
       noiseless: false
       diagnostics_every: 25             # control periods

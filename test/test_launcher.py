@@ -180,12 +180,31 @@ def dummy_prefix(tmp_path):
     return prefix
 
 
+_LAUNCHED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_launcher_outlives_its_test():
+    """A launcher a failed test left running (and its nodes: SIGTERM ends them) is stopped."""
+    yield
+    while _LAUNCHED:
+        proc = _LAUNCHED.pop()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
 def _launch(prefix: Path, out: Path, *args: str) -> subprocess.Popen:
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
-    return subprocess.Popen(
+    proc = subprocess.Popen(
         [sys.executable, "-m", "aphi.cli", "launch", SCENARIO, "--out", str(out),
          "--domain-id", str(_domain()), *args],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _LAUNCHED.append(proc)
+    return proc
 
 
 def _wait_for(predicate, what: str, proc: subprocess.Popen | None = None,

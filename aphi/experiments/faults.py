@@ -1,69 +1,19 @@
 """``aphi faults [--out DIR] [--scenario NAME] [--only NAME ...] [--graph]``: the fault campaign.
 
-Each fault of :data:`CAMPAIGN` is injected into ``hybrid_slide_low`` (at t = 22 s, in the middle
-of the slide along the wall) in-process, with estimated feedback (pom's estimator, the F/T
-bridge's filter) and the :class:`~aphi_control.core.safety.SafetySupervisor` around the NMPC;
-the run ends :data:`POST_FAULT_S` after the fault (or its end).  Writes ``DIR/summary.json`` (a
-list, one object per fault, with the keys ``fault``, ``detected``, ``time_to_detect_s``,
-``outcome``, ``nonfinite_commands``, ``collision``, ``expected_detectors``, ``detector``,
-``detectors``, ``in_contact_at_fault`` and extras), ``DIR/summary.md`` and ``DIR/baseline.json``
-({mode: the same detectors on the run without fault}).
+Each fault of :data:`CAMPAIGN` is injected into ``hybrid_slide_low`` at t = 22 s (in-process
+through :class:`~aphi.harness.ClosedLoop`, or through the node graph: node_kill always, every
+fault with ``--graph``), the run ends :data:`POST_FAULT_S` after the fault, and a run without
+fault of the same scenario and seed is the baseline.  Writes ``DIR/summary.json`` (one object per
+fault: ``fault``, ``detected``, ``time_to_detect_s``, ``outcome``, ``nonfinite_commands``,
+``collision``, ``expected_detectors``, ``detector``, ``detectors``, ``in_contact_at_fault`` and
+extras), ``DIR/summary.md`` and ``DIR/baseline.json``.
 
-Detectors, sampled every control step: estimator counters (IMU rejected, motion capture gated /
-non-finite), the motion-capture age (> :data:`MOCAP_AGE_ALERT_S`), the estimate's validity flag,
-the F/T filter counters (spikes, non-finite, saturation), the NMPC's QP failures, the supervisor
-(stale / invalid estimates, safe mode) and the rotorcraft rule
-(:class:`~aphi_control.core.rotorcraft.Rotorcraft`: its input watchdog trips, and its
-rotor-failure detector, measured versus commanded speeds per physics step; a detection sends the
-supervisor to safe_retract).  A detector reacts when its counter increases or its flag rises
-(compared with the sample before); ``detectors`` lists every detector's first reaction at or
-after the fault start T (s after T).
-
-Judging (:func:`judge`): each fault has its expected detectors
-(:func:`aphi_faults.expected_detectors`, next to the routing table).  The judged window is
-[``first_injection_s``, end of the run): from the time the fault first acted (a one-shot fault:
-the first sample at or after T) to :data:`POST_FAULT_S` after the fault ends.  ``detected`` is
-True when an expected detector reacted in that window and did not react over the same window in
-the run without fault (same scenario and seed: ``aphi faults`` runs one per mode, in-process and,
-for graph rows, through the graph); ``detector`` is the first such, ``time_to_detect_s`` its
-reaction - ``first_injection_s`` (``time_to_detect_from_T_s``: - T).  An expected detector that
-also reacts in the baseline is listed in ``baseline_false_positive`` and does not count.  Other
-detectors never make a detection.  ``detected`` is None (with ``reason``) when it cannot be
-judged: no baseline (``--no-baseline``, ``aphi run --fault``; ``detector`` is then the first
-expected detector that reacted, unjudged), a baseline that does not cover the window, a fault
-that never acted, a graph run without recording.
-
-Outcome (:func:`classify`, in [T, end of the run)): ``diverged`` if a ground-truth sample (tip
-position and velocity, attitude, contact force) is not finite (``diverged_at_s``: its time; the
-run's rows and samples are kept); else ``lost`` if the body collided, the tilt exceeded
-:data:`LOST_TILT_DEG`, or, in contact at the fault, contact was lost for more than
-:data:`CONTACT_LOSS_TOLERANCE_S` without a safe retract, or a safe retract did not end hovering
-out of contact; ``safe_retract`` if the supervisor retracted and the robot ended hovering (out of
-contact, |v| < :data:`HOVER_SPEED_MPS`); otherwise ``contact_kept`` if the robot was in contact at
-the fault (``in_contact_at_fault``: the contact force of the step before T), ``free_flight_kept``
-if it was flying free (a fault in free flight cannot keep a contact it did not have).
-
-``node_kill`` is graph-only (a node process is killed): it runs through the node graph
-(:func:`run_graph_fault`: the multi-process launcher, lockstep, recorded; the launcher kills
-``--kill-node``, default the maneuver node, at T and the run goes on until
-:data:`POST_FAULT_S` after it).  ``--graph`` runs every fault that way (the sensor faults through
-the simulator's ``sim.faults``, rotor_loss through ``rotorcraft.faults``, qp_fail and command_stall
-through ``nmpc_node.faults``; see aphi/tools/launcher.py).  A graph row has
-``mode = "graph"`` (in-process rows ``"inprocess"``) and is classified by the same
-:func:`classify` on the log read back from DIR/graph/NAME/run.mcap
-(:mod:`~aphi.experiments.graph_log`); its detectors are the recorded diagnostics
-(:data:`GRAPH_COUNTER_DETECTORS`, :func:`graph_events`): a counter that grows or a flag that
-rises after T, at the stamp of the diagnostic that shows it (the nmpc node publishes at once on
-every safety event, the other nodes at their own diagnostics rate), or at the time the value
-itself carries (``t_safe_entry_s``, ``t_detect_s``).  A graph row's ``first_injection_s`` is the
-kill time for node_kill, T otherwise (the nodes report how many samples a fault affected, not
-when).  ``nonfinite_commands`` of a graph row counts the recorded rotor commands with a non-finite
-speed.  A graph run that does not complete gives a row with ``outcome = null`` and the launcher's
-message in ``error``.  Every control step of the recording is classified: a NaN ground-truth
-sample is a divergence, so graph_log must give NaN only where the truth is non-finite.
-
-:func:`run_with_faults` is the in-process ``aphi run SCENARIO --fault NAME@T[:DURATION]``;
-:func:`graph_fault_rows` gives the rows of ``aphi run SCENARIO --graph --fault ...``.
+``detected``: an expected detector of the fault (:func:`aphi_faults.expected_detectors`) reacted
+at or after the fault first acted and not in the baseline over the same window (:func:`judge`).
+``outcome`` (:func:`classify`): ``diverged``, ``lost``, ``safe_retract``, ``contact_kept`` or
+``free_flight_kept``.  The definitions in full: docs/FAULTS.md.
+:func:`run_with_faults` is ``aphi run SCENARIO --fault ...`` in-process; :func:`graph_fault_rows`
+gives the rows of ``aphi run SCENARIO --graph --fault ...``.
 """
 from __future__ import annotations
 

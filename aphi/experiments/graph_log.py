@@ -39,26 +39,10 @@ wall_time_s         t / real_time_factor of the simulator's last diagnostic (the
 counters            the controller counters of the last ``nmpc: <controller>`` diagnostic
 ==================  ==========================================================================
 
-Unavailable, filled honestly: anything missing at a t_k (e.g. the control steps after the
-nmpc node's last diagnostics publication carry no solve time / kappa / status; a command the
-recording lacks) is NaN (arrays), ``"unreported"`` (status) or ``"unknown"`` (phase); kappa and
-qp_iterations are float arrays for that reason (the harness uses int).  Nothing is invented:
-no value of one instant is copied to another except the documented gamma_prev and phase.
-One exception, on request (``scenario=``): the recorder is not part of the simulator's start
-gate, so on a loaded machine it may miss the first ~0.1 s of some topics (seen: the first 26
-desired horizons and the t = 0 phase diagnostic, whose next repetition is 1 s later).  The
-desired point and the phase are pure functions of the scenario (the maneuver node publishes
-``trajectory.horizon(t)`` and ``trajectory.phase(t)``), so they are then recomputed from it and
-counted in ``missing``; measured quantities are never recomputed.
-:func:`graph_metrics` counts solver failures over the reported statuses only and reports the
-unreported steps beside them.
-
-The log ends with the last t_k that has ground-truth odometry (the run's length), at most
-``duration_s / T_s`` steps when given.  :func:`read_mcap` also returns the last diagnostics of
-every node, every diagnostic in stamp order (``history``: what the fault campaign reads its
-detectors from), per-topic message counts (lockstep timeouts, held commands, ...) and the number
-of recorded rotor commands with a non-finite speed (``nonfinite_commands``; such a command is
-never published, so this must be 0; it is left out of the log as missing).
+Missing data is NaN (arrays), ``"unreported"`` (status) or ``"unknown"`` (phase), counted in
+``GraphRecording.missing``; nothing is invented except the documented gamma_prev and, on request
+(``scenario=``), the desired point and phase of the first steps the recorder missed (pure
+functions of the scenario).  The rules in full: docs/RECORDING.md.
 """
 from __future__ import annotations
 

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
-from aphi_msgs_doc.contract import NODES as CONTRACT_NODES, TOPICS
+from aphi_msgs_doc.contract import NODES as CONTRACT_NODES, RECORDER_NODE, TOPICS
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE
 from aphi_base.config_reader import CONFIG_FILES
 
@@ -61,10 +61,11 @@ MODES = ("lockstep", "realtime")
 MODE_PARAM = "sim.mode"
 SEED_PARAM = "sim.seed"
 CLOCK_OWNER = "simulator"
-RECORDER = "recorder"
+RECORDER = RECORDER_NODE
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
 TRUTH_LOG_PARAM = "sim.truth_log"
+WAIT_FOR_RECORDER_PARAM = "sim.wait_for_recorder"
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -251,8 +252,10 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
                                           "--expect", str(TOPICS_FILE)],
                                ready_marker="recorder: recording to"))
     for name in nodes:
-        params = node_params(name, mode=mode, seed=seed, extra_params=extra_params,
-                             own_params=(node_extra or {}).get(name))
+        own = dict((node_extra or {}).get(name, {}))
+        if mcap_path is not None and name == CLOCK_OWNER:
+            own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # t = 0 once the recorder listens everywhere
+        params = node_params(name, mode=mode, seed=seed, extra_params=extra_params, own_params=own)
         specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
     return specs
 

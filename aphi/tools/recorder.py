@@ -26,7 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-from aphi_msgs_doc.contract import TOPICS
+from aphi_msgs_doc.contract import RECORDER_NODE, TOPICS
 from aphi.tools import ros_env
 
 PRIMITIVE_TYPES = frozenset({
@@ -184,15 +184,15 @@ class Recorder:
         self._exclude = re.compile(exclude) if exclude else None
         self._use_sim_time = use_sim_time
         self._sim_time_ns = 0
-        self.node = rclpy.create_node("recorder", enable_rosout=False,
+        self.node = rclpy.create_node(RECORDER_NODE, enable_rosout=False,
                                       start_parameter_services=False)
         self._subs: list[tuple[object, int, bool]] = []  # (subscription, channel, is /clock)
         self._topics: set[str] = set()
         self._skipped: set[str] = set()
         self._wait_set = None
-        for topic, (type_name, reliable) in (expected or {}).items():
+        for topic, (type_name, reliable, durable) in (expected or {}).items():
             if self._wanted(topic):
-                self._subscribe(topic, type_name, self._qos(reliable), "expected")
+                self._subscribe(topic, type_name, self._qos(reliable, durable), "expected")
 
     def _wanted(self, topic: str) -> bool:
         if self._include and not self._include.search(topic):
@@ -200,11 +200,13 @@ class Recorder:
         return not (self._exclude and self._exclude.search(topic))
 
     @staticmethod
-    def _qos(reliable: bool):
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+    def _qos(reliable: bool, durable: bool = False):
+        """``durable``: transient local, so a late match still delivers the writer's history."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
         return QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE if reliable
-                          else ReliabilityPolicy.BEST_EFFORT)
+                          else ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE)
 
     def discover(self) -> None:
         """Subscribe to every new topic that has a publisher (QoS matched to the publishers)."""
@@ -278,11 +280,11 @@ class Recorder:
         self.node.destroy_node()
 
 
-def expected_topics(contract_file: str | Path) -> dict[str, tuple[str, bool]]:
-    """topic -> (type, reliable) of every topic of a topic contract (aphi_msgs_doc format)."""
+def expected_topics(contract_file: str | Path) -> dict[str, tuple[str, bool, bool]]:
+    """topic -> (type, reliable, transient local) of every topic of a topic contract (aphi_msgs_doc format)."""
     from aphi_msgs_doc.contract import load_contract
 
-    return {name: (spec.type, spec.reliability == "reliable")
+    return {name: (spec.type, spec.reliability == "reliable", spec.durability == "transient_local")
             for name, spec in load_contract(contract_file).expected().items()}
 
 

@@ -18,15 +18,16 @@ Modes (``sim.mode``):
 the lockstep barrier is then pom's odometry stamped t_k.
 
 The node starts (publishes t = 0) once every lockstep topic of the contract has its documented
-endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``), plus ``sim.start_delay`` seconds.
+endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``; with ``sim.wait_for_recorder`` also
+the recorder's subscription of every published topic), plus ``sim.start_delay`` seconds.
 
-Sensor faults (``sim.faults``, ``NAME@T[:DURATION]`` strings of aphi_faults/, one of
-mocap_dropout, mocap_jump, imu_nan, ft_spike, ft_nan): applied to each physics step's samples by
-:class:`aphi_faults.SensorFaults`, the same windows, magnitudes and sample logic as the
-in-process loop, so deterministic in lockstep.  A dropped
-pose is not published; a NaN sample is: the ``conversions.*_to_cdr`` refuse non-finite values by
-design, so it is built as a message object and serialized with ``rclpy.serialization``
-(:func:`_nonfinite_imu_cdr`, :func:`_nonfinite_wrench_cdr`) and the receivers' rejection sees it.
+Sensor faults (``sim.faults``, ``NAME@T[:DURATION]``; the simulator's faults in aphi_faults'
+routing table): applied to each physics step's samples by :class:`aphi_faults.SensorFaults`, the
+object the in-process loop uses, so deterministic in lockstep.  A dropped pose is not published;
+a NaN sample is, encoded with ``allow_nonfinite=True`` (the encoders refuse non-finite values
+otherwise), so the receivers' rejection sees it.
+The ground truth of every period is kept and written to ``sim.truth_log`` when the node stops
+(aphi_sim/core/truth_log.py): the lossless record graph runs are judged on.
 """
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ import aphi_faults as fl
 from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
 from aphi_ros import node as c
 from aphi_base.errors import ConfigError
-from aphi_msgs_doc.contract import NODES, load_contract
+from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract
 from aphi_sim.core.truth_log import TruthLog
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
@@ -67,7 +68,7 @@ class SimulatorNode(c.AphiNode):
             world=world_from_params(params, src), T_s=params["nmpc"]["T_s"], controller=params["nmpc"]["controller"],
             mode=s["mode"], seed=s["seed"], duration=s["duration"], rotor_input=s["rotor_input"],
             lockstep_timeout=s["lockstep_timeout"], resend_after=s["resend_after"], rtf=s["real_time_factor"],
-            start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], graph_nodes=_graph_nodes(s["graph_nodes"], src),
+            start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], wait_for_recorder=s["wait_for_recorder"], graph_nodes=_graph_nodes(s["graph_nodes"], src),
             diagnostics_every=s["diagnostics_every"],
             faults=fl.parse_fault_parameter(s["faults"], self.NAME, src), truth_log=s["truth_log"],
         )
@@ -132,12 +133,14 @@ class SimulatorNode(c.AphiNode):
         nodes = set(self.config["graph_nodes"]) | {self.NAME}
         exp = load_contract().expected({"nmpc.controller": self.config["controller"]}, nodes=nodes)
         out = {}
+        recorder = frozenset({RECORDER_NODE}) if self.config["wait_for_recorder"] else frozenset()
         for name, spec in exp.items():
-            if not spec.lockstep or not spec.publishers or not spec.subscribers:
-                continue
             if self.config["rotor_input"] == "hover" and name == c.T.rotor_measured:
                 continue
-            out[name] = (spec.publishers, spec.subscribers)
+            if spec.lockstep and spec.publishers and spec.subscribers:
+                out[name] = (spec.publishers, spec.subscribers | recorder)
+            elif recorder and spec.publishers:
+                out[name] = (frozenset(), recorder)  # observers' topics: only the recorder's subscription
         return out
 
     def _graph_complete(self) -> bool:

@@ -44,6 +44,10 @@ sim:
     type: bool
     unit: "-"
     description: Start once every lockstep topic has its documented endpoints among graph_nodes.
+  wait_for_recorder:
+    type: bool
+    unit: "-"
+    description: With wait_for_graph, also wait until the recorder (node "recorder") subscribes to every topic the graph publishes, so a recording starts at t = 0.
   graph_nodes:
     type: string_array
     unit: "-"

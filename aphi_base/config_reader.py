@@ -32,6 +32,15 @@ them (under ``/**`` or the node's name); types, units and validation are in ``co
 
 
 
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def safe_load(stream):
+    """``yaml.safe_load`` with libyaml's parser when PyYAML has it (the same documents, about 10x
+    faster: every node parses the config and the schema at start)."""
+    return yaml.load(stream, Loader=_LOADER)  # noqa: S506 - a safe loader
+
+
 def config_dir() -> Path:
     """The folder holding the package's parameter YAML.
 
@@ -63,7 +72,7 @@ def load_ros_parameters(path: str | os.PathLike, node: str | None = None) -> dic
     source = str(path)
     try:
         with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
+            doc = safe_load(fh)
     except FileNotFoundError:
         raise ConfigError(source, "<file>", None, "an existing YAML file") from None
     except yaml.YAMLError as exc:
@@ -129,7 +138,7 @@ def packaged_parameters(node: str | None = None, directory: str | os.PathLike | 
         if not path.is_file():
             continue
         with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh) or {}
+            doc = safe_load(fh) or {}
         for key in ("/**", node, f"/{node}" if node else None):
             section = doc.get(key) if key else None
             if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):

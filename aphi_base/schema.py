@@ -32,9 +32,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-import yaml
 
-from aphi_base.config_reader import config_dir
+from aphi_base.config_reader import config_dir, safe_load
 from aphi_base.errors import ConfigError
 from aphi_base.param_rules import RULES
 
@@ -366,7 +365,7 @@ def _load(directory: str) -> Schema:
     entries: list[Entry] = []
     for path in files:
         with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
+            doc = safe_load(fh)
         if not isinstance(doc, Mapping) or list(doc) != [path.stem]:
             raise ConfigError(str(path), "<top level>", sorted(doc) if isinstance(doc, Mapping) else doc,
                               f"one section named like the file ({path.stem!r})")

@@ -133,7 +133,7 @@ def load_contract(path: str | Path | None = None) -> Contract:
     """Load ``topics.yaml`` (or ``path``)."""
     p = Path(path) if path is not None else TOPICS_FILE
     with open(p) as f:
-        return Contract(yaml.safe_load(f), str(p))
+        return Contract(yaml.load(f, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)), str(p))  # noqa: S506
 
 
 CONTRACT = load_contract()

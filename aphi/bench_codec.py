@@ -85,18 +85,30 @@ def _rclpy_imu_read(data, frame):
     return m.header.stamp.sec * NS + m.header.stamp.nanosec, f, w
 
 
-def _rclpy_wrench(t, f, tq, frame) -> bytes:
-    m = WrenchStamped()
-    _stamp(m, t, frame)
-    m.wrench.force, m.wrench.torque = _v3(f), _v3(tq)
-    return serialize_message(m)
+def _rclpy_pair(msg_type, group: str, names: tuple[str, str]):
+    """The rclpy encoder and reader of a stamped message holding two Vector3 (``group.names``):
+    WrenchStamped (wrench: force, torque) and AccelStamped (accel: linear, angular)."""
+
+    def encode(t, a, b, frame) -> bytes:
+        m = msg_type()
+        _stamp(m, t, frame)
+        g = getattr(m, group)
+        setattr(g, names[0], _v3(a))
+        setattr(g, names[1], _v3(b))
+        return serialize_message(m)
+
+    def read(data, frame):
+        m = deserialize_message(data, msg_type)
+        g = getattr(m, group)
+        a, b = _xyz(getattr(g, names[0])), _xyz(getattr(g, names[1]))
+        _checked(m.header.frame_id, frame, a, b)
+        return m.header.stamp.sec * NS + m.header.stamp.nanosec, a, b
+
+    return encode, read
 
 
-def _rclpy_wrench_read(data, frame):
-    m = deserialize_message(data, WrenchStamped)
-    f, tq = _xyz(m.wrench.force), _xyz(m.wrench.torque)
-    _checked(m.header.frame_id, frame, f, tq)
-    return m.header.stamp.sec * NS + m.header.stamp.nanosec, f, tq
+_rclpy_wrench, _rclpy_wrench_read = _rclpy_pair(WrenchStamped, "wrench", ("force", "torque"))
+_rclpy_accel, _rclpy_accel_read = _rclpy_pair(AccelStamped, "accel", ("linear", "angular"))
 
 
 def _rclpy_pose(t, p, q, frame) -> bytes:
@@ -113,20 +125,6 @@ def _rclpy_pose_read(data, frame):
     p, q = np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])
     _checked(m.header.frame_id, frame, p, q)
     return m.header.stamp.sec * NS + m.header.stamp.nanosec, p, q / np.linalg.norm(q)
-
-
-def _rclpy_accel(t, a, b, frame) -> bytes:
-    m = AccelStamped()
-    _stamp(m, t, frame)
-    m.accel.linear, m.accel.angular = _v3(a), _v3(b)
-    return serialize_message(m)
-
-
-def _rclpy_accel_read(data, frame):
-    m = deserialize_message(data, AccelStamped)
-    a, b = _xyz(m.accel.linear), _xyz(m.accel.angular)
-    _checked(m.header.frame_id, frame, a, b)
-    return m.header.stamp.sec * NS + m.header.stamp.nanosec, a, b
 
 
 def _rclpy_odometry(t, p, q, v_body, w, pose_cov, twist_cov) -> bytes:

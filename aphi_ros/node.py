@@ -16,6 +16,7 @@ on the would-be set) and the post-set callback applies (:meth:`AphiNode.apply_li
 from __future__ import annotations
 
 import array
+from collections import Counter
 import os
 import signal
 import sys
@@ -130,6 +131,8 @@ class AphiNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)
         self.finished = False
+        self.rejected: Counter = Counter()
+        """Messages that did not convert, by what they are (:meth:`decode`)."""
         self.exit_code = 0
         src = source(self.NAME)
         self._use_sim_time(src)
@@ -210,6 +213,16 @@ class AphiNode(Node):
 
     def param(self, dotted: str):
         return self._flat[dotted]
+
+    def decode(self, what: str, decoder, data, *args):
+        """``decoder(data, *args)``, or None for a message that does not convert (non-finite values,
+        wrong frame or length): counted in ``rejected[what]`` and logged (throttled) with the reason."""
+        try:
+            return decoder(data, *args)
+        except ValueError as e:
+            self.rejected[what] += 1
+            self.get_logger().warning(f"rejected {what}: {e}", throttle_duration_sec=1.0)
+            return None
 
     def _coerce_parameters(self, params: list) -> list:
         """Pre-set: an integer given for a double (``ros2 param set ... 1``) becomes that double, an

@@ -42,21 +42,19 @@ class AdmittanceNode(c.AphiNode):
         self.subscription(WrenchStamped, c.T.contact_wrench, self._on_force, raw=True)
 
     def _on_desired(self, msg: bytes) -> None:
-        try:
-            t_ns, ref = cv.horizon_from_cdr(msg)
-        except ValueError as e:
-            self.get_logger().warning(f"rejected desired horizon: {e}", throttle_duration_sec=1.0)
+        got = self.decode("desired horizon", cv.horizon_from_cdr, msg)
+        if got is None:
             return
+        t_ns, ref = got
         if t_ns > self.last_ns:
             self.desired[t_ns] = ref
         self._try(t_ns)
 
     def _on_force(self, msg: bytes) -> None:
-        try:
-            t_ns, f, _ = cv.wrench_from_cdr(msg, cv.FRAME_SURFACE)
-        except ValueError as e:
-            self.get_logger().warning(f"rejected contact force: {e}", throttle_duration_sec=1.0)
+        got = self.decode("contact force", cv.wrench_from_cdr, msg, cv.FRAME_SURFACE)
+        if got is None:
             return
+        t_ns, f, _ = got
         if t_ns > self.last_ns:
             self.forces[t_ns] = f
             self.last_force = f

@@ -52,8 +52,6 @@ class FtBridgeNode(c.AphiNode):
         self.last = np.zeros(3)
         self.last_torque = np.zeros(3)
         self.published = 0
-        self.rejected_msgs = 0
-        self.rejected_odometry = 0
         self._diag_counters: tuple | None = None   # the counters of the last diagnostics published
         self._diag_at = 0                          # self.published at that publication
         self.last_raw_ns = -1
@@ -70,25 +68,24 @@ class FtBridgeNode(c.AphiNode):
         response.message = f"taring over the next {self.config['ft'].tare_samples} samples"
         return response
 
+    @property
+    def rejected_msgs(self) -> int:
+        """Raw wrench messages that did not convert."""
+        return self.rejected["raw wrench"]
+
     def _on_odom(self, msg: bytes) -> None:
-        try:
-            t_ns, _, q, _, _ = cv.odometry_from_cdr(msg)
-        except ValueError as e:
-            self.rejected_odometry += 1
-            self.get_logger().warning(f"rejected odometry: {e}", throttle_duration_sec=1.0)
+        got = self.decode("odometry", cv.odometry_from_cdr, msg)
+        if got is None:
             return
+        t_ns, _, q, _, _ = got
         if self.attitudes and t_ns <= self.attitudes[-1][0]:
             return  # a re-sent estimate (lockstep heal)
         self.attitudes.append((t_ns, quat_to_matrix(q)))
         self._drain()
 
     def _on_raw(self, msg: bytes) -> None:
-        try:
-            sample = cv.wrench_from_cdr(msg, cv.FRAME_EE)
-        except ValueError as e:
-            # a malformed sample still counts as one (the filter holds the last good value)
-            self.rejected_msgs += 1
-            self.get_logger().warning(f"rejected raw wrench: {e}", throttle_duration_sec=1.0)
+        sample = self.decode("raw wrench", cv.wrench_from_cdr, msg, cv.FRAME_EE)
+        if sample is None:  # a malformed sample still counts as one (the filter holds the last good value)
             try:
                 t_ns = cv.stamp_from_cdr(msg)
             except ValueError:
@@ -136,7 +133,7 @@ class FtBridgeNode(c.AphiNode):
     def _counters(self) -> tuple:
         f_ = self.filter
         return (f_.rejected_nonfinite, f_.rejected_spikes, f_.saturated_samples, self.rejected_msgs,
-                self.rejected_odometry)
+                self.rejected["odometry"])
 
     def _maybe_publish_diagnostics(self, t_ns: int) -> None:
         counters = self._counters()
@@ -148,7 +145,7 @@ class FtBridgeNode(c.AphiNode):
         f_ = self.filter
         values = dict(samples=f_.samples, rejected_nonfinite=f_.rejected_nonfinite,
                       rejected_spikes=f_.rejected_spikes, saturated_samples=f_.saturated_samples,
-                      taring=f_.is_taring, rejected_msgs=self.rejected_msgs, rejected_odometry=self.rejected_odometry,
+                      taring=f_.is_taring, rejected_msgs=self.rejected_msgs, rejected_odometry=self.rejected["odometry"],
                       replays=self.replay.replays, f_contact_n=float(np.linalg.norm(self.last)))
         level = "WARN" if f_.saturated_samples else "OK"
         text = "filtering"

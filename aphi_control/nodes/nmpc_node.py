@@ -91,7 +91,7 @@ class NmpcNode(c.AphiNode):
         self.lockstep = cfg["mode"] == "lockstep"
         self.join = PeriodJoin(STREAMS, cfg["input_timeout"], cfg["first_input_timeout"])
         self.pom_valid = True        # pom's newest validity (/aphi/pom/estimate_valid)
-        self.stats = dict(steps=0, unpublished_commands=0, rejected_msgs=0, t_solve_max_ms=0.0, t_solve_sum_ms=0.0,
+        self.stats = dict(steps=0, unpublished_commands=0, t_solve_max_ms=0.0, t_solve_sum_ms=0.0,
                           stalled_commands=0, stream_returns=0)
         self.last_result = None
         self.replay = Replay()
@@ -123,10 +123,6 @@ class NmpcNode(c.AphiNode):
     def _now_wall(self) -> float:
         return wall_now()
 
-    def _reject(self, what, e) -> None:
-        self.stats["rejected_msgs"] += 1
-        self.get_logger().warning(f"rejected {what}: {e}", throttle_duration_sec=1.0)
-
     def _add(self, stream: str, t_ns: int, value) -> None:
         if self.join.add(stream, t_ns, value, self._now_wall(), open_period=self.lockstep):
             self.stats["stream_returns"] += 1
@@ -134,10 +130,10 @@ class NmpcNode(c.AphiNode):
             self.get_logger().info(f"{stream} is back (stamp t = {t_ns * 1e-9:.3f} s): waited for again")
 
     def _on_odom(self, msg) -> None:
-        try:
-            t_ns, p, q, v, w = cv.odometry_from_cdr(msg)
-        except ValueError as e:
-            return self._reject("odometry", e)
+        got = self.decode("odometry", cv.odometry_from_cdr, msg)
+        if got is None:
+            return
+        t_ns, p, q, v, w = got
         if t_ns <= self.join.last_ns:
             if t_ns == self.join.last_ns:  # pom re-sent the odometry of the period just stepped (lockstep heal)
                 self.replay.replay(t_ns)
@@ -157,30 +153,27 @@ class NmpcNode(c.AphiNode):
         return all(self.join.latest[s] is not None for s in self.join.streams)
 
     def _on_force(self, msg) -> None:
-        try:
-            t_ns, f, _ = cv.wrench_from_cdr(msg, cv.FRAME_SURFACE)
-        except ValueError as e:
-            return self._reject("contact force", e)
+        got = self.decode("contact force", cv.wrench_from_cdr, msg, cv.FRAME_SURFACE)
+        if got is None:
+            return
+        t_ns, f, _ = got
         self._add(FORCE, t_ns, f)
         if self.lockstep:
             self._try()
 
     def _on_ref(self, msg) -> None:
-        try:
-            t_ns, ref = cv.horizon_from_cdr(msg)
-        except ValueError as e:
-            return self._reject("reference horizon", e)
-        if ref.N != self.nmpc.N:
-            return self._reject("reference horizon", f"{ref.N + 1} points, the controller needs {self.nmpc.N + 1}")
+        got = self.decode("reference horizon", self._horizon, msg)
+        if got is None:
+            return
+        t_ns, ref = got
         self._add(REFERENCE, t_ns, ref)
         if self.lockstep:
             self._try()
 
     def _on_clock(self, msg) -> None:
-        try:
-            t_ns = cv.clock_from_cdr(msg)
-        except ValueError as e:
-            return self._reject("clock", e)
+        t_ns = self.decode("clock", cv.clock_from_cdr, msg)
+        if t_ns is None:
+            return
         if not self.lockstep:
             prev = t_ns - self.period_ns
             if prev > self.join.last_ns and prev >= 0 and self._realtime_started():
@@ -195,14 +188,21 @@ class NmpcNode(c.AphiNode):
         self.join.open(t_ns, self._now_wall())
         self._try()
 
+    def _horizon(self, msg) -> tuple:
+        """A reference horizon of this controller's length (ValueError otherwise)."""
+        t_ns, ref = cv.horizon_from_cdr(msg)
+        if ref.N != self.nmpc.N:
+            raise ValueError(f"{ref.N + 1} points, the controller needs {self.nmpc.N + 1}")
+        return t_ns, ref
+
     def _on_validity(self, msg: Bool) -> None:
         self.pom_valid = bool(msg.data)
 
     def _on_rotor_failure(self, msg: JointState) -> None:
-        try:
-            t_ns, rotor, _speed = cv.rotor_failure_from_msg(msg, self.names)
-        except ValueError as e:
-            return self._reject("rotor failure report", e)
+        got = self.decode("rotor failure report", cv.rotor_failure_from_msg, msg, self.names)
+        if got is None:
+            return
+        t_ns, rotor, _speed = got
         if self.supervisor.failed_rotor is None and self.supervisor.safety_counters.rotor_failures == 0:
             self.get_logger().error(f"rotor failure reported (rotor {rotor}, t = {t_ns * 1e-9:.3f} s): safe retract")
             self.supervisor.notify_rotor_failure(t_ns * 1e-9, rotor)
@@ -306,7 +306,7 @@ class NmpcNode(c.AphiNode):
                       fallback=res.fallback or "none", t_solve_ms=res.t_solve_ms, t_lin_ms=res.t_lin_ms,
                       t_qp_ms=res.t_qp_ms, t_solve_max_ms=st["t_solve_max_ms"],
                       t_solve_mean_ms=st["t_solve_sum_ms"] / max(1, st["steps"]),
-                      unpublished_commands=st["unpublished_commands"], rejected_msgs=st["rejected_msgs"],
+                      unpublished_commands=st["unpublished_commands"], rejected_msgs=sum(self.rejected.values()),
                       replays=self.replay.replays, **sup.counters.as_dict())
         values.update(
             mode=sup.mode, safe_reason=sup.safe_reason or "none",

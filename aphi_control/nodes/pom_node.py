@@ -67,9 +67,6 @@ class PomNode(c.AphiNode):
         self.last_mocap_ns = -1
         self.replay = Replay()
         self.periods = 0
-        self.rejected_msgs = 0           # both streams
-        self.imu_rejected_msgs = 0       # IMU messages that did not convert (non-finite, malformed)
-        self.mocap_rejected_msgs = 0     # motion-capture messages that did not convert
         self.invalid_periods = 0         # odometry published with the estimate flagged invalid
         self.validity_changes = 0
         self.valid: bool | None = None   # validity of the last published estimate
@@ -80,19 +77,31 @@ class PomNode(c.AphiNode):
         self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
         self.subscription(PoseStamped, c.T.mocap, self._on_mocap, raw=True)
 
+    @property
+    def imu_rejected_msgs(self) -> int:
+        """IMU messages that did not convert (non-finite, malformed)."""
+        return self.rejected["IMU sample"]
+
+    @property
+    def mocap_rejected_msgs(self) -> int:
+        """Motion-capture messages that did not convert."""
+        return self.rejected["motion capture"]
+
+    @property
+    def rejected_msgs(self) -> int:
+        """Both streams."""
+        return self.imu_rejected_msgs + self.mocap_rejected_msgs
+
     def _closing_instant(self, t_capture_ns: int) -> int:
         t_del = t_capture_ns + self.latency_ns
         return -(-t_del // self.period_ns) * self.period_ns
 
     # ------------------------------------------------------------------ inputs
     def _on_mocap(self, msg: bytes) -> None:
-        try:
-            t_ns, p, q = cv.pose_from_cdr(msg, cv.FRAME_WORLD)
-        except ValueError as e:
-            self.rejected_msgs += 1
-            self.mocap_rejected_msgs += 1
-            self.get_logger().warning(f"rejected motion capture: {e}", throttle_duration_sec=1.0)
+        got = self.decode("motion capture", cv.pose_from_cdr, msg, cv.FRAME_WORLD)
+        if got is None:
             return
+        t_ns, p, q = got
         if t_ns <= self.last_mocap_ns:
             return  # a re-sent pose (lockstep heal): fused once only
         self.last_mocap_ns = t_ns
@@ -112,12 +121,10 @@ class PomNode(c.AphiNode):
             self.pending_mocap.append((closing, t_ns, p, q))
 
     def _on_imu(self, msg: bytes) -> None:
-        try:
-            t_ns, f, w = cv.imu_from_cdr(msg, cv.FRAME_BODY)
-        except ValueError as e:
-            self.rejected_msgs += 1
-            self.imu_rejected_msgs += 1
-            self.get_logger().warning(f"rejected IMU sample: {e}", throttle_duration_sec=1.0)
+        got = self.decode("IMU sample", cv.imu_from_cdr, msg, cv.FRAME_BODY)
+        if got is not None:
+            t_ns, f, w = got
+        else:
             try:
                 t_ns = cv.stamp_from_cdr(msg)
             except ValueError:

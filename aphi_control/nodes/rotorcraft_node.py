@@ -74,8 +74,7 @@ class RotorcraftNode(c.AphiNode):
             self.get_logger().warning(f"fault injection: {spec} on rotor {rotor} ({mode})")
         self.core = Rotorcraft(self.robot, cfg["core"], rotor_loss=loss)
         self.join = PeriodJoin(("command",), cfg["command_timeout"], cfg["first_command_timeout"])
-        self.node_counters = dict(held_commands=0, rejected_command_msgs=0, late_commands=0, duplicate_commands=0,
-                                  rejected_imu=0)
+        self.node_counters = dict(held_commands=0, late_commands=0, duplicate_commands=0, rejected_imu=0)
         self.replay = Replay()
         self.pub = self.publisher(JointState, c.T.rotor_measured)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
@@ -107,7 +106,8 @@ class RotorcraftNode(c.AphiNode):
     @property
     def counters(self) -> dict:
         """The rule's counters and the node's (lockstep) counters."""
-        return {**self.core.counters, **self.node_counters}
+        return {**self.core.counters, **self.node_counters,
+                "rejected_command_msgs": self.rejected["rotor command"]}
 
     def apply_live(self, config) -> None:
         self.config = config
@@ -129,12 +129,10 @@ class RotorcraftNode(c.AphiNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_command(self, msg: bytes) -> None:
-        try:
-            t_ns, w = cv.rotor_speeds_from_cdr(msg, self.n)
-        except ValueError as e:
-            self.node_counters["rejected_command_msgs"] += 1
-            self.get_logger().error(f"rejected rotor command: {e}", throttle_duration_sec=1.0)
+        got = self.decode("rotor command", cv.rotor_speeds_from_cdr, msg, self.n)
+        if got is None:
             return
+        t_ns, w = got
         self.core.note_command(t_ns * 1e-9)  # a repeated stamp is not counted twice
         if self.join.add("command", t_ns, w, wall_now(), open_period=False):
             self.get_logger().info(f"commands are back (t = {t_ns * 1e-9:.3f} s): waited for again")

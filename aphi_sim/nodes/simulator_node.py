@@ -99,7 +99,7 @@ class SimulatorNode(c.AphiNode):
         self.started = False
         self.waiting_since = None     # wall time the last batch was published (lockstep)
         self.speeds: dict[int, np.ndarray] = {}
-        self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0, rejected_speeds=0,
+        self.counters = dict(periods=0, lockstep_timeouts=0, deadline_misses=0, held_steps=0,
                              resends=0, catch_up_periods=0, nonfinite_truth=0)
         self._batch: list = []        # (publisher, bytes) of the last batch, re-sent by the lockstep heal
         self._sent_at = 0.0           # wall time the last batch was (re-)sent
@@ -192,12 +192,10 @@ class SimulatorNode(c.AphiNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_speed(self, msg: bytes) -> None:
-        try:
-            t_ns, w = cv.rotor_speeds_from_cdr(msg, self.n_rotors)
-        except ValueError as e:
-            self.counters["rejected_speeds"] += 1
-            self.get_logger().warning(f"rejected rotor speeds: {e}", throttle_duration_sec=1.0)
+        got = self.decode("rotor speeds", cv.rotor_speeds_from_cdr, msg, self.n_rotors)
+        if got is None:
             return
+        t_ns, w = got
         if t_ns <= self.t_ns:
             return  # late: that period was already simulated with held speeds
         self.speeds[t_ns] = w
@@ -328,7 +326,8 @@ class SimulatorNode(c.AphiNode):
     def _publish_diagnostics(self) -> None:
         k = self.counters
         level = "OK" if k["lockstep_timeouts"] == 0 and k["deadline_misses"] == 0 else "WARN"
-        values = dict(k, t=self.t_ns * 1e-9, real_time_factor=self.real_time_factor(),
+        values = dict(k, rejected_speeds=self.rejected["rotor speeds"], t=self.t_ns * 1e-9,
+                      real_time_factor=self.real_time_factor(),
                       thrust_violations=self.sim.thrust_violations, contact_steps=self.sim.contact_steps,
                       body_collision_steps=self.sim.body_collision_steps,
                       **{f"injected_{name}": n for name, n in self.faults.injected.items()})

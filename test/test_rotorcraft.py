@@ -3,6 +3,7 @@
 the in-process loop both run this object; the graph tests check the node's lockstep around it."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,7 +18,7 @@ T_S, DT = 0.004, 0.001
 
 def params(**changes) -> RotorcraftParams:
     p = load_rotorcraft_params(control_period_s=T_S, physics_step_s=DT, imu_rate_hz=1000.0)
-    return RotorcraftParams(**{**{k: getattr(p, k) for k in p.__dataclass_fields__ if k != "source"}, **changes})
+    return dataclasses.replace(p, **changes)
 
 
 def run(rc: Rotorcraft, t0: float, t1: float, cmd=None, imu: bool = True):
@@ -42,8 +43,14 @@ def test_packaged_parameters_and_their_checks():
         params(control_period_s=0.0045)
     with pytest.raises(ConfigError, match="watchdog_timeout_s"):
         params(watchdog_timeout_s=0.0)
-    with pytest.raises(ConfigError, match="rate_window_s"):
-        params(rate_window_s=0.0001)
+    from aphi_base.config_reader import packaged_parameters
+    from aphi_control.core.rotorcraft import rotorcraft_params_from
+
+    cfg = packaged_parameters("rotorcraft")
+    cfg["rotorcraft"]["rate_window"] = 0.0005  # shorter than one IMU period: no sample to count
+    with pytest.raises(ConfigError, match="rotorcraft.rate_window") as exc:
+        rotorcraft_params_from(cfg, "test.yaml")
+    assert "imu" in str(exc.value)
 
 
 def test_running_tracks_the_command_through_the_esc(robot):

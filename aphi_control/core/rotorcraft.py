@@ -29,7 +29,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
 from aphi_base.params import RobotParams
 from aphi_control.core.esc import EscModel
-from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams
+from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams, rate_watchdog_params_from
 from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
 
 STOPPED = "stopped"
@@ -55,12 +55,10 @@ class RotorcraftParams:
     """A command older than this (simulated time) trips the input watchdog (s)."""
     ramp_down_s: float
     """Input watchdog: ramp from the last command to w_min over this, then disarm (s)."""
-    rate_window_s: float
-    """Sliding window of the IMU and command rate watchdogs (s)."""
-    rate_min_fraction: float
-    """A measured rate below this fraction of nominal is low, in (0, 1]."""
-    imu_rate_hz: float
-    """Nominal IMU rate (Hz)."""
+    imu_rate: RateWatchdogParams
+    """The IMU rate watchdog (nominal rate, window, threshold fraction)."""
+    command_rate: RateWatchdogParams
+    """The command rate watchdog (nominal 1 / T_s)."""
     failure: RotorFailureParams
     """Thresholds of the rotor-failure detector."""
     source: str = field(default="RotorcraftParams", compare=False)
@@ -75,12 +73,6 @@ class RotorcraftParams:
         if abs(steps - round(steps)) > 1e-9:
             raise ConfigError(self.source, "control_period_s", self.control_period_s,
                               f"a multiple of the physics step {self.physics_step_s} s")
-        for stream, nominal in (("imu", self.imu_rate_hz), ("command", 1.0 / self.control_period_s)):
-            try:
-                RateWatchdogParams(nominal, self.rate_window_s, self.rate_min_fraction, source=self.source)
-            except ConfigError as e:
-                raise ConfigError(self.source, "rate_window_s", self.rate_window_s,
-                                  f"{e.expected} (the {stream} stream)") from None
 
     @property
     def steps_per_period(self) -> int:
@@ -97,17 +89,17 @@ def rotorcraft_params_from(params: Mapping, source: str, *, control_period_s: fl
     q = "rotorcraft."
     T_s = v["nmpc.T_s"] if control_period_s is None else control_period_s
     imu = v["sensors.imu.rate"] if imu_rate_hz is None else imu_rate_hz
+    rates = {}
     for stream, nominal in (("imu", imu), ("command", 1.0 / T_s)):
         try:
-            RateWatchdogParams(nominal, v[q + "rate_window"], v[q + "rate_min_fraction"], source=source)
+            rates[stream] = rate_watchdog_params_from(params, nominal, source)
         except ConfigError as e:
             raise ConfigError(source, q + "rate_window", v[q + "rate_window"],
                               f"{e.expected} (the {stream} stream)") from None
     return RotorcraftParams(
         control_period_s=T_s, physics_step_s=v["contact.timestep"] if physics_step_s is None else physics_step_s,
         start_armed=v[q + "start_armed"], watchdog_timeout_s=v[q + "watchdog_timeout"],
-        ramp_down_s=v[q + "ramp_down_duration"], rate_window_s=v[q + "rate_window"],
-        rate_min_fraction=v[q + "rate_min_fraction"], imu_rate_hz=imu,
+        ramp_down_s=v[q + "ramp_down_duration"], imu_rate=rates["imu"], command_rate=rates["command"],
         failure=RotorFailureParams(residual_threshold_hz=v[q + "failure_residual_threshold"],
                                    persistence_s=v[q + "failure_persistence"], source=source),
         source=source)
@@ -155,11 +147,8 @@ class Rotorcraft:
         self.esc = EscModel(robot)
         self.detector = RotorFailureDetector(robot, params.failure)
         self.rotor_loss = rotor_loss
-        window, fraction = params.rate_window_s, params.rate_min_fraction
-        self.imu_rate = RateWatchdog(RateWatchdogParams(params.imu_rate_hz, window, fraction, source=params.source),
-                                     "imu")
-        self.command_rate = RateWatchdog(
-            RateWatchdogParams(1.0 / params.control_period_s, window, fraction, source=params.source), "command")
+        self.imu_rate = RateWatchdog(params.imu_rate, "imu")
+        self.command_rate = RateWatchdog(params.command_rate, "command")
         self.reset()
 
     # ------------------------------------------------------------------ state

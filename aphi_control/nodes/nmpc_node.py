@@ -153,20 +153,16 @@ class NmpcNode(c.AphiNode):
         return all(self.join.latest[s] is not None for s in self.join.streams)
 
     def _on_force(self, msg) -> None:
-        got = self.decode("contact force", cv.wrench_from_cdr, msg, cv.FRAME_SURFACE)
-        if got is None:
-            return
-        t_ns, f, _ = got
-        self._add(FORCE, t_ns, f)
-        if self.lockstep:
-            self._try()
+        self._on_joined(FORCE, self.decode("contact force", cv.wrench_from_cdr, msg, cv.FRAME_SURFACE))
 
     def _on_ref(self, msg) -> None:
-        got = self.decode("reference horizon", self._horizon, msg)
+        self._on_joined(REFERENCE, self.decode("reference horizon", self._horizon, msg))
+
+    def _on_joined(self, stream: str, got) -> None:
+        """A decoded force or reference (stamp first, value second), or None: joined for its period."""
         if got is None:
             return
-        t_ns, ref = got
-        self._add(REFERENCE, t_ns, ref)
+        self._add(stream, got[0], got[1])
         if self.lockstep:
             self._try()
 

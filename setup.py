@@ -24,6 +24,7 @@ setup(
         "aphi_sim": ["models/*.xml", "models/*.j2"],
         "aphi_control": ["core/qp/*.c"],
         "aphi_msgs_doc": ["*.yaml", "*.md"],
+        "aphi": ["tools/interfaces/*/msg/*.msg"],
     },
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

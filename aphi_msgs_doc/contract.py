@@ -75,6 +75,13 @@ class Contract:
             unknown = set(t["publisher"]) - set(self.nodes)
             if unknown:
                 raise ValueError(f"{source}: topic {name}: publisher(s) {sorted(unknown)} not among the nodes")
+        self.visualization: dict[str, Mapping] = dict(doc.get("visualization") or {})
+        """The derived topics a 3D view needs (``/tf``, ``/tf_static``, the markers): written by
+        the recorder, not part of the node graph (so not in :meth:`expected`)."""
+        for name, t in self.visualization.items():
+            if t["id"] in ids:
+                raise ValueError(f"{source}: visualization topic {name}: id {t['id']!r} is {ids[t['id']]}'s already")
+            ids[t["id"]] = name
         self.ids = TopicNames(ids, source)
         """The topic names by id."""
 
@@ -84,7 +91,7 @@ class Contract:
 
     def qos(self, topic: str) -> tuple[str, int, str]:
         """(reliability, depth, durability) of a topic's publisher."""
-        q = self._raw[topic]["qos"]
+        q = (self._raw.get(topic) or self.visualization[topic])["qos"]
         return str(q["reliability"]), int(q["depth"]), str(q.get("durability", "volatile"))
 
     def rate(self, topic: str):

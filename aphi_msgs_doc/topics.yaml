@@ -225,3 +225,31 @@ topics:
     subscribers: []
     lockstep: false
     units: {status: "one per node, name '<node>: <what>'; values as text (ms, counts, N); for monitoring: no node takes control input from it"}
+# What a 3D view needs, derived from the topics above by the recorder (aphi/tools/recorder.py,
+# aphi/tools/scene.py: frames and their REP-103/105 mapping); no node of the graph publishes or
+# subscribes to them.  Same fields as a topic, `from`: the topic ids they are computed from.
+visualization:
+  /tf:
+    id: tf
+    type: tf2_msgs/msg/TFMessage
+    frame: world
+    rate: 250
+    qos: {reliability: reliable, depth: 100}
+    from: [truth_odometry, pom_odometry]
+    units: {transforms: "world -> body (ground truth) and world -> pom/body (pom's estimate), m and unit quaternions"}
+  /tf_static:
+    id: tf_static
+    type: tf2_msgs/msg/TFMessage
+    frame: world
+    rate: event
+    qos: {reliability: reliable, depth: 1, durability: transient_local}
+    from: []
+    units: {transforms: "body -> ee -> ft_sensor, body -> rotor1..rotor6, pom/body -> pom/ee, world -> surface"}
+  /aphi/scene/markers:
+    id: markers
+    type: visualization_msgs/msg/MarkerArray
+    frame: world
+    rate: 10
+    qos: {reliability: reliable, depth: 10}
+    from: [truth_odometry, contact_wrench, desired, prediction]
+    units: {markers: "hub, rotors, rod and tip (frame_locked to body, rotor<i>, ee), the wall (surface), measured (red) and reference (green) contact force on the robot at the tip, 0.05 m/N, the NMPC's predicted end-effector path (blue)"}

@@ -247,9 +247,10 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
     if mcap_path is not None:
         from aphi_msgs_doc.contract import TOPICS_FILE
 
+        scene_args = [a for f in files for a in ("--params-file", str(f))]  # /tf + markers
         specs.append(ChildSpec(RECORDER, [sys.executable, "-m", "aphi.tools.recorder",
                                           "--out", str(mcap_path), "--use-sim-time",
-                                          "--expect", str(TOPICS_FILE)],
+                                          "--expect", str(TOPICS_FILE)] + scene_args,
                                ready_marker="recorder: recording to"))
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))

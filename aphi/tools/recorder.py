@@ -14,20 +14,35 @@ dependency, each after a line of 80 ``=`` and ``MSG: pkg/msg/Type``), message en
 The schema text is built from the .msg files installed under ``<prefix>/share``, so
 ``ros2 bag``, Foxglove and ``mcap_ros2.decoder`` can decode the file without the packages.
 
-Log times are the recorder's clock: sim time with ``--use-sim-time`` (0 before the first
-/clock), wall time otherwise.  SIGINT or SIGTERM stop the recording and finish the file.
+rosbag2-grade (what rosbag2_storage_mcap writes, aphi/tools/rosbag2_meta.py): each channel
+carries ``offered_qos_profiles`` (the QoS of the topic's publishers, read from the graph when the
+first message arrives) and ``topic_type_hash`` (RIHS01, aphi/tools/type_hash.py); a ``rosbag2``
+metadata record names the distribution.  Log time: the header stamp for stamped messages (the
+first field a std_msgs/Header, or /clock's time), read from the CDR bytes without decoding;
+otherwise the recorder's clock (sim time with ``--use-sim-time``, 0 before the first /clock;
+wall time otherwise).  Publish time: the recorder's clock at receipt.
+
+With ``--params-file`` (the graph's parameter files; the launcher passes them) the recorder also
+writes what a 3D view needs (aphi/tools/scene.py): /tf_static once, /tf from the ground-truth
+and the estimated odometry (tf2_msgs/msg/TFMessage, its definition shipped in
+aphi/tools/interfaces since tf2_msgs is not on the package index) and the MarkerArray of the
+robot, the wall, the forces and the NMPC prediction every ``--marker-period`` simulated seconds.
+
+SIGINT or SIGTERM stop the recording and finish the file.
 """
 from __future__ import annotations
 
 import argparse
 import re
 import signal
+import struct
 import sys
 import time
 from pathlib import Path
 
-from aphi_msgs_doc.contract import RECORDER_NODE, TOPICS
-from aphi.tools import ros_env
+from aphi_msgs_doc.contract import CONTRACT, RECORDER_NODE, TOPICS
+from aphi.tools import ros_env, rosbag2_meta
+from aphi.tools.type_hash import type_description, type_hash
 
 PRIMITIVE_TYPES = frozenset({
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
@@ -37,6 +52,8 @@ SCHEMA_DELIMITER = "=" * 80
 LIBRARY = "aphi recorder (mcap {mcap})"
 DEPTH = 1000  # keep-last depth of every recorder subscription
 DRAIN_LIMIT_S = 2.0  # wall seconds spent taking queued messages after the stop signal
+STAMP_FIELD_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+_STAMP = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
 
 
 # --------------------------------------------------------------------------- schemas
@@ -97,8 +114,24 @@ def message_definition(type_name: str, env: dict[str, str] | None = None) -> str
 
 # --------------------------------------------------------------------------- the file
 
+def _msg_text(pkg: str, name: str) -> str:
+    return ros_env.interface_file(pkg, "msg", name).read_text(encoding="utf-8")
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """The stamp (ns) of a serialized message whose first field is a Header or a Time, read
+    from the CDR bytes (after the 4-byte encapsulation); None if it does not fit or is negative."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = _STAMP[data[1] == 1].unpack_from(data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
 class McapFile:
-    """An MCAP file in the ros2 profile: one schema per type, one channel per topic.
+    """An MCAP file in the ros2 profile: one schema per type, one channel per topic, the
+    channel metadata and the ``rosbag2`` metadata record rosbag2_storage_mcap writes.
 
     No rclpy here: it takes CDR bytes, so it is usable (and tested) without a graph.
     """
@@ -118,11 +151,17 @@ class McapFile:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
+        self._stamped: dict[int, bool] = {}
+        self.definitions: dict[str, str] = {}
+        """pkg/msg/Type -> its ros2msg definition (for encoders of derived messages)."""
         self.message_count = 0
         self._closed = False
 
-    def channel(self, topic: str, type_name: str) -> int:
-        """The channel id for ``topic`` (registering the schema and channel on first use)."""
+    def channel(self, topic: str, type_name: str, qos_profiles: list[dict] | None = None) -> int:
+        """The channel id for ``topic`` (registering the schema and channel on first use).
+
+        ``qos_profiles``: the publishers' QoS as :func:`rosbag2_meta.profile_of` maps.
+        """
         from mcap.well_known import MessageEncoding, SchemaEncoding
 
         if topic in self._channels:
@@ -130,14 +169,23 @@ class McapFile:
         pkg, _, name = ros_env.split_type_name(type_name)
         full = f"{pkg}/msg/{name}"
         if full not in self._schemas:
+            self.definitions[full] = message_definition(full)
             self._schemas[full] = self._writer.register_schema(
                 name=full, encoding=SchemaEncoding.ROS2,
-                data=message_definition(full).encode("utf-8"))
+                data=self.definitions[full].encode("utf-8"))
+        metadata = {rosbag2_meta.QOS_KEY: rosbag2_meta.qos_yaml(qos_profiles or []),
+                    rosbag2_meta.TYPE_HASH_KEY: type_hash(full, _msg_text)}
         channel_id = self._writer.register_channel(
-            topic=topic, message_encoding=MessageEncoding.CDR, schema_id=self._schemas[full])
+            topic=topic, message_encoding=MessageEncoding.CDR, schema_id=self._schemas[full],
+            metadata=metadata)
+        first = type_description(full, _msg_text)["type_description"]["fields"][0]
+        self._stamped[channel_id] = first["type"]["nested_type_name"] in STAMP_FIELD_TYPES
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
         return channel_id
+
+    def has_channel(self, topic: str) -> bool:
+        return topic in self._channels
 
     def write(self, channel_id: int, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
@@ -149,6 +197,13 @@ class McapFile:
             sequence=seq)
         self.message_count += 1
 
+    def record(self, channel_id: int, data: bytes, receive_time_ns: int) -> None:
+        """Write a received message: log time = its header stamp if the type is stamped
+        (else the receive time), publish time = the receive time."""
+        log_time = header_stamp_ns(data) if self._stamped[channel_id] else None
+        self.write(channel_id, data, receive_time_ns if log_time is None else log_time,
+                   receive_time_ns)
+
     @property
     def topics(self) -> list[str]:
         return sorted(self._channels)
@@ -156,24 +211,42 @@ class McapFile:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            self._writer.add_metadata(rosbag2_meta.METADATA_NAME,
+                                      {"ROS_DISTRO": rosbag2_meta.ROS_DISTRO})
             self._writer.finish()
             self._stream.close()
 
 
 # --------------------------------------------------------------------------- the recorder
 
+class _Topic:
+    """One subscription of the recorder; its channel is registered with the first message (when
+    the publishers' QoS is known)."""
+
+    __slots__ = ("sub", "name", "type_name", "channel", "is_clock", "hook", "documented_qos")
+
+    def __init__(self, sub, name: str, type_name: str, is_clock: bool, hook, documented_qos) -> None:
+        self.sub, self.name, self.type_name, self.is_clock = sub, name, type_name, is_clock
+        self.channel: int | None = None
+        self.hook = hook
+        self.documented_qos = documented_qos
+
+
 class Recorder:
     """One rclpy node whose subscriptions are taken directly, in batches, into an McapFile.
 
-    Messages are not delivered through an executor: after each wait every subscription is
+    Messages are not delivered through an executor: after each wait every ready subscription is
     drained with ``take_message(raw=True)``, which costs a fraction of an executor callback
     (the graph publishes some 5,000 messages per simulated second).  With ``use_sim_time``
-    the log time of a message is the last /clock taken before it (0 before the first).
+    the receive time of a message is the last /clock taken before it (0 before the first).
+    ``scene``: a :class:`aphi.tools.scene_writer.SceneWriter` fed with the messages it derives
+    /tf and the markers from.
     """
 
     def __init__(self, mcap_file: McapFile, *, include: str | None = None,
                  exclude: str | None = None, use_sim_time: bool = False,
-                 expected: dict[str, tuple[str, bool]] | None = None, log=print) -> None:
+                 expected: dict[str, tuple[str, bool, bool]] | None = None, log=print,
+                 scene=None) -> None:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
@@ -184,9 +257,11 @@ class Recorder:
         self._exclude = re.compile(exclude) if exclude else None
         self._use_sim_time = use_sim_time
         self._sim_time_ns = 0
+        self._scene = scene
         self.node = rclpy.create_node(RECORDER_NODE, enable_rosout=False,
                                       start_parameter_services=False)
-        self._subs: list[tuple[object, int, bool]] = []  # (subscription, channel, is /clock)
+        self._subs: list[_Topic] = []
+        self._by_handle: dict[int, _Topic] = {}
         self._topics: set[str] = set()
         self._skipped: set[str] = set()
         self._wait_set = None
@@ -225,19 +300,33 @@ class Recorder:
     def _subscribe(self, topic: str, type_name: str, qos, how: str) -> None:
         try:
             msg_type = ros_env.import_message_type(type_name)
-            channel_id = self.file.channel(topic, type_name)
+            message_definition(type_name)
         except (ImportError, ValueError, FileNotFoundError) as exc:
             self._log(f"recorder: skipping {topic} [{type_name}]: {exc}")
             self._skipped.add(topic)
             return
         sub = self.node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
         is_clock = topic == TOPICS.clock and type_name.endswith("/Clock")
-        entry = (sub, channel_id, is_clock)
+        documented = (rosbag2_meta.contract_profile(*CONTRACT.qos(topic))
+                      if topic in CONTRACT.topic_names else None)
+        hook = self._scene.hook(topic) if self._scene is not None else None
+        entry = _Topic(sub, topic, type_name, is_clock, hook, documented)
         # /clock first, so that the messages of a batch get the latest sim time
         self._subs.insert(0, entry) if is_clock else self._subs.append(entry)
+        self._by_handle[sub.handle.pointer] = entry
         self._topics.add(topic)
         self._wait_set = None
         self._log(f"recorder: + {topic} [{type_name}] ({how})")
+
+    def _register(self, entry: _Topic) -> int:
+        """The channel of ``entry``, with the QoS its publishers offer (as the graph reports it;
+        the contract's documented QoS if no publisher is known)."""
+        infos = self.node.get_publishers_info_by_topic(entry.name)
+        profiles = [rosbag2_meta.profile_of(i.qos_profile) for i in infos]
+        if not profiles and entry.documented_qos is not None:
+            profiles = [entry.documented_qos]
+        entry.channel = self.file.channel(entry.name, entry.type_name, profiles)
+        return entry.channel
 
     def spin_once(self, timeout_s: float) -> int:
         """Wait up to ``timeout_s`` for data, then take everything available; return the count."""
@@ -249,33 +338,43 @@ class Recorder:
                                                  self.node.context.handle)
         ws = self._wait_set
         ws.clear_entities()
-        for sub, _, _ in self._subs:
-            ws.add_subscription(sub.handle)
+        for entry in self._subs:
+            ws.add_subscription(entry.sub.handle)
         ws.wait(int(timeout_s * 1e9))
-        return self.take_all()
+        ready = set(ws.get_ready_entities("subscription"))
+        return self.take_all([e for e in self._subs if e.sub.handle.pointer in ready])
 
-    def take_all(self) -> int:
-        from rclpy.serialization import deserialize_message
-        from rosgraph_msgs.msg import Clock
+    def _now_ns(self) -> int:
+        return self._sim_time_ns if self._use_sim_time else time.time_ns()
 
+    def take_all(self, entries: list[_Topic] | None = None) -> int:
+        """Take every queued message of ``entries`` (default: all subscriptions)."""
         n = 0
-        write = self.file.write
-        for sub, channel_id, is_clock in self._subs:
-            handle, msg_type = sub.handle, sub.msg_type
+        record = self.file.record
+        for entry in self._subs if entries is None else entries:
+            handle, msg_type = entry.sub.handle, entry.sub.msg_type
+            channel = entry.channel
             while True:
                 taken = handle.take_message(msg_type, True)
                 if taken is None:
                     break
                 data = taken[0]
-                if is_clock and self._use_sim_time:
-                    c = deserialize_message(data, Clock).clock
-                    self._sim_time_ns = c.sec * 1_000_000_000 + c.nanosec
-                write(channel_id, data, self._sim_time_ns if self._use_sim_time
-                      else time.time_ns())
+                if entry.is_clock and self._use_sim_time:
+                    self._sim_time_ns = header_stamp_ns(data) or self._sim_time_ns
+                if channel is None:
+                    channel = self._register(entry)
+                t_ns = self._now_ns()
+                record(channel, data, t_ns)
+                if entry.hook is not None:
+                    entry.hook(data, t_ns)
                 n += 1
         return n
 
     def close(self) -> None:
+        """Register the channels of topics that never got a message (so the file lists them)."""
+        for entry in self._subs:
+            if entry.channel is None:
+                self._register(entry)
         self._wait_set = None
         self.node.destroy_node()
 
@@ -288,13 +387,35 @@ def expected_topics(contract_file: str | Path) -> dict[str, tuple[str, bool, boo
             for name, spec in load_contract(contract_file).expected().items()}
 
 
+def scene_params(params_files: list[str | Path]):
+    """(RobotParams, WorldParams) from the graph's parameter files (their ``/**`` sections)."""
+    from aphi_base.config_reader import load_merged
+    from aphi_base.params import robot_from_params, world_from_params
+
+    shared = [f for f in params_files if "/**" in (_top_keys(f))]
+    merged = load_merged(shared)
+    return (robot_from_params(merged, "recorder --params-file"),
+            world_from_params(merged, "recorder --params-file"))
+
+
+def _top_keys(path: str | Path) -> set:
+    from aphi_base.config_reader import safe_load
+
+    with open(path, encoding="utf-8") as fh:
+        doc = safe_load(fh)
+    return set(doc) if isinstance(doc, dict) else set()
+
+
 def record(out: str | Path, *, include: str | None = None, exclude: str | None = None,
            use_sim_time: bool = False, discovery_period: float = 0.2,
-           duration: float | None = None, expect: str | Path | None = None) -> int:
+           duration: float | None = None, expect: str | Path | None = None,
+           params_files: list[str | Path] | None = None, marker_period_s: float = 0.1) -> int:
     """Record until SIGINT/SIGTERM (or ``duration`` wall seconds); return the message count.
 
     ``expect``: a topic contract whose topics are subscribed at once, with their documented
     type and reliability, so that nothing published from the first sample on is missed.
+    ``params_files``: the graph's parameter files; given, /tf, /tf_static and the markers are
+    derived (:class:`aphi.tools.scene_writer.SceneWriter`).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -314,9 +435,15 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     recorder = None
     try:
+        scene = None
+        if params_files:
+            from aphi.tools.scene_writer import SceneWriter
+
+            robot, world = scene_params(params_files)
+            scene = SceneWriter(mcap_file, robot, world, int(marker_period_s * 1e9))
         expected = expected_topics(expect) if expect is not None else None
         recorder = Recorder(mcap_file, include=include, exclude=exclude,
-                            use_sim_time=use_sim_time, expected=expected, log=log)
+                            use_sim_time=use_sim_time, expected=expected, log=log, scene=scene)
         recorder.discover()
         log(f"recorder: recording to {mcap_file.path}")
         t_end = None if duration is None else time.monotonic() + duration
@@ -331,9 +458,9 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
         while time.monotonic() < drain_end and recorder.spin_once(0.1) > 0:
             pass
     finally:
-        mcap_file.close()
         if recorder is not None:
             recorder.close()
+        mcap_file.close()
         rclpy.try_shutdown()
     log(f"recorder: wrote {mcap_file.message_count} messages on {len(mcap_file.topics)} "
         f"topics to {mcap_file.path}")
@@ -352,11 +479,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="stop after S wall seconds")
     parser.add_argument("--expect", default=None, metavar="TOPICS_YAML",
                         help="subscribe to the topics of this contract from the start")
+    parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                        help="the graph's parameter files: derive /tf, /tf_static and the markers")
+    parser.add_argument("--marker-period", type=float, default=0.1, metavar="S",
+                        help="simulated seconds between two MarkerArray messages")
     args = parser.parse_args(argv)
+    if args.marker_period <= 0:
+        parser.error(f"--marker-period must be > 0 s (got {args.marker_period})")
     ros_env.apply_ros_env(args.domain_id)
     record(args.out, include=args.include, exclude=args.exclude,
            use_sim_time=args.use_sim_time, discovery_period=args.discovery_period,
-           duration=args.duration, expect=args.expect)
+           duration=args.duration, expect=args.expect, params_files=args.params_file,
+           marker_period_s=args.marker_period)
     return 0
 
 

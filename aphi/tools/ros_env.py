@@ -153,10 +153,16 @@ def import_message_type(type_name: str) -> type:
         raise ValueError(ERR_BAD_TYPE.format(name=type_name)) from None
 
 
+#: Interface definitions shipped with aphi for packages that are not on the package index
+#: (tf2_msgs/msg/TFMessage): used only when no ament prefix has the package.
+SHIPPED_INTERFACES = Path(__file__).resolve().with_name("interfaces")
+
+
 def interface_file(pkg: str, kind: str, name: str, env: dict[str, str] | None = None) -> Path:
-    """The installed ``<prefix>/share/<pkg>/<kind>/<name>.<kind>`` definition file."""
-    for prefix in ament_prefixes(env):
-        path = prefix / "share" / pkg / kind / f"{name}.{kind}"
+    """The installed ``<prefix>/share/<pkg>/<kind>/<name>.<kind>`` definition file (or the copy
+    in :data:`SHIPPED_INTERFACES` when no prefix has it)."""
+    for base in [p / "share" for p in ament_prefixes(env)] + [SHIPPED_INTERFACES]:
+        path = base / pkg / kind / f"{name}.{kind}"
         if path.is_file():
             return path
     searched = ", ".join(str(p / "share") for p in ament_prefixes(env))

@@ -1,0 +1,187 @@
+"""What a 3D view needs to place the robot: transforms and markers, as message dicts.
+
+Frames (REP-103 axes: x forward, y left, z up; the mapping to REP-105):
+
+==============  ===================================================  =================
+frame id        what                                                 REP-105
+==============  ===================================================  =================
+``world``       F_W, fixed, z up (gravity along -z)                  ``map``
+``body``        F_B of the ground truth (the simulator), CoM origin  ``base_link``
+``ee``          the tool tip (o_BE in F_B, axes of F_B)              (tool frame)
+``ft_sensor``   the F/T sensor (at the tip, axes of F_E)             (sensor frame)
+``rotor<i>``    rotor i, z along its thrust axis d_i                 (static link)
+``pom/body``    F_B as pom estimates it (a second child of world)    ``base_link`` of
+                                                                     the estimate
+``pom/ee``      the tip as pom's estimate places it
+``surface``     F_S of the wall: origin on the face (0, y_wall, 0),  (fixed)
+                axes of F_W (y_S = +y_W points into the wall)
+==============  ===================================================  =================
+
+``static_transforms`` go to /tf_static once; ``odometry_transform`` makes a /tf entry of each
+ground-truth and estimate odometry; ``markers`` the visualization_msgs/MarkerArray (body hub,
+rotors, rod and tip, the surfaces, the measured and the reference contact force as arrows at the
+tip, the NMPC's predicted end-effector path).  Messages are plain dicts in the field layout of
+the ROS types (for mcap_ros2's encoder); :func:`encode_tf_message` writes a TFMessage's CDR.
+
+No rclpy here.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from aphi_base.allocation import rotor_positions, thrust_axes
+from aphi_base.params import RobotParams, WorldParams
+from aphi_base.rotation import matrix_to_quat, quat_to_matrix
+
+WORLD, BODY, EE, FT_SENSOR, SURFACE = "world", "body", "ee", "ft_sensor", "surface"
+ESTIMATE_PREFIX = "pom/"
+MARKER_NS = "aphi"
+FORCE_SCALE_M_PER_N = 0.05  # arrow length per newton
+HUB_RADIUS_M, HUB_HEIGHT_M, ROTOR_RADIUS_M, ROTOR_HEIGHT_M = 0.12, 0.06, 0.12, 0.008
+WALL_THICKNESS_M, WALL_WIDTH_M, WALL_HEIGHT_M = 0.1, 20.0, 6.0
+ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP = 0, 1, 2, 3, 4  # visualization_msgs/Marker types
+
+
+@dataclass(frozen=True)
+class Surface:
+    """One contact surface: its frame in F_W and the box that draws it (in its own frame)."""
+
+    frame_id: str
+    p_world_origin: tuple[float, float, float]
+    R_world_surface: np.ndarray
+    box_center_surface: tuple[float, float, float]
+    box_size: tuple[float, float, float]
+
+
+def surfaces(world: WorldParams) -> list[Surface]:
+    """Every surface of the world (today the one wall, the plane y_W = wall_plane_y)."""
+    return [Surface(SURFACE, (0.0, world.wall_plane_y_m, 0.0), np.eye(3),
+                    (0.0, 0.5 * WALL_THICKNESS_M, 0.5 * WALL_HEIGHT_M),
+                    (WALL_WIDTH_M, WALL_THICKNESS_M, WALL_HEIGHT_M))]
+
+
+def stamp(t_ns: int) -> dict:
+    return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
+
+
+def transform(t_ns: int, parent: str, child: str, p, q_wxyz) -> dict:
+    """A geometry_msgs/TransformStamped dict (p in m in the parent frame, q = R_parent_child)."""
+    return {"header": {"stamp": stamp(t_ns), "frame_id": parent}, "child_frame_id": child,
+            "transform": {"translation": _xyz(p), "rotation": _quat(q_wxyz)}}
+
+
+def _xyz(p) -> dict:
+    return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
+
+
+def _quat(q_wxyz) -> dict:
+    return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
+
+
+def _z_to(axis) -> np.ndarray:
+    """Quaternion [w, x, y, z] of a rotation taking e_z to the unit vector ``axis``."""
+    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x = x / np.linalg.norm(x) if np.linalg.norm(x) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    return matrix_to_quat(np.column_stack([x, np.cross(z, x), z]))
+
+
+def static_transforms(robot: RobotParams, world: WorldParams, t_ns: int = 0) -> list[dict]:
+    """The fixed transforms: body -> ee -> ft_sensor, body -> rotor<i>, the estimate's
+    pom/body -> pom/ee, world -> every surface."""
+    one = (1.0, 0.0, 0.0, 0.0)
+    o_be = robot.o_body_ee_array
+    out = [transform(t_ns, BODY, EE, o_be, one), transform(t_ns, EE, FT_SENSOR, (0, 0, 0), one),
+           transform(t_ns, ESTIMATE_PREFIX + BODY, ESTIMATE_PREFIX + EE, o_be, one)]
+    for i, (p, d) in enumerate(zip(rotor_positions(robot), thrust_axes(robot)), start=1):
+        out.append(transform(t_ns, BODY, f"rotor{i}", p, _z_to(d)))
+    for s in surfaces(world):
+        out.append(transform(t_ns, WORLD, s.frame_id, s.p_world_origin,
+                             matrix_to_quat(s.R_world_surface)))
+    return out
+
+
+def odometry_transform(t_ns: int, p_world_body, q_world_body_wxyz, estimate: bool) -> dict:
+    """world -> body (ground truth) or world -> pom/body (the estimate)."""
+    child = ESTIMATE_PREFIX + BODY if estimate else BODY
+    return transform(t_ns, WORLD, child, p_world_body, q_world_body_wxyz)
+
+
+def _marker(t_ns: int, frame: str, mid: int, kind: int, rgba, *, p=(0, 0, 0),
+            q=(1.0, 0.0, 0.0, 0.0), scale=(1, 1, 1), points=(), locked=False) -> dict:
+    return {"header": {"stamp": stamp(t_ns), "frame_id": frame}, "ns": MARKER_NS, "id": mid,
+            "type": kind, "action": 0, "pose": {"position": _xyz(p), "orientation": _quat(q)},
+            "scale": _xyz(scale),
+            "color": {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]},
+            "lifetime": {"sec": 0, "nanosec": 0}, "frame_locked": locked,
+            "points": [_xyz(x) for x in points]}
+
+
+def body_markers(robot: RobotParams, world: WorldParams, t_ns: int) -> list[dict]:
+    """Hub, rotors, rod and tip (attached to the ground-truth frames) and the surfaces."""
+    out = [_marker(t_ns, BODY, 0, CYLINDER, (0.15, 0.15, 0.15, 1.0), locked=True,
+                   scale=(2 * HUB_RADIUS_M, 2 * HUB_RADIUS_M, HUB_HEIGHT_M)),
+           _marker(t_ns, BODY, 1, LINE_STRIP, (0.15, 0.15, 0.15, 1.0), locked=True,
+                   scale=(0.016, 0, 0), points=[(0, 0, 0), robot.o_body_ee_array]),
+           _marker(t_ns, EE, 2, SPHERE, (0.9, 0.8, 0.1, 1.0), locked=True,
+                   scale=(2 * robot.end_effector.tip_radius_m,) * 3)]
+    for i in range(1, robot.rotors.count + 1):
+        out.append(_marker(t_ns, f"rotor{i}", 10 + i, CYLINDER, (0.2, 0.4, 0.9, 0.6), locked=True,
+                           scale=(2 * ROTOR_RADIUS_M, 2 * ROTOR_RADIUS_M, ROTOR_HEIGHT_M)))
+    for k, s in enumerate(surfaces(world)):
+        out.append(_marker(t_ns, s.frame_id, 30 + k, CUBE, (0.7, 0.7, 0.65, 0.5),
+                           p=s.box_center_surface, scale=s.box_size))
+    return out
+
+
+def force_arrow(t_ns: int, mid: int, p_world_ee, R_world_surface, f_surface, rgba) -> dict:
+    """An arrow in F_W from the tip along a force on the robot given in F_S (N)."""
+    f_world = np.asarray(R_world_surface, dtype=float) @ np.asarray(f_surface, dtype=float)
+    start = np.asarray(p_world_ee, dtype=float)
+    return _marker(t_ns, WORLD, mid, ARROW, rgba, scale=(0.02, 0.04, 0.06),
+                   points=[start, start + FORCE_SCALE_M_PER_N * f_world])
+
+
+def markers(robot: RobotParams, world: WorldParams, t_ns: int, *, p_world_body=None,
+            q_world_body=None, f_measured_surface=None, f_reference_surface=None,
+            p_world_predicted=None) -> dict:
+    """The MarkerArray dict: the robot and surfaces, and what is known of the rest."""
+    out = body_markers(robot, world, t_ns)
+    R_ws = surfaces(world)[0].R_world_surface
+    if p_world_body is not None and q_world_body is not None:
+        p_ee = np.asarray(p_world_body) + quat_to_matrix(q_world_body) @ robot.o_body_ee_array
+        if f_measured_surface is not None:
+            out.append(force_arrow(t_ns, 40, p_ee, R_ws, f_measured_surface, (0.9, 0.1, 0.1, 1.0)))
+        if f_reference_surface is not None:
+            out.append(force_arrow(t_ns, 41, p_ee, R_ws, f_reference_surface, (0.1, 0.8, 0.1, 0.8)))
+    if p_world_predicted is not None and len(p_world_predicted) >= 2:
+        out.append(_marker(t_ns, WORLD, 50, LINE_STRIP, (0.2, 0.6, 1.0, 1.0), scale=(0.01, 0, 0),
+                           points=list(p_world_predicted)))
+    return {"markers": out}
+
+
+# --------------------------------------------------------------------------- CDR of TFMessage
+
+def _cdr_string(buf: bytearray, s: str) -> None:
+    raw = s.encode("utf-8") + b"\x00"
+    buf += b"\x00" * ((-(len(buf) - 4)) % 4)
+    buf += struct.pack("<I", len(raw)) + raw
+
+
+def encode_tf_message(transforms: list[dict]) -> bytes:
+    """tf2_msgs/msg/TFMessage as CDR (little endian, XCDR1, the bytes rmw_fastrtps writes)."""
+    buf = bytearray(b"\x00\x01\x00\x00")
+    buf += struct.pack("<I", len(transforms))
+    for t in transforms:
+        buf += b"\x00" * ((-(len(buf) - 4)) % 4)
+        st = t["header"]["stamp"]
+        buf += struct.pack("<iI", st["sec"], st["nanosec"])
+        _cdr_string(buf, t["header"]["frame_id"])
+        _cdr_string(buf, t["child_frame_id"])
+        buf += b"\x00" * ((-(len(buf) - 4)) % 8)
+        tr, r = t["transform"]["translation"], t["transform"]["rotation"]
+        buf += struct.pack("<7d", tr["x"], tr["y"], tr["z"], r["x"], r["y"], r["z"], r["w"])
+    return bytes(buf)

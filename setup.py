@@ -32,6 +32,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
         (f"share/{PACKAGE}/config/schema", glob("config/schema/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),  # ros2 launch aphi aphi.launch.py
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "casadi", "mujoco", "matplotlib"],
     zip_safe=False,

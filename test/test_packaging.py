@@ -50,6 +50,35 @@ def test_package_xml_declares_runtime_dependencies():
     assert (REPO / "resource" / "aphi").is_file()
 
 
+PIP_ONLY = ("casadi", "mujoco", "mcap", "mcap_ros2")
+"""Imported packages without a rosdep key: package.xml says how they are installed."""
+
+
+def test_package_xml_declares_every_ros_package_the_code_imports():
+    """Every top-level import of the package modules and launch/ that is a ROS package (it has
+    share/<name>/package.xml in a prefix, or is part of launch) is an exec_depend; the pip-only
+    ones are named in package.xml's install note and pinned in requirements.txt."""
+    from aphi.tools import ros_env
+
+    root = ET.parse(REPO / "package.xml").getroot()
+    deps = {e.text for e in root.findall("exec_depend")}
+    files = [p for d in ("aphi", "aphi_base", "aphi_control", "aphi_sim", "aphi_faults", "aphi_ros",
+                         "aphi_msgs_doc", "launch") for p in (REPO / d).rglob("*.py")]
+    imported = set().union(*(_imports(p) for p in files))
+    prefixes = ros_env.ament_prefixes()
+    ros = {m for m in imported if m in ("launch", "launch_ros")
+           or any((p / "share" / m / "package.xml").is_file() for p in prefixes)}
+    assert {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python"} <= ros
+    assert ros - deps == set()
+    assert {"ros2launch", "tf2_msgs", "visualization_msgs"} <= deps
+    xml_text = (REPO / "package.xml").read_text()
+    requirements = (REPO / "requirements.txt").read_text()
+    for name in PIP_ONLY:
+        assert name in imported, name
+        pip_name = name.replace("_", "-").replace("mcap-ros2", "mcap-ros2-support")
+        assert f"{pip_name}==" in xml_text and f"{pip_name}==" in requirements, name
+
+
 def test_console_scripts_installed_in_venv():
     bindir = Path(sys.executable).parent
     for name in [*NODES, "aphi"]:
@@ -76,3 +105,5 @@ def test_colcon_build_layout(tmp_path):
     assert (prefix / "share" / "aphi" / "package.xml").is_file()
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "aphi").is_file()
     assert (prefix / "share" / "aphi" / "config" / "robot.yaml").is_file()
+    assert (prefix / "share" / "aphi" / "launch" / "aphi.launch.py").is_file()
+    assert list(prefix.glob("lib/python3*/site-packages/aphi/tools/interfaces/tf2_msgs/msg/TFMessage.msg"))

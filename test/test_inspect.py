@@ -149,3 +149,24 @@ def test_echo_of_a_missing_topic_fails_naming_it(publisher):
     res = _topics(publisher, "echo", "/no/such/topic", "--once", "--wait", "1")
     assert res.returncode != 0
     assert "no publisher of /no/such/topic" in res.stderr
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_hz_ends_cleanly_on_sigterm_as_on_ctrl_c(publisher, sig):
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aphi.cli", "topics", "hz", TOPIC, "--wait", "30",
+         "--domain-id", str(publisher)],
+        env=ros_env.ros_env(publisher), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
+    end = time.monotonic() + WAIT_S
+    while not any(line.startswith("average rate:") for line in lines):  # spinning, receiving
+        assert proc.poll() is None and time.monotonic() < end, "".join(lines)
+        time.sleep(0.05)
+    proc.send_signal(getattr(signal, sig))
+    rc = proc.wait(timeout=WAIT_S)
+    err = proc.stderr.read()
+    assert rc == 0 and "Traceback" not in err and "Exception" not in err, err

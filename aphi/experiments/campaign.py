@@ -377,7 +377,7 @@ def main(argv=None) -> int:
     jobs = [(n, str(out), args.seed, args.truth) for n in sorted(todo, key=_cost, reverse=True)]
     n_jobs = max(1, min(args.jobs, len(jobs))) if jobs else 0
     t0 = time.perf_counter()
-    _run_jobs(jobs, n_jobs, t0, results, errors)
+    _run_jobs(jobs, n_jobs, results, errors)
     wall = time.perf_counter() - t0
     sys.stderr.write("\n")
     timed = set(names) == set(valid) and args.jobs == 2 and not args.reuse
@@ -394,39 +394,33 @@ def main(argv=None) -> int:
     return 1 if failed and not args.no_fail else 0
 
 
-def _run_jobs(jobs: list, n_jobs: int, t0: float, results: dict, errors: dict) -> None:
+def _run_jobs(jobs: list, n_jobs: int, results: dict, errors: dict) -> None:
     """Run ``jobs`` ((name, out, seed, truth), ...) on ``n_jobs`` spawned workers, with a progress
-    bar on stderr (elapsed time from ``t0``); each run's metrics go into ``results``, a failed
+    bar on stderr (runs done, elapsed time, the last run); each run's metrics go into ``results``, a failed
     run's error text into ``errors``, by scenario name, in the order the runs end."""
     if not jobs:
         return
-    bar_w = 24
+    from aphi.experiments.progress import CampaignProgress
 
-    def show(done, last):
-        el = time.perf_counter() - t0
-        k = int(round(bar_w * done / max(len(jobs), 1)))
-        sys.stderr.write(f"\rcampaign [{'#' * k}{'.' * (bar_w - k)}] {done}/{len(jobs)} runs  {el:5.0f} s  {last:<48}")
-        sys.stderr.flush()
-
-    show(0, "")
+    bar = CampaignProgress(len(jobs))
     ctx = mp.get_context("spawn")
     with ctx.Pool(n_jobs) as pool:
         it = pool.imap_unordered(_worker, jobs, chunksize=1)
-        done, last = 0, ""
+        done = 0
         while done < len(jobs):
             try:
                 name, m, err, _ = it.next(timeout=1.0)
             except mp.TimeoutError:
-                show(done, last)  # keep the elapsed time ticking
+                bar.tick()  # keep the elapsed time ticking
                 continue
             done += 1
             if err is None:
                 results[name] = m
-                last = f"{name} {m['realtime_factor']:.1f}x"
+                bar.done(f"{name} {m['realtime_factor']:.1f}x")
             else:
                 errors[name] = err
-                last = f"{name} FAILED"
-            show(done, last)
+                bar.done(f"{name} FAILED")
+    bar.close()
 
 
 def _write_summaries(out: Path, results: dict, errors: dict, names: list[str], targets_wall_s: float | None,

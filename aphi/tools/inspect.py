@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import array
 import math
+import signal
 import sys
 import time
 
@@ -59,10 +60,11 @@ class _Session:
     def __init__(self, domain_id: int | None) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
 
         ros_env.apply_ros_env(domain_id)
         self._rclpy = rclpy
-        rclpy.init()
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # main() turns signals into KeyboardInterrupt
         self.node = rclpy.create_node(f"aphi_topics_{id(self) % 100000}")
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -202,8 +204,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run a subcommand; SIGINT and SIGTERM both end it the same way: exit status 0, no traceback
+    (rclpy's own handlers would shut the context down under the executor instead)."""
     args = build_parser().parse_args(argv)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     if getattr(args, "window", 2) < 2:
         raise SystemExit("aphi topics: --window must be at least 2")
     session = _Session(args.domain_id)

@@ -52,6 +52,7 @@ SCHEMA_DELIMITER = "=" * 80
 LIBRARY = "aphi recorder (mcap {mcap})"
 DEPTH = 1000  # keep-last depth of every recorder subscription
 DRAIN_LIMIT_S = 2.0  # wall seconds spent taking queued messages after the stop signal
+BATCH_S = 0.005  # wall seconds a wake-up waits for its batch (see Recorder)
 STAMP_FIELD_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
 _STAMP = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
 
@@ -240,13 +241,15 @@ class Recorder:
     (the graph publishes some 5,000 messages per simulated second).  With ``use_sim_time``
     the receive time of a message is the last /clock taken before it (0 before the first).
     ``scene``: a :class:`aphi.tools.scene_writer.SceneWriter` fed with the messages it derives
-    /tf and the markers from.
+    /tf and the markers from.  ``batch_s`` > 0: after each wake-up wait that long (wall s) before
+    taking, so that one wake-up takes a batch (the writers' histories hold 0.1 s of simulated
+    time at 1 kHz, far more than a batch); 0 takes at once.
     """
 
     def __init__(self, mcap_file: McapFile, *, include: str | None = None,
                  exclude: str | None = None, use_sim_time: bool = False,
                  expected: dict[str, tuple[str, bool, bool]] | None = None, log=print,
-                 scene=None) -> None:
+                 scene=None, batch_s: float = 0.0) -> None:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
@@ -258,6 +261,9 @@ class Recorder:
         self._use_sim_time = use_sim_time
         self._sim_time_ns = 0
         self._scene = scene
+        self._batch_s = float(batch_s)
+        self.waits = 0
+        """Wake-ups of :meth:`spin_once` so far."""
         self.node = rclpy.create_node(RECORDER_NODE, enable_rosout=False,
                                       start_parameter_services=False)
         self._subs: list[_Topic] = []
@@ -341,6 +347,10 @@ class Recorder:
         for entry in self._subs:
             ws.add_subscription(entry.sub.handle)
         ws.wait(int(timeout_s * 1e9))
+        self.waits += 1
+        if self._batch_s > 0:
+            time.sleep(self._batch_s)  # let a batch gather: one wake-up per batch, not per message
+            return self.take_all()
         ready = set(ws.get_ready_entities("subscription"))
         return self.take_all([e for e in self._subs if e.sub.handle.pointer in ready])
 
@@ -409,7 +419,8 @@ def _top_keys(path: str | Path) -> set:
 def record(out: str | Path, *, include: str | None = None, exclude: str | None = None,
            use_sim_time: bool = False, discovery_period: float = 0.2,
            duration: float | None = None, expect: str | Path | None = None,
-           params_files: list[str | Path] | None = None, marker_period_s: float = 0.1) -> int:
+           params_files: list[str | Path] | None = None, marker_period_s: float = 0.1,
+           batch_s: float = BATCH_S) -> int:
     """Record until SIGINT/SIGTERM (or ``duration`` wall seconds); return the message count.
 
     ``expect``: a topic contract whose topics are subscribed at once, with their documented
@@ -443,7 +454,8 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
             scene = SceneWriter(mcap_file, robot, world, int(marker_period_s * 1e9))
         expected = expected_topics(expect) if expect is not None else None
         recorder = Recorder(mcap_file, include=include, exclude=exclude,
-                            use_sim_time=use_sim_time, expected=expected, log=log, scene=scene)
+                            use_sim_time=use_sim_time, expected=expected, log=log, scene=scene,
+                            batch_s=batch_s)
         recorder.discover()
         log(f"recorder: recording to {mcap_file.path}")
         t_end = None if duration is None else time.monotonic() + duration
@@ -463,7 +475,7 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
         mcap_file.close()
         rclpy.try_shutdown()
     log(f"recorder: wrote {mcap_file.message_count} messages on {len(mcap_file.topics)} "
-        f"topics to {mcap_file.path}")
+        f"topics to {mcap_file.path} ({recorder.waits if recorder else 0} wake-ups)")
     return mcap_file.message_count
 
 
@@ -481,16 +493,20 @@ def main(argv: list[str] | None = None) -> int:
                         help="subscribe to the topics of this contract from the start")
     parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
                         help="the graph's parameter files: derive /tf, /tf_static and the markers")
+    parser.add_argument("--batch-period", type=float, default=BATCH_S, metavar="S",
+                        help="wall seconds a wake-up waits to take a batch (0: take at once)")
     parser.add_argument("--marker-period", type=float, default=0.1, metavar="S",
                         help="simulated seconds between two MarkerArray messages")
     args = parser.parse_args(argv)
     if args.marker_period <= 0:
         parser.error(f"--marker-period must be > 0 s (got {args.marker_period})")
+    if not 0 <= args.batch_period <= 0.05:
+        parser.error(f"--batch-period must be in 0..0.05 s (got {args.batch_period})")
     ros_env.apply_ros_env(args.domain_id)
     record(args.out, include=args.include, exclude=args.exclude,
            use_sim_time=args.use_sim_time, discovery_period=args.discovery_period,
            duration=args.duration, expect=args.expect, params_files=args.params_file,
-           marker_period_s=args.marker_period)
+           marker_period_s=args.marker_period, batch_s=args.batch_period)
     return 0
 
 

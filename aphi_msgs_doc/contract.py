@@ -63,7 +63,8 @@ class Contract:
         self.node_modules: dict[str, str] = dict(doc["nodes"])
         """{node name: module of its main()}."""
         self.nodes = tuple(self.node_modules)
-        self._raw = doc["topics"]
+        # topics.yaml writes the names relative to the namespace; held as in the root namespace
+        self._raw = {root_name(k): v for k, v in doc["topics"].items()}
         ids = {}
         for name, t in self._raw.items():
             for key in ("id", "type", "frame", "rate", "qos", "publisher", "subscribers", "lockstep", "units"):
@@ -75,7 +76,8 @@ class Contract:
             unknown = set(t["publisher"]) - set(self.nodes)
             if unknown:
                 raise ValueError(f"{source}: topic {name}: publisher(s) {sorted(unknown)} not among the nodes")
-        self.visualization: dict[str, Mapping] = dict(doc.get("visualization") or {})
+        self.visualization: dict[str, Mapping] = {root_name(k): v for k, v in
+                                                  (doc.get("visualization") or {}).items()}
         """The derived topics a 3D view needs (``/tf``, ``/tf_static``, the markers): written by
         the recorder, not part of the node graph (so not in :meth:`expected`)."""
         for name, t in self.visualization.items():
@@ -134,6 +136,42 @@ class Contract:
                                   durability=str(q.get("durability", "volatile")), publishers=pubs,
                                   subscribers=frozenset(subs), lockstep=bool(t["lockstep"]), units=t["units"])
         return out
+
+
+def root_name(name: str) -> str:
+    """A contract name (relative to the graph's namespace) as in the root namespace: '/' + name."""
+    return "/" + str(name).lstrip("/")
+
+
+def relative_name(name: str) -> str:
+    """A contract name relative to the node's namespace (what a node creates its endpoints with)."""
+    return str(name).lstrip("/")
+
+
+def normalize_namespace(namespace: str | None) -> str:
+    """``''`` / ``'/'`` / None -> ``''``; ``'robot1'`` or ``'/robot1'`` -> ``'/robot1'``.
+
+    ValueError unless every token is a ROS name token (a letter, then letters, digits, '_').
+    """
+    ns = (namespace or "").strip("/")
+    if not ns:
+        return ""
+    for token in ns.split("/"):
+        if not (token[:1].isalpha() and token.replace("_", "a").isalnum() and token.isascii()):
+            raise ValueError(f"namespace {namespace!r}: each token must be a letter followed by "
+                             f"letters, digits or '_' (got {token!r})")
+    return "/" + ns
+
+
+def in_namespace(name: str, namespace: str | None) -> str:
+    """The fully qualified name of contract name ``name`` in ``namespace``
+    (``in_namespace('/aphi/sim/imu', 'robot1') == '/robot1/aphi/sim/imu'``)."""
+    return normalize_namespace(namespace) + root_name(name)
+
+
+def node_fqn(node: str, namespace: str | None) -> str:
+    """The fully qualified node name (``'/robot1/simulator'``; ``'/simulator'`` in the root)."""
+    return normalize_namespace(namespace) + "/" + node
 
 
 def load_contract(path: str | Path | None = None) -> Contract:

@@ -19,8 +19,13 @@
 #                when parameter `param` of the graph has one of the values
 #   lockstep     on the deterministic lockstep path (the simulator waits for these endpoints)
 #   units        field units
-# Services (not topics, not in get_topic_names_and_types): /rotorcraft/start, /rotorcraft/stop
-# (std_srvs/Trigger), /ft_bridge/tare (std_srvs/Trigger).
+# Names are relative to the graph's namespace (`aphi launch --namespace NS`, the launch file's
+# `namespace` argument): topic `aphi/sim/imu` is /aphi/sim/imu without a namespace and
+# /robot1/aphi/sim/imu under robot1; `clock` too (the nodes' sim time is remapped to it).  The
+# code holds the names in the root namespace (TOPICS.imu == "/aphi/sim/imu") and qualifies them
+# with aphi_msgs_doc.contract.in_namespace.
+# Services (not topics, not in get_topic_names_and_types), private to their node: ~/start and
+# ~/stop of rotorcraft (std_srvs/Trigger; /NS/rotorcraft/start), ~/tare of ft_bridge.
 ignored: [/rosout, /parameter_events]
 # The nodes of the graph and the module of each one's main() (setup.py's console scripts, the
 # launcher, the simulator's start gate and the tests take this list; no other list exists).
@@ -33,7 +38,7 @@ nodes:
   admittance: aphi_control.nodes.admittance_node
   nmpc: aphi_control.nodes.nmpc_node
 topics:
-  /clock:
+  clock:
     id: clock
     type: rosgraph_msgs/msg/Clock
     frame: ''
@@ -43,7 +48,7 @@ topics:
     subscribers: [rotorcraft, pom, ft_bridge, maneuver, admittance, nmpc]
     lockstep: true
     units: {clock: "simulated time; one message per control period T_s"}
-  /aphi/sim/imu:
+  aphi/sim/imu:
     id: imu
     type: sensor_msgs/msg/Imu
     frame: body
@@ -53,7 +58,7 @@ topics:
     subscribers: [pom, rotorcraft]
     lockstep: true
     units: {linear_acceleration: "m/s^2, specific force in F_B (+g on z in level hover)", angular_velocity: "rad/s in F_B", orientation: "unused (orientation_covariance[0] = -1)"}
-  /aphi/sim/mocap/pose:
+  aphi/sim/mocap/pose:
     id: mocap
     type: geometry_msgs/msg/PoseStamped
     frame: world
@@ -63,7 +68,7 @@ topics:
     subscribers: [pom]
     lockstep: true
     units: {position: "m, body CoM in F_W", orientation: "R_world_body", stamp: "capture time (delivered sensors.mocap.latency later)"}
-  /aphi/sim/ft/wrench:
+  aphi/sim/ft/wrench:
     id: ft_raw
     type: geometry_msgs/msg/WrenchStamped
     frame: ee
@@ -73,7 +78,7 @@ topics:
     subscribers: [ft_bridge]
     lockstep: true
     units: {force: "N acting on the tip in F_E (tared, noisy)", torque: "N m about the tip in F_E"}
-  /aphi/sim/truth/odometry:
+  aphi/sim/truth/odometry:
     id: truth_odometry
     type: nav_msgs/msg/Odometry
     frame: world -> body
@@ -83,7 +88,7 @@ topics:
     subscribers: []
     lockstep: false
     units: {pose: "m and R_world_body of the CoM", twist.linear: "m/s in F_B", twist.angular: "rad/s in F_B"}
-  /aphi/sim/truth/contact_wrench:
+  aphi/sim/truth/contact_wrench:
     id: truth_contact_wrench
     type: geometry_msgs/msg/WrenchStamped
     frame: surface
@@ -93,7 +98,7 @@ topics:
     subscribers: []
     lockstep: false
     units: {force: "N on the robot from the wall in F_S (y < 0 when pushing)", torque: "zero"}
-  /aphi/rotorcraft/command:
+  aphi/rotorcraft/command:
     id: rotor_command
     type: sensor_msgs/msg/JointState
     frame: body
@@ -103,7 +108,7 @@ topics:
     subscribers: [rotorcraft]
     lockstep: true
     units: {name: "rotor1..rotor6", velocity: "Hz (rev/s), rotor speed command", stamp: "the control period t_k it applies from"}
-  /aphi/rotorcraft/measured:
+  aphi/rotorcraft/measured:
     id: rotor_measured
     type: sensor_msgs/msg/JointState
     frame: body
@@ -113,7 +118,7 @@ topics:
     subscribers: [simulator]
     lockstep: true
     units: {name: "rotor1..rotor6", velocity: "Hz (rev/s), actual speed over the physics step ending at the stamp"}
-  /aphi/pom/odometry:
+  aphi/pom/odometry:
     id: pom_odometry
     type: nav_msgs/msg/Odometry
     frame: world -> body
@@ -123,7 +128,7 @@ topics:
     subscribers: [ft_bridge, nmpc]
     lockstep: true
     units: {pose: "m and R_world_body of the CoM", twist.linear: "m/s in F_B", twist.angular: "rad/s in F_B", covariance: "error-state covariances (attitude about the F_W axes)"}
-  /aphi/pom/accel:
+  aphi/pom/accel:
     id: pom_accel
     type: geometry_msgs/msg/AccelStamped
     frame: world
@@ -133,7 +138,7 @@ topics:
     subscribers: []
     lockstep: false
     units: {linear: "m/s^2 in F_W (gravity removed)", angular: "zero (not estimated)"}
-  /aphi/ft_bridge/contact_wrench:
+  aphi/ft_bridge/contact_wrench:
     id: contact_wrench
     type: geometry_msgs/msg/WrenchStamped
     frame: surface
@@ -143,7 +148,7 @@ topics:
     subscribers: [admittance, nmpc]
     lockstep: true
     units: {force: "N on the robot in F_S (low-passed, tared)", torque: "N m, low-passed, in F_E"}
-  /aphi/maneuver/desired:
+  aphi/maneuver/desired:
     id: desired
     type: trajectory_msgs/msg/MultiDOFJointTrajectory
     frame: world
@@ -153,7 +158,7 @@ topics:
     subscribers: [admittance, {node: nmpc, when: {nmpc.controller: [hybrid, impedance]}}]
     lockstep: true
     units: {joint end_effector: "m, m/s, m/s^2 in F_W; rotation = ZYX attitude reference", joint contact_force: "transform.translation = f_r in F_S (N)", time_from_start: k T_st}
-  /aphi/admittance/reference:
+  aphi/admittance/reference:
     id: reference
     type: trajectory_msgs/msg/MultiDOFJointTrajectory
     frame: world
@@ -163,7 +168,7 @@ topics:
     subscribers: [{node: nmpc, when: {nmpc.controller: [cascaded]}}]
     lockstep: true
     units: {same as /aphi/maneuver/desired: "p, v, a modified by the admittance (Eq. 2.27)"}
-  /aphi/nmpc/prediction:
+  aphi/nmpc/prediction:
     id: prediction
     type: nav_msgs/msg/Path
     frame: world
@@ -173,7 +178,7 @@ topics:
     subscribers: []
     lockstep: false
     units: {poses: "predicted end-effector pose at t_k + k T_st (m)"}
-  /aphi/pom/estimate_valid:
+  aphi/pom/estimate_valid:
     id: estimate_valid
     type: std_msgs/msg/Bool
     frame: ''
@@ -183,7 +188,7 @@ topics:
     subscribers: [nmpc]
     lockstep: false
     units: {data: "pom's estimate is valid (motion capture fresh, position std within its bound); published on every change, before the odometry of that period, and latched"}
-  /aphi/rotorcraft/rotor_failure:
+  aphi/rotorcraft/rotor_failure:
     id: rotor_failure
     type: sensor_msgs/msg/JointState
     frame: body
@@ -193,7 +198,7 @@ topics:
     subscribers: [nmpc]
     lockstep: false
     units: {stamp: "detection time", name: "the failed rotor (rotor1..rotor6)", velocity: "Hz, its measured speed at detection", position: "empty", effort: "empty"}
-  /aphi/nmpc/steps:
+  aphi/nmpc/steps:
     id: nmpc_steps
     type: std_msgs/msg/Float64MultiArray
     frame: ''
@@ -215,7 +220,7 @@ topics:
                  hold_nonfinite_estimate, nonfinite_command_blocked]
         fallback: [none, hold, second_control]
         mode: [nominal, hold, safe_retract]
-  /diagnostics:
+  diagnostics:
     id: diagnostics
     type: diagnostic_msgs/msg/DiagnosticArray
     frame: ''
@@ -229,7 +234,7 @@ topics:
 # aphi/tools/scene.py: frames and their REP-103/105 mapping); no node of the graph publishes or
 # subscribes to them.  Same fields as a topic, `from`: the topic ids they are computed from.
 visualization:
-  /tf:
+  tf:
     id: tf
     type: tf2_msgs/msg/TFMessage
     frame: world
@@ -237,7 +242,7 @@ visualization:
     qos: {reliability: reliable, depth: 100}
     from: [truth_odometry, pom_odometry]
     units: {transforms: "world -> body (ground truth) and world -> pom/body (pom's estimate), m and unit quaternions"}
-  /tf_static:
+  tf_static:
     id: tf_static
     type: tf2_msgs/msg/TFMessage
     frame: world
@@ -245,7 +250,7 @@ visualization:
     qos: {reliability: reliable, depth: 1, durability: transient_local}
     from: []
     units: {transforms: "body -> ee -> ft_sensor, body -> rotor1..rotor6, pom/body -> pom/ee, world -> surface"}
-  /aphi/scene/markers:
+  aphi/scene/markers:
     id: markers
     type: visualization_msgs/msg/MarkerArray
     frame: world

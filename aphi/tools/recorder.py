@@ -35,13 +35,13 @@ from __future__ import annotations
 import argparse
 import re
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
 
 from aphi_msgs_doc.contract import CONTRACT, RECORDER_NODE, TOPICS
 from aphi.tools import ros_env, rosbag2_meta
+from aphi.tools.stamps import header_stamp_ns
 from aphi.tools.type_hash import type_description, type_hash
 
 PRIMITIVE_TYPES = frozenset({
@@ -54,7 +54,6 @@ DEPTH = 1000  # keep-last depth of every recorder subscription
 DRAIN_LIMIT_S = 2.0  # wall seconds spent taking queued messages after the stop signal
 BATCH_S = 0.005  # wall seconds a wake-up waits for its batch (see Recorder)
 STAMP_FIELD_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
-_STAMP = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
 
 
 # --------------------------------------------------------------------------- schemas
@@ -117,17 +116,6 @@ def message_definition(type_name: str, env: dict[str, str] | None = None) -> str
 
 def _msg_text(pkg: str, name: str) -> str:
     return ros_env.interface_file(pkg, "msg", name).read_text(encoding="utf-8")
-
-
-def header_stamp_ns(data: bytes) -> int | None:
-    """The stamp (ns) of a serialized message whose first field is a Header or a Time, read
-    from the CDR bytes (after the 4-byte encapsulation); None if it does not fit or is negative."""
-    if len(data) < 12:
-        return None
-    sec, nanosec = _STAMP[data[1] == 1].unpack_from(data, 4)
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nanosec
 
 
 class McapFile:

@@ -13,6 +13,7 @@ import struct
 
 from aphi_msgs_doc.contract import CONTRACT, TOPICS
 from aphi.tools import rosbag2_meta, scene
+from aphi.tools.stamps import header_stamp_ns
 
 _U32 = struct.Struct("<I")
 _POSE = struct.Struct("<7d")
@@ -87,8 +88,6 @@ class SceneWriter:
         self._odometry(data, estimate=True)
 
     def _odometry(self, data: bytes, estimate: bool) -> None:
-        from aphi.tools.recorder import header_stamp_ns
-
         t_ns = header_stamp_ns(data)
         if t_ns is None or data[1] != 1:
             return
@@ -108,8 +107,6 @@ class SceneWriter:
         self._prediction = data
 
     def _on_clock(self, data: bytes, _t: int) -> None:
-        from aphi.tools.recorder import header_stamp_ns
-
         t_ns = header_stamp_ns(data)
         if t_ns is None or t_ns < self._next_marker_ns:
             return

@@ -170,8 +170,12 @@ def in_namespace(name: str, namespace: str | None) -> str:
 
 
 def node_fqn(node: str, namespace: str | None) -> str:
-    """The fully qualified node name (``'/robot1/simulator'``; ``'/simulator'`` in the root)."""
-    return normalize_namespace(namespace) + "/" + node
+    """The fully qualified node name (``'/robot1/simulator'``; ``'/simulator'`` in the root).
+
+    Not validated: the graph API reports endpoints of nodes it has not resolved yet under a
+    placeholder namespace, which must compare unequal, not fail."""
+    ns = (namespace or "").strip("/")
+    return ("/" + ns if ns else "") + "/" + node
 
 
 def load_contract(path: str | Path | None = None) -> Contract:

@@ -36,7 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from aphi_base.config_reader import config_dir, flatten, packaged_parameters, unflatten
 from aphi_base.errors import AphiError, ConfigError
 from aphi_base.schema import Entry, Schema, load_schema
-from aphi_msgs_doc.contract import CONTRACT, TOPICS
+from aphi_msgs_doc.contract import CONTRACT, TOPICS, relative_name
 
 
 T = TOPICS
@@ -197,9 +197,10 @@ class AphiNode(Node):
 
     # ------------------------------------------------------------------ helpers
     def publisher(self, msg_type, topic: str):
-        """A publisher with the contract's QoS and no QoS-event handlers (each handler is one more
+        """A publisher with the contract's QoS, on the topic's name relative to the node's namespace
+        (``/aphi/sim/imu`` -> ``aphi/sim/imu``), and no QoS-event handlers (each handler is one more
         entity in every executor wait, which is what bounds the lockstep rate of an rclpy graph)."""
-        return self.create_publisher(msg_type, topic, qos(topic),
+        return self.create_publisher(msg_type, relative_name(topic), qos(topic),
                                      event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
     def subscription(self, msg_type, topic: str, callback, raw: bool = False):
@@ -208,7 +209,7 @@ class AphiNode(Node):
         ``raw``: the callback gets the serialized bytes (parsed with the ``*_from_cdr`` fast paths of
         aphi_ros.conversions) instead of an rclpy message object, which is several times cheaper
         to take than to deserialize into Python objects."""
-        return self.create_subscription(msg_type, topic, callback, sub_qos(topic), raw=raw,
+        return self.create_subscription(msg_type, relative_name(topic), callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def param(self, dotted: str):

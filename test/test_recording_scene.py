@@ -49,7 +49,9 @@ def _decoded(path: Path, topics=None):
 def test_channels_follow_the_ros2_profile_and_carry_rosbag2_metadata(recording):
     header, summary, metadata = _summary(recording)
     assert header.profile == "ros2"
-    assert [(m.name, m.metadata) for m in metadata] == [("rosbag2", {"ROS_DISTRO": "jazzy"})]
+    assert [(m.name, m.metadata) for m in metadata if m.name == "rosbag2"] == [
+        ("rosbag2", {"ROS_DISTRO": "jazzy"})]
+    assert [(m.name, m.metadata) for m in metadata if m.name == "aphi"] == [("aphi", {"namespace": ""})]
     assert summary.statistics is not None and summary.statistics.message_count > 0
     topics = {c.topic: c for c in summary.channels.values()}
     assert set(CONTRACT.visualization) <= set(topics)

@@ -117,15 +117,19 @@ def _iter_raw(path: Path, topics):
     """
     from mcap.reader import make_reader
 
+    from aphi.tools.recorder import recorded_namespace
+
     with open(path, "rb") as f:
         reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(topics=list(topics), log_time_order=False):
+        ns = recorded_namespace(reader)  # a namespaced graph's topics are /NS/aphi/...
+        for schema, channel, message in reader.iter_messages(topics=[ns + t for t in topics],
+                                                             log_time_order=False):
             data = message.data
             stamp = None
             if len(data) >= 12 and data[0] == 0 and data[1] == 1:
                 sec, nsec = _STAMP.unpack_from(data, 4)
                 stamp = sec * cv.NS_PER_S + nsec
-            yield channel.topic, schema.name, stamp, data
+            yield channel.topic[len(ns):], schema.name, stamp, data
 
 
 _STAMP = struct.Struct("<iI")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 
 from aphi_base.errors import AphiError, ConfigError
-from aphi_msgs_doc.contract import TOPICS
+from aphi_msgs_doc.contract import TOPICS, in_namespace, normalize_namespace
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.progress import ProgressBar
 from aphi.experiments.results import write_json, write_outputs
@@ -66,7 +66,8 @@ class GraphRunError(AphiError):
 def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = None, *, progress: bool = True,
                    figures: bool = True, mode: str = "lockstep", echo: bool = False,
                    extra_params: dict | None = None, stall_timeout: float = 60.0, faults=(),
-                   kill_node: str | None = None) -> tuple[dict, dict]:
+                   kill_node: str | None = None, namespace: str = "",
+                   domain_id: int | None = None) -> tuple[dict, dict]:
     """Run ``scenario`` through the node graph; write DIR/metrics.json, DIR/figures/, DIR/series.npz.
 
     run_graph (DIR/run.mcap, DIR/launch.json, DIR/log/) -> graph_log.read_mcap -> compute_metrics
@@ -74,8 +75,9 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
     :class:`GraphRunError` with the launcher's message (e.g. ``node 'pom' exited with code -9``)
     if the graph did not complete.  ``echo``: pass the nodes' log lines through (they are always
     in DIR/log/NAME.log).  ``faults`` / ``kill_node``: see the module doc; their rows are
-    ``metrics["faults"]`` and DIR/faults.json.  The progress line follows /clock; see
-    :class:`_GraphProgress`.
+    ``metrics["faults"]`` and DIR/faults.json.  ``namespace``: the graph's (see ``aphi launch
+    --namespace``); ``domain_id``: the ROS domain (default: a free one is claimed).  The progress
+    line follows the graph's /clock; see :class:`_GraphProgress`.
     """
     from aphi_control.core.nmpc_config import load_nmpc
     from aphi_base.params import load_robot
@@ -92,7 +94,8 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
     try:
         summary = run_graph(scenario.source, out, seed, mode=mode, echo=echo, extra_params=extra_params,
                             stall_timeout=stall_timeout, on_started=bar.start, faults=faults,
-                            kill_node=kill_node or DEFAULT_KILL_NODE)
+                            kill_node=kill_node or DEFAULT_KILL_NODE, namespace=namespace,
+                            domain_id=domain_id)
     finally:
         bar.stop(summary)
     write_json(summary, out / "graph_run.json")
@@ -139,13 +142,14 @@ class _GraphProgress:
         if not self.enabled:
             return
         try:
-            domain = int(json.loads((self.out / "launch.json").read_text())["domain_id"])
+            info = json.loads((self.out / "launch.json").read_text())
+            domain, namespace = int(info["domain_id"]), str(info.get("namespace", ""))
         except (OSError, ValueError, KeyError):
             return
-        self._thread = threading.Thread(target=self._run, args=(domain,), daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(domain, namespace), daemon=True)
         self._thread.start()
 
-    def _run(self, domain: int) -> None:
+    def _run(self, domain: int, namespace: str = "") -> None:
         try:
             import rclpy
             from rclpy.context import Context
@@ -167,7 +171,7 @@ class _GraphProgress:
             if state["wall0"] is None:
                 state["wall0"] = time.perf_counter()
 
-        node.create_subscription(Clock, TOPICS.clock, on_clock,
+        node.create_subscription(Clock, in_namespace(TOPICS.clock, namespace), on_clock,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
@@ -245,6 +249,10 @@ def parse_args(argv):
     p.add_argument("--echo", action="store_true", help="graph mode: show the nodes' log lines (always in DIR/log/)")
     p.add_argument("--fault", action="append", default=[], metavar="NAME@T[:DURATION]",
                    help="inject a fault (repeatable; see aphi_faults/); node_kill needs --graph")
+    p.add_argument("--namespace", default="", metavar="NS",
+                   help="graph mode: run the graph under namespace NS (several graphs can share a domain)")
+    p.add_argument("--domain-id", type=int, default=None, metavar="N",
+                   help="graph mode: the ROS domain (default: a free one)")
     p.add_argument("--kill-node", default=None, metavar="NAME",
                    help="graph mode: the node node_kill kills (default maneuver; not the simulator)")
     return p.parse_args(argv)
@@ -263,6 +271,14 @@ def main(argv=None) -> int:
     if args.fault and args.truth:
         print("aphi run: --fault runs on the simulated sensors (not with --truth)", file=sys.stderr)
         return 2
+    if (args.namespace or args.domain_id is not None) and not args.graph:
+        print("aphi run: --namespace and --domain-id apply to --graph runs", file=sys.stderr)
+        return 2
+    try:
+        normalize_namespace(args.namespace)
+    except ValueError as exc:
+        print(f"aphi run: --namespace: {exc}", file=sys.stderr)
+        return 2
     if args.kill_node is not None and not args.graph:
         print("aphi run: --kill-node applies to --graph runs (node_kill kills a node process)", file=sys.stderr)
         return 2
@@ -280,7 +296,8 @@ def main(argv=None) -> int:
 
             parse_faults(args.fault)  # a bad spec is a usage error before anything starts
             summary, metrics = run_graph_mode(scenario, out, seed, progress=not args.no_progress,
-                                              echo=args.echo, faults=args.fault, kill_node=args.kill_node)
+                                              echo=args.echo, faults=args.fault, kill_node=args.kill_node,
+                                              namespace=args.namespace, domain_id=args.domain_id)
         except GraphRunError as exc:
             print(f"aphi run: {exc}", file=sys.stderr)
             for line in failure_tail(exc.summary):

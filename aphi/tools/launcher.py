@@ -2,7 +2,7 @@
 
     aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
                          [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
-                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME]
+                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME] [--namespace NS]
 
 Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
 the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
@@ -48,7 +48,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
-from aphi_msgs_doc.contract import NODES as CONTRACT_NODES, RECORDER_NODE, TOPICS
+from aphi_msgs_doc.contract import (NODES as CONTRACT_NODES, RECORDER_NODE, TOPICS, in_namespace,
+                                    normalize_namespace)
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE
 from aphi_base.config_reader import CONFIG_FILES
 
@@ -170,9 +171,14 @@ def fault_parameters(faults, kill_node: str = DEFAULT_KILL_NODE,
 
 
 def node_command(name: str, executable: str | Path, param_files: list[Path],
-                 params: dict[str, object]) -> list[str]:
-    """``executable --ros-args -r __node:=name --params-file F ... -p k:=v ...``."""
+                 params: dict[str, object], namespace: str = "") -> list[str]:
+    """``executable --ros-args -r __node:=name [-r __ns:=/NS -r /clock:=/NS/clock]
+    --params-file F ... -p k:=v ...`` (the clock remap moves the nodes' sim time, which rclpy
+    takes from the absolute /clock, to the graph's own)."""
     cmd = [str(executable), "--ros-args", "-r", f"__node:={name}"]
+    ns = normalize_namespace(namespace)
+    if ns:
+        cmd += ["-r", f"__ns:={ns}", "-r", f"{TOPICS.clock}:={in_namespace(TOPICS.clock, ns)}"]
     for path in param_files:
         cmd += ["--params-file", str(path)]
     for key, value in params.items():
@@ -236,8 +242,9 @@ class ChildSpec:
 
 def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
                 extra_params: dict[str, object] | None, mcap_path: Path | None,
-                node_extra: dict[str, dict[str, object]] | None = None) -> list[ChildSpec]:
-    """The recorder (if ``mcap_path``) then the nodes, as commands.
+                node_extra: dict[str, dict[str, object]] | None = None,
+                namespace: str = "") -> list[ChildSpec]:
+    """The recorder (if ``mcap_path``) then the nodes, as commands, in ``namespace``.
 
     Parameter files: config/*.yaml, then ``scenario_files`` (later files win); ``node_extra``:
     per-node overrides (the faults of :func:`fault_parameters`).
@@ -250,14 +257,16 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
         scene_args = [a for f in files for a in ("--params-file", str(f))]  # /tf + markers
         specs.append(ChildSpec(RECORDER, [sys.executable, "-m", "aphi.tools.recorder",
                                           "--out", str(mcap_path), "--use-sim-time",
-                                          "--expect", str(TOPICS_FILE)] + scene_args,
+                                          "--expect", str(TOPICS_FILE)] + scene_args
+                               + (["--namespace", namespace] if namespace else []),
                                ready_marker="recorder: recording to"))
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))
         if mcap_path is not None and name == CLOCK_OWNER:
             own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # t = 0 once the recorder listens everywhere
         params = node_params(name, mode=mode, seed=seed, extra_params=extra_params, own_params=own)
-        specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
+        specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params,
+                                                  namespace)))
     return specs
 
 
@@ -372,7 +381,7 @@ def stop_children(children: list[Child], output: _Output, *, sigint_timeout: flo
 class _ClockWatch:
     """A minimal rclpy node in the launcher that follows /clock."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, namespace: str = "") -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -389,7 +398,7 @@ class _ClockWatch:
                                        enable_rosout=False, start_parameter_services=False)
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, TOPICS.clock, self._on_clock, qos)
+        self._node.create_subscription(Clock, in_namespace(TOPICS.clock, namespace), self._on_clock, qos)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 
@@ -430,8 +439,10 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
               domain_id: int, log_dir: Path | None = None, echo: bool = True,
               stdout=None, stderr=None, startup_timeout: float = 600.0,
               stall_timeout: float = 60.0, ready_timeout: float = 15.0,
-              on_started=None, kills=()) -> LaunchResult:
+              on_started=None, kills=(), namespace: str = "") -> LaunchResult:
     """Start ``specs`` in order, watch them, stop them; see the module docstring.
+
+    ``namespace``: the graph's (its clock is ``/NS/clock``).
 
     ``kills``: ((node, T (s), spec text), ...): planned kills once /clock has reached T (needs
     ``until_sim_time``, i.e. a clock watch).
@@ -442,7 +453,7 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
     children: list[Child] = []
     interrupts = _Interrupts(children)
     interrupts.install()
-    clock = _ClockWatch(domain_id) if until_sim_time is not None else None
+    clock = _ClockWatch(domain_id, namespace) if until_sim_time is not None else None
     t0 = time.monotonic()
     result = LaunchResult("completed", EXIT_OK)
     try:
@@ -642,11 +653,12 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
               stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
-              faults=(), kill_node: str = DEFAULT_KILL_NODE) -> dict:
+              faults=(), kill_node: str = DEFAULT_KILL_NODE, namespace: str = "") -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
     ``faults``: ``NAME@T[:DURATION]`` specs, routed by :func:`fault_parameters`; ``kill_node``:
-    the node of node_kill.  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    the node of node_kill; ``namespace``: the graph's (topics, services and nodes under /NS, so
+    that graphs of several namespaces share a ROS domain).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
     ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
     ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
     ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
@@ -658,6 +670,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     if mode not in MODES:
         raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
     sc = load_scenario(scenario)
+    namespace = normalize_namespace(namespace)
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
     _check_kills(plan, names)
@@ -674,7 +687,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         plan.node_params.setdefault(CLOCK_OWNER, {})[TRUTH_LOG_PARAM] = str(truth_path)
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
-                        extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params)
+                        extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
+                        namespace=namespace)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
@@ -682,6 +696,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     with ros_env.claim_domain_id(domain_id) as claim:
         env = ros_env.ros_env(claim.domain_id)
         info = {"scenario": sc.name, "scenario_file": sc.source, "mode": mode, "seed": seed,
+                "namespace": namespace,
                 "domain_id": claim.domain_id, "until_sim_time_s": until, "faults": list(plan.specs),
                 "kills": [{"node": n, "t_s": t, "spec": sp} for n, t, sp in plan.kills],
                 "processes": {s.name: s.cmd for s in specs}, "status": "running"}
@@ -695,7 +710,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 
         res = supervise(specs, env, until_sim_time=until, domain_id=claim.domain_id,
                         log_dir=log_dir, echo=echo, stall_timeout=stall_timeout,
-                        startup_timeout=startup_timeout, on_started=started, kills=plan.kills)
+                        startup_timeout=startup_timeout, on_started=started, kills=plan.kills,
+                        namespace=namespace)
     rtf = (res.sim_time_s / res.clock_wall_time_s) if res.sim_time_s and res.clock_wall_time_s \
         else None
     summary = {
@@ -704,7 +720,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         "mcap": str(mcap_path) if mcap_path is not None and mcap_path.exists() else None,
         "truth_log": str(truth_path) if truth_path.exists() else None,
         "log_dir": str(log_dir), "launch_json": str(launch_json), "domain_id": info["domain_id"],
-        "mode": mode, "seed": seed, "scenario": sc.source, "sim_time_s": res.sim_time_s,
+        "mode": mode, "seed": seed, "namespace": namespace, "scenario": sc.source,
+        "sim_time_s": res.sim_time_s,
         "wall_time_s": res.wall_time_s, "clock_wall_time_s": res.clock_wall_time_s,
         "real_time_factor": rtf, "exit_codes": res.exit_codes,
         "cpu_s": res.cpu_s, "faults": list(plan.specs), "killed": res.killed,
@@ -767,6 +784,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault (repeatable): sensor faults -> sim.faults, rotor_loss -> "
                         "rotorcraft.faults, qp_fail/command_stall -> nmpc_node.faults, node_kill -> "
                         "the launcher kills --kill-node at T (the run goes on)")
+    p.add_argument("--namespace", default="", metavar="NS",
+                   help="run the graph under namespace NS (topics /NS/aphi/..., services "
+                        "/NS/rotorcraft/start, ...): several graphs can share one ROS domain")
     p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
                    help=f"the node node_kill kills (default {DEFAULT_KILL_NODE}: the stack must retract)")
     return p
@@ -785,7 +805,7 @@ def main(argv: list[str] | None = None) -> int:
                             domain_id=args.domain_id, duration=args.duration,
                             stall_timeout=args.stall_timeout,
                             startup_timeout=args.startup_timeout, faults=args.fault,
-                            kill_node=args.kill_node)
+                            kill_node=args.kill_node, namespace=args.namespace)
     except (LaunchError, ConfigError, ValueError) as exc:
         print(f"aphi: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -39,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-from aphi_msgs_doc.contract import CONTRACT, RECORDER_NODE, TOPICS
+from aphi_msgs_doc.contract import CONTRACT, RECORDER_NODE, TOPICS, in_namespace, normalize_namespace
 from aphi.tools import ros_env, rosbag2_meta
 from aphi.tools.stamps import header_stamp_ns
 from aphi.tools.type_hash import type_description, type_hash
@@ -52,6 +52,7 @@ SCHEMA_DELIMITER = "=" * 80
 LIBRARY = "aphi recorder (mcap {mcap})"
 DEPTH = 1000  # keep-last depth of every recorder subscription
 DRAIN_LIMIT_S = 2.0  # wall seconds spent taking queued messages after the stop signal
+APHI_METADATA = "aphi"  # metadata record: {"namespace": the graph's namespace}
 BATCH_S = 0.005  # wall seconds a wake-up waits for its batch (see Recorder)
 STAMP_FIELD_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
 
@@ -193,6 +194,10 @@ class McapFile:
         self.write(channel_id, data, receive_time_ns if log_time is None else log_time,
                    receive_time_ns)
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record (e.g. ``aphi``: the graph's namespace)."""
+        self._writer.add_metadata(name, dict(data))
+
     @property
     def topics(self) -> list[str]:
         return sorted(self._channels)
@@ -231,13 +236,15 @@ class Recorder:
     ``scene``: a :class:`aphi.tools.scene_writer.SceneWriter` fed with the messages it derives
     /tf and the markers from.  ``batch_s`` > 0: after each wake-up wait that long (wall s) before
     taking, so that one wake-up takes a batch (the writers' histories hold 0.1 s of simulated
-    time at 1 kHz, far more than a batch); 0 takes at once.
+    time at 1 kHz, far more than a batch); 0 takes at once.  ``namespace``: the graph's; the
+    recorder node lives in it, the contract's topics are taken there (recorded under their full
+    names), and only topics under it are discovered (another graph may share the domain).
     """
 
     def __init__(self, mcap_file: McapFile, *, include: str | None = None,
                  exclude: str | None = None, use_sim_time: bool = False,
                  expected: dict[str, tuple[str, bool, bool]] | None = None, log=print,
-                 scene=None, batch_s: float = 0.0) -> None:
+                 scene=None, batch_s: float = 0.0, namespace: str = "") -> None:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
@@ -249,10 +256,11 @@ class Recorder:
         self._use_sim_time = use_sim_time
         self._sim_time_ns = 0
         self._scene = scene
+        self._ns = normalize_namespace(namespace)
         self._batch_s = float(batch_s)
         self.waits = 0
         """Wake-ups of :meth:`spin_once` so far."""
-        self.node = rclpy.create_node(RECORDER_NODE, enable_rosout=False,
+        self.node = rclpy.create_node(RECORDER_NODE, namespace=self._ns or None, enable_rosout=False,
                                       start_parameter_services=False)
         self._subs: list[_Topic] = []
         self._by_handle: dict[int, _Topic] = {}
@@ -260,10 +268,19 @@ class Recorder:
         self._skipped: set[str] = set()
         self._wait_set = None
         for topic, (type_name, reliable, durable) in (expected or {}).items():
+            topic = in_namespace(topic, self._ns)
             if self._wanted(topic):
                 self._subscribe(topic, type_name, self._qos(reliable, durable), "expected")
 
+    def _root_name(self, topic: str) -> str | None:
+        """The contract name (root namespace) of a fully qualified topic of this namespace."""
+        if not self._ns:
+            return topic
+        return topic[len(self._ns):] if topic.startswith(self._ns + "/") else None
+
     def _wanted(self, topic: str) -> bool:
+        if self._root_name(topic) is None:
+            return False  # another namespace's (or a global) topic
         if self._include and not self._include.search(topic):
             return False
         return not (self._exclude and self._exclude.search(topic))
@@ -300,10 +317,11 @@ class Recorder:
             self._skipped.add(topic)
             return
         sub = self.node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
-        is_clock = topic == TOPICS.clock and type_name.endswith("/Clock")
-        documented = (rosbag2_meta.contract_profile(*CONTRACT.qos(topic))
-                      if topic in CONTRACT.topic_names else None)
-        hook = self._scene.hook(topic) if self._scene is not None else None
+        root = self._root_name(topic)
+        is_clock = root == TOPICS.clock and type_name.endswith("/Clock")
+        documented = (rosbag2_meta.contract_profile(*CONTRACT.qos(root))
+                      if root in CONTRACT.topic_names else None)
+        hook = self._scene.hook(root) if self._scene is not None else None
         entry = _Topic(sub, topic, type_name, is_clock, hook, documented)
         # /clock first, so that the messages of a batch get the latest sim time
         self._subs.insert(0, entry) if is_clock else self._subs.append(entry)
@@ -377,6 +395,14 @@ class Recorder:
         self.node.destroy_node()
 
 
+def recorded_namespace(reader) -> str:
+    """The graph namespace a recording was made in ('' for the root), from an mcap reader."""
+    for record in reader.iter_metadata():
+        if record.name == APHI_METADATA:
+            return normalize_namespace(record.metadata.get("namespace", ""))
+    return ""
+
+
 def expected_topics(contract_file: str | Path) -> dict[str, tuple[str, bool, bool]]:
     """topic -> (type, reliable, transient local) of every topic of a topic contract (aphi_msgs_doc format)."""
     from aphi_msgs_doc.contract import load_contract
@@ -408,7 +434,7 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
            use_sim_time: bool = False, discovery_period: float = 0.2,
            duration: float | None = None, expect: str | Path | None = None,
            params_files: list[str | Path] | None = None, marker_period_s: float = 0.1,
-           batch_s: float = BATCH_S) -> int:
+           batch_s: float = BATCH_S, namespace: str = "") -> int:
     """Record until SIGINT/SIGTERM (or ``duration`` wall seconds); return the message count.
 
     ``expect``: a topic contract whose topics are subscribed at once, with their documented
@@ -431,6 +457,7 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
         print(line, file=sys.stderr, flush=True)
 
     mcap_file = McapFile(out)
+    mcap_file.add_metadata(APHI_METADATA, {"namespace": normalize_namespace(namespace)})
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     recorder = None
     try:
@@ -443,7 +470,7 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
         expected = expected_topics(expect) if expect is not None else None
         recorder = Recorder(mcap_file, include=include, exclude=exclude,
                             use_sim_time=use_sim_time, expected=expected, log=log, scene=scene,
-                            batch_s=batch_s)
+                            batch_s=batch_s, namespace=namespace)
         recorder.discover()
         log(f"recorder: recording to {mcap_file.path}")
         t_end = None if duration is None else time.monotonic() + duration
@@ -481,6 +508,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="subscribe to the topics of this contract from the start")
     parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
                         help="the graph's parameter files: derive /tf, /tf_static and the markers")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="the graph's namespace: record its topics only")
     parser.add_argument("--batch-period", type=float, default=BATCH_S, metavar="S",
                         help="wall seconds a wake-up waits to take a batch (0: take at once)")
     parser.add_argument("--marker-period", type=float, default=0.1, metavar="S",
@@ -494,7 +523,8 @@ def main(argv: list[str] | None = None) -> int:
     record(args.out, include=args.include, exclude=args.exclude,
            use_sim_time=args.use_sim_time, discovery_period=args.discovery_period,
            duration=args.duration, expect=args.expect, params_files=args.params_file,
-           marker_period_s=args.marker_period, batch_s=args.batch_period)
+           marker_period_s=args.marker_period, batch_s=args.batch_period,
+           namespace=args.namespace)
     return 0
 
 

@@ -5,7 +5,7 @@ control instant before t (t_{k-1} for the samples of period k; the odometry of t
 first one); in lockstep a sample waits until that odometry has arrived, so the result does not
 depend on arrival order.  In real-time mode the newest attitude is used.  The filtered contact
 force is published at every control instant t_k (the sample stamped t_k), frame ``surface``.
-Service /ft_bridge/tare (std_srvs/Trigger) starts a tare over ft_filter.tare_samples samples.
+Service ~/tare (std_srvs/Trigger; /ft_bridge/tare without a namespace) starts a tare over ft_filter.tare_samples samples.
 
 Diagnostics ``ft_bridge: contact force``: every ``ft_bridge.diagnostics_every`` periods, and at the
 first control instant at least ``URGENT_MIN_PERIODS`` periods after the previous publication when
@@ -60,7 +60,7 @@ class FtBridgeNode(c.AphiNode):
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
         self.subscription(WrenchStamped, c.T.ft_raw, self._on_raw, raw=True)
-        self.create_service(Trigger, "/ft_bridge/tare", self._srv_tare)
+        self.create_service(Trigger, "~/tare", self._srv_tare)
 
     def _srv_tare(self, request, response):
         self.filter.tare()

@@ -5,8 +5,8 @@ watchdog, IMU and command rate watchdogs, rotor-failure detector; the in-process
 same object).  This node adds the lockstep wait and the messages:
 
 - in: ``/aphi/rotorcraft/command`` (JointState, rotor speeds in Hz, stamped t_k), ``/clock``,
-  ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog); services ``/rotorcraft/start`` and
-  ``/rotorcraft/stop`` (std_srvs/Trigger).
+  ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog); private services ``~/start`` and
+  ``~/stop`` (std_srvs/Trigger; ``/rotorcraft/start`` without a namespace).
 - out: ``/aphi/rotorcraft/measured`` (JointState, the speed after each physics step, stamped
   t_k + j dt, j = 1..T_s/dt, which the simulator applies); ``/aphi/rotorcraft/rotor_failure``
   (JointState, latched: the detection time, the failed rotor and its measured speed; the nmpc's
@@ -82,8 +82,8 @@ class RotorcraftNode(c.AphiNode):
         self.subscription(JointState, c.T.rotor_command, self._on_command, raw=True)
         self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
         self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
-        self.create_service(Trigger, "/rotorcraft/start", self._srv_start)
-        self.create_service(Trigger, "/rotorcraft/stop", self._srv_stop)
+        self.create_service(Trigger, "~/start", self._srv_start)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
         # wall-clock timeout of an open period: a free-running timer at half the timeout that checks
         # the open period's age (never cancelled: cancelling a timer from another callback races
         # with an executor that already picked it -- rclpy raises "timer is canceled")

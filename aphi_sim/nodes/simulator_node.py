@@ -45,7 +45,7 @@ import aphi_faults as fl
 from aphi_base.params import robot_from_params, sensors_from_params, world_from_params
 from aphi_ros import node as c
 from aphi_base.errors import ConfigError
-from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract
+from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract, node_fqn, relative_name
 from aphi_sim.core.truth_log import TruthLog
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
@@ -128,25 +128,32 @@ class SimulatorNode(c.AphiNode):
 
     # ------------------------------------------------------------------ start gate
     def _expected_endpoints(self):
+        """{topic relative to the namespace: (publishers, subscribers)}, nodes fully qualified in
+        this node's namespace (a graph of another namespace never completes this one's gate)."""
         if not self.config["wait_for_graph"]:
             return {}
         nodes = set(self.config["graph_nodes"]) | {self.NAME}
         exp = load_contract().expected({"nmpc.controller": self.config["controller"]}, nodes=nodes)
         out = {}
-        recorder = frozenset({RECORDER_NODE}) if self.config["wait_for_recorder"] else frozenset()
+        ns = self.get_namespace()
+
+        def fq(names) -> frozenset:
+            return frozenset(node_fqn(n, ns) for n in names)
+
+        recorder = fq({RECORDER_NODE}) if self.config["wait_for_recorder"] else frozenset()
         for name, spec in exp.items():
             if self.config["rotor_input"] == "hover" and name == c.T.rotor_measured:
                 continue
             if spec.lockstep and spec.publishers and spec.subscribers:
-                out[name] = (spec.publishers, spec.subscribers | recorder)
+                out[relative_name(name)] = (fq(spec.publishers), fq(spec.subscribers) | recorder)
             elif recorder and spec.publishers:
-                out[name] = (frozenset(), recorder)  # observers' topics: only the recorder's subscription
+                out[relative_name(name)] = (frozenset(), recorder)  # observers' topics: only the recorder's
         return out
 
     def _graph_complete(self) -> bool:
         for topic, (pubs, subs) in self._expected.items():
-            have_p = {i.node_name for i in self.get_publishers_info_by_topic(topic)}
-            have_s = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            have_p = {node_fqn(i.node_name, i.node_namespace) for i in self.get_publishers_info_by_topic(topic)}
+            have_s = {node_fqn(i.node_name, i.node_namespace) for i in self.get_subscriptions_info_by_topic(topic)}
             if not (pubs <= have_p and subs <= have_s):
                 return False
         return True

@@ -38,5 +38,5 @@ ft_filter:
   tare_samples:
     type: integer
     unit: "1"
-    description: Raw samples averaged by a tare (service /ft_bridge/tare).
+    description: Raw samples averaged by a tare (service ft_bridge/tare in the graph's namespace).
     validation: {ge: 1, le: 10000000}

@@ -25,7 +25,10 @@
 # code holds the names in the root namespace (TOPICS.imu == "/aphi/sim/imu") and qualifies them
 # with aphi_msgs_doc.contract.in_namespace.
 # Services (not topics, not in get_topic_names_and_types), private to their node: ~/start and
-# ~/stop of rotorcraft (std_srvs/Trigger; /NS/rotorcraft/start), ~/tare of ft_bridge.
+# ~/stop of rotorcraft (std_srvs/Trigger; /NS/rotorcraft/start), ~/tare of ft_bridge,
+# ~/approach, ~/push, ~/slide, ~/retract of maneuver (start that phase of the loaded scenario).
+# Live goals (no node of the graph publishes them; a user, Foxglove's publish panel or a script
+# does): aphi/maneuver/goal_pose and aphi/maneuver/force_reference.
 ignored: [/rosout, /parameter_events]
 # The nodes of the graph and the module of each one's main() (setup.py's console scripts, the
 # launcher, the simulator's start gate and the tests take this list; no other list exists).
@@ -230,6 +233,26 @@ topics:
     subscribers: []
     lockstep: false
     units: {status: "one per node, name '<node>: <what>'; values as text (ms, counts, N); for monitoring: no node takes control input from it"}
+  aphi/maneuver/goal_pose:
+    id: goal_pose
+    type: geometry_msgs/msg/PoseStamped
+    frame: world | surface
+    rate: event
+    qos: {reliability: reliable, depth: 10}
+    publisher: []
+    subscribers: [maneuver]
+    lockstep: false
+    units: {position: "m, tip goal in the header's frame (world or surface)", orientation: "its yaw is the yaw goal", stamp: "a goal is taken once per stamp, in the next period"}
+  aphi/maneuver/force_reference:
+    id: force_reference
+    type: geometry_msgs/msg/WrenchStamped
+    frame: surface
+    rate: event
+    qos: {reliability: reliable, depth: 10}
+    publisher: []
+    subscribers: [maneuver]
+    lockstep: false
+    units: {force: "N, f_r on the robot in F_S from the next period on (a push is y < 0)", torque: "unused"}
 # What a 3D view needs, derived from the topics above by the recorder (aphi/tools/recorder.py,
 # aphi/tools/scene.py: frames and their REP-103/105 mapping); no node of the graph publishes or
 # subscribes to them.  Same fields as a topic, `from`: the topic ids they are computed from.

@@ -52,6 +52,8 @@
       phase_times: [0.0]
       phase_names: [hover]
       diagnostics_every: 250            # periods
+      goal_speed: 0.1                   # m/s, live goal poses (aphi/maneuver/goal_pose)
+      goal_min_duration: 2.0            # s
     nmpc_node:                          # the nmpc node
       diagnostics_every: 25             # periods
       publish_prediction: true

@@ -49,3 +49,15 @@ maneuver:
     description: Phase diagnostics every this many periods (and at once on a phase change).
     validation: {ge: 1}
     read_only: false
+  goal_speed:
+    type: double
+    unit: m/s
+    description: Mean speed of the path to a live goal pose (topic aphi/maneuver/goal_pose); the path takes max(distance / goal_speed, goal_min_duration).
+    validation: {gt: 0.0, le: 2.0}
+    read_only: false
+  goal_min_duration:
+    type: double
+    unit: s
+    description: Shortest duration of the path to a live goal pose.
+    validation: {gt: 0.0, le: 60.0}
+    read_only: false

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from aphi_base.errors import AphiError, ConfigError
 from aphi_msgs_doc.contract import TOPICS, in_namespace, normalize_namespace
+from aphi.tools.live_view import DEFAULT_PORT as FOXGLOVE_PORT
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.progress import ProgressBar
 from aphi.experiments.results import write_json, write_outputs
@@ -67,7 +68,7 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
                    figures: bool = True, mode: str = "lockstep", echo: bool = False,
                    extra_params: dict | None = None, stall_timeout: float = 60.0, faults=(),
                    kill_node: str | None = None, namespace: str = "",
-                   domain_id: int | None = None) -> tuple[dict, dict]:
+                   domain_id: int | None = None, foxglove_port: int | None = None) -> tuple[dict, dict]:
     """Run ``scenario`` through the node graph; write DIR/metrics.json, DIR/figures/, DIR/series.npz.
 
     run_graph (DIR/run.mcap, DIR/launch.json, DIR/log/) -> graph_log.read_mcap -> compute_metrics
@@ -95,7 +96,7 @@ def run_graph_mode(scenario: Scenario, out_dir: str | Path, seed: int | None = N
         summary = run_graph(scenario.source, out, seed, mode=mode, echo=echo, extra_params=extra_params,
                             stall_timeout=stall_timeout, on_started=bar.start, faults=faults,
                             kill_node=kill_node or DEFAULT_KILL_NODE, namespace=namespace,
-                            domain_id=domain_id)
+                            domain_id=domain_id, foxglove_port=foxglove_port)
     finally:
         bar.stop(summary)
     write_json(summary, out / "graph_run.json")
@@ -251,6 +252,8 @@ def parse_args(argv):
                    help="inject a fault (repeatable; see aphi_faults/); node_kill needs --graph")
     p.add_argument("--namespace", default="", metavar="NS",
                    help="graph mode: run the graph under namespace NS (several graphs can share a domain)")
+    p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None, metavar="PORT",
+                   help=f"graph mode: serve the run live to Foxglove on ws://127.0.0.1:PORT (default {FOXGLOVE_PORT})")
     p.add_argument("--domain-id", type=int, default=None, metavar="N",
                    help="graph mode: the ROS domain (default: a free one)")
     p.add_argument("--kill-node", default=None, metavar="NAME",
@@ -271,8 +274,8 @@ def main(argv=None) -> int:
     if args.fault and args.truth:
         print("aphi run: --fault runs on the simulated sensors (not with --truth)", file=sys.stderr)
         return 2
-    if (args.namespace or args.domain_id is not None) and not args.graph:
-        print("aphi run: --namespace and --domain-id apply to --graph runs", file=sys.stderr)
+    if (args.namespace or args.domain_id is not None or args.foxglove is not None) and not args.graph:
+        print("aphi run: --namespace, --domain-id and --foxglove apply to --graph runs", file=sys.stderr)
         return 2
     try:
         normalize_namespace(args.namespace)
@@ -297,7 +300,8 @@ def main(argv=None) -> int:
             parse_faults(args.fault)  # a bad spec is a usage error before anything starts
             summary, metrics = run_graph_mode(scenario, out, seed, progress=not args.no_progress,
                                               echo=args.echo, faults=args.fault, kill_node=args.kill_node,
-                                              namespace=args.namespace, domain_id=args.domain_id)
+                                              namespace=args.namespace, domain_id=args.domain_id,
+                                              foxglove_port=args.foxglove)
         except GraphRunError as exc:
             print(f"aphi run: {exc}", file=sys.stderr)
             for line in failure_tail(exc.summary):

@@ -3,6 +3,7 @@
     aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
                          [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
                          [--fault NAME@T[:DURATION] ...] [--kill-node NAME] [--namespace NS]
+                         [--foxglove [PORT]]
 
 Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
 the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
@@ -63,6 +64,8 @@ MODE_PARAM = "sim.mode"
 SEED_PARAM = "sim.seed"
 CLOCK_OWNER = "simulator"
 RECORDER = RECORDER_NODE
+LIVE_VIEW = "live_view"
+DEFAULT_FOXGLOVE_PORT = 8765  # aphi.tools.live_view.DEFAULT_PORT (not imported: it would load the recorder)
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
 TRUTH_LOG_PARAM = "sim.truth_log"
@@ -243,8 +246,9 @@ class ChildSpec:
 def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
                 extra_params: dict[str, object] | None, mcap_path: Path | None,
                 node_extra: dict[str, dict[str, object]] | None = None,
-                namespace: str = "") -> list[ChildSpec]:
-    """The recorder (if ``mcap_path``) then the nodes, as commands, in ``namespace``.
+                namespace: str = "", foxglove_port: int | None = None) -> list[ChildSpec]:
+    """The recorder (if ``mcap_path``), the Foxglove live view (if ``foxglove_port``), then the
+    nodes, as commands, in ``namespace``.
 
     Parameter files: config/*.yaml, then ``scenario_files`` (later files win); ``node_extra``:
     per-node overrides (the faults of :func:`fault_parameters`).
@@ -260,6 +264,15 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
                                           "--expect", str(TOPICS_FILE)] + scene_args
                                + (["--namespace", namespace] if namespace else []),
                                ready_marker="recorder: recording to"))
+    if foxglove_port is not None:
+        from aphi_msgs_doc.contract import TOPICS_FILE
+
+        specs.append(ChildSpec(LIVE_VIEW, [sys.executable, "-m", "aphi.tools.live_view",
+                                           "--port", str(foxglove_port), "--use-sim-time",
+                                           "--expect", str(TOPICS_FILE)]
+                               + [a for f in files for a in ("--params-file", str(f))]
+                               + (["--namespace", namespace] if namespace else []),
+                               ready_marker="live view: serving"))
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))
         if mcap_path is not None and name == CLOCK_OWNER:
@@ -653,12 +666,14 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
               stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
-              faults=(), kill_node: str = DEFAULT_KILL_NODE, namespace: str = "") -> dict:
+              faults=(), kill_node: str = DEFAULT_KILL_NODE, namespace: str = "",
+              foxglove_port: int | None = None) -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
     ``faults``: ``NAME@T[:DURATION]`` specs, routed by :func:`fault_parameters`; ``kill_node``:
     the node of node_kill; ``namespace``: the graph's (topics, services and nodes under /NS, so
-    that graphs of several namespaces share a ROS domain).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    that graphs of several namespaces share a ROS domain); ``foxglove_port``: serve the graph
+    live to Foxglove on ws://127.0.0.1:PORT (aphi/tools/live_view.py).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
     ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
     ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
     ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
@@ -688,7 +703,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
                         extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
-                        namespace=namespace)
+                        namespace=namespace, foxglove_port=foxglove_port)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
@@ -787,6 +802,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", default="", metavar="NS",
                    help="run the graph under namespace NS (topics /NS/aphi/..., services "
                         "/NS/rotorcraft/start, ...): several graphs can share one ROS domain")
+    p.add_argument("--foxglove", nargs="?", type=int, const=DEFAULT_FOXGLOVE_PORT, default=None,
+                   metavar="PORT", help=f"serve the graph live to Foxglove on ws://127.0.0.1:PORT "
+                                        f"(default {DEFAULT_FOXGLOVE_PORT})")
     p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
                    help=f"the node node_kill kills (default {DEFAULT_KILL_NODE}: the stack must retract)")
     return p
@@ -805,7 +823,8 @@ def main(argv: list[str] | None = None) -> int:
                             domain_id=args.domain_id, duration=args.duration,
                             stall_timeout=args.stall_timeout,
                             startup_timeout=args.startup_timeout, faults=args.fault,
-                            kill_node=args.kill_node, namespace=args.namespace)
+                            kill_node=args.kill_node, namespace=args.namespace,
+                            foxglove_port=args.foxglove)
     except (LaunchError, ConfigError, ValueError) as exc:
         print(f"aphi: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -119,6 +119,12 @@ def _msg_text(pkg: str, name: str) -> str:
     return ros_env.interface_file(pkg, "msg", name).read_text(encoding="utf-8")
 
 
+def is_stamped(type_name: str) -> bool:
+    """Whether messages of ``pkg/msg/Type`` start with a std_msgs/Header (or are a Time)."""
+    first = type_description(type_name, _msg_text)["type_description"]["fields"][0]
+    return first["type"]["nested_type_name"] in STAMP_FIELD_TYPES
+
+
 class McapFile:
     """An MCAP file in the ros2 profile: one schema per type, one channel per topic, the
     channel metadata and the ``rosbag2`` metadata record rosbag2_storage_mcap writes.
@@ -168,8 +174,7 @@ class McapFile:
         channel_id = self._writer.register_channel(
             topic=topic, message_encoding=MessageEncoding.CDR, schema_id=self._schemas[full],
             metadata=metadata)
-        first = type_description(full, _msg_text)["type_description"]["fields"][0]
-        self._stamped[channel_id] = first["type"]["nested_type_name"] in STAMP_FIELD_TYPES
+        self._stamped[channel_id] = is_stamped(full)
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
         return channel_id
@@ -244,7 +249,8 @@ class Recorder:
     def __init__(self, mcap_file: McapFile, *, include: str | None = None,
                  exclude: str | None = None, use_sim_time: bool = False,
                  expected: dict[str, tuple[str, bool, bool]] | None = None, log=print,
-                 scene=None, batch_s: float = 0.0, namespace: str = "") -> None:
+                 scene=None, batch_s: float = 0.0, namespace: str = "",
+                 node_name: str = RECORDER_NODE) -> None:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
@@ -260,7 +266,7 @@ class Recorder:
         self._batch_s = float(batch_s)
         self.waits = 0
         """Wake-ups of :meth:`spin_once` so far."""
-        self.node = rclpy.create_node(RECORDER_NODE, namespace=self._ns or None, enable_rosout=False,
+        self.node = rclpy.create_node(node_name, namespace=self._ns or None, enable_rosout=False,
                                       start_parameter_services=False)
         self._subs: list[_Topic] = []
         self._by_handle: dict[int, _Topic] = {}
@@ -430,12 +436,24 @@ def _top_keys(path: str | Path) -> set:
     return set(doc) if isinstance(doc, dict) else set()
 
 
-def record(out: str | Path, *, include: str | None = None, exclude: str | None = None,
-           use_sim_time: bool = False, discovery_period: float = 0.2,
-           duration: float | None = None, expect: str | Path | None = None,
-           params_files: list[str | Path] | None = None, marker_period_s: float = 0.1,
-           batch_s: float = BATCH_S, namespace: str = "") -> int:
-    """Record until SIGINT/SIGTERM (or ``duration`` wall seconds); return the message count.
+def record(out: str | Path, *, namespace: str = "", **options) -> int:
+    """Record until SIGINT/SIGTERM (or ``duration`` wall seconds) into the MCAP file ``out``;
+    return the message count.  ``options``: those of :func:`serve`."""
+    mcap_file = McapFile(out)
+    mcap_file.add_metadata(APHI_METADATA, {"namespace": normalize_namespace(namespace)})
+    n = serve(mcap_file, ready=f"recorder: recording to {mcap_file.path}", node_name=RECORDER_NODE,
+              namespace=namespace, **options)
+    return n
+
+
+def serve(sink, *, ready: str, node_name: str = RECORDER_NODE, include: str | None = None,
+          exclude: str | None = None, use_sim_time: bool = False, discovery_period: float = 0.2,
+          duration: float | None = None, expect: str | Path | None = None,
+          params_files: list[str | Path] | None = None, marker_period_s: float = 0.1,
+          batch_s: float = BATCH_S, namespace: str = "") -> int:
+    """Take the graph's messages into ``sink`` (an :class:`McapFile`, or anything with its
+    ``channel`` / ``write`` / ``record`` / ``close``) until SIGINT/SIGTERM or ``duration`` wall
+    seconds; log ``ready`` once subscribed; return the message count.
 
     ``expect``: a topic contract whose topics are subscribed at once, with their documented
     type and reliability, so that nothing published from the first sample on is missed.
@@ -456,8 +474,6 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
-    mcap_file = McapFile(out)
-    mcap_file.add_metadata(APHI_METADATA, {"namespace": normalize_namespace(namespace)})
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     recorder = None
     try:
@@ -466,13 +482,13 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
             from aphi.tools.scene_writer import SceneWriter
 
             robot, world = scene_params(params_files)
-            scene = SceneWriter(mcap_file, robot, world, int(marker_period_s * 1e9))
+            scene = SceneWriter(sink, robot, world, int(marker_period_s * 1e9))
         expected = expected_topics(expect) if expect is not None else None
-        recorder = Recorder(mcap_file, include=include, exclude=exclude,
-                            use_sim_time=use_sim_time, expected=expected, log=log, scene=scene,
-                            batch_s=batch_s, namespace=namespace)
+        recorder = Recorder(sink, include=include, exclude=exclude, use_sim_time=use_sim_time,
+                            expected=expected, log=log, scene=scene, batch_s=batch_s,
+                            namespace=namespace, node_name=node_name)
         recorder.discover()
-        log(f"recorder: recording to {mcap_file.path}")
+        log(ready)
         t_end = None if duration is None else time.monotonic() + duration
         next_discovery = time.monotonic() + discovery_period
         while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
@@ -487,11 +503,11 @@ def record(out: str | Path, *, include: str | None = None, exclude: str | None =
     finally:
         if recorder is not None:
             recorder.close()
-        mcap_file.close()
+        sink.close()
         rclpy.try_shutdown()
-    log(f"recorder: wrote {mcap_file.message_count} messages on {len(mcap_file.topics)} "
-        f"topics to {mcap_file.path} ({recorder.waits if recorder else 0} wake-ups)")
-    return mcap_file.message_count
+    log(f"{node_name}: wrote {sink.message_count} messages on {len(sink.topics)} "
+        f"topics to {getattr(sink, 'path', sink)} ({recorder.waits if recorder else 0} wake-ups)")
+    return sink.message_count
 
 
 def main(argv: list[str] | None = None) -> int:

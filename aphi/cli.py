@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 SUBCOMMANDS = {
@@ -43,6 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     if name not in SUBCOMMANDS:
         print(f"aphi: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
+    if not os.environ.get("DISPLAY"):
+        # MuJoCo picks its OpenGL platform when it is first imported: without a display, offscreen
+        # rendering (aphi run --video) needs EGL; nothing else renders.
+        os.environ.setdefault("MUJOCO_GL", "egl")
     module = importlib.import_module(SUBCOMMANDS[name][0])
     return int(module.main(rest) or 0)
 

@@ -39,16 +39,32 @@ from aphi.experiments.results import write_json, write_outputs
 from aphi.scenario import Scenario, load_scenario
 
 def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = None, truth: bool = False,
-                  progress: bool = True, figures: bool = True) -> dict:
-    """Run ``scenario`` in-process; write metrics.json, series.npz and figures; return the metrics."""
+                  progress: bool = True, figures: bool = True, video: bool = False) -> dict:
+    """Run ``scenario`` in-process; write metrics.json, series.npz and figures; return the metrics.
+
+    ``video``: also render the run to DIR/run.mp4 (aphi/experiments/video.py; DIR/video.json)."""
     from aphi.experiments.metrics import compute_metrics
 
     seed = scenario.seed if seed is None else int(seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     loop, robot, nmpc = build_closed_loop(scenario, seed, truth)
+    recorder = None
+    if video:
+        from aphi.experiments.video import VIDEO_FILE, VideoObserver
+
+        recorder = VideoObserver(out / VIDEO_FILE, nmpc.T_s)
+        loop.observers.append(recorder)
     bar = ProgressBar(scenario.name, scenario.duration_s, enabled=progress)
-    log = loop.run(scenario.duration_s, progress=bar)
+    try:
+        log = loop.run(scenario.duration_s, progress=bar)
+    finally:
+        if recorder is not None:
+            stats = recorder.close()
+            per_frame = stats["render_ms_per_frame"]
+            print(f"aphi run: video {stats['file']}: {stats['frames']} frames, {stats['duration_s']:.2f} s"
+                  + (f", {per_frame:.1f} ms render per frame" if per_frame is not None else ""),
+                  file=sys.stderr)
     bar.close(len(log.t) * nmpc.T_s, log.wall_time_s)
     metrics = compute_metrics(log, scenario, nmpc=nmpc, robot=robot, mode="inprocess",
                               feedback="truth" if truth else "estimated", seed=seed)
@@ -252,6 +268,8 @@ def parse_args(argv):
                    help="inject a fault (repeatable; see aphi_faults/); node_kill needs --graph")
     p.add_argument("--namespace", default="", metavar="NS",
                    help="graph mode: run the graph under namespace NS (several graphs can share a domain)")
+    p.add_argument("--video", action="store_true",
+                   help="in-process: render the run to DIR/run.mp4 (MuJoCo offscreen, MUJOCO_GL=egl)")
     p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None, metavar="PORT",
                    help=f"graph mode: serve the run live to Foxglove on ws://127.0.0.1:PORT (default {FOXGLOVE_PORT})")
     p.add_argument("--domain-id", type=int, default=None, metavar="N",
@@ -276,6 +294,9 @@ def main(argv=None) -> int:
         return 2
     if (args.namespace or args.domain_id is not None or args.foxglove is not None) and not args.graph:
         print("aphi run: --namespace, --domain-id and --foxglove apply to --graph runs", file=sys.stderr)
+        return 2
+    if args.video and (args.graph or args.fault):
+        print("aphi run: --video renders an in-process run (not with --graph or --fault)", file=sys.stderr)
         return 2
     try:
         normalize_namespace(args.namespace)
@@ -328,7 +349,8 @@ def main(argv=None) -> int:
             print(f"aphi run: {exc}", file=sys.stderr)
             return 2
     else:
-        metrics = run_inprocess(scenario, out, seed, truth=args.truth, progress=not args.no_progress)
+        metrics = run_inprocess(scenario, out, seed, truth=args.truth, progress=not args.no_progress,
+                                video=args.video)
     for line in summary_lines(metrics):
         print(line)
     extra = f" and {out / 'run.mcap'}" if args.graph else ""

@@ -19,6 +19,7 @@ WAIT_S = 900.0  # bound on the run on a loaded machine (not a timing assert)
 DURATION_S = 11.0
 TOL_POSITION_M = 0.02
 TOL_FORCE_N = 0.4
+INPUT_TIMEOUT_S = 60.0  # wall s (nmpc_node.input_timeout's upper bound)
 _CLAIMS: list = []
 SCENARIO_YAML = """\
 /**:
@@ -114,7 +115,10 @@ def test_live_goals_move_the_tip_and_set_the_force(tmp_path, robot):
     _CLAIMS.append(claim)
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "aphi.cli", "launch", str(scenario), "--out", str(out),
-                             "--domain-id", str(claim.domain_id), "--no-record"],
+                             "--domain-id", str(claim.domain_id), "--no-record",
+                             # a loaded machine: the supervisor's stale-input retract (a wall-clock
+                             # 1.5 s input timeout) is not what this test is about
+                             "-p", f"nmpc_node.input_timeout:={INPUT_TIMEOUT_S}"],
                             env=ros_env.ros_env(claim.domain_id), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     sent = _drive(claim.domain_id, proc)

@@ -50,6 +50,8 @@ from aphi_sim.core.truth_log import TruthLog
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
 """Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
+GATE_REPORT_S = 30.0
+"""Wall s between two start-gate reports of the endpoints it still waits for."""
 MAX_CATCH_UP_PERIODS = 25
 """Real-time mode: most periods stepped in one timer tick (0.1 s of simulated time at T_s = 4 ms)."""
 
@@ -120,6 +122,7 @@ class SimulatorNode(c.AphiNode):
             self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
         self._expected = self._expected_endpoints()
         self._ready_at = None
+        self._gate_report_at = time.monotonic() + GATE_REPORT_S
         self.create_timer(0.1, self._on_wall_timer)  # start gate and lockstep timeout (wall clock)
         if self.mode == "realtime":
             self.create_timer(cfg["T_s"] / cfg["rtf"], self._on_realtime_tick)
@@ -151,12 +154,19 @@ class SimulatorNode(c.AphiNode):
         return out
 
     def _graph_complete(self) -> bool:
+        return not self._missing_endpoints(first_only=True)
+
+    def _missing_endpoints(self, first_only: bool = False) -> list[str]:
+        """The expected endpoints the graph does not show yet ('topic: pub|sub /ns/node')."""
+        missing = []
         for topic, (pubs, subs) in self._expected.items():
             have_p = {node_fqn(i.node_name, i.node_namespace) for i in self.get_publishers_info_by_topic(topic)}
             have_s = {node_fqn(i.node_name, i.node_namespace) for i in self.get_subscriptions_info_by_topic(topic)}
-            if not (pubs <= have_p and subs <= have_s):
-                return False
-        return True
+            missing += [f"{topic}: pub {n}" for n in sorted(pubs - have_p)]
+            missing += [f"{topic}: sub {n}" for n in sorted(subs - have_s)]
+            if missing and first_only:
+                break
+        return missing
 
     def _on_wall_timer(self) -> None:
         now = time.monotonic()
@@ -164,6 +174,11 @@ class SimulatorNode(c.AphiNode):
             if self._ready_at is None:
                 if self._graph_complete():
                     self._ready_at = now + self.config["start_delay"]
+                elif now >= self._gate_report_at:  # say what the start gate still waits for
+                    self._gate_report_at = now + GATE_REPORT_S
+                    missing = self._missing_endpoints()
+                    self.get_logger().info(f"start gate: waiting for {len(missing)} endpoints: "
+                                           f"{', '.join(missing[:8])}{' ...' if len(missing) > 8 else ''}")
                 return
             if now >= self._ready_at:
                 self.started = True

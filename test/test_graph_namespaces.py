@@ -35,7 +35,13 @@ SCENARIO_YAML = """\
         times: [0.0, 1.5]
     world:
       start_position: [0.0, 2.4, 1.5]
+    sim:
+      start_delay: 3.0
 """
+# sim.start_delay: the start gate sees every endpoint in the graph API before each DDS writer has
+# matched the recorder's reader; with two graphs (some 20 participants) in one domain that took
+# longer than the default 0.5 s once on a loaded machine, and the recording missed the first
+# 20 periods of one topic (the nodes heal such a loss by re-sending, the recorder cannot).
 TIMING = {"wall_time_s", "realtime_factor", "real_time_factor", "solve_time_ms", "deadline_misses",
           "figures", "wall_time", "cpu_s", "mcap", "launch_wall_time_s", "clock_wall_time_s",
           "domain_id", "namespace", "messages", "steps", "exit_codes"}

@@ -211,6 +211,25 @@ class AphiNode(Node):
         return self.create_subscription(msg_type, topic, callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """rclpy's, with each delivery counted by topic while :data:`STATS_ENV` is set (also the
+        time source's /clock subscription, which is created through this method)."""
+        if os.environ.get(STATS_ENV):
+            callback = _counting(callback, topic, self._delivery_counts())
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def _delivery_counts(self) -> Counter:
+        counts = self.__dict__.get("_deliveries")
+        if counts is None:
+            counts = self.__dict__["_deliveries"] = Counter()
+        return counts
+
+    def run_stats(self) -> dict:
+        """What the node reports at exit with :data:`STATS_ENV` set, beside its CPU and deliveries:
+        its ``counters`` (a dict, or a property giving one), if it has them."""
+        counters = getattr(self, "counters", None)
+        return {"counters": dict(counters)} if isinstance(counters, dict) else {}
+
     def param(self, dotted: str):
         return self._flat[dotted]
 
@@ -315,6 +334,33 @@ PROFILE_ENV = "APHI_PROFILE_DIR"
 """If set, every node profiles its spin loop with cProfile (CPU time) and writes DIR/NAME.prof at exit."""
 
 
+STATS_ENV = "APHI_STATS_DIR"
+"""If set, every node counts its message deliveries by topic and writes DIR/NAME.json at exit
+(:func:`write_stats`: CPU seconds, deliveries, :meth:`AphiNode.run_stats`); ``aphi bench --graph``."""
+
+
+def _counting(callback, topic: str, counts: Counter):
+    """``callback`` counting its calls in ``counts[topic]``."""
+    def counted(msg):
+        counts[topic] += 1
+        return callback(msg)
+
+    return counted
+
+
+def write_stats(node: "AphiNode", cpu_spin_s: float) -> None:
+    """DIR/NAME.json (DIR: :data:`STATS_ENV`): process CPU seconds (all, and of the spin loop),
+    the deliveries by topic and the node's :meth:`~AphiNode.run_stats`."""
+    import json
+
+    directory = Path(os.environ[STATS_ENV])
+    directory.mkdir(parents=True, exist_ok=True)
+    counts = node._delivery_counts()
+    stats = {"node": node.NAME, "cpu_s": time.process_time(), "cpu_spin_s": cpu_spin_s,
+             "deliveries": sum(counts.values()), "deliveries_by_topic": dict(counts), **node.run_stats()}
+    (directory / f"{node.NAME}.json").write_text(json.dumps(stats, indent=1, default=str) + "\n")
+
+
 def _profiler():
     if not os.environ.get(PROFILE_ENV):
         return None
@@ -349,11 +395,14 @@ def run_node(cls, args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         profile = _profiler()
+        cpu0 = time.process_time()
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_once(timeout_sec=0.1)
         if rclpy.ok():
             node.on_exit()
             executor.spin_once(timeout_sec=0.05)  # let the last messages go out
+        if os.environ.get(STATS_ENV):
+            write_stats(node, time.process_time() - cpu0)
         if profile is not None:
             profile.disable()
             profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) / f"{cls.NAME}.prof"))

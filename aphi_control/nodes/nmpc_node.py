@@ -282,6 +282,12 @@ class NmpcNode(c.AphiNode):
             self.pub_steps.publish(cv.rows_to_msg(np.array(self.step_rows), STEP_FIELDS))
             self.step_rows = []
 
+    def run_stats(self) -> dict:
+        """The supervisor's counters and mode at exit (``aphi bench --graph``)."""
+        sup = self.supervisor
+        return {"counters": {**self.stats, **sup.counters.as_dict()}, "mode": sup.mode,
+                "safe_reason": sup.safe_reason, "t_safe_entry_s": sup.t_safe_entry}
+
     def on_exit(self) -> None:
         """At the end of a run: the step records not yet published, so a recording has every
         step (the launcher stops the recorder after the nodes)."""

@@ -1,0 +1,234 @@
+"""``aphi bench --graph``: what the node graph costs per simulated second.
+
+    aphi bench --graph [--json FILE] [--scenario NAME] [--duration S] [--record]
+                       [--mode lockstep|realtime] [--compose] [--out DIR]
+
+Runs ``NAME`` (default hybrid_push_low) through the launcher and prints, per node, the CPU
+seconds spent per simulated second, the message deliveries per control period and the whole
+graph's real-time factor (simulated time / wall time from the first /clock).
+
+How it is measured.  CPU: each process's user + system time (Linux /proc) when the bench first
+sees /clock, subtracted from the node's own ``time.process_time()`` at its exit (the nodes write
+it with :data:`aphi_ros.node.STATS_ENV` set) or, for the recorder, the launcher's sample at
+the end of the run; start-up (imports, parameters, solver build) is left out.  Deliveries: every
+subscription callback of every node is counted by topic (the time source's /clock too) while
+:data:`~aphi_ros.node.STATS_ENV` is set, divided by the periods simulated (sim time / T_s); the
+recorder's are not counted.  With ``--mode realtime`` the table gives the simulator's deadline
+misses (periods whose rotor speeds were not all there at the tick), held steps, catch-up periods
+and whether the supervisor retracted, instead of the real-time factor.
+
+JSON: ``{scenario, duration_s, record, realtime_factor, cpu_s_per_sim_s: {node: value, ...,
+total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``mode``, ``compose``,
+``sim_time_s``, ``nodes_total``: the total without the recorder, and with ``--mode realtime``
+``periods``, ``deadline_misses``, ``deadline_miss_fraction``, ``holds``, ``catch_ups``,
+``retract``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = "hybrid_push_low"
+
+
+class ClockCpuSampler:
+    """Samples the CPU seconds of every child process at the first /clock of the graph.
+
+    Started by the launcher's ``on_started`` hook (the domain is in DIR/launch.json by then): a
+    best-effort /clock subscriber in the graph's domain, in a thread.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.cpu_at_start: dict[str, float | None] | None = None
+        self.wall_at_start: float | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, children) -> None:
+        domain = int(json.loads((self.out / "launch.json").read_text())["domain_id"])
+        self._thread = threading.Thread(target=self._run, args=(domain, list(children)), daemon=True)
+        self._thread.start()
+
+    def _run(self, domain: int, children) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        from aphi_msgs_doc.contract import TOPICS
+
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("aphi_bench_graph", context=ctx, enable_rosout=False,
+                                 start_parameter_services=False)
+
+        def on_clock(msg) -> None:  # noqa: ARG001
+            if self.cpu_at_start is None:
+                self.cpu_at_start = {c.name: c.cpu_seconds() for c in children}
+                self.wall_at_start = time.monotonic()
+
+        node.create_subscription(Clock, TOPICS.clock, on_clock,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        try:
+            while not self._stop.is_set() and self.cpu_at_start is None:
+                ex.spin_once(timeout_sec=0.1)
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            ctx.try_shutdown()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+
+def read_node_stats(stats_dir: Path) -> dict[str, dict]:
+    """{node: the DIR/NAME.json its process wrote at exit}."""
+    return {p.stem: json.loads(p.read_text()) for p in sorted(stats_dir.glob("*.json"))}
+
+
+def cpu_per_node(summary: dict, stats: dict[str, dict], cpu_at_start: dict) -> dict[str, float]:
+    """{process: CPU seconds from the first /clock to its end} (see the module doc)."""
+    out = {}
+    for name, start in cpu_at_start.items():
+        end = stats[name]["cpu_s"] if name in stats else summary["cpu_s"].get(name)
+        if start is None or end is None:
+            raise RuntimeError(f"aphi bench --graph: no CPU time of '{name}' (start {start}, end {end})")
+        out[name] = end - start
+    return out
+
+
+def realtime_report(stats: dict[str, dict]) -> dict:
+    """Deadline misses, holds, catch-ups and the supervisor's retract of a real-time run."""
+    sim = stats.get("simulator", {}).get("counters", {})
+    nmpc = stats.get("nmpc", {})
+    periods = int(sim.get("periods", 0))
+    misses = int(sim.get("deadline_misses", 0))
+    holds = {"simulator_held_steps": int(sim.get("held_steps", 0)),
+             "rotorcraft_held_commands": int(stats.get("rotorcraft", {}).get("counters", {}).get("held_commands", 0)),
+             "supervisor_held_commands": int(nmpc.get("counters", {}).get("held_commands", 0))}
+    return {"periods": periods, "deadline_misses": misses,
+            "deadline_miss_fraction": misses / periods if periods else None, "holds": holds,
+            "catch_ups": int(sim.get("catch_up_periods", 0)),
+            "retract": {"entries": int(nmpc.get("counters", {}).get("safe_mode_entries", 0)),
+                        "t_s": nmpc.get("t_safe_entry_s"), "reason": nmpc.get("safe_reason")}}
+
+
+def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None, record: bool = False,
+                mode: str = "lockstep", compose: bool = False, out: str | Path | None = None,
+                echo: bool = False) -> dict:
+    """One measured graph run; returns the JSON document of the module doc."""
+    from aphi.scenario import load_scenario
+    from aphi.tools.launcher import run_graph
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi_ros.node import STATS_ENV
+
+    sc = load_scenario(scenario)
+    T_s = sc.apply_overrides(load_nmpc(controller=sc.controller)).T_s
+    out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="aphi_bench_graph_"))
+    stats_dir = out / "node_stats"
+    for stale in stats_dir.glob("*.json"):
+        stale.unlink()
+    sampler = ClockCpuSampler(out)
+    previous = os.environ.get(STATS_ENV)
+    os.environ[STATS_ENV] = str(stats_dir)
+    try:
+        kwargs = {"compose": True} if compose else {}
+        summary = run_graph(sc.source, out, mode=mode, record=record, duration=duration, echo=echo,
+                            on_started=sampler.start, **kwargs)
+    finally:
+        sampler.stop()
+        if previous is None:
+            os.environ.pop(STATS_ENV, None)
+        else:
+            os.environ[STATS_ENV] = previous
+    if summary["status"] != "completed" or sampler.cpu_at_start is None:
+        raise RuntimeError(f"aphi bench --graph: the run {summary['status']}: {summary['message']} "
+                           f"(logs in {summary['log_dir']})")
+    return _document(sc.name, summary, read_node_stats(stats_dir), sampler.cpu_at_start, T_s,
+                     record=record, mode=mode, compose=compose)
+
+
+def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: float, *,
+              record: bool, mode: str, compose: bool) -> dict:
+    sim_s = float(summary["sim_time_s"])
+    periods = sim_s / T_s
+    cpu = cpu_per_node(summary, stats, cpu_at_start)
+    cpu_rate = {n: v / sim_s for n, v in cpu.items()}
+    deliveries = {n: s["deliveries"] / periods for n, s in stats.items()}
+    doc = {"scenario": name, "duration_s": sim_s, "record": record,
+           "realtime_factor": summary["real_time_factor"],
+           "cpu_s_per_sim_s": {**cpu_rate, "total": sum(cpu_rate.values())},
+           "deliveries_per_period": {**deliveries, "total": sum(deliveries.values())},
+           "mode": mode, "compose": compose, "sim_time_s": sim_s,
+           "nodes_total": sum(v for n, v in cpu_rate.items() if n != "recorder")}
+    if mode == "realtime":
+        doc.update(realtime_report(stats))
+    return doc
+
+
+def table(doc: dict) -> str:
+    """The report printed by ``aphi bench --graph``."""
+    cpu, dl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"]
+    lines = [f"{'node':<12} {'CPU-s/sim-s':>12} {'deliveries/period':>18}", "-" * 44]
+    for name in [n for n in cpu if n != "total"] + ["total"]:
+        d = dl.get(name)
+        lines.append(f"{name:<12} {cpu[name]:12.3f} {d if d is None else format(d, '18.2f'):>18}")
+    lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second")
+    head = (f"{doc['scenario']}, {doc['sim_time_s']:.2f} s simulated, mode {doc['mode']}, "
+            f"record {doc['record']}, compose {doc['compose']}")
+    if doc["mode"] == "realtime":
+        r = doc["retract"]
+        lines.append(f"deadline misses: {doc['deadline_misses']} of {doc['periods']} periods "
+                     f"({100 * (doc['deadline_miss_fraction'] or 0):.2f} %), catch-ups {doc['catch_ups']}, holds "
+                     + ", ".join(f"{k} {v}" for k, v in doc["holds"].items())
+                     + f"; supervisor retract: {r['entries']} (t = {r['t_s']}, {r['reason']})")
+    else:
+        lines.append(f"real-time factor: {doc['realtime_factor']:.2f}")
+    return "\n".join([head] + lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="aphi bench --graph", description=__doc__.splitlines()[0])
+    ap.add_argument("--graph", action="store_true", help="(this benchmark)")
+    ap.add_argument("--json", metavar="FILE", help="write the result document to FILE")
+    ap.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario name (default {DEFAULT_SCENARIO})")
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="simulated seconds (default: the scenario's duration)")
+    ap.add_argument("--record", action="store_true", help="run the recorder too (DIR/run.mcap)")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--compose", action="store_true", help="all nodes in one process (aphi launch --compose)")
+    ap.add_argument("--out", default=None, help="the run's directory (default: a new temporary one)")
+    ap.add_argument("--echo", action="store_true", help="show the nodes' log lines")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    from aphi_base.errors import AphiError
+
+    args = build_parser().parse_args(argv)
+    if args.duration is not None and not args.duration > 0:
+        print(f"aphi bench --graph: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 2
+    try:
+        doc = bench_graph(args.scenario, args.duration, args.record, args.mode, args.compose, args.out, args.echo)
+    except (RuntimeError, ValueError, AphiError) as exc:
+        print(str(exc), file=sys.stderr)
+        return 1
+    if args.json:
+        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+        print(f"aphi bench: wrote {args.json}", file=sys.stderr)
+    print(table(doc))
+    return 0

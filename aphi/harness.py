@@ -175,12 +175,14 @@ class ClosedLoop:
         if out.mocap is not None:
             est.update_mocap(out.mocap.t_capture, out.mocap.p_world_body, out.mocap.q_world_body)
         if out.ft is not None:  # the attitude of the latest estimate the controller used (<= T_s old)
-            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est)
+            self.ft_filter.update(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est)
+            self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
         s = self.estimator.state()
         self._R_est = quat_to_matrix(s.q_world_body)
-        f = self._ft_last.f_contact_surface if self._ft_last is not None else np.zeros(3)
+        ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
+        f = ft.f_contact_surface if ft is not None else np.zeros(3)
         return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
                                           f, self.o_be, valid=bool(s.valid))
 
@@ -188,7 +190,7 @@ class ClosedLoop:
 
     def _start(self):
         out = self.sim.last_output
-        self._ft_last = None
+        self._ft_fed = False
         if self.feedback == "estimated":
             tr = out.truth
             self.estimator.initialize(out.t, tr.p_world_body, tr.q_world_body, tr.v_world_body)

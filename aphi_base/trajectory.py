@@ -89,11 +89,18 @@ class WaypointTrajectory:
         if any(b <= a for a, b in zip(times, times[1:])):
             raise ConfigError(self.source, "waypoints", times, "strictly increasing waypoint times")
         self._times = times
+        self._T = np.array(times, dtype=float)
+        spans = [b - a for a, b in zip(times, times[1:])]  # the same Python arithmetic as sample()
+        self._span = np.array(spans, dtype=float)
+        self._span2 = np.array([dt ** 2 for dt in spans], dtype=float)
         self._P = np.array([w.p_world_ee for w in self.waypoints], dtype=float)
+        self._dP = np.diff(self._P, axis=0)
         self._yaw = np.array([w.yaw_rad for w in self.waypoints], dtype=float)
         self.force_steps = sorted(self.force_steps, key=lambda s: s[0])
         self._f_times = [s[0] for s in self.force_steps]
         self._f_vals = [np.asarray(s[1], dtype=float) for s in self.force_steps]
+        self._F = np.array([np.zeros(3)] + self._f_vals, dtype=float)  # row 0: before the first step
+        self._f_T = np.array(self._f_times, dtype=float)
         self.phases = sorted(self.phases, key=lambda s: s[0])
         self._ph_times = [s[0] for s in self.phases]
 
@@ -126,20 +133,45 @@ class WaypointTrajectory:
         i = bisect.bisect_right(self._ph_times, t) - 1
         return self.phases[i][1] if i >= 0 else ""
 
+    def sample_many(self, t: np.ndarray):
+        """:meth:`sample` at every time of ``t`` (M,): (p (M, 3), v (M, 3), a (M, 3), yaw (M,)), the
+        same floats (the same operations, elementwise)."""
+        T = self._T
+        before, after = t <= T[0], t >= T[-1]
+        if before.all() or after.all() or T.size == 1:
+            i = np.where(before, 0, T.size - 1)
+            z = np.zeros((t.size, 3))
+            return self._P[i].copy(), z, z.copy(), self._yaw[i].copy()
+        i = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
+        dt = self._span[i]
+        b, db, ddb = _quintic((t - T[i]) / dt)
+        dp = self._dP[i]
+        p = self._P[i] + b[:, None] * dp
+        v = (db / dt)[:, None] * dp
+        a = (ddb / self._span2[i])[:, None] * dp
+        yaw = self._yaw[i] + b * (self._yaw[i + 1] - self._yaw[i])
+        clamped = before | after
+        if clamped.any():
+            j = np.where(before, 0, T.size - 1)[clamped]
+            p[clamped], v[clamped], a[clamped], yaw[clamped] = self._P[j], 0.0, 0.0, self._yaw[j]
+        return p, v, a, yaw
+
+    def force_many(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`force` at every time of ``t`` (M,): (M, 3) in F_S (N)."""
+        return self._F[np.searchsorted(self._f_T, t, side="right")]
+
     def horizon(self, t0: float, N: int, T_st: float, out: ReferenceHorizon | None = None) -> ReferenceHorizon:
-        """The N+1 reference points at t0 + k T_st (reusing ``out``'s arrays if given)."""
+        """The N+1 reference points at t0 + k T_st (reusing ``out``'s arrays if given); the
+        points are those of :meth:`sample` and :meth:`force`, computed for all k at once."""
         if out is None or out.N != N:
             out = ReferenceHorizon.hold(self._P[0], 0.0, N, T_st, t0)
         out.t0 = t0
         out.T_st = T_st
-        for k in range(N + 1):
-            t = t0 + k * T_st
-            p, v, a, yaw = self.sample(t)
-            out.p_world_ee[k] = p
-            out.v_world_ee[k] = v
-            out.a_world_ee[k] = a
-            out.eta[k] = (0.0, 0.0, yaw)
-            out.f_contact_surface[k] = self.force(t)
+        t = t0 + np.arange(N + 1) * T_st
+        out.p_world_ee[:], out.v_world_ee[:], out.a_world_ee[:], yaw = self.sample_many(t)
+        out.eta[:, :2] = 0.0
+        out.eta[:, 2] = yaw
+        out.f_contact_surface[:] = self.force_many(t)
         out.omega_body[:] = 0.0
         out.omega_dot_body[:] = 0.0
         return out

@@ -148,6 +148,7 @@ class FtFilter:
         self._tare_sum = [0.0] * 6
         self._last_good: list | None = None
         self._last_fs_raw: list | None = None
+        self._out: tuple | None = None  # what output() builds its FtOutput from
         self._spike_run = 0
         self._last_t = 0.0
         self.samples = 0
@@ -198,6 +199,13 @@ class FtFilter:
         Returns None only while no good sample has been seen (nothing to hold).  Raises
         SensorDataError if a vector does not have 3 entries or a matrix is not 3x3.
         """
+        self.update(t, force_ee, torque_ee, R_world_body, R_world_surface)
+        return self.output()
+
+    def update(self, t: float, force_ee, torque_ee, R_world_body, R_world_surface=None) -> None:
+        """:meth:`process` without building its output: a caller that reads only the newest
+        sample's (:meth:`output`) skips the arrays of the others."""
+        self._out = None
         f = sample_values("force_ee", force_ee, 3)
         tq = sample_values("torque_ee", torque_ee, 3)
         R = _R_surface_body(R_world_body, R_world_surface)
@@ -207,7 +215,7 @@ class FtFilter:
         held, saturated = self._screen(w)
         if held:
             if self._last_good is None:
-                return None
+                return
             w = self._last_good
         else:
             self._keep_good(w)
@@ -219,24 +227,23 @@ class FtFilter:
                 self.rejected_nonfinite += 1
             held = True
             if self._last_fs_raw is None:
-                return None
+                return
             fs = self._last_fs_raw
         self._last_fs_raw = fs
         self._last_t = t
         x = [fs[0], fs[1], fs[2], w[3] - b[3], w[4] - b[4], w[5] - b[5]]
-        y = self._lowpass(x)
-        return FtOutput(
-            t=t,
-            f_contact_surface=np.array(y[:3]),
-            f_contact_surface_raw=np.array(x[:3]),
-            torque_ee=np.array(y[3:]),
-            saturated=saturated,
-            held=held,
-            samples=self.samples,
-            rejected_nonfinite=self.rejected_nonfinite,
-            rejected_spikes=self.rejected_spikes,
-            saturated_samples=self.saturated_samples,
-        )
+        self._out = (t, self._lowpass(x), x, saturated, held, self.samples, self.rejected_nonfinite,
+                     self.rejected_spikes, self.saturated_samples)
+
+    def output(self) -> FtOutput | None:
+        """The output of the last sample given to :meth:`update` (None if it had none: no good
+        sample seen yet)."""
+        if self._out is None:
+            return None
+        t, y, x, saturated, held, samples, nonfinite, spikes, n_saturated = self._out
+        return FtOutput(t=t, f_contact_surface=np.array(y[:3]), f_contact_surface_raw=np.array(x[:3]),
+                        torque_ee=np.array(y[3:]), saturated=saturated, held=held, samples=samples,
+                        rejected_nonfinite=nonfinite, rejected_spikes=spikes, saturated_samples=n_saturated)
 
     def _sample_time(self, t) -> float:
         """``t`` as a float; a non-finite one becomes one sample period after the last output."""

@@ -43,7 +43,9 @@ def ee_from_body(p_world_body, v_world_body, R_world_body, omega_body, o_body_ee
     R = np.asarray(R_world_body, dtype=float)
     o = np.asarray(o_body_ee, dtype=float)
     p = np.asarray(p_world_body, dtype=float) + R @ o
-    v = np.asarray(v_world_body, dtype=float) + R @ np.cross(np.asarray(omega_body, dtype=float), o)
+    w0, w1, w2 = np.asarray(omega_body, dtype=float).tolist()
+    o0, o1, o2 = o.tolist()  # omega x o_BE, the products and differences of np.cross (its floats)
+    v = np.asarray(v_world_body, dtype=float) + R @ np.array((w1 * o2 - w2 * o1, w2 * o0 - w0 * o2, w0 * o1 - w1 * o0))
     return p, v
 
 

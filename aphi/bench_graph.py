@@ -167,7 +167,7 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
     periods = sim_s / T_s
     cpu = cpu_per_node(summary, stats, cpu_at_start)
     cpu_rate = {n: v / sim_s for n, v in cpu.items()}
-    deliveries = {n: s["deliveries"] / periods for n, s in stats.items()}
+    deliveries = {n: s["deliveries"] / periods for n, s in stats.items() if "deliveries" in s}
     doc = {"scenario": name, "duration_s": sim_s, "record": record,
            "realtime_factor": summary["real_time_factor"],
            "cpu_s_per_sim_s": {**cpu_rate, "total": sum(cpu_rate.values())},
@@ -183,9 +183,11 @@ def table(doc: dict) -> str:
     """The report printed by ``aphi bench --graph``."""
     cpu, dl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"]
     lines = [f"{'node':<12} {'CPU-s/sim-s':>12} {'deliveries/period':>18}", "-" * 44]
-    for name in [n for n in cpu if n != "total"] + ["total"]:
-        d = dl.get(name)
-        lines.append(f"{name:<12} {cpu[name]:12.3f} {d if d is None else format(d, '18.2f'):>18}")
+    names = [n for n in cpu if n != "total"] + [n for n in dl if n not in cpu]
+    for name in names + ["total"]:
+        c, d = cpu.get(name), dl.get(name)
+        lines.append(f"{name:<12} {'-' if c is None else format(c, '.3f'):>12} "
+                     f"{'-' if d is None else format(d, '.2f'):>18}")
     lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second")
     head = (f"{doc['scenario']}, {doc['sim_time_s']:.2f} s simulated, mode {doc['mode']}, "
             f"record {doc['record']}, compose {doc['compose']}")

@@ -212,11 +212,36 @@ class AphiNode(Node):
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
-        """rclpy's, with each delivery counted by topic while :data:`STATS_ENV` is set (also the
-        time source's /clock subscription, which is created through this method)."""
+        """rclpy's, with each delivery counted by topic while :data:`STATS_ENV` is set.
+
+        /clock (a node on sim time): one raw subscription per node however many callbacks take
+        it (:meth:`_shared_clock`): the time source's (``use_sim_time``) and the node's own, which
+        were two deliveries of every period before."""
+        if self.USE_SIM_TIME and topic.lstrip("/") == T.clock.lstrip("/"):
+            return self._shared_clock(msg_type, callback, kwargs.get("raw", False))
         if os.environ.get(STATS_ENV):
             callback = _counting(callback, topic, self._delivery_counts())
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def _shared_clock(self, msg_type, callback, raw: bool):
+        """The node's one /clock subscription (raw, the contract's QoS), created on the first call;
+        ``callback`` is called on every delivery after the earlier ones (the time source first: it
+        is attached in Node.__init__), with the bytes if ``raw``, else the message.  The same
+        Subscription is returned to every caller."""
+        state = self.__dict__
+        handlers = state.setdefault("_clock_handlers", [])
+        handlers.append(callback if raw else _deserializing(callback, msg_type))
+        if state.get("_clock_sub") is None:
+            def on_clock(data) -> None:
+                for handler in handlers:
+                    handler(data)
+
+            if os.environ.get(STATS_ENV):
+                on_clock = _counting(on_clock, T.clock, self._delivery_counts())
+            state["_clock_sub"] = super().create_subscription(
+                msg_type, T.clock, on_clock, sub_qos(T.clock), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        return state["_clock_sub"]
 
     def _delivery_counts(self) -> Counter:
         counts = self.__dict__.get("_deliveries")
@@ -348,17 +373,37 @@ def _counting(callback, topic: str, counts: Counter):
     return counted
 
 
-def write_stats(node: "AphiNode", cpu_spin_s: float) -> None:
-    """DIR/NAME.json (DIR: :data:`STATS_ENV`): process CPU seconds (all, and of the spin loop),
-    the deliveries by topic and the node's :meth:`~AphiNode.run_stats`."""
+def _deserializing(callback, msg_type):
+    """``callback`` taking the serialized bytes of a ``msg_type`` message (deserialized for it)."""
+    from rclpy.serialization import deserialize_message
+
+    def deserialized(data):
+        return callback(deserialize_message(data, msg_type))
+
+    return deserialized
+
+
+def write_stats(node: "AphiNode", cpu_spin_s: float | None) -> None:
+    """DIR/NAME.json (DIR: :data:`STATS_ENV`): process CPU seconds (all, and of the spin loop;
+    None for a node sharing its process, ``cpu_spin_s`` None: :func:`write_process_stats`), the
+    deliveries by topic and the node's :meth:`~AphiNode.run_stats`."""
+    counts = node._delivery_counts()
+    _write_json(node.NAME, {"node": node.NAME, "cpu_s": None if cpu_spin_s is None else time.process_time(),
+                            "cpu_spin_s": cpu_spin_s, "deliveries": sum(counts.values()),
+                            "deliveries_by_topic": dict(counts), **node.run_stats()})
+
+
+def write_process_stats(name: str, cpu_spin_s: float) -> None:
+    """DIR/NAME.json of a process running several nodes: its CPU seconds (all, and of the spin loop)."""
+    _write_json(name, {"node": name, "cpu_s": time.process_time(), "cpu_spin_s": cpu_spin_s})
+
+
+def _write_json(name: str, stats: dict) -> None:
     import json
 
     directory = Path(os.environ[STATS_ENV])
     directory.mkdir(parents=True, exist_ok=True)
-    counts = node._delivery_counts()
-    stats = {"node": node.NAME, "cpu_s": time.process_time(), "cpu_spin_s": cpu_spin_s,
-             "deliveries": sum(counts.values()), "deliveries_by_topic": dict(counts), **node.run_stats()}
-    (directory / f"{node.NAME}.json").write_text(json.dumps(stats, indent=1, default=str) + "\n")
+    (directory / f"{name}.json").write_text(json.dumps(stats, indent=1, default=str) + "\n")
 
 
 def _profiler():

@@ -2,7 +2,7 @@
 
     aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
                          [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
-                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME]
+                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME] [--compose]
 
 Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
 the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
+from aphi.tools.compose import COMPOSED, composed_command
 from aphi_msgs_doc.contract import NODES as CONTRACT_NODES, RECORDER_NODE, TOPICS
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE
 from aphi_base.config_reader import CONFIG_FILES
@@ -236,11 +237,12 @@ class ChildSpec:
 
 def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
                 extra_params: dict[str, object] | None, mcap_path: Path | None,
-                node_extra: dict[str, dict[str, object]] | None = None) -> list[ChildSpec]:
+                node_extra: dict[str, dict[str, object]] | None = None, compose: bool = False) -> list[ChildSpec]:
     """The recorder (if ``mcap_path``) then the nodes, as commands.
 
     Parameter files: config/*.yaml, then ``scenario_files`` (later files win); ``node_extra``:
-    per-node overrides (the faults of :func:`fault_parameters`).
+    per-node overrides (the faults of :func:`fault_parameters`).  ``compose``: the nodes as one
+    process (aphi/tools/compose.py), each with the ROS arguments of its own command.
     """
     files = config_files() + [Path(f) for f in scenario_files]
     specs = []
@@ -251,13 +253,16 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
                                           "--out", str(mcap_path), "--use-sim-time",
                                           "--expect", str(TOPICS_FILE)],
                                ready_marker="recorder: recording to"))
+    node_specs = []
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))
         if mcap_path is not None and name == CLOCK_OWNER:
             own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # t = 0 once the recorder listens everywhere
         params = node_params(name, mode=mode, seed=seed, extra_params=extra_params, own_params=own)
-        specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
-    return specs
+        node_specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params)))
+    if compose:
+        node_specs = [ChildSpec(COMPOSED, composed_command({s.name: s.cmd[1:] for s in node_specs}))]
+    return specs + node_specs
 
 
 # --------------------------------------------------------------------------- processes
@@ -572,7 +577,7 @@ def _exit_result(children: list[Child], killed: dict, clock: _ClockWatch | None,
     dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
     if dead is None:
         return None
-    if (dead.name == CLOCK_OWNER and dead.poll() == 0
+    if (dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0
             and clock is not None and clock.sim_time is not None
             and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
         return _completed(clock.sim_time, killed)
@@ -641,11 +646,11 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
               stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
-              faults=(), kill_node: str = DEFAULT_KILL_NODE) -> dict:
+              faults=(), kill_node: str = DEFAULT_KILL_NODE, compose: bool = False) -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
     ``faults``: ``NAME@T[:DURATION]`` specs, routed by :func:`fault_parameters`; ``kill_node``:
-    the node of node_kill.  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    the node of node_kill; ``compose``: every node in one process (aphi/tools/compose.py).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
     ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
     ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
     ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
@@ -660,6 +665,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
     _check_kills(plan, names)
+    if compose and plan.kills:
+        raise LaunchError("node_kill needs one process per node (not --compose)")
     out = Path(out_dir)
     log_dir = out / "log"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -673,7 +680,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
         plan.node_params.setdefault(CLOCK_OWNER, {})[TRUTH_LOG_PARAM] = str(truth_path)
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
-                        extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params)
+                        extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
+                        compose=compose)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
@@ -766,6 +774,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault (repeatable): sensor faults -> sim.faults, rotor_loss -> "
                         "rotorcraft.faults, qp_fail/command_stall -> nmpc_node.faults, node_kill -> "
                         "the launcher kills --kill-node at T (the run goes on)")
+    p.add_argument("--compose", action="store_true",
+                   help="all nodes in one process on one executor (default: one process per node)")
     p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
                    help=f"the node node_kill kills (default {DEFAULT_KILL_NODE}: the stack must retract)")
     return p
@@ -784,7 +794,7 @@ def main(argv: list[str] | None = None) -> int:
                             domain_id=args.domain_id, duration=args.duration,
                             stall_timeout=args.stall_timeout,
                             startup_timeout=args.startup_timeout, faults=args.fault,
-                            kill_node=args.kill_node)
+                            kill_node=args.kill_node, compose=args.compose)
     except (LaunchError, ConfigError, ValueError) as exc:
         print(f"aphi: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -1,0 +1,59 @@
+"""``aphi bench --graph`` and ``aphi launch --compose`` on one short lockstep run each (issue 16).
+
+- the benchmark's JSON document has the keys of the issue, one CPU figure per process and one
+  delivery figure per node, totals that are the sums, and the delivery counts the lockstep
+  protocol implies (every node takes /clock once per period: one delivery of it per node and
+  period, none missing, none twice);
+- the composed graph (every node in one process on one executor) runs the same scenario with the
+  same seed to the same simulated states as one process per node: the simulator's lossless
+  truth logs agree bit for bit over every period both simulated (lockstep is deterministic).
+No timing is asserted: the speeds are the benchmark's output, not a test.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from aphi.bench_graph import main as bench_main
+from aphi.tools.launcher import run_graph
+from aphi_msgs_doc.contract import NODES, TOPICS
+from aphi_sim.core.truth_log import TRUTH_LOG_FILE, load_truth_log
+
+SCENARIO = "hybrid_push_low"
+DURATION_S = 0.6
+T_S = 0.004
+KEYS = {"scenario", "duration_s", "record", "realtime_factor", "cpu_s_per_sim_s", "deliveries_per_period"}
+
+
+def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
+    out = tmp_path / "bench.json"
+    assert bench_main(["--graph", "--scenario", SCENARIO, "--duration", str(DURATION_S), "--json", str(out),
+                       "--out", str(tmp_path / "processes")]) == 0
+    doc = json.loads(out.read_text())
+    assert KEYS <= set(doc)
+    assert doc["scenario"] == SCENARIO and doc["record"] is False and doc["compose"] is False
+    assert doc["duration_s"] >= DURATION_S and doc["realtime_factor"] > 0
+    cpu, dl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"]
+    assert set(cpu) == set(NODES) | {"total"} and set(dl) == set(NODES) | {"total"}
+    assert all(cpu[n] > 0 for n in NODES) and cpu["total"] == sum(cpu[n] for n in NODES)
+    assert dl["total"] == sum(dl[n] for n in NODES)
+    periods = round(doc["sim_time_s"] / T_S)
+    for name in NODES:
+        stats = json.loads((tmp_path / "processes" / "node_stats" / f"{name}.json").read_text())
+        clock = stats["deliveries_by_topic"].get(TOPICS.clock, 0)
+        if name == "simulator":
+            assert clock == 0  # the clock's owner does not take it
+        else:  # once per period (the node may have seen the first period or two of the stop)
+            assert periods - 1 <= clock <= periods + 2, (name, clock, periods)
+
+    composed = run_graph(SCENARIO, tmp_path / "composed", seed=None, record=False, duration=DURATION_S,
+                         echo=False, compose=True)
+    assert composed["status"] == "completed", composed["message"]
+    assert set(composed["exit_codes"]) == {"composed"}
+    a = load_truth_log(tmp_path / "processes" / TRUTH_LOG_FILE)
+    b = load_truth_log(tmp_path / "composed" / TRUTH_LOG_FILE)
+    k = min(len(a["t_ns"]), len(b["t_ns"]))
+    assert k >= round(DURATION_S / T_S)
+    for key in a:
+        assert np.array_equal(a[key][:k], b[key][:k], equal_nan=True), key

@@ -94,16 +94,9 @@ def _spin(nodes: list, stop: list, base) -> None:
     executor = base.make_executor()
     for n in nodes:
         executor.add_node(n)
-    clock_owner = next((n for n in nodes if not n.USE_SIM_TIME), None)
+    clock_owner = next((n for n in nodes if not n.USE_SIM_TIME), nodes[0])  # the simulator ends the run
     cpu0 = time.process_time()
-
-    def running() -> bool:
-        if clock_owner is not None:
-            return not clock_owner.finished
-        return not all(n.finished for n in nodes)
-
-    while rclpy.ok() and running() and not stop:
-        executor.spin_once(timeout_sec=0.1)
+    base.spin_until_finished(executor, clock_owner, stop)
     if rclpy.ok():
         for n in nodes:
             n.on_exit()

@@ -120,11 +120,12 @@ class FtBridgeNode(c.AphiNode):
             if R is None:
                 return
             self.pending.popleft()
-            out = self.filter.process(t_ns * 1e-9, f, tq, R)
-            if out is not None:
-                self.last = out.f_contact_surface
-                self.last_torque = out.torque_ee
-            if t_ns % self.period_ns == 0:
+            self.filter.update(t_ns * 1e-9, f, tq, R)
+            if t_ns % self.period_ns == 0:  # the output of the period's last sample only
+                out = self.filter.output()
+                if out is not None:
+                    self.last = out.f_contact_surface
+                    self.last_torque = out.torque_ee
                 self.replay.publish(t_ns, self.pub, cv.wrench_to_cdr(t_ns, self.last, self.last_torque,
                                                                      cv.FRAME_SURFACE))
                 self.published += 1

@@ -89,18 +89,18 @@ class WaypointTrajectory:
         if any(b <= a for a, b in zip(times, times[1:])):
             raise ConfigError(self.source, "waypoints", times, "strictly increasing waypoint times")
         self._times = times
-        self._T = np.array(times, dtype=float)
-        spans = [b - a for a, b in zip(times, times[1:])]  # the same Python arithmetic as sample()
-        self._span = np.array(spans, dtype=float)
-        self._span2 = np.array([dt ** 2 for dt in spans], dtype=float)
         self._P = np.array([w.p_world_ee for w in self.waypoints], dtype=float)
-        self._dP = np.diff(self._P, axis=0)
         self._yaw = np.array([w.yaw_rad for w in self.waypoints], dtype=float)
         self.force_steps = sorted(self.force_steps, key=lambda s: s[0])
         self._f_times = [s[0] for s in self.force_steps]
         self._f_vals = [np.asarray(s[1], dtype=float) for s in self.force_steps]
-        self._F = np.array([np.zeros(3)] + self._f_vals, dtype=float)  # row 0: before the first step
-        self._f_T = np.array(self._f_times, dtype=float)
+        self._f_rows = [(0.0, 0.0, 0.0)] + [tuple(f.tolist()) for f in self._f_vals]  # [0]: before the first step
+        # horizon()'s Python-float copies: the rows, the segments' differences, dt and dt ** 2 as sample() has them
+        self._p_rows = [tuple(r) for r in self._P.tolist()]
+        self._dp_rows = [tuple(r) for r in (self._P[1:] - self._P[:-1]).tolist()]
+        self._spans = [float(T1 - T0) for T0, T1 in zip(times, times[1:])]
+        self._spans2 = [float((T1 - T0) ** 2) for T0, T1 in zip(times, times[1:])]
+        self._yaw_list = self._yaw.tolist()
         self.phases = sorted(self.phases, key=lambda s: s[0])
         self._ph_times = [s[0] for s in self.phases]
 
@@ -133,48 +133,51 @@ class WaypointTrajectory:
         i = bisect.bisect_right(self._ph_times, t) - 1
         return self.phases[i][1] if i >= 0 else ""
 
-    def sample_many(self, t: np.ndarray):
-        """:meth:`sample` at every time of ``t`` (M,): (p (M, 3), v (M, 3), a (M, 3), yaw (M,)), the
-        same floats (the same operations, elementwise)."""
-        T = self._T
-        before, after = t <= T[0], t >= T[-1]
-        if before.all() or after.all() or T.size == 1:
-            i = np.where(before, 0, T.size - 1)
-            z = np.zeros((t.size, 3))
-            return self._P[i].copy(), z, z.copy(), self._yaw[i].copy()
-        i = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
-        dt = self._span[i]
-        b, db, ddb = _quintic((t - T[i]) / dt)
-        dp = self._dP[i]
-        p = self._P[i] + b[:, None] * dp
-        v = (db / dt)[:, None] * dp
-        a = (ddb / self._span2[i])[:, None] * dp
-        yaw = self._yaw[i] + b * (self._yaw[i + 1] - self._yaw[i])
-        clamped = before | after
-        if clamped.any():
-            j = np.where(before, 0, T.size - 1)[clamped]
-            p[clamped], v[clamped], a[clamped], yaw[clamped] = self._P[j], 0.0, 0.0, self._yaw[j]
-        return p, v, a, yaw
-
-    def force_many(self, t: np.ndarray) -> np.ndarray:
-        """:meth:`force` at every time of ``t`` (M,): (M, 3) in F_S (N)."""
-        return self._F[np.searchsorted(self._f_T, t, side="right")]
-
     def horizon(self, t0: float, N: int, T_st: float, out: ReferenceHorizon | None = None) -> ReferenceHorizon:
-        """The N+1 reference points at t0 + k T_st (reusing ``out``'s arrays if given); the
-        points are those of :meth:`sample` and :meth:`force`, computed for all k at once."""
+        """The N+1 reference points at t0 + k T_st (reusing ``out``'s arrays if given).
+
+        The points of :meth:`sample` and :meth:`force`, in Python floats (the same operations,
+        so the same floats, as the numpy rows of :meth:`sample`) written into the arrays once:
+        several times cheaper than N+1 calls of :meth:`sample` on small arrays."""
         if out is None or out.N != N:
             out = ReferenceHorizon.hold(self._P[0], 0.0, N, T_st, t0)
         out.t0 = t0
         out.T_st = T_st
-        t = t0 + np.arange(N + 1) * T_st
-        out.p_world_ee[:], out.v_world_ee[:], out.a_world_ee[:], yaw = self.sample_many(t)
+        p, v, a, yaw, f = [], [], [], [], []
+        for k in range(N + 1):
+            t = t0 + k * T_st
+            self._point(t, p, v, a, yaw)
+            f.append(self._f_rows[bisect.bisect_right(self._f_times, t)])
+        out.p_world_ee[:], out.v_world_ee[:], out.a_world_ee[:] = p, v, a
         out.eta[:, :2] = 0.0
         out.eta[:, 2] = yaw
-        out.f_contact_surface[:] = self.force_many(t)
+        out.f_contact_surface[:] = f
         out.omega_body[:] = 0.0
         out.omega_dot_body[:] = 0.0
         return out
+
+    def _point(self, t: float, p: list, v: list, a: list, yaw: list) -> None:
+        """Append :meth:`sample` at ``t`` to the four lists, as tuples of Python floats."""
+        T, P, Y = self._times, self._p_rows, self._yaw_list
+        if t <= T[0] or t >= T[-1]:
+            j = 0 if t <= T[0] else -1
+            p.append(P[j])
+            v.append(_ZERO3)
+            a.append(_ZERO3)
+            yaw.append(Y[j])
+            return
+        i = bisect.bisect_right(T, t) - 1
+        dt = self._spans[i]
+        b, db, ddb = _quintic((t - T[i]) / dt)
+        (x, y, z), (dx, dy, dz) = P[i], self._dp_rows[i]
+        vs, as_ = db / dt, ddb / self._spans2[i]
+        p.append((x + b * dx, y + b * dy, z + b * dz))
+        v.append((vs * dx, vs * dy, vs * dz))
+        a.append((as_ * dx, as_ * dy, as_ * dz))
+        yaw.append(Y[i] + b * (Y[i + 1] - Y[i]))
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 @dataclass

@@ -396,7 +396,20 @@ def _counting(callback, topic: str, counts: Counter):
 
 
 def _deserializing(callback, msg_type):
-    """``callback`` taking the serialized bytes of a ``msg_type`` message (deserialized for it)."""
+    """``callback`` taking the serialized bytes of a ``msg_type`` message (deserialized for it;
+    a Clock is built from its stamp, several times cheaper than rclpy's deserialization)."""
+    from rosgraph_msgs.msg import Clock
+
+    if msg_type is Clock:
+        from builtin_interfaces.msg import Time as TimeMsg
+
+        from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp
+
+        def from_stamp(data):
+            sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
+            return callback(Clock(clock=TimeMsg(sec=sec, nanosec=nanosec)))
+
+        return from_stamp
     from rclpy.serialization import deserialize_message
 
     def deserialized(data):

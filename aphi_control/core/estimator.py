@@ -361,8 +361,11 @@ class Eskf:
         bx, by, bz = s * ax, s * ay, s * az
         nw, nx, ny, nz = _qmul_unit(self._q, (c, bx, by, bz))
         R1 = _quat_to_tuple9(nw, nx, ny, nz)
-        R0 = self._R
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (0.5 * (a + b) for a, b in zip(R0, R1))
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._R
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = R1
+        r00, r01, r02 = 0.5 * (a00 + b00), 0.5 * (a01 + b01), 0.5 * (a02 + b02)
+        r10, r11, r12 = 0.5 * (a10 + b10), 0.5 * (a11 + b11), 0.5 * (a12 + b12)
+        r20, r21, r22 = 0.5 * (a20 + b20), 0.5 * (a21 + b21), 0.5 * (a22 + b22)
         ux, uy, uz = fx - ba[0], fy - ba[1], fz - ba[2]
         sx = r00 * ux + r01 * uy + r02 * uz
         sy = r10 * ux + r11 * uy + r12 * uz

@@ -211,28 +211,6 @@ class AphiNode(Node):
         return self.create_subscription(msg_type, topic, callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
-    @property
-    def finished(self) -> bool:
-        """The node's run is over (the spin loop ends, :func:`spin_until_finished`)."""
-        return self.__dict__.get("_finished", False)
-
-    @finished.setter
-    def finished(self, value: bool) -> None:
-        self.__dict__["_finished"] = bool(value)
-        done = self.__dict__.get("_done")
-        if value and done is not None and not done.done():
-            done.set_result(True)
-
-    def done_future(self):
-        """A Future completed when :attr:`finished` becomes true (the executor spins until it)."""
-        from rclpy.task import Future
-
-        if self.__dict__.get("_done") is None:
-            self.__dict__["_done"] = Future()
-            if self.finished:
-                self.__dict__["_done"].set_result(True)
-        return self.__dict__["_done"]
-
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         """rclpy's, with each delivery counted by topic while :data:`STATS_ENV` is set.
 
@@ -455,12 +433,11 @@ def _profiler():
 def spin_until_finished(executor, node: AphiNode, stop: list) -> None:
     """Spin until ``node`` is finished, a signal has been noted in ``stop`` or the context ends.
 
-    The executor runs its own loop until the node's :meth:`~AphiNode.done_future` completes,
-    returning at least every 0.1 s (the signal handlers run then): no Python round trip per
-    event, as a ``spin_once`` loop would make."""
-    done = node.done_future()
+    One ``spin_once`` per event: the executor's own loop (``spin_until_future_complete`` with a
+    timeout) does not come back while events keep coming (the EventsExecutor serves its timeout
+    behind them), so a node behind real time would not see a signal."""
     while rclpy.ok() and not node.finished and not stop:
-        executor.spin_until_future_complete(done, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
 
 
 def run_node(cls, args=None) -> int:

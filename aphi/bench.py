@@ -5,7 +5,7 @@ at <= 0.05 m/s, push at -4 N) against the MuJoCo core with ground-truth feedback
 ``--steps`` control steps, and reports the distribution of the controller step time: mean,
 median, p99, max, steps over T_s, the first-call time and the split into linearisation, QP and
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
-``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/bench_graph.py).
+``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
 ratios inside one run (the machine is shared and noisy: compare ratios).
@@ -93,10 +93,10 @@ def table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if "--graph" in argv:  # the node graph's cost: aphi/bench_graph.py
-        from aphi.bench_graph import main as graph_main
-
-        return graph_main(argv)
+    if "--graph" in argv:  # aphi.cli sends ``aphi bench --graph`` to aphi/tools/bench_graph.py
+        print("aphi bench: --graph is the node graph's benchmark: run it as `aphi bench --graph ...` "
+              "(python -m aphi.cli bench --graph, module aphi.tools.bench_graph)", file=sys.stderr)
+        return 2
     ap = argparse.ArgumentParser(prog="aphi bench", description=__doc__.splitlines()[0])
     ap.add_argument("--controllers", default="cascaded,impedance,hybrid")
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")

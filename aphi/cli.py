@@ -4,6 +4,7 @@
     aphi campaign [--jobs N] [--out DIR] [--no-fail]
     aphi golden [--update] [--runs A,B]
     aphi bench [--json FILE] [...]
+    aphi bench --graph [--json FILE] [--scenario NAME] [--duration S] [--record] [--mode M] [--compose]
     aphi launch SCENARIO [...]
     aphi topics list | echo TOPIC | hz TOPIC
     aphi faults [--out DIR]
@@ -28,6 +29,11 @@ SUBCOMMANDS = {
 }
 
 
+ROUTES = {("bench", "--graph"): "aphi.tools.bench_graph"}
+"""(command, flag) -> the module that runs the command when the flag is given (``aphi bench
+--graph``: the node graph's benchmark, beside the launcher it drives)."""
+
+
 def _usage() -> str:
     lines = ["usage: aphi COMMAND [ARGS]", "", "commands:"]
     lines += [f"  {name:<9} {help_}" for name, (_, help_) in SUBCOMMANDS.items()]
@@ -43,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     if name not in SUBCOMMANDS:
         print(f"aphi: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(SUBCOMMANDS[name][0])
+    target = next((m for (cmd, flag), m in ROUTES.items() if cmd == name and flag in rest), SUBCOMMANDS[name][0])
+    module = importlib.import_module(target)
     return int(module.main(rest) or 0)
 
 

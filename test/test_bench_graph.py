@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 
-from aphi.bench_graph import main as bench_main
+from aphi.cli import main as aphi_main
 from aphi.tools.launcher import run_graph
 from aphi_msgs_doc.contract import NODES, TOPICS
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE, load_truth_log
@@ -28,7 +28,7 @@ KEYS = {"scenario", "duration_s", "record", "realtime_factor", "cpu_s_per_sim_s"
 
 def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     out = tmp_path / "bench.json"
-    assert bench_main(["--graph", "--scenario", SCENARIO, "--duration", str(DURATION_S), "--json", str(out),
+    assert aphi_main(["bench", "--graph", "--scenario", SCENARIO, "--duration", str(DURATION_S), "--json", str(out),
                        "--out", str(tmp_path / "processes")]) == 0
     doc = json.loads(out.read_text())
     assert KEYS <= set(doc)

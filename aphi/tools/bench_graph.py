@@ -19,7 +19,8 @@ and whether the supervisor retracted, instead of the real-time factor.
 
 JSON: ``{scenario, duration_s, record, realtime_factor, cpu_s_per_sim_s: {node: value, ...,
 total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``mode``, ``compose``,
-``sim_time_s``, ``nodes_total``: the total without the recorder, and with ``--mode realtime``
+``sim_time_s``, ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
+process (the launcher's /clock watch, its supervision and the stopping), and with ``--mode realtime``
 ``periods``, ``deadline_misses``, ``deadline_miss_fraction``, ``holds``, ``catch_ups``,
 ``retract``).
 """
@@ -48,6 +49,8 @@ class ClockCpuSampler:
         self.out = out
         self.cpu_at_start: dict[str, float | None] | None = None
         self.wall_at_start: float | None = None
+        self.own_cpu_at_start: float | None = None
+        """This process's CPU seconds (the launcher's, the benchmark's) at the first /clock."""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -75,6 +78,7 @@ class ClockCpuSampler:
             if self.cpu_at_start is None:
                 self.cpu_at_start = {c.name: c.cpu_seconds() for c in children}
                 self.wall_at_start = time.monotonic()
+                self.own_cpu_at_start = time.process_time()
 
         node.create_subscription(Clock, TOPICS.clock, on_clock,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -148,6 +152,7 @@ def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None,
         kwargs = {"compose": True} if compose else {}
         summary = run_graph(sc.source, out, mode=mode, record=record, duration=duration, echo=echo,
                             on_started=sampler.start, **kwargs)
+        summary["launcher_cpu_s"] = time.process_time() - (sampler.own_cpu_at_start or 0.0)
     finally:
         sampler.stop()
         if previous is None:
@@ -173,7 +178,8 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
            "cpu_s_per_sim_s": {**cpu_rate, "total": sum(cpu_rate.values())},
            "deliveries_per_period": {**deliveries, "total": sum(deliveries.values())},
            "mode": mode, "compose": compose, "sim_time_s": sim_s,
-           "nodes_total": sum(v for n, v in cpu_rate.items() if n != "recorder")}
+           "nodes_total": sum(v for n, v in cpu_rate.items() if n != "recorder"),
+           "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s}
     if mode == "realtime":
         doc.update(realtime_report(stats))
     return doc
@@ -188,7 +194,8 @@ def table(doc: dict) -> str:
         c, d = cpu.get(name), dl.get(name)
         lines.append(f"{name:<12} {'-' if c is None else format(c, '.3f'):>12} "
                      f"{'-' if d is None else format(d, '.2f'):>18}")
-    lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second")
+    lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second; the launcher "
+                 f"(not in the total, its /clock watch and the stopping): {doc['launcher_cpu_s_per_sim_s']:.3f}")
     head = (f"{doc['scenario']}, {doc['sim_time_s']:.2f} s simulated, mode {doc['mode']}, "
             f"record {doc['record']}, compose {doc['compose']}")
     if doc["mode"] == "realtime":

@@ -393,12 +393,15 @@ class _ClockWatch:
                                        enable_rosout=False, start_parameter_services=False)
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, TOPICS.clock, self._on_clock, qos)
+        self._node.create_subscription(Clock, TOPICS.clock, self._on_clock, qos, raw=True)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 
-    def _on_clock(self, msg) -> None:
-        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+    def _on_clock(self, data: bytes) -> None:
+        from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp: no message object
+
+        sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
+        self.sim_time = sec + 1e-9 * nanosec
 
     def spin(self, timeout: float) -> None:
         self._executor.spin_once(timeout_sec=timeout)

@@ -212,6 +212,50 @@ class AphiNode(Node):
         return self.create_subscription(msg_type, relative_name(topic), callback, sub_qos(topic), raw=raw,
                                         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """rclpy's, with each delivery counted by topic while :data:`STATS_ENV` is set.
+
+        /clock (a node on sim time): one raw subscription per node however many callbacks take
+        it (:meth:`_shared_clock`): the time source's (``use_sim_time``) and the node's own, which
+        were two deliveries of every period before."""
+        if self.USE_SIM_TIME and topic.lstrip("/") == T.clock.lstrip("/"):
+            return self._shared_clock(msg_type, callback, kwargs.get("raw", False))
+        if os.environ.get(STATS_ENV):
+            callback = _counting(callback, topic, self._delivery_counts())
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def _shared_clock(self, msg_type, callback, raw: bool):
+        """The node's one /clock subscription (raw, the contract's QoS), created on the first call;
+        ``callback`` is called on every delivery after the earlier ones (the time source first: it
+        is attached in Node.__init__), with the bytes if ``raw``, else the message.  The same
+        Subscription is returned to every caller."""
+        state = self.__dict__
+        handlers = state.setdefault("_clock_handlers", [])
+        handlers.append(callback if raw else _deserializing(callback, msg_type))
+        if state.get("_clock_sub") is None:
+            def on_clock(data) -> None:
+                for handler in handlers:
+                    handler(data)
+
+            if os.environ.get(STATS_ENV):
+                on_clock = _counting(on_clock, T.clock, self._delivery_counts())
+            state["_clock_sub"] = super().create_subscription(
+                msg_type, T.clock, on_clock, sub_qos(T.clock), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        return state["_clock_sub"]
+
+    def _delivery_counts(self) -> Counter:
+        counts = self.__dict__.get("_deliveries")
+        if counts is None:
+            counts = self.__dict__["_deliveries"] = Counter()
+        return counts
+
+    def run_stats(self) -> dict:
+        """What the node reports at exit with :data:`STATS_ENV` set, beside its CPU and deliveries:
+        its ``counters`` (a dict, or a property giving one), if it has them."""
+        counters = getattr(self, "counters", None)
+        return {"counters": dict(counters)} if isinstance(counters, dict) else {}
+
     def param(self, dotted: str):
         return self._flat[dotted]
 
@@ -316,6 +360,66 @@ PROFILE_ENV = "APHI_PROFILE_DIR"
 """If set, every node profiles its spin loop with cProfile (CPU time) and writes DIR/NAME.prof at exit."""
 
 
+STATS_ENV = "APHI_STATS_DIR"
+"""If set, every node counts its message deliveries by topic and writes DIR/NAME.json at exit
+(:func:`write_stats`: CPU seconds, deliveries, :meth:`AphiNode.run_stats`); ``aphi bench --graph``."""
+
+
+def _counting(callback, topic: str, counts: Counter):
+    """``callback`` counting its calls in ``counts[topic]``."""
+    def counted(msg):
+        counts[topic] += 1
+        return callback(msg)
+
+    return counted
+
+
+def _deserializing(callback, msg_type):
+    """``callback`` taking the serialized bytes of a ``msg_type`` message (deserialized for it;
+    a Clock is built from its stamp, several times cheaper than rclpy's deserialization)."""
+    from rosgraph_msgs.msg import Clock
+
+    if msg_type is Clock:
+        from builtin_interfaces.msg import Time as TimeMsg
+
+        from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp
+
+        def from_stamp(data):
+            sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
+            return callback(Clock(clock=TimeMsg(sec=sec, nanosec=nanosec)))
+
+        return from_stamp
+    from rclpy.serialization import deserialize_message
+
+    def deserialized(data):
+        return callback(deserialize_message(data, msg_type))
+
+    return deserialized
+
+
+def write_stats(node: "AphiNode", cpu_spin_s: float | None) -> None:
+    """DIR/NAME.json (DIR: :data:`STATS_ENV`): process CPU seconds (all, and of the spin loop;
+    None for a node sharing its process, ``cpu_spin_s`` None: :func:`write_process_stats`), the
+    deliveries by topic and the node's :meth:`~AphiNode.run_stats`."""
+    counts = node._delivery_counts()
+    _write_json(node.NAME, {"node": node.NAME, "cpu_s": None if cpu_spin_s is None else time.process_time(),
+                            "cpu_spin_s": cpu_spin_s, "deliveries": sum(counts.values()),
+                            "deliveries_by_topic": dict(counts), **node.run_stats()})
+
+
+def write_process_stats(name: str, cpu_spin_s: float) -> None:
+    """DIR/NAME.json of a process running several nodes: its CPU seconds (all, and of the spin loop)."""
+    _write_json(name, {"node": name, "cpu_s": time.process_time(), "cpu_spin_s": cpu_spin_s})
+
+
+def _write_json(name: str, stats: dict) -> None:
+    import json
+
+    directory = Path(os.environ[STATS_ENV])
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / f"{name}.json").write_text(json.dumps(stats, indent=1, default=str) + "\n")
+
+
 def _profiler():
     if not os.environ.get(PROFILE_ENV):
         return None
@@ -325,6 +429,16 @@ def _profiler():
     prof = cProfile.Profile(time.process_time)  # CPU time: wall time here is mostly waiting
     prof.enable()
     return prof
+
+
+def spin_until_finished(executor, node: AphiNode, stop: list) -> None:
+    """Spin until ``node`` is finished, a signal has been noted in ``stop`` or the context ends.
+
+    One ``spin_once`` per event: the executor's own loop (``spin_until_future_complete`` with a
+    timeout) does not come back while events keep coming (the EventsExecutor serves its timeout
+    behind them), so a node behind real time would not see a signal."""
+    while rclpy.ok() and not node.finished and not stop:
+        executor.spin_once(timeout_sec=0.1)
 
 
 def run_node(cls, args=None) -> int:
@@ -350,11 +464,13 @@ def run_node(cls, args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         profile = _profiler()
-        while rclpy.ok() and not node.finished and not stop:
-            executor.spin_once(timeout_sec=0.1)
+        cpu0 = time.process_time()
+        spin_until_finished(executor, node, stop)
         if rclpy.ok():
             node.on_exit()
             executor.spin_once(timeout_sec=0.05)  # let the last messages go out
+        if os.environ.get(STATS_ENV):
+            write_stats(node, time.process_time() - cpu0)
         if profile is not None:
             profile.disable()
             profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) / f"{cls.NAME}.prof"))

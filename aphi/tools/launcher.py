@@ -2,8 +2,8 @@
 
     aphi launch SCENARIO [--out DIR] [--mode lockstep|realtime] [--seed S] [--domain-id N]
                          [--no-record] [--nodes a,b,...] [--duration S] [-p NAME:=VALUE ...]
-                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME] [--namespace NS]
-                         [--foxglove [PORT]]
+                         [--fault NAME@T[:DURATION] ...] [--kill-node NAME] [--compose]
+                         [--namespace NS] [--foxglove [PORT]]
 
 Each node is started the way ``ros2 run aphi NODE`` would find it: ``<prefix>/lib/aphi/NODE`` of
 the first AMENT_PREFIX_PATH prefix that registers the package (a colcon install), else the
@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aphi.tools import ros_env
+from aphi.tools.compose import COMPOSED, composed_command
 from aphi_msgs_doc.contract import (NODES as CONTRACT_NODES, RECORDER_NODE, TOPICS, in_namespace,
                                     normalize_namespace)
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE
@@ -245,13 +246,14 @@ class ChildSpec:
 
 def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, nodes: list[str],
                 extra_params: dict[str, object] | None, mcap_path: Path | None,
-                node_extra: dict[str, dict[str, object]] | None = None,
+                node_extra: dict[str, dict[str, object]] | None = None, compose: bool = False,
                 namespace: str = "", foxglove_port: int | None = None) -> list[ChildSpec]:
     """The recorder (if ``mcap_path``), the Foxglove live view (if ``foxglove_port``), then the
     nodes, as commands, in ``namespace``.
 
     Parameter files: config/*.yaml, then ``scenario_files`` (later files win); ``node_extra``:
-    per-node overrides (the faults of :func:`fault_parameters`).
+    per-node overrides (the faults of :func:`fault_parameters`).  ``compose``: the nodes as one
+    process (aphi/tools/compose.py), each with the ROS arguments of its own command.
     """
     files = config_files() + [Path(f) for f in scenario_files]
     specs = []
@@ -273,14 +275,17 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
                                + [a for f in files for a in ("--params-file", str(f))]
                                + (["--namespace", namespace] if namespace else []),
                                ready_marker="live view: serving"))
+    node_specs = []
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))
         if mcap_path is not None and name == CLOCK_OWNER:
             own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # t = 0 once the recorder listens everywhere
         params = node_params(name, mode=mode, seed=seed, extra_params=extra_params, own_params=own)
-        specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params,
-                                                  namespace)))
-    return specs
+        node_specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params,
+                                                       namespace)))
+    if compose:
+        node_specs = [ChildSpec(COMPOSED, composed_command({s.name: s.cmd[1:] for s in node_specs}))]
+    return specs + node_specs
 
 
 # --------------------------------------------------------------------------- processes
@@ -411,12 +416,16 @@ class _ClockWatch:
                                        enable_rosout=False, start_parameter_services=False)
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, in_namespace(TOPICS.clock, namespace), self._on_clock, qos)
+        self._node.create_subscription(Clock, in_namespace(TOPICS.clock, namespace), self._on_clock, qos,
+                                       raw=True)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 
-    def _on_clock(self, msg) -> None:
-        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+    def _on_clock(self, data: bytes) -> None:
+        from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp: no message object
+
+        sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
+        self.sim_time = sec + 1e-9 * nanosec
 
     def spin(self, timeout: float) -> None:
         self._executor.spin_once(timeout_sec=timeout)
@@ -597,7 +606,7 @@ def _exit_result(children: list[Child], killed: dict, clock: _ClockWatch | None,
     dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
     if dead is None:
         return None
-    if (dead.name == CLOCK_OWNER and dead.poll() == 0
+    if (dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0
             and clock is not None and clock.sim_time is not None
             and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
         return _completed(clock.sim_time, killed)
@@ -666,14 +675,15 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
               stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
-              faults=(), kill_node: str = DEFAULT_KILL_NODE, namespace: str = "",
-              foxglove_port: int | None = None) -> dict:
+              faults=(), kill_node: str = DEFAULT_KILL_NODE, compose: bool = False,
+              namespace: str = "", foxglove_port: int | None = None) -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
     ``faults``: ``NAME@T[:DURATION]`` specs, routed by :func:`fault_parameters`; ``kill_node``:
-    the node of node_kill; ``namespace``: the graph's (topics, services and nodes under /NS, so
-    that graphs of several namespaces share a ROS domain); ``foxglove_port``: serve the graph
-    live to Foxglove on ws://127.0.0.1:PORT (aphi/tools/live_view.py).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    the node of node_kill; ``compose``: every node in one process (aphi/tools/compose.py);
+    ``namespace``: the graph's (topics, services and nodes under /NS, so that graphs of several
+    namespaces share a ROS domain); ``foxglove_port``: serve the graph live to Foxglove on
+    ws://127.0.0.1:PORT (aphi/tools/live_view.py).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
     ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
     ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
     ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
@@ -689,6 +699,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
     _check_kills(plan, names)
+    if compose and plan.kills:
+        raise LaunchError("node_kill needs one process per node (not --compose)")
     out = Path(out_dir)
     log_dir = out / "log"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -703,7 +715,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
                         extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
-                        namespace=namespace, foxglove_port=foxglove_port)
+                        compose=compose, namespace=namespace, foxglove_port=foxglove_port)
     until = None
     if "simulator" in names:
         until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
@@ -799,6 +811,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault (repeatable): sensor faults -> sim.faults, rotor_loss -> "
                         "rotorcraft.faults, qp_fail/command_stall -> nmpc_node.faults, node_kill -> "
                         "the launcher kills --kill-node at T (the run goes on)")
+    p.add_argument("--compose", action="store_true",
+                   help="all nodes in one process on one executor (default: one process per node)")
     p.add_argument("--namespace", default="", metavar="NS",
                    help="run the graph under namespace NS (topics /NS/aphi/..., services "
                         "/NS/rotorcraft/start, ...): several graphs can share one ROS domain")
@@ -823,8 +837,8 @@ def main(argv: list[str] | None = None) -> int:
                             domain_id=args.domain_id, duration=args.duration,
                             stall_timeout=args.stall_timeout,
                             startup_timeout=args.startup_timeout, faults=args.fault,
-                            kill_node=args.kill_node, namespace=args.namespace,
-                            foxglove_port=args.foxglove)
+                            kill_node=args.kill_node, compose=args.compose,
+                            namespace=args.namespace, foxglove_port=args.foxglove)
     except (LaunchError, ConfigError, ValueError) as exc:
         print(f"aphi: {exc}", file=sys.stderr)
         return EXIT_USAGE

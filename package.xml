@@ -37,9 +37,13 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- pip-only dependencies (no rosdep key in Jazzy): casadi, mujoco, mcap, mcap-ros2-support.
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- pip-only dependencies (no rosdep key in Jazzy): casadi, mujoco, mcap, mcap-ros2-support,
+       and for the optional live view and video foxglove-sdk and imageio-ffmpeg.
        Install them with pip at the versions pinned in requirements.txt before `colcon build`:
          python3 -m pip install casadi==3.8.2 mujoco==4.0.1 mcap==1.6.0 mcap-ros2-support==0.6.0
+         python3 -m pip install foxglove-sdk==0.30.3 imageio-ffmpeg==0.8.1
        (in the venv, `pip install -r requirements.txt` installs them with the ROS 2 wheels). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -50,7 +50,7 @@ def test_package_xml_declares_runtime_dependencies():
     assert (REPO / "resource" / "aphi").is_file()
 
 
-PIP_ONLY = ("casadi", "mujoco", "mcap", "mcap_ros2")
+PIP_ONLY = ("casadi", "mujoco", "mcap", "mcap_ros2", "foxglove", "imageio_ffmpeg")
 """Imported packages without a rosdep key: package.xml says how they are installed."""
 
 
@@ -75,7 +75,7 @@ def test_package_xml_declares_every_ros_package_the_code_imports():
     requirements = (REPO / "requirements.txt").read_text()
     for name in PIP_ONLY:
         assert name in imported, name
-        pip_name = name.replace("_", "-").replace("mcap-ros2", "mcap-ros2-support")
+        pip_name = {"mcap_ros2": "mcap-ros2-support", "foxglove": "foxglove-sdk"}.get(name, name.replace("_", "-"))
         assert f"{pip_name}==" in xml_text and f"{pip_name}==" in requirements, name
 
 

@@ -170,3 +170,15 @@ def test_hz_ends_cleanly_on_sigterm_as_on_ctrl_c(publisher, sig):
     rc = proc.wait(timeout=WAIT_S)
     err = proc.stderr.read()
     assert rc == 0 and "Traceback" not in err and "Exception" not in err, err
+
+
+def test_middleware_writes_to_fd_1_go_to_stderr_not_into_the_yaml():
+    """Fast DDS prints its errors (a shared-memory port it could not open) on file descriptor 1;
+    `aphi topics` keeps standard output for the messages (seen: a Failed init_port line inside the
+    echoed YAML while other graphs ran)."""
+    code = ("import os; from aphi.tools import inspect as i; i._stdout_for_messages_only(); "
+            "os.write(1, b'RTPS_TRANSPORT_SHM Error\\n'); print('header: {}'); print('---')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout == "header: {}\n---\n"
+    assert "RTPS_TRANSPORT_SHM Error" in res.stderr

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import array
 import math
+import os
 import signal
 import sys
 import time
@@ -208,6 +209,22 @@ def _interrupt(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt
 
 
+def _stdout_for_messages_only() -> None:
+    """Keep standard output for what the command prints: the middleware's C++ logging (Fast DDS
+    writes its errors, e.g. a shared-memory port it could not open, to file descriptor 1) goes to
+    standard error instead, so ``aphi topics echo TOPIC > file`` holds YAML and nothing else.
+    Done only when sys.stdout is file descriptor 1 (not under a capturing caller)."""
+    try:
+        if sys.stdout.fileno() != 1:
+            return
+    except (AttributeError, OSError, ValueError):
+        return
+    sys.stdout.flush()
+    ours = os.dup(1)
+    os.dup2(2, 1)
+    sys.stdout = os.fdopen(ours, "w", buffering=1)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a subcommand; SIGINT and SIGTERM both end it the same way: exit status 0, no traceback
     (rclpy's own handlers would shut the context down under the executor instead)."""
@@ -216,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, _interrupt)
     if getattr(args, "window", 2) < 2:
         raise SystemExit("aphi topics: --window must be at least 2")
+    _stdout_for_messages_only()
     session = _Session(args.domain_id)
     try:
         return args.run(session, args)

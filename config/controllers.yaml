@@ -5,7 +5,7 @@
 /**:
   ros__parameters:
     nmpc:
-      controller: hybrid                # cascaded | impedance | hybrid
+      controller: hybrid                # cascaded | impedance | hybrid | admittance
       T_s: 0.004                        # s, control period (250 Hz)
       T_st: 0.1                         # s, shooting interval
       N: 10                             # shooting intervals (horizon N T_st = 1 s)
@@ -25,6 +25,13 @@
       thrust_max: 13.0                  # N, upper thrust bound used by the controller
       weights:
         cascaded:                       # Table 5.1
+          position: [0.1, 0.1, 0.1]
+          velocity: [0.01, 0.01, 0.01]
+          acceleration: [0.0, 0.0, 0.0]
+          attitude: [1.0, 1.0, 1.0]
+          angular_velocity: [0.01, 0.01, 0.01]
+          angular_acceleration: [0.0, 0.0, 0.0]
+        admittance:                     # predictive admittance: Table 5.1's groups against p_d + dp
           position: [0.1, 0.1, 0.1]
           velocity: [0.01, 0.01, 0.01]
           acceleration: [0.0, 0.0, 0.0]
@@ -52,7 +59,8 @@
         force_threshold: 0.5            # N, a: contact when |f_c| > a ...
         normal_error_threshold: 0.15    # m, b: ... and |e_n| <= b
         hysteresis: 0.0                 # N, release when |f_c| < a - hysteresis (0 = thesis rule)
-    admittance:                         # outer loop of the cascaded controller, Eq. (3.1)-(3.2)
+    admittance:                         # outer loop of the cascaded controller, Eq. (3.1)-(3.2); also the
+                                        # admittance inside the predictive-admittance NMPC (nmpc.controller: admittance)
       mass: [1.5, 1.5, 1.5]             # kg, M
       damping: [10.0, 10.0, 10.0]       # N s/m, D
       stiffness: [6.0, 6.0, 6.0]        # N/m, K

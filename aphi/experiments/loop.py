@@ -42,7 +42,7 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
     ``faults`` injected and ``observers`` called every step (see :class:`~aphi.harness.ClosedLoop`).
 
     ``world_extra``: world parameters over the scenario's (:func:`scenario_world`);
-    ``admittance``: the cascaded controller's outer-loop parameters instead of config's."""
+    ``admittance``: the admittance M, D, K (cascaded outer loop, predictive admittance) instead of config's."""
     from aphi_control.core.controllers import make_controller
     from aphi_control.core.nmpc_config import load_admittance, load_nmpc
     from aphi_base.params import load_robot, load_sensors
@@ -52,9 +52,10 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
     world = scenario_world(scenario, world_extra)
     sensors = load_sensors()
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
-    if scenario.controller == "cascaded" and admittance is None:
+    uses_admittance = scenario.controller in ("cascaded", "admittance")
+    if uses_admittance and admittance is None:
         admittance = load_admittance()
-    controller = make_controller(robot, nmpc, admittance if scenario.controller == "cascaded" else None)
+    controller = make_controller(robot, nmpc, admittance if uses_admittance else None)
     kwargs = {}
     if not truth:
         try:

@@ -329,9 +329,9 @@ def solve_time_metrics(t_solve_ms: np.ndarray, T_s: float) -> tuple[dict, int]:
 
 
 def scenario_compliance(scenario, nmpc, admittance=None) -> tuple[float, float, float] | None:
-    """(M, D, K) on the wall normal of the compliance that sets a cascaded (``admittance``, default
-    config/controllers.yaml) or impedance (``nmpc.impedance``) run's force; None for hybrid."""
-    if scenario.controller == "cascaded":
+    """(M, D, K) on the wall normal of the compliance that sets a cascaded or predictive-admittance
+    (``admittance``, default config/controllers.yaml) or impedance (``nmpc.impedance``) run's force; None for hybrid."""
+    if scenario.controller in ("cascaded", "admittance"):
         if admittance is None:
             from aphi_control.core.nmpc_config import load_admittance
 

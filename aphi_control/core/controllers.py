@@ -1,4 +1,4 @@
-"""The three NMPC controllers of SPEC section 4 with their common step logic.
+"""The NMPC controllers (the three of SPEC section 4 and the predictive admittance) with their common step logic.
 
 ``NmpcController(robot, nmpc)`` runs the controller named by ``nmpc.controller``:
 
@@ -10,6 +10,10 @@
   by the contact mode, outputs 3.14 with the impedance error 3.9); kappa from |f_c| > a.
 - ``hybrid``: NMPC hybrid position/force (x in R^21, model 3.18, outputs 3.22) with the
   contact-mode switch of Section 3.4.3.
+- ``admittance``: predictive admittance (x in R^27, :mod:`~aphi_control.core.admittance_model`:
+  the hybrid model with the admittance M dp'' + D dp' + K dp = R_S f_c driven by the predicted
+  contact force; the tracking outputs 3.8 against p_d + dp); kappa from |f_c| > a; M, D, K the
+  ``admittance`` parameters (those of the cascaded controller's outer loop).
 
 The gamma states are the controller's own thrust commands (integrated u), so stage 0's
 thrust-rate bounds are exact.  The applied command is gamma <- gamma + T_s u_0 and the rotor
@@ -37,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
+from aphi_control.core import admittance_model as adm_model
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
@@ -130,13 +135,17 @@ class NmpcController:
     """One of the three NMPC controllers (see module doc)."""
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                 qp_solver: str | None = None, fused: bool | None = None) -> None:
+                 qp_solver: str | None = None, fused: bool | None = None,
+                 admittance: ImpedanceParams | None = None) -> None:
         check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
         self.robot = robot
         self.nmpc = nmpc
         self.name = nmpc.controller
         self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused)
+        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance)
+        #: 'admittance': the admittance state [dp, dp_dot] at t_k, integrated on the measured force
+        #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
+        self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
         self._kernel = self.rti.kernel
         self.nx = self.rti.nx
         self.N = nmpc.N
@@ -144,7 +153,7 @@ class NmpcController:
         self._inv_T_s = 1.0 / nmpc.T_s
         if self.name == "hybrid":
             self.switch: ContactModeSwitch | None = ContactModeSwitch(nmpc.contact_switch, self.R_S, True)
-        elif self.name == "impedance":
+        elif self.name in ("impedance", "admittance"):
             self.switch = ContactModeSwitch(nmpc.contact_switch, self.R_S, False)
         else:
             self.switch = None
@@ -185,6 +194,8 @@ class NmpcController:
         self.kappa = 0
         if self.switch is not None:
             self.switch.reset()
+        if self.admittance is not None:
+            self.admittance.reset()
 
     # ------------------------------------------------------------------ the step
 
@@ -201,7 +212,9 @@ class NmpcController:
         x[dyn.ETA] = inp.eta
         x[dyn.OMEGA] = inp.omega_body
         x[dyn.GAMMA] = self.gamma_cmd
-        if self.nx == 21:
+        if self.admittance is not None:
+            self._admittance_state(x, inp.f_contact_surface)
+        if self.nx >= 21:
             if self._normal_force_only:
                 # Section 2.4's contact model describes the normal force only.  Measured (truth,
                 # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
@@ -279,6 +292,13 @@ class NmpcController:
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
             U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
         )
+
+    def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
+        """x[dp, dp_dot] = the admittance state at t_k, then the state advanced over [t_k, t_k + T_s)
+        with the measured force held (M dp'' + D dp' + K dp = R_S f_c, exact ZOH)."""
+        x[adm_model.DP] = self.admittance.dp
+        x[adm_model.DV] = self.admittance.dv
+        self.admittance.update(f_contact_surface, self.T_s)
 
     def _unwrap_eta(self, x: np.ndarray) -> None:
         """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step)."""
@@ -405,8 +425,9 @@ def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceP
                     R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None):
     """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop);
     ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`."""
+    if nmpc.controller in ("cascaded", "admittance") and admittance is None:
+        raise ValueError(f"the {nmpc.controller} controller needs the admittance parameters")
     if nmpc.controller == "cascaded":
-        if admittance is None:
-            raise ValueError("the cascaded controller needs the admittance parameters")
         return CascadedController(robot, nmpc, admittance, R_S, qp_solver, fused)
-    return NmpcController(robot, nmpc, R_S, qp_solver, fused)
+    return NmpcController(robot, nmpc, R_S, qp_solver, fused,
+                          admittance=admittance if nmpc.controller == "admittance" else None)

@@ -5,6 +5,8 @@ State layouts (p is the END-EFFECTOR position in F_W, Section 2.1.1):
     tracking  (3.3):  x = [p(3), p_dot(3), eta(3), omega(3), gamma(6)]             nx = 18
     impedance (3.10): x = [p, p_dot, eta, omega, gamma, f_c(3)]                   nx = 21
     hybrid    (3.17): x = [p, p_dot, eta, omega, gamma, f_c(3)]                   nx = 21
+    admittance:       x = [p, p_dot, eta, omega, gamma, f_c, dp(3), dp_dot(3)]    nx = 27
+                      (the predictive admittance: :mod:`aphi_control.core.admittance_model`)
 
 p, p_dot in F_W (m, m/s); eta ZYX Euler angles (rad); omega in F_B (rad/s); gamma rotor
 thrusts (N); f_c the contact force ON the robot in F_S (N).  Input u = gamma_dot (N/s), Eq. (2.37).
@@ -42,10 +44,11 @@ class Variant(str, Enum):
     TRACKING = "tracking"
     IMPEDANCE = "impedance"
     HYBRID = "hybrid"
+    ADMITTANCE = "admittance"
 
     @property
     def nx(self) -> int:
-        return 18 if self is Variant.TRACKING else 21
+        return {Variant.TRACKING: 18, Variant.ADMITTANCE: 27}.get(self, 21)
 
     @property
     def np_(self) -> int:
@@ -115,6 +118,8 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
     p_ddot (F_W, m/s^2) and omega_dot (F_B, rad/s^2) are returned for the cost outputs.
     """
     variant = Variant(variant)
+    if variant is Variant.ADMITTANCE:
+        raise ValueError("the admittance model needs M, D, K: aphi_control.core.admittance_model.prediction_model")
     c = ModelConstants.from_robot(robot, R_S)
     x = ca.SX.sym("x", variant.nx)
     u = ca.SX.sym("u", NU)

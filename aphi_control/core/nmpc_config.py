@@ -12,7 +12,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
 
-CONTROLLERS = ("cascaded", "impedance", "hybrid")
+CONTROLLERS = ("cascaded", "impedance", "hybrid", "admittance")
 
 #: Weight groups per controller, in output order (each group has 3 entries).
 WEIGHT_GROUPS = {
@@ -20,6 +20,7 @@ WEIGHT_GROUPS = {
     "impedance": ("impedance_error", "attitude", "angular_velocity", "angular_acceleration"),
     "hybrid": ("position", "velocity", "acceleration", "attitude", "angular_velocity", "angular_acceleration",
                "force"),
+    "admittance": ("position", "velocity", "acceleration", "attitude", "angular_velocity", "angular_acceleration"),
 }
 
 
@@ -52,7 +53,7 @@ class NmpcParams:
     """Everything the NMPC needs besides the robot."""
 
     controller: str
-    """'cascaded', 'impedance' or 'hybrid'."""
+    """'cascaded', 'impedance', 'hybrid' or 'admittance' (predictive admittance)."""
     T_s: float
     """Control period (s)."""
     T_st: float

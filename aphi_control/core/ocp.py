@@ -32,7 +32,9 @@ from aphi_control.core import dynamics as dyn
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
 from aphi_base.errors import SolverBuildError
-from aphi_control.core.nmpc_config import NmpcParams
+from aphi_control.core.admittance_model import AdmittanceMDK
+from aphi_control.core import admittance_model as adm_model
+from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_base.params import RobotParams
 
 NP = 22
@@ -46,7 +48,8 @@ OMEGA_DOT_R = slice(16, 19)
 F_R = slice(19, 22)
 
 #: Which prediction model each controller uses.
-MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID}
+MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID,
+            "admittance": Variant.ADMITTANCE}
 
 #: Bump when the generated code changes meaning (part of the cache key).
 CODE_VERSION = "ocp-1"
@@ -65,6 +68,10 @@ class OcpDefinition:
     impedance_damping: tuple[float, float, float]
     impedance_stiffness: tuple[float, float, float]
     R_S: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    admittance_mass: tuple[float, float, float] | None = None
+    """M (kg) of the predictive admittance (controller 'admittance' only; config's ``admittance``)."""
+    admittance_damping: tuple[float, float, float] | None = None
+    admittance_stiffness: tuple[float, float, float] | None = None
 
     @property
     def variant(self) -> Variant:
@@ -76,16 +83,32 @@ class OcpDefinition:
 
     @property
     def ny(self) -> int:
-        return {"cascaded": 18, "impedance": 12, "hybrid": 21}[self.controller]
+        return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
 
     def key(self) -> str:
         payload = json.dumps({"def": asdict(self), "casadi": ca.__version__, "code": CODE_VERSION,
                               "sources": _model_sources_digest()}, sort_keys=True, default=str)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
+    def admittance_mdk(self) -> AdmittanceMDK:
+        """M, D, K of the predictive admittance (SolverBuildError for another controller)."""
+        if self.admittance_mass is None or self.admittance_damping is None or self.admittance_stiffness is None:
+            raise SolverBuildError(f"OcpDefinition: controller {self.controller!r} has no admittance M, D, K")
+        return AdmittanceMDK.from_tuples(self.admittance_mass, self.admittance_damping, self.admittance_stiffness)
+
     @staticmethod
-    def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None) -> "OcpDefinition":
+    def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
+                    admittance: ImpedanceParams | None = None) -> "OcpDefinition":
+        """The definition of ``nmpc.controller``; ``admittance`` (config's ``admittance`` section,
+        the cascaded controller's outer loop) is required by, and only read for, 'admittance'."""
+        mdk = {}
+        if nmpc.controller == "admittance":
+            if admittance is None:
+                raise SolverBuildError("the admittance controller needs the admittance parameters (M, D, K)")
+            mdk = dict(admittance_mass=tuple(admittance.mass), admittance_damping=tuple(admittance.damping),
+                       admittance_stiffness=tuple(admittance.stiffness))
         return OcpDefinition(
+            **mdk,
             controller=nmpc.controller,
             N=nmpc.N,
             T_st=nmpc.T_st,
@@ -103,7 +126,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation):
+    for mod in (dyn, rotation, adm_model):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -119,20 +142,36 @@ def _wrap_ca(a):
     return ca.atan2(ca.sin(a), ca.cos(a))
 
 
-def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
-    """Residual outputs ``h(x, P) -> y`` (ny,) of the controller (Eqs. 3.8, 3.14, 3.22)."""
+def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+    """The controller's prediction model ``f(x, u, p) -> (x_dot, p_ddot, omega_dot, ...)``."""
     R_S = np.array(defn.R_S).reshape(3, 3)
-    f = dyn.prediction_model(robot, defn.variant, R_S)
+    if defn.variant is Variant.ADMITTANCE:
+        return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S)
+    return dyn.prediction_model(robot, defn.variant, R_S)
+
+
+def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
+    """Residual outputs ``h(x, P) -> y`` (ny,) of the controller (Eqs. 3.8, 3.14, 3.22).
+
+    'admittance': the tracking outputs (3.8) against the compliant reference p_d + dp (and its
+    derivatives) of the predicted admittance states (:mod:`~aphi_control.core.admittance_model`)."""
+    R_S = np.array(defn.R_S).reshape(3, 3)
+    f = model_function(defn, robot)
     x = ca.SX.sym("x", defn.nx)
     P = ca.SX.sym("P", NP)
     kappa = P[KAPPA]
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
     model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
-    _, p_ddot, omega_dot = f(x, u0, model_p)
+    outs = f(x, u0, model_p)
+    p_ddot, omega_dot = outs[1], outs[2]
     e_eta = _wrap_ca(x[dyn.ETA] - P[ETA_R])
     e_omega = x[dyn.OMEGA] - P[OMEGA_R]
     e_omega_dot = omega_dot - P[OMEGA_DOT_R]
-    if defn.controller == "cascaded":
+    if defn.controller == "admittance":
+        dp, dv, da = x[adm_model.DP], x[adm_model.DV], outs[3]
+        y = ca.vertcat(x[dyn.P] - P[P_R] - dp, x[dyn.V] - P[V_R] - dv, p_ddot - P[A_R] - da,
+                       e_eta, e_omega, e_omega_dot)
+    elif defn.controller == "cascaded":
         y = ca.vertcat(x[dyn.P] - P[P_R], x[dyn.V] - P[V_R], p_ddot - P[A_R], e_eta, e_omega, e_omega_dot)
     elif defn.controller == "impedance":
         M = ca.diag(ca.DM(defn.impedance_mass))
@@ -167,8 +206,7 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     Outputs: At (nx, nx N) = [A_0' ... A_{N-1}'], Bt (nu, nx N) = [B_0' ...], phi (nx, N) the
     RK4 successors, Q (nx, nx (N+1)) = [J_k' W_k J_k], q (nx, N+1) = J_k' W_k h_k, cost (1, 1).
     """
-    R_S = np.array(defn.R_S).reshape(3, 3)
-    f = dyn.prediction_model(robot, defn.variant, R_S)
+    f = model_function(defn, robot)
     phi = dyn.rk4_step(f, defn.T_st, defn.rk4_substeps)
     h = output_function(defn, robot)
     nx, nu, ny, N = defn.nx, dyn.NU, defn.ny, defn.N

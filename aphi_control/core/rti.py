@@ -32,8 +32,8 @@ import numpy as np
 
 from aphi_control.core import dynamics as dyn
 from aphi_base.errors import SolverBuildError
-from aphi_control.core.nmpc_config import NmpcParams
-from aphi_control.core.ocp import CompiledOcp, OcpDefinition
+from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
+from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
@@ -78,10 +78,11 @@ class RtiSolver:
     """
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                 qp_solver: str | None = None, fused: bool | None = None) -> None:
+                 qp_solver: str | None = None, fused: bool | None = None,
+                 admittance: ImpedanceParams | None = None) -> None:
         self.robot = robot
         self.nmpc = nmpc
-        self.defn = OcpDefinition.from_params(robot, nmpc, R_S)
+        self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance)
         self.N = N = nmpc.N
         self.nx = nx = self.defn.nx
         self.nu = nu = dyn.NU
@@ -108,7 +109,7 @@ class RtiSolver:
         self._X_new = np.zeros((N + 1, nx))
         #: |v|, |roll|, |pitch|, |yaw| (unbounded), |omega| limits of a plausible iterate (columns 3..11)
         self._domain = np.array([MAX_SPEED_MPS] * 3 + [MAX_TILT_RAD, MAX_TILT_RAD, np.inf] + [MAX_RATE_RADPS] * 3)
-        self._phi = dyn.rk4_step(dyn.prediction_model(robot, self.defn.variant, R_S), nmpc.T_st, nmpc.rk4_substeps)
+        self._phi = dyn.rk4_step(model_function(self.defn, robot), nmpc.T_st, nmpc.rk4_substeps)
         self.initialized = False
         self.kernel = None if fused is False else self._make_kernel(required=fused is True)
         """The fused C step (:class:`~aphi_control.core.qp.rti_kernel.RtiKernel`) or None."""

@@ -92,7 +92,7 @@ def table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="aphi bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--controllers", default="cascaded,impedance,hybrid")
+    ap.add_argument("--controllers", default="cascaded,impedance,hybrid,admittance")
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")

@@ -89,7 +89,11 @@ def test_euler_helpers(rng):
     assert wrap_angle(np.deg2rad(-190.0)) == pytest.approx(np.deg2rad(170.0))
 
 
-@pytest.mark.parametrize("variant", list(Variant))
+#: The models of dynamics.prediction_model (the admittance one needs M, D, K: test_admittance_nmpc.py).
+PLAIN_VARIANTS = [v for v in Variant if v is not Variant.ADMITTANCE]
+
+
+@pytest.mark.parametrize("variant", PLAIN_VARIANTS)
 @pytest.mark.parametrize("kappa", [0.0, 1.0])
 def test_casadi_and_numpy_models_agree(robot, rng, variant, kappa):
     f = prediction_model(robot, variant)
@@ -119,7 +123,7 @@ def test_hybrid_with_kappa_zero_equals_tracking(robot, rng):
 
 def test_free_fall(robot):
     """Zero thrust, level, at rest: p_ddot = -g e3, no rotation, for the end-effector too."""
-    for variant in Variant:
+    for variant in PLAIN_VARIANTS:
         x = np.zeros(variant.nx)
         xd = np.array(prediction_model(robot, variant)(x, np.zeros(6), [0.0] * variant.np_)[0]).ravel()
         np.testing.assert_allclose(xd[dyn.V], [0, 0, -9.81], atol=1e-12)

@@ -17,7 +17,7 @@ from aphi.harness import ClosedLoop
 
 from conftest import CONFIG
 
-CONTROLLERS = ["cascaded", "impedance", "hybrid"]
+CONTROLLERS = ["cascaded", "impedance", "hybrid", "admittance"]
 START = (0.0, 0.0, 1.5)
 
 

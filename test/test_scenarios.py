@@ -8,19 +8,19 @@ import pytest
 from aphi_base.errors import ConfigError
 from aphi.scenario import list_scenarios, load_scenario
 
-EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
+EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid", "admittance") for t in ("push", "slide")
             for w in ("low", "high")} | {
     "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
     "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15"}
 WALL_Y = 2.5
 
 
-def test_the_19_scenarios_exist_and_load():
+def test_the_23_scenarios_exist_and_load():
     assert set(list_scenarios()) == EXPECTED
     for name in EXPECTED:
         s = load_scenario(name)
         assert s.name == name
-        m = re.fullmatch(r"(cascaded|impedance|hybrid)_(push|slide)_(low|high|f10)(_.+)?", name)
+        m = re.fullmatch(r"(cascaded|impedance|hybrid|admittance)_(push|slide)_(low|high|f10)(_.+)?", name)
         assert m
         c, t, w = m.group(1), m.group(2), m.group(3)
         assert (s.controller, s.task) == (c, t)

@@ -1,7 +1,8 @@
-"""The nmpc node: one of the three controllers (``nmpc.controller``: cascaded, impedance, hybrid).
+"""The nmpc node: one of the controllers (``nmpc.controller``: cascaded, impedance, hybrid, admittance).
 
 Per period t_k it joins pom's odometry, ft_bridge's contact force and the reference horizon
-(maneuver's desired horizon, or the admittance node's reference for ``cascaded``), all stamped
+(maneuver's desired horizon, or the admittance node's reference for ``cascaded``; the predictive
+``admittance`` controller takes the desired horizon and its ``admittance.*`` M, D, K), all stamped
 t_k (:class:`aphi_ros.lockstep.PeriodJoin`), runs one RTI step of
 :class:`~aphi_control.core.controllers.NmpcController` inside the
 :class:`~aphi_control.core.safety.SafetySupervisor` (the in-process loop runs the same two objects)
@@ -45,7 +46,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from aphi_ros import conversions as cv
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.controllers import NmpcController
-from aphi_control.core.nmpc_config import nmpc_from_params
+from aphi_control.core.nmpc_config import admittance_from_params, nmpc_from_params
 from aphi_base.params import robot_from_params
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetySupervisor, safety_params_from
 from aphi_control.core.state import ControllerInput, controller_input_from_body
@@ -66,12 +67,13 @@ def node_faults_from_params(value, source: str) -> list:
 
 class NmpcNode(c.AphiNode):
     NAME = "nmpc"
-    SECTIONS = ("robot", "nmpc", "nmpc_node", "sim.mode")
+    SECTIONS = ("robot", "nmpc", "admittance", "nmpc_node", "sim.mode")
 
     def build(self, params):
         src = c.source(self.NAME)
         q = params["nmpc_node"]
         return dict(robot=robot_from_params(params, src), nmpc=nmpc_from_params(params, src),
+                    admittance=admittance_from_params(params, src),
                     diagnostics_every=q["diagnostics_every"], publish_prediction=q["publish_prediction"],
                     mode=self.sim_mode(params), input_timeout=q["input_timeout"],
                     first_input_timeout=q["first_input_timeout"], faults=node_faults_from_params(q["faults"], src),
@@ -81,7 +83,9 @@ class NmpcNode(c.AphiNode):
         super().__init__(**kwargs)
         cfg = self.config
         self.robot, self.nmpc = cfg["robot"], cfg["nmpc"]
-        self.controller = NmpcController(self.robot, self.nmpc)  # compiles (or loads the cache)
+        # compiles (or loads the cache); M, D, K are read by the predictive admittance only
+        self.controller = NmpcController(self.robot, self.nmpc, admittance=cfg["admittance"]
+                                         if self.nmpc.controller == "admittance" else None)
         self.faulty = fl.FaultyController(self.controller, cfg["faults"])
         self.supervisor = SafetySupervisor(self.faulty, cfg["safety"])
         self.stall = fl.CommandStall(cfg["faults"])

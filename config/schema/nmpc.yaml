@@ -126,32 +126,32 @@ nmpc:
       position:
         type: double_array
         unit: m^-2
-        description: Diagonal weight of the end-effector position error (F_W), predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the end-effector position error (F_W) to the compliant reference p_d + dp, predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
       velocity:
         type: double_array
         unit: (m/s)^-2
-        description: Diagonal weight of the end-effector velocity error (F_W), predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the end-effector velocity error (F_W) to the compliant reference p_d + dp, predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
       acceleration:
         type: double_array
         unit: (m/s^2)^-2
-        description: Diagonal weight of the end-effector acceleration error (F_W), predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the end-effector acceleration error (F_W) to the compliant reference p_d + dp, predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
       attitude:
         type: double_array
         unit: rad^-2
-        description: Diagonal weight of the attitude (ZYX Euler) error, predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the attitude (ZYX Euler) error, predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
       angular_velocity:
         type: double_array
         unit: (rad/s)^-2
-        description: Diagonal weight of the angular velocity error (F_B), predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the angular velocity error (F_B), predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
       angular_acceleration:
         type: double_array
         unit: (rad/s^2)^-2
-        description: Diagonal weight of the angular acceleration error (F_B), predictive admittance controller, of the error to the compliant reference p_d + dp (Table 5.1's meaning).
+        description: Diagonal weight of the angular acceleration error (F_B), predictive admittance controller (Table 5.1's meaning).
         validation: {length: 3, ge: 0.0}
     impedance:
       impedance_error:

@@ -23,6 +23,7 @@
       tiny_weight: 1.0e-6               # replaces the zero weights of Tables 5.1-5.3
       terminal_weight_scale: 1.0        # terminal weights = stage weights * this
       thrust_max: 13.0                  # N, upper thrust bound used by the controller
+      attitude: euler                   # euler (ZYX angles, the thesis) | quaternion (unit quaternion, docs/QUATERNION.md)
       weights:
         cascaded:                       # Table 5.1
           position: [0.1, 0.1, 0.1]

@@ -26,8 +26,10 @@ import numpy as np
 
 from aphi_base.params import RobotParams
 from aphi_control.core import dynamics as dyn
+from aphi_control.core.state_layout import StateLayout
 
 DP = slice(21, 24)
+"""dp in the Euler layout (StateLayout("admittance", attitude).DP in general)."""
 DV = slice(24, 27)
 NX = 27
 
@@ -52,29 +54,36 @@ class AdmittanceMDK:
         return (np.asarray(f_world) - self.D * dv - self.K * dp) / self.M
 
 
-def prediction_model(robot: RobotParams, mdk: AdmittanceMDK, R_S: np.ndarray | None = None) -> ca.Function:
-    """``f(x, u, p) -> (x_dot, p_ddot, omega_dot, dp_ddot)``: x (27,), u (6,), p = [kappa].
+def prediction_model(robot: RobotParams, mdk: AdmittanceMDK, R_S: np.ndarray | None = None,
+                     attitude: str = "euler") -> ca.Function:
+    """``f(x, u, p) -> (x_dot, p_ddot, omega_dot, dp_ddot)``: x (27,) (28, quaternion attitude:
+    :class:`~aphi_control.core.state_layout.StateLayout`), u (6,), p = [kappa].
 
     p_ddot (F_W), omega_dot (F_B) and dp_ddot (F_W) are returned for the cost outputs."""
-    hybrid = dyn.prediction_model(robot, dyn.Variant.HYBRID, R_S)
+    hybrid = dyn.prediction_model(robot, dyn.Variant.HYBRID, R_S, attitude)
+    L = StateLayout("admittance", attitude)
+    n_h = StateLayout("hybrid", attitude).nx
     RS = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-    x = ca.SX.sym("x", NX)
+    x = ca.SX.sym("x", L.nx)
     u = ca.SX.sym("u", dyn.NU)
     p = ca.SX.sym("p", 1)
-    xdot21, p_ddot, omega_dot = hybrid(x[:21], u, p)
-    f_world = ca.mtimes(ca.DM(RS), x[dyn.FC])
-    dp_ddot = mdk.acceleration(f_world, x[DP], x[DV])
-    xdot = ca.vertcat(xdot21, x[DV], dp_ddot)
+    xdot_h, p_ddot, omega_dot = hybrid(x[:n_h], u, p)
+    f_world = ca.mtimes(ca.DM(RS), x[L.FC])
+    dp_ddot = mdk.acceleration(f_world, x[L.DP], x[L.DV])
+    xdot = ca.vertcat(xdot_h, x[L.DV], dp_ddot)
     return ca.Function("f_admittance", [x, u, p], [xdot, p_ddot, omega_dot, dp_ddot],
                        ["x", "u", "p"], ["xdot", "p_ddot", "omega_dot", "dp_ddot"])
 
 
-def prediction_model_np(c: dyn.ModelConstants, mdk: AdmittanceMDK, x, u, kappa: float) -> np.ndarray:
+def prediction_model_np(c: dyn.ModelConstants, mdk: AdmittanceMDK, x, u, kappa: float,
+                        attitude: str = "euler") -> np.ndarray:
     """numpy evaluation of :func:`prediction_model` (x_dot only)."""
+    L = StateLayout("admittance", attitude)
+    n_h = StateLayout("hybrid", attitude).nx
     x = np.asarray(x, dtype=float)
-    xdot21 = dyn.prediction_model_np(c, dyn.Variant.HYBRID, x[:21], u, kappa)
-    dp_ddot = mdk.acceleration(c.R_S @ x[dyn.FC], x[DP], x[DV])
-    return np.concatenate([xdot21, x[DV], dp_ddot])
+    xdot_h = dyn.prediction_model_np(c, dyn.Variant.HYBRID, x[:n_h], u, kappa, attitude)
+    dp_ddot = mdk.acceleration(c.R_S @ x[L.FC], x[L.DP], x[L.DV])
+    return np.concatenate([xdot_h, x[L.DV], dp_ddot])
 
 
 def equilibrium_force(mdk: AdmittanceMDK, p_des_world, p_wall_world, R_S: np.ndarray | None = None) -> np.ndarray:

@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
-from aphi_control.core import admittance_model as adm_model
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
@@ -49,7 +48,8 @@ from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
-from aphi_base.rotation import wrap_angle
+from aphi_base.rotation import euler_to_quat, wrap_angle
+from aphi_control.core.quaternion import align_sign
 from aphi_base.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
@@ -147,6 +147,7 @@ class NmpcController:
         #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
         self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
         self._kernel = self.rti.kernel
+        self._layout = self.rti.layout
         self.nx = self.rti.nx
         self.N = nmpc.N
         self.T_s = nmpc.T_s
@@ -207,25 +208,7 @@ class NmpcController:
             raise ValueError(f"reference horizon has N = {ref.N} points - 1, controller expects N = {self.N}")
         kernel = self._kernel
         x = self._x_hat
-        x[dyn.P] = inp.p_world_ee
-        x[dyn.V] = inp.v_world_ee
-        x[dyn.ETA] = inp.eta
-        x[dyn.OMEGA] = inp.omega_body
-        x[dyn.GAMMA] = self.gamma_cmd
-        if self.admittance is not None:
-            self._admittance_state(x, inp.f_contact_surface)
-        if self.nx >= 21:
-            if self._normal_force_only:
-                # Section 2.4's contact model describes the normal force only.  Measured (truth,
-                # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
-                # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
-                # disturbance.  With Table 5.3's weights (estimated feedback, seed 0) 'normal'
-                # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
-                # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
-                # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
-                x[dyn.FC] = self._P_normal @ inp.f_contact_surface
-            else:
-                x[dyn.FC] = inp.f_contact_surface
+        self._fill_state(x, inp)
         if kernel is None:
             self._unwrap_eta(x)
             finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()
@@ -259,12 +242,45 @@ class NmpcController:
         return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
                             res.t_lin_s, res.t_qp_s, res.cost, u_solver)
 
+    def _fill_state(self, x: np.ndarray, inp: ControllerInput) -> None:
+        """x_hat (nx,) from the input, in the state layout: p, p_dot, the attitude (eta, or the
+        unit quaternion), omega, the own thrust command gamma, f_c and the admittance state."""
+        L = self._layout
+        x[L.P] = inp.p_world_ee
+        x[L.V] = inp.v_world_ee
+        if L.quaternion:
+            q = inp.q_world_body if inp.q_world_body is not None else euler_to_quat(inp.eta)
+            x[L.ATT] = q
+        else:
+            x[L.ATT] = inp.eta
+        x[L.OMEGA] = inp.omega_body
+        x[L.GAMMA] = self.gamma_cmd
+        if self.admittance is not None:
+            self._admittance_state(x, inp.f_contact_surface)
+        if L.has_force:
+            if self._normal_force_only:
+                # Section 2.4's contact model describes the normal force only.  Measured (truth,
+                # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
+                # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
+                # disturbance.  With Table 5.3's weights (estimated feedback, seed 0) 'normal'
+                # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
+                # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
+                # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
+                x[L.FC] = self._P_normal @ inp.f_contact_surface
+            else:
+                x[L.FC] = inp.f_contact_surface
+
     def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
         """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
         the output guard, the next command and the shift (rti_kernel.c; the numpy path's
         P check, ``rti.iterate``, ``_guard`` and ``_finish`` in C)."""
         kernel, rti, counters = self._kernel, self.rti, self.counters
-        flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
+        if self._layout.quaternion:  # q continued by its sign (the kernel's unwrap is for angles)
+            if rti.initialized:
+                align_sign(kernel.x_hat[self._layout.ATT], rti.X[0, self._layout.ATT])
+            flags = CHECK_P | (0 if rti.initialized else RESET)
+        else:
+            flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
         if self.fail_next_qp <= 0:
             flags |= COMMAND
         code = kernel.step(flags)
@@ -280,6 +296,7 @@ class NmpcController:
             counters.qp_failures += 1
             return self._fallback(inp, STATUS_QP_FAILED, qp_status, qp_iter, t0, t_lin, t_qp, cost)
         self._consecutive_failures = 0
+        rti.normalise_attitude()  # after the kernel's shift (quaternion attitude only)
         if excess > BOUND_TOL:
             counters.bound_guard += 1
         gamma = kernel.gamma_next.copy()
@@ -296,12 +313,17 @@ class NmpcController:
     def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
         """x[dp, dp_dot] = the admittance state at t_k, then the state advanced over [t_k, t_k + T_s)
         with the measured force held (M dp'' + D dp' + K dp = R_S f_c, exact ZOH)."""
-        x[adm_model.DP] = self.admittance.dp
-        x[adm_model.DV] = self.admittance.dv
+        x[self._layout.DP] = self.admittance.dp
+        x[self._layout.DV] = self.admittance.dv
         self.admittance.update(f_contact_surface, self.T_s)
 
     def _unwrap_eta(self, x: np.ndarray) -> None:
-        """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step)."""
+        """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step);
+        quaternion attitude: q on the hemisphere of the iterate's stage 0 (q and -q are one attitude)."""
+        if self._layout.quaternion:
+            if self.rti.initialized:
+                align_sign(x[self._layout.ATT], self.rti.X[0, self._layout.ATT])
+            return
         if self.rti.initialized:
             eta0 = self.rti.X[0, dyn.ETA]
             x[dyn.ETA] = eta0 + wrap_angle(x[dyn.ETA] - eta0)

@@ -26,7 +26,9 @@ import numpy as np
 
 from aphi_base.allocation import wrench_map
 from aphi_base.params import RobotParams
-from aphi_base.rotation import euler_rates, euler_rates_ca, euler_to_matrix, euler_to_matrix_ca
+from aphi_base.rotation import euler_rates, euler_rates_ca, euler_to_matrix, euler_to_matrix_ca, quat_to_matrix
+from aphi_control.core import quaternion as qk
+from aphi_control.core.state_layout import StateLayout
 
 # Index slices into the state vector.
 P = slice(0, 3)
@@ -94,9 +96,11 @@ def selection_matrices(kappa, R_S: np.ndarray):
 # ----------------------------------------------------------------------------- CasADi
 
 
-def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S):
-    """p_ddot (F_W) and omega_dot (F_B) with the contact force scaled by ``kappa_force``."""
-    R = euler_to_matrix_ca(eta)
+def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S, R=None):
+    """p_ddot (F_W) and omega_dot (F_B) with the contact force scaled by ``kappa_force``;
+    ``R`` = R_world_body (default: of the Euler angles ``eta``)."""
+    if R is None:
+        R = euler_to_matrix_ca(eta)
     J = ca.DM(c.J)
     o = ca.DM(c.o_be)
     f_a = ca.mtimes(ca.DM(c.G1), gamma)
@@ -111,39 +115,45 @@ def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S)
     return p_ddot, omega_dot, R
 
 
-def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray | None = None) -> ca.Function:
+def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray | None = None,
+                     attitude: str = "euler") -> ca.Function:
     """The continuous-time prediction model as ``f(x, u, p) -> (x_dot, p_ddot, omega_dot)``.
 
-    x: (nx,), u: (6,) gamma_dot (N/s), p: (np,) = [kappa] (empty for tracking).
+    x: (nx,) in the layout of ``attitude`` (:class:`~aphi_control.core.state_layout.StateLayout`:
+    Euler angles, or a unit quaternion with q_dot = 1/2 q (x) [0, omega]), u: (6,) gamma_dot
+    (N/s), p: (np,) = [kappa] (empty for tracking).
     p_ddot (F_W, m/s^2) and omega_dot (F_B, rad/s^2) are returned for the cost outputs.
     """
     variant = Variant(variant)
     if variant is Variant.ADMITTANCE:
         raise ValueError("the admittance model needs M, D, K: aphi_control.core.admittance_model.prediction_model")
     c = ModelConstants.from_robot(robot, R_S)
-    x = ca.SX.sym("x", variant.nx)
+    L = StateLayout(variant.value, attitude)
+    x = ca.SX.sym("x", L.nx)
     u = ca.SX.sym("u", NU)
     p = ca.SX.sym("p", variant.np_)
-    v, eta, omega, gamma = x[V], x[ETA], x[OMEGA], x[GAMMA]
+    v, eta, omega, gamma = x[L.V], x[L.ATT], x[L.OMEGA], x[L.GAMMA]
+    R_att = qk.quat_to_matrix_ca(eta) if L.quaternion else None
+    att_dot = qk.quat_rates_ca(eta, omega) if L.quaternion else euler_rates_ca(eta, omega)
     if variant is Variant.TRACKING:
-        p_ddot, omega_dot, _ = _accelerations_ca(c, eta, omega, gamma, ca.DM.zeros(3), 0.0, None)
-        xdot = ca.vertcat(v, p_ddot, euler_rates_ca(eta, omega), omega_dot, u)
+        p_ddot, omega_dot, _ = _accelerations_ca(c, eta, omega, gamma, ca.DM.zeros(3), 0.0, None, R_att)
+        xdot = ca.vertcat(v, p_ddot, att_dot, omega_dot, u)
     else:
         kappa = p[0]
-        f_c = x[FC]
+        f_c = x[L.FC]
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(c.R_S)
         P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
         S_bar = kappa * P_n
         if variant is Variant.HYBRID:
             S = ca.DM.eye(3) - kappa * P_n
-            p_ddot, omega_dot, R = _accelerations_ca(c, eta, omega, gamma, f_c, kappa, S)
+            p_ddot, omega_dot, R = _accelerations_ca(c, eta, omega, gamma, f_c, kappa, S, R_att)
         else:  # impedance (3.11): contact force always in the dynamics, f_c gated (SPEC decision)
-            p_ddot, omega_dot, R = _accelerations_ca(c, eta, omega, gamma, f_c, 1.0, None)
+            p_ddot, omega_dot, R = _accelerations_ca(c, eta, omega, gamma, f_c, 1.0, None, R_att)
         G1 = ca.DM(c.G1)
         f_c_dot = -ca.mtimes(S_bar, ca.mtimes(RS.T, ca.mtimes(R, ca.cross(omega, ca.mtimes(G1, gamma))))
                              + ca.mtimes(RS.T, ca.mtimes(R, ca.mtimes(G1, u))))
-        xdot = ca.vertcat(v, p_ddot, euler_rates_ca(eta, omega), omega_dot, u, f_c_dot)
+        xdot = ca.vertcat(v, p_ddot, att_dot, omega_dot, u, f_c_dot)
     return ca.Function(f"f_{variant.value}", [x, u, p], [xdot, p_ddot, omega_dot],
                        ["x", "u", "p"], ["xdot", "p_ddot", "omega_dot"])
 
@@ -181,9 +191,9 @@ def rk4_step(f: ca.Function, dt: float, substeps: int = 1) -> ca.Function:
 # ----------------------------------------------------------------------------- numpy
 
 
-def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_force: float = 1.0):
-    """numpy p_ddot (F_W) and omega_dot (F_B) of Eq. (2.20) (unselected)."""
-    R = euler_to_matrix(eta)
+def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_force: float = 1.0, R=None):
+    """numpy p_ddot (F_W) and omega_dot (F_B) of Eq. (2.20) (unselected); ``R`` default: of eta."""
+    R = euler_to_matrix(eta) if R is None else np.asarray(R, dtype=float)
     omega = np.asarray(omega, dtype=float)
     f_a = c.G1 @ gamma
     tau_a = c.G2 @ gamma
@@ -194,22 +204,25 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
     return p_ddot, omega_dot, R
 
 
-def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0) -> np.ndarray:
+def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
+                        attitude: str = "euler") -> np.ndarray:
     """numpy evaluation of :func:`prediction_model` (x_dot only)."""
     variant = Variant(variant)
+    L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
-    eta, omega, gamma = x[ETA], x[OMEGA], x[GAMMA]
-    eta_dot = euler_rates(eta, omega)
+    eta, omega, gamma = x[L.ATT], x[L.OMEGA], x[L.GAMMA]
+    eta_dot = qk.quat_rates(eta, omega) if L.quaternion else euler_rates(eta, omega)
+    R_att = quat_to_matrix(eta) if L.quaternion else None
     if variant is Variant.TRACKING:
-        p_ddot, omega_dot, _ = accelerations_np(c, eta, omega, gamma, np.zeros(3), 0.0)
+        p_ddot, omega_dot, _ = accelerations_np(c, eta, omega, gamma, np.zeros(3), 0.0, R_att)
         return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u])
     S, S_bar = selection_matrices(kappa, c.R_S)
-    f_c = x[FC]
+    f_c = x[L.FC]
     if variant is Variant.HYBRID:
-        p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, kappa)
+        p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, kappa, R_att)
         p_ddot = S @ p_ddot
     else:
-        p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, 1.0)
+        p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, 1.0, R_att)
     f_c_dot = -S_bar @ (c.R_S.T @ R @ np.cross(omega, c.G1 @ gamma) + c.R_S.T @ R @ (c.G1 @ u))
     return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u, f_c_dot])

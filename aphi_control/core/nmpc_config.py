@@ -89,6 +89,9 @@ class NmpcParams:
     """Terminal weights = stage weights times this."""
     thrust_max_n: float
     """Upper thrust bound used by the controller (N); may be lower than the robot's."""
+    attitude: str
+    """Attitude in the NMPC state: 'euler' (ZYX angles, wrapped error; the thesis) or 'quaternion'
+    (unit quaternion, rotation error; :mod:`aphi_control.core.quaternion`)."""
     weights: tuple[float, ...]
     """Diagonal output weights of this controller, in output order (Tables 5.1-5.3)."""
     impedance: ImpedanceParams
@@ -141,7 +144,7 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "rate_bounds": "rate_bounds", "shift": "shift", "fallback": "fallback",
     "contact_force_state": "contact_force_state", "restart_on_switch": "restart_on_switch",
     "input_regularization": "input_regularization", "tiny_weight": "tiny_weight",
-    "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max",
+    "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
 }
 
 

@@ -34,6 +34,9 @@ from aphi_control.core.dynamics import Variant
 from aphi_base.errors import SolverBuildError
 from aphi_control.core.admittance_model import AdmittanceMDK
 from aphi_control.core import admittance_model as adm_model
+from aphi_control.core import quaternion as qk
+from aphi_control.core import state_layout
+from aphi_control.core.state_layout import StateLayout
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_base.params import RobotParams
 
@@ -72,14 +75,20 @@ class OcpDefinition:
     """M (kg) of the predictive admittance (controller 'admittance' only; config's ``admittance``)."""
     admittance_damping: tuple[float, float, float] | None = None
     admittance_stiffness: tuple[float, float, float] | None = None
+    attitude: str = "euler"
+    """'euler' (ZYX angles, the thesis) or 'quaternion' (unit quaternion, :mod:`~aphi_control.core.quaternion`)."""
 
     @property
     def variant(self) -> Variant:
         return MODEL_OF[self.controller]
 
     @property
+    def layout(self) -> StateLayout:
+        return StateLayout(self.variant.value, self.attitude)
+
+    @property
     def nx(self) -> int:
-        return self.variant.nx
+        return self.layout.nx
 
     @property
     def ny(self) -> int:
@@ -109,6 +118,7 @@ class OcpDefinition:
                        admittance_stiffness=tuple(admittance.stiffness))
         return OcpDefinition(
             **mdk,
+            attitude=nmpc.attitude,
             controller=nmpc.controller,
             N=nmpc.N,
             T_st=nmpc.T_st,
@@ -126,7 +136,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model):
+    for mod in (dyn, rotation, adm_model, qk, state_layout):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -146,8 +156,8 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     """The controller's prediction model ``f(x, u, p) -> (x_dot, p_ddot, omega_dot, ...)``."""
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
-        return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S)
-    return dyn.prediction_model(robot, defn.variant, R_S)
+        return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
+    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude)
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
@@ -156,6 +166,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     'admittance': the tracking outputs (3.8) against the compliant reference p_d + dp (and its
     derivatives) of the predicted admittance states (:mod:`~aphi_control.core.admittance_model`)."""
     R_S = np.array(defn.R_S).reshape(3, 3)
+    L = defn.layout
     f = model_function(defn, robot)
     x = ca.SX.sym("x", defn.nx)
     P = ca.SX.sym("P", NP)
@@ -164,11 +175,14 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
     outs = f(x, u0, model_p)
     p_ddot, omega_dot = outs[1], outs[2]
-    e_eta = _wrap_ca(x[dyn.ETA] - P[ETA_R])
-    e_omega = x[dyn.OMEGA] - P[OMEGA_R]
+    if L.quaternion:  # the rotation error to q_r(eta_r): no wrap (quaternion module doc)
+        e_eta = qk.quat_error_ca(x[L.ATT], qk.euler_to_quat_ca(P[ETA_R]))
+    else:
+        e_eta = _wrap_ca(x[dyn.ETA] - P[ETA_R])
+    e_omega = x[L.OMEGA] - P[OMEGA_R]
     e_omega_dot = omega_dot - P[OMEGA_DOT_R]
     if defn.controller == "admittance":
-        dp, dv, da = x[adm_model.DP], x[adm_model.DV], outs[3]
+        dp, dv, da = x[L.DP], x[L.DV], outs[3]
         y = ca.vertcat(x[dyn.P] - P[P_R] - dp, x[dyn.V] - P[V_R] - dv, p_ddot - P[A_R] - da,
                        e_eta, e_omega, e_omega_dot)
     elif defn.controller == "cascaded":
@@ -178,7 +192,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         D = ca.diag(ca.DM(defn.impedance_damping))
         K = ca.diag(ca.DM(defn.impedance_stiffness))
         e_z = (ca.mtimes(M, P[A_R] - p_ddot) + ca.mtimes(D, P[V_R] - x[dyn.V]) + ca.mtimes(K, P[P_R] - x[dyn.P])
-               + ca.mtimes(ca.DM(R_S), x[dyn.FC]))
+               + ca.mtimes(ca.DM(R_S), x[L.FC]))
         y = ca.vertcat(e_z, e_eta, e_omega, e_omega_dot)
     else:  # hybrid
         ey = ca.DM([0.0, 1.0, 0.0])
@@ -193,7 +207,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
             e_eta,
             e_omega,
             e_omega_dot,
-            ca.mtimes(S_bar, x[dyn.FC] - P[F_R]),
+            ca.mtimes(S_bar, x[L.FC] - P[F_R]),
         )
     return ca.Function("h", [x, P], [y], ["x", "P"], ["y"])
 

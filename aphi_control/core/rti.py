@@ -36,10 +36,12 @@ from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
+from aphi_control.core.quaternion import normalise_rows
 from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
 from aphi_base.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
 GAMMA_IDX = np.arange(12, 18)
+"""The thrust states in the Euler layout (``RtiSolver.layout.gamma_idx`` in general)."""
 #: A predicted trajectory beyond these is rejected as a failed iteration (the Euler-angle model
 #: is singular at pitch = 90 deg; the tasks of the thesis stay within a few degrees).
 MAX_TILT_RAD = np.deg2rad(60.0)
@@ -84,13 +86,16 @@ class RtiSolver:
         self.nmpc = nmpc
         self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance)
         self.N = N = nmpc.N
+        self.layout = layout = self.defn.layout
+        """Where each block sits in x (:class:`~aphi_control.core.state_layout.StateLayout`)."""
         self.nx = nx = self.defn.nx
+        self._gamma = layout.GAMMA
         self.nu = nu = dyn.NU
         self.ny = self.defn.ny
         self.ocp = CompiledOcp(self.defn, robot)
         kind = qp_solver or nmpc.qp_solver
         extra = {"multipliers": False} if kind == "direct" else {}  # the RTI never reads pi
-        self.qp_solver = make_qp_solver(kind, N, nx, nu, GAMMA_IDX, 0, mode=nmpc.qp_mode,
+        self.qp_solver = make_qp_solver(kind, N, nx, nu, layout.gamma_idx, 0, mode=nmpc.qp_mode,
                                         max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol, **extra)
         qp = self.qp_solver.qp
         self.ocp.bind_outputs(A=qp.A, B=qp.B, Q=qp.Q, q=qp.q)
@@ -107,8 +112,10 @@ class RtiSolver:
         self.rate_coeffs = thrust_rate_coefficients(robot)
         self._root = np.zeros((N, nu))
         self._X_new = np.zeros((N + 1, nx))
-        #: |v|, |roll|, |pitch|, |yaw| (unbounded), |omega| limits of a plausible iterate (columns 3..11)
-        self._domain = np.array([MAX_SPEED_MPS] * 3 + [MAX_TILT_RAD, MAX_TILT_RAD, np.inf] + [MAX_RATE_RADPS] * 3)
+        #: |v|, |roll|, |pitch|, |yaw| (unbounded), |omega| limits of a plausible iterate (columns 3..11;
+        #: quaternion attitude: |q_i| <= 2 in place of the angles, columns 3..12)
+        self._domain_offset, self._domain = layout.domain(MAX_SPEED_MPS, MAX_TILT_RAD, MAX_RATE_RADPS)
+        self._domain_cols = slice(self._domain_offset, self._domain_offset + self._domain.size)
         self._phi = dyn.rk4_step(model_function(self.defn, robot), nmpc.T_st, nmpc.rk4_substeps)
         self.initialized = False
         self.kernel = None if fused is False else self._make_kernel(required=fused is True)
@@ -121,7 +128,7 @@ class RtiSolver:
                                        f"got {self.qp_solver.name}")
             return None
         consts = KernelConstants(
-            eta_offset=dyn.ETA.start, gamma_offset=int(GAMMA_IDX[0]), domain_offset=dyn.V.start,
+            eta_offset=self.layout.ATT.start, gamma_offset=self._gamma.start, domain_offset=self._domain_offset,
             domain=tuple(self._domain.tolist()), input_reg=self._reg, rate_coefficients=self.rate_coeffs,
             gamma_min_n=self.gamma_min, gamma_max_n=self.gamma_max, T_s=self.nmpc.T_s, alpha=self._alpha,
             thrust_coefficient=self.robot.rotors.thrust_coefficient)
@@ -147,20 +154,22 @@ class RtiSolver:
         X, U = self.X, self.U
         X[0] = x_hat
         p = [] if self.defn.variant.np_ == 0 else [kappa]
+        G = self._gamma
         for k in range(self.N):
-            lo, hi = thrust_rate_bounds(self.robot, X[k, 12:18])
+            lo, hi = thrust_rate_bounds(self.robot, X[k, G])
             U[k] = np.clip(U[k], lo, hi)
             nxt = np.asarray(self._phi(X[k], U[k], p)).ravel()
-            g = np.clip(nxt[12:18], self.gamma_min, self.gamma_max)
-            U[k] = (g - X[k, 12:18]) / self.nmpc.T_st  # keep gamma_{k+1} = gamma_k + T_st u_k inside bounds
-            nxt[12:18] = g
+            g = np.clip(nxt[G], self.gamma_min, self.gamma_max)
+            U[k] = (g - X[k, G]) / self.nmpc.T_st  # keep gamma_{k+1} = gamma_k + T_st u_k inside bounds
+            nxt[G] = g
             X[k + 1] = nxt
+        self.normalise_attitude()
         if not np.isfinite(X).all():
             self.reset(x_hat)
 
     def _plausible(self, X: np.ndarray) -> bool:
         """Reject iterates that left the model's domain (Euler singularity, runaway speeds)."""
-        return bool((np.abs(X[:, 3:12]) <= self._domain).all())
+        return bool((np.abs(X[:, self._domain_cols]) <= self._domain).all())
 
     def shift(self) -> None:
         """Advance the iterate by T_s (a fraction alpha = T_s / T_st of a shooting interval)."""
@@ -170,6 +179,13 @@ class RtiSolver:
         X, U = self.X, self.U
         X[:-1] += a * (X[1:] - X[:-1])
         U[:-1] += a * (U[1:] - U[:-1])
+        self.normalise_attitude()
+
+    def normalise_attitude(self) -> None:
+        """Quaternion attitude: every stage's q back to unit norm (the shift interpolates between
+        stages, RK4 does not keep the norm); no-op for Euler angles."""
+        if self.layout.quaternion:
+            normalise_rows(self.X[:, self.layout.ATT])
 
     # ------------------------------------------------------------------ one iteration
 
@@ -201,7 +217,7 @@ class RtiSolver:
         np.subtract(self.ocp.phi, X[1:], out=qp.b)
         np.multiply(U, self._reg, out=qp.r)
         # thrust-rate bounds at each stage's predicted gamma: hi = a sqrt(g) - b g, lo = -(c sqrt(g) + d g)
-        g = X[:-1, 12:18]
+        g = X[:-1, self._gamma]
         root = np.sqrt(g, out=self._root)
         a, b, c, d = self.rate_coeffs
         np.multiply(root, a, out=qp.ubu)
@@ -210,7 +226,7 @@ class RtiSolver:
         np.multiply(root, -c, out=qp.lbu)
         qp.lbu -= d * g
         qp.lbu -= U
-        gx = X[1:, 12:18]
+        gx = X[1:, self._gamma]
         np.subtract(self.gamma_min, gx, out=qp.lbx)
         np.subtract(self.gamma_max, gx, out=qp.ubx)
         t2 = time.perf_counter()

@@ -31,6 +31,9 @@ class ControllerInput:
     """Measured contact force on the robot in F_S (N), (3,)."""
     valid: bool = True
     """False if the estimator flagged the estimate invalid."""
+    q_world_body: np.ndarray | None = None
+    """The attitude as a unit quaternion [w, x, y, z] (F_B in F_W), (4,), when the producer had it
+    (the quaternion-attitude NMPC uses it; None: built from ``eta``)."""
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.p_world_ee).all() and np.isfinite(self.v_world_ee).all()
@@ -54,4 +57,5 @@ def controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omeg
     p, v = ee_from_body(p_world_body, v_world_body, R, omega_body, o_body_ee)
     return ControllerInput(t=float(t), p_world_ee=p, v_world_ee=v, eta=matrix_to_euler(R),
                            omega_body=np.array(omega_body, dtype=float),
-                           f_contact_surface=np.array(f_contact_surface, dtype=float), valid=valid)
+                           f_contact_surface=np.array(f_contact_surface, dtype=float), valid=valid,
+                           q_world_body=np.asarray(q_world_body, dtype=float) / np.linalg.norm(q_world_body))

@@ -86,6 +86,8 @@ class NmpcNode(c.AphiNode):
         # compiles (or loads the cache); M, D, K are read by the predictive admittance only
         self.controller = NmpcController(self.robot, self.nmpc, admittance=cfg["admittance"]
                                          if self.nmpc.controller == "admittance" else None)
+        self._layout = self.controller.rti.layout  # the prediction's attitude block (Euler angles or q)
+        self._att_end = self._layout.ATT.stop
         self.faulty = fl.FaultyController(self.controller, cfg["faults"])
         self.supervisor = SafetySupervisor(self.faulty, cfg["safety"])
         self.stall = fl.CommandStall(cfg["faults"])
@@ -264,8 +266,8 @@ class NmpcNode(c.AphiNode):
                 self.replay.publish(t_ns, self.pub_cmd, cmd)
         X = res.X_pred
         if (self.config["publish_prediction"] and X.shape[0] == self.nmpc.N + 1
-                and self.pub_path.get_subscription_count() and np.all(np.isfinite(X[:, :9]))):
-            self.pub_path.publish(cv.path_to_cdr(t_ns, self.nmpc.T_st, X[:, dyn.P], X[:, dyn.ETA]))
+                and self.pub_path.get_subscription_count() and np.all(np.isfinite(X[:, :self._att_end]))):
+            self.pub_path.publish(cv.path_to_cdr(t_ns, self.nmpc.T_st, X[:, dyn.P], self._layout.euler_angles(X)))
         state = (self.supervisor.mode, tuple(self.join.down()))
         if res.status != self._last_status:  # e.g. a failed QP and the step after it: exact times on record
             self._last_status = res.status

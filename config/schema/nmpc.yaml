@@ -90,6 +90,11 @@ nmpc:
     unit: N
     description: Upper thrust bound gamma_max used by the controller (may be below the robot's).
     validation: {gt: 0.0, le: 100.0, custom: [thrust_within_robot]}
+  attitude:
+    type: string
+    unit: "-"
+    description: Attitude in the NMPC state, euler (ZYX angles, wrapped error; the thesis) or quaternion (unit quaternion, rotation error; docs/QUATERNION.md).
+    validation: {one_of: [euler, quaternion]}
   weights:
     cascaded:
       position:

@@ -1,0 +1,89 @@
+"""Unit-quaternion attitude for the NMPC (``nmpc.attitude: quaternion``).
+
+q = [w, x, y, z] of R_world_body (Hamilton, as :mod:`aphi_base.rotation`); omega in F_B (rad/s).
+
+- kinematics: q_dot = 1/2 q (x) [0, omega]  (the norm is kept by re-normalising the iterate at
+  every shift, :func:`normalise_rows`);
+- attitude error: q_e = q_r^* (x) q (the body's rotation seen from the reference attitude, in the
+  reference frame = the body frame to first order), e = 2 sgn(w_e) vec(q_e) (rad, (3,)):
+  |e| = 2 sin(theta / 2) for a rotation error theta, no wrap, the same for q and -q, and
+  e = [roll, pitch, yaw] error to first order about a level attitude (where the Euler-angle
+  rates are the body rates), so Tables 5.1-5.3's attitude weights keep their meaning
+  (docs/QUATERNION.md).
+
+Functions named ``*_ca`` take CasADi symbols; the others numpy arrays.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+def quat_mul_ca(a, b):
+    """Hamilton product a (x) b of two (4,) CasADi quaternions."""
+    aw, av = a[0], a[1:4]
+    bw, bv = b[0], b[1:4]
+    return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
+
+
+def quat_to_matrix_ca(q):
+    """R_world_body (3, 3) of a unit quaternion q = [w, x, y, z] (CasADi)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def quat_rates_ca(q, omega_body):
+    """q_dot = 1/2 q (x) [0, omega] (4,) (CasADi)."""
+    return 0.5 * quat_mul_ca(q, ca.vertcat(0.0, omega_body))
+
+
+def euler_to_quat_ca(eta):
+    """q of ZYX Euler angles eta = [roll, pitch, yaw] (rad) (CasADi), w >= 0 for |angles| < pi."""
+    cr, sr = ca.cos(eta[0] / 2), ca.sin(eta[0] / 2)
+    cp, sp = ca.cos(eta[1] / 2), ca.sin(eta[1] / 2)
+    cy, sy = ca.cos(eta[2] / 2), ca.sin(eta[2] / 2)
+    return ca.vertcat(cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def quat_error_ca(q, q_ref):
+    """e = 2 sgn(w_e) vec(q_ref^* (x) q) (rad, (3,)) (CasADi; sgn(0) = +1)."""
+    conj = ca.vertcat(q_ref[0], -q_ref[1:4])
+    qe = quat_mul_ca(conj, q)
+    s = ca.if_else(qe[0] >= 0, 1.0, -1.0)
+    return 2.0 * s * qe[1:4]
+
+
+# ----------------------------------------------------------------------------- numpy
+
+
+def quat_mul(a, b) -> np.ndarray:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]], a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+
+def quat_rates(q, omega_body) -> np.ndarray:
+    """q_dot = 1/2 q (x) [0, omega] (4,)."""
+    return 0.5 * quat_mul(q, np.concatenate([[0.0], np.asarray(omega_body, dtype=float)]))
+
+
+def quat_error(q, q_ref) -> np.ndarray:
+    """numpy :func:`quat_error_ca`."""
+    q_ref = np.asarray(q_ref, dtype=float)
+    qe = quat_mul(np.concatenate([[q_ref[0]], -q_ref[1:]]), q)
+    return 2.0 * (1.0 if qe[0] >= 0 else -1.0) * qe[1:]
+
+
+def normalise_rows(Q: np.ndarray) -> None:
+    """Scale every row of Q (n, 4) to unit norm, in place."""
+    Q /= np.sqrt(np.einsum("ij,ij->i", Q, Q))[:, None]
+
+
+def align_sign(q: np.ndarray, q_prev: np.ndarray) -> None:
+    """Flip q (4,) in place to the hemisphere of q_prev (q and -q are the same attitude)."""
+    if float(q @ q_prev) < 0.0:
+        np.negative(q, out=q)

@@ -8,7 +8,7 @@ parallel flat lists::
       ros__parameters:
         scenario:
           name: hybrid_push_low          # must equal the file stem
-          controller: hybrid             # cascaded | impedance | hybrid
+          controller: hybrid             # cascaded | impedance | hybrid | admittance
           task: push                     # push | slide
           wall: low                      # a wall of config/world.yaml
           duration: 28.0                 # s
@@ -16,7 +16,8 @@ parallel flat lists::
           waypoints:
             times: [0.0, 6.0, 14.0]      # s, strictly increasing, the first 0
             positions: [0, 0, 1.5,  0, 2.3, 1.5,  0, 2.55, 1.5]   # m, F_W, 3 per waypoint
-            yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint
+            yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint, in [-720, 720] (continuous: a turn
+                                         # through +-180 deg goes beyond it)
           force_steps:
             times: [0.0, 24.0]           # s
             forces: [0, -4, 0,  0, 0, 0] # N, F_S, 3 per step (force ON the robot: push < 0)
@@ -27,6 +28,7 @@ parallel flat lists::
             N: 10
             T_st: 0.1
             thrust_max: 13.0             # N, controller's upper thrust bound (gamma_max)
+            attitude: quaternion         # euler | quaternion (nmpc.attitude)
             weights:                     # output-weight groups of this controller, each optional
               force: [1.0e-4, 1.0e-4, 1.0e-4]   # replaces nmpc.weights.<controller>.force
 
@@ -65,7 +67,7 @@ PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
 _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "duration", "seed",
                "waypoints", "force_steps", "phases", "overrides"}
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "weights"}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights"}
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,8 @@ class Scenario:
     """Override of the shooting interval (s)."""
     thrust_max_n: float | None = None
     """Override of the controller's upper thrust bound gamma_max (N)."""
+    attitude: str | None = None
+    """Override of the NMPC's attitude representation, 'euler' or 'quaternion' (None: controllers.yaml)."""
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
@@ -160,6 +164,8 @@ class Scenario:
             changes["T_st"] = self.T_st
         if self.thrust_max_n is not None:
             changes["thrust_max_n"] = self.thrust_max_n
+        if self.attitude is not None:
+            changes["attitude"] = self.attitude
         if not changes:
             return nmpc
         try:
@@ -177,6 +183,8 @@ class Scenario:
             out["T_st"] = float(self.T_st)
         if self.thrust_max_n is not None:
             out["thrust_max"] = float(self.thrust_max_n)
+        if self.attitude is not None:
+            out["attitude"] = self.attitude
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
         return out
@@ -184,7 +192,7 @@ class Scenario:
 
 def _override_key(key: str) -> str:
     """An ``nmpc.*`` parameter as the ``scenario.overrides`` key that sets it."""
-    for k in ("N", "T_st", "thrust_max"):
+    for k in ("N", "T_st", "thrust_max", "attitude"):
         if key == f"nmpc.{k}":
             return f"scenario.overrides.{k}"
     parts = key.split(".")
@@ -260,7 +268,8 @@ def _waypoints(w: Reader, duration: float):
         raise w.error("times", list(times), f"times within the duration {duration} s")
     flat = w.vector("positions", 3 * len(times))
     positions = tuple(tuple(flat[3 * i:3 * i + 3]) for i in range(len(times)))
-    yaws = w.vector("yaws_deg", len(times), lo=-180.0, hi=180.0)
+    # a continuous reference: a turn through +-180 deg goes beyond it (interpolated, never wrapped)
+    yaws = w.vector("yaws_deg", len(times), lo=-720.0, hi=720.0)
     return times, positions, yaws
 
 
@@ -292,14 +301,14 @@ def _phases(ph: Reader, task: str):
 
 def _overrides(o: Reader, controller: str, source: str) -> dict:
     """The :class:`Scenario` fields set by ``scenario.overrides`` (``N``, ``T_st``,
-    ``thrust_max_n``, ``weights``), each checked against the schema entry of the ``nmpc``
+    ``thrust_max_n``, ``attitude``, ``weights``), each checked against the schema entry of the ``nmpc``
     parameter it replaces."""
     for k in o.keys():
         if k not in _OVERRIDE_KEYS:
             raise o.error(k, o.raw(k), f"one of {sorted(_OVERRIDE_KEYS)}")
     schema = load_schema()
     out: dict = {}
-    for key, field_name in (("N", "N"), ("T_st", "T_st"), ("thrust_max", "thrust_max_n")):
+    for key, field_name in (("N", "N"), ("T_st", "T_st"), ("thrust_max", "thrust_max_n"), ("attitude", "attitude")):
         if o.has(key):
             out[field_name] = schema.check_value(f"nmpc.{key}", o.raw(key), source, o.key(key))
     if o.has("weights"):

@@ -6,16 +6,18 @@ import numpy as np
 import pytest
 
 from aphi_base.errors import ConfigError
+from aphi_control.core.nmpc_config import load_nmpc
 from aphi.scenario import list_scenarios, load_scenario
 
 EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid", "admittance") for t in ("push", "slide")
             for w in ("low", "high")} | {
     "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
-    "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15"}
+    "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15",
+    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion"}
 WALL_Y = 2.5
 
 
-def test_the_23_scenarios_exist_and_load():
+def test_the_25_scenarios_exist_and_load():
     assert set(list_scenarios()) == EXPECTED
     for name in EXPECTED:
         s = load_scenario(name)
@@ -33,6 +35,11 @@ def test_overrides_match_the_names():
     assert load_scenario("hybrid_push_f10_n10_tst005").T_st == pytest.approx(0.05)
     assert load_scenario("hybrid_push_f10_n5").N == 5
     assert load_scenario("hybrid_push_f10_n15").N == 15
+    for att in ("euler", "quaternion"):  # the yaw manoeuvre's twins differ by the attitude only
+        s = load_scenario(f"hybrid_push_low_yaw_{att}")
+        assert s.attitude == att and s.apply_overrides(load_nmpc(controller="hybrid")).attitude == att
+        assert s.nmpc_parameters()["attitude"] == att
+    assert load_scenario("hybrid_push_low").attitude is None
     assert load_scenario("hybrid_push_f10_n10").force_reference_y_n == pytest.approx(-10.0)
     assert load_scenario("hybrid_slide_high_f3").force_reference_y_n == pytest.approx(-3.0)
     assert load_scenario("hybrid_slide_high_f2").force_reference_y_n == pytest.approx(-2.0)

@@ -5,6 +5,8 @@ at <= 0.05 m/s, push at -4 N) against the MuJoCo core with ground-truth feedback
 ``--steps`` control steps, and reports the distribution of the controller step time: mean,
 median, p99, max, steps over T_s, the first-call time and the split into linearisation, QP and
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
+``--attitudes euler,quaternion`` runs every case with both attitude representations
+(``nmpc.attitude``) and prints each quaternion case against its Euler twin.
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
 ratios inside one run (the machine is shared and noisy: compare ratios).
@@ -35,12 +37,12 @@ def push_trajectory(duration_s: float) -> WaypointTrajectory:
     return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, -4.0, 0.0))])
 
 
-def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> dict:
-    """One (controller, N, path) case: returns the result row of ``--json``."""
+def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler") -> dict:
+    """One (controller, N, path, attitude) case: returns the result row of ``--json``."""
     from aphi_sim.core.simulator import Simulator
 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
-    nmpc = load_nmpc(controller=controller).with_overrides(N=N)
+    nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude)
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
     ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused)
@@ -54,7 +56,7 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> 
     t = log.t_solve_ms
     name, blas = ctl.qp_info
     return {
-        "controller": controller, "N": N, "path": path, "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "controller": controller, "N": N, "path": path, "attitude": attitude, "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -67,11 +69,11 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0) -> 
 
 
 def table(rows: list[dict]) -> str:
-    head = (f"{'controller':<10} {'N':>3} {'path':<6} {'blas':<7} {'steps':>6} {'mean':>7} {'median':>7} "
+    head = (f"{'controller':<10} {'N':>3} {'path':<6} {'att':<4} {'blas':<7} {'steps':>6} {'mean':>7} {'median':>7} "
             f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['blas']:<7} {r['steps']:>6} "
+        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<4} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
@@ -82,11 +84,18 @@ def table(rows: list[dict]) -> str:
         if r["path"] != "direct":
             continue
         for c in rows:
-            if c["path"] != "direct" and c["controller"] == r["controller"] and c["N"] == r["N"]:
-                speedups.append(f"  {r['controller']} N={r['N']}: direct is {c['median_ms'] / r['median_ms']:.2f}x "
-                                f"faster than {c['path']} (median)")
+            if (c["path"] != "direct" and c["controller"] == r["controller"] and c["N"] == r["N"]
+                    and c["attitude"] == r["attitude"]):
+                speedups.append(f"  {r['controller']} N={r['N']} {r['attitude']}: direct is "
+                                f"{c['median_ms'] / r['median_ms']:.2f}x faster than {c['path']} (median)")
     if speedups:
         lines += ["", "speed-up (same run):"] + speedups
+    twins = [f"  {q['controller']} N={q['N']} {q['path']}: quaternion / euler = {q['median_ms'] / e['median_ms']:.2f}x "
+             f"(median), {q['p99_ms'] / e['p99_ms']:.2f}x (p99)"
+             for q in rows if q["attitude"] == "quaternion" for e in rows
+             if e["attitude"] == "euler" and (e["controller"], e["N"], e["path"]) == (q["controller"], q["N"], q["path"])]
+    if twins:
+        lines += ["", "quaternion against its Euler twin (same run):"] + twins
     return "\n".join(lines)
 
 
@@ -95,18 +104,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controllers", default="cascaded,impedance,hybrid,admittance")
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
+    ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
     unknown = sorted(set(args.paths.split(",")) - set(PATHS))
     if unknown:
         ap.error(f"--paths: unknown {', '.join(unknown)} (known: {', '.join(PATHS)})")
+    bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
+    if bad:
+        ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):
             for path in args.paths.split(","):
-                print(f"aphi bench: {controller} N={N} {path} ...", file=sys.stderr, flush=True)
-                rows.append(bench_one(controller, N, path, args.steps))
+                for att in args.attitudes.split(","):
+                    print(f"aphi bench: {controller} N={N} {path} {att} ...", file=sys.stderr, flush=True)
+                    rows.append(bench_one(controller, N, path, args.steps, attitude=att))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"results": rows}, fh, indent=2)

@@ -290,15 +290,17 @@ class _Twin:
         return a
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
-def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name):
+@pytest.mark.parametrize("name, attitude", [(c, "euler") for c in CONTROLLERS] + [("hybrid", "quaternion")])
+def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name, attitude):
     """The fused C step (bounds, QP, update, guard, command, shift in one call) against the numpy
     code it replaces, on the same inputs every step: a push against the low wall (contact-mode
     switches and warm-start restarts for the hybrid one) with an injected QP failure, a NaN state
     and a NaN reference.  The arithmetic is the same operation by operation, so the results agree
     to the last bit (measured); 1e-9 leaves room for a libm whose sin/cos differ from numpy's in
-    the last ulp (the Euler-angle unwrap)."""
-    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller=name).with_overrides(fallback="second_control")
+    the last ulp (the Euler-angle unwrap).  With the quaternion attitude both paths align the sign
+    of q and re-normalise after the shift in the same numpy code."""
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller=name).with_overrides(fallback="second_control",
+                                                                                 attitude=attitude)
     adm = load_admittance(CONFIG / "controllers.yaml")
     fused = make_controller(robot, nmpc, adm, fused=True)
     numpy_glue = make_controller(robot, nmpc, adm, fused=False)

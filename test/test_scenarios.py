@@ -13,11 +13,11 @@ EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid", "admitta
             for w in ("low", "high")} | {
     "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
     "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15",
-    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion"}
+    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion", "admittance_push_low_step", "cascaded_push_low_step"}
 WALL_Y = 2.5
 
 
-def test_the_25_scenarios_exist_and_load():
+def test_the_27_scenarios_exist_and_load():
     assert set(list_scenarios()) == EXPECTED
     for name in EXPECTED:
         s = load_scenario(name)

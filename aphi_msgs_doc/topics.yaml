@@ -150,7 +150,7 @@ topics:
     rate: 250
     qos: {reliability: reliable, depth: 100}
     publisher: [maneuver]
-    subscribers: [admittance, {node: nmpc, when: {nmpc.controller: [hybrid, impedance]}}]
+    subscribers: [admittance, {node: nmpc, when: {nmpc.controller: [hybrid, impedance, admittance]}}]
     lockstep: true
     units: {joint end_effector: "m, m/s, m/s^2 in F_W; rotation = ZYX attitude reference", joint contact_force: "transform.translation = f_r in F_S (N)", time_from_start: k T_st}
   /aphi/admittance/reference:

@@ -178,7 +178,7 @@ def test_topic_contract_matches_running_graph(tmp_path, graph_factory):
                 used.add(n.attr)
     assert used <= set(vars(contract.ids)) - {"_source"}, used - set(vars(contract.ids))
     assert {getattr(contract.ids, i) for i in used} == set(contract.topic_names)
-    for controller in ("hybrid", "cascaded"):
+    for controller in ("hybrid", "cascaded", "admittance"):  # admittance: the predictive one takes the desired horizon
         params = dict(PUSH, sim={"duration": 0.2, "seed": 1}, nmpc={"controller": controller})
         g = graph_factory(list(_node_classes()), _write_params(tmp_path, params, f"{controller}.yaml"))
         sim = g.nodes["simulator"]

@@ -150,3 +150,16 @@ def test_yaw_through_180_deg_in_closed_loop(robot, world, sensors):
         yaw_err.max(), yaw_err_e.max(), p_err.max(), p_err_e.max())
     q = ctl.inner.rti.X[:, ctl.inner.rti.layout.ATT]
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+
+
+def test_closed_form_quaternion_of_euler_angles(rng):
+    from aphi_base.rotation import quat_to_matrix, euler_to_matrix
+
+    for _ in range(10):
+        eta = rng.uniform(-np.pi, np.pi, size=3) * np.array([1.0, 0.45, 1.0])
+        q = qk.quat_from_euler(eta)
+        assert np.linalg.norm(q) == pytest.approx(1.0)
+        np.testing.assert_allclose(quat_to_matrix(q), euler_to_matrix(eta), atol=1e-12)
+        n = qk.RowNormaliser(np.tile(2.0 * q, (3, 1)))
+        n()
+        np.testing.assert_allclose(n.Q, np.tile(q, (3, 1)), atol=1e-15)

@@ -48,8 +48,8 @@ from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
-from aphi_base.rotation import euler_to_quat, wrap_angle
-from aphi_control.core.quaternion import align_sign
+from aphi_base.rotation import wrap_angle
+from aphi_control.core.quaternion import align_sign, quat_from_euler
 from aphi_base.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
@@ -147,7 +147,9 @@ class NmpcController:
         #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
         self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
         self._kernel = self.rti.kernel
-        self._layout = self.rti.layout
+        self._layout = L = self.rti.layout
+        self._quaternion = L.quaternion
+        self._slices = (L.P, L.V, L.ATT, L.OMEGA, L.GAMMA, L.FC if L.has_force else None)
         self.nx = self.rti.nx
         self.N = nmpc.N
         self.T_s = nmpc.T_s
@@ -165,6 +167,7 @@ class NmpcController:
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
+        self._q_hat, self._q_iterate = self._x_hat[L.ATT], self.rti.X[0, L.ATT]  # views (quaternion sign)
         self._normal_force_only = nmpc.contact_force_state == "normal"
         self._P_ref = self.rti.P[:, _REF_COLUMNS]
         self._consecutive_failures = 0
@@ -245,19 +248,18 @@ class NmpcController:
     def _fill_state(self, x: np.ndarray, inp: ControllerInput) -> None:
         """x_hat (nx,) from the input, in the state layout: p, p_dot, the attitude (eta, or the
         unit quaternion), omega, the own thrust command gamma, f_c and the admittance state."""
-        L = self._layout
-        x[L.P] = inp.p_world_ee
-        x[L.V] = inp.v_world_ee
-        if L.quaternion:
-            q = inp.q_world_body if inp.q_world_body is not None else euler_to_quat(inp.eta)
-            x[L.ATT] = q
+        P, V, ATT, OMEGA, GAMMA, FC = self._slices
+        x[P] = inp.p_world_ee
+        x[V] = inp.v_world_ee
+        if self._quaternion:
+            x[ATT] = inp.q_world_body if inp.q_world_body is not None else quat_from_euler(inp.eta)
         else:
-            x[L.ATT] = inp.eta
-        x[L.OMEGA] = inp.omega_body
-        x[L.GAMMA] = self.gamma_cmd
+            x[ATT] = inp.eta
+        x[OMEGA] = inp.omega_body
+        x[GAMMA] = self.gamma_cmd
         if self.admittance is not None:
             self._admittance_state(x, inp.f_contact_surface)
-        if L.has_force:
+        if FC is not None:
             if self._normal_force_only:
                 # Section 2.4's contact model describes the normal force only.  Measured (truth,
                 # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
@@ -266,18 +268,18 @@ class NmpcController:
                 # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
                 # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
                 # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
-                x[L.FC] = self._P_normal @ inp.f_contact_surface
+                x[FC] = self._P_normal @ inp.f_contact_surface
             else:
-                x[L.FC] = inp.f_contact_surface
+                x[FC] = inp.f_contact_surface
 
     def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
         """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
         the output guard, the next command and the shift (rti_kernel.c; the numpy path's
         P check, ``rti.iterate``, ``_guard`` and ``_finish`` in C)."""
         kernel, rti, counters = self._kernel, self.rti, self.counters
-        if self._layout.quaternion:  # q continued by its sign (the kernel's unwrap is for angles)
+        if self._quaternion:  # q continued by its sign (the kernel's unwrap is for angles)
             if rti.initialized:
-                align_sign(kernel.x_hat[self._layout.ATT], rti.X[0, self._layout.ATT])
+                align_sign(self._q_hat, self._q_iterate)
             flags = CHECK_P | (0 if rti.initialized else RESET)
         else:
             flags = CHECK_P | (UNWRAP if rti.initialized else RESET)

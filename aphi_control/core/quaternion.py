@@ -15,6 +15,8 @@ Functions named ``*_ca`` take CasADi symbols; the others numpy arrays.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -78,6 +80,29 @@ def quat_error(q, q_ref) -> np.ndarray:
     return 2.0 * (1.0 if qe[0] >= 0 else -1.0) * qe[1:]
 
 
+def quat_from_euler(eta) -> np.ndarray:
+    """q (4,) of ZYX Euler angles [roll, pitch, yaw] (rad), closed form (as :func:`euler_to_quat_ca`)."""
+    cr, sr = math.cos(0.5 * eta[0]), math.sin(0.5 * eta[0])
+    cp, sp = math.cos(0.5 * eta[1]), math.sin(0.5 * eta[1])
+    cy, sy = math.cos(0.5 * eta[2]), math.sin(0.5 * eta[2])
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+class RowNormaliser:
+    """Scales the rows of a fixed (n, 4) view to unit norm in place, without allocating."""
+
+    def __init__(self, Q: np.ndarray) -> None:
+        self.Q = Q
+        self._norm = np.zeros(Q.shape[0])
+        self._col = self._norm[:, None]
+
+    def __call__(self) -> None:
+        np.einsum("ij,ij->i", self.Q, self.Q, out=self._norm)
+        np.sqrt(self._norm, out=self._norm)
+        np.divide(self.Q, self._col, out=self.Q)
+
+
 def normalise_rows(Q: np.ndarray) -> None:
     """Scale every row of Q (n, 4) to unit norm, in place."""
     Q /= np.sqrt(np.einsum("ij,ij->i", Q, Q))[:, None]
@@ -85,5 +110,5 @@ def normalise_rows(Q: np.ndarray) -> None:
 
 def align_sign(q: np.ndarray, q_prev: np.ndarray) -> None:
     """Flip q (4,) in place to the hemisphere of q_prev (q and -q are the same attitude)."""
-    if float(q @ q_prev) < 0.0:
+    if q[0] * q_prev[0] + q[1] * q_prev[1] + q[2] * q_prev[2] + q[3] * q_prev[3] < 0.0:
         np.negative(q, out=q)

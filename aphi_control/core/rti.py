@@ -36,7 +36,7 @@ from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
-from aphi_control.core.quaternion import normalise_rows
+from aphi_control.core.quaternion import RowNormaliser
 from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
 from aphi_base.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
@@ -108,6 +108,7 @@ class RtiSolver:
         self.U = self.ocp.U
         self.P = self.ocp.P
         self.W = self.ocp.W
+        self._normalise = RowNormaliser(self.X[:, layout.ATT]) if layout.quaternion else None
         self._alpha = nmpc.T_s / nmpc.T_st if nmpc.shift == "interpolate" else 0.0
         self.rate_coeffs = thrust_rate_coefficients(robot)
         self._root = np.zeros((N, nu))
@@ -184,8 +185,8 @@ class RtiSolver:
     def normalise_attitude(self) -> None:
         """Quaternion attitude: every stage's q back to unit norm (the shift interpolates between
         stages, RK4 does not keep the norm); no-op for Euler angles."""
-        if self.layout.quaternion:
-            normalise_rows(self.X[:, self.layout.ATT])
+        if self._normalise is not None:
+            self._normalise()
 
     # ------------------------------------------------------------------ one iteration
 

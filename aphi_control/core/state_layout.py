@@ -11,6 +11,7 @@ layout's slices are :mod:`aphi_control.core.dynamics`'s constants (the thesis la
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -35,15 +36,15 @@ class StateLayout:
         if self.variant not in _TAIL:
             raise ValueError(f"unknown variant {self.variant!r}")
 
-    @property
+    @cached_property
     def quaternion(self) -> bool:
         return self.attitude == "quaternion"
 
-    @property
+    @cached_property
     def n_att(self) -> int:
         return 4 if self.quaternion else 3
 
-    @property
+    @cached_property
     def nx(self) -> int:
         return 6 + self.n_att + _TAIL[self.variant]
 
@@ -53,41 +54,41 @@ class StateLayout:
     P = slice(0, 3)
     V = slice(3, 6)
 
-    @property
+    @cached_property
     def ATT(self) -> slice:
         """The attitude block (eta (3) or q (4))."""
         return slice(6, 6 + self.n_att)
 
-    @property
+    @cached_property
     def OMEGA(self) -> slice:
         return self._block(0, 3)
 
-    @property
+    @cached_property
     def GAMMA(self) -> slice:
         return self._block(3, 6)
 
-    @property
+    @cached_property
     def FC(self) -> slice:
         """The contact force f_c (F_S, N); only in variants with it (KeyError-free: check has_force)."""
         return self._block(9, 3)
 
-    @property
+    @cached_property
     def DP(self) -> slice:
         return self._block(12, 3)
 
-    @property
+    @cached_property
     def DV(self) -> slice:
         return self._block(15, 3)
 
-    @property
+    @cached_property
     def has_force(self) -> bool:
         return _TAIL[self.variant] >= 12
 
-    @property
+    @cached_property
     def has_admittance(self) -> bool:
         return _TAIL[self.variant] >= 18
 
-    @property
+    @cached_property
     def gamma_idx(self) -> np.ndarray:
         return np.arange(self.GAMMA.start, self.GAMMA.stop)
 

@@ -94,9 +94,11 @@ class StateLayout:
 
     def domain(self, max_speed: float, max_tilt: float, max_rate: float) -> tuple[int, np.ndarray]:
         """(offset, limits) of a plausible iterate's |x| from p_dot to omega: Euler: |roll|, |pitch|
-        <= max_tilt (the singularity at pitch = 90 deg), yaw free; quaternion: |q_i| <= 2 (no
-        singularity; only a runaway norm is refused)."""
-        att = [max_tilt, max_tilt, np.inf] if not self.quaternion else [2.0] * 4
+        <= max_tilt (the singularity at pitch = 90 deg), yaw free; quaternion: the same tilt as
+        |q_x|, |q_y| <= sin(max_tilt / 2) (a roll or pitch of max_tilt at any yaw: q = q_yaw (x)
+        q_tilt has sqrt(q_x^2 + q_y^2) = sin(tilt / 2)), yaw free, |q_w|, |q_z| <= 2 (a runaway norm)."""
+        s = float(np.sin(0.5 * max_tilt))
+        att = [max_tilt, max_tilt, np.inf] if not self.quaternion else [2.0, s, s, 2.0]
         return self.V.start, np.array([max_speed] * 3 + att + [max_rate] * 3)
 
     def euler_angles(self, X: np.ndarray) -> np.ndarray:

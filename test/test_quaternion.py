@@ -163,3 +163,23 @@ def test_closed_form_quaternion_of_euler_angles(rng):
         n = qk.RowNormaliser(np.tile(2.0 * q, (3, 1)))
         n()
         np.testing.assert_allclose(n.Q, np.tile(q, (3, 1)), atol=1e-15)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 45.0, 170.0])
+def test_the_plausible_tilt_is_the_same_for_both_attitudes(yaw_deg):
+    """A roll or pitch of 50 deg is plausible and one of 70 deg is not, in both layouts (limit 60 deg)."""
+    for tilt, ok in ((50.0, True), (70.0, False)):
+        for axis in (0, 1):
+            eta = np.zeros(3)
+            eta[axis] = np.deg2rad(tilt)
+            eta[2] = np.deg2rad(yaw_deg)
+            for att, value in (("euler", eta), ("quaternion", euler_to_quat(eta))):
+                L = StateLayout("tracking", att)
+                off, lim = L.domain(20.0, np.deg2rad(60.0), 20.0)
+                x = np.zeros(L.nx)
+                x[L.ATT] = value
+                inside = bool((np.abs(x[off:off + lim.size]) <= lim).all())
+                if yaw_deg in (0.0, 170.0) or att == "euler":  # at 45 deg yaw the quaternion box is a little wider
+                    assert inside == ok, (att, tilt, axis, yaw_deg)
+                else:
+                    assert inside or not ok

@@ -28,35 +28,26 @@ def _err_ca(eta, eta_r):
     return np.array(f(euler_to_quat(eta), eta_r)).ravel()
 
 
-def test_small_errors_equal_the_euler_error(rng):
-    """About a level attitude at any yaw, e = 2 sgn(w) vec(q_r^* q) is the wrapped Euler error
-    [roll, pitch, yaw] to first order: the difference is second order in the error."""
+def test_errors_equal_the_euler_error_for_a_level_reference(rng):
+    """With a level reference (roll_r = pitch_r = 0, any yaw: every task here) the rotation error
+    (ZYX angles of R(q_r)' R(q)) is exactly the wrapped Euler error [roll, pitch, yaw - yaw_r],
+    small or not; the CasADi and numpy versions agree."""
     for _ in range(20):
         eta_r = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        d = rng.normal(size=3) * 1e-3
-        eta = eta_r + d
+        eta = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-np.pi, np.pi)])
         e_np = qk.quat_error(euler_to_quat(eta), euler_to_quat(eta_r))
-        euler = wrap_angle(eta - eta_r)
-        assert np.max(np.abs(e_np - euler)) < 5 * np.max(np.abs(d)) ** 2
-        np.testing.assert_allclose(_err_ca(eta, eta_r), e_np, atol=1e-14)
+        np.testing.assert_allclose(e_np, wrap_angle(eta - eta_r), atol=1e-12)
+        np.testing.assert_allclose(_err_ca(eta, eta_r), e_np, atol=1e-12)
 
 
-@pytest.mark.parametrize("yaw, yaw_r, expected_deg", [(179.0, -179.0, -2.0), (-179.0, 179.0, 2.0),
-                                                      (170.0, -170.0, -20.0), (90.0, -90.0, 180.0)])
-def test_error_across_180_deg_is_the_short_rotation(yaw, yaw_r, expected_deg):
-    """Across yaw = +-180 deg the error is the rotation between the attitudes (no wrap needed):
-    |e| = 2 sin(theta / 2), the same for q and -q."""
-    q = euler_to_quat(np.deg2rad([0.0, 0.0, yaw]))
-    q_r = euler_to_quat(np.deg2rad([0.0, 0.0, yaw_r]))
-    theta = np.deg2rad(expected_deg)
-    e = qk.quat_error(q, q_r)
-    np.testing.assert_allclose(e[:2], 0.0, atol=1e-12)
-    assert abs(e[2]) == pytest.approx(2 * np.sin(abs(theta) / 2), abs=1e-12)
-    if abs(expected_deg) < 180.0:
-        assert np.sign(e[2]) == np.sign(theta)  # the sign of the wrapped yaw - yaw_r
-        assert np.degrees(wrap_angle(np.deg2rad(yaw - yaw_r))) == pytest.approx(expected_deg)
-    np.testing.assert_allclose(qk.quat_error(-q, q_r), e, atol=1e-12)
-    np.testing.assert_allclose(_err_ca(np.deg2rad([0, 0, yaw]), np.deg2rad([0, 0, yaw_r])), e, atol=1e-12)
+def test_small_errors_about_a_tilted_reference_are_the_euler_error_to_first_order(rng):
+    """About a tilted reference (5 deg roll and pitch) the two errors differ at first order by the
+    rate matrix T(eta) only: by at most 2 sin(5 deg) of the error."""
+    for _ in range(20):
+        eta_r = np.array([np.deg2rad(5.0), np.deg2rad(-5.0), rng.uniform(-np.pi, np.pi)])
+        d = rng.normal(size=3) * 1e-3
+        e = qk.quat_error(euler_to_quat(eta_r + d), euler_to_quat(eta_r))
+        assert np.max(np.abs(e - d)) <= 2 * np.sin(np.deg2rad(5.0)) * np.max(np.abs(d)) + 1e-9
 
 
 def test_layouts():

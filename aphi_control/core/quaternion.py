@@ -4,12 +4,13 @@ q = [w, x, y, z] of R_world_body (Hamilton, as :mod:`aphi_base.rotation`); omega
 
 - kinematics: q_dot = 1/2 q (x) [0, omega]  (the norm is kept by re-normalising the iterate at
   every shift, :func:`normalise_rows`);
-- attitude error: q_e = q_r^* (x) q (the body's rotation seen from the reference attitude, in the
-  reference frame = the body frame to first order), e = 2 sgn(w_e) vec(q_e) (rad, (3,)):
-  |e| = 2 sin(theta / 2) for a rotation error theta, no wrap, the same for q and -q, and
-  e = [roll, pitch, yaw] error to first order about a level attitude (where the Euler-angle
-  rates are the body rates), so Tables 5.1-5.3's attitude weights keep their meaning
-  (docs/QUATERNION.md).
+- attitude error: the ZYX angles [roll, pitch, yaw] (rad, (3,)) of the error rotation
+  R_e = R(q_r)' R(q), the body's attitude seen from the reference attitude.  A function of the
+  relative rotation only (the same for q and -q, no difference of angles to wrap: a yaw error
+  across +-180 deg is the short rotation); for a level reference (roll_r = pitch_r = 0, every
+  task here) it equals the wrapped Euler-angle error [roll, pitch, yaw - yaw_r] exactly, so
+  Tables 5.1-5.3's attitude weights keep their meaning (docs/QUATERNION.md).  Singular only at
+  a pitch ERROR of +-90 deg.
 
 Functions named ``*_ca`` take CasADi symbols; the others numpy arrays.
 """
@@ -19,6 +20,8 @@ import math
 
 import casadi as ca
 import numpy as np
+
+from aphi_base.rotation import quat_to_matrix
 
 
 def quat_mul_ca(a, b):
@@ -52,12 +55,15 @@ def euler_to_quat_ca(eta):
                       cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
+def _zyx_angles(Re, atan2, asin):
+    """[roll, pitch, yaw] (rad) of a rotation matrix (ZYX), with the given atan2 / asin."""
+    return atan2(Re[2, 1], Re[2, 2]), -asin(Re[2, 0]), atan2(Re[1, 0], Re[0, 0])
+
+
 def quat_error_ca(q, q_ref):
-    """e = 2 sgn(w_e) vec(q_ref^* (x) q) (rad, (3,)) (CasADi; sgn(0) = +1)."""
-    conj = ca.vertcat(q_ref[0], -q_ref[1:4])
-    qe = quat_mul_ca(conj, q)
-    s = ca.if_else(qe[0] >= 0, 1.0, -1.0)
-    return 2.0 * s * qe[1:4]
+    """e = the ZYX angles of R_e = R(q_ref)' R(q) (rad, (3,)) (CasADi)."""
+    Re = ca.mtimes(quat_to_matrix_ca(q_ref).T, quat_to_matrix_ca(q))
+    return ca.vertcat(*_zyx_angles(Re, ca.atan2, ca.asin))
 
 
 # ----------------------------------------------------------------------------- numpy
@@ -75,9 +81,8 @@ def quat_rates(q, omega_body) -> np.ndarray:
 
 def quat_error(q, q_ref) -> np.ndarray:
     """numpy :func:`quat_error_ca`."""
-    q_ref = np.asarray(q_ref, dtype=float)
-    qe = quat_mul(np.concatenate([[q_ref[0]], -q_ref[1:]]), q)
-    return 2.0 * (1.0 if qe[0] >= 0 else -1.0) * qe[1:]
+    Re = quat_to_matrix(q_ref).T @ quat_to_matrix(q)
+    return np.array(_zyx_angles(Re, math.atan2, lambda v: math.asin(max(-1.0, min(1.0, v)))))
 
 
 def quat_from_euler(eta) -> np.ndarray:

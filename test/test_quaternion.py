@@ -50,6 +50,24 @@ def test_small_errors_about_a_tilted_reference_are_the_euler_error_to_first_orde
         assert np.max(np.abs(e - d)) <= 2 * np.sin(np.deg2rad(5.0)) * np.max(np.abs(d)) + 1e-9
 
 
+@pytest.mark.parametrize("yaw, yaw_r, expected_deg", [(179.0, -179.0, -2.0), (-179.0, 179.0, 2.0),
+                                                      (170.0, -170.0, -20.0), (90.0, -90.0, 180.0)])
+def test_error_across_180_deg_is_the_short_rotation(yaw, yaw_r, expected_deg):
+    """Across yaw = +-180 deg the error is the short rotation between the attitudes (no angle
+    difference to wrap), the same for q and -q."""
+    q = euler_to_quat(np.deg2rad([0.0, 0.0, yaw]))
+    q_r = euler_to_quat(np.deg2rad([0.0, 0.0, yaw_r]))
+    theta = np.deg2rad(expected_deg)
+    e = qk.quat_error(q, q_r)
+    np.testing.assert_allclose(e[:2], 0.0, atol=1e-12)
+    assert abs(e[2]) == pytest.approx(abs(theta), abs=1e-12)
+    if abs(expected_deg) < 180.0:
+        assert np.sign(e[2]) == np.sign(theta)  # the sign of the wrapped yaw - yaw_r
+        assert np.degrees(wrap_angle(np.deg2rad(yaw - yaw_r))) == pytest.approx(expected_deg)
+    np.testing.assert_allclose(qk.quat_error(-q, q_r), e, atol=1e-12)
+    np.testing.assert_allclose(_err_ca(np.deg2rad([0, 0, yaw]), np.deg2rad([0, 0, yaw_r])), e, atol=1e-12)
+
+
 def test_layouts():
     e, q = StateLayout("hybrid", "euler"), StateLayout("hybrid", "quaternion")
     assert (e.nx, q.nx) == (21, 22)

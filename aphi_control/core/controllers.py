@@ -1,4 +1,4 @@
-"""The three NMPC controllers of SPEC section 4 with their common step logic.
+"""The NMPC controllers (the three of SPEC section 4 and the predictive admittance) with their common step logic.
 
 ``NmpcController(robot, nmpc)`` runs the controller named by ``nmpc.controller``:
 
@@ -10,6 +10,10 @@
   by the contact mode, outputs 3.14 with the impedance error 3.9); kappa from |f_c| > a.
 - ``hybrid``: NMPC hybrid position/force (x in R^21, model 3.18, outputs 3.22) with the
   contact-mode switch of Section 3.4.3.
+- ``admittance``: predictive admittance (x in R^27, :mod:`~aphi_control.core.admittance_model`:
+  the hybrid model with the admittance M dp'' + D dp' + K dp = R_S f_c driven by the predicted
+  contact force; the tracking outputs 3.8 against p_d + dp); kappa from |f_c| > a; M, D, K the
+  ``admittance`` parameters (those of the cascaded controller's outer loop).
 
 The gamma states are the controller's own thrust commands (integrated u), so stage 0's
 thrust-rate bounds are exact.  The applied command is gamma <- gamma + T_s u_0 and the rotor
@@ -45,6 +49,7 @@ from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thr
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
 from aphi_base.rotation import wrap_angle
+from aphi_control.core.quaternion import align_sign, quat_from_euler
 from aphi_base.rotor_limits import speed_from_thrust
 from aphi_control.core.rti import RtiSolver
 from aphi_control.core.state import ControllerInput
@@ -130,21 +135,28 @@ class NmpcController:
     """One of the three NMPC controllers (see module doc)."""
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                 qp_solver: str | None = None, fused: bool | None = None) -> None:
+                 qp_solver: str | None = None, fused: bool | None = None,
+                 admittance: ImpedanceParams | None = None) -> None:
         check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
         self.robot = robot
         self.nmpc = nmpc
         self.name = nmpc.controller
         self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused)
+        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance)
+        #: 'admittance': the admittance state [dp, dp_dot] at t_k, integrated on the measured force
+        #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
+        self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
         self._kernel = self.rti.kernel
+        self._layout = L = self.rti.layout
+        self._quaternion = L.quaternion
+        self._slices = (L.P, L.V, L.ATT, L.OMEGA, L.GAMMA, L.FC if L.has_force else None)
         self.nx = self.rti.nx
         self.N = nmpc.N
         self.T_s = nmpc.T_s
         self._inv_T_s = 1.0 / nmpc.T_s
         if self.name == "hybrid":
             self.switch: ContactModeSwitch | None = ContactModeSwitch(nmpc.contact_switch, self.R_S, True)
-        elif self.name == "impedance":
+        elif self.name in ("impedance", "admittance"):
             self.switch = ContactModeSwitch(nmpc.contact_switch, self.R_S, False)
         else:
             self.switch = None
@@ -155,6 +167,7 @@ class NmpcController:
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
+        self._q_hat, self._q_iterate = self._x_hat[L.ATT], self.rti.X[0, L.ATT]  # views (quaternion sign)
         self._normal_force_only = nmpc.contact_force_state == "normal"
         self._P_ref = self.rti.P[:, _REF_COLUMNS]
         self._consecutive_failures = 0
@@ -185,6 +198,8 @@ class NmpcController:
         self.kappa = 0
         if self.switch is not None:
             self.switch.reset()
+        if self.admittance is not None:
+            self.admittance.reset()
 
     # ------------------------------------------------------------------ the step
 
@@ -196,23 +211,7 @@ class NmpcController:
             raise ValueError(f"reference horizon has N = {ref.N} points - 1, controller expects N = {self.N}")
         kernel = self._kernel
         x = self._x_hat
-        x[dyn.P] = inp.p_world_ee
-        x[dyn.V] = inp.v_world_ee
-        x[dyn.ETA] = inp.eta
-        x[dyn.OMEGA] = inp.omega_body
-        x[dyn.GAMMA] = self.gamma_cmd
-        if self.nx == 21:
-            if self._normal_force_only:
-                # Section 2.4's contact model describes the normal force only.  Measured (truth,
-                # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
-                # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
-                # disturbance.  With Table 5.3's weights (estimated feedback, seed 0) 'normal'
-                # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
-                # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
-                # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
-                x[dyn.FC] = self._P_normal @ inp.f_contact_surface
-            else:
-                x[dyn.FC] = inp.f_contact_surface
+        self._fill_state(x, inp)
         if kernel is None:
             self._unwrap_eta(x)
             finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()
@@ -246,12 +245,44 @@ class NmpcController:
         return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
                             res.t_lin_s, res.t_qp_s, res.cost, u_solver)
 
+    def _fill_state(self, x: np.ndarray, inp: ControllerInput) -> None:
+        """x_hat (nx,) from the input, in the state layout: p, p_dot, the attitude (eta, or the
+        unit quaternion), omega, the own thrust command gamma, f_c and the admittance state."""
+        P, V, ATT, OMEGA, GAMMA, FC = self._slices
+        x[P] = inp.p_world_ee
+        x[V] = inp.v_world_ee
+        if self._quaternion:
+            x[ATT] = inp.q_world_body if inp.q_world_body is not None else quat_from_euler(inp.eta)
+        else:
+            x[ATT] = inp.eta
+        x[OMEGA] = inp.omega_body
+        x[GAMMA] = self.gamma_cmd
+        if self.admittance is not None:
+            self._admittance_state(x, inp.f_contact_surface)
+        if FC is not None:
+            if self._normal_force_only:
+                # Section 2.4's contact model describes the normal force only.  Measured (truth,
+                # no noise): 'full' slides far better (low wall 0.004 vs 0.069 m final error,
+                # high wall 0.10 vs 0.71 m) because the friction in the state acts as a known
+                # disturbance.  With Table 5.3's weights (estimated feedback, seed 0) 'normal'
+                # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
+                # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
+                # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
+                x[FC] = self._P_normal @ inp.f_contact_surface
+            else:
+                x[FC] = inp.f_contact_surface
+
     def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
         """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
         the output guard, the next command and the shift (rti_kernel.c; the numpy path's
         P check, ``rti.iterate``, ``_guard`` and ``_finish`` in C)."""
         kernel, rti, counters = self._kernel, self.rti, self.counters
-        flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
+        if self._quaternion:  # q continued by its sign (the kernel's unwrap is for angles)
+            if rti.initialized:
+                align_sign(self._q_hat, self._q_iterate)
+            flags = CHECK_P | (0 if rti.initialized else RESET)
+        else:
+            flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
         if self.fail_next_qp <= 0:
             flags |= COMMAND
         code = kernel.step(flags)
@@ -267,6 +298,7 @@ class NmpcController:
             counters.qp_failures += 1
             return self._fallback(inp, STATUS_QP_FAILED, qp_status, qp_iter, t0, t_lin, t_qp, cost)
         self._consecutive_failures = 0
+        rti.normalise_attitude()  # after the kernel's shift (quaternion attitude only)
         if excess > BOUND_TOL:
             counters.bound_guard += 1
         gamma = kernel.gamma_next.copy()
@@ -280,8 +312,20 @@ class NmpcController:
             U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
         )
 
+    def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
+        """x[dp, dp_dot] = the admittance state at t_k, then the state advanced over [t_k, t_k + T_s)
+        with the measured force held (M dp'' + D dp' + K dp = R_S f_c, exact ZOH)."""
+        x[self._layout.DP] = self.admittance.dp
+        x[self._layout.DV] = self.admittance.dv
+        self.admittance.update(f_contact_surface, self.T_s)
+
     def _unwrap_eta(self, x: np.ndarray) -> None:
-        """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step)."""
+        """Keep the Euler angles x[ETA] continuous with the iterate (no-op before the first step);
+        quaternion attitude: q on the hemisphere of the iterate's stage 0 (q and -q are one attitude)."""
+        if self._layout.quaternion:
+            if self.rti.initialized:
+                align_sign(x[self._layout.ATT], self.rti.X[0, self._layout.ATT])
+            return
         if self.rti.initialized:
             eta0 = self.rti.X[0, dyn.ETA]
             x[dyn.ETA] = eta0 + wrap_angle(x[dyn.ETA] - eta0)
@@ -405,8 +449,9 @@ def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceP
                     R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None):
     """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop);
     ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`."""
+    if nmpc.controller in ("cascaded", "admittance") and admittance is None:
+        raise ValueError(f"the {nmpc.controller} controller needs the admittance parameters")
     if nmpc.controller == "cascaded":
-        if admittance is None:
-            raise ValueError("the cascaded controller needs the admittance parameters")
         return CascadedController(robot, nmpc, admittance, R_S, qp_solver, fused)
-    return NmpcController(robot, nmpc, R_S, qp_solver, fused)
+    return NmpcController(robot, nmpc, R_S, qp_solver, fused,
+                          admittance=admittance if nmpc.controller == "admittance" else None)

@@ -12,7 +12,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
 
-CONTROLLERS = ("cascaded", "impedance", "hybrid")
+CONTROLLERS = ("cascaded", "impedance", "hybrid", "admittance")
 
 #: Weight groups per controller, in output order (each group has 3 entries).
 WEIGHT_GROUPS = {
@@ -20,6 +20,7 @@ WEIGHT_GROUPS = {
     "impedance": ("impedance_error", "attitude", "angular_velocity", "angular_acceleration"),
     "hybrid": ("position", "velocity", "acceleration", "attitude", "angular_velocity", "angular_acceleration",
                "force"),
+    "admittance": ("position", "velocity", "acceleration", "attitude", "angular_velocity", "angular_acceleration"),
 }
 
 
@@ -52,7 +53,7 @@ class NmpcParams:
     """Everything the NMPC needs besides the robot."""
 
     controller: str
-    """'cascaded', 'impedance' or 'hybrid'."""
+    """'cascaded', 'impedance', 'hybrid' or 'admittance' (predictive admittance)."""
     T_s: float
     """Control period (s)."""
     T_st: float
@@ -88,6 +89,9 @@ class NmpcParams:
     """Terminal weights = stage weights times this."""
     thrust_max_n: float
     """Upper thrust bound used by the controller (N); may be lower than the robot's."""
+    attitude: str
+    """Attitude in the NMPC state: 'euler' (ZYX angles, wrapped error; the thesis) or 'quaternion'
+    (unit quaternion, rotation error; :mod:`aphi_control.core.quaternion`)."""
     weights: tuple[float, ...]
     """Diagonal output weights of this controller, in output order (Tables 5.1-5.3)."""
     impedance: ImpedanceParams
@@ -140,7 +144,7 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "rate_bounds": "rate_bounds", "shift": "shift", "fallback": "fallback",
     "contact_force_state": "contact_force_state", "restart_on_switch": "restart_on_switch",
     "input_regularization": "input_regularization", "tiny_weight": "tiny_weight",
-    "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max",
+    "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
 }
 
 

@@ -141,8 +141,11 @@ class ClosedLoop:
         self.sensor_faults = SensorFaults(faults)
         self.command_stall = CommandStall(faults)
         self.faulty = FaultyController(controller, faults, target=innermost(controller))
-        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None
-                                           else dataclasses.replace(load_safety_params(), control_period_s=T_s))
+        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None else dataclasses.replace(
+            load_safety_params(), control_period_s=T_s,
+            surface_normal_world=tuple(float(x) for x in world.wall.normal_world)))
+        self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
+        """R_world_surface of the F/T filter's output frame (None: R_S = I, no rotation)."""
         self.controller = self.supervisor
         self.rotorcraft = rotorcraft if rotorcraft is not None else Rotorcraft(
             robot, load_rotorcraft_params(control_period_s=T_s, physics_step_s=self.sim.dt,
@@ -175,7 +178,7 @@ class ClosedLoop:
         if out.mocap is not None:
             est.update_mocap(out.mocap.t_capture, out.mocap.p_world_body, out.mocap.q_world_body)
         if out.ft is not None:  # the attitude of the latest estimate the controller used (<= T_s old)
-            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est)
+            self._ft_last = self.ft_filter.process(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est, self._R_S)
 
     def _input_estimated(self, out) -> ControllerInput:
         s = self.estimator.state()

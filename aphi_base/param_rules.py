@@ -206,3 +206,6 @@ _documented("output_file", (), "empty (none) or a file the node writes when it s
                                "file that cannot be written is an error then)")
 _documented("contract_nodes", (), "node names of the topic contract, aphi_msgs_doc/topics.yaml (checked by the "
                                   "simulator)")
+_documented("wall_is_surface", (), "a key of world.surfaces (checked by aphi_base.params.world_from_params)")
+_documented("surface_frame", (), "normal of unit length (within 1e-6), at most 20 deg from horizontal; tangent not "
+                                 "parallel to it (checked by aphi_base.surface.surface_from_values)")

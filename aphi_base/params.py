@@ -7,6 +7,7 @@ immutable); the ``*_array`` helpers return fresh numpy copies.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
@@ -17,6 +18,7 @@ import numpy as np
 from aphi_base.config_reader import load_config
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
+from aphi_base.surface import SurfaceParams, surface_from_values, surface_names
 
 
 @dataclass(frozen=True)
@@ -195,16 +197,6 @@ class SensorParams:
 
 
 @dataclass(frozen=True)
-class WallParams:
-    """One wall variant."""
-
-    name: str
-    """Variant name ('low', 'high')."""
-    friction: float
-    """Coulomb friction coefficient mu of the tip-wall contact."""
-
-
-@dataclass(frozen=True)
 class ContactParams:
     """MuJoCo contact settings of the tip-wall pair (SPEC section 3)."""
 
@@ -232,14 +224,12 @@ class ContactParams:
 
 @dataclass(frozen=True)
 class WorldParams:
-    """Start pose, the selected wall and the contact model."""
+    """Start pose, the surfaces (the selected one: ``wall``) and the contact model."""
 
-    wall: WallParams
-    """The wall of this run."""
-    walls: tuple[WallParams, ...]
-    """Every wall variant defined."""
-    wall_plane_y_m: float
-    """The wall face is the plane y_W = wall_plane_y_m (m); y_S = +y_W points into it."""
+    wall: SurfaceParams
+    """The surface of this run (``world.wall``)."""
+    walls: tuple[SurfaceParams, ...]
+    """Every surface of world.surfaces, in file order."""
     start_position_m: tuple[float, float, float]
     """End-effector position at t = 0 in F_W (m)."""
     start_yaw_deg: float
@@ -247,13 +237,22 @@ class WorldParams:
     contact: ContactParams
     """Contact settings."""
 
+    @property
+    def surface(self) -> SurfaceParams:
+        """The surface of this run (= ``wall``)."""
+        return self.wall
+
     def with_wall(self, name: str) -> "WorldParams":
-        """The same world with another wall variant; ConfigError if ``name`` is unknown."""
+        """The same world with another surface; ConfigError if ``name`` is unknown."""
         for w in self.walls:
             if w.name == name:
-                return WorldParams(w, self.walls, self.wall_plane_y_m, self.start_position_m,
-                                   self.start_yaw_deg, self.contact)
+                return dataclasses.replace(self, wall=w)
         raise ConfigError("world", "world.wall", name, f"one of {sorted(w.name for w in self.walls)}")
+
+    def with_start(self, p_world_ee, yaw_deg: float) -> "WorldParams":
+        """The same world starting with the tip at ``p_world_ee`` (3, F_W, m) and yaw ``yaw_deg``."""
+        return dataclasses.replace(self, start_position_m=tuple(float(x) for x in p_world_ee),
+                                   start_yaw_deg=float(yaw_deg))
 
 
 # --------------------------------------------------------------------------- readers
@@ -330,9 +329,10 @@ def sensors_from_params(params: Mapping, source: str = "<dict>") -> SensorParams
 def world_from_params(params: Mapping, source: str = "<dict>") -> WorldParams:
     """Build :class:`WorldParams` from a mapping holding ``world`` and ``contact``."""
     v = section_values(params, ("world", "contact"), source)
-    walls = tuple(WallParams(name=k.split(".")[2], friction=x) for k, x in v.items()
-                  if k.startswith("world.walls.") and k.endswith(".friction"))
+    walls = tuple(surface_from_values(n, v, source) for n in surface_names(v))
     by_name = {x.name: x for x in walls}
+    if v["world.wall"] not in by_name:
+        raise ConfigError(source, "world.wall", v["world.wall"], f"a key of world.surfaces {sorted(by_name)}")
     contact = ContactParams(
         timestep_s=v["contact.timestep"],
         cone=v["contact.cone"],
@@ -348,11 +348,20 @@ def world_from_params(params: Mapping, source: str = "<dict>") -> WorldParams:
     return WorldParams(
         wall=by_name[v["world.wall"]],
         walls=walls,
-        wall_plane_y_m=v["world.wall_plane_y"],
         start_position_m=tuple(v["world.start_position"]),  # type: ignore[arg-type]
         start_yaw_deg=v["world.start_yaw_deg"],
         contact=contact,
     )
+
+
+def surface_from_params(params: Mapping, source: str = "<dict>") -> SurfaceParams:
+    """The surface of this run (``world.wall``) from a mapping holding ``world.wall`` and
+    ``world.surfaces`` (what the controller-side nodes read: R_S, the normal)."""
+    v = section_values(params, ("world.wall", "world.default_extent", "world.surfaces"), source)
+    names = surface_names(v)
+    if v["world.wall"] not in names:
+        raise ConfigError(source, "world.wall", v["world.wall"], f"a key of world.surfaces {sorted(names)}")
+    return surface_from_values(v["world.wall"], v, source)
 
 
 # --------------------------------------------------------------------------- file loaders

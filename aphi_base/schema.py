@@ -17,6 +17,12 @@ mapping with a ``type``::
           increasing: true  # strictly increasing array
           custom: [inertia_spd]   # named rules of aphi_base.param_rules (cross-field checks)
         read_only: false    # only for parameters that may change while the node runs (default true)
+        optional: true      # only inside a named map (below): the key may be left out
+
+A subsection named ``"*"`` is a named map: ``world.surfaces."*".point`` stands for
+``world.surfaces.NAME.point`` of any NAME (a template).  :meth:`Schema.instantiate` turns the
+templates into one entry per NAME found among the given keys; every non-optional key of each NAME
+must then be present.
 
 Default values are not in the schema: they are the packaged ``config/*.yaml`` values.  The one
 validator, :meth:`Schema.validate`, takes a flat ``{dotted name: value}`` mapping and raises
@@ -25,6 +31,7 @@ it returns the values normalised (integers given for doubles become floats, arra
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -40,7 +47,9 @@ from aphi_base.param_rules import RULES
 TYPES = ("bool", "integer", "double", "string", "integer_array", "double_array", "string_array")
 SCALAR_TYPES = ("bool", "integer", "double", "string")
 _VALIDATION_KEYS = {"gt", "ge", "lt", "le", "one_of", "length", "min_length", "not_empty", "increasing", "custom"}
-_ENTRY_KEYS = {"type", "unit", "description", "validation", "read_only"}
+_ENTRY_KEYS = {"type", "unit", "description", "validation", "read_only", "optional"}
+WILDCARD = "*"
+"""The segment of a template name that stands for any NAME of a named map."""
 INT64 = (-(2 ** 63), 2 ** 63 - 1)
 SCHEMA_DIR_NAME = "schema"
 
@@ -69,6 +78,17 @@ class Entry:
     not_empty: bool = False
     increasing: bool = False
     custom: tuple[str, ...] = ()
+    optional: bool = False
+    """Inside a named map only: the key may be absent."""
+
+    @property
+    def is_template(self) -> bool:
+        """The name has a ``*`` segment (an entry of a named map)."""
+        return WILDCARD in self.name.split(".")
+
+    def matches(self, key: str) -> bool:
+        """``key`` is this entry's name, or an instance of this template."""
+        return _matches(self.name, key)
 
     @property
     def is_array(self) -> bool:
@@ -213,15 +233,39 @@ def _num(x: float) -> str:
 class Schema:
     """Entries by dotted name, in file order; :meth:`validate` is the one validator."""
 
-    def __init__(self, entries: Iterable[Entry], source: str = "schema") -> None:
+    def __init__(self, entries: Iterable[Entry], source: str = "schema", templates: Iterable[Entry] = ()) -> None:
         self.entries: dict[str, Entry] = {e.name: e for e in entries}
         self.source = source
+        self.templates: tuple[Entry, ...] = tuple(templates)
+        """The templates an instantiated schema came from (for :meth:`is_section`)."""
 
     def __contains__(self, name: str) -> bool:
-        return name in self.entries
+        return name in self.entries or self.template_of(name) is not None
 
     def __getitem__(self, name: str) -> Entry:
         return self.entries[name]
+
+    def template_of(self, key: str) -> Entry | None:
+        """The template entry ``key`` is an instance of (None if it is none's)."""
+        for e in (*self.entries.values(), *self.templates):
+            if e.is_template and e.matches(key):
+                return e
+        return None
+
+    def instantiate(self, keys: Iterable[str], source: str = "") -> "Schema":
+        """The concrete schema for the given ``keys``: every template replaced by one entry per NAME
+        of its named map that the keys use (none if they use none); plain entries unchanged."""
+        keys = list(keys)
+        out: list[Entry] = []
+        templates = list(self.templates)
+        for e in self.entries.values():
+            if not e.is_template:
+                out.append(e)
+                continue
+            templates.append(e)
+            for name in _instance_prefixes(e.name, keys):
+                out.append(dataclasses.replace(e, name=name))
+        return Schema(out, self.source, templates)
 
     def __iter__(self):
         return iter(self.entries.values())
@@ -238,24 +282,30 @@ class Schema:
         """The entries named by the dotted ``prefixes`` (a section, a subsection or one key);
         ConfigError if a prefix selects nothing."""
         chosen: dict[str, Entry] = {}
+        prefixes = list(prefixes)
         for p in prefixes:
             hit = {n: e for n, e in self.entries.items() if _under(n, p)}
             if not hit:
                 raise ConfigError(self.source, p, "<missing>", "a parameter or section of the schema")
             chosen.update(hit)
         ordered = [e for n, e in self.entries.items() if n in chosen]
-        return Schema(ordered, self.source)
+        return Schema(ordered, self.source, [t for t in self.templates if any(_under(t.name, p) for p in prefixes)])
 
     def is_section(self, name: str) -> bool:
         """``name`` is a (sub)section holding entries, not a parameter."""
-        return any(n.startswith(name + ".") for n in self.entries)
+        return (any(n.startswith(name + ".") for n in self.entries)
+                or any(_matches(t.name, name, prefix_only=True) and t.name.count(".") > name.count(".")
+                       for t in self.templates))
 
     def validate(self, flat: Mapping[str, Any], source: str, *, partial: bool = False) -> dict:
         """Check a flat ``{dotted name: value}`` mapping; the normalised values, in schema order.
 
         Every entry must be present (unless ``partial``) and every key must be an entry; each
         value is checked against its entry, then each custom rule of the present entries runs
-        once all the keys it reads are present."""
+        once all the keys it reads are present.  Templates (named maps) are instantiated for the
+        NAMEs the keys use (:meth:`instantiate`)."""
+        if any(e.is_template for e in self.entries.values()):
+            return self.instantiate(flat).validate(flat, source, partial=partial)
         for key in flat:
             if key not in self.entries:
                 if self.is_section(key):
@@ -268,7 +318,7 @@ class Schema:
         out: dict = {}
         for name, entry in self.entries.items():
             if name not in flat:
-                if partial:
+                if partial or entry.optional:
                     continue
                 raise ConfigError(source, _missing_prefix(name, flat), "<missing>", "this key to be present")
             out[name] = entry.check(flat[name], source)
@@ -331,7 +381,29 @@ def _flat_keeping_empty(node: Mapping, prefix: str) -> dict:
 
 
 def _under(name: str, prefix: str) -> bool:
-    return name == prefix or name.startswith(prefix + ".")
+    return name == prefix or name.startswith(prefix + ".") or _matches(name, prefix, prefix_only=True)
+
+
+def _matches(template: str, key: str, prefix_only: bool = False) -> bool:
+    """``key`` equals ``template`` with each ``*`` segment one non-empty segment (``prefix_only``: ``key``
+    may be a prefix of such a name)."""
+    t, k = template.split("."), key.split(".")
+    if len(k) > len(t) or (not prefix_only and len(k) != len(t)):
+        return False
+    return all(a == b or (a == WILDCARD and b != "") for a, b in zip(t, k))
+
+
+def _instance_prefixes(template: str, keys: Iterable[str]) -> list[str]:
+    """The concrete names of ``template`` for the NAMEs the ``keys`` use under its named map, in order."""
+    t = template.split(".")
+    star = t.index(WILDCARD)
+    head = t[:star]
+    names: list[str] = []
+    for key in keys:
+        k = key.split(".")
+        if len(k) > star and k[:star] == head and k[star] not in names:
+            names.append(k[star])
+    return [".".join(head + [n] + t[star + 1:]) for n in names]
 
 
 def _missing_prefix(name: str, flat: Mapping) -> str:
@@ -397,6 +469,9 @@ def _entry(d: Mapping, name: str, source: str) -> Entry:
     ro = d.get("read_only", True)
     if not isinstance(ro, bool):
         raise ConfigError(source, f"{name}.read_only", ro, "true or false")
+    optional = d.get("optional", False)
+    if not isinstance(optional, bool) or (optional and WILDCARD not in name.split(".")):
+        raise ConfigError(source, f"{name}.optional", optional, "true or false, and only inside a named map ('*')")
     v = d.get("validation") or {}
     if not isinstance(v, Mapping):
         raise ConfigError(source, f"{name}.validation", v, "a mapping")
@@ -412,7 +487,7 @@ def _entry(d: Mapping, name: str, source: str) -> Entry:
                  gt=v.get("gt"), ge=v.get("ge"), lt=v.get("lt"), le=v.get("le"),
                  one_of=tuple(one_of) if one_of is not None else None, length=v.get("length"),
                  min_length=v.get("min_length"), not_empty=bool(v.get("not_empty", False)),
-                 increasing=bool(v.get("increasing", False)), custom=custom)
+                 increasing=bool(v.get("increasing", False)), custom=custom, optional=optional)
 
 
 def section_values(params: Any, sections: Sequence[str] | str, source: str) -> dict:

@@ -145,12 +145,15 @@ class AphiNode(Node):
                 raise ConfigError(src, name, _plain(p.value),
                                   f"a known parameter (no such key in the '{name.split('.')[0]}' section)")
         packaged = flatten(packaged_parameters(self.NAME))
+        self.schema = self.schema.instantiate([*packaged, *overrides])  # named maps: the NAMEs given
         given: dict = {}
         for entry in self.schema:
             if entry.name in overrides:
                 given[entry.name] = _given(overrides[entry.name], entry)
             elif entry.name in packaged:
                 given[entry.name] = packaged[entry.name]
+            elif entry.optional:
+                continue
             else:
                 raise ConfigError(str(config_dir()), entry.name, "<missing>", f"a packaged value for node '{self.NAME}'")
         self._flat = self.schema.validate(given, src)

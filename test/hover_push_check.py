@@ -127,7 +127,7 @@ def run_hover_push(out_dir, seed: int = 0, *, wall: str | None = None, push_forc
     esc.reset(sim.hover_speed_hz, armed=True)
     ctl = EePdController(robot)
     cf = robot.rotors.thrust_coefficient
-    y_wall = world.wall_plane_y_m
+    y_wall = world.wall.point_m[1]
     p0 = np.array(world.start_position_m, dtype=float)
     yaw0 = math.radians(world.start_yaw_deg)
     dt = sim.dt

@@ -116,7 +116,7 @@ def test_hover_keyframe_puts_the_tip_at_the_start_position_in_equilibrium(robot,
     assert data.site("ee").xpos == pytest.approx(np.array(world.start_position_m), abs=1e-12)
     assert data.ctrl == pytest.approx(hover_thrusts(robot))
     assert data.qacc == pytest.approx(np.zeros(6), abs=1e-9)
-    # wall face at y_W = wall_plane_y
+    # wall face at y_W = the surface point's y
     g = model.geom(mjcf.WALL_GEOM).id
-    assert data.geom_xpos[g][1] - model.geom_size[g][1] == pytest.approx(world.wall_plane_y_m)
+    assert data.geom_xpos[g][1] - model.geom_size[g][1] == pytest.approx(world.wall.point_m[1])
     assert math.isclose(model.geom(mjcf.TIP_GEOM).size[0], robot.end_effector.tip_radius_m)

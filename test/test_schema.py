@@ -158,10 +158,10 @@ def _packaged_values() -> dict[str, list[str]]:
 
 
 def test_every_packaged_value_has_a_schema_entry_and_every_entry_exactly_one_value():
-    s = load_schema()
     values = _packaged_values()
+    s = load_schema().instantiate(values)  # the named maps (world.surfaces.NAME) as packaged
     assert not sorted(set(values) - set(s.entries)), "packaged values without a schema entry"
-    missing = sorted(set(s.entries) - set(values))
+    missing = sorted(n for n in set(s.entries) - set(values) if not s[n].optional)
     assert not missing, f"schema entries without a packaged value: {missing}"
     twice = {k: v for k, v in values.items() if len(v) != 1}
     assert not twice, f"parameters with more than one packaged value: {twice}"
@@ -195,11 +195,12 @@ def test_each_node_has_a_packaged_value_for_every_parameter_and_they_validate():
     classes = _node_classes()
     assert set(classes) == {"simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"}
     for name, cls in classes.items():
-        node_schema = load_schema().select(cls.SECTIONS)
         packaged = flatten(packaged_parameters(name))
-        missing = [e.name for e in node_schema if e.name not in packaged]
+        node_schema = load_schema().select(cls.SECTIONS).instantiate(packaged)
+        missing = [e.name for e in node_schema if e.name not in packaged and not e.optional]
         assert not missing, f"{name}: no packaged value for {missing}"
-        values = node_schema.validate({e.name: packaged[e.name] for e in node_schema}, f"{name} packaged")
+        values = node_schema.validate({e.name: packaged[e.name] for e in node_schema if e.name in packaged},
+                                      f"{name} packaged")
         for e in node_schema:
             d = descriptor(e, values)
             assert d.description.endswith(f"[{e.unit}]") and d.additional_constraints and not d.dynamic_typing

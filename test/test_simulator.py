@@ -24,7 +24,7 @@ def quiet():
 
 def _press(sim, ctl, force_n, steps, slide_speed=0.0, slide_after_s=0.8, moment_ff=False):
     """Tip just off the wall, ramp the contact-force reference to -force_n (F_S), optionally slide along +x."""
-    y_wall = sim.world.wall_plane_y_m
+    y_wall = sim.world.wall.point_m[1]
     out = sim.reset(p_world_ee=[0.0, y_wall - 1e-4, 1.5])
     outs = []
     for _ in range(steps):
@@ -76,7 +76,7 @@ def test_static_push_normal_force_and_tared_ft_match_ground_truth(robot, quiet):
         assert np.all(np.abs(o.ft.force_ee - f_true_ee) < 0.1)
         assert o.ft.force_ee[1] == pytest.approx(-4.0, abs=0.1)
     # the tip penetrates by microns, so the tip sits on the wall plane
-    assert hold[-1].truth.p_world_ee[1] == pytest.approx(sim.world.wall_plane_y_m, abs=1e-4)
+    assert hold[-1].truth.p_world_ee[1] == pytest.approx(sim.world.wall.point_m[1], abs=1e-4)
 
 
 @pytest.mark.parametrize("wall,force_n", [("low", 4.0), ("high", 2.0)])
@@ -171,7 +171,7 @@ def test_body_collision_is_flagged_when_the_hub_hits_the_wall(robot, quiet):
     sim = Simulator(robot, world, quiet, seed=0)
     # yaw 180 deg: the rod points away from the wall, rotors 5 and 6 face it; start 3 cm off
     gap = 0.03 + 0.12 + robot.rotors.arm_length_m * math.sin(math.radians(60.0))
-    y_body = world.wall_plane_y_m - gap
+    y_body = world.wall.point_m[1] - gap
     sim.reset(p_world_ee=[0.0, y_body - robot.end_effector.offset_m[1], 1.5], yaw=math.pi)
     gamma = allocate(robot, [0.0, -3.0, robot.hover_thrust_total_n, 0.0, 0.0, 0.0])  # -y_B = +y_W
     flagged = False

@@ -154,7 +154,7 @@ def run_golden(name: str, *, scenario_hook=None, admittance=None, wrap_controlle
     log = loop.run(s.duration_s)
     return compute_metrics(log, s, nmpc=nmpc, robot=robot, mode="inprocess", feedback="estimated",
                            seed=GOLDEN_SEED, admittance=admittance,
-                           wall_normal_m=scenario_world(s, world_extra()).wall_plane_y_m)
+                           surface=scenario_world(s, world_extra()).wall)
 
 
 def pick(metrics: dict) -> dict:

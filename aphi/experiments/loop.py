@@ -54,7 +54,8 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
     if scenario.controller == "cascaded" and admittance is None:
         admittance = load_admittance()
-    controller = make_controller(robot, nmpc, admittance if scenario.controller == "cascaded" else None)
+    controller = make_controller(robot, nmpc, admittance if scenario.controller == "cascaded" else None,
+                                 R_S=world.wall.R_world_surface)  # the model, switch, admittance in F_S
     kwargs = {}
     if not truth:
         try:

@@ -63,7 +63,7 @@ IMPACT_WINDOW_S = 0.5
 ESTABLISHED_SPELL_S = 0.2
 CONTACT_PHASES = ("push", "slide")
 NORMAL_AXIS = 1
-"""y_S = y_W: the wall normal (SPEC section 3)."""
+"""y_S: the surface normal (F_S axis; F_W positions are rotated into F_S first unless R_S = I)."""
 
 #: Keys of the contact block that are null when contact is never established.
 CONTACT_KEYS = ("losses", "longest_loss_s", "contact_flickers", "time_out_of_contact_s", "mean_normal_force_N",
@@ -261,10 +261,16 @@ def contact_metrics(t, f_contact, f_ref, phase, *, dt: float, has_force_referenc
     return out
 
 
-def tracking_metrics(t, p, p_des, eta, eta_ref, phase) -> dict:
-    """The ``tracking`` block: unconstrained-axis position errors and the attitude error."""
+def tracking_metrics(t, p, p_des, eta, eta_ref, phase, surface=None) -> dict:
+    """The ``tracking`` block: unconstrained-axis position errors (in F_S: the normal y_S is the
+    constrained axis in contact) and the attitude error.  ``p``, ``p_des`` (K, 3) in F_W; ``surface``
+    (SurfaceParams, None: R_S = I) rotates the errors into F_S and gives x_S of ``slide_final_x_m``."""
     t = np.asarray(t, dtype=float)
     e = np.asarray(p, dtype=float) - np.asarray(p_des, dtype=float)
+    p_x = np.asarray(p, dtype=float)[:, 0]
+    if surface is not None and not surface.is_identity:
+        e = surface.vector_to_surface(e)
+        p_x = (np.asarray(p, dtype=float) - np.asarray(surface.point_m)) @ surface.R_world_surface[:, 0]
     in_cp = phase_mask(phase, CONTACT_PHASES)
     e_free = e.copy()
     e_free[in_cp, 1] = 0.0                         # y is the motion-constrained axis in contact
@@ -275,7 +281,7 @@ def tracking_metrics(t, p, p_des, eta, eta_ref, phase) -> dict:
     if slide.any():
         w = last_window(t, slide, SLIDE_FINAL_WINDOW_S)
         final = float(np.mean(np.linalg.norm(e[w][:, [0, 2]], axis=1)))
-        x_final = float(np.mean(np.asarray(p)[w, 0]))
+        x_final = float(np.mean(p_x[w]))
     att = np.degrees(np.abs(wrap(np.asarray(eta, dtype=float) - np.asarray(eta_ref, dtype=float))))
     cp_att = att[in_cp]
     return {"position_rmse_m": rms(norm), "slide_final_error_m": final, "attitude_max_deg": float(np.max(att)),
@@ -344,27 +350,42 @@ def scenario_compliance(scenario, nmpc, admittance=None) -> tuple[float, float, 
     return float(p.mass[NORMAL_AXIS]), float(p.damping[NORMAL_AXIS]), float(p.stiffness[NORMAL_AXIS])
 
 
+def surface_normal_offset(surface, p_world) -> tuple[float, np.ndarray]:
+    """(y_S . point (m), ``p_world`` (K, 3) in F_S axes): the face is y_S . p = the offset.  With
+    R_S = I: (point_y, p_world unchanged), exactly the thesis arithmetic."""
+    if surface.is_identity:
+        return float(surface.point_m[1]), p_world
+    n = surface.normal_world
+    return float(n @ np.asarray(surface.point_m)), surface.vector_to_surface(p_world)
+
+
 def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, seed: int,
-                    admittance=None, wall_normal_m: float | None = None) -> dict:
+                    admittance=None, surface=None) -> dict:
     """The metrics.json object of one run (issue 5 keys first, extras beside them).
 
-    ``admittance`` (the cascaded run's outer-loop parameters) and ``wall_normal_m`` (the wall
-    face y_W, m) default to config/controllers.yaml and the scenario's world."""
+    ``admittance`` (the cascaded run's outer-loop parameters) and ``surface`` (the wall's
+    SurfaceParams; its offset y_S . point is reported as ``wall_normal_m`` when given, else only
+    for the compliance controllers) default to config/controllers.yaml and the scenario's world.  Contact forces are
+    in F_S already; F_W positions are rotated into F_S (not when R_S = I)."""
     dt = nmpc.T_s
     sim_time = float(len(log.t) * dt)
     solve, misses = solve_time_metrics(log.t_solve_ms, dt)
     failures = int(sum(1 for s in log.status if s != "ok"))
     compliance = scenario_compliance(scenario, nmpc, admittance)
-    if compliance is not None and wall_normal_m is None:
+    given = surface is not None  # a given surface's offset is reported for every controller
+    if surface is None:
         from aphi.experiments.loop import scenario_world
 
-        wall_normal_m = scenario_world(scenario).wall_plane_y_m
+        surface = scenario_world(scenario).wall
+    wall_normal_m, p_des_s = surface_normal_offset(surface, log.p_des)
+    if not (given or compliance is not None):
+        wall_normal_m = None
     contact = contact_metrics(log.t, log.f_contact_truth, log.f_ref, log.phase, dt=dt,
-                              has_force_reference=scenario.has_force_reference, p_des=log.p_des,
+                              has_force_reference=scenario.has_force_reference, p_des=p_des_s,
                               wall_normal_m=wall_normal_m, compliance=compliance)
     contact["compliance_MDK"] = list(compliance) if compliance is not None else None
     contact["wall_normal_m"] = wall_normal_m
-    tracking = tracking_metrics(log.t, log.p_world_ee, log.p_des, log.eta, log.eta_ref, log.phase)
+    tracking = tracking_metrics(log.t, log.p_world_ee, log.p_des, log.eta, log.eta_ref, log.phase, surface)
     if scenario.task != "slide":
         tracking["slide_final_error_m"] = None
     counters = {k: int(v) for k, v in dict(log.counters).items()}

@@ -47,11 +47,16 @@ def node_classes() -> dict:
 
 
 def node_parameters(cls) -> list[tuple]:
-    """[(entry, default)] of every parameter node class ``cls`` declares, in schema order."""
+    """[(entry, default)] of every parameter node class ``cls`` declares with the packaged values, in
+    schema order (a named map: each packaged NAME's keys), then each named map's template
+    (``world.surfaces.*.point``, default None: any NAME may be given)."""
     from aphi_base.schema import load_schema
 
     defaults = flatten(packaged_parameters(cls.NAME))
-    return [(e, defaults.get(e.name)) for e in load_schema().select(cls.SECTIONS)]
+    selected = load_schema().select(cls.SECTIONS)
+    concrete = [(e, defaults.get(e.name)) for e in selected.instantiate(defaults)
+                if not (e.optional and e.name not in defaults)]
+    return concrete + [(e, None) for e in selected if e.is_template]
 
 
 def _value(v) -> str:

@@ -143,7 +143,8 @@ class SafetyParams:
 
 
 SURFACE_NORMAL_WORLD = (0.0, 1.0, 0.0)
-"""y_S in F_W: the wall face is the plane y_W = world.wall_plane_y, y_S = +y_W points into it."""
+"""y_S in F_W of the thesis wall (R_S = I); the nmpc node and the in-process loop replace it by the
+normal of the run's surface (world.surfaces.<world.wall>)."""
 
 
 def safety_params_from(params: Mapping, source: str = "<dict>") -> SafetyParams:

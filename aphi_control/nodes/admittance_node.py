@@ -15,6 +15,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from aphi_ros import conversions as cv
 from aphi_control.core.admittance import Admittance
 from aphi_control.core.nmpc_config import admittance_from_params
+from aphi_base.params import surface_from_params
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_ros import node as c
 from aphi_ros.lockstep import Replay
@@ -22,15 +23,16 @@ from aphi_ros.lockstep import Replay
 
 class AdmittanceNode(c.AphiNode):
     NAME = "admittance"
-    SECTIONS = ("admittance", "nmpc.T_s", "sim.mode")
+    SECTIONS = ("admittance", "nmpc.T_s", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
 
     def build(self, params):
         src = c.source(self.NAME)
-        return dict(imp=admittance_from_params(params, src), T_s=params["nmpc"]["T_s"], mode=self.sim_mode(params))
+        return dict(imp=admittance_from_params(params, src), T_s=params["nmpc"]["T_s"], mode=self.sim_mode(params),
+                    surface=surface_from_params(params, src))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.adm = Admittance(self.config["imp"])
+        self.adm = Admittance(self.config["imp"], self.config["surface"].R_world_surface)
         self.lockstep = self.config["mode"] == "lockstep"
         self.desired: dict[int, ReferenceHorizon] = {}
         self.forces: dict[int, np.ndarray] = {}

@@ -25,6 +25,7 @@ from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
 from aphi_control.core.ft_filter import FtFilter, ft_filter_params_from
+from aphi_base.params import surface_from_params
 from aphi_base.rotation import quat_to_matrix
 from aphi_ros import node as c
 from aphi_ros.lockstep import Replay
@@ -35,16 +36,20 @@ URGENT_MIN_PERIODS = 25
 
 class FtBridgeNode(c.AphiNode):
     NAME = "ft_bridge"
-    SECTIONS = ("ft_filter", "ft_bridge", "nmpc.T_s", "sim.mode")
+    SECTIONS = ("ft_filter", "ft_bridge", "nmpc.T_s", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
 
     def build(self, params):
         src = c.source(self.NAME)
         return dict(ft=ft_filter_params_from(params, src), T_s=params["nmpc"]["T_s"],
-                    diagnostics_every=params["ft_bridge"]["diagnostics_every"], mode=self.sim_mode(params))
+                    diagnostics_every=params["ft_bridge"]["diagnostics_every"], mode=self.sim_mode(params),
+                    surface=surface_from_params(params, src))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.filter = FtFilter(self.config["ft"])
+        surface = self.config["surface"]
+        self.R_world_surface = None if surface.is_identity else surface.R_world_surface
+        """The output frame F_S of the wall of this run (None: R_S = I, no rotation)."""
         self.period_ns = cv.sec_to_ns(self.config["T_s"])
         self.lockstep = self.config["mode"] == "lockstep"
         self.attitudes: deque = deque(maxlen=64)   # (stamp ns, R_world_body)
@@ -120,7 +125,7 @@ class FtBridgeNode(c.AphiNode):
             if R is None:
                 return
             self.pending.popleft()
-            out = self.filter.process(t_ns * 1e-9, f, tq, R)
+            out = self.filter.process(t_ns * 1e-9, f, tq, R, self.R_world_surface)
             if out is not None:
                 self.last = out.f_contact_surface
                 self.last_torque = out.torque_ee

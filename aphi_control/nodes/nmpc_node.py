@@ -30,6 +30,7 @@ The solver (C code, cached in ~/.cache/aphi) is built in the constructor, never 
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -46,7 +47,7 @@ from aphi_ros import conversions as cv
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.controllers import NmpcController
 from aphi_control.core.nmpc_config import nmpc_from_params
-from aphi_base.params import robot_from_params
+from aphi_base.params import robot_from_params, surface_from_params
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetySupervisor, safety_params_from
 from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon
@@ -66,7 +67,7 @@ def node_faults_from_params(value, source: str) -> list:
 
 class NmpcNode(c.AphiNode):
     NAME = "nmpc"
-    SECTIONS = ("robot", "nmpc", "nmpc_node", "sim.mode")
+    SECTIONS = ("robot", "nmpc", "nmpc_node", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -75,15 +76,17 @@ class NmpcNode(c.AphiNode):
                     diagnostics_every=q["diagnostics_every"], publish_prediction=q["publish_prediction"],
                     mode=self.sim_mode(params), input_timeout=q["input_timeout"],
                     first_input_timeout=q["first_input_timeout"], faults=node_faults_from_params(q["faults"], src),
-                    safety=safety_params_from(params, src))
+                    safety=safety_params_from(params, src), surface=surface_from_params(params, src))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         cfg = self.config
         self.robot, self.nmpc = cfg["robot"], cfg["nmpc"]
-        self.controller = NmpcController(self.robot, self.nmpc)  # compiles (or loads the cache)
+        surface = cfg["surface"]  # R_S of the model, the switch; the safe retract along -y_S
+        self.controller = NmpcController(self.robot, self.nmpc, surface.R_world_surface)  # compiles (or the cache)
         self.faulty = fl.FaultyController(self.controller, cfg["faults"])
-        self.supervisor = SafetySupervisor(self.faulty, cfg["safety"])
+        self.supervisor = SafetySupervisor(self.faulty, dataclasses.replace(
+            cfg["safety"], surface_normal_world=tuple(float(x) for x in surface.normal_world)))
         self.stall = fl.CommandStall(cfg["faults"])
         self.o_be = self.robot.o_body_ee_array
         self.names = cv.rotor_names(self.robot.rotors.count)

@@ -75,7 +75,7 @@ class GroundTruth:
     v_world_ee: np.ndarray
     """End-effector velocity in F_W (m/s)."""
     f_contact_surface: np.ndarray
-    """Contact force ON the robot from the wall in F_S (= F_W axes) (N); y < 0 when pushing."""
+    """Contact force ON the robot from the wall in F_S (N); y < 0 when pushing."""
     f_normal_n: float
     """Magnitude of its normal part (N), >= 0."""
     in_contact: bool

@@ -128,6 +128,8 @@ class Simulator:
                                  np.full(3, sensors.ft.force_noise_n), np.full(3, sensors.ft.torque_noise_nm)]
 
         self._seed = seed
+        self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
+        """R_world_surface of the wall, None when it is I (the contact force needs no rotation)."""
         self._rng = np.random.default_rng(seed)
         self.reset(seed)
 
@@ -266,8 +268,10 @@ class Simulator:
         mocap = self._mocap.deliver(t)
         if self._data.ncon:
             # contact sensors (acceleration stage, after the solver and noslip): net force ON the
-            # tip from the wall in F_W = F_S axes; the wall is the plane y_W = const with y_S into it
+            # tip from the wall in F_W, rotated into F_S (y_S into the wall; no rotation when R_S = I)
             f_c = self._v_contact_force.copy()
+            if self._R_S is not None:
+                f_c = f_c @ self._R_S
             fn = -float(f_c[1])
             if fn < 0.0:
                 fn = 0.0

@@ -10,16 +10,17 @@ parallel flat lists::
           name: hybrid_push_low          # must equal the file stem
           controller: hybrid             # cascaded | impedance | hybrid
           task: push                     # push | slide
-          wall: low                      # a wall of config/world.yaml
+          wall: low                      # a surface of config/world.yaml (world.surfaces.NAME)
+          frame: surface                 # optional: surface (F_S, origin at the surface's point) | world
           duration: 28.0                 # s
           seed: 0
           waypoints:
             times: [0.0, 6.0, 14.0]      # s, strictly increasing, the first 0
-            positions: [0, 0, 1.5,  0, 2.3, 1.5,  0, 2.55, 1.5]   # m, F_W, 3 per waypoint
-            yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint
+            positions: [0, -2.5, 0,  0, -0.2, 0,  0, 0.05, 0]   # m, in `frame`, 3 per waypoint
+            yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint (surface: about z_W from x_S's heading)
           force_steps:
             times: [0.0, 24.0]           # s
-            forces: [0, -4, 0,  0, 0, 0] # N, F_S, 3 per step (force ON the robot: push < 0)
+            forces: [0, -4, 0,  0, 0, 0] # N, in `frame`, 3 per step (force ON the robot: push: f_S,y < 0)
           phases:
             names: [approach, push, retract]
             times: [0.0, 11.0, 24.0]
@@ -39,6 +40,14 @@ Each override is checked against the schema entry of the ``nmpc`` parameter it r
 when the file is loaded, and the overridden NMPC parameters are validated again, cross-field rules
 included, when :meth:`Scenario.apply_overrides` applies them.
 
+Frames.  With ``frame: surface`` the waypoints are tip positions in F_S with the origin at the
+surface's point (y_S into the surface: y = 0 is the face), the yaws are taken from the heading of
+x_S, and the force steps are in F_S; the same file then flies against any surface named by
+``wall``, and the run starts at the first waypoint.  With ``frame: world`` (the default) waypoints
+and forces are in F_W and the run starts at ``world.start_position``.  :meth:`Scenario.in_world`
+turns either into the task the controllers get (waypoints in F_W, forces in F_S); with R_S = I
+the rotation is skipped, so the thesis walls give exactly the floats of the world-frame files.
+
 ``overrides.weights`` replaces whole weight groups (3 values each, the units of
 config/controllers.yaml) of the scenario's own controller; the group names are those of
 :data:`~aphi_control.core.nmpc_config.WEIGHT_GROUPS` for that controller (a hybrid scenario
@@ -48,6 +57,7 @@ cannot serve as the thesis describes (each use is documented in its scenario fil
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -60,10 +70,10 @@ from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 
 TASKS = ("push", "slide")
-WALLS = ("low", "high")
+FRAMES = ("surface", "world")
 PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
-_KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "duration", "seed",
+_KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "frame", "duration", "seed",
                "waypoints", "force_steps", "phases", "overrides"}
 _OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "weights"}
 
@@ -79,7 +89,7 @@ class Scenario:
     task: str
     """'push' or 'slide' (push-and-slide)."""
     wall: str
-    """Wall variant ('low': mu = 0.1, 'high': mu = 1)."""
+    """The surface of the run (a key of world.surfaces; the thesis: 'low' mu = 0.1, 'high' mu = 1)."""
     duration_s: float
     """Simulated time (s)."""
     seed: int
@@ -87,11 +97,11 @@ class Scenario:
     waypoint_times_s: tuple[float, ...]
     """Waypoint times (s)."""
     waypoint_positions_m: tuple[tuple[float, float, float], ...]
-    """End-effector waypoints in F_W (m)."""
+    """End-effector waypoints in ``frame`` (m; F_W once :meth:`in_world` resolved them)."""
     waypoint_yaws_deg: tuple[float, ...]
-    """Yaw reference per waypoint (deg)."""
+    """Yaw reference per waypoint (deg; about z_W from x_S's heading in the surface frame)."""
     force_steps: tuple[tuple[float, tuple[float, float, float]], ...]
-    """(t (s), f_r in F_S (N)): force reference from t on."""
+    """(t (s), f_r (N)): force reference from t on, in ``frame`` (F_S once resolved)."""
     phases: tuple[tuple[float, str], ...]
     """(t_start (s), name): task phases."""
     N: int | None = None
@@ -103,6 +113,12 @@ class Scenario:
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
+    frame: str = "world"
+    """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
+    :meth:`in_world` gave waypoints in F_W and forces in F_S."""
+    start_pose: tuple[tuple[float, float, float], float] | None = None
+    """Resolved surface-frame tasks: (tip position F_W (m), yaw (deg)) at t = 0 (the first
+    waypoint); None: world.start_position."""
     description: str = ""
     """What the run reproduces."""
     thesis_figure: str = ""
@@ -131,8 +147,31 @@ class Scenario:
                 return t0, t1
         return None
 
+    def in_world(self, surface) -> "Scenario":
+        """This task against ``surface`` (SurfaceParams): waypoints in F_W, yaws from z_W, forces
+        in F_S (``frame = 'resolved'``); a surface-frame task also gets its ``start_pose``.  R_S = I
+        skips the rotation (exact floats).  Idempotent."""
+        if self.frame == "resolved":
+            return self
+        if self.frame == "surface":
+            pos = tuple(tuple(float(x) for x in surface.point_to_world(p)) for p in self.waypoint_positions_m)
+            heading = 0.0 if surface.is_identity else math.degrees(surface.heading_rad)
+            yaws = tuple(_wrap_deg(y + heading) if heading else y for y in self.waypoint_yaws_deg)
+            forces = self.force_steps
+            start = (pos[0], yaws[0])
+        else:
+            pos, yaws, start = self.waypoint_positions_m, self.waypoint_yaws_deg, None
+            forces = self.force_steps if surface.is_identity else tuple(
+                (t, tuple(float(x) for x in surface.vector_to_surface(f))) for t, f in self.force_steps)
+        return dataclasses.replace(self, waypoint_positions_m=pos, waypoint_yaws_deg=yaws, force_steps=forces,
+                                   frame="resolved", start_pose=start)
+
     def trajectory(self) -> WaypointTrajectory:
-        """The maneuver of this scenario."""
+        """The maneuver of this scenario in F_W; a surface-frame task must be resolved first
+        (:meth:`in_world`: ConfigError otherwise)."""
+        if self.frame == "surface":
+            raise ConfigError(self.source, "scenario.frame", self.frame,
+                              "a task resolved against its surface first (Scenario.in_world)")
         wps = [Waypoint(t, p, math.radians(y)) for t, p, y in
                zip(self.waypoint_times_s, self.waypoint_positions_m, self.waypoint_yaws_deg)]
         return WaypointTrajectory(wps, force_steps=list(self.force_steps), phases=list(self.phases),
@@ -182,6 +221,11 @@ class Scenario:
         return out
 
 
+def _wrap_deg(a: float) -> float:
+    """``a`` (deg) wrapped into [-180, 180)."""
+    return (a + 180.0) % 360.0 - 180.0
+
+
 def _override_key(key: str) -> str:
     """An ``nmpc.*`` parameter as the ``scenario.overrides`` key that sets it."""
     for k in ("N", "T_st", "thrust_max"):
@@ -229,7 +273,8 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
         raise r.error("name", name, f"the file stem {expected_name!r}")
     controller = r.string("controller", choices=CONTROLLERS)
     task = r.string("task", choices=TASKS)
-    wall = r.string("wall", choices=WALLS)
+    wall = r.string("wall")  # a key of world.surfaces: checked against the world of the run
+    frame = r.string("frame", choices=FRAMES) if r.has("frame") else "world"
     duration = r.number("duration", positive=True, hi=600.0)
     seed = r.integer("seed", lo=0)
     times, positions, yaws = _waypoints(r.section("waypoints"), duration)
@@ -240,7 +285,7 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
     return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
                     waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
-                    force_steps=force_steps, phases=phases, **overrides, description=description,
+                    force_steps=force_steps, phases=phases, **overrides, frame=frame, description=description,
                     thesis_figure=figure, source=source)
 
 

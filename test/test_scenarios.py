@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from aphi_base.errors import ConfigError
+from aphi_base.params import load_world
 from aphi.scenario import list_scenarios, load_scenario
 
 EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
@@ -25,7 +26,7 @@ def test_the_19_scenarios_exist_and_load():
         c, t, w = m.group(1), m.group(2), m.group(3)
         assert (s.controller, s.task) == (c, t)
         assert s.wall == (w if w != "f10" else "low")  # Fig. 4.4: "any" wall
-        s.trajectory()  # builds
+        s.in_world(load_world(wall=s.wall).wall).trajectory()  # builds
 
 
 def test_overrides_match_the_names():
@@ -43,7 +44,7 @@ def test_overrides_match_the_names():
 def test_slow_approach_and_slide_of_one_metre(name):
     """The reference crosses the wall face at <= 0.05 m/s (SPEC section 3); slides go 1 m along +x."""
     s = load_scenario(name)
-    traj = s.trajectory()
+    traj = s.in_world(load_world(wall=s.wall).wall).trajectory()
     ts = np.arange(0.0, s.duration_s, 0.002)
     y = np.array([traj.sample(t)[0][1] for t in ts])
     k = int(np.argmax(y >= WALL_Y))

@@ -127,7 +127,8 @@ def golden_scenario(name: str):
         duration = 10.0
     return replace(base, name=f"golden_{name}", duration_s=duration, seed=GOLDEN_SEED,
                    waypoint_times_s=tuple(times), waypoint_positions_m=tuple(pos),
-                   waypoint_yaws_deg=tuple(0.0 for _ in times), phases=tuple(phases))
+                   waypoint_yaws_deg=tuple(0.0 for _ in times), phases=tuple(phases),
+                   frame="world")  # F_W waypoints on the thesis walls (R_S = I: the forces are F_S too)
 
 
 def world_extra() -> dict:

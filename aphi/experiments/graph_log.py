@@ -385,6 +385,13 @@ def _fill_steps_and_phases(log: ClosedLoopLog, m: _Messages, period: int, traj, 
             log.phase.append(phase)
 
 
+def _scenario_trajectory(scenario):
+    """The scenario's maneuver in F_W (resolved against its surface, as the launcher gave it)."""
+    from aphi.experiments.loop import scenario_world
+
+    return scenario.in_world(scenario_world(scenario).wall).trajectory()
+
+
 def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | None = None,
               controller: str | None = None, scenario=None, truth_log: str | Path | None = None) -> GraphRecording:
     """Read a graph run's run.mcap (and the simulator's truth log) into a :class:`GraphRecording`.
@@ -416,7 +423,7 @@ def read_mcap(path: str | Path, robot, nmpc_T_s: float, *, duration_s: float | N
     log.t = np.arange(K) * nmpc_T_s
     missing = {k: 0 for k in ("truth", "contact_truth", "contact_meas", "desired", "reference", "command",
                               "measured", "nmpc_record", "phase", "desired_from_scenario", "phase_from_scenario")}
-    traj = scenario.trajectory() if scenario is not None else None
+    traj = _scenario_trajectory(scenario) if scenario is not None else None
     _fill_truth(log, m, truth, period, robot.o_body_ee_array, missing)
     _fill_references(log, m, period, ref_topic, traj, nmpc_T_s, missing)
     nonfinite = _fill_commands(log, m, period, robot, nmpc_T_s, missing)

@@ -20,9 +20,12 @@ def scenario_world(scenario: Scenario, extra: dict | None = None):
     (the same layout, e.g. ``{"world": {"start_position": [0, 2.4, 1.5]}}``) over them.
 
     The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
-    reach its simulator; this gives the in-process run the same world.
+    reach its simulator; this gives the in-process run the same world.  A surface-frame task starts
+    at its first waypoint (:meth:`~aphi.scenario.Scenario.in_world`) unless ``world.start_position``
+    is given here; an unknown ``scenario.wall`` is a ConfigError naming it.
     """
     from aphi_base.config_reader import config_dir, load_ros_parameters
+    from aphi_base.errors import ConfigError
     from aphi_base.params import load_world, world_from_params
 
     found = {}
@@ -30,10 +33,16 @@ def scenario_world(scenario: Scenario, extra: dict | None = None):
         params = load_ros_parameters(scenario.source)
         found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
     extra = _merge(found, extra or {})
-    if not extra:
-        return load_world(wall=scenario.wall)
-    base = load_ros_parameters(config_dir() / "world.yaml")
-    return world_from_params(_merge(base, extra), scenario.source).with_wall(scenario.wall)
+    world = load_world() if not extra else world_from_params(
+        _merge(load_ros_parameters(config_dir() / "world.yaml"), extra), scenario.source)
+    try:
+        world = world.with_wall(scenario.wall)
+    except ConfigError as e:
+        raise ConfigError(scenario.source, "scenario.wall", scenario.wall, e.expected) from None
+    start = scenario.in_world(world.wall).start_pose
+    if start is not None and "start_position" not in extra.get("world", {}):
+        world = world.with_start(*start)
+    return world
 
 
 def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, faults=(), observers=(),
@@ -50,6 +59,7 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
 
     robot = load_robot()
     world = scenario_world(scenario, world_extra)
+    scenario = scenario.in_world(world.wall)  # waypoints in F_W, forces in F_S
     sensors = load_sensors()
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
     if scenario.controller == "cascaded" and admittance is None:

@@ -193,8 +193,18 @@ def scenario_parameters(sc) -> dict:
 
     The nodes read their own sections, not ``scenario``: the maneuver takes flat waypoint
     arrays (yaw in rad), the NMPC its controller and the scenario's overrides, the simulator
-    the wall.  Every number is written as a float (rcl rejects mixed int/float lists).
+    the wall (and, for a surface-frame task, the start pose).  The waypoints are resolved against
+    the scenario's surface first (F_W, forces in F_S: :meth:`~aphi.scenario.Scenario.in_world`).
+    Every number is written as a float (rcl rejects mixed int/float lists).
     """
+    from aphi.experiments.loop import scenario_world
+
+    world_of_run = scenario_world(sc)
+    sc = sc.in_world(world_of_run.wall)
+    world = {"wall": sc.wall}
+    if sc.start_pose is not None:
+        world.update(start_position=[float(x) for x in world_of_run.start_position_m],
+                     start_yaw_deg=float(world_of_run.start_yaw_deg))
     maneuver = {
         "times": [float(t) for t in sc.waypoint_times_s],
         "positions": [float(x) for p in sc.waypoint_positions_m for x in p],
@@ -206,7 +216,7 @@ def scenario_parameters(sc) -> dict:
     }
     nmpc = sc.nmpc_parameters()  # the controller and every override (N, T_st, thrust_max, weights)
     return {"/**": {"ros__parameters": {"maneuver": maneuver, "nmpc": nmpc,
-                                         "world": {"wall": sc.wall}}}}
+                                         "world": world}}}
 
 
 def node_params(name: str, *, mode: str, seed: int | None,

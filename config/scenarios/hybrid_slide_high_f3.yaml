@@ -27,11 +27,12 @@
       controller: hybrid
       task: slide
       wall: high
+      frame: surface               # waypoints and forces in F_S of the wall: flies against any surface
       duration: 36.0             # s
       seed: 0
-      waypoints:                        # end-effector tip in F_W; rest-to-rest quintics between
+      waypoints:                        # tip in F_S (origin at the surface's point, y_S into it); rest-to-rest quintics between
         times: [0.0, 6.0, 14.0, 20.0, 30.0, 32.0, 35.0]
-        positions: [0.0, 0.0, 1.5,  0.0, 2.3, 1.5,  0.0, 2.55, 1.5,  0.0, 2.55, 1.5,  1.0, 2.55, 1.5,  1.0, 2.55, 1.5,  1.0, 2.3, 1.5]
+        positions: [0.0, -2.5, 0.0,  0.0, -0.2, 0.0,  0.0, 0.05, 0.0,  0.0, 0.05, 0.0,  1.0, 0.05, 0.0,  1.0, 0.05, 0.0,  1.0, -0.2, 0.0]
         yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
         times: [0.0, 32.0]

@@ -73,7 +73,7 @@ class SurfaceParams:
     @property
     def inclination_deg(self) -> float:
         """Angle of the face from vertical (deg, > 0 when the normal points down into it)."""
-        return math.degrees(math.asin(max(-1.0, min(1.0, -self.R_S[5]))))
+        return math.degrees(math.asin(max(-1.0, min(1.0, -self.R_S[7]))))
 
     def contact_value(self, key: str, default):
         """This surface's contact parameter ``key`` (of :data:`CONTACT_KEYS`), else ``default``."""

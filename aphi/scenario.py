@@ -57,6 +57,7 @@ cannot serve as the thesis describes (each use is documented in its scenario fil
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -251,15 +252,40 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
 
 
+_SCENARIO_OVERRIDES: dict = {}
+"""``-p scenario.*`` overrides of this process, nested under ``scenario`` (aphi.overrides)."""
+
+
+def set_scenario_overrides(nested: dict) -> None:
+    """Replace the overrides every :func:`load_scenario` applies over the file's ``scenario``."""
+    _SCENARIO_OVERRIDES.clear()
+    _SCENARIO_OVERRIDES.update(nested)
+
+
+def _merge_into(dst: dict, src: dict) -> None:
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict):
+            _merge_into(dst[k], v)
+        else:
+            dst[k] = v
+
+
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """A scenario by name (config/scenarios/NAME.yaml) or by path to a YAML file."""
+    """A scenario by name (config/scenarios/NAME.yaml) or by path to a YAML file, with this
+    process's ``-p scenario.*`` overrides over the file's values (:func:`set_scenario_overrides`)."""
     s = str(name_or_path)
     path = Path(s)
     if not (s.endswith((".yaml", ".yml")) or os.sep in s or path.is_file()):
         path = scenario_dir() / f"{s}.yaml"
         if not path.is_file():
             raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()}")
-    return scenario_from_params(load_ros_parameters(path), str(path), expected_name=path.stem)
+    params = load_ros_parameters(path)
+    source = str(path)
+    if _SCENARIO_OVERRIDES and isinstance(params.get("scenario"), dict):
+        _merge_into(params["scenario"], copy.deepcopy(_SCENARIO_OVERRIDES))
+        source = f"{path} (with -p scenario overrides)"
+    sc = scenario_from_params(params, source, expected_name=path.stem)
+    return dataclasses.replace(sc, source=str(path)) if source != str(path) else sc
 
 
 def scenario_from_params(params, source: str = "<dict>", expected_name: str | None = None) -> Scenario:

@@ -111,13 +111,37 @@ def check_positive(source: str, obj: object, keys: Iterable[str]) -> None:
             raise ConfigError(source, key, v, "a finite number > 0")
 
 
+_OVERRIDES: dict = {}
+"""This process's ``-p NAME:=VALUE`` overrides of the packaged config, nested (``aphi.overrides``
+checks and installs them; ``scenario.*`` names are the scenario loader's, not here)."""
+
+
+def set_overrides(nested: Mapping) -> None:
+    """Replace this process's overrides of the packaged config (nested ``{section: {...}}``)."""
+    _OVERRIDES.clear()
+    _deep_merge(_OVERRIDES, nested)
+
+
+def with_overrides(params: Mapping) -> dict:
+    """``params`` (packaged values) with this process's overrides over them (a new dict)."""
+    out: dict = {}
+    _deep_merge(out, params)
+    _deep_merge(out, _OVERRIDES)
+    return out
+
+
 def load_config(build: Callable[..., _T], default_name: str, path: str | os.PathLike | None = None,
                 node: str | None = None, **options: Any) -> _T:
     """``build(params, source, **options)`` on the ``ros__parameters`` of ``path`` (default:
     ``config_dir() / default_name``) for ``node`` (:func:`load_ros_parameters`); ``source`` is
-    the file's path, for error messages.  The one rule of every ``load_*`` of the core."""
+    the file's path, for error messages.  The one rule of every ``load_*`` of the core.  The
+    packaged file (no ``path``) gets this process's ``-p`` overrides (:func:`set_overrides`)."""
     p = Path(path) if path is not None else config_dir() / default_name
-    return build(load_ros_parameters(p, node), str(p), **options)
+    params = load_ros_parameters(p, node)
+    if path is None and _OVERRIDES:
+        params = with_overrides(params)
+        p = Path(f"{p} (with -p overrides)")
+    return build(params, str(p), **options)
 
 
 def load_merged(paths: Iterable[str | os.PathLike], node: str | None = None) -> dict:
@@ -143,6 +167,8 @@ def packaged_parameters(node: str | None = None, directory: str | os.PathLike | 
             section = doc.get(key) if key else None
             if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
                 _deep_merge(merged, section["ros__parameters"])
+    if directory is None and _OVERRIDES:
+        _deep_merge(merged, _OVERRIDES)
     return merged
 
 

@@ -17,6 +17,51 @@
           normal: [0.0, 1.0, 0.0]
           tangent: [1.0, 0.0, 0.0]
           friction: 1.0
+        heading_30:                    # vertical, normal 30 deg from +y_W (mu of low)
+          point: [-1.2499999999999998, 2.165063509461097, 1.5]
+          normal: [-0.4999999999999999, 0.8660254037844387, 0.0]
+          tangent: [0.8660254037844387, 0.4999999999999999, 0.0]
+          friction: 0.1
+        heading_90:                    # vertical, normal -x_W
+          point: [-2.5, 0.0, 1.5]
+          normal: [-1.0, 0.0, 0.0]
+          tangent: [0.0, 1.0, 0.0]
+          friction: 0.1
+        heading_180:                   # vertical, normal -y_W
+          point: [0.0, -2.5, 1.5]
+          normal: [0.0, -1.0, 0.0]
+          tangent: [-1.0, 0.0, 0.0]
+          friction: 0.1
+        heading_m135:                  # vertical, normal 135 deg from +y_W the other way
+          point: [1.7677669529663689, -1.7677669529663687, 1.5]
+          normal: [0.7071067811865476, -0.7071067811865475, 0.0]
+          tangent: [-0.7071067811865475, -0.7071067811865476, 0.0]
+          friction: 0.1
+        incline_p15:                   # leaning back 15 deg (the face looks up)
+          point: [0.0, 2.5, 1.5]
+          normal: [0.0, 0.9659258262890683, -0.2588190451025207]
+          tangent: [1.0, 0.0, 0.0]
+          friction: 0.1
+        incline_m15:                   # overhanging 15 deg (the face looks down)
+          point: [0.0, 2.5, 1.5]
+          normal: [0.0, 0.9659258262890683, 0.2588190451025207]
+          tangent: [1.0, 0.0, 0.0]
+          friction: 0.1
+        friction_03:                   # the thesis face, mu = 0.3
+          point: [0.0, 2.5, 1.5]
+          normal: [0.0, 1.0, 0.0]
+          tangent: [1.0, 0.0, 0.0]
+          friction: 0.3
+        friction_06:                   # the thesis face, mu = 0.6
+          point: [0.0, 2.5, 1.5]
+          normal: [0.0, 1.0, 0.0]
+          tangent: [1.0, 0.0, 0.0]
+          friction: 0.6
+        friction_15:                   # the thesis face, mu = 1.5
+          point: [0.0, 2.5, 1.5]
+          normal: [0.0, 1.0, 0.0]
+          tangent: [1.0, 0.0, 0.0]
+          friction: 1.5
     contact:
       timestep: 0.001                   # s, MuJoCo step (1 kHz)
       cone: elliptic

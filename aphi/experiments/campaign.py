@@ -29,6 +29,8 @@ from pathlib import Path
 
 from aphi.experiments.metrics import LOSS_MIN_DURATION_S, METRICS_VERSION
 from aphi.experiments.results import write_json
+from aphi_base.errors import ConfigError
+from aphi import overrides
 from aphi.scenario import list_scenarios, load_scenario
 
 MAIN_ORDER = [f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
@@ -40,9 +42,10 @@ RTF_TARGET = 5.0
 
 
 def _worker(job):
-    name, out_dir, seed, truth = job
+    name, out_dir, seed, truth, flat = job
     from aphi.experiments.run import run_inprocess
 
+    overrides.install(flat)  # a spawned worker: the -p overrides of the campaign
     scenario = load_scenario(name)
     t0 = time.perf_counter()
     try:
@@ -330,6 +333,7 @@ def parse_args(argv):
                         f"refused unless every such file has metrics_version {METRICS_VERSION}")
     p.add_argument("--no-fail", action="store_true",
                    help="exit 0 even when a quality target fails (a failed run still exits 1)")
+    overrides.add_argument(p)
     return p.parse_args(argv)
 
 
@@ -363,6 +367,11 @@ def main(argv=None) -> int:
     if unknown:
         print(f"aphi campaign: unknown scenario(s) {unknown}; valid: {valid}", file=sys.stderr)
         return 2
+    try:
+        flat = overrides.from_args(args.param, names)
+    except ConfigError as exc:
+        print(f"aphi campaign: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results, errors = {}, {}
@@ -374,7 +383,7 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
     todo = [n for n in names if n not in results]
-    jobs = [(n, str(out), args.seed, args.truth) for n in sorted(todo, key=_cost, reverse=True)]
+    jobs = [(n, str(out), args.seed, args.truth, flat) for n in sorted(todo, key=_cost, reverse=True)]
     n_jobs = max(1, min(args.jobs, len(jobs))) if jobs else 0
     t0 = time.perf_counter()
     _run_jobs(jobs, n_jobs, t0, results, errors)
@@ -395,7 +404,7 @@ def main(argv=None) -> int:
 
 
 def _run_jobs(jobs: list, n_jobs: int, t0: float, results: dict, errors: dict) -> None:
-    """Run ``jobs`` ((name, out, seed, truth), ...) on ``n_jobs`` spawned workers, with a progress
+    """Run ``jobs`` ((name, out, seed, truth, -p overrides), ...) on ``n_jobs`` spawned workers, with a progress
     bar on stderr (elapsed time from ``t0``); each run's metrics go into ``results``, a failed
     run's error text into ``errors``, by scenario name, in the order the runs end."""
     if not jobs:

@@ -30,6 +30,7 @@ from aphi_base.errors import ConfigError
 from aphi_control.core.safety import SafetyParams, SafetySupervisor
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.results import write_json
+from aphi import overrides
 from aphi.scenario import Scenario, load_scenario
 from aphi_faults import GRAPH_ONLY_FAULTS, FaultSpec, expected_detectors, parse_fault, parse_faults
 from aphi.harness import ClosedLoop
@@ -840,6 +841,7 @@ def parse_args(argv):
     p.add_argument("--kill-node", default=DEFAULT_KILL_NODE, choices=KILLABLE,
                    help=f"the node node_kill kills (default {DEFAULT_KILL_NODE})")
     p.add_argument("--echo", action="store_true", help="graph runs: show the nodes' log lines")
+    overrides.add_argument(p)
     return p.parse_args(argv)
 
 
@@ -862,6 +864,7 @@ def _select(only) -> list[str]:
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
+        overrides.from_args(args.param, [args.scenario])
         scenario = load_scenario(args.scenario)
         specs = [parse_fault(s) for s in _select(args.only)]
     except ConfigError as exc:

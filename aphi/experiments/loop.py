@@ -24,7 +24,7 @@ def scenario_world(scenario: Scenario, extra: dict | None = None):
     at its first waypoint (:meth:`~aphi.scenario.Scenario.in_world`) unless ``world.start_position``
     is given here; an unknown ``scenario.wall`` is a ConfigError naming it.
     """
-    from aphi_base.config_reader import config_dir, load_ros_parameters
+    from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
     from aphi_base.errors import ConfigError
     from aphi_base.params import load_world, world_from_params
 
@@ -34,7 +34,7 @@ def scenario_world(scenario: Scenario, extra: dict | None = None):
         found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
     extra = _merge(found, extra or {})
     world = load_world() if not extra else world_from_params(
-        _merge(load_ros_parameters(config_dir() / "world.yaml"), extra), scenario.source)
+        _merge(with_overrides(load_ros_parameters(config_dir() / "world.yaml")), extra), scenario.source)
     try:
         world = world.with_wall(scenario.wall)
     except ConfigError as e:

@@ -419,4 +419,12 @@ def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, see
         "estimate_invalid_steps": int(np.sum(~np.asarray(log.estimate_valid, dtype=bool)))
         if log.estimate_valid is not None else 0,
         "counters": counters,
+        "overrides": _active_overrides(),
     }
+
+
+def _active_overrides() -> dict:
+    """The ``-p`` overrides in force (aphi.overrides), as metrics.json lists them."""
+    from aphi import overrides
+
+    return overrides.active()

@@ -35,6 +35,7 @@ from aphi_msgs_doc.contract import TOPICS
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.progress import ProgressBar
 from aphi.experiments.results import write_json, write_outputs
+from aphi import overrides
 from aphi.scenario import Scenario, load_scenario
 
 def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = None, truth: bool = False,
@@ -247,12 +248,14 @@ def parse_args(argv):
                    help="inject a fault (repeatable; see aphi_faults/); node_kill needs --graph")
     p.add_argument("--kill-node", default=None, metavar="NAME",
                    help="graph mode: the node node_kill kills (default maneuver; not the simulator)")
+    overrides.add_argument(p)
     return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
+        overrides.from_args(args.param, [args.scenario])
         scenario = load_scenario(args.scenario)
     except ConfigError as exc:
         print(f"aphi run: {exc}", file=sys.stderr)

@@ -637,15 +637,6 @@ def _parse_nodes(text: str | None) -> list[str]:
     return names
 
 
-def _parse_param(text: str) -> tuple[str, object]:
-    import yaml
-
-    if ":=" not in text:
-        raise LaunchError(f"-p takes NAME:=VALUE, got {text!r}")
-    key, value = text.split(":=", 1)
-    return key, yaml.safe_load(value) if value else ""
-
-
 def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               mode: str = "lockstep", record: bool = True,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
@@ -666,7 +657,10 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 
     if mode not in MODES:
         raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
-    sc = load_scenario(scenario)
+    from aphi import overrides
+
+    sc = load_scenario(scenario)  # with the installed -p scenario.* overrides
+    extra_params = {**overrides.node_parameters(overrides.active()), **(extra_params or {})}
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
     _check_kills(plan, names)
@@ -767,7 +761,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None,
                    help="stop after S seconds of sim time (default: the scenario's duration)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="parameter override passed to every node")
+                   help="override a parameter of config/ or of the scenario by its dotted name (repeatable; "
+                        "checked like the files; config ones go to every node as -p)")
     p.add_argument("--stall-timeout", type=float, default=60.0,
                    help="fail when /clock stops advancing for S wall seconds")
     p.add_argument("--startup-timeout", type=float, default=600.0,
@@ -787,7 +782,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         nodes = _parse_nodes(args.nodes)
-        extra = dict(_parse_param(t) for t in args.param)
+        from aphi import overrides
+
+        overrides.from_args(args.param, [args.scenario])  # checked like the files; run_graph passes them on
+        extra: dict = {}
         out = args.out or str(Path("out") / "launch" / Path(args.scenario).stem)
         summary = run_graph(args.scenario, out, args.seed, mode=args.mode,
                             record=not args.no_record, extra_params=extra, nodes=nodes,

@@ -67,6 +67,7 @@ class ClosedLoopLog:
     wall_time_s: float = 0.0
     counters: dict = field(default_factory=dict)
     u_solver: np.ndarray | None = None         # (K, 6) N/s, u_0 before the controller's output guard (NaN: not reported)
+    f_disturbance: np.ndarray | None = None    # (K, 3) N F_W, external force on the body (ground truth; None: none)
 
     @staticmethod
     def allocate(K: int) -> "ClosedLoopLog":
@@ -269,6 +270,10 @@ class ClosedLoop:
         log.u_lo[k] = lo
         log.u_hi[k] = hi
         log.thrust_applied[k] = tr.thrust_n
+        if tr.f_disturbance_world is not None:  # ground truth only: no controller sees it
+            if log.f_disturbance is None:
+                log.f_disturbance = np.zeros((len(log.t), 3))
+            log.f_disturbance[k] = tr.f_disturbance_world
         log.kappa[k] = res.kappa
         log.t_solve_ms[k] = res.t_solve_ms
         log.t_lin_ms[k] = res.t_lin_ms

@@ -114,8 +114,7 @@ def check_all(scenario_names: Iterable[str]) -> None:
     from aphi_control.core.nmpc_config import load_admittance, load_nmpc
     from aphi_control.core.rotorcraft import load_rotorcraft_params
     from aphi_control.core.safety import load_safety_params
-    from aphi.experiments.loop import scenario_world
-    from aphi.scenario import load_scenario
+    from aphi.scenario import load_scenario, scenario_world
 
     load_robot(), load_sensors(), load_world(), load_admittance()
     load_estimator_params(), load_ft_filter_params(), load_safety_params(), load_rotorcraft_params()

@@ -75,7 +75,10 @@ FRAMES = ("surface", "world")
 PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
 _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "frame", "duration", "seed",
-               "waypoints", "force_steps", "phases", "overrides"}
+               "waypoints", "force_steps", "phases", "overrides", "plant", "disturbances"}
+SIM_BLOCKS = ("plant", "disturbances")
+"""Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
+the packaged values, checked by the same schema entries and rules."""
 _OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "weights"}
 
 
@@ -117,6 +120,8 @@ class Scenario:
     frame: str = "world"
     """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
     :meth:`in_world` gave waypoints in F_W and forces in F_S."""
+    sim_blocks: tuple[tuple[str, tuple], ...] = ()
+    """The ``plant:`` and ``disturbances:`` blocks as given: ((block, ((key, value), ...)), ...)."""
     start_pose: tuple[tuple[float, float, float], float] | None = None
     """Resolved surface-frame tasks: (tip position F_W (m), yaw (deg)) at t = 0 (the first
     waypoint); None: world.start_position."""
@@ -177,6 +182,29 @@ class Scenario:
                zip(self.waypoint_times_s, self.waypoint_positions_m, self.waypoint_yaws_deg)]
         return WaypointTrajectory(wps, force_steps=list(self.force_steps), phases=list(self.phases),
                                   source=self.source)
+
+    def sim_parameters(self) -> dict:
+        """``{"plant": {...}, "disturbances": {...}}``: the packaged values (with -p overrides) with
+        this scenario's blocks over them (what the simulator and the rotorcraft's ESC run with)."""
+        from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
+
+        base = with_overrides(load_ros_parameters(config_dir() / "world.yaml"))
+        out = {b: copy.deepcopy(base.get(b, {})) for b in SIM_BLOCKS}
+        for block, items in self.sim_blocks:
+            out[block].update({k: list(v) if isinstance(v, tuple) else v for k, v in items})
+        return out
+
+    def plant(self):
+        """The :class:`~aphi_sim.core.plant.PlantParams` of this run."""
+        from aphi_sim.core.plant import plant_from_params
+
+        return plant_from_params(self.sim_parameters(), self.source)
+
+    def disturbances(self):
+        """The :class:`~aphi_sim.core.plant.DisturbanceParams` of this run."""
+        from aphi_sim.core.plant import disturbances_from_params
+
+        return disturbances_from_params(self.sim_parameters(), self.source)
 
     def apply_overrides(self, nmpc: NmpcParams) -> NmpcParams:
         """``nmpc`` with this scenario's N, T_st, thrust_max and weight groups applied, validated
@@ -309,10 +337,39 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     overrides = _overrides(r.section("overrides"), controller, source) if r.has("overrides") else {}
     description = r.string("description") if r.has("description") else ""
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
+    blocks = _sim_blocks(r, source)
     return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
                     waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
-                    force_steps=force_steps, phases=phases, **overrides, frame=frame, description=description,
+                    force_steps=force_steps, phases=phases, **overrides, frame=frame, sim_blocks=blocks,
+                    description=description,
                     thesis_figure=figure, source=source)
+
+
+def _sim_blocks(r: Reader, source: str) -> tuple:
+    """The ``plant:`` / ``disturbances:`` blocks, each checked over the packaged values by the schema
+    (entries and rules); ConfigError naming ``scenario.<block>.<key>``."""
+    from aphi_sim.core.plant import disturbances_from_params, plant_from_params
+
+    given = []
+    for block in SIM_BLOCKS:
+        if not r.has(block):
+            continue
+        raw = r.raw(block)
+        if not isinstance(raw, dict):
+            raise r.error(block, raw, "a mapping of its keys (config/schema/" + block + ".yaml)")
+        given.append((block, tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in raw.items())))
+    if not given:
+        return ()
+    probe = Scenario(name="-", controller="hybrid", task="push", wall="-", duration_s=1.0, seed=0,
+                     waypoint_times_s=(), waypoint_positions_m=(), waypoint_yaws_deg=(), force_steps=(),
+                     phases=(), sim_blocks=tuple(given), source=source)
+    try:
+        params = probe.sim_parameters()
+        plant_from_params(params, source)
+        disturbances_from_params(params, source)
+    except ConfigError as e:
+        raise ConfigError(source, "scenario." + e.key, e.value, e.expected) from None
+    return tuple(given)
 
 
 def _increasing(section: Reader, key: str, times) -> None:
@@ -387,3 +444,45 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
             weights.append((g, tuple(values)))
         out["weights"] = tuple(weights)
     return out
+
+
+# ---------------------------------------------------------------------- the world of a scenario
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    """``extra`` merged over ``base`` (nested mappings merged, other values replaced)."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_world(scenario: Scenario, extra: dict | None = None):
+    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
+    scenario file sets beside ``scenario`` (e.g. ``world.start_position``), then ``extra``
+    (the same layout, e.g. ``{"world": {"start_position": [0, 2.4, 1.5]}}``) over them.
+
+    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
+    reach its simulator; this gives the in-process run the same world.  A surface-frame task starts
+    at its first waypoint (:meth:`~aphi.scenario.Scenario.in_world`) unless ``world.start_position``
+    is given here; an unknown ``scenario.wall`` is a ConfigError naming it.
+    """
+    from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
+    from aphi_base.errors import ConfigError
+    from aphi_base.params import load_world, world_from_params
+
+    found = {}
+    if scenario.source and Path(scenario.source).is_file():
+        params = load_ros_parameters(scenario.source)
+        found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+    extra = _merge(found, extra or {})
+    world = load_world() if not extra else world_from_params(
+        _merge(with_overrides(load_ros_parameters(config_dir() / "world.yaml")), extra), scenario.source)
+    try:
+        world = world.with_wall(scenario.wall)
+    except ConfigError as e:
+        raise ConfigError(scenario.source, "scenario.wall", scenario.wall, e.expected) from None
+    start = scenario.in_world(world.wall).start_pose
+    if start is not None and "start_position" not in extra.get("world", {}):
+        world = world.with_start(*start)
+    return world

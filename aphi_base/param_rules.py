@@ -209,3 +209,19 @@ _documented("contract_nodes", (), "node names of the topic contract, aphi_msgs_d
 _documented("wall_is_surface", (), "a key of world.surfaces (checked by aphi_base.params.world_from_params)")
 _documented("surface_frame", (), "normal of unit length (within 1e-6), at most 20 deg from horizontal; tangent not "
                                  "parallel to it (checked by aphi_base.surface.surface_from_values)")
+
+
+_DIST = ("disturbances.kinds", "disturbances.start_s", "disturbances.duration_s", "disturbances.forces_N")
+
+
+@_rule("disturbance_lengths", _DIST, "start_s, duration_s: 1 per kinds entry; forces_N: 3 per kinds entry, >= 0 "
+                                     "for turbulence")
+def _disturbances(v: Values, source: str) -> None:
+    n = len(v["disturbances.kinds"])
+    for key, want in (("disturbances.start_s", n), ("disturbances.duration_s", n), ("disturbances.forces_N", 3 * n)):
+        if len(v[key]) != want:
+            raise ConfigError(source, key, v[key], f"a list of exactly {want} numbers (got {len(v[key])})")
+    f = v["disturbances.forces_N"]
+    for i, kind in enumerate(v["disturbances.kinds"]):
+        if kind == "turbulence" and min(f[3 * i:3 * i + 3]) < 0.0:
+            raise ConfigError(source, "disturbances.forces_N", f, f"standard deviations >= 0 for turbulence {i}")

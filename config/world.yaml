@@ -62,6 +62,19 @@
           normal: [0.0, 1.0, 0.0]
           tangent: [1.0, 0.0, 0.0]
           friction: 1.5
+    plant:                              # the simulated robot against the controller's model (identical here)
+      mass_scale: 1.0
+      inertia_scale: 1.0
+      com_offset_m: [0.0, 0.0, 0.0]     # m, F_B
+      thrust_coefficient_scale: 1.0
+      drag_coefficient_scale: 1.0
+      esc_time_constant_s: 0.0          # s, 0 = robot.esc.time_constant
+    disturbances:                       # external forces on the body at the CoM, F_W (none here)
+      kinds: []                         # step | gust | turbulence
+      start_s: []                       # s
+      duration_s: []                    # s
+      forces_N: []                      # N, 3 per disturbance
+      turbulence_time_constant_s: 0.5   # s
     contact:
       timestep: 0.001                   # s, MuJoCo step (1 kHz)
       cone: elliptic

@@ -78,7 +78,7 @@ def test_unknown_wall_is_rejected(tmp_path):
     doc["/**"]["ros__parameters"]["world"]["wall"] = "glass"
     path = tmp_path / "world.yaml"
     path.write_text(yaml.safe_dump(doc))
-    with pytest.raises(ConfigError, match=r"world\.wall.*'glass'.*\['high', 'low'\]"):
+    with pytest.raises(ConfigError, match=r"world\.wall.*'glass'.*world\.surfaces \[.*'high'.*'low'"):
         load_world(path)
     with pytest.raises(ConfigError, match="glass"):
         load_world(CONFIG / "world.yaml", wall="glass")

@@ -43,11 +43,12 @@ def _heading_surface(heading_deg: float, incline_deg: float = 0.0) -> dict:
 
 def test_thesis_walls_are_the_identity_exactly():
     w = load_world()
-    assert [s.name for s in w.walls] == ["low", "high"]
-    for s in w.walls:
+    assert [s.name for s in w.walls][:2] == ["low", "high"]
+    for s in w.walls[:2]:
         assert s.is_identity and s.R_S == (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         assert s.point_m == (0.0, 2.5, 1.5) and s.heading_rad == 0.0
     assert (w.walls[0].friction, w.walls[1].friction) == (0.1, 1.0)
+    assert not w.with_wall("heading_90").wall.is_identity
 
 
 @SETTINGS

@@ -58,23 +58,29 @@ class RunSeries:
     t_solve_ms: np.ndarray
     kappa: np.ndarray
     phase: list
+    f_disturbance: np.ndarray | None = None
+    """(K, 3) N F_W, the external force on the body (ground truth; None: the run had none)."""
 
     @staticmethod
     def from_log(log) -> "RunSeries":
-        return RunSeries(**{k: np.asarray(getattr(log, k)) for k in _ARRAYS}, phase=list(log.phase))
+        fd = getattr(log, "f_disturbance", None)
+        return RunSeries(**{k: np.asarray(getattr(log, k)) for k in _ARRAYS}, phase=list(log.phase),
+                         f_disturbance=None if fd is None else np.asarray(fd))
 
     def save(self, path: str | Path) -> None:
         names = sorted(set(self.phase))
         codes = np.array([names.index(p) for p in self.phase], dtype=np.int8)
+        extra = {} if self.f_disturbance is None else {"f_disturbance": self.f_disturbance.astype(np.float32)}
         np.savez_compressed(path, phase_names=np.array(names), phase_codes=codes,
-                            **{k: getattr(self, k).astype(np.float32) for k in _ARRAYS})
+                            **{k: getattr(self, k).astype(np.float32) for k in _ARRAYS}, **extra)
 
     @staticmethod
     def load(path: str | Path) -> "RunSeries":
         with np.load(path) as z:
             names = [str(n) for n in z["phase_names"]]
             phase = [names[c] for c in z["phase_codes"]]
-            return RunSeries(**{k: z[k].astype(float) for k in _ARRAYS}, phase=phase)
+            fd = z["f_disturbance"].astype(float) if "f_disturbance" in z.files else None
+            return RunSeries(**{k: z[k].astype(float) for k in _ARRAYS}, phase=phase, f_disturbance=fd)
 
 
 def phase_spans(t: np.ndarray, phase: Sequence[str]) -> list[tuple[float, float, str]]:
@@ -111,11 +117,13 @@ def _triple(ax, t, y, y_ref, labels, unit, y_ref2=None) -> None:
 
 def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str, thrust_min_n: float,
              thrust_max_n: float, has_force_reference: bool) -> int:
-    """Figs. 5.4/5.10 layout, six stacked panels; returns the number of panels drawn."""
+    """Figs. 5.4/5.10 layout, six stacked panels (a seventh, the disturbance force in F_W, when the run
+    had one: ground truth); returns the number of panels drawn."""
     s = series
     t = s.t
     spans = phase_spans(t, s.phase)
-    fig, axes = plt.subplots(6, 1, figsize=(9, 15), sharex=True)
+    disturbed = s.f_disturbance is not None
+    fig, axes = plt.subplots(7 if disturbed else 6, 1, figsize=(9, 17.5 if disturbed else 15), sharex=True)
     cascaded = controller == "cascaded"
     _triple(axes[0], t, s.p_world_ee, s.p_des, ("$p_x$", "$p_y$", "$p_z$"), "position (m)",
             s.p_ref if cascaded else None)
@@ -145,6 +153,9 @@ def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str
     ax.set_xlabel("time (s)")
     ax.legend(loc="lower left", ncol=4, fontsize=7, frameon=False)
     ax.grid(alpha=0.3)
+    if disturbed:
+        _disturbance_panel(axes[6], t, s.f_disturbance)
+        ax.set_xlabel("")
     for a in axes:
         _shade(a, spans)
     axes[-1].set_xlim(t[0], t[-1])
@@ -154,6 +165,16 @@ def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return n
+
+
+def _disturbance_panel(ax, t, f_world) -> None:
+    """The external force on the body (N, F_W; ground truth, no controller sees it)."""
+    for i, lab in enumerate(("$d_x$", "$d_y$", "$d_z$")):
+        ax.plot(t, f_world[:, i], color=AXIS_COLORS[i], lw=1.0, label=lab)
+    ax.set_ylabel("disturbance (N, F_W)")
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="upper left", ncol=3, fontsize=7, frameon=False)
+    ax.grid(alpha=0.3)
 
 
 def plot_inputs(series: RunSeries, path: str | Path, *, title: str) -> int:

@@ -1,48 +1,32 @@
 """The in-process closed loop of a scenario: its world, controller, estimator and F/T filter."""
 from __future__ import annotations
 
-from pathlib import Path
-
 from aphi_base.errors import AphiError
-from aphi.scenario import Scenario
+from aphi.scenario import Scenario, scenario_world  # noqa: F401 - scenario_world re-exported for callers
 
 
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+def _plant_objects(scenario: Scenario, robot, world, sensors, seed: int, T_s: float) -> dict:
+    """``simulator`` / ``rotorcraft`` of :class:`~aphi.harness.ClosedLoop` for a scenario whose plant
+    departs from the model or that has disturbances (none otherwise: the loop builds its own).
+    The controllers keep ``robot``; the simulator runs the plant's, the rotorcraft's ESC its time
+    constant (the rotorcraft still converts thrust to speed with the model's c_f)."""
+    import dataclasses
+
+    from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
+    from aphi_sim.core.plant import plant_robot
+    from aphi_sim.core.simulator import Simulator
+
+    plant, dist = scenario.plant(), scenario.disturbances()
+    sim_robot = plant_robot(robot, plant)
+    out: dict = {}
+    if sim_robot is not robot or not dist.empty:
+        out["simulator"] = Simulator(sim_robot, world, sensors, seed=seed, com_offset_m=plant.com_offset_m,
+                                     disturbances=dist)
+    if plant.esc_time_constant_s != 0.0:
+        esc_robot = dataclasses.replace(robot, esc=sim_robot.esc)
+        out["rotorcraft"] = Rotorcraft(esc_robot, load_rotorcraft_params(
+            control_period_s=T_s, physics_step_s=world.contact.timestep_s, imu_rate_hz=sensors.imu.rate_hz))
     return out
-
-
-def scenario_world(scenario: Scenario, extra: dict | None = None):
-    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
-    scenario file sets beside ``scenario`` (e.g. ``world.start_position``), then ``extra``
-    (the same layout, e.g. ``{"world": {"start_position": [0, 2.4, 1.5]}}``) over them.
-
-    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
-    reach its simulator; this gives the in-process run the same world.  A surface-frame task starts
-    at its first waypoint (:meth:`~aphi.scenario.Scenario.in_world`) unless ``world.start_position``
-    is given here; an unknown ``scenario.wall`` is a ConfigError naming it.
-    """
-    from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
-    from aphi_base.errors import ConfigError
-    from aphi_base.params import load_world, world_from_params
-
-    found = {}
-    if scenario.source and Path(scenario.source).is_file():
-        params = load_ros_parameters(scenario.source)
-        found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
-    extra = _merge(found, extra or {})
-    world = load_world() if not extra else world_from_params(
-        _merge(with_overrides(load_ros_parameters(config_dir() / "world.yaml")), extra), scenario.source)
-    try:
-        world = world.with_wall(scenario.wall)
-    except ConfigError as e:
-        raise ConfigError(scenario.source, "scenario.wall", scenario.wall, e.expected) from None
-    start = scenario.in_world(world.wall).start_pose
-    if start is not None and "start_position" not in extra.get("world", {}):
-        world = world.with_start(*start)
-    return world
 
 
 def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, faults=(), observers=(),
@@ -76,6 +60,7 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
         ft = FtFilter(load_ft_filter_params())
         ft.tare()  # average the first tare_samples raw samples (level hover, no contact) into the bias
         kwargs = {"estimator": Eskf(load_estimator_params()), "ft_filter": ft}
+    kwargs.update(_plant_objects(scenario, robot, world, sensors, seed, nmpc.T_s))
     loop = ClosedLoop(robot, world, sensors, controller, scenario.trajectory(), T_s=nmpc.T_s, N=nmpc.N,
                       T_st=nmpc.T_st, feedback="truth" if truth else "estimated", seed=seed, faults=faults,
                       observers=observers, safety=safety, **kwargs)

@@ -197,7 +197,7 @@ def scenario_parameters(sc) -> dict:
     the scenario's surface first (F_W, forces in F_S: :meth:`~aphi.scenario.Scenario.in_world`).
     Every number is written as a float (rcl rejects mixed int/float lists).
     """
-    from aphi.experiments.loop import scenario_world
+    from aphi.scenario import scenario_world
 
     world_of_run = scenario_world(sc)
     sc = sc.in_world(world_of_run.wall)
@@ -215,8 +215,19 @@ def scenario_parameters(sc) -> dict:
         "phase_names": [str(n) for _, n in sc.phases],
     }
     nmpc = sc.nmpc_parameters()  # the controller and every override (N, T_st, thrust_max, weights)
-    return {"/**": {"ros__parameters": {"maneuver": maneuver, "nmpc": nmpc,
-                                         "world": world}}}
+    out = {"maneuver": maneuver, "nmpc": nmpc, "world": world}
+    if sc.sim_blocks:  # the scenario's plant / disturbances (the simulator's, the rotorcraft's ESC)
+        out.update(_floats(sc.sim_parameters()))
+    return {"/**": {"ros__parameters": out}}
+
+
+def _floats(d):
+    """Every number of a nested mapping as a float (rcl rejects mixed int/float lists), strings kept."""
+    if isinstance(d, dict):
+        return {k: _floats(v) for k, v in d.items()}
+    if isinstance(d, (list, tuple)):
+        return [_floats(v) for v in d]
+    return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) else d
 
 
 def node_params(name: str, *, mode: str, seed: int | None,

@@ -31,6 +31,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
+import dataclasses
 import aphi_faults as fl
 from aphi_base.params import robot_from_params
 from aphi_control.core.rotorcraft import RUNNING, WATCHDOG, Rotorcraft, rotorcraft_params_from
@@ -44,7 +45,8 @@ ROTOR_FAILURE_STATUS = "rotorcraft: rotor failure"
 
 class RotorcraftNode(c.AphiNode):
     NAME = "rotorcraft"
-    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate", "sim.mode")
+    SECTIONS = ("robot", "rotorcraft", "nmpc.T_s", "contact.timestep", "sensors.imu.rate", "sim.mode",
+                "plant.esc_time_constant_s")
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -52,7 +54,11 @@ class RotorcraftNode(c.AphiNode):
         faults = fl.parse_fault_parameter(q["faults"], self.NAME, src)
         if len(faults) > 1:
             raise ConfigError(src, "rotorcraft.faults", q["faults"], "at most one rotor_loss spec (one failed rotor)")
-        return dict(robot=robot_from_params(params, src), core=rotorcraft_params_from(params, src),
+        robot = robot_from_params(params, src)
+        esc_tc = params["plant"]["esc_time_constant_s"]  # the simulated ESC (0: the model's)
+        if esc_tc != 0.0:
+            robot = dataclasses.replace(robot, esc=dataclasses.replace(robot.esc, time_constant_s=esc_tc))
+        return dict(robot=robot, core=rotorcraft_params_from(params, src),
                     T_s=params["nmpc"]["T_s"], dt=params["contact"]["timestep"],
                     command_timeout=q["command_timeout"], first_command_timeout=q["first_command_timeout"],
                     diagnostics_every=q["diagnostics_every"], mode=self.sim_mode(params),

@@ -84,6 +84,9 @@ class GroundTruth:
     """Any robot geom other than the tip touches the floor or the wall."""
     thrust_n: np.ndarray
     """Rotor thrusts applied over the step that led here (n,) (N)."""
+    f_disturbance_world: np.ndarray | None = None
+    """External force on the body at the CoM applied over the step that led here (3,) N, F_W
+    (the scenario's disturbances; None: the simulator has none)."""
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ from aphi_base.allocation import hover_thrusts
 from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_sim.core import mjcf
+from aphi_sim.core.plant import DisturbanceParams, Disturbances
 from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, GroundTruth, ImuModel, ImuSample,
                                    MocapModel, SimOutput)
 
@@ -57,11 +58,12 @@ class Simulator:
         Seed of the one noise generator.
     """
 
-    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams, seed: int = 0) -> None:
+    def __init__(self, robot: RobotParams, world: WorldParams, sensors: SensorParams, seed: int = 0, *,
+                 com_offset_m=None, disturbances: DisturbanceParams | None = None) -> None:
         self.robot = robot
         self.world = world
         self.sensors = sensors
-        self._model = mjcf.load_model(robot, world)
+        self._model = mjcf.load_model(robot, world, com_offset_m)
         self._data = mujoco.MjData(self._model)
         m = self._model
         self.dt = float(m.opt.timestep)
@@ -128,6 +130,10 @@ class Simulator:
                                  np.full(3, sensors.ft.force_noise_n), np.full(3, sensors.ft.torque_noise_nm)]
 
         self._seed = seed
+        self._dist_params = None if disturbances is None or disturbances.empty else disturbances
+        """The external forces on the body (None: none, nothing is applied)."""
+        self._dist = None
+        self._f_dist = np.zeros(3)
         self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
         """R_world_surface of the wall, None when it is I (the contact force needs no rotation)."""
         self._rng = np.random.default_rng(seed)
@@ -202,6 +208,10 @@ class Simulator:
         """Non-finite elements of the rotor speeds replaced by the previous speed."""
         self.contact_steps = 0
         self.body_collision_steps = 0
+        if self._dist_params is not None:  # restarts with the noise seed: the same run, the same gusts
+            self._dist = Disturbances(self._dist_params, self.dt, self._seed)
+            self._f_dist = np.zeros(3)
+            d.xfrc_applied[self._body, :3] = 0.0
         self._mocap.reset()
         mujoco.mj_forward(m, d)
         self._last = self._output()
@@ -240,6 +250,9 @@ class Simulator:
             np.sqrt(th / self._cf, out=self._speed)
         m, d = self._model, self._data
         self._v_ctrl[:] = th
+        if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
+            self._f_dist = self._dist.force(self._k * self.dt)
+            d.xfrc_applied[self._body, :3] = self._f_dist
         mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
         mujoco.mj_checkAcc(m, d)
         mujoco.mj_Euler(m, d)
@@ -284,5 +297,5 @@ class Simulator:
         mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._ee_site, self._vel6, 0)
         truth = GroundTruth(t, p_body, q_body, self._v_vel.copy(), self._v_omega.copy(),
                             self._v_p_ee.copy(), self._vel6[3:].copy(), f_c, fn, bool(in_contact), coll,
-                            self._thrust.copy())
+                            self._thrust.copy(), self._f_dist.copy() if self._dist is not None else None)
         return SimOutput(t, imu, mocap, ft, self._speed.copy(), truth)

@@ -46,6 +46,7 @@ from aphi_base.params import robot_from_params, sensors_from_params, world_from_
 from aphi_ros import node as c
 from aphi_base.errors import ConfigError
 from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract
+from aphi_sim.core.plant import disturbances_from_params, plant_from_params, plant_robot
 from aphi_sim.core.truth_log import TruthLog
 
 FIRST_PERIOD_TIMEOUT_S = 30.0
@@ -56,7 +57,7 @@ MAX_CATCH_UP_PERIODS = 25
 
 class SimulatorNode(c.AphiNode):
     NAME = "simulator"
-    SECTIONS = ("robot", "sensors", "world", "contact", "sim", "nmpc.T_s", "nmpc.controller")
+    SECTIONS = ("robot", "sensors", "world", "contact", "sim", "nmpc.T_s", "nmpc.controller", "plant", "disturbances")
     USE_SIM_TIME = False  # the simulator is the clock; its stamps are the simulated time itself
 
     def build(self, params):
@@ -71,6 +72,7 @@ class SimulatorNode(c.AphiNode):
             start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], wait_for_recorder=s["wait_for_recorder"], graph_nodes=_graph_nodes(s["graph_nodes"], src),
             diagnostics_every=s["diagnostics_every"],
             faults=fl.parse_fault_parameter(s["faults"], self.NAME, src), truth_log=s["truth_log"],
+            plant=plant_from_params(params, src), disturbances=disturbances_from_params(params, src),
         )
 
     def __init__(self, **kwargs) -> None:
@@ -79,7 +81,9 @@ class SimulatorNode(c.AphiNode):
 
         cfg = self.config
         self.robot = cfg["robot"]
-        self.sim = Simulator(self.robot, cfg["world"], cfg["sensors"], seed=cfg["seed"])
+        plant = cfg["plant"]  # the simulated robot (the model's unless the scenario's plant departs)
+        self.sim = Simulator(plant_robot(self.robot, plant), cfg["world"], cfg["sensors"], seed=cfg["seed"],
+                             com_offset_m=plant.com_offset_m, disturbances=cfg["disturbances"])
         self.sim.reset(cfg["seed"])
         self.dt_ns = cv.sec_to_ns(self.sim.dt)
         self.n_sub = int(round(cfg["T_s"] / self.sim.dt))

@@ -143,3 +143,25 @@ def test_world_frame_forces_are_rotated_into_the_surface_frame():
     f_w = np.array(sc.force_steps[0][1])
     assert np.allclose(r.force_steps[0][1], w.wall.R_world_surface.T @ f_w)
     assert r.waypoint_positions_m == sc.waypoint_positions_m and r.start_pose is None
+
+
+@pytest.mark.parametrize("heading", [30.0, 90.0])
+def test_the_hybrid_model_keeps_forces_in_F_S_for_a_rotated_surface(heading):
+    """f_c is in F_S: in contact only its y_S component moves, f_c,y_S = -d/dt (R_S^T R G1 gamma)_y, and
+    the velocity along the normal (in F_W) is frozen, for a wall at any heading (with R_S = I the
+    F_W and F_S projectors coincide, which once hid a mix-up)."""
+    from aphi_control.core import dynamics as dyn
+    from aphi_control.core.dynamics import ModelConstants, Variant, prediction_model, prediction_model_np
+
+    robot = load_robot()
+    R_S = world_from_params(_with_surface("any", **_heading_surface(heading))).wall.R_world_surface
+    f = prediction_model(robot, Variant.HYBRID, R_S)
+    c = ModelConstants.from_robot(robot, R_S)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=21) * 0.2
+    x[dyn.GAMMA] = 5.0 + rng.normal(size=6)
+    u = rng.normal(size=6) * 3
+    xd = np.array(f(x, u, [1.0])[0]).ravel()
+    np.testing.assert_allclose(xd, prediction_model_np(c, Variant.HYBRID, x, u, 1.0), atol=1e-12)
+    assert xd[dyn.FC][0] == 0.0 and xd[dyn.FC][2] == 0.0
+    assert abs(float(R_S[:, 1] @ xd[dyn.V])) < 1e-12

@@ -129,7 +129,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(c.R_S)
         P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
-        S_bar = kappa * P_n
+        S_bar = kappa * ca.mtimes(ey, ey.T)  # on f_c, which is in F_S: R_S^T (kappa P_n) R_S (= in F_W for R_S = I)
         if variant is Variant.HYBRID:
             S = ca.DM.eye(3) - kappa * P_n
             p_ddot, omega_dot, R = _accelerations_ca(c, eta, omega, gamma, f_c, kappa, S)
@@ -206,5 +206,6 @@ def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: 
         p_ddot = S @ p_ddot
     else:
         p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, 1.0)
-    f_c_dot = -S_bar @ (c.R_S.T @ R @ np.cross(omega, c.G1 @ gamma) + c.R_S.T @ R @ (c.G1 @ u))
+    S_bar_surface = c.R_S.T @ S_bar @ c.R_S  # f_c is in F_S
+    f_c_dot = -S_bar_surface @ (c.R_S.T @ R @ np.cross(omega, c.G1 @ gamma) + c.R_S.T @ R @ (c.G1 @ u))
     return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u, f_c_dot])

@@ -145,8 +145,8 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(R_S)
         P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
-        S = ca.DM.eye(3) - kappa * P_n
-        S_bar = kappa * P_n
+        S = ca.DM.eye(3) - kappa * P_n  # on positions, F_W
+        S_bar = kappa * ca.mtimes(ey, ey.T)  # on forces, F_S (R_S^T kappa P_n R_S)
         y = ca.vertcat(
             ca.mtimes(S, x[dyn.P] - P[P_R]),
             ca.mtimes(S, x[dyn.V] - P[V_R]),

@@ -161,3 +161,25 @@ def test_p_scenario_and_config_overrides_reach_the_loaders_and_the_metrics():
     finally:
         overrides.install({})
     assert lw().with_wall("high").wall.friction == 1.0
+
+
+def test_feasibility_reproduces_the_level_push_limit_and_follows_plant_friction_and_wind():
+    import dataclasses
+
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi.experiments import feasibility as F
+    from aphi.scenario import load_scenario
+
+    robot = load_robot()
+    sc = load_scenario("hybrid_push_low")
+    nmpc = load_nmpc(controller="hybrid")
+    base = F.for_scenario(sc, robot, nmpc)
+    assert base["feasible"] and base["push_max_level_N"] == pytest.approx(7.8, abs=0.15)  # thesis Section 5
+    heavy = dataclasses.replace(sc, sim_blocks=(("plant", (("mass_scale", 1.15),)),))
+    assert F.for_scenario(heavy, robot, nmpc)["push_max_level_N"] < base["push_max_level_N"]
+    windy = dataclasses.replace(sc, sim_blocks=(("disturbances", (
+        ("kinds", ("step",)), ("start_s", (0.0,)), ("duration_s", (1.0,)), ("forces_N", (8.0, 0.0, 0.0)))),))
+    assert not F.for_scenario(windy, robot, nmpc)["feasible"]
+    slide_high = load_scenario("hybrid_slide_high")
+    r = F.for_scenario(slide_high, robot, slide_high.apply_overrides(load_nmpc(controller="hybrid")))
+    assert r["friction"] == 1.0 and r["push_max_level_N"] < base["push_max_level_N"]

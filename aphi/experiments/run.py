@@ -252,11 +252,22 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
+def _print_feasibility(scenario) -> None:
+    """The feasibility check of the run (before it starts; metrics.json carries it too)."""
+    from aphi_base.params import load_robot
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi.experiments import feasibility
+
+    nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
+    print(feasibility.text(feasibility.for_scenario(scenario, load_robot(), nmpc)), flush=True)
+
+
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         overrides.from_args(args.param, [args.scenario])
         scenario = load_scenario(args.scenario)
+        _print_feasibility(scenario)
     except ConfigError as exc:
         print(f"aphi run: {exc}", file=sys.stderr)
         return 2

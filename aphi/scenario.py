@@ -274,10 +274,22 @@ def scenario_dir() -> Path:
     return config_dir() / SCENARIO_DIR_NAME
 
 
-def list_scenarios() -> list[str]:
-    """Names of the scenario files, sorted."""
-    d = scenario_dir()
+SUITES = ("thesis", "robustness")
+"""Scenario suites: the thesis campaign (config/scenarios/*.yaml) and config/scenarios/<suite>/."""
+
+
+def list_scenarios(suite: str = "thesis") -> list[str]:
+    """Names of the scenario files of ``suite``, sorted."""
+    d = scenario_dir() if suite == "thesis" else scenario_dir() / suite
     return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def _scenario_path(name: str) -> Path | None:
+    """config/scenarios/NAME.yaml, else the suite folder holding NAME.yaml (None: no such file)."""
+    for d in (scenario_dir(), *(scenario_dir() / s for s in SUITES[1:])):
+        if (d / f"{name}.yaml").is_file():
+            return d / f"{name}.yaml"
+    return None
 
 
 _SCENARIO_OVERRIDES: dict = {}
@@ -304,9 +316,10 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     s = str(name_or_path)
     path = Path(s)
     if not (s.endswith((".yaml", ".yml")) or os.sep in s or path.is_file()):
-        path = scenario_dir() / f"{s}.yaml"
-        if not path.is_file():
-            raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()}")
+        found = _scenario_path(s)
+        if found is None:
+            raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()} or of a suite {list(SUITES[1:])}")
+        path = found
     params = load_ros_parameters(path)
     source = str(path)
     if _SCENARIO_OVERRIDES and isinstance(params.get("scenario"), dict):

@@ -31,7 +31,7 @@ from aphi.experiments.metrics import LOSS_MIN_DURATION_S, METRICS_VERSION
 from aphi.experiments.results import write_json
 from aphi_base.errors import ConfigError
 from aphi import overrides
-from aphi.scenario import list_scenarios, load_scenario
+from aphi.scenario import SUITES, list_scenarios, load_scenario
 
 MAIN_ORDER = [f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
               for w in ("low", "high")]
@@ -324,7 +324,10 @@ def campaign_figures(out: Path, names: list[str], T_s_ms: float) -> list[Path]:
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="aphi campaign", description="Run every scenario in-process and summarise.")
     p.add_argument("--jobs", type=int, default=2, help="parallel worker processes (default 2)")
-    p.add_argument("--out", default="out/campaign", help="output folder (default out/campaign)")
+    p.add_argument("--out", default=None, help="output folder (default out/campaign; out/robustness for that suite)")
+    p.add_argument("--suite", default="thesis", choices=SUITES,
+                   help="thesis (config/scenarios/*.yaml, default) or robustness (config/scenarios/robustness/: "
+                        "surfaces, plant, gusts; writes robustness.md, the pass/fail table)")
     p.add_argument("--seed", type=int, help="noise seed for every run (default: each scenario's)")
     p.add_argument("--truth", action="store_true", help="ground-truth feedback instead of pom's estimate")
     p.add_argument("--scenarios", help="comma-separated subset (default: all)")
@@ -361,7 +364,7 @@ def load_reusable(out: Path, names: list[str]) -> tuple[dict, list[str]]:
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    valid = list_scenarios()
+    valid = list_scenarios(args.suite)
     names = valid if not args.scenarios else [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in valid]
     if unknown:
@@ -372,7 +375,7 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"aphi campaign: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out or ("out/campaign" if args.suite == "thesis" else f"out/{args.suite}"))
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results, errors = {}, {}
     if args.reuse:
@@ -389,6 +392,8 @@ def main(argv=None) -> int:
     _run_jobs(jobs, n_jobs, t0, results, errors)
     wall = time.perf_counter() - t0
     sys.stderr.write("\n")
+    if args.suite != "thesis":
+        return _robustness_summaries(out, results, errors, wall, n_jobs, len(jobs))
     timed = set(names) == set(valid) and args.jobs == 2 and not args.reuse
     targets, figs = _write_summaries(out, results, errors, names, wall if timed else None,
                                      wall if not args.reuse else None, n_jobs)
@@ -401,6 +406,24 @@ def main(argv=None) -> int:
     if errors:
         return 1
     return 1 if failed and not args.no_fail else 0
+
+
+def _robustness_summaries(out: Path, results: dict, errors: dict, wall: float, n_jobs: int, n_run: int) -> int:
+    """summary.json, summary.md, targets.json (the suite's rows) and robustness.md; 1 if a run failed."""
+    from aphi.experiments import robustness
+
+    ordered = [results[n] for n in sorted(results)]
+    write_json(ordered, out / "summary.json")
+    rows = robustness.write(out, results, errors)
+    write_json(rows, out / "targets.json")
+    md = summary_markdown(ordered, [], wall, n_jobs) + "\n" + robustness.markdown(rows)
+    if errors:
+        md += "\n## Failed runs\n\n" + "".join(f"- {n}: {e}\n" for n, e in errors.items())
+    (out / "summary.md").write_text(md)
+    print(f"campaign (robustness): {len(results)} of {n_run} runs in {wall:.0f} s (--jobs {n_jobs})")
+    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}, {out / 'targets.json'}, {out / 'robustness.md'}")
+    print(robustness.markdown(rows).splitlines()[-1])
+    return 1 if errors else 0
 
 
 def _run_jobs(jobs: list, n_jobs: int, t0: float, results: dict, errors: dict) -> None:

@@ -1,0 +1,115 @@
+"""The robustness suite's pass / fail table (``aphi campaign --suite robustness``; issue 12 targets).
+
+Each case is a scenario of config/scenarios/robustness/ named ``robust_<controller>_<case>``; its
+targets follow from the case:
+
+- ``heading_*``: 0 losses, force RMSE within 10 % of ``robust_hybrid_reference`` (the thesis low
+  wall), slide final error <= 5 cm;
+- ``incline_*``, ``friction_*``: 0 losses; slide final error <= 5 cm where the feasibility check
+  says feasible (else reported, not judged);
+- ``mass_*``, ``com_*``, ``thrust_*``, gusts up to 2 N, ``turbulence``: 0 losses, slide final error
+  <= 5 cm and, for the hybrid controller, |force_ss_error_N| <= 0.1 (the issue asks these with the
+  disturbance observer on; without it they are judged as they are and the gap is the result);
+- gusts of 3 N: no body collision, no bound violation (applied thrusts and the solver's command
+  before the guard within the bounds).
+
+Writes ``robustness.json`` and ``robustness.md`` (the table) beside the campaign's summary files.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from aphi.experiments.results import write_json
+
+REFERENCE = "robust_hybrid_reference"
+HEADING_RMSE_REL = 0.10
+SLIDE_FINAL_MAX_M = 0.05
+FORCE_SS_MAX_N = 0.1
+BOUND_TOL = 1e-6
+
+
+def case_of(name: str) -> tuple[str, str]:
+    """(controller, case) of ``robust_<controller>_<case>``."""
+    parts = name.split("_", 2)
+    return (parts[1], parts[2]) if len(parts) == 3 and parts[0] == "robust" else ("?", name)
+
+
+def _row(name: str, target: str, value, ok: bool | None) -> dict:
+    return {"scenario": name, "target": target, "value": value,
+            "verdict": "n/a" if ok is None else ("pass" if ok else "fail")}
+
+
+def _slide(name, m, judged: bool = True) -> dict:
+    v = m["tracking"].get("slide_final_error_m")
+    return _row(name, f"slide final error <= {SLIDE_FINAL_MAX_M} m", v,
+                None if not judged else (v is not None and v <= SLIDE_FINAL_MAX_M))
+
+
+def _losses(name, m) -> dict:
+    v = m["contact"].get("losses")
+    return _row(name, "0 contact losses", v, v == 0)
+
+
+def _bounds(name, m) -> list[dict]:
+    c = m["constraints"]
+    excess = max(c.get("thrust_applied_excess_N") or 0.0, c.get("thrust_excess_before_guard_max_N") or 0.0)
+    return [_row(name, "no body collision", m["body_collision"], not m["body_collision"]),
+            _row(name, f"no bound violation (thrust excess <= {BOUND_TOL:g} N)", excess, excess <= BOUND_TOL)]
+
+
+def judge(name: str, m: dict, ref: dict | None) -> list[dict]:
+    """The rows of one case."""
+    controller, case = case_of(name)
+    if case == "reference":
+        return [_losses(name, m), _slide(name, m)]
+    if case.startswith("heading"):
+        rmse, r0 = m["contact"].get("force_rmse_N"), (ref or {}).get("contact", {}).get("force_rmse_N")
+        ok = None if r0 is None or rmse is None else abs(rmse - r0) <= HEADING_RMSE_REL * r0
+        return [_losses(name, m), _row(name, f"force RMSE within 10 % of {REFERENCE} ({r0})", rmse, ok),
+                _slide(name, m)]
+    if case.startswith(("incline", "friction")):
+        feasible = bool(m.get("feasibility", {}).get("feasible"))
+        return [_losses(name, m), _slide(name, m, judged=feasible)]
+    if "_3N" in case:
+        return _bounds(name, m)
+    rows = [_losses(name, m), _slide(name, m)]
+    if controller == "hybrid":
+        v = m["contact"].get("force_ss_error_N")
+        rows.append(_row(name, f"|force_ss_error_N| <= {FORCE_SS_MAX_N}", v, v is not None and abs(v) <= FORCE_SS_MAX_N))
+    return rows
+
+
+def evaluate(by_name: dict, errors: dict) -> list[dict]:
+    """Every row of the suite (a failed run: one 'fail' row with its error)."""
+    ref = by_name.get(REFERENCE)
+    rows: list[dict] = []
+    for name in sorted(set(by_name) | set(errors)):
+        if name in errors:
+            rows.append(_row(name, "the run completes", errors[name], False))
+            continue
+        rows += judge(name, by_name[name], ref)
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["# Robustness suite", "", "| scenario | target | value | verdict |", "|---|---|---|---|"]
+    for r in rows:
+        v = r["value"]
+        v = f"{v:.4g}" if isinstance(v, float) else str(v)
+        lines.append(f"| {r['scenario']} | {r['target']} | {v} | {r['verdict']} |")
+    n_pass = sum(r["verdict"] == "pass" for r in rows)
+    n_fail = sum(r["verdict"] == "fail" for r in rows)
+    return "\n".join(lines + ["", f"{n_pass} pass, {n_fail} fail, {len(rows) - n_pass - n_fail} not judged", ""])
+
+
+def write(out: Path, results: dict, errors: dict) -> list[dict]:
+    """robustness.json and robustness.md of the suite's results; the rows."""
+    rows = evaluate(results, errors)
+    write_json(rows, out / "robustness.json")
+    (out / "robustness.md").write_text(markdown(rows))
+    return rows
+
+
+def load_rows(out: Path) -> list[dict]:
+    return json.loads((out / "robustness.json").read_text())

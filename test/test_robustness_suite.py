@@ -1,0 +1,52 @@
+"""The robustness suite (issue 12 item 8): its scenarios load against their surfaces, plants and
+disturbances, and the pass / fail table judges each case by its target."""
+from __future__ import annotations
+
+import copy
+
+from aphi.experiments import robustness as R
+from aphi.scenario import list_scenarios, load_scenario, scenario_world
+
+M = {"contact": {"losses": 0, "force_rmse_N": 0.107, "force_ss_error_N": 0.05},
+     "tracking": {"slide_final_error_m": 0.01}, "body_collision": False, "feasibility": {"feasible": True},
+     "constraints": {"thrust_applied_excess_N": 0.0, "thrust_excess_before_guard_max_N": 0.0}}
+
+
+def test_the_suite_covers_the_issue_cases_and_every_scenario_loads():
+    names = list_scenarios("robustness")
+    for must in ("robust_hybrid_heading_30", "robust_hybrid_heading_m135", "robust_hybrid_incline_p15",
+                 "robust_hybrid_incline_m15", "robust_hybrid_friction_15", "robust_hybrid_mass_115",
+                 "robust_hybrid_com_2cm", "robust_hybrid_thrust_090", "robust_cascaded_gust_slide_away_2N",
+                 "robust_impedance_mass_090", "robust_hybrid_gust_push_along_3N", "robust_hybrid_turbulence"):
+        assert must in names
+    for n in names:
+        s = load_scenario(n)
+        w = scenario_world(s)
+        s.plant(), s.disturbances()
+        assert s.in_world(w.wall).start_pose is not None  # all surface-frame tasks
+
+
+def _verdicts(name, m, ref=None):
+    return [r["verdict"] for r in R.judge(name, m, ref)]
+
+
+def test_each_case_is_judged_by_its_targets():
+    ref = copy.deepcopy(M)
+    assert _verdicts("robust_hybrid_heading_90", M, ref) == ["pass", "pass", "pass"]
+    off = copy.deepcopy(M)
+    off["contact"]["force_rmse_N"] = 0.2
+    assert _verdicts("robust_hybrid_heading_90", off, ref)[1] == "fail"
+    infeasible = copy.deepcopy(M)
+    infeasible["feasibility"]["feasible"] = False
+    infeasible["tracking"]["slide_final_error_m"] = 0.5
+    assert _verdicts("robust_hybrid_friction_15", infeasible) == ["pass", "n/a"]
+    ss = copy.deepcopy(M)
+    ss["contact"]["force_ss_error_N"] = -0.3
+    assert _verdicts("robust_hybrid_mass_115", ss) == ["pass", "pass", "fail"]
+    assert _verdicts("robust_cascaded_mass_115", ss) == ["pass", "pass"]  # no force reference to judge
+    crash = copy.deepcopy(M)
+    crash["body_collision"] = True
+    assert _verdicts("robust_hybrid_gust_slide_away_3N", crash) == ["fail", "pass"]
+    rows = R.evaluate({"robust_hybrid_reference": M}, {"robust_hybrid_mass_090": "RuntimeError: x"})
+    assert [r["verdict"] for r in rows] == ["fail", "pass", "pass"]
+    assert "1 fail" in R.markdown(rows)

@@ -66,6 +66,10 @@ def check_name(name: str, value: Any) -> Any:
         if name == "scenario.name":
             raise ConfigError(SOURCE, name, value, "another scenario key (the name is the file's)")
         return value
+    if name == "use_sim_time":  # the ROS parameter every node has (the nodes check it against the clock)
+        if not isinstance(value, bool):
+            raise ConfigError(SOURCE, name, value, "true or false")
+        return value
     if name == "world.wall":
         raise ConfigError(SOURCE, name, value, "scenario.wall (the surface of a run is the scenario's)")
     schema = load_schema()

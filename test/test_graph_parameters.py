@@ -48,12 +48,15 @@ def test_every_parameter_is_described_through_the_parameter_services(tmp_path, g
     for name, node in g.nodes.items():
         listed = _call(g, name, ListParameters, "list_parameters", ListParameters.Request()).result.names
         own = sorted(set(listed) - ROS_OWN)
-        assert own == sorted(e.name for e in schema.select(type(node).SECTIONS)), name
+        declared = sorted(node._flat)  # the schema's, named maps instantiated for the names given
+        assert declared == sorted(e.name for e in schema.select(type(node).SECTIONS).instantiate(declared)
+                                  if e.name in node._flat or not e.optional), name
+        assert own == declared, name
         descs = _call(g, name, DescribeParameters, "describe_parameters",
                       DescribeParameters.Request(names=own)).descriptors
         assert [d.name for d in descs] == own
         for d in descs:
-            e = schema[d.name]
+            e = node.schema[d.name]
             where = f"{name}: {d.name}"
             assert d.description.strip() and d.description.endswith(f" [{e.unit}]"), where
             assert d.additional_constraints.strip() or d.floating_point_range or d.integer_range, where
@@ -68,7 +71,7 @@ def test_every_parameter_is_described_through_the_parameter_services(tmp_path, g
             if not shown and d.name == "nmpc.T_s":
                 print(f"\ndescribe_parameters /{name} nmpc.T_s:\n{d}")
                 shown = True
-    live = {d for n, node in g.nodes.items() for d in node._flat if not schema[d].read_only}
+    live = {d for n, node in g.nodes.items() for d in node._flat if not node.schema[d].read_only}
     assert live == {e.name for e in schema if not e.read_only}
     assert {n.split(".")[0] for n in live} == {"maneuver", "rotorcraft"}
 

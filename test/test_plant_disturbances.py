@@ -173,13 +173,13 @@ def test_feasibility_reproduces_the_level_push_limit_and_follows_plant_friction_
     robot = load_robot()
     sc = load_scenario("hybrid_push_low")
     nmpc = load_nmpc(controller="hybrid")
-    base = F.for_scenario(sc, robot, nmpc)
+    base = F.for_scenario(sc, robot, nmpc, None)
     assert base["feasible"] and base["push_max_level_N"] == pytest.approx(7.8, abs=0.15)  # thesis Section 5
     heavy = dataclasses.replace(sc, sim_blocks=(("plant", (("mass_scale", 1.15),)),))
-    assert F.for_scenario(heavy, robot, nmpc)["push_max_level_N"] < base["push_max_level_N"]
+    assert F.for_scenario(heavy, robot, nmpc, None)["push_max_level_N"] < base["push_max_level_N"]
     windy = dataclasses.replace(sc, sim_blocks=(("disturbances", (
         ("kinds", ("step",)), ("start_s", (0.0,)), ("duration_s", (1.0,)), ("forces_N", (8.0, 0.0, 0.0)))),))
-    assert not F.for_scenario(windy, robot, nmpc)["feasible"]
+    assert not F.for_scenario(windy, robot, nmpc, None)["feasible"]
     slide_high = load_scenario("hybrid_slide_high")
-    r = F.for_scenario(slide_high, robot, slide_high.apply_overrides(load_nmpc(controller="hybrid")))
+    r = F.for_scenario(slide_high, robot, slide_high.apply_overrides(load_nmpc(controller="hybrid")), None)
     assert r["friction"] == 1.0 and r["push_max_level_N"] < base["push_max_level_N"]

@@ -44,11 +44,10 @@ def _within(gamma, lo: float, hi: float) -> bool:
     return bool(np.all(gamma >= lo - 1e-9) and np.all(gamma <= hi + 1e-9))
 
 
-def required_push_n(scenario, nmpc, surface) -> float:
-    """F_n (N) the task asks for: |min f_r,y| (hybrid) or K d (cascaded, impedance)."""
-    from aphi.experiments.metrics import scenario_compliance
-
-    comp = scenario_compliance(scenario, nmpc)
+def required_push_n(scenario, surface, compliance) -> float:
+    """F_n (N) the task asks for: |min f_r,y| (hybrid; ``compliance`` None) or K d (cascaded,
+    impedance: ``compliance`` = (M, D, K) on the normal)."""
+    comp = compliance
     if comp is None:
         return abs(min(0.0, scenario.force_reference_y_n))
     depth = max(0.0, max(float(surface.normal_distance(p)) for p in scenario.waypoint_positions_m))
@@ -63,7 +62,7 @@ def _disturbance_peaks(dist) -> list[np.ndarray]:
     return peaks
 
 
-def check(scenario, *, robot, nmpc, surface, plant, sim_robot, disturbances) -> dict:
+def check(scenario, *, robot, nmpc, surface, plant, sim_robot, disturbances, compliance) -> dict:
     """The feasibility report of the resolved ``scenario`` (waypoints in F_W) on ``surface``."""
     yaw = math.radians(scenario.waypoint_yaws_deg[min(2, len(scenario.waypoint_yaws_deg) - 1)])
     R = _level(yaw)
@@ -77,7 +76,7 @@ def check(scenario, *, robot, nmpc, surface, plant, sim_robot, disturbances) -> 
         gam = _thrusts(sim_robot, R, lever, f_c, extra)
         return _within(gam, lo, hi), gam
 
-    f_req = required_push_n(scenario, nmpc, surface)
+    f_req = required_push_n(scenario, surface, compliance)
     results = [ok(f_req, d) for d in _disturbance_peaks(disturbances)]
     feasible = all(r[0] for r in results)
     gam = np.concatenate([r[1] for r in results])
@@ -102,12 +101,13 @@ def text(report: dict) -> str:
             f"within [{r['thrust_limits_N'][0]:g}, {r['thrust_limits_N'][1]:.3g}] N)")
 
 
-def for_scenario(scenario, robot, nmpc) -> dict:
-    """:func:`check` with the scenario's world, plant and disturbances."""
+def for_scenario(scenario, robot, nmpc, compliance) -> dict:
+    """:func:`check` with the scenario's world, plant and disturbances; ``compliance``: (M, D, K) on
+    the normal of a cascaded / impedance run (aphi.experiments.metrics.scenario_compliance), else None."""
     from aphi_sim.core.plant import plant_robot
     from aphi.scenario import scenario_world
 
     surface = scenario_world(scenario).wall
     plant = scenario.plant()
     return check(scenario.in_world(surface), robot=robot, nmpc=nmpc, surface=surface, plant=plant,
-                 sim_robot=plant_robot(robot, plant), disturbances=scenario.disturbances())
+                 sim_robot=plant_robot(robot, plant), disturbances=scenario.disturbances(), compliance=compliance)

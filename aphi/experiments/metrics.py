@@ -420,15 +420,15 @@ def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, see
         if log.estimate_valid is not None else 0,
         "counters": counters,
         "overrides": _active_overrides(),
-        "feasibility": _feasibility(scenario, robot, nmpc),
+        "feasibility": _feasibility(scenario, robot, nmpc, compliance),
     }
 
 
-def _feasibility(scenario, robot, nmpc) -> dict:
+def _feasibility(scenario, robot, nmpc, compliance) -> dict:
     """The pre-run feasibility report (aphi.experiments.feasibility): an infeasible run is marked."""
     from aphi.experiments.feasibility import for_scenario
 
-    return for_scenario(scenario, robot, nmpc)
+    return for_scenario(scenario, robot, nmpc, compliance)
 
 
 def _active_overrides() -> dict:

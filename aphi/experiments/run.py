@@ -257,9 +257,11 @@ def _print_feasibility(scenario) -> None:
     from aphi_base.params import load_robot
     from aphi_control.core.nmpc_config import load_nmpc
     from aphi.experiments import feasibility
+    from aphi.experiments.metrics import scenario_compliance
 
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
-    print(feasibility.text(feasibility.for_scenario(scenario, load_robot(), nmpc)), flush=True)
+    report = feasibility.for_scenario(scenario, load_robot(), nmpc, scenario_compliance(scenario, nmpc))
+    print(feasibility.text(report), flush=True)
 
 
 def main(argv=None) -> int:

@@ -67,6 +67,7 @@ class ClosedLoopLog:
     wall_time_s: float = 0.0
     counters: dict = field(default_factory=dict)
     u_solver: np.ndarray | None = None         # (K, 6) N/s, u_0 before the controller's output guard (NaN: not reported)
+    f_disturbance: np.ndarray | None = None    # (K, 3) N F_W, external force on the body (ground truth; None: none)
 
     @staticmethod
     def allocate(K: int) -> "ClosedLoopLog":
@@ -141,8 +142,11 @@ class ClosedLoop:
         self.sensor_faults = SensorFaults(faults)
         self.command_stall = CommandStall(faults)
         self.faulty = FaultyController(controller, faults, target=innermost(controller))
-        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None
-                                           else dataclasses.replace(load_safety_params(), control_period_s=T_s))
+        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None else dataclasses.replace(
+            load_safety_params(), control_period_s=T_s,
+            surface_normal_world=tuple(float(x) for x in world.wall.normal_world)))
+        self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
+        """R_world_surface of the F/T filter's output frame (None: R_S = I, no rotation)."""
         self.controller = self.supervisor
         self.rotorcraft = rotorcraft if rotorcraft is not None else Rotorcraft(
             robot, load_rotorcraft_params(control_period_s=T_s, physics_step_s=self.sim.dt,
@@ -175,7 +179,7 @@ class ClosedLoop:
         if out.mocap is not None:
             est.update_mocap(out.mocap.t_capture, out.mocap.p_world_body, out.mocap.q_world_body)
         if out.ft is not None:  # the attitude of the latest estimate the controller used (<= T_s old)
-            self.ft_filter.update(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est)
+            self.ft_filter.update(out.ft.t, out.ft.force_ee, out.ft.torque_ee, self._R_est, self._R_S)
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
@@ -268,6 +272,10 @@ class ClosedLoop:
         log.u_lo[k] = lo
         log.u_hi[k] = hi
         log.thrust_applied[k] = tr.thrust_n
+        if tr.f_disturbance_world is not None:  # ground truth only: no controller sees it
+            if log.f_disturbance is None:
+                log.f_disturbance = np.zeros((len(log.t), 3))
+            log.f_disturbance[k] = tr.f_disturbance_world
         log.kappa[k] = res.kappa
         log.t_solve_ms[k] = res.t_solve_ms
         log.t_lin_ms[k] = res.t_lin_ms

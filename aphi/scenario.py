@@ -10,17 +10,19 @@ parallel flat lists::
           name: hybrid_push_low          # must equal the file stem
           controller: hybrid             # cascaded | impedance | hybrid | admittance
           task: push                     # push | slide
-          wall: low                      # a wall of config/world.yaml
+          wall: low                      # a surface of config/world.yaml (world.surfaces.NAME)
+          frame: surface                 # optional: surface (F_S, origin at the surface's point) | world
           duration: 28.0                 # s
           seed: 0
           waypoints:
             times: [0.0, 6.0, 14.0]      # s, strictly increasing, the first 0
-            positions: [0, 0, 1.5,  0, 2.3, 1.5,  0, 2.55, 1.5]   # m, F_W, 3 per waypoint
+            positions: [0, -2.5, 0,  0, -0.2, 0,  0, 0.05, 0]   # m, in `frame`, 3 per waypoint
             yaws_deg: [0.0, 0.0, 0.0]    # deg, one per waypoint, in [-720, 720] (continuous: a turn
-                                         # through +-180 deg goes beyond it)
+                                         # through +-180 deg goes beyond it; surface: about z_W
+                                         # from x_S's heading)
           force_steps:
             times: [0.0, 24.0]           # s
-            forces: [0, -4, 0,  0, 0, 0] # N, F_S, 3 per step (force ON the robot: push < 0)
+            forces: [0, -4, 0,  0, 0, 0] # N, in `frame`, 3 per step (force ON the robot: push: f_S,y < 0)
           phases:
             names: [approach, push, retract]
             times: [0.0, 11.0, 24.0]
@@ -41,6 +43,14 @@ Each override is checked against the schema entry of the ``nmpc`` parameter it r
 when the file is loaded, and the overridden NMPC parameters are validated again, cross-field rules
 included, when :meth:`Scenario.apply_overrides` applies them.
 
+Frames.  With ``frame: surface`` the waypoints are tip positions in F_S with the origin at the
+surface's point (y_S into the surface: y = 0 is the face), the yaws are taken from the heading of
+x_S, and the force steps are in F_S; the same file then flies against any surface named by
+``wall``, and the run starts at the first waypoint.  With ``frame: world`` (the default) waypoints
+and forces are in F_W and the run starts at ``world.start_position``.  :meth:`Scenario.in_world`
+turns either into the task the controllers get (waypoints in F_W, forces in F_S); with R_S = I
+the rotation is skipped, so the thesis walls give exactly the floats of the world-frame files.
+
 ``overrides.weights`` replaces whole weight groups (3 values each, the units of
 config/controllers.yaml) of the scenario's own controller; the group names are those of
 :data:`~aphi_control.core.nmpc_config.WEIGHT_GROUPS` for that controller (a hybrid scenario
@@ -50,6 +60,8 @@ cannot serve as the thesis describes (each use is documented in its scenario fil
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -62,11 +74,14 @@ from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 
 TASKS = ("push", "slide")
-WALLS = ("low", "high")
+FRAMES = ("surface", "world")
 PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
-_KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "duration", "seed",
-               "waypoints", "force_steps", "phases", "overrides"}
+_KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "frame", "duration", "seed",
+               "waypoints", "force_steps", "phases", "overrides", "plant", "disturbances"}
+SIM_BLOCKS = ("plant", "disturbances")
+"""Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
+the packaged values, checked by the same schema entries and rules."""
 _OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights"}
 
 
@@ -81,7 +96,7 @@ class Scenario:
     task: str
     """'push' or 'slide' (push-and-slide)."""
     wall: str
-    """Wall variant ('low': mu = 0.1, 'high': mu = 1)."""
+    """The surface of the run (a key of world.surfaces; the thesis: 'low' mu = 0.1, 'high' mu = 1)."""
     duration_s: float
     """Simulated time (s)."""
     seed: int
@@ -89,11 +104,11 @@ class Scenario:
     waypoint_times_s: tuple[float, ...]
     """Waypoint times (s)."""
     waypoint_positions_m: tuple[tuple[float, float, float], ...]
-    """End-effector waypoints in F_W (m)."""
+    """End-effector waypoints in ``frame`` (m; F_W once :meth:`in_world` resolved them)."""
     waypoint_yaws_deg: tuple[float, ...]
-    """Yaw reference per waypoint (deg)."""
+    """Yaw reference per waypoint (deg; about z_W from x_S's heading in the surface frame)."""
     force_steps: tuple[tuple[float, tuple[float, float, float]], ...]
-    """(t (s), f_r in F_S (N)): force reference from t on."""
+    """(t (s), f_r (N)): force reference from t on, in ``frame`` (F_S once resolved)."""
     phases: tuple[tuple[float, str], ...]
     """(t_start (s), name): task phases."""
     N: int | None = None
@@ -107,6 +122,14 @@ class Scenario:
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
+    frame: str = "world"
+    """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
+    :meth:`in_world` gave waypoints in F_W and forces in F_S."""
+    sim_blocks: tuple[tuple[str, tuple], ...] = ()
+    """The ``plant:`` and ``disturbances:`` blocks as given: ((block, ((key, value), ...)), ...)."""
+    start_pose: tuple[tuple[float, float, float], float] | None = None
+    """Resolved surface-frame tasks: (tip position F_W (m), yaw (deg)) at t = 0 (the first
+    waypoint); None: world.start_position."""
     description: str = ""
     """What the run reproduces."""
     thesis_figure: str = ""
@@ -135,12 +158,58 @@ class Scenario:
                 return t0, t1
         return None
 
+    def in_world(self, surface) -> "Scenario":
+        """This task against ``surface`` (SurfaceParams): waypoints in F_W, yaws from z_W, forces
+        in F_S (``frame = 'resolved'``); a surface-frame task also gets its ``start_pose``.  R_S = I
+        skips the rotation (exact floats).  Idempotent."""
+        if self.frame == "resolved":
+            return self
+        if self.frame == "surface":
+            pos = tuple(tuple(float(x) for x in surface.point_to_world(p)) for p in self.waypoint_positions_m)
+            heading = 0.0 if surface.is_identity else math.degrees(surface.heading_rad)
+            yaws = tuple(_wrap_deg(y + heading) if heading else y for y in self.waypoint_yaws_deg)
+            forces = self.force_steps
+            start = (pos[0], yaws[0])
+        else:
+            pos, yaws, start = self.waypoint_positions_m, self.waypoint_yaws_deg, None
+            forces = self.force_steps if surface.is_identity else tuple(
+                (t, tuple(float(x) for x in surface.vector_to_surface(f))) for t, f in self.force_steps)
+        return dataclasses.replace(self, waypoint_positions_m=pos, waypoint_yaws_deg=yaws, force_steps=forces,
+                                   frame="resolved", start_pose=start)
+
     def trajectory(self) -> WaypointTrajectory:
-        """The maneuver of this scenario."""
+        """The maneuver of this scenario in F_W; a surface-frame task must be resolved first
+        (:meth:`in_world`: ConfigError otherwise)."""
+        if self.frame == "surface":
+            raise ConfigError(self.source, "scenario.frame", self.frame,
+                              "a task resolved against its surface first (Scenario.in_world)")
         wps = [Waypoint(t, p, math.radians(y)) for t, p, y in
                zip(self.waypoint_times_s, self.waypoint_positions_m, self.waypoint_yaws_deg)]
         return WaypointTrajectory(wps, force_steps=list(self.force_steps), phases=list(self.phases),
                                   source=self.source)
+
+    def sim_parameters(self) -> dict:
+        """``{"plant": {...}, "disturbances": {...}}``: the packaged values (with -p overrides) with
+        this scenario's blocks over them (what the simulator and the rotorcraft's ESC run with)."""
+        from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
+
+        base = with_overrides(load_ros_parameters(config_dir() / "world.yaml"))
+        out = {b: copy.deepcopy(base.get(b, {})) for b in SIM_BLOCKS}
+        for block, items in self.sim_blocks:
+            out[block].update({k: list(v) if isinstance(v, tuple) else v for k, v in items})
+        return out
+
+    def plant(self):
+        """The :class:`~aphi_sim.core.plant.PlantParams` of this run."""
+        from aphi_sim.core.plant import plant_from_params
+
+        return plant_from_params(self.sim_parameters(), self.source)
+
+    def disturbances(self):
+        """The :class:`~aphi_sim.core.plant.DisturbanceParams` of this run."""
+        from aphi_sim.core.plant import disturbances_from_params
+
+        return disturbances_from_params(self.sim_parameters(), self.source)
 
     def apply_overrides(self, nmpc: NmpcParams) -> NmpcParams:
         """``nmpc`` with this scenario's N, T_st, thrust_max and weight groups applied, validated
@@ -190,6 +259,11 @@ class Scenario:
         return out
 
 
+def _wrap_deg(a: float) -> float:
+    """``a`` (deg) wrapped into [-180, 180)."""
+    return (a + 180.0) % 360.0 - 180.0
+
+
 def _override_key(key: str) -> str:
     """An ``nmpc.*`` parameter as the ``scenario.overrides`` key that sets it."""
     for k in ("N", "T_st", "thrust_max", "attitude"):
@@ -209,21 +283,59 @@ def scenario_dir() -> Path:
     return config_dir() / SCENARIO_DIR_NAME
 
 
-def list_scenarios() -> list[str]:
-    """Names of the scenario files, sorted."""
-    d = scenario_dir()
+SUITES = ("thesis", "robustness")
+"""Scenario suites: the thesis campaign (config/scenarios/*.yaml) and config/scenarios/<suite>/."""
+
+
+def list_scenarios(suite: str = "thesis") -> list[str]:
+    """Names of the scenario files of ``suite``, sorted."""
+    d = scenario_dir() if suite == "thesis" else scenario_dir() / suite
     return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
 
 
+def _scenario_path(name: str) -> Path | None:
+    """config/scenarios/NAME.yaml, else the suite folder holding NAME.yaml (None: no such file)."""
+    for d in (scenario_dir(), *(scenario_dir() / s for s in SUITES[1:])):
+        if (d / f"{name}.yaml").is_file():
+            return d / f"{name}.yaml"
+    return None
+
+
+_SCENARIO_OVERRIDES: dict = {}
+"""``-p scenario.*`` overrides of this process, nested under ``scenario`` (aphi.overrides)."""
+
+
+def set_scenario_overrides(nested: dict) -> None:
+    """Replace the overrides every :func:`load_scenario` applies over the file's ``scenario``."""
+    _SCENARIO_OVERRIDES.clear()
+    _SCENARIO_OVERRIDES.update(nested)
+
+
+def _merge_into(dst: dict, src: dict) -> None:
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict):
+            _merge_into(dst[k], v)
+        else:
+            dst[k] = v
+
+
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """A scenario by name (config/scenarios/NAME.yaml) or by path to a YAML file."""
+    """A scenario by name (config/scenarios/NAME.yaml) or by path to a YAML file, with this
+    process's ``-p scenario.*`` overrides over the file's values (:func:`set_scenario_overrides`)."""
     s = str(name_or_path)
     path = Path(s)
     if not (s.endswith((".yaml", ".yml")) or os.sep in s or path.is_file()):
-        path = scenario_dir() / f"{s}.yaml"
-        if not path.is_file():
-            raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()}")
-    return scenario_from_params(load_ros_parameters(path), str(path), expected_name=path.stem)
+        found = _scenario_path(s)
+        if found is None:
+            raise ConfigError("scenarios", "scenario", s, f"one of {list_scenarios()} or of a suite {list(SUITES[1:])}")
+        path = found
+    params = load_ros_parameters(path)
+    source = str(path)
+    if _SCENARIO_OVERRIDES and isinstance(params.get("scenario"), dict):
+        _merge_into(params["scenario"], copy.deepcopy(_SCENARIO_OVERRIDES))
+        source = f"{path} (with -p scenario overrides)"
+    sc = scenario_from_params(params, source, expected_name=path.stem)
+    return dataclasses.replace(sc, source=str(path)) if source != str(path) else sc
 
 
 def scenario_from_params(params, source: str = "<dict>", expected_name: str | None = None) -> Scenario:
@@ -237,7 +349,8 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
         raise r.error("name", name, f"the file stem {expected_name!r}")
     controller = r.string("controller", choices=CONTROLLERS)
     task = r.string("task", choices=TASKS)
-    wall = r.string("wall", choices=WALLS)
+    wall = r.string("wall")  # a key of world.surfaces: checked against the world of the run
+    frame = r.string("frame", choices=FRAMES) if r.has("frame") else "world"
     duration = r.number("duration", positive=True, hi=600.0)
     seed = r.integer("seed", lo=0)
     times, positions, yaws = _waypoints(r.section("waypoints"), duration)
@@ -246,10 +359,39 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     overrides = _overrides(r.section("overrides"), controller, source) if r.has("overrides") else {}
     description = r.string("description") if r.has("description") else ""
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
+    blocks = _sim_blocks(r, source)
     return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
                     waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
-                    force_steps=force_steps, phases=phases, **overrides, description=description,
+                    force_steps=force_steps, phases=phases, **overrides, frame=frame, sim_blocks=blocks,
+                    description=description,
                     thesis_figure=figure, source=source)
+
+
+def _sim_blocks(r: Reader, source: str) -> tuple:
+    """The ``plant:`` / ``disturbances:`` blocks, each checked over the packaged values by the schema
+    (entries and rules); ConfigError naming ``scenario.<block>.<key>``."""
+    from aphi_sim.core.plant import disturbances_from_params, plant_from_params
+
+    given = []
+    for block in SIM_BLOCKS:
+        if not r.has(block):
+            continue
+        raw = r.raw(block)
+        if not isinstance(raw, dict):
+            raise r.error(block, raw, "a mapping of its keys (config/schema/" + block + ".yaml)")
+        given.append((block, tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in raw.items())))
+    if not given:
+        return ()
+    probe = Scenario(name="-", controller="hybrid", task="push", wall="-", duration_s=1.0, seed=0,
+                     waypoint_times_s=(), waypoint_positions_m=(), waypoint_yaws_deg=(), force_steps=(),
+                     phases=(), sim_blocks=tuple(given), source=source)
+    try:
+        params = probe.sim_parameters()
+        plant_from_params(params, source)
+        disturbances_from_params(params, source)
+    except ConfigError as e:
+        raise ConfigError(source, "scenario." + e.key, e.value, e.expected) from None
+    return tuple(given)
 
 
 def _increasing(section: Reader, key: str, times) -> None:
@@ -325,3 +467,45 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
             weights.append((g, tuple(values)))
         out["weights"] = tuple(weights)
     return out
+
+
+# ---------------------------------------------------------------------- the world of a scenario
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    """``extra`` merged over ``base`` (nested mappings merged, other values replaced)."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_world(scenario: Scenario, extra: dict | None = None):
+    """config/world.yaml with the scenario's wall and any ``world`` / ``contact`` parameters the
+    scenario file sets beside ``scenario`` (e.g. ``world.start_position``), then ``extra``
+    (the same layout, e.g. ``{"world": {"start_position": [0, 2.4, 1.5]}}``) over them.
+
+    The graph takes the scenario file as a ``--params-file`` of every node, so such parameters
+    reach its simulator; this gives the in-process run the same world.  A surface-frame task starts
+    at its first waypoint (:meth:`~aphi.scenario.Scenario.in_world`) unless ``world.start_position``
+    is given here; an unknown ``scenario.wall`` is a ConfigError naming it.
+    """
+    from aphi_base.config_reader import config_dir, load_ros_parameters, with_overrides
+    from aphi_base.errors import ConfigError
+    from aphi_base.params import load_world, world_from_params
+
+    found = {}
+    if scenario.source and Path(scenario.source).is_file():
+        params = load_ros_parameters(scenario.source)
+        found = {k: params[k] for k in ("world", "contact") if isinstance(params.get(k), dict)}
+    extra = _merge(found, extra or {})
+    world = load_world() if not extra else world_from_params(
+        _merge(with_overrides(load_ros_parameters(config_dir() / "world.yaml")), extra), scenario.source)
+    try:
+        world = world.with_wall(scenario.wall)
+    except ConfigError as e:
+        raise ConfigError(scenario.source, "scenario.wall", scenario.wall, e.expected) from None
+    start = scenario.in_world(world.wall).start_pose
+    if start is not None and "start_position" not in extra.get("world", {}):
+        world = world.with_start(*start)
+    return world

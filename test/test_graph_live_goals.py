@@ -69,7 +69,7 @@ def _goals(node):
         return m
 
     return [(0.5, pose_pub, pose(0.5, "world", 2.4, 1.7)),
-            (4.0, pose_pub, pose(4.0, "surface", 0.05, 1.7)),
+            (4.0, pose_pub, pose(4.0, "surface", 0.05, 0.2)),  # the surface point is at z_W = 1.5 m
             (4.0, force_pub, force(4.0, -4.0)),
             (7.5, force_pub, force(7.5, -6.0))]
 

@@ -29,7 +29,9 @@ from pathlib import Path
 
 from aphi.experiments.metrics import LOSS_MIN_DURATION_S, METRICS_VERSION
 from aphi.experiments.results import write_json
-from aphi.scenario import list_scenarios, load_scenario
+from aphi_base.errors import ConfigError
+from aphi import overrides
+from aphi.scenario import SUITES, list_scenarios, load_scenario
 
 MAIN_ORDER = [f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t in ("push", "slide")
               for w in ("low", "high")]
@@ -40,9 +42,10 @@ RTF_TARGET = 5.0
 
 
 def _worker(job):
-    name, out_dir, seed, truth = job
+    name, out_dir, seed, truth, flat = job
     from aphi.experiments.run import run_inprocess
 
+    overrides.install(flat)  # a spawned worker: the -p overrides of the campaign
     scenario = load_scenario(name)
     t0 = time.perf_counter()
     try:
@@ -321,7 +324,10 @@ def campaign_figures(out: Path, names: list[str], T_s_ms: float) -> list[Path]:
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="aphi campaign", description="Run every scenario in-process and summarise.")
     p.add_argument("--jobs", type=int, default=2, help="parallel worker processes (default 2)")
-    p.add_argument("--out", default="out/campaign", help="output folder (default out/campaign)")
+    p.add_argument("--out", default=None, help="output folder (default out/campaign; out/robustness for that suite)")
+    p.add_argument("--suite", default="thesis", choices=SUITES,
+                   help="thesis (config/scenarios/*.yaml, default) or robustness (config/scenarios/robustness/: "
+                        "surfaces, plant, gusts; writes robustness.md, the pass/fail table)")
     p.add_argument("--seed", type=int, help="noise seed for every run (default: each scenario's)")
     p.add_argument("--truth", action="store_true", help="ground-truth feedback instead of pom's estimate")
     p.add_argument("--scenarios", help="comma-separated subset (default: all)")
@@ -330,6 +336,7 @@ def parse_args(argv):
                         f"refused unless every such file has metrics_version {METRICS_VERSION}")
     p.add_argument("--no-fail", action="store_true",
                    help="exit 0 even when a quality target fails (a failed run still exits 1)")
+    overrides.add_argument(p)
     return p.parse_args(argv)
 
 
@@ -357,13 +364,18 @@ def load_reusable(out: Path, names: list[str]) -> tuple[dict, list[str]]:
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    valid = list_scenarios()
+    valid = list_scenarios(args.suite)
     names = valid if not args.scenarios else [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = [n for n in names if n not in valid]
     if unknown:
         print(f"aphi campaign: unknown scenario(s) {unknown}; valid: {valid}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    try:
+        flat = overrides.from_args(args.param, names)
+    except ConfigError as exc:
+        print(f"aphi campaign: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or ("out/campaign" if args.suite == "thesis" else f"out/{args.suite}"))
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results, errors = {}, {}
     if args.reuse:
@@ -374,12 +386,14 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 2
     todo = [n for n in names if n not in results]
-    jobs = [(n, str(out), args.seed, args.truth) for n in sorted(todo, key=_cost, reverse=True)]
+    jobs = [(n, str(out), args.seed, args.truth, flat) for n in sorted(todo, key=_cost, reverse=True)]
     n_jobs = max(1, min(args.jobs, len(jobs))) if jobs else 0
     t0 = time.perf_counter()
     _run_jobs(jobs, n_jobs, results, errors)
     wall = time.perf_counter() - t0
     sys.stderr.write("\n")
+    if args.suite != "thesis":
+        return _robustness_summaries(out, results, errors, wall, n_jobs, len(jobs))
     timed = set(names) == set(valid) and args.jobs == 2 and not args.reuse
     targets, figs = _write_summaries(out, results, errors, names, wall if timed else None,
                                      wall if not args.reuse else None, n_jobs)
@@ -394,8 +408,26 @@ def main(argv=None) -> int:
     return 1 if failed and not args.no_fail else 0
 
 
+def _robustness_summaries(out: Path, results: dict, errors: dict, wall: float, n_jobs: int, n_run: int) -> int:
+    """summary.json, summary.md, targets.json (the suite's rows) and robustness.md; 1 if a run failed."""
+    from aphi.experiments import robustness
+
+    ordered = [results[n] for n in sorted(results)]
+    write_json(ordered, out / "summary.json")
+    rows = robustness.write(out, results, errors)
+    write_json(rows, out / "targets.json")
+    md = summary_markdown(ordered, [], wall, n_jobs) + "\n" + robustness.markdown(rows)
+    if errors:
+        md += "\n## Failed runs\n\n" + "".join(f"- {n}: {e}\n" for n, e in errors.items())
+    (out / "summary.md").write_text(md)
+    print(f"campaign (robustness): {len(results)} of {n_run} runs in {wall:.0f} s (--jobs {n_jobs})")
+    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}, {out / 'targets.json'}, {out / 'robustness.md'}")
+    print(robustness.markdown(rows).splitlines()[-1])
+    return 1 if errors else 0
+
+
 def _run_jobs(jobs: list, n_jobs: int, results: dict, errors: dict) -> None:
-    """Run ``jobs`` ((name, out, seed, truth), ...) on ``n_jobs`` spawned workers, with a progress
+    """Run ``jobs`` ((name, out, seed, truth, -p overrides), ...) on ``n_jobs`` spawned workers, with a progress
     bar on stderr (runs done, elapsed time, the last run); each run's metrics go into ``results``, a failed
     run's error text into ``errors``, by scenario name, in the order the runs end."""
     if not jobs:

@@ -127,7 +127,8 @@ def golden_scenario(name: str):
         duration = 10.0
     return replace(base, name=f"golden_{name}", duration_s=duration, seed=GOLDEN_SEED,
                    waypoint_times_s=tuple(times), waypoint_positions_m=tuple(pos),
-                   waypoint_yaws_deg=tuple(0.0 for _ in times), phases=tuple(phases))
+                   waypoint_yaws_deg=tuple(0.0 for _ in times), phases=tuple(phases),
+                   frame="world")  # F_W waypoints on the thesis walls (R_S = I: the forces are F_S too)
 
 
 def world_extra() -> dict:
@@ -154,7 +155,7 @@ def run_golden(name: str, *, scenario_hook=None, admittance=None, wrap_controlle
     log = loop.run(s.duration_s)
     return compute_metrics(log, s, nmpc=nmpc, robot=robot, mode="inprocess", feedback="estimated",
                            seed=GOLDEN_SEED, admittance=admittance,
-                           wall_normal_m=scenario_world(s, world_extra()).wall_plane_y_m)
+                           surface=scenario_world(s, world_extra()).wall)
 
 
 def pick(metrics: dict) -> dict:

@@ -36,6 +36,7 @@ from aphi.tools.live_view import DEFAULT_PORT as FOXGLOVE_PORT
 from aphi.experiments.loop import build_closed_loop
 from aphi.experiments.progress import ProgressBar
 from aphi.experiments.results import write_json, write_outputs
+from aphi import overrides
 from aphi.scenario import Scenario, load_scenario
 
 def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = None, truth: bool = False,
@@ -276,13 +277,28 @@ def parse_args(argv):
                    help="graph mode: the ROS domain (default: a free one)")
     p.add_argument("--kill-node", default=None, metavar="NAME",
                    help="graph mode: the node node_kill kills (default maneuver; not the simulator)")
+    overrides.add_argument(p)
     return p.parse_args(argv)
+
+
+def _print_feasibility(scenario) -> None:
+    """The feasibility check of the run (before it starts; metrics.json carries it too)."""
+    from aphi_base.params import load_robot
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi.experiments import feasibility
+    from aphi.experiments.metrics import scenario_compliance
+
+    nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
+    report = feasibility.for_scenario(scenario, load_robot(), nmpc, scenario_compliance(scenario, nmpc))
+    print(feasibility.text(report), flush=True)
 
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
+        overrides.from_args(args.param, [args.scenario])
         scenario = load_scenario(args.scenario)
+        _print_feasibility(scenario)
     except ConfigError as exc:
         print(f"aphi run: {exc}", file=sys.stderr)
         return 2

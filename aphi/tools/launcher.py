@@ -203,8 +203,18 @@ def scenario_parameters(sc) -> dict:
 
     The nodes read their own sections, not ``scenario``: the maneuver takes flat waypoint
     arrays (yaw in rad), the NMPC its controller and the scenario's overrides, the simulator
-    the wall.  Every number is written as a float (rcl rejects mixed int/float lists).
+    the wall (and, for a surface-frame task, the start pose).  The waypoints are resolved against
+    the scenario's surface first (F_W, forces in F_S: :meth:`~aphi.scenario.Scenario.in_world`).
+    Every number is written as a float (rcl rejects mixed int/float lists).
     """
+    from aphi.scenario import scenario_world
+
+    world_of_run = scenario_world(sc)
+    sc = sc.in_world(world_of_run.wall)
+    world = {"wall": sc.wall}
+    if sc.start_pose is not None:
+        world.update(start_position=[float(x) for x in world_of_run.start_position_m],
+                     start_yaw_deg=float(world_of_run.start_yaw_deg))
     maneuver = {
         "times": [float(t) for t in sc.waypoint_times_s],
         "positions": [float(x) for p in sc.waypoint_positions_m for x in p],
@@ -215,8 +225,19 @@ def scenario_parameters(sc) -> dict:
         "phase_names": [str(n) for _, n in sc.phases],
     }
     nmpc = sc.nmpc_parameters()  # the controller and every override (N, T_st, thrust_max, weights)
-    return {"/**": {"ros__parameters": {"maneuver": maneuver, "nmpc": nmpc,
-                                         "world": {"wall": sc.wall}}}}
+    out = {"maneuver": maneuver, "nmpc": nmpc, "world": world}
+    if sc.sim_blocks:  # the scenario's plant / disturbances (the simulator's, the rotorcraft's ESC)
+        out.update(_floats(sc.sim_parameters()))
+    return {"/**": {"ros__parameters": out}}
+
+
+def _floats(d):
+    """Every number of a nested mapping as a float (rcl rejects mixed int/float lists), strings kept."""
+    if isinstance(d, dict):
+        return {k: _floats(v) for k, v in d.items()}
+    if isinstance(d, (list, tuple)):
+        return [_floats(v) for v in d]
+    return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) else d
 
 
 def node_params(name: str, *, mode: str, seed: int | None,
@@ -661,15 +682,6 @@ def _parse_nodes(text: str | None) -> list[str]:
     return names
 
 
-def _parse_param(text: str) -> tuple[str, object]:
-    import yaml
-
-    if ":=" not in text:
-        raise LaunchError(f"-p takes NAME:=VALUE, got {text!r}")
-    key, value = text.split(":=", 1)
-    return key, yaml.safe_load(value) if value else ""
-
-
 def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               mode: str = "lockstep", record: bool = True,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
@@ -694,8 +706,11 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 
     if mode not in MODES:
         raise LaunchError(f"mode must be one of {MODES}, got {mode!r}")
-    sc = load_scenario(scenario)
+    from aphi import overrides
+
+    sc = load_scenario(scenario)  # with the installed -p scenario.* overrides
     namespace = normalize_namespace(namespace)
+    extra_params = {**overrides.node_parameters(overrides.active()), **(extra_params or {})}
     names = list(nodes) if nodes is not None else list(NODES)
     plan = fault_parameters(faults, kill_node, extra_params)  # bad faults: an error before anything is written
     _check_kills(plan, names)
@@ -802,7 +817,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None,
                    help="stop after S seconds of sim time (default: the scenario's duration)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="parameter override passed to every node")
+                   help="override a parameter of config/ or of the scenario by its dotted name (repeatable; "
+                        "checked like the files; config ones go to every node as -p)")
     p.add_argument("--stall-timeout", type=float, default=60.0,
                    help="fail when /clock stops advancing for S wall seconds")
     p.add_argument("--startup-timeout", type=float, default=600.0,
@@ -830,7 +846,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         nodes = _parse_nodes(args.nodes)
-        extra = dict(_parse_param(t) for t in args.param)
+        from aphi import overrides
+
+        overrides.from_args(args.param, [args.scenario])  # checked like the files; run_graph passes them on
+        extra: dict = {}
         out = args.out or str(Path("out") / "launch" / Path(args.scenario).stem)
         summary = run_graph(args.scenario, out, args.seed, mode=args.mode,
                             record=not args.no_record, extra_params=extra, nodes=nodes,

@@ -41,7 +41,7 @@ ESTIMATE_PREFIX = "pom/"
 MARKER_NS = "aphi"
 FORCE_SCALE_M_PER_N = 0.05  # arrow length per newton
 HUB_RADIUS_M, HUB_HEIGHT_M, ROTOR_RADIUS_M, ROTOR_HEIGHT_M = 0.12, 0.06, 0.12, 0.008
-WALL_THICKNESS_M, WALL_WIDTH_M, WALL_HEIGHT_M = 0.1, 20.0, 6.0
+WALL_THICKNESS_M = 0.1
 ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP = 0, 1, 2, 3, 4  # visualization_msgs/Marker types
 
 
@@ -57,10 +57,11 @@ class Surface:
 
 
 def surfaces(world: WorldParams) -> list[Surface]:
-    """Every surface of the world (today the one wall, the plane y_W = wall_plane_y)."""
-    return [Surface(SURFACE, (0.0, world.wall_plane_y_m, 0.0), np.eye(3),
-                    (0.0, 0.5 * WALL_THICKNESS_M, 0.5 * WALL_HEIGHT_M),
-                    (WALL_WIDTH_M, WALL_THICKNESS_M, WALL_HEIGHT_M))]
+    """The surface of the run (world.wall, the one in the MuJoCo scene): frame ``surface`` at its
+    point with R_S, the box behind its face (y_S >= 0) of its extent along x_S and z_S."""
+    w = world.wall
+    return [Surface(SURFACE, tuple(w.point_m), w.R_world_surface, (0.0, 0.5 * WALL_THICKNESS_M, 0.0),
+                    (w.extent_m[0], WALL_THICKNESS_M, w.extent_m[1]))]
 
 
 def stamp(t_ns: int) -> dict:

@@ -30,6 +30,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from aphi_base.params import surface_from_params
 from aphi_base.rotation import matrix_to_euler, quat_to_matrix
 from aphi_control.core import live_goals
 
@@ -58,11 +59,9 @@ def trajectory_from_params(params: Mapping, source: str = "<dict>") -> WaypointT
 
 class ManeuverNode(c.AphiNode):
     NAME = "maneuver"
-    SECTIONS = ("maneuver", "nmpc.N", "nmpc.T_st", "world.wall_plane_y")
+    SECTIONS = ("maneuver", "nmpc.N", "nmpc.T_st", "world.wall", "world.default_extent", "world.surfaces")
     PHASE_SERVICES = ("approach", "push", "slide", "retract")
     SURFACE_FRAME, WORLD_FRAME = "surface", "world"
-    R_WORLD_SURFACE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    """F_S of the wall y_W = wall_plane_y has F_W's axes (aphi_control/core/dynamics.py)."""
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -70,7 +69,7 @@ class ManeuverNode(c.AphiNode):
                     T_st=params["nmpc"]["T_st"], diagnostics_every=params["maneuver"]["diagnostics_every"],
                     goal_speed=params["maneuver"]["goal_speed"],
                     goal_min_duration=params["maneuver"]["goal_min_duration"],
-                    p_world_surface=(0.0, params["world"]["wall_plane_y"], 0.0))
+                    surface=surface_from_params(params, src))  # F_S of surface-frame goals
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -114,7 +113,8 @@ class ManeuverNode(c.AphiNode):
         yaw = float(matrix_to_euler(quat_to_matrix((o.w, o.x, o.y, o.z)))[2])
         frame = msg.header.frame_id
         if frame == self.SURFACE_FRAME:
-            p, yaw = live_goals.surface_to_world(p, yaw, cfg["p_world_surface"], self.R_WORLD_SURFACE)
+            p, yaw = live_goals.surface_to_world(p, yaw, cfg["surface"].point_m,
+                                                  cfg["surface"].R_world_surface)
         elif frame != self.WORLD_FRAME:
             self.get_logger().warn(f"goal pose in frame {frame!r} ignored: expected "
                                    f"{self.WORLD_FRAME!r} or {self.SURFACE_FRAME!r}")

@@ -75,7 +75,7 @@ class GroundTruth:
     v_world_ee: np.ndarray
     """End-effector velocity in F_W (m/s)."""
     f_contact_surface: np.ndarray
-    """Contact force ON the robot from the wall in F_S (= F_W axes) (N); y < 0 when pushing."""
+    """Contact force ON the robot from the wall in F_S (N); y < 0 when pushing."""
     f_normal_n: float
     """Magnitude of its normal part (N), >= 0."""
     in_contact: bool
@@ -84,6 +84,9 @@ class GroundTruth:
     """Any robot geom other than the tip touches the floor or the wall."""
     thrust_n: np.ndarray
     """Rotor thrusts applied over the step that led here (n,) (N)."""
+    f_disturbance_world: np.ndarray | None = None
+    """External force on the body at the CoM applied over the step that led here (3,) N, F_W
+    (the scenario's disturbances; None: the simulator has none)."""
 
 
 @dataclass(frozen=True)

@@ -111,11 +111,17 @@ def test_two_namespaced_graphs_share_a_domain_and_match_a_single_run(tmp_path):
         assert not any(t.startswith(f"/{other}/") for t in counts), ns
         assert set(counts) - mine <= set(CONTRACT.visualization), sorted(set(counts) - mine)
         # the periods of this graph's clock, each period once or re-sent (the lockstep heal)
-        assert _clock_periods(tmp_path / ns / "run.mcap", in_namespace(TOPICS.clock, ns)) == PERIODS
-    assert _clock_periods(tmp_path / "single" / "run.mcap", TOPICS.clock) == PERIODS
+        assert _all_periods(_clock_periods(tmp_path / ns / "run.mcap", in_namespace(TOPICS.clock, ns))), ns
+    assert _all_periods(_clock_periods(tmp_path / "single" / "run.mcap", TOPICS.clock))
 
 
 PERIODS = set(range(round(3.0 / 0.004) + 1))
+
+
+def _all_periods(got: set[int]) -> bool:
+    """Every period of the run, and at most the one after the end: the launcher stops the graph once
+    /clock reaches the end, so the next period's clock may be out before the stop (seen)."""
+    return PERIODS <= got <= PERIODS | {max(PERIODS) + 1}
 
 
 def _clock_periods(mcap_path, topic: str) -> set[int]:

@@ -91,7 +91,9 @@ def test_stamped_messages_are_logged_at_their_header_stamp(recording):
         assert m.log_time_ns == stamp.sec * 1_000_000_000 + stamp.nanosec, m.channel.topic
         n_stamped += 1
     imu = [m.log_time_ns for m in _decoded(recording, [TOPICS.imu])]
-    assert len(imu) >= 1000 * DURATION_S and len(set(imu)) == len(imu)  # 1 kHz, one time each
+    # 1 kHz, one log time per sample: the stamps, not the last /clock (before: 218 distinct log times
+    # for 996 IMU messages); a sample the lockstep heal re-sent is recorded twice at its own stamp
+    assert len(set(imu)) >= 1000 * DURATION_S and all(t % 1_000_000 == 0 for t in imu)
     assert n_stamped > 5000
 
 

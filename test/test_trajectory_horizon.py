@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aphi.scenario import list_scenarios, load_scenario
+from aphi.scenario import list_scenarios, load_scenario, scenario_world
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 
 
@@ -26,7 +26,8 @@ def _check(traj: WaypointTrajectory, times, N: int = 10, T_st: float = 0.1) -> N
 def test_horizon_is_sample_and_force_at_every_point_of_every_scenario():
     rng = np.random.default_rng(3)
     for name in list_scenarios():
-        traj = load_scenario(name).trajectory()
+        sc = load_scenario(name)
+        traj = sc.in_world(scenario_world(sc).wall).trajectory()  # surface-frame tasks resolved to F_W
         edges = [w.t for w in traj.waypoints] + [t for t, _ in traj.force_steps]
         times = np.concatenate([rng.uniform(-1.0, traj.end_time + 1.0, 40), edges, np.array(edges) - 0.1])
         _check(traj, times)

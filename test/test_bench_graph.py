@@ -12,6 +12,7 @@ No timing is asserted: the speeds are the benchmark's output, not a test.
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 
@@ -36,8 +37,8 @@ def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     assert doc["duration_s"] >= DURATION_S and doc["realtime_factor"] > 0
     cpu, dl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"]
     assert set(cpu) == set(NODES) | {"total"} and set(dl) == set(NODES) | {"total"}
-    assert all(cpu[n] > 0 for n in NODES) and cpu["total"] == sum(cpu[n] for n in NODES)
-    assert dl["total"] == sum(dl[n] for n in NODES)
+    assert all(cpu[n] > 0 for n in NODES) and cpu["total"] == math.fsum(cpu[n] for n in NODES)
+    assert dl["total"] == math.fsum(dl[n] for n in NODES)  # exactly rounded: any order
     periods = round(doc["sim_time_s"] / T_S)
     for name in NODES:
         stats = json.loads((tmp_path / "processes" / "node_stats" / f"{name}.json").read_text())

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
@@ -175,10 +176,10 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
     deliveries = {n: s["deliveries"] / periods for n, s in stats.items() if "deliveries" in s}
     doc = {"scenario": name, "duration_s": sim_s, "record": record,
            "realtime_factor": summary["real_time_factor"],
-           "cpu_s_per_sim_s": {**cpu_rate, "total": sum(cpu_rate.values())},
-           "deliveries_per_period": {**deliveries, "total": sum(deliveries.values())},
+           "cpu_s_per_sim_s": {**cpu_rate, "total": math.fsum(cpu_rate.values())},
+           "deliveries_per_period": {**deliveries, "total": math.fsum(deliveries.values())},
            "mode": mode, "compose": compose, "sim_time_s": sim_s,
-           "nodes_total": sum(v for n, v in cpu_rate.items() if n != "recorder"),
+           "nodes_total": math.fsum(v for n, v in cpu_rate.items() if n != "recorder"),
            "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s}
     if mode == "realtime":
         doc.update(realtime_report(stats))

@@ -14,6 +14,9 @@
 #                (0.4 s): a reliable writer drops what a slow reader (the recorder) has not
 #                acknowledged once its history is full.  The latched state topics (rate:
 #                event) are transient_local on both sides: a late reader gets the newest value.
+#                The rotor command's writer is transient_local too (its readers in the nodes stay
+#                volatile): the recorder's reader can match after the first periods (seen: periods
+#                0-5 missing from a recording on a loaded machine), and then still gets them.
 #   publisher    publishing node(s)
 #   subscribers  subscribing node(s); an entry {node: X, when: {param: [values]}} only exists
 #                when parameter `param` of the graph has one of the values
@@ -106,7 +109,7 @@ topics:
     type: sensor_msgs/msg/JointState
     frame: body
     rate: 250
-    qos: {reliability: reliable, depth: 100}
+    qos: {reliability: reliable, depth: 100, durability: transient_local}  # a late recorder still gets t = 0
     publisher: [nmpc]
     subscribers: [rotorcraft]
     lockstep: true

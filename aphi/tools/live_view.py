@@ -26,6 +26,12 @@ DEFAULT_PORT = 8765
 HOST = "127.0.0.1"
 
 
+BACKLOG_MESSAGES = 20_000
+"""Messages queued per client before the server drops (the SDK's default is far smaller): the
+graph sends about 3,000 a simulated second, and a client that fell behind lost whole low-rate
+topics (seen: no /aphi/nmpc/steps message reached a test client in 2 s of simulated time)."""
+
+
 class FoxgloveSink:
     """The sink of :func:`aphi.tools.recorder.serve` that logs to a Foxglove WebSocket server."""
 
@@ -33,7 +39,8 @@ class FoxgloveSink:
         import foxglove
 
         self._foxglove = foxglove
-        self.server = foxglove.start_server(name="aphi", host=host, port=port)
+        self.server = foxglove.start_server(name="aphi", host=host, port=port,
+                                            message_backlog_size=BACKLOG_MESSAGES)
         self.port = self.server.port
         self.path = f"ws://{host}:{self.port}"
         self._channels: list = []

@@ -1,6 +1,8 @@
 """``aphi launch --foxglove PORT``: a WebSocket client (the Foxglove protocol) connects, sees the
 contract's channels, /tf, /tf_static and the markers advertised with their ros2msg schemas, and
-receives a message of every streaming channel within 2 s once the graph runs."""
+receives a message of every streaming channel within 2 s once the graph runs, and the server
+answers none of its requests with an error (such as "Unknown channel ID": a channel advertised
+before the server could take a subscription to it)."""
 from __future__ import annotations
 
 import asyncio
@@ -21,11 +23,7 @@ WITHIN_S = 2.0  # the target: every streaming channel delivers within 2 s of the
 # 2-core machine it ran at 0.18x, and the nmpc's first step record came after 2 s of wall time)
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 _CLAIMS: list = []
-UNRESOLVED = {TOPICS.nmpc_steps}
-"""Known defect, open in issue 15: in about 1 of 3 runs here no /aphi/nmpc/steps message (10 Hz)
-reaches the client while the recording of the same graph holds all of them; the cause is not found
-(not the server's backlog: raised to 20,000 messages, still seen).  Checked as advertised only,
-like the event topics, until it is fixed."""
+STATUS_ERROR = 2  # the level of a status message that reports an error
 
 
 def _free_port() -> int:
@@ -37,11 +35,11 @@ def _free_port() -> int:
 def _streaming() -> set[str]:
     """The topics with a rate (not 'event': latched state, live goals, /tf_static)."""
     specs = CONTRACT.expected({"nmpc.controller": "hybrid"})
-    out = {n for n, s in specs.items() if s.rate != "event" and s.publishers and n not in UNRESOLVED}
+    out = {n for n, s in specs.items() if s.rate != "event" and s.publishers}
     return out | {n for n, v in CONTRACT.visualization.items() if v["rate"] != "event"}
 
 
-async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, float], float]:
+async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, float], list[str]]:
     import websockets
 
     end = time.monotonic() + WAIT_S
@@ -55,9 +53,10 @@ async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, fl
             await asyncio.sleep(0.5)
     channels: dict[int, dict] = {}
     first: dict[str, float] = {}
+    errors: list[str] = []
     t_running = None
     async with ws:
-        wanted = _streaming() | {TOPICS.tf_static} | UNRESOLVED
+        wanted = _streaming() | {TOPICS.tf_static}
         while not wanted <= {c["topic"] for c in channels.values()}:
             assert time.monotonic() < end, sorted(wanted - {c["topic"] for c in channels.values()})
             msg = json.loads(await asyncio.wait_for(ws.recv(), WAIT_S))
@@ -77,7 +76,11 @@ async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, fl
                 frame = await asyncio.wait_for(ws.recv(), WAIT_S)
             except asyncio.TimeoutError:
                 break
-            if isinstance(frame, bytes) and frame[0] == 1:  # MessageData: op, sub id, log time, CDR
+            if isinstance(frame, str):
+                status = json.loads(frame)
+                if status.get("op") == "status" and status.get("level") == STATUS_ERROR:
+                    errors.append(status.get("message"))
+            elif frame[0] == 1:  # MessageData: op, sub id, log time, CDR
                 (sub_id,) = struct.unpack_from("<I", frame, 1)
                 now = time.monotonic()
                 if topic_of[sub_id] == TOPICS.clock:  # the graph runs from its first period on
@@ -87,7 +90,7 @@ async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, fl
                     assert 0.0 <= sim_s <= 60.0 and nsec < 1_000_000_000, (sec, nsec)  # a Clock, parsed right
                 if t_running is not None:
                     first.setdefault(topic_of[sub_id], (now - t_running, sim_s))
-    return channels, first, t_running
+    return channels, first, errors
 
 
 def test_foxglove_live_view_advertises_and_streams_every_channel(tmp_path):
@@ -99,7 +102,7 @@ def test_foxglove_live_view_advertises_and_streams_every_channel(tmp_path):
                              "--out", str(tmp_path / "run")], env=ros_env.ros_env(claim.domain_id),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        channels, first, _ = asyncio.run(_client(port, proc))
+        channels, first, errors = asyncio.run(_client(port, proc))
     finally:
         proc.send_signal(signal.SIGINT)
         err = proc.communicate(timeout=WAIT_S)[1]
@@ -111,7 +114,7 @@ def test_foxglove_live_view_advertises_and_streams_every_channel(tmp_path):
     assert by_topic[TOPICS.markers]["schemaName"] == "visualization_msgs/msg/MarkerArray"
     late = {t: (round(w, 2), round(sim, 3)) for t, (w, sim) in first.items() if w > WITHIN_S and sim > WITHIN_S}
     missing = sorted(_streaming() - set(first))
-    assert not missing and not late, (missing, late, err[-2000:])
+    assert not missing and not late and not errors, (missing, late, errors, err[-2000:])
 
 
 def test_default_ports_agree():

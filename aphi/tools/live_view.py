@@ -10,6 +10,16 @@ schema and CDR messages, logged at their header stamp, and with ``--params-file`
 (docs/foxglove/aphi_layout.json) show the run live.  Open ``ws://localhost:PORT`` in Foxglove.
 ``aphi launch ... --foxglove [PORT]`` and ``aphi run --graph --foxglove`` start it next to the
 nodes.  The server listens on 127.0.0.1 only.
+
+Channels before clients: every topic of the contract (with its documented type and QoS) and the
+scene's topics have their channel before the server listens, so a client gets them all in the
+advertisement it receives on connecting.  A channel created while a client is connected can
+lose that client's subscription: foxglove-sdk (0.30) sends the advertisement before it enters the
+channel in the client's table, and a client that subscribes at once (as the Foxglove app and the
+test client do) is answered "Unknown channel ID" and gets nothing on it.  That is how
+/aphi/nmpc/steps, whose channel used to be created with its first message (0.1 s into the run,
+after every other), reached no client in about 1 of 3 runs.  Topics outside the contract (found by
+discovery) still get their channel with their first message and can meet that race.
 """
 from __future__ import annotations
 
@@ -27,9 +37,9 @@ HOST = "127.0.0.1"
 
 
 BACKLOG_MESSAGES = 20_000
-"""Messages queued per client before the server drops (the SDK's default is far smaller): the
-graph sends about 3,000 a simulated second, and a client that fell behind lost whole low-rate
-topics (seen: no /aphi/nmpc/steps message reached a test client in 2 s of simulated time)."""
+"""Messages queued per client before the server drops the oldest (the SDK's default is far
+smaller): the graph sends about 3,000 a simulated second, so this is some 7 s of it for a client
+that falls behind."""
 
 
 class FoxgloveSink:
@@ -39,10 +49,10 @@ class FoxgloveSink:
         import foxglove
 
         self._foxglove = foxglove
-        self.server = foxglove.start_server(name="aphi", host=host, port=port,
-                                            message_backlog_size=BACKLOG_MESSAGES)
-        self.port = self.server.port
-        self.path = f"ws://{host}:{self.port}"
+        self._host = host
+        self.server = None
+        self.port = port
+        self.path = f"ws://{host}:{port}"
         self._channels: list = []
         self._by_topic: dict[str, int] = {}
         self._stamped: list[bool] = []
@@ -81,6 +91,13 @@ class FoxgloveSink:
     def add_metadata(self, name: str, data: dict[str, str]) -> None:  # noqa: ARG002
         """Nothing: a live view has no file to note it in."""
 
+    def start(self) -> None:
+        """Listen (once the up-front channels exist: see the module docstring)."""
+        self.server = self._foxglove.start_server(name="aphi", host=self._host, port=self.port,
+                                                  message_backlog_size=BACKLOG_MESSAGES)
+        self.port = self.server.port
+        self.path = f"ws://{self._host}:{self.port}"
+
     @property
     def topics(self) -> list[str]:
         return sorted(self._by_topic)
@@ -88,7 +105,8 @@ class FoxgloveSink:
     def close(self) -> None:
         for ch in self._channels:
             ch.close()
-        self.server.stop()
+        if self.server is not None:
+            self.server.stop()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     sink = FoxgloveSink(args.port)
     serve(sink, ready=f"live view: serving {sink.path}", node_name=NODE_NAME,
           use_sim_time=args.use_sim_time, expect=args.expect, params_files=args.params_file,
-          namespace=args.namespace, batch_s=BATCH_S)
+          namespace=args.namespace, batch_s=BATCH_S, channels_up_front=True)
     return 0
 
 

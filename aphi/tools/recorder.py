@@ -182,6 +182,10 @@ class McapFile:
     def has_channel(self, topic: str) -> bool:
         return topic in self._channels
 
+    def start(self) -> None:
+        """Nothing: the file is open from construction (the sink interface: a live view starts
+        serving here, once its up-front channels exist)."""
+
     def write(self, channel_id: int, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         seq = self._sequence[channel_id]
@@ -244,13 +248,17 @@ class Recorder:
     time at 1 kHz, far more than a batch); 0 takes at once.  ``namespace``: the graph's; the
     recorder node lives in it, the contract's topics are taken there (recorded under their full
     names), and only topics under it are discovered (another graph may share the domain).
+    ``channels_up_front``: the contract's (``expected``) topics get their channels at once, with
+    the documented QoS, instead of with their first message and the QoS their publishers offer
+    (the live view, aphi/tools/live_view.py: a channel created while a client is connected can
+    lose that client's subscription).
     """
 
     def __init__(self, mcap_file: McapFile, *, include: str | None = None,
                  exclude: str | None = None, use_sim_time: bool = False,
                  expected: dict[str, tuple[str, bool, bool]] | None = None, log=print,
                  scene=None, batch_s: float = 0.0, namespace: str = "",
-                 node_name: str = RECORDER_NODE) -> None:
+                 node_name: str = RECORDER_NODE, channels_up_front: bool = False) -> None:
         import rclpy
         from rclpy.impl.implementation_singleton import rclpy_implementation
 
@@ -276,7 +284,9 @@ class Recorder:
         for topic, (type_name, reliable, durable) in (expected or {}).items():
             topic = in_namespace(topic, self._ns)
             if self._wanted(topic):
-                self._subscribe(topic, type_name, self._qos(reliable, durable), "expected")
+                entry = self._subscribe(topic, type_name, self._qos(reliable, durable), "expected")
+                if channels_up_front and entry is not None:
+                    entry.channel = self.file.channel(topic, type_name, [entry.documented_qos])
 
     def _root_name(self, topic: str) -> str | None:
         """The contract name (root namespace) of a fully qualified topic of this namespace."""
@@ -314,14 +324,15 @@ class Recorder:
             self._subscribe(topic, types[0],
                             ros_env.subscription_qos(self.node, topic, depth=DEPTH), "discovered")
 
-    def _subscribe(self, topic: str, type_name: str, qos, how: str) -> None:
+    def _subscribe(self, topic: str, type_name: str, qos, how: str) -> _Topic | None:
+        """Subscribe to ``topic``; its entry (None: skipped, the reason logged)."""
         try:
             msg_type = ros_env.import_message_type(type_name)
             message_definition(type_name)
         except (ImportError, ValueError, FileNotFoundError) as exc:
             self._log(f"recorder: skipping {topic} [{type_name}]: {exc}")
             self._skipped.add(topic)
-            return
+            return None
         sub = self.node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
         root = self._root_name(topic)
         is_clock = root == TOPICS.clock and type_name.endswith("/Clock")
@@ -335,6 +346,7 @@ class Recorder:
         self._topics.add(topic)
         self._wait_set = None
         self._log(f"recorder: + {topic} [{type_name}] ({how})")
+        return entry
 
     def _register(self, entry: _Topic) -> int:
         """The channel of ``entry``, with the QoS its publishers offer (as the graph reports it;
@@ -450,7 +462,7 @@ def serve(sink, *, ready: str, node_name: str = RECORDER_NODE, include: str | No
           exclude: str | None = None, use_sim_time: bool = False, discovery_period: float = 0.2,
           duration: float | None = None, expect: str | Path | None = None,
           params_files: list[str | Path] | None = None, marker_period_s: float = 0.1,
-          batch_s: float = BATCH_S, namespace: str = "") -> int:
+          batch_s: float = BATCH_S, namespace: str = "", channels_up_front: bool = False) -> int:
     """Take the graph's messages into ``sink`` (an :class:`McapFile`, or anything with its
     ``channel`` / ``write`` / ``record`` / ``close``) until SIGINT/SIGTERM or ``duration`` wall
     seconds; log ``ready`` once subscribed; return the message count.
@@ -458,7 +470,9 @@ def serve(sink, *, ready: str, node_name: str = RECORDER_NODE, include: str | No
     ``expect``: a topic contract whose topics are subscribed at once, with their documented
     type and reliability, so that nothing published from the first sample on is missed.
     ``params_files``: the graph's parameter files; given, /tf, /tf_static and the markers are
-    derived (:class:`aphi.tools.scene_writer.SceneWriter`).
+    derived (:class:`aphi.tools.scene_writer.SceneWriter`).  ``channels_up_front``: see
+    :class:`Recorder`; ``sink.start()`` is called once the recorder has subscribed (and those
+    channels exist), before ``ready`` is logged.
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -486,8 +500,10 @@ def serve(sink, *, ready: str, node_name: str = RECORDER_NODE, include: str | No
         expected = expected_topics(expect) if expect is not None else None
         recorder = Recorder(sink, include=include, exclude=exclude, use_sim_time=use_sim_time,
                             expected=expected, log=log, scene=scene, batch_s=batch_s,
-                            namespace=namespace, node_name=node_name)
+                            namespace=namespace, node_name=node_name,
+                            channels_up_front=channels_up_front)
         recorder.discover()
+        sink.start()
         log(ready)
         t_end = None if duration is None else time.monotonic() + duration
         next_discovery = time.monotonic() + discovery_period

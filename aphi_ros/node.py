@@ -36,7 +36,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from aphi_base.config_reader import config_dir, flatten, packaged_parameters, unflatten
 from aphi_base.errors import AphiError, ConfigError
 from aphi_base.schema import Entry, Schema, load_schema
-from aphi_msgs_doc.contract import CONTRACT, TOPICS, relative_name
+from aphi_msgs_doc.contract import CONTRACT, TOPICS, node_fqn, relative_name
+from aphi_ros.matching import GATE_KEYS, MatchedPublisher, expected_peers
 
 
 T = TOPICS
@@ -137,7 +138,7 @@ class AphiNode(Node):
         src = source(self.NAME)
         self._use_sim_time(src)
         full = load_schema()
-        self.schema: Schema = full.select(self.SECTIONS)
+        self.schema: Schema = full.select(self.declared_sections())
         overrides = dict(getattr(self, "_parameter_overrides", {}))
         read = {p.split(".")[0] for p in self.SECTIONS}
         for name, p in overrides.items():
@@ -164,6 +165,12 @@ class AphiNode(Node):
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
+
+    @classmethod
+    def declared_sections(cls) -> tuple:
+        """The schema prefixes the node declares: its ``SECTIONS`` and the matching rule's
+        :data:`aphi_ros.matching.GATE_KEYS` (read by :meth:`publisher`)."""
+        return tuple(cls.SECTIONS) + tuple(k for k in GATE_KEYS if k not in cls.SECTIONS)
 
     def _declare(self, values: Mapping) -> None:
         """Declare every parameter typed as its schema entry says.  (rclpy's declare_parameter infers
@@ -202,9 +209,28 @@ class AphiNode(Node):
     def publisher(self, msg_type, topic: str):
         """A publisher with the contract's QoS, on the topic's name relative to the node's namespace
         (``/aphi/sim/imu`` -> ``aphi/sim/imu``), and no QoS-event handlers (each handler is one more
-        entity in every executor wait, which is what bounds the lockstep rate of an rclpy graph)."""
-        return self.create_publisher(msg_type, relative_name(topic), qos(topic),
-                                     event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        entity in every executor wait, which is what bounds the lockstep rate of an rclpy graph).
+        Its first message waits until the topic's contract peers that the graph lists are matched
+        (:class:`aphi_ros.matching.MatchedPublisher`)."""
+        pub = self.create_publisher(msg_type, relative_name(topic), qos(topic),
+                                    event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        if not self._flat["sim.wait_for_graph"]:
+            return pub
+        return MatchedPublisher(pub, relative_name(topic), lambda: self._peers(topic),
+                                lambda text: self.get_logger().error(text))
+
+    def expected_peers(self) -> dict[str, tuple[frozenset, frozenset]]:
+        """{topic: (publishers, subscribers)} the contract expects in this node's graph
+        (:func:`aphi_ros.matching.expected_peers` of its ``sim.*`` and ``nmpc.controller``)."""
+        f = self._flat
+        return expected_peers(CONTRACT, controller=f["nmpc.controller"], graph_nodes=f["sim.graph_nodes"],
+                              recorder=f["sim.wait_for_recorder"], namespace=self.get_namespace(), node=self.NAME)
+
+    def _peers(self, topic: str) -> tuple[frozenset, frozenset]:
+        """(the subscribers the contract expects on ``topic``, those the graph lists now)."""
+        listed = frozenset(node_fqn(i.node_name, i.node_namespace)
+                           for i in self.get_subscriptions_info_by_topic(relative_name(topic)))
+        return self.expected_peers().get(relative_name(topic), (frozenset(), frozenset()))[1], listed
 
     def subscription(self, msg_type, topic: str, callback, raw: bool = False):
         """A subscription with the contract's QoS (see :meth:`publisher`).

@@ -37,7 +37,7 @@ def _true(text: str) -> bool:
 def _graph(context, *args, **kwargs):
     """The recorder (with record) and the contract's nodes, resolved at launch time."""
     from aphi.scenario import load_scenario
-    from aphi.tools.launcher import (CLOCK_OWNER, MODES, WAIT_FOR_RECORDER_PARAM, config_files,
+    from aphi.tools.launcher import (MODES, WAIT_FOR_RECORDER_PARAM, config_files,
                                      node_params, _write_scenario_parameters)
     from aphi_msgs_doc.contract import NODES, TOPICS_FILE
 
@@ -58,7 +58,7 @@ def _graph(context, *args, **kwargs):
             + [a for f in files for a in ("--params-file", f)],
             name="recorder", output="screen"))
     for name in NODES:
-        own = {WAIT_FOR_RECORDER_PARAM: True} if record and name == CLOCK_OWNER else {}
+        own = {WAIT_FOR_RECORDER_PARAM: True} if record else {}  # aphi_ros/matching.py
         params = node_params(name, mode=value["mode"], seed=None, extra_params=None, own_params=own)
         actions.append(Node(package="aphi", executable=name, name=name,
                             namespace=value["namespace"], parameters=files + [params],

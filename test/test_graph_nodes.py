@@ -366,7 +366,7 @@ def test_console_script_exits_nonzero_on_bad_file(tmp_path):
 def test_runtime_parameter_change_is_validated(tmp_path, graph_factory):
     from rclpy.parameter import Parameter
 
-    g = graph_factory(["maneuver", "rotorcraft"], _write_params(tmp_path, {}))
+    g = graph_factory(["maneuver", "rotorcraft"], _write_params(tmp_path, {"sim": {"graph_nodes": ["maneuver", "rotorcraft"]}}))
     m = g.nodes["maneuver"]
     r = m.set_parameters([Parameter("maneuver.yaws", value=[0.0, 1.0])])[0]
     assert not r.successful and "maneuver.yaws" in r.reason

@@ -49,7 +49,7 @@ def test_every_parameter_is_described_through_the_parameter_services(tmp_path, g
         listed = _call(g, name, ListParameters, "list_parameters", ListParameters.Request()).result.names
         own = sorted(set(listed) - ROS_OWN)
         declared = sorted(node._flat)  # the schema's, named maps instantiated for the names given
-        assert declared == sorted(e.name for e in schema.select(type(node).SECTIONS).instantiate(declared)
+        assert declared == sorted(e.name for e in schema.select(type(node).declared_sections()).instantiate(declared)
                                   if e.name in node._flat or not e.optional), name
         assert own == declared, name
         descs = _call(g, name, DescribeParameters, "describe_parameters",
@@ -77,7 +77,8 @@ def test_every_parameter_is_described_through_the_parameter_services(tmp_path, g
 
 
 def test_read_only_refused_and_live_values_validated_before_they_apply(tmp_path, graph_factory):  # noqa: F811
-    g = graph_factory(["rotorcraft", "maneuver", "nmpc"], _write_params(tmp_path, QUIET))
+    names = ["rotorcraft", "maneuver", "nmpc"]
+    g = graph_factory(names, _write_params(tmp_path, {"sim": {**QUIET["sim"], "graph_nodes": names}}))
     rc, m, nmpc = g.nodes["rotorcraft"], g.nodes["maneuver"], g.nodes["nmpc"]
 
     # read-only: refused with a reason naming the parameter, nothing changes

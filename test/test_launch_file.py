@@ -93,7 +93,7 @@ def test_launch_file_starts_exactly_the_contracts_nodes(launch_module, tmp_path)
     recorder, = [a for a in actions if type(a).__name__ == "ExecuteProcess"]
     cmd = recorder.kwargs["cmd"]
     assert cmd[1:3] == ["-m", "aphi.tools.recorder"] and "--params-file" in cmd
-    assert nodes[0].kwargs["parameters"][-1]["sim.wait_for_recorder"] is True
+    assert all(n.kwargs["parameters"][-1]["sim.wait_for_recorder"] is True for n in nodes)
 
 
 def test_launch_file_without_recording_and_bad_arguments(launch_module, tmp_path):

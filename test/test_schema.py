@@ -196,7 +196,7 @@ def test_each_node_has_a_packaged_value_for_every_parameter_and_they_validate():
     assert set(classes) == {"simulator", "rotorcraft", "pom", "ft_bridge", "maneuver", "admittance", "nmpc"}
     for name, cls in classes.items():
         packaged = flatten(packaged_parameters(name))
-        node_schema = load_schema().select(cls.SECTIONS).instantiate(packaged)
+        node_schema = load_schema().select(cls.declared_sections()).instantiate(packaged)
         missing = [e.name for e in node_schema if e.name not in packaged and not e.optional]
         assert not missing, f"{name}: no packaged value for {missing}"
         values = node_schema.validate({e.name: packaged[e.name] for e in node_schema if e.name in packaged},

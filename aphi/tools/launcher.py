@@ -299,8 +299,8 @@ def graph_specs(scenario_files: list[Path], *, mode: str, seed: int | None, node
     node_specs = []
     for name in nodes:
         own = dict((node_extra or {}).get(name, {}))
-        if mcap_path is not None and name == CLOCK_OWNER:
-            own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # t = 0 once the recorder listens everywhere
+        if mcap_path is not None:  # t = 0 (the simulator), each first message (every node):
+            own.setdefault(WAIT_FOR_RECORDER_PARAM, True)  # once the recorder's readers are matched
         params = node_params(name, mode=mode, seed=seed, extra_params=extra_params, own_params=own)
         node_specs.append(ChildSpec(name, node_command(name, resolve_executable(name), files, params,
                                                        namespace)))

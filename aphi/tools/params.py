@@ -53,7 +53,7 @@ def node_parameters(cls) -> list[tuple]:
     from aphi_base.schema import load_schema
 
     defaults = flatten(packaged_parameters(cls.NAME))
-    selected = load_schema().select(cls.SECTIONS)
+    selected = load_schema().select(cls.declared_sections())
     concrete = [(e, defaults.get(e.name)) for e in selected.instantiate(defaults)
                 if not (e.optional and e.name not in defaults)]
     return concrete + [(e, None) for e in selected if e.is_template]

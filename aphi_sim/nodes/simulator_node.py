@@ -19,7 +19,9 @@ the lockstep barrier is then pom's odometry stamped t_k.
 
 The node starts (publishes t = 0) once every lockstep topic of the contract has its documented
 endpoints among ``sim.graph_nodes`` (``sim.wait_for_graph``; with ``sim.wait_for_recorder`` also
-the recorder's subscription of every published topic), plus ``sim.start_delay`` seconds.
+the recorder's subscription of every published topic), and this node's own writers and reader
+are matched to those peers (not only listed in the graph: aphi_ros/matching.py), plus
+``sim.start_delay`` seconds.
 
 Sensor faults (``sim.faults``, ``NAME@T[:DURATION]``; the simulator's faults in aphi_faults'
 routing table): applied to each physics step's samples by :class:`aphi_faults.SensorFaults`, the
@@ -46,6 +48,7 @@ from aphi_base.params import robot_from_params, sensors_from_params, world_from_
 from aphi_ros import node as c
 from aphi_base.errors import ConfigError
 from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract, node_fqn, relative_name
+from aphi_ros.matching import unmatched
 from aphi_sim.core.plant import disturbances_from_params, plant_from_params, plant_robot
 from aphi_sim.core.truth_log import TruthLog
 
@@ -120,10 +123,17 @@ class SimulatorNode(c.AphiNode):
         self.pub_truth = self.publisher(Odometry, c.T.truth_odometry)
         self.pub_truth_w = self.publisher(WrenchStamped, c.T.truth_contact_wrench)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
+        self._own = {relative_name(t): ("pub", p) for t, p in (
+            (c.T.clock, self.pub_clock), (c.T.imu, self.pub_imu), (c.T.mocap, self.pub_mocap),
+            (c.T.ft_raw, self.pub_ft), (c.T.truth_odometry, self.pub_truth),
+            (c.T.truth_contact_wrench, self.pub_truth_w), (c.T.diagnostics, self.pub_diag))}
+        """{topic: ('pub' | 'sub', endpoint)}: the endpoints whose matching the start gate checks."""
         if cfg["rotor_input"] == "measured":
-            self.subscription(JointState, c.T.rotor_measured, self._on_speed, raw=True)
+            sub = self.subscription(JointState, c.T.rotor_measured, self._on_speed, raw=True)
+            self._own[relative_name(c.T.rotor_measured)] = ("sub", sub)
         elif self.mode == "lockstep":
-            self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
+            sub = self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
+            self._own[relative_name(c.T.pom_odometry)] = ("sub", sub)
         self._expected = self._expected_endpoints()
         self._ready_at = None
         self._gate_report_at = time.monotonic() + GATE_REPORT_S
@@ -135,24 +145,22 @@ class SimulatorNode(c.AphiNode):
 
     # ------------------------------------------------------------------ start gate
     def _expected_endpoints(self):
-        """{topic relative to the namespace: (publishers, subscribers)}, nodes fully qualified in
-        this node's namespace (a graph of another namespace never completes this one's gate)."""
+        """{topic relative to the namespace: (publishers, subscribers)} the gate waits for, nodes
+        fully qualified in this node's namespace (a graph of another namespace never completes
+        this one's gate): every lockstep topic's endpoints, and with the recorder its
+        subscription of every published topic (:func:`aphi_ros.matching.expected_peers`)."""
         if not self.config["wait_for_graph"]:
             return {}
-        nodes = set(self.config["graph_nodes"]) | {self.NAME}
-        exp = load_contract().expected({"nmpc.controller": self.config["controller"]}, nodes=nodes)
+        peers = self.expected_peers()
+        exp = load_contract().expected({"nmpc.controller": self.config["controller"]},
+                                       nodes=set(self.config["graph_nodes"]) | {self.NAME})
+        recorder = frozenset({node_fqn(RECORDER_NODE, self.get_namespace())}) if self.config["wait_for_recorder"] else frozenset()
         out = {}
-        ns = self.get_namespace()
-
-        def fq(names) -> frozenset:
-            return frozenset(node_fqn(n, ns) for n in names)
-
-        recorder = fq({RECORDER_NODE}) if self.config["wait_for_recorder"] else frozenset()
         for name, spec in exp.items():
             if self.config["rotor_input"] == "hover" and name == c.T.rotor_measured:
                 continue
             if spec.lockstep and spec.publishers and spec.subscribers:
-                out[relative_name(name)] = (fq(spec.publishers), fq(spec.subscribers) | recorder)
+                out[relative_name(name)] = peers[relative_name(name)]
             elif recorder and spec.publishers:
                 out[relative_name(name)] = (frozenset(), recorder)  # observers' topics: only the recorder's
         return out
@@ -161,13 +169,21 @@ class SimulatorNode(c.AphiNode):
         return not self._missing_endpoints(first_only=True)
 
     def _missing_endpoints(self, first_only: bool = False) -> list[str]:
-        """The expected endpoints the graph does not show yet ('topic: pub|sub /ns/node')."""
+        """The expected endpoints the graph does not show yet ('topic: pub|sub /ns/node'), and
+        those of this node's own endpoints not matched yet to the peers the contract expects
+        (:func:`aphi_ros.matching.unmatched`: a reader the graph lists may not be matched)."""
         missing = []
         for topic, (pubs, subs) in self._expected.items():
             have_p = {node_fqn(i.node_name, i.node_namespace) for i in self.get_publishers_info_by_topic(topic)}
             have_s = {node_fqn(i.node_name, i.node_namespace) for i in self.get_subscriptions_info_by_topic(topic)}
             missing += [f"{topic}: pub {n}" for n in sorted(pubs - have_p)]
             missing += [f"{topic}: sub {n}" for n in sorted(subs - have_s)]
+            role, endpoint = self._own.get(topic, (None, None))
+            if role == "pub":
+                text = unmatched(topic, role, endpoint.get_subscription_count(), subs, have_s)
+            elif role == "sub":
+                text = unmatched(topic, role, endpoint.get_publisher_count(), pubs, have_p)
+            missing += [text] if role is not None and text is not None else []
             if missing and first_only:
                 break
         return missing

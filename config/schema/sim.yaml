@@ -43,11 +43,11 @@ sim:
   wait_for_graph:
     type: bool
     unit: "-"
-    description: Start once every lockstep topic has its documented endpoints among graph_nodes.
+    description: Start once every lockstep topic has its documented endpoints among graph_nodes and the simulator's own endpoints are matched to theirs; every node's first message on a topic then waits until the readers the contract expects are matched (aphi_ros/matching.py).
   wait_for_recorder:
     type: bool
     unit: "-"
-    description: With wait_for_graph, also wait until the recorder (node "recorder") subscribes to every topic the graph publishes, so a recording starts at t = 0.
+    description: With wait_for_graph, also wait until the recorder (node "recorder") subscribes to every topic the graph publishes and its readers are matched, so a recording starts at t = 0 (the launcher sets it on every node when it records).
   graph_nodes:
     type: string_array
     unit: "-"

@@ -494,9 +494,11 @@ def serve(sink, *, ready: str, node_name: str = RECORDER_NODE, include: str | No
         scene = None
         if params_files:
             from aphi.tools.scene_writer import SceneWriter
+            from aphi_ros.tf_live import tf2_module
 
             robot, world = scene_params(params_files)
-            scene = SceneWriter(sink, robot, world, int(marker_period_s * 1e9))
+            scene = SceneWriter(sink, robot, world, int(marker_period_s * 1e9),
+                                derive_tf=tf2_module() is None)  # else the nodes broadcast /tf
         expected = expected_topics(expect) if expect is not None else None
         recorder = Recorder(sink, include=include, exclude=exclude, use_sim_time=use_sim_time,
                             expected=expected, log=log, scene=scene, batch_s=batch_s,

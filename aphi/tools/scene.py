@@ -1,6 +1,7 @@
 """What a 3D view needs to place the robot: transforms and markers, as message dicts.
 
-Frames (REP-103 axes: x forward, y left, z up; the mapping to REP-105):
+Frames and transforms: aphi_base/scene_frames.py (pure, shared with the nodes' tf2_ros path),
+re-exported here.  Frames (REP-103 axes: x forward, y left, z up; the mapping to REP-105):
 
 ==============  ===================================================  =================
 frame id        what                                                 REP-105
@@ -28,97 +29,29 @@ No rclpy here.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
 
 import numpy as np
 
-from aphi_base.allocation import rotor_positions, thrust_axes
 from aphi_base.params import RobotParams, WorldParams
-from aphi_base.rotation import matrix_to_quat, quat_to_matrix
+from aphi_base.rotation import quat_to_matrix
+from aphi_base.scene_frames import (BODY, EE, ESTIMATE_PREFIX, FT_SENSOR, SURFACE, WALL_THICKNESS_M,  # noqa: F401
+                                    WORLD, Surface, odometry_transform, quat, stamp, static_transforms,
+                                    surfaces, transform, xyz)
 
-WORLD, BODY, EE, FT_SENSOR, SURFACE = "world", "body", "ee", "ft_sensor", "surface"
-ESTIMATE_PREFIX = "pom/"
 MARKER_NS = "aphi"
 FORCE_SCALE_M_PER_N = 0.05  # arrow length per newton
 HUB_RADIUS_M, HUB_HEIGHT_M, ROTOR_RADIUS_M, ROTOR_HEIGHT_M = 0.12, 0.06, 0.12, 0.008
-WALL_THICKNESS_M = 0.1
 ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP = 0, 1, 2, 3, 4  # visualization_msgs/Marker types
-
-
-@dataclass(frozen=True)
-class Surface:
-    """One contact surface: its frame in F_W and the box that draws it (in its own frame)."""
-
-    frame_id: str
-    p_world_origin: tuple[float, float, float]
-    R_world_surface: np.ndarray
-    box_center_surface: tuple[float, float, float]
-    box_size: tuple[float, float, float]
-
-
-def surfaces(world: WorldParams) -> list[Surface]:
-    """The surface of the run (world.wall, the one in the MuJoCo scene): frame ``surface`` at its
-    point with R_S, the box behind its face (y_S >= 0) of its extent along x_S and z_S."""
-    w = world.wall
-    return [Surface(SURFACE, tuple(w.point_m), w.R_world_surface, (0.0, 0.5 * WALL_THICKNESS_M, 0.0),
-                    (w.extent_m[0], WALL_THICKNESS_M, w.extent_m[1]))]
-
-
-def stamp(t_ns: int) -> dict:
-    return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
-
-
-def transform(t_ns: int, parent: str, child: str, p, q_wxyz) -> dict:
-    """A geometry_msgs/TransformStamped dict (p in m in the parent frame, q = R_parent_child)."""
-    return {"header": {"stamp": stamp(t_ns), "frame_id": parent}, "child_frame_id": child,
-            "transform": {"translation": _xyz(p), "rotation": _quat(q_wxyz)}}
-
-
-def _xyz(p) -> dict:
-    return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
-
-
-def _quat(q_wxyz) -> dict:
-    return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
-
-
-def _z_to(axis) -> np.ndarray:
-    """Quaternion [w, x, y, z] of a rotation taking e_z to the unit vector ``axis``."""
-    z = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    x = np.cross([0.0, 1.0, 0.0], z)
-    x = x / np.linalg.norm(x) if np.linalg.norm(x) > 1e-9 else np.array([1.0, 0.0, 0.0])
-    return matrix_to_quat(np.column_stack([x, np.cross(z, x), z]))
-
-
-def static_transforms(robot: RobotParams, world: WorldParams, t_ns: int = 0) -> list[dict]:
-    """The fixed transforms: body -> ee -> ft_sensor, body -> rotor<i>, the estimate's
-    pom/body -> pom/ee, world -> every surface."""
-    one = (1.0, 0.0, 0.0, 0.0)
-    o_be = robot.o_body_ee_array
-    out = [transform(t_ns, BODY, EE, o_be, one), transform(t_ns, EE, FT_SENSOR, (0, 0, 0), one),
-           transform(t_ns, ESTIMATE_PREFIX + BODY, ESTIMATE_PREFIX + EE, o_be, one)]
-    for i, (p, d) in enumerate(zip(rotor_positions(robot), thrust_axes(robot)), start=1):
-        out.append(transform(t_ns, BODY, f"rotor{i}", p, _z_to(d)))
-    for s in surfaces(world):
-        out.append(transform(t_ns, WORLD, s.frame_id, s.p_world_origin,
-                             matrix_to_quat(s.R_world_surface)))
-    return out
-
-
-def odometry_transform(t_ns: int, p_world_body, q_world_body_wxyz, estimate: bool) -> dict:
-    """world -> body (ground truth) or world -> pom/body (the estimate)."""
-    child = ESTIMATE_PREFIX + BODY if estimate else BODY
-    return transform(t_ns, WORLD, child, p_world_body, q_world_body_wxyz)
 
 
 def _marker(t_ns: int, frame: str, mid: int, kind: int, rgba, *, p=(0, 0, 0),
             q=(1.0, 0.0, 0.0, 0.0), scale=(1, 1, 1), points=(), locked=False) -> dict:
     return {"header": {"stamp": stamp(t_ns), "frame_id": frame}, "ns": MARKER_NS, "id": mid,
-            "type": kind, "action": 0, "pose": {"position": _xyz(p), "orientation": _quat(q)},
-            "scale": _xyz(scale),
+            "type": kind, "action": 0, "pose": {"position": xyz(p), "orientation": quat(q)},
+            "scale": xyz(scale),
             "color": {"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": rgba[3]},
             "lifetime": {"sec": 0, "nanosec": 0}, "frame_locked": locked,
-            "points": [_xyz(x) for x in points]}
+            "points": [xyz(x) for x in points]}
 
 
 def body_markers(robot: RobotParams, world: WorldParams, t_ns: int) -> list[dict]:

@@ -45,9 +45,15 @@ def wrench_force(data: bytes) -> tuple:
 
 
 class SceneWriter:
-    """Writes the derived visualization topics of one recording."""
+    """Writes the derived visualization topics of one recording.
 
-    def __init__(self, mcap_file, robot, world, marker_period_ns: int = 100_000_000) -> None:
+    ``derive_tf``: write /tf and /tf_static derived from the odometry; False where the nodes
+    broadcast them through tf2_ros (aphi_ros/tf_live.py: the recording then holds theirs, and
+    only the markers are derived).  The /tf and /tf_static channels exist either way (a live
+    view advertises them before a client connects)."""
+
+    def __init__(self, mcap_file, robot, world, marker_period_ns: int = 100_000_000,
+                 derive_tf: bool = True) -> None:
         from mcap_ros2._dynamic import serialize_dynamic
 
         self._file, self._robot, self._world = mcap_file, robot, world
@@ -64,7 +70,9 @@ class SceneWriter:
         self._desired = None
         self._prediction = None
         self.count = 0
-        self._write(self._static, scene.static_transforms(robot, world), 0)
+        self.derive_tf = bool(derive_tf)
+        if self.derive_tf:
+            self._write(self._static, scene.static_transforms(robot, world), 0)
 
     def _channel(self, topic: str) -> int:
         spec = CONTRACT.visualization[topic]
@@ -94,7 +102,8 @@ class SceneWriter:
         p, q = odometry_pose(data)
         if not estimate:
             self._truth = (p, q)
-        self._write(self._tf, [scene.odometry_transform(t_ns, p, q, estimate)], t_ns)
+        if self.derive_tf:
+            self._write(self._tf, [scene.odometry_transform(t_ns, p, q, estimate)], t_ns)
 
     def _on_wrench(self, data: bytes, _t: int) -> None:
         if data[1] == 1:

@@ -36,6 +36,7 @@ from aphi_control.core.estimator import Eskf, estimator_params_from
 from aphi_base.rotation import euler_to_quat
 from aphi_ros import node as c
 from aphi_ros.lockstep import Replay
+from aphi_ros.tf_live import LiveTf
 
 
 class PomNode(c.AphiNode):
@@ -74,6 +75,7 @@ class PomNode(c.AphiNode):
         self.pub_accel = self.publisher(AccelStamped, c.T.pom_accel)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         self.pub_valid = self.publisher(Bool, c.T.estimate_valid)
+        self.tf = LiveTf.create(self)  # world -> pom/body with tf2_ros (aphi_ros/tf_live.py)
         self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
         self.subscription(PoseStamped, c.T.mocap, self._on_mocap, raw=True)
 
@@ -197,6 +199,8 @@ class PomNode(c.AphiNode):
             self.replay.publish(t_ns, self.pub_valid, serialize_message(Bool(data=bool(s.valid))))
             self.pub_diag.publish(self._diagnostics(t_ns, s))
         self.replay.publish(t_ns, self.pub_odom, odom)
+        if self.tf is not None:
+            self.tf.send_odometry(t_ns, s.p_world_body, s.q_world_body, estimate=True)
         if self.pub_accel.get_subscription_count():  # observers only: sent while someone listens
             self.pub_accel.publish(accel)
         self.last_pub_ns = t_ns

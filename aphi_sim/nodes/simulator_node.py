@@ -49,6 +49,8 @@ from aphi_ros import node as c
 from aphi_base.errors import ConfigError
 from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract, node_fqn, relative_name
 from aphi_ros.matching import unmatched
+from aphi_ros.tf_live import LiveTf
+from aphi_base.scene_frames import static_transforms
 from aphi_sim.core.plant import disturbances_from_params, plant_from_params, plant_robot
 from aphi_sim.core.truth_log import TruthLog
 
@@ -135,6 +137,9 @@ class SimulatorNode(c.AphiNode):
             sub = self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
             self._own[relative_name(c.T.pom_odometry)] = ("sub", sub)
         self._expected = self._expected_endpoints()
+        self.tf = LiveTf.create(self)  # None without tf2_ros (the venv): the recorder derives /tf
+        if self.tf is not None:
+            self.tf.send_static(static_transforms(self.robot, cfg["world"]))
         self._ready_at = None
         self._gate_report_at = time.monotonic() + GATE_REPORT_S
         self.create_timer(0.1, self._on_wall_timer)  # start gate and lockstep timeout (wall clock)
@@ -345,6 +350,8 @@ class SimulatorNode(c.AphiNode):
             if self.pub_truth.get_subscription_count():
                 self.pub_truth.publish(cv.odometry_to_cdr(self.t_ns, tr.p_world_body, tr.q_world_body,
                                                           tr.v_world_body, tr.omega_body))
+            if self.tf is not None and _finite(tr.p_world_body, tr.q_world_body):
+                self.tf.send_odometry(self.t_ns, tr.p_world_body, tr.q_world_body, estimate=False)
             if self.pub_truth_w.get_subscription_count():
                 self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
                                                           cv.FRAME_SURFACE))

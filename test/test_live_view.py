@@ -33,10 +33,11 @@ def _free_port() -> int:
 
 
 def _streaming() -> set[str]:
-    """The topics with a rate (not 'event': latched state, live goals, /tf_static)."""
+    """The topics with a rate (not 'event': latched state, live goals), and /tf_static, which
+    the live view repeats (a client connecting later gets the static frames too)."""
     specs = CONTRACT.expected({"nmpc.controller": "hybrid"})
     out = {n for n, s in specs.items() if s.rate != "event" and s.publishers}
-    return out | {n for n, v in CONTRACT.visualization.items() if v["rate"] != "event"}
+    return out | {n for n, v in CONTRACT.visualization.items() if v["rate"] != "event"} | {TOPICS.tf_static}
 
 
 async def _client(port: int, proc: subprocess.Popen) -> tuple[dict, dict[str, float], list[str]]:

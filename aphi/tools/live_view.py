@@ -45,6 +45,10 @@ that falls behind."""
 class FoxgloveSink:
     """The sink of :func:`aphi.tools.recorder.serve` that logs to a Foxglove WebSocket server."""
 
+    REPEATS_LATCHED = True
+    """The server keeps no latched message for a client that connects later: the derived
+    /tf_static is sent again with every MarkerArray (aphi/tools/scene_writer.py)."""
+
     def __init__(self, port: int = DEFAULT_PORT, host: str = HOST) -> None:
         import foxglove
 

@@ -50,7 +50,9 @@ class SceneWriter:
     ``derive_tf``: write /tf and /tf_static derived from the odometry; False where the nodes
     broadcast them through tf2_ros (aphi_ros/tf_live.py: the recording then holds theirs, and
     only the markers are derived).  The /tf and /tf_static channels exist either way (a live
-    view advertises them before a client connects)."""
+    view advertises them before a client connects).  A sink whose ``REPEATS_LATCHED`` is true
+    (the live view: a WebSocket server keeps no latched message for a client that connects
+    later) gets the derived /tf_static again with every MarkerArray."""
 
     def __init__(self, mcap_file, robot, world, marker_period_ns: int = 100_000_000,
                  derive_tf: bool = True) -> None:
@@ -71,8 +73,10 @@ class SceneWriter:
         self._prediction = None
         self.count = 0
         self.derive_tf = bool(derive_tf)
-        if self.derive_tf:
-            self._write(self._static, scene.static_transforms(robot, world), 0)
+        self._static_msg = scene.static_transforms(robot, world) if self.derive_tf else None
+        self._repeat_static = bool(getattr(mcap_file, "REPEATS_LATCHED", False))
+        if self._static_msg is not None:
+            self._write(self._static, self._static_msg, 0)
 
     def _channel(self, topic: str) -> int:
         spec = CONTRACT.visualization[topic]
@@ -127,6 +131,8 @@ class SceneWriter:
                             p_world_predicted=self._predicted())
         self._file.write(self._markers, self._encode_markers(msg), t_ns, t_ns)
         self.count += 1
+        if self._repeat_static and self._static_msg is not None:
+            self._write(self._static, self._static_msg, t_ns)
 
     def _force_reference(self):
         """f_r (F_S, N) of the latest desired trajectory's first point (joint contact_force)."""

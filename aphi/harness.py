@@ -68,6 +68,7 @@ class ClosedLoopLog:
     counters: dict = field(default_factory=dict)
     u_solver: np.ndarray | None = None         # (K, 6) N/s, u_0 before the controller's output guard (NaN: not reported)
     f_disturbance: np.ndarray | None = None    # (K, 3) N F_W, external force on the body (ground truth; None: none)
+    f_contact_pred: np.ndarray | None = None   # (K, 3) N F_S, the model's contact force at stage 1 (issue 13 options; None: off)
 
     @staticmethod
     def allocate(K: int) -> "ClosedLoopLog":
@@ -276,6 +277,11 @@ class ClosedLoop:
             if log.f_disturbance is None:
                 log.f_disturbance = np.zeros((len(log.t), 3))
             log.f_disturbance[k] = tr.f_disturbance_world
+        pred = getattr(res, "f_contact_pred_surface", None)
+        if pred is not None:  # friction prediction / interaction constraints on
+            if log.f_contact_pred is None:
+                log.f_contact_pred = np.full((len(log.t), 3), np.nan)
+            log.f_contact_pred[k] = pred
         log.kappa[k] = res.kappa
         log.t_solve_ms[k] = res.t_solve_ms
         log.t_lin_ms[k] = res.t_lin_ms

@@ -72,6 +72,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
+from aphi import predictive_overrides
 
 TASKS = ("push", "slide")
 FRAMES = ("surface", "world")
@@ -82,7 +83,7 @@ _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wa
 SIM_BLOCKS = ("plant", "disturbances")
 """Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
 the packaged values, checked by the same schema entries and rules."""
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights"}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights", *predictive_overrides.KEYS}
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,9 @@ class Scenario:
     """What the run reproduces."""
     thesis_figure: str = ""
     """The thesis figure it corresponds to."""
+    predictive: tuple = ()
+    """Overrides of the issue-13 friction / interaction-constraint options: ((nmpc key, value), ...)
+    (:mod:`aphi.predictive_overrides`)."""
     source: str = "<dict>"
     """File it was read from."""
 
@@ -235,6 +239,7 @@ class Scenario:
             changes["thrust_max_n"] = self.thrust_max_n
         if self.attitude is not None:
             changes["attitude"] = self.attitude
+        changes.update(predictive_overrides.changes(nmpc, self.predictive))
         if not changes:
             return nmpc
         try:
@@ -256,6 +261,7 @@ class Scenario:
             out["attitude"] = self.attitude
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
+        out.update(predictive_overrides.node_parameters(self.predictive))
         return out
 
 
@@ -272,6 +278,8 @@ def _override_key(key: str) -> str:
     parts = key.split(".")
     if key.startswith("nmpc.weights.") and len(parts) >= 4:
         return "scenario.overrides.weights." + ".".join(parts[3:])
+    if parts[0] == "nmpc" and len(parts) >= 2 and parts[1] in predictive_overrides.KEYS:
+        return "scenario.overrides." + ".".join(parts[1:])
     return key
 
 
@@ -466,6 +474,9 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
             values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
             weights.append((g, tuple(values)))
         out["weights"] = tuple(weights)
+    items = predictive_overrides.parse(o, schema, source)
+    if items:
+        out["predictive"] = items
     return out
 
 

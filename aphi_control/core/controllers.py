@@ -46,6 +46,7 @@ from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
 from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
+from aphi_control.core.predictive_options import PredictiveOptions
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
 from aphi_base.rotation import wrap_angle
@@ -129,6 +130,9 @@ class StepResult:
     candidate otherwise (zeros for ``hold``, the previous solution's second control for
     ``second_control``); ``u`` is it clamped to the exact bounds.  None from a producer that
     did not run the controller (the safety supervisor's held steps)."""
+    f_contact_pred_surface: np.ndarray | None = None
+    """The model's contact force at the first predicted stage (F_S, N), with friction prediction or
+    the interaction constraints on (None otherwise: :mod:`~aphi_control.core.predictive_options`)."""
 
 
 class NmpcController:
@@ -136,13 +140,16 @@ class NmpcController:
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
                  qp_solver: str | None = None, fused: bool | None = None,
-                 admittance: ImpedanceParams | None = None) -> None:
+                 admittance: ImpedanceParams | None = None, surface_mu: float | None = None) -> None:
         check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
         self.robot = robot
         self.nmpc = nmpc
         self.name = nmpc.controller
         self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance)
+        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance,
+                             surface_mu=surface_mu)
+        #: issue 13 items 3-4 (friction estimation, interaction constraints, predicted force); None: off
+        self._options = PredictiveOptions.build(self.rti, nmpc, self.R_S, surface_mu)
         #: 'admittance': the admittance state [dp, dp_dot] at t_k, integrated on the measured force
         #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
         self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
@@ -200,6 +207,8 @@ class NmpcController:
             self.switch.reset()
         if self.admittance is not None:
             self.admittance.reset()
+        if self._options is not None:
+            self._options.reset()
 
     # ------------------------------------------------------------------ the step
 
@@ -224,8 +233,10 @@ class NmpcController:
         if self.switch is not None:
             self._update_mode(inp, ref, x)
         self._fill_parameters(ref)
+        if self._options is not None:
+            self._options.before_solve(inp, x, self.kappa)
         if kernel is not None:
-            return self._step_fused(inp, t0)
+            return self._annotate(self._step_fused(inp, t0))
         if not np.isfinite(self.rti.P).all():  # one check of every reference value at once
             self.counters.nonfinite_inputs += 1
             return self._fallback(inp, STATUS_NONFINITE_REFERENCE, -1, 0, t0)
@@ -242,8 +253,14 @@ class NmpcController:
         self._consecutive_failures = 0
         u_solver = self.rti.U[0].copy()
         u0 = self._guard(u_solver)
-        return self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
-                            res.t_lin_s, res.t_qp_s, res.cost, u_solver)
+        return self._annotate(self._finish(inp, u0, STATUS_OK, None, res.qp_status, res.qp_iterations, t0,
+                                           res.t_lin_s, res.t_qp_s, res.cost, u_solver))
+
+    def _annotate(self, res: StepResult) -> StepResult:
+        """The options' predicted contact force on an accepted step (no-op with the options off)."""
+        if self._options is not None and res.status == STATUS_OK:
+            res.f_contact_pred_surface = self._options.predicted_force(res.X_pred, res.kappa)
+        return res
 
     def _fill_state(self, x: np.ndarray, inp: ControllerInput) -> None:
         """x_hat (nx,) from the input, in the state layout: p, p_dot, the attitude (eta, or the
@@ -446,7 +463,8 @@ class CascadedController:
 
 
 def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceParams | None = None,
-                    R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None):
+                    R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None,
+                    surface_mu: float | None = None):
     """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop);
     ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`."""
     if nmpc.controller in ("cascaded", "admittance") and admittance is None:
@@ -454,4 +472,4 @@ def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceP
     if nmpc.controller == "cascaded":
         return CascadedController(robot, nmpc, admittance, R_S, qp_solver, fused)
     return NmpcController(robot, nmpc, R_S, qp_solver, fused,
-                          admittance=admittance if nmpc.controller == "admittance" else None)
+                          admittance=admittance if nmpc.controller == "admittance" else None, surface_mu=surface_mu)

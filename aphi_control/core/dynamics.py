@@ -27,6 +27,7 @@ import numpy as np
 from aphi_base.allocation import wrench_map
 from aphi_base.params import RobotParams
 from aphi_base.rotation import euler_rates, euler_rates_ca, euler_to_matrix, euler_to_matrix_ca, quat_to_matrix
+from aphi_control.core import friction_model as fm
 from aphi_control.core import quaternion as qk
 from aphi_control.core.state_layout import StateLayout
 
@@ -116,12 +117,14 @@ def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S,
 
 
 def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray | None = None,
-                     attitude: str = "euler") -> ca.Function:
+                     attitude: str = "euler", friction: "fm.FrictionSpec | None" = None) -> ca.Function:
     """The continuous-time prediction model as ``f(x, u, p) -> (x_dot, p_ddot, omega_dot)``.
 
     x: (nx,) in the layout of ``attitude`` (:class:`~aphi_control.core.state_layout.StateLayout`:
     Euler angles, or a unit quaternion with q_dot = 1/2 q (x) [0, omega]), u: (6,) gamma_dot
-    (N/s), p: (np,) = [kappa] (empty for tracking).
+    (N/s), p: (np,) = [kappa] (empty for tracking), then [mu] if ``friction`` is estimated.
+    ``friction`` (impedance, hybrid; None: none, the thesis models): Coulomb friction at the tool
+    (:mod:`~aphi_control.core.friction_model`).
     p_ddot (F_W, m/s^2) and omega_dot (F_B, rad/s^2) are returned for the cost outputs.
     """
     variant = Variant(variant)
@@ -131,7 +134,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
     L = StateLayout(variant.value, attitude)
     x = ca.SX.sym("x", L.nx)
     u = ca.SX.sym("u", NU)
-    p = ca.SX.sym("p", variant.np_)
+    p = ca.SX.sym("p", variant.np_ + (fm.N_MU if friction is not None and friction.estimated else 0))
     v, eta, omega, gamma = x[L.V], x[L.ATT], x[L.OMEGA], x[L.GAMMA]
     R_att = qk.quat_to_matrix_ca(eta) if L.quaternion else None
     att_dot = qk.quat_rates_ca(eta, omega) if L.quaternion else euler_rates_ca(eta, omega)
@@ -141,6 +144,9 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
     else:
         kappa = p[0]
         f_c = x[L.FC]
+        if friction is not None:  # issue 13 item 3: the normal state force plus predicted friction
+            mu = p[variant.np_] if friction.estimated else friction.mu
+            f_c = fm.model_contact_force_ca(v, f_c, kappa, mu, c.R_S, friction.eps_mps)
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(c.R_S)
         P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
@@ -205,8 +211,9 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
 
 
 def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
-                        attitude: str = "euler") -> np.ndarray:
-    """numpy evaluation of :func:`prediction_model` (x_dot only)."""
+                        attitude: str = "euler", friction: "fm.FrictionSpec | None" = None,
+                        mu: float | None = None) -> np.ndarray:
+    """numpy evaluation of :func:`prediction_model` (x_dot only); ``mu`` for an estimated ``friction``."""
     variant = Variant(variant)
     L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)
@@ -219,6 +226,8 @@ def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: 
         return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u])
     S, S_bar = selection_matrices(kappa, c.R_S)
     f_c = x[L.FC]
+    if friction is not None:
+        f_c = fm.model_contact_force_np(x[V], f_c, kappa, friction.mu if mu is None else mu, c.R_S, friction.eps_mps)
     if variant is Variant.HYBRID:
         p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, kappa, R_att)
         p_ddot = S @ p_ddot

@@ -11,6 +11,7 @@ from aphi_base.config_reader import load_config
 from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
+from aphi_control.core import interaction_constraints as ic
 
 CONTROLLERS = ("cascaded", "impedance", "hybrid", "admittance")
 
@@ -98,6 +99,17 @@ class NmpcParams:
     """Desired impedance of the impedance controller (Eq. 3.9)."""
     contact_switch: ContactSwitchParams
     """Hybrid contact-mode switch."""
+    friction_prediction: bool
+    """Coulomb friction of the surface in the impedance / hybrid prediction (issue 13 item 3,
+    :mod:`~aphi_control.core.friction_model`)."""
+    friction_estimation: bool
+    """With ``friction_prediction``: mu estimated online (a stage parameter) instead of the surface's."""
+    friction_smoothing_mps: float
+    """eps (m/s) of the smooth friction direction v_t / sqrt(|v_t|^2 + eps^2)."""
+    friction_estimation_tau_s: float
+    """Time constant (s) of the online mu estimate."""
+    interaction: ic.InteractionConstraintParams
+    """Soft interaction constraints (issue 13 item 4, :mod:`~aphi_control.core.interaction_constraints`)."""
     source: str = "<dict>"
     """File the parameters came from."""
 
@@ -135,6 +147,7 @@ def nmpc_to_flat(p: NmpcParams) -> dict:
     flat["nmpc.contact_switch.force_threshold"] = cs.force_threshold_n
     flat["nmpc.contact_switch.normal_error_threshold"] = cs.normal_error_threshold_m
     flat["nmpc.contact_switch.hysteresis"] = cs.hysteresis_n
+    flat.update(ic.params_to_flat(p.interaction))
     return flat
 
 
@@ -145,6 +158,8 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "contact_force_state": "contact_force_state", "restart_on_switch": "restart_on_switch",
     "input_regularization": "input_regularization", "tiny_weight": "tiny_weight",
     "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
+    "friction_prediction": "friction_prediction", "friction_estimation": "friction_estimation",
+    "friction_smoothing_mps": "friction_smoothing", "friction_estimation_tau_s": "friction_estimation_time_constant",
 }
 
 
@@ -170,6 +185,7 @@ def _nmpc_from_values(v: Mapping, name: str, source: str) -> NmpcParams:
             normal_error_threshold_m=v["nmpc.contact_switch.normal_error_threshold"],
             hysteresis_n=v["nmpc.contact_switch.hysteresis"],
         ),
+        interaction=ic.params_from_values(v, source),
         source=source,
     )
 

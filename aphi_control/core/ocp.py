@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
+from aphi_control.core import friction_model as fm
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
 from aphi_base.errors import SolverBuildError
@@ -49,6 +50,8 @@ ETA_R = slice(10, 13)
 OMEGA_R = slice(13, 16)
 OMEGA_DOT_R = slice(16, 19)
 F_R = slice(19, 22)
+if fm.NP_BASE != NP:
+    raise ImportError("ocp: friction_model.NP_BASE must be ocp.NP (its block is appended after the 22)")
 
 #: Which prediction model each controller uses.
 MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID,
@@ -77,6 +80,20 @@ class OcpDefinition:
     admittance_stiffness: tuple[float, float, float] | None = None
     attitude: str = "euler"
     """'euler' (ZYX angles, the thesis) or 'quaternion' (unit quaternion, :mod:`~aphi_control.core.quaternion`)."""
+    friction: tuple[float | None, float] | None = None
+    """(mu or None = estimated, eps m/s) of the friction in the prediction (issue 13 item 3,
+    :mod:`~aphi_control.core.friction_model`); None: off (and absent from the key)."""
+
+    @property
+    def friction_spec(self) -> "fm.FrictionSpec | None":
+        return None if self.friction is None else fm.FrictionSpec(*self.friction)
+
+    @property
+    def n_params(self) -> int:
+        """Stage parameters per stage: the NP = 22 of the module doc, then the appended blocks
+        (:data:`~aphi_control.core.friction_model.P_MU` with an estimated mu)."""
+        spec = self.friction_spec
+        return NP + (fm.N_MU if spec is not None and spec.estimated else 0)
 
     @property
     def variant(self) -> Variant:
@@ -95,7 +112,11 @@ class OcpDefinition:
         return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
 
     def key(self) -> str:
-        payload = json.dumps({"def": asdict(self), "casadi": ca.__version__, "code": CODE_VERSION,
+        d = asdict(self)
+        for k in _OPTIONAL_FIELDS:  # options off: the key (and code) of the thesis definition
+            if d[k] is None:
+                del d[k]
+        payload = json.dumps({"def": d, "casadi": ca.__version__, "code": CODE_VERSION,
                               "sources": _model_sources_digest()}, sort_keys=True, default=str)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -107,9 +128,10 @@ class OcpDefinition:
 
     @staticmethod
     def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                    admittance: ImpedanceParams | None = None) -> "OcpDefinition":
+                    admittance: ImpedanceParams | None = None, mu: float | None = None) -> "OcpDefinition":
         """The definition of ``nmpc.controller``; ``admittance`` (config's ``admittance`` section,
-        the cascaded controller's outer loop) is required by, and only read for, 'admittance'."""
+        the cascaded controller's outer loop) is required by, and only read for, 'admittance';
+        ``mu`` (the surface's friction) only with ``nmpc.friction_prediction``."""
         mdk = {}
         if nmpc.controller == "admittance":
             if admittance is None:
@@ -128,7 +150,31 @@ class OcpDefinition:
             impedance_damping=nmpc.impedance.damping,
             impedance_stiffness=nmpc.impedance.stiffness,
             R_S=tuple(float(v) for v in (np.eye(3) if R_S is None else np.asarray(R_S)).ravel()),
+            friction=_friction_of(nmpc, mu),
         )
+
+
+_OPTIONAL_FIELDS = ("friction",)
+"""OcpDefinition fields left out of the key when None (options that are off)."""
+
+
+def _friction_of(nmpc: NmpcParams, mu: float | None):
+    """OcpDefinition.friction from the parameters (None unless nmpc.friction_prediction)."""
+    if not nmpc.friction_prediction or nmpc.controller not in ("impedance", "hybrid"):
+        return None
+    if not nmpc.friction_estimation and mu is None:
+        raise SolverBuildError("nmpc.friction_prediction: the surface's friction coefficient is needed (mu)")
+    return (None if nmpc.friction_estimation else float(mu), float(nmpc.friction_smoothing_mps))
+
+
+def model_parameters(defn: OcpDefinition, P):
+    """The model parameters p of :func:`dyn.prediction_model` from the stage parameters P (n_params,)."""
+    if defn.variant is Variant.TRACKING:
+        return ca.SX.zeros(0)
+    spec = defn.friction_spec
+    if spec is not None and spec.estimated:
+        return ca.vertcat(P[KAPPA], P[fm.P_MU])
+    return P[KAPPA]
 
 
 def _model_sources_digest() -> str:
@@ -136,7 +182,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model, qk, state_layout):
+    for mod in (dyn, rotation, adm_model, qk, state_layout, fm):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -157,7 +203,7 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
         return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
-    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude)
+    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec)
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
@@ -169,10 +215,10 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     L = defn.layout
     f = model_function(defn, robot)
     x = ca.SX.sym("x", defn.nx)
-    P = ca.SX.sym("P", NP)
+    P = ca.SX.sym("P", defn.n_params)
     kappa = P[KAPPA]
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
-    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
+    model_p = model_parameters(defn, P)
     outs = f(x, u0, model_p)
     p_ddot, omega_dot = outs[1], outs[2]
     if L.quaternion:  # the rotation error to q_r(eta_r): no wrap (quaternion module doc)
@@ -227,9 +273,9 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
 
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
-    P = ca.SX.sym("P", NP)
+    P = ca.SX.sym("P", defn.n_params)
     w = ca.SX.sym("w", ny)
-    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
+    model_p = model_parameters(defn, P)
     x_next = phi(x, u, model_p)
     A = ca.jacobian(x_next, x)
     B = ca.jacobian(x_next, u)
@@ -244,7 +290,7 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
 
     X = ca.MX.sym("X", nx, N + 1)
     U = ca.MX.sym("U", nu, N)
-    PP = ca.MX.sym("P", NP, N + 1)
+    PP = ca.MX.sym("P", defn.n_params, N + 1)
     WW = ca.MX.sym("W", ny, N + 1)
     smap = stage.map(N, "serial")
     At, Bt, Phi, Qs, qs, cs = smap(X[:, :N], U, PP[:, :N], WW[:, :N])
@@ -301,7 +347,7 @@ class CompiledOcp:
         # Inputs (C-order views == CasADi column-major layouts).
         self.X = np.zeros((N + 1, nx))
         self.U = np.zeros((N, nu))
-        self.P = np.zeros((N + 1, NP))
+        self.P = np.zeros((N + 1, defn.n_params))
         self.W = np.zeros((N + 1, ny))
         # Outputs.
         self.A = np.zeros((N, nx, nx))

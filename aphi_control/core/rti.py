@@ -31,7 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from aphi_control.core import dynamics as dyn
-from aphi_base.errors import SolverBuildError
+from aphi_control.core import friction_model as fm
+from aphi_base.errors import ConfigError, SolverBuildError
+from aphi_control.core.interaction_constraints import InteractionConstraints
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
@@ -81,10 +83,10 @@ class RtiSolver:
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
                  qp_solver: str | None = None, fused: bool | None = None,
-                 admittance: ImpedanceParams | None = None) -> None:
+                 admittance: ImpedanceParams | None = None, surface_mu: float | None = None) -> None:
         self.robot = robot
         self.nmpc = nmpc
-        self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance)
+        self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance, surface_mu)
         self.N = N = nmpc.N
         self.layout = layout = self.defn.layout
         """Where each block sits in x (:class:`~aphi_control.core.state_layout.StateLayout`)."""
@@ -95,9 +97,16 @@ class RtiSolver:
         self.ocp = CompiledOcp(self.defn, robot)
         kind = qp_solver or nmpc.qp_solver
         extra = {"multipliers": False} if kind == "direct" else {}  # the RTI never reads pi
-        self.qp_solver = make_qp_solver(kind, N, nx, nu, layout.gamma_idx, 0, mode=nmpc.qp_mode,
+        self.constraints = self._interaction_constraints(kind)
+        """Soft interaction constraints (issue 13 item 4) or None (off: no general rows)."""
+        ng = 0 if self.constraints is None else self.constraints.ng
+        if ng:
+            extra["soft"] = True
+        self.qp_solver = make_qp_solver(kind, N, nx, nu, layout.gamma_idx, ng, mode=nmpc.qp_mode,
                                         max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol, **extra)
         qp = self.qp_solver.qp
+        if self.constraints is not None:
+            self.constraints.setup(qp, self.qp_solver.soft)
         self.ocp.bind_outputs(A=qp.A, B=qp.B, Q=qp.Q, q=qp.q)
         self._reg = nmpc.input_regularization
         qp.R[:] = self._reg * np.eye(nu)
@@ -121,6 +130,33 @@ class RtiSolver:
         self.initialized = False
         self.kernel = None if fused is False else self._make_kernel(required=fused is True)
         """The fused C step (:class:`~aphi_control.core.qp.rti_kernel.RtiKernel`) or None."""
+
+    def _interaction_constraints(self, kind: str) -> InteractionConstraints | None:
+        ic = self.nmpc.interaction
+        if not ic.enabled:
+            return None
+        if kind != "direct":
+            raise ConfigError(self.nmpc.source, "nmpc.qp_solver", kind,
+                              "direct with nmpc.interaction_constraints.enabled (soft constraints need HPIPM's C API)")
+        L = self.layout
+        fc_y = L.FC.start + 1 if L.has_force else None
+        return InteractionConstraints(ic, self.N, self.nx, fc_y, L.ATT, L.quaternion, self.nmpc.source)
+
+    def fill_constraints(self, x_hat: np.ndarray) -> None:
+        """The interaction constraints' bounds at the coming linearisation point (the iterate, or
+        x_hat at every stage before a cold start); kappa per stage from P.  No-op when off."""
+        c = self.constraints
+        if c is None:
+            return
+        X = self.X if self.initialized else np.broadcast_to(x_hat, self.X.shape)
+        c.fill(self.qp_solver.qp, X, self.P[:, 0])
+
+    def model_parameters(self, kappa: float) -> list:
+        """The model's p for a rollout: [kappa] (and mu at stage 0 with an estimated friction)."""
+        if self.defn.variant.np_ == 0:
+            return []
+        spec = self.defn.friction_spec
+        return [kappa] + ([float(self.P[0, fm.P_MU.start])] if spec is not None and spec.estimated else [])
 
     def _make_kernel(self, required: bool) -> RtiKernel | None:
         if self.qp_solver.name != "hpipm_direct" or not self.ocp.compiled:
@@ -154,7 +190,7 @@ class RtiSolver:
         """Re-simulate the iterate from x_hat with the current controls (clipped to the bounds)."""
         X, U = self.X, self.U
         X[0] = x_hat
-        p = [] if self.defn.variant.np_ == 0 else [kappa]
+        p = self.model_parameters(kappa)
         G = self._gamma
         for k in range(self.N):
             lo, hi = thrust_rate_bounds(self.robot, X[k, G])

@@ -247,3 +247,61 @@ nmpc:
       unit: N
       description: Release when |f_c| < a - hysteresis (0 = the thesis rule).
       validation: {ge: 0.0, custom: [switch_hysteresis]}
+  friction_prediction:
+    type: bool
+    unit: "-"
+    description: Coulomb friction of the surface (its mu, smoothed near zero tangential velocity, with its moment about the CoM) in the impedance and hybrid prediction models (issue 13; aphi_control/core/friction_model.py). Off is the thesis model.
+  friction_estimation:
+    type: bool
+    unit: "-"
+    description: With friction_prediction, mu estimated online from the measured tangential / normal force ratio while sliding (a stage parameter appended after the 22) instead of the surface's value.
+  friction_smoothing:
+    type: double
+    unit: m/s
+    description: eps of the friction direction v_t / sqrt(|v_t|^2 + eps^2) (the force fades to zero below about this tangential speed).
+    validation: {gt: 0.0, le: 1.0}
+  friction_estimation_time_constant:
+    type: double
+    unit: s
+    description: Time constant of the online mu estimate (first-order filter of |f_t| / |f_n| while sliding).
+    validation: {gt: 0.0, le: 100.0}
+  interaction_constraints:
+    enabled:
+      type: bool
+      unit: "-"
+      description: Soft interaction constraints in the QP (bounds on the predicted normal force in contact mode and on the tilt; slacks with exact L1 penalties; direct QP path only). Off is the thesis OCP.
+    normal_force_min:
+      type: double
+      unit: N
+      description: Floor on the predicted normal force in contact mode ("stay in contact"; 0 = no floor).
+      validation: {ge: 0.0, le: 100.0}
+    normal_force_max:
+      type: double
+      unit: N
+      description: Ceiling on the predicted normal force in contact mode (above normal_force_min).
+      validation: {gt: 0.0, le: 200.0}
+    tilt_max:
+      type: double
+      unit: deg
+      description: Bound on the predicted |roll| and |pitch| (Euler attitude only; 0 = none).
+      validation: {ge: 0.0, le: 60.0}
+    force_l1:
+      type: double
+      unit: N^-1
+      description: Exact (L1) penalty of a violation of a force bound, per N.
+      validation: {ge: 0.0}
+    force_l2:
+      type: double
+      unit: N^-2
+      description: L2 penalty of a violation of a force bound (keeps the slack problem strictly convex).
+      validation: {ge: 0.0}
+    tilt_l1:
+      type: double
+      unit: rad^-1
+      description: Exact (L1) penalty of a violation of the tilt bound, per rad.
+      validation: {ge: 0.0}
+    tilt_l2:
+      type: double
+      unit: rad^-2
+      description: L2 penalty of a violation of the tilt bound.
+      validation: {ge: 0.0}

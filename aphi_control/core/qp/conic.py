@@ -19,6 +19,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from aphi_base.errors import ConfigError
 from aphi_control.core.qp.ocp_qp import OcpQp, QpSolution, QpSolver, QpStatus, check_options
 
 class CasadiConicSolver(QpSolver):
@@ -29,10 +30,13 @@ class CasadiConicSolver(QpSolver):
     """
 
     name = "hpipm_conic"
-    OPTIONS = QpSolver.OPTIONS + ("inf_value",)
+    OPTIONS = QpSolver.OPTIONS + ("inf_value", "soft")
 
     def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
         check_options(type(self), options)
+        if options.pop("soft", False):  # casadi's conic interface has no slack variables
+            raise ConfigError(f"{type(self).__name__} options", "soft", True,
+                              "False: soft constraints (nmpc.interaction_constraints) need nmpc.qp_solver = direct")
         inf_value = float(options.pop("inf_value", 1e6))
         super().__init__(N, nx, nu, idxbx, ng, **options)
         N, nx, nu, ng = self.N, self.nx, self.nu, self.ng

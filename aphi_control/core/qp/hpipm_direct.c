@@ -35,10 +35,13 @@ typedef struct {
     const double *A, *B, *b, *Q, *S, *R, *q, *r, *x0;
     const double *lbu, *ubu, *lbx, *ubx, *C, *D, *lg, *ug;
     double *x, *u, *pi;
+    /* soft general constraints (NULL unless created with soft = 1): penalties in, slacks out, (N, ng) */
+    const double *Zl, *Zu, *zl, *zu;
+    double *sl, *su;
 } aphi_qp_data;
 
 typedef struct {
-    int N, nx, nu, nbx, ng, warm_start, reset_warm_start, multipliers;
+    int N, nx, nu, nbx, ng, warm_start, reset_warm_start, multipliers, soft;
     int *idxbx, *idxbu;
     struct d_ocp_qp_dim *dim;
     struct d_ocp_qp *qp;
@@ -49,6 +52,7 @@ typedef struct {
     double *mat;  /* scratch for one transposed matrix */
     double *vec;  /* scratch: nx + 4*(nu+nbx) + 4*ng */
     double *g0;   /* scratch: C0 x0 and the shifted stage-0 bounds, 3*ng */
+    int *idxs;    /* soft: the slacked constraints of a stage (indices into [bu, bx, g]), ng */
 } aphi_hpipm;
 
 static double now_s(void)
@@ -148,7 +152,37 @@ API void aphi_hpipm_destroy(void *handle)
     free(h->mat);
     free(h->vec);
     free(h->g0);
+    free(h->idxs);
     free(h);
+}
+
+/* Number of soft constraints of a stage: the old API (acados wheel) counts soft general
+ * constraints in nsg, the new one (casadi 3.8.2) has one ns (docs/SOLVER.md). */
+static void set_soft_dim(int k, int ns, struct d_ocp_qp_dim *dim)
+{
+#if defined(__has_include)
+#if __has_include(<hpipm_d_ocp_qp_seed.h>)
+    d_ocp_qp_dim_set_ns(k, ns, dim);
+#else
+    d_ocp_qp_dim_set_nsg(k, ns, dim);
+#endif
+#else
+    d_ocp_qp_dim_set_ns(k, ns, dim);
+#endif
+}
+
+/* Slack bounds s >= 0 on every soft constraint of stage k (ns of them). */
+static void set_slack_bounds(aphi_hpipm *h, int k, int ns)
+{
+    double *zero = h->vec, *one = h->vec + ns;
+    for (int i = 0; i < ns; i++) {
+        zero[i] = 0.0;
+        one[i] = 1.0;
+    }
+    d_ocp_qp_set_lls(k, zero, h->qp);
+    d_ocp_qp_set_lus(k, zero, h->qp);
+    d_ocp_qp_set_lls_mask(k, one, h->qp);
+    d_ocp_qp_set_lus_mask(k, one, h->qp);
 }
 
 /* mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (enum hpipm_mode).  multipliers = 0: pi is
@@ -157,10 +191,10 @@ API void aphi_hpipm_destroy(void *handle)
  * converge, measured), not computed either: about 12 % of the IPM at N = 10, nx = 21.  Returns
  * NULL on bad arguments or allocation failure. */
 API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, int ng, int mode,
-                            int iter_max, double tol, int warm_start, int multipliers)
+                            int iter_max, double tol, int warm_start, int multipliers, int soft)
 {
     if (N < 1 || nx < 1 || nu < 1 || nbx < 0 || nbx > nx || ng < 0 || mode < 0 || mode > 3 ||
-        iter_max < 1 || !(tol > 0.0))
+        iter_max < 1 || !(tol > 0.0) || (soft && ng == 0))
         return NULL;
     for (int i = 0; i < nbx; i++)
         if (idxbx[i] < 0 || idxbx[i] >= nx)
@@ -175,6 +209,7 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->ng = ng;
     h->warm_start = warm_start ? 1 : 0;
     h->multipliers = multipliers ? 1 : 0;
+    h->soft = soft ? 1 : 0;
     int nmat = nx * nx;
     if (nx * nu > nmat) nmat = nx * nu;
     if (ng * nx > nmat) nmat = ng * nx;
@@ -184,7 +219,8 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->g0 = malloc(sizeof(double) * (size_t)(3 * ng + 1));
     h->idxbx = malloc(sizeof(int) * (size_t)(nbx + 1));
     h->idxbu = malloc(sizeof(int) * (size_t)nu);
-    if (!h->mat || !h->vec || !h->g0 || !h->idxbx || !h->idxbu) {
+    h->idxs = malloc(sizeof(int) * (size_t)(ng + 1));
+    if (!h->mat || !h->vec || !h->g0 || !h->idxbx || !h->idxbu || !h->idxs) {
         aphi_hpipm_destroy(h);
         return NULL;
     }
@@ -205,6 +241,8 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
         d_ocp_qp_dim_set_nbu(k, nuk, h->dim);
         d_ocp_qp_dim_set_nbx(k, k == 0 ? 0 : nbx, h->dim);
         d_ocp_qp_dim_set_ng(k, k == N ? 0 : ng, h->dim);
+        if (h->soft)
+            set_soft_dim(k, k == N ? 0 : ng, h->dim);
     }
 
     h->block[1] = alloc_block(d_ocp_qp_strsize(), d_ocp_qp_memsize(h->dim), &mem);
@@ -216,6 +254,13 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
             d_ocp_qp_set_idxbu(k, h->idxbu, h->qp);
         if (k > 0)
             d_ocp_qp_set_idxbx(k, h->idxbx, h->qp);
+        if (h->soft && k < N) { /* every general row softened: after the nu (+ nbx) boxes */
+            int nb = nu + (k == 0 ? 0 : nbx);
+            for (int i = 0; i < ng; i++)
+                h->idxs[i] = nb + i;
+            d_ocp_qp_set_idxs(k, h->idxs, h->qp);
+            set_slack_bounds(h, k, ng);
+        }
     }
 
     h->block[2] = alloc_block(d_ocp_qp_sol_strsize(), d_ocp_qp_sol_memsize(h->dim), &mem);
@@ -361,6 +406,12 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
                 d_ocp_qp_set_C(k, mat, qp);
                 set_general(h, k, lg, ug);
             }
+            if (h->soft) {
+                d_ocp_qp_set_Zl(k, (double *)(d->Zl + k * ng), qp);
+                d_ocp_qp_set_Zu(k, (double *)(d->Zu + k * ng), qp);
+                d_ocp_qp_set_zl(k, (double *)(d->zl + k * ng), qp);
+                d_ocp_qp_set_zu(k, (double *)(d->zu + k * ng), qp);
+            }
         }
     }
     d_ocp_qp_set_Q(N, (double *)(d->Q + N * sA), qp);
@@ -388,6 +439,11 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
     else
         for (int i = 0; i < N * nx; i++)
             d->pi[i] = NAN;
+    if (h->soft)
+        for (int k = 0; k < N; k++) {
+            d_ocp_qp_sol_get_sl(k, h->sol, d->sl + k * ng);
+            d_ocp_qp_sol_get_su(k, h->sol, d->su + k * ng);
+        }
     int finite = 1;
     for (int i = 0; i < (N + 1) * nx && finite; i++)
         finite = isfinite(d->x[i]);

@@ -37,7 +37,7 @@ import numpy as np
 
 from aphi_control.core.qp.codegen import DEFAULT_CFLAGS, compile_shared_library
 from aphi_base.errors import ConfigError, SolverBuildError
-from aphi_control.core.qp.ocp_qp import MODES, OcpQp, QpSolution, QpSolver, check_options
+from aphi_control.core.qp.ocp_qp import MODES, SOFT_FIELDS, SLACK_FIELDS, OcpQp, QpSolution, QpSolver, SoftPenalties, check_options
 from aphi_control.core.qp.vendor import HpipmBuild, find_hpipm
 
 _SOURCE = Path(__file__).with_name("hpipm_direct.c")
@@ -74,7 +74,7 @@ class QpCEntry(NamedTuple):
 class _QpData(ctypes.Structure):
     """Mirror of ``aphi_qp_data`` in hpipm_direct.c (pointers only)."""
 
-    _fields_ = [(name, ctypes.c_void_p) for name in OcpQp.FLOAT_FIELDS + _OUT_FIELDS]
+    _fields_ = [(name, ctypes.c_void_p) for name in OcpQp.FLOAT_FIELDS + _OUT_FIELDS + SOFT_FIELDS + SLACK_FIELDS]
 
 
 def _build_fingerprint(build: HpipmBuild) -> str:
@@ -117,7 +117,7 @@ def load_extension(build: HpipmBuild) -> ctypes.CDLL:
     lib.aphi_hpipm_create.restype = ctypes.c_void_p
     lib.aphi_hpipm_create.argtypes = [
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
-        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int,
+        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_int,
     ]
     lib.aphi_hpipm_destroy.restype = None
     lib.aphi_hpipm_destroy.argtypes = [ctypes.c_void_p]
@@ -133,17 +133,22 @@ class HpipmDirectSolver(QpSolver):
     ``"avx2"`` or ``"generic"`` (see :func:`vendor.find_hpipm`); ``multipliers`` (default True):
     False skips the multipliers (``QpSolution.pi`` is then NaN; in ``speed_abs`` mode HPIPM
     then skips their computation, about 12 % of the IPM time of the NMPC's QP; x, u, the
-    status and the iterations are unchanged to the bit).  Raises SolverBuildError if the extension cannot be compiled or
-    HPIPM cannot allocate.
+    status and the iterations are unchanged to the bit); ``soft`` (default False): every general
+    constraint soft, with the slack penalties of :attr:`soft` (:class:`~.ocp_qp.SoftPenalties`,
+    filled in place) and the slacks of the last solve in :attr:`slack_lower` / :attr:`slack_upper`
+    (N, ng).  Raises SolverBuildError if the extension cannot be compiled or HPIPM cannot allocate.
     """
 
     name = "hpipm_direct"
-    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers")
+    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers", "soft")
 
     def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
         check_options(type(self), options)
         build = options.pop("build", None)
         multipliers = options.pop("multipliers", True)
+        soft = options.pop("soft", False)
+        if not isinstance(soft, bool) or (soft and ng == 0):
+            raise ConfigError(f"{type(self).__name__} options", "soft", soft, "a bool, True only with ng > 0")
         if not isinstance(multipliers, bool):
             raise ConfigError(f"{type(self).__name__} options", "multipliers", multipliers, "a bool")
         self.multipliers = multipliers
@@ -154,7 +159,7 @@ class HpipmDirectSolver(QpSolver):
         idx = np.ascontiguousarray(self.idxbx, dtype=np.intc)
         handle = self._lib.aphi_hpipm_create(
             self.N, self.nx, self.nu, self.nbx, idx.ctypes.data, self.ng,
-            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start), int(multipliers))
+            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start), int(multipliers), int(soft))
         if not handle:
             raise SolverBuildError(f"aphi_hpipm_create failed (N={self.N}, nx={self.nx}, "
                                    f"nu={self.nu}, nbx={self.nbx}, ng={self.ng})")
@@ -169,6 +174,11 @@ class HpipmDirectSolver(QpSolver):
         self._data = _QpData()
         for name, arr in zip(_OUT_FIELDS, (self._x, self._u, self._pi)):
             setattr(self._data, name, arr.ctypes.data)
+        self.soft = SoftPenalties.zeros(self.N, self.ng) if soft else None
+        """Slack penalties (soft only; overwrite in place)."""
+        self.slack_lower = np.zeros((self.N, self.ng)) if soft else None
+        self.slack_upper = np.zeros((self.N, self.ng)) if soft else None
+        self._bind_soft(self._data)
         self._data_ref = ctypes.byref(self._data)
         self._get_arrays = operator.attrgetter(*OcpQp.FLOAT_FIELDS)
         self._bound_qp = None
@@ -178,6 +188,14 @@ class HpipmDirectSolver(QpSolver):
     @property
     def blas(self) -> str:
         return self.build.name
+
+    def _bind_soft(self, data: "_QpData") -> None:
+        if self.soft is None:
+            return
+        self.soft.check(self.N, self.ng)
+        for name in SOFT_FIELDS:
+            setattr(data, name, getattr(self.soft, name).ctypes.data)
+        data.sl, data.su = self.slack_lower.ctypes.data, self.slack_upper.ctypes.data
 
     def _bind(self, qp: OcpQp, arrays: tuple) -> None:
         self._check(qp)
@@ -197,6 +215,7 @@ class HpipmDirectSolver(QpSolver):
         for name, arr in zip(OcpQp.FLOAT_FIELDS + _OUT_FIELDS,
                              self._get_arrays(qp) + (self._x, self._u, self._pi)):
             setattr(data, name, arr.ctypes.data)
+        self._bind_soft(data)
         solve = ctypes.cast(self._solve, ctypes.c_void_p).value
         return QpCEntry(solve, self._handle.value, data, self._stats_ptr.value, qp, self.idxbx,
                         self._x, self._u, self)

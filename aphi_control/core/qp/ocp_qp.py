@@ -140,6 +140,38 @@ class OcpQp:
         return OcpQp(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
 
 
+SOFT_FIELDS = ("Zl", "Zu", "zl", "zu")
+"""The slack penalties of soft general constraints (:class:`SoftPenalties`)."""
+SLACK_FIELDS = ("sl", "su")
+"""The slacks of the lower and upper sides of soft general constraints (solver output)."""
+
+
+@dataclass(eq=False)
+class SoftPenalties:
+    """Penalties of the slacks s_l, s_u >= 0 of soft general constraints (direct solver, ``soft=True``):
+
+        lg_k - s_l <= C_k x_k + D_k u_k <= ug_k + s_u,   cost + sum zl s_l + 1/2 Zl s_l^2 (same for u)
+
+    Zl, Zu (quadratic), zl, zu (linear: the exact penalty), each (N, ng) float64, C-contiguous."""
+
+    Zl: np.ndarray
+    Zu: np.ndarray
+    zl: np.ndarray
+    zu: np.ndarray
+
+    @classmethod
+    def zeros(cls, N: int, ng: int) -> "SoftPenalties":
+        return cls(*(np.zeros((N, ng)) for _ in SOFT_FIELDS))
+
+    def check(self, N: int, ng: int) -> None:
+        """ValueError naming the first array of the wrong shape, dtype or layout."""
+        for name in SOFT_FIELDS:
+            arr = getattr(self, name)
+            if (not isinstance(arr, np.ndarray) or arr.shape != (N, ng) or arr.dtype != np.float64
+                    or not arr.flags.c_contiguous):
+                raise ValueError(f"SoftPenalties.{name}: expected C-contiguous float64 of shape {(N, ng)}")
+
+
 @dataclass(eq=False)
 class QpSolution:
     """Result of one :meth:`QpSolver.solve`.

@@ -1,0 +1,159 @@
+"""Coulomb friction in the prediction models (issue 13 item 3; ``nmpc.friction_prediction``).
+
+The tool slides on the surface with the tangential velocity (F_W, m/s)
+
+    v_t = v - (n . v) n,          n = y_S = R_S e_y (the surface normal, into the surface),
+
+and the surface acts on it, at the tool (so with its moment o_BE x R^T f_fric about the CoM,
+through the same path as the contact force), with the smoothed Coulomb force (F_W, N)
+
+    f_fric = -kappa mu |f_n| v_t / sqrt(|v_t|^2 + eps^2),     f_n = e_y . f_c  (F_S, N),
+
+``eps`` (:data:`~FrictionSpec.eps_mps`, config ``nmpc.friction_smoothing``) the velocity below which
+the force fades linearly to zero (|f_fric| = mu |f_n| / sqrt(2) at |v_t| = eps; 0.99 mu |f_n| at
+|v_t| = 7 eps), so the model stays smooth for the Gauss-Newton linearisation.  kappa (the contact
+mode) gates it: no friction in free flight.
+
+Near zero sliding speed the Coulomb term fades and the friction is the STATIC one, which no
+velocity model gives: the contact-force state's tangential part (``contact_force_state: full``:
+the measured friction, held over the horizon) takes over there, blended smoothly,
+
+    f_t = (1 - w) f_fric + w R_S P_t f_c,     w = eps^2 / (|v_t|^2 + eps^2)   (1 at rest, 1/2 at eps),
+
+so the model applies at the tool (F_S) f_model = [0, f_c,y, 0] + R_S^T f_t: the measured force while
+the tool sticks (the thesis model's behaviour), mu |f_n| against the motion while it slides.  With
+``contact_force_state: normal`` the state has no tangential part and f_t is the Coulomb term alone.
+
+mu is either compiled in per surface (``SurfaceParams.friction``, like R_S: part of the code key)
+or, with ``nmpc.friction_estimation``, a stage parameter (:data:`P_MU`, a block appended after the
+22 of :mod:`~aphi_control.core.ocp`) filled by :class:`MuEstimator` from the measured
+tangential / normal force ratio while sliding.
+
+Both a CasADi and a numpy form; ``test_friction_model.py`` compares them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+NP_BASE = 22
+"""The stage parameters of :mod:`~aphi_control.core.ocp` (``ocp.NP``) this block comes after."""
+P_MU = slice(NP_BASE, NP_BASE + 1)
+"""The estimated friction coefficient's stage parameter (only with ``friction_estimation``)."""
+N_MU = P_MU.stop - P_MU.start
+
+#: MuEstimator: the tool slides when |v_t| exceeds this (m/s) ...
+SLIDE_SPEED_MIN_MPS = 0.02
+#: ... and pushes with more than this normal force (N).
+NORMAL_FORCE_MIN_N = 1.0
+#: The estimate is kept in [0, MU_MAX] (a ratio beyond it is a transient, not a surface).
+MU_MAX = 2.0
+
+
+@dataclass(frozen=True)
+class FrictionSpec:
+    """Friction of the prediction model."""
+
+    mu: float | None
+    """Coulomb coefficient compiled into the model; None: a model parameter (estimated online)."""
+    eps_mps: float
+    """Smoothing velocity eps (m/s) of v_t / sqrt(|v_t|^2 + eps^2)."""
+
+    @property
+    def estimated(self) -> bool:
+        return self.mu is None
+
+
+def _normal_world(R_S) -> np.ndarray:
+    return np.asarray(R_S, dtype=float)[:, 1]
+
+
+def friction_force_ca(v_world, f_c_surface, kappa, mu, R_S: np.ndarray, eps_mps: float):
+    """CasADi f_fric (3,) in F_W (N) for the tool velocity ``v_world`` (3,) and the contact-force
+    state ``f_c_surface`` (3,) in F_S; ``mu`` a number or a symbol."""
+    n = ca.DM(_normal_world(R_S))
+    v_t = v_world - n * ca.dot(n, v_world)
+    f_n = ca.fabs(f_c_surface[1])
+    return -kappa * mu * f_n * v_t / ca.sqrt(ca.dot(v_t, v_t) + eps_mps ** 2)
+
+
+def friction_force_np(v_world, f_c_surface, kappa: float, mu: float, R_S: np.ndarray, eps_mps: float) -> np.ndarray:
+    """numpy twin of :func:`friction_force_ca`, (3,) in F_W (N)."""
+    n = _normal_world(R_S)
+    v = np.asarray(v_world, dtype=float)
+    v_t = v - n * float(n @ v)
+    f_n = abs(float(np.asarray(f_c_surface, dtype=float)[1]))
+    return -kappa * mu * f_n * v_t / math.sqrt(float(v_t @ v_t) + eps_mps ** 2)
+
+
+def _static_weight_ca(v_world, R_S, eps_mps: float):
+    n = ca.DM(_normal_world(R_S))
+    v_t = v_world - n * ca.dot(n, v_world)
+    return eps_mps ** 2 / (ca.dot(v_t, v_t) + eps_mps ** 2)
+
+
+def _static_weight_np(v_world, R_S, eps_mps: float) -> float:
+    n = _normal_world(R_S)
+    v = np.asarray(v_world, dtype=float)
+    v_t = v - n * float(n @ v)
+    return eps_mps ** 2 / (float(v_t @ v_t) + eps_mps ** 2)
+
+
+def model_contact_force_ca(v_world, f_c_surface, kappa, mu, R_S: np.ndarray, eps_mps: float):
+    """The force (3,) in F_S (N) the model applies at the tool (module doc): the normal part of the
+    state f_c, plus the Coulomb friction blended with the state's tangential (static) part."""
+    w = _static_weight_ca(v_world, R_S, eps_mps)
+    tangential = ca.vertcat(f_c_surface[0], 0.0, f_c_surface[2])
+    coulomb = ca.mtimes(ca.DM(np.asarray(R_S, dtype=float).T),
+                        friction_force_ca(v_world, f_c_surface, kappa, mu, R_S, eps_mps))
+    return ca.vertcat(0.0, f_c_surface[1], 0.0) + (1.0 - w) * coulomb + w * tangential
+
+
+def model_contact_force_np(v_world, f_c_surface, kappa: float, mu: float, R_S: np.ndarray,
+                           eps_mps: float) -> np.ndarray:
+    """numpy twin of :func:`model_contact_force_ca`, (3,) in F_S (N)."""
+    f = np.asarray(f_c_surface, dtype=float)
+    R_S = np.asarray(R_S, dtype=float)
+    w = _static_weight_np(v_world, R_S, eps_mps)
+    coulomb = R_S.T @ friction_force_np(v_world, f, kappa, mu, R_S, eps_mps)
+    return np.array([0.0, f[1], 0.0]) + (1.0 - w) * coulomb + w * np.array([f[0], 0.0, f[2]])
+
+
+class MuEstimator:
+    """mu from the measured force while sliding: a first-order filter of |f_t| / |f_n|.
+
+    ``update(f_contact_surface (3,) F_S N, v_world_ee (3,) F_W m/s, kappa, dt s)``: when in contact
+    (kappa = 1), |f_n| > :data:`NORMAL_FORCE_MIN_N` and |v_t| > :data:`SLIDE_SPEED_MIN_MPS`, the
+    estimate moves towards the ratio with time constant ``tau_s``; otherwise it is held.  It starts
+    at ``mu0`` (the surface's coefficient: the prior) and stays in [0, :data:`MU_MAX`].
+    """
+
+    def __init__(self, mu0: float, tau_s: float, R_S: np.ndarray) -> None:
+        self.mu0 = float(mu0)
+        self.tau_s = float(tau_s)
+        self._n = _normal_world(R_S)
+        self._R_S = np.asarray(R_S, dtype=float)
+        self.mu = self.mu0
+        self.updates = 0
+
+    def reset(self) -> None:
+        self.mu = self.mu0
+        self.updates = 0
+
+    def update(self, f_contact_surface, v_world_ee, kappa: float, dt: float) -> float:
+        f = np.asarray(f_contact_surface, dtype=float)
+        v = np.asarray(v_world_ee, dtype=float)
+        v_t = v - self._n * float(self._n @ v)
+        f_n = abs(float(f[1]))
+        if kappa < 0.5 or f_n <= NORMAL_FORCE_MIN_N or float(np.sqrt(v_t @ v_t)) <= SLIDE_SPEED_MIN_MPS:
+            return self.mu
+        if not (np.isfinite(f).all() and np.isfinite(v).all()):
+            return self.mu
+        ratio = math.hypot(float(f[0]), float(f[2])) / f_n
+        a = dt / (self.tau_s + dt)
+        self.mu = min(max(self.mu + a * (ratio - self.mu), 0.0), MU_MAX)
+        self.updates += 1
+        return self.mu

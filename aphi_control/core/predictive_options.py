@@ -1,0 +1,86 @@
+"""The controller side of issue 13 items 3-4: what :class:`~aphi_control.core.controllers.NmpcController`
+does per step when friction prediction, friction estimation or the interaction constraints are on.
+
+- friction estimation: :class:`~aphi_control.core.friction_model.MuEstimator` updated on the
+  measured force and tool velocity, its mu written into the stage parameters' ``P_MU`` block;
+- interaction constraints: the QP's soft bounds at the coming linearisation point
+  (:meth:`~aphi_control.core.rti.RtiSolver.fill_constraints`);
+- the model's contact force at the first predicted stage (F_S, N; normal part of the f_c state plus
+  the predicted friction), reported as ``StepResult.f_contact_pred_surface`` for the figures.
+
+:func:`options_summary` is the metrics' record of which options were on.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from aphi_control.core import friction_model as fm
+
+#: Names of the options (metrics.json ``options``).
+OPTION_NAMES = ("friction_prediction", "friction_estimation", "interaction_constraints")
+
+
+def options_summary(nmpc, surface_mu: float | None = None) -> dict:
+    """Which issue-13 options (items 3-4) a run used, with their numbers (metrics.json ``options``)."""
+    ic = nmpc.interaction
+    applies = nmpc.controller in ("impedance", "hybrid")
+    out = {"friction_prediction": bool(nmpc.friction_prediction and applies),
+           "friction_estimation": bool(nmpc.friction_prediction and nmpc.friction_estimation and applies),
+           "interaction_constraints": bool(ic.enabled)}
+    if out["friction_prediction"]:
+        out["friction_mu"] = None if out["friction_estimation"] else surface_mu
+        out["friction_smoothing_mps"] = nmpc.friction_smoothing_mps
+    if ic.enabled:
+        out["normal_force_min_N"] = ic.normal_force_min_n
+        out["normal_force_max_N"] = ic.normal_force_max_n
+        out["tilt_max_deg"] = ic.tilt_max_deg
+    return out
+
+
+class PredictiveOptions:
+    """Per-step work of the options for one controller (None from :meth:`build` when all are off)."""
+
+    def __init__(self, rti, nmpc, R_S: np.ndarray, surface_mu: float | None) -> None:
+        self.rti = rti
+        spec = rti.defn.friction_spec
+        self.friction = spec
+        self.estimator = None
+        if spec is not None and spec.estimated:
+            mu0 = fm.MU_MAX / 2.0 if surface_mu is None else surface_mu
+            self.estimator = fm.MuEstimator(mu0, nmpc.friction_estimation_tau_s, R_S)
+            rti.P[:, fm.P_MU] = self.estimator.mu
+        self.mu = None if spec is None else spec.mu
+        self.R_S = np.asarray(R_S, dtype=float)
+        L = rti.layout
+        self._fc = L.FC if L.has_force else None
+        self._v = L.V
+        self.T_s = nmpc.T_s
+
+    @staticmethod
+    def build(rti, nmpc, R_S, surface_mu) -> "PredictiveOptions | None":
+        if rti.defn.friction_spec is None and rti.constraints is None:
+            return None
+        return PredictiveOptions(rti, nmpc, R_S, surface_mu)
+
+    def reset(self) -> None:
+        if self.estimator is not None:
+            self.estimator.reset()
+            self.rti.P[:, fm.P_MU] = self.estimator.mu
+
+    def before_solve(self, inp, x_hat: np.ndarray, kappa: int) -> None:
+        """After the stage parameters are filled, before the RTI iteration."""
+        if self.estimator is not None:
+            mu = self.estimator.update(inp.f_contact_surface, inp.v_world_ee, float(kappa), self.T_s)
+            self.rti.P[:, fm.P_MU] = mu
+        self.rti.fill_constraints(x_hat)
+
+    def predicted_force(self, X_pred: np.ndarray, kappa: int) -> np.ndarray | None:
+        """The model's contact force (3,) in F_S (N) at stage 1 of X_pred (None: no force state)."""
+        if self._fc is None:
+            return None
+        x = X_pred[1]
+        f = x[self._fc]
+        if self.friction is None:
+            return f.copy()
+        mu = self.estimator.mu if self.estimator is not None else self.mu
+        return fm.model_contact_force_np(x[self._v], f, float(kappa), mu, self.R_S, self.friction.eps_mps)

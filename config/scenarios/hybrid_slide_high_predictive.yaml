@@ -1,0 +1,30 @@
+# Scenario hybrid_slide_high_predictive: hybrid_slide_high (same task, wall, seed) with the surface's
+# Coulomb friction in the prediction model (issue 13 item 3, aphi_control/core/friction_model.py)
+# and the thesis's Table 5.3 weights: NO position-weight override.  hybrid_slide_high needs
+# Q_p = diag(0.3, 0.1, 0.3) because its model does not know the 4 N friction and its yaw torque;
+# here the NMPC predicts both and plans the tilt the slide needs.
+# Thesis: Fig. 5.11b, 5.13 (the controller of the thesis, extended).  Layout: aphi/experiments/scenario.py.
+/**:
+  ros__parameters:
+    scenario:
+      name: hybrid_slide_high_predictive
+      description: "NMPC hybrid, f_r,y = -4 N push-and-slide on the high-friction wall (mu = 1), friction in the prediction, Table 5.3 weights"
+      thesis_figure: "Fig. 5.11b, 5.13"
+      controller: hybrid
+      task: slide
+      wall: high
+      frame: surface               # waypoints and forces in F_S of the wall: flies against any surface
+      duration: 36.0             # s
+      seed: 0
+      waypoints:                        # tip in F_S (origin at the surface's point, y_S into it); rest-to-rest quintics between
+        times: [0.0, 6.0, 14.0, 20.0, 30.0, 32.0, 35.0]
+        positions: [0.0, -2.5, 0.0,  0.0, -0.2, 0.0,  0.0, 0.05, 0.0,  0.0, 0.05, 0.0,  1.0, 0.05, 0.0,  1.0, 0.05, 0.0,  1.0, -0.2, 0.0]
+        yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
+        times: [0.0, 32.0]
+        forces: [0.0, -4.0, 0.0,  0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push, slide, retract]
+        times: [0.0, 11.0, 20.0, 32.0]
+      overrides:
+        friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model; no weight override

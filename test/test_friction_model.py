@@ -1,0 +1,108 @@
+"""Issue 13 item 3: friction in the prediction against its numpy twin, its moment about the CoM, the
+online mu estimate, and the options-off code identity."""
+import hashlib
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from aphi_base.params import load_robot
+from aphi_control.core import dynamics as dyn
+from aphi_control.core import friction_model as fm
+from aphi_control.core.nmpc_config import load_nmpc
+from aphi_control.core.ocp import NP, OcpDefinition, build_linearisation
+
+ROBOT = load_robot()
+C = dyn.ModelConstants.from_robot(ROBOT)
+EPS = 0.01
+
+
+def _state(rng, nx=21):
+    x = np.zeros(nx)
+    x[dyn.P] = rng.normal(size=3)
+    x[dyn.V] = rng.normal(scale=0.2, size=3)
+    x[dyn.ETA] = rng.normal(scale=0.1, size=3)
+    x[dyn.OMEGA] = rng.normal(scale=0.2, size=3)
+    x[dyn.GAMMA] = 4.0 + rng.normal(scale=0.5, size=6)
+    x[dyn.FC] = (rng.normal(), -4.0 + rng.normal(), rng.normal())
+    return x
+
+
+@pytest.mark.parametrize("variant", ["hybrid", "impedance"])
+def test_model_with_friction_matches_its_numpy_twin(variant):
+    rng = np.random.default_rng(3)
+    spec = fm.FrictionSpec(mu=0.8, eps_mps=EPS)
+    f = dyn.prediction_model(ROBOT, variant, friction=spec)
+    for _ in range(5):
+        x, u = _state(rng), rng.normal(size=6)
+        for kappa in (0.0, 1.0):
+            got = np.asarray(f(x, u, [kappa])[0]).ravel()
+            ref = dyn.prediction_model_np(C, variant, x, u, kappa, friction=spec)
+            np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+    est = dyn.prediction_model(ROBOT, variant, friction=fm.FrictionSpec(mu=None, eps_mps=EPS))
+    x, u = _state(rng), rng.normal(size=6)
+    np.testing.assert_allclose(np.asarray(est(x, u, [1.0, 0.8])[0]).ravel(),
+                               np.asarray(f(x, u, [1.0])[0]).ravel(), rtol=1e-12, atol=1e-12)
+
+
+def test_friction_opposes_sliding_with_mu_fn_and_its_moment_about_the_com():
+    R_S = np.eye(3)
+    v = np.array([0.3, 0.05, 0.0])  # sliding along +x (the normal part is ignored)
+    f_c = np.array([0.0, -4.0, 0.0])
+    f = fm.friction_force_np(v, f_c, 1.0, 0.5, R_S, EPS)
+    np.testing.assert_allclose(f / np.linalg.norm(f), [-1.0, 0.0, 0.0], atol=1e-12)
+    assert np.linalg.norm(f) == pytest.approx(0.5 * 4.0 * 0.3 / np.hypot(0.3, EPS))
+    assert np.linalg.norm(fm.friction_force_np([0.0, 0.0, 0.0], f_c, 1.0, 0.5, R_S, EPS)) == 0.0  # smooth at rest
+    assert np.linalg.norm(fm.friction_force_np(v, f_c, 0.0, 0.5, R_S, EPS)) == 0.0  # free flight: none
+    # the model's omega_dot with friction minus without it is J^-1 (o_BE x R^T f_fric) (at omega = 0)
+    x = np.zeros(21)
+    x[dyn.V], x[dyn.FC], x[dyn.GAMMA] = v, f_c, 4.0
+    x[dyn.ETA] = (0.05, -0.03, 0.2)
+    on = dyn.prediction_model_np(C, "hybrid", x, np.zeros(6), 1.0, friction=fm.FrictionSpec(0.5, EPS))
+    x_off = x.copy()
+    x_off[dyn.FC] = (0.0, -4.0, 0.0)
+    off = dyn.prediction_model_np(C, "hybrid", x_off, np.zeros(6), 1.0)
+    R = dyn.euler_to_matrix(x[dyn.ETA])
+    f_model = fm.model_contact_force_np(v, f_c, 1.0, 0.5, R_S, EPS) - np.array([0.0, -4.0, 0.0])
+    expected = np.linalg.solve(C.J, np.cross(C.o_be, R.T @ f_model))
+    np.testing.assert_allclose(on[dyn.OMEGA] - off[dyn.OMEGA], expected, rtol=1e-9, atol=1e-12)
+    assert np.linalg.norm(expected) > 0.1
+
+
+def test_static_friction_of_the_state_near_rest():
+    """At rest the model applies the state's tangential force (the measured static friction)."""
+    f_c = np.array([-2.0, -4.0, 0.5])
+    at_rest = fm.model_contact_force_np(np.zeros(3), f_c, 1.0, 1.0, np.eye(3), EPS)
+    np.testing.assert_allclose(at_rest, f_c)
+    sliding = fm.model_contact_force_np([1.0, 0.0, 0.0], f_c, 1.0, 1.0, np.eye(3), EPS)
+    assert sliding[0] == pytest.approx(-4.0, rel=1e-3) and sliding[1] == -4.0
+
+
+def test_mu_estimator_converges_while_sliding_and_holds_otherwise():
+    est = fm.MuEstimator(1.0, 0.2, np.eye(3))
+    for _ in range(1000):
+        est.update([-1.2, -4.0, 0.0], [0.1, 0.0, 0.0], 1.0, 0.004)
+    assert est.mu == pytest.approx(0.3, abs=1e-3)
+    est.update([-4.0, -4.0, 0.0], [0.0, 0.0, 0.0], 1.0, 0.004)  # stuck: a static force says nothing of mu
+    est.update([-4.0, -0.5, 0.0], [0.1, 0.0, 0.0], 1.0, 0.004)  # too light a push
+    est.update([-4.0, -4.0, 0.0], [0.1, 0.0, 0.0], 0.0, 0.004)  # free flight
+    assert est.mu == pytest.approx(0.3, abs=1e-3)
+
+
+# sha256[:16] of the generated C of aphi_lin (N = 2) at main a757cd0 (casadi of requirements.txt):
+# with the options off, the generated code must stay byte-identical.
+THESIS_CODE = {"hybrid": "8320da61ab12c396", "impedance": "1435ab5480ef7d82"}
+
+
+@pytest.mark.parametrize("controller", sorted(THESIS_CODE))
+def test_options_off_generate_the_thesis_code(controller):
+    nmpc = load_nmpc(controller=controller).with_overrides(N=2)
+    d = OcpDefinition.from_params(ROBOT, nmpc, mu=1.0)
+    assert d.friction is None and d.n_params == NP
+    gen = ca.CodeGenerator("x.c", {"with_header": False, "casadi_real": "double"})
+    gen.add(build_linearisation(d, ROBOT))
+    assert hashlib.sha256(gen.dump().encode()).hexdigest()[:16] == THESIS_CODE[controller]
+    on = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_prediction=True), mu=1.0)
+    assert on.key() != d.key() and on.friction == (1.0, nmpc.friction_smoothing_mps)
+    est = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_prediction=True, friction_estimation=True))
+    assert est.n_params == NP + 1 and fm.P_MU == slice(NP, NP + 1)

@@ -1,0 +1,106 @@
+"""Issue 13 item 4: soft general constraints of the direct QP path (slack when the hard version is
+infeasible, exact penalty: no slack when it is feasible), the interaction-constraint rows and bounds,
+and the config errors naming their keys."""
+import numpy as np
+import pytest
+
+from aphi_base.errors import ConfigError
+from aphi_control.core import interaction_constraints as ic
+from aphi_control.core.nmpc_config import load_nmpc
+from aphi_control.core.qp import make_qp_solver
+from aphi_control.core.qp.ocp_qp import QpStatus
+from aphi_control.core.qp.vendor import find_hpipm
+
+BUILDS = ["generic"] + (["avx2"] if find_hpipm().name == "avx2" else [])
+N, NX, NU = 4, 2, 1
+
+
+def _qp(build: str, upper: float, soft: bool, l1: float = 100.0, lower: float = -np.inf):
+    """x+ = [x0 + 0.1 x1, x1 + 0.1 u], |u| <= 0.01 from x = (1, 0): x0 cannot fall below ~0.999;
+    the general row bounds lower <= x0 <= upper on stages 1..N-1."""
+    s = make_qp_solver("direct", N, NX, NU, [], 1, build=build, soft=soft)
+    qp = s.qp
+    qp.A[:] = [[1.0, 0.1], [0.0, 1.0]]
+    qp.B[:] = [[0.0], [0.1]]
+    qp.Q[:] = np.eye(NX)
+    qp.R[:] = np.eye(NU)
+    qp.x0[:] = (1.0, 0.0)
+    qp.lbu[:], qp.ubu[:] = -0.01, 0.01
+    qp.C[:, 0, 0] = 1.0
+    qp.lg[:], qp.ug[:] = lower, upper
+    qp.lg[0], qp.ug[0] = -np.inf, np.inf
+    if soft:
+        s.soft.zl[:] = s.soft.zu[:] = l1
+        s.soft.Zl[:] = s.soft.Zu[:] = 0.1
+    return s, s.solve()
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_infeasible_hard_bound_is_solved_with_positive_slack(build):
+    _, hard = _qp(build, 0.5, soft=False)
+    assert hard.status != QpStatus.SOLVED
+    s, sol = _qp(build, 0.5, soft=True)
+    assert sol.status == QpStatus.SOLVED
+    excess = sol.x[1:N, 0] - 0.5
+    np.testing.assert_allclose(s.slack_upper[1:, 0], excess, atol=1e-6)  # the slack is the violation
+    assert (s.slack_upper[1:, 0] > 0.4).all() and np.abs(s.slack_lower).max() < 1e-8
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_exact_penalty_no_slack_when_feasible(build):
+    """An active but feasible bound: the soft QP gives the hard QP's solution and zero slack."""
+    _, free = _qp(build, np.inf, soft=False)
+    bound = float(free.x[3, 0]) + 5e-5  # a floor above the free optimum at stage 3 (reachable: less push)
+    _, hard = _qp(build, np.inf, soft=False, lower=bound)
+    assert hard.status == QpStatus.SOLVED and hard.x[3, 0] == pytest.approx(bound, abs=1e-7)  # active
+    x_hard = hard.x.copy()
+    s, soft = _qp(build, np.inf, soft=True, lower=bound)
+    assert soft.status == QpStatus.SOLVED
+    assert np.abs(s.slack_lower).max() < 1e-7
+    np.testing.assert_allclose(soft.x, x_hard, atol=2e-5)  # the IPM tolerance of the two solves
+
+
+def test_conic_path_refuses_soft_constraints():
+    with pytest.raises(ConfigError, match="soft"):
+        make_qp_solver("conic", N, NX, NU, [], 1, soft=True)
+    nmpc = load_nmpc(controller="hybrid")
+    on = nmpc.with_overrides(interaction=ic.InteractionConstraintParams(**{**nmpc.interaction.__dict__, "enabled": True}))
+    from aphi_base.params import load_robot
+    from aphi_control.core.rti import RtiSolver
+
+    with pytest.raises(ConfigError, match="nmpc.qp_solver"):
+        RtiSolver(load_robot(), on, qp_solver="conic")
+
+
+def test_rows_and_bounds_in_delta_form_only_in_contact():
+    p = ic.InteractionConstraintParams(True, 6.0, 12.0, 20.0, 10.0, 0.1, 10.0, 1.0)
+    c = ic.InteractionConstraints(p, N=4, nx=21, fc_y=19, att=slice(6, 9), quaternion=False)
+    assert c.ng == 3
+    X = np.zeros((5, 21))
+    X[:, 19] = -8.0  # f_n = 8 N
+    X[:, 6] = 0.1
+
+    class Q:
+        C, D = np.zeros((4, 3, 21)), np.zeros((4, 3, 6))
+        lg, ug = np.zeros((4, 3)), np.zeros((4, 3))
+
+    c.fill(Q, X, np.array([1.0, 1.0, 0.0, 1.0, 1.0]))
+    np.testing.assert_allclose(Q.lg[1], [6.0 - 8.0, -np.radians(20) - 0.1, -np.radians(20)])
+    np.testing.assert_allclose(Q.ug[1], [12.0 - 8.0, np.radians(20) - 0.1, np.radians(20)])
+    assert Q.lg[2, 0] == -np.inf and Q.ug[2, 0] == np.inf and np.isfinite(Q.ug[2, 1])  # free flight: tilt only
+    assert np.isinf(Q.lg[0]).all() and np.isinf(Q.ug[0]).all()  # stage 0 is the measurement
+    assert c.violation(X, np.ones(5)) == 0.0
+    X[2, 19] = -13.0
+    assert c.violation(X, np.ones(5)) == pytest.approx(1.0)
+
+
+def test_config_errors_name_the_key():
+    nmpc = load_nmpc(controller="hybrid")
+    bad = ic.InteractionConstraintParams(**{**nmpc.interaction.__dict__, "normal_force_min_n": 30.0})
+    with pytest.raises(ConfigError, match="nmpc.interaction_constraints.normal_force_min"):
+        nmpc.with_overrides(interaction=bad)
+    with pytest.raises(ConfigError, match="nmpc.friction_smoothing"):
+        nmpc.with_overrides(friction_smoothing_mps=-1.0)
+    p = ic.InteractionConstraintParams(True, 1.0, 12.0, 10.0, 10.0, 0.1, 10.0, 1.0)
+    with pytest.raises(ConfigError, match="tilt_max"):
+        ic.InteractionConstraints(p, N=4, nx=22, fc_y=20, att=slice(6, 10), quaternion=True)

@@ -7,6 +7,10 @@ median, p99, max, steps over T_s, the first-call time and the split into lineari
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
 ``--attitudes euler,quaternion`` runs every case with both attitude representations
 (``nmpc.attitude``) and prints each quaternion case against its Euler twin.
+``--options off,predictive`` runs every impedance / hybrid case also with all the issue-13
+options of items 3-4 on (friction prediction with the online mu estimate, the soft interaction
+constraints on the normal force and the tilt: :data:`PREDICTIVE_OPTIONS`) and prints each against
+its options-off twin of the same run.
 ``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
@@ -32,21 +36,38 @@ from aphi.harness import ClosedLoop
 PATHS = {"direct": ("direct", None), "numpy": ("direct", False), "conic": ("conic", None)}
 
 
+#: ``--options predictive``: the NmpcParams changes (all of issue 13 items 3-4 on).
+PREDICTIVE_OPTIONS = {"friction_prediction": True, "friction_estimation": True}
+PREDICTIVE_INTERACTION = {"enabled": True, "normal_force_min_n": 1.0, "normal_force_max_n": 8.0, "tilt_max_deg": 20.0}
+
+
+def with_options(nmpc, options: str):
+    """``nmpc`` with the ``--options`` set applied ('off': unchanged)."""
+    if options == "off" or nmpc.controller not in ("impedance", "hybrid"):
+        return nmpc
+    import dataclasses
+
+    ic = dataclasses.replace(nmpc.interaction, **PREDICTIVE_INTERACTION)
+    return nmpc.with_overrides(interaction=ic, **PREDICTIVE_OPTIONS)
+
+
 def push_trajectory(duration_s: float) -> WaypointTrajectory:
     wps = [Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(1.0, (0.0, 2.4, 1.5)), Waypoint(5.0, (0.0, 2.49, 1.5)),
            Waypoint(9.0, (0.0, 2.55, 1.5)), Waypoint(max(duration_s, 10.0), (0.0, 2.55, 1.5))]
     return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, -4.0, 0.0))])
 
 
-def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler") -> dict:
-    """One (controller, N, path, attitude) case: returns the result row of ``--json``."""
+def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler",
+              options: str = "off") -> dict:
+    """One (controller, N, path, attitude, options) case: returns the result row of ``--json``."""
     from aphi_sim.core.simulator import Simulator
 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
-    nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude)
+    nmpc = with_options(load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude), options)
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
-    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused)
+    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused,
+                          surface_mu=world.wall.friction)
     t_build = time.perf_counter() - t0
     sim = Simulator(robot, world, sensors, seed=seed)
     sim.reset(p_world_ee=(0.0, 2.4, 1.5))
@@ -57,7 +78,7 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     t = log.t_solve_ms
     name, blas = ctl.qp_info
     return {
-        "controller": controller, "N": N, "path": path, "attitude": attitude, "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "controller": controller, "N": N, "path": path, "attitude": attitude, "options": options, "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -70,23 +91,23 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
 
 
 def table(rows: list[dict]) -> str:
-    head = (f"{'controller':<10} {'N':>3} {'path':<6} {'att':<4} {'blas':<7} {'steps':>6} {'mean':>7} {'median':>7} "
+    head = (f"{'controller':<10} {'N':>3} {'path':<6} {'att':<5} {'blas':<7} {'steps':>6} {'mean':>7} {'median':>7} "
             f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<4} {r['blas']:<7} {r['steps']:>6} "
+        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4] + ('+' if r.get('options') == 'predictive' else ''):<5} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
     lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget; "
-                 "rest = step - lin - qp (median)")
+                 "rest = step - lin - qp (median); att '+': issue-13 options on")
     speedups = []
     for r in rows:
         if r["path"] != "direct":
             continue
         for c in rows:
             if (c["path"] != "direct" and c["controller"] == r["controller"] and c["N"] == r["N"]
-                    and c["attitude"] == r["attitude"]):
+                    and c["attitude"] == r["attitude"] and c.get("options") == r.get("options")):
                 speedups.append(f"  {r['controller']} N={r['N']} {r['attitude']}: direct is "
                                 f"{c['median_ms'] / r['median_ms']:.2f}x faster than {c['path']} (median)")
     if speedups:
@@ -97,6 +118,15 @@ def table(rows: list[dict]) -> str:
              if e["attitude"] == "euler" and (e["controller"], e["N"], e["path"]) == (q["controller"], q["N"], q["path"])]
     if twins:
         lines += ["", "quaternion against its Euler twin (same run):"] + twins
+    on = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: options on {o['median_ms']:.3f} ms median, "
+          f"{o['p99_ms']:.3f} ms p99; off {f['median_ms']:.3f} / {f['p99_ms']:.3f} ms; on / off = "
+          f"{o['median_ms'] / f['median_ms']:.2f}x (median), {o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
+          for o in rows if o.get("options") == "predictive" for f in rows
+          if f.get("options") == "off" and (f["controller"], f["N"], f["path"], f["attitude"])
+          == (o["controller"], o["N"], o["path"], o["attitude"])]
+    if on:
+        lines += ["", "issue-13 options (friction prediction + mu estimate + interaction constraints) against off "
+                      "(same run):"] + on
     return "\n".join(lines)
 
 
@@ -111,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
+    ap.add_argument("--options", default="off", help="comma-separated, of off, predictive (issue 13 items 3-4 on)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
@@ -120,13 +151,20 @@ def main(argv: list[str] | None = None) -> int:
     bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
     if bad:
         ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
+    bad = sorted(set(args.options.split(",")) - {"off", "predictive"})
+    if bad:
+        ap.error(f"--options: unknown {', '.join(bad)} (known: off, predictive)")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):
             for path in args.paths.split(","):
                 for att in args.attitudes.split(","):
-                    print(f"aphi bench: {controller} N={N} {path} {att} ...", file=sys.stderr, flush=True)
-                    rows.append(bench_one(controller, N, path, args.steps, attitude=att))
+                    for opt in args.options.split(","):
+                        if opt != "off" and controller not in ("impedance", "hybrid"):
+                            continue
+                        print(f"aphi bench: {controller} N={N} {path} {att} options {opt} ...", file=sys.stderr,
+                              flush=True)
+                        rows.append(bench_one(controller, N, path, args.steps, attitude=att, options=opt))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"results": rows}, fh, indent=2)

@@ -14,11 +14,14 @@ EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid", "admitta
             for w in ("low", "high")} | {
     "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
     "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15",
-    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion", "admittance_push_low_step", "cascaded_push_low_step"}
+    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion", "admittance_push_low_step", "cascaded_push_low_step",
+    # issue 13 items 3-4 (friction in the prediction, interaction constraints)
+    "hybrid_slide_high_predictive", "impedance_slide_high_predictive", "hybrid_push_f10_n10_predictive",
+    "hybrid_push_f10_n10_tst005_predictive", "hybrid_push_f10_n5_predictive", "hybrid_push_f10_n15_predictive"}
 WALL_Y = 2.5
 
 
-def test_the_27_scenarios_exist_and_load():
+def test_the_scenarios_exist_and_load():
     assert set(list_scenarios()) == EXPECTED
     for name in EXPECTED:
         s = load_scenario(name)
@@ -41,6 +44,16 @@ def test_overrides_match_the_names():
         assert s.attitude == att and s.apply_overrides(load_nmpc(controller="hybrid")).attitude == att
         assert s.nmpc_parameters()["attitude"] == att
     assert load_scenario("hybrid_push_low").attitude is None
+    nmpc = load_nmpc(controller="hybrid")
+    slide = load_scenario("hybrid_slide_high_predictive")
+    assert slide.weights == () and slide.apply_overrides(nmpc).friction_prediction  # Table 5.3, friction on
+    for n in ("n10", "n10_tst005", "n5", "n15"):
+        s = load_scenario(f"hybrid_push_f10_{n}_predictive")
+        base = load_scenario(f"hybrid_push_f10_{n}")
+        assert (s.N, s.T_st) == (base.N, base.T_st)
+        ic = s.apply_overrides(nmpc).interaction
+        assert ic.enabled and ic.normal_force_min_n < 10.0 < ic.normal_force_max_n
+        assert s.nmpc_parameters()["interaction_constraints"]["enabled"] is True
     assert load_scenario("hybrid_push_f10_n10").force_reference_y_n == pytest.approx(-10.0)
     assert load_scenario("hybrid_slide_high_f3").force_reference_y_n == pytest.approx(-3.0)
     assert load_scenario("hybrid_slide_high_f2").force_reference_y_n == pytest.approx(-2.0)

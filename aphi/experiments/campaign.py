@@ -37,6 +37,11 @@ MAIN_ORDER = [f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid") for t 
               for w in ("low", "high")]
 VARIANTS = ["hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
             "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15"]
+#: issue 13 items 3-4: friction in the prediction, interaction constraints (reported, not judged as thesis runs)
+PREDICTIVE_FRICTION = ["hybrid_slide_high_predictive", "impedance_slide_high_predictive", "hybrid_push_f10_n10_predictive",
+                       "hybrid_push_f10_n10_tst005_predictive", "hybrid_push_f10_n5_predictive",
+                       "hybrid_push_f10_n15_predictive"]
+VARIANTS = VARIANTS + PREDICTIVE_FRICTION
 CAMPAIGN_BUDGET_S = 300.0
 RTF_TARGET = 5.0
 

@@ -421,7 +421,21 @@ def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, see
         "counters": counters,
         "overrides": _active_overrides(),
         "feasibility": _feasibility(scenario, robot, nmpc, compliance),
+        **predictive_metrics(log, nmpc, surface),
     }
+
+
+def predictive_metrics(log, nmpc, surface) -> dict:
+    """``options`` (which issue-13 friction / interaction-constraint options were on) and, with any on,
+    ``predictive`` (aphi/experiments/predictive_report.py)."""
+    from aphi.experiments.predictive_report import predictive_block
+    from aphi_control.core.predictive_options import options_summary
+
+    options = options_summary(nmpc, surface.friction)
+    out = {"options": options}
+    if any(options[k] for k in ("friction_prediction", "interaction_constraints")):
+        out["predictive"] = predictive_block(log, nmpc)
+    return out
 
 
 def _feasibility(scenario, robot, nmpc, compliance) -> dict:

@@ -43,6 +43,10 @@ def write_outputs(metrics: dict, log, out: Path, scenario: Scenario, robot, nmpc
         paths = run_figures(series, out / "figures", scenario=scenario, thrust_min_n=robot.rotors.thrust_min_n,
                             thrust_max_n=nmpc.thrust_max_n)
         metrics["figures"] = [str(p) for p in paths]
+        if getattr(log, "f_contact_pred", None) is not None:  # issue 13 options: predicted vs measured force
+            from aphi.experiments.predictive_report import plot_predicted_force
+
+            metrics["figures"].append(str(plot_predicted_force(log, out / "figures", scenario.name, nmpc.T_st)))
     write_json(metrics, out / "metrics.json")
 
 

@@ -1,0 +1,27 @@
+# Scenario impedance_slide_high_predictive: impedance_slide_high (same task, wall, seed, weights) with
+# the surface's Coulomb friction in the prediction model (issue 13 item 3,
+# aphi_control/core/friction_model.py).  Thesis: Fig. 5.8b, 5.9 (extended).  Layout: aphi/experiments/scenario.py.
+/**:
+  ros__parameters:
+    scenario:
+      name: impedance_slide_high_predictive
+      description: "NMPC impedance, push-and-slide on the high-friction wall (mu = 1), friction in the prediction"
+      thesis_figure: "Fig. 5.8b, 5.9"
+      controller: impedance
+      task: slide
+      wall: high
+      frame: surface               # waypoints and forces in F_S of the wall: flies against any surface
+      duration: 37.0             # s
+      seed: 0
+      waypoints:                        # tip in F_S (origin at the surface's point, y_S into it); rest-to-rest quintics between
+        times: [0.0, 6.0, 14.0, 17.0, 20.0, 30.0, 32.0, 36.0]
+        positions: [0.0, -2.5, 0.0,  0.0, -0.2, 0.0,  0.0, 0.05, 0.0,  0.0, 0.67, 0.0,  0.0, 0.67, 0.0,  1.0, 0.67, 0.0,  1.0, 0.67, 0.0,  1.0, -0.2, 0.0]
+        yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
+        times: [0.0]
+        forces: [0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push, slide, retract]
+        times: [0.0, 11.0, 20.0, 32.0]
+      overrides:
+        friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model

@@ -26,14 +26,14 @@
       attitude: euler                   # euler (ZYX angles, the thesis) | quaternion (unit quaternion, docs/QUATERNION.md)
       friction_prediction: false        # issue 13: Coulomb friction of the surface in the impedance/hybrid prediction
       friction_estimation: false        # ... with mu estimated online from |f_t| / |f_n| while sliding
-      friction_smoothing: 0.01          # m/s, eps of v_t / sqrt(|v_t|^2 + eps^2)
+      friction_smoothing: 0.2           # m/s, eps of v_t / sqrt(|v_t|^2 + eps^2); >= 0.06 for RK4 at T_st = 0.1 s (friction_model.py)
       friction_estimation_time_constant: 0.5   # s, first-order filter of the mu estimate
       interaction_constraints:          # issue 13: soft bounds in the QP (direct path); per scenario (overrides)
         enabled: false
         normal_force_min: 1.0           # N, floor on the predicted normal force in contact mode ("stay in contact")
         normal_force_max: 20.0          # N, ceiling
         tilt_max: 0.0                   # deg, bound on |roll|, |pitch| (0 = none)
-        force_l1: 10.0                  # N^-1, exact penalty
+        force_l1: 1.0                   # N^-1, exact (L1) penalty
         force_l2: 0.1                   # N^-2
         tilt_l1: 10.0                   # rad^-1
         tilt_l2: 1.0                    # rad^-2

@@ -11,7 +11,12 @@ through the same path as the contact force), with the smoothed Coulomb force (F_
 
 ``eps`` (:data:`~FrictionSpec.eps_mps`, config ``nmpc.friction_smoothing``) the velocity below which
 the force fades linearly to zero (|f_fric| = mu |f_n| / sqrt(2) at |v_t| = eps; 0.99 mu |f_n| at
-|v_t| = 7 eps), so the model stays smooth for the Gauss-Newton linearisation.  kappa (the contact
+|v_t| = 7 eps), so the model stays smooth for the Gauss-Newton linearisation.  eps is bounded below by the
+integrator: near rest the term is a viscous damping mu |f_n| / eps, whose rate mu |f_n| / (eps m)
+RK4 at T_st = 0.1 s integrates stably only below 2.78 / T_st, i.e. eps >= 0.06 m/s at 5 N on the
+3.06 kg robot (0.01 m/s froze the slide: hybrid_slide_high_predictive stuck at x = 0 for the whole
+slide, measured); config/controllers.yaml uses 0.2 m/s (0.1 ended 0.16 m short with truth feedback,
+0.2 reached 0.021 m).  kappa (the contact
 mode) gates it: no friction in free flight.
 
 Near zero sliding speed the Coulomb term fades and the friction is the STATIC one, which no

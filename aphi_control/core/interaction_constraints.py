@@ -124,6 +124,8 @@ class InteractionConstraints:
         self.z = np.array(l1)
         self.Z = np.array(l2)
         self.force_rows = np.array(force)
+        self._n_force = int(self.force_rows.sum())
+        self._val = np.zeros((max(N - 1, 0), self.ng))
         self.lg = np.zeros((N, self.ng))
         self.ug = np.zeros((N, self.ng))
 
@@ -142,16 +144,17 @@ class InteractionConstraints:
     def fill(self, qp, X: np.ndarray, kappa: np.ndarray) -> None:
         """lg, ug of the QP (delta form) at the linearisation point X (N+1, nx); kappa (N+1,) per
         stage: the force rows are off where kappa < 1/2, everything off on stage 0."""
-        N = self.N
-        val = self.values(X[1:N])
+        N, val = self.N, self._val
+        np.take(X[1:N], self._idx, axis=1, out=val)
+        val *= self._sign
         lg, ug = qp.lg, qp.ug
         np.subtract(self.lo, val, out=lg[1:])
         np.subtract(self.hi, val, out=ug[1:])
-        off = kappa[1:N] < 0.5
-        if off.any():
-            rows = np.outer(off, self.force_rows)
-            lg[1:][rows] = -np.inf
-            ug[1:][rows] = np.inf
+        if self._n_force:
+            off = kappa[1:N] < 0.5
+            if off.any():  # the force rows come first
+                lg[1:, :self._n_force][off] = -np.inf
+                ug[1:, :self._n_force][off] = np.inf
         lg[0] = -np.inf
         ug[0] = np.inf
 

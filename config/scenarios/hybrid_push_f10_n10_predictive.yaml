@@ -1,7 +1,10 @@
 # Scenario hybrid_push_f10_n10_predictive: hybrid_push_f10_n10 (the -10 N study of Fig. 4.4, same task, wall, seed, N, T_st)
 # with the soft interaction constraints (issue 13 item 4, aphi_control/core/interaction_constraints.py):
-# the predicted normal force in contact mode bounded to [8, 12] N (slacks with exact L1 penalties,
-# so the QP never becomes infeasible).  Layout: aphi/experiments/scenario.py.
+# the predicted normal force in contact mode bounded to [5, 13] N (slacks with L1 penalties, so the
+# QP never becomes infeasible).  Tuning measured on N = 10 (seed 0, estimated feedback; thesis run:
+# 1 loss, overshoot 3.2 N, RMSE 3.3 N): [8, 12] N with L1 10 / N flipped the robot (1728 rejected
+# iterates: at the 24 N touchdown the penalty drove implausible steps); [8, 12] at 1 / N: 3 losses,
+# overshoot 58 N; [3, 14] at 1 / N: 7 losses; [5, 13] at 0.3 / N: 3 losses, overshoot 8.8 N, RMSE 3.4 N.  Layout: aphi/experiments/scenario.py.
 /**:
   ros__parameters:
     scenario:
@@ -29,5 +32,6 @@
         T_st: 0.1                        # s
         interaction_constraints:         # soft bounds on the predicted normal force in contact mode (issue 13 item 4)
           enabled: true
-          normal_force_min: 8.0          # N: stay in contact, at most 2 N below the 10 N task
-          normal_force_max: 12.0         # N: the overshoot target (10 N + 2 N)
+          normal_force_min: 5.0          # N: stay in contact (half the task)
+          normal_force_max: 13.0         # N: 3 N above the task
+          force_l1: 0.3                  # N^-1 (config 1.0); see below

@@ -104,3 +104,29 @@ def test_config_errors_name_the_key():
     p = ic.InteractionConstraintParams(True, 1.0, 12.0, 10.0, 10.0, 0.1, 10.0, 1.0)
     with pytest.raises(ConfigError, match="tilt_max"):
         ic.InteractionConstraints(p, N=4, nx=22, fc_y=20, att=slice(6, 10), quaternion=True)
+
+
+def test_controller_with_the_constraints_steps_in_contact():
+    """Interaction constraints on (the thesis model: its compiled code is shared with the other tests):
+    the soft rows are bound in contact mode, and the step reports the model's predicted contact force."""
+    import dataclasses
+
+    from aphi.bench import PREDICTIVE_INTERACTION
+    from aphi_base.params import load_robot
+    from aphi_base.trajectory import ReferenceHorizon
+    from aphi_control.core.controllers import NmpcController
+    from aphi_control.core.state import ControllerInput
+
+    nmpc = load_nmpc(controller="hybrid")
+    nmpc = nmpc.with_overrides(interaction=dataclasses.replace(nmpc.interaction, **PREDICTIVE_INTERACTION))
+    ctl = NmpcController(load_robot(), nmpc, surface_mu=0.1)
+    assert ctl.rti.constraints.ng == 3 and ctl.rti.qp_solver.soft is not None
+    ref = ReferenceHorizon.hold((0.0, 2.55, 1.5), 0.0, nmpc.N, nmpc.T_st, f_ref=(0.0, -4.0, 0.0))
+    for k in range(30):
+        inp = ControllerInput(t=k * nmpc.T_s, p_world_ee=np.array([0.0, 2.5, 1.5]), v_world_ee=np.zeros(3),
+                              eta=np.zeros(3), omega_body=np.zeros(3), f_contact_surface=np.array([0.0, -4.0, 0.0]))
+        res = ctl.step(inp, ref)
+    assert res.status == "ok" and res.kappa == 1
+    assert res.f_contact_pred_surface is not None and res.f_contact_pred_surface[1] < 0.0
+    assert np.isfinite(ctl.rti.qp_solver.qp.ug[1:]).all()  # kappa = 1: the force rows are on
+    assert np.abs(ctl.rti.qp_solver.slack_lower).max() < 1e-6  # 4 N inside [1, 8] N: no slack

@@ -72,6 +72,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
+from aphi import scenario_contact
 
 TASKS = ("push", "slide")
 FRAMES = ("surface", "world")
@@ -82,7 +83,7 @@ _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wa
 SIM_BLOCKS = ("plant", "disturbances")
 """Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
 the packaged values, checked by the same schema entries and rules."""
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights"}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights"} | scenario_contact.KEYS
 
 
 @dataclass(frozen=True)
@@ -122,6 +123,8 @@ class Scenario:
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
+    contact_overrides: tuple[tuple[str, object], ...] = ()
+    """Issue 13: (``nmpc.*`` key, value) of the contact prediction overrides (:mod:`aphi.scenario_contact`)."""
     frame: str = "world"
     """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
     :meth:`in_world` gave waypoints in F_W and forces in F_S."""
@@ -235,6 +238,7 @@ class Scenario:
             changes["thrust_max_n"] = self.thrust_max_n
         if self.attitude is not None:
             changes["attitude"] = self.attitude
+        changes.update(scenario_contact.apply(nmpc, self.contact_overrides, self.source))  # issue 13
         if not changes:
             return nmpc
         try:
@@ -256,6 +260,7 @@ class Scenario:
             out["attitude"] = self.attitude
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
+        out.update(scenario_contact.node_parameters(self.contact_overrides))  # issue 13
         return out
 
 
@@ -466,6 +471,9 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
             values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
             weights.append((g, tuple(values)))
         out["weights"] = tuple(weights)
+    contact = scenario_contact.parse(o, source)  # issue 13
+    if contact:
+        out["contact_overrides"] = contact
     return out
 
 

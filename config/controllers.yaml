@@ -60,6 +60,17 @@
         force_threshold: 0.5            # N, a: contact when |f_c| > a ...
         normal_error_threshold: 0.15    # m, b: ... and |e_n| <= b
         hysteresis: 0.0                 # N, release when |f_c| < a - hysteresis (0 = thesis rule)
+      contact_prediction: false         # hybrid/impedance: contact per stage from the predicted position (issue 13); false = Section 3.4.3
+      impact_model: none                # none | spring_damper (the identified wall's collision in the predicted force; needs contact_prediction)
+      contact_model:                    # aphi_control/core/contact_prediction.py
+        switch_width: 0.0002            # m, sigma(d) = 1 / (1 + exp(-(d + lead) / width))
+        switch_lead: 0.0002             # m, sigma = 1/2 this far before the face
+        release_distance: 0.002         # m, the contact mode of the measured position is kept until this far before the face
+        impact_force_allowed: 6.0       # N, predicted impact peak Z v_n that costs nothing (the excess enters the force output)
+        # the simulated wall (config/world.yaml contact solref [0.005, 1], solimp [0.95 0.99 0.001 0.5 2])
+        # as f_n = k pen + d pen_dot: `aphi identify-wall` (aphi_sim/core/wall_identification.py), low wall
+        stiffness: 131074.0             # N/m, k
+        damping: 853.2                  # N s/m, d
     admittance:                         # outer loop of the cascaded controller, Eq. (3.1)-(3.2); also the
                                         # admittance inside the predictive-admittance NMPC (nmpc.controller: admittance)
       mass: [1.5, 1.5, 1.5]             # kg, M

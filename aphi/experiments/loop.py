@@ -50,7 +50,8 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
     if uses_admittance and admittance is None:
         admittance = load_admittance()
     controller = make_controller(robot, nmpc, admittance if uses_admittance else None,
-                                 R_S=world.wall.R_world_surface)  # the model, switch, admittance in F_S
+                                 R_S=world.wall.R_world_surface,  # the model, switch, admittance in F_S
+                                 surface_point_m=world.wall.point_m)  # the contact prediction's surface
     kwargs = {}
     if not truth:
         try:

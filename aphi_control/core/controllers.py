@@ -45,6 +45,7 @@ from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
 from aphi_control.core.contact_mode import ContactModeSwitch
+from aphi_control.core.contact_prediction import ContactPrediction
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
@@ -136,13 +137,14 @@ class NmpcController:
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
                  qp_solver: str | None = None, fused: bool | None = None,
-                 admittance: ImpedanceParams | None = None) -> None:
+                 admittance: ImpedanceParams | None = None, surface_point_m=None) -> None:
         check_thrust_max(nmpc, robot.rotors.thrust_min_n, robot.rotors.thrust_max_n)
         self.robot = robot
         self.nmpc = nmpc
         self.name = nmpc.controller
         self.R_S = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)
-        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance)
+        self.rti = RtiSolver(robot, nmpc, self.R_S, qp_solver=qp_solver, fused=fused, admittance=admittance,
+                             surface_point_m=surface_point_m)  # issue 13: the surface's point (contact prediction)
         #: 'admittance': the admittance state [dp, dp_dot] at t_k, integrated on the measured force
         #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
         self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
@@ -161,6 +163,9 @@ class NmpcController:
         else:
             self.switch = None
         self.counters = ControllerCounters()
+        #: issue 13: the compiled-in surface of the contact prediction (None: off)
+        self._contact = None if self.rti.defn.contact is None else ContactPrediction.from_tuple(self.rti.defn.contact)
+        self._release_m = nmpc.contact_model.release_m
         n_s = self.R_S @ np.array([0.0, 1.0, 0.0])
         self._P_normal = self.R_S.T @ np.outer(n_s, n_s) @ self.R_S  # normal projector in F_S
         self._weights = self._weight_rows(nmpc)
@@ -332,8 +337,10 @@ class NmpcController:
 
     def _update_mode(self, inp: ControllerInput, ref: ReferenceHorizon, x: np.ndarray) -> None:
         """The contact-mode switch; on a switch, the warm start restarted for the new mode."""
-        before = self.switch.kappa
+        before = self.kappa
         self.kappa = self.switch.update(inp.f_contact_surface, inp.p_world_ee, ref.p_world_ee[0])
+        if self._contact is not None:  # issue 13: or the measured position at the face
+            self.kappa = max(self.kappa, self._contact.measured_mode(inp.p_world_ee, before, self._release_m))
         if self.kappa != before:
             self.counters.mode_switches += 1
             if self.nmpc.restart_on_switch:
@@ -446,12 +453,15 @@ class CascadedController:
 
 
 def make_controller(robot: RobotParams, nmpc: NmpcParams, admittance: ImpedanceParams | None = None,
-                    R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None):
+                    R_S: np.ndarray | None = None, qp_solver: str | None = None, fused: bool | None = None,
+                    surface_point_m=None):
     """The controller named by ``nmpc.controller`` (the cascaded one with its admittance loop);
-    ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`."""
+    ``fused`` as in :class:`~aphi_control.core.rti.RtiSolver`; ``surface_point_m`` (3,) F_W the
+    surface's point (needed with ``nmpc.contact_prediction``)."""
     if nmpc.controller in ("cascaded", "admittance") and admittance is None:
         raise ValueError(f"the {nmpc.controller} controller needs the admittance parameters")
     if nmpc.controller == "cascaded":
         return CascadedController(robot, nmpc, admittance, R_S, qp_solver, fused)
     return NmpcController(robot, nmpc, R_S, qp_solver, fused,
-                          admittance=admittance if nmpc.controller == "admittance" else None)
+                          admittance=admittance if nmpc.controller == "admittance" else None,
+                          surface_point_m=surface_point_m)

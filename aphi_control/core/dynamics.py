@@ -116,13 +116,15 @@ def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S,
 
 
 def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray | None = None,
-                     attitude: str = "euler") -> ca.Function:
+                     attitude: str = "euler", contact=None) -> ca.Function:
     """The continuous-time prediction model as ``f(x, u, p) -> (x_dot, p_ddot, omega_dot)``.
 
     x: (nx,) in the layout of ``attitude`` (:class:`~aphi_control.core.state_layout.StateLayout`:
     Euler angles, or a unit quaternion with q_dot = 1/2 q (x) [0, omega]), u: (6,) gamma_dot
     (N/s), p: (np,) = [kappa] (empty for tracking).
     p_ddot (F_W, m/s^2) and omega_dot (F_B, rad/s^2) are returned for the cost outputs.
+    ``contact`` (a :class:`~aphi_control.core.contact_prediction.ContactPrediction`, issue 13):
+    kappa = p[0] + (1 - p[0]) sigma(p) (the measured mode, else the contact predicted at the stage).
     """
     variant = Variant(variant)
     if variant is Variant.ADMITTANCE:
@@ -139,7 +141,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
         p_ddot, omega_dot, _ = _accelerations_ca(c, eta, omega, gamma, ca.DM.zeros(3), 0.0, None, R_att)
         xdot = ca.vertcat(v, p_ddot, att_dot, omega_dot, u)
     else:
-        kappa = p[0]
+        kappa = p[0] if contact is None else contact.kappa_ca(p[0], x[L.P])  # issue 13: predicted contact
         f_c = x[L.FC]
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(c.R_S)
@@ -205,8 +207,8 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
 
 
 def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
-                        attitude: str = "euler") -> np.ndarray:
-    """numpy evaluation of :func:`prediction_model` (x_dot only)."""
+                        attitude: str = "euler", contact=None) -> np.ndarray:
+    """numpy evaluation of :func:`prediction_model` (x_dot only; ``contact``: kappa = sigma(p))."""
     variant = Variant(variant)
     L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)
@@ -217,6 +219,8 @@ def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: 
     if variant is Variant.TRACKING:
         p_ddot, omega_dot, _ = accelerations_np(c, eta, omega, gamma, np.zeros(3), 0.0, R_att)
         return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u])
+    if contact is not None:  # issue 13: predicted contact
+        kappa = float(contact.kappa_np(kappa, x[L.P]))
     S, S_bar = selection_matrices(kappa, c.R_S)
     f_c = x[L.FC]
     if variant is Variant.HYBRID:

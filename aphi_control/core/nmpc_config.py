@@ -11,6 +11,7 @@ from aphi_base.config_reader import load_config
 from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
+from aphi_control.core.contact_prediction import ContactModelParams, contact_model_from_values, contact_model_to_flat
 
 CONTROLLERS = ("cascaded", "impedance", "hybrid", "admittance")
 
@@ -98,6 +99,8 @@ class NmpcParams:
     """Desired impedance of the impedance controller (Eq. 3.9)."""
     contact_switch: ContactSwitchParams
     """Hybrid contact-mode switch."""
+    contact_model: ContactModelParams
+    """Contact prediction and impact model (issue 13; :mod:`~aphi_control.core.contact_prediction`)."""
     source: str = "<dict>"
     """File the parameters came from."""
 
@@ -135,6 +138,7 @@ def nmpc_to_flat(p: NmpcParams) -> dict:
     flat["nmpc.contact_switch.force_threshold"] = cs.force_threshold_n
     flat["nmpc.contact_switch.normal_error_threshold"] = cs.normal_error_threshold_m
     flat["nmpc.contact_switch.hysteresis"] = cs.hysteresis_n
+    flat.update(contact_model_to_flat(p.contact_model))  # issue 13: contact prediction
     return flat
 
 
@@ -170,6 +174,7 @@ def _nmpc_from_values(v: Mapping, name: str, source: str) -> NmpcParams:
             normal_error_threshold_m=v["nmpc.contact_switch.normal_error_threshold"],
             hysteresis_n=v["nmpc.contact_switch.hysteresis"],
         ),
+        contact_model=contact_model_from_values(v, name, source),  # issue 13: contact prediction
         source=source,
     )
 

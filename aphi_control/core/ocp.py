@@ -28,6 +28,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from aphi_control.core import contact_prediction as cp
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
@@ -77,6 +78,10 @@ class OcpDefinition:
     admittance_stiffness: tuple[float, float, float] | None = None
     attitude: str = "euler"
     """'euler' (ZYX angles, the thesis) or 'quaternion' (unit quaternion, :mod:`~aphi_control.core.quaternion`)."""
+    contact: tuple[float, ...] | None = None
+    """Issue 13: the compiled-in surface, switch and impact Z (:meth:`ContactPrediction.as_tuple
+    <aphi_control.core.contact_prediction.ContactPrediction.as_tuple>`); None: the feedback kappa
+    (and then absent from the key, so the thesis code keeps its key)."""
 
     @property
     def variant(self) -> Variant:
@@ -95,8 +100,13 @@ class OcpDefinition:
         return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
 
     def key(self) -> str:
-        payload = json.dumps({"def": asdict(self), "casadi": ca.__version__, "code": CODE_VERSION,
-                              "sources": _model_sources_digest()}, sort_keys=True, default=str)
+        d, sources = asdict(self), _model_sources_digest()
+        if d["contact"] is None:  # issue 13: off = today's payload
+            del d["contact"]
+        else:
+            sources += hashlib.sha256(Path(cp.__file__).read_bytes()).hexdigest()[:16]
+        payload = json.dumps({"def": d, "casadi": ca.__version__, "code": CODE_VERSION,
+                              "sources": sources}, sort_keys=True, default=str)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
     def admittance_mdk(self) -> AdmittanceMDK:
@@ -107,7 +117,7 @@ class OcpDefinition:
 
     @staticmethod
     def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                    admittance: ImpedanceParams | None = None) -> "OcpDefinition":
+                    admittance: ImpedanceParams | None = None, surface_point_m=None) -> "OcpDefinition":
         """The definition of ``nmpc.controller``; ``admittance`` (config's ``admittance`` section,
         the cascaded controller's outer loop) is required by, and only read for, 'admittance'."""
         mdk = {}
@@ -128,7 +138,19 @@ class OcpDefinition:
             impedance_damping=nmpc.impedance.damping,
             impedance_stiffness=nmpc.impedance.stiffness,
             R_S=tuple(float(v) for v in (np.eye(3) if R_S is None else np.asarray(R_S)).ravel()),
+            contact=_contact_tuple(robot, nmpc, R_S, surface_point_m),
         )
+
+
+def _contact_tuple(robot, nmpc, R_S, surface_point_m):
+    """Issue 13: the definition's ``contact`` (None with the contact prediction off)."""
+    c = cp.contact_prediction_for(nmpc, robot, np.eye(3) if R_S is None else R_S, surface_point_m)
+    return None if c is None else c.as_tuple()
+
+
+def _contact(defn: "OcpDefinition"):
+    """The definition's ContactPrediction or None."""
+    return None if defn.contact is None else cp.ContactPrediction.from_tuple(defn.contact)
 
 
 def _model_sources_digest() -> str:
@@ -157,7 +179,7 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
         return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
-    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude)
+    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, _contact(defn))
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
@@ -171,6 +193,8 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     x = ca.SX.sym("x", defn.nx)
     P = ca.SX.sym("P", NP)
     kappa = P[KAPPA]
+    contact = _contact(defn)  # issue 13: the model's kappa is sigma(p); the outputs add the predicted impact
+    f_imp = None if contact is None or not L.has_force else contact.impact_force_ca(x[dyn.P], x[dyn.V])
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
     model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
     outs = f(x, u0, model_p)
@@ -192,7 +216,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         D = ca.diag(ca.DM(defn.impedance_damping))
         K = ca.diag(ca.DM(defn.impedance_stiffness))
         e_z = (ca.mtimes(M, P[A_R] - p_ddot) + ca.mtimes(D, P[V_R] - x[dyn.V]) + ca.mtimes(K, P[P_R] - x[dyn.P])
-               + ca.mtimes(ca.DM(R_S), x[L.FC]))
+               + ca.mtimes(ca.DM(R_S), x[L.FC] if f_imp is None else x[L.FC] + f_imp))
         y = ca.vertcat(e_z, e_eta, e_omega, e_omega_dot)
     else:  # hybrid
         ey = ca.DM([0.0, 1.0, 0.0])
@@ -207,7 +231,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
             e_eta,
             e_omega,
             e_omega_dot,
-            ca.mtimes(S_bar, x[L.FC] - P[F_R]),
+            ca.mtimes(S_bar, x[L.FC] - P[F_R]) if f_imp is None else ca.mtimes(S_bar, x[L.FC] - P[F_R]) + f_imp,
         )
     return ca.Function("h", [x, P], [y], ["x", "P"], ["y"])
 

@@ -81,10 +81,10 @@ class RtiSolver:
 
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
                  qp_solver: str | None = None, fused: bool | None = None,
-                 admittance: ImpedanceParams | None = None) -> None:
+                 admittance: ImpedanceParams | None = None, surface_point_m=None) -> None:
         self.robot = robot
         self.nmpc = nmpc
-        self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance)
+        self.defn = OcpDefinition.from_params(robot, nmpc, R_S, admittance, surface_point_m)
         self.N = N = nmpc.N
         self.layout = layout = self.defn.layout
         """Where each block sits in x (:class:`~aphi_control.core.state_layout.StateLayout`)."""

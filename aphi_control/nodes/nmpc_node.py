@@ -89,7 +89,7 @@ class NmpcNode(c.AphiNode):
         # compiles (or loads the cache); M, D, K are read by the predictive admittance only
         self.controller = NmpcController(self.robot, self.nmpc, surface.R_world_surface,
                                          admittance=cfg["admittance"] if self.nmpc.controller == "admittance"
-                                         else None)
+                                         else None, surface_point_m=surface.point_m)
         self._layout = self.controller.rti.layout  # the prediction's attitude block (Euler angles or q)
         self._att_end = self._layout.ATT.stop
         self.faulty = fl.FaultyController(self.controller, cfg["faults"])

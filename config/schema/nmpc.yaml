@@ -247,3 +247,43 @@ nmpc:
       unit: N
       description: Release when |f_c| < a - hysteresis (0 = the thesis rule).
       validation: {ge: 0.0, custom: [switch_hysteresis]}
+  contact_prediction:
+    type: bool
+    unit: "-"
+    description: Hybrid and impedance only. Predict contact per stage from the predicted tool position against the known surface (a smooth switch on the signed distance along y_S, aphi_control/core/contact_prediction.py) instead of the feedback contact mode of Section 3.4.3 (false = the thesis).
+  impact_model:
+    type: string
+    unit: "-"
+    description: Impact-aware contact force in the prediction, none (the thesis) or spring_damper (the identified wall's collision peak Z v_n added to the predicted normal force; needs contact_prediction).
+    validation: {one_of: [none, spring_damper]}
+  contact_model:
+    switch_width:
+      type: double
+      unit: m
+      description: Width of the smooth contact switch sigma(d) = 1 / (1 + exp(-(d + lead) / width)), d the signed distance beyond the face.
+      validation: {gt: 0.0, le: 0.1}
+    switch_lead:
+      type: double
+      unit: m
+      description: Distance before the face at which the contact switch is 1/2.
+      validation: {ge: 0.0, le: 0.2}
+    stiffness:
+      type: double
+      unit: N/m
+      description: Stiffness k of the wall as a spring-damper f_n = k pen + d pen_dot (identified, aphi identify-wall).
+      validation: {gt: 0.0}
+    damping:
+      type: double
+      unit: N s/m
+      description: Damping d of the wall as a spring-damper (identified, aphi identify-wall).
+      validation: {ge: 0.0}
+    impact_force_allowed:
+      type: double
+      unit: N
+      description: Predicted collision peak Z v_n (Z from the identified k, d and the tool's effective mass) below which a predicted touch costs nothing; the smooth excess enters the predicted contact force.
+      validation: {ge: 0.0}
+    release_distance:
+      type: double
+      unit: m
+      description: With the contact prediction, the contact mode also comes from the measured position (at or beyond the switch's midpoint); once on, it is kept until the tool is this far before it.
+      validation: {ge: 0.0, le: 0.1}

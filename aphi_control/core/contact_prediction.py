@@ -1,0 +1,232 @@
+"""Contact predicted along the horizon and the impact force of the touch (issue 13, items 1-2).
+
+With the surface known (its point p_S and frame R_S, compiled into the model as constants), the
+prediction decides contact per stage from the predicted tool position instead of the feedback
+mode kappa = P[0] of Section 3.4.3:
+
+    d(p)      = y_S . (p - p_S)                                (m, > 0 beyond the face; p in F_W)
+    sigma(d)  = 1 / (1 + exp(-(d + lead) / width))             (smooth switch, in (0, 1))
+
+sigma replaces kappa in the hybrid and impedance models (S_kappa, S_bar_kappa) and in the
+hybrid's outputs.  ``lead`` puts the switch's midpoint before the face so that a tool resting on
+it (penetration ~ f / k, well below a millimetre) is in contact: sigma(0) = 1 / (1 + e^(-lead/width)).
+
+Impact model ``spring_damper``: the wall is a Kelvin-Voigt contact f_n = k pen + d pen_dot with k,
+d identified from the simulated wall (aphi_sim/core/wall_identification.py, ``aphi identify-wall``).
+Touching it at the normal speed v with the effective mass m_eff of the tool along y_S gives the
+collision peak f_peak = Z v, Z = :func:`impact_force_per_velocity` (k, d, m_eff) (the momentum m_eff v
+taken out by the spring-damper; N s/m).  The predicted contact force on the robot (F_S) is
+
+    f_c,pred = f_c + sigma(d) [0, -Z v_n, 0],    v_n = y_S . p_dot   (m/s)
+
+(the f_c state is the quasi-static force, the stiff limit of the spring), and it is what the
+hybrid force output and the impedance error of the outputs see, so a touch predicted at speed
+costs (Z v_n)^2 times the force weight and the NMPC slows the tool before it.  The impact term
+is in the outputs only, not in the rigid-body dynamics: a damper of d / m_eff ~ 280 1/s in the
+RK4 step of T_st = 0.1 s would be unstable (|lambda T_st| >> 2.8).
+
+Every function exists for CasADi (the generated code) and numpy (the twin the tests compare).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+IMPACT_MODELS = ("none", "spring_damper")
+IMPACT_SMOOTH_N = 0.1
+"""Sharpness s of the softplus s ln(1 + exp(x / s)) of the impact force above its allowance (N)."""
+IMPACT_SIM_STEPS = 20000
+"""Steps of the numpy Kelvin-Voigt impact simulation of :func:`impact_force_per_velocity`."""
+
+
+def effective_mass_kg(mass_kg: float, J: np.ndarray, o_be: np.ndarray, normal_body: np.ndarray) -> float:
+    """Mass of the tool seen at the tip o_BE along ``normal_body`` (F_B): 1 / (1/m + (o x n)' J^-1 (o x n))."""
+    r = np.cross(np.asarray(o_be, dtype=float), np.asarray(normal_body, dtype=float))
+    return 1.0 / (1.0 / mass_kg + float(r @ np.linalg.solve(np.asarray(J, dtype=float), r)))
+
+
+def impact_force_per_velocity(k_npm: float, d_nspm: float, m_eff_kg: float) -> float:
+    """Z (N s/m): the peak of f = k x + d x' (x > 0) when m_eff meets the wall at 1 m/s.
+
+    Linear in the speed (the contact is linear), so f_peak = Z v.  Semi-implicit Euler over
+    :data:`IMPACT_SIM_STEPS` steps of the first half period (or 10 time constants)."""
+    if not (k_npm > 0.0 and d_nspm >= 0.0 and m_eff_kg > 0.0):
+        raise ValueError(f"impact_force_per_velocity: needs k > 0, d >= 0, m > 0 (got {k_npm}, {d_nspm}, {m_eff_kg})")
+    T = min(math.pi * math.sqrt(m_eff_kg / k_npm), 10.0 * m_eff_kg / max(d_nspm, 1e-12))
+    h = T / IMPACT_SIM_STEPS
+    x, v, peak = 0.0, 1.0, d_nspm
+    for _ in range(IMPACT_SIM_STEPS):
+        f = k_npm * x + d_nspm * v
+        if f <= 0.0:
+            break
+        peak = max(peak, f)
+        v -= h * f / m_eff_kg
+        x += h * v
+    return float(peak)
+
+
+@dataclass(frozen=True)
+class ContactModelParams:
+    """``nmpc.contact_prediction``, ``nmpc.impact_model`` and ``nmpc.contact_model.*`` (config/controllers.yaml)."""
+
+    prediction: bool
+    """Contact per stage from the predicted position (False: the feedback mode of Section 3.4.3)."""
+    impact_model: str
+    """'none' or 'spring_damper'."""
+    switch_width_m: float
+    """Width of sigma (m)."""
+    switch_lead_m: float
+    """sigma = 1/2 this far before the face (m)."""
+    stiffness_npm: float
+    """k of the identified wall (N/m)."""
+    damping_nspm: float
+    """d of the identified wall (N s/m)."""
+    impact_allowed_n: float
+    """Predicted impact peak below which the touch costs nothing (N)."""
+    release_m: float
+    """Contact mode from the measured position: kept until the tool is this far before the switch (m)."""
+
+    @property
+    def any_on(self) -> bool:
+        return self.prediction or self.impact_model != "none"
+
+    def options(self) -> dict:
+        """Which options are on (metrics.json ``interaction_options``)."""
+        return {"contact_prediction": self.prediction, "impact_model": self.impact_model}
+
+
+FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impact_model",
+         "switch_width_m": "nmpc.contact_model.switch_width", "switch_lead_m": "nmpc.contact_model.switch_lead",
+         "stiffness_npm": "nmpc.contact_model.stiffness", "damping_nspm": "nmpc.contact_model.damping",
+         "impact_allowed_n": "nmpc.contact_model.impact_force_allowed",
+         "release_m": "nmpc.contact_model.release_distance"}
+
+
+def contact_model_from_values(v, controller: str, source: str) -> ContactModelParams:
+    """From the validated flat ``nmpc.*`` values; ConfigError for an option the controller cannot
+    use (only hybrid and impedance) or an impact model without the contact prediction."""
+    from aphi_base.errors import ConfigError
+
+    p = ContactModelParams(**{field: v[key] for field, key in FLAT_KEYS.items()})
+    if p.impact_model != "none" and not p.prediction:
+        raise ConfigError(source, "nmpc.impact_model", p.impact_model,
+                          "none unless nmpc.contact_prediction is true (the impact is predicted at the predicted touch)")
+    if p.any_on and controller not in ("hybrid", "impedance"):
+        raise ConfigError(source, "nmpc.contact_prediction", p.prediction,
+                          f"false for the {controller} controller (contact prediction: hybrid and impedance)")
+    return p
+
+
+def contact_model_to_flat(p: ContactModelParams) -> dict:
+    """The flat ``nmpc.*`` values of ``p``."""
+    return {key: getattr(p, field) for field, key in FLAT_KEYS.items()}
+
+
+@dataclass(frozen=True)
+class ContactPrediction:
+    """The compiled-in surface and switch of the prediction (see module doc)."""
+
+    point_m: tuple[float, float, float]
+    """p_S, a point on the face (m, F_W)."""
+    normal_world: tuple[float, float, float]
+    """y_S in F_W (unit)."""
+    width_m: float
+    """Switch width (m)."""
+    lead_m: float
+    """Distance before the face where sigma = 1/2 (m)."""
+    impact_z_nspm: float
+    """Z of the impact model (N s/m); 0 without it."""
+    impact_allowed_n: float
+    """Impact peak the prediction accepts without cost (N)."""
+
+    # ------------------------------------------------------------- numpy
+    def distance_np(self, p_world) -> np.ndarray:
+        """d (...,) of points (..., 3) F_W (m)."""
+        return (np.asarray(p_world, dtype=float) - np.asarray(self.point_m)) @ np.asarray(self.normal_world)
+
+    def sigma_np(self, p_world) -> np.ndarray:
+        """sigma (...,) in (0, 1) of points (..., 3)."""
+        z = (self.distance_np(p_world) + self.lead_m) / self.width_m
+        return 0.5 * (1.0 + np.tanh(0.5 * z))
+
+    def impact_force_np(self, p_world, v_world) -> np.ndarray:
+        """Predicted impact force on the robot beyond the allowance (..., 3) in F_S (N):
+        [0, -sigma softplus(Z v_n - f_allowed), 0]."""
+        v_n = np.asarray(v_world, dtype=float) @ np.asarray(self.normal_world)
+        s = IMPACT_SMOOTH_N
+        excess = s * np.logaddexp(0.0, (self.impact_z_nspm * v_n - self.impact_allowed_n) / s)
+        f = np.zeros(np.shape(v_world))
+        f[..., 1] = -excess * self.sigma_np(p_world)
+        return f
+
+    def kappa_np(self, kappa_measured: float, p_world) -> float:
+        """The model's contact mode at a stage: kappa + (1 - kappa) sigma(p) (1 in measured contact)."""
+        return float(kappa_measured + (1.0 - kappa_measured) * self.sigma_np(p_world))
+
+    def measured_mode(self, p_world, kappa_before: int, release_m: float) -> int:
+        """The contact mode (0/1) of a measured tool position (3,) F_W: 1 once sigma >= 1/2 (the tool
+        within ``lead`` of the face or beyond it); an active mode is kept while the tool is less than
+        ``release_m`` before that point (a hysteresis on the estimate's noise)."""
+        d = float(self.distance_np(p_world)) + self.lead_m
+        return int(d >= (-release_m if kappa_before else 0.0))
+
+    # ------------------------------------------------------------- CasADi
+    def sigma_ca(self, p_world):
+        """sigma of an (3,) SX position (F_W)."""
+        d = ca.dot(p_world - ca.DM(self.point_m), ca.DM(self.normal_world))
+        return 0.5 * (1.0 + ca.tanh(0.5 * (d + self.lead_m) / self.width_m))
+
+    def kappa_ca(self, kappa_measured, p_world):
+        """:meth:`kappa_np` in CasADi (kappa_measured the stage parameter P[0])."""
+        return kappa_measured + (1.0 - kappa_measured) * self.sigma_ca(p_world)
+
+    def impact_force_ca(self, p_world, v_world):
+        """:meth:`impact_force_np` of (3,) SX position and velocity (F_W)."""
+        if self.impact_z_nspm == 0.0:
+            return ca.SX.zeros(3)
+        v_n = ca.dot(v_world, ca.DM(self.normal_world))
+        s = IMPACT_SMOOTH_N
+        a = (self.impact_z_nspm * v_n - self.impact_allowed_n) / s
+        excess = s * (ca.fmax(a, 0.0) + ca.log1p(ca.exp(-ca.fabs(a))))  # softplus without overflow
+        return ca.vertcat(0.0, -excess * self.sigma_ca(p_world), 0.0)
+
+    # ------------------------------------------------------------- definition
+    def as_tuple(self) -> tuple[float, ...]:
+        """The 10 numbers the OCP definition (and its cache key) holds."""
+        return (*self.point_m, *self.normal_world, self.width_m, self.lead_m, self.impact_z_nspm,
+                self.impact_allowed_n)
+
+    @staticmethod
+    def from_tuple(t) -> "ContactPrediction":
+        t = tuple(float(v) for v in t)
+        if len(t) != 10:
+            raise ValueError(f"ContactPrediction.from_tuple: 10 numbers expected, got {len(t)}")
+        return ContactPrediction(t[0:3], t[3:6], t[6], t[7], t[8], t[9])
+
+
+def contact_prediction_for(nmpc, robot, R_S: np.ndarray, surface_point_m) -> ContactPrediction | None:
+    """The controller's :class:`ContactPrediction` (None with ``nmpc.contact_model.prediction`` off).
+
+    ``nmpc`` an NmpcParams, ``robot`` the RobotParams (m, J, o_BE give m_eff along y_S at level
+    attitude), ``R_S`` (3, 3), ``surface_point_m`` p_S (3,) F_W (required when on)."""
+    cm = nmpc.contact_model
+    if not cm.prediction:
+        return None
+    if surface_point_m is None:
+        from aphi_base.errors import SolverBuildError
+
+        raise SolverBuildError("nmpc.contact_prediction: true needs the surface's point (surface_point_m)")
+    R_S = np.asarray(R_S, dtype=float)
+    n_w = R_S[:, 1]
+    z = 0.0
+    if cm.impact_model == "spring_damper":
+        yaw = math.atan2(R_S[1, 0], R_S[0, 0])  # the body faces the surface level, x_B along x_S
+        c, s = math.cos(yaw), math.sin(yaw)
+        n_body = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ n_w
+        m_eff = effective_mass_kg(robot.mass_kg, robot.inertia_array, robot.o_body_ee_array, n_body)
+        z = impact_force_per_velocity(cm.stiffness_npm, cm.damping_nspm, m_eff)
+    return ContactPrediction(tuple(float(v) for v in surface_point_m), tuple(float(v) for v in n_w),
+                             cm.switch_width_m, cm.switch_lead_m, z, cm.impact_allowed_n)

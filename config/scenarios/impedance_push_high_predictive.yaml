@@ -1,0 +1,35 @@
+# Scenario impedance_push_high_predictive: the thesis run impedance_push_high with the contact prediction and the
+# impact model on (issue 13, items 1-2); everything else as there.
+# Thesis run: NMPC impedance, push on the high-friction wall (mu = 1)
+# Thesis: Fig. 5.7b.  Layout: see aphi/experiments/scenario.py.
+# Approach: to y = 2.3 m in 6 s, then a quintic to y = 2.55 m at t = 14 s; the tip meets the
+# wall face (y = 2.5 m) at about 11.4 s at 0.047 m/s (SPEC section 3: <= 0.05 m/s near contact).
+# No force reference: the force comes from pushing the reference into the wall.  After contact
+# the desired y goes on to 2.5 + 4/K = 3.17 m by t = 17 s (K = 6 N/m), which gives about -4 N for
+# the impedance controller (f = K (p_r,y - p_y)) and about -3 N for the cascaded one (its
+# admittance K = 6 N/m moves the reference back).  Same trajectories for both (Section 5.3).
+/**:
+  ros__parameters:
+    scenario:
+      name: impedance_push_high_predictive
+      description: "NMPC impedance, push on the high-friction wall (mu = 1), contact prediction + impact model"
+      thesis_figure: "Fig. 5.7b"
+      controller: impedance
+      task: push
+      wall: high
+      frame: surface               # waypoints and forces in F_S of the wall: flies against any surface
+      duration: 29.0             # s
+      seed: 0
+      waypoints:                        # tip in F_S (origin at the surface's point, y_S into it); rest-to-rest quintics between
+        times: [0.0, 6.0, 14.0, 17.0, 24.0, 28.0]
+        positions: [0.0, -2.5, 0.0,  0.0, -0.2, 0.0,  0.0, 0.05, 0.0,  0.0, 0.67, 0.0,  0.0, 0.67, 0.0,  0.0, -0.2, 0.0]
+        yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
+        times: [0.0]
+        forces: [0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push, retract]
+        times: [0.0, 11.0, 24.0]
+      overrides:
+        contact_prediction: true          # contact per stage from the predicted position (aphi_control/core/contact_prediction.py)
+        impact_model: spring_damper       # the identified wall's collision peak in the predicted force

@@ -1,0 +1,27 @@
+# Scenario impedance_push_low_fast: impedance_push_low at a fast approach without the contact prediction (the reference for impedance_push_low_fast_predictive).
+# Fast approach (issue 13): the quintic from y_S = -0.2 m (t = 6 s) to +0.05 m takes 2.1 s instead of
+# 8 s, so the desired tip crosses the face (y_S = 0) at about 7.4 s at 0.17 m/s (0.3585 m / 2.1 s;
+# the approach of the thesis author's later open-source predictive admittance code); the push
+# phase starts at 7.0 s, the rest as in impedance_push_low.
+/**:
+  ros__parameters:
+    scenario:
+      name: impedance_push_low_fast
+      description: "NMPC impedance, push on the low-friction wall (mu = 0.1), fast approach (0.17 m/s at the face)"
+      thesis_figure: "Fig. 5.7a"
+      controller: impedance
+      task: push
+      wall: low
+      frame: surface               # waypoints and forces in F_S of the wall: flies against any surface
+      duration: 29.0             # s
+      seed: 0
+      waypoints:                        # tip in F_S (origin at the surface's point, y_S into it); rest-to-rest quintics between
+        times: [0.0, 6.0, 8.1, 11.1, 24.0, 28.0]
+        positions: [0.0, -2.5, 0.0,  0.0, -0.2, 0.0,  0.0, 0.05, 0.0,  0.0, 0.67, 0.0,  0.0, 0.67, 0.0,  0.0, -0.2, 0.0]
+        yaws_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      force_steps:                      # f_r in F_S (force on the robot; pushing is f_y < 0)
+        times: [0.0]
+        forces: [0.0, 0.0, 0.0]
+      phases:
+        names: [approach, push, retract]
+        times: [0.0, 7.0, 24.0]

@@ -7,6 +7,9 @@ median, p99, max, steps over T_s, the first-call time and the split into lineari
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
 ``--attitudes euler,quaternion`` runs every case with both attitude representations
 (``nmpc.attitude``) and prints each quaternion case against its Euler twin.
+``--interaction off,on`` (the default) runs the hybrid and impedance cases also with the contact
+prediction and the impact model on (issue 13; :func:`interaction_on`) and prints each beside its
+options-off twin of the same run.
 ``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
@@ -15,6 +18,7 @@ ratios inside one run (the machine is shared and noisy: compare ratios).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -38,15 +42,29 @@ def push_trajectory(duration_s: float) -> WaypointTrajectory:
     return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, -4.0, 0.0))])
 
 
-def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler") -> dict:
-    """One (controller, N, path, attitude) case: returns the result row of ``--json``."""
+#: Controllers that have the interaction options (issue 13).
+INTERACTION_CONTROLLERS = ("hybrid", "impedance")
+
+
+def interaction_on(nmpc):
+    """``nmpc`` with the contact prediction and the impact model on (issue 13)."""
+    return nmpc.with_overrides(contact_model=dataclasses.replace(nmpc.contact_model, prediction=True,
+                                                                 impact_model="spring_damper"))
+
+
+def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler",
+              interaction: str = "off") -> dict:
+    """One (controller, N, path, attitude, interaction options) case: returns the result row of ``--json``."""
     from aphi_sim.core.simulator import Simulator
 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
     nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude)
+    if interaction == "on":
+        nmpc = interaction_on(nmpc)
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
-    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused)
+    ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused,
+                          R_S=world.wall.R_world_surface, surface_point_m=world.wall.point_m)
     t_build = time.perf_counter() - t0
     sim = Simulator(robot, world, sensors, seed=seed)
     sim.reset(p_world_ee=(0.0, 2.4, 1.5))
@@ -57,7 +75,8 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     t = log.t_solve_ms
     name, blas = ctl.qp_info
     return {
-        "controller": controller, "N": N, "path": path, "attitude": attitude, "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "controller": controller, "N": N, "path": path, "attitude": attitude, "interaction": interaction,
+        "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -74,7 +93,7 @@ def table(rows: list[dict]) -> str:
             f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<4} {r['blas']:<7} {r['steps']:>6} "
+        lines.append(f"{r['controller'] + ('+ip' if r.get('interaction') == 'on' else ''):<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<4} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
@@ -97,6 +116,13 @@ def table(rows: list[dict]) -> str:
              if e["attitude"] == "euler" and (e["controller"], e["N"], e["path"]) == (q["controller"], q["N"], q["path"])]
     if twins:
         lines += ["", "quaternion against its Euler twin (same run):"] + twins
+    key = lambda r: (r["controller"], r["N"], r["path"], r["attitude"])  # noqa: E731
+    on_off = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: options on median {o['median_ms']:.3f} / "
+              f"p99 {o['p99_ms']:.3f} ms, off {f['median_ms']:.3f} / {f['p99_ms']:.3f} ms"
+              for o in rows if o.get("interaction") == "on" for f in rows
+              if f.get("interaction", "off") == "off" and key(f) == key(o)]
+    if on_off:
+        lines += ["", "contact prediction + impact model on, beside off (same run):"] + on_off
     return "\n".join(lines)
 
 
@@ -111,12 +137,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
+    ap.add_argument("--interaction", default="off,on",
+                    help="comma-separated, of off, on: the contact prediction + impact model (hybrid, impedance)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
     unknown = sorted(set(args.paths.split(",")) - set(PATHS))
     if unknown:
         ap.error(f"--paths: unknown {', '.join(unknown)} (known: {', '.join(PATHS)})")
+    if sorted(set(args.interaction.split(",")) - {"off", "on"}):
+        ap.error(f"--interaction: {args.interaction!r}: comma-separated of off, on")
     bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
     if bad:
         ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
@@ -125,8 +155,12 @@ def main(argv: list[str] | None = None) -> int:
         for N in (int(n) for n in args.N.split(",")):
             for path in args.paths.split(","):
                 for att in args.attitudes.split(","):
-                    print(f"aphi bench: {controller} N={N} {path} {att} ...", file=sys.stderr, flush=True)
-                    rows.append(bench_one(controller, N, path, args.steps, attitude=att))
+                    for opt in args.interaction.split(","):
+                        if opt == "on" and controller not in INTERACTION_CONTROLLERS:
+                            continue
+                        print(f"aphi bench: {controller} N={N} {path} {att} options {opt} ...", file=sys.stderr,
+                              flush=True)
+                        rows.append(bench_one(controller, N, path, args.steps, attitude=att, interaction=opt))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"results": rows}, fh, indent=2)

@@ -10,6 +10,7 @@
     aphi faults [--out DIR]
     aphi demo [--out DIR]
     aphi params [--node NAME] [--markdown]
+    aphi identify-wall [--wall NAME] [--json FILE]
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ SUBCOMMANDS = {
     "faults": ("aphi.experiments.faults", "fault-injection campaign"),
     "demo": ("aphi.experiments.demo", "the make-demo job"),
     "params": ("aphi.tools.params", "the parameter reference of the nodes (docs/PARAMETERS.md)"),
+    "identify-wall": ("aphi.tools.identify_wall", "identify the simulated wall as a spring-damper (k, d)"),
 }
 
 

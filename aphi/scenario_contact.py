@@ -11,7 +11,7 @@ from aphi_control.core.contact_prediction import FLAT_KEYS, contact_model_from_v
 KEYS = {"contact_prediction", "impact_model", "contact_model"}
 """The ``scenario.overrides`` keys of this module."""
 _MODEL_KEYS = ("switch_width", "switch_lead", "stiffness", "damping", "impact_force_allowed",
-               "release_distance")
+               "release_distance", "impact_weight")
 
 
 def parse(o, source: str) -> tuple[tuple[str, object], ...]:

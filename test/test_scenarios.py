@@ -14,7 +14,11 @@ EXPECTED = {f"{c}_{t}_{w}" for c in ("cascaded", "impedance", "hybrid", "admitta
             for w in ("low", "high")} | {
     "hybrid_slide_high_f3", "hybrid_slide_high_f2", "hybrid_slide_high_constrained", "hybrid_push_f10_n10",
     "hybrid_push_f10_n10_tst005", "hybrid_push_f10_n5", "hybrid_push_f10_n15",
-    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion", "admittance_push_low_step", "cascaded_push_low_step"}
+    "hybrid_push_low_yaw_euler", "hybrid_push_low_yaw_quaternion", "admittance_push_low_step", "cascaded_push_low_step"} | {
+    # issue 13 (contact prediction + impact model; the fast approach with and without it)
+    f"{s}_predictive" for s in ("hybrid_push_low", "hybrid_push_high", "hybrid_slide_low", "impedance_push_low",
+                                "impedance_push_high", "impedance_slide_low", "hybrid_push_low_fast",
+                                "impedance_push_low_fast")} | {"hybrid_push_low_fast", "impedance_push_low_fast"}
 WALL_Y = 2.5
 
 
@@ -45,11 +49,22 @@ def test_overrides_match_the_names():
     assert load_scenario("hybrid_slide_high_f3").force_reference_y_n == pytest.approx(-3.0)
     assert load_scenario("hybrid_slide_high_f2").force_reference_y_n == pytest.approx(-2.0)
     assert load_scenario("hybrid_slide_low").force_reference_y_n == pytest.approx(-4.0)
+    for name in ("hybrid_push_low_predictive", "impedance_slide_low_predictive", "hybrid_push_low_fast_predictive"):
+        s = load_scenario(name)  # issue 13: the options on, everything else the thesis run's
+        cm = s.apply_overrides(load_nmpc(controller=s.controller)).contact_model
+        assert (cm.prediction, cm.impact_model) == (True, "spring_damper")
+        assert s.nmpc_parameters()["contact_prediction"] is True
+        if "_fast" not in name:
+            thesis = load_scenario(name.removesuffix("_predictive"))
+            assert (s.waypoint_times_s, s.waypoint_positions_m, s.force_steps, s.phases) == (
+                thesis.waypoint_times_s, thesis.waypoint_positions_m, thesis.force_steps, thesis.phases)
+    assert load_scenario("hybrid_push_low_fast").contact_overrides == ()
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_slow_approach_and_slide_of_one_metre(name):
-    """The reference crosses the wall face at <= 0.05 m/s (SPEC section 3); slides go 1 m along +x."""
+    """The reference crosses the wall face at <= 0.05 m/s (SPEC section 3; the issue-13 fast approach
+    ``*_fast*`` at 0.17 m/s); slides go 1 m along +x."""
     s = load_scenario(name)
     traj = s.in_world(load_world(wall=s.wall).wall).trajectory()
     ts = np.arange(0.0, s.duration_s, 0.002)
@@ -57,7 +72,10 @@ def test_slow_approach_and_slide_of_one_metre(name):
     k = int(np.argmax(y >= WALL_Y))
     assert y[k] >= WALL_Y
     v = traj.sample(ts[k])[1][1]
-    assert 0.0 < v <= 0.05
+    if "_fast" in name:
+        assert v == pytest.approx(0.17, abs=0.005)
+    else:
+        assert 0.0 < v <= 0.05
     push = s.phase_interval("push")
     assert push[0] <= ts[k] <= push[1]
     if s.task == "slide":

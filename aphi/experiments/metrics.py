@@ -421,6 +421,7 @@ def compute_metrics(log, scenario, *, nmpc, robot, mode: str, feedback: str, see
         "counters": counters,
         "overrides": _active_overrides(),
         "feasibility": _feasibility(scenario, robot, nmpc, compliance),
+        "interaction_options": nmpc.contact_model.options(),  # issue 13: which options were on
     }
 
 

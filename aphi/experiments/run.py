@@ -56,6 +56,7 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
 
         recorder = VideoObserver(out / VIDEO_FILE, nmpc.T_s)
         loop.observers.append(recorder)
+    predicted = _predicted_force_observer(loop, nmpc, figures)  # issue 13
     bar = ProgressBar(scenario.name, scenario.duration_s, enabled=progress)
     try:
         log = loop.run(scenario.duration_s, progress=bar)
@@ -70,7 +71,24 @@ def run_inprocess(scenario: Scenario, out_dir: str | Path, seed: int | None = No
     metrics = compute_metrics(log, scenario, nmpc=nmpc, robot=robot, mode="inprocess",
                               feedback="truth" if truth else "estimated", seed=seed)
     write_outputs(metrics, log, out, scenario, robot, nmpc, figures)
+    if predicted is not None:
+        from aphi.experiments.contact_figure import FIGURE, plot_predicted_force
+
+        plot_predicted_force(log.t, log.f_contact_truth, *predicted.arrays(), out / "figures" / FIGURE,
+                             title=f"{scenario.name}: predicted vs measured normal force",
+                             t_first_contact=metrics["contact"]["first_contact_s"])
     return metrics
+
+
+def _predicted_force_observer(loop, nmpc, figures: bool):
+    """Issue 13: the observer of the predicted contact force (runs with the contact prediction on)."""
+    if not (figures and nmpc.contact_model.any_on):
+        return None
+    from aphi.experiments.contact_figure import PredictedForceObserver
+
+    obs = PredictedForceObserver(nmpc.T_st)
+    loop.observers.append(obs)
+    return obs
 
 
 class GraphRunError(AphiError):

@@ -42,6 +42,15 @@ IMPACT_SIM_STEPS = 20000
 """Steps of the numpy Kelvin-Voigt impact simulation of :func:`impact_force_per_velocity`."""
 
 
+def extra_outputs(controller: str, contact) -> int:
+    """Output rows the option adds: 1 for the impedance controller with the impact model (its
+    predicted impact force f_imp,y in a row of its own, weight ``impact_weight``: inside the
+    impedance error e_z = M e_a + D e_v + K e_p + R_S f_c a predicted impact would cancel the pull of
+    a reference beyond the face, so the error would welcome it), else 0 (the hybrid's force row
+    holds it: before the contact mode the force row is the impact alone)."""
+    return 1 if (controller == "impedance" and contact is not None and float(contact[8]) > 0.0) else 0
+
+
 def effective_mass_kg(mass_kg: float, J: np.ndarray, o_be: np.ndarray, normal_body: np.ndarray) -> float:
     """Mass of the tool seen at the tip o_BE along ``normal_body`` (F_B): 1 / (1/m + (o x n)' J^-1 (o x n))."""
     r = np.cross(np.asarray(o_be, dtype=float), np.asarray(normal_body, dtype=float))
@@ -88,6 +97,8 @@ class ContactModelParams:
     """Predicted impact peak below which the touch costs nothing (N)."""
     release_m: float
     """Contact mode from the measured position: kept until the tool is this far before the switch (m)."""
+    impact_weight: float
+    """Weight of the impedance controller's impact row (N^-2)."""
 
     @property
     def any_on(self) -> bool:
@@ -102,7 +113,8 @@ FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impa
          "switch_width_m": "nmpc.contact_model.switch_width", "switch_lead_m": "nmpc.contact_model.switch_lead",
          "stiffness_npm": "nmpc.contact_model.stiffness", "damping_nspm": "nmpc.contact_model.damping",
          "impact_allowed_n": "nmpc.contact_model.impact_force_allowed",
-         "release_m": "nmpc.contact_model.release_distance"}
+         "release_m": "nmpc.contact_model.release_distance",
+         "impact_weight": "nmpc.contact_model.impact_weight"}
 
 
 def contact_model_from_values(v, controller: str, source: str) -> ContactModelParams:

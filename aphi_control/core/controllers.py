@@ -169,6 +169,8 @@ class NmpcController:
         n_s = self.R_S @ np.array([0.0, 1.0, 0.0])
         self._P_normal = self.R_S.T @ np.outer(n_s, n_s) @ self.R_S  # normal projector in F_S
         self._weights = self._weight_rows(nmpc)
+        if self._weights.shape[1] < self.rti.ny:  # issue 13: the impact row of the impedance controller
+            self._weights = np.hstack([self._weights, np.full((nmpc.N + 1, 1), nmpc.contact_model.impact_weight)])
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat

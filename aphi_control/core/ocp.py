@@ -97,7 +97,8 @@ class OcpDefinition:
 
     @property
     def ny(self) -> int:
-        return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
+        ny = {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
+        return ny + cp.extra_outputs(self.controller, self.contact)  # issue 13: the impedance's impact row
 
     def key(self) -> str:
         d, sources = asdict(self), _model_sources_digest()
@@ -194,7 +195,8 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     P = ca.SX.sym("P", NP)
     kappa = P[KAPPA]
     contact = _contact(defn)  # issue 13: the model's kappa is sigma(p); the outputs add the predicted impact
-    f_imp = None if contact is None or not L.has_force else contact.impact_force_ca(x[dyn.P], x[dyn.V])
+    f_imp = (None if contact is None or not L.has_force or contact.impact_z_nspm == 0.0
+             else contact.impact_force_ca(x[dyn.P], x[dyn.V]))
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
     model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
     outs = f(x, u0, model_p)
@@ -216,8 +218,10 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         D = ca.diag(ca.DM(defn.impedance_damping))
         K = ca.diag(ca.DM(defn.impedance_stiffness))
         e_z = (ca.mtimes(M, P[A_R] - p_ddot) + ca.mtimes(D, P[V_R] - x[dyn.V]) + ca.mtimes(K, P[P_R] - x[dyn.P])
-               + ca.mtimes(ca.DM(R_S), x[L.FC] if f_imp is None else x[L.FC] + f_imp))
+               + ca.mtimes(ca.DM(R_S), x[L.FC]))
         y = ca.vertcat(e_z, e_eta, e_omega, e_omega_dot)
+        if f_imp is not None:  # issue 13: the impact in a row of its own (e_z would welcome it, see cp)
+            y = ca.vertcat(y, f_imp[1])
     else:  # hybrid
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(R_S)

@@ -287,3 +287,8 @@ nmpc:
       unit: m
       description: With the contact prediction, the contact mode also comes from the measured position (at or beyond the switch's midpoint); once on, it is kept until the tool is this far before it.
       validation: {ge: 0.0, le: 0.1}
+    impact_weight:
+      type: double
+      unit: N^-2
+      description: Weight of the predicted impact force in the impedance controller's outputs (a row of its own; the hybrid uses its force weight).
+      validation: {ge: 0.0}

@@ -202,3 +202,20 @@ def test_short_closed_loop_touch_is_gentle(tmp_path: Path):
     assert m["impact_peak_N"] <= SHORT_BOUND_N, m["impact_peak_N"]
     assert m["touchdown_out_of_contact_s"] <= 0.010 + 1e-9
     assert math.isfinite(log.t_solve_ms.max()) and all(s == "ok" for s in log.status)
+
+
+def test_campaign_targets_of_the_predictive_runs():
+    from aphi.experiments.campaign import QUALITY, _judge, _task_specs
+
+    def metrics(impact, td_out, toc, losses=0):
+        return {"contact": {"first_contact_s": 11.9, "contact_established_s": 11.9, "impact_peak_N": impact,
+                            "touchdown_out_of_contact_s": td_out, "time_out_of_contact_s": toc, "losses": losses}}
+
+    specs = _task_specs("hybrid_push_low_predictive")
+    assert [s[1] for s in specs] == [QUALITY] * 3
+    good, bad = metrics(4.8, 0.0, 0.008), metrics(8.5, 0.004, 0.008, 1)
+    assert [_judge(s, "x", good, None)["pass"] for s in specs] == [True, True, True]
+    assert [_judge(s, "x", bad, None)["pass"] for s in specs] == [False, False, False]
+    fast = _task_specs("hybrid_push_low_fast_predictive")
+    assert [_judge(s, "x", metrics(14.0, 0.1, 0.0), None)["pass"] for s in fast] == [True, True, True]
+    assert _task_specs("hybrid_push_low_fast") == []

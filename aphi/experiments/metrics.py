@@ -41,6 +41,9 @@ Definitions (reasoning and measurements: docs/METRICS.md).  Every array is per c
   thrust the rotors produced over [thrust_min, gamma_max].  After the guard (applied commands,
   0 by construction in-process): thrust_violation_max_N, thrust_rate_violation_max_Nps.
 
+- interaction_options (issue 13): which of the interaction options the run's NMPC had on
+  (``contact_prediction``, ``impact_model``; config/controllers.yaml ``nmpc``).
+
 All functions take plain arrays (testable on synthetic signals); :func:`compute_metrics` maps a
 :class:`~aphi.harness.ClosedLoopLog` onto them.  ``METRICS_VERSION`` is stamped into every
 metrics.json and bumped whenever a definition changes.

@@ -1,29 +1,33 @@
 """Contact predicted along the horizon and the impact force of the touch (issue 13, items 1-2).
 
-With the surface known (its point p_S and frame R_S, compiled into the model as constants), the
-prediction decides contact per stage from the predicted tool position instead of the feedback
-mode kappa = P[0] of Section 3.4.3:
+With the surface known (its point p_S and frame R_S, compiled into the model as constants, so the
+generated code is cached per surface), the prediction decides contact per stage from the
+predicted tool position:
 
     d(p)      = y_S . (p - p_S)                                (m, > 0 beyond the face; p in F_W)
     sigma(d)  = 1 / (1 + exp(-(d + lead) / width))             (smooth switch, in (0, 1))
+    kappa_k   = kappa + (1 - kappa) sigma(d_k)                 (the model's contact mode at stage k)
 
-sigma replaces kappa in the hybrid and impedance models (S_kappa, S_bar_kappa) and in the
-hybrid's outputs.  ``lead`` puts the switch's midpoint before the face so that a tool resting on
-it (penetration ~ f / k, well below a millimetre) is in contact: sigma(0) = 1 / (1 + e^(-lead/width)).
+kappa (P[0], 0 or 1) is the measured mode: Section 3.4.3's feedback switch, or the measured
+position at the switch's midpoint (:meth:`ContactPrediction.measured_mode`, kept until the tool
+is ``release_distance`` before it).  In free flight kappa_k turns the hybrid and impedance models
+(S_kappa, S_bar_kappa) to contact at the stages predicted beyond the face, so a predicted touch
+keeps its normal speed in the prediction; the outputs keep the measured kappa (switching them per
+stage stalled the approach 2 cm short: the force error of a predicted contact without force repels).
 
 Impact model ``spring_damper``: the wall is a Kelvin-Voigt contact f_n = k pen + d pen_dot with k,
 d identified from the simulated wall (aphi_sim/core/wall_identification.py, ``aphi identify-wall``).
 Touching it at the normal speed v with the effective mass m_eff of the tool along y_S gives the
-collision peak f_peak = Z v, Z = :func:`impact_force_per_velocity` (k, d, m_eff) (the momentum m_eff v
-taken out by the spring-damper; N s/m).  The predicted contact force on the robot (F_S) is
+collision peak f_peak = Z v, Z = :func:`impact_force_per_velocity` (k, d, m_eff) (N s/m; for the
+damping-dominated simulated wall Z = d).  The predicted impact force on the robot (F_S) is
 
-    f_c,pred = f_c + sigma(d) [0, -Z v_n, 0],    v_n = y_S . p_dot   (m/s)
+    f_imp = [0, -sigma(d) softplus_s(Z v_n - f_allowed), 0],   v_n = y_S . p_dot (m/s), s = IMPACT_SMOOTH_N
 
-(the f_c state is the quasi-static force, the stiff limit of the spring), and it is what the
-hybrid force output and the impedance error of the outputs see, so a touch predicted at speed
-costs (Z v_n)^2 times the force weight and the NMPC slows the tool before it.  The impact term
-is in the outputs only, not in the rigid-body dynamics: a damper of d / m_eff ~ 280 1/s in the
-RK4 step of T_st = 0.1 s would be unstable (|lambda T_st| >> 2.8).
+the smooth excess of the collision peak over ``impact_force_allowed``: the hybrid adds it to its
+force row (before contact that row is f_imp alone), the impedance controller has it in an output
+row of its own (:func:`extra_outputs`).  A touch predicted faster than f_allowed / Z costs, so the
+NMPC slows the tool before it.  The term is in the outputs only, not in the rigid-body dynamics: a
+damper of d / m_eff ~ 280 1/s in the RK4 step of T_st = 0.1 s would be unstable (|lambda T_st| >> 2.8).
 
 Every function exists for CasADi (the generated code) and numpy (the twin the tests compare).
 """

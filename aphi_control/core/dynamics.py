@@ -208,7 +208,7 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
 
 def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
                         attitude: str = "euler", contact=None) -> np.ndarray:
-    """numpy evaluation of :func:`prediction_model` (x_dot only; ``contact``: kappa = sigma(p))."""
+    """numpy evaluation of :func:`prediction_model` (x_dot only; ``contact``: kappa + (1 - kappa) sigma(p))."""
     variant = Variant(variant)
     L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)

@@ -66,7 +66,7 @@
         switch_width: 0.0002            # m, sigma(d) = 1 / (1 + exp(-(d + lead) / width))
         switch_lead: 0.0002             # m, sigma = 1/2 this far before the face
         release_distance: 0.002         # m, the contact mode of the measured position is kept until this far before the face
-        impact_weight: 1.0              # N^-2, the impedance controller's impact row (the hybrid's: its force weight); 0.1: 38 N on the fast approach
+        impact_weight: 0.1              # N^-2, the impedance controller's impact row (the hybrid's: its force weight); 1.0 on the fast approach (its scenario)
         impact_force_allowed: 6.25      # N, predicted impact peak Z v_n that costs nothing (the excess enters the force output)
         # the simulated wall (config/world.yaml contact solref [0.005, 1], solimp [0.95 0.99 0.001 0.5 2])
         # as f_n = k pen + d pen_dot: `aphi identify-wall` (aphi_sim/core/wall_identification.py), low wall

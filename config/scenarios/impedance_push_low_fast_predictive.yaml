@@ -3,6 +3,10 @@
 # 8 s, so the desired tip crosses the face (y_S = 0) at about 7.4 s at 0.17 m/s (0.3585 m / 2.1 s;
 # the approach of the thesis author's later open-source predictive admittance code); the push
 # phase starts at 7.0 s, the rest as in impedance_push_low.
+# Decision (impact weight 1.0, the default 0.1): with 0.1 the impedance controller was not slowed
+# enough for this approach (38.4 N, 0.72 s out of contact after the touch); 1.0 gives 4.3 N and
+# 56 ms (7 QP failures).  Not the default: on the thesis approach (0.047 m/s) 1.0 made the touch
+# worse (1.87 s out of contact, 68 QP failures, 21.5 deg) than 0.1 (92 ms, 0 failures).
 /**:
   ros__parameters:
     scenario:
@@ -28,3 +32,5 @@
       overrides:
         contact_prediction: true          # contact per stage from the predicted position (aphi_control/core/contact_prediction.py)
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force
+        contact_model:
+          impact_weight: 1.0              # N^-2 (default 0.1), see the decision above

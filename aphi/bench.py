@@ -7,10 +7,11 @@ median, p99, max, steps over T_s, the first-call time and the split into lineari
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
 ``--attitudes euler,quaternion`` runs every case with both attitude representations
 (``nmpc.attitude``) and prints each quaternion case against its Euler twin.
-``--options off,predictive`` runs every impedance / hybrid case also with all the issue-13
-options of items 3-4 on (friction prediction with the online mu estimate, the soft interaction
-constraints on the normal force and the tilt: :data:`PREDICTIVE_OPTIONS`) and prints each against
-its options-off twin of the same run.
+``--options off,contact,friction,interaction`` runs every impedance / hybrid case also with
+option sets of issue 13 on (:data:`OPTION_SETS`: ``contact`` = the contact prediction and the
+impact model, items 1-2; ``friction`` = the friction prediction with the online mu estimate and the
+soft interaction constraints on the normal force and the tilt, items 3-4; ``interaction`` = all of
+them) and prints each against its options-off twin of the same run.
 ``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
@@ -19,6 +20,7 @@ ratios inside one run (the machine is shared and noisy: compare ratios).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -36,25 +38,49 @@ from aphi.harness import ClosedLoop
 PATHS = {"direct": ("direct", None), "numpy": ("direct", False), "conic": ("conic", None)}
 
 
-#: ``--options predictive``: the NmpcParams changes (all of issue 13 items 3-4 on).
+#: ``--options friction``: the NmpcParams changes (issue 13 items 3-4 on).
 PREDICTIVE_OPTIONS = {"friction_prediction": True, "friction_estimation": True}
 PREDICTIVE_INTERACTION = {"enabled": True, "normal_force_min_n": 1.0, "normal_force_max_n": 8.0, "tilt_max_deg": 20.0}
-
-
-def with_options(nmpc, options: str):
-    """``nmpc`` with the ``--options`` set applied ('off': unchanged)."""
-    if options == "off" or nmpc.controller not in ("impedance", "hybrid"):
-        return nmpc
-    import dataclasses
-
-    ic = dataclasses.replace(nmpc.interaction, **PREDICTIVE_INTERACTION)
-    return nmpc.with_overrides(interaction=ic, **PREDICTIVE_OPTIONS)
 
 
 def push_trajectory(duration_s: float) -> WaypointTrajectory:
     wps = [Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(1.0, (0.0, 2.4, 1.5)), Waypoint(5.0, (0.0, 2.49, 1.5)),
            Waypoint(9.0, (0.0, 2.55, 1.5)), Waypoint(max(duration_s, 10.0), (0.0, 2.55, 1.5))]
     return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, -4.0, 0.0))])
+
+
+#: Controllers that have the issue-13 options.
+INTERACTION_CONTROLLERS = ("hybrid", "impedance")
+
+
+def _contact_on(nmpc):
+    """Items 1-2: the contact prediction and the identified impact model."""
+    return nmpc.with_overrides(contact_model=dataclasses.replace(nmpc.contact_model, prediction=True,
+                                                                 impact_model="spring_damper"))
+
+
+def _friction_on(nmpc):
+    """Items 3-4: friction in the prediction with the online mu, the soft interaction constraints."""
+    ic = dataclasses.replace(nmpc.interaction, **PREDICTIVE_INTERACTION)
+    return nmpc.with_overrides(interaction=ic, **PREDICTIVE_OPTIONS)
+
+
+#: ``--options`` name -> the NmpcParams changes it makes (impedance and hybrid only).
+OPTION_SETS = {
+    "off": (),
+    "contact": (_contact_on,),
+    "friction": (_friction_on,),
+    "interaction": (_contact_on, _friction_on),
+}
+
+
+def with_options(nmpc, options: str):
+    """``nmpc`` with the ``--options`` set applied ('off', or a controller without them: unchanged)."""
+    if nmpc.controller not in INTERACTION_CONTROLLERS:
+        return nmpc
+    for apply in OPTION_SETS[options]:
+        nmpc = apply(nmpc)
+    return nmpc
 
 
 def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler",
@@ -67,7 +93,8 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
     ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused,
-                          surface_mu=world.wall.friction)
+                          R_S=world.wall.R_world_surface, surface_mu=world.wall.friction,
+                          surface_point_m=world.wall.point_m)
     t_build = time.perf_counter() - t0
     sim = Simulator(robot, world, sensors, seed=seed)
     sim.reset(p_world_ee=(0.0, 2.4, 1.5))
@@ -78,7 +105,8 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     t = log.t_solve_ms
     name, blas = ctl.qp_info
     return {
-        "controller": controller, "N": N, "path": path, "attitude": attitude, "options": options, "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "controller": controller, "N": N, "path": path, "attitude": attitude, "options": options,
+        "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -95,12 +123,13 @@ def table(rows: list[dict]) -> str:
             f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['controller']:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4] + ('+' if r.get('options') == 'predictive' else ''):<5} {r['blas']:<7} {r['steps']:>6} "
+        opt = "" if r.get("options", "off") == "off" else "+" + r["options"][:2]
+        lines.append(f"{r['controller'] + opt:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<5} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
     lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget; "
-                 "rest = step - lin - qp (median); att '+': issue-13 options on")
+                 "rest = step - lin - qp (median); controller +co / +fr / +in: issue-13 options on")
     speedups = []
     for r in rows:
         if r["path"] != "direct":
@@ -118,15 +147,15 @@ def table(rows: list[dict]) -> str:
              if e["attitude"] == "euler" and (e["controller"], e["N"], e["path"]) == (q["controller"], q["N"], q["path"])]
     if twins:
         lines += ["", "quaternion against its Euler twin (same run):"] + twins
-    on = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: options on {o['median_ms']:.3f} ms median, "
-          f"{o['p99_ms']:.3f} ms p99; off {f['median_ms']:.3f} / {f['p99_ms']:.3f} ms; on / off = "
-          f"{o['median_ms'] / f['median_ms']:.2f}x (median), {o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
-          for o in rows if o.get("options") == "predictive" for f in rows
-          if f.get("options") == "off" and (f["controller"], f["N"], f["path"], f["attitude"])
-          == (o["controller"], o["N"], o["path"], o["attitude"])]
+    key = lambda r: (r["controller"], r["N"], r["path"], r["attitude"])  # noqa: E731
+    on = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']} options {o['options']}: median "
+          f"{o['median_ms']:.3f} ms, p99 {o['p99_ms']:.3f} ms; off {f['median_ms']:.3f} / {f['p99_ms']:.3f} ms; "
+          f"on / off = {o['median_ms'] / f['median_ms']:.2f}x (median), {o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
+          for o in rows if o.get("options", "off") != "off" for f in rows
+          if f.get("options", "off") == "off" and key(f) == key(o)]
     if on:
-        lines += ["", "issue-13 options (friction prediction + mu estimate + interaction constraints) against off "
-                      "(same run):"] + on
+        lines += ["", "issue-13 options against off (same run; contact = items 1-2, friction = items 3-4, "
+                      "interaction = all):"] + on
     return "\n".join(lines)
 
 
@@ -141,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
-    ap.add_argument("--options", default="off", help="comma-separated, of off, predictive (issue 13 items 3-4 on)")
+    ap.add_argument("--options", default="off",
+                    help=f"comma-separated, of {', '.join(OPTION_SETS)} (issue 13 option sets; impedance, hybrid)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
@@ -151,16 +181,16 @@ def main(argv: list[str] | None = None) -> int:
     bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
     if bad:
         ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
-    bad = sorted(set(args.options.split(",")) - {"off", "predictive"})
+    bad = sorted(set(args.options.split(",")) - set(OPTION_SETS))
     if bad:
-        ap.error(f"--options: unknown {', '.join(bad)} (known: off, predictive)")
+        ap.error(f"--options: unknown {', '.join(bad)} (known: {', '.join(OPTION_SETS)})")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):
             for path in args.paths.split(","):
                 for att in args.attitudes.split(","):
                     for opt in args.options.split(","):
-                        if opt != "off" and controller not in ("impedance", "hybrid"):
+                        if opt != "off" and controller not in INTERACTION_CONTROLLERS:
                             continue
                         print(f"aphi bench: {controller} N={N} {path} {att} options {opt} ...", file=sys.stderr,
                               flush=True)

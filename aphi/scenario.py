@@ -73,6 +73,7 @@ from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 from aphi import predictive_overrides
+from aphi import scenario_contact
 
 TASKS = ("push", "slide")
 FRAMES = ("surface", "world")
@@ -83,7 +84,7 @@ _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wa
 SIM_BLOCKS = ("plant", "disturbances")
 """Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
 the packaged values, checked by the same schema entries and rules."""
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights", *predictive_overrides.KEYS}
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights", *predictive_overrides.KEYS} | scenario_contact.KEYS
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,8 @@ class Scenario:
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
+    contact_overrides: tuple[tuple[str, object], ...] = ()
+    """Issue 13: (``nmpc.*`` key, value) of the contact prediction overrides (:mod:`aphi.scenario_contact`)."""
     frame: str = "world"
     """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
     :meth:`in_world` gave waypoints in F_W and forces in F_S."""
@@ -240,6 +243,7 @@ class Scenario:
         if self.attitude is not None:
             changes["attitude"] = self.attitude
         changes.update(predictive_overrides.changes(nmpc, self.predictive))
+        changes.update(scenario_contact.apply(nmpc, self.contact_overrides, self.source))  # issue 13
         if not changes:
             return nmpc
         try:
@@ -262,6 +266,7 @@ class Scenario:
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
         out.update(predictive_overrides.node_parameters(self.predictive))
+        out.update(scenario_contact.node_parameters(self.contact_overrides))  # issue 13
         return out
 
 
@@ -477,6 +482,9 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
     items = predictive_overrides.parse(o, schema, source)
     if items:
         out["predictive"] = items
+    contact = scenario_contact.parse(o, source)  # issue 13
+    if contact:
+        out["contact_overrides"] = contact
     return out
 
 

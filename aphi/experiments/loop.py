@@ -51,7 +51,8 @@ def build_closed_loop(scenario: Scenario, seed: int, truth: bool = False, *, fau
         admittance = load_admittance()
     controller = make_controller(robot, nmpc, admittance if uses_admittance else None,
                                  R_S=world.wall.R_world_surface,  # the model, switch, admittance in F_S
-                                 surface_mu=world.wall.friction)  # friction prediction (issue 13)
+                                 surface_mu=world.wall.friction,  # friction prediction (issue 13)
+                                 surface_point_m=world.wall.point_m)  # the contact prediction's surface
     kwargs = {}
     if not truth:
         try:

@@ -41,6 +41,10 @@ Definitions (reasoning and measurements: docs/METRICS.md).  Every array is per c
   thrust the rotors produced over [thrust_min, gamma_max].  After the guard (applied commands,
   0 by construction in-process): thrust_violation_max_N, thrust_rate_violation_max_Nps.
 
+- options (issue 13): which of the interaction options the run's NMPC had on
+  (``contact_prediction``, ``impact_model``, ``friction_prediction``, ``friction_estimation``,
+  ``interaction_constraints``; config/controllers.yaml ``nmpc``), and with any on ``predictive``.
+
 All functions take plain arrays (testable on synthetic signals); :func:`compute_metrics` maps a
 :class:`~aphi.harness.ClosedLoopLog` onto them.  ``METRICS_VERSION`` is stamped into every
 metrics.json and bumped whenever a definition changes.
@@ -433,7 +437,7 @@ def predictive_metrics(log, nmpc, surface) -> dict:
 
     options = options_summary(nmpc, surface.friction)
     out = {"options": options}
-    if any(options[k] for k in ("friction_prediction", "interaction_constraints")):
+    if any(options[k] for k in ("friction_prediction", "interaction_constraints", "contact_prediction")):
         out["predictive"] = predictive_block(log, nmpc)
     return out
 

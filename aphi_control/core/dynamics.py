@@ -117,7 +117,8 @@ def _accelerations_ca(c: ModelConstants, eta, omega, gamma, f_c, kappa_force, S,
 
 
 def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray | None = None,
-                     attitude: str = "euler", friction: "fm.FrictionSpec | None" = None) -> ca.Function:
+                     attitude: str = "euler", friction: "fm.FrictionSpec | None" = None,
+                     contact=None) -> ca.Function:
     """The continuous-time prediction model as ``f(x, u, p) -> (x_dot, p_ddot, omega_dot)``.
 
     x: (nx,) in the layout of ``attitude`` (:class:`~aphi_control.core.state_layout.StateLayout`:
@@ -126,6 +127,8 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
     ``friction`` (impedance, hybrid; None: none, the thesis models): Coulomb friction at the tool
     (:mod:`~aphi_control.core.friction_model`).
     p_ddot (F_W, m/s^2) and omega_dot (F_B, rad/s^2) are returned for the cost outputs.
+    ``contact`` (a :class:`~aphi_control.core.contact_prediction.ContactPrediction`, issue 13):
+    kappa = p[0] + (1 - p[0]) sigma(p) (the measured mode, else the contact predicted at the stage).
     """
     variant = Variant(variant)
     if variant is Variant.ADMITTANCE:
@@ -142,7 +145,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
         p_ddot, omega_dot, _ = _accelerations_ca(c, eta, omega, gamma, ca.DM.zeros(3), 0.0, None, R_att)
         xdot = ca.vertcat(v, p_ddot, att_dot, omega_dot, u)
     else:
-        kappa = p[0]
+        kappa = p[0] if contact is None else contact.kappa_ca(p[0], x[L.P])  # issue 13: predicted contact
         f_c = x[L.FC]
         if friction is not None:  # issue 13 item 3: the normal state force plus predicted friction
             mu = p[variant.np_] if friction.estimated else friction.mu
@@ -212,8 +215,9 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
 
 def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
                         attitude: str = "euler", friction: "fm.FrictionSpec | None" = None,
-                        mu: float | None = None) -> np.ndarray:
-    """numpy evaluation of :func:`prediction_model` (x_dot only); ``mu`` for an estimated ``friction``."""
+                        mu: float | None = None, contact=None) -> np.ndarray:
+    """numpy evaluation of :func:`prediction_model` (x_dot only); ``mu`` for an estimated ``friction``;
+    ``contact``: kappa + (1 - kappa) sigma(p)."""
     variant = Variant(variant)
     L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)
@@ -224,6 +228,8 @@ def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: 
     if variant is Variant.TRACKING:
         p_ddot, omega_dot, _ = accelerations_np(c, eta, omega, gamma, np.zeros(3), 0.0, R_att)
         return np.concatenate([x[V], p_ddot, eta_dot, omega_dot, u])
+    if contact is not None:  # issue 13: predicted contact
+        kappa = float(contact.kappa_np(kappa, x[L.P]))
     S, S_bar = selection_matrices(kappa, c.R_S)
     f_c = x[L.FC]
     if friction is not None:

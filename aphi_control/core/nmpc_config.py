@@ -12,6 +12,7 @@ from aphi_base.errors import ConfigError
 from aphi_base.param_rules import check_thrust_bound
 from aphi_base.schema import load_schema, section_values
 from aphi_control.core import interaction_constraints as ic
+from aphi_control.core.contact_prediction import ContactModelParams, contact_model_from_values, contact_model_to_flat
 
 CONTROLLERS = ("cascaded", "impedance", "hybrid", "admittance")
 
@@ -110,6 +111,8 @@ class NmpcParams:
     """Time constant (s) of the online mu estimate."""
     interaction: ic.InteractionConstraintParams
     """Soft interaction constraints (issue 13 item 4, :mod:`~aphi_control.core.interaction_constraints`)."""
+    contact_model: ContactModelParams
+    """Contact prediction and impact model (issue 13; :mod:`~aphi_control.core.contact_prediction`)."""
     source: str = "<dict>"
     """File the parameters came from."""
 
@@ -148,6 +151,7 @@ def nmpc_to_flat(p: NmpcParams) -> dict:
     flat["nmpc.contact_switch.normal_error_threshold"] = cs.normal_error_threshold_m
     flat["nmpc.contact_switch.hysteresis"] = cs.hysteresis_n
     flat.update(ic.params_to_flat(p.interaction))
+    flat.update(contact_model_to_flat(p.contact_model))  # issue 13: contact prediction
     return flat
 
 
@@ -186,6 +190,7 @@ def _nmpc_from_values(v: Mapping, name: str, source: str) -> NmpcParams:
             hysteresis_n=v["nmpc.contact_switch.hysteresis"],
         ),
         interaction=ic.params_from_values(v, source),
+        contact_model=contact_model_from_values(v, name, source),  # issue 13: contact prediction
         source=source,
     )
 

@@ -28,6 +28,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from aphi_control.core import contact_prediction as cp
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import friction_model as fm
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
@@ -83,6 +84,10 @@ class OcpDefinition:
     friction: tuple[float | None, float] | None = None
     """(mu or None = estimated, eps m/s) of the friction in the prediction (issue 13 item 3,
     :mod:`~aphi_control.core.friction_model`); None: off (and absent from the key)."""
+    contact: tuple[float, ...] | None = None
+    """Issue 13: the compiled-in surface, switch and impact Z (:meth:`ContactPrediction.as_tuple
+    <aphi_control.core.contact_prediction.ContactPrediction.as_tuple>`); None: the feedback kappa
+    (and then absent from the key, so the thesis code keeps its key)."""
 
     @property
     def friction_spec(self) -> "fm.FrictionSpec | None":
@@ -109,7 +114,8 @@ class OcpDefinition:
 
     @property
     def ny(self) -> int:
-        return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
+        ny = {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
+        return ny + cp.extra_outputs(self.controller, self.contact)  # issue 13: the impedance's impact row
 
     def key(self) -> str:
         d = asdict(self)
@@ -128,7 +134,8 @@ class OcpDefinition:
 
     @staticmethod
     def from_params(robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
-                    admittance: ImpedanceParams | None = None, mu: float | None = None) -> "OcpDefinition":
+                    admittance: ImpedanceParams | None = None, mu: float | None = None,
+                    surface_point_m=None) -> "OcpDefinition":
         """The definition of ``nmpc.controller``; ``admittance`` (config's ``admittance`` section,
         the cascaded controller's outer loop) is required by, and only read for, 'admittance';
         ``mu`` (the surface's friction) only with ``nmpc.friction_prediction``."""
@@ -151,10 +158,11 @@ class OcpDefinition:
             impedance_stiffness=nmpc.impedance.stiffness,
             R_S=tuple(float(v) for v in (np.eye(3) if R_S is None else np.asarray(R_S)).ravel()),
             friction=_friction_of(nmpc, mu),
+            contact=_contact_tuple(robot, nmpc, R_S, surface_point_m),
         )
 
 
-_OPTIONAL_FIELDS = ("friction",)
+_OPTIONAL_FIELDS = ("friction", "contact")
 """OcpDefinition fields left out of the key when None (options that are off)."""
 
 
@@ -177,12 +185,23 @@ def model_parameters(defn: OcpDefinition, P):
     return P[KAPPA]
 
 
+def _contact_tuple(robot, nmpc, R_S, surface_point_m):
+    """Issue 13: the definition's ``contact`` (None with the contact prediction off)."""
+    c = cp.contact_prediction_for(nmpc, robot, np.eye(3) if R_S is None else R_S, surface_point_m)
+    return None if c is None else c.as_tuple()
+
+
+def _contact(defn: "OcpDefinition"):
+    """The definition's ContactPrediction or None."""
+    return None if defn.contact is None else cp.ContactPrediction.from_tuple(defn.contact)
+
+
 def _model_sources_digest() -> str:
     """Hash of the modules whose code shapes the generated C (so edits invalidate the cache)."""
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model, qk, state_layout, fm):
+    for mod in (dyn, rotation, adm_model, qk, state_layout, fm, cp):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -203,7 +222,7 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
         return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
-    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec)
+    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec, _contact(defn))
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
@@ -217,6 +236,9 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     x = ca.SX.sym("x", defn.nx)
     P = ca.SX.sym("P", defn.n_params)
     kappa = P[KAPPA]
+    contact = _contact(defn)  # issue 13: the model's kappa is sigma(p); the outputs add the predicted impact
+    f_imp = (None if contact is None or not L.has_force or contact.impact_z_nspm == 0.0
+             else contact.impact_force_ca(x[dyn.P], x[dyn.V]))
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
     model_p = model_parameters(defn, P)
     outs = f(x, u0, model_p)
@@ -240,6 +262,8 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         e_z = (ca.mtimes(M, P[A_R] - p_ddot) + ca.mtimes(D, P[V_R] - x[dyn.V]) + ca.mtimes(K, P[P_R] - x[dyn.P])
                + ca.mtimes(ca.DM(R_S), x[L.FC]))
         y = ca.vertcat(e_z, e_eta, e_omega, e_omega_dot)
+        if f_imp is not None:  # issue 13: the impact in a row of its own (e_z would welcome it, see cp)
+            y = ca.vertcat(y, f_imp[1])
     else:  # hybrid
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(R_S)
@@ -253,7 +277,7 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
             e_eta,
             e_omega,
             e_omega_dot,
-            ca.mtimes(S_bar, x[L.FC] - P[F_R]),
+            ca.mtimes(S_bar, x[L.FC] - P[F_R]) if f_imp is None else ca.mtimes(S_bar, x[L.FC] - P[F_R]) + f_imp,
         )
     return ca.Function("h", [x, P], [y], ["x", "P"], ["y"])
 

@@ -5,8 +5,9 @@ does per step when friction prediction, friction estimation or the interaction c
   measured force and tool velocity, its mu written into the stage parameters' ``P_MU`` block;
 - interaction constraints: the QP's soft bounds at the coming linearisation point
   (:meth:`~aphi_control.core.rti.RtiSolver.fill_constraints`);
-- the model's contact force at the first predicted stage (F_S, N; normal part of the f_c state plus
-  the predicted friction), reported as ``StepResult.f_contact_pred_surface`` for the figures.
+- the model's contact force at the first predicted stage (F_S, N; the f_c state plus the predicted
+  friction, plus the predicted impact force with the impact model of items 1-2), reported as
+  ``StepResult.f_contact_pred_surface`` for the figures (also when only items 1-2 are on).
 
 :func:`options_summary` is the metrics' record of which options were on.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from aphi_control.core import contact_prediction as cp
 from aphi_control.core import friction_model as fm
 
 #: Names of the options (metrics.json ``options``).
@@ -30,6 +32,7 @@ def options_summary(nmpc, surface_mu: float | None = None) -> dict:
     if out["friction_prediction"]:
         out["friction_mu"] = None if out["friction_estimation"] else surface_mu
         out["friction_smoothing_mps"] = nmpc.friction_smoothing_mps
+    out.update(nmpc.contact_model.options() if applies else {"contact_prediction": False, "impact_model": "none"})
     if ic.enabled:
         out["normal_force_min_N"] = ic.normal_force_min_n
         out["normal_force_max_N"] = ic.normal_force_max_n
@@ -55,10 +58,11 @@ class PredictiveOptions:
         self._fc = L.FC if L.has_force else None
         self._v = L.V
         self.T_s = nmpc.T_s
+        self.contact = None if rti.defn.contact is None else cp.ContactPrediction.from_tuple(rti.defn.contact)
 
     @staticmethod
     def build(rti, nmpc, R_S, surface_mu) -> "PredictiveOptions | None":
-        if rti.defn.friction_spec is None and rti.constraints is None:
+        if rti.defn.friction_spec is None and rti.constraints is None and rti.defn.contact is None:
             return None
         return PredictiveOptions(rti, nmpc, R_S, surface_mu)
 
@@ -79,8 +83,10 @@ class PredictiveOptions:
         if self._fc is None:
             return None
         x = X_pred[1]
-        f = x[self._fc]
-        if self.friction is None:
-            return f.copy()
-        mu = self.estimator.mu if self.estimator is not None else self.mu
-        return fm.model_contact_force_np(x[self._v], f, float(kappa), mu, self.R_S, self.friction.eps_mps)
+        f = x[self._fc].copy()
+        if self.friction is not None:
+            mu = self.estimator.mu if self.estimator is not None else self.mu
+            f = fm.model_contact_force_np(x[self._v], f, float(kappa), mu, self.R_S, self.friction.eps_mps)
+        if self.contact is not None and self.contact.impact_z_nspm != 0.0:  # items 1-2: the predicted impact
+            f = f + self.contact.impact_force_np(x[self.rti.layout.P], x[self._v])
+        return f

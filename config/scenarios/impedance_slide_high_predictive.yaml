@@ -1,6 +1,8 @@
 # Scenario impedance_slide_high_predictive: impedance_slide_high (same task, wall, seed, weights) with
 # the surface's Coulomb friction in the prediction model (issue 13 item 3,
 # aphi_control/core/friction_model.py).  Thesis: Fig. 5.8b, 5.9 (extended).  Layout: aphi/experiments/scenario.py.
+# With the contact prediction and the impact model (items 1-2) on as well (seed 0): impact 3.2 N,
+# 0 losses, slide final error 0.861 m (friction prediction alone: 0.859 m).
 /**:
   ros__parameters:
     scenario:
@@ -25,3 +27,5 @@
         times: [0.0, 11.0, 20.0, 32.0]
       overrides:
         friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model
+        contact_prediction: true          # items 1-2 too: contact per stage from the predicted position
+        impact_model: spring_damper       # the identified wall's collision peak in the predicted force

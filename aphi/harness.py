@@ -68,6 +68,7 @@ class ClosedLoopLog:
     counters: dict = field(default_factory=dict)
     u_solver: np.ndarray | None = None         # (K, 6) N/s, u_0 before the controller's output guard (NaN: not reported)
     f_disturbance: np.ndarray | None = None    # (K, 3) N F_W, external force on the body (ground truth; None: none)
+    d_estimate: np.ndarray | None = None       # (K, 6) the disturbance observer's [force N F_W, torque N m F_B] (None: off)
 
     @staticmethod
     def allocate(K: int) -> "ClosedLoopLog":
@@ -276,6 +277,11 @@ class ClosedLoop:
             if log.f_disturbance is None:
                 log.f_disturbance = np.zeros((len(log.t), 3))
             log.f_disturbance[k] = tr.f_disturbance_world
+        d_est = getattr(res, "disturbance_estimate", None)
+        if d_est is not None:  # the observer's estimate this step used (nmpc.disturbance_observer)
+            if log.d_estimate is None:
+                log.d_estimate = np.full((len(log.t), 6), np.nan)
+            log.d_estimate[k] = d_est
         log.kappa[k] = res.kappa
         log.t_solve_ms[k] = res.t_solve_ms
         log.t_lin_ms[k] = res.t_lin_ms

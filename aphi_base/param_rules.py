@@ -134,6 +134,13 @@ def _period(v: Values, source: str) -> None:
         raise ConfigError(source, "nmpc.T_s", T_s, f"a multiple of contact.timestep = {dt}")
 
 
+@_rule("observer_gain_period", ("nmpc.disturbance_observer_gain", "nmpc.T_s"), "below 1 / nmpc.T_s")
+def _observer_gain(v: Values, source: str) -> None:
+    K, T_s = v["nmpc.disturbance_observer_gain"], v["nmpc.T_s"]
+    if K * T_s >= 1.0:  # the discrete observer's pole 1 - K T_s must stay in (0, 1)
+        raise ConfigError(source, "nmpc.disturbance_observer_gain", K, f"below 1 / nmpc.T_s = {1.0 / T_s} 1/s")
+
+
 # --------------------------------------------------------------------------- estimator, F/T filter
 
 

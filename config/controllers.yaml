@@ -24,6 +24,10 @@
       terminal_weight_scale: 1.0        # terminal weights = stage weights * this
       thrust_max: 13.0                  # N, upper thrust bound used by the controller
       attitude: euler                   # euler (ZYX angles, the thesis) | quaternion (unit quaternion, docs/QUATERNION.md)
+      disturbance_observer: false       # true: momentum observer of the external wrench, carried over the horizon (docs/DISTURBANCE_OBSERVER.md)
+      disturbance_observer_gain: 10.0   # 1/s, K: time constant 1 / K (the trade-off measured in docs/DISTURBANCE_OBSERVER.md)
+      disturbance_observer_force_limit: 10.0   # N, bound on |d_force| (counted when reached)
+      disturbance_observer_torque_limit: 2.0   # N m, bound on |d_torque| (counted when reached)
       weights:
         cascaded:                       # Table 5.1
           position: [0.1, 0.1, 0.1]

@@ -60,17 +60,21 @@ class RunSeries:
     phase: list
     f_disturbance: np.ndarray | None = None
     """(K, 3) N F_W, the external force on the body (ground truth; None: the run had none)."""
+    d_estimate: np.ndarray | None = None
+    """(K, 6) the disturbance observer's estimate [force N F_W, torque N m F_B] (None: observer off)."""
 
     @staticmethod
     def from_log(log) -> "RunSeries":
-        fd = getattr(log, "f_disturbance", None)
+        fd, de = getattr(log, "f_disturbance", None), getattr(log, "d_estimate", None)
         return RunSeries(**{k: np.asarray(getattr(log, k)) for k in _ARRAYS}, phase=list(log.phase),
-                         f_disturbance=None if fd is None else np.asarray(fd))
+                         f_disturbance=None if fd is None else np.asarray(fd),
+                         d_estimate=None if de is None else np.asarray(de))
 
     def save(self, path: str | Path) -> None:
         names = sorted(set(self.phase))
         codes = np.array([names.index(p) for p in self.phase], dtype=np.int8)
-        extra = {} if self.f_disturbance is None else {"f_disturbance": self.f_disturbance.astype(np.float32)}
+        extra = {k: v.astype(np.float32) for k, v in (("f_disturbance", self.f_disturbance),
+                                                      ("d_estimate", self.d_estimate)) if v is not None}
         np.savez_compressed(path, phase_names=np.array(names), phase_codes=codes,
                             **{k: getattr(self, k).astype(np.float32) for k in _ARRAYS}, **extra)
 
@@ -80,7 +84,8 @@ class RunSeries:
             names = [str(n) for n in z["phase_names"]]
             phase = [names[c] for c in z["phase_codes"]]
             fd = z["f_disturbance"].astype(float) if "f_disturbance" in z.files else None
-            return RunSeries(**{k: z[k].astype(float) for k in _ARRAYS}, phase=phase, f_disturbance=fd)
+            de = z["d_estimate"].astype(float) if "d_estimate" in z.files else None
+            return RunSeries(**{k: z[k].astype(float) for k in _ARRAYS}, phase=phase, f_disturbance=fd, d_estimate=de)
 
 
 def phase_spans(t: np.ndarray, phase: Sequence[str]) -> list[tuple[float, float, str]]:
@@ -122,7 +127,7 @@ def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str
     s = series
     t = s.t
     spans = phase_spans(t, s.phase)
-    disturbed = s.f_disturbance is not None
+    disturbed = s.f_disturbance is not None or s.d_estimate is not None
     fig, axes = plt.subplots(7 if disturbed else 6, 1, figsize=(9, 17.5 if disturbed else 15), sharex=True)
     cascaded = controller == "cascaded"
     _triple(axes[0], t, s.p_world_ee, s.p_des, ("$p_x$", "$p_y$", "$p_z$"), "position (m)",
@@ -154,7 +159,7 @@ def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str
     ax.legend(loc="lower left", ncol=4, fontsize=7, frameon=False)
     ax.grid(alpha=0.3)
     if disturbed:
-        _disturbance_panel(axes[6], t, s.f_disturbance)
+        _disturbance_panel(axes[6], t, s.f_disturbance, s.d_estimate)
         ax.set_xlabel("")
     for a in axes:
         _shade(a, spans)
@@ -167,10 +172,14 @@ def plot_run(series: RunSeries, path: str | Path, *, title: str, controller: str
     return n
 
 
-def _disturbance_panel(ax, t, f_world) -> None:
-    """The external force on the body (N, F_W; ground truth, no controller sees it)."""
+def _disturbance_panel(ax, t, f_world, d_estimate=None) -> None:
+    """The external force on the body (N, F_W; ground truth, no controller sees it; solid) and the
+    disturbance observer's force estimate (dashed), whichever the run has."""
     for i, lab in enumerate(("$d_x$", "$d_y$", "$d_z$")):
-        ax.plot(t, f_world[:, i], color=AXIS_COLORS[i], lw=1.0, label=lab)
+        if f_world is not None:
+            ax.plot(t, f_world[:, i], color=AXIS_COLORS[i], lw=1.0, label=lab)
+        if d_estimate is not None:
+            ax.plot(t, d_estimate[:, i], color=AXIS_COLORS[i], lw=0.9, ls="--", label=r"$\hat d_" + "xyz"[i] + "$")
     ax.set_ylabel("disturbance (N, F_W)")
     ax.set_xlabel("time (s)")
     ax.legend(loc="upper left", ncol=3, fontsize=7, frameon=False)

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
@@ -84,9 +85,15 @@ class ControllerCounters:
     bound_guard: int = 0
     cold_starts: int = 0
     mode_switches: int = 0
+    observer: dob.ObserverCounters | None = None
+    """The disturbance observer's counts (None: the observer is off; as_dict then as without it)."""
 
     def as_dict(self) -> dict:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        obs = d.pop("observer")
+        if obs is not None:
+            d.update({f"dob_{k}": v for k, v in obs.__dict__.items()})
+        return d
 
 
 @dataclass
@@ -129,6 +136,9 @@ class StepResult:
     candidate otherwise (zeros for ``hold``, the previous solution's second control for
     ``second_control``); ``u`` is it clamped to the exact bounds.  None from a producer that
     did not run the controller (the safety supervisor's held steps)."""
+    disturbance_estimate: np.ndarray | None = None
+    """The disturbance observer's estimate used by this step, [d_force (N, F_W), d_torque (N m, F_B)]
+    (6,); None when the observer is off (``nmpc.disturbance_observer``)."""
 
 
 class NmpcController:
@@ -160,7 +170,9 @@ class NmpcController:
             self.switch = ContactModeSwitch(nmpc.contact_switch, self.R_S, False)
         else:
             self.switch = None
-        self.counters = ControllerCounters()
+        #: the disturbance observer (None: off); its estimate fills the stage parameters ocp.P_DIST
+        self.observer = dob.observer_from_nmpc(robot, nmpc, self.R_S)
+        self.counters = ControllerCounters(observer=None if self.observer is None else self.observer.counters)
         n_s = self.R_S @ np.array([0.0, 1.0, 0.0])
         self._P_normal = self.R_S.T @ np.outer(n_s, n_s) @ self.R_S  # normal projector in F_S
         self._weights = self._weight_rows(nmpc)
@@ -194,6 +206,9 @@ class NmpcController:
         self.gamma_cmd = hover_thrusts(self.robot) if gamma_n is None else np.array(gamma_n, dtype=float)
         self.rti.initialized = False
         self.counters = ControllerCounters()
+        if self.observer is not None:
+            self.observer.reset()
+            self.counters.observer = self.observer.counters = dob.ObserverCounters()
         self._consecutive_failures = 0
         self.kappa = 0
         if self.switch is not None:
@@ -212,6 +227,8 @@ class NmpcController:
         kernel = self._kernel
         x = self._x_hat
         self._fill_state(x, inp)
+        if self.observer is not None:  # before the input check: it rejects (and counts) bad input itself
+            self.rti.P[:, ocpdef.P_DIST] = self.observer.update(inp, self.gamma_cmd)
         if kernel is None:
             self._unwrap_eta(x)
             finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()
@@ -310,6 +327,7 @@ class NmpcController:
             fallback=None, t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
             U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
+            disturbance_estimate=None if self.observer is None else self.observer.estimate.copy(),
         )
 
     def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
@@ -405,6 +423,7 @@ class NmpcController:
             t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=X_pred, U_pred=U_pred,
             counters=self.counters.as_dict(), u_solver=u_solver,
+            disturbance_estimate=None if self.observer is None else self.observer.estimate.copy(),
         )
 
 

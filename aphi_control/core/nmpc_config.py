@@ -92,6 +92,14 @@ class NmpcParams:
     attitude: str
     """Attitude in the NMPC state: 'euler' (ZYX angles, wrapped error; the thesis) or 'quaternion'
     (unit quaternion, rotation error; :mod:`aphi_control.core.quaternion`)."""
+    disturbance_observer: bool
+    """Estimate the external wrench and carry it over the horizon (:mod:`~aphi_control.core.disturbance_observer`)."""
+    disturbance_observer_gain: float
+    """Momentum observer gain K (1/s)."""
+    disturbance_observer_force_limit_n: float
+    """Bound on |d_force| (N)."""
+    disturbance_observer_torque_limit_nm: float
+    """Bound on |d_torque| (N m)."""
     weights: tuple[float, ...]
     """Diagonal output weights of this controller, in output order (Tables 5.1-5.3)."""
     impedance: ImpedanceParams
@@ -145,6 +153,10 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "contact_force_state": "contact_force_state", "restart_on_switch": "restart_on_switch",
     "input_regularization": "input_regularization", "tiny_weight": "tiny_weight",
     "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
+    # the disturbance observer (aphi_control.core.disturbance_observer)
+    "disturbance_observer": "disturbance_observer", "disturbance_observer_gain": "disturbance_observer_gain",
+    "disturbance_observer_force_limit_n": "disturbance_observer_force_limit",
+    "disturbance_observer_torque_limit_nm": "disturbance_observer_torque_limit",
 }
 
 

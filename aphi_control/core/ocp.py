@@ -9,6 +9,10 @@ Stage parameters (the same layout for every controller, ``NP`` = 22 values per s
     P[7:10]   p_ddot_r (m/s^2)           P[10:13] eta_r (rad)         P[13:16] omega_r (rad/s, F_B)
     P[16:19]  omega_dot_r (rad/s^2)      P[19:22] f_r (N, F_S)
 
+Appended only with ``nmpc.disturbance_observer`` on (off: NP values, the thesis code byte for byte):
+
+    P[22:25]  d_force (N, F_W, at the CoM)    P[25:28]  d_torque (N m, F_B)     (``P_DIST``)
+
 Cost: Gauss-Newton least squares on residual outputs h(x, P) (references folded in, so
 y_ref = 0), sum_k h_k' W_k h_k + u_k' R u_k, W_k diagonal (per-stage weights are runtime data).
 
@@ -28,6 +32,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
 from aphi_control.core.dynamics import Variant
@@ -49,6 +54,8 @@ ETA_R = slice(10, 13)
 OMEGA_R = slice(13, 16)
 OMEGA_DOT_R = slice(16, 19)
 F_R = slice(19, 22)
+#: The disturbance observer's block (:mod:`~aphi_control.core.disturbance_observer`), after NP.
+P_DIST = slice(NP, NP + dob.N_DIST)
 
 #: Which prediction model each controller uses.
 MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID,
@@ -77,6 +84,13 @@ class OcpDefinition:
     admittance_stiffness: tuple[float, float, float] | None = None
     attitude: str = "euler"
     """'euler' (ZYX angles, the thesis) or 'quaternion' (unit quaternion, :mod:`~aphi_control.core.quaternion`)."""
+    disturbance: bool = False
+    """The model carries the disturbance estimate (stage parameters ``P_DIST``; ``nmpc.disturbance_observer``)."""
+
+    @property
+    def n_p(self) -> int:
+        """Stage parameters per stage: NP, plus the disturbance block when on."""
+        return NP + dob.N_DIST if self.disturbance else NP
 
     @property
     def variant(self) -> Variant:
@@ -95,7 +109,10 @@ class OcpDefinition:
         return {"cascaded": 18, "impedance": 12, "hybrid": 21, "admittance": 18}[self.controller]
 
     def key(self) -> str:
-        payload = json.dumps({"def": asdict(self), "casadi": ca.__version__, "code": CODE_VERSION,
+        d = asdict(self)
+        if not self.disturbance:  # off: the definition's key as before the option
+            del d["disturbance"]
+        payload = json.dumps({"def": d, "casadi": ca.__version__, "code": CODE_VERSION,
                               "sources": _model_sources_digest()}, sort_keys=True, default=str)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -119,6 +136,7 @@ class OcpDefinition:
         return OcpDefinition(
             **mdk,
             attitude=nmpc.attitude,
+            disturbance=nmpc.disturbance_observer,
             controller=nmpc.controller,
             N=nmpc.N,
             T_st=nmpc.T_st,
@@ -136,7 +154,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model, qk, state_layout):
+    for mod in (dyn, rotation, adm_model, qk, state_layout, dob):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -156,8 +174,19 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     """The controller's prediction model ``f(x, u, p) -> (x_dot, p_ddot, omega_dot, ...)``."""
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
-        return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
-    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude)
+        f = adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
+    else:
+        f = dyn.prediction_model(robot, defn.variant, R_S, defn.attitude)
+    if defn.disturbance:  # p = [kappa, d]: the constant disturbance of the observer
+        f = dob.disturbed_model(f, robot, defn.layout, R_S, defn.variant in (Variant.HYBRID, Variant.ADMITTANCE))
+    return f
+
+
+def _model_parameters(defn: OcpDefinition, P):
+    """The model's parameters p out of the stage parameters P: [kappa] (none for tracking), then
+    the disturbance block when on."""
+    p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
+    return ca.vertcat(p, P[P_DIST]) if defn.disturbance else p
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
@@ -169,10 +198,10 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     L = defn.layout
     f = model_function(defn, robot)
     x = ca.SX.sym("x", defn.nx)
-    P = ca.SX.sym("P", NP)
+    P = ca.SX.sym("P", defn.n_p)
     kappa = P[KAPPA]
     u0 = ca.SX.zeros(dyn.NU)  # accelerations do not depend on u
-    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else kappa
+    model_p = _model_parameters(defn, P)
     outs = f(x, u0, model_p)
     p_ddot, omega_dot = outs[1], outs[2]
     if L.quaternion:  # the rotation error to q_r(eta_r): no wrap (quaternion module doc)
@@ -227,9 +256,9 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
 
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
-    P = ca.SX.sym("P", NP)
+    P = ca.SX.sym("P", defn.n_p)
     w = ca.SX.sym("w", ny)
-    model_p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
+    model_p = _model_parameters(defn, P)
     x_next = phi(x, u, model_p)
     A = ca.jacobian(x_next, x)
     B = ca.jacobian(x_next, u)
@@ -244,7 +273,7 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
 
     X = ca.MX.sym("X", nx, N + 1)
     U = ca.MX.sym("U", nu, N)
-    PP = ca.MX.sym("P", NP, N + 1)
+    PP = ca.MX.sym("P", defn.n_p, N + 1)
     WW = ca.MX.sym("W", ny, N + 1)
     smap = stage.map(N, "serial")
     At, Bt, Phi, Qs, qs, cs = smap(X[:, :N], U, PP[:, :N], WW[:, :N])
@@ -301,7 +330,7 @@ class CompiledOcp:
         # Inputs (C-order views == CasADi column-major layouts).
         self.X = np.zeros((N + 1, nx))
         self.U = np.zeros((N, nu))
-        self.P = np.zeros((N + 1, NP))
+        self.P = np.zeros((N + 1, defn.n_p))
         self.W = np.zeros((N + 1, ny))
         # Outputs.
         self.A = np.zeros((N, nx, nx))

@@ -33,7 +33,7 @@ import numpy as np
 from aphi_control.core import dynamics as dyn
 from aphi_base.errors import SolverBuildError
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
-from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
+from aphi_control.core.ocp import P_DIST, CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.quaternion import RowNormaliser
@@ -155,6 +155,8 @@ class RtiSolver:
         X, U = self.X, self.U
         X[0] = x_hat
         p = [] if self.defn.variant.np_ == 0 else [kappa]
+        if self.defn.disturbance:  # the observer's constant disturbance (ocp.P_DIST)
+            p = p + self.P[0, P_DIST].tolist()
         G = self._gamma
         for k in range(self.N):
             lo, hi = thrust_rate_bounds(self.robot, X[k, G])

@@ -95,6 +95,25 @@ nmpc:
     unit: "-"
     description: Attitude in the NMPC state, euler (ZYX angles, wrapped error; the thesis) or quaternion (unit quaternion, rotation error; docs/QUATERNION.md).
     validation: {one_of: [euler, quaternion]}
+  disturbance_observer:
+    type: bool
+    unit: "-"
+    description: Estimate the external wrench that is not the measured contact wrench (wind, model error) with the momentum observer and carry it over the horizon as a constant (aphi_control/core/disturbance_observer.py; docs/DISTURBANCE_OBSERVER.md). Off reproduces the thesis.
+  disturbance_observer_gain:
+    type: double
+    unit: 1/s
+    description: Gain K of the first-order momentum observer; the estimate follows the true disturbance with the time constant 1 / K (K T_s < 1 keeps the discrete observer monotone).
+    validation: {gt: 0.0, le: 100.0, custom: [observer_gain_period]}
+  disturbance_observer_force_limit:
+    type: double
+    unit: N
+    description: Bound on the norm of the estimated external force (F_W, at the CoM); an estimate beyond it is scaled back to it and counted (dob_clamped).
+    validation: {gt: 0.0, le: 100.0}
+  disturbance_observer_torque_limit:
+    type: double
+    unit: N m
+    description: Bound on the norm of the estimated external torque (F_B); an estimate beyond it is scaled back to it and counted (dob_clamped).
+    validation: {gt: 0.0, le: 20.0}
   weights:
     cascaded:
       position:

@@ -104,6 +104,16 @@ topics:
     subscribers: []
     lockstep: false
     units: {force: "N on the robot from the wall in F_S (y < 0 when pushing)", torque: "zero"}
+  aphi/sim/truth/disturbance:
+    id: truth_disturbance
+    type: geometry_msgs/msg/WrenchStamped
+    frame: world
+    rate: 250
+    qos: {reliability: best_effort, depth: 10}
+    publisher: [simulator]
+    subscribers: []
+    lockstep: false
+    units: {force: "N, the scenario's external force on the body at its CoM in F_W (ground truth: no controller sees it; published only when the scenario has disturbances)", torque: "zero"}
   aphi/rotorcraft/command:
     id: rotor_command
     type: sensor_msgs/msg/JointState
@@ -184,6 +194,16 @@ topics:
     subscribers: []
     lockstep: false
     units: {poses: "predicted end-effector pose at t_k + k T_st (m)"}
+  aphi/nmpc/disturbance_estimate:
+    id: disturbance_estimate
+    type: geometry_msgs/msg/WrenchStamped
+    frame: world
+    rate: 250
+    qos: {reliability: best_effort, depth: 10}
+    publisher: [nmpc]
+    subscribers: []
+    lockstep: false
+    units: {force: "N, the disturbance observer's external force on the body at its CoM in F_W (not the contact force; published only with nmpc.disturbance_observer on)", torque: "N m, its external torque, rotated into F_W"}
   aphi/pom/estimate_valid:
     id: estimate_valid
     type: std_msgs/msg/Bool

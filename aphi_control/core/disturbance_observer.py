@@ -47,6 +47,8 @@ from aphi_control.core.state_layout import StateLayout
 N_DIST = 6
 D_FORCE = slice(0, 3)
 D_TORQUE = slice(3, 6)
+#: A sample later than this many periods after the previous one re-anchors the momenta.
+MAX_STEP_PERIODS = 2.5
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,8 @@ class ObserverCounters:
     """Steps whose input was non-finite or flagged invalid (estimate held)."""
     clamped: int = 0
     """Steps whose estimate reached the force or torque limit."""
+    gaps: int = 0
+    """Samples more than MAX_STEP_PERIODS T_s (or not at all) after the previous one (re-anchored)."""
 
 
 class MomentumObserver:
@@ -86,10 +90,10 @@ class MomentumObserver:
         self._rotate_f = not np.array_equal(self._R_S, np.eye(3))
         self._c_f = robot.rotors.thrust_coefficient
         self._inv_c_f = 1.0 / self._c_f
-        tau = robot.esc.time_constant_s
-        self._esc_alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-T_s / tau)
-        self.params = params
+        self._esc_tau = robot.esc.time_constant_s
         self.T_s = T_s
+        self._esc_alpha = self._esc_factor(T_s)
+        self.params = params
         self.K = params.gain_per_s
         self.counters = ObserverCounters()
         self.estimate = np.zeros(N_DIST)
@@ -101,19 +105,25 @@ class MomentumObserver:
         self.estimate[:] = 0.0
         self._d = [0.0] * N_DIST
         self._prev: list | None = None  # the last sample: momenta (6) then the known wrench (6)
+        self._t_prev: float | None = None
         self._speed: list | None = None
 
-    def _applied_thrust(self, gamma_cmd_n) -> list:
-        """Thrusts (N) at the period's end of the ESC model driven over the period by the command
-        (the start's is the previous period's end: the trapezoid of :meth:`update`)."""
-        inv_c, c_f, alpha = self._inv_c_f, self._c_f, self._esc_alpha
+    def _applied_thrust(self, gamma_cmd_n, dt: float) -> list:
+        """Thrusts (N) at the end of the ``dt`` (s) the ESC model was driven by the command (the
+        start's is the previous sample's: the trapezoid of :meth:`update`)."""
+        inv_c, c_f = self._inv_c_f, self._c_f
+        alpha = self._esc_alpha if dt == self.T_s else self._esc_factor(dt)
         w_cmd = [math.sqrt(g * inv_c) if g > 0.0 else 0.0 for g in gamma_cmd_n]
         if self._speed is None:
             self._speed = w_cmd
         self._speed = [w + alpha * (wc - w) for w, wc in zip(self._speed, w_cmd)]
         return [c_f * w * w for w in self._speed]
 
-    def _sample(self, inp, gamma_applied_n) -> list:
+    def _esc_factor(self, dt: float) -> float:
+        tau = self._esc_tau
+        return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
+
+    def _sample(self, inp, gamma_applied_n, dt: float) -> list:
         """[momenta: m v_CoM (F_W), J omega (F_B); known wrench: force (F_W), torque (F_B)] (12 floats)
         at one sample.  Written out in floats: this runs every control step and numpy's small-array
         calls (np.cross above all) cost more than the arithmetic."""
@@ -131,7 +141,7 @@ class MomentumObserver:
         b0 = r00 * c0 + r10 * c1 + r20 * c2  # R^T f_c: the contact force in F_B
         b1 = r01 * c0 + r11 * c1 + r21 * c2
         b2 = r02 * c0 + r12 * c1 + r22 * c2
-        thrust = self._applied_thrust(gamma_applied_n)
+        thrust = self._applied_thrust(gamma_applied_n, dt)
         a0, a1, a2, t0, t1, t2 = (sum(map(mul, row, thrust)) for row in self._G)  # actuator wrench, F_B
         return [m * (v0 - (r00 * x0 + r01 * x1 + r02 * x2)), m * (v1 - (r10 * x0 + r11 * x1 + r12 * x2)),
                 m * (v2 - (r20 * x0 + r21 * x1 + r22 * x2)), j0, j1, j2,
@@ -145,17 +155,24 @@ class MomentumObserver:
         """One period: ``inp`` a :class:`~aphi_control.core.state.ControllerInput` at t_k,
         ``gamma_applied_n`` (6,) the command applied over the period before it; the estimate (6,).
 
-        A non-finite or invalid input (or command) leaves the estimate as it is, is counted in
-        ``counters.rejected`` and re-anchors the momenta at the next good sample."""
-        sample = self._sample(inp, gamma_applied_n.tolist()) if inp.valid else None
+        The step is the time since the previous sample, inp.t - t_prev (T_s unless a period was
+        skipped, e.g. the safety supervisor held it).  A non-finite or invalid input (or command)
+        leaves the estimate as it is, is counted in ``counters.rejected`` and re-anchors the momenta
+        at the next good sample; so does a step outside (0, ``MAX_STEP_PERIODS`` T_s] (``gaps``)."""
+        t = float(inp.t)
+        dt = self.T_s if self._t_prev is None else t - self._t_prev
+        if self._prev is not None and not 0.0 < dt <= MAX_STEP_PERIODS * self.T_s:
+            self.counters.gaps += 1
+            self._prev = None
+        sample = self._sample(inp, gamma_applied_n.tolist(), dt) if inp.valid else None
         if sample is None or not all(map(math.isfinite, sample)):  # NaN anywhere in the input shows here
             self.counters.rejected += 1
-            self._prev, self._speed = None, None
+            self._prev, self._speed, self._t_prev = None, None, None
             return self.estimate
-        prev, self._prev = self._prev, sample
+        prev, self._prev, self._t_prev = self._prev, sample, t
         if prev is None:  # the anchor
             return self.estimate
-        K, T_s, h = self.K, self.T_s, 0.5 * self.T_s
+        K, T_s, h = self.K, dt, 0.5 * dt
         # r += K (M_k - M_{k-1} - T_s (trapezoid of W) - T_s r), both momenta at once
         d = [r + K * (sample[i] - prev[i] - h * (prev[i + 6] + sample[i + 6]) - T_s * r)
              for i, r in enumerate(self._d)]
@@ -235,3 +252,9 @@ def observer_from_nmpc(robot: RobotParams, nmpc, R_S: np.ndarray) -> MomentumObs
                                        force_limit_n=nmpc.disturbance_observer_force_limit_n,
                                        torque_limit_nm=nmpc.disturbance_observer_torque_limit_nm)
     return MomentumObserver(robot, params, R_S, nmpc.T_s)
+
+
+def estimate_in_world(estimate: np.ndarray, R_world_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(force (3,) N, torque (3,) N m), both in F_W, of an estimate [d_force_world, d_torque_body]
+    (the published WrenchStamped's frame: world)."""
+    return np.array(estimate[D_FORCE], dtype=float), np.asarray(R_world_body, dtype=float) @ estimate[D_TORQUE]

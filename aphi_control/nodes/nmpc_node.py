@@ -13,6 +13,8 @@ with the period's simulated time as its clock, and publishes:
 - ``/aphi/nmpc/prediction`` (the predicted end-effector path) while someone listens;
 - ``/aphi/nmpc/steps``: the solver record of every step (layout in aphi_msgs_doc/topics.yaml,
   :mod:`aphi_ros.step_records`), every ``nmpc_node.diagnostics_every`` steps and when it stops;
+- ``/aphi/nmpc/disturbance_estimate`` (with ``nmpc.disturbance_observer`` on: the observer's
+  estimate of each step, force and torque in F_W; :mod:`aphi_control.core.disturbance_observer`);
 - ``/diagnostics`` (``nmpc: <controller>``, monitoring) on the same schedule and at once on every
   event (a supervisor mode change, a stream going down or back, a change of the step status).
 
@@ -45,10 +47,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from aphi_ros import conversions as cv
+from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
 from aphi_control.core.controllers import NmpcController
 from aphi_control.core.nmpc_config import admittance_from_params, nmpc_from_params
 from aphi_base.params import robot_from_params, surface_from_params
+from aphi_base.rotation import euler_to_matrix, quat_to_matrix
 from aphi_control.core.safety import MODE_HOLD, MODE_NOMINAL, MODE_SAFE_RETRACT, SafetySupervisor, safety_params_from
 from aphi_control.core.state import ControllerInput, controller_input_from_body
 from aphi_base.trajectory import ReferenceHorizon
@@ -115,6 +119,7 @@ class NmpcNode(c.AphiNode):
         self.pub_path = self.publisher(Path, c.T.prediction)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         self.pub_steps = self.publisher(Float64MultiArray, c.T.nmpc_steps)
+        self.pub_dist = self.publisher(WrenchStamped, c.T.disturbance_estimate)  # sends with the observer on
         self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
         self.subscription(WrenchStamped, c.T.contact_wrench, self._on_force, raw=True)
         self.subscription(MultiDOFJointTrajectory, ref_topic, self._on_ref, raw=True)
@@ -269,6 +274,8 @@ class NmpcNode(c.AphiNode):
                 self.get_logger().error(f"command not published: {e}", throttle_duration_sec=1.0)
             else:
                 self.replay.publish(t_ns, self.pub_cmd, cmd)
+        if getattr(res, "disturbance_estimate", None) is not None:
+            self._publish_disturbance(t_ns, inp, res.disturbance_estimate)
         X = res.X_pred
         if (self.config["publish_prediction"] and X.shape[0] == self.nmpc.N + 1
                 and self.pub_path.get_subscription_count() and np.all(np.isfinite(X[:, :self._att_end]))):
@@ -287,6 +294,15 @@ class NmpcNode(c.AphiNode):
             self._publish_steps()
         if self._event or st["steps"] % self.config["diagnostics_every"] == 1:
             self._publish_diagnostics(t_ns, res)
+
+    def _publish_disturbance(self, t_ns: int, inp, estimate) -> None:
+        """The observer's estimate of this step, force and torque in F_W (/aphi/nmpc/disturbance_estimate)."""
+        R = quat_to_matrix(inp.q_world_body) if inp.q_world_body is not None else euler_to_matrix(inp.eta)
+        force, torque = dob.estimate_in_world(estimate, R)
+        try:
+            self.pub_dist.publish(cv.wrench_to_cdr(t_ns, force, torque, cv.FRAME_WORLD))
+        except ValueError as e:  # a non-finite attitude: not a message
+            self.get_logger().error(f"disturbance estimate not published: {e}", throttle_duration_sec=1.0)
 
     def _publish_steps(self) -> None:
         if self.step_rows:

@@ -119,6 +119,7 @@ class SimulatorNode(c.AphiNode):
         self.pub_ft = self.publisher(WrenchStamped, c.T.ft_raw)
         self.pub_truth = self.publisher(Odometry, c.T.truth_odometry)
         self.pub_truth_w = self.publisher(WrenchStamped, c.T.truth_contact_wrench)
+        self.pub_truth_d = self.publisher(WrenchStamped, c.T.truth_disturbance)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         if cfg["rotor_input"] == "measured":
             self.subscription(JointState, c.T.rotor_measured, self._on_speed, raw=True)
@@ -332,6 +333,9 @@ class SimulatorNode(c.AphiNode):
             if self.pub_truth_w.get_subscription_count():
                 self.pub_truth_w.publish(cv.wrench_to_cdr(self.t_ns, tr.f_contact_surface, (0.0, 0.0, 0.0),
                                                           cv.FRAME_SURFACE))
+            if tr.f_disturbance_world is not None and self.pub_truth_d.get_subscription_count():
+                self.pub_truth_d.publish(cv.wrench_to_cdr(self.t_ns, tr.f_disturbance_world, (0.0, 0.0, 0.0),
+                                                          cv.FRAME_WORLD))
         except ValueError as e:
             self.counters["nonfinite_truth"] += 1
             self.get_logger().error(f"ground truth at t = {self.t_ns * 1e-9:.3f} s not published: {e}",

@@ -6,7 +6,9 @@ at <= 0.05 m/s, push at -4 N) against the MuJoCo core with ground-truth feedback
 median, p99, max, steps over T_s, the first-call time and the split into linearisation, QP and
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
 ``--attitudes euler,quaternion`` runs every case with both attitude representations
-(``nmpc.attitude``) and prints each quaternion case against its Euler twin.
+(``nmpc.attitude``) and prints each quaternion case against its Euler twin; ``--observer off,on``
+every case without and with the disturbance observer (``nmpc.disturbance_observer``: its update
+and the longer stage parameters are inside the step time), each "on" against its "off" twin.
 ``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
@@ -38,12 +40,13 @@ def push_trajectory(duration_s: float) -> WaypointTrajectory:
     return WaypointTrajectory(wps, force_steps=[(0.0, (0.0, -4.0, 0.0))])
 
 
-def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler") -> dict:
-    """One (controller, N, path, attitude) case: returns the result row of ``--json``."""
+def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler",
+              observer: bool = False) -> dict:
+    """One (controller, N, path, attitude, observer) case: returns the result row of ``--json``."""
     from aphi_sim.core.simulator import Simulator
 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
-    nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude)
+    nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude, disturbance_observer=observer)
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
     ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused)
@@ -57,7 +60,7 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     t = log.t_solve_ms
     name, blas = ctl.qp_info
     return {
-        "controller": controller, "N": N, "path": path, "attitude": attitude, "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "controller": controller, "N": N, "path": path, "attitude": attitude, "observer": observer, "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -97,6 +100,13 @@ def table(rows: list[dict]) -> str:
              if e["attitude"] == "euler" and (e["controller"], e["N"], e["path"]) == (q["controller"], q["N"], q["path"])]
     if twins:
         lines += ["", "quaternion against its Euler twin (same run):"] + twins
+    key = lambda r: (r["controller"], r["N"], r["path"], r["attitude"])  # noqa: E731
+    dob = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: observer on / off = "
+           f"{o['median_ms'] / f['median_ms']:.3f}x (median {o['median_ms']:.3f} / {f['median_ms']:.3f} ms), "
+           f"{o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
+           for o in rows if o.get("observer") for f in rows if not f.get("observer") and key(f) == key(o)]
+    if dob:
+        lines += ["", "disturbance observer on against off (same run):"] + dob
     return "\n".join(lines)
 
 
@@ -111,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--N", default="5,10,20,40", help="comma-separated horizons")
     ap.add_argument("--paths", default="direct,conic", help=f"comma-separated, of {', '.join(PATHS)}")
     ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
+    ap.add_argument("--observer", default="off", help="comma-separated, of off, on (nmpc.disturbance_observer)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
@@ -120,13 +131,18 @@ def main(argv: list[str] | None = None) -> int:
     bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
     if bad:
         ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
+    bad = sorted(set(args.observer.split(",")) - {"off", "on"})
+    if bad:
+        ap.error(f"--observer: unknown {', '.join(bad)} (known: off, on)")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):
             for path in args.paths.split(","):
                 for att in args.attitudes.split(","):
-                    print(f"aphi bench: {controller} N={N} {path} {att} ...", file=sys.stderr, flush=True)
-                    rows.append(bench_one(controller, N, path, args.steps, attitude=att))
+                    for obs in args.observer.split(","):
+                        print(f"aphi bench: {controller} N={N} {path} {att} observer {obs} ...", file=sys.stderr,
+                              flush=True)
+                        rows.append(bench_one(controller, N, path, args.steps, attitude=att, observer=obs == "on"))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"results": rows}, fh, indent=2)

@@ -43,10 +43,12 @@ RTF_TARGET = 5.0
 
 def _worker(job):
     name, out_dir, seed, truth, flat = job
+    from aphi.experiments import robustness
     from aphi.experiments.run import run_inprocess
 
+    scenario_name, flat = robustness.resolve(name, flat)  # a suite's '<case>_dob': the observer on
     overrides.install(flat)  # a spawned worker: the -p overrides of the campaign
-    scenario = load_scenario(name)
+    scenario = load_scenario(scenario_name)
     t0 = time.perf_counter()
     try:
         m = run_inprocess(scenario, Path(out_dir) / "runs" / name, seed, truth=truth, progress=False)
@@ -62,7 +64,9 @@ def _order(names: list[str]) -> list[str]:
 
 def _cost(name: str) -> float:
     """Rough relative cost for scheduling the longest runs first."""
-    s = load_scenario(name)
+    from aphi.experiments.robustness import resolve
+
+    s = load_scenario(resolve(name, {})[0])
     return s.duration_s * (s.N or 10) / (s.T_st or 0.1) * 0.1
 
 
@@ -377,6 +381,10 @@ def main(argv=None) -> int:
         return 2
     out = Path(args.out or ("out/campaign" if args.suite == "thesis" else f"out/{args.suite}"))
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    if args.suite == "robustness":  # every case with the disturbance observer off and on
+        from aphi.experiments.robustness import run_labels
+
+        names = run_labels(names)
     results, errors = {}, {}
     if args.reuse:
         results, problems = load_reusable(out, names)

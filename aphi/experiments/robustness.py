@@ -13,6 +13,11 @@ targets follow from the case:
 - gusts of 3 N: no body collision, no bound violation (applied thrusts and the solver's command
   before the guard within the bounds).
 
+Every case runs twice, with the disturbance observer off (run ``<case>``: the configured
+``nmpc.disturbance_observer``) and on (run ``<case>_dob``: ``-p nmpc.disturbance_observer:=true`` over
+the campaign's own ``-p``); the heading cases are compared with the reference of the same setting.
+The table puts the two side by side, so the gap the observer closes is one row.
+
 Writes ``robustness.json`` and ``robustness.md`` (the table) beside the campaign's summary files.
 """
 from __future__ import annotations
@@ -27,10 +32,27 @@ HEADING_RMSE_REL = 0.10
 SLIDE_FINAL_MAX_M = 0.05
 FORCE_SS_MAX_N = 0.1
 BOUND_TOL = 1e-6
+DOB_SUFFIX = "_dob"
+"""Run label suffix of a case with the disturbance observer on."""
+DOB_KEY = "nmpc.disturbance_observer"
+
+
+def run_labels(names: list[str]) -> list[str]:
+    """Both runs of each case: ``<case>`` (observer as configured, off by default) and ``<case>_dob``."""
+    return [label for n in names for label in (n, n + DOB_SUFFIX)]
+
+
+def resolve(label: str, flat: dict) -> tuple[str, dict]:
+    """(scenario name, -p overrides) of a run label: ``<case>_dob`` is ``<case>`` with the observer on."""
+    if label.endswith(DOB_SUFFIX):
+        return label[:-len(DOB_SUFFIX)], {**flat, DOB_KEY: True}
+    return label, flat
 
 
 def case_of(name: str) -> tuple[str, str]:
-    """(controller, case) of ``robust_<controller>_<case>``."""
+    """(controller, case) of ``robust_<controller>_<case>`` (a ``_dob`` run label: of its case)."""
+    if name.endswith(DOB_SUFFIX):
+        name = name[:-len(DOB_SUFFIX)]
     parts = name.split("_", 2)
     return (parts[1], parts[2]) if len(parts) == 3 and parts[0] == "robust" else ("?", name)
 
@@ -81,26 +103,44 @@ def judge(name: str, m: dict, ref: dict | None) -> list[dict]:
 
 
 def evaluate(by_name: dict, errors: dict) -> list[dict]:
-    """Every row of the suite (a failed run: one 'fail' row with its error)."""
-    ref = by_name.get(REFERENCE)
+    """Every row of the suite (a failed run: one 'fail' row with its error); each row's ``observer``
+    is 'on' for a ``_dob`` run, else 'off'."""
     rows: list[dict] = []
     for name in sorted(set(by_name) | set(errors)):
+        on = name.endswith(DOB_SUFFIX)
         if name in errors:
-            rows.append(_row(name, "the run completes", errors[name], False))
-            continue
-        rows += judge(name, by_name[name], ref)
+            new = [_row(name, "the run completes", errors[name], False)]
+        else:
+            new = judge(name, by_name[name], by_name.get(REFERENCE + DOB_SUFFIX if on else REFERENCE))
+        rows += [{**r, "observer": "on" if on else "off"} for r in new]
     return rows
 
 
+def _fmt(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
 def markdown(rows: list[dict]) -> str:
-    lines = ["# Robustness suite", "", "| scenario | target | value | verdict |", "|---|---|---|---|"]
+    """The table: one line per case and target, the observer off and on side by side ('-': not run)."""
+    lines = ["# Robustness suite", "", "| scenario | target | observer off | verdict | observer on | verdict |",
+             "|---|---|---|---|---|---|"]
+    table: dict = {}
     for r in rows:
-        v = r["value"]
-        v = f"{v:.4g}" if isinstance(v, float) else str(v)
-        lines.append(f"| {r['scenario']} | {r['target']} | {v} | {r['verdict']} |")
-    n_pass = sum(r["verdict"] == "pass" for r in rows)
-    n_fail = sum(r["verdict"] == "fail" for r in rows)
-    return "\n".join(lines + ["", f"{n_pass} pass, {n_fail} fail, {len(rows) - n_pass - n_fail} not judged", ""])
+        case = r["scenario"][:-len(DOB_SUFFIX)] if r.get("observer") == "on" else r["scenario"]
+        table.setdefault((case, r["target"]), {})[r.get("observer", "off")] = r
+    for (case, target), by in table.items():
+        cells = []
+        for setting in ("off", "on"):
+            r = by.get(setting)
+            cells += ["-", "-"] if r is None else [_fmt(r["value"]), r["verdict"]]
+        lines.append(f"| {case} | {target} | " + " | ".join(cells) + " |")
+    out = lines + [""]
+    for setting in ("off", "on"):
+        sel = [r for r in rows if r.get("observer", "off") == setting]
+        n_pass = sum(r["verdict"] == "pass" for r in sel)
+        n_fail = sum(r["verdict"] == "fail" for r in sel)
+        out.append(f"observer {setting}: {n_pass} pass, {n_fail} fail, {len(sel) - n_pass - n_fail} not judged")
+    return "\n".join(out + [""])
 
 
 def write(out: Path, results: dict, errors: dict) -> list[dict]:

@@ -30,6 +30,9 @@ Definitions (reasoning and measurements: docs/METRICS.md).  Every array is per c
   force_overshoot_N = the largest |f_c,y| - |f_r,y| (>= 0) in the push phase from establishment,
   force_overshoot_incl_touchdown_N the same from first contact; impact_peak_N (every controller)
   = the largest f_n in the first 0.5 s after first contact.
+- tangential (F_S: f_t = (f_c,x, f_c,z), every controller): mean_tangential_force_N = the mean of
+  |f_t| over the force window, mean_tangential_force_slide_N over its slide part,
+  tangential_normal_ratio_slide = the mean of |f_t| / f_n over its samples in contact (the friction met).
 - tracking: position errors on the unconstrained axes against the desired trajectory (all three
   outside the contact phases, x and z in them): position_rmse_m over the run, slide_final_error_m
   (x/z over the last 0.1 s of the slide phase); attitude_max_deg = the largest wrapped |eta - eta_r|.
@@ -71,7 +74,8 @@ CONTACT_KEYS = ("losses", "longest_loss_s", "contact_flickers", "time_out_of_con
                 "normal_force_rmse_settling_N", "normal_force_ss_N",
                 "expected_normal_force_ss_N", "force_rmse_N", "force_ss_error_N", "force_overshoot_N",
                 "force_overshoot_incl_touchdown_N", "max_normal_force_N", "force_reference_N",
-                "force_shortfall_push_N", "force_shortfall_slide_N")
+                "force_shortfall_push_N", "force_shortfall_slide_N", "mean_tangential_force_N",
+                "mean_tangential_force_slide_N", "tangential_normal_ratio_slide")
 
 
 def phase_mask(phase: Sequence[str], names: Sequence[str]) -> np.ndarray:
@@ -258,7 +262,23 @@ def contact_metrics(t, f_contact, f_ref, phase, *, dt: float, has_force_referenc
     settling = in_cp & (t >= t_est - 1e-9) & ~fw & (t >= t_first)
     out.update(_force_block(t, f_y, fr_y, f_exp, fw, ss, settling, push, slide, t_first, t_est,
                             has_force_reference))
+    out.update(tangential_block(f_contact, fw, slide))
     return out
+
+
+def tangential_block(f_contact, fw: np.ndarray, slide: np.ndarray) -> dict:
+    """The tangential components of the contact force in F_S (x_S, z_S: the friction and any
+    sideways push): mean_tangential_force_N = the mean of |f_t| = sqrt(f_x^2 + f_z^2) over the force
+    window, mean_tangential_force_slide_N over its slide part, tangential_normal_ratio_slide =
+    the mean of |f_t| / f_n over its samples in contact (the friction coefficient the slide met;
+    null without a slide)."""
+    f = np.asarray(f_contact, dtype=float)
+    f_t = np.hypot(f[:, 0], f[:, 2])
+    f_n = -f[:, NORMAL_AXIS]
+    sl = slide & fw
+    touching = sl & in_contact(f[:, NORMAL_AXIS])
+    return {"mean_tangential_force_N": _mean(f_t, fw), "mean_tangential_force_slide_N": _mean(f_t, sl),
+            "tangential_normal_ratio_slide": _mean(f_t / np.where(touching, f_n, 1.0), touching)}
 
 
 def tracking_metrics(t, p, p_des, eta, eta_ref, phase, surface=None) -> dict:

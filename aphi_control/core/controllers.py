@@ -91,8 +91,9 @@ class ControllerCounters:
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
         obs = d.pop("observer")
-        if obs is not None:
-            d.update({f"dob_{k}": v for k, v in obs.__dict__.items()})
+        if obs is not None:  # dob_updates, dob_rejected, dob_clamped, dob_gaps
+            d["dob_updates"], d["dob_rejected"], d["dob_clamped"], d["dob_gaps"] = (
+                obs.updates, obs.rejected, obs.clamped, obs.gaps)
         return d
 
 
@@ -170,9 +171,7 @@ class NmpcController:
             self.switch = ContactModeSwitch(nmpc.contact_switch, self.R_S, False)
         else:
             self.switch = None
-        #: the disturbance observer (None: off); its estimate fills the stage parameters ocp.P_DIST
-        self.observer = dob.observer_from_nmpc(robot, nmpc, self.R_S)
-        self.counters = ControllerCounters(observer=None if self.observer is None else self.observer.counters)
+        self.counters = ControllerCounters()
         n_s = self.R_S @ np.array([0.0, 1.0, 0.0])
         self._P_normal = self.R_S.T @ np.outer(n_s, n_s) @ self.R_S  # normal projector in F_S
         self._weights = self._weight_rows(nmpc)
@@ -180,6 +179,13 @@ class NmpcController:
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
         self._q_hat, self._q_iterate = self._x_hat[L.ATT], self.rti.X[0, L.ATT]  # views (quaternion sign)
+        #: the disturbance observer (None: off), reading x_hat's v, attitude, omega and gamma (the
+        #: command applied since the last step); its estimate fills the stage parameters ocp.P_DIST
+        self.observer = dob.observer_from_nmpc(robot, nmpc, self.R_S)
+        if self.observer is not None:
+            x = self._x_hat
+            self.observer.bind(x[L.V], x[L.ATT], x[L.OMEGA], x[L.GAMMA])
+            self.counters.observer = self.observer.counters
         self._normal_force_only = nmpc.contact_force_state == "normal"
         self._P_ref = self.rti.P[:, _REF_COLUMNS]
         self._consecutive_failures = 0
@@ -228,7 +234,8 @@ class NmpcController:
         x = self._x_hat
         self._fill_state(x, inp)
         if self.observer is not None:  # before the input check: it rejects (and counts) bad input itself
-            self.rti.P[:, ocpdef.P_DIST] = self.observer.update(inp, self.gamma_cmd)
+            self.observer.f_c[:] = inp.f_contact_surface
+            self.rti.P[:, ocpdef.P_DIST] = self.observer.step(inp.t, inp.valid)
         if kernel is None:
             self._unwrap_eta(x)
             finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()

@@ -30,9 +30,9 @@ rotors could not hold the robot anyway), each time it had to be counted in ``cla
 """
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
-from operator import mul
 
 import casadi as ca
 import numpy as np
@@ -41,6 +41,7 @@ from aphi_base.allocation import wrench_map
 from aphi_base.params import RobotParams
 from aphi_base.rotation import euler_to_matrix_ca
 from aphi_control.core import quaternion as qk
+from aphi_control.core.qp.codegen import compile_shared_library
 from aphi_control.core.state_layout import StateLayout
 
 #: Size of the disturbance block: d_force_world (3) then d_torque_body (3).
@@ -74,139 +75,179 @@ class ObserverCounters:
     """Samples more than MAX_STEP_PERIODS T_s (or not at all) after the previous one (re-anchored)."""
 
 
+#: Layout of the observer's state s (24,): the last sample (momenta M (6) then the known wrench W (6)),
+#: the estimate d (6), the ESC model's rotor speeds (6, Hz).
+S_SAMPLE, S_D, S_SPEED = slice(0, 12), slice(12, 18), slice(18, 24)
+N_STATE = 24
+_CHECK, _NF2, _NT2 = 0, 1, 2
+
+
+def update_function(robot: RobotParams, R_S: np.ndarray, attitude: str = "euler") -> ca.Function:
+    """The observer's update as one CasADi function (evaluated by CasADi's VM through ``buffer()``:
+    no Python arithmetic per step), ``(v, att, omega, gamma, f_c, s, h) -> (s_new, extra)``.
+
+    v (3,) end-effector velocity (m/s, F_W); att (3,) ZYX angles or (4,) unit quaternion; omega (3,)
+    rad/s F_B; gamma (6,) the thrust command applied since the last sample (N); f_c (3,) the measured
+    contact force on the robot (N, F_S); s (24,) the state (``S_SAMPLE``, ``S_D``, ``S_SPEED``);
+    h = [dt (s), K dt, ESC factor 1 - exp(-dt / tau), init (1: start the ESC model at the command)].
+    s_new: the new sample, d + K (M - M_prev - dt (W + W_prev) / 2 - dt d) and the ESC speeds;
+    extra = [the sum of the sample and the new d (non-finite iff any input was), |d_force|^2, |d_torque|^2]."""
+    G = ca.DM(wrench_map(robot))
+    J = ca.DM(robot.inertia_array)
+    o = ca.DM(robot.o_body_ee_array)
+    c_f = robot.rotors.thrust_coefficient
+    v, omega, gamma, f_c = (ca.SX.sym(n, k) for n, k in (("v", 3), ("omega", 3), ("gamma", 6), ("f_c", 3)))
+    att = ca.SX.sym("att", 4 if attitude == "quaternion" else 3)
+    s, h = ca.SX.sym("s", N_STATE), ca.SX.sym("h", 4)
+    dt, K_dt, alpha, init = h[0], h[1], h[2], h[3]
+    R = qk.quat_to_matrix_ca(att / ca.norm_2(att)) if attitude == "quaternion" else euler_to_matrix_ca(att)
+    w_cmd = ca.sqrt(ca.fmax(gamma, 0.0) / c_f)
+    speed = init * w_cmd + (1.0 - init) * s[S_SPEED]
+    speed = speed + alpha * (w_cmd - speed)
+    a = ca.mtimes(G, c_f * speed * speed)  # actuator wrench (F_B) of the thrusts at the sample
+    f_c_world = ca.mtimes(ca.DM(np.asarray(R_S, dtype=float)), f_c)
+    Jw = ca.mtimes(J, omega)
+    M = ca.vertcat(robot.mass_kg * (v - ca.mtimes(R, ca.cross(omega, o))), Jw)
+    W = ca.vertcat(ca.mtimes(R, a[:3]) + f_c_world - ca.DM([0.0, 0.0, robot.mass_kg * robot.gravity_mps2]),
+                   a[3:] + ca.cross(o, ca.mtimes(R.T, f_c_world)) - ca.cross(omega, Jw))
+    d = s[S_D]
+    d_new = d + K_dt / dt * (M - s[0:6] - 0.5 * dt * (W + s[6:12])) - K_dt * d
+    extra = ca.vertcat(ca.sum1(M) + ca.sum1(W) + ca.sum1(d_new), ca.sumsqr(d_new[:3]), ca.sumsqr(d_new[3:]))
+    return ca.Function("dob_update", [v, att, omega, gamma, f_c, s, h], [ca.vertcat(M, W, d_new, speed), extra],
+                       ["v", "att", "omega", "gamma", "f_c", "s", "h"], ["s_new", "extra"])
+
+
+def compiled_update_function(robot: RobotParams, R_S: np.ndarray, attitude: str = "euler") -> ca.Function:
+    """:func:`update_function` as generated C, compiled (gcc -O2) and cached by its source's hash
+    (the CasADi VM takes ~4 us a step for its ~400 instructions; the compiled code well under 1)."""
+    fun = update_function(robot, R_S, attitude)
+    gen = ca.CodeGenerator("aphi_dob.c", {"with_header": False, "casadi_real": "double"})
+    gen.add(fun)
+    source = gen.dump()
+    key = hashlib.sha256(source.encode()).hexdigest()[:16]
+    path = compile_shared_library({"aphi_dob.c": source}, tag="aphi_dob", extra_hash=key,
+                                  cflags=("-O2", "-fPIC", "-shared"))
+    return ca.external("dob_update", str(path))
+
+
 class MomentumObserver:
     """First-order momentum observer of the external wrench (module doc); one per controller.
 
-    ``update(inp, gamma_applied_n)`` once per control period T_s with the controller's input at
-    t_k and the thrust command that was applied over [t_{k-1}, t_k); returns the estimate (6,)."""
+    :meth:`step` once per control period with the input buffers filled (:meth:`bind` them to the
+    controller's state vector: no copies), or :meth:`update` with a ControllerInput; both return the
+    estimate (6,) = [d_force_world (N), d_torque_body (N m)]."""
 
-    def __init__(self, robot: RobotParams, params: DisturbanceObserverParams, R_S: np.ndarray, T_s: float) -> None:
-        self._G = wrench_map(robot).tolist()
-        self._m = robot.mass_kg
-        self._minus_mg = -robot.mass_kg * robot.gravity_mps2
-        self._J = robot.inertia_array.tolist()
-        self._o = robot.o_body_ee_array.tolist()
-        self._R_S = np.asarray(R_S, dtype=float)
-        self._rotate_f = not np.array_equal(self._R_S, np.eye(3))
-        self._c_f = robot.rotors.thrust_coefficient
-        self._inv_c_f = 1.0 / self._c_f
+    def __init__(self, robot: RobotParams, params: DisturbanceObserverParams, R_S: np.ndarray, T_s: float,
+                 attitude: str = "euler") -> None:
         self._esc_tau = robot.esc.time_constant_s
         self.T_s = T_s
-        self._esc_alpha = self._esc_factor(T_s)
         self.params = params
         self.K = params.gain_per_s
+        self._lf2, self._lt2 = params.force_limit_n ** 2, params.torque_limit_nm ** 2
         self.counters = ObserverCounters()
-        self.estimate = np.zeros(N_DIST)
-        """[d_force_world (N), d_torque_body (N m)] (6,)."""
+        self.attitude = attitude
+        self._fun = compiled_update_function(robot, R_S, attitude)
+        self._buf, self._eval = self._fun.buffer()
+        self._s, self._s_new, self._extra, self._h = np.zeros(N_STATE), np.zeros(N_STATE), np.zeros(3), np.zeros(4)
+        self.estimate = self._s[S_D]
+        """[d_force_world (N), d_torque_body (N m)] (6,): a view of the state (changes with every step)."""
+        self.f_c = np.zeros(3)
+        """Input buffer: the measured contact force on the robot (N, F_S)."""
+        own = (np.zeros(3), np.zeros(4 if attitude == "quaternion" else 3), np.zeros(3), np.zeros(6))
+        self.bind(*own)
+        for i, arr in ((4, self.f_c), (5, self._s), (6, self._h)):
+            self._buf.set_arg(i, memoryview(arr))
+        self._buf.set_res(0, memoryview(self._s_new))
+        self._buf.set_res(1, memoryview(self._extra))
+        self._h_nominal = (T_s, self.K * T_s, self._esc_factor(T_s))
+        self._h[:3] = self._h_nominal
         self.reset()
 
-    def reset(self) -> None:
-        """Forget the estimate and the momentum anchor (the next update only anchors)."""
-        self.estimate[:] = 0.0
-        self._d = [0.0] * N_DIST
-        self._prev: list | None = None  # the last sample: momenta (6) then the known wrench (6)
-        self._t_prev: float | None = None
-        self._speed: list | None = None
+    def bind(self, v: np.ndarray, att: np.ndarray, omega: np.ndarray, gamma: np.ndarray) -> None:
+        """Read v (3,), the attitude, omega (3,) and the applied thrust command gamma (6,) from these
+        C-contiguous float64 arrays (views into the controller's state vector) at every :meth:`step`."""
+        for i, arr in enumerate((v, att, omega, gamma)):
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous:
+                raise ValueError("MomentumObserver.bind: C-contiguous float64 arrays only")
+            self._buf.set_arg(i, memoryview(arr))
+        self._inputs = (v, att, omega, gamma)
 
-    def _applied_thrust(self, gamma_cmd_n, dt: float) -> list:
-        """Thrusts (N) at the end of the ``dt`` (s) the ESC model was driven by the command (the
-        start's is the previous sample's: the trapezoid of :meth:`update`)."""
-        inv_c, c_f = self._inv_c_f, self._c_f
-        alpha = self._esc_alpha if dt == self.T_s else self._esc_factor(dt)
-        w_cmd = [math.sqrt(g * inv_c) if g > 0.0 else 0.0 for g in gamma_cmd_n]
-        if self._speed is None:
-            self._speed = w_cmd
-        self._speed = [w + alpha * (wc - w) for w, wc in zip(self._speed, w_cmd)]
-        return [c_f * w * w for w in self._speed]
+    def reset(self) -> None:
+        """Forget the estimate and the momentum anchor (the next step only anchors)."""
+        self._s[:] = 0.0
+        self._anchored = False
+        self._t_prev: float | None = None
+        self._h_is_nominal = True
 
     def _esc_factor(self, dt: float) -> float:
         tau = self._esc_tau
         return 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
 
-    def _sample(self, inp, gamma_applied_n, dt: float) -> list:
-        """[momenta: m v_CoM (F_W), J omega (F_B); known wrench: force (F_W), torque (F_B)] (12 floats)
-        at one sample.  Written out in floats: this runs every control step and numpy's small-array
-        calls (np.cross above all) cost more than the arithmetic."""
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(inp)
-        w0, w1, w2 = inp.omega_body.tolist()
-        v0, v1, v2 = inp.v_world_ee.tolist()
-        c0, c1, c2 = (self._R_S @ inp.f_contact_surface).tolist() if self._rotate_f else inp.f_contact_surface.tolist()
-        o0, o1, o2 = self._o
-        (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = self._J
-        m = self._m
-        x0, x1, x2 = w1 * o2 - w2 * o1, w2 * o0 - w0 * o2, w0 * o1 - w1 * o0  # omega x o_BE
-        j0 = J00 * w0 + J01 * w1 + J02 * w2
-        j1 = J10 * w0 + J11 * w1 + J12 * w2
-        j2 = J20 * w0 + J21 * w1 + J22 * w2
-        b0 = r00 * c0 + r10 * c1 + r20 * c2  # R^T f_c: the contact force in F_B
-        b1 = r01 * c0 + r11 * c1 + r21 * c2
-        b2 = r02 * c0 + r12 * c1 + r22 * c2
-        thrust = self._applied_thrust(gamma_applied_n, dt)
-        a0, a1, a2, t0, t1, t2 = (sum(map(mul, row, thrust)) for row in self._G)  # actuator wrench, F_B
-        return [m * (v0 - (r00 * x0 + r01 * x1 + r02 * x2)), m * (v1 - (r10 * x0 + r11 * x1 + r12 * x2)),
-                m * (v2 - (r20 * x0 + r21 * x1 + r22 * x2)), j0, j1, j2,
-                r00 * a0 + r01 * a1 + r02 * a2 + c0, r10 * a0 + r11 * a1 + r12 * a2 + c1,
-                r20 * a0 + r21 * a1 + r22 * a2 + c2 + self._minus_mg,
-                t0 + o1 * b2 - o2 * b1 - (w1 * j2 - w2 * j1),  # + o x f_c,B - omega x J omega
-                t1 + o2 * b0 - o0 * b2 - (w2 * j0 - w0 * j2),
-                t2 + o0 * b1 - o1 * b0 - (w0 * j1 - w1 * j0)]
-
     def update(self, inp, gamma_applied_n: np.ndarray) -> np.ndarray:
-        """One period: ``inp`` a :class:`~aphi_control.core.state.ControllerInput` at t_k,
-        ``gamma_applied_n`` (6,) the command applied over the period before it; the estimate (6,).
+        """:meth:`step` with the input buffers filled from ``inp`` (a
+        :class:`~aphi_control.core.state.ControllerInput`) and the applied command (6,) N."""
+        v, att, omega, gamma = self._inputs
+        v[:] = inp.v_world_ee
+        if self.attitude == "quaternion":
+            att[:] = inp.q_world_body if inp.q_world_body is not None else _quat_of_euler(inp.eta)
+        else:
+            att[:] = inp.eta
+        omega[:] = inp.omega_body
+        gamma[:] = gamma_applied_n
+        self.f_c[:] = inp.f_contact_surface
+        return self.step(inp.t, inp.valid)
 
-        The step is the time since the previous sample, inp.t - t_prev (T_s unless a period was
-        skipped, e.g. the safety supervisor held it).  A non-finite or invalid input (or command)
-        leaves the estimate as it is, is counted in ``counters.rejected`` and re-anchors the momenta
-        at the next good sample; so does a step outside (0, ``MAX_STEP_PERIODS`` T_s] (``gaps``)."""
-        t = float(inp.t)
+    def step(self, t: float, valid: bool = True) -> np.ndarray:
+        """One update with the bound inputs and ``f_c`` at time ``t`` (s): the estimate (6,).
+
+        The step is the time since the previous sample, t - t_prev (T_s unless a period was skipped,
+        e.g. the safety supervisor held it).  A non-finite or invalid input leaves the estimate as it
+        is, is counted in ``counters.rejected`` and re-anchors the momenta at the next good sample; so
+        does a step outside (0, ``MAX_STEP_PERIODS`` T_s] (counted in ``gaps``)."""
+        t = float(t)
         dt = self.T_s if self._t_prev is None else t - self._t_prev
-        if self._prev is not None and not 0.0 < dt <= MAX_STEP_PERIODS * self.T_s:
+        if self._anchored and not 0.0 < dt <= MAX_STEP_PERIODS * self.T_s:
             self.counters.gaps += 1
-            self._prev = None
-        sample = self._sample(inp, gamma_applied_n.tolist(), dt) if inp.valid else None
-        if sample is None or not all(map(math.isfinite, sample)):  # NaN anywhere in the input shows here
+            self._anchored = False
+        h = self._h
+        nominal = abs(dt - self.T_s) < 1e-12
+        if not (nominal and self._h_is_nominal):
+            h[0], h[1], h[2] = self._h_nominal if nominal else (dt, self.K * dt, self._esc_factor(dt))
+            self._h_is_nominal = nominal
+        if self._anchored != (h[3] == 0.0):
+            h[3] = 0.0 if self._anchored else 1.0
+        if valid:
+            self._eval()
+        if not valid or not math.isfinite(self._extra[_CHECK]):  # NaN anywhere in the input shows here
             self.counters.rejected += 1
-            self._prev, self._speed, self._t_prev = None, None, None
+            self._anchored, self._t_prev = False, None
             return self.estimate
-        prev, self._prev, self._t_prev = self._prev, sample, t
-        if prev is None:  # the anchor
+        s, s_new = self._s, self._s_new
+        self._t_prev = t
+        if not self._anchored:  # the anchor: the sample and the ESC model, the estimate kept
+            s[S_SAMPLE], s[S_SPEED] = s_new[S_SAMPLE], s_new[S_SPEED]
+            self._anchored = True
             return self.estimate
-        K, T_s, h = self.K, dt, 0.5 * dt
-        # r += K (M_k - M_{k-1} - T_s (trapezoid of W) - T_s r), both momenta at once
-        d = [r + K * (sample[i] - prev[i] - h * (prev[i + 6] + sample[i + 6]) - T_s * r)
-             for i, r in enumerate(self._d)]
-        self._d = self._bound(d)
-        self.estimate[:] = self._d
+        s[:] = s_new
+        extra = self._extra
+        if extra[_NF2] > self._lf2 or extra[_NT2] > self._lt2:
+            self._bound(self.estimate)
         self.counters.updates += 1
         return self.estimate
 
-    def _bound(self, d: list) -> list:
-        """|d_force| <= force limit, |d_torque| <= torque limit (scaled back; counted in ``clamped``)."""
-        nf, nt = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2), math.sqrt(d[3] ** 2 + d[4] ** 2 + d[5] ** 2)
-        lf, lt = self.params.force_limit_n, self.params.torque_limit_nm
-        if nf <= lf and nt <= lt:
-            return d
+    def _bound(self, d: np.ndarray) -> None:
+        """|d_force| <= force limit, |d_torque| <= torque limit (scaled back in place; counted in ``clamped``)."""
         self.counters.clamped += 1
-        sf, st = min(1.0, lf / nf), min(1.0, lt / nt)
-        return [d[0] * sf, d[1] * sf, d[2] * sf, d[3] * st, d[4] * st, d[5] * st]
+        for block, limit in ((D_FORCE, self.params.force_limit_n), (D_TORQUE, self.params.torque_limit_nm)):
+            n = float(np.linalg.norm(d[block]))
+            if n > limit:
+                d[block] *= limit / n
 
 
-def _rotation(inp) -> tuple:
-    """R_world_body row by row (9 floats) of the input's quaternion (or its ZYX angles: R = Rz Ry Rx)."""
-    q = inp.q_world_body
-    if q is not None:
-        w, x, y, z = q.tolist()
-        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w * n, x * n, y * n, z * n
-        return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-    phi, theta, psi = inp.eta.tolist()
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    return (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf,
-            sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf,
-            -st, ct * sf, ct * cf)
+def _quat_of_euler(eta) -> np.ndarray:
+    from aphi_control.core.quaternion import quat_from_euler
+
+    return quat_from_euler(eta)
 
 
 # ----------------------------------------------------------------------------- prediction model
@@ -251,7 +292,7 @@ def observer_from_nmpc(robot: RobotParams, nmpc, R_S: np.ndarray) -> MomentumObs
     params = DisturbanceObserverParams(gain_per_s=nmpc.disturbance_observer_gain,
                                        force_limit_n=nmpc.disturbance_observer_force_limit_n,
                                        torque_limit_nm=nmpc.disturbance_observer_torque_limit_nm)
-    return MomentumObserver(robot, params, R_S, nmpc.T_s)
+    return MomentumObserver(robot, params, R_S, nmpc.T_s, nmpc.attitude)
 
 
 def estimate_in_world(estimate: np.ndarray, R_world_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -50,3 +50,17 @@ def test_each_case_is_judged_by_its_targets():
     rows = R.evaluate({"robust_hybrid_reference": M}, {"robust_hybrid_mass_090": "RuntimeError: x"})
     assert [r["verdict"] for r in rows] == ["fail", "pass", "pass"]
     assert "1 fail" in R.markdown(rows)
+
+
+def test_every_case_runs_with_the_observer_off_and_on_side_by_side():
+    assert R.run_labels(["robust_hybrid_mass_115"]) == ["robust_hybrid_mass_115", "robust_hybrid_mass_115_dob"]
+    assert R.resolve("robust_hybrid_mass_115_dob", {"x": 1}) == ("robust_hybrid_mass_115",
+                                                                 {"x": 1, "nmpc.disturbance_observer": True})
+    assert R.resolve("robust_hybrid_mass_115", {}) == ("robust_hybrid_mass_115", {})
+    slow = copy.deepcopy(M)
+    slow["tracking"]["slide_final_error_m"] = 0.13
+    rows = R.evaluate({"robust_hybrid_mass_115": slow, "robust_hybrid_mass_115_dob": M}, {})
+    assert [(r["observer"], r["verdict"]) for r in rows if "slide" in r["target"]] == [("off", "fail"), ("on", "pass")]
+    table = R.markdown(rows)
+    assert "| robust_hybrid_mass_115 | slide final error <= 0.05 m | 0.13 | fail | 0.01 | pass |" in table
+    assert "observer off: 2 pass, 1 fail" in table and "observer on: 3 pass, 0 fail" in table

@@ -88,7 +88,8 @@ def judge(name: str, m: dict, ref: dict | None) -> list[dict]:
     if case.startswith("heading"):
         rmse, r0 = m["contact"].get("force_rmse_N"), (ref or {}).get("contact", {}).get("force_rmse_N")
         ok = None if r0 is None or rmse is None else abs(rmse - r0) <= HEADING_RMSE_REL * r0
-        return [_losses(name, m), _row(name, f"force RMSE within 10 % of {REFERENCE} ({r0})", rmse, ok),
+        return [_losses(name, m), _row(name, f"force RMSE within 10 % of {REFERENCE}'s (same observer setting)",
+                                       rmse, ok),
                 _slide(name, m)]
     if case.startswith(("incline", "friction")):
         feasible = bool(m.get("feasibility", {}).get("feasible"))

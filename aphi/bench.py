@@ -11,7 +11,10 @@ the rest (median of t_solve - t_lin - t_qp per step: the glue around the two com
 option sets of issue 13 on (:data:`OPTION_SETS`: ``contact`` = the contact prediction and the
 impact model, items 1-2; ``friction`` = the friction prediction with the online mu estimate and the
 soft interaction constraints on the normal force and the tilt, items 3-4; ``interaction`` = all of
-them) and prints each against its options-off twin of the same run.
+them) and prints each against its options-off twin of the same run;
+``--observer off,on`` every case without and with the disturbance observer
+(``nmpc.disturbance_observer``: its update and the longer stage parameters are inside the step
+time), each "on" against its "off" twin.
 ``aphi bench --graph ...``: the node graph's CPU per simulated second instead (aphi/tools/bench_graph.py, routed by aphi.cli).
 Paths: ``direct`` (HPIPM through the C extension, the fused C RTI step), ``numpy`` (the same
 QP solver with the numpy glue, ``fused=False``) and ``conic`` (casadi.conic).  Speed-ups are
@@ -84,12 +87,13 @@ def with_options(nmpc, options: str):
 
 
 def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, attitude: str = "euler",
-              options: str = "off") -> dict:
-    """One (controller, N, path, attitude, options) case: returns the result row of ``--json``."""
+              options: str = "off", observer: bool = False) -> dict:
+    """One (controller, N, path, attitude, options, observer) case: returns the result row of ``--json``."""
     from aphi_sim.core.simulator import Simulator
 
     robot, sensors, world = load_robot(), load_sensors().noiseless(), load_world(wall="low")
-    nmpc = with_options(load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude), options)
+    nmpc = load_nmpc(controller=controller).with_overrides(N=N, attitude=attitude, disturbance_observer=observer)
+    nmpc = with_options(nmpc, options)
     t0 = time.perf_counter()
     qp_solver, fused = PATHS[path]
     ctl = make_controller(robot, nmpc, load_admittance(), qp_solver=qp_solver, fused=fused,
@@ -106,7 +110,7 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
     name, blas = ctl.qp_info
     return {
         "controller": controller, "N": N, "path": path, "attitude": attitude, "options": options,
-        "blas": blas, "qp_solver": name, "steps": int(t.size),
+        "observer": observer, "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
@@ -123,13 +127,13 @@ def table(rows: list[dict]) -> str:
             f"{'p99':>7} {'max':>7} {'>T_s':>5} {'first':>7} {'lin':>6} {'qp':>6} {'rest':>6} {'iter':>4}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        opt = "" if r.get("options", "off") == "off" else "+" + r["options"][:2]
+        opt = ("" if r.get("options", "off") == "off" else "+" + r["options"][:2]) + ("+do" if r.get("observer") else "")
         lines.append(f"{r['controller'] + opt:<10} {r['N']:>3} {r['path']:<6} {r['attitude'][:4]:<5} {r['blas']:<7} {r['steps']:>6} "
                      f"{r['mean_ms']:7.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f} {r['max_ms']:7.2f} "
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
     lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget; "
-                 "rest = step - lin - qp (median); controller +co / +fr / +in: issue-13 options on")
+                 "rest = step - lin - qp (median); controller +co / +fr / +in: issue-13 options on, +do: disturbance observer on")
     speedups = []
     for r in rows:
         if r["path"] != "direct":
@@ -152,10 +156,17 @@ def table(rows: list[dict]) -> str:
           f"{o['median_ms']:.3f} ms, p99 {o['p99_ms']:.3f} ms; off {f['median_ms']:.3f} / {f['p99_ms']:.3f} ms; "
           f"on / off = {o['median_ms'] / f['median_ms']:.2f}x (median), {o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
           for o in rows if o.get("options", "off") != "off" for f in rows
-          if f.get("options", "off") == "off" and key(f) == key(o)]
+          if f.get("options", "off") == "off" and key(f) == key(o) and f.get("observer") == o.get("observer")]
     if on:
         lines += ["", "issue-13 options against off (same run; contact = items 1-2, friction = items 3-4, "
                       "interaction = all):"] + on
+    dob = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: observer on / off = "
+           f"{o['median_ms'] / f['median_ms']:.3f}x (median {o['median_ms']:.3f} / {f['median_ms']:.3f} ms), "
+           f"{o['p99_ms'] / f['p99_ms']:.2f}x (p99)"
+           for o in rows if o.get("observer") for f in rows if not f.get("observer") and key(f) == key(o)
+           and f.get("options", "off") == o.get("options", "off")]
+    if dob:
+        lines += ["", "disturbance observer on against off (same run):"] + dob
     return "\n".join(lines)
 
 
@@ -172,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--attitudes", default="euler", help="comma-separated, of euler, quaternion (nmpc.attitude)")
     ap.add_argument("--options", default="off",
                     help=f"comma-separated, of {', '.join(OPTION_SETS)} (issue 13 option sets; impedance, hybrid)")
+    ap.add_argument("--observer", default="off", help="comma-separated, of off, on (nmpc.disturbance_observer)")
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
@@ -184,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     bad = sorted(set(args.options.split(",")) - set(OPTION_SETS))
     if bad:
         ap.error(f"--options: unknown {', '.join(bad)} (known: {', '.join(OPTION_SETS)})")
+    bad = sorted(set(args.observer.split(",")) - {"off", "on"})
+    if bad:
+        ap.error(f"--observer: unknown {', '.join(bad)} (known: off, on)")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):
@@ -192,9 +207,11 @@ def main(argv: list[str] | None = None) -> int:
                     for opt in args.options.split(","):
                         if opt != "off" and controller not in INTERACTION_CONTROLLERS:
                             continue
-                        print(f"aphi bench: {controller} N={N} {path} {att} options {opt} ...", file=sys.stderr,
-                              flush=True)
-                        rows.append(bench_one(controller, N, path, args.steps, attitude=att, options=opt))
+                        for obs in args.observer.split(","):
+                            print(f"aphi bench: {controller} N={N} {path} {att} options {opt} observer {obs} ...",
+                                  file=sys.stderr, flush=True)
+                            rows.append(bench_one(controller, N, path, args.steps, attitude=att, options=opt,
+                                                  observer=obs == "on"))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"results": rows}, fh, indent=2)

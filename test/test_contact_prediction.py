@@ -83,6 +83,7 @@ def _old_key(defn) -> str:
     d = dataclasses.asdict(defn)
     for k in ocpdef._OPTIONAL_FIELDS:
         assert d.pop(k) is None
+    assert d.pop("disturbance") is False
     payload = json.dumps({"def": d, "casadi": ca.__version__, "code": ocpdef.CODE_VERSION,
                           "sources": ocpdef._model_sources_digest()}, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]

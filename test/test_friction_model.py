@@ -105,4 +105,4 @@ def test_options_off_generate_the_thesis_code(controller):
     on = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_prediction=True), mu=1.0)
     assert on.key() != d.key() and on.friction == (1.0, nmpc.friction_smoothing_mps)
     est = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_prediction=True, friction_estimation=True))
-    assert est.n_params == NP + 1 and fm.P_MU == slice(NP, NP + 1)
+    assert est.n_params == NP + 7 and fm.P_MU == slice(NP + 6, NP + 7)  # after the (unused) disturbance block

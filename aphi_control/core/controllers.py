@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
@@ -86,9 +87,16 @@ class ControllerCounters:
     bound_guard: int = 0
     cold_starts: int = 0
     mode_switches: int = 0
+    observer: dob.ObserverCounters | None = None
+    """The disturbance observer's counts (None: the observer is off; as_dict then as without it)."""
 
     def as_dict(self) -> dict:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        obs = d.pop("observer")
+        if obs is not None:  # dob_updates, dob_rejected, dob_clamped, dob_gaps
+            d["dob_updates"], d["dob_rejected"], d["dob_clamped"], d["dob_gaps"] = (
+                obs.updates, obs.rejected, obs.clamped, obs.gaps)
+        return d
 
 
 @dataclass
@@ -134,6 +142,9 @@ class StepResult:
     f_contact_pred_surface: np.ndarray | None = None
     """The model's contact force at the first predicted stage (F_S, N), with friction prediction or
     the interaction constraints on (None otherwise: :mod:`~aphi_control.core.predictive_options`)."""
+    disturbance_estimate: np.ndarray | None = None
+    """The disturbance observer's estimate used by this step, [d_force (N, F_W), d_torque (N m, F_B)]
+    (6,); None when the observer is off (``nmpc.disturbance_observer``)."""
 
 
 class NmpcController:
@@ -182,6 +193,13 @@ class NmpcController:
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
         self._q_hat, self._q_iterate = self._x_hat[L.ATT], self.rti.X[0, L.ATT]  # views (quaternion sign)
+        #: the disturbance observer (None: off), reading x_hat's v, attitude, omega and gamma (the
+        #: command applied since the last step); its estimate fills the stage parameters ocp.P_DIST
+        self.observer = dob.observer_from_nmpc(robot, nmpc, self.R_S)
+        if self.observer is not None:
+            x = self._x_hat
+            self.observer.bind(x[L.V], x[L.ATT], x[L.OMEGA], x[L.GAMMA])
+            self.counters.observer = self.observer.counters
         self._normal_force_only = nmpc.contact_force_state == "normal"
         self._P_ref = self.rti.P[:, _REF_COLUMNS]
         self._consecutive_failures = 0
@@ -208,6 +226,9 @@ class NmpcController:
         self.gamma_cmd = hover_thrusts(self.robot) if gamma_n is None else np.array(gamma_n, dtype=float)
         self.rti.initialized = False
         self.counters = ControllerCounters()
+        if self.observer is not None:
+            self.observer.reset()
+            self.counters.observer = self.observer.counters = dob.ObserverCounters()
         self._consecutive_failures = 0
         self.kappa = 0
         if self.switch is not None:
@@ -228,6 +249,9 @@ class NmpcController:
         kernel = self._kernel
         x = self._x_hat
         self._fill_state(x, inp)
+        if self.observer is not None:  # before the input check: it rejects (and counts) bad input itself
+            self.observer.f_c[:] = inp.f_contact_surface
+            self.rti.P[:, ocpdef.P_DIST] = self.observer.step(inp.t, inp.valid)
         if kernel is None:
             self._unwrap_eta(x)
             finite = np.isfinite(x).all() and np.isfinite(inp.f_contact_surface).all()
@@ -334,6 +358,7 @@ class NmpcController:
             fallback=None, t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
             U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
+            disturbance_estimate=None if self.observer is None else self.observer.estimate.copy(),
         )
 
     def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
@@ -431,6 +456,7 @@ class NmpcController:
             t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
             t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=X_pred, U_pred=U_pred,
             counters=self.counters.as_dict(), u_solver=u_solver,
+            disturbance_estimate=None if self.observer is None else self.observer.estimate.copy(),
         )
 
 

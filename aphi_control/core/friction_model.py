@@ -44,8 +44,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-NP_BASE = 22
-"""The stage parameters of :mod:`~aphi_control.core.ocp` (``ocp.NP``) this block comes after."""
+NP_BASE = 28
+"""The stage parameters this block comes after: :mod:`~aphi_control.core.ocp`'s NP = 22 and the
+disturbance observer's block ``ocp.P_DIST`` (22:28; present, unused and zero, when the observer is
+off: the blocks keep one fixed order, ocp.OcpDefinition.n_params)."""
 P_MU = slice(NP_BASE, NP_BASE + 1)
 """The estimated friction coefficient's stage parameter (only with ``friction_estimation``)."""
 N_MU = P_MU.stop - P_MU.start

@@ -94,6 +94,14 @@ class NmpcParams:
     attitude: str
     """Attitude in the NMPC state: 'euler' (ZYX angles, wrapped error; the thesis) or 'quaternion'
     (unit quaternion, rotation error; :mod:`aphi_control.core.quaternion`)."""
+    disturbance_observer: bool
+    """Estimate the external wrench and carry it over the horizon (:mod:`~aphi_control.core.disturbance_observer`)."""
+    disturbance_observer_gain: float
+    """Momentum observer gain K (1/s)."""
+    disturbance_observer_force_limit_n: float
+    """Bound on |d_force| (N)."""
+    disturbance_observer_torque_limit_nm: float
+    """Bound on |d_torque| (N m)."""
     weights: tuple[float, ...]
     """Diagonal output weights of this controller, in output order (Tables 5.1-5.3)."""
     impedance: ImpedanceParams
@@ -164,6 +172,10 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
     "friction_prediction": "friction_prediction", "friction_estimation": "friction_estimation",
     "friction_smoothing_mps": "friction_smoothing", "friction_estimation_tau_s": "friction_estimation_time_constant",
+    # the disturbance observer (aphi_control.core.disturbance_observer)
+    "disturbance_observer": "disturbance_observer", "disturbance_observer_gain": "disturbance_observer_gain",
+    "disturbance_observer_force_limit_n": "disturbance_observer_force_limit",
+    "disturbance_observer_torque_limit_nm": "disturbance_observer_torque_limit",
 }
 
 

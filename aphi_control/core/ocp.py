@@ -9,6 +9,12 @@ Stage parameters (the same layout for every controller, ``NP`` = 22 values per s
     P[7:10]   p_ddot_r (m/s^2)           P[10:13] eta_r (rad)         P[13:16] omega_r (rad/s, F_B)
     P[16:19]  omega_dot_r (rad/s^2)      P[19:22] f_r (N, F_S)
 
+Appended only with an option on (all off: NP values, the thesis code byte for byte), in this order:
+
+    P[22:25]  d_force (N, F_W, at the CoM)    P[25:28]  d_torque (N m, F_B)     (``P_DIST``,
+              ``nmpc.disturbance_observer``; unused and zero when only P_MU is needed)
+    P[28]     mu, the estimated friction coefficient (``friction_model.P_MU``, ``nmpc.friction_estimation``)
+
 Cost: Gauss-Newton least squares on residual outputs h(x, P) (references folded in, so
 y_ref = 0), sum_k h_k' W_k h_k + u_k' R u_k, W_k diagonal (per-stage weights are runtime data).
 
@@ -29,6 +35,7 @@ import casadi as ca
 import numpy as np
 
 from aphi_control.core import contact_prediction as cp
+from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import friction_model as fm
 from aphi_control.core.qp.codegen import cache_dir, compile_shared_library
@@ -51,8 +58,11 @@ ETA_R = slice(10, 13)
 OMEGA_R = slice(13, 16)
 OMEGA_DOT_R = slice(16, 19)
 F_R = slice(19, 22)
-if fm.NP_BASE != NP:
-    raise ImportError("ocp: friction_model.NP_BASE must be ocp.NP (its block is appended after the 22)")
+#: The disturbance observer's block (:mod:`~aphi_control.core.disturbance_observer`), after NP.
+P_DIST = slice(NP, NP + dob.N_DIST)
+
+if fm.P_MU.start != P_DIST.stop:
+    raise ImportError("ocp: friction_model.P_MU must follow ocp.P_DIST (the blocks are appended in that order)")
 
 #: Which prediction model each controller uses.
 MODEL_OF = {"cascaded": Variant.TRACKING, "impedance": Variant.IMPEDANCE, "hybrid": Variant.HYBRID,
@@ -88,17 +98,27 @@ class OcpDefinition:
     """Issue 13: the compiled-in surface, switch and impact Z (:meth:`ContactPrediction.as_tuple
     <aphi_control.core.contact_prediction.ContactPrediction.as_tuple>`); None: the feedback kappa
     (and then absent from the key, so the thesis code keeps its key)."""
+    disturbance: bool = False
+    """The model carries the disturbance estimate (stage parameters ``P_DIST``; ``nmpc.disturbance_observer``)."""
 
     @property
     def friction_spec(self) -> "fm.FrictionSpec | None":
         return None if self.friction is None else fm.FrictionSpec(*self.friction)
 
     @property
-    def n_params(self) -> int:
-        """Stage parameters per stage: the NP = 22 of the module doc, then the appended blocks
-        (:data:`~aphi_control.core.friction_model.P_MU` with an estimated mu)."""
+    def mu_estimated(self) -> bool:
         spec = self.friction_spec
-        return NP + (fm.N_MU if spec is not None and spec.estimated else 0)
+        return spec is not None and spec.estimated
+
+    @property
+    def n_params(self) -> int:
+        """Stage parameters per stage: the NP = 22 of the module doc, then the appended blocks in a
+        fixed order, each only when needed: ``P_DIST`` (with the disturbance observer; also, unused
+        and zero, before an estimated mu), then ``P_MU`` (an estimated friction coefficient)."""
+        n = NP
+        if self.disturbance or self.mu_estimated:
+            n = P_DIST.stop
+        return fm.P_MU.stop if self.mu_estimated else n
 
     @property
     def variant(self) -> Variant:
@@ -122,6 +142,8 @@ class OcpDefinition:
         for k in _OPTIONAL_FIELDS:  # options off: the key (and code) of the thesis definition
             if d[k] is None:
                 del d[k]
+        if not self.disturbance:  # off: the definition's key as before the option
+            del d["disturbance"]
         payload = json.dumps({"def": d, "casadi": ca.__version__, "code": CODE_VERSION,
                               "sources": _model_sources_digest()}, sort_keys=True, default=str)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
@@ -148,6 +170,7 @@ class OcpDefinition:
         return OcpDefinition(
             **mdk,
             attitude=nmpc.attitude,
+            disturbance=nmpc.disturbance_observer,
             controller=nmpc.controller,
             N=nmpc.N,
             T_st=nmpc.T_st,
@@ -176,13 +199,12 @@ def _friction_of(nmpc: NmpcParams, mu: float | None):
 
 
 def model_parameters(defn: OcpDefinition, P):
-    """The model parameters p of :func:`dyn.prediction_model` from the stage parameters P (n_params,)."""
-    if defn.variant is Variant.TRACKING:
-        return ca.SX.zeros(0)
-    spec = defn.friction_spec
-    if spec is not None and spec.estimated:
-        return ca.vertcat(P[KAPPA], P[fm.P_MU])
-    return P[KAPPA]
+    """The model parameters p of :func:`model_function` from the stage parameters P (n_params,):
+    [kappa] (none for tracking), then mu (an estimated friction), then the disturbance block."""
+    p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
+    if defn.mu_estimated:
+        p = ca.vertcat(p, P[fm.P_MU])
+    return ca.vertcat(p, P[P_DIST]) if defn.disturbance else p
 
 
 def _contact_tuple(robot, nmpc, R_S, surface_point_m):
@@ -201,7 +223,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model, qk, state_layout, fm, cp):
+    for mod in (dyn, rotation, adm_model, qk, state_layout, fm, cp, dob):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -221,8 +243,12 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     """The controller's prediction model ``f(x, u, p) -> (x_dot, p_ddot, omega_dot, ...)``."""
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
-        return adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
-    return dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec, _contact(defn))
+        f = adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
+    else:
+        f = dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec, _contact(defn))
+    if defn.disturbance:  # p = [kappa, (mu), d]: the constant disturbance of the observer
+        f = dob.disturbed_model(f, robot, defn.layout, R_S, defn.variant in (Variant.HYBRID, Variant.ADMITTANCE))
+    return f
 
 
 def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:

@@ -35,7 +35,7 @@ from aphi_control.core import friction_model as fm
 from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.interaction_constraints import InteractionConstraints
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
-from aphi_control.core.ocp import CompiledOcp, OcpDefinition, model_function
+from aphi_control.core.ocp import P_DIST, CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.quaternion import RowNormaliser
@@ -153,11 +153,14 @@ class RtiSolver:
         c.fill(self.qp_solver.qp, X, self.P[:, 0])
 
     def model_parameters(self, kappa: float) -> list:
-        """The model's p for a rollout: [kappa] (and mu at stage 0 with an estimated friction)."""
-        if self.defn.variant.np_ == 0:
-            return []
-        spec = self.defn.friction_spec
-        return [kappa] + ([float(self.P[0, fm.P_MU.start])] if spec is not None and spec.estimated else [])
+        """The model's p for a rollout (:func:`~aphi_control.core.ocp.model_parameters` at stage 0):
+        [kappa] (none for tracking), mu with an estimated friction, the observer's disturbance."""
+        p = [] if self.defn.variant.np_ == 0 else [kappa]
+        if self.defn.mu_estimated:
+            p.append(float(self.P[0, fm.P_MU.start]))
+        if self.defn.disturbance:  # the observer's constant disturbance (ocp.P_DIST)
+            p += self.P[0, P_DIST].tolist()
+        return p
 
     def _make_kernel(self, required: bool) -> RtiKernel | None:
         if self.qp_solver.name != "hpipm_direct" or not self.ocp.compiled:

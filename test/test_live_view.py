@@ -22,6 +22,9 @@ WITHIN_S = 2.0  # the target: every streaming channel delivers within 2 s of the
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 _CLAIMS: list = []
 UNRESOLVED = {TOPICS.nmpc_steps}
+CONDITIONAL = {TOPICS.disturbance_estimate, TOPICS.truth_disturbance}
+"""Published only with nmpc.disturbance_observer on / a scenario with disturbances (hybrid_push_low has
+neither): not checked here (the server advertises a channel once it has a message)."""
 """Known defect, open in issue 15: in about 1 of 3 runs here no /aphi/nmpc/steps message (10 Hz)
 reaches the client while the recording of the same graph holds all of them; the cause is not found
 (not the server's backlog: raised to 20,000 messages, still seen).  Checked as advertised only,
@@ -37,7 +40,8 @@ def _free_port() -> int:
 def _streaming() -> set[str]:
     """The topics with a rate (not 'event': latched state, live goals, /tf_static)."""
     specs = CONTRACT.expected({"nmpc.controller": "hybrid"})
-    out = {n for n, s in specs.items() if s.rate != "event" and s.publishers and n not in UNRESOLVED}
+    out = {n for n, s in specs.items()
+           if s.rate != "event" and s.publishers and n not in UNRESOLVED and n not in CONDITIONAL}
     return out | {n for n, v in CONTRACT.visualization.items() if v["rate"] != "event"}
 
 

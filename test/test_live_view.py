@@ -24,6 +24,9 @@ WITHIN_S = 2.0  # the target: every streaming channel delivers within 2 s of the
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 _CLAIMS: list = []
 STATUS_ERROR = 2  # the level of a status message that reports an error
+CONDITIONAL = {TOPICS.disturbance_estimate, TOPICS.truth_disturbance}
+"""Published only with nmpc.disturbance_observer on / a scenario with disturbances (hybrid_push_low has
+neither): advertised (every contract channel exists before the server listens) but silent here."""
 
 
 def _free_port() -> int:
@@ -36,7 +39,7 @@ def _streaming() -> set[str]:
     """The topics with a rate (not 'event': latched state, live goals), and /tf_static, which
     the live view repeats (a client connecting later gets the static frames too)."""
     specs = CONTRACT.expected({"nmpc.controller": "hybrid"})
-    out = {n for n, s in specs.items() if s.rate != "event" and s.publishers}
+    out = {n for n, s in specs.items() if s.rate != "event" and s.publishers and n not in CONDITIONAL}
     return out | {n for n, v in CONTRACT.visualization.items() if v["rate"] != "event"} | {TOPICS.tf_static}
 
 

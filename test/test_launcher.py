@@ -302,19 +302,49 @@ def _series(mcap_path: Path, topic: str):
     return out
 
 
-def test_real_graph_hybrid_push_reaches_contact_and_holds_the_force(tmp_path):
-    """hybrid_push_low through the multi-process launcher, until 18 s of sim time.
+SHORT_PUSH_YAML = """\
+/**:
+  ros__parameters:
+    scenario:
+      name: hybrid_push_short
+      description: "hybrid -4 N push from 0.1 m in front of the low wall (the launcher's real-graph test)"
+      controller: hybrid
+      task: push
+      wall: low
+      duration: 5.0
+      seed: 0
+      waypoints:
+        times: [0.0, 3.0, 5.0]
+        positions: [0.0, 2.4, 1.5,  0.0, 2.55, 1.5,  0.0, 2.55, 1.5]
+        yaws_deg: [0.0, 0.0, 0.0]
+      force_steps:
+        times: [0.0]
+        forces: [0.0, -4.0, 0.0]
+      phases:
+        names: [approach, push]
+        times: [0.0, 1.5]
+    world:
+      start_position: [0.0, 2.4, 1.5]
+"""
 
-    The tip meets the wall at about 11.4 s and the reference is f_r,y = -4 N from contact on;
-    over the last 2 s the 0.1 s moving mean of the true contact force stays within 0.3 N of it.
+
+def test_real_graph_hybrid_push_reaches_contact_and_holds_the_force(tmp_path):
+    """A short hybrid push (from 0.1 m in front of the low wall) through the multi-process launcher.
+
+    The tip meets the wall at about 1.8 s and the reference is f_r,y = -4 N from contact on; over
+    the last 2 s the 0.1 s moving mean of the true contact force stays within 0.3 N of it.  (It
+    flew hybrid_push_low's 18 s before, 11.4 s of them the approach: 69 s of the suite's time; the
+    thesis approach through the graph is the main job's, ``make demo``.)
     """
     _require_real_nodes()
     from aphi.scenario import load_scenario
     from aphi.tools.launcher import run_graph
 
-    sc = load_scenario(SCENARIO)
+    path = tmp_path / "hybrid_push_short.yaml"
+    path.write_text(SHORT_PUSH_YAML)
+    sc = load_scenario(str(path))
     f_ref = sc.force_reference_y_n
-    res = run_graph(SCENARIO, tmp_path / "run", seed=0, duration=18.0, echo=False,
+    res = run_graph(str(path), tmp_path / "run", seed=0, duration=5.0, echo=False,
                     domain_id=_domain(), stall_timeout=WAIT_S)  # a loaded machine is slow
     assert res["status"] == "completed", res["message"] + "\n" + _tails(res["log_dir"])
     truth = _series(Path(res["mcap"]), "/aphi/sim/truth/contact_wrench")
@@ -322,7 +352,7 @@ def test_real_graph_hybrid_push_reaches_contact_and_holds_the_force(tmp_path):
     t = [s for s, _ in truth]
     f_y = [m.wrench.force.y for _, m in truth]
     assert any(f < -0.05 for f in f_y), "never reached contact"
-    window = [(s, f) for s, f in zip(t, f_y) if 16.0 <= s <= 18.0]
+    window = [(s, f) for s, f in zip(t, f_y) if 3.0 <= s <= 5.0]
     assert len(window) > 100
     assert all(f < -0.05 for _, f in window), "lost contact in the hold window"
     k = 25  # 0.1 s at 250 Hz

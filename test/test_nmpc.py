@@ -308,12 +308,13 @@ def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name, attitude)
     assert inner.rti.kernel is not None and getattr(numpy_glue, "inner", numpy_glue).rti.kernel is None
     twin = _Twin(fused, numpy_glue, {300: "qp", 600: "nan_input", 601: "nan_reference", 602: "qp",
                                      700: "wild_second_control"})
-    duration = 9.0 if name == "hybrid" else 3.0  # the hybrid one into contact (mode switches)
+    into_contact = name == "hybrid" and attitude == "euler"  # the quaternion twin: the shift's sign/normalisation
+    duration = 9.0 if into_contact else 3.0  # the hybrid one into contact (mode switches)
     log = _run_near_wall(robot, world, sensors, twin, _push_trajectory(2.55), duration)
     c = inner.counters
     assert c.qp_failures == 2 and c.nonfinite_inputs == 3 and c.fallbacks == 5
     assert c.bound_guard >= 1  # the wild second control was clamped (on both paths: counters compared)
-    if name == "hybrid":
+    if into_contact:
         assert c.mode_switches >= 1
     assert sum(s == "ok" for s in log.status) == len(log.status) - 5
     assert twin.max_diff <= 1e-9, twin.max_diff

@@ -187,18 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="control steps per case (>= 2000 for the report)")
     ap.add_argument("--json", metavar="FILE", help="write {'results': [...]} to FILE")
     args = ap.parse_args(argv)
-    unknown = sorted(set(args.paths.split(",")) - set(PATHS))
-    if unknown:
-        ap.error(f"--paths: unknown {', '.join(unknown)} (known: {', '.join(PATHS)})")
-    bad = sorted(set(args.attitudes.split(",")) - {"euler", "quaternion"})
-    if bad:
-        ap.error(f"--attitudes: unknown {', '.join(bad)} (known: euler, quaternion)")
-    bad = sorted(set(args.options.split(",")) - set(OPTION_SETS))
-    if bad:
-        ap.error(f"--options: unknown {', '.join(bad)} (known: {', '.join(OPTION_SETS)})")
-    bad = sorted(set(args.observer.split(",")) - {"off", "on"})
-    if bad:
-        ap.error(f"--observer: unknown {', '.join(bad)} (known: off, on)")
+    for flag, value, known in (("--paths", args.paths, PATHS), ("--attitudes", args.attitudes, ("euler", "quaternion")),
+                               ("--options", args.options, OPTION_SETS), ("--observer", args.observer, ("off", "on"))):
+        bad = sorted(set(value.split(",")) - set(known))
+        if bad:
+            ap.error(f"{flag}: unknown {', '.join(bad)} (known: {', '.join(known)})")
     rows = []
     for controller in args.controllers.split(","):
         for N in (int(n) for n in args.N.split(",")):

@@ -1,22 +1,7 @@
 """What a 3D view needs to place the robot: transforms and markers, as message dicts.
 
 Frames and transforms: aphi_base/scene_frames.py (pure, shared with the nodes' tf2_ros path),
-re-exported here.  Frames (REP-103 axes: x forward, y left, z up; the mapping to REP-105):
-
-==============  ===================================================  =================
-frame id        what                                                 REP-105
-==============  ===================================================  =================
-``world``       F_W, fixed, z up (gravity along -z)                  ``map``
-``body``        F_B of the ground truth (the simulator), CoM origin  ``base_link``
-``ee``          the tool tip (o_BE in F_B, axes of F_B)              (tool frame)
-``ft_sensor``   the F/T sensor (at the tip, axes of F_E)             (sensor frame)
-``rotor<i>``    rotor i, z along its thrust axis d_i                 (static link)
-``pom/body``    F_B as pom estimates it (a second child of world)    ``base_link`` of
-                                                                     the estimate
-``pom/ee``      the tip as pom's estimate places it
-``surface``     F_S of the wall: origin on the face (0, y_wall, 0),  (fixed)
-                axes of F_W (y_S = +y_W points into the wall)
-==============  ===================================================  =================
+re-exported here; the frame table (REP-103 axes, the mapping to REP-105) is that module's.
 
 ``static_transforms`` go to /tf_static once; ``odometry_transform`` makes a /tf entry of each
 ground-truth and estimate odometry; ``markers`` the visualization_msgs/MarkerArray (body hub,

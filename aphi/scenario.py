@@ -73,6 +73,7 @@ from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 from aphi import predictive_overrides
+from aphi import push_limit
 from aphi import scenario_contact
 
 TASKS = ("push", "slide")
@@ -80,7 +81,7 @@ FRAMES = ("surface", "world")
 PHASES = ("approach", "push", "slide", "retract")
 SCENARIO_DIR_NAME = "scenarios"
 _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wall", "frame", "duration", "seed",
-               "waypoints", "force_steps", "phases", "overrides", "plant", "disturbances"}
+               "waypoints", "force_steps", "phases", "overrides", "plant", "disturbances", push_limit.BLOCK}
 SIM_BLOCKS = ("plant", "disturbances")
 """Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
 the packaged values, checked by the same schema entries and rules."""
@@ -141,6 +142,10 @@ class Scenario:
     predictive: tuple = ()
     """Overrides of the issue-13 friction / interaction-constraint options: ((nmpc key, value), ...)
     (:mod:`aphi.predictive_overrides`)."""
+    push_limit: "push_limit.PushLimit | None" = None
+    """The ``feasibility:`` block (:mod:`aphi.push_limit`; None: fly the task as written)."""
+    push_requested_n: float | None = None
+    """Set when ``push_limit`` limited the push: the push the file asked for (N)."""
     source: str = "<dict>"
     """File it was read from."""
 
@@ -205,6 +210,10 @@ class Scenario:
         for block, items in self.sim_blocks:
             out[block].update({k: list(v) if isinstance(v, tuple) else v for k, v in items})
         return out
+
+    def surface(self):
+        """The :class:`~aphi_base.params.SurfaceParams` of this run's wall (:func:`scenario_world`)."""
+        return scenario_world(self).wall
 
     def plant(self):
         """The :class:`~aphi_sim.core.plant.PlantParams` of this run."""
@@ -348,7 +357,20 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         _merge_into(params["scenario"], copy.deepcopy(_SCENARIO_OVERRIDES))
         source = f"{path} (with -p scenario overrides)"
     sc = scenario_from_params(params, source, expected_name=path.stem)
-    return dataclasses.replace(sc, source=str(path)) if source != str(path) else sc
+    sc = dataclasses.replace(sc, source=str(path)) if source != str(path) else sc
+    return _limit_push(sc)
+
+
+def _limit_push(sc: Scenario) -> Scenario:
+    """``sc`` with its ``feasibility: {on_infeasible: limit_push}`` applied (:mod:`aphi.push_limit`)."""
+    if sc.push_limit is None or sc.push_limit.on_infeasible != "limit_push":
+        return sc
+    from aphi_base.params import load_robot
+    from aphi_control.core.nmpc_config import load_nmpc
+    from aphi import feasibility
+
+    report = feasibility.for_scenario(sc, load_robot(), sc.apply_overrides(load_nmpc(controller=sc.controller)), None)
+    return push_limit.limited(sc, report)
 
 
 def scenario_from_params(params, source: str = "<dict>", expected_name: str | None = None) -> Scenario:
@@ -373,9 +395,11 @@ def scenario_from_params(params, source: str = "<dict>", expected_name: str | No
     description = r.string("description") if r.has("description") else ""
     figure = r.string("thesis_figure") if r.has("thesis_figure") else ""
     blocks = _sim_blocks(r, source)
+    limit = push_limit.parse(r, controller, frame)
     return Scenario(name=name, controller=controller, task=task, wall=wall, duration_s=duration, seed=seed,
                     waypoint_times_s=times, waypoint_positions_m=positions, waypoint_yaws_deg=yaws,
                     force_steps=force_steps, phases=phases, **overrides, frame=frame, sim_blocks=blocks,
+                    push_limit=limit,
                     description=description,
                     thesis_figure=figure, source=source)
 

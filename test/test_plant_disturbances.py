@@ -167,7 +167,7 @@ def test_feasibility_reproduces_the_level_push_limit_and_follows_plant_friction_
     import dataclasses
 
     from aphi_control.core.nmpc_config import load_nmpc
-    from aphi.experiments import feasibility as F
+    from aphi import feasibility as F
     from aphi.scenario import load_scenario
 
     robot = load_robot()

@@ -463,10 +463,13 @@ def predictive_metrics(log, nmpc, surface) -> dict:
 
 
 def _feasibility(scenario, robot, nmpc, compliance) -> dict:
-    """The pre-run feasibility report (aphi.experiments.feasibility): an infeasible run is marked."""
-    from aphi.experiments.feasibility import for_scenario
+    """The pre-run feasibility report (aphi.feasibility): an infeasible run is marked."""
+    from aphi import push_limit
+    from aphi.feasibility import for_scenario
 
-    return for_scenario(scenario, robot, nmpc, compliance)
+    report = for_scenario(scenario, robot, nmpc, compliance)
+    limited = push_limit.summary(scenario)
+    return report if limited is None else {**report, "push_limited": limited}
 
 
 def _active_overrides() -> dict:

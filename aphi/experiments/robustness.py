@@ -6,7 +6,9 @@ targets follow from the case:
 - ``heading_*``: 0 losses, force RMSE within 10 % of ``robust_hybrid_reference`` (the thesis low
   wall), slide final error <= 5 cm;
 - ``incline_*``, ``friction_*``: 0 losses; slide final error <= 5 cm where the feasibility check
-  says feasible (else reported, not judged);
+  says feasible (else reported, not judged).  These cases set ``feasibility: {on_infeasible:
+  limit_push}`` (aphi/push_limit.py): a push the rotors cannot hold there is flown at 0.9 of the
+  largest feasible one, so the run is judged as feasible and its row says so;
 - ``mass_*``, ``com_*``, ``thrust_*``, gusts up to 2 N, ``turbulence``: 0 losses, slide final error
   <= 5 cm and, for the hybrid controller, |force_ss_error_N| <= 0.1 (the issue asks these with the
   disturbance observer on; without it they are judged as they are and the gap is the result);
@@ -64,7 +66,9 @@ def _row(name: str, target: str, value, ok: bool | None) -> dict:
 
 def _slide(name, m, judged: bool = True) -> dict:
     v = m["tracking"].get("slide_final_error_m")
-    return _row(name, f"slide final error <= {SLIDE_FINAL_MAX_M} m", v,
+    limited = m.get("feasibility", {}).get("push_limited")  # aphi/push_limit.py: said in the row
+    note = "" if not limited else f" (push limited {limited['requested_N']:.2f} -> {limited['flown_N']:.2f} N)"
+    return _row(name, f"slide final error <= {SLIDE_FINAL_MAX_M} m{note}", v,
                 None if not judged else (v is not None and v <= SLIDE_FINAL_MAX_M))
 
 

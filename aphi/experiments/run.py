@@ -285,12 +285,15 @@ def _print_feasibility(scenario) -> None:
     """The feasibility check of the run (before it starts; metrics.json carries it too)."""
     from aphi_base.params import load_robot
     from aphi_control.core.nmpc_config import load_nmpc
-    from aphi.experiments import feasibility
+    from aphi import push_limit
+    from aphi import feasibility
     from aphi.experiments.metrics import scenario_compliance
 
     nmpc = scenario.apply_overrides(load_nmpc(controller=scenario.controller))
     report = feasibility.for_scenario(scenario, load_robot(), nmpc, scenario_compliance(scenario, nmpc))
     print(feasibility.text(report), flush=True)
+    if push_limit.text(scenario) is not None:
+        print(push_limit.text(scenario), flush=True)
 
 
 def main(argv=None) -> int:

@@ -105,9 +105,8 @@ def for_scenario(scenario, robot, nmpc, compliance) -> dict:
     """:func:`check` with the scenario's world, plant and disturbances; ``compliance``: (M, D, K) on
     the normal of a cascaded / impedance run (aphi.experiments.metrics.scenario_compliance), else None."""
     from aphi_sim.core.plant import plant_robot
-    from aphi.scenario import scenario_world
 
-    surface = scenario_world(scenario).wall
+    surface = scenario.surface()
     plant = scenario.plant()
     return check(scenario.in_world(surface), robot=robot, nmpc=nmpc, surface=surface, plant=plant,
                  sim_robot=plant_robot(robot, plant), disturbances=scenario.disturbances(), compliance=compliance)

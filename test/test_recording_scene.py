@@ -1,6 +1,8 @@
 """A short graph run's recording against the MCAP ros2 profile and what rosbag2_storage_mcap
 reads (channel metadata, the rosbag2 record, statistics), its log times, and the scene: every
-frame id any message uses connects to the world frame through /tf and /tf_static."""
+frame id any message uses connects to the world frame through /tf and /tf_static.  The run has a
+step disturbance and the disturbance observer on, so the recording also holds the observer's
+estimate beside the simulator's ground truth (issue 12)."""
 from __future__ import annotations
 
 import json
@@ -15,6 +17,8 @@ from aphi_msgs_doc.contract import CONTRACT, TOPICS
 
 SCENARIO = "hybrid_push_low"
 DURATION_S = 1.5
+STEP_T_S, STEP_F_N = 0.8, (0.6, -0.3, 0.0)  # the step disturbance on the body (F_W, at the CoM)
+SETTLED_S = 0.6  # the observer's start-up transient (the rotors' soft start) is over by then
 WAIT_S = 120.0  # bound on waits for processes (not a timing assert)
 _CLAIMS: list = []
 
@@ -26,10 +30,25 @@ def recording(tmp_path_factory):
     claim = ros_env.claim_domain_id()
     _CLAIMS.append(claim)
     out = tmp_path_factory.mktemp("scene") / "run"
-    res = run_graph(SCENARIO, out, seed=0, duration=DURATION_S, echo=False,
-                    domain_id=claim.domain_id, stall_timeout=WAIT_S)
+    res = run_graph(str(_disturbed_scenario(out.parent)), out, seed=0, duration=DURATION_S, echo=False,
+                    domain_id=claim.domain_id, stall_timeout=WAIT_S,
+                    extra_params={"nmpc.disturbance_observer": True})
     assert res["status"] == "completed", res["message"]
     return Path(res["mcap"])
+
+
+def _disturbed_scenario(folder: Path) -> Path:
+    """SCENARIO with a step disturbance from STEP_T_S on, as a scenario file in ``folder``."""
+    from aphi.scenario import scenario_dir
+
+    name = SCENARIO + "_disturbed"
+    text = (scenario_dir() / f"{SCENARIO}.yaml").read_text().replace(f"name: {SCENARIO}\n", f"name: {name}\n")
+    assert f"name: {name}" in text
+    path = folder / f"{name}.yaml"
+    path.write_text(text + "      disturbances:\n        kinds: [step]\n"
+                    f"        start_s: [{STEP_T_S}]\n        duration_s: [10.0]\n"
+                    f"        forces_N: [{', '.join(str(f) for f in STEP_F_N)}]\n")
+    return path
 
 
 def _summary(path: Path):
@@ -143,3 +162,25 @@ def test_markers_draw_the_robot_the_wall_the_forces_and_the_prediction(recording
     assert len(arrows) == 2 and all(len(a.points) == 2 for a in arrows)  # measured + reference
     lines = [mk for mk in last.values() if mk.type == 4 and mk.header.frame_id == "world"]
     assert lines and len(lines[0].points) >= 2  # the NMPC's predicted path
+
+
+def test_the_observer_estimate_is_recorded_beside_the_true_disturbance(recording):
+    topics = {TOPICS.truth_disturbance: "truth", TOPICS.disturbance_estimate: "estimate"}
+    series: dict[str, list] = {"truth": [], "estimate": []}
+    for m in _decoded(recording, topics=list(topics)):
+        msg = m.ros_msg
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        series[topics[m.channel.topic]].append((t, msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z))
+        assert msg.header.frame_id == "world"  # both in F_W (aphi_msgs_doc/topics.yaml)
+    for name, rows in series.items():  # 250 Hz streams (best effort): most of the run's periods
+        assert len(rows) > 0.5 * 250 * DURATION_S, (name, len(rows))
+    truth = {round(r[0], 3): r[1:] for r in series["truth"]}
+    assert all(f == (0.0, 0.0, 0.0) for t, f in truth.items() if t < STEP_T_S - 1e-6)
+    assert all(f == pytest.approx(STEP_F_N) for t, f in truth.items() if t >= STEP_T_S + 1e-6)
+    before = [r[1:] for r in series["estimate"] if SETTLED_S < r[0] < STEP_T_S - 0.01]
+    late = [r[1:] for r in series["estimate"] if r[0] > DURATION_S - 0.2]  # >= 5 time constants after the step
+    assert before and late
+    assert max(abs(x) for f in before for x in f) < 0.1, before  # nothing to estimate yet
+    mean = [sum(f[i] for f in late) / len(late) for i in range(3)]  # sensor noise: ~0.02 N per sample
+    assert mean == pytest.approx(STEP_F_N, abs=0.05), mean  # the plant is the model's: the true force (seen: 0.03 N off in z while accelerating)
+    assert all(f == pytest.approx(STEP_F_N, abs=0.1) for f in late), late

@@ -2,8 +2,8 @@
 
     feasibility:
       on_infeasible: limit_push    # fly (default: the task as written, the thesis) | limit_push
-      push_margin: 0.9             # with limit_push: the push flown, as a fraction of the largest
-                                   # feasible level push on this surface
+      push_margin: 0.8             # with limit_push: the push flown, as a fraction of the largest
+                                   # feasible level push on this surface (default 0.8)
 
 The feasibility check (:mod:`aphi.feasibility`) asks whether the rotors can hold the
 push, the slide's friction and the disturbances at level attitude.  A slide on a wall whose
@@ -12,7 +12,10 @@ along the wall) is flown regardless by default: the tool sticks, the robot tilts
 hops along the wall (9 contact losses on that wall).  With ``limit_push`` the run pushes at
 ``push_margin`` times the largest push the check finds feasible instead, so the slide becomes
 feasible; the change is printed before the run and recorded in metrics.json
-(``feasibility.push_limited``), never silent.  Only the hybrid controller has a force reference
+(``feasibility.push_limited``), never silent.  The default margin 0.8 leaves thrust for what the
+static check does not see (the slide's accelerations, stick-slip): on the mu = 1.5 wall, 0.8 and
+0.95 gave 0 losses with the observer off and on, 0.9 one 12 ms loss with it on (1.38 N of push
+is close to the contact switch's threshold while the tool slips).  Only the hybrid controller has a force reference
 to limit, and the limit is applied to the force steps of a surface-frame task (y_S is the
 normal), so both are required (ConfigError otherwise).
 """
@@ -46,7 +49,7 @@ def parse(r, controller: str, frame: str) -> PushLimit | None:
         if k not in ("on_infeasible", "push_margin"):
             raise sec.error(k, sec.raw(k), "one of ['on_infeasible', 'push_margin']")
     action = sec.string("on_infeasible", choices=ACTIONS) if sec.has("on_infeasible") else "fly"
-    margin = sec.number("push_margin", lo=MARGIN_RANGE[0], hi=MARGIN_RANGE[1]) if sec.has("push_margin") else 0.9
+    margin = sec.number("push_margin", lo=MARGIN_RANGE[0], hi=MARGIN_RANGE[1]) if sec.has("push_margin") else 0.8
     if action == "limit_push":
         if controller != "hybrid":
             raise sec.error("on_infeasible", action, "'fly' for a controller without a force reference "

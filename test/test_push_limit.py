@@ -35,11 +35,11 @@ def test_an_infeasible_slide_is_flown_at_the_margin_of_the_largest_feasible_push
     assert sc.push_requested_n == pytest.approx(4.0)
     r = _report(sc)
     assert r["feasible"]
-    assert -sc.force_reference_y_n == pytest.approx(0.9 * r["push_max_level_N"], rel=1e-12)
+    assert -sc.force_reference_y_n == pytest.approx(0.8 * r["push_max_level_N"], rel=1e-12)
     assert 1.0 < -sc.force_reference_y_n < 1.5  # the check finds 1.54 N at most on this wall
     assert [t for t, _ in sc.force_steps] == [0.0, 32.0]  # the steps' times are kept
-    assert push_limit.summary(sc) == {"requested_N": 4.0, "flown_N": -sc.force_reference_y_n, "push_margin": 0.9}
-    assert "from 4.00 N to 1.38 N" in push_limit.text(sc)
+    assert push_limit.summary(sc) == {"requested_N": 4.0, "flown_N": -sc.force_reference_y_n, "push_margin": 0.8}
+    assert f"from 4.00 N to {-sc.force_reference_y_n:.2f} N" in push_limit.text(sc)
 
 
 def test_a_feasible_task_and_the_thesis_scenarios_are_flown_as_written():

@@ -24,4 +24,4 @@
         times: [0.0, 11.0, 20.0, 32.0]
       feasibility:                      # aphi/push_limit.py: where the check finds the push infeasible at level
         on_infeasible: limit_push       # attitude on this surface, push at push_margin of its largest feasible push
-        push_margin: 0.9
+        push_margin: 0.8

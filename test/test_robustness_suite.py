@@ -17,7 +17,8 @@ def test_the_suite_covers_the_issue_cases_and_every_scenario_loads():
     for must in ("robust_hybrid_heading_30", "robust_hybrid_heading_m135", "robust_hybrid_incline_p15",
                  "robust_hybrid_incline_m15", "robust_hybrid_friction_15", "robust_hybrid_mass_115",
                  "robust_hybrid_com_2cm", "robust_hybrid_thrust_090", "robust_cascaded_gust_slide_away_2N",
-                 "robust_impedance_mass_090", "robust_hybrid_gust_push_along_3N", "robust_hybrid_turbulence"):
+                 "robust_impedance_mass_090", "robust_hybrid_gust_push_along_3N", "robust_hybrid_turbulence",
+                 "robust_cascaded_reference", "robust_impedance_reference"):
         assert must in names
     for n in names:
         s = load_scenario(n)
@@ -43,7 +44,16 @@ def test_each_case_is_judged_by_its_targets():
     ss = copy.deepcopy(M)
     ss["contact"]["force_ss_error_N"] = -0.3
     assert _verdicts("robust_hybrid_mass_115", ss) == ["pass", "pass", "fail"]
-    assert _verdicts("robust_cascaded_mass_115", ss) == ["pass", "pass"]  # no force reference to judge
+    compliant = copy.deepcopy(M)
+    compliant["tracking"]["slide_final_error_m"] = 0.12  # the cascaded controller yields along the wall
+    own = copy.deepcopy(M)
+    own["tracking"]["slide_final_error_m"] = 0.11
+    assert _verdicts("robust_cascaded_mass_115", compliant, own) == ["pass", "fail", "pass"]  # no force reference
+    compliant["tracking"]["slide_final_error_m"] = 0.17
+    assert _verdicts("robust_impedance_mass_115", compliant, own) == ["pass", "fail", "fail"]
+    assert _verdicts("robust_impedance_mass_115", compliant, None)[2] == "n/a"  # its reference did not run
+    rows = R.evaluate({"robust_cascaded_reference": own, "robust_cascaded_mass_115": compliant}, {})
+    assert [r["verdict"] for r in rows if r["scenario"] == "robust_cascaded_mass_115"] == ["pass", "fail", "fail"]
     crash = copy.deepcopy(M)
     crash["body_collision"] = True
     assert _verdicts("robust_hybrid_gust_slide_away_3N", crash) == ["fail", "pass"]

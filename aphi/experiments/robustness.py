@@ -15,6 +15,13 @@ targets follow from the case:
 - gusts of 3 N: no body collision, no bound violation (applied thrusts and the solver's command
   before the guard within the bounds).
 
+The cascaded and impedance controllers are compliant along the wall by design (the admittance /
+impedance K = 6 N/m of Tables 5.1-5.2 yields to the slide's friction): on the undisturbed thesis wall
+their slide ends 0.114 m and 0.066 m short (``robust_<controller>_reference``, the thesis runs'
+numbers), so the 5 cm target fails there before any disturbance.  Their cases keep that row as the
+issue writes it and add one that isolates what the case itself costs: the slide final error
+within 5 cm of their own reference's (same observer setting).
+
 Every case runs twice, with the disturbance observer off (run ``<case>``: the configured
 ``nmpc.disturbance_observer``) and on (run ``<case>_dob``: ``-p nmpc.disturbance_observer:=true`` over
 the campaign's own ``-p``); the heading cases are compared with the reference of the same setting.
@@ -84,8 +91,17 @@ def _bounds(name, m) -> list[dict]:
             _row(name, f"no bound violation (thrust excess <= {BOUND_TOL:g} N)", excess, excess <= BOUND_TOL)]
 
 
+def _beyond_reference(name, m, ref, controller) -> dict:
+    """The compliant controllers' slide error beyond their own reference run's (see module doc)."""
+    v, r0 = m["tracking"].get("slide_final_error_m"), (ref or {}).get("tracking", {}).get("slide_final_error_m")
+    d = None if v is None or r0 is None else v - r0
+    return _row(name, f"slide final error within {SLIDE_FINAL_MAX_M} m of robust_{controller}_reference's", d,
+                None if d is None else d <= SLIDE_FINAL_MAX_M)
+
+
 def judge(name: str, m: dict, ref: dict | None) -> list[dict]:
-    """The rows of one case."""
+    """The rows of one case; ``ref``: the metrics of ``robust_<controller>_reference`` (same observer
+    setting; None when it did not run)."""
     controller, case = case_of(name)
     if case == "reference":
         return [_losses(name, m), _slide(name, m)]
@@ -101,6 +117,8 @@ def judge(name: str, m: dict, ref: dict | None) -> list[dict]:
     if "_3N" in case:
         return _bounds(name, m)
     rows = [_losses(name, m), _slide(name, m)]
+    if controller in ("cascaded", "impedance"):
+        rows.append(_beyond_reference(name, m, ref, controller))
     if controller == "hybrid":
         v = m["contact"].get("force_ss_error_N")
         rows.append(_row(name, f"|force_ss_error_N| <= {FORCE_SS_MAX_N}", v, v is not None and abs(v) <= FORCE_SS_MAX_N))
@@ -116,7 +134,8 @@ def evaluate(by_name: dict, errors: dict) -> list[dict]:
         if name in errors:
             new = [_row(name, "the run completes", errors[name], False)]
         else:
-            new = judge(name, by_name[name], by_name.get(REFERENCE + DOB_SUFFIX if on else REFERENCE))
+            ref = f"robust_{case_of(name)[0]}_reference"
+            new = judge(name, by_name[name], by_name.get(ref + DOB_SUFFIX if on else ref))
         rows += [{**r, "observer": "on" if on else "off"} for r in new]
     return rows
 

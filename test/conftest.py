@@ -30,6 +30,44 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
 
 
+def short_push_yaml(name: str, *, description: str, duration: float, touch_times: tuple, push_from_s: float,
+                    start_y: float = 2.4, extra: str = "") -> str:
+    """A short hybrid -4 N push on the low wall in F_W, as a scenario file's text (the graph,
+    launcher and video tests' shared scenario).
+
+    The tip starts at (0, ``start_y``, 1.5) m (``world.start_position``) and follows rest-to-rest
+    quintics through y = 2.55 m (5 cm behind the wall face) at each of ``touch_times`` (s; the
+    first is 0, where it is at the start; more than two hold it there); the push phase (the force
+    reference's contact mode) starts at ``push_from_s``.  ``extra``: more parameter YAML, indented
+    under ``ros__parameters`` (e.g. a ``sim:`` section)."""
+    times = [float(t) for t in touch_times]
+    ys = [start_y] + [2.55] * (len(times) - 1)
+    positions = ",  ".join(f"0.0, {y}, 1.5" for y in ys)
+    return f"""/**:
+  ros__parameters:
+    scenario:
+      name: {name}
+      description: "{description}"
+      controller: hybrid
+      task: push
+      wall: low
+      duration: {duration}
+      seed: 0
+      waypoints:
+        times: {times}
+        positions: [{positions}]
+        yaws_deg: {[0.0] * len(times)}
+      force_steps:
+        times: [0.0]
+        forces: [0.0, -4.0, 0.0]
+      phases:
+        names: [approach, push]
+        times: [0.0, {push_from_s}]
+    world:
+      start_position: [0.0, {start_y}, 1.5]
+{extra}"""
+
+
 def _node_modules() -> dict[str, str]:
     """Node name -> module, from the installed console scripts (setup.py is the one source)."""
     import importlib.metadata

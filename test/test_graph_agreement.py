@@ -43,7 +43,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from conftest import NODE_MODULES
+from conftest import NODE_MODULES, short_push_yaml
 
 T_S = 0.004
 TOL_FIRST_CONTACT_S = 2 * T_S
@@ -54,30 +54,7 @@ TOL_POSITION_M = 1e-3
 AFTER_CONTACT_S = 0.5
 STEADY_WINDOW_S = 2.0
 
-SCENARIO_YAML = """\
-/**:
-  ros__parameters:
-    scenario:
-      name: {name}
-      description: "short hybrid -4 N push from 0.1 m in front of the low wall (graph agreement)"
-      controller: hybrid
-      task: push
-      wall: low
-      duration: 8.0
-      seed: 0
-      waypoints:
-        times: [0.0, 5.0]
-        positions: [0.0, 2.4, 1.5,  0.0, 2.55, 1.5]
-        yaws_deg: [0.0, 0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, -4.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 2.0]
-    world:
-      start_position: [0.0, 2.4, 1.5]
-"""
+SCENARIO_DESCRIPTION = "short hybrid -4 N push from 0.1 m in front of the low wall (graph agreement)"
 
 
 
@@ -86,7 +63,8 @@ def _scenario(tmp_path, name="hybrid_push_agree"):
     from aphi.scenario import load_scenario
 
     path = tmp_path / f"{name}.yaml"
-    path.write_text(SCENARIO_YAML.format(name=name))
+    path.write_text(short_push_yaml(name, description=SCENARIO_DESCRIPTION, duration=8.0, touch_times=(0.0, 5.0),
+                                    push_from_s=2.0))
     return load_scenario(str(path))
 
 

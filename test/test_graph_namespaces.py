@@ -8,36 +8,14 @@ import subprocess
 import sys
 
 from aphi.tools import ros_env
+from conftest import short_push_yaml
 from aphi_msgs_doc.contract import CONTRACT, TOPICS, in_namespace
 
 WAIT_S = 900.0  # bound on the three runs on a loaded 2-core machine (not a timing assert)
 _CLAIMS: list = []
-SCENARIO_YAML = """\
-/**:
-  ros__parameters:
-    scenario:
-      name: hybrid_push_ns
-      description: "short hybrid -4 N push from 0.1 m in front of the low wall (namespaces)"
-      controller: hybrid
-      task: push
-      wall: low
-      duration: 3.0
-      seed: 0
-      waypoints:
-        times: [0.0, 3.0]
-        positions: [0.0, 2.4, 1.5,  0.0, 2.55, 1.5]
-        yaws_deg: [0.0, 0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, -4.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 1.5]
-    world:
-      start_position: [0.0, 2.4, 1.5]
-    sim:
-      start_delay: 3.0
-"""
+SCENARIO_YAML = short_push_yaml(
+    "hybrid_push_ns", description="short hybrid -4 N push from 0.1 m in front of the low wall (namespaces)",
+    duration=3.0, touch_times=(0.0, 3.0), push_from_s=1.5, extra="    sim:\n      start_delay: 3.0\n")
 # sim.start_delay: the start gate sees every endpoint in the graph API before each DDS writer has
 # matched the recorder's reader; with two graphs (some 20 participants) in one domain that took
 # longer than the default 0.5 s once on a loaded machine, and the recording missed the first

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from aphi.tools import ros_env
-from conftest import NODE_MODULES
+from conftest import NODE_MODULES, short_push_yaml
 from aphi.tools.launcher import (NODES, LaunchError, node_command, node_params,
                                          resolve_executable, scenario_parameters)
 
@@ -302,30 +302,9 @@ def _series(mcap_path: Path, topic: str):
     return out
 
 
-SHORT_PUSH_YAML = """\
-/**:
-  ros__parameters:
-    scenario:
-      name: hybrid_push_short
-      description: "hybrid -4 N push from 0.1 m in front of the low wall (the launcher's real-graph test)"
-      controller: hybrid
-      task: push
-      wall: low
-      duration: 5.0
-      seed: 0
-      waypoints:
-        times: [0.0, 3.0, 5.0]
-        positions: [0.0, 2.4, 1.5,  0.0, 2.55, 1.5,  0.0, 2.55, 1.5]
-        yaws_deg: [0.0, 0.0, 0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, -4.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 1.5]
-    world:
-      start_position: [0.0, 2.4, 1.5]
-"""
+SHORT_PUSH_YAML = short_push_yaml(
+    "hybrid_push_short", description="hybrid -4 N push from 0.1 m in front of the low wall (the launcher's real-graph test)",
+    duration=5.0, touch_times=(0.0, 3.0, 5.0), push_from_s=1.5)
 
 
 def test_real_graph_hybrid_push_reaches_contact_and_holds_the_force(tmp_path):

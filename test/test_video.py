@@ -8,39 +8,18 @@ import sys
 
 import numpy as np
 
+from conftest import short_push_yaml
+
 WAIT_S = 900.0  # bound on a loaded machine's software rendering (not a timing assert)
 DURATION_S = 1.0
-SCENARIO_YAML = """\
-/**:
-  ros__parameters:
-    scenario:
-      name: hybrid_push_video
-      description: "1 s hybrid approach to the low wall (video test)"
-      controller: hybrid
-      task: push
-      wall: low
-      duration: {duration}
-      seed: 0
-      waypoints:
-        times: [0.0, 1.0]
-        positions: [0.0, 2.45, 1.5,  0.0, 2.55, 1.5]
-        yaws_deg: [0.0, 0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, -4.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 0.5]
-    world:
-      start_position: [0.0, 2.45, 1.5]
-"""
 
 
 def test_video_frames_and_duration_match_the_run(tmp_path):
     import imageio_ffmpeg
 
     scenario = tmp_path / "hybrid_push_video.yaml"
-    scenario.write_text(SCENARIO_YAML.format(duration=DURATION_S))
+    scenario.write_text(short_push_yaml("hybrid_push_video", description="1 s hybrid approach to the low wall (video test)",
+                                        duration=DURATION_S, touch_times=(0.0, 1.0), push_from_s=0.5, start_y=2.45))
     out = tmp_path / "run"
     res = subprocess.run([sys.executable, "-m", "aphi.cli", "run", str(scenario), "--video", "--out", str(out),
                           "--no-progress"], capture_output=True, text=True, timeout=WAIT_S,

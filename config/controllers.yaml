@@ -41,6 +41,7 @@
       disturbance_observer_gain: 10.0   # 1/s, K: time constant 1 / K (the trade-off measured in docs/DISTURBANCE_OBSERVER.md)
       disturbance_observer_force_limit: 10.0   # N, bound on |d_force| (counted when reached)
       disturbance_observer_torque_limit: 2.0   # N m, bound on |d_torque| (counted when reached)
+      disturbance_observer_start_time: 0.5     # s, sim time from which it runs (pom converges before)
       weights:
         cascaded:                       # Table 5.1
           position: [0.1, 0.1, 0.1]

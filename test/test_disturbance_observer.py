@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from aphi_base.allocation import hover_thrusts
 from aphi_base.errors import ConfigError
 from aphi_base.params import load_robot, load_sensors, load_world
 from aphi_base.rotation import quat_to_euler
@@ -34,7 +35,7 @@ def _input(out) -> ControllerInput:
 
 
 def _observer(robot, force_limit=10.0, torque_limit=2.0):
-    return dob.MomentumObserver(robot, dob.DisturbanceObserverParams(K, force_limit, torque_limit), np.eye(3), T_S)
+    return dob.MomentumObserver(robot, dob.DisturbanceObserverParams(K, force_limit, torque_limit, 0.0), np.eye(3), T_S)
 
 
 def test_estimates_a_step_force_on_the_simulator_with_the_time_constant_one_over_k():
@@ -123,12 +124,29 @@ def _key_payload(defn) -> str:
     return str(d)
 
 
+def test_before_its_start_time_the_observer_neither_runs_nor_counts():
+    robot = load_robot()
+    obs = dob.MomentumObserver(robot, dob.DisturbanceObserverParams(K, 10.0, 2.0, start_time_s=0.5), np.eye(3), T_S)
+    gamma = hover_thrusts(robot)  # the thrusts that balance gravity exactly
+    z = np.zeros(3)
+    drift = lambda k: ControllerInput(k * T_S, z, np.array([0.0, 1e-3 * k, 0.0]), z, z, z)  # noqa: E731 - pom converging
+    for k in range(125):  # t < 0.5 s: a moving velocity estimate that would read as 0.8 N
+        assert not obs.update(drift(k), gamma).any()
+    assert obs.counters.updates == obs.counters.rejected == 0
+    obs.update(drift(125), gamma)  # t = 0.5 s: the first sample anchors the momenta
+    for k in range(126, 140):
+        obs.update(ControllerInput(k * T_S, z, np.array([0.0, 0.125, 0.0]), z, z, z), gamma)
+    assert obs.counters.updates == 14 and np.abs(obs.estimate).max() < 1e-9  # still: nothing to estimate
+    assert load_nmpc().disturbance_observer_start_time_s == 0.5  # config/controllers.yaml
+
+
 @pytest.mark.parametrize("key, field, value", [
     ("nmpc.disturbance_observer", "disturbance_observer", "yes"),
     ("nmpc.disturbance_observer_gain", "disturbance_observer_gain", 0.0),
     ("nmpc.disturbance_observer_gain", "disturbance_observer_gain", math.nan),
     ("nmpc.disturbance_observer_force_limit", "disturbance_observer_force_limit_n", -1.0),
     ("nmpc.disturbance_observer_torque_limit", "disturbance_observer_torque_limit_nm", 50.0),
+    ("nmpc.disturbance_observer_start_time", "disturbance_observer_start_time_s", -0.1),
 ])
 def test_malformed_observer_parameters_are_config_errors_naming_the_key(key, field, value):
     with pytest.raises(ConfigError) as e:

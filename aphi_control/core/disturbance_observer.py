@@ -23,6 +23,11 @@ over the horizon as a constant: the stage-parameter block ``ocp.P_DIST`` (append
 NP = 22 thesis parameters, only when the option is on), added to the model's accelerations by
 :func:`disturbed_model`.
 
+Start: the observer runs from ``nmpc.disturbance_observer_start_time`` (0.5 s) of simulated time on.
+Before it, pom is converging from its prior (its velocity estimate moves while the robot hovers
+still): read as momentum, that is a 2.4 N spurious force at 0.1 s that decays over 0.4 s
+(hybrid_push_low, seed 0; none with ground-truth feedback).
+
 Guards: a non-finite or invalid input never updates the observer (the estimate is held, the
 momentum re-anchored at the next good sample, counted in ``rejected``); the estimate is bounded by
 ``nmpc.disturbance_observer_force_limit`` / ``_torque_limit`` (a physical limit: beyond it the
@@ -62,6 +67,9 @@ class DisturbanceObserverParams:
     """Bound on |d_force| (N); reaching it is counted."""
     torque_limit_nm: float
     """Bound on |d_torque| (N m); reaching it is counted."""
+    start_time_s: float
+    """Simulated time (s) before which the observer does not run (the estimate stays zero, nothing
+    is counted): pom's own start-up convergence would read as a disturbance."""
 
 
 @dataclass
@@ -143,6 +151,7 @@ class MomentumObserver:
         self.T_s = T_s
         self.params = params
         self.K = params.gain_per_s
+        self.start_time_s = params.start_time_s
         self._lf2, self._lt2 = params.force_limit_n ** 2, params.torque_limit_nm ** 2
         self.counters = ObserverCounters()
         self.attitude = attitude
@@ -205,6 +214,8 @@ class MomentumObserver:
         is, is counted in ``counters.rejected`` and re-anchors the momenta at the next good sample; so
         does a step outside (0, ``MAX_STEP_PERIODS`` T_s] (counted in ``gaps``)."""
         t = float(t)
+        if t < self.start_time_s:  # not started: pom is still converging (the estimate stays zero)
+            return self.estimate
         dt = self.T_s if self._t_prev is None else t - self._t_prev
         if self._anchored and not 0.0 < dt <= MAX_STEP_PERIODS * self.T_s:
             self.counters.gaps += 1
@@ -291,7 +302,8 @@ def observer_from_nmpc(robot: RobotParams, nmpc, R_S: np.ndarray) -> MomentumObs
         return None
     params = DisturbanceObserverParams(gain_per_s=nmpc.disturbance_observer_gain,
                                        force_limit_n=nmpc.disturbance_observer_force_limit_n,
-                                       torque_limit_nm=nmpc.disturbance_observer_torque_limit_nm)
+                                       torque_limit_nm=nmpc.disturbance_observer_torque_limit_nm,
+                                       start_time_s=nmpc.disturbance_observer_start_time_s)
     return MomentumObserver(robot, params, R_S, nmpc.T_s, nmpc.attitude)
 
 

@@ -102,6 +102,8 @@ class NmpcParams:
     """Bound on |d_force| (N)."""
     disturbance_observer_torque_limit_nm: float
     """Bound on |d_torque| (N m)."""
+    disturbance_observer_start_time_s: float
+    """Simulated time (s) from which the observer runs."""
     weights: tuple[float, ...]
     """Diagonal output weights of this controller, in output order (Tables 5.1-5.3)."""
     impedance: ImpedanceParams
@@ -176,6 +178,7 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "disturbance_observer": "disturbance_observer", "disturbance_observer_gain": "disturbance_observer_gain",
     "disturbance_observer_force_limit_n": "disturbance_observer_force_limit",
     "disturbance_observer_torque_limit_nm": "disturbance_observer_torque_limit",
+    "disturbance_observer_start_time_s": "disturbance_observer_start_time",
 }
 
 

@@ -114,6 +114,11 @@ nmpc:
     unit: N m
     description: Bound on the norm of the estimated external torque (F_B); an estimate beyond it is scaled back to it and counted (dob_clamped).
     validation: {gt: 0.0, le: 20.0}
+  disturbance_observer_start_time:
+    type: double
+    unit: s
+    description: Simulated time from which the disturbance observer runs; before it the estimate stays zero (pom converges from its prior at start-up, and its moving velocity estimate would read as a spurious force of a few newtons).
+    validation: {ge: 0.0, le: 10.0}
   weights:
     cascaded:
       position:

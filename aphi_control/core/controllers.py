@@ -50,7 +50,7 @@ from aphi_control.core.contact_prediction import ContactPrediction
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_control.core.predictive_options import PredictiveOptions
 from aphi_base.params import RobotParams
-from aphi_control.core.qp.rti_kernel import ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
+from aphi_control.core.qp.rti_kernel import ALIGN, ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
 from aphi_base.rotation import wrap_angle
 from aphi_control.core.quaternion import align_sign, quat_from_euler
 from aphi_base.rotor_limits import speed_from_thrust
@@ -192,7 +192,6 @@ class NmpcController:
         self.rti.W[:] = self._weights
         self.gamma_cmd = hover_thrusts(robot)
         self._x_hat = np.zeros(self.nx) if self._kernel is None else self._kernel.x_hat
-        self._q_hat, self._q_iterate = self._x_hat[L.ATT], self.rti.X[0, L.ATT]  # views (quaternion sign)
         #: the disturbance observer (None: off), reading x_hat's v, attitude, omega and gamma (the
         #: command applied since the last step); its estimate fills the stage parameters ocp.P_DIST
         self.observer = dob.observer_from_nmpc(robot, nmpc, self.R_S)
@@ -325,10 +324,8 @@ class NmpcController:
         the output guard, the next command and the shift (rti_kernel.c; the numpy path's
         P check, ``rti.iterate``, ``_guard`` and ``_finish`` in C)."""
         kernel, rti, counters = self._kernel, self.rti, self.counters
-        if self._quaternion:  # q continued by its sign (the kernel's unwrap is for angles)
-            if rti.initialized:
-                align_sign(self._q_hat, self._q_iterate)
-            flags = CHECK_P | (0 if rti.initialized else RESET)
+        if self._quaternion:  # q continued by its sign (ALIGN; the kernel re-normalises after its shift)
+            flags = CHECK_P | (ALIGN if rti.initialized else RESET)
         else:
             flags = CHECK_P | (UNWRAP if rti.initialized else RESET)
         if self.fail_next_qp <= 0:
@@ -346,7 +343,6 @@ class NmpcController:
             counters.qp_failures += 1
             return self._fallback(inp, STATUS_QP_FAILED, qp_status, qp_iter, t0, t_lin, t_qp, cost)
         self._consecutive_failures = 0
-        rti.normalise_attitude()  # after the kernel's shift (quaternion attitude only)
         if excess > BOUND_TOL:
             counters.bound_guard += 1
         gamma = kernel.gamma_next.copy()

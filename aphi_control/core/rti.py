@@ -33,13 +33,13 @@ import numpy as np
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import friction_model as fm
 from aphi_base.errors import ConfigError, SolverBuildError
-from aphi_control.core.interaction_constraints import InteractionConstraints
+from aphi_control.core.interaction_constraints import KAPPA_COLUMN, InteractionConstraints
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
 from aphi_control.core.ocp import P_DIST, CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.quaternion import RowNormaliser
-from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, RtiKernel
+from aphi_control.core.qp.rti_kernel import ACCEPTED, RESET, KernelConstants, KernelConstraints, RtiKernel
 from aphi_base.rotor_limits import thrust_rate_bounds, thrust_rate_coefficients
 
 GAMMA_IDX = np.arange(12, 18)
@@ -145,9 +145,10 @@ class RtiSolver:
 
     def fill_constraints(self, x_hat: np.ndarray) -> None:
         """The interaction constraints' bounds at the coming linearisation point (the iterate, or
-        x_hat at every stage before a cold start); kappa per stage from P.  No-op when off."""
+        x_hat at every stage before a cold start); kappa per stage from P.  No-op when off, and
+        with the fused step (it fills them itself, in the same arithmetic)."""
         c = self.constraints
-        if c is None:
+        if c is None or self.kernel is not None:
             return
         X = self.X if self.initialized else np.broadcast_to(x_hat, self.X.shape)
         c.fill(self.qp_solver.qp, X, self.P[:, 0])
@@ -172,10 +173,12 @@ class RtiSolver:
             eta_offset=self.layout.ATT.start, gamma_offset=self._gamma.start, domain_offset=self._domain_offset,
             domain=tuple(self._domain.tolist()), input_reg=self._reg, rate_coefficients=self.rate_coeffs,
             gamma_min_n=self.gamma_min, gamma_max_n=self.gamma_max, T_s=self.nmpc.T_s, alpha=self._alpha,
-            thrust_coefficient=self.robot.rotors.thrust_coefficient)
+            thrust_coefficient=self.robot.rotors.thrust_coefficient, quaternion=self.layout.quaternion)
+        c = self.constraints
+        rows = None if c is None else KernelConstraints.from_rows(c.C, c.lo, c.hi, c.force_rows, KAPPA_COLUMN)
         try:
             return RtiKernel(self.qp_solver.c_entry(), self.ocp.c_entry(), self.X, self.U, self.P,
-                             self.ocp.phi, self.ocp.cost, consts)
+                             self.ocp.phi, self.ocp.cost, consts, constraints=rows)
         except SolverBuildError as exc:
             if required:
                 raise

@@ -24,6 +24,7 @@
 #define APHI_RTI_UNWRAP 2  /* continue x_hat's Euler angles from the iterate's stage 0 */
 #define APHI_RTI_CHECK_P 4 /* refuse a non-finite stage parameter (nothing else is touched) */
 #define APHI_RTI_COMMAND 8 /* after an accepted iterate: guarded u_0, next gamma, speeds, shift */
+#define APHI_RTI_ALIGN 16  /* quaternion attitude: x_hat's q onto the hemisphere of the iterate's stage 0 */
 
 #define APHI_RTI_ACCEPTED 0
 #define APHI_RTI_REJECTED 1 /* QP failed, or the new iterate is non-finite or implausible */
@@ -86,7 +87,17 @@ typedef int (*aphi_qp_solve_fn)(void *handle, const void *data, double *stats);
     F(double *, gamma_next)                                                                     \
     F(double *, speed)                                                                          \
     F(double *, X_pred)                                                                         \
-    F(double *, U_pred)
+    F(double *, U_pred)                                                                         \
+    F(int, quaternion)                                                                          \
+    F(int, ng)                                                                                  \
+    F(int, n_force)                                                                             \
+    F(int, kappa_col)                                                                           \
+    F(const int *, g_idx)                                                                       \
+    F(const double *, g_sign)                                                                   \
+    F(const double *, g_lo)                                                                     \
+    F(const double *, g_hi)                                                                     \
+    F(double *, lg)                                                                             \
+    F(double *, ug)
 
 #define APHI_MEMBER(type, name) type name;
 typedef struct {
@@ -130,6 +141,56 @@ static int all_finite(const double *v, int n)
 /* 1 if x_hat and the n_extra values after it (the measured contact force) are all finite */
 API int aphi_rti_inputs_finite(const aphi_rti_data *d) { return all_finite(d->x_hat, d->nx + d->n_extra); }
 
+/* The soft interaction constraints' bounds at the linearisation point (interaction_constraints.py,
+ * InteractionConstraints.fill): on stages 1..N-1 val = X_k[idx] sign, lg = lo - val, ug = hi - val,
+ * the force rows (the first n_force) off (+-inf) where the stage's kappa P[k, kappa_col] < 1/2;
+ * stage 0 unconstrained. */
+static void fill_constraints(const aphi_rti_data *d)
+{
+    const int N = d->N, nx = d->nx, ng = d->ng;
+    for (int i = 0; i < ng; i++) {
+        d->lg[i] = -INFINITY;
+        d->ug[i] = INFINITY;
+    }
+    for (int k = 1; k < N; k++) {
+        const double *x = d->X + k * nx;
+        int off = d->P[k * d->np + d->kappa_col] < 0.5;
+        for (int i = 0; i < ng; i++) {
+            double val = x[d->g_idx[i]] * d->g_sign[i];
+            if (off && i < d->n_force) {
+                d->lg[k * ng + i] = -INFINITY;
+                d->ug[k * ng + i] = INFINITY;
+            } else {
+                d->lg[k * ng + i] = d->g_lo[i] - val;
+                d->ug[k * ng + i] = d->g_hi[i] - val;
+            }
+        }
+    }
+}
+
+/* Every stage's quaternion X[k, eta_offset:+4] back to unit norm (quaternion.py, RowNormaliser:
+ * the sum of squares in numpy's einsum order (q0^2 + q2^2) + (q1^2 + q3^2), checked by the twin
+ * test), then divided by its root. */
+static void normalise_quaternions(const aphi_rti_data *d)
+{
+    for (int k = 0; k <= d->N; k++) {
+        double *q = d->X + k * d->nx + d->eta_offset;
+        double norm = sqrt((q[0] * q[0] + q[2] * q[2]) + (q[1] * q[1] + q[3] * q[3]));
+        for (int i = 0; i < 4; i++)
+            q[i] = q[i] / norm;
+    }
+}
+
+/* x_hat's q onto the hemisphere of the iterate's stage 0 (quaternion.py, align_sign) */
+static void align_quaternion(const aphi_rti_data *d)
+{
+    double *q = d->x_hat + d->eta_offset;
+    const double *p = d->X + d->eta_offset;
+    if (q[0] * p[0] + q[1] * p[1] + q[2] * p[2] + q[3] * p[3] < 0.0)
+        for (int i = 0; i < 4; i++)
+            q[i] = -q[i];
+}
+
 /* The QP vectors of the delta form (rti.py, RtiSolver._iterate_numpy): b = phi - X[1:], r = reg U,
  * thrust-rate box at each stage's gamma, thrust box at stages 1..N. */
 static void fill_qp(const aphi_rti_data *d)
@@ -150,6 +211,8 @@ static void fill_qp(const aphi_rti_data *d)
             d->ubx[k * nu + i] = d->gamma_max - gn[i];
         }
     }
+    if (d->ng > 0)
+        fill_constraints(d);
 }
 
 /* 1 if X + dx is finite and inside the plausible domain and U + du is finite */
@@ -221,6 +284,8 @@ API int aphi_rti_step(const aphi_rti_data *d, int flags, double *stats)
         for (int k = 0; k <= N; k++)
             memcpy(X + k * nx, x, sizeof(double) * (size_t)nx);
         memset(U, 0, sizeof(double) * (size_t)(N * nu));
+    } else if (flags & APHI_RTI_ALIGN) {
+        align_quaternion(d);
     } else if (flags & APHI_RTI_UNWRAP) {
         for (int i = d->eta_offset; i < d->eta_offset + 3; i++) {
             double e = x[i] - X[i];
@@ -254,6 +319,8 @@ API int aphi_rti_step(const aphi_rti_data *d, int flags, double *stats)
                 shift_rows(X, N + 1, nx, d->alpha);
                 shift_rows(U, N, nu, d->alpha);
             }
+            if (d->quaternion)
+                normalise_quaternions(d);
         }
     }
     stats[0] = code;

@@ -6,17 +6,19 @@ on the other paths (casadi.conic, or ``fused=False``):
 
 1. ``CHECK_P``: refuse a non-finite stage parameter P (returns ``BAD_PARAMETER``, touches
    nothing); ``RESET``: cold start (every stage at x_hat, U = 0), else ``UNWRAP``: continue
-   x_hat's Euler angles from the iterate's stage 0;
+   x_hat's Euler angles from the iterate's stage 0, or ``ALIGN`` (quaternion attitude): x_hat's q
+   on the hemisphere of the iterate's stage 0;
 2. X[0] = x_hat, then CasADi's generated ``aphi_lin`` (through its address) fills A, B, phi, Q,
    q and the cost straight into the QP arrays;
 3. the QP vectors b = phi - X[1:], r = reg U, the thrust-rate box at each stage's predicted
-   gamma and the thrust box, then ``aphi_hpipm_solve`` (through its address; it copies into
+   gamma and the thrust box, the soft interaction constraints' bounds lg, ug (when the QP has
+   them, :class:`KernelConstraints`), then ``aphi_hpipm_solve`` (through its address; it copies into
    HPIPM, solves, warm-start bookkeeping, NaN check);
 4. accept (QP solved, X + dx and U + du finite, |X[:, domain]| within ``domain``) and update
    the iterate, else ``REJECTED`` and the iterate is unchanged;
 5. ``COMMAND`` (accepted only): u_0 clipped to its exact bounds at the current gamma, the next
    gamma and rotor speeds, X_pred/U_pred (the iterate before the shift), then the warm-start
-   shift by alpha = T_s / T_st.
+   shift by alpha = T_s / T_st (quaternion attitude: every stage's q re-normalised after it).
 
 The library links neither CasADi nor HPIPM, so one build serves both BLASFEO builds; it is
 compiled on first use into the code cache (:func:`codegen.compile_shared_library`, key = its
@@ -37,7 +39,7 @@ from aphi_base.errors import SolverBuildError
 
 _SOURCE = Path(__file__).with_name("rti_kernel.c")
 
-RESET, UNWRAP, CHECK_P, COMMAND = 1, 2, 4, 8
+RESET, UNWRAP, CHECK_P, COMMAND, ALIGN = 1, 2, 4, 8, 16
 """Flags of :meth:`RtiKernel.step` (``APHI_RTI_*`` in rti_kernel.c)."""
 ACCEPTED, REJECTED, BAD_PARAMETER = 0, 1, 2
 """Return codes of :meth:`RtiKernel.step`."""
@@ -55,6 +57,8 @@ _FIELDS = (
     ("input_reg", _D), ("rate_a", _D), ("rate_b", _D), ("rate_c", _D), ("rate_d", _D),
     ("gamma_min", _D), ("gamma_max", _D), ("T_s", _D), ("alpha", _D), ("thrust_coefficient", _D),
     ("u0", _P), ("gamma_next", _P), ("speed", _P), ("X_pred", _P), ("U_pred", _P),
+    ("quaternion", _I), ("ng", _I), ("n_force", _I), ("kappa_col", _I),
+    ("g_idx", _P), ("g_sign", _P), ("g_lo", _P), ("g_hi", _P), ("lg", _P), ("ug", _P),
 )
 
 
@@ -90,6 +94,36 @@ class KernelConstants:
     """Warm-start shift as a fraction of a shooting interval (T_s / T_st; 0: no shift)."""
     thrust_coefficient: float
     """c_f in gamma = c_f w^2 (N s^2, w in Hz)."""
+    quaternion: bool = False
+    """The attitude at ``eta_offset`` is a unit quaternion (4,): ``ALIGN`` and the re-normalisation."""
+
+
+@dataclass(frozen=True)
+class KernelConstraints:
+    """The soft interaction constraints' rows (:class:`~aphi_control.core.interaction_constraints.InteractionConstraints`):
+    row i bounds ``sign[i] x[idx[i]]`` within [lo[i], hi[i]] on stages 1..N-1; the first ``n_force``
+    rows only where the stage's P[k, kappa_col] >= 1/2."""
+
+    idx: tuple[int, ...]
+    sign: tuple[float, ...]
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    n_force: int
+    kappa_col: int
+
+    @classmethod
+    def from_rows(cls, C: np.ndarray, lo, hi, force_rows, kappa_col: int) -> "KernelConstraints":
+        """From the rows C (ng, nx) (one +-1 entry each), their bounds (ng,) and which are force rows
+        (those first)."""
+        C = np.asarray(C, dtype=float)
+        idx = np.argmax(np.abs(C), axis=1)
+        sign = C[np.arange(C.shape[0]), idx]
+        force = np.asarray(force_rows, dtype=bool)
+        n_force = int(force.sum())
+        if not (np.count_nonzero(C, axis=1) == 1).all() or not (np.abs(sign) == 1.0).all() or force[n_force:].any():
+            raise ValueError("KernelConstraints: each row one +-1 entry, the force rows first")
+        return cls(tuple(int(i) for i in idx), tuple(float(v) for v in sign), tuple(float(v) for v in lo),
+                   tuple(float(v) for v in hi), n_force, int(kappa_col))
 
 
 @functools.lru_cache(maxsize=None)
@@ -143,14 +177,16 @@ class RtiKernel:
     """
 
     def __init__(self, qp, lin, X: np.ndarray, U: np.ndarray, P: np.ndarray, phi: np.ndarray,
-                 cost: np.ndarray, consts: KernelConstants, n_extra: int = 3) -> None:
+                 cost: np.ndarray, consts: KernelConstants, n_extra: int = 3,
+                 constraints: KernelConstraints | None = None) -> None:
         self._lib = load_kernel()
         N1, nx = X.shape
         N, nu = N1 - 1, U.shape[1]
         go = consts.gamma_offset
         if not np.array_equal(qp.idxbx, np.arange(go, go + nu)):
             raise ValueError(f"RtiKernel: the QP's idxbx {qp.idxbx.tolist()} must be the gamma states")
-        for what, first, count in (("Euler angles", consts.eta_offset, 3), ("gamma", go, nu),
+        att = ("quaternion", 4) if consts.quaternion else ("Euler angles", 3)
+        for what, first, count in ((att[0], consts.eta_offset, att[1]), ("gamma", go, nu),
                                    ("domain", consts.domain_offset, len(consts.domain))):
             if first < 0 or first + count > nx:
                 raise ValueError(f"RtiKernel: {what} at x[{first}:{first + count}] outside nx = {nx}")
@@ -188,6 +224,8 @@ class RtiKernel:
         d.T_s, d.alpha, d.thrust_coefficient = consts.T_s, consts.alpha, consts.thrust_coefficient
         d.u0, d.gamma_next, d.speed = self.u0.ctypes.data, self.gamma_next.ctypes.data, self.speed.ctypes.data
         d.X_pred, d.U_pred = self.X_pred.ctypes.data, self.U_pred.ctypes.data
+        d.quaternion = int(consts.quaternion)
+        self._bind_constraints(d, qp, constraints, N, nx, P.shape[1])
         ref = ctypes.byref(d)
         stats = ctypes.c_void_p(self.stats.ctypes.data)
         step, finite = self._lib.aphi_rti_step, self._lib.aphi_rti_inputs_finite
@@ -196,3 +234,21 @@ class RtiKernel:
         """step(flags) -> return code; results in ``stats`` and the bound arrays."""
         self.inputs_finite = lambda: finite(ref) == 1
         """True if x_hat and extra are all finite."""
+
+    def _bind_constraints(self, d: _RtiData, qp, c: KernelConstraints | None, N: int, nx: int, np_: int) -> None:
+        """The general rows' bounds (``qp.arrays.lg``/``ug``, (N, ng)) filled by the step (ng = 0: none)."""
+        ng = qp.arrays.lg.shape[1]
+        if c is None:
+            if ng:
+                raise ValueError(f"RtiKernel: the QP has ng = {ng} general rows but no KernelConstraints")
+            return
+        if not (len(c.idx) == len(c.sign) == len(c.lo) == len(c.hi) == ng) or not 0 <= c.n_force <= ng:
+            raise ValueError(f"RtiKernel: KernelConstraints of {len(c.idx)} rows ({c.n_force} force) for ng = {ng}")
+        if min(c.idx) < 0 or max(c.idx) >= nx or not 0 <= c.kappa_col < np_:
+            raise ValueError(f"RtiKernel: constraint rows {c.idx} / kappa column {c.kappa_col} outside nx = {nx}, np = {np_}")
+        self._g_idx = np.array(c.idx, dtype=np.intc)
+        self._g = np.array([c.sign, c.lo, c.hi], dtype=float)
+        d.ng, d.n_force, d.kappa_col = ng, c.n_force, c.kappa_col
+        d.g_idx = self._g_idx.ctypes.data
+        d.g_sign, d.g_lo, d.g_hi = (self._g[i].ctypes.data for i in range(3))
+        d.lg, d.ug = _ptr(qp.arrays.lg, (N, ng), "qp.lg"), _ptr(qp.arrays.ug, (N, ng), "qp.ug")

@@ -1,0 +1,59 @@
+"""The fused C step against the numpy glue with the issue-13 options on (contact prediction, the
+impact model, friction prediction with the online mu, the soft interaction constraints): the
+kernel fills the constraints' bounds itself, so they are compared every step to the bit, beside
+every result of the step (test_nmpc.py's twin)."""
+from __future__ import annotations
+
+import numpy as np
+
+from aphi import bench
+from aphi_base.trajectory import Waypoint, WaypointTrajectory
+from aphi_control.core.controllers import make_controller
+from aphi_control.core.nmpc_config import load_admittance, load_nmpc
+from aphi.harness import ClosedLoop
+
+from conftest import CONFIG
+from test_nmpc import _Twin
+
+
+class _BoundsTwin(_Twin):
+    """_Twin that also compares the QP's general-constraint bounds lg, ug after every step."""
+
+    def __init__(self, fused, numpy_glue, faults=None):
+        super().__init__(fused, numpy_glue, faults)
+        self.finite_force_bounds = 0
+
+    def step(self, inp, ref):
+        res = super().step(inp, ref)
+        qa, qb = self.fused.rti.qp_solver.qp, self.numpy_glue.rti.qp_solver.qp
+        np.testing.assert_array_equal(qa.lg, qb.lg)
+        np.testing.assert_array_equal(qa.ug, qb.ug)
+        self.finite_force_bounds += int(np.isfinite(qa.lg[1:, 0]).any())
+        return res
+
+
+def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensors):
+    """A hybrid push from 2 cm before the low wall with every issue-13 option on, an injected QP
+    failure and a NaN state: the same results on both paths, the bounds identical every step, the
+    force rows switched on once the stages are in contact."""
+    from aphi_sim.core.simulator import Simulator
+
+    nmpc = bench.with_options(load_nmpc(CONFIG / "controllers.yaml", controller="hybrid"), "interaction")
+    wall = world.with_wall("low").wall
+    kw = dict(R_S=wall.R_world_surface, surface_mu=wall.friction, surface_point_m=wall.point_m)
+    adm = load_admittance(CONFIG / "controllers.yaml")
+    fused, numpy_glue = (make_controller(robot, nmpc, adm, fused=f, **kw) for f in (True, False))
+    assert fused.rti.kernel is not None and numpy_glue.rti.kernel is None and fused.rti.constraints.ng == 3
+    twin = _BoundsTwin(fused, numpy_glue, {150: "qp", 300: "nan_input"})
+    traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.47, 1.5)), Waypoint(0.5, (0.0, 2.55, 1.5))],
+                              force_steps=[(0.0, (0.0, -4.0, 0.0))])
+    sim = Simulator(robot, world.with_wall("low"), sensors.noiseless(), seed=1)
+    sim.reset(p_world_ee=(0.0, 2.47, 1.5))
+    twin.reset()
+    loop = ClosedLoop(robot, world, sensors.noiseless(), twin, traj, T_s=nmpc.T_s, N=nmpc.N, T_st=nmpc.T_st,
+                      simulator=sim)
+    log = loop.run(1.6)
+    c = fused.counters
+    assert c.qp_failures == 1 and c.nonfinite_inputs == 1 and c.mode_switches >= 1
+    assert max(log.kappa) == 1 and twin.finite_force_bounds > 100
+    assert twin.max_diff <= 1e-9, twin.max_diff

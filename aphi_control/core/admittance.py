@@ -48,20 +48,30 @@ class Admittance:
             E = expm(big)
             self._Phi[i] = E[:2, :2]
             self._Gam[i] = E[:2, 2]
+        # per axis (Phi00, Phi01, Gam0, Phi10, Phi11, Gam1, D, K, M) as floats for update()
+        P, G = self._Phi, self._Gam
+        self._axes = [tuple(float(v) for v in (P[i, 0, 0], P[i, 0, 1], G[i, 0], P[i, 1, 0], P[i, 1, 1], G[i, 1],
+                                               self.D[i], self.K[i], self.M[i])) for i in range(3)]
         self._cache_dt = dt
 
     def update(self, f_contact_surface: np.ndarray, dt: float) -> None:
         """Advance (3.2) by ``dt`` (s) with the measured contact force (N, F_S) held."""
         f_world = self.R_S @ np.asarray(f_contact_surface, dtype=float)
-        if not np.all(np.isfinite(f_world)):
+        if not np.isfinite(f_world).all():
             return  # a non-finite force never enters the loop; the state holds
         if self._cache_dt != dt:
             self._discretise(dt)
-        z0 = self.dp.copy()
-        z1 = self.dv.copy()
-        self.dp = self._Phi[:, 0, 0] * z0 + self._Phi[:, 0, 1] * z1 + self._Gam[:, 0] * f_world
-        self.dv = self._Phi[:, 1, 0] * z0 + self._Phi[:, 1, 1] * z1 + self._Gam[:, 1] * f_world
-        self.da = (f_world - self.D * self.dv - self.K * self.dp) / self.M
+        # per axis in Python floats: the same IEEE operations in the same order as the elementwise
+        # numpy expressions (p00 z0 + p01 z1) + g0 f, ((f - D dv) - K dp) / M, a third of the time
+        dp, dv, da = [], [], []
+        for (p00, p01, g0, p10, p11, g1, D, K, M), z0, z1, f in zip(self._axes, self.dp.tolist(),
+                                                                   self.dv.tolist(), f_world.tolist()):
+            p = p00 * z0 + p01 * z1 + g0 * f
+            v = p10 * z0 + p11 * z1 + g1 * f
+            dp.append(p)
+            dv.append(v)
+            da.append((f - D * v - K * p) / M)
+        self.dp, self.dv, self.da = np.array(dp), np.array(dv), np.array(da)
 
     def modify(self, p_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray):
         """Reference = desired + modification (Eq. 2.27); arrays (..., 3) broadcast over a horizon."""

@@ -9,6 +9,8 @@ second-order system is linear, so one step of length dt uses the matrix exponent
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -56,8 +58,8 @@ class Admittance:
 
     def update(self, f_contact_surface: np.ndarray, dt: float) -> None:
         """Advance (3.2) by ``dt`` (s) with the measured contact force (N, F_S) held."""
-        f_world = self.R_S @ np.asarray(f_contact_surface, dtype=float)
-        if not np.isfinite(f_world).all():
+        f_world = (self.R_S @ np.asarray(f_contact_surface, dtype=float)).tolist()
+        if not all(map(math.isfinite, f_world)):
             return  # a non-finite force never enters the loop; the state holds
         if self._cache_dt != dt:
             self._discretise(dt)
@@ -65,7 +67,7 @@ class Admittance:
         # numpy expressions (p00 z0 + p01 z1) + g0 f, ((f - D dv) - K dp) / M, a third of the time
         dp, dv, da = [], [], []
         for (p00, p01, g0, p10, p11, g1, D, K, M), z0, z1, f in zip(self._axes, self.dp.tolist(),
-                                                                   self.dv.tolist(), f_world.tolist()):
+                                                                   self.dv.tolist(), f_world):
             p = p00 * z0 + p01 * z1 + g0 * f
             v = p10 * z0 + p11 * z1 + g1 * f
             dp.append(p)

@@ -57,3 +57,54 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     assert c.qp_failures == 1 and c.nonfinite_inputs == 1 and c.mode_switches >= 1
     assert max(log.kappa) == 1 and twin.finite_force_bounds > 100
     assert twin.max_diff <= 1e-9, twin.max_diff
+
+
+def test_kernel_constraint_rows_are_checked():
+    """The kernel's constraint rows: one +-1 entry per row, the force rows first; a QP with
+    general rows needs them."""
+    import pytest
+
+    from aphi_control.core.qp.rti_kernel import KernelConstraints
+
+    C = np.zeros((3, 21))
+    C[0, 19], C[1, 6], C[2, 7] = -1.0, 1.0, 1.0
+    rows = KernelConstraints.from_rows(C, (1.0, -0.3, -0.3), (8.0, 0.3, 0.3), (True, False, False), 0)
+    assert rows.idx == (19, 6, 7) and rows.sign == (-1.0, 1.0, 1.0) and rows.n_force == 1
+    two = C.copy()
+    two[1, 8] = 1.0
+    with pytest.raises(ValueError, match="one"):
+        KernelConstraints.from_rows(two, (0.0,) * 3, (1.0,) * 3, (True, False, False), 0)
+    with pytest.raises(ValueError, match="force rows first"):
+        KernelConstraints.from_rows(C, (0.0,) * 3, (1.0,) * 3, (False, True, False), 0)
+    scaled = C.copy()
+    scaled[0, 19] = -2.0
+    with pytest.raises(ValueError, match="one"):
+        KernelConstraints.from_rows(scaled, (0.0,) * 3, (1.0,) * 3, (True, False, False), 0)
+
+
+def test_fused_quaternion_sign_alignment_equals_the_numpy_glue(robot):
+    """The measured q handed in with either sign (q and -q are one attitude): the kernel's ALIGN
+    flips it onto the iterate's hemisphere as quaternion.align_sign does; same results, unit q on
+    every stage after the kernel's shift."""
+    from aphi_base.trajectory import ReferenceHorizon
+    from aphi_control.core.quaternion import quat_from_euler
+    from aphi_control.core.state import ControllerInput
+
+    nmpc = load_nmpc(CONFIG / "controllers.yaml", controller="hybrid").with_overrides(attitude="quaternion")
+    fused, numpy_glue = (make_controller(robot, nmpc, fused=f) for f in (True, False))
+    ref = ReferenceHorizon.hold((0.0, 0.0, 1.5), 0.3, nmpc.N, nmpc.T_st)
+    q = quat_from_euler((0.02, -0.01, 0.3))
+    flipped = 0
+    for k in range(6):
+        sign = -1.0 if k % 2 else 1.0
+        inp = ControllerInput(t=k * nmpc.T_s, p_world_ee=np.array([0.0, 0.0, 1.5]), v_world_ee=np.zeros(3),
+                              eta=np.array([0.02, -0.01, 0.3]), omega_body=np.zeros(3),
+                              f_contact_surface=np.zeros(3), q_world_body=sign * q)
+        a, b = fused.step(inp, ref), numpy_glue.step(inp, ref)
+        assert a.status == b.status == "ok"
+        np.testing.assert_array_equal(a.X_pred, b.X_pred)
+        np.testing.assert_array_equal(fused.rti.X, numpy_glue.rti.X)
+        L = fused.rti.layout
+        flipped += int(k > 0 and sign < 0 and fused._x_hat[L.ATT.start] > 0.0)
+        np.testing.assert_allclose(np.linalg.norm(fused.rti.X[:, L.ATT], axis=1), 1.0, atol=1e-15)
+    assert flipped == 3

@@ -297,8 +297,9 @@ def test_fused_step_equals_the_numpy_glue(robot, world, sensors, name, attitude)
     switches and warm-start restarts for the hybrid one) with an injected QP failure, a NaN state
     and a NaN reference.  The arithmetic is the same operation by operation, so the results agree
     to the last bit (measured); 1e-9 leaves room for a libm whose sin/cos differ from numpy's in
-    the last ulp (the Euler-angle unwrap).  With the quaternion attitude both paths align the sign
-    of q and re-normalise after the shift in the same numpy code."""
+    the last ulp (the Euler-angle unwrap).  With the quaternion attitude the kernel aligns the sign
+    of q (``ALIGN``) and re-normalises after its shift in C, the numpy path in quaternion.py: the
+    same operations in the same order."""
     nmpc = load_nmpc(CONFIG / "controllers.yaml", controller=name).with_overrides(fallback="second_control",
                                                                                  attitude=attitude)
     adm = load_admittance(CONFIG / "controllers.yaml")

@@ -50,7 +50,7 @@ from aphi_control.core.contact_prediction import ContactPrediction
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_control.core.predictive_options import PredictiveOptions
 from aphi_base.params import RobotParams
-from aphi_control.core.qp.rti_kernel import ALIGN, ACCEPTED, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
+from aphi_control.core.qp.rti_kernel import ACCEPTED, ALIGN, BAD_PARAMETER, CHECK_P, COMMAND, REJECTED, RESET, UNWRAP
 from aphi_base.rotation import wrap_angle
 from aphi_control.core.quaternion import align_sign, quat_from_euler
 from aphi_base.rotor_limits import speed_from_thrust

@@ -73,7 +73,8 @@ class KernelConstants:
     """The per-controller constants of the fused step."""
 
     eta_offset: int
-    """Index of the first of the 3 Euler angles (roll, pitch, yaw) in x."""
+    """Index of the first of the 3 Euler angles (roll, pitch, yaw) in x (with ``quaternion``: of
+    the unit quaternion's 4 entries [w, x, y, z])."""
     gamma_offset: int
     """Index of the first of the nu thrust states gamma in x (also the QP's state bounds)."""
     domain_offset: int
@@ -100,9 +101,10 @@ class KernelConstants:
 
 @dataclass(frozen=True)
 class KernelConstraints:
-    """The soft interaction constraints' rows (:class:`~aphi_control.core.interaction_constraints.InteractionConstraints`):
-    row i bounds ``sign[i] x[idx[i]]`` within [lo[i], hi[i]] on stages 1..N-1; the first ``n_force``
-    rows only where the stage's P[k, kappa_col] >= 1/2."""
+    """The soft interaction constraints' rows
+    (:class:`~aphi_control.core.interaction_constraints.InteractionConstraints`): row i bounds
+    ``sign[i] x[idx[i]]`` within [lo[i], hi[i]] on stages 1..N-1; the first ``n_force`` rows
+    only where the stage's P[k, kappa_col] >= 1/2."""
 
     idx: tuple[int, ...]
     sign: tuple[float, ...]
@@ -245,7 +247,8 @@ class RtiKernel:
         if not (len(c.idx) == len(c.sign) == len(c.lo) == len(c.hi) == ng) or not 0 <= c.n_force <= ng:
             raise ValueError(f"RtiKernel: KernelConstraints of {len(c.idx)} rows ({c.n_force} force) for ng = {ng}")
         if min(c.idx) < 0 or max(c.idx) >= nx or not 0 <= c.kappa_col < np_:
-            raise ValueError(f"RtiKernel: constraint rows {c.idx} / kappa column {c.kappa_col} outside nx = {nx}, np = {np_}")
+            raise ValueError(f"RtiKernel: constraint rows {c.idx} / kappa column {c.kappa_col} "
+                             f"outside nx = {nx}, np = {np_}")
         self._g_idx = np.array(c.idx, dtype=np.intc)
         self._g = np.array([c.sign, c.lo, c.hi], dtype=float)
         d.ng, d.n_force, d.kappa_col = ng, c.n_force, c.kappa_col

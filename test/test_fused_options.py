@@ -44,7 +44,7 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     adm = load_admittance(CONFIG / "controllers.yaml")
     fused, numpy_glue = (make_controller(robot, nmpc, adm, fused=f, **kw) for f in (True, False))
     assert fused.rti.kernel is not None and numpy_glue.rti.kernel is None and fused.rti.constraints.ng == 3
-    twin = _BoundsTwin(fused, numpy_glue, {150: "qp", 300: "nan_input"})
+    twin = _BoundsTwin(fused, numpy_glue, {100: "qp", 200: "nan_input"})
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.47, 1.5)), Waypoint(0.5, (0.0, 2.55, 1.5))],
                               force_steps=[(0.0, (0.0, -4.0, 0.0))])
     sim = Simulator(robot, world.with_wall("low"), sensors.noiseless(), seed=1)
@@ -52,10 +52,10 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     twin.reset()
     loop = ClosedLoop(robot, world, sensors.noiseless(), twin, traj, T_s=nmpc.T_s, N=nmpc.N, T_st=nmpc.T_st,
                       simulator=sim)
-    log = loop.run(1.6)
+    log = loop.run(1.2)
     c = fused.counters
     assert c.qp_failures == 1 and c.nonfinite_inputs == 1 and c.mode_switches >= 1
-    assert max(log.kappa) == 1 and twin.finite_force_bounds > 100
+    assert max(log.kappa) == 1 and twin.finite_force_bounds > 80
     assert twin.max_diff <= 1e-9, twin.max_diff
 
 

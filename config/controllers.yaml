@@ -77,13 +77,13 @@
         force_threshold: 0.5            # N, a: contact when |f_c| > a ...
         normal_error_threshold: 0.15    # m, b: ... and |e_n| <= b
         hysteresis: 0.0                 # N, release when |f_c| < a - hysteresis (0 = thesis rule)
-      contact_prediction: false         # hybrid/impedance: contact per stage from the predicted position (issue 13); false = Section 3.4.3
+      contact_prediction: false         # hybrid/impedance/admittance: contact per stage from the predicted position (issue 13); false = Section 3.4.3
       impact_model: none                # none | spring_damper (the identified wall's collision in the predicted force; needs contact_prediction)
       contact_model:                    # aphi_control/core/contact_prediction.py
         switch_width: 0.0002            # m, sigma(d) = 1 / (1 + exp(-(d + lead) / width))
         switch_lead: 0.0002             # m, sigma = 1/2 this far before the face
         release_distance: 0.002         # m, the contact mode of the measured position is kept until this far before the face
-        impact_weight: 0.1              # N^-2, the impedance controller's impact row (the hybrid's: its force weight); 1.0 on the fast approach (its scenario)
+        impact_weight: 0.1              # N^-2, the impact row of impedance and admittance (the hybrid's: its force weight); 1.0 on the fast approach (its scenario)
         impact_force_allowed: 6.25      # N, predicted impact peak Z v_n that costs nothing (the excess enters the force output)
         # the simulated wall (config/world.yaml contact solref [0.005, 1], solimp [0.95 0.99 0.001 0.5 2])
         # as f_n = k pen + d pen_dot: `aphi identify-wall` (aphi_sim/core/wall_identification.py), low wall

@@ -55,12 +55,14 @@ class AdmittanceMDK:
 
 
 def prediction_model(robot: RobotParams, mdk: AdmittanceMDK, R_S: np.ndarray | None = None,
-                     attitude: str = "euler") -> ca.Function:
+                     attitude: str = "euler", contact=None) -> ca.Function:
     """``f(x, u, p) -> (x_dot, p_ddot, omega_dot, dp_ddot)``: x (27,) (28, quaternion attitude:
     :class:`~aphi_control.core.state_layout.StateLayout`), u (6,), p = [kappa].
 
-    p_ddot (F_W), omega_dot (F_B) and dp_ddot (F_W) are returned for the cost outputs."""
-    hybrid = dyn.prediction_model(robot, dyn.Variant.HYBRID, R_S, attitude)
+    p_ddot (F_W), omega_dot (F_B) and dp_ddot (F_W) are returned for the cost outputs.
+    ``contact`` (a :class:`~aphi_control.core.contact_prediction.ContactPrediction`, issue 13's
+    option, None: off): the hybrid part's contact mode per stage from the predicted position."""
+    hybrid = dyn.prediction_model(robot, dyn.Variant.HYBRID, R_S, attitude, contact=contact)
     L = StateLayout("admittance", attitude)
     n_h = StateLayout("hybrid", attitude).nx
     RS = np.eye(3) if R_S is None else np.asarray(R_S, dtype=float)

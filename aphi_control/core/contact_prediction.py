@@ -40,6 +40,9 @@ import casadi as ca
 import numpy as np
 
 IMPACT_MODELS = ("none", "spring_damper")
+CONTROLLERS = ("hybrid", "impedance", "admittance")
+"""The controllers with a contact-force state that can use the contact prediction (the predictive
+admittance's model is the hybrid one, :mod:`~aphi_control.core.admittance_model`)."""
 IMPACT_SMOOTH_N = 0.1
 """Sharpness s of the softplus s ln(1 + exp(x / s)) of the impact force above its allowance (N)."""
 IMPACT_SIM_STEPS = 20000
@@ -50,9 +53,10 @@ def extra_outputs(controller: str, contact) -> int:
     """Output rows the option adds: 1 for the impedance controller with the impact model (its
     predicted impact force f_imp,y in a row of its own, weight ``impact_weight``: inside the
     impedance error e_z = M e_a + D e_v + K e_p + R_S f_c a predicted impact would cancel the pull of
-    a reference beyond the face, so the error would welcome it), else 0 (the hybrid's force row
-    holds it: before the contact mode the force row is the impact alone)."""
-    return 1 if (controller == "impedance" and contact is not None and float(contact[8]) > 0.0) else 0
+    a reference beyond the face, so the error would welcome it) and for the predictive admittance
+    (no force row), else 0 (the hybrid's force row holds it: before the contact mode the force row
+    is the impact alone)."""
+    return 1 if (controller in ("impedance", "admittance") and contact is not None and float(contact[8]) > 0.0) else 0
 
 
 def effective_mass_kg(mass_kg: float, J: np.ndarray, o_be: np.ndarray, normal_body: np.ndarray) -> float:
@@ -123,16 +127,16 @@ FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impa
 
 def contact_model_from_values(v, controller: str, source: str) -> ContactModelParams:
     """From the validated flat ``nmpc.*`` values; ConfigError for an option the controller cannot
-    use (only hybrid and impedance) or an impact model without the contact prediction."""
+    use (only :data:`CONTROLLERS`) or an impact model without the contact prediction."""
     from aphi_base.errors import ConfigError
 
     p = ContactModelParams(**{field: v[key] for field, key in FLAT_KEYS.items()})
     if p.impact_model != "none" and not p.prediction:
         raise ConfigError(source, "nmpc.impact_model", p.impact_model,
                           "none unless nmpc.contact_prediction is true (the impact is predicted at the predicted touch)")
-    if p.any_on and controller not in ("hybrid", "impedance"):
+    if p.any_on and controller not in CONTROLLERS:
         raise ConfigError(source, "nmpc.contact_prediction", p.prediction,
-                          f"false for the {controller} controller (contact prediction: hybrid and impedance)")
+                          f"false for the {controller} controller (contact prediction: {', '.join(CONTROLLERS)})")
     return p
 
 

@@ -243,7 +243,7 @@ def model_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     """The controller's prediction model ``f(x, u, p) -> (x_dot, p_ddot, omega_dot, ...)``."""
     R_S = np.array(defn.R_S).reshape(3, 3)
     if defn.variant is Variant.ADMITTANCE:
-        f = adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude)
+        f = adm_model.prediction_model(robot, defn.admittance_mdk(), R_S, defn.attitude, _contact(defn))
     else:
         f = dyn.prediction_model(robot, defn.variant, R_S, defn.attitude, defn.friction_spec, _contact(defn))
     if defn.disturbance:  # p = [kappa, (mu), d]: the constant disturbance of the observer
@@ -279,6 +279,8 @@ def output_function(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
         dp, dv, da = x[L.DP], x[L.DV], outs[3]
         y = ca.vertcat(x[dyn.P] - P[P_R] - dp, x[dyn.V] - P[V_R] - dv, p_ddot - P[A_R] - da,
                        e_eta, e_omega, e_omega_dot)
+        if f_imp is not None:  # issue 13's impact model: a row of its own (cp.extra_outputs)
+            y = ca.vertcat(y, f_imp[1])
     elif defn.controller == "cascaded":
         y = ca.vertcat(x[dyn.P] - P[P_R], x[dyn.V] - P[V_R], p_ddot - P[A_R], e_eta, e_omega, e_omega_dot)
     elif defn.controller == "impedance":

@@ -32,7 +32,8 @@ def options_summary(nmpc, surface_mu: float | None = None) -> dict:
     if out["friction_prediction"]:
         out["friction_mu"] = None if out["friction_estimation"] else surface_mu
         out["friction_smoothing_mps"] = nmpc.friction_smoothing_mps
-    out.update(nmpc.contact_model.options() if applies else {"contact_prediction": False, "impact_model": "none"})
+    out.update(nmpc.contact_model.options() if nmpc.controller in cp.CONTROLLERS
+               else {"contact_prediction": False, "impact_model": "none"})
     if ic.enabled:
         out["normal_force_min_N"] = ic.normal_force_min_n
         out["normal_force_max_N"] = ic.normal_force_max_n

@@ -326,7 +326,7 @@ nmpc:
   contact_prediction:
     type: bool
     unit: "-"
-    description: Hybrid and impedance only. Predict contact per stage from the predicted tool position against the known surface (a smooth switch on the signed distance along y_S, aphi_control/core/contact_prediction.py) instead of the feedback contact mode of Section 3.4.3 (false = the thesis).
+    description: Hybrid, impedance and admittance only. Predict contact per stage from the predicted tool position against the known surface (a smooth switch on the signed distance along y_S, aphi_control/core/contact_prediction.py) instead of the feedback contact mode of Section 3.4.3 (false = the thesis).
   impact_model:
     type: string
     unit: "-"
@@ -366,5 +366,5 @@ nmpc:
     impact_weight:
       type: double
       unit: N^-2
-      description: Weight of the predicted impact force in the impedance controller's outputs (a row of its own; the hybrid uses its force weight).
+      description: Weight of the predicted impact force in the impedance and predictive-admittance controllers' outputs (a row of its own; the hybrid uses its force weight).
       validation: {ge: 0.0}

@@ -135,3 +135,86 @@ def test_a_short_push_settles_at_the_admittance_equilibrium(robot, world, sensor
     assert failed.size <= 1 and np.all(np.abs(failed - log.t[touched[0]]) <= 0.05), failed
     assert log.counters["bound_guard"] == 0
     assert np.all(np.abs(log.u_solver - log.u) <= 1e-6)
+
+
+def _with_contact(nmpc):
+    import dataclasses
+
+    cm = dataclasses.replace(nmpc.contact_model, prediction=True, impact_model="spring_damper")
+    return nmpc.with_overrides(contact_model=cm)
+
+
+def test_the_contact_prediction_and_impact_row_of_the_admittance(robot, mdk):
+    """Issue 13's options on the predictive admittance: the hybrid part switches per stage like the
+    hybrid model with the contact prediction, the impact force is an output row of its own (19th)
+    and the 18 admittance outputs are those of the definition without the options (the acceleration
+    rows with the model's acceleration, which the predicted contact constrains at the face)."""
+    from aphi_control.core import contact_prediction as cp
+
+    adm = load_admittance(CONFIG / "controllers.yaml")
+    point = (0.0, WALL_Y, 1.5)
+    off = ocp.OcpDefinition.from_params(robot, load_nmpc(CONFIG / "controllers.yaml", controller="admittance"),
+                                        admittance=adm, surface_point_m=point)
+    on = ocp.OcpDefinition.from_params(robot, _with_contact(load_nmpc(CONFIG / "controllers.yaml",
+                                                                      controller="admittance")),
+                                       admittance=adm, surface_point_m=point)
+    assert off.contact is None and on.contact is not None and (off.ny, on.ny) == (18, 19)
+    c = cp.ContactPrediction.from_tuple(on.contact)
+    f_on, f_off = ocp.model_function(on, robot), ocp.model_function(off, robot)
+    h_on, h_off = ocp.output_function(on, robot), ocp.output_function(off, robot)
+    mc = dyn.ModelConstants.from_robot(robot)
+    x = np.zeros(am.NX)
+    x[dyn.GAMMA] = hover_thrusts(robot)
+    x[dyn.FC] = [0.0, -1.0, 0.0]
+    x[dyn.V] = [0.0, 0.04, 0.0]  # toward the face at 4 cm/s: above the allowance's speed
+    u = np.full(6, 2.0)
+    P = np.zeros(ocp.NP)
+    for d in (-0.01, 0.0, 0.0004):  # free, at the face, beyond it
+        x[dyn.P] = np.array(point) + [0.0, d, 0.0]
+        xdot = np.asarray(f_on(x, u, [0.0])[0]).ravel()
+        np.testing.assert_allclose(xdot[:21], dyn.prediction_model_np(mc, dyn.Variant.HYBRID, x[:21], u, 0.0,
+                                                                      contact=c), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(xdot[21:], np.asarray(f_off(x, u, [0.0])[0]).ravel()[21:], atol=1e-12)
+        y_on, y_off = np.asarray(h_on(x, P)).ravel(), np.asarray(h_off(x, P)).ravel()
+        same = np.r_[0:6, 9:18] if d >= 0.0 else np.r_[0:18]  # the acceleration row: the model's (S_kappa_k)
+        np.testing.assert_allclose(y_on[same], y_off[same], atol=1e-12)
+        a_on = np.asarray(f_on(x, np.zeros(6), [0.0])[1]).ravel()
+        np.testing.assert_allclose(y_on[6:9], a_on - np.asarray(f_on(x, np.zeros(6), [0.0])[3]).ravel(), atol=1e-12)
+        assert y_on[18] == pytest.approx(c.impact_force_np(x[dyn.P], x[dyn.V])[1], rel=1e-9, abs=1e-12)
+    assert y_on[18] < -20.0  # beyond the face at 4 cm/s: Z v - f_allowed = 853 * 0.04 - 6.25 N
+
+
+def test_the_admittance_scenarios_carry_the_touch_options():
+    """The four runs of issue 14 (and the reference step) fly the cascaded twin's trajectories, with
+    the contact prediction and the impact model on (docs/ADMITTANCE.md, "The touchdown")."""
+    from aphi.scenario import load_scenario
+
+    for name in ("push_low", "push_high", "slide_low", "slide_high", "push_low_step"):
+        s, twin = load_scenario(f"admittance_{name}"), load_scenario(f"cascaded_{name}")
+        cm = s.apply_overrides(load_nmpc(CONFIG / "controllers.yaml", controller="admittance")).contact_model
+        assert (cm.prediction, cm.impact_model) == (True, "spring_damper")
+        ws, wt = s.in_world(_wall(s)), twin.in_world(_wall(twin))
+        assert (ws.waypoint_times_s, ws.force_steps, ws.phases) == (wt.waypoint_times_s, wt.force_steps, wt.phases)
+        np.testing.assert_allclose(ws.waypoint_positions_m, wt.waypoint_positions_m, atol=1e-12)
+        assert twin.contact_overrides == ()
+
+
+def _wall(s):
+    from aphi_base.params import load_world
+
+    return load_world(wall=s.wall).wall
+
+
+def test_campaign_targets_of_the_admittance_runs():
+    from aphi.experiments.campaign import QUALITY, _judge, _task_specs
+
+    def metrics(td_out, toc, losses, f_ss):
+        return {"contact": {"first_contact_s": 11.8, "contact_established_s": 11.8, "touchdown_out_of_contact_s": td_out,
+                            "time_out_of_contact_s": toc, "losses": losses, "normal_force_ss_N": f_ss,
+                            "expected_normal_force_ss_N": 4.02}}
+
+    specs = _task_specs("admittance_slide_high")
+    assert [s[1] for s in specs] == [QUALITY] * 3
+    assert [_judge(s, "x", metrics(0.040, 0.008, 0, 4.06), None)["pass"] for s in specs] == [True, True, True]
+    assert [_judge(s, "x", metrics(0.040, 0.012, 1, 4.11), None)["pass"] for s in specs] == [False, False, False]
+    assert _task_specs("cascaded_slide_high") == []

@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from aphi.experiments import contact_targets
+from aphi.experiments import admittance_targets, contact_targets
 from aphi.experiments.metrics import LOSS_MIN_DURATION_S, METRICS_VERSION
 from aphi.experiments.results import write_json
 from aphi_base.errors import ConfigError
@@ -149,6 +149,8 @@ def _task_specs(name: str) -> list:
     c = lambda m: m["contact"]  # noqa: E731
     if name in contact_targets.OWN:  # issue 13: contact prediction + impact model
         return contact_targets.specs(name, QUALITY)
+    if name in admittance_targets.OWN:  # issue 14: the predictive admittance
+        return admittance_targets.specs(name, QUALITY)
     if name in ("hybrid_push_low", "hybrid_push_high"):
         return [("hybrid push |force_ss_error_N| <= 0.1", QUALITY, True,
                  lambda m: (c(m)["force_ss_error_N"], 0.1, _ok(c(m)["force_ss_error_N"], lambda v: abs(v) <= 0.1))),

@@ -29,3 +29,6 @@
       phases:
         names: [approach, push, slide, retract]
         times: [0.0, 11.0, 20.0, 32.0]
+      overrides:                        # issue 14: the touch without a bounce (docs/ADMITTANCE.md, "The touchdown")
+        contact_prediction: true        # contact per stage from the predicted position (aphi_control/core/contact_prediction.py)
+        impact_model: spring_damper     # the identified wall's collision peak in a row of its own: the NMPC slows the tool before the touch

@@ -77,6 +77,7 @@
         force_threshold: 0.5            # N, a: contact when |f_c| > a ...
         normal_error_threshold: 0.15    # m, b: ... and |e_n| <= b
         hysteresis: 0.0                 # N, release when |f_c| < a - hysteresis (0 = thesis rule)
+      admittance_contact_force: held    # predictive admittance only: measured | held (without the collision impulse, docs/ADMITTANCE.md)
       contact_prediction: false         # hybrid/impedance/admittance: contact per stage from the predicted position (issue 13); false = Section 3.4.3
       impact_model: none                # none | spring_damper (the identified wall's collision in the predicted force; needs contact_prediction)
       contact_model:                    # aphi_control/core/contact_prediction.py

@@ -47,6 +47,7 @@ from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
 from aphi_control.core.contact_mode import ContactModeSwitch
 from aphi_control.core.contact_prediction import ContactPrediction
+from aphi_control.core.held_force import HeldForce
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams, check_thrust_max
 from aphi_control.core.predictive_options import PredictiveOptions
 from aphi_base.params import RobotParams
@@ -166,6 +167,10 @@ class NmpcController:
         #: 'admittance': the admittance state [dp, dp_dot] at t_k, integrated on the measured force
         #: (the stage-0 value of the predicted admittance states; the prediction drives it by f_c)
         self.admittance = Admittance(admittance, self.R_S) if self.name == "admittance" else None
+        #: 'admittance' with nmpc.admittance_contact_force = 'held': its f_c state and admittance without
+        #: the collision impulse (held_force module doc); None: the measured force
+        self._held = (HeldForce(robot, self.R_S, nmpc.attitude == "quaternion")
+                      if self.admittance is not None and nmpc.admittance_contact_force == "held" else None)
         self._kernel = self.rti.kernel
         self._layout = L = self.rti.layout
         self._quaternion = L.quaternion
@@ -305,8 +310,9 @@ class NmpcController:
             x[ATT] = inp.eta
         x[OMEGA] = inp.omega_body
         x[GAMMA] = self.gamma_cmd
+        f_c = inp.f_contact_surface if self._held is None else self._held(inp.f_contact_surface, x[ATT], self.gamma_cmd)
         if self.admittance is not None:
-            self._admittance_state(x, inp.f_contact_surface)
+            self._admittance_state(x, f_c)
         if FC is not None:
             if self._normal_force_only:
                 # Section 2.4's contact model describes the normal force only.  Measured (truth,
@@ -316,9 +322,9 @@ class NmpcController:
                 # does not save the gamma_max = 6.1 N case either: it sat on the floor (561 steps
                 # of body contact, 32 losses) where 'full' struck it (112 steps, 20 losses); the
                 # cause is the force weight (config/scenarios/hybrid_slide_high_constrained.yaml).
-                x[FC] = self._P_normal @ inp.f_contact_surface
+                x[FC] = self._P_normal @ f_c
             else:
-                x[FC] = inp.f_contact_surface
+                x[FC] = f_c
 
     def _step_fused(self, inp: ControllerInput, t0: float) -> StepResult:
         """The rest of :meth:`step` in one kernel call: the reference check, the RTI iteration,
@@ -363,7 +369,8 @@ class NmpcController:
 
     def _admittance_state(self, x: np.ndarray, f_contact_surface: np.ndarray) -> None:
         """x[dp, dp_dot] = the admittance state at t_k, then the state advanced over [t_k, t_k + T_s)
-        with the measured force held (M dp'' + D dp' + K dp = R_S f_c, exact ZOH)."""
+        with the contact force (measured, or held: ``nmpc.admittance_contact_force``) held
+        (M dp'' + D dp' + K dp = R_S f_c, exact ZOH)."""
         x[self._layout.DP] = self.admittance.dp
         x[self._layout.DV] = self.admittance.dv
         self.admittance.update(f_contact_surface, self.T_s)

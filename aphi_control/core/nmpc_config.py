@@ -121,6 +121,9 @@ class NmpcParams:
     """Soft interaction constraints (issue 13 item 4, :mod:`~aphi_control.core.interaction_constraints`)."""
     contact_model: ContactModelParams
     """Contact prediction and impact model (issue 13; :mod:`~aphi_control.core.contact_prediction`)."""
+    admittance_contact_force: str
+    """The predictive admittance's contact force: 'measured' or 'held' (without the collision
+    impulse, :mod:`~aphi_control.core.held_force`); the other controllers do not read it."""
     source: str = "<dict>"
     """File the parameters came from."""
 
@@ -176,6 +179,7 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "disturbance_observer": "disturbance_observer", "disturbance_observer_gain": "disturbance_observer_gain",
     "disturbance_observer_force_limit_n": "disturbance_observer_force_limit",
     "disturbance_observer_torque_limit_nm": "disturbance_observer_torque_limit",
+    "admittance_contact_force": "admittance_contact_force",  # the predictive admittance (held_force)
 }
 
 

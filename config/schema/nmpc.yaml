@@ -323,6 +323,11 @@ nmpc:
       type: double
       unit: rad^-2
       description: L2 penalty of a violation of the tilt bound.
+  admittance_contact_force:
+    type: string
+    unit: "-"
+    description: "The predictive admittance's contact force (its f_c state and its admittance), read by that controller only: measured (the F/T force) or held (the measured force with its normal push limited to the push of thrust and gravity into the surface, i.e. without the collision impulse; aphi_control/core/held_force.py)."
+    validation: {one_of: [measured, held]}
   contact_prediction:
     type: bool
     unit: "-"

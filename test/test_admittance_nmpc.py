@@ -128,11 +128,11 @@ def test_a_short_push_settles_at_the_admittance_equilibrium(robot, world, sensor
     assert abs(f_n[steady].mean() - expected.mean()) < 0.02 * expected.mean(), (f_n[steady].mean(), expected.mean())
     after = log.t >= log.t[touched[0]] + 1.0
     assert np.all(f_n[after] > 0.05)
-    # the truth force's impact spike (~35 N held over the horizon by the rigid-contact model of the
-    # touch step) can make the first contact-mode iterate leave the plausible domain (one hold step);
-    # the filtered force of the estimated runs does not (docs/ADMITTANCE.md)
+    # the truth force's impact spike (34.5 N) held over the horizon by the rigid-contact model made the
+    # first contact-mode iterate leave the plausible domain with the measured force (one hold step);
+    # the held force (the default, held_force module) keeps the collision out of the f_c state
     failed = log.t[[i for i, s in enumerate(log.status) if s != "ok"]]
-    assert failed.size <= 1 and np.all(np.abs(failed - log.t[touched[0]]) <= 0.05), failed
+    assert failed.size == 0, failed
     assert log.counters["bound_guard"] == 0
     assert np.all(np.abs(log.u_solver - log.u) <= 1e-6)
 

@@ -42,4 +42,8 @@ def test_the_modes_are_the_schema_choices_and_the_admittance_default_is_held():
     from aphi_control.core.nmpc_config import load_nmpc
 
     assert load_schema()["nmpc.admittance_contact_force"].one_of == hf.MODES
+    from aphi_control.core.predictive_options import options_summary
+
     assert load_nmpc(controller="admittance").admittance_contact_force == "held"
+    assert options_summary(load_nmpc(controller="admittance"))["admittance_contact_force"] == "held"
+    assert "admittance_contact_force" not in options_summary(load_nmpc(controller="hybrid"))

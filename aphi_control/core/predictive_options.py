@@ -34,6 +34,8 @@ def options_summary(nmpc, surface_mu: float | None = None) -> dict:
         out["friction_smoothing_mps"] = nmpc.friction_smoothing_mps
     out.update(nmpc.contact_model.options() if nmpc.controller in cp.CONTROLLERS
                else {"contact_prediction": False, "impact_model": "none"})
+    if nmpc.controller == "admittance":  # issue 14: the contact force of its f_c state and admittance
+        out["admittance_contact_force"] = nmpc.admittance_contact_force
     if ic.enabled:
         out["normal_force_min_N"] = ic.normal_force_min_n
         out["normal_force_max_N"] = ic.normal_force_max_n

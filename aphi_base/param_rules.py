@@ -130,7 +130,8 @@ def _thrust_within_robot(v: Values, source: str) -> None:
 @_rule("period_multiple_of_timestep", ("nmpc.T_s", "contact.timestep"), "a multiple of contact.timestep")
 def _period(v: Values, source: str) -> None:
     T_s, dt = v["nmpc.T_s"], v["contact.timestep"]
-    if abs(T_s / dt - round(T_s / dt)) > 1e-9:
+    ratio = T_s / dt  # inf for a denormal timestep (> 0, so the schema passes it): not a multiple
+    if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError(source, "nmpc.T_s", T_s, f"a multiple of contact.timestep = {dt}")
 
 

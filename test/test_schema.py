@@ -120,6 +120,8 @@ def test_a_custom_rule_runs_once_its_keys_are_present():
     with pytest.raises(ConfigError) as e:
         full.select(("nmpc.T_s", "contact.timestep")).validate({"nmpc.T_s": 0.0045, "contact.timestep": 0.001}, "src")
     assert e.value.key == "nmpc.T_s" and "multiple of contact.timestep" in str(e.value)
+    with pytest.raises(ConfigError, match="multiple of contact.timestep"):  # T_s / dt = inf (hypothesis found it)
+        full.select(("nmpc.T_s", "contact.timestep")).validate({"nmpc.T_s": 0.004, "contact.timestep": 1e-320}, "src")
 
 
 def test_ros_ranges_are_inclusive_and_strictness_is_stated():

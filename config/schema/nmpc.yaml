@@ -328,10 +328,15 @@ nmpc:
       type: double
       unit: rad^-2
       description: L2 penalty of a violation of the tilt bound.
+  admittance_contact_force:
+    type: string
+    unit: "-"
+    description: "The predictive admittance's contact force (its f_c state and its admittance), read by that controller only: measured (the F/T force) or held (the measured force with its normal push limited to the push of thrust and gravity into the surface, i.e. without the collision impulse; aphi_control/core/held_force.py)."
+    validation: {one_of: [measured, held]}
   contact_prediction:
     type: bool
     unit: "-"
-    description: Hybrid and impedance only. Predict contact per stage from the predicted tool position against the known surface (a smooth switch on the signed distance along y_S, aphi_control/core/contact_prediction.py) instead of the feedback contact mode of Section 3.4.3 (false = the thesis).
+    description: Hybrid, impedance and admittance only. Predict contact per stage from the predicted tool position against the known surface (a smooth switch on the signed distance along y_S, aphi_control/core/contact_prediction.py) instead of the feedback contact mode of Section 3.4.3 (false = the thesis).
   impact_model:
     type: string
     unit: "-"
@@ -371,5 +376,5 @@ nmpc:
     impact_weight:
       type: double
       unit: N^-2
-      description: Weight of the predicted impact force in the impedance controller's outputs (a row of its own; the hybrid uses its force weight).
+      description: Weight of the predicted impact force in the impedance and predictive-admittance controllers' outputs (a row of its own; the hybrid uses its force weight).
       validation: {ge: 0.0}

@@ -220,13 +220,14 @@ class ClosedLoop:
         if self.rotorcraft.failure is not None and self.supervisor.failed_rotor is None:
             rotor, t_detect = self.rotorcraft.failure
             self.supervisor.notify_rotor_failure(t_detect, rotor)
-        collided = False
+        sim = self.sim
+        collisions = sim.body_collision_steps
+        last = len(speeds) - 1
         out = None
-        for w in speeds:
-            out = self.sensor_faults.apply(self.sim.step(w))
-            collided |= out.truth.body_collision
+        for j, w in enumerate(speeds):  # the ground truth of the period's last step only (log, feedback)
+            out = self.sensor_faults.apply(sim.step(w, truth=j == last))
             self._feed_sensors(out)
-        return out, collided
+        return out, sim.body_collision_steps > collisions
 
     def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""

@@ -42,8 +42,8 @@ class EscModel:
         self._tau = robot.esc.time_constant_s
         self._w_min = robot.rotors.speed_min_hz
         self._w_max = robot.rotors.speed_max_hz
-        self._speed = np.zeros(self._n)
-        self._cmd = np.zeros(self._n)
+        self._speed = [0.0] * self._n  # plain floats (see advance)
+        self._cmd = [0.0] * self._n
         self._armed = False
         self._last_dt = -1.0
         self._decay = 0.0
@@ -54,12 +54,12 @@ class EscModel:
     @property
     def speed_hz(self) -> np.ndarray:
         """Current rotor speeds w (n,) in Hz (a copy)."""
-        return self._speed.copy()
+        return np.array(self._speed)
 
     @property
     def command_hz(self) -> np.ndarray:
         """Command currently held (n,) in Hz, after the non-finite filter and the clip (a copy)."""
-        return self._cmd.copy()
+        return np.array(self._cmd)
 
     @property
     def armed(self) -> bool:
@@ -74,8 +74,8 @@ class EscModel:
         w = np.broadcast_to(np.asarray(speed_hz, dtype=float), (self._n,)).copy()
         if not np.all(np.isfinite(w)) or np.any(w < 0.0):
             raise ConfigError("EscModel.reset", "speed_hz", w.tolist(), "finite speeds >= 0 Hz")
-        self._speed[:] = np.minimum(w, self._w_max)
-        self._cmd[:] = self._speed
+        self._speed = np.minimum(w, self._w_max).tolist()
+        self._cmd = list(self._speed)
         self._armed = bool(np.all(w > 0.0)) if armed is None else bool(armed)
         self.rejected_commands = 0
 
@@ -86,7 +86,7 @@ class EscModel:
     def disarm(self) -> None:
         """Stop tracking commands: the rotors coast down to 0 within the deceleration bound."""
         self._armed = False
-        self._cmd[:] = 0.0
+        self._cmd = [0.0] * self._n
 
     # ------------------------------------------------------------------ dynamics
     def _coefficients(self, dt: float) -> None:
@@ -105,31 +105,48 @@ class EscModel:
 
         Ignored (but still filtered) while disarmed.
         """
+        cmd = np.asarray(cmd_hz, dtype=float)
+        if cmd.shape != (self._n,):
+            raise ConfigError("EscModel.step", "cmd_hz", cmd.shape, f"shape ({self._n},)")
+        return np.array(self.advance(cmd.tolist(), dt))
+
+    def advance(self, cmd_hz: list, dt: float) -> list:
+        """:meth:`step` on plain floats: ``cmd_hz`` a list of n floats (Hz), the new speeds as a
+        new list.  The same arithmetic element by element as the vector form it replaced (six
+        rotors are too few for numpy's per-call cost): ``w dec + c (1 - dec)``, then the two
+        bounds ``max(., w d1 - d0)``, ``min(., w a1 + a0)``."""
         if dt != self._last_dt:
             if not dt > 0.0:
                 raise ConfigError("EscModel.step", "dt", dt, "a time step > 0 s")
             self._coefficients(dt)
-        w = self._speed
-        cmd = np.asarray(cmd_hz, dtype=float)
-        if cmd.shape != (self._n,):
-            raise ConfigError("EscModel.step", "cmd_hz", cmd.shape, f"shape ({self._n},)")
-        finite = np.isfinite(cmd)
-        if not finite.all():
-            self.rejected_commands += int(self._n - np.count_nonzero(finite))
-            cmd = np.where(finite, cmd, self._cmd)
+        if not all(map(math.isfinite, cmd_hz)):
+            held = self._cmd
+            self.rejected_commands += sum(1 for c in cmd_hz if not math.isfinite(c))
+            cmd_hz = [c if math.isfinite(c) else h for c, h in zip(cmd_hz, held)]
+        dec, d0, d1, a0, a1 = self._decay, self._d0, self._d1, self._a0, self._a1
+        out = []
         if self._armed:
-            np.minimum(np.maximum(cmd, self._w_min), self._w_max, out=self._cmd)
-            # exact first-order response over dt: never overshoots the command
-            w_new = w * self._decay + self._cmd * (1.0 - self._decay)
+            lo, hi, rest = self._w_min, self._w_max, 1.0 - dec
+            held = []
+            for w, c in zip(self._speed, cmd_hz):
+                c = c if c >= lo else lo
+                c = c if c <= hi else hi
+                held.append(c)
+                v = w * dec + c * rest  # exact first-order response over dt: never overshoots
+                b = w * d1 - d0  # acceleration bounds at the speed of the start of the step
+                v = v if v >= b else b
+                b = w * a1 + a0
+                out.append(v if v <= b else b)
+            self._cmd = held
         else:
-            w_new = w * self._decay
-        # acceleration bounds evaluated at the speed of the start of the step
-        np.maximum(w_new, w * self._d1 - self._d0, out=w_new)
-        np.minimum(w_new, w * self._a1 + self._a0, out=w_new)
+            for w in self._speed:
+                v = w * dec
+                b = w * d1 - d0
+                v = v if v >= b else b
+                b = w * a1 + a0
+                v = v if v <= b else b
+                out.append(0.0 if v < STOP_SPEED_HZ else v)  # >= 0, stopped below STOP_SPEED_HZ
         # While armed with w and the command in [w_min, w_max] the result stays in that range
         # (a convex combination, then a clip towards w); a spin-up from below w_min is rate-limited.
-        if not self._armed:
-            np.maximum(w_new, 0.0, out=w_new)
-            w_new[w_new < STOP_SPEED_HZ] = 0.0
-        self._speed = w_new
-        return w_new.copy()
+        self._speed = out
+        return list(out)

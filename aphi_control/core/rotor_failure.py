@@ -49,39 +49,59 @@ class RotorFailureDetector:
         if speed_hz is not None:
             self._esc.reset(speed_hz, armed=True)
             self._started = True
-        self._suspect_since = np.full(self._n, np.nan)  # s; NaN = not suspect
+        self._suspect_since = [math.nan] * self._n  # s; NaN = not suspect
         self.failed_rotor: int | None = None
         self.t_detect: float | None = None
-        self.residual_hz = np.zeros(self._n)
+        self._residual = [0.0] * self._n
         self.rejected_samples = 0
 
     @property
     def failed(self) -> bool:
         return self.failed_rotor is not None
 
+    @property
+    def residual_hz(self) -> np.ndarray:
+        """|measured - expected| speed of each rotor at the last update (Hz, (n,))."""
+        return np.array(self._residual)
+
     def update(self, t: float, command_hz, measured_hz, dt: float) -> int | None:
         """Feed one ESC period: the command held over the last ``dt`` (s) and the speeds measured
         at its end (Hz, (n,)).  Returns the failed rotor's index (0-based) or None."""
         cmd = np.asarray(command_hz, dtype=float).reshape(-1)
         meas = np.asarray(measured_hz, dtype=float).reshape(-1)
-        if cmd.shape != (self._n,) or meas.shape != (self._n,) or not (np.isfinite(cmd).all()
-                                                                      and np.isfinite(meas).all()
-                                                                      and math.isfinite(t) and dt > 0.0):
+        if cmd.shape != (self._n,) or meas.shape != (self._n,):
+            self.rejected_samples += 1
+            return self.failed_rotor
+        return self.update_values(t, cmd.tolist(), meas.tolist(), dt)
+
+    def update_values(self, t: float, command_hz: list, measured_hz: list, dt: float) -> int | None:
+        """:meth:`update` on lists of n floats (the rotorcraft's per-step path; plain floats, the
+        same arithmetic as the vector form it replaced)."""
+        if not (all(map(math.isfinite, command_hz)) and all(map(math.isfinite, measured_hz))
+                and math.isfinite(t) and dt > 0.0):
             self.rejected_samples += 1
             return self.failed_rotor
         if not self._started:
-            self._esc.reset(meas, armed=True)
+            self._esc.reset(measured_hz, armed=True)
             self._started = True
             return self.failed_rotor
-        expected = self._esc.step(cmd, dt)
-        self.residual_hz = np.abs(meas - expected)
-        suspect = self.residual_hz > self.params.residual_threshold_hz
+        expected = self._esc.advance(command_hz, dt)
+        res = self._residual = [abs(m - e) for m, e in zip(measured_hz, expected)]
+        thr = self.params.residual_threshold_hz
         since = self._suspect_since
-        since[~suspect] = np.nan
-        since[suspect & np.isnan(since)] = t
-        if self.failed_rotor is None and suspect.any():
-            failed = np.flatnonzero(suspect & (t - since >= self.params.persistence_s - _TIME_TOL))
-            if failed.size:  # the lowest index first, as a scan of the rotors would find it
-                self.failed_rotor = int(failed[0])
-                self.t_detect = t
+        any_suspect = False
+        for i, r in enumerate(res):
+            if r > thr:
+                any_suspect = True
+                if since[i] != since[i]:  # NaN: suspect from now on
+                    since[i] = t
+            else:
+                since[i] = math.nan
+        if self.failed_rotor is None and any_suspect:
+            limit = self.params.persistence_s - _TIME_TOL
+            for i, r in enumerate(res):  # the lowest index first, as a scan of the rotors would find it
+                if r > thr and t - since[i] >= limit:
+                    self.failed_rotor = i
+                    self.t_detect = t
+                    break
         return self.failed_rotor

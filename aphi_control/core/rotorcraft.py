@@ -235,16 +235,17 @@ class Rotorcraft:
         self._take(t, cmd)
         p = self.params
         dt = p.physics_step_s
-        out = np.empty((p.steps_per_period, self.n))
+        out = []
+        cmd = self.cmd_hz.tolist()  # held over the period (plain floats: EscModel.advance)
         for j in range(p.steps_per_period):
-            w = self.esc.step(self.cmd_hz, dt)
+            w = self.esc.advance(cmd, dt)
             if self.rotor_loss is not None:  # the step covers [t + j dt, t + (j + 1) dt)
-                w = self.rotor_loss.apply(t + j * dt, w)
-            self._detect(t + (j + 1) * dt, w)
-            out[j] = w
+                w = self.rotor_loss.apply(t + j * dt, np.array(w)).tolist()
+            self._detect(t + (j + 1) * dt, cmd, w)
+            out.append(w)
         self.counters["periods"] += 1
         self._judge_rates(t)
-        return out
+        return np.array(out)
 
     def _checked(self, command_hz):
         if command_hz is None:
@@ -286,8 +287,9 @@ class Rotorcraft:
                 self.state = RUNNING
                 self.t_last_command = t
 
-    def _detect(self, t_end: float, measured_hz: np.ndarray) -> None:
-        """Feed one physics step (measured speeds at its end) to the rotor-failure detector."""
+    def _detect(self, t_end: float, cmd_hz: list, measured_hz: list) -> None:
+        """Feed one physics step (the command held over it, the measured speeds at its end; lists
+        of n floats) to the rotor-failure detector."""
         if self.failure is not None:
             return
         if not self.esc.armed:  # disarmed rotors coast: nothing to compare with a command
@@ -296,7 +298,7 @@ class Rotorcraft:
         if not self._detector_live:
             self.detector.reset()  # restarts its ESC model at the next measurement
             self._detector_live = True
-        rotor = self.detector.update(t_end, self.cmd_hz, measured_hz, self.params.physics_step_s)
+        rotor = self.detector.update_values(t_end, cmd_hz, measured_hz, self.params.physics_step_s)
         if rotor is None:
             return
         self.failure = (int(rotor), float(self.detector.t_detect))

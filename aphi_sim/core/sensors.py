@@ -103,8 +103,8 @@ class SimOutput:
     """F/T sample of this step, else None."""
     rotor_speed_hz: np.ndarray
     """Rotor speeds (n,) (Hz) that produced ``truth.thrust_n``."""
-    truth: GroundTruth
-    """Ground truth at ``t``."""
+    truth: GroundTruth | None
+    """Ground truth at ``t`` (None from ``Simulator.step(..., truth=False)``)."""
 
 
 CONTACT_THRESHOLD_N = 0.05

@@ -7,7 +7,8 @@ evaluated at t + dt with the command still applied (zero-order hold).  Internall
 recompute only the acceleration stage for it (``mj_forwardSkip(mjSTAGE_VEL)``), integrate
 (``mj_Euler``), then ``mj_forward`` at t + dt.  So no returned quantity lags the returned time
 (after a plain ``mj_step`` qpos/qvel are at t + dt but kinematics, sensors and contacts are not).
-``reset()`` returns the samples of t = 0 with the hover command applied.
+``reset()`` returns the samples of t = 0 with the hover command applied.  ``step(..., truth=False)``
+leaves the ground truth out of its output (the intermediate physics steps of a control period).
 
 Rotors.  ``step(w)`` takes the actual rotor speeds w (Hz) over the step: the ESC speed loop is
 the rotorcraft's (:mod:`aphi_control.core.rotorcraft`, the rotorcraft node in the graph), whose
@@ -217,39 +218,20 @@ class Simulator:
         self._last = self._output()
         return self._last
 
-    def step(self, rotor_speed_hz=None, *, thrust_n=None) -> SimOutput:
-        """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,))."""
+    def step(self, rotor_speed_hz=None, *, thrust_n=None, truth: bool = True) -> SimOutput:
+        """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,)).
+
+        ``truth=False`` leaves the ground truth out of the output (``truth`` None; the contact and
+        body-collision counters still count the step): a caller that reads the truth of the last
+        step of a control period only (the in-process loop, the simulator node) skips building it
+        for the others.  The samples, the noise draws and the state are the same either way."""
         if (rotor_speed_hz is None) == (thrust_n is None):
             raise ConfigError("Simulator.step", "rotor_speed_hz/thrust_n", None, _ERR_EXACTLY_ONE)
-        th = self._thrust
         if thrust_n is None:
-            w = np.asarray(rotor_speed_hz, dtype=float)
-            if w.shape != (self.n_rotors,):
-                raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
-            finite = np.isfinite(w)
-            if not finite.all():
-                self.rejected_speeds += int(np.count_nonzero(~finite))
-                w = np.where(finite, w, self._speed)
-            w = np.clip(w, 0.0, self._wmax)
-            np.multiply(w, w, out=th)
-            th *= self._cf
-            self._speed[:] = w
-            bad = (th < self._tmin - 1e-9) | (th > self._tmax + 1e-9)
-            if bad.any():
-                self.thrust_violations += int(np.count_nonzero(bad))
+            self._apply_speeds(rotor_speed_hz)
         else:
-            g = np.asarray(thrust_n, dtype=float)
-            finite = np.isfinite(g)
-            if not finite.all():
-                self.rejected_thrust_commands += int(np.count_nonzero(~finite))
-                g = np.where(finite, g, th)
-            bad = (g < self._tmin - 1e-9) | (g > self._tmax + 1e-9)
-            if bad.any():
-                self.thrust_violations += int(np.count_nonzero(bad))
-            np.clip(g, self._tmin, self._tmax, out=th)
-            np.sqrt(th / self._cf, out=self._speed)
+            self._apply_thrusts(thrust_n)
         m, d = self._model, self._data
-        self._v_ctrl[:] = th
         if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
             self._f_dist = self._dist.force(self._k * self.dt)
             d.xfrc_applied[self._body, :3] = self._f_dist
@@ -258,17 +240,50 @@ class Simulator:
         mujoco.mj_Euler(m, d)
         self._k += 1
         mujoco.mj_forward(m, d)
-        self._last = self._output()
+        self._last = self._output(truth)
         return self._last
 
+    def _apply_speeds(self, rotor_speed_hz) -> None:
+        """Thrusts c_f w^2 of the speeds (non-finite: the previous speed; clipped to [0, w_max])
+        into ctrl.  Plain floats, element by element the arithmetic of the vector form it replaced."""
+        w = np.asarray(rotor_speed_hz, dtype=float)
+        if w.shape != (self.n_rotors,):
+            raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
+        ws = w.tolist()
+        if not all(map(math.isfinite, ws)):
+            self.rejected_speeds += sum(1 for x in ws if not math.isfinite(x))
+            ws = [x if math.isfinite(x) else p for x, p in zip(ws, self._speed.tolist())]
+        w_max, cf, lo, hi = self._wmax, self._cf, self._tmin - 1e-9, self._tmax + 1e-9
+        ws = [(x if x >= 0.0 else 0.0) if x <= w_max else w_max for x in ws]
+        th = [x * x * cf for x in ws]
+        bad = sum(1 for g in th if g < lo or g > hi)
+        if bad:
+            self.thrust_violations += bad
+        self._speed[:] = ws
+        self._thrust[:] = th
+        self._v_ctrl[:] = th
+
+    def _apply_thrusts(self, thrust_n) -> None:
+        """The thrusts (non-finite: the previous thrust; clipped to [gamma_min, gamma_max]) into ctrl."""
+        th = self._thrust
+        g = np.asarray(thrust_n, dtype=float)
+        finite = np.isfinite(g)
+        if not finite.all():
+            self.rejected_thrust_commands += int(np.count_nonzero(~finite))
+            g = np.where(finite, g, th)
+        bad = (g < self._tmin - 1e-9) | (g > self._tmax + 1e-9)
+        if bad.any():
+            self.thrust_violations += int(np.count_nonzero(bad))
+        np.clip(g, self._tmin, self._tmax, out=th)
+        np.sqrt(th / self._cf, out=self._speed)
+        self._v_ctrl[:] = th
+
     # ------------------------------------------------------------------ samples
-    def _output(self) -> SimOutput:
+    def _output(self, truth: bool = True) -> SimOutput:
         t = self._k * self.dt
         k = self._k
         noise = self._noise
         self._rng.standard_normal(out=noise)
-        p_body = self._v_p_body.copy()
-        q_body = self._v_q_body.copy()
         # IMU and F/T in one vector op: sensordata[0:12] = accelerometer, gyro, force, torque
         y = self._v_sd12 * self._sens_sign
         y += self._sens_bias
@@ -277,7 +292,7 @@ class Simulator:
         ft = FtSample(t, y[6:9], y[9:12]) if k % self._ft.period == 0 else None
         if k % self._mocap.period == 0:
             self._rng.standard_normal(out=self._noise6)
-            self._mocap.capture(t, p_body, q_body, self._noise6)
+            self._mocap.capture(t, self._v_p_body.copy(), self._v_q_body.copy(), self._noise6)
         mocap = self._mocap.deliver(t)
         if self._data.ncon:
             # contact sensors (acceleration stage, after the solver and noslip): net force ON the
@@ -293,9 +308,12 @@ class Simulator:
             self.contact_steps += in_contact
             self.body_collision_steps += coll
         else:
-            f_c, fn, coll, in_contact = np.zeros(3), 0.0, False, False
+            f_c, fn, coll, in_contact = None, 0.0, False, False
+        if not truth:
+            return SimOutput(t, imu, mocap, ft, self._speed.copy(), None)
         mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._ee_site, self._vel6, 0)
-        truth = GroundTruth(t, p_body, q_body, self._v_vel.copy(), self._v_omega.copy(),
-                            self._v_p_ee.copy(), self._vel6[3:].copy(), f_c, fn, bool(in_contact), coll,
-                            self._thrust.copy(), self._f_dist.copy() if self._dist is not None else None)
-        return SimOutput(t, imu, mocap, ft, self._speed.copy(), truth)
+        tr = GroundTruth(t, self._v_p_body.copy(), self._v_q_body.copy(), self._v_vel.copy(), self._v_omega.copy(),
+                         self._v_p_ee.copy(), self._vel6[3:].copy(), np.zeros(3) if f_c is None else f_c, fn,
+                         bool(in_contact), coll, self._thrust.copy(),
+                         self._f_dist.copy() if self._dist is not None else None)
+        return SimOutput(t, imu, mocap, ft, self._speed.copy(), tr)

@@ -210,7 +210,8 @@ class SimulatorNode(c.AphiNode):
                 self.started = True
                 self._wall0 = now
                 self.get_logger().info("graph complete: publishing t = 0")
-                self._publish_batch([self.faults.apply(self.sim.last_output)])
+                first = self.faults.apply(self.sim.last_output)
+                self._publish_batch([first], first.truth.body_collision)
             return
         timeout = self.config["lockstep_timeout"]
         if self.counters["periods"] == 0:
@@ -286,6 +287,7 @@ class SimulatorNode(c.AphiNode):
         outs = []
         missing = 0
         hover = self.config["rotor_input"] == "hover"
+        collisions = self.sim.body_collision_steps
         for j in range(1, self.n_sub + 1):
             if hover:
                 w = self.hover_speed
@@ -295,7 +297,7 @@ class SimulatorNode(c.AphiNode):
                     missing += 1
                     w = self.last_speed
             self.last_speed = w
-            outs.append(self.faults.apply(self.sim.step(w)))
+            outs.append(self.faults.apply(self.sim.step(w, truth=j == self.n_sub)))  # the last step's truth
         if missing:
             self.counters["held_steps"] += missing
             if self.mode == "realtime":
@@ -304,9 +306,9 @@ class SimulatorNode(c.AphiNode):
         for k in [k for k in self.speeds if k <= self.t_ns]:
             del self.speeds[k]
         self.counters["periods"] += 1
-        self._publish_batch(outs)
+        self._publish_batch(outs, self.sim.body_collision_steps > collisions)
 
-    def _publish_batch(self, outs) -> None:
+    def _publish_batch(self, outs, collided: bool) -> None:
         # Messages go out serialized (conversions.*_to_cdr: the same bytes as the message objects,
         # without building them).  Ground truth is for observers only: it is built and published
         # every period while someone subscribes (a recorder, a test) and skipped otherwise; it is not
@@ -332,7 +334,7 @@ class SimulatorNode(c.AphiNode):
                      else cv.wrench_to_cdr(t, f, tq, cv.FRAME_EE))
         tr = outs[-1].truth
         if self.truth_log is not None:
-            self.truth_log.append(self.t_ns, tr, any(o.truth.body_collision for o in outs))
+            self.truth_log.append(self.t_ns, tr, collided)
         self._publish_truth(tr)
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics()

@@ -222,10 +222,9 @@ class ClosedLoop:
             self.supervisor.notify_rotor_failure(t_detect, rotor)
         sim = self.sim
         collisions = sim.body_collision_steps
-        last = len(speeds) - 1
         out = None
-        for j, w in enumerate(speeds):  # the ground truth of the period's last step only (log, feedback)
-            out = self.sensor_faults.apply(sim.step(w, truth=j == last))
+        for out in sim.step_period(speeds):  # the ground truth of the period's last step (log, feedback)
+            out = self.sensor_faults.apply(out)
             self._feed_sensors(out)
         return out, sim.body_collision_steps > collisions
 

@@ -109,8 +109,6 @@ class Simulator:
         # preallocated buffers
         self._thrust = self.hover_thrust_n.copy()
         self._speed = self.hover_speed_hz.copy()
-        self._noise = np.zeros(12)
-        self._noise6 = np.zeros(6)
         self._vel6 = np.zeros(6)
 
         # sensor models; F/T tare = raw reading in level static hover without contact
@@ -215,33 +213,59 @@ class Simulator:
             d.xfrc_applied[self._body, :3] = 0.0
         self._mocap.reset()
         mujoco.mj_forward(m, d)
-        self._last = self._output()
+        captures = [(0, self._v_p_body.copy(), self._v_q_body.copy())] if self._k % self._mocap.period == 0 else []
+        truth = self._truth(self._contact())
+        self._last = self._samples(0, self._v_sd12[None, :].copy(), self._speed[None, :].copy(), captures, truth)[0]
         return self._last
 
     def step(self, rotor_speed_hz=None, *, thrust_n=None, truth: bool = True) -> SimOutput:
         """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,)).
 
         ``truth=False`` leaves the ground truth out of the output (``truth`` None; the contact and
-        body-collision counters still count the step): a caller that reads the truth of the last
-        step of a control period only (the in-process loop, the simulator node) skips building it
-        for the others.  The samples, the noise draws and the state are the same either way."""
+        body-collision counters still count the step).  The samples, the noise draws and the
+        state are the same either way."""
         if (rotor_speed_hz is None) == (thrust_n is None):
             raise ConfigError("Simulator.step", "rotor_speed_hz/thrust_n", None, _ERR_EXACTLY_ONE)
         if thrust_n is None:
-            self._apply_speeds(rotor_speed_hz)
-        else:
-            self._apply_thrusts(thrust_n)
+            return self._advance((rotor_speed_hz,), self._apply_speeds, truth)[0]
+        return self._advance((thrust_n,), self._apply_thrusts, truth)[0]
+
+    def step_period(self, rotor_speed_hz) -> list[SimOutput]:
+        """``step(w)`` for each row w of ``rotor_speed_hz`` ((S, n) Hz, in time order), the ground
+        truth in the last output only (the in-process loop and the simulator node read the truth
+        of a control period's last physics step): the same physics, samples, noise draws and
+        counters as S calls of :meth:`step`, the sensor arithmetic of the S steps in one pass."""
+        w = np.asarray(rotor_speed_hz, dtype=float)
+        if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
+            raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
+        return self._advance(w, self._apply_speeds, True)
+
+    def _advance(self, rows, apply, truth: bool) -> list[SimOutput]:
+        """Apply each row (``apply``: speeds or thrusts) and integrate one physics step; then the
+        S steps' samples: the noise of all of them in one draw (the per-step order: 12 normals,
+        then 6 more at a motion-capture step) and IMU / F/T in one vector pass."""
+        S = len(rows)
+        sd, speeds, captures = np.empty((S, 12)), np.empty((S, self.n_rotors)), []
         m, d = self._model, self._data
-        if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
-            self._f_dist = self._dist.force(self._k * self.dt)
-            d.xfrc_applied[self._body, :3] = self._f_dist
-        mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
-        mujoco.mj_checkAcc(m, d)
-        mujoco.mj_Euler(m, d)
-        self._k += 1
-        mujoco.mj_forward(m, d)
-        self._last = self._output(truth)
-        return self._last
+        k0 = self._k + 1
+        for j in range(S):
+            apply(rows[j])
+            if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
+                self._f_dist = self._dist.force(self._k * self.dt)
+                d.xfrc_applied[self._body, :3] = self._f_dist
+            mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
+            mujoco.mj_checkAcc(m, d)
+            mujoco.mj_Euler(m, d)
+            self._k += 1
+            mujoco.mj_forward(m, d)
+            sd[j] = self._v_sd12
+            speeds[j] = self._speed
+            if self._k % self._mocap.period == 0:
+                captures.append((j, self._v_p_body.copy(), self._v_q_body.copy()))
+            contact = self._contact()
+        outs = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
+        self._last = outs[-1]
+        return outs
 
     def _apply_speeds(self, rotor_speed_hz) -> None:
         """Thrusts c_f w^2 of the speeds (non-finite: the previous speed; clipped to [0, w_max])
@@ -279,41 +303,65 @@ class Simulator:
         self._v_ctrl[:] = th
 
     # ------------------------------------------------------------------ samples
-    def _output(self, truth: bool = True) -> SimOutput:
-        t = self._k * self.dt
-        k = self._k
-        noise = self._noise
-        self._rng.standard_normal(out=noise)
-        # IMU and F/T in one vector op: sensordata[0:12] = accelerometer, gyro, force, torque
-        y = self._v_sd12 * self._sens_sign
+    def _contact(self) -> tuple:
+        """(f_contact_surface or None, f_normal, body collision, in contact) of the current state;
+        counts the contact and body-collision steps."""
+        if not self._data.ncon:
+            return None, 0.0, False, False
+        # contact sensors (acceleration stage, after the solver and noslip): net force ON the
+        # tip from the wall in F_W, rotated into F_S (y_S into the wall; no rotation when R_S = I)
+        f_c = self._v_contact_force.copy()
+        if self._R_S is not None:
+            f_c = f_c @ self._R_S
+        fn = -float(f_c[1])
+        if fn < 0.0:
+            fn = 0.0
+        coll = bool(self._v_crash[0] > 0.0)
+        in_contact = fn > CONTACT_THRESHOLD_N
+        self.contact_steps += in_contact
+        self.body_collision_steps += coll
+        return f_c, fn, coll, in_contact
+
+    def _samples(self, k0: int, sd: np.ndarray, speeds: np.ndarray, captures: list,
+                 truth: GroundTruth | None) -> list[SimOutput]:
+        """The outputs of the steps k0 .. k0 + S - 1 from their raw readings ``sd`` ((S, 12):
+        accelerometer, gyro, force, torque), speeds and motion-capture poses; ``truth`` (of the
+        last step, or None) in the last output."""
+        S = len(sd)
+        z = self._rng.standard_normal(12 * S + 6 * len(captures))
+        if captures:  # 12 per step, 6 more after the 12 of a capture step
+            noise, poses, off, c = np.empty((S, 12)), [], 0, 0
+            for j in range(S):
+                noise[j] = z[off:off + 12]
+                off += 12
+                if c < len(captures) and captures[c][0] == j:
+                    poses.append(z[off:off + 6])
+                    off += 6
+                    c += 1
+        else:
+            noise = z.reshape(S, 12)
+        y = sd * self._sens_sign
         y += self._sens_bias
         y += self._sens_sigma * noise
-        imu = ImuSample(t, y[0:3], y[3:6]) if k % self._imu.period == 0 else None
-        ft = FtSample(t, y[6:9], y[9:12]) if k % self._ft.period == 0 else None
-        if k % self._mocap.period == 0:
-            self._rng.standard_normal(out=self._noise6)
-            self._mocap.capture(t, self._v_p_body.copy(), self._v_q_body.copy(), self._noise6)
-        mocap = self._mocap.deliver(t)
-        if self._data.ncon:
-            # contact sensors (acceleration stage, after the solver and noslip): net force ON the
-            # tip from the wall in F_W, rotated into F_S (y_S into the wall; no rotation when R_S = I)
-            f_c = self._v_contact_force.copy()
-            if self._R_S is not None:
-                f_c = f_c @ self._R_S
-            fn = -float(f_c[1])
-            if fn < 0.0:
-                fn = 0.0
-            coll = bool(self._v_crash[0] > 0.0)
-            in_contact = fn > CONTACT_THRESHOLD_N
-            self.contact_steps += in_contact
-            self.body_collision_steps += coll
-        else:
-            f_c, fn, coll, in_contact = None, 0.0, False, False
-        if not truth:
-            return SimOutput(t, imu, mocap, ft, self._speed.copy(), None)
+        outs, c, dt = [], 0, self.dt
+        for j in range(S):
+            k = k0 + j
+            t = k * dt
+            yj = y[j]
+            imu = ImuSample(t, yj[0:3], yj[3:6]) if k % self._imu.period == 0 else None
+            ft = FtSample(t, yj[6:9], yj[9:12]) if k % self._ft.period == 0 else None
+            if c < len(captures) and captures[c][0] == j:
+                self._mocap.capture(t, captures[c][1], captures[c][2], poses[c])
+                c += 1
+            outs.append(SimOutput(t, imu, self._mocap.deliver(t), ft, speeds[j], truth if j == S - 1 else None))
+        return outs
+
+    def _truth(self, contact: tuple) -> GroundTruth:
+        """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""
+        t = self._k * self.dt
+        f_c, fn, coll, in_contact = contact
         mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._ee_site, self._vel6, 0)
-        tr = GroundTruth(t, self._v_p_body.copy(), self._v_q_body.copy(), self._v_vel.copy(), self._v_omega.copy(),
-                         self._v_p_ee.copy(), self._vel6[3:].copy(), np.zeros(3) if f_c is None else f_c, fn,
-                         bool(in_contact), coll, self._thrust.copy(),
-                         self._f_dist.copy() if self._dist is not None else None)
-        return SimOutput(t, imu, mocap, ft, self._speed.copy(), tr)
+        return GroundTruth(t, self._v_p_body.copy(), self._v_q_body.copy(), self._v_vel.copy(), self._v_omega.copy(),
+                           self._v_p_ee.copy(), self._vel6[3:].copy(), np.zeros(3) if f_c is None else f_c, fn,
+                           bool(in_contact), coll, self._thrust.copy(),
+                           self._f_dist.copy() if self._dist is not None else None)

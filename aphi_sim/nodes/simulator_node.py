@@ -284,10 +284,10 @@ class SimulatorNode(c.AphiNode):
     def _advance(self) -> None:
         if self.finished:
             return
-        outs = []
         missing = 0
         hover = self.config["rotor_input"] == "hover"
         collisions = self.sim.body_collision_steps
+        rows = []
         for j in range(1, self.n_sub + 1):
             if hover:
                 w = self.hover_speed
@@ -297,7 +297,8 @@ class SimulatorNode(c.AphiNode):
                     missing += 1
                     w = self.last_speed
             self.last_speed = w
-            outs.append(self.faults.apply(self.sim.step(w, truth=j == self.n_sub)))  # the last step's truth
+            rows.append(w)
+        outs = [self.faults.apply(out) for out in self.sim.step_period(rows)]  # the last step's truth
         if missing:
             self.counters["held_steps"] += missing
             if self.mode == "realtime":

@@ -190,7 +190,7 @@ class ClosedLoop:
         ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         f = ft.f_contact_surface if ft is not None else np.zeros(3)
         return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
-                                          f, self.o_be, valid=bool(s.valid))
+                                          f, self.o_be, valid=bool(s.valid), R_world_body=self._R_est)
 
     # ------------------------------------------------------------------ run
 

@@ -52,6 +52,18 @@ _NCOL = 31
 _MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])  # H selects dp and dtheta
 
 
+def _phi_flat() -> np.ndarray:
+    """Flat indices into the (15, 15) transition matrix of the entries :meth:`Eskf._propagate`
+    writes: dp <- dv (diagonal), dp <- dtheta, dp <- dba, dv <- dtheta, dv <- dba, dtheta <- dbg."""
+    idx = [i * 15 + i + 3 for i in range(3)]
+    for r0, c0 in ((0, 6), (0, 9), (3, 6), (3, 9), (6, 12)):
+        idx += [(r0 + i) * 15 + c0 + j for i in range(3) for j in range(3)]
+    return np.array(idx)
+
+
+_PHI_FLAT = _phi_flat()
+
+
 # --------------------------------------------------------------------------- parameters
 
 
@@ -264,8 +276,6 @@ class Eskf:
         pv = [i * n + i + 3 for i in range(3)] + [(i + 3) * n + i for i in range(3)]
         self._q_idx = np.array(diag + pv)
         self._phi = np.eye(n)
-        phi = self._phi
-        self._phi_blocks = (phi[0:3, 6:9], phi[0:3, 9:12], phi[3:6, 6:9], phi[3:6, 9:12], phi[6:9, 12:15])
         self._initialized = False
         self.imu_rejected = 0
         self.mocap_rejected_nonfinite = 0
@@ -556,27 +566,33 @@ class Eskf:
         10 ms) and are left out, as a first-order discretisation at the chunk length does.
         """
         H = self._h[g0 + 1 - self._base: g1 + 1 - self._base]
-        dt = H[:, _DT]
-        lever = (H[-1, _T] - H[:, _T]) + 0.5 * dt  # from the middle of each step to the chunk end
-        dt2 = dt * dt
-        s2l = dt2 * lever
-        M = np.array((dt, dt * lever, dt2, s2l, s2l * lever)) @ H[:, 18:31]
-        tc, _, s2, s2l, s2ll = M[:, 12].tolist()
-        dvx, dvy, dvz = M[0, 0:3].tolist()
-        wx, wy, wz = M[1, 0:3].tolist()
-        phi = self._phi
-        phi[0, 3] = phi[1, 4] = phi[2, 5] = tc
-        blk = self._phi_blocks
-        blk[0][:] = ((0.0, wz, -wy), (-wz, 0.0, wx), (wy, -wx, 0.0))  # -[W]x
-        np.negative(M[1, 3:12].reshape(3, 3), out=blk[1])  # -E
-        blk[2][:] = ((0.0, dvz, -dvy), (-dvz, 0.0, dvx), (dvy, -dvx, 0.0))  # -[dv]x
-        np.negative(M[0, 3:12].reshape(3, 3), out=blk[3])  # -B
-        blk[4][:] = blk[3]
+        # the chunk's weights in Python floats (the elementwise operations of the vector form, so
+        # the same floats): dt, dt lever, dt^2, dt^2 lever, dt^2 lever^2 per stored sample
+        rows = H[:, 0:2].tolist()
+        t_end = rows[-1][_T]
+        w_dt, w_dl, w_d2, w_s2l, w_s2ll = [], [], [], [], []
+        for t_i, dt in rows:
+            lever = (t_end - t_i) + 0.5 * dt  # from the middle of each step to the chunk end
+            dt2 = dt * dt
+            s2l = dt2 * lever
+            w_dt.append(dt)
+            w_dl.append(dt * lever)
+            w_d2.append(dt2)
+            w_s2l.append(s2l)
+            w_s2ll.append(s2l * lever)
+        M0, M1, M2, M3, M4 = (np.array((w_dt, w_dl, w_d2, w_s2l, w_s2ll)) @ H[:, 18:31]).tolist()
+        tc, s2, s2l, s2ll = M0[12], M2[12], M3[12], M4[12]
+        dvx, dvy, dvz = M0[0:3]
+        wx, wy, wz = M1[0:3]
+        nB = [-x for x in M0[3:12]]
+        phi = self._phi  # tc at dp <- dv, -[W]x, -E, -[dv]x, -B, -B (the order of _PHI_FLAT)
+        phi.flat[_PHI_FLAT] = ([tc, tc, tc, 0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0] + [-x for x in M1[3:12]]
+                               + [0.0, dvz, -dvy, -dvz, 0.0, dvx, dvy, -dvx, 0.0] + nB + nB)
         Pn = phi @ P @ phi.T
         sa = self._var_a
         qpp, qvv, qpv = sa * s2ll, sa * s2, sa * s2l
         qtt, qba, qbg = self._var_g * s2, self._var_ba * tc, self._var_bg * tc
-        Pn.flat[self._q_idx] += np.repeat(np.array((qpp, qvv, qtt, qba, qbg, qpv, qpv)), 3)
+        Pn.flat[self._q_idx] += np.array([qpp] * 3 + [qvv] * 3 + [qtt] * 3 + [qba] * 3 + [qbg] * 3 + [qpv] * 6)
         return Pn
 
     def _push_snapshot(self, g: int, P: np.ndarray) -> None:

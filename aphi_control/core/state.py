@@ -53,9 +53,10 @@ def ee_from_body(p_world_body, v_world_body, R_world_body, omega_body, o_body_ee
 
 
 def controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omega_body, f_contact_surface,
-                               o_body_ee, valid: bool = True) -> ControllerInput:
-    """Build a :class:`ControllerInput` from a body-frame estimate (q = [w, x, y, z])."""
-    R = quat_to_matrix(q_world_body)
+                               o_body_ee, valid: bool = True, R_world_body=None) -> ControllerInput:
+    """Build a :class:`ControllerInput` from a body-frame estimate (q = [w, x, y, z]);
+    ``R_world_body``: ``quat_to_matrix(q_world_body)`` when the caller has it already."""
+    R = quat_to_matrix(q_world_body) if R_world_body is None else R_world_body
     p, v = ee_from_body(p_world_body, v_world_body, R, omega_body, o_body_ee)
     return ControllerInput(t=float(t), p_world_ee=p, v_world_ee=v, eta=matrix_to_euler(R),
                            omega_body=np.array(omega_body, dtype=float),

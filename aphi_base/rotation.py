@@ -95,8 +95,15 @@ def matrix_to_quat(R) -> np.ndarray:
 
 
 def quat_to_euler(q) -> np.ndarray:
-    """ZYX Euler angles [roll, pitch, yaw] (rad) of a quaternion [w, x, y, z]."""
-    return matrix_to_euler(quat_to_matrix(q))
+    """ZYX Euler angles [roll, pitch, yaw] (rad) of a quaternion [w, x, y, z]:
+    ``matrix_to_euler(quat_to_matrix(q))`` on the five entries of R it reads, in Python floats
+    (the same expressions, so the same floats, without the 3x3 array)."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    r10, r00 = 2 * (x * y + w * z), 1 - 2 * (y * y + z * z)
+    return np.array([math.atan2(r21, r22), -math.asin(max(-1.0, min(1.0, r20))), math.atan2(r10, r00)])
 
 
 def euler_to_quat(eta) -> np.ndarray:

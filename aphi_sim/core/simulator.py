@@ -227,29 +227,35 @@ class Simulator:
         if (rotor_speed_hz is None) == (thrust_n is None):
             raise ConfigError("Simulator.step", "rotor_speed_hz/thrust_n", None, _ERR_EXACTLY_ONE)
         if thrust_n is None:
-            return self._advance((rotor_speed_hz,), self._apply_speeds, truth)[0]
-        return self._advance((thrust_n,), self._apply_thrusts, truth)[0]
+            w = np.asarray(rotor_speed_hz, dtype=float)
+            if w.shape != (self.n_rotors,):
+                raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
+            return self._advance(*self._speed_rows(w[None, :]), truth)[0]
+        self._apply_thrusts(thrust_n)
+        return self._advance(self._thrust[None, :].copy(), self._speed[None, :].copy(), truth)[0]
 
     def step_period(self, rotor_speed_hz) -> list[SimOutput]:
         """``step(w)`` for each row w of ``rotor_speed_hz`` ((S, n) Hz, in time order), the ground
         truth in the last output only (the in-process loop and the simulator node read the truth
         of a control period's last physics step): the same physics, samples, noise draws and
-        counters as S calls of :meth:`step`, the sensor arithmetic of the S steps in one pass."""
+        counters as S calls of :meth:`step`, the speed and sensor arithmetic of the S steps in
+        one vector pass each."""
         w = np.asarray(rotor_speed_hz, dtype=float)
         if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
             raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
-        return self._advance(w, self._apply_speeds, True)
+        return self._advance(*self._speed_rows(w), True)
 
-    def _advance(self, rows, apply, truth: bool) -> list[SimOutput]:
-        """Apply each row (``apply``: speeds or thrusts) and integrate one physics step; then the
-        S steps' samples: the noise of all of them in one draw (the per-step order: 12 normals,
-        then 6 more at a motion-capture step) and IMU / F/T in one vector pass."""
-        S = len(rows)
-        sd, speeds, captures = np.empty((S, 12)), np.empty((S, self.n_rotors)), []
+    def _advance(self, thrusts: np.ndarray, speeds: np.ndarray, truth: bool) -> list[SimOutput]:
+        """Integrate one physics step per row of ``thrusts`` ((S, n) N, into ctrl; ``speeds`` the
+        rotor speeds behind them); then the S steps' samples: the noise of all of them in one draw
+        (the per-step order: 12 normals, then 6 more at a motion-capture step) and IMU / F/T in
+        one vector pass."""
+        S = len(thrusts)
+        sd, captures = np.empty((S, 12)), []
         m, d = self._model, self._data
         k0 = self._k + 1
         for j in range(S):
-            apply(rows[j])
+            self._v_ctrl[:] = thrusts[j]
             if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
                 self._f_dist = self._dist.force(self._k * self.dt)
                 d.xfrc_applied[self._body, :3] = self._f_dist
@@ -259,33 +265,35 @@ class Simulator:
             self._k += 1
             mujoco.mj_forward(m, d)
             sd[j] = self._v_sd12
-            speeds[j] = self._speed
             if self._k % self._mocap.period == 0:
                 captures.append((j, self._v_p_body.copy(), self._v_q_body.copy()))
             contact = self._contact()
+        self._thrust[:] = thrusts[-1]
+        self._speed[:] = speeds[-1]
         outs = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
         self._last = outs[-1]
         return outs
 
-    def _apply_speeds(self, rotor_speed_hz) -> None:
-        """Thrusts c_f w^2 of the speeds (non-finite: the previous speed; clipped to [0, w_max])
-        into ctrl.  Plain floats, element by element the arithmetic of the vector form it replaced."""
-        w = np.asarray(rotor_speed_hz, dtype=float)
-        if w.shape != (self.n_rotors,):
-            raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
-        ws = w.tolist()
-        if not all(map(math.isfinite, ws)):
-            self.rejected_speeds += sum(1 for x in ws if not math.isfinite(x))
-            ws = [x if math.isfinite(x) else p for x, p in zip(ws, self._speed.tolist())]
-        w_max, cf, lo, hi = self._wmax, self._cf, self._tmin - 1e-9, self._tmax + 1e-9
-        ws = [(x if x >= 0.0 else 0.0) if x <= w_max else w_max for x in ws]
-        th = [x * x * cf for x in ws]
-        bad = sum(1 for g in th if g < lo or g > hi)
+    def _speed_rows(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(thrusts c_f w^2, speeds) of the rows of ``w`` ((S, n) Hz): a non-finite speed keeps
+        the rotor's previous one (counted), then the clip to [0, w_max]; every thrust outside
+        [gamma_min, gamma_max] is counted."""
+        if not np.isfinite(w).all():  # the previous speed of each row is the clipped row before it
+            w = w.copy()
+            prev = self._speed
+            for j in range(len(w)):
+                finite = np.isfinite(w[j])
+                if not finite.all():
+                    self.rejected_speeds += int(np.count_nonzero(~finite))
+                    w[j] = np.where(finite, w[j], prev)
+                prev = np.clip(w[j], 0.0, self._wmax)
+        w = np.clip(w, 0.0, self._wmax)
+        th = w * w
+        th *= self._cf
+        bad = int(np.count_nonzero((th < self._tmin - 1e-9) | (th > self._tmax + 1e-9)))
         if bad:
             self.thrust_violations += bad
-        self._speed[:] = ws
-        self._thrust[:] = th
-        self._v_ctrl[:] = th
+        return th, w
 
     def _apply_thrusts(self, thrust_n) -> None:
         """The thrusts (non-finite: the previous thrust; clipped to [gamma_min, gamma_max]) into ctrl."""
@@ -300,7 +308,6 @@ class Simulator:
             self.thrust_violations += int(np.count_nonzero(bad))
         np.clip(g, self._tmin, self._tmax, out=th)
         np.sqrt(th / self._cf, out=self._speed)
-        self._v_ctrl[:] = th
 
     # ------------------------------------------------------------------ samples
     def _contact(self) -> tuple:

@@ -144,10 +144,11 @@ class WaypointTrajectory:
         out.t0 = t0
         out.T_st = T_st
         p, v, a, yaw, f = [], [], [], [], []
+        point, f_rows, f_times, bisect_right = self._point, self._f_rows, self._f_times, bisect.bisect_right
         for k in range(N + 1):
             t = t0 + k * T_st
-            self._point(t, p, v, a, yaw)
-            f.append(self._f_rows[bisect.bisect_right(self._f_times, t)])
+            point(t, p, v, a, yaw)
+            f.append(f_rows[bisect_right(f_times, t)])
         out.p_world_ee[:], out.v_world_ee[:], out.a_world_ee[:] = p, v, a
         out.eta[:, :2] = 0.0
         out.eta[:, 2] = yaw

@@ -503,7 +503,7 @@ class Eskf:
         q = row[_Q].copy()
         if q[0] < 0.0:
             q = -q
-        omega = np.array(self._w_last) - np.array(self._bg)
+        omega = np.array([w - b for w, b in zip(self._w_last, self._bg)])
         if self._m > 0:
             accel = row[_A].copy()
             accel[2] -= self._g

@@ -300,13 +300,10 @@ class FtFilter:
         if z is None:
             # start at the steady state of the first input: no start-up transient
             z = self._z = [[[zi[0] * v for v in x], [zi[1] * v for v in x]] for zi in self._zi_unit]
-        for (b0, b1, b2, a1, a2), (z1, z2) in zip(self._sections, z):
-            y = [0.0] * 6
-            for i in range(6):
-                xi = x[i]
-                yi = b0 * xi + z1[i]
-                z1[i] = b1 * xi - a1 * yi + z2[i]
-                z2[i] = b2 * xi - a2 * yi
-                y[i] = yi
+        for (b0, b1, b2, a1, a2), zs in zip(self._sections, z):
+            z1, z2 = zs
+            y = [b0 * xi + z1i for xi, z1i in zip(x, z1)]
+            zs[0] = [b1 * xi - a1 * yi + z2i for xi, yi, z2i in zip(x, y, z2)]
+            zs[1] = [b2 * xi - a2 * yi for xi, yi in zip(x, y)]
             x = y
         return x

@@ -251,7 +251,7 @@ class Rotorcraft:
         if command_hz is None:
             return None
         cmd = np.asarray(command_hz, dtype=float)
-        if cmd.shape != (self.n,) or not np.isfinite(cmd).all():
+        if cmd.shape != (self.n,) or not all(map(math.isfinite, cmd.tolist())):
             self.counters["rejected_commands"] += 1
             return None
         return cmd

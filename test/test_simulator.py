@@ -119,6 +119,35 @@ def test_same_seed_is_bit_identical_and_another_seed_differs():
     assert not np.array_equal(a, c)
 
 
+def _samples(out):
+    """Every number of an output but its truth (IMU, F/T, motion capture, rotor speeds)."""
+    parts = [[out.t], out.rotor_speed_hz]
+    for sample in (out.imu, out.ft, out.mocap):
+        parts += [] if sample is None else [np.asarray(v, dtype=float).ravel()
+                                             for v in dataclasses.astuple(sample)]
+    return np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
+
+
+def test_step_period_is_step_repeated_with_the_truth_of_the_last_step(robot):
+    """The block path (one noise draw, one vector pass) gives the outputs, counters and state of
+    single steps: across motion-capture steps, with a non-finite speed held, an over-speed clipped and
+    a thrust below gamma_min counted."""
+    a, b = (Simulator(robot, load_world(), load_sensors(), seed=5) for _ in range(2))
+    w = a.hover_speed_hz + np.array([1.0, -1.0, 0.5, -0.5, 0.2, 0.0])
+    for k in range(30):
+        rows = np.tile(w + 0.1 * k, (4, 1))
+        if k == 7:
+            rows[1, 2], rows[2, 0], rows[3, 1] = np.nan, 1e4, 1.0  # held, clipped to w_max, below gamma_min
+        singles = [a.step(r, truth=j == 3) for j, r in enumerate(rows)]
+        block = b.step_period(rows)
+        assert all(np.array_equal(_samples(x), _samples(y)) for x, y in zip(singles, block))
+        assert all(o.truth is None for o in singles[:3] + block[:3])
+        truths = [np.concatenate([np.ravel(v) for v in dataclasses.astuple(o.truth)[:7]]) for o in (singles[3], block[3])]
+        assert np.array_equal(*truths)
+    assert (a.rejected_speeds, a.thrust_violations) == (b.rejected_speeds, b.thrust_violations) == (1, 1)
+    assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
+
+
 def test_reset_with_a_seed_replays_the_same_noise(robot):
     sim = Simulator(robot, load_world(), load_sensors(), seed=3)
     first = [sim.step(sim.hover_speed_hz).imu.specific_force_body for _ in range(20)]

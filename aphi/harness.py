@@ -190,7 +190,7 @@ class ClosedLoop:
         ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         f = ft.f_contact_surface if ft is not None else np.zeros(3)
         return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
-                                          f, self.o_be, valid=bool(s.valid))
+                                          f, self.o_be, valid=bool(s.valid), R_world_body=self._R_est)
 
     # ------------------------------------------------------------------ run
 
@@ -220,13 +220,13 @@ class ClosedLoop:
         if self.rotorcraft.failure is not None and self.supervisor.failed_rotor is None:
             rotor, t_detect = self.rotorcraft.failure
             self.supervisor.notify_rotor_failure(t_detect, rotor)
-        collided = False
+        sim = self.sim
+        collisions = sim.body_collision_steps
         out = None
-        for w in speeds:
-            out = self.sensor_faults.apply(self.sim.step(w))
-            collided |= out.truth.body_collision
+        for out in sim.step_period(speeds):  # the ground truth of the period's last step (log, feedback)
+            out = self.sensor_faults.apply(out)
             self._feed_sensors(out)
-        return out, collided
+        return out, sim.body_collision_steps > collisions
 
     def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""

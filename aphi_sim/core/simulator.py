@@ -7,7 +7,8 @@ evaluated at t + dt with the command still applied (zero-order hold).  Internall
 recompute only the acceleration stage for it (``mj_forwardSkip(mjSTAGE_VEL)``), integrate
 (``mj_Euler``), then ``mj_forward`` at t + dt.  So no returned quantity lags the returned time
 (after a plain ``mj_step`` qpos/qvel are at t + dt but kinematics, sensors and contacts are not).
-``reset()`` returns the samples of t = 0 with the hover command applied.
+``reset()`` returns the samples of t = 0 with the hover command applied.  ``step(..., truth=False)``
+leaves the ground truth out of its output (the intermediate physics steps of a control period).
 
 Rotors.  ``step(w)`` takes the actual rotor speeds w (Hz) over the step: the ESC speed loop is
 the rotorcraft's (:mod:`aphi_control.core.rotorcraft`, the rotorcraft node in the graph), whose
@@ -108,8 +109,6 @@ class Simulator:
         # preallocated buffers
         self._thrust = self.hover_thrust_n.copy()
         self._speed = self.hover_speed_hz.copy()
-        self._noise = np.zeros(12)
-        self._noise6 = np.zeros(6)
         self._vel6 = np.zeros(6)
 
         # sensor models; F/T tare = raw reading in level static hover without contact
@@ -214,88 +213,162 @@ class Simulator:
             d.xfrc_applied[self._body, :3] = 0.0
         self._mocap.reset()
         mujoco.mj_forward(m, d)
-        self._last = self._output()
+        captures = [(0, self._v_p_body.copy(), self._v_q_body.copy())] if self._k % self._mocap.period == 0 else []
+        truth = self._truth(self._contact())
+        self._last = self._samples(0, self._v_sd12[None, :].copy(), self._speed[None, :].copy(), captures, truth)[0]
         return self._last
 
-    def step(self, rotor_speed_hz=None, *, thrust_n=None) -> SimOutput:
-        """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,))."""
+    def step(self, rotor_speed_hz=None, *, thrust_n=None, truth: bool = True) -> SimOutput:
+        """Advance one physics step with the rotor speeds (Hz, (n,)) or the thrusts (N, (n,)).
+
+        ``truth=False`` leaves the ground truth out of the output (``truth`` None; the contact and
+        body-collision counters still count the step).  The samples, the noise draws and the
+        state are the same either way."""
         if (rotor_speed_hz is None) == (thrust_n is None):
             raise ConfigError("Simulator.step", "rotor_speed_hz/thrust_n", None, _ERR_EXACTLY_ONE)
-        th = self._thrust
         if thrust_n is None:
             w = np.asarray(rotor_speed_hz, dtype=float)
             if w.shape != (self.n_rotors,):
                 raise ConfigError("Simulator.step", "rotor_speed_hz", w.shape, f"shape ({self.n_rotors},)")
-            finite = np.isfinite(w)
-            if not finite.all():
-                self.rejected_speeds += int(np.count_nonzero(~finite))
-                w = np.where(finite, w, self._speed)
-            w = np.clip(w, 0.0, self._wmax)
-            np.multiply(w, w, out=th)
-            th *= self._cf
-            self._speed[:] = w
-            bad = (th < self._tmin - 1e-9) | (th > self._tmax + 1e-9)
-            if bad.any():
-                self.thrust_violations += int(np.count_nonzero(bad))
-        else:
-            g = np.asarray(thrust_n, dtype=float)
-            finite = np.isfinite(g)
-            if not finite.all():
-                self.rejected_thrust_commands += int(np.count_nonzero(~finite))
-                g = np.where(finite, g, th)
-            bad = (g < self._tmin - 1e-9) | (g > self._tmax + 1e-9)
-            if bad.any():
-                self.thrust_violations += int(np.count_nonzero(bad))
-            np.clip(g, self._tmin, self._tmax, out=th)
-            np.sqrt(th / self._cf, out=self._speed)
+            return self._advance(*self._speed_rows(w[None, :]), truth)[0]
+        self._apply_thrusts(thrust_n)
+        return self._advance(self._thrust[None, :].copy(), self._speed[None, :].copy(), truth)[0]
+
+    def step_period(self, rotor_speed_hz) -> list[SimOutput]:
+        """``step(w)`` for each row w of ``rotor_speed_hz`` ((S, n) Hz, in time order), the ground
+        truth in the last output only (the in-process loop and the simulator node read the truth
+        of a control period's last physics step): the same physics, samples, noise draws and
+        counters as S calls of :meth:`step`, the speed and sensor arithmetic of the S steps in
+        one vector pass each."""
+        w = np.asarray(rotor_speed_hz, dtype=float)
+        if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
+            raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
+        return self._advance(*self._speed_rows(w), True)
+
+    def _advance(self, thrusts: np.ndarray, speeds: np.ndarray, truth: bool) -> list[SimOutput]:
+        """Integrate one physics step per row of ``thrusts`` ((S, n) N, into ctrl; ``speeds`` the
+        rotor speeds behind them); then the S steps' samples: the noise of all of them in one draw
+        (the per-step order: 12 normals, then 6 more at a motion-capture step) and IMU / F/T in
+        one vector pass."""
+        S = len(thrusts)
+        sd, captures = np.empty((S, 12)), []
         m, d = self._model, self._data
-        self._v_ctrl[:] = th
-        if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
-            self._f_dist = self._dist.force(self._k * self.dt)
-            d.xfrc_applied[self._body, :3] = self._f_dist
-        mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
-        mujoco.mj_checkAcc(m, d)
-        mujoco.mj_Euler(m, d)
-        self._k += 1
-        mujoco.mj_forward(m, d)
-        self._last = self._output()
-        return self._last
+        k0 = self._k + 1
+        for j in range(S):
+            self._v_ctrl[:] = thrusts[j]
+            if self._dist is not None:  # at the CoM (xfrc_applied acts at the body's CoM), F_W
+                self._f_dist = self._dist.force(self._k * self.dt)
+                d.xfrc_applied[self._body, :3] = self._f_dist
+            mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 0)
+            mujoco.mj_checkAcc(m, d)
+            mujoco.mj_Euler(m, d)
+            self._k += 1
+            mujoco.mj_forward(m, d)
+            sd[j] = self._v_sd12
+            if self._k % self._mocap.period == 0:
+                captures.append((j, self._v_p_body.copy(), self._v_q_body.copy()))
+            contact = self._contact()
+        self._thrust[:] = thrusts[-1]
+        self._speed[:] = speeds[-1]
+        outs = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
+        self._last = outs[-1]
+        return outs
+
+    def _speed_rows(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(thrusts c_f w^2, speeds) of the rows of ``w`` ((S, n) Hz): a non-finite speed keeps
+        the rotor's previous one (counted), then the clip to [0, w_max]; every thrust outside
+        [gamma_min, gamma_max] is counted."""
+        if not np.isfinite(w).all():  # the previous speed of each row is the clipped row before it
+            w = w.copy()
+            prev = self._speed
+            for j in range(len(w)):
+                finite = np.isfinite(w[j])
+                if not finite.all():
+                    self.rejected_speeds += int(np.count_nonzero(~finite))
+                    w[j] = np.where(finite, w[j], prev)
+                prev = np.clip(w[j], 0.0, self._wmax)
+        w = np.clip(w, 0.0, self._wmax)
+        th = w * w
+        th *= self._cf
+        bad = int(np.count_nonzero((th < self._tmin - 1e-9) | (th > self._tmax + 1e-9)))
+        if bad:
+            self.thrust_violations += bad
+        return th, w
+
+    def _apply_thrusts(self, thrust_n) -> None:
+        """The thrusts (non-finite: the previous thrust; clipped to [gamma_min, gamma_max]) into ctrl."""
+        th = self._thrust
+        g = np.asarray(thrust_n, dtype=float)
+        finite = np.isfinite(g)
+        if not finite.all():
+            self.rejected_thrust_commands += int(np.count_nonzero(~finite))
+            g = np.where(finite, g, th)
+        bad = (g < self._tmin - 1e-9) | (g > self._tmax + 1e-9)
+        if bad.any():
+            self.thrust_violations += int(np.count_nonzero(bad))
+        np.clip(g, self._tmin, self._tmax, out=th)
+        np.sqrt(th / self._cf, out=self._speed)
 
     # ------------------------------------------------------------------ samples
-    def _output(self) -> SimOutput:
-        t = self._k * self.dt
-        k = self._k
-        noise = self._noise
-        self._rng.standard_normal(out=noise)
-        p_body = self._v_p_body.copy()
-        q_body = self._v_q_body.copy()
-        # IMU and F/T in one vector op: sensordata[0:12] = accelerometer, gyro, force, torque
-        y = self._v_sd12 * self._sens_sign
+    def _contact(self) -> tuple:
+        """(f_contact_surface or None, f_normal, body collision, in contact) of the current state;
+        counts the contact and body-collision steps."""
+        if not self._data.ncon:
+            return None, 0.0, False, False
+        # contact sensors (acceleration stage, after the solver and noslip): net force ON the
+        # tip from the wall in F_W, rotated into F_S (y_S into the wall; no rotation when R_S = I)
+        f_c = self._v_contact_force.copy()
+        if self._R_S is not None:
+            f_c = f_c @ self._R_S
+        fn = -float(f_c[1])
+        if fn < 0.0:
+            fn = 0.0
+        coll = bool(self._v_crash[0] > 0.0)
+        in_contact = fn > CONTACT_THRESHOLD_N
+        self.contact_steps += in_contact
+        self.body_collision_steps += coll
+        return f_c, fn, coll, in_contact
+
+    def _samples(self, k0: int, sd: np.ndarray, speeds: np.ndarray, captures: list,
+                 truth: GroundTruth | None) -> list[SimOutput]:
+        """The outputs of the steps k0 .. k0 + S - 1 from their raw readings ``sd`` ((S, 12):
+        accelerometer, gyro, force, torque), speeds and motion-capture poses; ``truth`` (of the
+        last step, or None) in the last output."""
+        S = len(sd)
+        z = self._rng.standard_normal(12 * S + 6 * len(captures))
+        if captures:  # 12 per step, 6 more after the 12 of a capture step
+            noise, poses, off, c = np.empty((S, 12)), [], 0, 0
+            for j in range(S):
+                noise[j] = z[off:off + 12]
+                off += 12
+                if c < len(captures) and captures[c][0] == j:
+                    poses.append(z[off:off + 6])
+                    off += 6
+                    c += 1
+        else:
+            noise = z.reshape(S, 12)
+        y = sd * self._sens_sign
         y += self._sens_bias
         y += self._sens_sigma * noise
-        imu = ImuSample(t, y[0:3], y[3:6]) if k % self._imu.period == 0 else None
-        ft = FtSample(t, y[6:9], y[9:12]) if k % self._ft.period == 0 else None
-        if k % self._mocap.period == 0:
-            self._rng.standard_normal(out=self._noise6)
-            self._mocap.capture(t, p_body, q_body, self._noise6)
-        mocap = self._mocap.deliver(t)
-        if self._data.ncon:
-            # contact sensors (acceleration stage, after the solver and noslip): net force ON the
-            # tip from the wall in F_W, rotated into F_S (y_S into the wall; no rotation when R_S = I)
-            f_c = self._v_contact_force.copy()
-            if self._R_S is not None:
-                f_c = f_c @ self._R_S
-            fn = -float(f_c[1])
-            if fn < 0.0:
-                fn = 0.0
-            coll = bool(self._v_crash[0] > 0.0)
-            in_contact = fn > CONTACT_THRESHOLD_N
-            self.contact_steps += in_contact
-            self.body_collision_steps += coll
-        else:
-            f_c, fn, coll, in_contact = np.zeros(3), 0.0, False, False
+        outs, c, dt = [], 0, self.dt
+        for j in range(S):
+            k = k0 + j
+            t = k * dt
+            yj = y[j]
+            imu = ImuSample(t, yj[0:3], yj[3:6]) if k % self._imu.period == 0 else None
+            ft = FtSample(t, yj[6:9], yj[9:12]) if k % self._ft.period == 0 else None
+            if c < len(captures) and captures[c][0] == j:
+                self._mocap.capture(t, captures[c][1], captures[c][2], poses[c])
+                c += 1
+            outs.append(SimOutput(t, imu, self._mocap.deliver(t), ft, speeds[j], truth if j == S - 1 else None))
+        return outs
+
+    def _truth(self, contact: tuple) -> GroundTruth:
+        """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""
+        t = self._k * self.dt
+        f_c, fn, coll, in_contact = contact
         mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._ee_site, self._vel6, 0)
-        truth = GroundTruth(t, p_body, q_body, self._v_vel.copy(), self._v_omega.copy(),
-                            self._v_p_ee.copy(), self._vel6[3:].copy(), f_c, fn, bool(in_contact), coll,
-                            self._thrust.copy(), self._f_dist.copy() if self._dist is not None else None)
-        return SimOutput(t, imu, mocap, ft, self._speed.copy(), truth)
+        return GroundTruth(t, self._v_p_body.copy(), self._v_q_body.copy(), self._v_vel.copy(), self._v_omega.copy(),
+                           self._v_p_ee.copy(), self._vel6[3:].copy(), np.zeros(3) if f_c is None else f_c, fn,
+                           bool(in_contact), coll, self._thrust.copy(),
+                           self._f_dist.copy() if self._dist is not None else None)

@@ -73,7 +73,6 @@ from aphi_base.schema import load_schema
 from aphi_control.core.nmpc_config import CONTROLLERS, WEIGHT_GROUPS, NmpcParams
 from aphi_base.trajectory import Waypoint, WaypointTrajectory
 from aphi import predictive_overrides
-from aphi import scenario_contact
 
 TASKS = ("push", "slide")
 FRAMES = ("surface", "world")
@@ -84,7 +83,7 @@ _KNOWN_KEYS = {"name", "description", "thesis_figure", "controller", "task", "wa
 SIM_BLOCKS = ("plant", "disturbances")
 """Scenario blocks of the simulated world only (config/schema/plant.yaml, disturbances.yaml): over
 the packaged values, checked by the same schema entries and rules."""
-_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights", *predictive_overrides.KEYS} | scenario_contact.KEYS
+_OVERRIDE_KEYS = {"N", "T_st", "thrust_max", "attitude", "weights", *predictive_overrides.KEYS}
 
 
 @dataclass(frozen=True)
@@ -124,8 +123,6 @@ class Scenario:
     weights: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     """Overrides of the controller's output-weight groups: (group, 3 weights), in the units of
     config/controllers.yaml (e.g. ``force`` in N^-2); empty: the controllers.yaml weights."""
-    contact_overrides: tuple[tuple[str, object], ...] = ()
-    """Issue 13: (``nmpc.*`` key, value) of the contact prediction overrides (:mod:`aphi.scenario_contact`)."""
     frame: str = "world"
     """'surface' or 'world': the frame of the waypoints and forces of the file; 'resolved' once
     :meth:`in_world` gave waypoints in F_W and forces in F_S."""
@@ -138,9 +135,9 @@ class Scenario:
     """What the run reproduces."""
     thesis_figure: str = ""
     """The thesis figure it corresponds to."""
-    predictive: tuple = ()
-    """Overrides of the issue-13 friction / interaction-constraint options: ((nmpc key, value), ...)
-    (:mod:`aphi.predictive_overrides`)."""
+    predictive: tuple[tuple[str, object], ...] = ()
+    """Overrides of the issue-13 options (contact prediction, impact model, friction, interaction
+    constraints): ((``nmpc.*`` key, value), ...) (:mod:`aphi.predictive_overrides`)."""
     source: str = "<dict>"
     """File it was read from."""
 
@@ -242,11 +239,10 @@ class Scenario:
             changes["thrust_max_n"] = self.thrust_max_n
         if self.attitude is not None:
             changes["attitude"] = self.attitude
-        changes.update(predictive_overrides.changes(nmpc, self.predictive))
-        changes.update(scenario_contact.apply(nmpc, self.contact_overrides, self.source))  # issue 13
-        if not changes:
+        if not changes and not self.predictive:
             return nmpc
         try:
+            changes.update(predictive_overrides.changes(nmpc, self.predictive, self.source))
             return nmpc.with_overrides(source=self.source, **changes)
         except ConfigError as e:
             raise ConfigError(self.source, _override_key(e.key), e.value, e.expected) from None
@@ -266,7 +262,6 @@ class Scenario:
         if self.weights:
             out["weights"] = {self.controller: {g: [float(v) for v in vals] for g, vals in self.weights}}
         out.update(predictive_overrides.node_parameters(self.predictive))
-        out.update(scenario_contact.node_parameters(self.contact_overrides))  # issue 13
         return out
 
 
@@ -479,12 +474,9 @@ def _overrides(o: Reader, controller: str, source: str) -> dict:
             values = schema.check_value(f"nmpc.weights.{controller}.{g}", wr.raw(g), source, wr.key(g))
             weights.append((g, tuple(values)))
         out["weights"] = tuple(weights)
-    items = predictive_overrides.parse(o, schema, source)
+    items = predictive_overrides.parse(o, schema, source)  # issue 13
     if items:
         out["predictive"] = items
-    contact = scenario_contact.parse(o, source)  # issue 13
-    if contact:
-        out["contact_overrides"] = contact
     return out
 
 

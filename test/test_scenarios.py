@@ -71,7 +71,7 @@ def test_overrides_match_the_names():
             thesis = load_scenario(name.removesuffix("_predictive"))
             assert (s.waypoint_times_s, s.waypoint_positions_m, s.force_steps, s.phases) == (
                 thesis.waypoint_times_s, thesis.waypoint_positions_m, thesis.force_steps, thesis.phases)
-    assert load_scenario("hybrid_push_low_fast").contact_overrides == ()
+    assert load_scenario("hybrid_push_low_fast").predictive == ()
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -193,6 +193,11 @@ def test_missing_seed_is_named(tmp_path):
     ("T_st: 0.001", "scenario.overrides.T_st", ">= T_s"),            # a cross-field rule, at apply time
     ("thrust_max: 150.0", "scenario.overrides.thrust_max", "(0, 100]"),  # the schema's bound of nmpc.thrust_max
     ("N: 250", "scenario.overrides.N", "[1, 200]"),                    # the schema's bound of nmpc.N
+    # issue 13 (aphi.predictive_overrides): the options' cross-field rules, at apply time
+    ("impact_model: spring_damper", "scenario.overrides.impact_model", "nmpc.contact_prediction is true"),
+    ("interaction_constraints:\n          normal_force_min: 25.0",
+     "scenario.overrides.interaction_constraints.normal_force_min", "below"),
+    ("contact_model:\n          stiffnes: 1.0", "scenario.overrides.contact_model.stiffnes", "stiffness"),
 ])
 def test_a_bad_override_names_the_scenario_file_and_key(tmp_path, override, key, expected):
     from aphi_control.core.nmpc_config import load_nmpc

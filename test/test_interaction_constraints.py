@@ -1,6 +1,8 @@
 """Issue 13 item 4: soft general constraints of the direct QP path (slack when the hard version is
 infeasible, exact penalty: no slack when it is feasible), the interaction-constraint rows and bounds,
 and the config errors naming their keys."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -92,6 +94,17 @@ def test_rows_and_bounds_in_delta_form_only_in_contact():
     assert c.violation(X, np.ones(5)) == 0.0
     X[2, 19] = -13.0
     assert c.violation(X, np.ones(5)) == pytest.approx(1.0)
+    # the floor never asks for more than the task's push now, and is off when it does not push
+    assert (c.floor(10.0), c.floor(3.0), c.floor(None)) == (6.0, 3.0, 6.0)
+    assert c.floor(0.0) == c.floor(-1.0) == -np.inf
+    X[2, 19] = -8.0
+    X[1, 19] = -2.0  # 2 N on stage 1
+    c.fill(Q, X, np.ones(5), 3.0)
+    np.testing.assert_allclose(Q.lg[1:, 0], [3.0 - 2.0, 3.0 - 8.0, 3.0 - 8.0])
+    assert c.violation(X, np.ones(5), 3.0) == pytest.approx(1.0)
+    c.fill(Q, X, np.ones(5), 0.0)  # the retract: f_r = 0, no floor; the ceiling stays
+    assert np.isneginf(Q.lg[1:, 0]).all() and Q.ug[3, 0] == pytest.approx(12.0 - 8.0)
+    assert c.violation(X, np.ones(5), 0.0) == 0.0
 
 
 def test_config_errors_name_the_key():
@@ -109,8 +122,6 @@ def test_config_errors_name_the_key():
 def test_controller_with_the_constraints_steps_in_contact():
     """Interaction constraints on (the thesis model: its compiled code is shared with the other tests):
     the soft rows are bound in contact mode, and the step reports the model's predicted contact force."""
-    import dataclasses
-
     from aphi.bench import PREDICTIVE_INTERACTION
     from aphi_base.params import load_robot
     from aphi_base.trajectory import ReferenceHorizon
@@ -130,3 +141,22 @@ def test_controller_with_the_constraints_steps_in_contact():
     assert res.f_contact_pred_surface is not None and res.f_contact_pred_surface[1] < 0.0
     assert np.isfinite(ctl.rti.qp_solver.qp.ug[1:]).all()  # kappa = 1: the force rows are on
     assert np.abs(ctl.rti.qp_solver.slack_lower).max() < 1e-6  # 4 N inside [1, 8] N: no slack
+
+
+def test_measured_floor_violation_counts_where_the_controller_applies_the_floor():
+    """The rise after the touch and a retract (f_r = 0) are not violations; a dip in the push is."""
+    from types import SimpleNamespace
+
+    from aphi.experiments.predictive_report import predictive_block
+
+    nmpc = load_nmpc(controller="hybrid")
+    nmpc = nmpc.with_overrides(interaction=dataclasses.replace(nmpc.interaction, enabled=True, normal_force_min_n=5.0))
+    t = np.arange(0.0, 3.0, nmpc.T_s)
+    f_n = np.clip((t - 0.2) * 20.0, 0.0, 10.0)  # touch at 0.2 s, 10 N from 0.7 s
+    f_r = np.where(t < 2.5, -10.0, 0.0)
+    f_n[t >= 2.5] = 1.0  # the retract: f_r = 0, still in contact
+    log = SimpleNamespace(t=t, f_contact_truth=np.stack([0 * t, -f_n, 0 * t], 1), kappa=(f_n > 0).astype(float),
+                          f_ref=np.stack([0 * t, f_r, 0 * t], 1))
+    assert predictive_block(log, nmpc)["floor_violation_max_N"] == 0.0
+    log.f_contact_truth[(t > 1.5) & (t < 1.6), 1] = -3.5  # a dip to 3.5 N during the push
+    assert predictive_block(log, nmpc)["floor_violation_max_N"] == pytest.approx(1.5)

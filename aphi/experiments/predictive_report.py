@@ -2,7 +2,9 @@
 
 - :func:`predictive_block`: metrics.json ``predictive``: the model's contact force one shooting
   interval ahead against the measured (ground-truth) force then, and the measured normal force
-  against the interaction constraints' floor and ceiling in contact mode after contact is established;
+  against the interaction constraints' floor and ceiling in contact mode after contact is established
+  (the floor as the controller applies it: min(floor, f_r,n) where the hybrid's reference pushes,
+  from the first time the measured force reached it: the rise after the touch is not a violation);
 - :func:`plot_predicted_force`: the figure ``<scenario>_predicted_force.png`` (normal and tangential
   force, measured vs predicted), its arrays beside it in ``predicted_force.npz``.
 """
@@ -36,6 +38,25 @@ def _established(t, f_n, dt) -> int | None:
     return None
 
 
+def _floor(log, f_n, mask, floor_n: float, controller: str) -> np.ndarray:
+    """(T,) the force floor per sample (N; -inf where it does not apply): ``floor_n`` (the hybrid's:
+    min(floor_n, f_r,n), none where f_r,n <= 0, as :meth:`InteractionConstraints.floor`) on ``mask``
+    from the first sample with f_n at or above it."""
+    out = np.full(len(f_n), -np.inf)
+    if floor_n <= 0.0:
+        return out
+    fl = np.full(len(f_n), floor_n)
+    if controller == "hybrid":
+        fl = np.minimum(fl, -np.asarray(log.f_ref)[:, 1])
+        fl[fl <= 0.0] = -np.inf
+    reached = np.flatnonzero(mask & (f_n >= fl))
+    if reached.size:
+        sel = mask.copy()
+        sel[:reached[0]] = False
+        out[sel] = fl[sel]
+    return out
+
+
 def predictive_block(log, nmpc) -> dict:
     """The ``predictive`` metrics (see the module doc); forces in F_S, the normal force f_n = -f_y (N)."""
     t = np.asarray(log.t)
@@ -60,17 +81,18 @@ def predictive_block(log, nmpc) -> dict:
             mask[i0:] = kappa[i0:] == 1
         out["normal_force_min_N"] = ic.normal_force_min_n
         out["normal_force_max_N"] = ic.normal_force_max_n
+        floor = _floor(log, f_n, mask, ic.normal_force_min_n, nmpc.controller)
         if mask.any():
             out["measured_normal_force_in_contact_min_N"] = float(f_n[mask].min())
             out["measured_normal_force_in_contact_max_N"] = float(f_n[mask].max())
-            out["floor_violation_max_N"] = max(0.0, float((ic.normal_force_min_n - f_n[mask]).max()))
+            out["floor_violation_max_N"] = max(0.0, float(np.max(floor - f_n, initial=0.0)))
             out["ceiling_violation_max_N"] = max(0.0, float((f_n[mask] - ic.normal_force_max_n).max()))
         if pred is not None:
             pm = np.isfinite(pred[:, 1]) & mask
             if pm.any():
                 pn = -pred[pm, 1]
                 out["predicted_bound_violation_max_N"] = max(
-                    0.0, float(np.maximum(ic.normal_force_min_n - pn, pn - ic.normal_force_max_n).max()))
+                    0.0, float(np.maximum(floor[pm] - pn, pn - ic.normal_force_max_n).max()))
     return out
 
 

@@ -5,7 +5,12 @@ exact L1 penalty (plus a small L2 one), so the QP stays feasible whatever the st
 
 - the normal contact force f_n = -e_y . f_c (N, the push, > 0; f_c the force ON the robot in F_S):
   f_n >= ``normal_force_min`` ("stay in contact") and f_n <= ``normal_force_max``, on the stages in
-  contact mode only (kappa = 1 in the stage parameters);
+  contact mode only (kappa = 1 in the stage parameters); given the push the task asks for now
+  (the hybrid's f_r,n = -f_r,y at stage 0), the floor is min(``normal_force_min``, f_r,n) on every
+  stage and off when f_r,n <= 0: it never asks for more than the task (a 5 N floor held the -10 N
+  study's tool on the wall at 4 N for 2 s of its retract, where f_r = 0).  The stage-0 value, not
+  each stage's: a floor dropped at the previewed stages after the end of the push made the NMPC
+  unload early (the force swung 8.5-10.7 N in the last 0.6 s of the push);
 - optionally the tilt: |roll|, |pitch| <= ``tilt_max`` (Euler attitude only), on every stage.
 
 Rows, per stage k = 1..N-1 (the QP's general constraints are on stages 0..N-1, and stage 0's state
@@ -141,15 +146,27 @@ class InteractionConstraints:
         """(N+1, ng) the constrained quantities (f_n N, roll, pitch rad) along the states X (N+1, nx)."""
         return X[:, self._idx] * self._sign
 
-    def fill(self, qp, X: np.ndarray, kappa: np.ndarray) -> None:
+    def floor(self, push: float | None) -> float:
+        """The force floor (N; -inf: none) for the push f_r,n (N) the task asks for now (None: the
+        constant ``normal_force_min``; see the module doc)."""
+        lo = float(self.lo[0]) if self._n_force else -math.inf
+        if push is None or not math.isfinite(lo):
+            return lo
+        f = min(lo, float(push))
+        return f if f > 0.0 else -math.inf
+
+    def fill(self, qp, X: np.ndarray, kappa: np.ndarray, push: float | None = None) -> None:
         """lg, ug of the QP (delta form) at the linearisation point X (N+1, nx); kappa (N+1,) per
-        stage: the force rows are off where kappa < 1/2, everything off on stage 0."""
+        stage: the force rows are off where kappa < 1/2, everything off on stage 0; ``push`` the
+        task's f_r,n now (N) sets the floor (:meth:`floor`)."""
         N, val = self.N, self._val
         np.take(X[1:N], self._idx, axis=1, out=val)
         val *= self._sign
         lg, ug = qp.lg, qp.ug
         np.subtract(self.lo, val, out=lg[1:])
         np.subtract(self.hi, val, out=ug[1:])
+        if push is not None and self._n_force:
+            np.subtract(self.floor(push), val[:, 0], out=lg[1:, 0])
         if self._n_force:
             off = kappa[1:N] < 0.5
             if off.any():  # the force rows come first
@@ -158,11 +175,14 @@ class InteractionConstraints:
         lg[0] = -np.inf
         ug[0] = np.inf
 
-    def violation(self, X: np.ndarray, kappa: np.ndarray) -> float:
+    def violation(self, X: np.ndarray, kappa: np.ndarray, push: float | None = None) -> float:
         """Largest violation of the bounds along X (N+1, nx) on the constrained stages (>= 0; units of
-        each row: N or rad)."""
+        each row: N or rad); ``push`` as in :meth:`fill`."""
         N = self.N
         val = self.values(X[1:N])
-        ex = np.maximum(self.lo - val, val - self.hi)
+        lo = np.broadcast_to(self.lo, val.shape).copy()
+        if push is not None and self._n_force:
+            lo[:, 0] = self.floor(push)
+        ex = np.maximum(lo - val, val - self.hi)
         ex[np.outer(kappa[1:N] < 0.5, self.force_rows)] = -np.inf
         return max(0.0, float(ex.max())) if ex.size else 0.0

@@ -35,7 +35,7 @@ from aphi_control.core import friction_model as fm
 from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.interaction_constraints import InteractionConstraints
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
-from aphi_control.core.ocp import P_DIST, CompiledOcp, OcpDefinition, model_function
+from aphi_control.core.ocp import F_R, P_DIST, CompiledOcp, OcpDefinition, model_function
 from aphi_base.params import RobotParams
 from aphi_control.core.qp.factory import make_qp_solver
 from aphi_control.core.quaternion import RowNormaliser
@@ -145,12 +145,14 @@ class RtiSolver:
 
     def fill_constraints(self, x_hat: np.ndarray) -> None:
         """The interaction constraints' bounds at the coming linearisation point (the iterate, or
-        x_hat at every stage before a cold start); kappa per stage from P.  No-op when off."""
+        x_hat at every stage before a cold start); kappa per stage from P, and the hybrid's push
+        now (stage 0's f_r,n = -f_r,y) for the force floor.  No-op when off."""
         c = self.constraints
         if c is None:
             return
         X = self.X if self.initialized else np.broadcast_to(x_hat, self.X.shape)
-        c.fill(self.qp_solver.qp, X, self.P[:, 0])
+        push = -self.P[0, F_R.start + 1] if self.defn.variant is dyn.Variant.HYBRID else None
+        c.fill(self.qp_solver.qp, X, self.P[:, 0], push)
 
     def model_parameters(self, kappa: float) -> list:
         """The model's p for a rollout (:func:`~aphi_control.core.ocp.model_parameters` at stage 0):

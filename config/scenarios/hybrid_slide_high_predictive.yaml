@@ -7,6 +7,13 @@
 # With the contact prediction and the impact model (items 1-2) on as well (seed 0, estimated
 # feedback): slide final error 0.117 m (friction prediction alone: 0.360 m), force RMSE 0.378 N
 # (0.250 N), impact 5.95 N, 0 losses, attitude max 6.6 deg.
+# Why it lags (ground truth, seed 0): during the slide the tool climbs the wall from z = 1.50 to
+# 1.87 m, so the friction (4 N) points 35 deg off the slide direction (f_x -3.5 N, f_z -2.4 N).  At
+# 0.1 m/s the model's friction is 80 % the measured tangential force held over the horizon
+# (static weight eps^2 / (v^2 + eps^2), eps = 0.2 m/s) and 20 % Coulomb at 45 % of mu |f_n|: the
+# NMPC offsets the held downward part by pushing up, which keeps the tool climbing.  A blend speed
+# of its own (0.02 / 0.05 m/s) ended 0.78 / 0.41 m short (the Coulomb term alone is too weak at
+# eps = 0.2 m/s); nmpc.friction_smoothing 0.06 / 0.1 m/s: 0.51 m short, 25.8 deg / 2 losses, 37.7 deg.
 /**:
   ros__parameters:
     scenario:

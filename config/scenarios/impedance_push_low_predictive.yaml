@@ -8,6 +8,11 @@
 # the desired y goes on to 2.5 + 4/K = 3.17 m by t = 17 s (K = 6 N/m), which gives about -4 N for
 # the impedance controller (f = K (p_r,y - p_y)) and about -3 N for the cascaded one (its
 # admittance K = 6 N/m moves the reference back).  Same trajectories for both (Section 5.3).
+# Measured with the options (seed 0, ground truth): the touch at 8.5 mm/s peaks at 5.7 N, then the
+# tool rests 0-40 um before the face with 0 N for 92 ms (the impedance pushes with ~0.2 N there:
+# K (p_r,y - p_y) = 6 N/m x 28 mm): the "bounce" is that recoil, not a flight.  contact_model.
+# impact_force_allowed 7.0 / 7.5 / 10 / 14 N (6.25 here): first contact 12.088 / 12.060 / 11.976 /
+# 11.816 s (thesis 11.384 s), impact 3.5 / 3.0 / 10.5 / 8.7 N, 72 / 72 / 96 / 84 ms out of contact.
 /**:
   ros__parameters:
     scenario:

@@ -196,7 +196,7 @@ def test_the_admittance_scenarios_carry_the_touch_options():
         ws, wt = s.in_world(_wall(s)), twin.in_world(_wall(twin))
         assert (ws.waypoint_times_s, ws.force_steps, ws.phases) == (wt.waypoint_times_s, wt.force_steps, wt.phases)
         np.testing.assert_allclose(ws.waypoint_positions_m, wt.waypoint_positions_m, atol=1e-12)
-        assert twin.contact_overrides == ()
+        assert twin.predictive == ()
 
 
 def _wall(s):

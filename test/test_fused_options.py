@@ -22,6 +22,7 @@ class _BoundsTwin(_Twin):
     def __init__(self, fused, numpy_glue, faults=None):
         super().__init__(fused, numpy_glue, faults)
         self.finite_force_bounds = 0
+        self.floor_off_in_contact = 0  # the force floor dropped (push 0) on stages in contact mode
 
     def step(self, inp, ref):
         res = super().step(inp, ref)
@@ -29,13 +30,17 @@ class _BoundsTwin(_Twin):
         np.testing.assert_array_equal(qa.lg, qb.lg)
         np.testing.assert_array_equal(qa.ug, qb.ug)
         self.finite_force_bounds += int(np.isfinite(qa.lg[1:, 0]).any())
+        in_contact = self.fused.rti.P[1:-1, 0] >= 0.5
+        self.floor_off_in_contact += int(in_contact.any() and np.isneginf(qa.lg[1:, 0][in_contact]).all()
+                                         and np.isfinite(qa.ug[1:, 0][in_contact]).all())
         return res
 
 
 def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensors):
     """A hybrid push from 2 cm before the low wall with every issue-13 option on, an injected QP
     failure and a NaN state: the same results on both paths, the bounds identical every step, the
-    force rows switched on once the stages are in contact."""
+    force rows switched on once the stages are in contact, and the force floor capped by the task's
+    push (0.5 N of the 1 N floor from 0.8 s) and dropped when it asks for none (from 1.0 s) on both."""
     from aphi_sim.core.simulator import Simulator
 
     nmpc = bench.with_options(load_nmpc(CONFIG / "controllers.yaml", controller="hybrid"), "interaction")
@@ -46,7 +51,7 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     assert fused.rti.kernel is not None and numpy_glue.rti.kernel is None and fused.rti.constraints.ng == 3
     twin = _BoundsTwin(fused, numpy_glue, {100: "qp", 200: "nan_input"})
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.47, 1.5)), Waypoint(0.5, (0.0, 2.55, 1.5))],
-                              force_steps=[(0.0, (0.0, -4.0, 0.0))])
+                              force_steps=[(0.0, (0.0, -4.0, 0.0)), (0.8, (0.0, -0.5, 0.0)), (1.0, (0.0, 0.0, 0.0))])
     sim = Simulator(robot, world.with_wall("low"), sensors.noiseless(), seed=1)
     sim.reset(p_world_ee=(0.0, 2.47, 1.5))
     twin.reset()
@@ -55,7 +60,7 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     log = loop.run(1.2)
     c = fused.counters
     assert c.qp_failures == 1 and c.nonfinite_inputs == 1 and c.mode_switches >= 1
-    assert max(log.kappa) == 1 and twin.finite_force_bounds > 80
+    assert max(log.kappa) == 1 and twin.finite_force_bounds > 40 and twin.floor_off_in_contact > 10, (twin.finite_force_bounds, twin.floor_off_in_contact)
     assert twin.max_diff <= 1e-9, twin.max_diff
 
 

@@ -92,6 +92,7 @@ typedef int (*aphi_qp_solve_fn)(void *handle, const void *data, double *stats);
     F(int, ng)                                                                                  \
     F(int, n_force)                                                                             \
     F(int, kappa_col)                                                                           \
+    F(int, push_col)                                                                            \
     F(const int *, g_idx)                                                                       \
     F(const double *, g_sign)                                                                   \
     F(const double *, g_lo)                                                                     \
@@ -141,13 +142,27 @@ static int all_finite(const double *v, int n)
 /* 1 if x_hat and the n_extra values after it (the measured contact force) are all finite */
 API int aphi_rti_inputs_finite(const aphi_rti_data *d) { return all_finite(d->x_hat, d->nx + d->n_extra); }
 
+/* The force floor of row 0 (InteractionConstraints.floor): with push_col >= 0 (the hybrid), the
+ * push the task asks for now, f_r,n = -P[0, push_col], caps it, min(lo, f_r,n), and a floor <= 0 is
+ * none (-inf); else lo itself. */
+static double force_floor(const aphi_rti_data *d)
+{
+    double lo = d->g_lo[0];
+    if (d->push_col < 0 || d->n_force == 0 || !isfinite(lo))
+        return lo;
+    double push = -d->P[d->push_col];
+    double f = push < lo ? push : lo;
+    return f > 0.0 ? f : -INFINITY;
+}
+
 /* The soft interaction constraints' bounds at the linearisation point (interaction_constraints.py,
- * InteractionConstraints.fill): on stages 1..N-1 val = X_k[idx] sign, lg = lo - val, ug = hi - val,
- * the force rows (the first n_force) off (+-inf) where the stage's kappa P[k, kappa_col] < 1/2;
- * stage 0 unconstrained. */
+ * InteractionConstraints.fill): on stages 1..N-1 val = X_k[idx] sign, lg = lo - val (row 0: the
+ * force floor), ug = hi - val, the force rows (the first n_force) off (+-inf) where the stage's
+ * kappa P[k, kappa_col] < 1/2; stage 0 unconstrained. */
 static void fill_constraints(const aphi_rti_data *d)
 {
     const int N = d->N, nx = d->nx, ng = d->ng;
+    const double floor0 = d->n_force > 0 ? force_floor(d) : 0.0;
     for (int i = 0; i < ng; i++) {
         d->lg[i] = -INFINITY;
         d->ug[i] = INFINITY;
@@ -161,7 +176,7 @@ static void fill_constraints(const aphi_rti_data *d)
                 d->lg[k * ng + i] = -INFINITY;
                 d->ug[k * ng + i] = INFINITY;
             } else {
-                d->lg[k * ng + i] = d->g_lo[i] - val;
+                d->lg[k * ng + i] = (i == 0 && d->n_force > 0 ? floor0 : d->g_lo[i]) - val;
                 d->ug[k * ng + i] = d->g_hi[i] - val;
             }
         }

@@ -57,7 +57,7 @@ _FIELDS = (
     ("input_reg", _D), ("rate_a", _D), ("rate_b", _D), ("rate_c", _D), ("rate_d", _D),
     ("gamma_min", _D), ("gamma_max", _D), ("T_s", _D), ("alpha", _D), ("thrust_coefficient", _D),
     ("u0", _P), ("gamma_next", _P), ("speed", _P), ("X_pred", _P), ("U_pred", _P),
-    ("quaternion", _I), ("ng", _I), ("n_force", _I), ("kappa_col", _I),
+    ("quaternion", _I), ("ng", _I), ("n_force", _I), ("kappa_col", _I), ("push_col", _I),
     ("g_idx", _P), ("g_sign", _P), ("g_lo", _P), ("g_hi", _P), ("lg", _P), ("ug", _P),
 )
 
@@ -104,7 +104,8 @@ class KernelConstraints:
     """The soft interaction constraints' rows
     (:class:`~aphi_control.core.interaction_constraints.InteractionConstraints`): row i bounds
     ``sign[i] x[idx[i]]`` within [lo[i], hi[i]] on stages 1..N-1; the first ``n_force`` rows
-    only where the stage's P[k, kappa_col] >= 1/2."""
+    only where the stage's P[k, kappa_col] >= 1/2; with ``push_col`` >= 0 (the hybrid's f_r,y column)
+    row 0's floor is min(lo[0], -P[0, push_col]) and none when that is <= 0 (the task's push now)."""
 
     idx: tuple[int, ...]
     sign: tuple[float, ...]
@@ -112,11 +113,12 @@ class KernelConstraints:
     hi: tuple[float, ...]
     n_force: int
     kappa_col: int
+    push_col: int
 
     @classmethod
-    def from_rows(cls, C: np.ndarray, lo, hi, force_rows, kappa_col: int) -> "KernelConstraints":
+    def from_rows(cls, C: np.ndarray, lo, hi, force_rows, kappa_col: int, push_col: int = -1) -> "KernelConstraints":
         """From the rows C (ng, nx) (one +-1 entry each), their bounds (ng,) and which are force rows
-        (those first)."""
+        (those first); ``push_col``: the stage-parameter column of f_r,y for the floor (-1: none)."""
         C = np.asarray(C, dtype=float)
         idx = np.argmax(np.abs(C), axis=1)
         sign = C[np.arange(C.shape[0]), idx]
@@ -125,7 +127,7 @@ class KernelConstraints:
         if not (np.count_nonzero(C, axis=1) == 1).all() or not (np.abs(sign) == 1.0).all() or force[n_force:].any():
             raise ValueError("KernelConstraints: each row one +-1 entry, the force rows first")
         return cls(tuple(int(i) for i in idx), tuple(float(v) for v in sign), tuple(float(v) for v in lo),
-                   tuple(float(v) for v in hi), n_force, int(kappa_col))
+                   tuple(float(v) for v in hi), n_force, int(kappa_col), int(push_col))
 
 
 @functools.lru_cache(maxsize=None)
@@ -251,7 +253,9 @@ class RtiKernel:
                              f"outside nx = {nx}, np = {np_}")
         self._g_idx = np.array(c.idx, dtype=np.intc)
         self._g = np.array([c.sign, c.lo, c.hi], dtype=float)
-        d.ng, d.n_force, d.kappa_col = ng, c.n_force, c.kappa_col
+        if not -1 <= c.push_col < np_:
+            raise ValueError(f"RtiKernel: push column {c.push_col} outside -1..{np_ - 1}")
+        d.ng, d.n_force, d.kappa_col, d.push_col = ng, c.n_force, c.kappa_col, c.push_col
         d.g_idx = self._g_idx.ctypes.data
         d.g_sign, d.g_lo, d.g_hi = (self._g[i].ctypes.data for i in range(3))
         d.lg, d.ug = _ptr(qp.arrays.lg, (N, ng), "qp.lg"), _ptr(qp.arrays.ug, (N, ng), "qp.ug")

@@ -33,6 +33,9 @@ parallel flat lists::
             attitude: quaternion         # euler | quaternion (nmpc.attitude)
             weights:                     # output-weight groups of this controller, each optional
               force: [1.0e-4, 1.0e-4, 1.0e-4]   # replaces nmpc.weights.<controller>.force
+          feasibility:                   # optional (aphi/push_limit.py): what an infeasible push does
+            on_infeasible: limit_push    # fly (default: as written) | limit_push (hybrid, frame: surface)
+            push_margin: 0.8             # limit_push: this fraction of the largest feasible level push
 
 :func:`load_scenario` returns a frozen :class:`Scenario`; every bad field raises
 :class:`~aphi_base.errors.ConfigError` naming it (``scenario.waypoints.positions``);

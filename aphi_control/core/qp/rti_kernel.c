@@ -162,7 +162,7 @@ static double force_floor(const aphi_rti_data *d)
 static void fill_constraints(const aphi_rti_data *d)
 {
     const int N = d->N, nx = d->nx, ng = d->ng;
-    const double floor0 = d->n_force > 0 ? force_floor(d) : 0.0;
+    const double floor0 = force_floor(d); /* row 0's lower bound (g_lo[0] itself without a force row) */
     for (int i = 0; i < ng; i++) {
         d->lg[i] = -INFINITY;
         d->ug[i] = INFINITY;
@@ -176,7 +176,7 @@ static void fill_constraints(const aphi_rti_data *d)
                 d->lg[k * ng + i] = -INFINITY;
                 d->ug[k * ng + i] = INFINITY;
             } else {
-                d->lg[k * ng + i] = (i == 0 && d->n_force > 0 ? floor0 : d->g_lo[i]) - val;
+                d->lg[k * ng + i] = (i == 0 ? floor0 : d->g_lo[i]) - val;
                 d->ug[k * ng + i] = d->g_hi[i] - val;
             }
         }

@@ -49,7 +49,7 @@ def required_push_n(scenario, surface, compliance) -> float:
     impedance: ``compliance`` = (M, D, K) on the normal)."""
     comp = compliance
     if comp is None:
-        return abs(min(0.0, scenario.force_reference_y_n))
+        return scenario.push_n
     depth = max(0.0, max(float(surface.normal_distance(p)) for p in scenario.waypoint_positions_m))
     return comp[2] * depth
 

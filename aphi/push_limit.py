@@ -75,14 +75,14 @@ def limited(scenario, report: dict):
         scale = f_max / push if push > f_max else 1.0
         steps.append((t, tuple(float(x) * scale for x in f)))
     return dataclasses.replace(scenario, force_steps=tuple(steps),
-                               push_requested_n=abs(min(0.0, scenario.force_reference_y_n)))
+                               push_requested_n=scenario.push_n)
 
 
 def summary(scenario) -> dict | None:
     """metrics.json's ``feasibility.push_limited`` of a limited run (None: flown as written)."""
     if scenario.push_requested_n is None:
         return None
-    return {"requested_N": scenario.push_requested_n, "flown_N": abs(min(0.0, scenario.force_reference_y_n)),
+    return {"requested_N": scenario.push_requested_n, "flown_N": scenario.push_n,
             "push_margin": scenario.push_limit.push_margin}
 
 

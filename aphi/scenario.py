@@ -162,6 +162,11 @@ class Scenario:
         ys = [f[1] for _, f in self.force_steps]
         return min(ys) if ys else 0.0
 
+    @property
+    def push_n(self) -> float:
+        """The deepest push the force steps ask for (N, >= 0): -f_r,y at its most negative."""
+        return abs(min(0.0, self.force_reference_y_n))
+
     def phase_interval(self, name: str) -> tuple[float, float] | None:
         """[start, end) of a phase (end = next phase start or the duration), None if absent."""
         for i, (t0, n) in enumerate(self.phases):

@@ -31,17 +31,18 @@ CONFIG = REPO / "config"
 
 
 def short_push_yaml(name: str, *, description: str, duration: float, touch_times: tuple, push_from_s: float,
-                    start_y: float = 2.4, extra: str = "") -> str:
-    """A short hybrid -4 N push on the low wall in F_W, as a scenario file's text (the graph,
-    launcher and video tests' shared scenario).
+                    start_y: float = 2.4, touch_y: float = 2.55, force_y_n: float = -4.0, extra: str = "") -> str:
+    """A short hybrid push (f_r,y = ``force_y_n``, -4 N) on the low wall in F_W, as a scenario
+    file's text (the graph, launcher, live-goal and video tests' shared scenario).
 
     The tip starts at (0, ``start_y``, 1.5) m (``world.start_position``) and follows rest-to-rest
-    quintics through y = 2.55 m (5 cm behind the wall face) at each of ``touch_times`` (s; the
-    first is 0, where it is at the start; more than two hold it there); the push phase (the force
-    reference's contact mode) starts at ``push_from_s``.  ``extra``: more parameter YAML, indented
-    under ``ros__parameters`` (e.g. a ``sim:`` section)."""
+    quintics through y = ``touch_y`` (2.55 m: 5 cm behind the wall face) at each of ``touch_times``
+    (s; the first is 0, where it is at the start; more than two hold it there; ``touch_y`` =
+    ``start_y`` or one time: a hover); the push phase (the force reference's contact mode) starts
+    at ``push_from_s``.  ``extra``: more parameter YAML, indented under ``ros__parameters`` (e.g. a
+    ``sim:`` section)."""
     times = [float(t) for t in touch_times]
-    ys = [start_y] + [2.55] * (len(times) - 1)
+    ys = [start_y] + [touch_y] * (len(times) - 1)
     positions = ",  ".join(f"0.0, {y}, 1.5" for y in ys)
     return f"""/**:
   ros__parameters:
@@ -59,7 +60,7 @@ def short_push_yaml(name: str, *, description: str, duration: float, touch_times
         yaws_deg: {[0.0] * len(times)}
       force_steps:
         times: [0.0]
-        forces: [0.0, -4.0, 0.0]
+        forces: [0.0, {force_y_n}, 0.0]
       phases:
         names: [approach, push]
         times: [0.0, {push_from_s}]

@@ -57,8 +57,6 @@ STEADY_WINDOW_S = 2.0
 SCENARIO_DESCRIPTION = "short hybrid -4 N push from 0.1 m in front of the low wall (graph agreement)"
 
 
-
-
 def _scenario(tmp_path, name="hybrid_push_agree"):
     from aphi.scenario import load_scenario
 

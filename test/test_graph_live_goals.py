@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from aphi.tools import ros_env
+from conftest import short_push_yaml
 from aphi_msgs_doc.contract import TOPICS
 
 WAIT_S = 900.0  # bound on the run on a loaded machine (not a timing assert)
@@ -21,30 +22,6 @@ TOL_POSITION_M = 0.02
 TOL_FORCE_N = 0.4
 INPUT_TIMEOUT_S = 60.0  # wall s (nmpc_node.input_timeout's upper bound)
 _CLAIMS: list = []
-SCENARIO_YAML = """\
-/**:
-  ros__parameters:
-    scenario:
-      name: hybrid_live_goals
-      description: "hover 0.1 m in front of the low wall; the goals come live"
-      controller: hybrid
-      task: push
-      wall: low
-      duration: {duration}
-      seed: 0
-      waypoints:
-        times: [0.0]
-        positions: [0.0, 2.4, 1.5]
-        yaws_deg: [0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, 0.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 5.0]
-    world:
-      start_position: [0.0, 2.4, 1.5]
-"""
 
 
 def _goals(node):
@@ -110,7 +87,9 @@ def test_live_goals_move_the_tip_and_set_the_force(tmp_path, robot):
     from aphi_base.rotation import quat_to_matrix
 
     scenario = tmp_path / "hybrid_live_goals.yaml"
-    scenario.write_text(SCENARIO_YAML.format(duration=DURATION_S))
+    scenario.write_text(short_push_yaml("hybrid_live_goals",
+                                        description="hover 0.1 m in front of the low wall; the goals come live",
+                                        duration=DURATION_S, touch_times=(0.0,), push_from_s=5.0, force_y_n=0.0))
     claim = ros_env.claim_domain_id()
     _CLAIMS.append(claim)
     out = tmp_path / "run"

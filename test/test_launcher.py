@@ -284,8 +284,6 @@ def test_a_killed_node_is_reported_by_name(dummy_prefix, tmp_path):
 # --------------------------------------------------------------------------- (c) the real graph
 
 
-
-
 def _require_real_nodes() -> None:
     missing = [m for m in NODE_MODULES.values() if importlib.util.find_spec(m) is None]
     assert not missing, f"the graph's nodes are not installed: {', '.join(missing)}"
@@ -424,30 +422,6 @@ def test_a_planned_kill_is_reported_and_the_run_goes_on(dummy_prefix, tmp_path):
     assert info["kills"] == [{"node": "maneuver", "t_s": 0.2, "spec": "node_kill@0.2"}]
 
 
-KILL_SCENARIO = """/**:
-  ros__parameters:
-    scenario:
-      name: {name}
-      controller: hybrid
-      task: push
-      wall: low
-      duration: 2.0
-      seed: 0
-      waypoints:
-        times: [0.0, 2.0]
-        positions: [0.0, 2.3, 1.5,  0.0, 2.3, 1.5]
-        yaws_deg: [0.0, 0.0]
-      force_steps:
-        times: [0.0]
-        forces: [0.0, 0.0, 0.0]
-      phases:
-        names: [approach, push]
-        times: [0.0, 1.9]
-    world:
-      start_position: [0.0, 2.3, 1.5]
-"""
-
-
 def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path):
     """``aphi launch --fault node_kill@0.8``: 2 s of hover 20 cm from the wall; the launcher kills the
     maneuver node at 0.8 s, says so, and the run goes on to its end; the nmpc node stops waiting for
@@ -459,7 +433,9 @@ def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path
     from aphi_faults import parse_fault
 
     scenario = tmp_path / "kill_hover.yaml"
-    scenario.write_text(KILL_SCENARIO.format(name="kill_hover"))
+    scenario.write_text(short_push_yaml("kill_hover", description="hover 0.2 m in front of the low wall (node_kill test)",
+                                        duration=2.0, touch_times=(0.0, 2.0), push_from_s=1.9, start_y=2.3,
+                                        touch_y=2.3, force_y_n=0.0))
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "aphi.cli", "launch", str(scenario), "--out", str(out),

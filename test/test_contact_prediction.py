@@ -221,3 +221,36 @@ def test_campaign_targets_of_the_predictive_runs():
     fast = _task_specs("hybrid_push_low_fast_predictive")
     assert [_judge(s, "x", metrics(14.0, 0.1, 0.0), None)["pass"] for s in fast] == [True, True, True]
     assert _task_specs("hybrid_push_low_fast") == []
+
+
+def test_held_force_option_rules_and_record():
+    """nmpc.contact_model.held_force: impedance and hybrid only (the predictive admittance has its own
+    key), off by default, recorded in the options only when on."""
+    assert load_nmpc(controller="impedance").contact_model.held_force is False
+    for controller in ("impedance", "hybrid"):
+        on = _on(controller, held_force=True)
+        assert on.contact_model.options()["held_force"] is True
+    assert "held_force" not in _on("impedance").contact_model.options()
+    for controller in ("admittance", "cascaded"):
+        nmpc = load_nmpc(controller=controller)
+        with pytest.raises(ConfigError, match="nmpc.contact_model.held_force"):
+            nmpc.with_overrides(contact_model=dataclasses.replace(nmpc.contact_model, held_force=True))
+
+
+def test_touch_push_setpoint_gives_the_least_push_beyond_the_face_only():
+    """nmpc.contact_model.touch_push: K_n d' >= push where the reference is >= d_0 beyond the face,
+    faded in over d_0, the thesis setpoint where it already asks for more or is before the face."""
+    n = np.array([0.0, 1.0, 0.0])
+    d = np.array([-0.01, 0.0, 0.5 * cp.TOUCH_PUSH_RAMP_M, 0.02, 0.5])
+    p_ref = np.array(POINT) + np.outer(d, n) + np.array([0.3, 0.0, -0.1])
+    before = p_ref.copy()
+    cp.touch_push_setpoint(p_ref, POINT, n, 6.0, 1.0)
+    push = 6.0 * (p_ref - np.array(POINT)) @ n
+    np.testing.assert_allclose(push, [-0.06, 0.0, 0.5, 1.0, 3.0], atol=1e-12)
+    np.testing.assert_array_equal(p_ref[:, [0, 2]], before[:, [0, 2]])  # along the surface: unchanged
+    with pytest.raises(ConfigError, match="nmpc.contact_model.touch_push"):
+        _on("hybrid", touch_push_n=1.0)
+    nmpc = load_nmpc(controller="impedance")
+    with pytest.raises(ConfigError, match="nmpc.contact_model.touch_push"):  # needs the surface (prediction)
+        nmpc.with_overrides(contact_model=dataclasses.replace(nmpc.contact_model, touch_push_n=1.0))
+    assert _on("impedance", touch_push_n=1.0).contact_model.options()["touch_push_N"] == 1.0

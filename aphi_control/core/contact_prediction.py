@@ -43,6 +43,8 @@ IMPACT_MODELS = ("none", "spring_damper")
 CONTROLLERS = ("hybrid", "impedance", "admittance")
 """The controllers with a contact-force state that can use the contact prediction (the predictive
 admittance's model is the hybrid one, :mod:`~aphi_control.core.admittance_model`)."""
+HELD_FORCE_CONTROLLERS = ("hybrid", "impedance")
+"""The controllers whose f_c state ``nmpc.contact_model.held_force`` applies to."""
 IMPACT_SMOOTH_N = 0.1
 """Sharpness s of the softplus s ln(1 + exp(x / s)) of the impact force above its allowance (N)."""
 IMPACT_SIM_STEPS = 20000
@@ -107,6 +109,12 @@ class ContactModelParams:
     """Contact mode from the measured position: kept until the tool is this far before the switch (m)."""
     impact_weight: float
     """Weight of the impedance controller's impact row (N^-2)."""
+    held_force: bool
+    """Impedance and hybrid: the f_c state (and so the impedance error) takes the held contact force
+    (:mod:`~aphi_control.core.held_force`: the measured force without the collision impulse) instead
+    of the measured one.  False: the measured force (the thesis)."""
+    touch_push_n: float
+    """Impedance: the least push of its setpoint in contact mode (N, :func:`touch_push_setpoint`); 0: off."""
 
     @property
     def any_on(self) -> bool:
@@ -114,7 +122,12 @@ class ContactModelParams:
 
     def options(self) -> dict:
         """Which options are on (metrics.json ``options``)."""
-        return {"contact_prediction": self.prediction, "impact_model": self.impact_model}
+        out = {"contact_prediction": self.prediction, "impact_model": self.impact_model}
+        if self.held_force:
+            out["held_force"] = True
+        if self.touch_push_n > 0.0:
+            out["touch_push_N"] = self.touch_push_n
+        return out
 
 
 FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impact_model",
@@ -122,7 +135,9 @@ FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impa
          "stiffness_npm": "nmpc.contact_model.stiffness", "damping_nspm": "nmpc.contact_model.damping",
          "impact_allowed_n": "nmpc.contact_model.impact_force_allowed",
          "release_m": "nmpc.contact_model.release_distance",
-         "impact_weight": "nmpc.contact_model.impact_weight"}
+         "impact_weight": "nmpc.contact_model.impact_weight",
+         "held_force": "nmpc.contact_model.held_force",
+         "touch_push_n": "nmpc.contact_model.touch_push"}
 
 
 def contact_model_from_values(v, controller: str, source: str) -> ContactModelParams:
@@ -134,6 +149,14 @@ def contact_model_from_values(v, controller: str, source: str) -> ContactModelPa
     if p.impact_model != "none" and not p.prediction:
         raise ConfigError(source, "nmpc.impact_model", p.impact_model,
                           "none unless nmpc.contact_prediction is true (the impact is predicted at the predicted touch)")
+    if p.held_force and controller not in HELD_FORCE_CONTROLLERS:
+        raise ConfigError(source, "nmpc.contact_model.held_force", p.held_force,
+                          f"false for the {controller} controller (held force: {', '.join(HELD_FORCE_CONTROLLERS)}; "
+                          "the predictive admittance has nmpc.admittance_contact_force)")
+    if p.touch_push_n > 0.0 and (controller != "impedance" or not p.prediction):
+        raise ConfigError(source, "nmpc.contact_model.touch_push", p.touch_push_n,
+                          "0 unless the controller is impedance with nmpc.contact_prediction: true "
+                          f"(got {controller}, contact_prediction {p.prediction})")
     if p.any_on and controller not in CONTROLLERS:
         raise ConfigError(source, "nmpc.contact_prediction", p.prediction,
                           f"false for the {controller} controller (contact prediction: {', '.join(CONTROLLERS)})")
@@ -225,6 +248,33 @@ class ContactPrediction:
         if len(t) != 10:
             raise ValueError(f"ContactPrediction.from_tuple: 10 numbers expected, got {len(t)}")
         return ContactPrediction(t[0:3], t[3:6], t[6], t[7], t[8], t[9])
+
+
+TOUCH_PUSH_RAMP_M = 0.005
+"""d_0 of :func:`touch_push_setpoint`: the touch push fades in over this depth of the reference (m)."""
+
+
+def touch_push_setpoint(p_ref_world: np.ndarray, point_m, normal_world, k_normal_npm: float,
+                        push_n: float) -> None:
+    """Move the impedance setpoints p_r (N+1, 3) F_W (m, in place) into the surface so that their
+    equilibrium push is at least ``push_n`` (N) where the reference is beyond the face
+    (``nmpc.contact_model.touch_push``, used in contact mode only):
+
+        f_k = k_n d_k,   d_k = y_S . (p_r,k - p_S),   f_k' = max(f_k, push_n min(d_k / d_0, 1))  (d_k > 0; else f_k),
+        p_r,k += y_S (f_k' - f_k) / k_n                                   (d_0 = TOUCH_PUSH_RAMP_M)
+
+    k_n = y_S' K y_S the impedance stiffness along the normal (N/m).  At the first touch of the
+    thesis push the reference is 20-30 mm beyond the face: with K = 6 N/m the impedance pushes
+    with 0.1-0.2 N there (plus D (v_r - v) ~ 0.3 N), which the rebound of the collision (about
+    1 mm/s) outlasts for 40-90 ms; the NMPC ramps its push over one shooting interval, so the push
+    it aims at sets how fast the tool is back.  Where the task asks for more (K d_k > push_n) the
+    setpoint is the thesis's; the fade-in over d_0 lets the retract leave the surface once its
+    reference withdraws behind the face."""
+    n = np.asarray(normal_world, dtype=float)
+    d = (p_ref_world - np.asarray(point_m, dtype=float)) @ n
+    f = k_normal_npm * d
+    target = np.where(d > 0.0, np.maximum(f, push_n * np.clip(d / TOUCH_PUSH_RAMP_M, 0.0, 1.0)), f)
+    p_ref_world += np.outer((target - f) / k_normal_npm, n)
 
 
 def contact_prediction_for(nmpc, robot, R_S: np.ndarray, surface_point_m) -> ContactPrediction | None:

@@ -170,7 +170,8 @@ class NmpcController:
         #: 'admittance' with nmpc.admittance_contact_force = 'held': its f_c state and admittance without
         #: the collision impulse (held_force module doc); None: the measured force
         self._held = (HeldForce(robot, self.R_S, nmpc.attitude == "quaternion")
-                      if self.admittance is not None and nmpc.admittance_contact_force == "held" else None)
+                      if (self.admittance is not None and nmpc.admittance_contact_force == "held")
+                      or nmpc.contact_model.held_force else None)  # issue 13: impedance/hybrid
         self._kernel = self.rti.kernel
         self._layout = L = self.rti.layout
         self._quaternion = L.quaternion

@@ -17,6 +17,7 @@ import numpy as np
 
 from aphi_control.core import contact_prediction as cp
 from aphi_control.core import friction_model as fm
+from aphi_control.core.ocp import P_R
 
 #: Names of the options (metrics.json ``options``).
 OPTION_NAMES = ("friction_prediction", "friction_estimation", "interaction_constraints")
@@ -62,6 +63,11 @@ class PredictiveOptions:
         self._v = L.V
         self.T_s = nmpc.T_s
         self.contact = None if rti.defn.contact is None else cp.ContactPrediction.from_tuple(rti.defn.contact)
+        #: nmpc.contact_model.touch_push (impedance): (push N, k_n N/m), or None
+        self._touch = None
+        if nmpc.contact_model.touch_push_n > 0.0 and self.contact is not None:
+            n = np.asarray(self.contact.normal_world)
+            self._touch = (nmpc.contact_model.touch_push_n, float(n @ (np.asarray(nmpc.impedance.stiffness) * n)))
 
     @staticmethod
     def build(rti, nmpc, R_S, surface_mu) -> "PredictiveOptions | None":
@@ -79,6 +85,9 @@ class PredictiveOptions:
         if self.estimator is not None:
             mu = self.estimator.update(inp.f_contact_surface, inp.v_world_ee, float(kappa), self.T_s)
             self.rti.P[:, fm.P_MU] = mu
+        if self._touch is not None and kappa:  # contact mode: the impedance setpoint's least push
+            c = self.contact
+            cp.touch_push_setpoint(self.rti.P[:, P_R], c.point_m, c.normal_world, self._touch[1], self._touch[0])
         self.rti.fill_constraints(x_hat)
 
     def predicted_force(self, X_pred: np.ndarray, kappa: int) -> np.ndarray | None:

@@ -378,3 +378,12 @@ nmpc:
       unit: N^-2
       description: Weight of the predicted impact force in the impedance and predictive-admittance controllers' outputs (a row of its own; the hybrid uses its force weight).
       validation: {ge: 0.0}
+    held_force:
+      type: bool
+      unit: "-"
+      description: "Impedance and hybrid only: their f_c state (and so the impedance error) takes the held contact force, the measured force with its normal push limited to the push of thrust and gravity into the surface (without the collision impulse, aphi_control/core/held_force.py); false = the measured force (the thesis)."
+    touch_push:
+      type: double
+      unit: N
+      description: "Impedance with contact_prediction only: in contact mode its setpoints are moved into the surface so that their equilibrium push is at least this where the reference is beyond the face (faded in over the first 5 mm of the reference's depth; aphi_control/core/contact_prediction.py touch_push_setpoint); 0 = off (the thesis)."
+      validation: {ge: 0.0, le: 20.0}

@@ -14,6 +14,21 @@
 # NMPC offsets the held downward part by pushing up, which keeps the tool climbing.  A blend speed
 # of its own (0.02 / 0.05 m/s) ended 0.78 / 0.41 m short (the Coulomb term alone is too weak at
 # eps = 0.2 m/s); nmpc.friction_smoothing 0.06 / 0.1 m/s: 0.51 m short, 25.8 deg / 2 losses, 37.7 deg.
+# The series (seed 0): the tool sticks at x = 0 until 22.7 s while the reference leaves; meanwhile
+# the NMPC's push ACROSS the slide grows (measured friction f_z -0.2 -> -2.8 N at rest, f_x -3.2 N):
+# the held measured friction balances any such push in the prediction, so it costs nothing and
+# drifts; the tool breaks away once |f_t| = (3.4^2 + 2.7^2)^0.5 N reaches mu f_n = 4.3 N, i.e. it
+# slides 38 deg up the wall, and the held friction's z part then keeps the push up.  Model
+# variants measured (same run; none kept: all worse):
+#   held friction projected on the reference's slide direction (the part across dropped): no climb
+#     (z 1.499 m while stuck) but no breakaway until the reference stops at 29.5 s (x push 4.1-4.3 N
+#     against a true normal of 4.7-6.1 N at 10-12 deg of yaw: the 0.695 m tool's friction moment):
+#     0.294 m, 0.683 N, 13.5 deg;
+#   held friction turned against the reference's slide direction (its magnitude kept): stuck to
+#     29.5 s, 0.184 m, 0.694 N, 13.3 deg;
+#   static part = the sticking reaction to the predicted tangential push of thrust and gravity,
+#     smoothly saturated at mu |f_n| (the friction cone): 0.448 m, 0.592 N, 11.8 deg; as the whole
+#     model (eps 1 m/s): no push at all while stuck (no gradient inside the cone), 0.512 m.
 /**:
   ros__parameters:
     scenario:

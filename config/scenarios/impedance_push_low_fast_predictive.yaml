@@ -7,6 +7,8 @@
 # enough for this approach (38.4 N, 0.72 s out of contact after the touch); 1.0 gives 4.3 N and
 # 56 ms (7 QP failures).  Not the default: on the thesis approach (0.047 m/s) 1.0 made the touch
 # worse (1.87 s out of contact, 68 QP failures, 21.5 deg) than 0.1 (92 ms, 0 failures).
+# contact_model.held_force and touch_push 1.0 N (issue 13; why: impedance_push_low_predictive.yaml),
+# the fast approach; measured (seed 0): see the README table of issue 13.
 /**:
   ros__parameters:
     scenario:
@@ -33,4 +35,6 @@
         contact_prediction: true          # contact per stage from the predicted position (aphi_control/core/contact_prediction.py)
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force
         contact_model:
+          held_force: true                # f_c state without the collision impulse (held_force.py)
+          touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
           impact_weight: 1.0              # N^-2 (default 0.1), see the decision above

@@ -13,6 +13,28 @@
 # K (p_r,y - p_y) = 6 N/m x 28 mm): the "bounce" is that recoil, not a flight.  contact_model.
 # impact_force_allowed 7.0 / 7.5 / 10 / 14 N (6.25 here): first contact 12.088 / 12.060 / 11.976 /
 # 11.816 s (thesis 11.384 s), impact 3.5 / 3.0 / 10.5 / 8.7 N, 72 / 72 / 96 / 84 ms out of contact.
+# Why it rests there: the collision rebounds the tool at ~1 mm/s, and the filtered F/T force holds
+# the impulse for ~20 ms, which the impedance error (+ R_S f_c) yields to; the NMPC then ramps its
+# push over one shooting interval (T_st = 0.1 s) towards the impedance's ~0.5 N (K e_p + D e_v).
+# Hence two options here (contact_model, both issue 13; the approach is the thesis's):
+#   held_force: the f_c state without the collision impulse (held_force.py: its normal push limited
+#     to the thrust's);
+#   touch_push 1.0 N: in contact mode the setpoint's equilibrium push is at least 1 N where the
+#     reference is beyond the face (contact_prediction.touch_push_setpoint; the thesis setpoint once
+#     K d > 1 N, about 14.4 s, and in the retract).
+# Measured (seed 0, estimated feedback, ground truth metrics): first contact 12.228 s (thesis
+# 11.384 s: +0.84 s, target +0.5 s), impact 6.60 N, 8 ms out of contact after the touch, 0 losses,
+# attitude max 1.7 deg, 1 QP failure.  Alone: held_force 44 ms (4 QP failures), touch_push 52 ms.
+# Tried with both (not kept): impact_force_allowed 10 / 12 / 14 N: first contact 11.968 / 11.892 /
+# 11.836 s, impact 6.3 / 5.3 / 6.6 N, but 28 (1.5 N push) / 48 / 44 ms: the faster touch (12 mm/s)
+# rebounds at 2 mm/s; touch_push 2.0 N at 12 N: 16 ms, 11.0 N.  switch_lead 0.7 mm (an earlier
+# handover to the contact mode, without touch_push): 0 ms but 9.8 N (the push starts before the
+# touch).  A force floor (interaction_constraints, 1 / 2 N in contact mode): 12 / 0 ms, but it
+# destabilised the rest (2 N: yaw -64 deg and 16 losses in the push; 1 N: 74 deg in the retract).
+# The first-contact delay: the impact row prices predicted touches faster than f_allowed / Z =
+# 6.25 N / 853 N s/m = 7.3 mm/s; seeing the face within the 1 s horizon the NMPC slows from 10.45 s
+# (45 mm before it) and creeps at 7-24 mm/s over the last 10 mm, since lagging costs only the
+# impedance error (weight 0.1 on a few tenths of N): a larger allowance is the only lever found.
 /**:
   ros__parameters:
     scenario:
@@ -38,3 +60,6 @@
       overrides:
         contact_prediction: true          # contact per stage from the predicted position (aphi_control/core/contact_prediction.py)
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force
+        contact_model:
+          held_force: true                # f_c state without the collision impulse (held_force.py)
+          touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)

@@ -3,6 +3,10 @@
 # aphi_control/core/friction_model.py).  Thesis: Fig. 5.8b, 5.9 (extended).  Layout: aphi/experiments/scenario.py.
 # With the contact prediction and the impact model (items 1-2) on as well (seed 0): impact 3.2 N,
 # 0 losses, slide final error 0.861 m (friction prediction alone: 0.859 m).
+# Not here: contact_model.held_force / touch_push (impedance_push_low_predictive.yaml).  Measured
+# with them (seed 0): 0 ms out of contact at the touch, but the tool then breaks away on the mu = 1
+# wall at 25.6 s and tumbles (5 losses, 54.8 deg; held_force alone 7 losses, 59.4 deg; touch_push
+# alone 3 losses, 34.4 deg, 0.122 m), where without them it never breaks away (0.861 m, 0 losses).
 /**:
   ros__parameters:
     scenario:

@@ -223,10 +223,42 @@ class ClosedLoop:
         sim = self.sim
         collisions = sim.body_collision_steps
         out = None
+        if not self.sensor_faults.faults:  # the period's samples in blocks (the same order of updates)
+            samples = sim.step_period_block(speeds)
+            self._feed_block(samples)
+            return sim.last_output, sim.body_collision_steps > collisions
         for out in sim.step_period(speeds):  # the ground truth of the period's last step (log, feedback)
             out = self.sensor_faults.apply(out)
             self._feed_sensors(out)
         return out, sim.body_collision_steps > collisions
+
+    def _feed_block(self, samples) -> None:
+        """:meth:`_feed_sensors` of every step of a period (``PeriodSamples``): the IMU samples up
+        to each motion-capture delivery, the delivery, the rest; the F/T samples (the attitude
+        they are rotated with is the same for the whole period) in one block."""
+        t, y = samples.t, samples.readings
+        imu = samples.imu_steps
+        for j in imu:
+            self.rotorcraft.note_imu(t[j])
+        if self.feedback != "estimated":
+            return
+        est, ts, start = self.estimator, np.array(t), 0
+        for j, m in samples.mocap:
+            stop = start
+            while stop < len(imu) and imu[stop] <= j:
+                stop += 1
+            if stop > start:
+                rows = imu[start:stop]
+                est.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
+            est.update_mocap(m.t_capture, m.p_world_body, m.q_world_body)
+            start = stop
+        if start < len(imu):
+            rows = imu[start:]
+            est.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
+        ft = samples.ft_steps
+        if ft:
+            self.ft_filter.update_block(ts[ft], y[ft, 6:9], y[ft, 9:12], self._R_est, self._R_S)
+            self._ft_fed = True
 
     def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""

@@ -32,6 +32,7 @@ import numpy as np
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
+from aphi_control.core import rate_kernel
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -403,6 +404,48 @@ class Eskf:
         if m - snap_idx >= self._cov_rows:
             self._push_snapshot(m, self._propagate(snap_P, snap_idx, m))
         return True
+
+    def predict_block(self, t, specific_force_body, angular_rate_body) -> None:
+        """:meth:`predict` for each of S samples in time order: ``t`` (S,) s, the specific forces
+        and angular rates (S, 3), float arrays.  The same state and counters as S calls; the
+        accepted samples between covariance snapshots go through the C kernel in one call
+        (:mod:`aphi_control.core.rate_kernel`), every other sample through :meth:`predict`."""
+        S = len(t)
+        if not (self._initialized and rate_kernel.enabled()):
+            for s in range(S):
+                self.predict(t[s], specific_force_body[s], angular_rate_body[s])
+            return
+        ts = np.ascontiguousarray(t, dtype=float)
+        f = np.ascontiguousarray(specific_force_body, dtype=float)
+        w = np.ascontiguousarray(angular_rate_body, dtype=float)
+        st = self._kernel_state()
+        kernel = rate_kernel.load().aphi_eskf_predict
+        s = 0
+        while s < S:
+            snap_idx, snap_P = self._snaps[-1]
+            n = kernel(st.ctypes.data, self._h.ctypes.data, self._m + 1 - self._base, self._h.shape[0],
+                       self._cov_rows - (self._m - snap_idx), S - s, ts[s:].ctypes.data, f[s:].ctypes.data,
+                       w[s:].ctypes.data, self._g, self._max_f2, self._max_w2)
+            if n:
+                s += n
+                self._m += n
+                self._from_kernel_state(st)
+                if self._m - snap_idx >= self._cov_rows:
+                    self._push_snapshot(self._m, self._propagate(snap_P, snap_idx, self._m))
+            else:  # rejected, or the buffer is full: the Python path counts / compacts
+                self.predict(ts[s], f[s], w[s])
+                s += 1
+                st = self._kernel_state()
+
+    def _kernel_state(self) -> np.ndarray:
+        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last."""
+        return np.array([self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last])
+
+    def _from_kernel_state(self, st: np.ndarray) -> None:
+        x = st.tolist()
+        self._t = x[0]
+        self._p, self._v, self._q, self._R, self._w_last = x[1:4], x[4:7], x[7:11], tuple(x[11:20]), x[26:29]
+        self._cache = None
 
     # ------------------------------------------------------------------ motion capture
 

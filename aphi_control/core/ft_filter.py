@@ -25,6 +25,7 @@ from scipy import signal
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
+from aphi_control.core import rate_kernel
 
 NODE_NAME = "ft_bridge"
 SECTION = "ft_filter"
@@ -139,6 +140,7 @@ class FtFilter:
         self.sos = sos
         """Second-order sections of the low-pass, (n_sections, 6), as scipy.signal returns them."""
         self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
+        self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
@@ -234,6 +236,56 @@ class FtFilter:
         x = [fs[0], fs[1], fs[2], w[3] - b[3], w[4] - b[4], w[5] - b[5]]
         self._out = (t, self._lowpass(x), x, saturated, held, self.samples, self.rejected_nonfinite,
                      self.rejected_spikes, self.saturated_samples)
+
+    def update_block(self, t, force_ee, torque_ee, R_world_body, R_world_surface=None) -> None:
+        """:meth:`update` for each of S samples in time order (``t`` (S,) s, forces and torques
+        (S, 3), one attitude for all): the same state, counters and :meth:`output`.  Runs of good
+        samples go through the C kernel (:mod:`aphi_control.core.rate_kernel`) once the low-pass
+        is running and no tare is; any other sample through :meth:`update`."""
+        S = len(t)
+        if not rate_kernel.enabled():
+            for s in range(S):
+                self.update(t[s], force_ee[s], torque_ee[s], R_world_body, R_world_surface)
+            return
+        R = np.ascontiguousarray(_R_surface_body(R_world_body, R_world_surface))
+        ts = np.ascontiguousarray(t, dtype=float)
+        wrench = np.ascontiguousarray(np.hstack((force_ee, torque_ee)), dtype=float)
+        p = self.params
+        s = 0
+        while s < S:
+            if self._z is None or self._last_good is None or self._tare_left > 0:
+                n = 0
+            else:
+                n = self._kernel_run(R, ts[s:], wrench[s:], p)
+            if n:
+                s += n
+            else:
+                self.update(ts[s], wrench[s, :3], wrench[s, 3:], R_world_body, R_world_surface)
+                s += 1
+
+    def _kernel_run(self, R: np.ndarray, ts: np.ndarray, wrench: np.ndarray, p: FtFilterParams) -> int:
+        """The good samples at the start of ``ts`` / ``wrench`` ((S, 6)) through the kernel; how many."""
+        st = np.array([*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0)),
+                       *(x for zs in self._z for half in zs for x in half)])
+        out, out_t, counts = np.empty(12), np.empty(1), np.zeros(2, dtype=np.intc)
+        n = rate_kernel.load().aphi_ft_update(
+            st.ctypes.data, len(self._sections), self._sections_c.ctypes.data, R.ctypes.data, len(ts), ts.ctypes.data,
+            wrench.ctypes.data, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2,
+            out.ctypes.data, out_t.ctypes.data, counts.ctypes.data)
+        if n == 0:
+            return 0
+        x = st.tolist()
+        self._last_good, self._last_fs_raw = x[6:12], x[12:15]
+        self._z = [[x[15 + 12 * k: 21 + 12 * k], x[21 + 12 * k: 27 + 12 * k]] for k in range(len(self._sections))]
+        self.samples += n
+        self.saturated_samples += int(counts[0])
+        self._spike_run = 0
+        t_last = float(out_t[0])
+        self._last_t = t_last
+        y = out.tolist()
+        self._out = (t_last, y[:6], y[6:], bool(counts[1]), False, self.samples, self.rejected_nonfinite,
+                     self.rejected_spikes, self.saturated_samples)
+        return n
 
     def output(self) -> FtOutput | None:
         """The output of the last sample given to :meth:`update` (None if it had none: no good

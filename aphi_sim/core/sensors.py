@@ -107,6 +107,36 @@ class SimOutput:
     """Ground truth at ``t`` (None from ``Simulator.step(..., truth=False)``)."""
 
 
+@dataclass
+class PeriodSamples:
+    """The samples of S consecutive physics steps as arrays (:meth:`Simulator.step_period_block`);
+    :meth:`output` builds the :class:`SimOutput` of one step from them."""
+
+    t: list
+    """Time of each step (s), S floats."""
+    readings: np.ndarray
+    """(S, 12) the sensor readings with noise and tare: specific force, angular rate (IMU, F_B),
+    force, torque (F/T, F_E), whether or not the sensor samples at the step."""
+    imu_steps: list
+    """The steps at which the IMU samples (indices into ``t``)."""
+    ft_steps: list
+    """The steps at which the F/T sensor samples."""
+    mocap: list
+    """(step, MocapSample) of each motion-capture delivery, in time order."""
+    rotor_speed_hz: np.ndarray
+    """(S, n) rotor speeds of each step (Hz)."""
+    truth: GroundTruth | None
+    """Ground truth of the last step."""
+
+    def output(self, j: int) -> SimOutput:
+        """The :class:`SimOutput` of step ``j`` (its arrays are views of ``readings``)."""
+        t, y = self.t[j], self.readings[j]
+        imu = ImuSample(t, y[0:3], y[3:6]) if j in self.imu_steps else None
+        ft = FtSample(t, y[6:9], y[9:12]) if j in self.ft_steps else None
+        mocap = next((m for i, m in self.mocap if i == j), None)
+        return SimOutput(t, imu, mocap, ft, self.rotor_speed_hz[j], self.truth if j == len(self.t) - 1 else None)
+
+
 CONTACT_THRESHOLD_N = 0.05
 """Normal force above which the tip counts as in contact (N)."""
 

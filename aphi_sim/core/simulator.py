@@ -40,8 +40,8 @@ from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_sim.core import mjcf
 from aphi_sim.core.plant import DisturbanceParams, Disturbances
-from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, FtSample, GroundTruth, ImuModel, ImuSample,
-                                   MocapModel, SimOutput)
+from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, GroundTruth, ImuModel, MocapModel, PeriodSamples,
+                                   SimOutput)
 
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _OBJ_SITE = int(mujoco.mjtObj.mjOBJ_SITE)
@@ -215,7 +215,8 @@ class Simulator:
         mujoco.mj_forward(m, d)
         captures = [(0, self._v_p_body.copy(), self._v_q_body.copy())] if self._k % self._mocap.period == 0 else []
         truth = self._truth(self._contact())
-        self._last = self._samples(0, self._v_sd12[None, :].copy(), self._speed[None, :].copy(), captures, truth)[0]
+        self._last = self._samples(0, self._v_sd12[None, :].copy(), self._speed[None, :].copy(), captures,
+                                   truth).output(0)
         return self._last
 
     def step(self, rotor_speed_hz=None, *, thrust_n=None, truth: bool = True) -> SimOutput:
@@ -245,7 +246,16 @@ class Simulator:
             raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
         return self._advance(*self._speed_rows(w), True)
 
-    def _advance(self, thrusts: np.ndarray, speeds: np.ndarray, truth: bool) -> list[SimOutput]:
+    def step_period_block(self, rotor_speed_hz) -> PeriodSamples:
+        """:meth:`step_period` with the samples as arrays (:class:`PeriodSamples`) instead of one
+        :class:`SimOutput` per step: the same physics, samples, noise draws and counters (the
+        in-process loop feeds the estimator and the F/T filter whole blocks)."""
+        w = np.asarray(rotor_speed_hz, dtype=float)
+        if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
+            raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
+        return self._advance(*self._speed_rows(w), True, block=True)
+
+    def _advance(self, thrusts: np.ndarray, speeds: np.ndarray, truth: bool, block: bool = False):
         """Integrate one physics step per row of ``thrusts`` ((S, n) N, into ctrl; ``speeds`` the
         rotor speeds behind them); then the S steps' samples: the noise of all of them in one draw
         (the per-step order: 12 normals, then 6 more at a motion-capture step) and IMU / F/T in
@@ -270,9 +280,9 @@ class Simulator:
             contact = self._contact()
         self._thrust[:] = thrusts[-1]
         self._speed[:] = speeds[-1]
-        outs = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
-        self._last = outs[-1]
-        return outs
+        samples = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
+        self._last = samples.output(len(sd) - 1)
+        return samples if block else [samples.output(j) for j in range(len(sd) - 1)] + [self._last]
 
     def _speed_rows(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(thrusts c_f w^2, speeds) of the rows of ``w`` ((S, n) Hz): a non-finite speed keeps
@@ -330,8 +340,8 @@ class Simulator:
         return f_c, fn, coll, in_contact
 
     def _samples(self, k0: int, sd: np.ndarray, speeds: np.ndarray, captures: list,
-                 truth: GroundTruth | None) -> list[SimOutput]:
-        """The outputs of the steps k0 .. k0 + S - 1 from their raw readings ``sd`` ((S, 12):
+                 truth: GroundTruth | None) -> PeriodSamples:
+        """The samples of the steps k0 .. k0 + S - 1 from their raw readings ``sd`` ((S, 12):
         accelerometer, gyro, force, torque), speeds and motion-capture poses; ``truth`` (of the
         last step, or None) in the last output."""
         S = len(sd)
@@ -350,18 +360,18 @@ class Simulator:
         y = sd * self._sens_sign
         y += self._sens_bias
         y += self._sens_sigma * noise
-        outs, c, dt = [], 0, self.dt
+        ts, mocap, c, dt = [], [], 0, self.dt
         for j in range(S):
-            k = k0 + j
-            t = k * dt
-            yj = y[j]
-            imu = ImuSample(t, yj[0:3], yj[3:6]) if k % self._imu.period == 0 else None
-            ft = FtSample(t, yj[6:9], yj[9:12]) if k % self._ft.period == 0 else None
+            t = (k0 + j) * dt
+            ts.append(t)
             if c < len(captures) and captures[c][0] == j:
                 self._mocap.capture(t, captures[c][1], captures[c][2], poses[c])
                 c += 1
-            outs.append(SimOutput(t, imu, self._mocap.deliver(t), ft, speeds[j], truth if j == S - 1 else None))
-        return outs
+            delivered = self._mocap.deliver(t)
+            if delivered is not None:
+                mocap.append((j, delivered))
+        return PeriodSamples(ts, y, [j for j in range(S) if (k0 + j) % self._imu.period == 0],
+                             [j for j in range(S) if (k0 + j) % self._ft.period == 0], mocap, speeds, truth)
 
     def _truth(self, contact: tuple) -> GroundTruth:
         """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""

@@ -1,0 +1,130 @@
+/* The 1 kHz arithmetic of the in-process loop in C (aphi_control/core/rate_kernel.py): the
+ * accepted-sample path of Eskf.predict, the good-sample path of FtFilter.update and the armed
+ * period of the rotorcraft's ESC and rotor-failure detector.  Each is a transcription of the
+ * Python-float code it stands for: the same operations on the same doubles in the same order
+ * (compiled without fused multiply-adds or fast math), so the results are the same bit for bit
+ * (test/test_rate_kernel.py).  Any sample the fast path does not cover (rejected, spiked, the
+ * history buffer full, a failure detected, ...) is left to the Python code: each function stops
+ * before it and says how far it got. */
+#include <math.h>
+#include <string.h>
+
+/* ------------------------------------------------------------------ Eskf.predict */
+
+/* State st (29): t, p (3), v (3), q (4), R (9, row-major), ba (3), bg (3), w_last (3).
+ * h: the history buffer (rows of 31 columns), row `row` is the next to write, `rows` in all.
+ * Consumes samples (ts[s], f[3 s ..], w[3 s ..]) while each is accepted (t > st.t, |f|^2 <= max_f2,
+ * |w|^2 <= max_w2) and a row is free, at most `due` of them (the samples until the next covariance
+ * snapshot); returns how many it consumed. */
+int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, const double* ts,
+                      const double* f, const double* w, double g, double max_f2, double max_w2)
+{
+    int s = 0;
+    for (; s < S && s < due && row < rows; ++s, ++row) {
+        const double t = ts[s];
+        const double fx = f[3 * s], fy = f[3 * s + 1], fz = f[3 * s + 2];
+        const double wx = w[3 * s], wy = w[3 * s + 1], wz = w[3 * s + 2];
+        if (!(t > st[0] && fx * fx + fy * fy + fz * fz <= max_f2 && wx * wx + wy * wy + wz * wz <= max_w2))
+            break;
+        double* p = st + 1, * v = st + 4, * q = st + 7, * Ra = st + 11, * ba = st + 20, * bg = st + 23;
+        const double dt = t - st[0];
+        const double ax = (wx - bg[0]) * dt, ay = (wy - bg[1]) * dt, az = (wz - bg[2]) * dt;
+        const double th2 = ax * ax + ay * ay + az * az;
+        double sn, c;
+        if (th2 > 1e-12) {
+            const double th = sqrt(th2);
+            sn = sin(0.5 * th) / th;
+            c = cos(0.5 * th);
+        } else {
+            sn = 0.5 - th2 / 48.0;
+            c = 1.0 - th2 / 8.0;
+        }
+        const double bx = sn * ax, by = sn * ay, bz = sn * az;
+        const double aw = q[0], qx = q[1], qy = q[2], qz = q[3];
+        double nw = aw * c - qx * bx - qy * by - qz * bz;
+        double nx = aw * bx + qx * c + qy * bz - qz * by;
+        double ny = aw * by - qx * bz + qy * c + qz * bx;
+        double nz = aw * bz + qx * by - qy * bx + qz * c;
+        const double k = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+        nw = nw * k; nx = nx * k; ny = ny * k; nz = nz * k;
+        double Rb[9] = {
+            1.0 - 2.0 * (ny * ny + nz * nz), 2.0 * (nx * ny - nw * nz), 2.0 * (nx * nz + nw * ny),
+            2.0 * (nx * ny + nw * nz), 1.0 - 2.0 * (nx * nx + nz * nz), 2.0 * (ny * nz - nw * nx),
+            2.0 * (nx * nz - nw * ny), 2.0 * (ny * nz + nw * nx), 1.0 - 2.0 * (nx * nx + ny * ny),
+        };
+        double r[9];
+        for (int i = 0; i < 9; ++i) r[i] = 0.5 * (Ra[i] + Rb[i]);
+        const double ux = fx - ba[0], uy = fy - ba[1], uz = fz - ba[2];
+        const double sx = r[0] * ux + r[1] * uy + r[2] * uz;
+        const double sy = r[3] * ux + r[4] * uy + r[5] * uz;
+        const double sz = r[6] * ux + r[7] * uy + r[8] * uz;
+        const double gz = sz - g;
+        const double h2 = 0.5 * dt * dt;
+        const double px = p[0] + v[0] * dt + sx * h2, py = p[1] + v[1] * dt + sy * h2, pz = p[2] + v[2] * dt + gz * h2;
+        const double vx = v[0] + sx * dt, vy = v[1] + sy * dt, vz = v[2] + gz * dt;
+        p[0] = px; p[1] = py; p[2] = pz;
+        v[0] = vx; v[1] = vy; v[2] = vz;
+        q[0] = nw; q[1] = nx; q[2] = ny; q[3] = nz;
+        memcpy(Ra, Rb, sizeof Rb);
+        st[0] = t;
+        st[26] = wx; st[27] = wy; st[28] = wz;
+        double* o = h + 31 * (long)row;
+        const double vals[31] = {t, dt, fx, fy, fz, wx, wy, wz, px, py, pz, vx, vy, vz, nw, nx, ny, nz, sx, sy, sz,
+                                 r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], 1.0};
+        memcpy(o, vals, sizeof vals);
+    }
+    return s;
+}
+
+/* ------------------------------------------------------------------ FtFilter.update */
+
+/* State st: bias (6), last good wrench (6), last surface-frame force (3), then per low-pass
+ * section z1 (6) and z2 (6); sec: per section b0, b1, b2, a1, a2.  R (9, row-major): the
+ * rotation of the block into the surface frame.  Consumes samples (ts[s], wrench[6 s ..]) while
+ * each is finite, no spike (|f - last good f|^2 <= spike2) and its rotated force finite; for each:
+ * the saturation flag (counted in counts[0]), last good = it, the tared force rotated, the
+ * low-pass; out (12): the low-passed and the raw surface-frame force / torque of the last sample,
+ * out_t its time, counts[1] = its saturation flag.  Returns how many samples it consumed. */
+int aphi_ft_update(double* st, int n_sec, const double* sec, const double* R, int S, const double* ts,
+                   const double* wrench, double sat_f, double sat_t, double spike2, double* out, double* out_t,
+                   int* counts)
+{
+    int s = 0;
+    double* bias = st, * good = st + 6, * fs_last = st + 12, * z = st + 15;
+    for (; s < S; ++s) {
+        const double* x6 = wrench + 6 * s;
+        const double fx = x6[0], fy = x6[1], fz = x6[2], tx = x6[3], ty = x6[4], tz = x6[5];
+        if (!isfinite(ts[s]) || !isfinite(fx + fy + fz + tx + ty + tz))
+            break;
+        const double dx = fx - good[0], dy = fy - good[1], dz = fz - good[2];
+        if (dx * dx + dy * dy + dz * dz > spike2)
+            break;
+        const double ex = fx - bias[0], ey = fy - bias[1], ez = fz - bias[2];
+        const double f0 = R[0] * ex + R[1] * ey + R[2] * ez;
+        const double f1 = R[3] * ex + R[4] * ey + R[5] * ez;
+        const double f2 = R[6] * ex + R[7] * ey + R[8] * ez;
+        if (!isfinite(f0 + f1 + f2))
+            break;
+        const int saturated = (fabs(fx) >= sat_f || fabs(fy) >= sat_f || fabs(fz) >= sat_f
+                               || fabs(tx) >= sat_t || fabs(ty) >= sat_t || fabs(tz) >= sat_t);
+        counts[0] += saturated;
+        counts[1] = saturated;
+        memcpy(good, x6, 6 * sizeof(double));
+        fs_last[0] = f0; fs_last[1] = f1; fs_last[2] = f2;
+        double x[6] = {f0, f1, f2, tx - bias[3], ty - bias[4], tz - bias[5]};
+        memcpy(out + 6, x, sizeof x);
+        for (int k = 0; k < n_sec; ++k) {
+            const double* c = sec + 5 * k;
+            double* z1 = z + 12 * k, * z2 = z1 + 6;
+            for (int i = 0; i < 6; ++i) {
+                const double y = c[0] * x[i] + z1[i];
+                z1[i] = c[1] * x[i] - c[3] * y + z2[i];
+                z2[i] = c[2] * x[i] - c[4] * y;
+                x[i] = y;
+            }
+        }
+        memcpy(out, x, sizeof x);
+        *out_t = ts[s];
+    }
+    return s;
+}

@@ -66,6 +66,16 @@ class EscModel:
         """True while the speed loop tracks commands."""
         return self._armed
 
+    def kernel_ready(self, dt: float) -> bool:
+        """Armed and the coefficients set up for steps of ``dt`` (s): the C kernel of the
+        rotorcraft's period may step this model (:meth:`kernel_coefficients`)."""
+        return self._armed and dt == self._last_dt
+
+    def kernel_coefficients_ptr(self) -> int:
+        """Address of the armed step's constants for the C kernel (decay, d0, d1, a0, a1, w_min,
+        w_max; set up with the coefficients of the step, see :meth:`kernel_ready`)."""
+        return self._kc_ptr
+
     def reset(self, speed_hz=0.0, armed: bool | None = None) -> None:
         """Set the speeds (scalar or (n,), Hz), hold them as the command, zero the counters.
 
@@ -99,6 +109,8 @@ class EscModel:
         self._d1 = 1.0 - q.decel_max_slope * dt / q.speed_ref_hz
         self._a0 = q.accel_max_at_zero * dt
         self._a1 = 1.0 - q.accel_max_slope * dt / q.speed_ref_hz
+        self._kc = np.array([self._decay, self._d0, self._d1, self._a0, self._a1, self._w_min, self._w_max])
+        self._kc_ptr = self._kc.__array_interface__["data"][0]
 
     def step(self, cmd_hz, dt: float) -> np.ndarray:
         """Advance by ``dt`` (s) with the command ``cmd_hz`` (n,) in Hz; return the new speeds (a copy).

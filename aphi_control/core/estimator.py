@@ -261,6 +261,8 @@ class Eskf:
         self._cov_rows = max(1, int(round(pr.covariance_step_s / dt_nom)))
         self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
+        self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
+        self._h_ptr, self._kst_ptr = rate_kernel.address(self._h), rate_kernel.address(self._kst)
         # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
         self._var_a = pr.accel_noise_mps2 ** 2
         self._var_g = pr.gyro_noise_radps ** 2
@@ -415,17 +417,16 @@ class Eskf:
             for s in range(S):
                 self.predict(t[s], specific_force_body[s], angular_rate_body[s])
             return
-        ts = np.ascontiguousarray(t, dtype=float)
-        f = np.ascontiguousarray(specific_force_body, dtype=float)
-        w = np.ascontiguousarray(angular_rate_body, dtype=float)
+        buf = self._kbuf
+        rows = buf.fill(t, specific_force_body, angular_rate_body)
         st = self._kernel_state()
         kernel = rate_kernel.load().aphi_eskf_predict
         s = 0
         while s < S:
             snap_idx, snap_P = self._snaps[-1]
-            n = kernel(st.ctypes.data, self._h.ctypes.data, self._m + 1 - self._base, self._h.shape[0],
-                       self._cov_rows - (self._m - snap_idx), S - s, ts[s:].ctypes.data, f[s:].ctypes.data,
-                       w[s:].ctypes.data, self._g, self._max_f2, self._max_w2)
+            n = kernel(self._kst_ptr, self._h_ptr, self._m + 1 - self._base, self._h.shape[0],
+                       max(1, self._cov_rows - (self._m - snap_idx)), S - s, buf.ptr + 56 * s, self._g, self._max_f2,
+                       self._max_w2)
             if n:
                 s += n
                 self._m += n
@@ -433,13 +434,15 @@ class Eskf:
                 if self._m - snap_idx >= self._cov_rows:
                     self._push_snapshot(self._m, self._propagate(snap_P, snap_idx, self._m))
             else:  # rejected, or the buffer is full: the Python path counts / compacts
-                self.predict(ts[s], f[s], w[s])
+                self.predict(rows[s, 0], rows[s, 1:4], rows[s, 4:7])
                 s += 1
                 st = self._kernel_state()
 
     def _kernel_state(self) -> np.ndarray:
         """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last."""
-        return np.array([self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last])
+        st = self._kst
+        st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
+        return st
 
     def _from_kernel_state(self, st: np.ndarray) -> None:
         x = st.tolist()

@@ -140,7 +140,11 @@ class FtFilter:
         self.sos = sos
         """Second-order sections of the low-pass, (n_sections, 6), as scipy.signal returns them."""
         self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
-        self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel
+        self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
+        self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
+        self._kbuf = rate_kernel.SampleBuffer()
+        self._sections_ptr, self._kst_ptr, self._kout_ptr, self._kcounts_ptr = (
+            rate_kernel.address(a) for a in (self._sections_c, self._kst, self._kout, self._kcounts))
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
@@ -248,30 +252,31 @@ class FtFilter:
                 self.update(t[s], force_ee[s], torque_ee[s], R_world_body, R_world_surface)
             return
         R = np.ascontiguousarray(_R_surface_body(R_world_body, R_world_surface))
-        ts = np.ascontiguousarray(t, dtype=float)
-        wrench = np.ascontiguousarray(np.hstack((force_ee, torque_ee)), dtype=float)
-        p = self.params
+        rows = self._kbuf.fill(t, force_ee, torque_ee)
         s = 0
         while s < S:
             if self._z is None or self._last_good is None or self._tare_left > 0:
                 n = 0
             else:
-                n = self._kernel_run(R, ts[s:], wrench[s:], p)
+                n = self._kernel_run(R, s, S - s)
             if n:
                 s += n
             else:
-                self.update(ts[s], wrench[s, :3], wrench[s, 3:], R_world_body, R_world_surface)
+                self.update(rows[s, 0], rows[s, 1:4], rows[s, 4:7], R_world_body, R_world_surface)
                 s += 1
 
-    def _kernel_run(self, R: np.ndarray, ts: np.ndarray, wrench: np.ndarray, p: FtFilterParams) -> int:
-        """The good samples at the start of ``ts`` / ``wrench`` ((S, 6)) through the kernel; how many."""
-        st = np.array([*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0)),
-                       *(x for zs in self._z for half in zs for x in half)])
-        out, out_t, counts = np.empty(12), np.empty(1), np.zeros(2, dtype=np.intc)
+    def _kernel_run(self, R: np.ndarray, s: int, S: int) -> int:
+        """The good samples among the S buffered from row ``s`` on through the kernel; how many."""
+        p = self.params
+        st = self._kst
+        st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
+        st[15:] = [x for zs in self._z for half in zs for x in half]
+        out, counts = self._kout, self._kcounts
+        counts[0] = 0
         n = rate_kernel.load().aphi_ft_update(
-            st.ctypes.data, len(self._sections), self._sections_c.ctypes.data, R.ctypes.data, len(ts), ts.ctypes.data,
-            wrench.ctypes.data, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2,
-            out.ctypes.data, out_t.ctypes.data, counts.ctypes.data)
+            self._kst_ptr, len(self._sections), self._sections_ptr, rate_kernel.address(R), S,
+            self._kbuf.ptr + 56 * s, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2,
+            self._kout_ptr, self._kcounts_ptr)
         if n == 0:
             return 0
         x = st.tolist()
@@ -280,10 +285,9 @@ class FtFilter:
         self.samples += n
         self.saturated_samples += int(counts[0])
         self._spike_run = 0
-        t_last = float(out_t[0])
-        self._last_t = t_last
         y = out.tolist()
-        self._out = (t_last, y[:6], y[6:], bool(counts[1]), False, self.samples, self.rejected_nonfinite,
+        self._last_t = y[12]
+        self._out = (y[12], y[:6], y[6:12], bool(counts[1]), False, self.samples, self.rejected_nonfinite,
                      self.rejected_spikes, self.saturated_samples)
         return n
 

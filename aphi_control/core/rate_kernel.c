@@ -13,17 +13,18 @@
 
 /* State st (29): t, p (3), v (3), q (4), R (9, row-major), ba (3), bg (3), w_last (3).
  * h: the history buffer (rows of 31 columns), row `row` is the next to write, `rows` in all.
- * Consumes samples (ts[s], f[3 s ..], w[3 s ..]) while each is accepted (t > st.t, |f|^2 <= max_f2,
+ * Consumes samples (imu[7 s ..]: t, specific force (3), angular rate (3)) while each is accepted (t > st.t, |f|^2 <= max_f2,
  * |w|^2 <= max_w2) and a row is free, at most `due` of them (the samples until the next covariance
  * snapshot); returns how many it consumed. */
-int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, const double* ts,
-                      const double* f, const double* w, double g, double max_f2, double max_w2)
+int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, const double* imu, double g,
+                      double max_f2, double max_w2)
 {
     int s = 0;
     for (; s < S && s < due && row < rows; ++s, ++row) {
-        const double t = ts[s];
-        const double fx = f[3 * s], fy = f[3 * s + 1], fz = f[3 * s + 2];
-        const double wx = w[3 * s], wy = w[3 * s + 1], wz = w[3 * s + 2];
+        const double* x = imu + 7 * s;
+        const double t = x[0];
+        const double fx = x[1], fy = x[2], fz = x[3];
+        const double wx = x[4], wy = x[5], wz = x[6];
         if (!(t > st[0] && fx * fx + fy * fy + fz * fz <= max_f2 && wx * wx + wy * wy + wz * wz <= max_w2))
             break;
         double* p = st + 1, * v = st + 4, * q = st + 7, * Ra = st + 11, * ba = st + 20, * bg = st + 23;
@@ -80,21 +81,21 @@ int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, 
 
 /* State st: bias (6), last good wrench (6), last surface-frame force (3), then per low-pass
  * section z1 (6) and z2 (6); sec: per section b0, b1, b2, a1, a2.  R (9, row-major): the
- * rotation of the block into the surface frame.  Consumes samples (ts[s], wrench[6 s ..]) while
+ * rotation of the block into the surface frame.  Consumes samples (ft[7 s ..]: t, force, torque) while
  * each is finite, no spike (|f - last good f|^2 <= spike2) and its rotated force finite; for each:
  * the saturation flag (counted in counts[0]), last good = it, the tared force rotated, the
- * low-pass; out (12): the low-passed and the raw surface-frame force / torque of the last sample,
- * out_t its time, counts[1] = its saturation flag.  Returns how many samples it consumed. */
-int aphi_ft_update(double* st, int n_sec, const double* sec, const double* R, int S, const double* ts,
-                   const double* wrench, double sat_f, double sat_t, double spike2, double* out, double* out_t,
-                   int* counts)
+ * low-pass; out (13): the low-passed and the raw surface-frame force / torque of the last sample
+ * and its time, counts[1] = its saturation flag.  Returns how many samples it consumed. */
+int aphi_ft_update(double* st, int n_sec, const double* sec, const double* R, int S, const double* ft,
+                   double sat_f, double sat_t, double spike2, double* out, int* counts)
 {
     int s = 0;
     double* bias = st, * good = st + 6, * fs_last = st + 12, * z = st + 15;
     for (; s < S; ++s) {
-        const double* x6 = wrench + 6 * s;
+        const double* x6 = ft + 7 * s + 1;
+        const double ts = ft[7 * s];
         const double fx = x6[0], fy = x6[1], fz = x6[2], tx = x6[3], ty = x6[4], tz = x6[5];
-        if (!isfinite(ts[s]) || !isfinite(fx + fy + fz + tx + ty + tz))
+        if (!isfinite(ts) || !isfinite(fx + fy + fz + tx + ty + tz))
             break;
         const double dx = fx - good[0], dy = fy - good[1], dz = fz - good[2];
         if (dx * dx + dy * dy + dz * dz > spike2)
@@ -124,7 +125,75 @@ int aphi_ft_update(double* st, int n_sec, const double* sec, const double* R, in
             }
         }
         memcpy(out, x, sizeof x);
-        *out_t = ts[s];
+        out[12] = ts;
     }
     return s;
+}
+
+/* ------------------------------------------------------------------ Rotorcraft.period (armed) */
+
+/* EscModel.advance, armed: the command clipped to [lo, hi] (into held), the exact first-order
+ * step, the two acceleration bounds at the speed of the start of the step.  c: dec, d0, d1, a0,
+ * a1, lo, hi. */
+static void esc_armed(int n, const double* c, const double* cmd, double* speed, double* held)
+{
+    const double dec = c[0], d0 = c[1], d1 = c[2], a0 = c[3], a1 = c[4], lo = c[5], hi = c[6];
+    const double rest = 1.0 - dec;
+    for (int i = 0; i < n; ++i) {
+        double u = cmd[i] >= lo ? cmd[i] : lo;
+        u = u <= hi ? u : hi;
+        held[i] = u;
+        const double w = speed[i];
+        double v = w * dec + u * rest;
+        double b = w * d1 - d0;
+        v = v >= b ? v : b;
+        b = w * a1 + a0;
+        speed[i] = v <= b ? v : b;
+    }
+}
+
+/* The S physics steps of a period from t (s) with the command cmd (n, Hz) held: the ESC (speed,
+ * held; coefficients c_esc) and, until it declares a failure, the rotor-failure detector (its own
+ * ESC model dspeed, dheld, c_det; residual threshold thr, persistence limit; since: the time each
+ * rotor became suspect, NaN if it is not; residual: |measured - expected| of its last step).
+ * state (7 x n): cmd, speed, held, dspeed, dheld, since, residual.
+ * out (S x n): the measured speeds of each step.  Returns the step at which the detector declared
+ * a failure (its rotor in *rotor), or -1. */
+int aphi_esc_period(int S, int n, double t, double dt, double* state, const double* c_esc, const double* c_det,
+                    double thr, double limit, double* out, int* rotor)
+{
+    const double* cmd = state;
+    double* speed = state + n, * held = state + 2 * n, * dspeed = state + 3 * n, * dheld = state + 4 * n;
+    double* since = state + 5 * n, * residual = state + 6 * n;
+    int failed = -1;
+    for (int j = 0; j < S; ++j) {
+        esc_armed(n, c_esc, cmd, speed, held);
+        memcpy(out + (size_t)j * n, speed, (size_t)n * sizeof(double));
+        if (failed >= 0)
+            continue;
+        const double t_end = t + (double)(j + 1) * dt;
+        esc_armed(n, c_det, cmd, dspeed, dheld);
+        int any = 0;
+        for (int i = 0; i < n; ++i) {
+            const double r = fabs(speed[i] - dspeed[i]);
+            residual[i] = r;
+            if (r > thr) {
+                any = 1;
+                if (since[i] != since[i])
+                    since[i] = t_end;
+            } else {
+                since[i] = NAN;
+            }
+        }
+        if (any) {
+            for (int i = 0; i < n; ++i) {
+                if (residual[i] > thr && t_end - since[i] >= limit) {
+                    failed = j;
+                    *rotor = i;
+                    break;
+                }
+            }
+        }
+    }
+    return failed;
 }

@@ -14,23 +14,55 @@ import functools
 import os
 from pathlib import Path
 
+import numpy as np
+
 from aphi_base.cbuild import EXACT_CFLAGS, load_kernel
 
 _SOURCE = Path(__file__).with_name("rate_kernel.c")
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
 
 
+ENABLED = os.environ.get("APHI_C_KERNELS", "1") != "0"
+"""Whether the block methods use the C kernels (tests switch it off to run the Python twin)."""
+
+
 def enabled() -> bool:
-    """Whether the block methods use the C kernels (``APHI_C_KERNELS`` is not ``0``)."""
-    return os.environ.get("APHI_C_KERNELS", "1") != "0"
+    """:data:`ENABLED`."""
+    return ENABLED
 
 
 @functools.lru_cache(maxsize=None)
 def load() -> ctypes.CDLL:
     """The compiled kernels; SolverBuildError if they do not compile."""
     lib = load_kernel(_SOURCE, tag="aphi_rate_kernel", cflags=EXACT_CFLAGS)
-    lib.aphi_eskf_predict.restype = _I
-    lib.aphi_eskf_predict.argtypes = [_P, _P, _I, _I, _I, _I, _P, _P, _P, _D, _D, _D]
-    lib.aphi_ft_update.restype = _I
-    lib.aphi_ft_update.argtypes = [_P, _I, _P, _P, _I, _P, _P, _D, _D, _D, _P, _P, _P]
+    for name, args in (("aphi_eskf_predict", [_P, _P, _I, _I, _I, _I, _P, _D, _D, _D]),
+                       ("aphi_ft_update", [_P, _I, _P, _P, _I, _P, _D, _D, _D, _P, _P]),
+                       ("aphi_esc_period", [_I, _I, _D, _D, _P, _P, _P, _D, _D, _P, _P])):
+        f = getattr(lib, name)
+        f.restype, f.argtypes = _I, args
     return lib
+
+
+def address(a) -> int:
+    """The data address of the C-contiguous array ``a`` (kept alive by its owner)."""
+    return a.__array_interface__["data"][0]
+
+
+class SampleBuffer:
+    """Rows of [t, 3 values, 3 values] for a kernel (grown on demand, one address per size)."""
+
+    def __init__(self) -> None:
+        self.rows = np.empty((0, 7))
+        self.ptr = 0
+
+    def fill(self, t, a, b) -> np.ndarray:
+        """The first S rows set to (t, a, b) (``t`` (S,), ``a``, ``b`` (S, 3))."""
+        S = len(t)
+        if S > len(self.rows):
+            self.rows = np.empty((max(S, 8), 7))
+            self.ptr = address(self.rows)
+        r = self.rows
+        r[:S, 0] = t
+        r[:S, 1:4] = a
+        r[:S, 4:7] = b
+        return r

@@ -60,6 +60,21 @@ class RotorFailureDetector:
         return self.failed_rotor is not None
 
     @property
+    def model(self) -> EscModel:
+        """The ESC model the commands run through (the rotorcraft's C kernel steps it)."""
+        return self._esc
+
+    @property
+    def persistence_limit_s(self) -> float:
+        """The suspect time at which a rotor is declared failed (s): the persistence less a tolerance."""
+        return self.params.persistence_s - _TIME_TOL
+
+    def kernel_ready(self, dt: float) -> bool:
+        """Started, nothing declared and the model set up for steps of ``dt``: the rotorcraft's C
+        kernel may run the next steps (:mod:`aphi_control.core.rate_kernel`)."""
+        return self._started and self.failed_rotor is None and self._esc.kernel_ready(dt)
+
+    @property
     def residual_hz(self) -> np.ndarray:
         """|measured - expected| speed of each rotor at the last update (Hz, (n,))."""
         return np.array(self._residual)
@@ -98,7 +113,7 @@ class RotorFailureDetector:
             else:
                 since[i] = math.nan
         if self.failed_rotor is None and any_suspect:
-            limit = self.params.persistence_s - _TIME_TOL
+            limit = self.persistence_limit_s
             for i, r in enumerate(res):  # the lowest index first, as a scan of the rotors would find it
                 if r > thr and t - since[i] >= limit:
                     self.failed_rotor = i

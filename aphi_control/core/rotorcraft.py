@@ -28,6 +28,7 @@ from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
 from aphi_base.params import RobotParams
+from aphi_control.core import rate_kernel
 from aphi_control.core.esc import EscModel
 from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams, rate_watchdog_params_from
 from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
@@ -149,6 +150,8 @@ class Rotorcraft:
         self.rotor_loss = rotor_loss
         self.imu_rate = RateWatchdog(params.imu_rate, "imu")
         self.command_rate = RateWatchdog(params.command_rate, "command")
+        self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
+        self._kst_ptr, self._krotor_ptr = rate_kernel.address(self._kst), rate_kernel.address(self._krotor)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -235,17 +238,51 @@ class Rotorcraft:
         self._take(t, cmd)
         p = self.params
         dt = p.physics_step_s
-        out = []
         cmd = self.cmd_hz.tolist()  # held over the period (plain floats: EscModel.advance)
-        for j in range(p.steps_per_period):
-            w = self.esc.advance(cmd, dt)
-            if self.rotor_loss is not None:  # the step covers [t + j dt, t + (j + 1) dt)
-                w = self.rotor_loss.apply(t + j * dt, np.array(w)).tolist()
-            self._detect(t + (j + 1) * dt, cmd, w)
-            out.append(w)
+        out = self._kernel_steps(t, cmd) if self._kernel_covers(cmd) else None
+        if out is None:
+            out = []
+            for j in range(p.steps_per_period):
+                w = self.esc.advance(cmd, dt)
+                if self.rotor_loss is not None:  # the step covers [t + j dt, t + (j + 1) dt)
+                    w = self.rotor_loss.apply(t + j * dt, np.array(w)).tolist()
+                self._detect(t + (j + 1) * dt, cmd, w)
+                out.append(w)
+            out = np.array(out)
         self.counters["periods"] += 1
         self._judge_rates(t)
-        return np.array(out)
+        return out
+
+    def _kernel_covers(self, cmd: list) -> bool:
+        """Whether the period's steps can go through the C kernel: armed, the detector running
+        (its model started) and nothing declared, no injected rotor loss, a finite command, both
+        ESC models set up for this step (:mod:`aphi_control.core.rate_kernel`)."""
+        det = self.detector
+        dt = self.params.physics_step_s
+        return (self.esc.armed and self.failure is None and self.rotor_loss is None and self._detector_live
+                and det.kernel_ready(dt) and self.esc.kernel_ready(dt) and all(map(math.isfinite, cmd))
+                and rate_kernel.enabled())
+
+    def _kernel_steps(self, t: float, cmd: list) -> np.ndarray:
+        """The period's physics steps in C: the ESC and the detector as the Python loop runs them;
+        the measured speeds (steps, n)."""
+        p, n, det = self.params, self.n, self.detector
+        S, dt = p.steps_per_period, p.physics_step_s
+        esc, desc = self.esc, det.model
+        c = self._kst
+        c[:] = [cmd, esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual]
+        out = np.empty((S, n))
+        failed = rate_kernel.load().aphi_esc_period(
+            S, n, t, dt, self._kst_ptr, esc.kernel_coefficients_ptr(), desc.kernel_coefficients_ptr(),
+            det.params.residual_threshold_hz, det.persistence_limit_s, rate_kernel.address(out), self._krotor_ptr)
+        x = c.tolist()
+        esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual = x[1:]
+        if failed >= 0:
+            t_end = t + (failed + 1) * dt
+            rotor = int(self._krotor[0])
+            det.failed_rotor, det.t_detect = rotor, t_end
+            self._declare_failure(t_end, rotor)
+        return out
 
     def _checked(self, command_hz):
         if command_hz is None:
@@ -301,6 +338,10 @@ class Rotorcraft:
         rotor = self.detector.update_values(t_end, cmd_hz, measured_hz, self.params.physics_step_s)
         if rotor is None:
             return
+        self._declare_failure(t_end, rotor)
+
+    def _declare_failure(self, t_end: float, rotor: int) -> None:
+        """The detector declared ``rotor`` failed at the step ending at ``t_end``: latch, count, log."""
         self.failure = (int(rotor), float(self.detector.t_detect))
         self.counters["rotor_failures"] += 1
         self._event(t_end, "rotor_failure", "ERROR",

@@ -96,6 +96,11 @@ class ClosedLoopLog:
         return ClosedLoopLog(**out)
 
 
+def _rows(steps: list):
+    """The row index of ``steps`` (increasing step indices): a slice when they are consecutive."""
+    return slice(steps[0], steps[-1] + 1) if steps[-1] - steps[0] == len(steps) - 1 else steps
+
+
 class ClosedLoop:
     """Controller, supervisor, rotorcraft and simulator (+ estimator and F/T filter for
     ``feedback = "estimated"``) in one process.
@@ -185,12 +190,11 @@ class ClosedLoop:
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
-        s = self.estimator.state()
-        self._R_est = quat_to_matrix(s.q_world_body)
+        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values
+        self._R_est = quat_to_matrix(q)
         ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         f = ft.f_contact_surface if ft is not None else np.zeros(3)
-        return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
-                                          f, self.o_be, valid=bool(s.valid), R_world_body=self._R_est)
+        return controller_input_from_body(t, p, v, q, omega, f, self.o_be, valid=bool(valid), R_world_body=self._R_est)
 
     # ------------------------------------------------------------------ run
 
@@ -248,17 +252,20 @@ class ClosedLoop:
             while stop < len(imu) and imu[stop] <= j:
                 stop += 1
             if stop > start:
-                rows = imu[start:stop]
-                est.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
+                self._predict(ts, y, imu[start:stop])
             est.update_mocap(m.t_capture, m.p_world_body, m.q_world_body)
             start = stop
         if start < len(imu):
-            rows = imu[start:]
-            est.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
+            self._predict(ts, y, imu[start:])
         ft = samples.ft_steps
         if ft:
-            self.ft_filter.update_block(ts[ft], y[ft, 6:9], y[ft, 9:12], self._R_est, self._R_S)
+            rows = _rows(ft)
+            self.ft_filter.update_block(ts[rows], y[rows, 6:9], y[rows, 9:12], self._R_est, self._R_S)
             self._ft_fed = True
+
+    def _predict(self, ts: np.ndarray, y: np.ndarray, steps: list) -> None:
+        rows = _rows(steps)
+        self.estimator.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
 
     def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""

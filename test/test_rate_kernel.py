@@ -154,3 +154,30 @@ def test_simulator_block_matches_step_period(robot, world, sensors):
 @pytest.mark.parametrize("name", ["aphi_eskf_predict", "aphi_ft_update", "aphi_esc_period"])
 def test_the_kernels_compile_and_export(name):
     assert hasattr(rate_kernel.load(), name)
+
+
+def test_eskf_feedback_matches_state_and_defers_near_the_bound(monkeypatch):
+    import dataclasses
+
+    est = Eskf(load_estimator_params())
+    est.initialize(0.0, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])
+    decided, valid = 0, set()
+    for k, ts, f, w in _imu_blocks(periods=400):
+        est.predict_block(ts, f, w)
+        if k % 3 == 0 and not 150 < k < 250:  # a gap: the estimate turns invalid, then valid again
+            est.update_mocap(ts[-1] - 0.01, [0.0, 0.0, 1.0], [1.0, 1e-3, 0.0, 0.0])
+        t, p, v, q, omega, ok = est.feedback()
+        s = est.state()
+        assert (t, ok) == (s.t, s.valid) and np.array_equal(p, s.p_world_body) and np.array_equal(q, s.q_world_body)
+        assert np.array_equal(v, s.v_world_body) and np.array_equal(omega, s.omega_body)
+        decided += est._position_std_within() is not None
+        valid.add(s.valid)
+        if est._position_std_within() is not None:  # the kernel's variances are the covariance's to rounding
+            assert np.allclose(est._kvar[:3], np.diag(s.covariance)[:3], rtol=1e-12, atol=0.0)
+    assert valid == {True, False} and decided > 300
+    # a bound on the variance itself: the kernel cannot decide, state() does
+    est.params = dataclasses.replace(est.params, max_position_std_m=float(np.sqrt(est._kvar[:3].max())))
+    est._cache = None  # state() recomputes with the new bound
+    assert est._position_std_within() is None and est.feedback()[5] == est.state().valid
+    monkeypatch.setattr(rate_kernel, "ENABLED", False)
+    assert est._position_std_within() is None

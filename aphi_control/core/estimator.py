@@ -263,6 +263,8 @@ class Eskf:
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
         self._h_ptr, self._kst_ptr = rate_kernel.address(self._h), rate_kernel.address(self._kst)
+        self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
+        self._kvar_ptr = rate_kernel.address(self._kvar)
         # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
         self._var_a = pr.accel_noise_mps2 ** 2
         self._var_g = pr.gyro_noise_radps ** 2
@@ -583,6 +585,48 @@ class Eskf:
         )
         self._cache = st
         return st
+
+    def feedback(self) -> tuple:
+        """(t, p_world_body, v_world_body, q_world_body, omega_body, valid) of :meth:`state`, the
+        same values, without building the covariance when its validity test is decided anyway.
+
+        ``valid`` needs only whether the position variances of the covariance propagated to now
+        are below ``max_position_std_m ** 2`` (and that it is finite): the C kernel computes them
+        with the sum of the absolute values of their terms, and when each one is farther from
+        the bound than 1e-9 of that sum (rounding is below 1e-14 of it) the comparison is the
+        one :meth:`state` makes; otherwise (and before the kernel may run) :meth:`state` decides."""
+        if not self._initialized:
+            raise SensorDataError("estimator not initialised: no pose yet")
+        m = self._m
+        row = self._h[m - self._base]
+        q = row[_Q].copy()
+        if q[0] < 0.0:
+            q = -q
+        omega = np.array([w - b for w, b in zip(self._w_last, self._bg)])
+        within = self._position_std_within()
+        if within is None:
+            valid = self.state().valid
+        else:
+            valid = within and self._t - self._t_mocap <= self.params.max_mocap_age_s
+        return self._t, row[_P].copy(), row[_V].copy(), q, omega, valid
+
+    def _position_std_within(self) -> bool | None:
+        """Whether the position standard deviations of the covariance at the latest row are all
+        within ``max_position_std_m`` with everything finite, when the kernel decides it for
+        sure; None otherwise."""
+        s_idx, s_P = self._snaps[-1]
+        n = self._m - s_idx
+        if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
+            return None
+        out = self._kvar
+        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + 248 * (s_idx + 1 - self._base), n,
+                                                         rate_kernel.address(s_P), self._var_a, self._kvar_ptr):
+            return None
+        bound = self.params.max_position_std_m ** 2
+        var, total = out[:3].tolist(), out[3:].tolist()
+        if any(abs(v - bound) <= 1e-9 * (a + bound) for v, a in zip(var, total)):
+            return None
+        return max(var) < bound
 
     # ------------------------------------------------------------------ internals
 

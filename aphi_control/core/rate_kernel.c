@@ -197,3 +197,52 @@ int aphi_esc_period(int S, int n, double t, double dt, double* state, const doub
     }
     return failed;
 }
+
+/* ------------------------------------------------------------------ Eskf position variances */
+
+/* The position variances of Eskf._propagate's covariance without the rest of it: for the n
+ * stored rows H (31 columns each) after the snapshot P (15 x 15), the chunk's integrals (tc, W,
+ * E, s2ll) and the quadratic forms phi_i P phi_i^T + var_a s2ll of the three position rows of
+ * the transition matrix.  The sums run in another order than numpy's matrix products, so each
+ * value comes with the sum of the absolute values of its terms (out[3 + i]): the caller decides
+ * a comparison from them only with a margin far above any rounding, and otherwise computes the
+ * covariance itself.  out: the three variances, then the three absolute sums.  Returns 0 (and
+ * nothing) unless every entry of P and of the rows is finite and below 1e50 in magnitude (then
+ * the propagated covariance and its sum are finite). */
+int aphi_eskf_position_var(const double* H, int n, const double* P, double var_a, double* out)
+{
+    const double big = 1e50;
+    for (int i = 0; i < 225; ++i)
+        if (!(fabs(P[i]) < big))
+            return 0;
+    for (int i = 0; i < 31 * n; ++i)
+        if (!(fabs(H[i]) < big))
+            return 0;
+    const double t_end = H[31 * (n - 1)];
+    double tc = 0.0, s2ll = 0.0, W[3] = {0.0, 0.0, 0.0}, E[9] = {0.0};
+    for (int r = 0; r < n; ++r) {
+        const double* x = H + 31 * r;
+        const double dt = x[1];
+        const double lever = (t_end - x[0]) + 0.5 * dt;
+        const double wdl = dt * lever;
+        tc += dt;
+        s2ll += dt * dt * lever * lever;
+        for (int k = 0; k < 3; ++k) W[k] += wdl * x[18 + k];
+        for (int k = 0; k < 9; ++k) E[k] += wdl * x[21 + k];
+    }
+    const double rows[3][3] = {{0.0, W[2], -W[1]}, {-W[2], 0.0, W[0]}, {W[1], -W[0], 0.0}};  /* -[W]x */
+    for (int i = 0; i < 3; ++i) {
+        int idx[8] = {i, 3 + i, 6, 7, 8, 9, 10, 11};
+        double val[8] = {1.0, tc, rows[i][0], rows[i][1], rows[i][2], -E[3 * i], -E[3 * i + 1], -E[3 * i + 2]};
+        double q = 0.0, qa = 0.0;
+        for (int a = 0; a < 8; ++a)
+            for (int b = 0; b < 8; ++b) {
+                const double term = val[a] * P[15 * idx[a] + idx[b]] * val[b];
+                q += term;
+                qa += fabs(term);
+            }
+        out[i] = q + var_a * s2ll;
+        out[3 + i] = qa + fabs(var_a * s2ll);
+    }
+    return 1;
+}

@@ -100,6 +100,11 @@ def compile_shared_library(
     return lib
 
 
+#: Whether the exact C kernels of the 1 kHz path and of the reference horizon run (``APHI_C_KERNELS=0``
+#: in the environment: their Python twins instead, for A/B measurements; the modules that use them
+#: copy this at import, tests switch their copy).
+C_KERNELS = os.environ.get("APHI_C_KERNELS", "1") != "0"
+
 #: Flags of the scalar kernels that must reproduce Python's float arithmetic bit for bit: no
 #: contraction of a * b + c into one fused multiply-add (numpy and Python never fuse), no fast math.
 EXACT_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off", "-fno-fast-math")
@@ -113,6 +118,28 @@ def load_kernel(source: Path, *, tag: str, cflags: Sequence[str] = EXACT_CFLAGS,
     source = Path(source)
     lib = compile_shared_library({source.name: source.read_text()}, tag=tag, cflags=cflags, **kwargs)
     return ctypes.CDLL(str(lib))
+
+
+def address(array) -> int:
+    """The data address of ``array`` (C-contiguous, kept alive by its owner) for a C kernel."""
+    return array.__array_interface__["data"][0]
+
+
+class PointerCache:
+    """A mixin for objects that keep the data addresses of their own arrays for C kernels
+    (``_POINTERS``: address attribute -> array attribute): a copy or an unpickled object computes
+    them anew (a copied address would point into the original's arrays)."""
+
+    _POINTERS: dict = {}
+
+    def _cache_pointers(self) -> None:
+        for ptr, name in self._POINTERS.items():
+            array = getattr(self, name, None)
+            setattr(self, ptr, None if array is None else address(array))
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._cache_pointers()
 
 
 def clear_cache() -> None:

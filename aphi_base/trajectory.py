@@ -10,10 +10,14 @@ their start times.
 from __future__ import annotations
 
 import bisect
+import ctypes
+import functools
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from aphi_base.cbuild import C_KERNELS, load_kernel
 from aphi_base.errors import ConfigError
 
 
@@ -103,6 +107,12 @@ class WaypointTrajectory:
         self._yaw_list = self._yaw.tolist()
         self.phases = sorted(self.phases, key=lambda s: s[0])
         self._ph_times = [s[0] for s in self.phases]
+        self._k_args = self._k_out = None  # the C kernel's arguments and output addresses (_kernel_horizon)
+
+    def __setstate__(self, state: dict) -> None:
+        """A copy or an unpickled trajectory recomputes the kernel's addresses (they are of this process's arrays)."""
+        self.__dict__.update(state)
+        self._k_args = self._k_out = None
 
     @property
     def end_time(self) -> float:
@@ -143,6 +153,8 @@ class WaypointTrajectory:
             out = ReferenceHorizon.hold(self._P[0], 0.0, N, T_st, t0)
         out.t0 = t0
         out.T_st = T_st
+        if KERNEL and self._kernel_horizon(float(t0), N, float(T_st), out):
+            return out
         p, v, a, yaw, f = [], [], [], [], []
         point, f_rows, f_times, bisect_right = self._point, self._f_rows, self._f_times, bisect.bisect_right
         for k in range(N + 1):
@@ -156,6 +168,29 @@ class WaypointTrajectory:
         out.omega_body[:] = 0.0
         out.omega_dot_body[:] = 0.0
         return out
+
+    def _kernel_horizon(self, t0: float, N: int, T_st: float, out: ReferenceHorizon) -> bool:
+        """:meth:`horizon`'s points through trajectory_kernel.c (the same operations as
+        :meth:`_point`) into ``out``'s arrays; False (nothing written) unless they are C-contiguous."""
+        arrays = (out.p_world_ee, out.v_world_ee, out.a_world_ee, out.eta, out.f_contact_surface)
+        cached = self._k_out
+        if cached is None or cached[0] is not out or any(x is not y for x, y in zip(cached[1], arrays)):
+            if not all(x.flags.c_contiguous and x.dtype == np.float64 for x in arrays):
+                return False
+            self._k_out = cached = (out, arrays, [x.__array_interface__["data"][0] for x in arrays])
+        if self._k_args is None:
+            W = len(self._times)
+            self._k_data = data = [np.array(self._times, dtype=float), self._P.copy(),
+                                   np.array(self._dp_rows, dtype=float).reshape(max(W - 1, 0), 3),
+                                   np.array(self._spans + [1.0]), np.array(self._spans2 + [1.0]),
+                                   np.array(self._yaw_list), np.array(self._f_times + [0.0], dtype=float),
+                                   np.array(self._f_rows, dtype=float)]
+            ptr = [x.__array_interface__["data"][0] for x in data]
+            self._k_args = (W, *ptr[:6], len(self._f_times), *ptr[6:])
+        _horizon_kernel()(*self._k_args, t0, N, T_st, *cached[2])
+        out.omega_body[:] = 0.0
+        out.omega_dot_body[:] = 0.0
+        return True
 
     def _point(self, t: float, p: list, v: list, a: list, yaw: list) -> None:
         """Append :meth:`sample` at ``t`` to the four lists, as tuples of Python floats."""
@@ -179,6 +214,19 @@ class WaypointTrajectory:
 
 
 _ZERO3 = (0.0, 0.0, 0.0)
+
+KERNEL = C_KERNELS
+"""Whether :meth:`WaypointTrajectory.horizon` uses trajectory_kernel.c (tests switch it off)."""
+
+
+@functools.lru_cache(maxsize=None)
+def _horizon_kernel():
+    """``aphi_horizon`` of trajectory_kernel.c, compiled on first use (:func:`aphi_base.cbuild.load_kernel`)."""
+    P, I, D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+    f = load_kernel(Path(__file__).with_name("trajectory_kernel.c"), tag="aphi_trajectory_kernel").aphi_horizon
+    f.restype = None
+    f.argtypes = [I, P, P, P, P, P, P, I, P, P, D, I, D, P, P, P, P, P]
+    return f
 
 
 @dataclass

@@ -181,3 +181,25 @@ def test_eskf_feedback_matches_state_and_defers_near_the_bound(monkeypatch):
     assert est._position_std_within() is None and est.feedback()[5] == est.state().valid
     monkeypatch.setattr(rate_kernel, "ENABLED", False)
     assert est._position_std_within() is None
+
+
+def test_copies_compute_their_own_kernel_addresses(robot):
+    import copy
+    import pickle
+
+    from aphi_base.trajectory import Waypoint, WaypointTrajectory
+
+    est = Eskf(load_estimator_params())
+    ft = FtFilter(load_ft_filter_params())
+    rc = Rotorcraft(robot, load_rotorcraft_params(control_period_s=0.004, physics_step_s=0.001, imu_rate_hz=1000.0))
+    rc.period(0.0, rc.hover_hz)  # sets up the ESC's coefficients
+    for obj, arrays in ((est, ("_h", "_kst", "_kvar")), (ft, ("_kst", "_kout")), (rc, ("_kst",)),
+                        (rc.esc, ("_kc",))):
+        for twin in (copy.deepcopy(obj), pickle.loads(pickle.dumps(obj))):
+            for name in arrays:
+                assert getattr(twin, name + "_ptr") == rate_kernel.address(getattr(twin, name))
+                assert getattr(twin, name + "_ptr") != getattr(obj, name + "_ptr")
+    traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(3.0, (0.5, 2.5, 1.4))])
+    a = traj.horizon(1.0, 10, 0.1)
+    b = copy.deepcopy(traj).horizon(1.0, 10, 0.1)
+    assert np.array_equal(a.p_world_ee, b.p_world_ee) and copy.deepcopy(traj)._k_args is None

@@ -38,3 +38,23 @@ def test_horizon_with_yaw_integer_times_and_a_single_waypoint():
                                Waypoint(7, (0.5, 2.5, 1.4), -0.5)], force_steps=[(2.0, (0.0, -4.0, 0.0))])
     _check(traj, np.linspace(-0.5, 8.0, 173), N=20, T_st=0.05)
     _check(WaypointTrajectory([Waypoint(1.0, (0.0, 2.4, 1.5), 0.3)]), [0.0, 0.95, 1.0, 2.0])
+
+
+def test_horizon_kernel_is_the_python_loop(monkeypatch):
+    """trajectory_kernel.c writes the points of the Python-float loop (_point), bit for bit, and
+    does the work (_point is not called while it runs)."""
+    from aphi_base import trajectory
+
+    traj = load_scenario("hybrid_slide_low").in_world(scenario_world(load_scenario("hybrid_slide_low")).wall).trajectory()
+    times = np.linspace(-0.5, traj.end_time + 0.5, 301)
+    monkeypatch.setattr(trajectory, "KERNEL", False)
+    ref = [traj.horizon(float(t), 10, 0.1) for t in times]
+    calls = []
+    monkeypatch.setattr(trajectory, "KERNEL", True)
+    monkeypatch.setattr(WaypointTrajectory, "_point", lambda *a: calls.append(a))
+    out = None
+    for t, r in zip(times, ref):
+        out = traj.horizon(float(t), 10, 0.1, out)
+        for name in ("p_world_ee", "v_world_ee", "a_world_ee", "eta", "f_contact_surface"):
+            assert getattr(out, name).tobytes() == getattr(r, name).tobytes(), (t, name)
+    assert not calls

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from aphi_base.cbuild import PointerCache
 from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams
 
@@ -27,7 +28,7 @@ from aphi_base.params import RobotParams
 STOP_SPEED_HZ = 0.05
 
 
-class EscModel:
+class EscModel(PointerCache):
     """First-order, rate-limited rotor speed loop for the n rotors of ``robot``.
 
     Parameters
@@ -35,6 +36,8 @@ class EscModel:
     robot : RobotParams
         Provides tau (``robot.esc.time_constant_s``), the speed limits and the acceleration bounds.
     """
+
+    _POINTERS = {"_kc_ptr": "_kc"}  # the armed step's constants for the rotorcraft's C kernel
 
     def __init__(self, robot: RobotParams) -> None:
         self._robot = robot
@@ -110,7 +113,7 @@ class EscModel:
         self._a0 = q.accel_max_at_zero * dt
         self._a1 = 1.0 - q.accel_max_slope * dt / q.speed_ref_hz
         self._kc = np.array([self._decay, self._d0, self._d1, self._a0, self._a1, self._w_min, self._w_max])
-        self._kc_ptr = self._kc.__array_interface__["data"][0]
+        self._cache_pointers()
 
     def step(self, cmd_hz, dt: float) -> np.ndarray:
         """Advance by ``dt`` (s) with the command ``cmd_hz`` (n,) in Hz; return the new speeds (a copy).

@@ -243,13 +243,15 @@ def _skew(v) -> np.ndarray:
     return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 
-class Eskf:
+class Eskf(rate_kernel.PointerCache):
     """Error-state Kalman filter: IMU propagation, delayed motion-capture updates, validity.
 
     ``predict`` at the IMU rate, ``update_mocap`` at the motion-capture rate (any latency up to
     ``history_length_s``), ``state()`` whenever an estimate is needed (it does not change the
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
+
+    _POINTERS = {"_h_ptr": "_h", "_kst_ptr": "_kst", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -262,9 +264,8 @@ class Eskf:
         self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
-        self._h_ptr, self._kst_ptr = rate_kernel.address(self._h), rate_kernel.address(self._kst)
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
-        self._kvar_ptr = rate_kernel.address(self._kvar)
+        self._cache_pointers()
         # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
         self._var_a = pr.accel_noise_mps2 ** 2
         self._var_g = pr.gyro_noise_radps ** 2

@@ -131,8 +131,11 @@ def _rotate(R: np.ndarray, x: float, y: float, z: float) -> list:
     return [r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z]
 
 
-class FtFilter:
+class FtFilter(rate_kernel.PointerCache):
     """Streaming F/T processing; one instance per sensor.  See the module docstring."""
+
+    _POINTERS = {"_sections_ptr": "_sections_c", "_kst_ptr": "_kst", "_kout_ptr": "_kout",
+                 "_kcounts_ptr": "_kcounts"}  # update_block's arrays
 
     def __init__(self, params: FtFilterParams) -> None:
         self.params = params
@@ -143,8 +146,7 @@ class FtFilter:
         self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
         self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
         self._kbuf = rate_kernel.SampleBuffer()
-        self._sections_ptr, self._kst_ptr, self._kout_ptr, self._kcounts_ptr = (
-            rate_kernel.address(a) for a in (self._sections_c, self._kst, self._kout, self._kcounts))
+        self._cache_pointers()
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]

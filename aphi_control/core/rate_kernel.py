@@ -5,24 +5,24 @@ Compiled on first use by :func:`aphi_base.cbuild.load_kernel` (cached in ``$APHI
 keyed by the source text) with :data:`aphi_base.cbuild.EXACT_CFLAGS`: each function repeats the
 Python-float arithmetic of the method it stands for operation by operation, so the results are
 the same bit for bit (test/test_rate_kernel.py).  ``APHI_C_KERNELS=0`` in the environment turns
-them off (the block methods then run the per-sample Python code; for A/B measurements).
+them off (:data:`aphi_base.cbuild.C_KERNELS`; the block methods then run the per-sample Python
+code; for A/B measurements).
 """
 from __future__ import annotations
 
 import ctypes
 import functools
-import os
 from pathlib import Path
 
 import numpy as np
 
-from aphi_base.cbuild import EXACT_CFLAGS, load_kernel
+from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, PointerCache, address, load_kernel  # noqa: F401 - address re-exported
 
 _SOURCE = Path(__file__).with_name("rate_kernel.c")
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
 
 
-ENABLED = os.environ.get("APHI_C_KERNELS", "1") != "0"
+ENABLED = C_KERNELS
 """Whether the block methods use the C kernels (tests switch it off to run the Python twin)."""
 
 
@@ -44,24 +44,21 @@ def load() -> ctypes.CDLL:
     return lib
 
 
-def address(a) -> int:
-    """The data address of the C-contiguous array ``a`` (kept alive by its owner)."""
-    return a.__array_interface__["data"][0]
+class SampleBuffer(PointerCache):
+    """Rows of [t, 3 values, 3 values] for a kernel (grown on demand)."""
 
-
-class SampleBuffer:
-    """Rows of [t, 3 values, 3 values] for a kernel (grown on demand, one address per size)."""
+    _POINTERS = {"ptr": "rows"}
 
     def __init__(self) -> None:
-        self.rows = np.empty((0, 7))
-        self.ptr = 0
+        self.rows = np.empty((8, 7))
+        self._cache_pointers()
 
     def fill(self, t, a, b) -> np.ndarray:
         """The first S rows set to (t, a, b) (``t`` (S,), ``a``, ``b`` (S, 3))."""
         S = len(t)
         if S > len(self.rows):
-            self.rows = np.empty((max(S, 8), 7))
-            self.ptr = address(self.rows)
+            self.rows = np.empty((S, 7))
+            self._cache_pointers()
         r = self.rows
         r[:S, 0] = t
         r[:S, 1:4] = a

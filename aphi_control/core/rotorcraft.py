@@ -125,7 +125,7 @@ class RotorcraftEvent:
     text: str
 
 
-class Rotorcraft:
+class Rotorcraft(rate_kernel.PointerCache):
     """The rotorcraft's ESCs, soft start, input watchdog, rate watchdogs and rotor-failure detector.
 
     Parameters
@@ -139,6 +139,8 @@ class Rotorcraft:
         applied to the measured speeds of every physics step starting at t.
     """
 
+    _POINTERS = {"_kst_ptr": "_kst", "_krotor_ptr": "_krotor"}  # the C kernel's state
+
     def __init__(self, robot: RobotParams, params: RotorcraftParams, rotor_loss=None) -> None:
         self.robot = robot
         self.params = params
@@ -151,7 +153,7 @@ class Rotorcraft:
         self.imu_rate = RateWatchdog(params.imu_rate, "imu")
         self.command_rate = RateWatchdog(params.command_rate, "command")
         self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
-        self._kst_ptr, self._krotor_ptr = rate_kernel.address(self._kst), rate_kernel.address(self._krotor)
+        self._cache_pointers()
         self.reset()
 
     # ------------------------------------------------------------------ state

@@ -286,13 +286,13 @@ class ClosedLoop:
             if progress is not None and k % 250 == 0:
                 progress(out.t, time.perf_counter() - wall0)
         log.wall_time_s = time.perf_counter() - wall0
+        log.u_lo[:K], log.u_hi[:K] = thrust_rate_bounds(self.robot, log.gamma_prev[:K])  # elementwise: the per-row values
         log.counters = dict(self.controller.counters.as_dict())
         return log
 
     def _log_step(self, log: ClosedLoopLog, k: int, out, inp: ControllerInput, ref: ReferenceHorizon,
                   gamma_prev: np.ndarray, res) -> None:
         used_ref = getattr(self.controller, "_ref", None) or ref
-        lo, hi = thrust_rate_bounds(self.robot, gamma_prev)
         tr = out.truth
         log.t[k] = out.t
         log.p_world_ee[k] = tr.p_world_ee
@@ -310,8 +310,6 @@ class ClosedLoop:
         log.gamma_cmd[k] = res.gamma_cmd_n
         log.u[k] = res.u
         log.u_solver[k] = res.u_solver if getattr(res, "u_solver", None) is not None else np.nan
-        log.u_lo[k] = lo
-        log.u_hi[k] = hi
         log.thrust_applied[k] = tr.thrust_n
         if tr.f_disturbance_world is not None:  # ground truth only: no controller sees it
             if log.f_disturbance is None:

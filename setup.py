@@ -22,7 +22,8 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={
         "aphi_sim": ["models/*.xml", "models/*.j2"],
-        "aphi_control": ["core/qp/*.c"],
+        "aphi_base": ["*.c"],
+        "aphi_control": ["core/qp/*.c", "core/*.c"],
         "aphi_msgs_doc": ["*.yaml", "*.md"],
         "aphi": ["tools/interfaces/*/msg/*.msg"],
     },

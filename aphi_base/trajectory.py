@@ -108,6 +108,8 @@ class WaypointTrajectory:
         self.phases = sorted(self.phases, key=lambda s: s[0])
         self._ph_times = [s[0] for s in self.phases]
         self._k_args = self._k_out = None  # the C kernel's arguments and output addresses (_kernel_horizon)
+        if KERNEL:
+            _horizon_kernel()  # compiled (or loaded from the cache) here, not in the first horizon
 
     def __setstate__(self, state: dict) -> None:
         """A copy or an unpickled trajectory recomputes the kernel's addresses (they are of this process's arrays)."""

@@ -147,6 +147,8 @@ class FtFilter(rate_kernel.PointerCache):
         self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
         self._kbuf = rate_kernel.SampleBuffer()
         self._cache_pointers()
+        if rate_kernel.enabled():
+            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]

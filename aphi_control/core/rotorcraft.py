@@ -154,6 +154,8 @@ class Rotorcraft(rate_kernel.PointerCache):
         self.command_rate = RateWatchdog(params.command_rate, "command")
         self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
         self._cache_pointers()
+        if rate_kernel.enabled():
+            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first period
         self.reset()
 
     # ------------------------------------------------------------------ state

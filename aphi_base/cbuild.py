@@ -127,15 +127,30 @@ def address(array) -> int:
 
 class PointerCache:
     """A mixin for objects that keep the data addresses of their own arrays for C kernels
-    (``_POINTERS``: address attribute -> array attribute): a copy or an unpickled object computes
-    them anew (a copied address would point into the original's arrays)."""
+    (``_POINTERS``: address attribute -> array attribute, a Python int; ``_CTYPES``: the same as
+    a ``ctypes.c_void_p``, which a call passes without conversion): a copy or an unpickled object
+    computes them anew (a copied address would point into the original's arrays)."""
 
     _POINTERS: dict = {}
+    _CTYPES: dict = {}
+    _DERIVED: tuple = ()
+    """Further attributes that :meth:`_cache_pointers` sets (dropped from the pickled state)."""
 
     def _cache_pointers(self) -> None:
+        import ctypes
+
         for ptr, name in self._POINTERS.items():
             array = getattr(self, name, None)
             setattr(self, ptr, None if array is None else address(array))
+        for ptr, name in self._CTYPES.items():
+            array = getattr(self, name, None)
+            setattr(self, ptr, None if array is None else ctypes.c_void_p(address(array)))
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for key in (*self._POINTERS, *self._CTYPES, *self._DERIVED):
+            state.pop(key, None)
+        return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)

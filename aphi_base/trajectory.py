@@ -111,6 +111,11 @@ class WaypointTrajectory:
         if KERNEL:
             _horizon_kernel()  # compiled (or loaded from the cache) here, not in the first horizon
 
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_k_args"] = state["_k_out"] = None  # addresses of this process's arrays (and ctypes objects)
+        return state
+
     def __setstate__(self, state: dict) -> None:
         """A copy or an unpickled trajectory recomputes the kernel's addresses (they are of this process's arrays)."""
         self.__dict__.update(state)
@@ -179,7 +184,8 @@ class WaypointTrajectory:
         if cached is None or cached[0] is not out or any(x is not y for x, y in zip(cached[1], arrays)):
             if not all(x.flags.c_contiguous and x.dtype == np.float64 for x in arrays):
                 return False
-            self._k_out = cached = (out, arrays, [x.__array_interface__["data"][0] for x in arrays])
+            ptrs = np.array([x.__array_interface__["data"][0] for x in arrays], dtype=np.uintp)
+            self._k_out = cached = (out, arrays, ptrs, ctypes.c_void_p(ptrs.__array_interface__["data"][0]))
         if self._k_args is None:
             W = len(self._times)
             self._k_data = data = [np.array(self._times, dtype=float), self._P.copy(),
@@ -187,9 +193,13 @@ class WaypointTrajectory:
                                    np.array(self._spans + [1.0]), np.array(self._spans2 + [1.0]),
                                    np.array(self._yaw_list), np.array(self._f_times + [0.0], dtype=float),
                                    np.array(self._f_rows, dtype=float)]
-            ptr = [x.__array_interface__["data"][0] for x in data]
-            self._k_args = (W, *ptr[:6], len(self._f_times), *ptr[6:])
-        _horizon_kernel()(*self._k_args, t0, N, T_st, *cached[2])
+            ptrs = np.array([x.__array_interface__["data"][0] for x in data], dtype=np.uintp)
+            par = np.array([W, len(self._f_times), 0.0, 0.0, 0.0])
+            self._k_args = (ptrs, par, ctypes.c_void_p(ptrs.__array_interface__["data"][0]),
+                            ctypes.c_void_p(par.__array_interface__["data"][0]))
+        ptrs, par, data_cp, par_cp = self._k_args
+        par[2:] = (t0, N, T_st)
+        _horizon_kernel()(data_cp, cached[3], par_cp)
         out.omega_body[:] = 0.0
         out.omega_dot_body[:] = 0.0
         return True
@@ -224,10 +234,9 @@ KERNEL = C_KERNELS
 @functools.lru_cache(maxsize=None)
 def _horizon_kernel():
     """``aphi_horizon`` of trajectory_kernel.c, compiled on first use (:func:`aphi_base.cbuild.load_kernel`)."""
-    P, I, D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
     f = load_kernel(Path(__file__).with_name("trajectory_kernel.c"), tag="aphi_trajectory_kernel").aphi_horizon
     f.restype = None
-    f.argtypes = [I, P, P, P, P, P, P, I, P, P, D, I, D, P, P, P, P, P]
+    f.argtypes = [ctypes.c_void_p] * 3
     return f
 
 

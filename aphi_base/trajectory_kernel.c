@@ -20,11 +20,15 @@ static int bisect_right(const double* x, int n, double t)
 /* W waypoints: times T, positions P (W x 3), differences dP ((W - 1) x 3), spans and squared
  * spans (W - 1), yaws Y (W); nF force steps at f_times with rows f_rows ((nF + 1) x 3, row 0 the
  * zero force before the first).  Writes the points t0 + k T_st, k = 0..N, into p, v, a, f
- * ((N + 1) x 3) and the yaw into eta[3 k + 2] (roll and pitch 0). */
-void aphi_horizon(int W, const double* T, const double* P, const double* dP, const double* spans,
-                  const double* spans2, const double* Y, int nF, const double* f_times, const double* f_rows,
-                  double t0, int N, double T_st, double* p, double* v, double* a, double* eta, double* f)
+ * ((N + 1) x 3) and the yaw into eta[3 k + 2] (roll and pitch 0).  data: the addresses of T, P,
+ * dP, spans, spans2, Y, f_times, f_rows; outs: those of p, v, a, eta, f; par: W, nF, t0, N, T_st. */
+void aphi_horizon(const double* const* data, double* const* outs, const double* par)
 {
+    const double* T = data[0], * P = data[1], * dP = data[2], * spans = data[3], * spans2 = data[4];
+    const double* Y = data[5], * f_times = data[6], * f_rows = data[7];
+    double* p = outs[0], * v = outs[1], * a = outs[2], * eta = outs[3], * f = outs[4];
+    const int W = (int)par[0], nF = (int)par[1], N = (int)par[3];
+    const double t0 = par[2], T_st = par[4];
     for (int k = 0; k <= N; ++k) {
         const double t = t0 + (double)k * T_st;
         double* pk = p + 3 * k, * vk = v + 3 * k, * ak = a + 3 * k;

@@ -193,12 +193,14 @@ def test_copies_compute_their_own_kernel_addresses(robot):
     ft = FtFilter(load_ft_filter_params())
     rc = Rotorcraft(robot, load_rotorcraft_params(control_period_s=0.004, physics_step_s=0.001, imu_rate_hz=1000.0))
     rc.period(0.0, rc.hover_hz)  # sets up the ESC's coefficients
-    for obj, arrays in ((est, ("_h", "_kst", "_kvar")), (ft, ("_kst", "_kout")), (rc, ("_kst",)),
-                        (rc.esc, ("_kc",))):
+    for obj in (est, ft, rc, rc.esc, est._kbuf):
+        pointers = {**obj._POINTERS, **obj._CTYPES}
+        assert pointers
         for twin in (copy.deepcopy(obj), pickle.loads(pickle.dumps(obj))):
-            for name in arrays:
-                assert getattr(twin, name + "_ptr") == rate_kernel.address(getattr(twin, name))
-                assert getattr(twin, name + "_ptr") != getattr(obj, name + "_ptr")
+            for ptr, name in pointers.items():
+                mine, theirs = getattr(twin, ptr), getattr(obj, ptr)
+                mine, theirs = getattr(mine, "value", mine), getattr(theirs, "value", theirs)
+                assert mine == rate_kernel.address(getattr(twin, name)) != theirs, (type(obj).__name__, ptr)
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(3.0, (0.5, 2.5, 1.4))])
     a = traj.horizon(1.0, 10, 0.1)
     b = copy.deepcopy(traj).horizon(1.0, 10, 0.1)

@@ -37,7 +37,7 @@ class EscModel(PointerCache):
         Provides tau (``robot.esc.time_constant_s``), the speed limits and the acceleration bounds.
     """
 
-    _POINTERS = {"_kc_ptr": "_kc"}  # the armed step's constants for the rotorcraft's C kernel
+    _CTYPES = {"_kc_cp": "_kc"}  # the armed step's constants for the rotorcraft's C kernel
 
     def __init__(self, robot: RobotParams) -> None:
         self._robot = robot
@@ -74,10 +74,10 @@ class EscModel(PointerCache):
         rotorcraft's period may step this model (:meth:`kernel_coefficients`)."""
         return self._armed and dt == self._last_dt
 
-    def kernel_coefficients_ptr(self) -> int:
-        """Address of the armed step's constants for the C kernel (decay, d0, d1, a0, a1, w_min,
+    def kernel_coefficients_ptr(self):
+        """A ctypes pointer to the armed step's constants for the C kernel (decay, d0, d1, a0, a1, w_min,
         w_max; set up with the coefficients of the step, see :meth:`kernel_ready`)."""
-        return self._kc_ptr
+        return self._kc_cp
 
     def reset(self, speed_hz=0.0, armed: bool | None = None) -> None:
         """Set the speeds (scalar or (n,), Hz), hold them as the command, zero the counters.

@@ -251,7 +251,8 @@ class Eskf(rate_kernel.PointerCache):
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
 
-    _POINTERS = {"_h_ptr": "_h", "_kst_ptr": "_kst", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
+    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
+    _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -265,6 +266,7 @@ class Eskf(rate_kernel.PointerCache):
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
+        self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
         if rate_kernel.enabled():
             rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
@@ -426,12 +428,12 @@ class Eskf(rate_kernel.PointerCache):
         rows = buf.fill(t, specific_force_body, angular_rate_body)
         st = self._kernel_state()
         kernel = rate_kernel.load().aphi_eskf_predict
+        par = self._kpar
         s = 0
         while s < S:
             snap_idx, snap_P = self._snaps[-1]
-            n = kernel(self._kst_ptr, self._h_ptr, self._m + 1 - self._base, self._h.shape[0],
-                       max(1, self._cov_rows - (self._m - snap_idx)), S - s, buf.ptr + 56 * s, self._g, self._max_f2,
-                       self._max_w2)
+            par[0:4] = (self._m + 1 - self._base, self._h.shape[0], max(1, self._cov_rows - (self._m - snap_idx)), S - s)
+            n = kernel(self._kst_cp, self._h_cp, buf.row_ptrs[s], self._kpar_cp)
             if n:
                 s += n
                 self._m += n

@@ -134,8 +134,8 @@ def _rotate(R: np.ndarray, x: float, y: float, z: float) -> list:
 class FtFilter(rate_kernel.PointerCache):
     """Streaming F/T processing; one instance per sensor.  See the module docstring."""
 
-    _POINTERS = {"_sections_ptr": "_sections_c", "_kst_ptr": "_kst", "_kout_ptr": "_kout",
-                 "_kcounts_ptr": "_kcounts"}  # update_block's arrays
+    _CTYPES = {"_sections_cp": "_sections_c", "_kst_cp": "_kst", "_kout_cp": "_kout", "_kcounts_cp": "_kcounts",
+               "_kpar_cp": "_kpar"}  # update_block's arrays
 
     def __init__(self, params: FtFilterParams) -> None:
         self.params = params
@@ -146,6 +146,9 @@ class FtFilter(rate_kernel.PointerCache):
         self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
         self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
         self._kbuf = rate_kernel.SampleBuffer()
+        p = params  # update_block's scalars: sections, samples, saturation, spike threshold^2, then R (9)
+        self._kpar = np.array([len(sos), 0.0, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2]
+                              + [0.0] * 9)
         self._cache_pointers()
         if rate_kernel.enabled():
             rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
@@ -255,32 +258,31 @@ class FtFilter(rate_kernel.PointerCache):
             for s in range(S):
                 self.update(t[s], force_ee[s], torque_ee[s], R_world_body, R_world_surface)
             return
-        R = np.ascontiguousarray(_R_surface_body(R_world_body, R_world_surface))
-        rows = self._kbuf.fill(t, force_ee, torque_ee)
+        self._kpar[5:] = _R_surface_body(R_world_body, R_world_surface).reshape(9)
+        buf = self._kbuf
+        rows = buf.fill(t, force_ee, torque_ee)
         s = 0
         while s < S:
             if self._z is None or self._last_good is None or self._tare_left > 0:
                 n = 0
             else:
-                n = self._kernel_run(R, s, S - s)
+                n = self._kernel_run(buf.row_ptrs[s], S - s)
             if n:
                 s += n
             else:
                 self.update(rows[s, 0], rows[s, 1:4], rows[s, 4:7], R_world_body, R_world_surface)
                 s += 1
 
-    def _kernel_run(self, R: np.ndarray, s: int, S: int) -> int:
-        """The good samples among the S buffered from row ``s`` on through the kernel; how many."""
-        p = self.params
+    def _kernel_run(self, rows, S: int) -> int:
+        """The good samples among the S buffered from ``rows`` (a pointer) on through the kernel; how many."""
         st = self._kst
         st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
         st[15:] = [x for zs in self._z for half in zs for x in half]
         out, counts = self._kout, self._kcounts
         counts[0] = 0
-        n = rate_kernel.load().aphi_ft_update(
-            self._kst_ptr, len(self._sections), self._sections_ptr, rate_kernel.address(R), S,
-            self._kbuf.ptr + 56 * s, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2,
-            self._kout_ptr, self._kcounts_ptr)
+        self._kpar[1] = S
+        n = rate_kernel.load().aphi_ft_update(self._kst_cp, self._sections_cp, rows, self._kout_cp, self._kcounts_cp,
+                                              self._kpar_cp)
         if n == 0:
             return 0
         x = st.tolist()

@@ -13,12 +13,16 @@
 
 /* State st (29): t, p (3), v (3), q (4), R (9, row-major), ba (3), bg (3), w_last (3).
  * h: the history buffer (rows of 31 columns), row `row` is the next to write, `rows` in all.
+ * par: row, rows, due, S, g, max_f2, max_w2 (the integers as doubles: one pointer per scalar
+ * block keeps the Python call cheap).
  * Consumes samples (imu[7 s ..]: t, specific force (3), angular rate (3)) while each is accepted (t > st.t, |f|^2 <= max_f2,
  * |w|^2 <= max_w2) and a row is free, at most `due` of them (the samples until the next covariance
  * snapshot); returns how many it consumed. */
-int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, const double* imu, double g,
-                      double max_f2, double max_w2)
+int aphi_eskf_predict(double* st, double* h, const double* imu, const double* par)
 {
+    int row = (int)par[0];
+    const int rows = (int)par[1], due = (int)par[2], S = (int)par[3];
+    const double g = par[4], max_f2 = par[5], max_w2 = par[6];
     int s = 0;
     for (; s < S && s < due && row < rows; ++s, ++row) {
         const double* x = imu + 7 * s;
@@ -80,15 +84,18 @@ int aphi_eskf_predict(double* st, double* h, int row, int rows, int due, int S, 
 /* ------------------------------------------------------------------ FtFilter.update */
 
 /* State st: bias (6), last good wrench (6), last surface-frame force (3), then per low-pass
- * section z1 (6) and z2 (6); sec: per section b0, b1, b2, a1, a2.  R (9, row-major): the
- * rotation of the block into the surface frame.  Consumes samples (ft[7 s ..]: t, force, torque) while
+ * section z1 (6) and z2 (6); sec: per section b0, b1, b2, a1, a2.  par: n_sec, S, the saturation
+ * force and torque, the squared spike threshold, then R (9, row-major): the rotation of the block
+ * into the surface frame.  Consumes samples (ft[7 s ..]: t, force, torque) while
  * each is finite, no spike (|f - last good f|^2 <= spike2) and its rotated force finite; for each:
  * the saturation flag (counted in counts[0]), last good = it, the tared force rotated, the
  * low-pass; out (13): the low-passed and the raw surface-frame force / torque of the last sample
  * and its time, counts[1] = its saturation flag.  Returns how many samples it consumed. */
-int aphi_ft_update(double* st, int n_sec, const double* sec, const double* R, int S, const double* ft,
-                   double sat_f, double sat_t, double spike2, double* out, int* counts)
+int aphi_ft_update(double* st, const double* sec, const double* ft, double* out, int* counts, const double* par)
 {
+    const int n_sec = (int)par[0], S = (int)par[1];
+    const double sat_f = par[2], sat_t = par[3], spike2 = par[4];
+    const double* R = par + 5;
     int s = 0;
     double* bias = st, * good = st + 6, * fs_last = st + 12, * z = st + 15;
     for (; s < S; ++s) {
@@ -156,12 +163,14 @@ static void esc_armed(int n, const double* c, const double* cmd, double* speed, 
  * held; coefficients c_esc) and, until it declares a failure, the rotor-failure detector (its own
  * ESC model dspeed, dheld, c_det; residual threshold thr, persistence limit; since: the time each
  * rotor became suspect, NaN if it is not; residual: |measured - expected| of its last step).
- * state (7 x n): cmd, speed, held, dspeed, dheld, since, residual.
+ * state (7 x n): cmd, speed, held, dspeed, dheld, since, residual; par: S, n, t, dt, thr, limit.
  * out (S x n): the measured speeds of each step.  Returns the step at which the detector declared
  * a failure (its rotor in *rotor), or -1. */
-int aphi_esc_period(int S, int n, double t, double dt, double* state, const double* c_esc, const double* c_det,
-                    double thr, double limit, double* out, int* rotor)
+int aphi_esc_period(double* state, const double* c_esc, const double* c_det, double* out, int* rotor,
+                    const double* par)
 {
+    const int S = (int)par[0], n = (int)par[1];
+    const double t = par[2], dt = par[3], thr = par[4], limit = par[5];
     const double* cmd = state;
     double* speed = state + n, * held = state + 2 * n, * dspeed = state + 3 * n, * dheld = state + 4 * n;
     double* since = state + 5 * n, * residual = state + 6 * n;

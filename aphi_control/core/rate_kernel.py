@@ -35,23 +35,33 @@ def enabled() -> bool:
 def load() -> ctypes.CDLL:
     """The compiled kernels; SolverBuildError if they do not compile."""
     lib = load_kernel(_SOURCE, tag="aphi_rate_kernel", cflags=EXACT_CFLAGS)
-    for name, args in (("aphi_eskf_predict", [_P, _P, _I, _I, _I, _I, _P, _D, _D, _D]),
-                       ("aphi_ft_update", [_P, _I, _P, _P, _I, _P, _D, _D, _D, _P, _P]),
-                       ("aphi_esc_period", [_I, _I, _D, _D, _P, _P, _P, _D, _D, _P, _P]),
+    for name, args in (("aphi_eskf_predict", [_P] * 4), ("aphi_ft_update", [_P] * 6),
+                       ("aphi_esc_period", [_P] * 6),
                        ("aphi_eskf_position_var", [_P, _I, _P, _D, _P])):
         f = getattr(lib, name)
         f.restype, f.argtypes = _I, args
     return lib
 
 
+def pointer(array) -> ctypes.c_void_p:
+    """A ctypes pointer to the data of ``array`` (passed as is: no conversion in the call)."""
+    return ctypes.c_void_p(address(array))
+
+
 class SampleBuffer(PointerCache):
     """Rows of [t, 3 values, 3 values] for a kernel (grown on demand)."""
 
     _POINTERS = {"ptr": "rows"}
+    _DERIVED = ("row_ptrs",)
 
     def __init__(self) -> None:
         self.rows = np.empty((8, 7))
         self._cache_pointers()
+
+    def _cache_pointers(self) -> None:
+        super()._cache_pointers()
+        self.row_ptrs = [ctypes.c_void_p(self.ptr + 56 * s) for s in range(len(self.rows))]
+        """ctypes pointers to each row (a kernel call from row s on)."""
 
     def fill(self, t, a, b) -> np.ndarray:
         """The first S rows set to (t, a, b) (``t`` (S,), ``a``, ``b`` (S, 3))."""

@@ -139,7 +139,7 @@ class Rotorcraft(rate_kernel.PointerCache):
         applied to the measured speeds of every physics step starting at t.
     """
 
-    _POINTERS = {"_kst_ptr": "_kst", "_krotor_ptr": "_krotor"}  # the C kernel's state
+    _CTYPES = {"_kst_cp": "_kst", "_krotor_cp": "_krotor", "_kout_cp": "_kout", "_kpar_cp": "_kpar"}  # its kernel's
 
     def __init__(self, robot: RobotParams, params: RotorcraftParams, rotor_loss=None) -> None:
         self.robot = robot
@@ -153,6 +153,7 @@ class Rotorcraft(rate_kernel.PointerCache):
         self.imu_rate = RateWatchdog(params.imu_rate, "imu")
         self.command_rate = RateWatchdog(params.command_rate, "command")
         self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
+        self._kout, self._kpar = np.empty((params.steps_per_period, self.n)), np.zeros(6)  # its speeds, scalars
         self._cache_pointers()
         if rate_kernel.enabled():
             rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first period
@@ -275,10 +276,13 @@ class Rotorcraft(rate_kernel.PointerCache):
         esc, desc = self.esc, det.model
         c = self._kst
         c[:] = [cmd, esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual]
-        out = np.empty((S, n))
-        failed = rate_kernel.load().aphi_esc_period(
-            S, n, t, dt, self._kst_ptr, esc.kernel_coefficients_ptr(), desc.kernel_coefficients_ptr(),
-            det.params.residual_threshold_hz, det.persistence_limit_s, rate_kernel.address(out), self._krotor_ptr)
+        if len(self._kout) != S:
+            self._kout = np.empty((S, n))
+            self._cache_pointers()
+        self._kpar[:] = (S, n, t, dt, det.params.residual_threshold_hz, det.persistence_limit_s)
+        failed = rate_kernel.load().aphi_esc_period(self._kst_cp, esc.kernel_coefficients_ptr(),
+                                                    desc.kernel_coefficients_ptr(), self._kout_cp, self._krotor_cp,
+                                                    self._kpar_cp)
         x = c.tolist()
         esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual = x[1:]
         if failed >= 0:
@@ -286,7 +290,7 @@ class Rotorcraft(rate_kernel.PointerCache):
             rotor = int(self._krotor[0])
             det.failed_rotor, det.t_detect = rotor, t_end
             self._declare_failure(t_end, rotor)
-        return out
+        return self._kout.copy()
 
     def _checked(self, command_hz):
         if command_hz is None:

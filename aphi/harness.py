@@ -96,6 +96,11 @@ class ClosedLoopLog:
         return ClosedLoopLog(**out)
 
 
+def _rows(steps: list):
+    """The row index of ``steps`` (increasing step indices): a slice when they are consecutive."""
+    return slice(steps[0], steps[-1] + 1) if steps[-1] - steps[0] == len(steps) - 1 else steps
+
+
 class ClosedLoop:
     """Controller, supervisor, rotorcraft and simulator (+ estimator and F/T filter for
     ``feedback = "estimated"``) in one process.
@@ -185,12 +190,11 @@ class ClosedLoop:
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
-        s = self.estimator.state()
-        self._R_est = quat_to_matrix(s.q_world_body)
+        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values
+        self._R_est = quat_to_matrix(q)
         ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         f = ft.f_contact_surface if ft is not None else np.zeros(3)
-        return controller_input_from_body(s.t, s.p_world_body, s.v_world_body, s.q_world_body, s.omega_body,
-                                          f, self.o_be, valid=bool(s.valid), R_world_body=self._R_est)
+        return controller_input_from_body(t, p, v, q, omega, f, self.o_be, valid=bool(valid), R_world_body=self._R_est)
 
     # ------------------------------------------------------------------ run
 
@@ -223,10 +227,45 @@ class ClosedLoop:
         sim = self.sim
         collisions = sim.body_collision_steps
         out = None
+        if not self.sensor_faults.faults:  # the period's samples in blocks (the same order of updates)
+            samples = sim.step_period_block(speeds)
+            self._feed_block(samples)
+            return sim.last_output, sim.body_collision_steps > collisions
         for out in sim.step_period(speeds):  # the ground truth of the period's last step (log, feedback)
             out = self.sensor_faults.apply(out)
             self._feed_sensors(out)
         return out, sim.body_collision_steps > collisions
+
+    def _feed_block(self, samples) -> None:
+        """:meth:`_feed_sensors` of every step of a period (``PeriodSamples``): the IMU samples up
+        to each motion-capture delivery, the delivery, the rest; the F/T samples (the attitude
+        they are rotated with is the same for the whole period) in one block."""
+        t, y = samples.t, samples.readings
+        imu = samples.imu_steps
+        for j in imu:
+            self.rotorcraft.note_imu(t[j])
+        if self.feedback != "estimated":
+            return
+        est, ts, start = self.estimator, np.array(t), 0
+        for j, m in samples.mocap:
+            stop = start
+            while stop < len(imu) and imu[stop] <= j:
+                stop += 1
+            if stop > start:
+                self._predict(ts, y, imu[start:stop])
+            est.update_mocap(m.t_capture, m.p_world_body, m.q_world_body)
+            start = stop
+        if start < len(imu):
+            self._predict(ts, y, imu[start:])
+        ft = samples.ft_steps
+        if ft:
+            rows = _rows(ft)
+            self.ft_filter.update_block(ts[rows], y[rows, 6:9], y[rows, 9:12], self._R_est, self._R_S)
+            self._ft_fed = True
+
+    def _predict(self, ts: np.ndarray, y: np.ndarray, steps: list) -> None:
+        rows = _rows(steps)
+        self.estimator.predict_block(ts[rows], y[rows, 0:3], y[rows, 3:6])
 
     def run(self, duration_s: float, progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""
@@ -247,13 +286,13 @@ class ClosedLoop:
             if progress is not None and k % 250 == 0:
                 progress(out.t, time.perf_counter() - wall0)
         log.wall_time_s = time.perf_counter() - wall0
+        log.u_lo[:K], log.u_hi[:K] = thrust_rate_bounds(self.robot, log.gamma_prev[:K])  # elementwise: the per-row values
         log.counters = dict(self.controller.counters.as_dict())
         return log
 
     def _log_step(self, log: ClosedLoopLog, k: int, out, inp: ControllerInput, ref: ReferenceHorizon,
                   gamma_prev: np.ndarray, res) -> None:
         used_ref = getattr(self.controller, "_ref", None) or ref
-        lo, hi = thrust_rate_bounds(self.robot, gamma_prev)
         tr = out.truth
         log.t[k] = out.t
         log.p_world_ee[k] = tr.p_world_ee
@@ -271,8 +310,6 @@ class ClosedLoop:
         log.gamma_cmd[k] = res.gamma_cmd_n
         log.u[k] = res.u
         log.u_solver[k] = res.u_solver if getattr(res, "u_solver", None) is not None else np.nan
-        log.u_lo[k] = lo
-        log.u_hi[k] = hi
         log.thrust_applied[k] = tr.thrust_n
         if tr.f_disturbance_world is not None:  # ground truth only: no controller sees it
             if log.f_disturbance is None:

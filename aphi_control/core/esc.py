@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from aphi_base.cbuild import PointerCache
 from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams
 
@@ -27,7 +28,7 @@ from aphi_base.params import RobotParams
 STOP_SPEED_HZ = 0.05
 
 
-class EscModel:
+class EscModel(PointerCache):
     """First-order, rate-limited rotor speed loop for the n rotors of ``robot``.
 
     Parameters
@@ -35,6 +36,8 @@ class EscModel:
     robot : RobotParams
         Provides tau (``robot.esc.time_constant_s``), the speed limits and the acceleration bounds.
     """
+
+    _CTYPES = {"_kc_cp": "_kc"}  # the armed step's constants for the rotorcraft's C kernel
 
     def __init__(self, robot: RobotParams) -> None:
         self._robot = robot
@@ -65,6 +68,16 @@ class EscModel:
     def armed(self) -> bool:
         """True while the speed loop tracks commands."""
         return self._armed
+
+    def kernel_ready(self, dt: float) -> bool:
+        """Armed and the coefficients set up for steps of ``dt`` (s): the C kernel of the
+        rotorcraft's period may step this model (:meth:`kernel_coefficients`)."""
+        return self._armed and dt == self._last_dt
+
+    def kernel_coefficients_ptr(self):
+        """A ctypes pointer to the armed step's constants for the C kernel (decay, d0, d1, a0, a1, w_min,
+        w_max; set up with the coefficients of the step, see :meth:`kernel_ready`)."""
+        return self._kc_cp
 
     def reset(self, speed_hz=0.0, armed: bool | None = None) -> None:
         """Set the speeds (scalar or (n,), Hz), hold them as the command, zero the counters.
@@ -99,6 +112,8 @@ class EscModel:
         self._d1 = 1.0 - q.decel_max_slope * dt / q.speed_ref_hz
         self._a0 = q.accel_max_at_zero * dt
         self._a1 = 1.0 - q.accel_max_slope * dt / q.speed_ref_hz
+        self._kc = np.array([self._decay, self._d0, self._d1, self._a0, self._a1, self._w_min, self._w_max])
+        self._cache_pointers()
 
     def step(self, cmd_hz, dt: float) -> np.ndarray:
         """Advance by ``dt`` (s) with the command ``cmd_hz`` (n,) in Hz; return the new speeds (a copy).

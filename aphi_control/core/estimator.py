@@ -32,6 +32,7 @@ import numpy as np
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
+from aphi_control.core import rate_kernel
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -242,13 +243,16 @@ def _skew(v) -> np.ndarray:
     return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 
-class Eskf:
+class Eskf(rate_kernel.PointerCache):
     """Error-state Kalman filter: IMU propagation, delayed motion-capture updates, validity.
 
     ``predict`` at the IMU rate, ``update_mocap`` at the motion-capture rate (any latency up to
     ``history_length_s``), ``state()`` whenever an estimate is needed (it does not change the
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
+
+    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
+    _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -260,6 +264,12 @@ class Eskf:
         self._cov_rows = max(1, int(round(pr.covariance_step_s / dt_nom)))
         self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
+        self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
+        self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
+        self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
+        self._cache_pointers()
+        if rate_kernel.enabled():
+            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
         # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
         self._var_a = pr.accel_noise_mps2 ** 2
         self._var_g = pr.gyro_noise_radps ** 2
@@ -404,6 +414,49 @@ class Eskf:
             self._push_snapshot(m, self._propagate(snap_P, snap_idx, m))
         return True
 
+    def predict_block(self, t, specific_force_body, angular_rate_body) -> None:
+        """:meth:`predict` for each of S samples in time order: ``t`` (S,) s, the specific forces
+        and angular rates (S, 3), float arrays.  The same state and counters as S calls; the
+        accepted samples between covariance snapshots go through the C kernel in one call
+        (:mod:`aphi_control.core.rate_kernel`), every other sample through :meth:`predict`."""
+        S = len(t)
+        if not (self._initialized and rate_kernel.enabled()):
+            for s in range(S):
+                self.predict(t[s], specific_force_body[s], angular_rate_body[s])
+            return
+        buf = self._kbuf
+        rows = buf.fill(t, specific_force_body, angular_rate_body)
+        st = self._kernel_state()
+        kernel = rate_kernel.load().aphi_eskf_predict
+        par = self._kpar
+        s = 0
+        while s < S:
+            snap_idx, snap_P = self._snaps[-1]
+            par[0:4] = (self._m + 1 - self._base, self._h.shape[0], max(1, self._cov_rows - (self._m - snap_idx)), S - s)
+            n = kernel(self._kst_cp, self._h_cp, buf.row_ptrs[s], self._kpar_cp)
+            if n:
+                s += n
+                self._m += n
+                self._from_kernel_state(st)
+                if self._m - snap_idx >= self._cov_rows:
+                    self._push_snapshot(self._m, self._propagate(snap_P, snap_idx, self._m))
+            else:  # rejected, or the buffer is full: the Python path counts / compacts
+                self.predict(rows[s, 0], rows[s, 1:4], rows[s, 4:7])
+                s += 1
+                st = self._kernel_state()
+
+    def _kernel_state(self) -> np.ndarray:
+        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last."""
+        st = self._kst
+        st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
+        return st
+
+    def _from_kernel_state(self, st: np.ndarray) -> None:
+        x = st.tolist()
+        self._t = x[0]
+        self._p, self._v, self._q, self._R, self._w_last = x[1:4], x[4:7], x[7:11], tuple(x[11:20]), x[26:29]
+        self._cache = None
+
     # ------------------------------------------------------------------ motion capture
 
     def update_mocap(self, t_capture: float, p_world_body, q_world_body) -> bool:
@@ -537,6 +590,48 @@ class Eskf:
         )
         self._cache = st
         return st
+
+    def feedback(self) -> tuple:
+        """(t, p_world_body, v_world_body, q_world_body, omega_body, valid) of :meth:`state`, the
+        same values, without building the covariance when its validity test is decided anyway.
+
+        ``valid`` needs only whether the position variances of the covariance propagated to now
+        are below ``max_position_std_m ** 2`` (and that it is finite): the C kernel computes them
+        with the sum of the absolute values of their terms, and when each one is farther from
+        the bound than 1e-9 of that sum (rounding is below 1e-14 of it) the comparison is the
+        one :meth:`state` makes; otherwise (and before the kernel may run) :meth:`state` decides."""
+        if not self._initialized:
+            raise SensorDataError("estimator not initialised: no pose yet")
+        m = self._m
+        row = self._h[m - self._base]
+        q = row[_Q].copy()
+        if q[0] < 0.0:
+            q = -q
+        omega = np.array([w - b for w, b in zip(self._w_last, self._bg)])
+        within = self._position_std_within()
+        if within is None:
+            valid = self.state().valid
+        else:
+            valid = within and self._t - self._t_mocap <= self.params.max_mocap_age_s
+        return self._t, row[_P].copy(), row[_V].copy(), q, omega, valid
+
+    def _position_std_within(self) -> bool | None:
+        """Whether the position standard deviations of the covariance at the latest row are all
+        within ``max_position_std_m`` with everything finite, when the kernel decides it for
+        sure; None otherwise."""
+        s_idx, s_P = self._snaps[-1]
+        n = self._m - s_idx
+        if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
+            return None
+        out = self._kvar
+        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + 248 * (s_idx + 1 - self._base), n,
+                                                         rate_kernel.address(s_P), self._var_a, self._kvar_ptr):
+            return None
+        bound = self.params.max_position_std_m ** 2
+        var, total = out[:3].tolist(), out[3:].tolist()
+        if any(abs(v - bound) <= 1e-9 * (a + bound) for v, a in zip(var, total)):
+            return None
+        return max(var) < bound
 
     # ------------------------------------------------------------------ internals
 

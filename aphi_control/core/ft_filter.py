@@ -25,6 +25,7 @@ from scipy import signal
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
+from aphi_control.core import rate_kernel
 
 NODE_NAME = "ft_bridge"
 SECTION = "ft_filter"
@@ -130,8 +131,11 @@ def _rotate(R: np.ndarray, x: float, y: float, z: float) -> list:
     return [r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z]
 
 
-class FtFilter:
+class FtFilter(rate_kernel.PointerCache):
     """Streaming F/T processing; one instance per sensor.  See the module docstring."""
+
+    _CTYPES = {"_sections_cp": "_sections_c", "_kst_cp": "_kst", "_kout_cp": "_kout", "_kcounts_cp": "_kcounts",
+               "_kpar_cp": "_kpar"}  # update_block's arrays
 
     def __init__(self, params: FtFilterParams) -> None:
         self.params = params
@@ -139,6 +143,15 @@ class FtFilter:
         self.sos = sos
         """Second-order sections of the low-pass, (n_sections, 6), as scipy.signal returns them."""
         self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
+        self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
+        self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
+        self._kbuf = rate_kernel.SampleBuffer()
+        p = params  # update_block's scalars: sections, samples, saturation, spike threshold^2, then R (9)
+        self._kpar = np.array([len(sos), 0.0, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2]
+                              + [0.0] * 9)
+        self._cache_pointers()
+        if rate_kernel.enabled():
+            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
@@ -234,6 +247,55 @@ class FtFilter:
         x = [fs[0], fs[1], fs[2], w[3] - b[3], w[4] - b[4], w[5] - b[5]]
         self._out = (t, self._lowpass(x), x, saturated, held, self.samples, self.rejected_nonfinite,
                      self.rejected_spikes, self.saturated_samples)
+
+    def update_block(self, t, force_ee, torque_ee, R_world_body, R_world_surface=None) -> None:
+        """:meth:`update` for each of S samples in time order (``t`` (S,) s, forces and torques
+        (S, 3), one attitude for all): the same state, counters and :meth:`output`.  Runs of good
+        samples go through the C kernel (:mod:`aphi_control.core.rate_kernel`) once the low-pass
+        is running and no tare is; any other sample through :meth:`update`."""
+        S = len(t)
+        if not rate_kernel.enabled():
+            for s in range(S):
+                self.update(t[s], force_ee[s], torque_ee[s], R_world_body, R_world_surface)
+            return
+        self._kpar[5:] = _R_surface_body(R_world_body, R_world_surface).reshape(9)
+        buf = self._kbuf
+        rows = buf.fill(t, force_ee, torque_ee)
+        s = 0
+        while s < S:
+            if self._z is None or self._last_good is None or self._tare_left > 0:
+                n = 0
+            else:
+                n = self._kernel_run(buf.row_ptrs[s], S - s)
+            if n:
+                s += n
+            else:
+                self.update(rows[s, 0], rows[s, 1:4], rows[s, 4:7], R_world_body, R_world_surface)
+                s += 1
+
+    def _kernel_run(self, rows, S: int) -> int:
+        """The good samples among the S buffered from ``rows`` (a pointer) on through the kernel; how many."""
+        st = self._kst
+        st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
+        st[15:] = [x for zs in self._z for half in zs for x in half]
+        out, counts = self._kout, self._kcounts
+        counts[0] = 0
+        self._kpar[1] = S
+        n = rate_kernel.load().aphi_ft_update(self._kst_cp, self._sections_cp, rows, self._kout_cp, self._kcounts_cp,
+                                              self._kpar_cp)
+        if n == 0:
+            return 0
+        x = st.tolist()
+        self._last_good, self._last_fs_raw = x[6:12], x[12:15]
+        self._z = [[x[15 + 12 * k: 21 + 12 * k], x[21 + 12 * k: 27 + 12 * k]] for k in range(len(self._sections))]
+        self.samples += n
+        self.saturated_samples += int(counts[0])
+        self._spike_run = 0
+        y = out.tolist()
+        self._last_t = y[12]
+        self._out = (y[12], y[:6], y[6:12], bool(counts[1]), False, self.samples, self.rejected_nonfinite,
+                     self.rejected_spikes, self.saturated_samples)
+        return n
 
     def output(self) -> FtOutput | None:
         """The output of the last sample given to :meth:`update` (None if it had none: no good

@@ -28,6 +28,7 @@ from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
 from aphi_base.params import RobotParams
+from aphi_control.core import rate_kernel
 from aphi_control.core.esc import EscModel
 from aphi_control.core.rate_watchdog import RateWatchdog, RateWatchdogParams, rate_watchdog_params_from
 from aphi_control.core.rotor_failure import RotorFailureDetector, RotorFailureParams
@@ -124,7 +125,7 @@ class RotorcraftEvent:
     text: str
 
 
-class Rotorcraft:
+class Rotorcraft(rate_kernel.PointerCache):
     """The rotorcraft's ESCs, soft start, input watchdog, rate watchdogs and rotor-failure detector.
 
     Parameters
@@ -138,6 +139,8 @@ class Rotorcraft:
         applied to the measured speeds of every physics step starting at t.
     """
 
+    _CTYPES = {"_kst_cp": "_kst", "_krotor_cp": "_krotor", "_kout_cp": "_kout", "_kpar_cp": "_kpar"}  # its kernel's
+
     def __init__(self, robot: RobotParams, params: RotorcraftParams, rotor_loss=None) -> None:
         self.robot = robot
         self.params = params
@@ -149,6 +152,11 @@ class Rotorcraft:
         self.rotor_loss = rotor_loss
         self.imu_rate = RateWatchdog(params.imu_rate, "imu")
         self.command_rate = RateWatchdog(params.command_rate, "command")
+        self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
+        self._kout, self._kpar = np.empty((params.steps_per_period, self.n)), np.zeros(6)  # its speeds, scalars
+        self._cache_pointers()
+        if rate_kernel.enabled():
+            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first period
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -235,17 +243,54 @@ class Rotorcraft:
         self._take(t, cmd)
         p = self.params
         dt = p.physics_step_s
-        out = []
         cmd = self.cmd_hz.tolist()  # held over the period (plain floats: EscModel.advance)
-        for j in range(p.steps_per_period):
-            w = self.esc.advance(cmd, dt)
-            if self.rotor_loss is not None:  # the step covers [t + j dt, t + (j + 1) dt)
-                w = self.rotor_loss.apply(t + j * dt, np.array(w)).tolist()
-            self._detect(t + (j + 1) * dt, cmd, w)
-            out.append(w)
+        out = self._kernel_steps(t, cmd) if self._kernel_covers(cmd) else None
+        if out is None:
+            out = []
+            for j in range(p.steps_per_period):
+                w = self.esc.advance(cmd, dt)
+                if self.rotor_loss is not None:  # the step covers [t + j dt, t + (j + 1) dt)
+                    w = self.rotor_loss.apply(t + j * dt, np.array(w)).tolist()
+                self._detect(t + (j + 1) * dt, cmd, w)
+                out.append(w)
+            out = np.array(out)
         self.counters["periods"] += 1
         self._judge_rates(t)
-        return np.array(out)
+        return out
+
+    def _kernel_covers(self, cmd: list) -> bool:
+        """Whether the period's steps can go through the C kernel: armed, the detector running
+        (its model started) and nothing declared, no injected rotor loss, a finite command, both
+        ESC models set up for this step (:mod:`aphi_control.core.rate_kernel`)."""
+        det = self.detector
+        dt = self.params.physics_step_s
+        return (self.esc.armed and self.failure is None and self.rotor_loss is None and self._detector_live
+                and det.kernel_ready(dt) and self.esc.kernel_ready(dt) and all(map(math.isfinite, cmd))
+                and rate_kernel.enabled())
+
+    def _kernel_steps(self, t: float, cmd: list) -> np.ndarray:
+        """The period's physics steps in C: the ESC and the detector as the Python loop runs them;
+        the measured speeds (steps, n)."""
+        p, n, det = self.params, self.n, self.detector
+        S, dt = p.steps_per_period, p.physics_step_s
+        esc, desc = self.esc, det.model
+        c = self._kst
+        c[:] = [cmd, esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual]
+        if len(self._kout) != S:
+            self._kout = np.empty((S, n))
+            self._cache_pointers()
+        self._kpar[:] = (S, n, t, dt, det.params.residual_threshold_hz, det.persistence_limit_s)
+        failed = rate_kernel.load().aphi_esc_period(self._kst_cp, esc.kernel_coefficients_ptr(),
+                                                    desc.kernel_coefficients_ptr(), self._kout_cp, self._krotor_cp,
+                                                    self._kpar_cp)
+        x = c.tolist()
+        esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual = x[1:]
+        if failed >= 0:
+            t_end = t + (failed + 1) * dt
+            rotor = int(self._krotor[0])
+            det.failed_rotor, det.t_detect = rotor, t_end
+            self._declare_failure(t_end, rotor)
+        return self._kout.copy()
 
     def _checked(self, command_hz):
         if command_hz is None:
@@ -301,6 +346,10 @@ class Rotorcraft:
         rotor = self.detector.update_values(t_end, cmd_hz, measured_hz, self.params.physics_step_s)
         if rotor is None:
             return
+        self._declare_failure(t_end, rotor)
+
+    def _declare_failure(self, t_end: float, rotor: int) -> None:
+        """The detector declared ``rotor`` failed at the step ending at ``t_end``: latch, count, log."""
         self.failure = (int(rotor), float(self.detector.t_detect))
         self.counters["rotor_failures"] += 1
         self._event(t_end, "rotor_failure", "ERROR",

@@ -32,13 +32,14 @@ class Admittance:
         self._cache_dt: float | None = None
         self._Phi = np.zeros((3, 2, 2))
         self._Gam = np.zeros((3, 2))
-        self.reset()
+        self.state = np.zeros((3, 3))
+        """[dp, dp_dot, dp_ddot] (3, 3), rows (m, m/s, m/s^2, F_W); ``dp``, ``dv``, ``da`` are its rows,
+        written in place (the fused RTI step advances it in C, rti_kernel.KernelAdmittance)."""
+        self.dp, self.dv, self.da = self.state
 
     def reset(self) -> None:
-        """Back to rest: dp = dp_dot = 0."""
-        self.dp = np.zeros(3)
-        self.dv = np.zeros(3)
-        self.da = np.zeros(3)
+        """Back to rest: dp = dp_dot = 0 (in place: ``state`` may be bound into compiled code)."""
+        self.state[:] = 0.0
 
     def _discretise(self, dt: float) -> None:
         for i in range(3):
@@ -55,6 +56,12 @@ class Admittance:
         self._axes = [tuple(float(v) for v in (P[i, 0, 0], P[i, 0, 1], G[i, 0], P[i, 1, 0], P[i, 1, 1], G[i, 1],
                                                self.D[i], self.K[i], self.M[i])) for i in range(3)]
         self._cache_dt = dt
+
+    def coefficients(self, dt: float) -> tuple[float, ...]:
+        """(27,): per axis (Phi00, Phi01, Gam0, Phi10, Phi11, Gam1, D, K, M) of one step of ``dt`` (s)."""
+        if self._cache_dt != dt:
+            self._discretise(dt)
+        return tuple(v for axis in self._axes for v in axis)
 
     def update(self, f_contact_surface: np.ndarray, dt: float) -> None:
         """Advance (3.2) by ``dt`` (s) with the measured contact force (N, F_S) held."""
@@ -73,7 +80,7 @@ class Admittance:
             dp.append(p)
             dv.append(v)
             da.append((f - D * v - K * p) / M)
-        self.dp, self.dv, self.da = np.array(dp), np.array(dv), np.array(da)
+        self.state[:] = (dp, dv, da)
 
     def modify(self, p_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray):
         """Reference = desired + modification (Eq. 2.27); arrays (..., 3) broadcast over a horizon."""

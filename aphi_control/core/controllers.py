@@ -42,6 +42,7 @@ import numpy as np
 
 from aphi_control.core import disturbance_observer as dob
 from aphi_control.core import dynamics as dyn
+from aphi_control.core import fused_admittance
 from aphi_control.core import ocp as ocpdef
 from aphi_control.core.admittance import Admittance
 from aphi_base.allocation import hover_thrusts
@@ -209,6 +210,9 @@ class NmpcController:
         self._consecutive_failures = 0
         self.fail_next_qp = 0  # test hook: force the next n QP results to count as failed
         self.kappa = 0
+        #: 'admittance', fused: the held force, the admittance update and x's f_c, dp, dp_dot in C (fused_admittance)
+        self._fill_in_kernel = fused_admittance.bind(self._kernel, L, self.admittance, self._held,
+                                                     self._P_normal if self._normal_force_only else None, self.T_s)
 
     # ------------------------------------------------------------------ set-up
 
@@ -309,6 +313,8 @@ class NmpcController:
             x[ATT] = inp.eta
         x[OMEGA] = inp.omega_body
         x[GAMMA] = self.gamma_cmd
+        if self._fill_in_kernel:
+            return  # f_c, dp, dp_dot: the kernel's input check fills them from kernel.extra
         f_c = inp.f_contact_surface if self._held is None else self._held(inp.f_contact_surface, x[ATT], self.gamma_cmd)
         if self.admittance is not None:
             self._admittance_state(x, f_c)

@@ -64,6 +64,11 @@ class HeldForce:
         self._in_body = _quat_matrix_row_dot if quaternion else _euler_matrix_row_dot
         self.out = np.zeros(3)
 
+    def kernel_constants(self) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """(G_1 (3, 6) C-contiguous, (normal_world (3,), gravity push (N))): what the fused RTI step
+        needs to compute the held force itself (rti_kernel.c, held_force, the same arithmetic)."""
+        return self._G1, (*self.normal_world, self._gravity_push)
+
     def push_n(self, attitude, gamma) -> float:
         """f_push (N): the normal push of the thrusts ``gamma`` at ``attitude`` and of gravity."""
         n_body = self._in_body(attitude, self.normal_world)

@@ -36,6 +36,9 @@
 /* CasADi's generated function (casadi_int = long long) and aphi_hpipm_solve, its data opaque. */
 typedef int (*aphi_lin_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
 typedef int (*aphi_qp_solve_fn)(void *handle, const void *data, double *stats);
+/* numpy's CBLAS dgemv, 64-bit integers (numpy_blas.py): y = A x exactly as numpy's A @ x */
+typedef void (*aphi_gemv_fn)(int order, int trans, long long m, long long n, double alpha, const double *A,
+                             long long lda, const double *x, long long incx, double beta, double *y, long long incy);
 
 /* The one list of fields: the struct, and the layout that rti_kernel.py checks its mirror
  * against, are both generated from it. */
@@ -98,7 +101,20 @@ typedef int (*aphi_qp_solve_fn)(void *handle, const void *data, double *stats);
     F(const double *, g_lo)                                                                     \
     F(const double *, g_hi)                                                                     \
     F(double *, lg)                                                                             \
-    F(double *, ug)
+    F(double *, ug)                                                                             \
+    F(int, adm)                                                                                 \
+    F(int, held)                                                                                \
+    F(int, fc_offset)                                                                           \
+    F(int, dp_offset)                                                                           \
+    F(int, dv_offset)                                                                           \
+    F(aphi_gemv_fn, gemv)                                                                       \
+    F(const double *, adm_coef)                                                                 \
+    F(double *, adm_state)                                                                      \
+    F(const double *, R_S)                                                                      \
+    F(const double *, P_normal)                                                                 \
+    F(const double *, held_G1)                                                                  \
+    F(const double *, held_normal)                                                              \
+    F(double *, f_held)
 
 #define APHI_MEMBER(type, name) type name;
 typedef struct {
@@ -141,6 +157,93 @@ static int all_finite(const double *v, int n)
 
 /* 1 if x_hat and the n_extra values after it (the measured contact force) are all finite */
 API int aphi_rti_inputs_finite(const aphi_rti_data *d) { return all_finite(d->x_hat, d->nx + d->n_extra); }
+
+/* Python's max(a, b) and min(a, b) of two floats: a unless b is strictly greater / smaller */
+static double py_max(double a, double b) { return b > a ? b : a; }
+static double py_min(double a, double b) { return b < a ? b : a; }
+
+/* y (3,) = A x for a C-contiguous (3, n) A, through numpy's own dgemv: numpy's A @ x to the bit */
+static void matvec3(const aphi_rti_data *d, const double *A, int n, const double *x, double *y)
+{
+    y[0] = y[1] = y[2] = 0.0;
+    d->gemv(102, 112, n, 3, 1.0, A, n, x, 1, 0.0, y, 1); /* CblasColMajor, CblasTrans */
+}
+
+/* R' v (3,) of x_hat's attitude (held_force.py, _euler_matrix_row_dot / _quat_matrix_row_dot) */
+static void world_in_body(const aphi_rti_data *d, const double *v, double *n)
+{
+    const double *e = d->x_hat + d->eta_offset;
+    double vx = v[0], vy = v[1], vz = v[2];
+    if (d->quaternion) {
+        double w = e[0], x = e[1], y = e[2], z = e[3];
+        n[0] = (1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y + w * z) * vy + 2.0 * (x * z - w * y) * vz;
+        n[1] = 2.0 * (x * y - w * z) * vx + (1.0 - 2.0 * (x * x + z * z)) * vy + 2.0 * (y * z + w * x) * vz;
+        n[2] = 2.0 * (x * z + w * y) * vx + 2.0 * (y * z - w * x) * vy + (1.0 - 2.0 * (x * x + y * y)) * vz;
+        return;
+    }
+    double cr = cos(e[0]), sr = sin(e[0]), cp = cos(e[1]), sp = sin(e[1]), cy = cos(e[2]), sy = sin(e[2]);
+    double a = cy * vx + sy * vy;
+    n[0] = cp * a - sp * vz;
+    n[1] = sr * sp * a + cr * (cy * vy - sy * vx) + sr * cp * vz;
+    n[2] = cr * sp * a - sr * (cy * vy - sy * vx) + cr * cp * vz;
+}
+
+/* The held contact force (held_force.py, HeldForce.__call__) of the measured one in extra: its
+ * normal push limited to f_push = y_S . (R G_1 gamma) + the gravity push, when it pushes. */
+static void held_force(const aphi_rti_data *d, double *f)
+{
+    memcpy(f, d->x_hat + d->nx, 3 * sizeof(double));
+    double pushed = -f[1];
+    if (pushed > 0.0) {
+        double n[3], g[3];
+        world_in_body(d, d->held_normal, n);
+        matvec3(d, d->held_G1, d->nu, d->x_hat + d->gamma_offset, g);
+        double push = n[0] * g[0] + n[1] * g[1] + n[2] * g[2] + d->held_normal[3];
+        f[1] = -py_min(pushed, py_max(push, 0.0));
+    }
+}
+
+/* x_hat's admittance state, then the state advanced by T_s on R_S f (admittance.py,
+ * Admittance.update: exact ZOH per axis, held if R_S f is not finite); state rows dp, dv, da. */
+static void admittance_update(const aphi_rti_data *d, const double *f)
+{
+    double *dp = d->adm_state, *dv = d->adm_state + 3, *da = d->adm_state + 6, fw[3];
+    memcpy(d->x_hat + d->dp_offset, dp, 3 * sizeof(double));
+    memcpy(d->x_hat + d->dv_offset, dv, 3 * sizeof(double));
+    matvec3(d, d->R_S, 3, f, fw);
+    if (!all_finite(fw, 3))
+        return;
+    for (int i = 0; i < 3; i++) {
+        const double *c = d->adm_coef + 9 * i; /* p00, p01, g0, p10, p11, g1, D, K, M */
+        double z0 = dp[i], z1 = dv[i];
+        double p = c[0] * z0 + c[1] * z1 + c[2] * fw[i];
+        double v = c[3] * z0 + c[4] * z1 + c[5] * fw[i];
+        dp[i] = p;
+        dv[i] = v;
+        da[i] = (fw[i] - c[6] * v - c[7] * p) / c[8];
+    }
+}
+
+/* The predictive admittance's part of the state fill (controllers.py, _fill_state after gamma),
+ * when bound (adm): the contact force (held or measured) into f_held, the admittance state into
+ * x_hat and advanced, x_hat's f_c (P_normal f with contact_force_state 'normal'); then
+ * aphi_rti_inputs_finite. */
+API int aphi_rti_prepare(const aphi_rti_data *d)
+{
+    if (d->adm) {
+        double *f = d->f_held;
+        if (d->held)
+            held_force(d, f);
+        else
+            memcpy(f, d->x_hat + d->nx, 3 * sizeof(double));
+        admittance_update(d, f);
+        if (d->P_normal)
+            matvec3(d, d->P_normal, 3, f, d->x_hat + d->fc_offset);
+        else
+            memcpy(d->x_hat + d->fc_offset, f, 3 * sizeof(double));
+    }
+    return aphi_rti_inputs_finite(d);
+}
 
 /* The force floor of row 0 (InteractionConstraints.floor): with push_col >= 0 (the hybrid), the
  * push the task asks for now, f_r,n = -P[0, push_col], caps it, min(lo, f_r,n), and a floor <= 0 is

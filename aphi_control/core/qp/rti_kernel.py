@@ -59,6 +59,9 @@ _FIELDS = (
     ("u0", _P), ("gamma_next", _P), ("speed", _P), ("X_pred", _P), ("U_pred", _P),
     ("quaternion", _I), ("ng", _I), ("n_force", _I), ("kappa_col", _I), ("push_col", _I),
     ("g_idx", _P), ("g_sign", _P), ("g_lo", _P), ("g_hi", _P), ("lg", _P), ("ug", _P),
+    ("adm", _I), ("held", _I), ("fc_offset", _I), ("dp_offset", _I), ("dv_offset", _I), ("gemv", _P),
+    ("adm_coef", _P), ("adm_state", _P), ("R_S", _P), ("P_normal", _P), ("held_G1", _P), ("held_normal", _P),
+    ("f_held", _P),
 )
 
 
@@ -130,6 +133,29 @@ class KernelConstraints:
                    tuple(float(v) for v in hi), n_force, int(kappa_col), int(push_col))
 
 
+@dataclass(frozen=True)
+class KernelAdmittance:
+    """The predictive admittance's per-step state fill, done by :meth:`RtiKernel.inputs_finite`
+    (``aphi_rti_prepare``) when bound: the contact force (measured, or held:
+    :class:`~aphi_control.core.held_force.HeldForce`) into x_hat's f_c and the admittance state
+    (:class:`~aphi_control.core.admittance.Admittance`, exact ZOH by T_s) into x_hat and advanced."""
+
+    fc_offset: int
+    """Index of f_c (3,) (N, F_S) in x."""
+    dp_offset: int
+    """Index of dp (3,) (m, F_W) in x; dp_dot (m/s) at ``dv_offset``."""
+    dv_offset: int
+    coefficients: tuple[float, ...]
+    """(27,): per world axis (Phi00, Phi01, Gam0, Phi10, Phi11, Gam1, D, K, M) (Admittance.coefficients)."""
+    R_S: np.ndarray
+    """(3, 3) C-contiguous R_world_surface of the admittance (f_world = R_S f)."""
+    P_normal: np.ndarray | None
+    """(3, 3) C-contiguous: x's f_c = P_normal f (contact_force_state 'normal'); None: f itself."""
+    held: tuple[np.ndarray, tuple[float, ...]] | None
+    """None: the measured force; else (G_1 (3, nu) C-contiguous, (normal_world (3,), gravity push (N)))
+    of :meth:`~aphi_control.core.held_force.HeldForce.kernel_constants`."""
+
+
 @functools.lru_cache(maxsize=None)
 def load_kernel() -> ctypes.CDLL:
     """Compile (cached) and load the kernel library; check the struct mirror against it."""
@@ -146,6 +172,8 @@ def load_kernel() -> ctypes.CDLL:
     lib.aphi_rti_layout.argtypes = [ctypes.c_void_p, ctypes.c_int]
     lib.aphi_rti_inputs_finite.restype = ctypes.c_int
     lib.aphi_rti_inputs_finite.argtypes = [ctypes.c_void_p]
+    lib.aphi_rti_prepare.restype = ctypes.c_int
+    lib.aphi_rti_prepare.argtypes = [ctypes.c_void_p]
     lib.aphi_rti_step.restype = ctypes.c_int
     lib.aphi_rti_step.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
     names = lib.aphi_rti_fields().decode().rstrip(",").split(",")
@@ -237,7 +265,42 @@ class RtiKernel:
         self.step = lambda flags: step(ref, flags, stats)
         """step(flags) -> return code; results in ``stats`` and the bound arrays."""
         self.inputs_finite = lambda: finite(ref) == 1
-        """True if x_hat and extra are all finite."""
+        """True if x_hat and extra are all finite (after the admittance's fill, once bound)."""
+        self.admittance_bound = False
+
+    def bind_admittance(self, a: KernelAdmittance, state: np.ndarray, gemv: int) -> None:
+        """From now on :meth:`inputs_finite` first fills x_hat's f_c and admittance state from extra
+        (the measured contact force, F_S) and advances ``state`` (3, 3) = [dp, dp_dot, dp_ddot] in
+        place (``aphi_rti_prepare``); ``gemv``: numpy's dgemv (:mod:`.numpy_blas`), so every
+        matrix-vector product is numpy's to the bit."""
+        d, nx, nu = self._data, self.x_hat.size, self.u0.size
+        for name, first in (("f_c", a.fc_offset), ("dp", a.dp_offset), ("dp_dot", a.dv_offset)):
+            if first < 0 or first + 3 > nx:
+                raise ValueError(f"RtiKernel: {name} at x[{first}:{first + 3}] outside nx = {nx}")
+        if self.extra.size < 3 or len(a.coefficients) != 27 or not gemv:
+            raise ValueError("RtiKernel: the admittance needs extra (3,) = f_c, 27 coefficients and a dgemv")
+        coef = np.array(a.coefficients, dtype=float)
+        keep = [coef, state, np.zeros(3)]
+        d.adm_coef, d.adm_state = coef.ctypes.data, _ptr(state, (3, 3), "admittance state")
+        d.R_S = _ptr(a.R_S, (3, 3), "R_S")
+        d.P_normal = None if a.P_normal is None else _ptr(a.P_normal, (3, 3), "P_normal")
+        if a.held is not None:
+            G1, normal = a.held
+            held_normal = np.array(normal, dtype=float)
+            if held_normal.shape != (4,):
+                raise ValueError("RtiKernel: the held force needs (normal_world (3,), gravity push)")
+            d.held_G1, d.held_normal = _ptr(G1, (3, nu), "G_1"), held_normal.ctypes.data
+            keep += [G1, held_normal]
+        self.f_held = keep[2]
+        """(3,) the contact force of the last fill (N, F_S): held, or the measured one."""
+        d.f_held = self.f_held.ctypes.data
+        self._keep_admittance = (keep, a)
+        d.held, d.fc_offset, d.dp_offset, d.dv_offset = int(a.held is not None), a.fc_offset, a.dp_offset, a.dv_offset
+        d.gemv = gemv
+        d.adm = 1
+        ref, prepare = ctypes.byref(d), self._lib.aphi_rti_prepare
+        self.inputs_finite = lambda: prepare(ref) == 1
+        self.admittance_bound = True
 
     def _bind_constraints(self, d: _RtiData, qp, c: KernelConstraints | None, N: int, nx: int, np_: int) -> None:
         """The general rows' bounds (``qp.arrays.lg``/``ug``, (N, ng)) filled by the step (ng = 0: none)."""

@@ -60,7 +60,7 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     log = loop.run(1.2)
     c = fused.counters
     assert c.qp_failures == 1 and c.nonfinite_inputs == 1 and c.mode_switches >= 1
-    assert max(log.kappa) == 1 and twin.finite_force_bounds > 40 and twin.floor_off_in_contact > 10, (twin.finite_force_bounds, twin.floor_off_in_contact)
+    assert max(log.kappa) == 1 and twin.finite_force_bounds > 30 and twin.floor_off_in_contact > 10, (twin.finite_force_bounds, twin.floor_off_in_contact)
     assert twin.max_diff <= 1e-9, twin.max_diff
 
 

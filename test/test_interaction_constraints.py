@@ -17,10 +17,10 @@ BUILDS = ["generic"] + (["avx2"] if find_hpipm().name == "avx2" else [])
 N, NX, NU = 4, 2, 1
 
 
-def _qp(build: str, upper: float, soft: bool, l1: float = 100.0, lower: float = -np.inf):
+def _qp(build: str, upper: float, soft: bool, l1: float = 100.0, lower: float = -np.inf, **options):
     """x+ = [x0 + 0.1 x1, x1 + 0.1 u], |u| <= 0.01 from x = (1, 0): x0 cannot fall below ~0.999;
     the general row bounds lower <= x0 <= upper on stages 1..N-1."""
-    s = make_qp_solver("direct", N, NX, NU, [], 1, build=build, soft=soft)
+    s = make_qp_solver("direct", N, NX, NU, [], 1, build=build, soft=soft, **options)
     qp = s.qp
     qp.A[:] = [[1.0, 0.1], [0.0, 1.0]]
     qp.B[:] = [[0.0], [0.1]]
@@ -60,6 +60,22 @@ def test_exact_penalty_no_slack_when_feasible(build):
     assert soft.status == QpStatus.SOLVED
     assert np.abs(s.slack_lower).max() < 1e-7
     np.testing.assert_allclose(soft.x, x_hard, atol=2e-5)  # the IPM tolerance of the two solves
+
+
+@pytest.mark.parametrize("build", BUILDS)
+def test_dual_warm_start_solves_the_next_qp_as_a_cold_start(build):
+    """warm_start_duals (the RTI's with the soft rows): the next QP, its active floor moved, from the
+    last primal-dual iterate: the cold start's solution (IPM tolerance), the floor met, no slack."""
+    _, free = _qp(build, np.inf, soft=False)
+    bound = float(free.x[3, 0]) + 5e-5
+    s, first = _qp(build, np.inf, soft=True, lower=bound, warm_start_duals=True)
+    assert first.status == QpStatus.SOLVED
+    s.qp.lg[1:] = bound + 1e-5  # the next step's QP: the floor a little higher
+    warm = s.solve()
+    _, cold = _qp(build, np.inf, soft=True, lower=bound + 1e-5)
+    assert warm.status == cold.status == QpStatus.SOLVED and warm.iterations <= cold.iterations
+    np.testing.assert_allclose(warm.x, cold.x, atol=2e-5)
+    assert warm.x[3, 0] == pytest.approx(bound + 1e-5, abs=1e-7) and np.abs(s.slack_lower).max() < 1e-7
 
 
 def test_conic_path_refuses_soft_constraints():
@@ -141,6 +157,34 @@ def test_controller_with_the_constraints_steps_in_contact():
     assert res.f_contact_pred_surface is not None and res.f_contact_pred_surface[1] < 0.0
     assert np.isfinite(ctl.rti.qp_solver.qp.ug[1:]).all()  # kappa = 1: the force rows are on
     assert np.abs(ctl.rti.qp_solver.slack_lower).max() < 1e-6  # 4 N inside [1, 8] N: no slack
+
+
+def test_the_ceiling_binds_in_the_prediction_with_the_dual_warm_start():
+    """A 3 N ceiling while the task asks for 4 N: the predicted f_n sits on the ceiling on the
+    constrained stages 1..N-1 without slack (the exact penalty), the QP in 2 IPM iterations once
+    warm (HPIPM's primal-dual warm start, on with the soft rows)."""
+    from aphi.bench import PREDICTIVE_INTERACTION
+    from aphi_base.params import load_robot
+    from aphi_base.trajectory import ReferenceHorizon
+    from aphi_control.core.controllers import NmpcController
+    from aphi_control.core.state import ControllerInput
+
+    nmpc = load_nmpc(controller="hybrid")
+    nmpc = nmpc.with_overrides(interaction=dataclasses.replace(nmpc.interaction, **{
+        **PREDICTIVE_INTERACTION, "normal_force_max_n": 3.0}))
+    ctl = NmpcController(load_robot(), nmpc, surface_mu=0.1)
+    ref = ReferenceHorizon.hold((0.0, 2.55, 1.5), 0.0, nmpc.N, nmpc.T_st, f_ref=(0.0, -4.0, 0.0))
+    iterations = []
+    for k in range(12):
+        inp = ControllerInput(t=k * nmpc.T_s, p_world_ee=np.array([0.0, 2.5, 1.5]), v_world_ee=np.zeros(3),
+                              eta=np.zeros(3), omega_body=np.zeros(3), f_contact_surface=np.array([0.0, -3.0, 0.0]))
+        res = ctl.step(inp, ref)
+        iterations.append(res.qp_iterations)
+    assert res.status == "ok" and res.kappa == 1
+    f_n = -res.X_pred[1:nmpc.N, ctl.rti.layout.FC.start + 1]
+    np.testing.assert_allclose(f_n, 3.0, atol=1e-6)  # on the ceiling, not at the task's 4 N
+    assert np.abs(ctl.rti.qp_solver.slack_upper).max() < 1e-6
+    assert set(iterations[3:]) == {2}, iterations
 
 
 def test_measured_floor_violation_counts_where_the_controller_applies_the_floor():

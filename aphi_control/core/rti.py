@@ -101,8 +101,8 @@ class RtiSolver:
         self.constraints = self._interaction_constraints(kind)
         """Soft interaction constraints (issue 13 item 4) or None (off: no general rows)."""
         ng = 0 if self.constraints is None else self.constraints.ng
-        if ng:
-            extra["soft"] = True
+        if ng:  # the soft rows' slacks sit at zero: warm start the duals too (docs/STEP_TIME.md)
+            extra["soft"] = extra["warm_start_duals"] = True
         self.qp_solver = make_qp_solver(kind, N, nx, nu, layout.gamma_idx, ng, mode=nmpc.qp_mode,
                                         max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol, **extra)
         qp = self.qp_solver.qp

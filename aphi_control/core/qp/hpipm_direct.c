@@ -188,13 +188,15 @@ static void set_slack_bounds(aphi_hpipm *h, int k, int ns)
 /* mode: 0 speed_abs, 1 speed, 2 balance, 3 robust (enum hpipm_mode).  multipliers = 0: pi is
  * not copied out (the solution's pi is NaN) and, in speed_abs mode (HPIPM's absolute
  * formulation, the only one where comp_dual_sol_eq is optional: the other modes need it to
- * converge, measured), not computed either: about 12 % of the IPM at N = 10, nx = 21.  Returns
- * NULL on bad arguments or allocation failure. */
+ * converge, measured), not computed either: about 12 % of the IPM at N = 10, nx = 21.
+ * warm_start: 0 cold, 1 the previous solution's primal iterate, 2 its primal and dual iterate
+ * (HPIPM clips its t, lam to >= 0.1; never after a failed solve).  Returns NULL on bad arguments
+ * or allocation failure. */
 API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, int ng, int mode,
                             int iter_max, double tol, int warm_start, int multipliers, int soft)
 {
     if (N < 1 || nx < 1 || nu < 1 || nbx < 0 || nbx > nx || ng < 0 || mode < 0 || mode > 3 ||
-        iter_max < 1 || !(tol > 0.0) || (soft && ng == 0))
+        iter_max < 1 || !(tol > 0.0) || (soft && ng == 0) || warm_start < 0 || warm_start > 2)
         return NULL;
     for (int i = 0; i < nbx; i++)
         if (idxbx[i] < 0 || idxbx[i] >= nx)
@@ -207,7 +209,7 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->nu = nu;
     h->nbx = nbx;
     h->ng = ng;
-    h->warm_start = warm_start ? 1 : 0;
+    h->warm_start = warm_start;
     h->multipliers = multipliers ? 1 : 0;
     h->soft = soft ? 1 : 0;
     int nmat = nx * nx;

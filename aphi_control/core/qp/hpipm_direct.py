@@ -136,17 +136,24 @@ class HpipmDirectSolver(QpSolver):
     status and the iterations are unchanged to the bit); ``soft`` (default False): every general
     constraint soft, with the slack penalties of :attr:`soft` (:class:`~.ocp_qp.SoftPenalties`,
     filled in place) and the slacks of the last solve in :attr:`slack_lower` / :attr:`slack_upper`
-    (N, ng).  Raises SolverBuildError if the extension cannot be compiled or HPIPM cannot allocate.
+    (N, ng); ``warm_start_duals`` (default False): every solve after a successful one starts from
+    its primal and dual iterate (HPIPM's warm_start = 2: slacks t and multipliers lam clipped to
+    >= 0.1), so an unchanged active set (the soft rows' slacks at zero) is not re-found from mu0:
+    the interaction constraints' QP in 2 IPM iterations instead of 3 (docs/STEP_TIME.md).
+    Raises SolverBuildError if the extension cannot be compiled or HPIPM cannot allocate.
     """
 
     name = "hpipm_direct"
-    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers", "soft")
+    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers", "soft", "warm_start_duals")
 
     def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
         check_options(type(self), options)
         build = options.pop("build", None)
         multipliers = options.pop("multipliers", True)
         soft = options.pop("soft", False)
+        warm_start_duals = options.pop("warm_start_duals", False)
+        if not isinstance(warm_start_duals, bool):
+            raise ConfigError(f"{type(self).__name__} options", "warm_start_duals", warm_start_duals, "a bool")
         if not isinstance(soft, bool) or (soft and ng == 0):
             raise ConfigError(f"{type(self).__name__} options", "soft", soft, "a bool, True only with ng > 0")
         if not isinstance(multipliers, bool):
@@ -159,7 +166,8 @@ class HpipmDirectSolver(QpSolver):
         idx = np.ascontiguousarray(self.idxbx, dtype=np.intc)
         handle = self._lib.aphi_hpipm_create(
             self.N, self.nx, self.nu, self.nbx, idx.ctypes.data, self.ng,
-            MODES.index(self.mode), self.max_iter, self.tol, int(self.warm_start), int(multipliers), int(soft))
+            MODES.index(self.mode), self.max_iter, self.tol, 2 if warm_start_duals else int(self.warm_start),
+            int(multipliers), int(soft))
         if not handle:
             raise SolverBuildError(f"aphi_hpipm_create failed (N={self.N}, nx={self.nx}, "
                                    f"nu={self.nu}, nbx={self.nbx}, ng={self.ng})")

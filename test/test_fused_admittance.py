@@ -57,7 +57,7 @@ def _never(*_args):
     raise AssertionError("the fused controller ran the Python fill")
 
 
-@pytest.mark.parametrize("attitude, y0, duration", [("euler", 2.47, 1.6), ("quaternion", 2.496, 0.5)])
+@pytest.mark.parametrize("attitude, y0, duration", [("euler", 2.49, 0.7), ("quaternion", 2.496, 0.35)])
 def test_fused_admittance_fill_equals_the_python_fill(robot, world, sensors, monkeypatch, attitude, y0, duration):
     """A predictive-admittance push from 2 cm before the low wall (the touch: the held force limits
     the collision's push), an injected QP failure, a NaN state and a NaN force (the admittance

@@ -503,6 +503,37 @@ def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None
     return _JOINTS.encode({"header": _head(t_ns, frame_id), "name": names, "velocity": w.tolist()})
 
 
+class RotorSpeedsCdr:
+    """:func:`rotor_speeds_to_cdr` for fixed rotor names and frame, several times cheaper: the same
+    bytes, the names and frame checked and laid out once (the rotorcraft publishes T_s / dt
+    JointStates per period).  ``cdr(t_ns, speeds_hz)``: the speeds (n,) checked as there
+    (n numbers, finite; ConversionError otherwise)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = FRAME_BODY) -> None:
+        n = len(names)
+        ref = rotor_speeds_to_cdr(0, np.zeros(n), names, frame_id)  # checks the names and frame
+        # JointState: header (stamp, frame_id), name, position (empty), velocity (n doubles, the
+        # last 8 n bytes before effort's empty length), effort (empty): all but the stamp and the
+        # speeds is fixed for fixed names
+        self.n = n
+        self._middle = ref[12:len(ref) - 4 - 8 * n]
+        self._tail = ref[len(ref) - 4:]
+        self._speeds = struct.Struct(f"<{n}d")
+
+    def cdr(self, t_ns: int, speeds_hz) -> bytes:
+        sec, nanosec = _sec_nanosec(t_ns)
+        try:
+            w = [float(v) for v in speeds_hz]
+        except (TypeError, ValueError, OverflowError):
+            raise ConversionError(f"joint_state.velocity: expected numbers, got {speeds_hz!r:.200}") from None
+        if len(w) != self.n:
+            raise ConversionError(f"joint_state.velocity: expected {self.n} numbers, got {len(w)}")
+        if not all(map(_isfinite, w)):
+            raise ConversionError(f"joint_state.velocity: non-finite value {w}")
+        return b"".join((cdr.ENCAPSULATION, _STAMP.pack(sec, nanosec), self._middle, self._speeds.pack(*w),
+                         self._tail))
+
+
 def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
     """sensor_msgs/JointState -> (t_ns, speeds (n,) Hz ordered rotor1..rotorN, whatever the msg order)."""
     r = _read(_JOINTS, data)

@@ -128,6 +128,10 @@ class AphiNode(Node):
     SECTIONS: tuple = ()
     USE_SIM_TIME = True
     """True: the node runs on the simulator's /clock; False: the node is the clock (the simulator)."""
+    CLOCK_POLLED = False
+    """True: no period of the node waits for /clock (it is driven by its data), so its sim-time
+    source reads /clock from a :class:`aphi_ros.polled.PolledReader` that the node takes from once
+    per period (:meth:`poll_clock`) instead of an executor delivery of every /clock."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(self.NAME, **kwargs)
@@ -253,6 +257,34 @@ class AphiNode(Node):
             callback = _counting(callback, topic, self._delivery_counts())
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
 
+    def polled(self, msg_type, topic: str, name: str | None = None):
+        """A :class:`aphi_ros.polled.PolledReader` on ``topic`` (contract QoS, as :meth:`subscription`;
+        ``name``: the name to subscribe, default the topic's name relative to the namespace); its
+        messages taken are counted apart from the executor's deliveries (``polled_by_topic``)."""
+        from aphi_ros.polled import PolledReader
+
+        counts = self._counter("_polled") if os.environ.get(STATS_ENV) else None
+        reader = PolledReader(self, msg_type, relative_name(topic) if name is None else name, sub_qos(topic), counts)
+        self.__dict__.setdefault("_polled_readers", []).append(reader)
+        return reader
+
+    def poll_clock(self) -> None:
+        """With :attr:`CLOCK_POLLED`: take the /clock messages that have arrived and hand the
+        newest to the sim-time source (and any other /clock handler); nothing otherwise."""
+        reader = self.__dict__.get("_clock_reader")
+        if reader is not None:
+            taken = reader.take()
+            if taken:
+                for handler in self._clock_handlers:
+                    handler(taken[-1])
+
+    def destroy_node(self):
+        """rclpy's, after the node's polled readers (they live on its handle)."""
+        for reader in self.__dict__.pop("_polled_readers", []):
+            reader.destroy()
+        self.__dict__.pop("_clock_reader", None)
+        return super().destroy_node()
+
     def _shared_clock(self, msg_type, callback, raw: bool):
         """The node's one /clock subscription (raw, the contract's QoS), created on the first call;
         ``callback`` is called on every delivery after the earlier ones (the time source first: it
@@ -261,6 +293,10 @@ class AphiNode(Node):
         state = self.__dict__
         handlers = state.setdefault("_clock_handlers", [])
         handlers.append(callback if raw else _deserializing(callback, msg_type))
+        if self.CLOCK_POLLED:
+            if state.get("_clock_reader") is None:
+                state["_clock_reader"] = self.polled(msg_type, T.clock, name=T.clock)
+            return state["_clock_reader"]
         if state.get("_clock_sub") is None:
             def on_clock(data) -> None:
                 for handler in handlers:
@@ -274,9 +310,12 @@ class AphiNode(Node):
         return state["_clock_sub"]
 
     def _delivery_counts(self) -> Counter:
-        counts = self.__dict__.get("_deliveries")
+        return self._counter("_deliveries")
+
+    def _counter(self, key: str) -> Counter:
+        counts = self.__dict__.get(key)
         if counts is None:
-            counts = self.__dict__["_deliveries"] = Counter()
+            counts = self.__dict__[key] = Counter()
         return counts
 
     def run_stats(self) -> dict:
@@ -430,10 +469,11 @@ def write_stats(node: "AphiNode", cpu_spin_s: float | None) -> None:
     """DIR/NAME.json (DIR: :data:`STATS_ENV`): process CPU seconds (all, and of the spin loop;
     None for a node sharing its process, ``cpu_spin_s`` None: :func:`write_process_stats`), the
     deliveries by topic and the node's :meth:`~AphiNode.run_stats`."""
-    counts = node._delivery_counts()
+    counts, polled = node._delivery_counts(), node._counter("_polled")
     _write_json(node.NAME, {"node": node.NAME, "cpu_s": None if cpu_spin_s is None else time.process_time(),
                             "cpu_spin_s": cpu_spin_s, "deliveries": sum(counts.values()),
-                            "deliveries_by_topic": dict(counts), **node.run_stats()})
+                            "deliveries_by_topic": dict(counts), "polled": sum(polled.values()),
+                            "polled_by_topic": dict(polled), **node.run_stats()})
 
 
 def write_process_stats(name: str, cpu_spin_s: float) -> None:

@@ -1,9 +1,10 @@
 """``aphi bench --graph`` and ``aphi launch --compose`` on one short lockstep run each (issue 16).
 
 - the benchmark's JSON document has the keys of the issue, one CPU figure per process and one
-  delivery figure per node, totals that are the sums, and the delivery counts the lockstep
-  protocol implies (every node takes /clock once per period: one delivery of it per node and
-  period, none missing, none twice);
+  delivery figure per node, totals that are the sums, and the counts the lockstep protocol
+  implies (every node takes /clock once per period: one delivery of it per node and period, or
+  one message taken from its polled reader for a node with CLOCK_POLLED, none missing, none
+  twice; the rotorcraft takes the IMU samples from its polled reader, none by the executor);
 - the composed graph (every node in one process on one executor) runs the same scenario with the
   same seed to the same simulated states as one process per node: the simulator's lossless
   truth logs agree bit for bit over every period both simulated (lockstep is deterministic).
@@ -18,7 +19,8 @@ import numpy as np
 
 from aphi.cli import main as aphi_main
 from aphi.tools.launcher import run_graph
-from aphi_msgs_doc.contract import NODES, TOPICS
+from aphi.tools.compose import node_class
+from aphi_msgs_doc.contract import NODES, TOPICS, relative_name
 from aphi_sim.core.truth_log import TRUTH_LOG_FILE, load_truth_log
 
 SCENARIO = "hybrid_push_low"
@@ -43,10 +45,17 @@ def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     for name in NODES:
         stats = json.loads((tmp_path / "processes" / "node_stats" / f"{name}.json").read_text())
         clock = stats["deliveries_by_topic"].get(TOPICS.clock, 0)
+        polled = stats["polled_by_topic"].get(TOPICS.clock, 0)
         if name == "simulator":
-            assert clock == 0  # the clock's owner does not take it
+            assert clock == 0 and polled == 0  # the clock's owner does not take it
         else:  # once per period (the node may have seen the first period or two of the stop)
-            assert periods - 1 <= clock <= periods + 2, (name, clock, periods)
+            assert (clock if not node_class(name).CLOCK_POLLED else polled) == clock + polled
+            assert periods - 1 <= clock + polled <= periods + 2, (name, clock, polled, periods)
+    rotorcraft = json.loads((tmp_path / "processes" / "node_stats" / "rotorcraft.json").read_text())
+    imu = relative_name(TOPICS.imu)
+    assert imu not in rotorcraft["deliveries_by_topic"]
+    assert 4 * periods - 8 <= rotorcraft["polled_by_topic"][imu] <= 4 * periods + 8  # 1 kHz
+    assert dl["rotorcraft"] < 2.5 and doc["polled_per_period"]["rotorcraft"] > 3.9
 
     composed = run_graph(SCENARIO, tmp_path / "composed", seed=None, record=False, duration=DURATION_S,
                          echo=False, compose=True)

@@ -18,7 +18,8 @@ misses (periods whose rotor speeds were not all there at the tick), held steps, 
 and whether the supervisor retracted, instead of the real-time factor.
 
 JSON: ``{scenario, duration_s, record, realtime_factor, cpu_s_per_sim_s: {node: value, ...,
-total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``mode``, ``compose``,
+total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``polled_per_period``: the
+messages taken from polled readers (:mod:`aphi_ros.polled`, no executor delivery), ``mode``, ``compose``,
 ``sim_time_s``, ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
 process (the launcher's /clock watch, its supervision and the stopping), and with ``--mode realtime``
 ``periods``, ``deadline_misses``, ``deadline_miss_fraction``, ``holds``, ``catch_ups``,
@@ -174,10 +175,12 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
     cpu = cpu_per_node(summary, stats, cpu_at_start)
     cpu_rate = {n: v / sim_s for n, v in cpu.items()}
     deliveries = {n: s["deliveries"] / periods for n, s in stats.items() if "deliveries" in s}
+    polled = {n: s.get("polled", 0) / periods for n, s in stats.items() if "deliveries" in s}
     doc = {"scenario": name, "duration_s": sim_s, "record": record,
            "realtime_factor": summary["real_time_factor"],
            "cpu_s_per_sim_s": {**cpu_rate, "total": math.fsum(cpu_rate.values())},
            "deliveries_per_period": {**deliveries, "total": math.fsum(deliveries.values())},
+           "polled_per_period": {**polled, "total": math.fsum(polled.values())},
            "mode": mode, "compose": compose, "sim_time_s": sim_s,
            "nodes_total": math.fsum(v for n, v in cpu_rate.items() if n != "recorder"),
            "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s}
@@ -188,13 +191,13 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
 
 def table(doc: dict) -> str:
     """The report printed by ``aphi bench --graph``."""
-    cpu, dl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"]
-    lines = [f"{'node':<12} {'CPU-s/sim-s':>12} {'deliveries/period':>18}", "-" * 44]
+    cpu, dl, pl = doc["cpu_s_per_sim_s"], doc["deliveries_per_period"], doc.get("polled_per_period", {})
+    lines = [f"{'node':<12} {'CPU-s/sim-s':>12} {'deliveries/period':>18} {'polled/period':>14}", "-" * 59]
     names = [n for n in cpu if n != "total"] + [n for n in dl if n not in cpu]
     for name in names + ["total"]:
-        c, d = cpu.get(name), dl.get(name)
+        c, d, q = cpu.get(name), dl.get(name), pl.get(name)
         lines.append(f"{name:<12} {'-' if c is None else format(c, '.3f'):>12} "
-                     f"{'-' if d is None else format(d, '.2f'):>18}")
+                     f"{'-' if d is None else format(d, '.2f'):>18} {'-' if q is None else format(q, '.2f'):>14}")
     lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second; the launcher "
                  f"(not in the total, its /clock watch and the stopping): {doc['launcher_cpu_s_per_sim_s']:.3f}")
     head = (f"{doc['scenario']}, {doc['sim_time_s']:.2f} s simulated, mode {doc['mode']}, "

@@ -24,6 +24,7 @@ from aphi_ros.lockstep import Replay
 class AdmittanceNode(c.AphiNode):
     NAME = "admittance"
     SECTIONS = ("admittance", "nmpc.T_s", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
+    CLOCK_POLLED = True  # driven by its two inputs; /clock is its sim-time source only
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -34,7 +35,7 @@ class AdmittanceNode(c.AphiNode):
         super().__init__(**kwargs)
         self.adm = Admittance(self.config["imp"], self.config["surface"].R_world_surface)
         self.lockstep = self.config["mode"] == "lockstep"
-        self.desired: dict[int, ReferenceHorizon] = {}
+        self.desired: dict[int, bytes] = {}  # serialized, by stamp
         self.forces: dict[int, np.ndarray] = {}
         self.last_force = np.zeros(3)
         self.last_ns = -1
@@ -44,12 +45,13 @@ class AdmittanceNode(c.AphiNode):
         self.subscription(WrenchStamped, c.T.contact_wrench, self._on_force, raw=True)
 
     def _on_desired(self, msg: bytes) -> None:
-        got = self.decode("desired horizon", cv.horizon_from_cdr, msg)
-        if got is None:
+        # the stamp joins the period; the horizon is decoded only when the modified one is
+        # published (nobody takes it in hybrid and impedance runs without a recorder)
+        t_ns = self.decode("desired horizon", cv.stamp_from_cdr, msg)
+        if t_ns is None:
             return
-        t_ns, ref = got
         if t_ns > self.last_ns:
-            self.desired[t_ns] = ref
+            self.desired[t_ns] = msg
         self._try(t_ns)
 
     def _on_force(self, msg: bytes) -> None:
@@ -74,7 +76,8 @@ class AdmittanceNode(c.AphiNode):
             f = self.forces[t_ns]
         else:
             f = self.last_force
-        ref = self.desired.pop(t_ns)
+        raw = self.desired.pop(t_ns)
+        self.poll_clock()
         for d in (self.desired, self.forces):
             for k in [k for k in d if k <= t_ns]:
                 del d[k]
@@ -84,6 +87,10 @@ class AdmittanceNode(c.AphiNode):
             # nobody takes the reference (hybrid and impedance runs without a recorder): the
             # admittance state advances as always, only the modified horizon is not built
             return
+        got = self.decode("desired horizon", cv.horizon_from_cdr, raw)
+        if got is None:
+            return
+        ref = got[1]
         p, v, a = self.adm.modify(ref.p_world_ee, ref.v_world_ee, ref.a_world_ee)
         mod = ReferenceHorizon(ref.t0, ref.T_st, p, v, a, ref.eta, ref.omega_body, ref.omega_dot_body,
                                ref.f_contact_surface)

@@ -37,6 +37,7 @@ URGENT_MIN_PERIODS = 25
 class FtBridgeNode(c.AphiNode):
     NAME = "ft_bridge"
     SECTIONS = ("ft_filter", "ft_bridge", "nmpc.T_s", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
+    CLOCK_POLLED = True  # driven by the raw samples and the odometry; /clock is its sim-time source only
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -127,6 +128,7 @@ class FtBridgeNode(c.AphiNode):
             self.pending.popleft()
             self.filter.update(t_ns * 1e-9, f, tq, R, self.R_world_surface)
             if t_ns % self.period_ns == 0:  # the output of the period's last sample only
+                self.poll_clock()
                 out = self.filter.output()
                 if out is not None:
                     self.last = out.f_contact_surface

@@ -103,6 +103,7 @@ class NmpcNode(c.AphiNode):
         self.stall = fl.CommandStall(cfg["faults"])
         self.o_be = self.robot.o_body_ee_array
         self.names = cv.rotor_names(self.robot.rotors.count)
+        self._command_cdr = cv.RotorSpeedsCdr(self.names).cdr
         self.period_ns = cv.sec_to_ns(self.nmpc.T_s)
         self.lockstep = cfg["mode"] == "lockstep"
         self.join = PeriodJoin(STREAMS, cfg["input_timeout"], cfg["first_input_timeout"])
@@ -269,7 +270,7 @@ class NmpcNode(c.AphiNode):
             st["stalled_commands"] += 1  # injected command_stall: stepped, not published
         else:
             try:  # the last guard: the converter refuses a non-finite command
-                cmd = cv.rotor_speeds_to_cdr(t_ns, res.rotor_speed_cmd_hz, self.names)
+                cmd = self._command_cdr(t_ns, res.rotor_speed_cmd_hz)
             except ValueError as e:
                 st["unpublished_commands"] += 1
                 self.get_logger().error(f"command not published: {e}", throttle_duration_sec=1.0)

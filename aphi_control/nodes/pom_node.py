@@ -42,6 +42,7 @@ from aphi_ros.tf_live import LiveTf
 class PomNode(c.AphiNode):
     NAME = "pom"
     SECTIONS = ("estimator", "pom", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep", "sim.mode")
+    CLOCK_POLLED = True  # driven by the IMU; /clock is its sim-time source only
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -164,6 +165,7 @@ class PomNode(c.AphiNode):
 
     # ------------------------------------------------------------------ output
     def _publish(self, t_ns: int) -> None:
+        self.poll_clock()
         s = self.eskf.state()
         P = s.covariance
         pose_cov = np.zeros((6, 6))

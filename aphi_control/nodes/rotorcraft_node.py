@@ -5,7 +5,8 @@ watchdog, IMU and command rate watchdogs, rotor-failure detector; the in-process
 same object).  This node adds the lockstep wait and the messages:
 
 - in: ``/aphi/rotorcraft/command`` (JointState, rotor speeds in Hz, stamped t_k), ``/clock``,
-  ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog); private services ``~/start`` and
+  ``/aphi/sim/imu`` (stamps only, for the IMU rate watchdog: a polled reader, taken once per
+  period, :mod:`aphi_ros.polled`); private services ``~/start`` and
   ``~/stop`` (std_srvs/Trigger; ``/rotorcraft/start`` without a namespace).
 - out: ``/aphi/rotorcraft/measured`` (JointState, the speed after each physics step, stamped
   t_k + j dt, j = 1..T_s/dt, which the simulator applies); ``/aphi/rotorcraft/rotor_failure``
@@ -70,6 +71,7 @@ class RotorcraftNode(c.AphiNode):
         self.robot = cfg["robot"]
         self.n = self.robot.rotors.count
         self.names = cv.rotor_names(self.n)
+        self._speeds_cdr = cv.RotorSpeedsCdr(self.names).cdr
         self.dt_ns = cv.sec_to_ns(cfg["dt"])
         self.period_ns = int(round(cfg["T_s"] / cfg["dt"])) * self.dt_ns
         self.lockstep = cfg["mode"] == "lockstep"
@@ -87,7 +89,7 @@ class RotorcraftNode(c.AphiNode):
         self.pub_failure = self.publisher(JointState, c.T.rotor_failure)
         self.subscription(JointState, c.T.rotor_command, self._on_command, raw=True)
         self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
-        self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
+        self.imu = self.polled(Imu, c.T.imu)  # the stamps, taken once per period (_process)
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         # wall-clock timeout of an open period: a free-running timer at half the timeout that checks
@@ -150,8 +152,14 @@ class RotorcraftNode(c.AphiNode):
         if self.lockstep and self.join.open_ns == t_ns:
             self._process(t_ns)
 
+    def _take_imu(self) -> None:
+        """The IMU samples that have arrived, to the rate watchdog (the rule judges it one period
+        late, at t_k - T_s, so the samples of period k need only be there by period k + 1)."""
+        for msg in self.imu.take():
+            self._on_imu(msg)
+
     def _on_imu(self, msg: bytes) -> None:
-        # the stamp only: this callback runs at 1 kHz and must stay cheap
+        # the stamp only: 4 samples per period
         try:
             t_ns = cv.stamp_from_cdr(msg)
         except ValueError:
@@ -184,6 +192,7 @@ class RotorcraftNode(c.AphiNode):
 
     # ------------------------------------------------------------------ the period
     def _process(self, t_ns: int) -> None:
+        self._take_imu()
         if self.lockstep:
             got = self.join.newest_at("command", t_ns)
             cmd = got[1] if got is not None and got[0] == t_ns else None
@@ -193,7 +202,7 @@ class RotorcraftNode(c.AphiNode):
         self.join.drop_through(t_ns)
         speeds = self.core.period(t_ns * 1e-9, cmd)
         for j, w in enumerate(speeds, start=1):
-            self.replay.publish(t_ns, self.pub, cv.rotor_speeds_to_cdr(t_ns + j * self.dt_ns, w, self.names))
+            self.replay.publish(t_ns, self.pub, self._speeds_cdr(t_ns + j * self.dt_ns, w))
         events, self.core.events = self.core.events, []
         for ev in events:
             if ev.kind == "rotor_failure":  # the control report (latched) for the nmpc's supervisor

@@ -1,0 +1,58 @@
+"""Polled readers: a subscription a node takes from once per period instead of once per message.
+
+Measured on the 2-core machine (docs/GRAPH_COST.md): an executor delivery costs the receiving
+process some 60-150 us of CPU (the middleware's listener thread, the EventsExecutor's queue, its
+thread's wake-up and the callback's dispatch), most of it for the wake-up, whatever the message.
+A stream whose messages a node needs only when its period is processed (the IMU stamps for the
+rotorcraft's rate watchdog, /clock for the sim-time source of a node driven by its data) need
+not wake the node for every message: a :class:`PolledReader` is an ordinary ROS 2 subscription of
+the node (an rcl subscription on the node's handle, with the topic's contract QoS: the graph
+lists it, the publishers match it, ``ros2 topic info`` shows it), which no executor serves; the
+node takes what has arrived with :meth:`PolledReader.take` where its period needs it.  The
+messages are the same standard messages, taken serialized.
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+
+class PolledReader:
+    """A subscription of ``node`` on ``topic`` (the name as the node would pass it to
+    ``create_subscription``: resolved with the node's namespace and remappings) read by
+    :meth:`take` only.  ``counts``: a Counter the messages taken are added to, by ``topic``
+    (the bench's deliveries, :data:`aphi_ros.node.STATS_ENV`).  Destroy it (:meth:`destroy`)
+    before its node."""
+
+    def __init__(self, node, msg_type, topic: str, qos_profile, counts: Counter | None = None) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+
+        check_is_valid_msg_type(msg_type)  # imports the type support
+        with node.handle:
+            self._handle = _rclpy.Subscription(node.handle, msg_type, topic, qos_profile.get_c_qos_profile())
+        self.msg_type = msg_type
+        self.topic = topic
+        self._counts = counts
+        self.taken = 0
+        """Messages taken so far."""
+
+    def take(self) -> list:
+        """The serialized messages that have arrived since the last take, oldest first."""
+        out = []
+        take = self._handle.take_message
+        msg_type = self.msg_type
+        while True:
+            got = take(msg_type, True)
+            if got is None:
+                break
+            out.append(got[0])
+        if out:
+            self.taken += len(out)
+            if self._counts is not None:
+                self._counts[self.topic] += len(out)
+        return out
+
+    def destroy(self) -> None:
+        if self._handle is not None:
+            self._handle.destroy_when_not_in_use()
+            self._handle = None

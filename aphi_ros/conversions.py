@@ -534,6 +534,57 @@ class RotorSpeedsCdr:
                          self._tail))
 
 
+class _Template:
+    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
+    record of the constant fields built and its layout compiled once; :meth:`pack` writes the
+    stamp and the given runs of numbers into it (the bytes ``Layout.encode`` writes for the same
+    fields, without its per-call dict merge and shape walk)."""
+
+    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
+        self._record = layout.default()
+        for path, value in fields.items():
+            self._record[layout.at[path]] = value
+        shape: list = []
+        layout._shape_of(self._record, shape)
+        self._pack = layout._compiled(tuple(shape)).pack
+        self._slices = [layout.at[path] for path in variable]
+
+    def pack(self, t_ns: int, *runs) -> bytes:
+        r = self._record
+        r[0], r[1] = _sec_nanosec(t_ns)
+        for sl, values in zip(self._slices, runs):
+            r[sl] = values
+        return cdr.ENCAPSULATION + self._pack(r)
+
+
+class ImuCdr:
+    """:func:`imu_to_cdr` of a fixed frame and noise (the simulator's 1 kHz samples): same bytes,
+    same checks of the sample, the constant fields laid out once."""
+
+    def __init__(self, frame_id: str = FRAME_BODY, accel_std: float = 0.0, gyro_std: float = 0.0) -> None:
+        va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
+        self._t = _Template(_IMU, {"header.frame_id": _frame("header.frame_id", frame_id),
+                                   "orientation_covariance": _ORIENTATION_UNKNOWN,
+                                   "angular_velocity_covariance": _diag3(vg),
+                                   "linear_acceleration_covariance": _diag3(va)},
+                            ("angular_velocity", "linear_acceleration"))
+
+    def cdr(self, t_ns: int, specific_force_body, angular_rate_body) -> bytes:
+        return self._t.pack(t_ns, _v3vals("angular_velocity", angular_rate_body),
+                            _v3vals("linear_acceleration", specific_force_body))
+
+
+class WrenchCdr:
+    """:func:`wrench_to_cdr` of a fixed frame: same bytes, same checks, laid out once."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._t = _Template(_WRENCH, {"header.frame_id": _frame("header.frame_id", frame_id)},
+                            ("wrench.force", "wrench.torque"))
+
+    def cdr(self, t_ns: int, force, torque=(0.0, 0.0, 0.0)) -> bytes:
+        return self._t.pack(t_ns, _v3vals("wrench.force", force), _v3vals("wrench.torque", torque))
+
+
 def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:
     """sensor_msgs/JointState -> (t_ns, speeds (n,) Hz ordered rotor1..rotorN, whatever the msg order)."""
     r = _read(_JOINTS, data)

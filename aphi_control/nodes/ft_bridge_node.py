@@ -5,6 +5,9 @@ control instant before t (t_{k-1} for the samples of period k; the odometry of t
 first one); in lockstep a sample waits until that odometry has arrived, so the result does not
 depend on arrival order.  In real-time mode the newest attitude is used.  The filtered contact
 force is published at every control instant t_k (the sample stamped t_k), frame ``surface``.
+The raw samples come from a polled reader (aphi_ros/polled.py), taken when the period's /clock
+arrives (the simulator publishes it after the samples) and with every odometry: one executor
+delivery per period for them instead of one per sample.
 Service ~/tare (std_srvs/Trigger; /ft_bridge/tare without a namespace) starts a tare over ft_filter.tare_samples samples.
 
 Diagnostics ``ft_bridge: contact force``: every ``ft_bridge.diagnostics_every`` periods, and at the
@@ -21,6 +24,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from aphi_ros import conversions as cv
@@ -37,7 +41,6 @@ URGENT_MIN_PERIODS = 25
 class FtBridgeNode(c.AphiNode):
     NAME = "ft_bridge"
     SECTIONS = ("ft_filter", "ft_bridge", "nmpc.T_s", "sim.mode", "world.wall", "world.default_extent", "world.surfaces")
-    CLOCK_POLLED = True  # driven by the raw samples and the odometry; /clock is its sim-time source only
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -65,7 +68,9 @@ class FtBridgeNode(c.AphiNode):
         self.pub = self.publisher(WrenchStamped, c.T.contact_wrench)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
-        self.subscription(WrenchStamped, c.T.ft_raw, self._on_raw, raw=True)
+        # the raw samples are taken on the period's /clock (published after them) and on every odometry
+        self.raw_reader = self.polled(WrenchStamped, c.T.ft_raw)
+        self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
         self.create_service(Trigger, "~/tare", self._srv_tare)
 
     def _srv_tare(self, request, response):
@@ -79,7 +84,15 @@ class FtBridgeNode(c.AphiNode):
         """Raw wrench messages that did not convert."""
         return self.rejected["raw wrench"]
 
+    def _on_clock(self, _msg: bytes) -> None:
+        self._take_raw()
+
+    def _take_raw(self) -> None:
+        for msg in self.raw_reader.take():
+            self._on_raw(msg)
+
     def _on_odom(self, msg: bytes) -> None:
+        self._take_raw()
         got = self.decode("odometry", cv.odometry_from_cdr, msg)
         if got is None:
             return
@@ -128,7 +141,6 @@ class FtBridgeNode(c.AphiNode):
             self.pending.popleft()
             self.filter.update(t_ns * 1e-9, f, tq, R, self.R_world_surface)
             if t_ns % self.period_ns == 0:  # the output of the period's last sample only
-                self.poll_clock()
                 out = self.filter.output()
                 if out is not None:
                     self.last = out.f_contact_surface

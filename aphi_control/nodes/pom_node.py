@@ -2,7 +2,10 @@
 
 Odometry (nav_msgs/Odometry, body, with covariances) and acceleration (AccelStamped) are published
 at every control instant t_k (IMU stamps that are multiples of T_s), stamped t_k, right after the
-IMU sample of t_k.  Motion capture is fused deterministically in lockstep: a pose delivered in the
+IMU sample of t_k.  The IMU samples and poses are taken from polled readers (aphi_ros/polled.py)
+when /clock = t_k arrives (the simulator publishes it after the period's samples), one executor
+delivery per period instead of one per sample; a sample not there yet at its /clock is taken by
+a retry every ``POLL_RETRY_S`` wall seconds (counted: ``late_input_periods``).  Motion capture is fused deterministically in lockstep: a pose delivered in the
 batch that ends at t_k (delivery = capture + sensors.mocap.latency) is applied once the IMU sample
 of t_k has been processed (through the filter's history rewind), so the result does not depend on
 the arrival order of the two topics.  In real-time mode poses are applied on arrival.
@@ -26,6 +29,8 @@ import math
 import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RosClock, ClockType
+from rosgraph_msgs.msg import Clock
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
@@ -42,7 +47,8 @@ from aphi_ros.tf_live import LiveTf
 class PomNode(c.AphiNode):
     NAME = "pom"
     SECTIONS = ("estimator", "pom", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep", "sim.mode")
-    CLOCK_POLLED = True  # driven by the IMU; /clock is its sim-time source only
+    POLL_RETRY_S = 0.05
+    """Wall period of the retry of a period whose IMU sample had not arrived at its /clock (s)."""
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -77,8 +83,14 @@ class PomNode(c.AphiNode):
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
         self.pub_valid = self.publisher(Bool, c.T.estimate_valid)
         self.tf = LiveTf.create(self)  # world -> pom/body with tf2_ros (aphi_ros/tf_live.py)
-        self.subscription(Imu, c.T.imu, self._on_imu, raw=True)
-        self.subscription(PoseStamped, c.T.mocap, self._on_mocap, raw=True)
+        # the period's samples are taken on its /clock (the simulator publishes it after them)
+        self.imu_reader = self.polled(Imu, c.T.imu)
+        self.mocap_reader = self.polled(PoseStamped, c.T.mocap)
+        self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
+        self.late_input_periods = 0
+        """Periods whose IMU sample of t_k had not arrived when their /clock did (taken later)."""
+        self._waiting_ns: int | None = None
+        self.create_timer(self.POLL_RETRY_S, self._retry, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def imu_rejected_msgs(self) -> int:
@@ -100,6 +112,36 @@ class PomNode(c.AphiNode):
         return -(-t_del // self.period_ns) * self.period_ns
 
     # ------------------------------------------------------------------ inputs
+    def _on_clock(self, msg: bytes) -> None:
+        """Period t_k: take the IMU samples and poses that have arrived, in the order the simulator
+        published them (:meth:`_take_inputs`); the odometry of t_k goes out with the sample of t_k."""
+        t_ns = self.decode("clock", cv.clock_from_cdr, msg)
+        if t_ns is None:
+            return
+        self._take_inputs()
+        if t_ns > self.last_seen_imu_ns and self.eskf.initialized:
+            # its sample is not there yet (another path of the middleware): taken by the retry
+            self.late_input_periods += 1
+            self._waiting_ns = t_ns
+
+    def _retry(self) -> None:
+        if self._waiting_ns is not None:
+            self._take_inputs()
+            if self.last_seen_imu_ns >= self._waiting_ns:
+                self._waiting_ns = None
+
+    def _take_inputs(self) -> None:
+        """The polled IMU samples and poses, merged in the simulator's publishing order: a pose
+        after the IMU sample of the physics step it is delivered at (capture + latency)."""
+        imu, mocap = self.imu_reader.take(), self.mocap_reader.take()
+        if not mocap:
+            for msg in imu:
+                self._on_imu(msg)
+            return
+        items = [(_stamp(m), 0, m) for m in imu] + [(_stamp(m) + self.latency_ns, 1, m) for m in mocap]
+        for _, kind, msg in sorted(items, key=lambda item: item[:2]):
+            (self._on_mocap if kind else self._on_imu)(msg)
+
     def _on_mocap(self, msg: bytes) -> None:
         got = self.decode("motion capture", cv.pose_from_cdr, msg, cv.FRAME_WORLD)
         if got is None:
@@ -165,7 +207,6 @@ class PomNode(c.AphiNode):
 
     # ------------------------------------------------------------------ output
     def _publish(self, t_ns: int) -> None:
-        self.poll_clock()
         s = self.eskf.state()
         P = s.covariance
         pose_cov = np.zeros((6, 6))
@@ -210,6 +251,11 @@ class PomNode(c.AphiNode):
         if not changed and self.periods % self.config["diagnostics_every"] == 1:
             self.pub_diag.publish(self._diagnostics(t_ns, s))
 
+    def run_stats(self) -> dict:
+        """The lockstep counters at exit (``aphi bench --graph``)."""
+        return {"counters": {"periods": self.periods, "late_input_periods": self.late_input_periods,
+                             "replays": self.replay.replays}}
+
     def _diagnostics(self, t_ns: int, s) -> DiagnosticArray:
         """The ``pom: estimate`` status of the estimate ``s`` (EstimatorState) published for t_k."""
         level = "OK" if s.valid else "WARN"
@@ -221,9 +267,18 @@ class PomNode(c.AphiNode):
                       reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs,
                       imu_rejected_msgs=self.imu_rejected_msgs, mocap_rejected_msgs=self.mocap_rejected_msgs,
                       invalid_periods=self.invalid_periods, validity_changes=self.validity_changes,
+                      late_input_periods=self.late_input_periods,
                       replays=self.replay.replays)
         return cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level, "valid" if s.valid else "invalid",
                                              values)])
+
+
+def _stamp(msg: bytes) -> int:
+    """The header stamp of a serialized message (-1 if unreadable: decoded, and rejected, first)."""
+    try:
+        return cv.stamp_from_cdr(msg)
+    except ValueError:
+        return -1
 
 
 def main(args=None):

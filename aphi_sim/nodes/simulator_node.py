@@ -101,6 +101,8 @@ class SimulatorNode(c.AphiNode):
         self.mode = cfg["mode"]
         s_imu, s_ft = cfg["sensors"].imu, cfg["sensors"].ft
         self._imu_std = (s_imu.accel_noise_mps2, s_imu.gyro_noise_radps)
+        self._imu_cdr = cv.ImuCdr(cv.FRAME_BODY, *self._imu_std).cdr  # 4 samples per period: laid out once
+        self._ft_cdr = cv.WrenchCdr(cv.FRAME_EE).cdr
         del s_ft
         self.faults = fl.SensorFaults(cfg["faults"])
         self._nan_faults = any(f.name in ("imu_nan", "ft_nan") for f in cfg["faults"])
@@ -325,14 +327,14 @@ class SimulatorNode(c.AphiNode):
             if out.imu is not None:
                 t, f, w = cv.sec_to_ns(out.imu.t), out.imu.specific_force_body, out.imu.angular_rate_body
                 send(self.pub_imu, _nonfinite_imu_cdr(t, f, w, *self._imu_std) if nan and not _finite(f, w)
-                     else cv.imu_to_cdr(t, f, w, cv.FRAME_BODY, *self._imu_std))
+                     else self._imu_cdr(t, f, w))
             if out.mocap is not None:
                 send(self.pub_mocap, cv.pose_to_cdr(cv.sec_to_ns(out.mocap.t_capture), out.mocap.p_world_body,
                                                     out.mocap.q_world_body, cv.FRAME_WORLD))
             if out.ft is not None:
                 t, f, tq = cv.sec_to_ns(out.ft.t), out.ft.force_ee, out.ft.torque_ee
                 send(self.pub_ft, _nonfinite_wrench_cdr(t, f, tq) if nan and not _finite(f, tq)
-                     else cv.wrench_to_cdr(t, f, tq, cv.FRAME_EE))
+                     else self._ft_cdr(t, f, tq))
         tr = outs[-1].truth
         if self.truth_log is not None:
             self.truth_log.append(self.t_ns, tr, collided)

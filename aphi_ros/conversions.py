@@ -77,7 +77,8 @@ _isfinite = math.isfinite
 def _v3vals(field: str, a, finite: bool = True) -> tuple:
     """Three floats from a 3-sequence (the checks of every Vector3 input), finite unless told."""
     try:
-        x, y, z = (float(v) for v in a)
+        x, y, z = a
+        x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError, OverflowError):
         raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
     if finite and not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
@@ -532,6 +533,19 @@ class RotorSpeedsCdr:
             raise ConversionError(f"joint_state.velocity: non-finite value {w}")
         return b"".join((cdr.ENCAPSULATION, _STAMP.pack(sec, nanosec), self._middle, self._speeds.pack(*w),
                          self._tail))
+
+    def read(self, data) -> tuple[int, np.ndarray]:
+        """:func:`rotor_speeds_from_cdr` (any frame): (t_ns, speeds (n,) Hz); a message laid out as
+        this writer writes it (the same names in the same order, the same frame) is read directly,
+        any other through the general reader (same result, same errors)."""
+        middle, n = self._middle, self.n
+        if (len(data) == 16 + len(middle) + 8 * n and data[:4] == cdr.ENCAPSULATION
+                and data[12:12 + len(middle)] == middle and data[-4:] == self._tail):
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            w = self._speeds.unpack_from(data, 12 + len(middle))
+            if all(map(_isfinite, w)):
+                return sec * NS_PER_S + nanosec, np.array(w)
+        return rotor_speeds_from_cdr(data, n)
 
 
 class _Template:

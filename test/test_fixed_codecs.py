@@ -41,3 +41,20 @@ def test_fixed_encoders_refuse_what_the_general_ones_refuse(bad):
             imu.cdr(stamp, (0, 0, 0), (0, 0, 0))
     with pytest.raises(cv.ConversionError):
         cv.RotorSpeedsCdr(["rotor1", "rotor1"])
+
+
+def test_rotor_speeds_reader_reads_what_the_general_reader_reads():
+    names = cv.rotor_names(6)
+    codec = cv.RotorSpeedsCdr(names)
+    shuffled = [names[i] for i in (3, 1, 0, 5, 2, 4)]
+    for t, _, _, u in _inputs(3, 50):
+        for data in (codec.cdr(t, u), cv.rotor_speeds_to_cdr(t, u, shuffled),
+                     cv.rotor_speeds_to_cdr(t, u, names, cv.FRAME_WORLD)):
+            t_ns, w = codec.read(data)
+            t_ref, w_ref = cv.rotor_speeds_from_cdr(data, 6)
+            assert t_ns == t_ref and w.tolist() == w_ref.tolist()
+    nan = bytearray(codec.cdr(0, np.zeros(6)))
+    nan[-12:-4] = np.float64("nan").tobytes()
+    for bad in (bytes(nan), codec.cdr(0, np.zeros(6))[:-8], cv.rotor_speeds_to_cdr(0, np.zeros(5), names[:5])):
+        with pytest.raises(cv.ConversionError):
+            codec.read(bad)

@@ -71,7 +71,8 @@ class RotorcraftNode(c.AphiNode):
         self.robot = cfg["robot"]
         self.n = self.robot.rotors.count
         self.names = cv.rotor_names(self.n)
-        self._speeds_cdr = cv.RotorSpeedsCdr(self.names).cdr
+        codec = cv.RotorSpeedsCdr(self.names)
+        self._speeds_cdr, self._read_command = codec.cdr, codec.read
         self.dt_ns = cv.sec_to_ns(cfg["dt"])
         self.period_ns = int(round(cfg["T_s"] / cfg["dt"])) * self.dt_ns
         self.lockstep = cfg["mode"] == "lockstep"
@@ -137,7 +138,7 @@ class RotorcraftNode(c.AphiNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_command(self, msg: bytes) -> None:
-        got = self.decode("rotor command", cv.rotor_speeds_from_cdr, msg, self.n)
+        got = self.decode("rotor command", self._read_command, msg)
         if got is None:
             return
         t_ns, w = got

@@ -103,6 +103,7 @@ class SimulatorNode(c.AphiNode):
         self._imu_std = (s_imu.accel_noise_mps2, s_imu.gyro_noise_radps)
         self._imu_cdr = cv.ImuCdr(cv.FRAME_BODY, *self._imu_std).cdr  # 4 samples per period: laid out once
         self._ft_cdr = cv.WrenchCdr(cv.FRAME_EE).cdr
+        self._read_speeds = cv.RotorSpeedsCdr(cv.rotor_names(self.n_rotors)).read  # 4 per period
         del s_ft
         self.faults = fl.SensorFaults(cfg["faults"])
         self._nan_faults = any(f.name in ("imu_nan", "ft_nan") for f in cfg["faults"])
@@ -243,7 +244,7 @@ class SimulatorNode(c.AphiNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_speed(self, msg: bytes) -> None:
-        got = self.decode("rotor speeds", cv.rotor_speeds_from_cdr, msg, self.n_rotors)
+        got = self.decode("rotor speeds", self._read_speeds, msg)
         if got is None:
             return
         t_ns, w = got

@@ -77,7 +77,8 @@ _isfinite = math.isfinite
 def _v3vals(field: str, a, finite: bool = True) -> tuple:
     """Three floats from a 3-sequence (the checks of every Vector3 input), finite unless told."""
     try:
-        x, y, z = (float(v) for v in a)
+        x, y, z = a
+        x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError, OverflowError):
         raise ConversionError(f"{field}: expected 3 numbers, got {a!r}") from None
     if finite and not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
@@ -501,6 +502,101 @@ def rotor_speeds_to_cdr(t_ns: int, speeds_hz, names: Sequence[str] | None = None
     """Rotor speeds (Hz) -> sensor_msgs/JointState (velocity in Hz; position/effort empty)."""
     w, names = _rotor_inputs(speeds_hz, names)
     return _JOINTS.encode({"header": _head(t_ns, frame_id), "name": names, "velocity": w.tolist()})
+
+
+class RotorSpeedsCdr:
+    """:func:`rotor_speeds_to_cdr` for fixed rotor names and frame, several times cheaper: the same
+    bytes, the names and frame checked and laid out once (the rotorcraft publishes T_s / dt
+    JointStates per period).  ``cdr(t_ns, speeds_hz)``: the speeds (n,) checked as there
+    (n numbers, finite; ConversionError otherwise)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = FRAME_BODY) -> None:
+        n = len(names)
+        ref = rotor_speeds_to_cdr(0, np.zeros(n), names, frame_id)  # checks the names and frame
+        # JointState: header (stamp, frame_id), name, position (empty), velocity (n doubles, the
+        # last 8 n bytes before effort's empty length), effort (empty): all but the stamp and the
+        # speeds is fixed for fixed names
+        self.n = n
+        self._middle = ref[12:len(ref) - 4 - 8 * n]
+        self._tail = ref[len(ref) - 4:]
+        self._speeds = struct.Struct(f"<{n}d")
+
+    def cdr(self, t_ns: int, speeds_hz) -> bytes:
+        sec, nanosec = _sec_nanosec(t_ns)
+        try:
+            w = [float(v) for v in speeds_hz]
+        except (TypeError, ValueError, OverflowError):
+            raise ConversionError(f"joint_state.velocity: expected numbers, got {speeds_hz!r:.200}") from None
+        if len(w) != self.n:
+            raise ConversionError(f"joint_state.velocity: expected {self.n} numbers, got {len(w)}")
+        if not all(map(_isfinite, w)):
+            raise ConversionError(f"joint_state.velocity: non-finite value {w}")
+        return b"".join((cdr.ENCAPSULATION, _STAMP.pack(sec, nanosec), self._middle, self._speeds.pack(*w),
+                         self._tail))
+
+    def read(self, data) -> tuple[int, np.ndarray]:
+        """:func:`rotor_speeds_from_cdr` (any frame): (t_ns, speeds (n,) Hz); a message laid out as
+        this writer writes it (the same names in the same order, the same frame) is read directly,
+        any other through the general reader (same result, same errors)."""
+        middle, n = self._middle, self.n
+        if (len(data) == 16 + len(middle) + 8 * n and data[:4] == cdr.ENCAPSULATION
+                and data[12:12 + len(middle)] == middle and data[-4:] == self._tail):
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            w = self._speeds.unpack_from(data, 12 + len(middle))
+            if all(map(_isfinite, w)):
+                return sec * NS_PER_S + nanosec, np.array(w)
+        return rotor_speeds_from_cdr(data, n)
+
+
+class _Template:
+    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
+    record of the constant fields built and its layout compiled once; :meth:`pack` writes the
+    stamp and the given runs of numbers into it (the bytes ``Layout.encode`` writes for the same
+    fields, without its per-call dict merge and shape walk)."""
+
+    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
+        self._record = layout.default()
+        for path, value in fields.items():
+            self._record[layout.at[path]] = value
+        shape: list = []
+        layout._shape_of(self._record, shape)
+        self._pack = layout._compiled(tuple(shape)).pack
+        self._slices = [layout.at[path] for path in variable]
+
+    def pack(self, t_ns: int, *runs) -> bytes:
+        r = self._record
+        r[0], r[1] = _sec_nanosec(t_ns)
+        for sl, values in zip(self._slices, runs):
+            r[sl] = values
+        return cdr.ENCAPSULATION + self._pack(r)
+
+
+class ImuCdr:
+    """:func:`imu_to_cdr` of a fixed frame and noise (the simulator's 1 kHz samples): same bytes,
+    same checks of the sample, the constant fields laid out once."""
+
+    def __init__(self, frame_id: str = FRAME_BODY, accel_std: float = 0.0, gyro_std: float = 0.0) -> None:
+        va, vg = _variance("accel_std", accel_std), _variance("gyro_std", gyro_std)
+        self._t = _Template(_IMU, {"header.frame_id": _frame("header.frame_id", frame_id),
+                                   "orientation_covariance": _ORIENTATION_UNKNOWN,
+                                   "angular_velocity_covariance": _diag3(vg),
+                                   "linear_acceleration_covariance": _diag3(va)},
+                            ("angular_velocity", "linear_acceleration"))
+
+    def cdr(self, t_ns: int, specific_force_body, angular_rate_body) -> bytes:
+        return self._t.pack(t_ns, _v3vals("angular_velocity", angular_rate_body),
+                            _v3vals("linear_acceleration", specific_force_body))
+
+
+class WrenchCdr:
+    """:func:`wrench_to_cdr` of a fixed frame: same bytes, same checks, laid out once."""
+
+    def __init__(self, frame_id: str) -> None:
+        self._t = _Template(_WRENCH, {"header.frame_id": _frame("header.frame_id", frame_id)},
+                            ("wrench.force", "wrench.torque"))
+
+    def cdr(self, t_ns: int, force, torque=(0.0, 0.0, 0.0)) -> bytes:
+        return self._t.pack(t_ns, _v3vals("wrench.force", force), _v3vals("wrench.torque", torque))
 
 
 def rotor_speeds_from_cdr(data, n: int, frame_id: str | None = None) -> tuple[int, np.ndarray]:

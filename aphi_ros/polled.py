@@ -56,3 +56,41 @@ class PolledReader:
         if self._handle is not None:
             self._handle.destroy_when_not_in_use()
             self._handle = None
+
+
+class PeriodInputs:
+    """The take of a period's polled samples when its /clock arrives, with a wall-clock retry.
+
+    The simulator publishes /clock = t_k after the period's samples, and Fast DDS hands one
+    process's messages to another in order; should the sample of t_k still not be there when
+    its /clock is (another path of the middleware), the period waits: ``take`` is called again
+    every :attr:`RETRY_S` wall seconds until ``last_ns()`` reaches t_k (the result is the same,
+    only later), and the period is counted in :attr:`late_periods`.  ``take()`` takes and
+    handles what has arrived; ``last_ns()`` is the stamp of the newest sample handled (ns);
+    ``started()`` says whether a missing sample means a late one (False before the stream has
+    begun)."""
+
+    RETRY_S = 0.05
+    """Wall period of the retry (s)."""
+
+    def __init__(self, node, take, last_ns, started) -> None:
+        from rclpy.clock import Clock as RosClock, ClockType
+
+        self._take, self._last_ns, self._started = take, last_ns, started
+        self.late_periods = 0
+        """Periods whose sample of t_k had not arrived when their /clock did (taken later)."""
+        self._waiting_ns: int | None = None
+        node.create_timer(self.RETRY_S, self._retry, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def on_clock(self, t_ns: int | None) -> None:
+        """Period t_k (ns; None: a /clock that did not convert, the arrivals are taken all the same)."""
+        self._take()
+        if t_ns is not None and t_ns > self._last_ns() and self._started():
+            self.late_periods += 1
+            self._waiting_ns = t_ns
+
+    def _retry(self) -> None:
+        if self._waiting_ns is not None:
+            self._take()
+            if self._last_ns() >= self._waiting_ns:
+                self._waiting_ns = None

@@ -8,7 +8,8 @@ force is published at every control instant t_k (the sample stamped t_k), frame 
 The raw samples come from a polled reader (aphi_ros/polled.py), taken when the period's /clock
 arrives (the simulator publishes it after the samples) and with every odometry: one executor
 delivery per period for them instead of one per sample; a sample not there yet at its /clock is
-taken by a retry every ``POLL_RETRY_S`` wall seconds (counted: ``late_input_periods``).
+taken by a retry every ``PeriodInputs.RETRY_S`` wall seconds (aphi_ros/polled.py; counted:
+``late_input_periods``).
 Service ~/tare (std_srvs/Trigger; /ft_bridge/tare without a namespace) starts a tare over ft_filter.tare_samples samples.
 
 Diagnostics ``ft_bridge: contact force``: every ``ft_bridge.diagnostics_every`` periods, and at the
@@ -25,7 +26,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -35,9 +35,8 @@ from aphi_base.params import surface_from_params
 from aphi_base.rotation import quat_to_matrix
 from aphi_ros import node as c
 from aphi_ros.lockstep import Replay
+from aphi_ros.polled import PeriodInputs
 
-POLL_RETRY_S = 0.05
-"""Wall period of the retry of a period whose raw sample had not arrived at its /clock (s)."""
 URGENT_MIN_PERIODS = 25
 """Fewest control periods between two diagnostics published for a changed counter (0.1 s at 4 ms)."""
 
@@ -74,11 +73,8 @@ class FtBridgeNode(c.AphiNode):
         self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
         # the raw samples are taken on the period's /clock (published after them) and on every odometry
         self.raw_reader = self.polled(WrenchStamped, c.T.ft_raw)
+        self.inputs = PeriodInputs(self, self._take_raw, lambda: self.last_raw_ns, lambda: self.last_raw_ns >= 0)
         self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
-        self.late_input_periods = 0
-        """Periods whose raw sample of t_k had not arrived when their /clock did (taken later)."""
-        self._waiting_ns: int | None = None
-        self.create_timer(POLL_RETRY_S, self._retry, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.create_service(Trigger, "~/tare", self._srv_tare)
 
     def _srv_tare(self, request, response):
@@ -93,18 +89,7 @@ class FtBridgeNode(c.AphiNode):
         return self.rejected["raw wrench"]
 
     def _on_clock(self, msg: bytes) -> None:
-        t_ns = self.decode("clock", cv.clock_from_cdr, msg)
-        self._take_raw()
-        if t_ns is not None and t_ns > self.last_raw_ns and self.last_raw_ns >= 0:
-            # its sample is not there yet (another path of the middleware): taken by the retry
-            self.late_input_periods += 1
-            self._waiting_ns = t_ns
-
-    def _retry(self) -> None:
-        if self._waiting_ns is not None:
-            self._take_raw()
-            if self.last_raw_ns >= self._waiting_ns:
-                self._waiting_ns = None
+        self.inputs.on_clock(self.decode("clock", cv.clock_from_cdr, msg))
 
     def _take_raw(self) -> None:
         for msg in self.raw_reader.take():
@@ -171,7 +156,7 @@ class FtBridgeNode(c.AphiNode):
 
     def run_stats(self) -> dict:
         """The lockstep counters at exit (``aphi bench --graph``)."""
-        return {"counters": {"published": self.published, "late_input_periods": self.late_input_periods,
+        return {"counters": {"published": self.published, "late_input_periods": self.inputs.late_periods,
                              "replays": self.replay.replays}}
 
     def _counters(self) -> tuple:

@@ -5,7 +5,7 @@ at every control instant t_k (IMU stamps that are multiples of T_s), stamped t_k
 IMU sample of t_k.  The IMU samples and poses are taken from polled readers (aphi_ros/polled.py)
 when /clock = t_k arrives (the simulator publishes it after the period's samples), one executor
 delivery per period instead of one per sample; a sample not there yet at its /clock is taken by
-a retry every ``POLL_RETRY_S`` wall seconds (counted: ``late_input_periods``).  Motion capture is fused deterministically in lockstep: a pose delivered in the
+a retry every ``PeriodInputs.RETRY_S`` wall seconds (aphi_ros/polled.py; counted: ``late_input_periods``).  Motion capture is fused deterministically in lockstep: a pose delivered in the
 batch that ends at t_k (delivery = capture + sensors.mocap.latency) is applied once the IMU sample
 of t_k has been processed (through the filter's history rewind), so the result does not depend on
 the arrival order of the two topics.  In real-time mode poses are applied on arrival.
@@ -29,7 +29,6 @@ import math
 import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
@@ -41,14 +40,13 @@ from aphi_control.core.estimator import Eskf, estimator_params_from
 from aphi_base.rotation import euler_to_quat
 from aphi_ros import node as c
 from aphi_ros.lockstep import Replay
+from aphi_ros.polled import PeriodInputs
 from aphi_ros.tf_live import LiveTf
 
 
 class PomNode(c.AphiNode):
     NAME = "pom"
     SECTIONS = ("estimator", "pom", "nmpc.T_s", "sensors.mocap.latency", "contact.timestep", "sim.mode")
-    POLL_RETRY_S = 0.05
-    """Wall period of the retry of a period whose IMU sample had not arrived at its /clock (s)."""
 
     def build(self, params):
         src = c.source(self.NAME)
@@ -86,11 +84,9 @@ class PomNode(c.AphiNode):
         # the period's samples are taken on its /clock (the simulator publishes it after them)
         self.imu_reader = self.polled(Imu, c.T.imu)
         self.mocap_reader = self.polled(PoseStamped, c.T.mocap)
+        self.inputs = PeriodInputs(self, self._take_inputs, lambda: self.last_seen_imu_ns,
+                                   lambda: self.eskf.initialized)
         self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
-        self.late_input_periods = 0
-        """Periods whose IMU sample of t_k had not arrived when their /clock did (taken later)."""
-        self._waiting_ns: int | None = None
-        self.create_timer(self.POLL_RETRY_S, self._retry, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def imu_rejected_msgs(self) -> int:
@@ -116,19 +112,8 @@ class PomNode(c.AphiNode):
         """Period t_k: take the IMU samples and poses that have arrived, in the order the simulator
         published them (:meth:`_take_inputs`); the odometry of t_k goes out with the sample of t_k."""
         t_ns = self.decode("clock", cv.clock_from_cdr, msg)
-        if t_ns is None:
-            return
-        self._take_inputs()
-        if t_ns > self.last_seen_imu_ns and self.eskf.initialized:
-            # its sample is not there yet (another path of the middleware): taken by the retry
-            self.late_input_periods += 1
-            self._waiting_ns = t_ns
-
-    def _retry(self) -> None:
-        if self._waiting_ns is not None:
-            self._take_inputs()
-            if self.last_seen_imu_ns >= self._waiting_ns:
-                self._waiting_ns = None
+        if t_ns is not None:
+            self.inputs.on_clock(t_ns)
 
     def _take_inputs(self) -> None:
         """The polled IMU samples and poses, merged in the simulator's publishing order: a pose
@@ -253,7 +238,7 @@ class PomNode(c.AphiNode):
 
     def run_stats(self) -> dict:
         """The lockstep counters at exit (``aphi bench --graph``)."""
-        return {"counters": {"periods": self.periods, "late_input_periods": self.late_input_periods,
+        return {"counters": {"periods": self.periods, "late_input_periods": self.inputs.late_periods,
                              "replays": self.replay.replays}}
 
     def _diagnostics(self, t_ns: int, s) -> DiagnosticArray:
@@ -267,7 +252,7 @@ class PomNode(c.AphiNode):
                       reinitializations=s.reinitializations, rejected_msgs=self.rejected_msgs,
                       imu_rejected_msgs=self.imu_rejected_msgs, mocap_rejected_msgs=self.mocap_rejected_msgs,
                       invalid_periods=self.invalid_periods, validity_changes=self.validity_changes,
-                      late_input_periods=self.late_input_periods,
+                      late_input_periods=self.inputs.late_periods,
                       replays=self.replay.replays)
         return cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level, "valid" if s.valid else "invalid",
                                              values)])

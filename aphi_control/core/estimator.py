@@ -553,10 +553,7 @@ class Eskf(rate_kernel.PointerCache):
         s_idx, s_P = self._snaps[-1]
         P = self._propagate(s_P, s_idx, self._m) if self._m > s_idx else s_P.copy()
         row = self._h[self._m - self._base]
-        q = row[_Q].copy()
-        if q[0] < 0.0:
-            q = -q
-        omega = np.array([w - b for w, b in zip(self._w_last, self._bg)])
+        q, omega = self._attitude_and_rate(row)
         if self._m > 0:
             accel = row[_A].copy()
             accel[2] -= self._g
@@ -591,6 +588,14 @@ class Eskf(rate_kernel.PointerCache):
         self._cache = st
         return st
 
+    def _attitude_and_rate(self, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """q_world_body of the history ``row`` in the hemisphere q_w >= 0 (4,) and the
+        bias-corrected angular rate omega_body (3,) rad/s of the latest IMU sample."""
+        q = row[_Q].copy()
+        if q[0] < 0.0:
+            q = -q
+        return q, np.array([w - b for w, b in zip(self._w_last, self._bg)])
+
     def feedback(self) -> tuple:
         """(t, p_world_body, v_world_body, q_world_body, omega_body, valid) of :meth:`state`, the
         same values, without building the covariance when its validity test is decided anyway.
@@ -604,10 +609,7 @@ class Eskf(rate_kernel.PointerCache):
             raise SensorDataError("estimator not initialised: no pose yet")
         m = self._m
         row = self._h[m - self._base]
-        q = row[_Q].copy()
-        if q[0] < 0.0:
-            q = -q
-        omega = np.array([w - b for w, b in zip(self._w_last, self._bg)])
+        q, omega = self._attitude_and_rate(row)
         within = self._position_std_within()
         if within is None:
             valid = self.state().valid
@@ -624,7 +626,7 @@ class Eskf(rate_kernel.PointerCache):
         if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
             return None
         out = self._kvar
-        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + 248 * (s_idx + 1 - self._base), n,
+        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n,
                                                          rate_kernel.address(s_P), self._var_a, self._kvar_ptr):
             return None
         bound = self.params.max_position_std_m ** 2

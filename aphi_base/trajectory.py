@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_base.cbuild import C_KERNELS, load_kernel
+from aphi_base.cbuild import C_KERNELS, PointerCache, address, load_kernel
 from aphi_base.errors import ConfigError
 
 
@@ -76,7 +76,7 @@ def _quintic(s: float):
 
 
 @dataclass
-class WaypointTrajectory:
+class WaypointTrajectory(PointerCache):
     """Waypoints + force steps + phase labels -> references at any time."""
 
     waypoints: list[Waypoint]
@@ -107,18 +107,16 @@ class WaypointTrajectory:
         self._yaw_list = self._yaw.tolist()
         self.phases = sorted(self.phases, key=lambda s: s[0])
         self._ph_times = [s[0] for s in self.phases]
-        self._k_args = self._k_out = None  # the C kernel's arguments and output addresses (_kernel_horizon)
+        self._cache_pointers()
         if KERNEL:
             _horizon_kernel()  # compiled (or loaded from the cache) here, not in the first horizon
 
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state["_k_args"] = state["_k_out"] = None  # addresses of this process's arrays (and ctypes objects)
-        return state
+    _DERIVED = ("_k_args", "_k_out", "_k_data")
+    """The C kernel's arguments and output addresses (:meth:`_kernel_horizon`): of this process's
+    arrays, so a copy or an unpickled trajectory builds them anew (PointerCache)."""
 
-    def __setstate__(self, state: dict) -> None:
-        """A copy or an unpickled trajectory recomputes the kernel's addresses (they are of this process's arrays)."""
-        self.__dict__.update(state)
+    def _cache_pointers(self) -> None:
+        """None until the first horizon through the kernel builds them (:meth:`_kernel_horizon`)."""
         self._k_args = self._k_out = None
 
     @property
@@ -184,8 +182,8 @@ class WaypointTrajectory:
         if cached is None or cached[0] is not out or any(x is not y for x, y in zip(cached[1], arrays)):
             if not all(x.flags.c_contiguous and x.dtype == np.float64 for x in arrays):
                 return False
-            ptrs = np.array([x.__array_interface__["data"][0] for x in arrays], dtype=np.uintp)
-            self._k_out = cached = (out, arrays, ptrs, ctypes.c_void_p(ptrs.__array_interface__["data"][0]))
+            ptrs = np.array([address(x) for x in arrays], dtype=np.uintp)
+            self._k_out = cached = (out, arrays, ptrs, ctypes.c_void_p(address(ptrs)))
         if self._k_args is None:
             W = len(self._times)
             self._k_data = data = [np.array(self._times, dtype=float), self._P.copy(),
@@ -193,10 +191,9 @@ class WaypointTrajectory:
                                    np.array(self._spans + [1.0]), np.array(self._spans2 + [1.0]),
                                    np.array(self._yaw_list), np.array(self._f_times + [0.0], dtype=float),
                                    np.array(self._f_rows, dtype=float)]
-            ptrs = np.array([x.__array_interface__["data"][0] for x in data], dtype=np.uintp)
+            ptrs = np.array([address(x) for x in data], dtype=np.uintp)
             par = np.array([W, len(self._f_times), 0.0, 0.0, 0.0])
-            self._k_args = (ptrs, par, ctypes.c_void_p(ptrs.__array_interface__["data"][0]),
-                            ctypes.c_void_p(par.__array_interface__["data"][0]))
+            self._k_args = (ptrs, par, ctypes.c_void_p(address(ptrs)), ctypes.c_void_p(address(par)))
         ptrs, par, data_cp, par_cp = self._k_args
         par[2:] = (t0, N, T_st)
         _horizon_kernel()(data_cp, cached[3], par_cp)

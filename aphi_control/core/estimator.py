@@ -268,8 +268,7 @@ class Eskf(rate_kernel.PointerCache):
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
         self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
-        if rate_kernel.enabled():
-            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
+        rate_kernel.preload()
         # Noise: per-sample variances (a sample held for dt carries sigma^2 dt^2 of velocity noise).
         self._var_a = pr.accel_noise_mps2 ** 2
         self._var_g = pr.gyro_noise_radps ** 2

@@ -150,8 +150,7 @@ class FtFilter(rate_kernel.PointerCache):
         self._kpar = np.array([len(sos), 0.0, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2]
                               + [0.0] * 9)
         self._cache_pointers()
-        if rate_kernel.enabled():
-            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first sample
+        rate_kernel.preload()
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = signal.sosfilt_zi(sos).tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]

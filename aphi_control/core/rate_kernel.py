@@ -43,6 +43,13 @@ def load() -> ctypes.CDLL:
     return lib
 
 
+def preload() -> None:
+    """Compile (or load from the cache) the kernels now if they are enabled: their users call this
+    in their constructors, so that no sample, period or node callback pays for it."""
+    if enabled():
+        load()
+
+
 def pointer(array) -> ctypes.c_void_p:
     """A ctypes pointer to the data of ``array`` (passed as is: no conversion in the call)."""
     return ctypes.c_void_p(address(array))

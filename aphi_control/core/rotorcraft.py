@@ -155,8 +155,7 @@ class Rotorcraft(rate_kernel.PointerCache):
         self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
         self._kout, self._kpar = np.empty((params.steps_per_period, self.n)), np.zeros(6)  # its speeds, scalars
         self._cache_pointers()
-        if rate_kernel.enabled():
-            rate_kernel.load()  # compiled (or loaded from the cache) here, not in the first period
+        rate_kernel.preload()
         self.reset()
 
     # ------------------------------------------------------------------ state

@@ -13,6 +13,7 @@ key, the value and what was expected, for every missing key, wrong type or bad v
 """
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
@@ -71,10 +72,31 @@ def load_ros_parameters(path: str | os.PathLike, node: str | None = None) -> dic
     """
     source = str(path)
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = safe_load(fh)
+        with open(path, "rb") as fh:
+            text = fh.read()
     except FileNotFoundError:
         raise ConfigError(source, "<file>", None, "an existing YAML file") from None
+    key = (text, node)
+    if key not in _PARSED:
+        _PARSED[key] = _merged_parameters(source, text, node)
+        while len(_PARSED) > _PARSED_MAX:
+            del _PARSED[next(iter(_PARSED))]
+    return copy.deepcopy(_PARSED[key])
+
+
+_PARSED: dict[tuple[bytes, str | None], dict] = {}
+"""Merged parameters by (file content, node): a file read again with the same bytes is not parsed
+again (the loaders, each node and every campaign run read the same few files; YAML parsing was
+most of a loader's time).  Keyed on the content, never the path or its mtime, so an edited file is
+always parsed anew; the caller gets a deep copy it may change."""
+_PARSED_MAX = 64
+
+
+def _merged_parameters(source: str, text: bytes, node: str | None) -> dict:
+    try:
+        doc = safe_load(text.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(source, "<file>", str(exc), "UTF-8 text") from None
     except yaml.YAMLError as exc:
         raise ConfigError(source, "<file>", str(exc).splitlines()[0], "valid YAML") from None
     if not isinstance(doc, Mapping):

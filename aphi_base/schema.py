@@ -238,6 +238,10 @@ class Schema:
         self.source = source
         self.templates: tuple[Entry, ...] = tuple(templates)
         """The templates an instantiated schema came from (for :meth:`is_section`)."""
+        self._selections: dict[tuple[str, ...], Schema] = {}
+        """:meth:`select`'s answers by prefixes (a schema is not changed after it is built)."""
+        self._instances: dict[tuple[str, str], Entry] = {}
+        """:meth:`instantiate`'s entries by (template, concrete name)."""
 
     def __contains__(self, name: str) -> bool:
         return name in self.entries or self.template_of(name) is not None
@@ -264,7 +268,10 @@ class Schema:
                 continue
             templates.append(e)
             for name in _instance_prefixes(e.name, keys):
-                out.append(dataclasses.replace(e, name=name))
+                instance = self._instances.get((e.name, name))
+                if instance is None:
+                    instance = self._instances[(e.name, name)] = dataclasses.replace(e, name=name)
+                out.append(instance)
         return Schema(out, self.source, templates)
 
     def __iter__(self):
@@ -281,8 +288,14 @@ class Schema:
     def select(self, prefixes: Iterable[str]) -> "Schema":
         """The entries named by the dotted ``prefixes`` (a section, a subsection or one key);
         ConfigError if a prefix selects nothing."""
+        prefixes = tuple(prefixes)
+        selection = self._selections.get(prefixes)
+        if selection is None:
+            selection = self._selections[prefixes] = self._select(prefixes)
+        return selection
+
+    def _select(self, prefixes: tuple[str, ...]) -> "Schema":
         chosen: dict[str, Entry] = {}
-        prefixes = list(prefixes)
         for p in prefixes:
             hit = {n: e for n, e in self.entries.items() if _under(n, p)}
             if not hit:

@@ -102,11 +102,18 @@ class Graph:
             self.diag.setdefault(name, []).append(v)
 
     def spin_until(self, cond, wall_timeout: float) -> bool:
-        t0 = time.monotonic()
+        """Spin until ``cond()``; False once ``wall_timeout`` s of wall time pass in which the
+        simulated time did not advance (the graph stalled: a slow graph on a loaded machine is
+        not a stalled one).  Without a simulator node, a plain wall timeout."""
+        sim = self.nodes.get("simulator")
+        progress = (lambda: sim.t_ns) if sim is not None else (lambda: None)
+        t0, seen = time.monotonic(), progress()
         while time.monotonic() - t0 < wall_timeout:
             if cond():
                 return True
             self.ex.spin_once(timeout_sec=0.05)
+            if (now := progress()) != seen:
+                t0, seen = time.monotonic(), now
         return cond()
 
     def close(self) -> None:

@@ -183,7 +183,8 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
            "polled_per_period": {**polled, "total": math.fsum(polled.values())},
            "mode": mode, "compose": compose, "sim_time_s": sim_s,
            "nodes_total": math.fsum(v for n, v in cpu_rate.items() if n != "recorder"),
-           "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s}
+           "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s,
+           "startup_cpu_s": {**cpu_at_start, "total": math.fsum(cpu_at_start.values())}}
     if mode == "realtime":
         doc.update(realtime_report(stats))
     return doc
@@ -200,6 +201,10 @@ def table(doc: dict) -> str:
                      f"{'-' if d is None else format(d, '.2f'):>18} {'-' if q is None else format(q, '.2f'):>14}")
     lines.append(f"nodes without the recorder: {doc['nodes_total']:.3f} CPU-s per simulated second; the launcher "
                  f"(not in the total, its /clock watch and the stopping): {doc['launcher_cpu_s_per_sim_s']:.3f}")
+    if "startup_cpu_s" in doc:
+        start = doc["startup_cpu_s"]
+        lines.append(f"start-up (CPU-s of each process before the first /clock, not in the rates): {start['total']:.2f}: "
+                     + ", ".join(f"{n} {v:.2f}" for n, v in start.items() if n != "total"))
     head = (f"{doc['scenario']}, {doc['sim_time_s']:.2f} s simulated, mode {doc['mode']}, "
             f"record {doc['record']}, compose {doc['compose']}")
     if doc["mode"] == "realtime":

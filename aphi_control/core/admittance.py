@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from aphi_control.core.nmpc_config import ImpedanceParams
 
@@ -42,6 +41,8 @@ class Admittance:
         self.state[:] = 0.0
 
     def _discretise(self, dt: float) -> None:
+        from scipy.linalg import expm  # here, not at the top: the hybrid and impedance nodes never call it (~0.3 s of import)
+
         for i in range(3):
             Ac = np.array([[0.0, 1.0], [-self.K[i] / self.M[i], -self.D[i] / self.M[i]]])
             Bc = np.array([0.0, 1.0 / self.M[i]])

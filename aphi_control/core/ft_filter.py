@@ -9,7 +9,7 @@ Pure numpy/scipy, no rclpy.  Per sample (raw wrench in F_E, whose axes are those
 3. the tare bias (in F_E) is subtracted;
 4. the force is rotated into the surface frame, ``f_S = R_world_surface^T R_world_body f_E``;
 5. force (F_S) and torque (F_E) pass a streaming Butterworth low-pass designed once with
-   :func:`scipy.signal.butter` and run as second-order sections in plain Python floats (about
+   :func:`scipy.signal.butter` (kept in the cache: :mod:`aphi_control.core.butterworth`) and run as second-order sections in plain Python floats (about
    10x cheaper per sample than calling ``sosfilt`` on one sample).
 """
 from __future__ import annotations
@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
-from scipy import signal
 
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import rate_kernel
+from aphi_control.core.butterworth import lowpass_sections
 
 NODE_NAME = "ft_bridge"
 SECTION = "ft_filter"
@@ -139,7 +139,7 @@ class FtFilter(rate_kernel.PointerCache):
 
     def __init__(self, params: FtFilterParams) -> None:
         self.params = params
-        sos = signal.butter(params.order, params.cutoff_hz, btype="low", fs=params.sample_rate_hz, output="sos")
+        sos, zi_unit = lowpass_sections(params.order, params.cutoff_hz, params.sample_rate_hz)
         self.sos = sos
         """Second-order sections of the low-pass, (n_sections, 6), as scipy.signal returns them."""
         self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
@@ -152,7 +152,7 @@ class FtFilter(rate_kernel.PointerCache):
         self._cache_pointers()
         rate_kernel.preload()
         # state of a section for a unit constant input (steady state of the whole cascade)
-        self._zi_unit = signal.sosfilt_zi(sos).tolist()
+        self._zi_unit = zi_unit.tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
         self._bias = [0.0] * 6
         self._tare_left = 0

@@ -20,10 +20,18 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(PY) -m aphi_control.core.qp.vendor --dest $(VENV)/opt/hpipm || echo "aphi: AVX2 HPIPM not installed; the generic build in the casadi wheel will be used"
 	touch $(STAMP)
 
+# Byte-compile the package first: with PYTHONDONTWRITEBYTECODE set (as on the CI machines) every
+# Python process would compile every module it imports from source again; a graph run starts
+# eight of them (~0.1-0.15 CPU-s each).  Python reads a .pyc whatever that variable says.
+PACKAGES := aphi aphi_base aphi_control aphi_faults aphi_msgs_doc aphi_ros aphi_sim
+BYTECODE := $(PY) -m compileall -q -j $(JOBS) $(PACKAGES) > /dev/null
+
 demo: $(STAMP)
+	$(BYTECODE)
 	$(PY) -m aphi.cli demo --out $(OUT)
 
 test: $(STAMP)
+	$(BYTECODE)
 	$(PY) -m pytest -q -n $(JOBS) test
 
 bench: $(STAMP)

@@ -21,7 +21,8 @@ JSON: ``{scenario, duration_s, record, realtime_factor, cpu_s_per_sim_s: {node: 
 total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``polled_per_period``: the
 messages taken from polled readers (:mod:`aphi_ros.polled`, no executor delivery), ``mode``, ``compose``,
 ``sim_time_s``, ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
-process (the launcher's /clock watch, its supervision and the stopping), and with ``--mode realtime``
+process (the launcher's /clock watch, its supervision and the stopping), ``startup_cpu_s``: {process:
+CPU-s before the first /clock (imports, parameters, solver build, discovery), ..., total}, and with ``--mode realtime``
 ``periods``, ``deadline_misses``, ``deadline_miss_fraction``, ``holds``, ``catch_ups``,
 ``retract``).
 """

@@ -7,6 +7,8 @@
         stiffness: 2000.0
       friction_prediction: true            # nmpc.friction_prediction           (item 3)
       friction_estimation: false           # nmpc.friction_estimation
+      friction_direction: intent           # nmpc.friction_direction
+      friction_attitude_reference: true    # nmpc.friction_attitude_reference
       interaction_constraints:             # nmpc.interaction_constraints.<key>, each optional (item 4)
         enabled: true
         normal_force_min: 6.0
@@ -23,7 +25,8 @@ from aphi_control.core import interaction_constraints as ic
 from aphi_control.core.contact_prediction import FLAT_KEYS, contact_model_from_values, contact_model_to_flat
 
 FLAGS = {"contact_prediction": None, "impact_model": None,  # parts of the contact model (field None)
-         "friction_prediction": "friction_prediction", "friction_estimation": "friction_estimation"}
+         "friction_prediction": "friction_prediction", "friction_estimation": "friction_estimation",
+         "friction_direction": "friction_direction", "friction_attitude_reference": "friction_attitude_reference"}
 """Top-level option keys -> the NmpcParams field they replace (None: a field of ``contact_model``)."""
 CONTACT_BLOCK = "contact_model"
 CONTACT_KEYS = ("switch_width", "switch_lead", "stiffness", "damping", "impact_force_allowed",

@@ -28,6 +28,10 @@
       friction_estimation: false        # ... with mu estimated online from |f_t| / |f_n| while sliding
       friction_smoothing: 0.2           # m/s, eps of v_t / sqrt(|v_t|^2 + eps^2); >= 0.06 for RK4 at T_st = 0.1 s (friction_model.py)
       friction_estimation_time_constant: 0.5   # s, first-order filter of the mu estimate
+      friction_direction: velocity      # velocity | intent: what the predicted friction opposes (friction_model.py)
+      friction_intent_time_constant: 1.0       # s, intent: i = v_r + (p_r - p) / tau
+      friction_intent_smoothing: 0.02   # m/s, intent: below this |i_t| the kinetic friction fades into the held one
+      friction_attitude_reference: false       # intent: the NMPC's attitude reference tilted as the friction needs (friction_attitude.py)
       interaction_constraints:          # issue 13: soft bounds in the QP (direct path); per scenario (overrides)
         enabled: false
         normal_force_min: 1.0           # N, floor on the predicted normal force in contact mode ("stay in contact")

@@ -137,7 +137,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
     L = StateLayout(variant.value, attitude)
     x = ca.SX.sym("x", L.nx)
     u = ca.SX.sym("u", NU)
-    p = ca.SX.sym("p", variant.np_ + (fm.N_MU if friction is not None and friction.estimated else 0))
+    p = ca.SX.sym("p", variant.np_ + fm.n_model_params(friction))
     v, eta, omega, gamma = x[L.V], x[L.ATT], x[L.OMEGA], x[L.GAMMA]
     R_att = qk.quat_to_matrix_ca(eta) if L.quaternion else None
     att_dot = qk.quat_rates_ca(eta, omega) if L.quaternion else euler_rates_ca(eta, omega)
@@ -148,8 +148,7 @@ def prediction_model(robot: RobotParams, variant: Variant | str, R_S: np.ndarray
         kappa = p[0] if contact is None else contact.kappa_ca(p[0], x[L.P])  # issue 13: predicted contact
         f_c = x[L.FC]
         if friction is not None:  # issue 13 item 3: the normal state force plus predicted friction
-            mu = p[variant.np_] if friction.estimated else friction.mu
-            f_c = fm.model_contact_force_ca(v, f_c, kappa, mu, c.R_S, friction.eps_mps)
+            f_c = fm.model_force_of_params_ca(friction, v, f_c, kappa, p[variant.np_:], c.R_S)
         ey = ca.DM([0.0, 1.0, 0.0])
         RS = ca.DM(c.R_S)
         P_n = ca.mtimes([RS, ca.mtimes(ey, ey.T), RS.T])
@@ -215,9 +214,9 @@ def accelerations_np(c: ModelConstants, eta, omega, gamma, f_c_surface, kappa_fo
 
 def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: float = 0.0,
                         attitude: str = "euler", friction: "fm.FrictionSpec | None" = None,
-                        mu: float | None = None, contact=None) -> np.ndarray:
+                        mu: float | None = None, contact=None, intent=None) -> np.ndarray:
     """numpy evaluation of :func:`prediction_model` (x_dot only); ``mu`` for an estimated ``friction``;
-    ``contact``: kappa + (1 - kappa) sigma(p)."""
+    ``contact``: kappa + (1 - kappa) sigma(p); ``intent`` (F_W, m/s) for an 'intent' friction."""
     variant = Variant(variant)
     L = StateLayout(variant.value, attitude)
     x = np.asarray(x, dtype=float)
@@ -233,7 +232,7 @@ def prediction_model_np(c: ModelConstants, variant: Variant | str, x, u, kappa: 
     S, S_bar = selection_matrices(kappa, c.R_S)
     f_c = x[L.FC]
     if friction is not None:
-        f_c = fm.model_contact_force_np(x[V], f_c, kappa, friction.mu if mu is None else mu, c.R_S, friction.eps_mps)
+        f_c = fm.contact_force_np(friction, x[V], intent, f_c, kappa, friction.mu if mu is None else mu, c.R_S)
     if variant is Variant.HYBRID:
         p_ddot, omega_dot, R = accelerations_np(c, eta, omega, gamma, f_c, kappa, R_att)
         p_ddot = S @ p_ddot

@@ -51,6 +51,10 @@ off: the blocks keep one fixed order, ocp.OcpDefinition.n_params)."""
 P_MU = slice(NP_BASE, NP_BASE + 1)
 """The estimated friction coefficient's stage parameter (only with ``friction_estimation``)."""
 N_MU = P_MU.stop - P_MU.start
+N_INTENT = 3
+P_INTENT = slice(P_MU.stop, P_MU.stop + N_INTENT)
+"""'intent' direction: the stage parameters' block (after P_MU, present and unused when mu is
+compiled in) of the intended tangential velocity (F_W, m/s), :func:`fill_intent`."""
 
 #: MuEstimator: the tool slides when |v_t| exceeds this (m/s) ...
 SLIDE_SPEED_MIN_MPS = 0.02
@@ -68,10 +72,25 @@ class FrictionSpec:
     """Coulomb coefficient compiled into the model; None: a model parameter (estimated online)."""
     eps_mps: float
     """Smoothing velocity eps (m/s) of v_t / sqrt(|v_t|^2 + eps^2)."""
+    direction: str = "velocity"
+    """What the friction opposes: 'velocity' (the predicted tangential tool velocity, module doc) or
+    'intent' (the motion the reference asks for from the measured position, :func:`intent_contact_force_ca`)."""
+    eps_intent_mps: float = 0.02
+    """'intent': the intended speed (m/s) below which the kinetic part fades into the held one."""
 
     @property
     def estimated(self) -> bool:
         return self.mu is None
+
+    @property
+    def uses_intent(self) -> bool:
+        return self.direction == "intent"
+
+    def as_tuple(self) -> tuple:
+        """OcpDefinition.friction: (mu, eps), then (direction, eps_intent) only for 'intent' (so the
+        'velocity' key and code stay as before the option)."""
+        base = (self.mu, self.eps_mps)
+        return base + (self.direction, self.eps_intent_mps) if self.uses_intent else base
 
 
 def _normal_world(R_S) -> np.ndarray:
@@ -164,3 +183,78 @@ class MuEstimator:
         self.mu = min(max(self.mu + a * (ratio - self.mu), 0.0), MU_MAX)
         self.updates += 1
         return self.mu
+
+
+def intent_contact_force_ca(i_world, f_c_surface, kappa, mu, R_S: np.ndarray, eps_mps: float):
+    """'intent' direction: (3,) F_S (N), the normal state force plus the kinetic friction mu |f_n|
+    against the stage's intended tangential velocity i_t (a parameter, :func:`fill_intent`: no
+    stiffness in the state), faded with w_i = eps^2 / (|i_t|^2 + eps^2) into the held (measured)
+    tangential force: (1 - w_i) mu |f_n| i_t / |i_t| = mu |f_n| i_t |i_t| / (|i_t|^2 + eps^2)."""
+    n = ca.DM(_normal_world(R_S))
+    v_t = i_world - n * ca.dot(n, i_world)
+    s2 = ca.dot(v_t, v_t)
+    w = eps_mps ** 2 / (s2 + eps_mps ** 2)
+    f_n = ca.fabs(f_c_surface[1])
+    kinetic = -kappa * mu * f_n * v_t * ca.sqrt(s2) / (s2 + eps_mps ** 2)
+    kinetic_s = ca.mtimes(ca.DM(np.asarray(R_S, dtype=float).T), kinetic)
+    tangential = ca.vertcat(f_c_surface[0], 0.0, f_c_surface[2])
+    return ca.vertcat(0.0, f_c_surface[1], 0.0) + kinetic_s + w * tangential
+
+
+def intent_contact_force_np(i_world, f_c_surface, kappa: float, mu: float, R_S: np.ndarray,
+                            eps_mps: float) -> np.ndarray:
+    """numpy twin of :func:`intent_contact_force_ca`, (3,) in F_S (N)."""
+    R_S = np.asarray(R_S, dtype=float)
+    n = _normal_world(R_S)
+    v = np.asarray(i_world, dtype=float)
+    v_t = v - n * float(n @ v)
+    s2 = float(v_t @ v_t)
+    w = eps_mps ** 2 / (s2 + eps_mps ** 2)
+    f = np.asarray(f_c_surface, dtype=float)
+    kinetic = -kappa * mu * abs(float(f[1])) * v_t * math.sqrt(s2) / (s2 + eps_mps ** 2)
+    return np.array([0.0, f[1], 0.0]) + R_S.T @ kinetic + w * np.array([f[0], 0.0, f[2]])
+
+
+def contact_force_ca(spec: FrictionSpec, v_world, i_world, f_c_surface, kappa, mu, R_S: np.ndarray):
+    """The model's contact force (3,) F_S of ``spec`` (its direction; ``i_world`` only for 'intent')."""
+    if spec.uses_intent:
+        return intent_contact_force_ca(i_world, f_c_surface, kappa, mu, R_S, spec.eps_intent_mps)
+    return model_contact_force_ca(v_world, f_c_surface, kappa, mu, R_S, spec.eps_mps)
+
+
+def contact_force_np(spec: FrictionSpec, v_world, i_world, f_c_surface, kappa: float, mu: float,
+                     R_S: np.ndarray) -> np.ndarray:
+    """numpy twin of :func:`contact_force_ca`."""
+    if spec.uses_intent:
+        return intent_contact_force_np(i_world, f_c_surface, kappa, mu, R_S, spec.eps_intent_mps)
+    return model_contact_force_np(v_world, f_c_surface, kappa, mu, R_S, spec.eps_mps)
+
+
+def n_model_params(spec: "FrictionSpec | None") -> int:
+    """Model parameters the friction adds after kappa: mu (estimated), then i (3, 'intent')."""
+    if spec is None:
+        return 0
+    return (N_MU if spec.estimated else 0) + (N_INTENT if spec.uses_intent else 0)
+
+
+def model_force_of_params_ca(spec: FrictionSpec, v_world, f_c_surface, kappa, p_friction, R_S: np.ndarray):
+    """:func:`contact_force_ca` with mu and i read from ``p_friction`` (the model parameters
+    after kappa, in the order of :func:`n_model_params`)."""
+    k = 0
+    mu = spec.mu
+    if spec.estimated:
+        mu, k = p_friction[0], N_MU
+    i_world = p_friction[k:k + N_INTENT] if spec.uses_intent else None
+    return contact_force_ca(spec, v_world, i_world, f_c_surface, kappa, mu, R_S)
+
+
+def intent_world(p_ref_world, v_ref_world, p_world_ee, R_S: np.ndarray, tau_s: float) -> np.ndarray:
+    """'intent': (N+1, 3) F_W (m/s), per stage k the tangential part of v_r,k + (p_r,k - p) / tau, p the
+    measured tool position (3,) F_W (m), ``p_ref_world`` / ``v_ref_world`` (N+1, 3) the stages'
+    references: the motion the reference asks for from where the tool is (the stage parameters
+    :data:`P_INTENT`)."""
+    n = _normal_world(R_S)
+    i = np.asarray(v_ref_world, dtype=float) + (np.asarray(p_ref_world, dtype=float)
+                                                 - np.asarray(p_world_ee, dtype=float)) / tau_s
+    return i - np.outer(i @ n, n)
+

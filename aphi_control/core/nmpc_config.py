@@ -119,6 +119,16 @@ class NmpcParams:
     """eps (m/s) of the smooth friction direction v_t / sqrt(|v_t|^2 + eps^2)."""
     friction_estimation_tau_s: float
     """Time constant (s) of the online mu estimate."""
+    friction_direction: str
+    """What the predicted friction opposes: 'velocity' (the predicted tool velocity) or 'intent' (the
+    motion the reference asks for from the measured position, :mod:`~aphi_control.core.friction_model`)."""
+    friction_intent_tau_s: float
+    """'intent': i = v_r + (p_r - p) / tau, tau (s)."""
+    friction_intent_smoothing_mps: float
+    """'intent': eps (m/s) below which the kinetic friction fades into the held one."""
+    friction_attitude_reference: bool
+    """'intent': the NMPC's attitude reference tilted by the attitude the friction needs
+    (:mod:`~aphi_control.core.friction_attitude`)."""
     interaction: ic.InteractionConstraintParams
     """Soft interaction constraints (issue 13 item 4, :mod:`~aphi_control.core.interaction_constraints`)."""
     contact_model: ContactModelParams
@@ -177,6 +187,9 @@ _FIELD_KEYS = {  # NmpcParams field -> its parameter under nmpc.
     "terminal_weight_scale": "terminal_weight_scale", "thrust_max_n": "thrust_max", "attitude": "attitude",
     "friction_prediction": "friction_prediction", "friction_estimation": "friction_estimation",
     "friction_smoothing_mps": "friction_smoothing", "friction_estimation_tau_s": "friction_estimation_time_constant",
+    "friction_direction": "friction_direction", "friction_intent_tau_s": "friction_intent_time_constant",
+    "friction_intent_smoothing_mps": "friction_intent_smoothing",
+    "friction_attitude_reference": "friction_attitude_reference",
     # the disturbance observer (aphi_control.core.disturbance_observer)
     "disturbance_observer": "disturbance_observer", "disturbance_observer_gain": "disturbance_observer_gain",
     "disturbance_observer_force_limit_n": "disturbance_observer_force_limit",

@@ -116,8 +116,12 @@ class OcpDefinition:
         fixed order, each only when needed: ``P_DIST`` (with the disturbance observer; also, unused
         and zero, before an estimated mu), then ``P_MU`` (an estimated friction coefficient)."""
         n = NP
-        if self.disturbance or self.mu_estimated:
+        spec = self.friction_spec
+        intent = spec is not None and spec.uses_intent  # hslide: friction_model.P_INTENT after P_MU
+        if self.disturbance or self.mu_estimated or intent:
             n = P_DIST.stop
+        if intent:
+            return fm.P_INTENT.stop
         return fm.P_MU.stop if self.mu_estimated else n
 
     @property
@@ -195,7 +199,8 @@ def _friction_of(nmpc: NmpcParams, mu: float | None):
         return None
     if not nmpc.friction_estimation and mu is None:
         raise SolverBuildError("nmpc.friction_prediction: the surface's friction coefficient is needed (mu)")
-    return (None if nmpc.friction_estimation else float(mu), float(nmpc.friction_smoothing_mps))
+    return fm.FrictionSpec(None if nmpc.friction_estimation else float(mu), float(nmpc.friction_smoothing_mps),
+                           nmpc.friction_direction, float(nmpc.friction_intent_smoothing_mps)).as_tuple()
 
 
 def model_parameters(defn: OcpDefinition, P):
@@ -204,6 +209,8 @@ def model_parameters(defn: OcpDefinition, P):
     p = ca.SX.zeros(0) if defn.variant is Variant.TRACKING else P[KAPPA]
     if defn.mu_estimated:
         p = ca.vertcat(p, P[fm.P_MU])
+    if defn.friction_spec is not None and defn.friction_spec.uses_intent:  # the friction's direction
+        p = ca.vertcat(p, P[fm.P_INTENT])
     return ca.vertcat(p, P[P_DIST]) if defn.disturbance else p
 
 

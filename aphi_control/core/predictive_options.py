@@ -17,6 +17,7 @@ import numpy as np
 
 from aphi_control.core import contact_prediction as cp
 from aphi_control.core import friction_model as fm
+from aphi_control.core.friction_attitude import IntentFriction
 from aphi_control.core.ocp import P_R
 
 #: Names of the options (metrics.json ``options``).
@@ -57,6 +58,7 @@ class PredictiveOptions:
             self.estimator = fm.MuEstimator(mu0, nmpc.friction_estimation_tau_s, R_S)
             rti.P[:, fm.P_MU] = self.estimator.mu
         self.mu = None if spec is None else spec.mu
+        self.intent = IntentFriction.build(rti.robot, nmpc, R_S, spec)  # friction_direction: intent
         self.R_S = np.asarray(R_S, dtype=float)
         L = rti.layout
         self._fc = L.FC if L.has_force else None
@@ -79,6 +81,8 @@ class PredictiveOptions:
         if self.estimator is not None:
             self.estimator.reset()
             self.rti.P[:, fm.P_MU] = self.estimator.mu
+        if self.intent is not None:
+            self.intent.reset()
 
     def before_solve(self, inp, x_hat: np.ndarray, kappa: int) -> None:
         """After the stage parameters are filled, before the RTI iteration."""
@@ -88,6 +92,10 @@ class PredictiveOptions:
         if self._touch is not None and kappa:  # contact mode: the impedance setpoint's least push
             c = self.contact
             cp.touch_push_setpoint(self.rti.P[:, P_R], c.point_m, c.normal_world, self._touch[1], self._touch[0])
+        if self.intent is not None:  # the friction's direction (and the attitude it needs)
+            mu = self.estimator.mu if self.estimator is not None else self.mu
+            L = self.rti.layout
+            self.intent.before_solve(self.rti.P, x_hat[L.P], x_hat[L.V], x_hat[L.FC], kappa, mu)
         self.rti.fill_constraints(x_hat)
 
     def predicted_force(self, X_pred: np.ndarray, kappa: int) -> np.ndarray | None:
@@ -98,7 +106,8 @@ class PredictiveOptions:
         f = x[self._fc].copy()
         if self.friction is not None:
             mu = self.estimator.mu if self.estimator is not None else self.mu
-            f = fm.model_contact_force_np(x[self._v], f, float(kappa), mu, self.R_S, self.friction.eps_mps)
+            i_world = self.rti.P[1, fm.P_INTENT] if self.intent is not None else None
+            f = fm.contact_force_np(self.friction, x[self._v], i_world, f, float(kappa), mu, self.R_S)
         if self.contact is not None and self.contact.impact_z_nspm != 0.0:  # items 1-2: the predicted impact
             f = f + self.contact.impact_force_np(x[self.rti.layout.P], x[self._v])
         return f

@@ -161,6 +161,9 @@ class RtiSolver:
         p = [] if self.defn.variant.np_ == 0 else [kappa]
         if self.defn.mu_estimated:
             p.append(float(self.P[0, fm.P_MU.start]))
+        spec = self.defn.friction_spec
+        if spec is not None and spec.uses_intent:  # the friction's direction (ocp.model_parameters)
+            p += self.P[0, fm.P_INTENT].tolist()
         if self.defn.disturbance:  # the observer's constant disturbance (ocp.P_DIST)
             p += self.P[0, P_DIST].tolist()
         return p

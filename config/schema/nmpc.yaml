@@ -289,6 +289,25 @@ nmpc:
     unit: s
     description: Time constant of the online mu estimate (first-order filter of |f_t| / |f_n| while sliding).
     validation: {gt: 0.0, le: 100.0}
+  friction_direction:
+    type: string
+    unit: "-"
+    description: What the predicted friction opposes, velocity (the predicted tangential tool velocity, smoothed by friction_smoothing) or intent (mu |f_n| against the motion the reference asks for from the measured position, v_r + (p_r - p) / friction_intent_time_constant, a stage parameter; aphi_control/core/friction_model.py).
+    validation: {one_of: [velocity, intent]}
+  friction_intent_time_constant:
+    type: double
+    unit: s
+    description: friction_direction intent, tau of the intended velocity v_r + (p_r - p) / tau.
+    validation: {gt: 0.0, le: 100.0}
+  friction_intent_smoothing:
+    type: double
+    unit: m/s
+    description: friction_direction intent, the intended speed below which the kinetic friction fades into the held (measured) tangential force.
+    validation: {gt: 0.0, le: 1.0}
+  friction_attitude_reference:
+    type: bool
+    unit: "-"
+    description: friction_direction intent, the NMPC's attitude reference tilted by the least attitude change at which the static balance of the predicted normal force and kinetic friction keeps every rotor inside its bounds (aphi_control/core/friction_attitude.py); the task's reference and the metrics are unchanged.
   interaction_constraints:
     enabled:
       type: bool

@@ -34,6 +34,23 @@ or, with ``nmpc.friction_estimation``, a stage parameter (:data:`P_MU`, a block 
 22 of :mod:`~aphi_control.core.ocp`) filled by :class:`MuEstimator` from the measured
 tangential / normal force ratio while sliding.
 
+``nmpc.friction_direction: intent`` (hybrid_slide_high_predictive) replaces the velocity by the motion
+the reference asks for from the measured tool position p, per stage k (:func:`intent_world`)
+
+    i_k = P_t (v_r,k + (p_r,k - p) / tau),        P_t = I - n n^T,
+
+a stage parameter (the block :data:`P_INTENT`), so the friction has no derivative in the state (no
+stiffness near rest, none of the damping that held eps >= 0.06 m/s) and a tool that sticks while the
+reference leaves is predicted to need mu |f_n| and more to follow (the velocity model predicts it
+free to move at the held force, or, smoothed, nearly viscous):
+
+    f_t = -mu |f_n| i_t |i_t| / (|i_t|^2 + eps_i^2) + w_i R_S P_t f_c,   w_i = eps_i^2 / (|i_t|^2 + eps_i^2),
+
+eps_i = ``nmpc.friction_intent_smoothing`` (0.02 m/s): with no intended motion the held measured
+force, as in the velocity model at rest.  :mod:`~aphi_control.core.friction_attitude` fills the block
+each step and, with ``nmpc.friction_attitude_reference``, tilts the attitude reference as this
+friction needs.
+
 Both a CasADi and a numpy form; ``test_friction_model.py`` compares them.
 """
 from __future__ import annotations
@@ -54,7 +71,7 @@ N_MU = P_MU.stop - P_MU.start
 N_INTENT = 3
 P_INTENT = slice(P_MU.stop, P_MU.stop + N_INTENT)
 """'intent' direction: the stage parameters' block (after P_MU, present and unused when mu is
-compiled in) of the intended tangential velocity (F_W, m/s), :func:`fill_intent`."""
+compiled in) of the intended tangential velocity (F_W, m/s), :func:`intent_world`."""
 
 #: MuEstimator: the tool slides when |v_t| exceeds this (m/s) ...
 SLIDE_SPEED_MIN_MPS = 0.02
@@ -187,7 +204,7 @@ class MuEstimator:
 
 def intent_contact_force_ca(i_world, f_c_surface, kappa, mu, R_S: np.ndarray, eps_mps: float):
     """'intent' direction: (3,) F_S (N), the normal state force plus the kinetic friction mu |f_n|
-    against the stage's intended tangential velocity i_t (a parameter, :func:`fill_intent`: no
+    against the stage's intended tangential velocity i_t (a parameter, :func:`intent_world`: no
     stiffness in the state), faded with w_i = eps^2 / (|i_t|^2 + eps^2) into the held (measured)
     tangential force: (1 - w_i) mu |f_n| i_t / |i_t| = mu |f_n| i_t |i_t| / (|i_t|^2 + eps^2)."""
     n = ca.DM(_normal_world(R_S))

@@ -34,6 +34,10 @@ def options_summary(nmpc, surface_mu: float | None = None) -> dict:
     if out["friction_prediction"]:
         out["friction_mu"] = None if out["friction_estimation"] else surface_mu
         out["friction_smoothing_mps"] = nmpc.friction_smoothing_mps
+        if nmpc.friction_direction == "intent":  # (the velocity model's runs keep their keys)
+            out["friction_direction"] = nmpc.friction_direction
+            out["friction_intent_time_constant_s"] = nmpc.friction_intent_tau_s
+            out["friction_attitude_reference"] = bool(nmpc.friction_attitude_reference)
     out.update(nmpc.contact_model.options() if nmpc.controller in cp.CONTROLLERS
                else {"contact_prediction": False, "impact_model": "none"})
     if nmpc.controller == "admittance":  # issue 14: the contact force of its f_c state and admittance

@@ -106,3 +106,62 @@ def test_options_off_generate_the_thesis_code(controller):
     assert on.key() != d.key() and on.friction == (1.0, nmpc.friction_smoothing_mps)
     est = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_prediction=True, friction_estimation=True))
     assert est.n_params == NP + 7 and fm.P_MU == slice(NP + 6, NP + 7)  # after the (unused) disturbance block
+
+
+INTENT = fm.FrictionSpec(mu=1.0, eps_mps=0.2, direction="intent", eps_intent_mps=0.02)
+
+
+def test_intent_friction_opposes_the_intended_motion_and_matches_its_numpy_twin():
+    """'intent': mu |f_n| against the intended tangential velocity (a parameter), the held measured
+    force when none is intended; the CasADi model (p = [kappa, i]) equals the numpy one."""
+    f_c = np.array([-1.5, -4.0, 0.7])
+    sliding = fm.intent_contact_force_np([0.2, 0.3, 0.0], f_c, 1.0, 1.0, np.eye(3), 0.02)  # normal part ignored
+    assert sliding[1] == -4.0 and sliding[0] == pytest.approx(-4.0, rel=0.02) and abs(sliding[2]) < 0.1
+    np.testing.assert_allclose(fm.intent_contact_force_np(np.zeros(3), f_c, 1.0, 1.0, np.eye(3), 0.02), f_c)
+    np.testing.assert_allclose(fm.intent_contact_force_np([0.2, 0.0, 0.0], f_c, 0.0, 1.0, np.eye(3), 0.02),
+                               [-1.5 * 0.02 ** 2 / (0.04 + 0.02 ** 2), -4.0, 0.7 * 0.02 ** 2 / (0.04 + 0.02 ** 2)])
+    rng = np.random.default_rng(5)
+    f = dyn.prediction_model(ROBOT, "hybrid", friction=INTENT)
+    assert f.size1_in(2) == 1 + fm.N_INTENT
+    for _ in range(3):
+        x, u, i = _state(rng), rng.normal(size=6), rng.normal(scale=0.05, size=3)
+        got = np.asarray(f(x, u, np.concatenate([[1.0], i]))[0]).ravel()
+        ref = dyn.prediction_model_np(C, "hybrid", x, u, 1.0, friction=INTENT, intent=i)
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+
+
+def test_intent_is_the_tangential_motion_the_reference_asks_for():
+    p_r = np.array([[0.5, 2.6, 1.4], [0.6, 2.6, 1.4]])
+    v_r = np.array([[0.1, 0.3, 0.0], [0.0, 0.0, 0.0]])
+    i = fm.intent_world(p_r, v_r, [0.4, 2.5, 1.5], np.eye(3), 0.5)
+    np.testing.assert_allclose(i, [[0.3, 0.0, -0.2], [0.4, 0.0, -0.2]])
+
+
+def test_intent_option_appends_its_block_and_keeps_the_velocity_key():
+    nmpc = load_nmpc(controller="hybrid").with_overrides(N=2, friction_prediction=True)
+    vel = OcpDefinition.from_params(ROBOT, nmpc, mu=1.0)
+    on = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_direction="intent"), mu=1.0)
+    assert vel.friction == (1.0, nmpc.friction_smoothing_mps) and on.friction_spec.uses_intent
+    assert on.n_params == fm.P_INTENT.stop == NP + 10 and on.key() != vel.key()
+    est = OcpDefinition.from_params(ROBOT, nmpc.with_overrides(friction_direction="intent", friction_estimation=True))
+    P = ca.SX.sym("P", est.n_params)
+    from aphi_control.core.ocp import model_parameters
+    p = model_parameters(est, P)  # [kappa, mu, i]
+    assert [str(p[k]) for k in range(5)] == [str(P[0]), str(P[fm.P_MU.start])] + [str(P[k]) for k in range(fm.P_INTENT.start, fm.P_INTENT.stop)]
+
+
+def test_friction_attitude_keeps_the_rotors_inside_their_bounds():
+    """Level, the 4 N friction of the mu = 1 slide (and its moment) needs a rotor below its floor; the
+    attitude delta (warm-started, as in the loop) brings every rotor inside; no friction: level."""
+    from aphi_control.core.friction_attitude import MARGIN_N, FrictionAttitude
+    fa = FrictionAttitude(ROBOT, 13.0)
+    f_slide = np.array([-4.0, -4.0, 0.0])
+    lo, hi = ROBOT.rotors.thrust_min_n, 13.0
+    assert fa.thrusts(np.zeros(3), f_slide).min() < lo
+    for _ in range(6):
+        fa.update(np.zeros(3), f_slide)
+    g = fa.thrusts(fa.delta, f_slide)
+    assert g.min() > lo + 0.5 * MARGIN_N and g.max() < hi - 0.5 * MARGIN_N
+    assert 0.05 < np.linalg.norm(fa.delta) < 0.2  # rad: the 6-8 deg tilt the slide needs
+    fa.reset()
+    np.testing.assert_allclose(fa.update(np.zeros(3), np.array([0.0, -4.0, 0.0])), 0.0, atol=1e-9)

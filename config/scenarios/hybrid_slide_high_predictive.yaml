@@ -4,31 +4,44 @@
 # Q_p = diag(0.3, 0.1, 0.3) because its model does not know the 4 N friction and its yaw torque;
 # here the NMPC predicts both and plans the tilt the slide needs.
 # Thesis: Fig. 5.11b, 5.13 (the controller of the thesis, extended).  Layout: aphi/experiments/scenario.py.
-# With the contact prediction and the impact model (items 1-2) on as well (seed 0, estimated
-# feedback): slide final error 0.117 m (friction prediction alone: 0.360 m), force RMSE 0.378 N
-# (0.250 N), impact 5.95 N, 0 losses, attitude max 6.6 deg.
-# Why it lags (ground truth, seed 0): during the slide the tool climbs the wall from z = 1.50 to
-# 1.87 m, so the friction (4 N) points 35 deg off the slide direction (f_x -3.5 N, f_z -2.4 N).  At
-# 0.1 m/s the model's friction is 80 % the measured tangential force held over the horizon
-# (static weight eps^2 / (v^2 + eps^2), eps = 0.2 m/s) and 20 % Coulomb at 45 % of mu |f_n|: the
-# NMPC offsets the held downward part by pushing up, which keeps the tool climbing.  A blend speed
-# of its own (0.02 / 0.05 m/s) ended 0.78 / 0.41 m short (the Coulomb term alone is too weak at
-# eps = 0.2 m/s); nmpc.friction_smoothing 0.06 / 0.1 m/s: 0.51 m short, 25.8 deg / 2 losses, 37.7 deg.
-# The series (seed 0): the tool sticks at x = 0 until 22.7 s while the reference leaves; meanwhile
-# the NMPC's push ACROSS the slide grows (measured friction f_z -0.2 -> -2.8 N at rest, f_x -3.2 N):
-# the held measured friction balances any such push in the prediction, so it costs nothing and
-# drifts; the tool breaks away once |f_t| = (3.4^2 + 2.7^2)^0.5 N reaches mu f_n = 4.3 N, i.e. it
-# slides 38 deg up the wall, and the held friction's z part then keeps the push up.  Model
-# variants measured (same run; none kept: all worse):
-#   held friction projected on the reference's slide direction (the part across dropped): no climb
-#     (z 1.499 m while stuck) but no breakaway until the reference stops at 29.5 s (x push 4.1-4.3 N
-#     against a true normal of 4.7-6.1 N at 10-12 deg of yaw: the 0.695 m tool's friction moment):
-#     0.294 m, 0.683 N, 13.5 deg;
-#   held friction turned against the reference's slide direction (its magnitude kept): stuck to
-#     29.5 s, 0.184 m, 0.694 N, 13.3 deg;
-#   static part = the sticking reaction to the predicted tangential push of thrust and gravity,
-#     smoothly saturated at mu |f_n| (the friction cone): 0.448 m, 0.592 N, 11.8 deg; as the whole
-#     model (eps 1 m/s): no push at all while stuck (no gradient inside the cone), 0.512 m.
+# With the contact prediction and the impact model (items 1-2) on as well.
+#
+# The friction model (friction_direction: intent): mu |f_n| against the motion the reference asks
+# for from the measured tool position, i = v_r + (p_r - p) / 1 s (tangential; a stage parameter, so
+# no stiffness in the state), faded into the held measured force below |i| = 0.02 m/s; and the
+# NMPC's attitude reference tilted by the least change at which the static balance of that
+# friction keeps every rotor inside [0.82, 12.5] N (friction_attitude_reference; the task's
+# reference, and the attitude metric, stay level).  Measured (seed 0, estimated feedback, `aphi run
+# hybrid_slide_high_predictive`): slide final error 0.007 m, force RMSE 0.107 N, attitude max
+# 6.8 deg, impact 4.33 N, 0 s out of contact after the first touch, 0 losses, 0 QP failures.
+# Seeds 1 / 2: 0.003 / 0.002 m, 0.112 / 0.110 N, 7.0 / 7.0 deg, impact 8.26 / 7.34 N (today's
+# tree 9.72 / 4.49 N: the touch is items 1-2's), 0 losses; truth feedback 0.002 m, 0.105 N, 6.7 deg.
+# With the online mu estimate as well (friction_estimation: true): 0.008 m, 0.106 N, 6.8 deg.
+#
+# Why the velocity model (friction_direction: velocity, the option's default) lagged 0.117 m
+# (0.378 N, 6.6 deg): the tool stuck at x = 0 until 22.7 s while the reference left; the held
+# measured friction balanced any push across the slide in the prediction, so that push cost nothing
+# and drifted (measured f_z -0.2 -> -2.8 N at rest); the tool broke away 38 deg up the wall and
+# climbed to z = 1.87 m.  The intent friction alone (no attitude reference): no climb (z 1.499-1.514 m),
+# breakaway at 22.5 s (with the attitude reference 21.8 s, z 1.498-1.501 m), but it stops at x = 0.863 m pushing
+# exactly mu f_n: 0.137 m, 0.109 N, 6.1 deg.  That lag is the cost, not the model: the slide needs a
+# 6-8 deg tilt (level, the 4 N friction and its 2.8 N m moment ask rotor 3 for -4 N), which Q_eta = 1
+# prices against Q_p = 0.1 over the 1 s horizon; with the attitude reference at the tilt the balance
+# needs, the tilt costs nothing and the lag goes.
+# Other variants measured (seed 0; none kept):
+#   friction against the stage's reference velocity v_r alone (no position term): 0.104 m, 0.149 N,
+#     9.7 deg; with the attitude reference 0.001 m, 0.133 N, 8.4 deg, impact 7.67 N, 16 ms out of
+#     contact (the attitude balance of the held force, below);
+#   attitude balance of the held measured tangential force as well (not only the kinetic friction
+#     against the intent): 0.001 m, 0.133 N, 8.3 deg, but 16 ms out of contact: at rest it kept the
+#     3.4 N push it came from, and when the push relaxed for the retract the tool shot along the wall
+#     at 0.5 m/s and off it;
+#   a tool with no intended motion held at rest in the model (the tangential acceleration selected
+#     out, w_i P_t): 2 losses, 189 QP failures, 26.7 deg;
+#   with the velocity model: held friction projected on the reference's slide direction 0.294 m,
+#     0.683 N, 13.5 deg; turned against it (its magnitude kept) 0.184 m; the sticking reaction to the
+#     predicted push saturated at mu f_n (the friction cone) 0.448 m (no gradient inside the cone);
+#     nmpc.friction_smoothing 0.06 / 0.1 m/s: 0.51 m short, 25.8 deg / 2 losses, 37.7 deg.
 /**:
   ros__parameters:
     scenario:
@@ -53,5 +66,7 @@
         times: [0.0, 11.0, 20.0, 32.0]
       overrides:
         friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model; no weight override
+        friction_direction: intent       # mu |f_n| against the motion the reference asks for (friction_model.py)
+        friction_attitude_reference: true  # the NMPC's attitude reference tilted as that friction needs (friction_attitude.py)
         contact_prediction: true          # items 1-2 too: contact per stage from the predicted position
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force

@@ -114,6 +114,15 @@ def _hysteresis(v: Values, source: str) -> None:
         raise ConfigError(source, "nmpc.contact_switch.hysteresis", h, f"a value < force_threshold = {a}")
 
 
+@_rule("attitude_reference_intent", ("nmpc.friction_attitude_reference", "nmpc.friction_direction"),
+       "needs nmpc.friction_direction: intent")
+def _attitude_reference_intent(v: Values, source: str) -> None:
+    if v["nmpc.friction_attitude_reference"] and v["nmpc.friction_direction"] != "intent":
+        raise ConfigError(source, "nmpc.friction_attitude_reference", True,
+                          f"false with nmpc.friction_direction = {v['nmpc.friction_direction']!r} (the attitude "
+                          "reference balances the intent friction: friction_direction intent)")
+
+
 def check_thrust_bound(source: str, thrust_max_n: float, thrust_min_n: float, robot_thrust_max_n: float) -> None:
     """ConfigError unless thrust_min < nmpc.thrust_max <= the robot's upper bound."""
     if not thrust_min_n < thrust_max_n <= robot_thrust_max_n:

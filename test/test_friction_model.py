@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from aphi_base.errors import ConfigError
 from aphi_base.params import load_robot
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import friction_model as fm
@@ -148,6 +149,8 @@ def test_intent_option_appends_its_block_and_keeps_the_velocity_key():
     from aphi_control.core.ocp import model_parameters
     p = model_parameters(est, P)  # [kappa, mu, i]
     assert [str(p[k]) for k in range(5)] == [str(P[0]), str(P[fm.P_MU.start])] + [str(P[k]) for k in range(fm.P_INTENT.start, fm.P_INTENT.stop)]
+    with pytest.raises(ConfigError, match="nmpc.friction_attitude_reference"):  # it balances the intent friction
+        nmpc.with_overrides(friction_attitude_reference=True)
 
 
 def test_friction_attitude_keeps_the_rotors_inside_their_bounds():

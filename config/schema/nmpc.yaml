@@ -308,6 +308,7 @@ nmpc:
     type: bool
     unit: "-"
     description: friction_direction intent, the NMPC's attitude reference tilted by the least attitude change at which the static balance of the predicted normal force and kinetic friction keeps every rotor inside its bounds (aphi_control/core/friction_attitude.py); the task's reference and the metrics are unchanged.
+    validation: {custom: [attitude_reference_intent]}
   interaction_constraints:
     enabled:
       type: bool

@@ -40,14 +40,20 @@ FD_STEP_RAD = 1e-5
 LM_DAMPING = 1e-3
 LM_DAMPING_MIN = 1e-6
 LM_DAMPING_MAX = 1e3
+_EYE3 = np.eye(3)
+_FD_POINTS = np.vstack([np.zeros(3), FD_STEP_RAD * _EYE3])
+"""The point and its three finite-difference neighbours (offsets, rad)."""
 
 
 class FrictionAttitude:
     """``delta(eta_r (3,) rad, f_contact_world (3,) N) -> (3,) rad`` (module doc)."""
 
     def __init__(self, robot: RobotParams, thrust_max_n: float) -> None:
-        self._G_inv = np.linalg.inv(wrench_map(robot))
-        self._o = robot.o_body_ee_array
+        G_inv = np.linalg.inv(wrench_map(robot))
+        ox, oy, oz = robot.o_body_ee_array
+        o_cross = np.array([[0.0, -oz, oy], [oz, 0.0, -ox], [-oy, ox, 0.0]])  # o x v = o_cross v
+        self._A = G_inv[:, :3]                            # gamma of a body force
+        self._B = G_inv[:, :3] + G_inv[:, 3:] @ o_cross   # of the tool force f_b (its force and moment)
         self._weight = np.array([0.0, 0.0, robot.mass_kg * robot.gravity_mps2])
         self._lo = robot.rotors.thrust_min_n + MARGIN_N
         self._hi = thrust_max_n - MARGIN_N
@@ -63,12 +69,10 @@ class FrictionAttitude:
         return self._thrusts_batch(np.asarray(eta, dtype=float)[None, :], np.asarray(f_contact_world, dtype=float))[0]
 
     def _thrusts_batch(self, etas: np.ndarray, f_w: np.ndarray) -> np.ndarray:
-        """(K, 6) thrusts of the static balance at the K attitudes ``etas`` (K, 3) (ZYX, rad)."""
-        R_T = np.transpose(_euler_matrices(etas), (0, 2, 1))
-        f_b = R_T @ f_w                                   # (K, 3): the tool force in F_B
-        force = R_T @ self._weight - f_b
-        torque = -np.cross(self._o, f_b)
-        return np.concatenate([force, torque], axis=1) @ self._G_inv.T
+        """(K, 6) thrusts of the static balance at the K attitudes ``etas`` (K, 3) (ZYX, rad):
+        G^-1 [R^T w - f_b; -o x f_b] = A R^T w - B R^T f_w, f_b = R^T f_w (A, B from the constructor)."""
+        R = _euler_matrices(etas)                          # (K, 3, 3); R^T v = v @ R
+        return (self._weight @ R) @ self._A.T - (f_w @ R) @ self._B.T
 
     def _residuals(self, eta_r, deltas: np.ndarray, f_w) -> np.ndarray:
         """(K, 15) residuals [delta, sqrt(rho) under lo, sqrt(rho) over hi] of the K ``deltas``."""
@@ -84,12 +88,12 @@ class FrictionAttitude:
         f_w = np.asarray(f_contact_world, dtype=float)
         d = self.delta.copy()
         lam = self._lam
-        steps = np.vstack([np.zeros(3), FD_STEP_RAD * np.eye(3)])
+        steps, eye = _FD_POINTS, _EYE3
         for _ in range(ITERATIONS):
             res = self._residuals(eta_r, d + steps, f_w)   # the point and its 3 finite differences
             r = res[0]
             J = (res[1:] - r).T / FD_STEP_RAD
-            trial = d - np.linalg.solve(J.T @ J + lam * np.eye(3), J.T @ r)
+            trial = d - np.linalg.solve(J.T @ J + lam * eye, J.T @ r)
             r_trial = self._residuals(eta_r, trial[None, :], f_w)[0]
             if r_trial @ r_trial <= r @ r:
                 d, lam = trial, max(lam * 0.3, LM_DAMPING_MIN)

@@ -11,7 +11,7 @@ of the static balance
     G gamma = [R^T (m g e_z - f_c,W) ; -o_BE x R^T f_c,W],   R = R(eta_r + delta),
 
 (G the 6x6 wrench map, f_c,W = R_S f_model the model's contact force at the tool, F_W) lie inside
-[thrust_min + margin, thrust_max - margin]: a few Gauss-Newton steps on
+[thrust_min + margin, thrust_max - margin]: a few Levenberg-Marquardt steps on
 
     |delta|^2 + rho sum_i (max(0, lo - gamma_i)^2 + max(0, gamma_i - hi)^2),
 
@@ -31,10 +31,11 @@ from aphi_control.core.ocp import ETA_R, P_R, V_R
 MARGIN_N = 0.5
 #: Penalty (N^-2) of a thrust outside [lo, hi].
 RHO = 100.0
-#: Gauss-Newton steps per call, and the finite-difference step (rad).
+#: Levenberg-Marquardt steps per call.
 ITERATIONS = 2
 #: Period (s) of the delta's update (ITERATIONS steps each, warm-started).
 UPDATE_PERIOD_S = 0.02
+#: The finite-difference step (rad) of the Jacobian.
 FD_STEP_RAD = 1e-5
 #: Levenberg-Marquardt's initial damping and its range.
 LM_DAMPING = 1e-3

@@ -34,7 +34,7 @@ RHO = 100.0
 #: Levenberg-Marquardt steps per call.
 ITERATIONS = 2
 #: Period (s) of the delta's update (ITERATIONS steps each, warm-started).
-UPDATE_PERIOD_S = 0.02
+UPDATE_PERIOD_S = 0.1
 #: The finite-difference step (rad) of the Jacobian.
 FD_STEP_RAD = 1e-5
 #: Levenberg-Marquardt's initial damping and its range.

@@ -34,6 +34,23 @@ or, with ``nmpc.friction_estimation``, a stage parameter (:data:`P_MU`, a block 
 22 of :mod:`~aphi_control.core.ocp`) filled by :class:`MuEstimator` from the measured
 tangential / normal force ratio while sliding.
 
+``nmpc.friction_direction: intent`` (hybrid_slide_high_predictive) replaces the velocity by the motion
+the reference asks for from the measured tool position p, per stage k (:func:`intent_world`)
+
+    i_k = P_t (v_r,k + (p_r,k - p) / tau),        P_t = I - n n^T,
+
+a stage parameter (the block :data:`P_INTENT`), so the friction has no derivative in the state (no
+stiffness near rest, none of the damping that held eps >= 0.06 m/s) and a tool that sticks while the
+reference leaves is predicted to need mu |f_n| and more to follow (the velocity model predicts it
+free to move at the held force, or, smoothed, nearly viscous):
+
+    f_t = -mu |f_n| i_t |i_t| / (|i_t|^2 + eps_i^2) + w_i R_S P_t f_c,   w_i = eps_i^2 / (|i_t|^2 + eps_i^2),
+
+eps_i = ``nmpc.friction_intent_smoothing`` (0.02 m/s): with no intended motion the held measured
+force, as in the velocity model at rest.  :mod:`~aphi_control.core.friction_attitude` fills the block
+each step and, with ``nmpc.friction_attitude_reference``, tilts the attitude reference as this
+friction needs.
+
 Both a CasADi and a numpy form; ``test_friction_model.py`` compares them.
 """
 from __future__ import annotations
@@ -51,6 +68,10 @@ off: the blocks keep one fixed order, ocp.OcpDefinition.n_params)."""
 P_MU = slice(NP_BASE, NP_BASE + 1)
 """The estimated friction coefficient's stage parameter (only with ``friction_estimation``)."""
 N_MU = P_MU.stop - P_MU.start
+N_INTENT = 3
+P_INTENT = slice(P_MU.stop, P_MU.stop + N_INTENT)
+"""'intent' direction: the stage parameters' block (after P_MU, present and unused when mu is
+compiled in) of the intended tangential velocity (F_W, m/s), :func:`intent_world`."""
 
 #: MuEstimator: the tool slides when |v_t| exceeds this (m/s) ...
 SLIDE_SPEED_MIN_MPS = 0.02
@@ -68,10 +89,25 @@ class FrictionSpec:
     """Coulomb coefficient compiled into the model; None: a model parameter (estimated online)."""
     eps_mps: float
     """Smoothing velocity eps (m/s) of v_t / sqrt(|v_t|^2 + eps^2)."""
+    direction: str = "velocity"
+    """What the friction opposes: 'velocity' (the predicted tangential tool velocity, module doc) or
+    'intent' (the motion the reference asks for from the measured position, :func:`intent_contact_force_ca`)."""
+    eps_intent_mps: float = 0.02
+    """'intent': the intended speed (m/s) below which the kinetic part fades into the held one."""
 
     @property
     def estimated(self) -> bool:
         return self.mu is None
+
+    @property
+    def uses_intent(self) -> bool:
+        return self.direction == "intent"
+
+    def as_tuple(self) -> tuple:
+        """OcpDefinition.friction: (mu, eps), then (direction, eps_intent) only for 'intent' (so the
+        'velocity' key and code stay as before the option)."""
+        base = (self.mu, self.eps_mps)
+        return base + (self.direction, self.eps_intent_mps) if self.uses_intent else base
 
 
 def _normal_world(R_S) -> np.ndarray:
@@ -164,3 +200,78 @@ class MuEstimator:
         self.mu = min(max(self.mu + a * (ratio - self.mu), 0.0), MU_MAX)
         self.updates += 1
         return self.mu
+
+
+def intent_contact_force_ca(i_world, f_c_surface, kappa, mu, R_S: np.ndarray, eps_mps: float):
+    """'intent' direction: (3,) F_S (N), the normal state force plus the kinetic friction mu |f_n|
+    against the stage's intended tangential velocity i_t (a parameter, :func:`intent_world`: no
+    stiffness in the state), faded with w_i = eps^2 / (|i_t|^2 + eps^2) into the held (measured)
+    tangential force: (1 - w_i) mu |f_n| i_t / |i_t| = mu |f_n| i_t |i_t| / (|i_t|^2 + eps^2)."""
+    n = ca.DM(_normal_world(R_S))
+    v_t = i_world - n * ca.dot(n, i_world)
+    s2 = ca.dot(v_t, v_t)
+    w = eps_mps ** 2 / (s2 + eps_mps ** 2)
+    f_n = ca.fabs(f_c_surface[1])
+    kinetic = -kappa * mu * f_n * v_t * ca.sqrt(s2) / (s2 + eps_mps ** 2)
+    kinetic_s = ca.mtimes(ca.DM(np.asarray(R_S, dtype=float).T), kinetic)
+    tangential = ca.vertcat(f_c_surface[0], 0.0, f_c_surface[2])
+    return ca.vertcat(0.0, f_c_surface[1], 0.0) + kinetic_s + w * tangential
+
+
+def intent_contact_force_np(i_world, f_c_surface, kappa: float, mu: float, R_S: np.ndarray,
+                            eps_mps: float) -> np.ndarray:
+    """numpy twin of :func:`intent_contact_force_ca`, (3,) in F_S (N)."""
+    R_S = np.asarray(R_S, dtype=float)
+    n = _normal_world(R_S)
+    v = np.asarray(i_world, dtype=float)
+    v_t = v - n * float(n @ v)
+    s2 = float(v_t @ v_t)
+    w = eps_mps ** 2 / (s2 + eps_mps ** 2)
+    f = np.asarray(f_c_surface, dtype=float)
+    kinetic = -kappa * mu * abs(float(f[1])) * v_t * math.sqrt(s2) / (s2 + eps_mps ** 2)
+    return np.array([0.0, f[1], 0.0]) + R_S.T @ kinetic + w * np.array([f[0], 0.0, f[2]])
+
+
+def contact_force_ca(spec: FrictionSpec, v_world, i_world, f_c_surface, kappa, mu, R_S: np.ndarray):
+    """The model's contact force (3,) F_S of ``spec`` (its direction; ``i_world`` only for 'intent')."""
+    if spec.uses_intent:
+        return intent_contact_force_ca(i_world, f_c_surface, kappa, mu, R_S, spec.eps_intent_mps)
+    return model_contact_force_ca(v_world, f_c_surface, kappa, mu, R_S, spec.eps_mps)
+
+
+def contact_force_np(spec: FrictionSpec, v_world, i_world, f_c_surface, kappa: float, mu: float,
+                     R_S: np.ndarray) -> np.ndarray:
+    """numpy twin of :func:`contact_force_ca`."""
+    if spec.uses_intent:
+        return intent_contact_force_np(i_world, f_c_surface, kappa, mu, R_S, spec.eps_intent_mps)
+    return model_contact_force_np(v_world, f_c_surface, kappa, mu, R_S, spec.eps_mps)
+
+
+def n_model_params(spec: "FrictionSpec | None") -> int:
+    """Model parameters the friction adds after kappa: mu (estimated), then i (3, 'intent')."""
+    if spec is None:
+        return 0
+    return (N_MU if spec.estimated else 0) + (N_INTENT if spec.uses_intent else 0)
+
+
+def model_force_of_params_ca(spec: FrictionSpec, v_world, f_c_surface, kappa, p_friction, R_S: np.ndarray):
+    """:func:`contact_force_ca` with mu and i read from ``p_friction`` (the model parameters
+    after kappa, in the order of :func:`n_model_params`)."""
+    k = 0
+    mu = spec.mu
+    if spec.estimated:
+        mu, k = p_friction[0], N_MU
+    i_world = p_friction[k:k + N_INTENT] if spec.uses_intent else None
+    return contact_force_ca(spec, v_world, i_world, f_c_surface, kappa, mu, R_S)
+
+
+def intent_world(p_ref_world, v_ref_world, p_world_ee, R_S: np.ndarray, tau_s: float) -> np.ndarray:
+    """'intent': (N+1, 3) F_W (m/s), per stage k the tangential part of v_r,k + (p_r,k - p) / tau, p the
+    measured tool position (3,) F_W (m), ``p_ref_world`` / ``v_ref_world`` (N+1, 3) the stages'
+    references: the motion the reference asks for from where the tool is (the stage parameters
+    :data:`P_INTENT`)."""
+    n = _normal_world(R_S)
+    i = np.asarray(v_ref_world, dtype=float) + (np.asarray(p_ref_world, dtype=float)
+                                                 - np.asarray(p_world_ee, dtype=float)) / tau_s
+    return i - np.outer(i @ n, n)
+

@@ -27,7 +27,8 @@ FLAGS = {"contact_prediction": None, "impact_model": None,  # parts of the conta
 """Top-level option keys -> the NmpcParams field they replace (None: a field of ``contact_model``)."""
 CONTACT_BLOCK = "contact_model"
 CONTACT_KEYS = ("switch_width", "switch_lead", "stiffness", "damping", "impact_force_allowed",
-                "release_distance", "impact_weight", "held_force", "touch_push")
+                "release_distance", "impact_weight", "held_force", "touch_push",
+                "impact_onset_distance")
 IC_BLOCK = "interaction_constraints"
 BLOCKS = {CONTACT_BLOCK: CONTACT_KEYS, IC_BLOCK: ic.KEYS}
 """Nested blocks -> their keys (each ``nmpc.<block>.<key>``)."""

@@ -89,6 +89,7 @@
         impact_force_allowed: 6.25      # N, predicted impact peak Z v_n that costs nothing (the excess enters the force output)
         held_force: false               # impedance/hybrid: f_c state without the collision impulse (held_force.py); false = measured
         touch_push: 0.0                 # N, impedance: least push of its setpoint in contact mode (0 = off; contact_prediction.py)
+        impact_onset_distance: 0.0      # m, impedance: its impact row weighs only this close to the face (0 = always)
         # the simulated wall (config/world.yaml contact solref [0.005, 1], solimp [0.95 0.99 0.001 0.5 2])
         # as f_n = k pen + d pen_dot: `aphi identify-wall` (aphi_sim/core/wall_identification.py), low wall
         stiffness: 131074.0             # N/m, k

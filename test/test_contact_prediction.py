@@ -254,3 +254,36 @@ def test_touch_push_setpoint_gives_the_least_push_beyond_the_face_only():
     with pytest.raises(ConfigError, match="nmpc.contact_model.touch_push"):  # needs the surface (prediction)
         nmpc.with_overrides(contact_model=dataclasses.replace(nmpc.contact_model, touch_push_n=1.0))
     assert _on("impedance", touch_push_n=1.0).contact_model.options()["touch_push_N"] == 1.0
+
+
+def test_impact_onset_weights_the_impact_row_only_close_to_the_face():
+    """nmpc.contact_model.impact_onset_distance: the impedance's impact row weighs impact_weight in
+    contact mode or within the onset of the face (measured), 0 farther out; the option's rules and
+    record; PredictiveOptions writes the row's weight of every stage before the solve."""
+    from types import SimpleNamespace
+
+    from aphi_control.core.predictive_options import PredictiveOptions
+
+    assert cp.impact_row_weight(-0.016, 0, 0.015, 0.1) == 0.0
+    assert cp.impact_row_weight(-0.015, 0, 0.015, 0.1) == 0.1
+    assert cp.impact_row_weight(-0.5, 1, 0.015, 0.1) == 0.1  # contact mode: always
+    assert load_nmpc(controller="impedance").contact_model.impact_onset_m == 0.0
+    on = _on("impedance", impact_onset_m=0.015)
+    assert on.contact_model.options()["impact_onset_distance_m"] == 0.015
+    assert "impact_onset_distance_m" not in _on("impedance").contact_model.options()
+    with pytest.raises(ConfigError, match="nmpc.contact_model.impact_onset_distance"):
+        _on("hybrid", impact_onset_m=0.015)  # its impact is in the force row
+    imp = load_nmpc(controller="impedance")
+    with pytest.raises(ConfigError, match="nmpc.contact_model.impact_onset_distance"):  # needs the impact model
+        imp.with_overrides(contact_model=dataclasses.replace(imp.contact_model, prediction=True, impact_onset_m=0.015))
+    contact = _prediction(on).as_tuple()
+    ny = 12 + cp.extra_outputs("impedance", contact)
+    rti = SimpleNamespace(defn=SimpleNamespace(friction_spec=None, contact=contact), constraints=None, ny=ny,
+                          layout=SimpleNamespace(FC=dyn.FC, V=dyn.V, P=dyn.P, has_force=True),
+                          P=np.zeros((on.N + 1, ocpdef.NP)), W=np.ones((on.N + 1, ny)), fill_constraints=lambda x: None)
+    opts = PredictiveOptions(rti, on, np.eye(3), None)
+    for y_ee, kappa, w in ((2.45, 0, 0.0), (2.49, 0, on.contact_model.impact_weight), (2.3, 1, on.contact_model.impact_weight)):
+        inp = SimpleNamespace(p_world_ee=np.array([0.0, y_ee, 1.5]))
+        opts.before_solve(inp, np.zeros(21), kappa)
+        np.testing.assert_array_equal(rti.W[:, -1], w)
+        np.testing.assert_array_equal(rti.W[:, :-1], 1.0)  # the other rows untouched

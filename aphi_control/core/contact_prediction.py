@@ -115,6 +115,9 @@ class ContactModelParams:
     of the measured one.  False: the measured force (the thesis)."""
     touch_push_n: float
     """Impedance: the least push of its setpoint in contact mode (N, :func:`touch_push_setpoint`); 0: off."""
+    impact_onset_m: float
+    """Impedance: the impact row weighs only once the measured tool is this close to the face (m,
+    :func:`impact_row_weight`); 0: always."""
 
     @property
     def any_on(self) -> bool:
@@ -127,6 +130,8 @@ class ContactModelParams:
             out["held_force"] = True
         if self.touch_push_n > 0.0:
             out["touch_push_N"] = self.touch_push_n
+        if self.impact_onset_m > 0.0:
+            out["impact_onset_distance_m"] = self.impact_onset_m
         return out
 
 
@@ -137,7 +142,8 @@ FLAT_KEYS = {"prediction": "nmpc.contact_prediction", "impact_model": "nmpc.impa
          "release_m": "nmpc.contact_model.release_distance",
          "impact_weight": "nmpc.contact_model.impact_weight",
          "held_force": "nmpc.contact_model.held_force",
-         "touch_push_n": "nmpc.contact_model.touch_push"}
+         "touch_push_n": "nmpc.contact_model.touch_push",
+         "impact_onset_m": "nmpc.contact_model.impact_onset_distance"}
 
 
 def contact_model_from_values(v, controller: str, source: str) -> ContactModelParams:
@@ -157,6 +163,10 @@ def contact_model_from_values(v, controller: str, source: str) -> ContactModelPa
         raise ConfigError(source, "nmpc.contact_model.touch_push", p.touch_push_n,
                           "0 unless the controller is impedance with nmpc.contact_prediction: true "
                           f"(got {controller}, contact_prediction {p.prediction})")
+    if p.impact_onset_m > 0.0 and (p.impact_model == "none" or controller != "impedance"):
+        raise ConfigError(source, "nmpc.contact_model.impact_onset_distance", p.impact_onset_m,
+                          "0 unless the controller is impedance with nmpc.impact_model spring_damper "
+                          f"(got {controller}, impact_model {p.impact_model})")
     if p.any_on and controller not in CONTROLLERS:
         raise ConfigError(source, "nmpc.contact_prediction", p.prediction,
                           f"false for the {controller} controller (contact prediction: {', '.join(CONTROLLERS)})")
@@ -248,6 +258,22 @@ class ContactPrediction:
         if len(t) != 10:
             raise ValueError(f"ContactPrediction.from_tuple: 10 numbers expected, got {len(t)}")
         return ContactPrediction(t[0:3], t[3:6], t[6], t[7], t[8], t[9])
+
+
+def impact_row_weight(distance_m: float, kappa: int, onset_m: float, weight: float) -> float:
+    """The weight of the impedance's impact row this step (``nmpc.contact_model.impact_onset_distance``):
+    ``weight`` (``impact_weight``) in contact mode or while the measured tool is at most ``onset_m``
+    before the face (``distance_m`` = d of the measured tool position, m, < 0 before the face), 0
+    farther out.
+
+    Measured (impedance_push_low_predictive, the row weighing over the whole approach): the plan
+    of every step ends its horizon 1-2 mm before the face at 20-40 mm/s, since a stage beyond the
+    face at more than f_allowed / Z costs (excess^2 weight, some 100 against the impedance error's
+    0.01) and one just before it nothing, so the tool creeps towards a face that stays one horizon
+    (1 s) ahead, from 45 mm out (the first touch 0.84 s after the thesis run's).  With the row off
+    until ``onset_m`` the approach is the thesis's until then and the NMPC brakes for the touch
+    (0.02 m: from 55 to 5 mm/s over the last 10 mm, in 0.3 s; first touch 0.2 s after the thesis's)."""
+    return weight if (kappa or distance_m >= -onset_m) else 0.0
 
 
 TOUCH_PUSH_RAMP_M = 0.005

@@ -69,6 +69,11 @@ class PredictiveOptions:
             n = np.asarray(self.contact.normal_world)
             self._touch = (nmpc.contact_model.touch_push_n, float(n @ (np.asarray(nmpc.impedance.stiffness) * n)))
 
+        #: nmpc.contact_model.impact_onset_distance (impedance): (onset m, weight, impact row), or None
+        self._onset = None
+        if nmpc.contact_model.impact_onset_m > 0.0 and cp.extra_outputs(nmpc.controller, rti.defn.contact):
+            self._onset = (nmpc.contact_model.impact_onset_m, nmpc.contact_model.impact_weight, rti.ny - 1)
+
     @staticmethod
     def build(rti, nmpc, R_S, surface_mu) -> "PredictiveOptions | None":
         if rti.defn.friction_spec is None and rti.constraints is None and rti.defn.contact is None:
@@ -85,6 +90,10 @@ class PredictiveOptions:
         if self.estimator is not None:
             mu = self.estimator.update(inp.f_contact_surface, inp.v_world_ee, float(kappa), self.T_s)
             self.rti.P[:, fm.P_MU] = mu
+        if self._onset is not None:  # the impedance's impact row weighs only close to the face
+            onset, w, row = self._onset
+            d = float(self.contact.distance_np(inp.p_world_ee))
+            self.rti.W[:, row] = cp.impact_row_weight(d, kappa, onset, w)
         if self._touch is not None and kappa:  # contact mode: the impedance setpoint's least push
             c = self.contact
             cp.touch_push_setpoint(self.rti.P[:, P_R], c.point_m, c.normal_world, self._touch[1], self._touch[0])

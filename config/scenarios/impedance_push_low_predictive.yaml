@@ -22,9 +22,10 @@
 #   touch_push 1.0 N: in contact mode the setpoint's equilibrium push is at least 1 N where the
 #     reference is beyond the face (contact_prediction.touch_push_setpoint; the thesis setpoint once
 #     K d > 1 N, about 14.4 s, and in the retract).
-# Measured (seed 0, estimated feedback, ground truth metrics): first contact 12.228 s (thesis
-# 11.384 s: +0.84 s, target +0.5 s), impact 6.60 N, 8 ms out of contact after the touch, 0 losses,
-# attitude max 1.7 deg, 1 QP failure.  Alone: held_force 44 ms (4 QP failures), touch_push 52 ms.
+# Before impact_onset_distance (below), with these two (seed 0, estimated feedback, ground truth
+# metrics): first contact 12.228 s (thesis 11.384 s: +0.84 s, target +0.5 s), impact 6.60 N, 8 ms
+# out of contact after the touch, 0 losses, attitude max 1.7 deg, 1 QP failure.  Alone: held_force
+# 44 ms (4 QP failures), touch_push 52 ms.
 # Tried with both (not kept): impact_force_allowed 10 / 12 / 14 N: first contact 11.968 / 11.892 /
 # 11.836 s, impact 6.3 / 5.3 / 6.6 N, but 28 (1.5 N push) / 48 / 44 ms: the faster touch (12 mm/s)
 # rebounds at 2 mm/s; touch_push 2.0 N at 12 N: 16 ms, 11.0 N.  switch_lead 0.7 mm (an earlier
@@ -34,7 +35,22 @@
 # The first-contact delay: the impact row prices predicted touches faster than f_allowed / Z =
 # 6.25 N / 853 N s/m = 7.3 mm/s; seeing the face within the 1 s horizon the NMPC slows from 10.45 s
 # (45 mm before it) and creeps at 7-24 mm/s over the last 10 mm, since lagging costs only the
-# impedance error (weight 0.1 on a few tenths of N): a larger allowance is the only lever found.
+# impedance error (weight 0.1 on a few tenths of N).
+# Why it creeps (the NMPC's plans, logged every 0.1-0.2 s of the approach): every plan ends its
+# horizon 1-2 mm before the face at 20-40 mm/s and never crosses it: a stage beyond the face at more
+# than 7.3 mm/s costs some 100 (0.1 x the excess^2), one just before it nothing, so the plan keeps
+# its last stage at the face, which stays one horizon (1 s) ahead: the tool approaches it as
+# d' ~ -d / 1 s.  Hence contact_model.impact_onset_distance 0.02 m (issue 13): the impact row
+# weighs only once the measured tool is within 20 mm of the face (or in contact mode), so the
+# approach is the thesis's until then; the NMPC brakes over the last 10 mm (55 -> 5 mm/s in 0.3 s).
+# Measured with the three (seed 0): first contact 11.580 s (+0.196 s), impact 5.18 N, 0 ms out of
+# contact after the touch, 0 losses, attitude max 4.3 deg (a -4 deg roll after the touch), 1 QP
+# failure; seeds 1 / 2: 11.556 / 11.600 s, 2.70 / 3.26 N, 0 / 8 ms, 0 losses.  Onset 0.01 m:
+# 11.476 s but 8.8 N and 28 ms; 0.015 m: 11.564 s, 5.8 N, 0 ms (seed 2: 8.4 N, 40 ms); 0.03 m:
+# 11.756 s, 4.9 N, 0 ms.  Tried first (not kept): the impact priced where the tool could not
+# brake to 7.3 mm/s before the face at a_b (the switch at d + (v^2 - v_a^2) / (2 a_b)): a_b = 0.25 /
+# 0.5 m/s^2: 12.040 / 12.064 s (the plans pin their last stage at that boundary instead); a wider
+# switch of the impact alone (width 1 / 2 / 4 mm): 12.516 / 13.100 / 14.476 s (it slows earlier).
 /**:
   ros__parameters:
     scenario:
@@ -63,3 +79,4 @@
         contact_model:
           held_force: true                # f_c state without the collision impulse (held_force.py)
           touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
+          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)

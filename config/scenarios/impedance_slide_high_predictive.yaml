@@ -7,6 +7,22 @@
 # with them (seed 0): 0 ms out of contact at the touch, but the tool then breaks away on the mu = 1
 # wall at 25.6 s and tumbles (5 losses, 54.8 deg; held_force alone 7 losses, 59.4 deg; touch_push
 # alone 3 losses, 34.4 deg, 0.122 m), where without them it never breaks away (0.861 m, 0 losses).
+# Here: contact_model.impact_onset_distance 0.02 m, as in the other impedance runs (why there):
+# seed 0: first contact 11.648 s, impact 7.39 N, 0 ms out of contact after the touch (80 ms
+# without it), 0 losses, 7.3 deg, 0.861 m.  Onset 0.01 / 0.015 m: 128 / 20 ms out of contact;
+# 0.025 m: tumbles (9 losses); with held_force + touch_push as well: tumbles (seed 0: 10 losses).
+# Why the slide tumbles (not the touch options: the held force equals the measured one within
+# 0.03 N during the slide, and the run without any of them, today's options, tumbles with seed 1:
+# 10 losses, 96 deg; so does this one with seed 1: 4 losses): with the friction prediction the
+# NMPC's plans, logged at 25-26.8 s, accelerate the stuck tool to 130-260 mm/s along the wall within
+# 0.3 s (the model's friction, the static measured one blended into mu |f_n| v / sqrt(v^2 + eps^2),
+# drops below the real 3.9 N as the predicted speed grows), while it moves at 15-40 mm/s; the rotors
+# sit at their 0.32 N bound from 23.5 s on (as in the thesis run), and at the break-away (x ~ 0.03 m,
+# 26.5 s) the roll runs off (-4 -> -24 deg in 0.8 s).  Without the friction prediction (and with
+# held_force, touch_push, onset 0.02 m) seeds 0 / 1 / 2 have 0 losses, 0 / 0 / 8 ms, 5.2 / 2.7 /
+# 3.3 N, 0.677 / 0.675 / 0.670 m (the thesis model's 0.677 m), but 18-36 deg in the retract's jerk;
+# a tilt bound (interaction_constraints, tilt_max 8 deg) keeps seed 0 at 8.5 deg but seed 1 still
+# has 3 losses.  The friction model (friction_model.py) is where the fix belongs.
 /**:
   ros__parameters:
     scenario:
@@ -33,3 +49,5 @@
         friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model
         contact_prediction: true          # items 1-2 too: contact per stage from the predicted position
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force
+        contact_model:
+          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (as the other impedance runs)

@@ -387,3 +387,8 @@ nmpc:
       unit: N
       description: "Impedance with contact_prediction only: in contact mode its setpoints are moved into the surface so that their equilibrium push is at least this where the reference is beyond the face (faded in over the first 5 mm of the reference's depth; aphi_control/core/contact_prediction.py touch_push_setpoint); 0 = off (the thesis)."
       validation: {ge: 0.0, le: 20.0}
+    impact_onset_distance:
+      type: double
+      unit: m
+      description: "Impedance with impact_model spring_damper only: its impact row weighs (impact_weight) only while the measured tool is at most this far before the face or in contact mode, 0 farther out, so the approach follows the reference until it brakes for the touch (aphi_control/core/contact_prediction.py impact_row_weight); 0 = always (the row weighs over the whole approach)."
+      validation: {ge: 0.0, le: 1.0}

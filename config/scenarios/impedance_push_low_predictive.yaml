@@ -45,7 +45,8 @@
 # approach is the thesis's until then; the NMPC brakes over the last 10 mm (55 -> 5 mm/s in 0.3 s).
 # Measured with the three (seed 0): first contact 11.580 s (+0.196 s), impact 5.18 N, 0 ms out of
 # contact after the touch, 0 losses, attitude max 4.3 deg (a -4 deg roll after the touch), 1 QP
-# failure; seeds 1 / 2: 11.556 / 11.600 s, 2.70 / 3.26 N, 0 / 8 ms, 0 losses.  Onset 0.01 m:
+# failure; seeds 1 / 2 / 3 / 4: 11.556 / 11.600 / 11.544 / 11.556 s, 2.70 / 3.26 / 5.81 / 2.86 N,
+# 0 / 8 / 4 / 20 ms, 0 losses; node graph (seed 0): 11.588 s, 9.41 N, 0 ms, 0 losses.  Onset 0.01 m:
 # 11.476 s but 8.8 N and 28 ms; 0.015 m: 11.564 s, 5.8 N, 0 ms (seed 2: 8.4 N, 40 ms); 0.03 m:
 # 11.756 s, 4.9 N, 0 ms.  Tried first (not kept): the impact priced where the tool could not
 # brake to 7.3 mm/s before the face at a_b (the switch at d + (v^2 - v_a^2) / (2 a_b)): a_b = 0.25 /

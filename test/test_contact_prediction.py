@@ -278,7 +278,7 @@ def test_impact_onset_weights_the_impact_row_only_close_to_the_face():
         imp.with_overrides(contact_model=dataclasses.replace(imp.contact_model, prediction=True, impact_onset_m=0.015))
     contact = _prediction(on).as_tuple()
     ny = 12 + cp.extra_outputs("impedance", contact)
-    rti = SimpleNamespace(defn=SimpleNamespace(friction_spec=None, contact=contact), constraints=None, ny=ny,
+    rti = SimpleNamespace(defn=SimpleNamespace(friction_spec=None, contact=contact), constraints=None, ny=ny, robot=None,
                           layout=SimpleNamespace(FC=dyn.FC, V=dyn.V, P=dyn.P, has_force=True),
                           P=np.zeros((on.N + 1, ocpdef.NP)), W=np.ones((on.N + 1, ny)), fill_constraints=lambda x: None)
     opts = PredictiveOptions(rti, on, np.eye(3), None)

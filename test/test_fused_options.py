@@ -49,7 +49,7 @@ def test_fused_step_with_every_option_equals_the_numpy_glue(robot, world, sensor
     adm = load_admittance(CONFIG / "controllers.yaml")
     fused, numpy_glue = (make_controller(robot, nmpc, adm, fused=f, **kw) for f in (True, False))
     assert fused.rti.kernel is not None and numpy_glue.rti.kernel is None and fused.rti.constraints.ng == 3
-    twin = _BoundsTwin(fused, numpy_glue, {100: "qp", 200: "nan_input"})
+    twin = _BoundsTwin(fused, numpy_glue, {50: "qp", 150: "nan_input"})
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.47, 1.5)), Waypoint(0.5, (0.0, 2.55, 1.5))],
                               force_steps=[(0.0, (0.0, -4.0, 0.0)), (0.8, (0.0, -0.5, 0.0)), (1.0, (0.0, 0.0, 0.0))])
     sim = Simulator(robot, world.with_wall("low"), sensors.noiseless(), seed=1)

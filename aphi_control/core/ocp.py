@@ -44,6 +44,7 @@ from aphi_base.errors import SolverBuildError
 from aphi_control.core.admittance_model import AdmittanceMDK
 from aphi_control.core import admittance_model as adm_model
 from aphi_control.core import quaternion as qk
+from aphi_control.core import rk4_jacobian
 from aphi_control.core import state_layout
 from aphi_control.core.state_layout import StateLayout
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
@@ -223,7 +224,7 @@ def _model_sources_digest() -> str:
     from aphi_base import rotation
 
     h = hashlib.sha256()
-    for mod in (dyn, rotation, adm_model, qk, state_layout, fm, cp, dob):
+    for mod in (dyn, rotation, adm_model, qk, state_layout, fm, cp, dob, rk4_jacobian):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -328,16 +329,20 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     P = ca.SX.sym("P", defn.n_params)
     w = ca.SX.sym("w", ny)
     model_p = model_parameters(defn, P)
-    x_next = phi(x, u, model_p)
-    A = ca.jacobian(x_next, x)
-    B = ca.jacobian(x_next, u)
+    chain = rk4_jacobian.uses_chain_rule(defn)  # the extensions' models only (the thesis code byte for byte)
+    if chain:
+        x_next, A, B = rk4_jacobian.step_and_jacobians(f, x, u, model_p, defn.T_st, defn.rk4_substeps)
+    else:
+        x_next = phi(x, u, model_p)
+        A = ca.jacobian(x_next, x)
+        B = ca.jacobian(x_next, u)
     y = h(x, P)
     J = ca.jacobian(y, x)
     WJ = J * ca.repmat(w, 1, nx)  # diag(w) J
     Q = ca.mtimes(J.T, WJ)
     q = ca.mtimes(WJ.T, y)
     c = ca.dot(w * y, y)
-    stage = ca.Function("stage", [x, u, P, w], [A.T, B.T, x_next, Q, q, c])
+    stage = ca.Function("stage", [x, u, P, w], [A.T, B.T, x_next, Q, q, c], {"cse": True} if chain else {})
     terminal = ca.Function("terminal", [x, P, w], [Q, q, c])
 
     X = ca.MX.sym("X", nx, N + 1)

@@ -354,6 +354,31 @@ def test_without_multipliers_the_primal_solution_is_unchanged(build, mode):
         make_qp_solver("direct", N, NX, NU, IDXBX, multipliers=1)
 
 
+@pytest.mark.parametrize("build", BUILDS)
+def test_screening_keeps_the_unconstrained_optimum_or_runs_the_ipm(build):
+    """``screen=True`` (the extensions' RTI): with every bound and row inactive the QP's exact optimum
+    (the KKT reference, 0 IPM iterations, no slack); with active ones the IPM's solution, bounds held."""
+    plain = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build=build)
+    screened = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build=build, screen=True)
+    soft = make_qp_solver("direct", N, NX, NU, IDXBX, 6, build=build, screen=True, soft=True)
+    soft.soft.zl[:] = soft.soft.zu[:] = 1.0
+    qp = random_qp(seed=80, ng=6)
+    x_ref, u_ref, _ = kkt_reference(qp)
+    for solver in (screened, soft):
+        sol = _solve(solver, qp)
+        assert sol.status == 0 and sol.iterations == 0
+        np.testing.assert_allclose(sol.x, x_ref, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sol.u, u_ref, rtol=0, atol=1e-10)
+    assert np.all(soft.slack_lower == 0.0) and np.all(soft.slack_upper == 0.0)
+    active = random_qp(seed=81, ng=6, active=True)
+    a, b = _solve(plain, active), _solve(screened, active)
+    assert a.status == b.status == 0 and b.iterations == a.iterations > 0
+    np.testing.assert_array_equal(a.x, b.x)  # the same IPM (cold start) on the same packed QP
+    assert np.all(b.u >= active.lbu - 1e-9) and np.all(b.u <= active.ubu + 1e-9)
+    with pytest.raises(ConfigError, match="screen"):
+        make_qp_solver("direct", N, NX, NU, IDXBX, screen=1)
+
+
 def test_rti_kernel_struct_mirror_matches_the_c_layout():
     from aphi_control.core.qp import rti_kernel
 

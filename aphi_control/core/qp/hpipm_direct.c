@@ -41,7 +41,7 @@ typedef struct {
 } aphi_qp_data;
 
 typedef struct {
-    int N, nx, nu, nbx, ng, warm_start, reset_warm_start, multipliers, soft;
+    int N, nx, nu, nbx, ng, warm_start, reset_warm_start, multipliers, soft, screen;
     int *idxbx, *idxbu;
     struct d_ocp_qp_dim *dim;
     struct d_ocp_qp *qp;
@@ -53,6 +53,7 @@ typedef struct {
     double *vec;  /* scratch: nx + 4*(nu+nbx) + 4*ng */
     double *g0;   /* scratch: C0 x0 and the shifted stage-0 bounds, 3*ng */
     int *idxs;    /* soft: the slacked constraints of a stage (indices into [bu, bx, g]), ng */
+    double *mask_save; /* screen: every stage's constraint masks while the unconstrained QP is solved */
 } aphi_hpipm;
 
 static double now_s(void)
@@ -153,6 +154,7 @@ API void aphi_hpipm_destroy(void *handle)
     free(h->vec);
     free(h->g0);
     free(h->idxs);
+    free(h->mask_save);
     free(h);
 }
 
@@ -193,7 +195,7 @@ static void set_slack_bounds(aphi_hpipm *h, int k, int ns)
  * (HPIPM clips its t, lam to >= 0.1; never after a failed solve).  Returns NULL on bad arguments
  * or allocation failure. */
 API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, int ng, int mode,
-                            int iter_max, double tol, int warm_start, int multipliers, int soft)
+                            int iter_max, double tol, int warm_start, int multipliers, int soft, int screen)
 {
     if (N < 1 || nx < 1 || nu < 1 || nbx < 0 || nbx > nx || ng < 0 || mode < 0 || mode > 3 ||
         iter_max < 1 || !(tol > 0.0) || (soft && ng == 0) || warm_start < 0 || warm_start > 2)
@@ -212,6 +214,7 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->warm_start = warm_start;
     h->multipliers = multipliers ? 1 : 0;
     h->soft = soft ? 1 : 0;
+    h->screen = screen ? 1 : 0;
     int nmat = nx * nx;
     if (nx * nu > nmat) nmat = nx * nu;
     if (ng * nx > nmat) nmat = ng * nx;
@@ -222,7 +225,8 @@ API void *aphi_hpipm_create(int N, int nx, int nu, int nbx, const int *idxbx, in
     h->idxbx = malloc(sizeof(int) * (size_t)(nbx + 1));
     h->idxbu = malloc(sizeof(int) * (size_t)nu);
     h->idxs = malloc(sizeof(int) * (size_t)(ng + 1));
-    if (!h->mat || !h->vec || !h->g0 || !h->idxbx || !h->idxbu || !h->idxs) {
+    h->mask_save = malloc(sizeof(double) * (size_t)((N + 1) * 2 * (nu + nbx + 2 * ng) + 1));
+    if (!h->mat || !h->vec || !h->g0 || !h->idxbx || !h->idxbu || !h->idxs || !h->mask_save) {
         aphi_hpipm_destroy(h);
         return NULL;
     }
@@ -343,6 +347,91 @@ static void fill_nan(aphi_hpipm *h, const aphi_qp_data *d)
         d->pi[i] = NAN;
 }
 
+/* Length of stage k's constraint mask: [lb, lg, ub, ug, ls, us] */
+static int mask_length(const aphi_hpipm *h, int k)
+{
+    int nb = (k < h->N ? h->nu : 0) + (k > 0 ? h->nbx : 0), ng = k < h->N ? h->ng : 0;
+    return 2 * (nb + ng + (h->soft ? ng : 0));
+}
+
+/* 1 if u, x[idxbx] and C x + D u of the solution in d are inside every bound (an infinite bound
+ * always holds, a NaN bound never) */
+static int feasible(aphi_hpipm *h, const aphi_qp_data *d)
+{
+    const int N = h->N, nx = h->nx, nu = h->nu, nbx = h->nbx, ng = h->ng;
+    for (int i = 0; i < N * nu; i++)
+        if (!(d->u[i] >= d->lbu[i] && d->u[i] <= d->ubu[i]))
+            return 0;
+    for (int k = 1; k <= N; k++)
+        for (int i = 0; i < nbx; i++) {
+            double v = d->x[k * nx + h->idxbx[i]];
+            if (!(v >= d->lbx[(k - 1) * nbx + i] && v <= d->ubx[(k - 1) * nbx + i]))
+                return 0;
+        }
+    double *g = h->g0, *gu = g + ng;
+    for (int k = 0; k < N && ng > 0; k++) {
+        affine(ng, nx, d->C + (size_t)k * ng * nx, d->x + k * nx, NULL, g);
+        affine(ng, nu, d->D + (size_t)k * ng * nu, d->u + k * nu, g, gu);
+        for (int i = 0; i < ng; i++)
+            if (!(gu[i] >= d->lg[k * ng + i] && gu[i] <= d->ug[k * ng + i]))
+                return 0;
+    }
+    return 1;
+}
+
+/* x (x0 at stage 0), u and, if kept, pi of HPIPM's solution into d */
+static void copy_solution(aphi_hpipm *h, const aphi_qp_data *d)
+{
+    const int N = h->N, nx = h->nx, nu = h->nu;
+    for (int i = 0; i < nx; i++)
+        d->x[i] = d->x0[i];
+    for (int k = 1; k <= N; k++)
+        d_ocp_qp_sol_get_x(k, h->sol, d->x + k * nx);
+    for (int k = 0; k < N; k++)
+        d_ocp_qp_sol_get_u(k, h->sol, d->u + k * nu);
+    if (h->multipliers)
+        for (int k = 0; k < N; k++)
+            d_ocp_qp_sol_get_pi(k, h->sol, d->pi + k * nx);
+    else
+        for (int i = 0; i < N * nx; i++)
+            d->pi[i] = NAN;
+}
+
+/* screen: the packed QP with every inequality switched off (all masks 0: HPIPM's unconstrained
+ * path, one Riccati factorisation and solve instead of the IPM's one per iteration).  If that
+ * solution is finite and inside every bound and general row, it is the constrained QP's optimum
+ * (every multiplier zero; soft rows: their slacks zero) and 1 is returned with x, u (and pi) in d;
+ * else 0 (the caller runs the IPM).  The masks are restored either way. */
+static int solve_screened(aphi_hpipm *h, const aphi_qp_data *d)
+{
+    size_t off = 0;
+    for (int k = 0; k <= h->N; k++) {
+        size_t n = (size_t)mask_length(h, k);
+        memcpy(h->mask_save + off, h->qp->d_mask[k].pa, n * sizeof(double));
+        memset(h->qp->d_mask[k].pa, 0, n * sizeof(double));
+        off += n;
+    }
+    d_ocp_qp_ipm_solve(h->qp, h->sol, h->arg, h->ws);
+    off = 0;
+    for (int k = 0; k <= h->N; k++) {
+        size_t n = (size_t)mask_length(h, k);
+        memcpy(h->qp->d_mask[k].pa, h->mask_save + off, n * sizeof(double));
+        off += n;
+    }
+    int status = -1;
+    d_ocp_qp_ipm_get_status(h->ws, &status);
+    if (status != 0)
+        return 0;
+    copy_solution(h, d);
+    for (int i = 0; i < (h->N + 1) * h->nx; i++)
+        if (!isfinite(d->x[i]))
+            return 0;
+    for (int i = 0; i < h->N * h->nu; i++)
+        if (!isfinite(d->u[i]))
+            return 0;
+    return feasible(h, d);
+}
+
 /* stats[0] status (0 solved, 1 max iter, 2 min step, 3 NaN, 4 inconsistent eq, 10 lb > ub),
  * [1] iterations, [2] time packing data (s), [3] time in the IPM (s), [4..7] max residuals
  * (stationarity, equality, inequality, complementarity).  Returns the status. */
@@ -420,29 +509,24 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
     d_ocp_qp_set_q(N, (double *)(d->q + N * nx), qp);
     set_box(h, N, NULL, NULL, d->lbx + (N - 1) * nbx, d->ubx + (N - 1) * nbx);
 
-    int ws_flag = h->reset_warm_start ? 0 : h->warm_start;
-    d_ocp_qp_ipm_arg_set_warm_start(&ws_flag, h->arg);
     double t1 = now_s();
-    d_ocp_qp_ipm_solve(qp, h->sol, h->arg, h->ws);
+    int status = 0, iter = 0, screened = h->screen && solve_screened(h, d);
+    if (!screened) {
+        int ws_flag = h->reset_warm_start ? 0 : h->warm_start;
+        d_ocp_qp_ipm_arg_set_warm_start(&ws_flag, h->arg);
+        d_ocp_qp_ipm_solve(qp, h->sol, h->arg, h->ws);
+        d_ocp_qp_ipm_get_status(h->ws, &status);
+        d_ocp_qp_ipm_get_iter(h->ws, &iter);
+        copy_solution(h, d);
+    }
     double t2 = now_s();
-
-    int status = 0, iter = 0;
-    d_ocp_qp_ipm_get_status(h->ws, &status);
-    d_ocp_qp_ipm_get_iter(h->ws, &iter);
-    for (int i = 0; i < nx; i++)
-        d->x[i] = d->x0[i];
-    for (int k = 1; k <= N; k++)
-        d_ocp_qp_sol_get_x(k, h->sol, d->x + k * nx);
-    for (int k = 0; k < N; k++)
-        d_ocp_qp_sol_get_u(k, h->sol, d->u + k * nu);
-    if (h->multipliers)
-        for (int k = 0; k < N; k++)
-            d_ocp_qp_sol_get_pi(k, h->sol, d->pi + k * nx);
-    else
-        for (int i = 0; i < N * nx; i++)
-            d->pi[i] = NAN;
     if (h->soft)
         for (int k = 0; k < N; k++) {
+            if (screened) {
+                memset(d->sl + k * ng, 0, sizeof(double) * (size_t)ng);
+                memset(d->su + k * ng, 0, sizeof(double) * (size_t)ng);
+                continue;
+            }
             d_ocp_qp_sol_get_sl(k, h->sol, d->sl + k * ng);
             d_ocp_qp_sol_get_su(k, h->sol, d->su + k * ng);
         }

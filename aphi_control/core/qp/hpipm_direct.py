@@ -117,7 +117,7 @@ def load_extension(build: HpipmBuild) -> ctypes.CDLL:
     lib.aphi_hpipm_create.restype = ctypes.c_void_p
     lib.aphi_hpipm_create.argtypes = [
         ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
-        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+        ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
     ]
     lib.aphi_hpipm_destroy.restype = None
     lib.aphi_hpipm_destroy.argtypes = [ctypes.c_void_p]
@@ -139,12 +139,17 @@ class HpipmDirectSolver(QpSolver):
     (N, ng); ``warm_start_duals`` (default False): every solve after a successful one starts from
     its primal and dual iterate (HPIPM's warm_start = 2: slacks t and multipliers lam clipped to
     >= 0.1), so an unchanged active set (the soft rows' slacks at zero) is not re-found from mu0:
-    the interaction constraints' QP in 2 IPM iterations instead of 3 (docs/STEP_TIME.md).
+    the interaction constraints' QP in 2 IPM iterations instead of 3 (docs/STEP_TIME.md);
+    ``screen`` (default False): each solve first solves the QP with every inequality switched off
+    (HPIPM's unconstrained path: one Riccati factorisation instead of one per IPM iteration) and
+    keeps that solution when it satisfies every bound and general row (then it is the QP's exact
+    optimum, its multipliers all zero, the soft rows' slacks zero; reported with 0 iterations);
+    else the IPM runs as without it (warm-started from that solution's primal with ``warm_start``).
     Raises SolverBuildError if the extension cannot be compiled or HPIPM cannot allocate.
     """
 
     name = "hpipm_direct"
-    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers", "soft", "warm_start_duals")
+    OPTIONS = QpSolver.OPTIONS + ("build", "multipliers", "soft", "warm_start_duals", "screen")
 
     def __init__(self, N: int, nx: int, nu: int, idxbx, ng: int = 0, **options) -> None:
         check_options(type(self), options)
@@ -152,6 +157,9 @@ class HpipmDirectSolver(QpSolver):
         multipliers = options.pop("multipliers", True)
         soft = options.pop("soft", False)
         warm_start_duals = options.pop("warm_start_duals", False)
+        screen = options.pop("screen", False)
+        if not isinstance(screen, bool):
+            raise ConfigError(f"{type(self).__name__} options", "screen", screen, "a bool")
         if not isinstance(warm_start_duals, bool):
             raise ConfigError(f"{type(self).__name__} options", "warm_start_duals", warm_start_duals, "a bool")
         if not isinstance(soft, bool) or (soft and ng == 0):
@@ -167,7 +175,7 @@ class HpipmDirectSolver(QpSolver):
         handle = self._lib.aphi_hpipm_create(
             self.N, self.nx, self.nu, self.nbx, idx.ctypes.data, self.ng,
             MODES.index(self.mode), self.max_iter, self.tol, 2 if warm_start_duals else int(self.warm_start),
-            int(multipliers), int(soft))
+            int(multipliers), int(soft), int(screen))
         if not handle:
             raise SolverBuildError(f"aphi_hpipm_create failed (N={self.N}, nx={self.nx}, "
                                    f"nu={self.nu}, nbx={self.nbx}, ng={self.ng})")

@@ -17,6 +17,7 @@
 #include <string.h>
 #include <time.h>
 
+#include <blasfeo_d_aux.h>
 #include <blasfeo_target.h>
 #include <hpipm_common.h>
 #include <hpipm_d_ocp_qp.h>
@@ -81,6 +82,14 @@ static void rowmaj_to_colmaj(int m, int n, const double *src, double *dst)
     for (int i = 0; i < m; i++)
         for (int j = 0; j < n; j++)
             dst[i + j * m] = src[i * n + j];
+}
+
+/* M' of a row-major M (n x m: m columns) into rows ai.. of the panel-major sB: HPIPM's setters
+ * d_ocp_qp_set_A/B/S pack the transpose of a column-major M, which is the row-major buffer itself,
+ * so this is the same copy without the two transpositions (ours to column-major, theirs back). */
+static void pack_transposed(int m, int n, const double *M, struct blasfeo_dmat *sB, int ai)
+{
+    blasfeo_pack_dmat(m, n, (double *)M, m, sB, ai, 0);
 }
 
 /* y = b + M x, M (m x n) row-major */
@@ -459,8 +468,7 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
     for (int k = 0; k < N; k++) {
         const double *A = d->A + k * sA, *B = d->B + k * sB, *b = d->b + k * nx;
         const double *S = d->S + k * sS, *r = d->r + k * nu;
-        rowmaj_to_colmaj(nx, nu, B, mat);
-        d_ocp_qp_set_B(k, mat, qp);
+        pack_transposed(nu, nx, B, qp->BAbt + k, 0); /* = d_ocp_qp_set_B of B's column-major copy */
         d_ocp_qp_set_R(k, (double *)(d->R + k * sR), qp);
         if (k == 0) {
             affine(nx, nx, A, d->x0, b, vec);
@@ -468,11 +476,9 @@ API int aphi_hpipm_solve(void *handle, const aphi_qp_data *d, double *stats)
             affine(nu, nx, S, d->x0, r, vec);
             d_ocp_qp_set_r(0, vec, qp);
         } else {
-            rowmaj_to_colmaj(nx, nx, A, mat);
-            d_ocp_qp_set_A(k, mat, qp);
+            pack_transposed(nx, nx, A, qp->BAbt + k, nu); /* = d_ocp_qp_set_A */
             d_ocp_qp_set_b(k, (double *)b, qp);
-            rowmaj_to_colmaj(nu, nx, S, mat);
-            d_ocp_qp_set_S(k, mat, qp);
+            pack_transposed(nx, nu, S, qp->RSQrq + k, nu); /* = d_ocp_qp_set_S */
             d_ocp_qp_set_r(k, (double *)r, qp);
             d_ocp_qp_set_Q(k, (double *)(d->Q + k * sA), qp);
             d_ocp_qp_set_q(k, (double *)(d->q + k * nx), qp);

@@ -38,7 +38,7 @@ import numpy as np
 from aphi_base.allocation import hover_thrusts
 from aphi_base.errors import ConfigError
 from aphi_base.params import RobotParams, SensorParams, WorldParams
-from aphi_sim.core import mjcf
+from aphi_sim.core import mjcf, period_kernel
 from aphi_sim.core.plant import DisturbanceParams, Disturbances
 from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, GroundTruth, ImuModel, MocapModel, PeriodSamples,
                                    SimOutput)
@@ -136,7 +136,18 @@ class Simulator:
         self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
         """R_world_surface of the wall, None when it is I (the contact force needs no rotation)."""
         self._rng = np.random.default_rng(seed)
+        self._kernel = self._period_kernel(sc) if period_kernel.enabled() else None
+        """The C kernel of a period's physics steps (period_kernel; None: the Python loop only)."""
         self.reset(seed)
+
+    def _period_kernel(self, contact_sensor) -> period_kernel.PeriodKernel:
+        """The period kernel bound to this simulator's model and data (compiled on first use)."""
+        m = self._model
+        return period_kernel.PeriodKernel(
+            m, self._data, n_rotors=self.n_rotors, mocap_period=self._mocap.period, c_f=self._cf, w_max=self._wmax,
+            gamma_min=self._tmin, gamma_max=self._tmax, threshold_n=CONTACT_THRESHOLD_N, body=self._body,
+            contact_adr=int(contact_sensor.adr[0]) + 1, crash_adr=int(m.sensor(mjcf.CRASH_SENSOR).adr[0]),
+            count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma)
 
     # ------------------------------------------------------------------ accessors (dm_control style)
     @property
@@ -174,6 +185,8 @@ class Simulator:
     @property
     def last_output(self) -> SimOutput:
         """The output of the last ``step()`` (or of ``reset()``)."""
+        if self._last is None:  # built on demand after a block (step_period_block)
+            self._last = self._last_block.output(len(self._last_block.t) - 1)
         return self._last
 
     # ------------------------------------------------------------------ episode
@@ -253,7 +266,40 @@ class Simulator:
         w = np.asarray(rotor_speed_hz, dtype=float)
         if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
             raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
+        if self._kernel is not None and self._dist is None and math.isfinite(float(w.sum())):
+            return self._advance_kernel(w)
         return self._advance(*self._speed_rows(w), True, block=True)
+
+    def _advance_kernel(self, w: np.ndarray) -> PeriodSamples:
+        """:meth:`_advance` (block) of finite speeds without disturbances in the C kernel: the
+        same MuJoCo calls, speed rows, noise draw, readings and counters."""
+        S, k0, period = len(w), self._k + 1, self._mocap.period
+        cap = [j for j in range(S) if (k0 + j) % period == 0]
+        z = self._rng.standard_normal(12 * S + 6 * len(cap))
+        out = self._kernel.run(w, self._k, z)
+        if out is None:  # unreachable: w.sum() is finite
+            raise RuntimeError("period kernel rejected finite speeds")
+        th, sp, y, pose, fc = out
+        self._k += S
+        par = self._kernel.par
+        bad = int(par[period_kernel.PAR_BAD])
+        if bad:
+            self.thrust_violations += bad
+        self.body_collision_steps += int(par[period_kernel.PAR_COLLISIONS])
+        if self._R_S is None:
+            self.contact_steps += int(par[period_kernel.PAR_CONTACTS])
+        else:  # the rotated force through numpy's product, as _contact
+            for j in range(S):
+                if fc[j, 0]:
+                    fn = -float((fc[j, 1:4].copy() @ self._R_S)[1])
+                    self.contact_steps += max(fn, 0.0) > CONTACT_THRESHOLD_N
+        self._thrust[:] = th[-1]
+        self._speed[:] = sp[-1]
+        captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
+        poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
+        samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses, self._truth(self._contact_state()))
+        self._last, self._last_block = None, samples
+        return samples
 
     def _advance(self, thrusts: np.ndarray, speeds: np.ndarray, truth: bool, block: bool = False):
         """Integrate one physics step per row of ``thrusts`` ((S, n) N, into ctrl; ``speeds`` the
@@ -323,6 +369,13 @@ class Simulator:
     def _contact(self) -> tuple:
         """(f_contact_surface or None, f_normal, body collision, in contact) of the current state;
         counts the contact and body-collision steps."""
+        contact = self._contact_state()
+        self.contact_steps += contact[3]
+        self.body_collision_steps += contact[2]
+        return contact
+
+    def _contact_state(self) -> tuple:
+        """:meth:`_contact` without counting."""
         if not self._data.ncon:
             return None, 0.0, False, False
         # contact sensors (acceleration stage, after the solver and noslip): net force ON the
@@ -335,8 +388,6 @@ class Simulator:
             fn = 0.0
         coll = bool(self._v_crash[0] > 0.0)
         in_contact = fn > CONTACT_THRESHOLD_N
-        self.contact_steps += in_contact
-        self.body_collision_steps += coll
         return f_c, fn, coll, in_contact
 
     def _samples(self, k0: int, sd: np.ndarray, speeds: np.ndarray, captures: list,
@@ -346,8 +397,9 @@ class Simulator:
         last step, or None) in the last output."""
         S = len(sd)
         z = self._rng.standard_normal(12 * S + 6 * len(captures))
+        poses = []
         if captures:  # 12 per step, 6 more after the 12 of a capture step
-            noise, poses, off, c = np.empty((S, 12)), [], 0, 0
+            noise, off, c = np.empty((S, 12)), 0, 0
             for j in range(S):
                 noise[j] = z[off:off + 12]
                 off += 12
@@ -360,6 +412,14 @@ class Simulator:
         y = sd * self._sens_sign
         y += self._sens_bias
         y += self._sens_sigma * noise
+        return self._period_samples(k0, y, speeds, captures, poses, truth)
+
+    def _period_samples(self, k0: int, y: np.ndarray, speeds: np.ndarray, captures: list, poses: list,
+                        truth: GroundTruth | None) -> PeriodSamples:
+        """The :class:`PeriodSamples` of the steps k0 .. k0 + S - 1 from their readings ``y``
+        ((S, 12)), the captured poses and their 6 standard normals each (``poses``): the
+        motion-capture captures and deliveries in step order."""
+        S = len(y)
         ts, mocap, c, dt = [], [], 0, self.dt
         for j in range(S):
             t = (k0 + j) * dt
@@ -370,8 +430,10 @@ class Simulator:
             delivered = self._mocap.deliver(t)
             if delivered is not None:
                 mocap.append((j, delivered))
-        return PeriodSamples(ts, y, [j for j in range(S) if (k0 + j) % self._imu.period == 0],
-                             [j for j in range(S) if (k0 + j) % self._ft.period == 0], mocap, speeds, truth)
+        imu, ft = self._imu.period, self._ft.period
+        every = list(range(S))
+        return PeriodSamples(ts, y, every if imu == 1 else [j for j in every if (k0 + j) % imu == 0],
+                             every[:] if ft == 1 else [j for j in every if (k0 + j) % ft == 0], mocap, speeds, truth)
 
     def _truth(self, contact: tuple) -> GroundTruth:
         """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""

@@ -21,7 +21,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={
-        "aphi_sim": ["models/*.xml", "models/*.j2"],
+        "aphi_sim": ["models/*.xml", "models/*.j2", "core/*.c"],
         "aphi_base": ["*.c"],
         "aphi_control": ["core/qp/*.c", "core/*.c"],
         "aphi_msgs_doc": ["*.yaml", "*.md"],

@@ -96,6 +96,51 @@ class ClosedLoopLog:
         return ClosedLoopLog(**out)
 
 
+#: The float columns of one control step's row (:class:`StepRows`): ClosedLoopLog field, width.
+ROW_FIELDS = (("t", 1), ("p_world_ee", 3), ("v_world_ee", 3), ("eta", 3), ("omega_body", 3), ("p_ref", 3),
+              ("p_des", 3), ("v_ref", 3), ("eta_ref", 3), ("f_ref", 3), ("f_contact_truth", 3),
+              ("f_contact_meas", 3), ("gamma_prev", 6), ("gamma_cmd", 6), ("u", 6), ("u_solver", 6),
+              ("thrust_applied", 6), ("t_solve_ms", 1), ("t_lin_ms", 1), ("t_qp_ms", 1))
+_NAN6 = np.full(6, np.nan)
+
+
+class StepRows:
+    """The float values of every control step as one row of a (K, W) array (:data:`ROW_FIELDS`):
+    a step's vectors in one ``np.concatenate`` into its row instead of a row write per field;
+    :meth:`into` copies the columns into the :class:`ClosedLoopLog` fields (the same values)."""
+
+    def __init__(self, K: int) -> None:
+        self.width = sum(w for _, w in ROW_FIELDS)
+        self.rows = np.full((K, self.width), np.nan)
+        self._vectors = slice(1, self.width - 3)  # p_world_ee .. thrust_applied
+
+    def write(self, k: int, t: float, vectors: tuple, t_solve_ms: float, t_lin_ms: float, t_qp_ms: float) -> None:
+        """Row ``k``: ``t``, the vectors of ROW_FIELDS[1:-3] in order, the three times."""
+        row = self.rows[k]
+        np.concatenate(vectors, out=row[self._vectors])
+        row[0] = t
+        row[-3] = t_solve_ms
+        row[-2] = t_lin_ms
+        row[-1] = t_qp_ms
+
+    def into(self, log: "ClosedLoopLog", K: int) -> None:
+        """The first ``K`` rows into the log's fields."""
+        col = 0
+        for name, width in ROW_FIELDS:
+            block = self.rows[:K, col:col + width]
+            getattr(log, name)[:K] = block[:, 0] if width == 1 else block
+            col += width
+
+
+class _PeriodEnd:
+    """What the loop reads of a period's last physics step (its time and ground truth)."""
+
+    __slots__ = ("t", "truth")
+
+    def __init__(self, t: float, truth) -> None:
+        self.t, self.truth = t, truth
+
+
 def _rows(steps: list):
     """The row index of ``steps`` (increasing step indices): a slice when they are consecutive."""
     return slice(steps[0], steps[-1] + 1) if steps[-1] - steps[0] == len(steps) - 1 else steps
@@ -192,8 +237,9 @@ class ClosedLoop:
     def _input_estimated(self, out) -> ControllerInput:
         t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values
         self._R_est = quat_to_matrix(q)
-        ft = self.ft_filter.output() if self._ft_fed else None  # the newest sample's (FtFilter.update)
-        f = ft.f_contact_surface if ft is not None else np.zeros(3)
+        f = self.ft_filter.force_surface() if self._ft_fed else None  # the newest sample's (FtFilter.update)
+        if f is None:
+            f = np.zeros(3)
         return controller_input_from_body(t, p, v, q, omega, f, self.o_be, valid=bool(valid), R_world_body=self._R_est)
 
     # ------------------------------------------------------------------ run
@@ -230,7 +276,7 @@ class ClosedLoop:
         if not self.sensor_faults.faults:  # the period's samples in blocks (the same order of updates)
             samples = sim.step_period_block(speeds)
             self._feed_block(samples)
-            return sim.last_output, sim.body_collision_steps > collisions
+            return _PeriodEnd(samples.t[-1], samples.truth), sim.body_collision_steps > collisions
         for out in sim.step_period(speeds):  # the ground truth of the period's last step (log, feedback)
             out = self.sensor_faults.apply(out)
             self._feed_sensors(out)
@@ -271,6 +317,7 @@ class ClosedLoop:
         """Simulate ``duration_s`` seconds; returns the per-control-step log."""
         K = int(round(duration_s / self.T_s))
         log = ClosedLoopLog.allocate(K)
+        self._rows = StepRows(K)
         out = self._start()
         wall0 = time.perf_counter()
         for k in range(K):
@@ -286,6 +333,7 @@ class ClosedLoop:
             if progress is not None and k % 250 == 0:
                 progress(out.t, time.perf_counter() - wall0)
         log.wall_time_s = time.perf_counter() - wall0
+        self._rows.into(log, K)
         log.u_lo[:K], log.u_hi[:K] = thrust_rate_bounds(self.robot, log.gamma_prev[:K])  # elementwise: the per-row values
         log.counters = dict(self.controller.counters.as_dict())
         return log
@@ -294,23 +342,12 @@ class ClosedLoop:
                   gamma_prev: np.ndarray, res) -> None:
         used_ref = getattr(self.controller, "_ref", None) or ref
         tr = out.truth
-        log.t[k] = out.t
-        log.p_world_ee[k] = tr.p_world_ee
-        log.v_world_ee[k] = tr.v_world_ee
-        log.eta[k] = quat_to_euler(tr.q_world_body)
-        log.omega_body[k] = tr.omega_body
-        log.p_ref[k] = used_ref.p_world_ee[0]
-        log.p_des[k] = ref.p_world_ee[0]
-        log.v_ref[k] = used_ref.v_world_ee[0]
-        log.eta_ref[k] = ref.eta[0]
-        log.f_ref[k] = ref.f_contact_surface[0]
-        log.f_contact_truth[k] = tr.f_contact_surface
-        log.f_contact_meas[k] = inp.f_contact_surface
-        log.gamma_prev[k] = gamma_prev
-        log.gamma_cmd[k] = res.gamma_cmd_n
-        log.u[k] = res.u
-        log.u_solver[k] = res.u_solver if getattr(res, "u_solver", None) is not None else np.nan
-        log.thrust_applied[k] = tr.thrust_n
+        u_solver = getattr(res, "u_solver", None)
+        self._rows.write(k, out.t, (
+            tr.p_world_ee, tr.v_world_ee, quat_to_euler(tr.q_world_body), tr.omega_body, used_ref.p_world_ee[0],
+            ref.p_world_ee[0], used_ref.v_world_ee[0], ref.eta[0], ref.f_contact_surface[0], tr.f_contact_surface,
+            inp.f_contact_surface, gamma_prev, res.gamma_cmd_n, res.u, _NAN6 if u_solver is None else u_solver,
+            tr.thrust_n), res.t_solve_ms, res.t_lin_ms, res.t_qp_ms)
         if tr.f_disturbance_world is not None:  # ground truth only: no controller sees it
             if log.f_disturbance is None:
                 log.f_disturbance = np.zeros((len(log.t), 3))
@@ -326,9 +363,6 @@ class ClosedLoop:
                 log.d_estimate = np.full((len(log.t), 6), np.nan)
             log.d_estimate[k] = d_est
         log.kappa[k] = res.kappa
-        log.t_solve_ms[k] = res.t_solve_ms
-        log.t_lin_ms[k] = res.t_lin_ms
-        log.t_qp_ms[k] = res.t_qp_ms
         log.qp_iterations[k] = res.qp_iterations
         log.status.append(res.status)
         log.phase.append(self.trajectory.phase(out.t))

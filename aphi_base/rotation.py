@@ -63,7 +63,7 @@ def wrap_angle(a):
 
 def quat_to_matrix(q) -> np.ndarray:
     """R (3, 3) from a unit quaternion [w, x, y, z]."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
@@ -98,7 +98,7 @@ def quat_to_euler(q) -> np.ndarray:
     """ZYX Euler angles [roll, pitch, yaw] (rad) of a quaternion [w, x, y, z]:
     ``matrix_to_euler(quat_to_matrix(q))`` on the five entries of R it reads, in Python floats
     (the same expressions, so the same floats, without the 3x3 array)."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)

@@ -491,8 +491,11 @@ class Eskf(rate_kernel.PointerCache):
         y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(row[_Q].tolist())))
         PHt = P.take(_MEAS_IDX, axis=1)
         S = PHt.take(_MEAS_IDX, axis=0) + self._R_meas
+        rhs = np.empty((6, 16))  # np.column_stack((y, PHt.T)), the same values
+        rhs[:, 0] = y
+        rhs[:, 1:] = PHt.T
         try:
-            X = np.linalg.solve(S, np.column_stack((y, PHt.T)))
+            X = np.linalg.solve(S, rhs)
         except np.linalg.LinAlgError:
             self.mocap_rejected_nonfinite += 1
             return False

@@ -306,6 +306,11 @@ class FtFilter(rate_kernel.PointerCache):
                         torque_ee=np.array(y[3:]), saturated=saturated, held=held, samples=samples,
                         rejected_nonfinite=nonfinite, rejected_spikes=spikes, saturated_samples=n_saturated)
 
+    def force_surface(self) -> np.ndarray | None:
+        """``output().f_contact_surface`` (a new array; None if there is no output yet) without
+        building the rest of the output."""
+        return None if self._out is None else np.array(self._out[1][:3])
+
     def _sample_time(self, t) -> float:
         """``t`` as a float; a non-finite one becomes one sample period after the last output."""
         try:

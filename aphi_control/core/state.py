@@ -6,6 +6,7 @@ The NMPC's linear states are those of the end-effector tip (Section 2.1.1):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,9 +37,8 @@ class ControllerInput:
     (the quaternion-attitude NMPC uses it; None: built from ``eta``)."""
 
     def is_finite(self) -> bool:
-        return bool(np.isfinite(self.p_world_ee).all() and np.isfinite(self.v_world_ee).all()
-                    and np.isfinite(self.eta).all() and np.isfinite(self.omega_body).all()
-                    and np.isfinite(self.f_contact_surface).all())
+        return bool(np.isfinite(np.concatenate((np.ravel(self.p_world_ee), np.ravel(self.v_world_ee), np.ravel(self.eta),
+                                                np.ravel(self.omega_body), np.ravel(self.f_contact_surface)))).all())
 
 
 def ee_from_body(p_world_body, v_world_body, R_world_body, omega_body, o_body_ee):
@@ -58,7 +58,12 @@ def controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omeg
     ``R_world_body``: ``quat_to_matrix(q_world_body)`` when the caller has it already."""
     R = quat_to_matrix(q_world_body) if R_world_body is None else R_world_body
     p, v = ee_from_body(p_world_body, v_world_body, R, omega_body, o_body_ee)
+    q = np.asarray(q_world_body, dtype=float)
+    if q is q_world_body and q.ndim == 1:  # a float vector: np.linalg.norm's sqrt(x.dot(x)), the same float
+        norm = math.sqrt(q.dot(q))
+    else:
+        norm = np.linalg.norm(q_world_body)
     return ControllerInput(t=float(t), p_world_ee=p, v_world_ee=v, eta=matrix_to_euler(R),
                            omega_body=np.array(omega_body, dtype=float),
                            f_contact_surface=np.array(f_contact_surface, dtype=float), valid=valid,
-                           q_world_body=np.asarray(q_world_body, dtype=float) / np.linalg.norm(q_world_body))
+                           q_world_body=q / norm)

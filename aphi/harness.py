@@ -209,6 +209,8 @@ class ClosedLoop:
         self.nonfinite_commands = 0
         """Commands with a non-finite element that reached the command stream (the supervisor blocks them)."""
         self._ref = ReferenceHorizon.hold(np.zeros(3), 0.0, N, T_st)
+        self._nmpc = self.supervisor.inner
+        """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
 
     # ------------------------------------------------------------------ feedback
 
@@ -369,4 +371,4 @@ class ClosedLoop:
         log.estimate_valid[k] = inp.valid
 
     def controller_gamma(self) -> np.ndarray:
-        return self.supervisor.inner.gamma_cmd.copy()
+        return self._nmpc.gamma_cmd.copy()

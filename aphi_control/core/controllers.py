@@ -152,6 +152,10 @@ class StepResult:
 class NmpcController:
     """One of the three NMPC controllers (see module doc)."""
 
+    _ref: ReferenceHorizon | None = None
+    """No modified reference of its own (CascadedController has one); read every step by the
+    supervisor and the in-process log, so found here instead of by a failed lookup."""
+
     def __init__(self, robot: RobotParams, nmpc: NmpcParams, R_S: np.ndarray | None = None,
                  qp_solver: str | None = None, fused: bool | None = None,
                  admittance: ImpedanceParams | None = None, surface_mu: float | None = None,

@@ -201,6 +201,12 @@ def test_copies_compute_their_own_kernel_addresses(robot):
                 mine, theirs = getattr(twin, ptr), getattr(obj, ptr)
                 mine, theirs = getattr(mine, "value", mine), getattr(theirs, "value", theirs)
                 assert mine == rate_kernel.address(getattr(twin, name)) != theirs, (type(obj).__name__, ptr)
+    est.initialize(0.0, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])
+    est.predict_block(np.array([0.001, 0.002]), np.array([[0.0, 0.0, 9.81]] * 2), np.zeros((2, 3)))
+    est.feedback()  # the variance kernel keeps the snapshot it read and its address
+    twin = copy.deepcopy(est)
+    assert twin._var_P is None and est._var_P is not None
+    assert twin.feedback()[5] == est.feedback()[5] and twin._var_P_addr == rate_kernel.address(twin._snaps[-1][1])
     traj = WaypointTrajectory([Waypoint(0.0, (0.0, 2.4, 1.5)), Waypoint(3.0, (0.5, 2.5, 1.4))])
     a = traj.horizon(1.0, 10, 0.1)
     b = copy.deepcopy(traj).horizon(1.0, 10, 0.1)

@@ -253,6 +253,11 @@ class Eskf(rate_kernel.PointerCache):
 
     _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
+    _DERIVED = ("_var_P", "_var_P_addr")  # the last snapshot the position-variance kernel read, its address
+
+    def _cache_pointers(self) -> None:
+        super()._cache_pointers()
+        self._var_P = self._var_P_addr = None
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -628,8 +633,10 @@ class Eskf(rate_kernel.PointerCache):
         if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
             return None
         out = self._kvar
+        if s_P is not self._var_P:  # the snapshot's address, looked up once per snapshot
+            self._var_P, self._var_P_addr = s_P, rate_kernel.address(s_P)
         if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n,
-                                                         rate_kernel.address(s_P), self._var_a, self._kvar_ptr):
+                                                         self._var_P_addr, self._var_a, self._kvar_ptr):
             return None
         bound = self.params.max_position_std_m ** 2
         var, total = out[:3].tolist(), out[3:].tolist()

@@ -274,7 +274,8 @@ class Rotorcraft(rate_kernel.PointerCache):
         S, dt = p.steps_per_period, p.physics_step_s
         esc, desc = self.esc, det.model
         c = self._kst
-        c[:] = [cmd, esc._speed, esc._cmd, desc._speed, desc._cmd, det._suspect_since, det._residual]
+        c.reshape(-1)[:] = [*cmd, *esc._speed, *esc._cmd, *desc._speed, *desc._cmd, *det._suspect_since,
+                            *det._residual]  # the rows in one flat write (a nested list converts at half the speed)
         if len(self._kout) != S:
             self._kout = np.empty((S, n))
             self._cache_pointers()

@@ -7,11 +7,12 @@ median, p99, max, steps over T_s, the first-call time and the split into lineari
 the rest (median of t_solve - t_lin - t_qp per step: the glue around the two compiled calls).
 ``--attitudes euler,quaternion`` runs every case with both attitude representations
 (``nmpc.attitude``) and prints each quaternion case against its Euler twin.
-``--options off,contact,friction,interaction`` runs every impedance / hybrid case also with
+``--options off,contact,friction,interaction,all`` runs every impedance / hybrid case also with
 option sets of issue 13 on (:data:`OPTION_SETS`: ``contact`` = the contact prediction and the
 impact model, items 1-2; ``friction`` = the friction prediction with the online mu estimate and the
-soft interaction constraints on the normal force and the tilt, items 3-4; ``interaction`` = all of
-them) and prints each against its options-off twin of the same run;
+soft interaction constraints on the normal force and the tilt, items 3-4; ``interaction`` = both;
+``all`` = ``interaction`` plus the intent friction with its attitude reference, the held contact
+force and the impedance's touch push) and prints each against its options-off twin of the same run;
 ``--observer off,on`` every case without and with the disturbance observer
 (``nmpc.disturbance_observer``: its update and the longer stage parameters are inside the step
 time), each "on" against its "off" twin.
@@ -68,12 +69,28 @@ def _friction_on(nmpc):
     return nmpc.with_overrides(interaction=ic, **PREDICTIVE_OPTIONS)
 
 
+#: ``--options all``: the impedance's least setpoint push in contact mode (N; its *_predictive scenarios').
+TOUCH_PUSH_N = 1.0
+
+
+def _every_option_on(nmpc):
+    """``all``: every issue-13 option the controller has, on top of ``interaction``: the intent friction
+    with the attitude reference (friction_attitude.py), the held contact force (held_force.py) and, for
+    the impedance, the touch push.  On the bench's push (no slide) the intent is the reference's pull
+    into the surface, which is normal and so projected out: zero, and the attitude delta stays at the
+    level balance's (zero while the rotors fit): their per-step work is all in the step time."""
+    cm = dataclasses.replace(nmpc.contact_model, held_force=True,
+                             touch_push_n=TOUCH_PUSH_N if nmpc.controller == "impedance" else 0.0)
+    return nmpc.with_overrides(friction_direction="intent", friction_attitude_reference=True, contact_model=cm)
+
+
 #: ``--options`` name -> the NmpcParams changes it makes (impedance and hybrid only).
 OPTION_SETS = {
     "off": (),
     "contact": (_contact_on,),
     "friction": (_friction_on,),
     "interaction": (_contact_on, _friction_on),
+    "all": (_contact_on, _friction_on, _every_option_on),
 }
 
 
@@ -133,7 +150,7 @@ def table(rows: list[dict]) -> str:
                      f"{r['over_budget']:>5} {r['first_call_ms']:7.2f} {r['lin_median_ms']:6.3f} "
                      f"{r['qp_median_ms']:6.3f} {r['rest_median_ms']:6.3f} {r['qp_iter_median']:4.0f}")
     lines.append("times in ms per controller step (T_s = 4 ms); '>T_s' = steps over budget; "
-                 "rest = step - lin - qp (median); controller +co / +fr / +in: issue-13 options on, +do: disturbance observer on")
+                 "rest = step - lin - qp (median); controller +co / +fr / +in / +al: issue-13 options on, +do: disturbance observer on")
     speedups = []
     for r in rows:
         if r["path"] != "direct":
@@ -159,7 +176,7 @@ def table(rows: list[dict]) -> str:
           if f.get("options", "off") == "off" and key(f) == key(o) and f.get("observer") == o.get("observer")]
     if on:
         lines += ["", "issue-13 options against off (same run; contact = items 1-2, friction = items 3-4, "
-                      "interaction = all):"] + on
+                      "interaction = both, all = every option):"] + on
     dob = [f"  {o['controller']} N={o['N']} {o['path']} {o['attitude']}: observer on / off = "
            f"{o['median_ms'] / f['median_ms']:.3f}x (median {o['median_ms']:.3f} / {f['median_ms']:.3f} ms), "
            f"{o['p99_ms'] / f['p99_ms']:.2f}x (p99)"

@@ -161,10 +161,54 @@ def test_friction_attitude_keeps_the_rotors_inside_their_bounds():
     f_slide = np.array([-4.0, -4.0, 0.0])
     lo, hi = ROBOT.rotors.thrust_min_n, 13.0
     assert fa.thrusts(np.zeros(3), f_slide).min() < lo
-    for _ in range(6):
+    for _ in range(12):  # one Levenberg-Marquardt step per control step: 48 ms
         fa.update(np.zeros(3), f_slide)
     g = fa.thrusts(fa.delta, f_slide)
     assert g.min() > lo + 0.5 * MARGIN_N and g.max() < hi - 0.5 * MARGIN_N
     assert 0.05 < np.linalg.norm(fa.delta) < 0.2  # rad: the 6-8 deg tilt the slide needs
     fa.reset()
     np.testing.assert_allclose(fa.update(np.zeros(3), np.array([0.0, -4.0, 0.0])), 0.0, atol=1e-9)
+
+
+def test_friction_attitude_thrusts_and_closed_form_jacobian():
+    """The balance's thrusts against G gamma = [R^T (w - f); -o x R^T f] solved directly, and the
+    closed-form derivatives of :meth:`FrictionAttitude.update` against central differences."""
+    from aphi_base.allocation import wrench_map
+    from aphi_base.rotation import euler_to_matrix
+    from aphi_control.core.friction_attitude import FrictionAttitude
+    fa = FrictionAttitude(ROBOT, 13.0)
+    G, o = wrench_map(ROBOT), ROBOT.o_body_ee_array
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        eta, f = rng.normal(scale=0.3, size=3), rng.normal(scale=4.0, size=3)
+        R = euler_to_matrix(eta)
+        f_b = R.T @ f
+        w_b = R.T @ np.array([0.0, 0.0, ROBOT.mass_kg * ROBOT.gravity_mps2])
+        np.testing.assert_allclose(fa.thrusts(eta, f), np.linalg.solve(G, np.r_[w_b - f_b, -np.cross(o, f_b)]), atol=1e-10)
+        rows = fa._z_rows(eta.tolist(), f.tolist(), True)
+        for j in range(3):
+            h = 1e-6 * np.eye(3)[j]
+            fd = (fa.thrusts(eta + h, f) - fa.thrusts(eta - h, f)) / 2e-6
+            np.testing.assert_allclose(fa._gamma(rows[1 + j]), fd, atol=1e-6)
+
+
+def test_intent_friction_fill_and_balance_force_equal_their_twins():
+    """IntentFriction's in-place intent fill = friction_model.intent_world, and the force its attitude
+    balances = R_S intent_contact_force_np of the normal force alone (no held tangential part)."""
+    from aphi_control.core.friction_attitude import IntentFriction
+    from aphi_control.core.ocp import P_R, V_R
+    nmpc = load_nmpc(controller="hybrid").with_overrides(N=4, friction_prediction=True, friction_direction="intent",
+                                                         friction_attitude_reference=True)
+    R_S = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # normal along world z
+    spec = fm.FrictionSpec(1.0, 0.2, "intent", 0.02)
+    intent = IntentFriction(ROBOT, nmpc, R_S, spec)
+    rng = np.random.default_rng(4)
+    P = rng.normal(size=(5, fm.P_INTENT.stop))
+    p = rng.normal(size=3)
+    intent.fill_intent(P, p)
+    want = fm.intent_world(P[:, P_R], P[:, V_R], p, R_S, nmpc.friction_intent_tau_s)
+    np.testing.assert_allclose(P[:, fm.P_INTENT], want, atol=1e-12)
+    for i_w in (want[0], np.zeros(3), np.array([0.01, 0.0, 0.0])):
+        got = intent.balance_force_world(i_w.tolist(), -4.0, 0.8)
+        ref = R_S @ fm.intent_contact_force_np(i_w, [0.0, -4.0, 0.0], 1.0, 0.8, R_S, spec.eps_intent_mps)
+        np.testing.assert_allclose(got, ref, atol=1e-12)

@@ -30,6 +30,11 @@ from aphi_base.params import RobotParams
 from aphi_control.core import friction_model as fm
 from aphi_control.core.ocp import ETA_R, P_R, V_R
 
+if P_R.stop != V_R.start:
+    raise RuntimeError("friction_attitude: IntentFriction.fill_intent reads ocp.P_R and ocp.V_R as one block")
+_P_V_R = slice(P_R.start, V_R.stop)
+"""The stage parameters [p_r, v_r] (F_W; m, m/s), adjacent in ocp's layout."""
+
 #: Thrust margin (N) inside the rotor bounds the balance must keep.
 MARGIN_N = 0.5
 #: Penalty (N^-2) of a thrust outside [lo, hi].
@@ -106,17 +111,27 @@ class FrictionAttitude:
     def update(self, eta_r, f_contact_world) -> np.ndarray:
         """One Levenberg-Marquardt step on |delta|^2 + rho |violation(gamma(eta_r + delta))|^2 from the
         last delta: kept unless it raises the cost (the penalty is piecewise quadratic), the damping
-        carried over to the next call.  Returns the delta (3,) rad (also ``self.delta``)."""
+        carried over to the next call.  Returns the delta (3,) rad (also ``self.delta``).  Only the
+        thrusts outside their bounds enter the Jacobian; none outside at delta = 0 is the minimum."""
         d = self.delta.tolist()
         f = np.asarray(f_contact_world, dtype=float).tolist()
         e0, e1, e2 = np.asarray(eta_r, dtype=float).tolist()
         rows = self._z_rows([e0 + d[0], e1 + d[1], e2 + d[2]], f, True)
         c = self._violation(self._gamma(rows[0]))
-        J = [self._gamma(r) for r in rows[1:]]                 # J[j][i] = d gamma_i / d eta_j
         lam = self._lam
-        H = [[(1.0 + lam if j == k else 0.0) + RHO * sum(J[j][i] * J[k][i] for i in range(6) if c[i])
-              for k in range(3)] for j in range(3)]          # Gauss-Newton + damping
-        grad = [d[j] + RHO * sum(J[j][i] * c[i] for i in range(6)) for j in range(3)]
+        active = [i for i in range(6) if c[i]]
+        if not active and not any(d):  # cost 0: the step would be 0 (and kept)
+            self._lam = max(lam * 0.3, LM_DAMPING_MIN)
+            return self.delta
+        H = [[1.0 + lam, 0.0, 0.0], [0.0, 1.0 + lam, 0.0], [0.0, 0.0, 1.0 + lam]]  # Gauss-Newton + damping
+        grad = list(d)
+        for i in active:  # the row i of the violation: rho J_i J_i^T, rho J_i c_i (J_i = d gamma_i / d eta)
+            Ci = self._C_rows[i]
+            Ji = [sum(ck * zk for ck, zk in zip(Ci, rows[j + 1])) for j in range(3)]
+            for j in range(3):
+                grad[j] += RHO * Ji[j] * c[i]
+                for k in range(3):
+                    H[j][k] += RHO * Ji[j] * Ji[k]
         step = _solve_spd3(H, grad)
         trial = [d[0] - step[0], d[1] - step[1], d[2] - step[2]]
         c_trial = self._violation(self._gamma(self._z_rows([e0 + trial[0], e1 + trial[1], e2 + trial[2]], f, False)[0]))
@@ -154,10 +169,9 @@ class IntentFriction:
         self.spec = spec
         self.R_S = np.asarray(R_S, dtype=float)
         n = self.R_S[:, 1]
-        self._P_t = np.eye(3) - np.outer(n, n)      # the tangential projection (symmetric)
+        P_t = np.eye(3) - np.outer(n, n)            # the tangential projection (symmetric)
+        self._K = np.vstack([P_t / float(nmpc.friction_intent_tau_s), P_t])
         self._n = n.tolist()
-        self._inv_tau = 1.0 / float(nmpc.friction_intent_tau_s)
-        self._buf = np.empty((nmpc.N + 1, 3))
         self.attitude = FrictionAttitude(robot, nmpc.thrust_max_n) if nmpc.friction_attitude_reference else None
 
     @staticmethod
@@ -169,13 +183,11 @@ class IntentFriction:
             self.attitude.reset()
 
     def fill_intent(self, P: np.ndarray, p_world_ee) -> None:
-        """P[:, P_INTENT] = P_t (v_r + (p_r - p) / tau) in place (:func:`friction_model.intent_world`,
-        on a preallocated buffer)."""
-        buf = self._buf
-        np.subtract(P[:, P_R], p_world_ee, out=buf)
-        buf *= self._inv_tau
-        buf += P[:, V_R]
-        np.matmul(buf, self._P_t, out=P[:, fm.P_INTENT])
+        """P[:, P_INTENT] = P_t (v_r + (p_r - p) / tau) in place (:func:`friction_model.intent_world`)
+        as [p_r, v_r] K - P_t p / tau, K = [P_t / tau; P_t] (6, 3): three numpy calls."""
+        out = P[:, fm.P_INTENT]
+        np.matmul(P[:, _P_V_R], self._K, out=out)     # P_t (p_r / tau + v_r)
+        out -= np.dot(p_world_ee, self._K[:3])         # - P_t p / tau
 
     def balance_force_world(self, i_world, f_n: float, mu: float) -> list:
         """The force (3,) F_W (N) the attitude balances: the model's normal force f_n n and its kinetic

@@ -76,9 +76,11 @@ TOUCH_PUSH_N = 1.0
 def _every_option_on(nmpc):
     """``all``: every issue-13 option the controller has, on top of ``interaction``: the intent friction
     with the attitude reference (friction_attitude.py), the held contact force (held_force.py) and, for
-    the impedance, the touch push.  On the bench's push (no slide) the intent is the reference's pull
-    into the surface, which is normal and so projected out: zero, and the attitude delta stays at the
-    level balance's (zero while the rotors fit): their per-step work is all in the step time."""
+    the impedance, the touch push.  On the bench's push the reference moves along the normal only, so the
+    intent is the tangential position error / tau (mm/s), its kinetic friction about zero, and the
+    attitude delta stays 0 (the level balance of the 4 N push fits the rotors; each step's update
+    stops at its first check): the step time holds their per-step work, not a slide's tilt
+    (hybrid_slide_high_predictive: friction_attitude.py's update there costs the same order)."""
     cm = dataclasses.replace(nmpc.contact_model, held_force=True,
                              touch_push_n=TOUCH_PUSH_N if nmpc.controller == "impedance" else 0.0)
     return nmpc.with_overrides(friction_direction="intent", friction_attitude_reference=True, contact_model=cm)
@@ -129,6 +131,7 @@ def bench_one(controller: str, N: int, path: str, steps: int, seed: int = 0, att
         "controller": controller, "N": N, "path": path, "attitude": attitude, "options": options,
         "observer": observer, "blas": blas, "qp_solver": name, "steps": int(t.size),
         "mean_ms": float(np.mean(t)), "median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
+        "p10_ms": float(np.percentile(t, 10)),
         "max_ms": float(np.max(t)), "over_budget": int(np.sum(t > nmpc.T_s * 1e3)),
         "first_call_ms": float(t[0]), "lin_median_ms": float(np.median(log.t_lin_ms)),
         "qp_median_ms": float(np.median(log.t_qp_ms)),

@@ -212,3 +212,19 @@ def test_intent_friction_fill_and_balance_force_equal_their_twins():
         got = intent.balance_force_world(i_w.tolist(), -4.0, 0.8)
         ref = R_S @ fm.intent_contact_force_np(i_w, [0.0, -4.0, 0.0], 1.0, 0.8, R_S, spec.eps_intent_mps)
         np.testing.assert_allclose(got, ref, atol=1e-12)
+
+
+def test_bench_all_option_set_turns_on_every_issue13_option():
+    """``aphi bench --options all``: the interaction set plus the intent friction with its attitude
+    reference, the held force and (impedance only) the touch push; the other sets as they were."""
+    from aphi import bench
+    assert set(bench.OPTION_SETS) == {"off", "contact", "friction", "interaction", "all"}
+    for controller, touch in (("hybrid", 0.0), ("impedance", bench.TOUCH_PUSH_N)):
+        base = load_nmpc(controller=controller)
+        inter, every = bench.with_options(base, "interaction"), bench.with_options(base, "all")
+        assert inter.friction_direction == "velocity" and not inter.contact_model.held_force
+        assert every.friction_direction == "intent" and every.friction_attitude_reference
+        assert every.contact_model.held_force and every.contact_model.touch_push_n == touch
+        assert every.with_overrides(friction_direction="velocity", friction_attitude_reference=False,
+                                    contact_model=inter.contact_model) == inter
+    assert bench.with_options(load_nmpc(controller="cascaded"), "all") == load_nmpc(controller="cascaded")

@@ -184,7 +184,8 @@ def test_friction_attitude_thrusts_and_closed_form_jacobian():
         R = euler_to_matrix(eta)
         f_b = R.T @ f
         w_b = R.T @ np.array([0.0, 0.0, ROBOT.mass_kg * ROBOT.gravity_mps2])
-        np.testing.assert_allclose(fa.thrusts(eta, f), np.linalg.solve(G, np.r_[w_b - f_b, -np.cross(o, f_b)]), atol=1e-10)
+        direct = np.linalg.solve(G, np.r_[w_b - f_b, -np.cross(o, f_b)])
+        np.testing.assert_allclose(fa.thrusts(eta, f), direct, atol=1e-10)
         rows = fa._z_rows(eta.tolist(), f.tolist(), True)
         for j in range(3):
             h = 1e-6 * np.eye(3)[j]

@@ -16,8 +16,9 @@ of the static balance
     |delta|^2 + rho sum_i (max(0, lo - gamma_i)^2 + max(0, gamma_i - hi)^2),
 
 one per control step, each warm-started at the previous delta (its Jacobian in closed form; a few
-tens of microseconds a step: `python -m aphi.cli bench --options all` times it in the step).  The NMPC's attitude reference (its stage parameters ETA_R) is
-eta_r + delta; the task's reference, and every metric, stay as they are.
+tens of microseconds a step: `python -m aphi.cli bench --options all` times it in the step).
+The NMPC's attitude reference (its stage parameters ETA_R) is eta_r + delta; the task's reference,
+and every metric, stay as they are.
 """
 from __future__ import annotations
 

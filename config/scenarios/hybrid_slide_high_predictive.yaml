@@ -12,12 +12,14 @@
 # NMPC's attitude reference tilted by the least change at which the static balance of that
 # friction keeps every rotor inside [0.82, 12.5] N (friction_attitude_reference; the task's
 # reference, and the attitude metric, stay level).  Measured (seed 0, estimated feedback, `aphi run
-# hybrid_slide_high_predictive`): slide final error 0.005 m, force RMSE 0.108 N, attitude max
-# 6.7 deg, impact 4.33 N, 0 s out of contact after the first touch, 0 losses, 0 QP failures.
-# Seeds 1 / 2: 0.003 / 0.001 m, 0.112 / 0.110 N, 6.9 / 6.9 deg, impact 8.26 / 7.34 N (today's
-# tree 9.72 / 4.49 N: the touch is items 1-2's), 0 losses; truth feedback 0.001 m, 0.105 N, 6.6 deg.
-# With the online mu estimate as well (friction_estimation: true): 0.007 m, 0.107 N, 6.7 deg.
-# The attitude delta is updated every 0.1 s (0.02 s gave 0.007 m, 0.107 N, 6.8 deg).
+# hybrid_slide_high_predictive`): slide final error 0.006 m, force RMSE 0.108 N, attitude max
+# 6.8 deg, impact 4.33 N, 0 s out of contact after the first touch, 0 losses, 0 QP failures.
+# Seeds 1 / 2: 0.002 / 0.000 m, 0.112 / 0.110 N, 7.0 / 7.0 deg, impact 8.26 / 7.34 N (today's
+# tree 9.72 / 4.49 N: the touch is items 1-2's), 0 losses; truth feedback 0.002 m, 0.105 N, 6.7 deg.
+# With the online mu estimate as well (friction_estimation: true): 0.008 m, 0.107 N, 6.8 deg.
+# The attitude delta takes one Levenberg-Marquardt step per control step (~15 us); two steps every
+# 0.1 s gave 0.005 m, 0.108 N, 6.7 deg (seeds 1 / 2: 0.003 / 0.001 m, 6.9 deg) at ~1 ms on each 25th
+# control step, every 0.02 s 0.007 m, 0.107 N, 6.8 deg.
 #
 # Why the velocity model (friction_direction: velocity, the option's default) lagged 0.117 m
 # (0.378 N, 6.6 deg): the tool stuck at x = 0 until 22.7 s while the reference left; the held

@@ -8,7 +8,7 @@
 # the desired y goes on to 2.5 + 4/K = 3.17 m by t = 17 s (K = 6 N/m), which gives about -4 N for
 # the impedance controller (f = K (p_r,y - p_y)) and about -3 N for the cascaded one (its
 # admittance K = 6 N/m moves the reference back).  Same trajectories for both (Section 5.3).
-# contact_model.held_force, touch_push 1.0 N and impact_onset_distance 0.02 m (issue 13; why:
+# contact_model.held_force, touch_push 1.0 N and impact_onset_distance 0.03 m (issue 13; why and the 20 mm it was:
 # impedance_push_low_predictive.yaml), the same touch as impedance_push_low_predictive (same approach;
 # the walls differ in friction only); measured (seed 0): see the README table of issue 13.
 /**:
@@ -39,4 +39,4 @@
         contact_model:
           held_force: true                # f_c state without the collision impulse (held_force.py)
           touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
-          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)
+          impact_onset_distance: 0.03     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)

@@ -52,6 +52,18 @@
 # brake to 7.3 mm/s before the face at a_b (the switch at d + (v^2 - v_a^2) / (2 a_b)): a_b = 0.25 /
 # 0.5 m/s^2: 12.040 / 12.064 s (the plans pin their last stage at that boundary instead); a wider
 # switch of the impact alone (width 1 / 2 / 4 mm): 12.516 / 13.100 / 14.476 s (it slows earlier).
+# The numbers above are with the IPM's QP solve.  Since the extensions' QPs are screened (HPIPM
+# solves a QP without its inequalities first and keeps that exact optimum when it meets them:
+# docs/STEP_TIME.md), the touch at 20 mm came off the wall for 56 ms (seed 0; 7.8 N, 11.412 s).
+# The touch is a knife edge: the tool hovers 0.2-0.5 mm from the face and a round-off difference
+# grows ~10x per 50 ms there (the IPM alone with qp_tol 1e-7 / 1e-8 / 1e-10 gave 4 / 8 / 12 ms on
+# impedance_push_high_predictive).  Re-scanned with the screening (seed 0): onset 10 / 15 / 20 /
+# 25 / 30 mm: 11.476 s, 8.8 N, 28 ms / 11.564 s, 5.8 N, 0 ms / 11.412 s, 7.8 N, 56 ms / 11.636 s,
+# 4.7 N, 0 ms but 21 deg of attitude / 11.660 s, 7.4 N, 0 ms, 1.6 deg; 15 mm seeds 1 / 2: 2.6 N,
+# 4 ms / 8.5 N, 40 ms; 30 mm seeds 1 / 2: 11.596 / 11.464 s, 3.5 / 5.9 N, 0 / 8 ms, 0 losses.
+# Hence 30 mm: first contact 11.660 s (+0.276 s), impact 7.42 N, 0 ms out of contact after the
+# touch, 0 losses, attitude max 1.6 deg, 0 QP failures (push high: the same, 2.4 deg, 3 QP
+# failures; slide low: the same, 0.066 m).
 /**:
   ros__parameters:
     scenario:
@@ -80,4 +92,4 @@
         contact_model:
           held_force: true                # f_c state without the collision impulse (held_force.py)
           touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
-          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)
+          impact_onset_distance: 0.03     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)

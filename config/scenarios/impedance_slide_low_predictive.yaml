@@ -10,7 +10,7 @@
 # admittance K = 6 N/m moves the reference back).  Same trajectories for both (Section 5.3).
 # Slide: 1 m along +x in 10 s (t = 20-30 s), then 2 s held at x = 1 m inside the slide phase;
 # slide_final_error_m is read at the end of the slide phase (t = 32 s).
-# contact_model.held_force, touch_push 1.0 N and impact_onset_distance 0.02 m (issue 13; why:
+# contact_model.held_force, touch_push 1.0 N and impact_onset_distance 0.03 m (issue 13; why and the 20 mm it was:
 # impedance_push_low_predictive.yaml), the same touch as impedance_push_low_predictive (the slide
 # starts after the push); measured (seed 0): see the README table of issue 13.
 /**:
@@ -41,4 +41,4 @@
         contact_model:
           held_force: true                # f_c state without the collision impulse (held_force.py)
           touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
-          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)
+          impact_onset_distance: 0.03     # m, the impact row weighs only this close to the face (contact_prediction.impact_row_weight)

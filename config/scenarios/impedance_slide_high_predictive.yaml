@@ -23,11 +23,23 @@
 # 3.3 N, 0.677 / 0.675 / 0.670 m (the thesis model's 0.677 m), but 18-36 deg in the retract's jerk;
 # a tilt bound (interaction_constraints, tilt_max 8 deg) keeps seed 0 at 8.5 deg but seed 1 still
 # has 3 losses.  The friction model (friction_model.py) is where the fix belongs.
+# Since the extensions' QPs are screened (exact; docs/STEP_TIME.md) the run above (friction
+# prediction, onset 0.02 m) tumbles at seed 0 (3 losses, 42.7 deg; onset 0.03 m: 10 losses), and
+# the intent friction of hybrid_slide_high_predictive (friction_direction: intent) does not carry
+# over: seed 0 12 ms out of contact, seed 1 12 losses, 101 deg.  So this run uses the impedance
+# push runs' options (held_force, touch_push 1.0 N, impact_onset_distance 0.03 m) with the friction
+# prediction OFF; measured (seeds 0 / 1 / 2): first contact 11.660 / 11.596 / 11.464 s, impact
+# 7.42 / 3.53 / 5.85 N, 0 / 0 / 8 ms out of contact after the touch, 0 losses, slide final error
+# 0.677 / 0.675 / 0.671 m (the thesis model's 0.677 m: the tool sticks on the mu = 1 wall as in
+# the thesis run), but attitude max 32.5 / 31.5 / 7.8 deg: at the retract (32.3 s) the stuck tool
+# lets go of the impedance's stored push along the slide and the robot yaws by up to 26 deg while
+# it leaves the wall (the thesis run: 7.4 deg).  Held force + onset without touch_push: 0 / 16 /
+# 72 ms, 18.9 / 19.0 / 30.3 deg; the onset alone: 28 ms, 8.7 deg (seed 0).
 /**:
   ros__parameters:
     scenario:
       name: impedance_slide_high_predictive
-      description: "NMPC impedance, push-and-slide on the high-friction wall (mu = 1), friction in the prediction"
+      description: "NMPC impedance, push-and-slide on the high-friction wall (mu = 1), contact prediction + impact model (friction prediction off: see the header)"
       thesis_figure: "Fig. 5.8b, 5.9"
       controller: impedance
       task: slide
@@ -46,8 +58,10 @@
         names: [approach, push, slide, retract]
         times: [0.0, 11.0, 20.0, 32.0]
       overrides:
-        friction_prediction: true        # Coulomb friction of the wall (mu = 1) in the model
-        contact_prediction: true          # items 1-2 too: contact per stage from the predicted position
+        friction_prediction: false       # the wall's Coulomb friction in the model tumbles this run (header)
+        contact_prediction: true          # items 1-2: contact per stage from the predicted position
         impact_model: spring_damper       # the identified wall's collision peak in the predicted force
         contact_model:
-          impact_onset_distance: 0.02     # m, the impact row weighs only this close to the face (as the other impedance runs)
+          held_force: true                # f_c state without the collision impulse (held_force.py)
+          touch_push: 1.0                 # N, least push of the impedance setpoint in contact mode (contact_prediction.py)
+          impact_onset_distance: 0.03     # m, the impact row weighs only this close to the face (as the other impedance runs)

@@ -35,6 +35,8 @@ def parse_one(text: str) -> tuple[str, Any]:
     """(NAME, VALUE) of ``NAME:=VALUE``; ConfigError on bad syntax (no ``:=``, empty name, bad YAML)."""
     import yaml
 
+    from aphi_base.config_reader import safe_load
+
     if not isinstance(text, str) or ":=" not in text:
         raise ConfigError(SOURCE, str(text), text, "NAME:=VALUE (e.g. world.surfaces.high.friction:=0.5)")
     name, value = text.split(":=", 1)
@@ -42,7 +44,7 @@ def parse_one(text: str) -> tuple[str, Any]:
     if not name or any(not p or not p.replace("_", "").replace("-", "").isalnum() for p in parts):
         raise ConfigError(SOURCE, name, value, "a dotted parameter name (e.g. scenario.wall)")
     try:
-        parsed = yaml.safe_load(value) if value.strip() else ""
+        parsed = safe_load(value) if value.strip() else ""
     except yaml.YAMLError:
         raise ConfigError(SOURCE, name, value, "a YAML value (number, string, [list], true/false)") from None
     return name, parsed

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence, TypeVar
@@ -33,12 +34,23 @@ them (under ``/**`` or the node's name); types, units and validation are in ``co
 
 
 
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """The safe loader (libyaml's parser when PyYAML has it), reading an exponent without a dot
+    (``1e-9``) as a number, as YAML 1.2 and ROS 2's parameter parser do (YAML 1.1, PyYAML's
+    default, reads it as a string, so ``qp_tol: 1e-9`` or ``-p nmpc.qp_tol:=1e-9`` was refused as
+    "expected a number")."""
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float",
+                              re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+                              list("-+0123456789"))
+_LOADER = _Loader
 
 
 def safe_load(stream):
     """``yaml.safe_load`` with libyaml's parser when PyYAML has it (the same documents, about 10x
-    faster: every node parses the config and the schema at start)."""
+    faster: every node parses the config and the schema at start), and ``1e-9`` a number
+    (:class:`_Loader`)."""
     return yaml.load(stream, Loader=_LOADER)  # noqa: S506 - a safe loader
 
 

@@ -111,3 +111,16 @@ def test_flatten_roundtrip():
     flat = flatten(nested)
     assert flat == {"robot.mass": 3.0, "robot.rotors.count": 6}
     assert unflatten(flat) == nested
+
+
+def test_an_exponent_without_a_dot_is_a_number_in_files_and_in_p(tmp_path):
+    """``1e-9`` is a number (YAML 1.2, ROS 2's parameter parser), not YAML 1.1's string: in a
+    parameter file and in ``-p``; what is not a number stays a string."""
+    from aphi import overrides
+    from aphi_base.config_reader import load_ros_parameters, safe_load
+
+    assert overrides.parse(["nmpc.qp_tol:=1e-9"]) == {"nmpc.qp_tol": 1e-9}
+    f = tmp_path / "p.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    nmpc:\n      qp_tol: 1e-9\n      tags: [2E+3, -1e0, 1e, e5, 1.5]\n")
+    assert load_ros_parameters(f) == {"nmpc": {"qp_tol": 1e-9, "tags": [2000.0, -1.0, "1e", "e5", 1.5]}}
+    assert safe_load("0x1f") == 31 and safe_load("north") == "north"

@@ -126,6 +126,14 @@ class OcpDefinition:
         return fm.P_MU.stop if self.mu_estimated else n
 
     @property
+    def is_extension(self) -> bool:
+        """One of the extensions' models: the predictive admittance (issue 14) or any model with issue
+        13's contact or friction prediction; False for the thesis's models (options off), whose
+        generated code and QP must not change.  The extensions get the chain-rule linearisation
+        (:mod:`~aphi_control.core.rk4_jacobian`) and the screened QP (``RtiSolver``)."""
+        return self.controller == "admittance" or self.contact is not None or self.friction is not None
+
+    @property
     def variant(self) -> Variant:
         return MODEL_OF[self.controller]
 
@@ -336,7 +344,7 @@ def build_linearisation(defn: OcpDefinition, robot: RobotParams) -> ca.Function:
     P = ca.SX.sym("P", defn.n_params)
     w = ca.SX.sym("w", ny)
     model_p = model_parameters(defn, P)
-    chain = rk4_jacobian.uses_chain_rule(defn)  # the extensions' models only (the thesis code byte for byte)
+    chain = defn.is_extension  # the extensions' models only (the thesis code byte for byte)
     if chain:
         x_next, A, B = rk4_jacobian.step_and_jacobians(f, x, u, model_p, defn.T_st, defn.rk4_substeps)
     else:

@@ -12,20 +12,14 @@ S = d x_k / d[x; u] (nx, nx + nu), starting from S = [I 0]:
 with F(z) [dz/d(x,u)] = F_x(z) dz/d(x,u) + F_u(z) [0 I].  The same derivative (equal to
 round-off, 4e-16 on the models here), in about two thirds of the instructions (the predictive
 admittance's xn, A, B: 11.8k against 17.6k; the hybrid with every issue-13 option: 15.1k against
-23.7k).  Used only for the extensions' models (:func:`uses_chain_rule`): the thesis's three
+23.7k).  Used only for the extensions' models
+(:attr:`OcpDefinition.is_extension <aphi_control.core.ocp.OcpDefinition.is_extension>`): the thesis's three
 models keep CasADi's derivative, so their generated code stays byte for byte (the tests of
 test_friction_model.py / test_disturbance_observer.py hash it).
 """
 from __future__ import annotations
 
 import casadi as ca
-
-
-def uses_chain_rule(defn) -> bool:
-    """True for the extensions' models (an :class:`~aphi_control.core.ocp.OcpDefinition`): the
-    predictive admittance (issue 14) and any model with issue 13's contact or friction prediction;
-    False for the thesis's models (options off), whose generated code must not change."""
-    return defn.controller == "admittance" or defn.contact is not None or defn.friction is not None
 
 
 def step_and_jacobians(f: ca.Function, x: ca.SX, u: ca.SX, p, dt: float, substeps: int = 1):

@@ -32,7 +32,6 @@ import numpy as np
 
 from aphi_control.core import dynamics as dyn
 from aphi_control.core import friction_model as fm
-from aphi_control.core import rk4_jacobian
 from aphi_base.errors import ConfigError, SolverBuildError
 from aphi_control.core.interaction_constraints import KAPPA_COLUMN, InteractionConstraints
 from aphi_control.core.nmpc_config import ImpedanceParams, NmpcParams
@@ -104,7 +103,7 @@ class RtiSolver:
         ng = 0 if self.constraints is None else self.constraints.ng
         if ng:  # the soft rows' slacks sit at zero: warm start the duals too (docs/STEP_TIME.md)
             extra["soft"] = extra["warm_start_duals"] = True
-        if kind == "direct" and (ng or rk4_jacobian.uses_chain_rule(self.defn)):
+        if kind == "direct" and (ng or self.defn.is_extension):
             extra["screen"] = True  # the extensions' QPs: the unconstrained solve first (docs/STEP_TIME.md)
         self.qp_solver = make_qp_solver(kind, N, nx, nu, layout.gamma_idx, ng, mode=nmpc.qp_mode,
                                         max_iter=nmpc.qp_max_iter, tol=nmpc.qp_tol, **extra)

@@ -201,9 +201,9 @@ class IntentFriction:
         n = self._n
         return [f_n * n[0] + k * i0, f_n * n[1] + k * i1, f_n * n[2] + k * i2]
 
-    def before_solve(self, P: np.ndarray, p_world_ee, v_world_ee, f_c_surface, kappa, mu: float) -> None:
-        """Fill P (N+1, n_params) in place: P_INTENT always, ETA_R += delta in contact mode
-        (``v_world_ee`` unused: the friction opposes the intent, not the velocity)."""
+    def before_solve(self, P: np.ndarray, p_world_ee, f_c_surface, kappa, mu: float) -> None:
+        """Fill P (N+1, n_params) in place: P_INTENT always, ETA_R += delta in contact mode (the
+        friction opposes the intent, not the velocity: no velocity here)."""
         self.fill_intent(P, p_world_ee)
         if self.attitude is None:
             return

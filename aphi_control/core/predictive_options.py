@@ -93,6 +93,10 @@ class PredictiveOptions:
         if self.intent is not None:
             self.intent.reset()
 
+    def _mu(self) -> float | None:
+        """The friction coefficient the model uses now: the online estimate or the compiled-in mu."""
+        return self.estimator.mu if self.estimator is not None else self.mu
+
     def before_solve(self, inp, x_hat: np.ndarray, kappa: int) -> None:
         """After the stage parameters are filled, before the RTI iteration."""
         if self.estimator is not None:
@@ -106,9 +110,8 @@ class PredictiveOptions:
             c = self.contact
             cp.touch_push_setpoint(self.rti.P[:, P_R], c.point_m, c.normal_world, self._touch[1], self._touch[0])
         if self.intent is not None:  # the friction's direction (and the attitude it needs)
-            mu = self.estimator.mu if self.estimator is not None else self.mu
             L = self.rti.layout
-            self.intent.before_solve(self.rti.P, x_hat[L.P], x_hat[L.V], x_hat[L.FC], kappa, mu)
+            self.intent.before_solve(self.rti.P, x_hat[L.P], x_hat[L.FC], kappa, self._mu())
         self.rti.fill_constraints(x_hat)
 
     def predicted_force(self, X_pred: np.ndarray, kappa: int) -> np.ndarray | None:
@@ -118,7 +121,7 @@ class PredictiveOptions:
         x = X_pred[1]
         f = x[self._fc].copy()
         if self.friction is not None:
-            mu = self.estimator.mu if self.estimator is not None else self.mu
+            mu = self._mu()
             i_world = self.rti.P[1, fm.P_INTENT] if self.intent is not None else None
             f = fm.contact_force_np(self.friction, x[self._v], i_world, f, float(kappa), mu, self.R_S)
         if self.contact is not None and self.contact.impact_z_nspm != 0.0:  # items 1-2: the predicted impact

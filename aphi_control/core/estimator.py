@@ -32,7 +32,7 @@ import numpy as np
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
-from aphi_control.core import rate_kernel
+from aphi_control.core import eskf_kernel, rate_kernel
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -63,6 +63,9 @@ def _phi_flat() -> np.ndarray:
 
 
 _PHI_FLAT = _phi_flat()
+#: Flat indices of Q's non-zero entries: 15 diagonal, then the p-v blocks (both triangles).
+_Q_IDX = np.array([i * 15 + i for i in range(15)] + [i * 15 + i + 3 for i in range(3)]
+                  + [(i + 3) * 15 + i for i in range(3)])
 
 
 # --------------------------------------------------------------------------- parameters
@@ -253,11 +256,12 @@ class Eskf(rate_kernel.PointerCache):
 
     _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
-    _DERIVED = ("_var_P", "_var_P_addr")  # the last snapshot the position-variance kernel read, its address
+    _DERIVED = ("_var_P", "_var_P_addr", "_ek")  # the last snapshot the position-variance kernel read, its address; the covariance kernel
 
     def _cache_pointers(self) -> None:
         super()._cache_pointers()
         self._var_P = self._var_P_addr = None
+        self._ek = eskf_kernel.enabled_kernel()
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -284,12 +288,7 @@ class Eskf(rate_kernel.PointerCache):
         self._P0 = np.diag(np.repeat(np.array([
             pr.initial_position_std_m, pr.initial_velocity_std_mps, math.radians(pr.initial_attitude_std_deg),
             pr.initial_accel_bias_std_mps2, pr.initial_gyro_bias_std_radps]) ** 2, 3))
-        # Flat indices of Q's non-zero entries: 15 diagonal, then the p-v blocks (both triangles).
-        n = 15
-        diag = [i * n + i for i in range(n)]
-        pv = [i * n + i + 3 for i in range(3)] + [(i + 3) * n + i for i in range(3)]
-        self._q_idx = np.array(diag + pv)
-        self._phi = np.eye(n)
+        self._epar = np.array([self._var_a, self._var_g, self._var_ba, self._var_bg])  # the covariance kernel's
         self._initialized = False
         self.imu_rejected = 0
         self.mocap_rejected_nonfinite = 0
@@ -494,28 +493,14 @@ class Eskf(rate_kernel.PointerCache):
         y = np.empty(6)
         y[:3] = p_m - row[_P]
         y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(row[_Q].tolist())))
-        PHt = P.take(_MEAS_IDX, axis=1)
-        S = PHt.take(_MEAS_IDX, axis=0) + self._R_meas
-        rhs = np.empty((6, 16))  # np.column_stack((y, PHt.T)), the same values
-        rhs[:, 0] = y
-        rhs[:, 1:] = PHt.T
-        try:
-            X = np.linalg.solve(S, rhs)
-        except np.linalg.LinAlgError:
-            self.mocap_rejected_nonfinite += 1
-            return False
-        d2 = float(y @ X[:, 0])
-        if not math.isfinite(d2):
-            self.mocap_rejected_nonfinite += 1
-            return False
-        if d2 > self.params.gate_chi2:
+        code, d2, dx, P_post = self._gain(P, y)
+        if code == eskf_kernel.GATED:
             self.mocap_rejected_gate += 1
             self._gate_run += 1
             if 0 < self.params.gate_reset_count <= self._gate_run:
                 self._reinitialize(j, p_m, q_m, t_c)
             return False
-        dx, P_post = _corrected(P, PHt, X)
-        if not (math.isfinite(float(dx.sum())) and math.isfinite(float(P_post.sum()))):
+        if code != eskf_kernel.ACCEPTED:
             self.mocap_rejected_nonfinite += 1
             return False
         self._apply_correction(j, dx, P_post)
@@ -523,6 +508,18 @@ class Eskf(rate_kernel.PointerCache):
         self._gate_run = 0
         self.mocap_accepted += 1
         return True
+
+    def _gain(self, P: np.ndarray, y: np.ndarray) -> tuple:
+        """:func:`_gain_numpy` (in the C kernel when it is loaded and decides it, the same values)."""
+        k = self._ek
+        if k is not None and P.flags.c_contiguous:
+            out = np.empty(241)
+            code = k.gain(P, y, self._R_meas, self.params.gate_chi2, out)
+            if code == eskf_kernel.ACCEPTED:
+                return code, float(out[0]), out[1:16], out[16:].reshape(15, 15)
+            if code != eskf_kernel.UNDECIDED:
+                return code, float(out[0]), None, None
+        return _gain_numpy(P, y, self._R_meas, self.params.gate_chi2)
 
     def _covariance_at(self, j: int) -> np.ndarray:
         """The covariance at row ``j``: the newest snapshot at or before it, propagated to ``j``."""
@@ -662,44 +659,15 @@ class Eskf(rate_kernel.PointerCache):
         return i + lo
 
     def _propagate(self, P: np.ndarray, g0: int, g1: int) -> np.ndarray:
-        """Covariance at row ``g1`` from ``P`` at row ``g0`` over the stored samples between.
-
-        One transition matrix for the whole chunk, built from the single and double integrals of
-        the F_W specific force (dv, W) and of the rotation (B, E) over the stored samples:
-        ``dp <- dv: T``, ``dp <- dtheta: -[W]x``, ``dp <- dba: -E``, ``dv <- dtheta: -[dv]x``,
-        ``dv <- dba: -B``, ``dtheta <- dbg: -B``.  The gyro-bias -> velocity/position terms inside
-        one chunk are of second order in its length (about 5e-4 of the dtheta <- dbg term over
-        10 ms) and are left out, as a first-order discretisation at the chunk length does.
-        """
+        """Covariance at row ``g1`` from ``P`` at row ``g0`` over the stored samples between
+        (:func:`_propagate_numpy`; in the C kernel when it is loaded, the same values)."""
         H = self._h[g0 + 1 - self._base: g1 + 1 - self._base]
-        # the chunk's weights in Python floats (the elementwise operations of the vector form, so
-        # the same floats): dt, dt lever, dt^2, dt^2 lever, dt^2 lever^2 per stored sample
-        rows = H[:, 0:2].tolist()
-        t_end = rows[-1][_T]
-        w_dt, w_dl, w_d2, w_s2l, w_s2ll = [], [], [], [], []
-        for t_i, dt in rows:
-            lever = (t_end - t_i) + 0.5 * dt  # from the middle of each step to the chunk end
-            dt2 = dt * dt
-            s2l = dt2 * lever
-            w_dt.append(dt)
-            w_dl.append(dt * lever)
-            w_d2.append(dt2)
-            w_s2l.append(s2l)
-            w_s2ll.append(s2l * lever)
-        M0, M1, M2, M3, M4 = (np.array((w_dt, w_dl, w_d2, w_s2l, w_s2ll)) @ H[:, 18:31]).tolist()
-        tc, s2, s2l, s2ll = M0[12], M2[12], M3[12], M4[12]
-        dvx, dvy, dvz = M0[0:3]
-        wx, wy, wz = M1[0:3]
-        nB = [-x for x in M0[3:12]]
-        phi = self._phi  # tc at dp <- dv, -[W]x, -E, -[dv]x, -B, -B (the order of _PHI_FLAT)
-        phi.flat[_PHI_FLAT] = ([tc, tc, tc, 0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0] + [-x for x in M1[3:12]]
-                               + [0.0, dvz, -dvy, -dvz, 0.0, dvx, dvy, -dvx, 0.0] + nB + nB)
-        Pn = phi @ P @ phi.T
-        sa = self._var_a
-        qpp, qvv, qpv = sa * s2ll, sa * s2, sa * s2l
-        qtt, qba, qbg = self._var_g * s2, self._var_ba * tc, self._var_bg * tc
-        Pn.flat[self._q_idx] += np.array([qpp] * 3 + [qvv] * 3 + [qtt] * 3 + [qba] * 3 + [qbg] * 3 + [qpv] * 6)
-        return Pn
+        k = self._ek
+        if k is not None and P.flags.c_contiguous:
+            Pn = k.propagate(H, P, self._epar)
+            if Pn is not None:
+                return Pn
+        return _propagate_numpy(H, P, self._var_a, self._var_g, self._var_ba, self._var_bg)
 
     def _push_snapshot(self, g: int, P: np.ndarray) -> None:
         snaps = self._snaps
@@ -780,6 +748,71 @@ class Eskf(rate_kernel.PointerCache):
         self._t_mocap = t_c
         self._gate_run = 0
         self.reinitializations += 1
+
+
+def _propagate_numpy(H: np.ndarray, P: np.ndarray, var_a: float, var_g: float, var_ba: float,
+                     var_bg: float) -> np.ndarray:
+    """Covariance after the stored samples ``H`` (n >= 1 history rows) from ``P`` (15, 15).
+
+    One transition matrix for the whole chunk, built from the single and double integrals of
+    the F_W specific force (dv, W) and of the rotation (B, E) over the stored samples:
+    ``dp <- dv: T``, ``dp <- dtheta: -[W]x``, ``dp <- dba: -E``, ``dv <- dtheta: -[dv]x``,
+    ``dv <- dba: -B``, ``dtheta <- dbg: -B``.  The gyro-bias -> velocity/position terms inside
+    one chunk are of second order in its length (about 5e-4 of the dtheta <- dbg term over
+    10 ms) and are left out, as a first-order discretisation at the chunk length does.
+    """
+    # the chunk's weights in Python floats (the elementwise operations of the vector form, so
+    # the same floats): dt, dt lever, dt^2, dt^2 lever, dt^2 lever^2 per stored sample
+    rows = H[:, 0:2].tolist()
+    t_end = rows[-1][_T]
+    w_dt, w_dl, w_d2, w_s2l, w_s2ll = [], [], [], [], []
+    for t_i, dt in rows:
+        lever = (t_end - t_i) + 0.5 * dt  # from the middle of each step to the chunk end
+        dt2 = dt * dt
+        s2l = dt2 * lever
+        w_dt.append(dt)
+        w_dl.append(dt * lever)
+        w_d2.append(dt2)
+        w_s2l.append(s2l)
+        w_s2ll.append(s2l * lever)
+    M0, M1, M2, M3, M4 = (np.array((w_dt, w_dl, w_d2, w_s2l, w_s2ll)) @ H[:, 18:31]).tolist()
+    tc, s2, s2l, s2ll = M0[12], M2[12], M3[12], M4[12]
+    dvx, dvy, dvz = M0[0:3]
+    wx, wy, wz = M1[0:3]
+    nB = [-x for x in M0[3:12]]
+    phi = np.eye(15)  # tc at dp <- dv, -[W]x, -E, -[dv]x, -B, -B (the order of _PHI_FLAT)
+    phi.flat[_PHI_FLAT] = ([tc, tc, tc, 0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0] + [-x for x in M1[3:12]]
+                           + [0.0, dvz, -dvy, -dvz, 0.0, dvx, dvy, -dvx, 0.0] + nB + nB)
+    Pn = phi @ P @ phi.T
+    qpp, qvv, qpv = var_a * s2ll, var_a * s2, var_a * s2l
+    qtt, qba, qbg = var_g * s2, var_ba * tc, var_bg * tc
+    Pn.flat[_Q_IDX] += np.array([qpp] * 3 + [qvv] * 3 + [qtt] * 3 + [qba] * 3 + [qbg] * 3 + [qpv] * 6)
+    return Pn
+
+
+def _gain_numpy(P: np.ndarray, y: np.ndarray, R_meas: np.ndarray, gate: float) -> tuple:
+    """(code, d2, dx, P_post) of a motion-capture innovation ``y`` (6,) at the covariance ``P``:
+    S = H P H^T + R, X = S^-1 [y, H P], the Mahalanobis d2 = y^T S^-1 y, the correction and the
+    posterior (:func:`_corrected`); the codes of :mod:`~aphi_control.core.eskf_kernel` (dx and
+    P_post None unless ACCEPTED)."""
+    PHt = P.take(_MEAS_IDX, axis=1)
+    S = PHt.take(_MEAS_IDX, axis=0) + R_meas
+    rhs = np.empty((6, 16))  # np.column_stack((y, PHt.T)), the same values
+    rhs[:, 0] = y
+    rhs[:, 1:] = PHt.T
+    try:
+        X = np.linalg.solve(S, rhs)
+    except np.linalg.LinAlgError:
+        return eskf_kernel.SINGULAR, math.nan, None, None
+    d2 = float(y @ X[:, 0])
+    if not math.isfinite(d2):
+        return eskf_kernel.NONFINITE_D2, d2, None, None
+    if d2 > gate:
+        return eskf_kernel.GATED, d2, None, None
+    dx, P_post = _corrected(P, PHt, X)
+    if not (math.isfinite(float(dx.sum())) and math.isfinite(float(P_post.sum()))):
+        return eskf_kernel.NONFINITE_POST, d2, None, None
+    return eskf_kernel.ACCEPTED, d2, dx, P_post
 
 
 def _finite_pose(t_capture, p_world_body, q_world_body):

@@ -1,0 +1,184 @@
+/* The covariance arithmetic of the ESKF (aphi_control/core/estimator.py) in C: Eskf._propagate
+ * (a chunk's transition matrix and P <- phi P phi^T + Q) and the linear algebra of
+ * Eskf.update_mocap (S = H P H^T + R, X = S^-1 [y, H P], the gate's d^2, the correction dx and
+ * the posterior covariance of _corrected).  numpy's matrix products, dot products and
+ * np.linalg.solve are calls of its bundled OpenBLAS; this file calls the very same functions
+ * (their addresses from numpy_blas.py) with the arguments numpy passes, and does the elementwise
+ * arithmetic in numpy's order (compiled without fused multiply-adds or fast math), so the results
+ * are the same bit for bit (test/test_eskf_kernel.py). */
+#include <math.h>
+#include <string.h>
+
+typedef long long blas_int;
+/* CBLAS with 64-bit integers */
+typedef void (*gemm_fn)(int order, int ta, int tb, blas_int m, blas_int n, blas_int k, double alpha, const double *A,
+                        blas_int lda, const double *B, blas_int ldb, double beta, double *C, blas_int ldc);
+typedef void (*gemv_fn)(int order, int trans, blas_int m, blas_int n, double alpha, const double *A, blas_int lda,
+                        const double *x, blas_int incx, double beta, double *y, blas_int incy);
+typedef double (*dot_fn)(blas_int n, const double *x, blas_int incx, const double *y, blas_int incy);
+/* LAPACK (Fortran interface, 64-bit integers) */
+typedef void (*gesv_fn)(const blas_int *n, const blas_int *nrhs, double *A, const blas_int *lda, blas_int *ipiv,
+                        double *B, const blas_int *ldb, blas_int *info);
+
+enum { ROW_MAJOR = 101, COL_MAJOR = 102, NO_TRANS = 111, TRANS = 112 };
+
+/* blas: the addresses of numpy's dgemm, dgemv, ddot and dgesv, in this order */
+typedef struct {
+    gemm_fn gemm;
+    gemv_fn gemv;
+    dot_fn dot;
+    gesv_fn gesv;
+} Blas;
+
+/* A @ B of numpy for C-contiguous A (m, k) and B (k, n) with row strides lda, ldb into C (m, n)
+ * contiguous: numpy's matmul calls dgemm unless a dimension is 1; k = 1 is its plain loop. */
+static void matmul(const Blas *b, int m, int n, int k, const double *A, int lda, const double *B, int ldb,
+                   int trans_b, double *C)
+{
+    if (k == 1) {
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < n; ++j)
+                C[i * n + j] = 0.0 + A[i * lda] * (trans_b ? B[j * ldb] : B[j]);
+        return;
+    }
+    b->gemm(ROW_MAJOR, NO_TRANS, trans_b ? TRANS : NO_TRANS, m, n, k, 1.0, A, lda, B, ldb, 0.0, C, n);
+}
+
+/* phi P phi^T of numpy: (phi @ P) @ phi.T, both (15, 15) C-contiguous, into out */
+static void sandwich(const Blas *b, const double *phi, const double *P, double *out)
+{
+    double T[225];
+    matmul(b, 15, 15, 15, phi, 15, P, 15, 0, T);
+    matmul(b, 15, 15, 15, T, 15, phi, 15, 1, out);
+}
+
+/* Eskf._propagate(P, g0, g1): H the n >= 1 history rows g0 + 1 .. g1 (31 columns each), P (15, 15)
+ * C-contiguous, par = var_a, var_g, var_ba, var_bg; the propagated covariance into Pn. */
+int aphi_eskf_propagate(const void *blas, const double *H, int n, const double *P, double *Pn, const double *par)
+{
+    const Blas *b = (const Blas *)blas;
+    double w[5 * 64], M[5 * 13];
+    if (n < 1 || n > 64)
+        return 0;
+    const double t_end = H[31 * (n - 1)];
+    for (int r = 0; r < n; ++r) {
+        const double t_i = H[31 * r], dt = H[31 * r + 1];
+        const double lever = (t_end - t_i) + 0.5 * dt;
+        const double dt2 = dt * dt;
+        const double s2l = dt2 * lever;
+        w[r] = dt;
+        w[n + r] = dt * lever;
+        w[2 * n + r] = dt2;
+        w[3 * n + r] = s2l;
+        w[4 * n + r] = s2l * lever;
+    }
+    matmul(b, 5, 13, n, w, n, H + 18, 31, 0, M);
+    const double *M0 = M, *M1 = M + 13, *M2 = M + 26, *M3 = M + 39, *M4 = M + 52;
+    const double tc = M0[12], s2 = M2[12], s2l = M3[12], s2ll = M4[12];
+    const double dvx = M0[0], dvy = M0[1], dvz = M0[2], wx = M1[0], wy = M1[1], wz = M1[2];
+    double phi[225];
+    memset(phi, 0, sizeof phi);
+    for (int i = 0; i < 15; ++i)
+        phi[16 * i] = 1.0;
+    for (int i = 0; i < 3; ++i)
+        phi[15 * i + i + 3] = tc;
+    const double dth[9] = {0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0};
+    const double dvth[9] = {0.0, dvz, -dvy, -dvz, 0.0, dvx, dvy, -dvx, 0.0};
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            const double nB = -M0[3 + 3 * i + j];
+            phi[15 * i + 6 + j] = dth[3 * i + j];
+            phi[15 * i + 9 + j] = -M1[3 + 3 * i + j];
+            phi[15 * (3 + i) + 6 + j] = dvth[3 * i + j];
+            phi[15 * (3 + i) + 9 + j] = nB;
+            phi[15 * (6 + i) + 12 + j] = nB;
+        }
+    sandwich(b, phi, P, Pn);
+    const double sa = par[0];
+    const double q[5] = {sa * s2ll, sa * s2, par[1] * s2, par[2] * tc, par[3] * tc};
+    for (int blk = 0; blk < 5; ++blk)
+        for (int i = 0; i < 3; ++i)
+            Pn[16 * (3 * blk + i)] = Pn[16 * (3 * blk + i)] + q[blk];
+    const double qpv = sa * s2l;
+    for (int i = 0; i < 3; ++i) {
+        Pn[15 * i + i + 3] = Pn[15 * i + i + 3] + qpv;
+        Pn[15 * (i + 3) + i] = Pn[15 * (i + 3) + i] + qpv;
+    }
+    return 1;
+}
+
+static const int MEAS[6] = {0, 1, 2, 6, 7, 8};
+
+/* Whether every x[i] is finite and below 1e300 in magnitude: then numpy's sum of n <= 225 of them
+ * is finite (with a larger one the caller decides with numpy). */
+static int small(const double *x, int n)
+{
+    for (int i = 0; i < n; ++i)
+        if (!(fabs(x[i]) < 1e300))
+            return 0;
+    return 1;
+}
+
+/* The gain of Eskf.update_mocap: P (15, 15) C-contiguous, y (6,) the innovation, Rm (6, 6) the
+ * measurement covariance, gate the chi-square bound.  Out: d2 (out[0]), dx (out[1 .. 15]) and the
+ * posterior covariance P_post (out[16 .. 240]) of _corrected.  Returns 0: accepted (dx, P_post
+ * finite); 1: S singular (np.linalg.solve's LinAlgError); 2: d2 not finite; 3: gated (d2 > gate);
+ * 4: dx or P_post not finite; 5: undecided (a value too large to tell whether numpy's sum is
+ * finite: the caller runs the numpy code). */
+int aphi_eskf_gain(const void *blas, const double *P, const double *y, const double *Rm, double gate, double *out)
+{
+    const Blas *b = (const Blas *)blas;
+    double PHt[90], A[36], B[96], X[96];
+    blas_int ipiv[6], info = 0;
+    const blas_int n6 = 6, nrhs = 16;
+    for (int i = 0; i < 15; ++i)
+        for (int j = 0; j < 6; ++j)
+            PHt[6 * i + j] = P[15 * i + MEAS[j]];
+    for (int i = 0; i < 6; ++i)  /* S = PHt.take(MEAS, axis=0) + R, column-major for dgesv */
+        for (int j = 0; j < 6; ++j)
+            A[i + 6 * j] = PHt[6 * MEAS[i] + j] + Rm[6 * i + j];
+    for (int i = 0; i < 6; ++i) {  /* rhs = [y, PHt^T] (6, 16), column-major */
+        B[i] = y[i];
+        for (int j = 0; j < 15; ++j)
+            B[i + 6 * (1 + j)] = PHt[6 * j + i];
+    }
+    b->gesv(&n6, &nrhs, A, &n6, ipiv, B, &n6, &info);
+    if (info != 0)
+        return 1;
+    for (int i = 0; i < 6; ++i)  /* X (6, 16) C-contiguous, as numpy returns it */
+        for (int j = 0; j < 16; ++j)
+            X[16 * i + j] = B[i + 6 * j];
+    const double d2 = 0.0 + b->dot(6, y, 1, X, 16);
+    out[0] = d2;
+    if (!isfinite(d2))
+        return 2;
+    if (d2 > gate)
+        return 3;
+    double *dx = out + 1, *Pp = out + 16, T[225];
+    b->gemv(COL_MAJOR, TRANS, 6, 15, 1.0, PHt, 6, X, 16, 0.0, dx, 1);
+    matmul(b, 15, 15, 6, PHt, 6, X + 1, 16, 0, T);
+    for (int i = 0; i < 225; ++i)
+        T[i] = P[i] - T[i];
+    const double dx6 = dx[6], dx7 = dx[7], dx8 = dx[8];
+    if (dx6 * dx6 + dx7 * dx7 + dx8 * dx8 > 1e-6) {  /* G = I + [dtheta / 2]x on the attitude block */
+        double G[225], U[225];
+        memset(G, 0, sizeof G);
+        for (int i = 0; i < 15; ++i)
+            G[16 * i] = 1.0;
+        const double sk[9] = {0.0, -dx8, dx7, dx8, 0.0, -dx6, -dx7, dx6, 0.0};
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j)
+                G[15 * (6 + i) + 6 + j] = G[15 * (6 + i) + 6 + j] + 0.5 * sk[3 * i + j];
+        sandwich(b, G, T, U);
+        memcpy(T, U, sizeof U);
+    }
+    for (int i = 0; i < 15; ++i)
+        for (int j = 0; j < 15; ++j)
+            Pp[15 * i + j] = 0.5 * (T[15 * i + j] + T[15 * j + i]);
+    if (small(dx, 15) && small(Pp, 225))
+        return 0;
+    for (int i = 0; i < 240; ++i)  /* a non-finite value makes the sum non-finite */
+        if (!isfinite(out[1 + i]))
+            return 4;
+    return 5;
+}

@@ -1,0 +1,118 @@
+"""The ESKF's covariance arithmetic in C (eskf_kernel.c): ``Eskf._propagate`` and the linear
+algebra of ``Eskf.update_mocap``, through numpy's own OpenBLAS / LAPACK functions.
+
+numpy computes its small matrix products with its bundled OpenBLAS (dgemm, dgemv, ddot: fused
+multiply-adds and their own summation order) and ``np.linalg.solve`` with its LAPACK dgesv; the
+kernel calls those very functions (found by :func:`~aphi_control.core.qp.numpy_blas.numpy_symbol_address`)
+with the arguments numpy passes, the rest in numpy's order with
+:data:`~aphi_base.cbuild.EXACT_CFLAGS`.  :func:`load` accepts the kernel only after it reproduced
+the numpy code bit for bit on a fixed set of random covariances (else None: the estimator keeps
+numpy).  ``APHI_C_KERNELS=0`` turns it off with the other exact kernels.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, load_kernel
+from aphi_control.core.qp.numpy_blas import numpy_symbol_address
+
+_SOURCE = Path(__file__).with_name("eskf_kernel.c")
+_P, _I, _D = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+_SYMBOLS = (("scipy_cblas_dgemm64_", "cblas_dgemm64_"), ("scipy_cblas_dgemv64_", "cblas_dgemv64_"),
+            ("scipy_cblas_ddot64_", "cblas_ddot64_"), ("scipy_dgesv_64_", "dgesv_64_"))
+"""numpy's dgemm, dgemv, ddot (CBLAS) and dgesv (LAPACK), 64-bit integers, in the kernel's order."""
+
+ACCEPTED, SINGULAR, NONFINITE_D2, GATED, NONFINITE_POST, UNDECIDED = range(6)
+"""aphi_eskf_gain's return codes (eskf_kernel.c)."""
+
+ENABLED = C_KERNELS
+"""Whether the estimator uses the kernel (tests switch it off to run the numpy twin)."""
+
+
+class EskfKernel:
+    """The compiled functions with numpy's BLAS bound: ``propagate(H, P, par) -> Pn`` and
+    ``gain(P, y, R, gate, out) -> code`` (arrays C-contiguous float64; see eskf_kernel.c)."""
+
+    def __init__(self, lib: ctypes.CDLL, addresses: list[int]) -> None:
+        self._blas_array = np.array(addresses, dtype=np.uint64)
+        self.blas = ctypes.c_void_p(self._blas_array.ctypes.data)
+        self._propagate = lib.aphi_eskf_propagate
+        self._gain = lib.aphi_eskf_gain
+
+    def propagate(self, H: np.ndarray, P: np.ndarray, par: np.ndarray) -> np.ndarray | None:
+        """phi P phi^T + Q over the history rows ``H`` (n, 31), as Eskf._propagate; None if not covered."""
+        Pn = np.empty((15, 15))
+        if not self._propagate(self.blas, H.ctypes.data, len(H), P.ctypes.data, Pn.ctypes.data, par.ctypes.data):
+            return None
+        return Pn
+
+    def gain(self, P: np.ndarray, y: np.ndarray, R: np.ndarray, gate: float, out: np.ndarray) -> int:
+        """d2, dx (15,) and P_post (15, 15) into ``out`` (241,); the return code (ACCEPTED ...)."""
+        return self._gain(self.blas, P.ctypes.data, y.ctypes.data, R.ctypes.data, gate, out.ctypes.data)
+
+
+def _reference_gain(P, y, R):
+    """The numpy code of Eskf.update_mocap / _corrected (d2, dx, P_post), for the load check."""
+    from aphi_control.core.estimator import _MEAS_IDX, _corrected
+
+    PHt = P.take(_MEAS_IDX, axis=1)
+    S = PHt.take(_MEAS_IDX, axis=0) + R
+    rhs = np.empty((6, 16))
+    rhs[:, 0] = y
+    rhs[:, 1:] = PHt.T
+    X = np.linalg.solve(S, rhs)
+    dx, P_post = _corrected(P, PHt, X)
+    return float(y @ X[:, 0]), dx, P_post
+
+
+def _matches_numpy(k: EskfKernel) -> bool:
+    """The kernel's gain and propagation equal numpy's bit for bit on fixed random inputs
+    (covariances of the filter's scale, innovations with and without the attitude reset)."""
+    from aphi_control.core.estimator import _propagate_numpy
+
+    rng = np.random.default_rng(20261218)
+    R = np.diag([1e-6] * 3 + [3e-6] * 3)
+    out = np.empty(241)
+    for trial in range(40):
+        A = rng.normal(size=(15, 15)) * rng.choice((1e-4, 1e-2, 1.0), size=15)
+        P = A @ A.T + np.eye(15) * 1e-6
+        P = 0.5 * (P + P.T)
+        y = rng.normal(size=6) * (1e-3 if trial % 2 else 5e-2)
+        d2, dx, P_post = _reference_gain(P, y, R)
+        code = k.gain(P, y, R, 1e30, out)
+        if code != ACCEPTED or out[0] != d2 or out[1:16].tobytes() != dx.tobytes() \
+                or out[16:].tobytes() != P_post.tobytes():
+            return False
+        n = 1 + trial % 12
+        H = rng.normal(size=(n, 31))
+        H[:, 0] = np.cumsum(np.full(n, 1e-3) + rng.normal(size=n) * 1e-5)
+        H[:, 1] = 1e-3 + rng.normal(size=n) * 1e-5
+        par = np.array([1e-4, 1e-6, 1e-8, 1e-10])
+        Pn = k.propagate(H, P, par)
+        if Pn is None or Pn.tobytes() != _propagate_numpy(H, P, *par.tolist()).tobytes():
+            return False
+    return True
+
+
+@functools.lru_cache(maxsize=None)
+def load() -> EskfKernel | None:
+    """The kernel if enabled, compiled and equal to numpy on the check; None otherwise."""
+    if not ENABLED:
+        return None
+    addresses = [numpy_symbol_address(names) for names in _SYMBOLS]
+    if not all(addresses):
+        return None
+    lib = load_kernel(_SOURCE, tag="aphi_eskf_kernel", cflags=EXACT_CFLAGS)
+    lib.aphi_eskf_propagate.restype, lib.aphi_eskf_propagate.argtypes = _I, [_P, _P, _I, _P, _P, _P]
+    lib.aphi_eskf_gain.restype, lib.aphi_eskf_gain.argtypes = _I, [_P, _P, _P, _P, _D, _P]
+    kernel = EskfKernel(lib, addresses)
+    return kernel if _matches_numpy(kernel) else None
+
+
+def enabled_kernel() -> EskfKernel | None:
+    """:func:`load` while :data:`ENABLED` (tests switch it at run time), else None."""
+    return load() if ENABLED else None

@@ -1,0 +1,70 @@
+"""The ESKF's covariance kernel (aphi_control/core/eskf_kernel.c: the chunk propagation and the
+motion-capture gain through numpy's own BLAS / LAPACK) against the numpy code, bit for bit."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aphi_control.core import eskf_kernel, estimator
+from aphi_control.core.estimator import Eskf, load_estimator_params
+
+KERNEL = eskf_kernel.load()
+
+
+def _filter(enabled: bool, monkeypatch) -> Eskf:
+    monkeypatch.setattr(eskf_kernel, "ENABLED", enabled)
+    est = Eskf(load_estimator_params())
+    assert (est._ek is not None) == enabled
+    est.initialize(0.0, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])
+    return est
+
+
+def _feed(est: Eskf, seed: int = 3, periods: int = 150) -> list:
+    """IMU blocks, delayed captures (one far off: the attitude reset; one gated), the results."""
+    rng = np.random.default_rng(seed)
+    accepted = []
+    for k in range(periods):
+        ts = 0.001 * (4 * k + np.arange(1, 5))
+        est.predict_block(ts, np.array([0.3, -0.2, 9.81]) + 0.05 * rng.standard_normal((4, 3)),
+                          0.3 * rng.standard_normal((4, 3)))
+        if k % 2 == 0:
+            q = [1.0, 0.05 if k == 40 else 2e-4, -1e-4, 0.0]  # k = 40: dtheta > 1 mrad (reset Jacobian)
+            p = [1e-4 * k, 5.0 if k == 90 else 0.0, 1.0]  # k = 90: gated
+            accepted.append(est.update_mocap(ts[-1] - 0.011, p, q))
+    return accepted
+
+
+@pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")
+def test_filter_with_the_kernel_equals_numpy(monkeypatch):
+    calls = []
+    original = estimator._gain_numpy
+    monkeypatch.setattr(estimator, "_gain_numpy", lambda *a: calls.append(1) or original(*a))
+    ref = _filter(False, monkeypatch)
+    ok_ref = _feed(ref)
+    n_numpy = len(calls)
+    fast = _filter(True, monkeypatch)
+    ok_fast = _feed(fast)
+    assert len(calls) == n_numpy  # every gain of the kernel run was the kernel's
+    assert ok_fast == ok_ref and not all(ok_ref) and any(ok_ref)
+    a, b = ref.state(), fast.state()
+    for name in ("p_world_body", "v_world_body", "q_world_body", "accel_bias", "gyro_bias", "covariance"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    assert (a.mocap_rejected_gate, a.mocap_accepted) == (b.mocap_rejected_gate, b.mocap_accepted)
+    assert a.mocap_rejected_gate >= 1
+
+
+@pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")
+def test_gain_codes_match_numpy():
+    P = np.eye(15) * 1e-4
+    R = np.diag([1e-6] * 3 + [3e-6] * 3)
+    y = np.full(6, 1e-3)
+    out = np.empty(241)
+    for P_case, R_case, code in ((P, R, eskf_kernel.ACCEPTED), (P, np.zeros((6, 6)) - np.eye(6) * 1e-4,
+                                                                   eskf_kernel.SINGULAR),
+                                 (P * math.nan, R, eskf_kernel.NONFINITE_D2)):
+        assert KERNEL.gain(P_case, y, R_case, 1e30, out) == code
+        assert estimator._gain_numpy(P_case, y, R_case, 1e30)[0] == code
+    assert KERNEL.gain(P, y * 1e3, R, 22.458, out) == eskf_kernel.GATED
+    assert estimator._gain_numpy(P, y * 1e3, R, 22.458)[0] == eskf_kernel.GATED

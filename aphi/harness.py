@@ -25,9 +25,10 @@ from aphi_base.params import RobotParams, SensorParams, WorldParams
 from aphi_base.rotation import quat_to_euler, quat_to_matrix
 from aphi_base.rotor_limits import thrust_rate_bounds
 from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
+from aphi_control.core import eskf_kernel
 from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
 from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost, load_safety_params
-from aphi_control.core.state import ControllerInput, controller_input_from_body
+from aphi_control.core.state import ControllerInput, all_finite, controller_input_with_attitude
 from aphi_faults import GRAPH_ONLY_FAULTS, CommandStall, FaultyController, SensorFaults, parse_faults, rotor_loss_from
 
 FEEDBACKS = ("truth", "estimated")
@@ -210,6 +211,8 @@ class ClosedLoop:
         """Commands with a non-finite element that reached the command stream (the supervisor blocks them)."""
         self._ref = ReferenceHorizon.hold(np.zeros(3), 0.0, N, T_st)
         self._nmpc = self.supervisor.inner
+        self._kernel = eskf_kernel.enabled_kernel() if feedback == "estimated" else None
+        """The estimated feedback's C kernel (None: off or not loaded; the numpy code)."""
         """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
 
     # ------------------------------------------------------------------ feedback
@@ -237,12 +240,13 @@ class ClosedLoop:
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
-        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values
-        self._R_est = quat_to_matrix(q)
+        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values (new arrays)
         f = self.ft_filter.force_surface() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         if f is None:
             f = np.zeros(3)
-        return controller_input_from_body(t, p, v, q, omega, f, self.o_be, valid=bool(valid), R_world_body=self._R_est)
+        inp, self._R_est = controller_input_with_attitude(t, p, v, q, omega, f, self.o_be, valid=bool(valid),
+                                                           kernel=self._kernel)
+        return inp
 
     # ------------------------------------------------------------------ run
 
@@ -260,7 +264,7 @@ class ClosedLoop:
         w = np.asarray(res.rotor_speed_cmd_hz, dtype=float)
         if self.command_stall.blocks(t):
             return None
-        if not np.isfinite(w).all():
+        if not all_finite(w):
             self.nonfinite_commands += 1
         self.rotorcraft.note_command(t)
         return w

@@ -39,8 +39,8 @@ def _feed(est: Eskf, seed: int = 3, periods: int = 150) -> list:
 @pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")
 def test_filter_with_the_kernel_equals_numpy(monkeypatch):
     calls = []
-    original = estimator._gain_numpy
-    monkeypatch.setattr(estimator, "_gain_numpy", lambda *a: calls.append(1) or original(*a))
+    original = estimator.gain_numpy
+    monkeypatch.setattr(estimator, "gain_numpy", lambda *a: calls.append(1) or original(*a))
     ref = _filter(False, monkeypatch)
     ok_ref = _feed(ref)
     n_numpy = len(calls)
@@ -65,6 +65,25 @@ def test_gain_codes_match_numpy():
                                                                    eskf_kernel.SINGULAR),
                                  (P * math.nan, R, eskf_kernel.NONFINITE_D2)):
         assert KERNEL.gain(P_case, y, R_case, 1e30, out) == code
-        assert estimator._gain_numpy(P_case, y, R_case, 1e30)[0] == code
+        assert estimator.gain_numpy(P_case, y, R_case, 1e30)[0] == code
     assert KERNEL.gain(P, y * 1e3, R, 22.458, out) == eskf_kernel.GATED
-    assert estimator._gain_numpy(P, y * 1e3, R, 22.458)[0] == eskf_kernel.GATED
+    assert estimator.gain_numpy(P, y * 1e3, R, 22.458)[0] == eskf_kernel.GATED
+
+
+@pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")
+def test_controller_input_with_the_kernel_equals_numpy():
+    from aphi_control.core.state import controller_input_with_attitude
+
+    rng = np.random.default_rng(5)
+    o = np.array([0.0, 0.35, -0.02])
+    for trial in range(50):
+        q = rng.normal(size=4)
+        p, v, w = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+        if trial == 7:
+            w[1] = math.nan  # the numpy path (the kernel refuses non-finite input)
+        ref, R_ref = controller_input_with_attitude(0.5, p, v, q, w.copy(), np.ones(3), o, valid=True)
+        got, R_got = controller_input_with_attitude(0.5, p, v, q, w.copy(), np.ones(3), o, valid=True, kernel=KERNEL)
+        assert R_got.tobytes() == R_ref.tobytes()
+        for name in ("p_world_ee", "v_world_ee", "eta", "omega_body", "f_contact_surface", "q_world_body"):
+            assert getattr(got, name).tobytes() == getattr(ref, name).tobytes(), (trial, name)
+        assert (got.t, got.valid) == (ref.t, ref.valid)

@@ -1,7 +1,8 @@
-/* The covariance arithmetic of the ESKF (aphi_control/core/estimator.py) in C: Eskf._propagate
- * (a chunk's transition matrix and P <- phi P phi^T + Q) and the linear algebra of
- * Eskf.update_mocap (S = H P H^T + R, X = S^-1 [y, H P], the gate's d^2, the correction dx and
- * the posterior covariance of _corrected).  numpy's matrix products, dot products and
+/* The numpy arithmetic of the estimated feedback in C: the ESKF's covariance (aphi_control/core/
+ * estimator.py: Eskf._propagate, a chunk's transition matrix and P <- phi P phi^T + Q, and the
+ * linear algebra of Eskf.update_mocap: S = H P H^T + R, X = S^-1 [y, H P], the gate's d^2, the
+ * correction dx and the posterior covariance of _corrected) and the estimate's conversion to the
+ * controller input (state.controller_input_from_body).  numpy's matrix products, dot products and
  * np.linalg.solve are calls of its bundled OpenBLAS; this file calls the very same functions
  * (their addresses from numpy_blas.py) with the arguments numpy passes, and does the elementwise
  * arithmetic in numpy's order (compiled without fused multiply-adds or fast math), so the results
@@ -181,4 +182,50 @@ int aphi_eskf_gain(const void *blas, const double *P, const double *y, const dou
         if (!isfinite(out[1 + i]))
             return 4;
     return 5;
+}
+
+/* state.controller_input_from_body of the estimate (the numpy and Python-float code it stands
+ * for: quat_to_matrix, ee_from_body's two products R @ o and R @ (omega x o) through numpy's
+ * dgemv, matrix_to_euler, q / sqrt(q . q) through numpy's ddot).  q (4), p, v, omega, o (3) the
+ * body state and the tip offset.  out (22): R (9, row-major), p_world_ee, v_world_ee, eta (3 each),
+ * the unit q (4).  Returns 0 (nothing done: the caller runs the Python code) unless every input is
+ * finite. */
+int aphi_input_from_body(const void *blas, const double *q_in, const double *p, const double *v, const double *om,
+                         const double *o, double *out)
+{
+    const Blas *b = (const Blas *)blas;
+    const double *ins[5] = {q_in, p, v, om, o};
+    const int lens[5] = {4, 3, 3, 3, 3};
+    for (int k = 0; k < 5; ++k)
+        for (int i = 0; i < lens[k]; ++i)
+            if (!isfinite(ins[k][i]))
+                return 0;
+    double w = q_in[0], x = q_in[1], y = q_in[2], z = q_in[3];
+    const double n = sqrt(w * w + x * x + y * y + z * z);
+    if (!(n > 0.0))
+        return 0;  /* Python's ZeroDivisionError */
+    w = w / n; x = x / n; y = y / n; z = z / n;
+    double *R = out;
+    R[0] = 1.0 - 2.0 * (y * y + z * z); R[1] = 2.0 * (x * y - w * z); R[2] = 2.0 * (x * z + w * y);
+    R[3] = 2.0 * (x * y + w * z); R[4] = 1.0 - 2.0 * (x * x + z * z); R[5] = 2.0 * (y * z - w * x);
+    R[6] = 2.0 * (x * z - w * y); R[7] = 2.0 * (y * z + w * x); R[8] = 1.0 - 2.0 * (x * x + y * y);
+    double Ro[3], c[3], Rc[3];
+    b->gemv(COL_MAJOR, TRANS, 3, 3, 1.0, R, 3, o, 1, 0.0, Ro, 1);
+    c[0] = om[1] * o[2] - om[2] * o[1];
+    c[1] = om[2] * o[0] - om[0] * o[2];
+    c[2] = om[0] * o[1] - om[1] * o[0];
+    b->gemv(COL_MAJOR, TRANS, 3, 3, 1.0, R, 3, c, 1, 0.0, Rc, 1);
+    for (int i = 0; i < 3; ++i) {
+        out[9 + i] = p[i] + Ro[i];
+        out[12 + i] = v[i] + Rc[i];
+    }
+    double r20 = R[6] < 1.0 ? R[6] : 1.0;  /* max(-1.0, min(1.0, R[2, 0])) of Python */
+    r20 = r20 > -1.0 ? r20 : -1.0;
+    out[15] = atan2(R[7], R[8]);
+    out[16] = -asin(r20);
+    out[17] = atan2(R[3], R[0]);
+    const double norm = sqrt(0.0 + b->dot(4, q_in, 1, q_in, 1));
+    for (int i = 0; i < 4; ++i)
+        out[18 + i] = q_in[i] / norm;
+    return 1;
 }

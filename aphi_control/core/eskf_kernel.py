@@ -1,5 +1,6 @@
-"""The ESKF's covariance arithmetic in C (eskf_kernel.c): ``Eskf._propagate`` and the linear
-algebra of ``Eskf.update_mocap``, through numpy's own OpenBLAS / LAPACK functions.
+"""The estimated feedback's numpy arithmetic in C (eskf_kernel.c): ``Eskf._propagate``, the linear
+algebra of ``Eskf.update_mocap`` and ``state.controller_input_from_body``, through numpy's own
+OpenBLAS / LAPACK functions.
 
 numpy computes its small matrix products with its bundled OpenBLAS (dgemm, dgemv, ddot: fused
 multiply-adds and their own summation order) and ``np.linalg.solve`` with its LAPACK dgesv; the
@@ -18,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, load_kernel
+from aphi_control.core.eskf_covariance import (ACCEPTED, GATED, MEAS_IDX, NONFINITE_D2, NONFINITE_POST,  # noqa: F401
+                                              SINGULAR, UNDECIDED, _corrected, propagate_numpy)
 from aphi_control.core.qp.numpy_blas import numpy_symbol_address
 
 _SOURCE = Path(__file__).with_name("eskf_kernel.c")
@@ -26,8 +29,6 @@ _SYMBOLS = (("scipy_cblas_dgemm64_", "cblas_dgemm64_"), ("scipy_cblas_dgemv64_",
             ("scipy_cblas_ddot64_", "cblas_ddot64_"), ("scipy_dgesv_64_", "dgesv_64_"))
 """numpy's dgemm, dgemv, ddot (CBLAS) and dgesv (LAPACK), 64-bit integers, in the kernel's order."""
 
-ACCEPTED, SINGULAR, NONFINITE_D2, GATED, NONFINITE_POST, UNDECIDED = range(6)
-"""aphi_eskf_gain's return codes (eskf_kernel.c)."""
 
 ENABLED = C_KERNELS
 """Whether the estimator uses the kernel (tests switch it off to run the numpy twin)."""
@@ -42,6 +43,7 @@ class EskfKernel:
         self.blas = ctypes.c_void_p(self._blas_array.ctypes.data)
         self._propagate = lib.aphi_eskf_propagate
         self._gain = lib.aphi_eskf_gain
+        self._input = lib.aphi_input_from_body
 
     def propagate(self, H: np.ndarray, P: np.ndarray, par: np.ndarray) -> np.ndarray | None:
         """phi P phi^T + Q over the history rows ``H`` (n, 31), as Eskf._propagate; None if not covered."""
@@ -55,12 +57,21 @@ class EskfKernel:
         return self._gain(self.blas, P.ctypes.data, y.ctypes.data, R.ctypes.data, gate, out.ctypes.data)
 
 
+    def input_from_body(self, q: np.ndarray, p: np.ndarray, v: np.ndarray, omega: np.ndarray,
+                        o: np.ndarray) -> np.ndarray | None:
+        """(22,): R_world_body (9, row-major), p_world_ee, v_world_ee, eta, the unit q of
+        ``controller_input_from_body`` (float64 contiguous inputs); None for a non-finite input."""
+        out = np.empty(22)
+        if not self._input(self.blas, q.ctypes.data, p.ctypes.data, v.ctypes.data, omega.ctypes.data, o.ctypes.data,
+                           out.ctypes.data):
+            return None
+        return out
+
+
 def _reference_gain(P, y, R):
     """The numpy code of Eskf.update_mocap / _corrected (d2, dx, P_post), for the load check."""
-    from aphi_control.core.estimator import _MEAS_IDX, _corrected
-
-    PHt = P.take(_MEAS_IDX, axis=1)
-    S = PHt.take(_MEAS_IDX, axis=0) + R
+    PHt = P.take(MEAS_IDX, axis=1)
+    S = PHt.take(MEAS_IDX, axis=0) + R
     rhs = np.empty((6, 16))
     rhs[:, 0] = y
     rhs[:, 1:] = PHt.T
@@ -72,9 +83,20 @@ def _reference_gain(P, y, R):
 def _matches_numpy(k: EskfKernel) -> bool:
     """The kernel's gain and propagation equal numpy's bit for bit on fixed random inputs
     (covariances of the filter's scale, innovations with and without the attitude reset)."""
-    from aphi_control.core.estimator import _propagate_numpy
+
+    from aphi_base.rotation import quat_to_matrix
+    from aphi_control.core.state import controller_input_from_body
 
     rng = np.random.default_rng(20261218)
+    for _ in range(40):  # the body state -> controller input conversion
+        q, p, v, w, o = rng.normal(size=4) * 0.7, rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), \
+            rng.normal(size=3) * 0.2
+        R = quat_to_matrix(q)
+        inp = controller_input_from_body(0.0, p, v, q, w, np.zeros(3), o, R_world_body=R)
+        got = k.input_from_body(q, p, v, w, o)
+        want = np.concatenate((R.reshape(9), inp.p_world_ee, inp.v_world_ee, inp.eta, inp.q_world_body))
+        if got is None or got.tobytes() != want.tobytes():
+            return False
     R = np.diag([1e-6] * 3 + [3e-6] * 3)
     out = np.empty(241)
     for trial in range(40):
@@ -93,7 +115,7 @@ def _matches_numpy(k: EskfKernel) -> bool:
         H[:, 1] = 1e-3 + rng.normal(size=n) * 1e-5
         par = np.array([1e-4, 1e-6, 1e-8, 1e-10])
         Pn = k.propagate(H, P, par)
-        if Pn is None or Pn.tobytes() != _propagate_numpy(H, P, *par.tolist()).tobytes():
+        if Pn is None or Pn.tobytes() != propagate_numpy(H, P, *par.tolist()).tobytes():
             return False
     return True
 
@@ -109,6 +131,7 @@ def load() -> EskfKernel | None:
     lib = load_kernel(_SOURCE, tag="aphi_eskf_kernel", cflags=EXACT_CFLAGS)
     lib.aphi_eskf_propagate.restype, lib.aphi_eskf_propagate.argtypes = _I, [_P, _P, _I, _P, _P, _P]
     lib.aphi_eskf_gain.restype, lib.aphi_eskf_gain.argtypes = _I, [_P, _P, _P, _P, _D, _P]
+    lib.aphi_input_from_body.restype, lib.aphi_input_from_body.argtypes = _I, [_P] * 7
     kernel = EskfKernel(lib, addresses)
     return kernel if _matches_numpy(kernel) else None
 

@@ -33,6 +33,7 @@ from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import eskf_kernel, rate_kernel
+from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, gain_numpy, propagate_numpy
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -50,22 +51,7 @@ _RB = slice(21, 30)  # mean rotation over the step, row-major (used for the bias
 _ONE = 30  # constant 1 (sums of the chunk weights come out of the same matrix product)
 _NCOL = 31
 
-_MEAS_IDX = np.array([0, 1, 2, 6, 7, 8])  # H selects dp and dtheta
 
-
-def _phi_flat() -> np.ndarray:
-    """Flat indices into the (15, 15) transition matrix of the entries :meth:`Eskf._propagate`
-    writes: dp <- dv (diagonal), dp <- dtheta, dp <- dba, dv <- dtheta, dv <- dba, dtheta <- dbg."""
-    idx = [i * 15 + i + 3 for i in range(3)]
-    for r0, c0 in ((0, 6), (0, 9), (3, 6), (3, 9), (6, 12)):
-        idx += [(r0 + i) * 15 + c0 + j for i in range(3) for j in range(3)]
-    return np.array(idx)
-
-
-_PHI_FLAT = _phi_flat()
-#: Flat indices of Q's non-zero entries: 15 diagonal, then the p-v blocks (both triangles).
-_Q_IDX = np.array([i * 15 + i for i in range(15)] + [i * 15 + i + 3 for i in range(3)]
-                  + [(i + 3) * 15 + i for i in range(3)])
 
 
 # --------------------------------------------------------------------------- parameters
@@ -239,11 +225,6 @@ def _quat_to_tuple9(w, x, y, z):
         2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
         2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
     )
-
-
-def _skew(v) -> np.ndarray:
-    x, y, z = v
-    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 
 class Eskf(rate_kernel.PointerCache):
@@ -494,13 +475,13 @@ class Eskf(rate_kernel.PointerCache):
         y[:3] = p_m - row[_P]
         y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(row[_Q].tolist())))
         code, d2, dx, P_post = self._gain(P, y)
-        if code == eskf_kernel.GATED:
+        if code == GATED:
             self.mocap_rejected_gate += 1
             self._gate_run += 1
             if 0 < self.params.gate_reset_count <= self._gate_run:
                 self._reinitialize(j, p_m, q_m, t_c)
             return False
-        if code != eskf_kernel.ACCEPTED:
+        if code != ACCEPTED:
             self.mocap_rejected_nonfinite += 1
             return False
         self._apply_correction(j, dx, P_post)
@@ -510,16 +491,16 @@ class Eskf(rate_kernel.PointerCache):
         return True
 
     def _gain(self, P: np.ndarray, y: np.ndarray) -> tuple:
-        """:func:`_gain_numpy` (in the C kernel when it is loaded and decides it, the same values)."""
+        """:func:`~aphi_control.core.eskf_covariance.gain_numpy` (in the C kernel when it is loaded and decides it, the same values)."""
         k = self._ek
         if k is not None and P.flags.c_contiguous:
             out = np.empty(241)
             code = k.gain(P, y, self._R_meas, self.params.gate_chi2, out)
-            if code == eskf_kernel.ACCEPTED:
+            if code == ACCEPTED:
                 return code, float(out[0]), out[1:16], out[16:].reshape(15, 15)
-            if code != eskf_kernel.UNDECIDED:
+            if code != UNDECIDED:
                 return code, float(out[0]), None, None
-        return _gain_numpy(P, y, self._R_meas, self.params.gate_chi2)
+        return gain_numpy(P, y, self._R_meas, self.params.gate_chi2)
 
     def _covariance_at(self, j: int) -> np.ndarray:
         """The covariance at row ``j``: the newest snapshot at or before it, propagated to ``j``."""
@@ -564,9 +545,7 @@ class Eskf(rate_kernel.PointerCache):
         else:
             accel = np.zeros(3)
         age = self._t - self._t_mocap
-        std_max = math.sqrt(max(P[0, 0], P[1, 1], P[2, 2]))
-        finite = math.isfinite(float(row.sum()) + float(P.sum()))
-        valid = finite and age <= self.params.max_mocap_age_s and std_max <= self.params.max_position_std_m
+        valid = self._valid(row, P)
         st = EstimatorState(
             t=self._t,
             p_world_body=row[_P].copy(),
@@ -592,6 +571,18 @@ class Eskf(rate_kernel.PointerCache):
         self._cache = st
         return st
 
+    def _valid(self, row: np.ndarray, P: np.ndarray | None = None) -> bool:
+        """:attr:`EstimatorState.valid` of the latest history ``row`` with ``P`` the covariance
+        propagated to it (None: propagated here): everything finite, motion capture recent
+        enough, every position standard deviation within the bound."""
+        if P is None:
+            s_idx, s_P = self._snaps[-1]
+            P = self._propagate(s_P, s_idx, self._m) if self._m > s_idx else s_P
+        std_max = math.sqrt(max(P[0, 0], P[1, 1], P[2, 2]))
+        finite = math.isfinite(float(row.sum()) + float(P.sum()))
+        return finite and self._t - self._t_mocap <= self.params.max_mocap_age_s \
+            and std_max <= self.params.max_position_std_m
+
     def _attitude_and_rate(self, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_world_body of the history ``row`` in the hemisphere q_w >= 0 (4,) and the
         bias-corrected angular rate omega_body (3,) rad/s of the latest IMU sample."""
@@ -608,7 +599,8 @@ class Eskf(rate_kernel.PointerCache):
         are below ``max_position_std_m ** 2`` (and that it is finite): the C kernel computes them
         with the sum of the absolute values of their terms, and when each one is farther from
         the bound than 1e-9 of that sum (rounding is below 1e-14 of it) the comparison is the
-        one :meth:`state` makes; otherwise (and before the kernel may run) :meth:`state` decides."""
+        one :meth:`state` makes; otherwise (and before the kernel may run) :meth:`_valid` decides on
+        the covariance propagated to now, as :meth:`state` does (without building the state)."""
         if not self._initialized:
             raise SensorDataError("estimator not initialised: no pose yet")
         m = self._m
@@ -616,7 +608,7 @@ class Eskf(rate_kernel.PointerCache):
         q, omega = self._attitude_and_rate(row)
         within = self._position_std_within()
         if within is None:
-            valid = self.state().valid
+            valid = self._cache.valid if self._cache is not None else self._valid(row)
         else:
             valid = within and self._t - self._t_mocap <= self.params.max_mocap_age_s
         return self._t, row[_P].copy(), row[_V].copy(), q, omega, valid
@@ -660,14 +652,14 @@ class Eskf(rate_kernel.PointerCache):
 
     def _propagate(self, P: np.ndarray, g0: int, g1: int) -> np.ndarray:
         """Covariance at row ``g1`` from ``P`` at row ``g0`` over the stored samples between
-        (:func:`_propagate_numpy`; in the C kernel when it is loaded, the same values)."""
+        (:func:`~aphi_control.core.eskf_covariance.propagate_numpy`; in the C kernel when it is loaded, the same values)."""
         H = self._h[g0 + 1 - self._base: g1 + 1 - self._base]
         k = self._ek
         if k is not None and P.flags.c_contiguous:
             Pn = k.propagate(H, P, self._epar)
             if Pn is not None:
                 return Pn
-        return _propagate_numpy(H, P, self._var_a, self._var_g, self._var_ba, self._var_bg)
+        return propagate_numpy(H, P, self._var_a, self._var_g, self._var_ba, self._var_bg)
 
     def _push_snapshot(self, g: int, P: np.ndarray) -> None:
         snaps = self._snaps
@@ -750,71 +742,6 @@ class Eskf(rate_kernel.PointerCache):
         self.reinitializations += 1
 
 
-def _propagate_numpy(H: np.ndarray, P: np.ndarray, var_a: float, var_g: float, var_ba: float,
-                     var_bg: float) -> np.ndarray:
-    """Covariance after the stored samples ``H`` (n >= 1 history rows) from ``P`` (15, 15).
-
-    One transition matrix for the whole chunk, built from the single and double integrals of
-    the F_W specific force (dv, W) and of the rotation (B, E) over the stored samples:
-    ``dp <- dv: T``, ``dp <- dtheta: -[W]x``, ``dp <- dba: -E``, ``dv <- dtheta: -[dv]x``,
-    ``dv <- dba: -B``, ``dtheta <- dbg: -B``.  The gyro-bias -> velocity/position terms inside
-    one chunk are of second order in its length (about 5e-4 of the dtheta <- dbg term over
-    10 ms) and are left out, as a first-order discretisation at the chunk length does.
-    """
-    # the chunk's weights in Python floats (the elementwise operations of the vector form, so
-    # the same floats): dt, dt lever, dt^2, dt^2 lever, dt^2 lever^2 per stored sample
-    rows = H[:, 0:2].tolist()
-    t_end = rows[-1][_T]
-    w_dt, w_dl, w_d2, w_s2l, w_s2ll = [], [], [], [], []
-    for t_i, dt in rows:
-        lever = (t_end - t_i) + 0.5 * dt  # from the middle of each step to the chunk end
-        dt2 = dt * dt
-        s2l = dt2 * lever
-        w_dt.append(dt)
-        w_dl.append(dt * lever)
-        w_d2.append(dt2)
-        w_s2l.append(s2l)
-        w_s2ll.append(s2l * lever)
-    M0, M1, M2, M3, M4 = (np.array((w_dt, w_dl, w_d2, w_s2l, w_s2ll)) @ H[:, 18:31]).tolist()
-    tc, s2, s2l, s2ll = M0[12], M2[12], M3[12], M4[12]
-    dvx, dvy, dvz = M0[0:3]
-    wx, wy, wz = M1[0:3]
-    nB = [-x for x in M0[3:12]]
-    phi = np.eye(15)  # tc at dp <- dv, -[W]x, -E, -[dv]x, -B, -B (the order of _PHI_FLAT)
-    phi.flat[_PHI_FLAT] = ([tc, tc, tc, 0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0] + [-x for x in M1[3:12]]
-                           + [0.0, dvz, -dvy, -dvz, 0.0, dvx, dvy, -dvx, 0.0] + nB + nB)
-    Pn = phi @ P @ phi.T
-    qpp, qvv, qpv = var_a * s2ll, var_a * s2, var_a * s2l
-    qtt, qba, qbg = var_g * s2, var_ba * tc, var_bg * tc
-    Pn.flat[_Q_IDX] += np.array([qpp] * 3 + [qvv] * 3 + [qtt] * 3 + [qba] * 3 + [qbg] * 3 + [qpv] * 6)
-    return Pn
-
-
-def _gain_numpy(P: np.ndarray, y: np.ndarray, R_meas: np.ndarray, gate: float) -> tuple:
-    """(code, d2, dx, P_post) of a motion-capture innovation ``y`` (6,) at the covariance ``P``:
-    S = H P H^T + R, X = S^-1 [y, H P], the Mahalanobis d2 = y^T S^-1 y, the correction and the
-    posterior (:func:`_corrected`); the codes of :mod:`~aphi_control.core.eskf_kernel` (dx and
-    P_post None unless ACCEPTED)."""
-    PHt = P.take(_MEAS_IDX, axis=1)
-    S = PHt.take(_MEAS_IDX, axis=0) + R_meas
-    rhs = np.empty((6, 16))  # np.column_stack((y, PHt.T)), the same values
-    rhs[:, 0] = y
-    rhs[:, 1:] = PHt.T
-    try:
-        X = np.linalg.solve(S, rhs)
-    except np.linalg.LinAlgError:
-        return eskf_kernel.SINGULAR, math.nan, None, None
-    d2 = float(y @ X[:, 0])
-    if not math.isfinite(d2):
-        return eskf_kernel.NONFINITE_D2, d2, None, None
-    if d2 > gate:
-        return eskf_kernel.GATED, d2, None, None
-    dx, P_post = _corrected(P, PHt, X)
-    if not (math.isfinite(float(dx.sum())) and math.isfinite(float(P_post.sum()))):
-        return eskf_kernel.NONFINITE_POST, d2, None, None
-    return eskf_kernel.ACCEPTED, d2, dx, P_post
-
-
 def _finite_pose(t_capture, p_world_body, q_world_body):
     """(t (s), p (3,), unit q (4,)) of a motion-capture sample, or None if it is non-finite (or a
     zero quaternion).  Raises SensorDataError on a wrong number of entries."""
@@ -829,20 +756,6 @@ def _finite_pose(t_capture, p_world_body, q_world_body):
     if not (math.isfinite(t_c) and all(math.isfinite(x) for x in vals) and 1e-6 < nq < 1e150):
         return None
     return t_c, np.array(vals[:3]), np.array(vals[3:]) / nq
-
-
-def _corrected(P: np.ndarray, PHt: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The Kalman correction dx (15,) and the posterior covariance from ``X = S^-1 [y, H P]``."""
-    dx = PHt @ X[:, 0]
-    P_post = P - PHt @ X[:, 1:]
-    dth = dx[6:9].tolist()
-    if dth[0] * dth[0] + dth[1] * dth[1] + dth[2] * dth[2] > 1e-6:
-        # reset Jacobian of the global attitude error, G = I + [dtheta / 2]x on the attitude
-        # block, skipped below 1 mrad (docs/ESTIMATOR.md)
-        G = np.eye(15)
-        G[6:9, 6:9] += 0.5 * _skew(dth)
-        P_post = G @ P_post @ G.T
-    return dx, 0.5 * (P_post + P_post.T)
 
 
 # --------------------------------------------------------------------------- quaternions

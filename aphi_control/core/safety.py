@@ -50,7 +50,7 @@ import numpy as np
 from aphi_base.config_reader import config_dir, packaged_parameters
 from aphi_base.errors import ConfigError
 from aphi_base.schema import section_values
-from aphi_control.core.state import ControllerInput
+from aphi_control.core.state import ControllerInput, all_finite
 from aphi_base.trajectory import ReferenceHorizon, Waypoint, WaypointTrajectory
 
 MODE_NOMINAL = "nominal"
@@ -446,7 +446,7 @@ class SafetySupervisor:
         res = self.controller.step(inp, ref)
         w = np.asarray(res.rotor_speed_cmd_hz, dtype=float)
         g = np.asarray(res.gamma_cmd_n, dtype=float)
-        if w.shape != self._last_command.shape or not np.isfinite(w).all() or not np.isfinite(g).all():
+        if w.shape != self._last_command.shape or not all_finite(w) or not all_finite(g):
             self.safety_counters.nonfinite_commands_blocked += 1
             inner = self.inner
             if hasattr(inner, "gamma_cmd") and np.isfinite(self._last_gamma).all():

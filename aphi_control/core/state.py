@@ -14,6 +14,22 @@ import numpy as np
 from aphi_base.rotation import matrix_to_euler, quat_to_matrix
 
 
+def all_finite(a: np.ndarray) -> bool:
+    """``np.isfinite(a).all()`` of a numeric array (a 1-D one through Python floats: the same
+    answer without a ufunc and a reduction per call)."""
+    if a.ndim == 1 and a.dtype.kind == "f":
+        return all(map(math.isfinite, a.tolist()))
+    return bool(np.isfinite(a).all())
+
+
+def _all_finite_values(values) -> bool:
+    """Whether every element of every item of ``values`` (arrays or array-likes) is finite."""
+    for v in values:
+        if not all_finite(v if isinstance(v, np.ndarray) else np.asarray(v)):
+            return False
+    return True
+
+
 @dataclass
 class ControllerInput:
     """What a controller is fed each step (all finite unless ``valid`` is False)."""
@@ -37,8 +53,8 @@ class ControllerInput:
     (the quaternion-attitude NMPC uses it; None: built from ``eta``)."""
 
     def is_finite(self) -> bool:
-        return bool(np.isfinite(np.concatenate((np.ravel(self.p_world_ee), np.ravel(self.v_world_ee), np.ravel(self.eta),
-                                                np.ravel(self.omega_body), np.ravel(self.f_contact_surface)))).all())
+        """Whether every element of the five vectors is finite."""
+        return _all_finite_values((self.p_world_ee, self.v_world_ee, self.eta, self.omega_body, self.f_contact_surface))
 
 
 def ee_from_body(p_world_body, v_world_body, R_world_body, omega_body, o_body_ee):
@@ -67,3 +83,27 @@ def controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omeg
                            omega_body=np.array(omega_body, dtype=float),
                            f_contact_surface=np.array(f_contact_surface, dtype=float), valid=valid,
                            q_world_body=q / norm)
+
+
+def _plain(a, n: int) -> bool:
+    """Whether ``a`` is a C-contiguous float64 ndarray of shape (n,) (what the kernel reads)."""
+    return type(a) is np.ndarray and a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous
+
+
+def controller_input_with_attitude(t, p_world_body, v_world_body, q_world_body, omega_body, f_contact_surface,
+                                   o_body_ee, valid: bool = True, kernel=None) -> tuple[ControllerInput, np.ndarray]:
+    """(:func:`controller_input_from_body`, R_world_body (3, 3) = ``quat_to_matrix(q_world_body)``):
+    the same values; through ``kernel`` (an :class:`~aphi_control.core.eskf_kernel.EskfKernel`,
+    or None) when the vectors are float arrays of their shapes, ``omega_body`` and
+    ``f_contact_surface`` then used as given (the caller passes arrays of its own)."""
+    k = kernel
+    if k is not None and _plain(q_world_body, 4) and _plain(p_world_body, 3) and _plain(v_world_body, 3) \
+            and _plain(omega_body, 3) and _plain(o_body_ee, 3) and _plain(f_contact_surface, 3):
+        out = k.input_from_body(q_world_body, p_world_body, v_world_body, omega_body, o_body_ee)
+        if out is not None:
+            return ControllerInput(t=float(t), p_world_ee=out[9:12], v_world_ee=out[12:15], eta=out[15:18],
+                                   omega_body=omega_body, f_contact_surface=f_contact_surface, valid=valid,
+                                   q_world_body=out[18:22]), out[0:9].reshape(3, 3)
+    R = quat_to_matrix(q_world_body)
+    return controller_input_from_body(t, p_world_body, v_world_body, q_world_body, omega_body, f_contact_surface,
+                                      o_body_ee, valid=valid, R_world_body=R), R

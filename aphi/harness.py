@@ -97,8 +97,9 @@ class ClosedLoopLog:
         return ClosedLoopLog(**out)
 
 
-#: The float columns of one control step's row (:class:`StepRows`): ClosedLoopLog field, width.
-ROW_FIELDS = (("t", 1), ("p_world_ee", 3), ("v_world_ee", 3), ("eta", 3), ("omega_body", 3), ("p_ref", 3),
+#: The float columns of one control step's row (:class:`StepRows`): ClosedLoopLog field, width (the
+#: truth's attitude as its quaternion: :meth:`StepRows.into` converts it to the log's ``eta``).
+ROW_FIELDS = (("t", 1), ("p_world_ee", 3), ("v_world_ee", 3), ("q_world_body", 4), ("omega_body", 3), ("p_ref", 3),
               ("p_des", 3), ("v_ref", 3), ("eta_ref", 3), ("f_ref", 3), ("f_contact_truth", 3),
               ("f_contact_meas", 3), ("gamma_prev", 6), ("gamma_cmd", 6), ("u", 6), ("u_solver", 6),
               ("thrust_applied", 6), ("t_solve_ms", 1), ("t_lin_ms", 1), ("t_qp_ms", 1))
@@ -125,11 +126,16 @@ class StepRows:
         row[-1] = t_qp_ms
 
     def into(self, log: "ClosedLoopLog", K: int) -> None:
-        """The first ``K`` rows into the log's fields."""
+        """The first ``K`` rows into the log's fields (``eta``: ``quat_to_euler`` of each row's
+        quaternion, the values the step would have logged)."""
         col = 0
         for name, width in ROW_FIELDS:
             block = self.rows[:K, col:col + width]
-            getattr(log, name)[:K] = block[:, 0] if width == 1 else block
+            if name == "q_world_body":
+                for k, q in enumerate(block.tolist()):
+                    log.eta[k] = quat_to_euler(q)
+            else:
+                getattr(log, name)[:K] = block[:, 0] if width == 1 else block
             col += width
 
 
@@ -338,19 +344,20 @@ class ClosedLoop:
             out, log.body_collision[k] = self._actuate(t, self._command(t, res))
             if progress is not None and k % 250 == 0:
                 progress(out.t, time.perf_counter() - wall0)
-        log.wall_time_s = time.perf_counter() - wall0
         self._rows.into(log, K)
+        log.phase = [self.trajectory.phase(t) for t in log.t[:K].tolist()]
+        log.wall_time_s = time.perf_counter() - wall0  # with the log's conversions
         log.u_lo[:K], log.u_hi[:K] = thrust_rate_bounds(self.robot, log.gamma_prev[:K])  # elementwise: the per-row values
         log.counters = dict(self.controller.counters.as_dict())
         return log
 
     def _log_step(self, log: ClosedLoopLog, k: int, out, inp: ControllerInput, ref: ReferenceHorizon,
                   gamma_prev: np.ndarray, res) -> None:
-        used_ref = getattr(self.controller, "_ref", None) or ref
+        used_ref = self._used_ref() or ref
         tr = out.truth
         u_solver = getattr(res, "u_solver", None)
         self._rows.write(k, out.t, (
-            tr.p_world_ee, tr.v_world_ee, quat_to_euler(tr.q_world_body), tr.omega_body, used_ref.p_world_ee[0],
+            tr.p_world_ee, tr.v_world_ee, tr.q_world_body, tr.omega_body, used_ref.p_world_ee[0],
             ref.p_world_ee[0], used_ref.v_world_ee[0], ref.eta[0], ref.f_contact_surface[0], tr.f_contact_surface,
             inp.f_contact_surface, gamma_prev, res.gamma_cmd_n, res.u, _NAN6 if u_solver is None else u_solver,
             tr.thrust_n), res.t_solve_ms, res.t_lin_ms, res.t_qp_ms)
@@ -371,8 +378,14 @@ class ClosedLoop:
         log.kappa[k] = res.kappa
         log.qp_iterations[k] = res.qp_iterations
         log.status.append(res.status)
-        log.phase.append(self.trajectory.phase(out.t))
         log.estimate_valid[k] = inp.valid
+
+    def _used_ref(self) -> ReferenceHorizon | None:
+        """``self.supervisor._ref`` (the reference the controller used: the wrapped controller's
+        modified one, else the supervisor's retract horizon, else None) without the lookup through
+        the fault injector's ``__getattr__``."""
+        inner_ref = getattr(self.faulty.controller, "_ref", None)
+        return inner_ref if inner_ref is not None else self.supervisor._used_ref
 
     def controller_gamma(self) -> np.ndarray:
         return self._nmpc.gamma_cmd.copy()

@@ -27,6 +27,9 @@ never from the F/T sensor.
 
 Randomness: one ``np.random.default_rng(seed)`` feeds all sensor noise, drawn in a fixed order
 (every step 12 normals for IMU and F/T, every mocap capture 6 more), so a seed fixes the run.
+The normals are drawn from the generator in blocks of :data:`NORMALS_BLOCK` and handed out in
+that order (``Generator.standard_normal`` keeps no state between calls: the same numbers as a
+draw per period).
 """
 from __future__ import annotations
 
@@ -46,6 +49,8 @@ from aphi_sim.core.sensors import (CONTACT_THRESHOLD_N, FtModel, GroundTruth, Im
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _OBJ_SITE = int(mujoco.mjtObj.mjOBJ_SITE)
 _ERR_EXACTLY_ONE = "step() takes exactly one of rotor_speed_hz and thrust_n"
+NORMALS_BLOCK = 4096
+"""Standard normals drawn from the generator at a time (about 80 control periods of noise)."""
 
 
 class Simulator:
@@ -136,6 +141,7 @@ class Simulator:
         self._R_S = None if world.wall.is_identity else world.wall.R_world_surface
         """R_world_surface of the wall, None when it is I (the contact force needs no rotation)."""
         self._rng = np.random.default_rng(seed)
+        self._normals_buf, self._normals_at = np.empty(0), 0
         self._kernel = self._period_kernel(sc) if period_kernel.enabled() else None
         """The C kernel of a period's physics steps (period_kernel; None: the Python loop only)."""
         self.reset(seed)
@@ -200,6 +206,7 @@ class Simulator:
         if seed is not None:
             self._seed = seed
             self._rng = np.random.default_rng(seed)
+            self._normals_buf, self._normals_at = np.empty(0), 0
         mujoco.mj_resetDataKeyframe(m, d, self._key)
         if p_world_ee is not None or yaw is not None:
             p = self.world.start_position_m if p_world_ee is None else p_world_ee
@@ -275,7 +282,7 @@ class Simulator:
         same MuJoCo calls, speed rows, noise draw, readings and counters."""
         S, k0, period = len(w), self._k + 1, self._mocap.period
         cap = [j for j in range(S) if (k0 + j) % period == 0]
-        z = self._rng.standard_normal(12 * S + 6 * len(cap))
+        z = self._normals(12 * S + 6 * len(cap))
         out = self._kernel.run(w, self._k, z)
         if out is None:  # unreachable: w.sum() is finite
             raise RuntimeError("period kernel rejected finite speeds")
@@ -329,6 +336,15 @@ class Simulator:
         samples = self._samples(k0, sd, speeds, captures, self._truth(contact) if truth else None)
         self._last = samples.output(len(sd) - 1)
         return samples if block else [samples.output(j) for j in range(len(sd) - 1)] + [self._last]
+
+    def _normals(self, n: int) -> np.ndarray:
+        """The next ``n`` standard normals of the noise stream (a view of the current block)."""
+        buf, i = self._normals_buf, self._normals_at
+        if i + n > len(buf):
+            buf = self._normals_buf = np.concatenate((buf[i:], self._rng.standard_normal(max(NORMALS_BLOCK, n))))
+            i = 0
+        self._normals_at = i + n
+        return buf[i:i + n]
 
     def _speed_rows(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(thrusts c_f w^2, speeds) of the rows of ``w`` ((S, n) Hz): a non-finite speed keeps
@@ -396,7 +412,7 @@ class Simulator:
         accelerometer, gyro, force, torque), speeds and motion-capture poses; ``truth`` (of the
         last step, or None) in the last output."""
         S = len(sd)
-        z = self._rng.standard_normal(12 * S + 6 * len(captures))
+        z = self._normals(12 * S + 6 * len(captures))
         poses = []
         if captures:  # 12 per step, 6 more after the 12 of a capture step
             noise, off, c = np.empty((S, 12)), 0, 0
@@ -419,17 +435,9 @@ class Simulator:
         """The :class:`PeriodSamples` of the steps k0 .. k0 + S - 1 from their readings ``y``
         ((S, 12)), the captured poses and their 6 standard normals each (``poses``): the
         motion-capture captures and deliveries in step order."""
-        S = len(y)
-        ts, mocap, c, dt = [], [], 0, self.dt
-        for j in range(S):
-            t = (k0 + j) * dt
-            ts.append(t)
-            if c < len(captures) and captures[c][0] == j:
-                self._mocap.capture(t, captures[c][1], captures[c][2], poses[c])
-                c += 1
-            delivered = self._mocap.deliver(t)
-            if delivered is not None:
-                mocap.append((j, delivered))
+        S, dt = len(y), self.dt
+        ts = [(k0 + j) * dt for j in range(S)]
+        mocap = self._mocap.run_steps(ts, captures, poses)
         imu, ft = self._imu.period, self._ft.period
         every = list(range(S))
         return PeriodSamples(ts, y, every if imu == 1 else [j for j in every if (k0 + j) % imu == 0],

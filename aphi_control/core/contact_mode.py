@@ -32,7 +32,9 @@ class ContactModeSwitch:
     def update(self, f_contact_surface: np.ndarray, p_world_ee: np.ndarray, p_ref_world: np.ndarray) -> int:
         """New kappa from the measured contact force (N, F_S) and the normal position error."""
         f = np.asarray(f_contact_surface, dtype=float)
-        f_norm = math.sqrt(float(f @ f))
+        # ndarray.dot: numpy's dot of two vectors (DOUBLE_dot, its BLAS ddot), as f @ f computes
+        # it, without the matmul ufunc's dispatch
+        f_norm = math.sqrt(float(f.dot(f)))
         if not math.isfinite(f_norm):
             return self.kappa  # hold the mode on a bad sample
         threshold = self.params.force_threshold_n
@@ -40,7 +42,7 @@ class ContactModeSwitch:
             threshold -= self.params.hysteresis_n
         in_contact = f_norm > threshold
         if self.use_normal_error:
-            e_n = float(self.normal_world @ (np.asarray(p_world_ee) - np.asarray(p_ref_world)))
+            e_n = float(self.normal_world.dot(np.asarray(p_world_ee) - np.asarray(p_ref_world)))
             in_contact = in_contact and abs(e_n) <= self.params.normal_error_threshold_m
         new = 1 if in_contact else 0
         if new != self.kappa:

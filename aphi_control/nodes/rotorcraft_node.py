@@ -84,6 +84,7 @@ class RotorcraftNode(c.AphiNode):
         self.core = Rotorcraft(self.robot, cfg["core"], rotor_loss=loss)
         self.join = PeriodJoin(("command",), cfg["command_timeout"], cfg["first_command_timeout"])
         self.node_counters = dict(held_commands=0, late_commands=0, duplicate_commands=0, rejected_imu=0)
+        self._rt_command_ns = -1  # real time: the stamp of the newest command a period has taken
         self.replay = Replay()
         self.pub = self.publisher(JointState, c.T.rotor_measured)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
@@ -197,9 +198,10 @@ class RotorcraftNode(c.AphiNode):
         if self.lockstep:
             got = self.join.newest_at("command", t_ns)
             cmd = got[1] if got is not None and got[0] == t_ns else None
-        else:  # real time: the newest command that has arrived (usually the one of t_{k-1})
-            got = self.join.newest_at("command", t_ns)
-            cmd = got[1] if got is not None else None
+        else:  # real time: the newest command that has arrived (usually the one of t_{k-1}), taken once
+            got = self.join.latest["command"]  # (the join's pending ones: only those stamped after t_k)
+            cmd = got[1] if got is not None and self._rt_command_ns < got[0] <= t_ns else None
+            self._rt_command_ns = got[0] if cmd is not None else self._rt_command_ns
         self.join.drop_through(t_ns)
         speeds = self.core.period(t_ns * 1e-9, cmd)
         for j, w in enumerate(speeds, start=1):

@@ -216,6 +216,14 @@ def _rotor_index(v: Values, source: str) -> None:
         raise ConfigError(source, "rotorcraft.fault_rotor", i, f"an integer in [0, {n - 1}]")
 
 
+@_rule("cpu_list", ("realtime.cpu_affinity",), "distinct CPU numbers >= 0 (each one this machine offers the "
+                                              "process: checked by aphi_ros.rt_setup when applied)")
+def _cpu_list(v: Values, source: str) -> None:
+    cpus = list(v["realtime.cpu_affinity"])
+    if any(c < 0 for c in cpus) or len(set(cpus)) != len(cpus):
+        raise ConfigError(source, "realtime.cpu_affinity", cpus, "distinct CPU numbers >= 0")
+
+
 _documented("fault_specs", (), "each NAME@T[:DURATION] of a fault this node injects (grammar and names: aphi_faults, "
                                "checked when the node parses them)")
 _documented("rate_window", (), "holds at least one sample of the monitored streams (checked by RateWatchdogParams)")

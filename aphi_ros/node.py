@@ -37,11 +37,14 @@ from aphi_base.config_reader import config_dir, flatten, packaged_parameters, un
 from aphi_base.errors import AphiError, ConfigError
 from aphi_base.schema import Entry, Schema, load_schema
 from aphi_msgs_doc.contract import CONTRACT, TOPICS, node_fqn, relative_name
+from aphi_ros import rt_setup
 from aphi_ros.matching import GATE_KEYS, MatchedPublisher, expected_peers
 
 
 T = TOPICS
 """The topic names by id (aphi_msgs_doc/topics.yaml is their one source)."""
+RT_KEYS = ("sim.mode", "realtime")
+"""Declared by every node: its process's real-time settings in realtime mode (aphi_ros/rt_setup.py)."""
 
 MODES = ("lockstep", "realtime")
 
@@ -172,9 +175,9 @@ class AphiNode(Node):
 
     @classmethod
     def declared_sections(cls) -> tuple:
-        """The schema prefixes the node declares: its ``SECTIONS`` and the matching rule's
-        :data:`aphi_ros.matching.GATE_KEYS` (read by :meth:`publisher`)."""
-        return tuple(cls.SECTIONS) + tuple(k for k in GATE_KEYS if k not in cls.SECTIONS)
+        """The schema prefixes the node declares: its ``SECTIONS``, the matching rule's
+        :data:`aphi_ros.matching.GATE_KEYS` (read by :meth:`publisher`) and :data:`RT_KEYS`."""
+        return tuple(cls.SECTIONS) + tuple(k for k in GATE_KEYS + RT_KEYS if k not in cls.SECTIONS)
 
     def _declare(self, values: Mapping) -> None:
         """Declare every parameter typed as its schema entry says.  (rclpy's declare_parameter infers
@@ -530,6 +533,7 @@ def run_node(cls, args=None) -> int:
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
         node = cls()
+        rt_setup.for_node(node)  # realtime mode: SCHED_FIFO, affinity, memory locking (realtime.*)
         executor = make_executor()
         executor.add_node(node)
         profile = _profiler()

@@ -22,6 +22,10 @@
       diagnostics_every: 25             # control periods
       faults: []                        # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
       truth_log: ""                     # npz file of the ground truth of every period, written at the end; "" = none
+    realtime:                           # every node's process in sim.mode realtime (aphi_ros/rt_setup.py)
+      priority: 50                      # SCHED_FIFO priority of all the process's threads; 0 = the default scheduler
+      cpu_affinity: []                  # CPUs the process may run on; [] = every CPU
+      lock_memory: false                # mlockall (current and future pages)
     rotorcraft:                         # the rotorcraft node
       start_armed: true                 # start running at the hover speeds (the simulation starts in hover)
       watchdog_timeout: 0.5             # s (simulated): older commands trip the input watchdog

@@ -91,10 +91,13 @@ def run_composed(node_args: dict[str, list[str]]) -> int:
 def _spin(nodes: list, stop: list, base) -> None:
     import rclpy
 
+    from aphi_ros import rt_setup
+
     executor = base.make_executor()
     for n in nodes:
         executor.add_node(n)
     clock_owner = next((n for n in nodes if not n.USE_SIM_TIME), nodes[0])  # the simulator ends the run
+    rt_setup.for_node(clock_owner)  # realtime mode: the process's SCHED_FIFO etc. (realtime.*, the simulator's)
     cpu0 = time.process_time()
     base.spin_until_finished(executor, clock_owner, stop)
     if rclpy.ok():

@@ -121,7 +121,8 @@ topics:
     rate: 250
     qos: {reliability: reliable, depth: 100, durability: transient_local}  # a late recorder still gets t = 0
     publisher: [nmpc]
-    subscribers: [rotorcraft]
+    # the simulator's reader: the real-time warm-up waits for the command of each period (aphi_ros/rt_start.py)
+    subscribers: [rotorcraft, {node: simulator, when: {sim.mode: [realtime]}}]
     lockstep: true
     units: {name: "rotor1..rotor6", velocity: "Hz (rev/s), rotor speed command", stamp: "the control period t_k it applies from"}
   aphi/rotorcraft/measured:

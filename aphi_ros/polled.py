@@ -52,6 +52,10 @@ class PolledReader:
                 self._counts[self.topic] += len(out)
         return out
 
+    def get_publisher_count(self) -> int:
+        """The writers matched to this reader (as rclpy's Subscription; 0 once destroyed)."""
+        return 0 if self._handle is None else self._handle.get_publisher_count()
+
     def destroy(self) -> None:
         if self._handle is not None:
             self._handle.destroy_when_not_in_use()

@@ -22,6 +22,7 @@
       diagnostics_every: 25             # control periods
       faults: []                        # sensor faults NAME@T[:DURATION] (aphi_faults/); empty = none
       truth_log: ""                     # npz file of the ground truth of every period, written at the end; "" = none
+      realtime_warmup: 50               # control periods stepped as the chain completes them before the wall clock anchors (realtime)
     realtime:                           # every node's process in sim.mode realtime (aphi_ros/rt_setup.py)
       priority: 50                      # SCHED_FIFO priority of all the process's threads; 0 = the default scheduler
       cpu_affinity: []                  # CPUs the process may run on; [] = every CPU

@@ -23,8 +23,14 @@ messages taken from polled readers (:mod:`aphi_ros.polled`, no executor delivery
 ``sim_time_s``, ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
 process (the launcher's /clock watch, its supervision and the stopping), ``startup_cpu_s``: {process:
 CPU-s before the first /clock (imports, parameters, solver build, discovery), ..., total}, and with ``--mode realtime``
-``periods``, ``deadline_misses``, ``deadline_miss_fraction``, ``holds``, ``catch_ups``,
-``retract``).
+``periods`` (all, the warm-up's included), ``deadline_misses``, ``deadline_miss_fraction``, ``holds``,
+``catch_ups``, ``retract``, and the simulator's per-period accounting (aphi_ros/deadlines.py):
+``tick_lateness_ms`` and ``round_trip_ms`` ({p50, p99, max, n}: the wall tick's lateness, and the
+time from a period's /clock to the last rotor speed of the next period), ``round_trips_over_period``,
+``miss_times_s`` (the simulated times of the first 200 misses), ``warmup_periods`` and
+``warmup_wall_s`` (the real-time start, aphi_ros/rt_start.py), ``scheduler`` (the simulator
+process's, aphi_ros/rt_setup.py) and ``late_commands`` (the rotorcraft's: nmpc commands of t_k that
+came after its /clock of t_k + T_s, i.e. the whole chain did not make its period)).
 """
 from __future__ import annotations
 
@@ -126,11 +132,17 @@ def realtime_report(stats: dict[str, dict]) -> dict:
     holds = {"simulator_held_steps": int(sim.get("held_steps", 0)),
              "rotorcraft_held_commands": int(stats.get("rotorcraft", {}).get("counters", {}).get("held_commands", 0)),
              "supervisor_held_commands": int(nmpc.get("counters", {}).get("held_commands", 0))}
+    rt = stats.get("simulator", {}).get("realtime", {})
     return {"periods": periods, "deadline_misses": misses,
             "deadline_miss_fraction": misses / periods if periods else None, "holds": holds,
             "catch_ups": int(sim.get("catch_up_periods", 0)),
             "retract": {"entries": int(nmpc.get("counters", {}).get("safe_mode_entries", 0)),
-                        "t_s": nmpc.get("t_safe_entry_s"), "reason": nmpc.get("safe_reason")}}
+                        "t_s": nmpc.get("t_safe_entry_s"), "reason": nmpc.get("safe_reason")},
+            "tick_lateness_ms": rt.get("tick_lateness_ms"), "round_trip_ms": rt.get("round_trip_ms"),
+            "round_trips_over_period": rt.get("round_trips_over_period"),
+            "miss_times_s": rt.get("miss_times_s"), "warmup_periods": rt.get("warmup_periods"),
+            "warmup_wall_s": rt.get("warmup_wall_s"), "scheduler": rt.get("scheduler"),
+            "late_commands": int(stats.get("rotorcraft", {}).get("counters", {}).get("late_commands", 0))}
 
 
 def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None, record: bool = False,
@@ -214,9 +226,35 @@ def table(doc: dict) -> str:
                      f"({100 * (doc['deadline_miss_fraction'] or 0):.2f} %), catch-ups {doc['catch_ups']}, holds "
                      + ", ".join(f"{k} {v}" for k, v in doc["holds"].items())
                      + f"; supervisor retract: {r['entries']} (t = {r['t_s']}, {r['reason']})")
+        lines += _realtime_lines(doc)
     else:
         lines.append(f"real-time factor: {doc['realtime_factor']:.2f}")
     return "\n".join([head] + lines)
+
+
+def _realtime_lines(doc: dict) -> list[str]:
+    """The warm-up, the scheduler and the per-period distributions of a real-time run."""
+    def dist(d) -> str:
+        if not d or not d.get("n"):
+            return "none"
+        return f"p50 {d['p50']:.2f}, p99 {d['p99']:.2f}, max {d['max']:.2f} ms ({d['n']} periods)"
+
+    sched = doc.get("scheduler") or {}
+    sched_text = (f"{sched['scheduler']}" + (f" {sched['priority']}" if sched.get("priority") else "")
+                  if sched else "default (realtime.* not set)")
+    lines = [f"start: {doc.get('warmup_periods')} warm-up periods in "
+             + ("-" if doc.get("warmup_wall_s") is None else f"{doc['warmup_wall_s']:.2f} s")
+             + f" before the wall clock anchored; the simulator's scheduler: {sched_text}",
+             f"tick lateness: {dist(doc.get('tick_lateness_ms'))}",
+             f"round trip simulator -> rotorcraft -> simulator: {dist(doc.get('round_trip_ms'))}; "
+             f"longer than a period: {doc.get('round_trips_over_period')}",
+             f"chain simulator -> pom -> nmpc -> rotorcraft: {doc.get('late_commands')} commands came after the "
+             f"next period's /clock (the rotorcraft held the previous one)"]
+    misses = doc.get("miss_times_s") or []
+    if misses:
+        lines.append(f"first misses at t = {', '.join(f'{t:.3f}' for t in misses[:10])}"
+                     + (" ... s" if len(misses) > 10 else " s"))
+    return lines
 
 
 def build_parser() -> argparse.ArgumentParser:

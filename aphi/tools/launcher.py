@@ -70,6 +70,7 @@ DEFAULT_FOXGLOVE_PORT = 8765  # aphi.tools.live_view.DEFAULT_PORT (not imported:
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
 TRUTH_LOG_PARAM = "sim.truth_log"
+DURATION_PARAM = "sim.duration"
 WAIT_FOR_RECORDER_PARAM = "sim.wait_for_recorder"
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -727,13 +728,15 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     truth_path.unlink(missing_ok=True)
     if CLOCK_OWNER in names:
         plan.node_params.setdefault(CLOCK_OWNER, {})[TRUTH_LOG_PARAM] = str(truth_path)
+        if mode == "realtime":  # real time: the simulator ends its run on time (no periods while the others stop)
+            plan.node_params[CLOCK_OWNER].setdefault(DURATION_PARAM, _run_end_s(sc, duration))
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
                         extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
                         compose=compose, namespace=namespace, foxglove_port=foxglove_port)
     until = None
     if "simulator" in names:
-        until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
+        until = _run_end_s(sc, duration)
     launch_json = out / "launch.json"
     with ros_env.claim_domain_id(domain_id) as claim:
         env = ros_env.ros_env(claim.domain_id)
@@ -776,6 +779,11 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 _END_KEYS = ("status", "exit_code", "message", "failed_node", "sim_time_s", "wall_time_s",
              "clock_wall_time_s", "real_time_factor", "exit_codes", "cpu_s", "killed")
 """The keys of run_graph's summary that DIR/launch.json gets at the end of the run."""
+
+
+def _run_end_s(sc, duration: float | None) -> float:
+    """The simulated time the run ends at (s): the scenario's duration, or ``duration`` if shorter."""
+    return sc.duration_s if duration is None else min(float(duration), sc.duration_s)
 
 
 def _check_kills(plan: FaultPlan, names: list[str]) -> None:

@@ -48,7 +48,9 @@ from aphi_base.params import robot_from_params, sensors_from_params, world_from_
 from aphi_ros import node as c
 from aphi_base.errors import ConfigError
 from aphi_msgs_doc.contract import NODES, RECORDER_NODE, load_contract, node_fqn, relative_name
+from aphi_ros.deadlines import DeadlineLog
 from aphi_ros.matching import unmatched
+from aphi_ros.rt_start import RealtimeStart
 from aphi_ros.tf_live import LiveTf
 from aphi_base.scene_frames import static_transforms
 from aphi_sim.core.plant import disturbances_from_params, plant_from_params, plant_robot
@@ -77,7 +79,7 @@ class SimulatorNode(c.AphiNode):
             mode=s["mode"], seed=s["seed"], duration=s["duration"], rotor_input=s["rotor_input"],
             lockstep_timeout=s["lockstep_timeout"], resend_after=s["resend_after"], rtf=s["real_time_factor"],
             start_delay=s["start_delay"], wait_for_graph=s["wait_for_graph"], wait_for_recorder=s["wait_for_recorder"], graph_nodes=_graph_nodes(s["graph_nodes"], src),
-            diagnostics_every=s["diagnostics_every"],
+            diagnostics_every=s["diagnostics_every"], realtime_warmup=s["realtime_warmup"],
             faults=fl.parse_fault_parameter(s["faults"], self.NAME, src), truth_log=s["truth_log"],
             plant=plant_from_params(params, src), disturbances=disturbances_from_params(params, src),
         )
@@ -119,7 +121,9 @@ class SimulatorNode(c.AphiNode):
         self._sent_at = 0.0           # wall time the last batch was (re-)sent
         self._wall0 = None
         self._tick0 = None            # real time: wall time of the tick before the first one
+        self._periods0 = 0            # real time: periods stepped before the wall clock anchored (warm-up)
         self.truth_log = TruthLog() if cfg["truth_log"] else None
+        self.deadlines = DeadlineLog(self.period_ns, cfg["T_s"] / cfg["rtf"]) if self.mode == "realtime" else None
 
         self.pub_clock = self.publisher(Clock, c.T.clock)
         self.pub_imu = self.publisher(Imu, c.T.imu)
@@ -140,6 +144,7 @@ class SimulatorNode(c.AphiNode):
         elif self.mode == "lockstep":
             sub = self.subscription(Odometry, c.T.pom_odometry, self._on_barrier_odom, raw=True)
             self._own[relative_name(c.T.pom_odometry)] = ("sub", sub)
+        self.rt_start, self._command_reader = self._realtime_start()
         self._expected = self._expected_endpoints()
         self.tf = LiveTf.create(self)  # None without tf2_ros (the venv): the recorder derives /tf
         if self.tf is not None:
@@ -151,6 +156,50 @@ class SimulatorNode(c.AphiNode):
             self.create_timer(cfg["T_s"] / cfg["rtf"], self._on_realtime_tick)
         self.get_logger().info(f"MuJoCo at {1 / self.sim.dt:.0f} Hz, {self.n_sub} steps per period, mode {self.mode}, "
                                f"rotor input {cfg['rotor_input']}, seed {cfg['seed']}")
+
+    # ------------------------------------------------------------------ real-time start
+    def _realtime_start(self):
+        """Real time: the warm-up (:class:`aphi_ros.rt_start.RealtimeStart`) and, with the rotorcraft
+        in the loop, a polled reader of the nmpc's commands it waits for (checked by the start gate,
+        destroyed after the warm-up); (None, None) in lockstep."""
+        cfg = self.config
+        if self.mode != "realtime":
+            return None, None
+        measured = cfg["rotor_input"] == "measured"
+        start = RealtimeStart(cfg["realtime_warmup"], self.period_ns, cfg["lockstep_timeout"], FIRST_PERIOD_TIMEOUT_S,
+                              need_command=measured)
+        if not (measured and cfg["realtime_warmup"] > 0):
+            return start, None
+        reader = self.polled(JointState, c.T.rotor_command)
+        self._own[relative_name(c.T.rotor_command)] = ("sub", reader)
+        return start, reader
+
+    def _warmup_tick(self, now: float) -> None:
+        """A wall tick of the warm-up: step the next period if the chain has completed the last
+        one (at most one per tick); stop with an error when it has waited past its bound."""
+        st = self.rt_start
+        if st.wall_start is None:
+            st.begin(self._wall0)
+        if self._command_reader is not None:
+            for msg in self._command_reader.take():
+                try:
+                    st.note_command(cv.stamp_from_cdr(msg))
+                except ValueError:
+                    pass
+        complete = self.config["rotor_input"] == "hover" or (self.t_ns + self.period_ns) in self.speeds
+        if st.missing(self.t_ns, complete):
+            error = st.overdue(self.t_ns, complete, now)
+            if error is not None:
+                self.get_logger().error(error)
+                self.exit_code, self.finished = 1, True
+            return
+        self._advance()
+        if st.step(time.monotonic()):
+            self.get_logger().info(f"real-time start: {st.stepped} warm-up periods in "
+                                   f"{st.wall_end - st.wall_start:.2f} s; the wall clock anchors at "
+                                   f"t = {self.t_ns * 1e-9:.3f} s")
+            if self._command_reader is not None:
+                self._command_reader.destroy()
 
     # ------------------------------------------------------------------ start gate
     def _expected_endpoints(self):
@@ -188,10 +237,12 @@ class SimulatorNode(c.AphiNode):
             missing += [f"{topic}: pub {n}" for n in sorted(pubs - have_p)]
             missing += [f"{topic}: sub {n}" for n in sorted(subs - have_s)]
             role, endpoint = self._own.get(topic, (None, None))
+            # every endpoint the graph lists is a peer to match: DDS counts the matched ones, and an
+            # observer's (the launcher's /clock watch) would otherwise stand in for a node not matched yet
             if role == "pub":
-                text = unmatched(topic, role, endpoint.get_subscription_count(), subs, have_s)
+                text = unmatched(topic, role, endpoint.get_subscription_count(), subs | have_s, have_s)
             elif role == "sub":
-                text = unmatched(topic, role, endpoint.get_publisher_count(), pubs, have_p)
+                text = unmatched(topic, role, endpoint.get_publisher_count(), pubs | have_p, have_p)
             missing += [text] if role is not None and text is not None else []
             if missing and first_only:
                 break
@@ -248,6 +299,8 @@ class SimulatorNode(c.AphiNode):
         if got is None:
             return
         t_ns, w = got
+        if self.deadlines is not None:  # real time: the round trip of the chain (aphi_ros/deadlines.py)
+            self.deadlines.speed_arrived(t_ns, time.monotonic())
         if t_ns <= self.t_ns:
             return  # late: that period was already simulated with held speeds
         self.speeds[t_ns] = w
@@ -271,15 +324,24 @@ class SimulatorNode(c.AphiNode):
         if not self.started or self.finished or not self.context.ok():
             return
         now = time.monotonic()
+        if not self.rt_start.done:
+            self._warmup_tick(now)
+            return
         period_wall = self.config["T_s"] / self.config["rtf"]
         if self._tick0 is None:  # the schedule is anchored on the timer's own ticks, so a tick a
             self._tick0 = now - period_wall  # little early or late is still the period it is for
+            self._periods0 = self.counters["periods"]  # (after the warm-up's)
         due = int((now - self._tick0) / period_wall + 0.5)
-        behind = due - self.counters["periods"]
+        behind = due - (self.counters["periods"] - self._periods0)
         for i in range(min(behind, MAX_CATCH_UP_PERIODS)):
             if i:
                 self.counters["catch_up_periods"] += 1
+            misses = self.counters["deadline_misses"]
             self._advance()
+            due = self._tick0 + (self.counters["periods"] - self._periods0) * period_wall
+            self.deadlines.stepped(self.t_ns, due, time.monotonic())
+            if self.counters["deadline_misses"] > misses:
+                self.deadlines.missed(self.t_ns - self.period_ns)
             if self.finished:
                 return
 
@@ -375,6 +437,15 @@ class SimulatorNode(c.AphiNode):
         if self.truth_log is not None and len(self.truth_log):
             path = self.truth_log.save(self.config["truth_log"])
             self.get_logger().info(f"ground truth of {len(self.truth_log)} periods written to {path}")
+
+    def run_stats(self) -> dict:
+        """The counters at exit (``aphi bench --graph``); in real time also the per-period
+        accounting (:meth:`aphi_ros.deadlines.DeadlineLog.summary`)."""
+        out = {"counters": dict(self.counters)}
+        if self.deadlines is not None:
+            out["realtime"] = {**self.deadlines.summary(), **self.rt_start.summary(),
+                               "scheduler": getattr(self, "rt_applied", None)}
+        return out
 
     def real_time_factor(self) -> float:
         if self._wall0 is None:

@@ -72,3 +72,8 @@ sim:
     unit: "-"
     description: File the simulator writes the ground truth of every period to when it stops (npz; the lossless record the graph's metrics read), empty = none.
     validation: {custom: [output_file]}
+  realtime_warmup:
+    type: integer
+    unit: "1"
+    description: Realtime mode, the start - the first this many control periods are stepped as the chain completes each (the rotorcraft's speeds of the period and the nmpc's command of its start are back; at most one per wall period), so every node's first-call work is done before the wall clock anchors; then real time. A period of the warm-up not completed within lockstep_timeout (30 s for the first) stops the simulator with an error naming what did not come. 0 = anchor at t = 0.
+    validation: {ge: 0, le: 100000}

@@ -1,7 +1,7 @@
 """``aphi bench --graph``: what the node graph costs per simulated second.
 
     aphi bench --graph [--json FILE] [--scenario NAME] [--duration S] [--record]
-                       [--mode lockstep|realtime] [--compose] [--out DIR]
+                       [--mode lockstep|realtime] [--compose] [--out DIR] [-p NAME:=VALUE ...]
 
 Runs ``NAME`` (default hybrid_push_low) through the launcher and prints, per node, the CPU
 seconds spent per simulated second, the message deliveries per control period and the whole
@@ -269,6 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--compose", action="store_true", help="all nodes in one process (aphi launch --compose)")
     ap.add_argument("--out", default=None, help="the run's directory (default: a new temporary one)")
     ap.add_argument("--echo", action="store_true", help="show the nodes' log lines")
+    from aphi import overrides
+
+    overrides.add_argument(ap)  # -p NAME:=VALUE: e.g. -p realtime.priority:=0 for the A/B of a setting
     return ap
 
 
@@ -280,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aphi bench --graph: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
         return 2
     try:
+        from aphi import overrides
+
+        overrides.from_args(args.param, [args.scenario])  # run_graph passes them to every node
         doc = bench_graph(args.scenario, args.duration, args.record, args.mode, args.compose, args.out, args.echo)
     except (RuntimeError, ValueError, AphiError) as exc:
         print(str(exc), file=sys.stderr)

@@ -146,3 +146,30 @@ def test_the_realtime_report_keeps_its_keys_and_adds_the_accounting():
     text = table(doc)
     assert "round trip simulator -> rotorcraft -> simulator: p50 2.00" in text and "fifo 50" in text
     assert "3 commands came after" in text
+
+
+def test_realtime_rotorcraft_takes_the_newest_command_once():
+    """Real time: period t_k runs on its /clock with the command of t_{k-1}, which arrived after
+    the clock of its own period (it used to be dropped, and no command was ever applied); a
+    command is taken by one period only, so a dead nmpc still trips the input watchdog."""
+    import rclpy
+
+    from aphi_control.nodes.rotorcraft_node import RotorcraftNode
+    from aphi_ros import conversions as cv
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = RotorcraftNode(context=ctx, cli_args=["--ros-args", "-p", "sim.mode:=realtime",
+                                                 "-p", "sim.wait_for_graph:=false"])
+    try:
+        command = cv.RotorSpeedsCdr(node.names).cdr
+        node._on_clock(cv.clock_to_cdr(0))
+        node._on_command(command(0, node.core.esc.speed_hz + 1.0))  # the command of t = 0, after its clock
+        assert node.core.counters["commands"] == 0
+        node._on_clock(cv.clock_to_cdr(T))
+        assert node.core.counters["commands"] == 1
+        node._on_clock(cv.clock_to_cdr(2 * T))  # no newer command: none taken (held by the ESC)
+        assert node.core.counters["commands"] == 1
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -68,6 +68,7 @@ RECORDER = RECORDER_NODE
 LIVE_VIEW = "live_view"
 DEFAULT_FOXGLOVE_PORT = 8765  # aphi.tools.live_view.DEFAULT_PORT (not imported: it would load the recorder)
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
+CLOCK_DRAIN_S = 2.0  # wall s the launcher keeps taking /clock after the simulator exited 0
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
 TRUTH_LOG_PARAM = "sim.truth_log"
 DURATION_PARAM = "sim.duration"
@@ -628,12 +629,24 @@ def _exit_result(children: list[Child], killed: dict, clock: _ClockWatch | None,
     dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
     if dead is None:
         return None
+    if dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0 and clock is not None:
+        _drain_clock(clock, until_sim_time)  # the last /clock may still be on its way to this (busy) process
     if (dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0
             and clock is not None and clock.sim_time is not None
             and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
         return _completed(clock.sim_time, killed)
     return LaunchResult("failed", EXIT_FAILED, ERR_NODE_EXIT.format(name=dead.name, code=dead.poll()),
                         failed_node=dead.name)
+
+
+def _drain_clock(clock: _ClockWatch, until_sim_time: float | None, wait_s: float = CLOCK_DRAIN_S) -> None:
+    """Take the /clock messages still arriving, for at most ``wait_s`` wall seconds or until the
+    clock is within END_TOLERANCE_S of ``until_sim_time`` (a real-time simulator ends its run
+    itself, and the launcher's watch may be behind on a busy machine)."""
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end and (clock.sim_time is None or until_sim_time is None
+                                      or clock.sim_time < until_sim_time - END_TOLERANCE_S):
+        clock.spin(0.05)
 
 
 def _clock_result(sim_time: float | None, since_start_s: float, since_change_s: float,

@@ -13,6 +13,10 @@ rotorcraft -> simulator, with the maneuver's reference and the admittance beside
   default) still leaves the rest of the machine a share.
 - ``realtime.cpu_affinity``: the CPUs the process may run on (every thread).
 - ``realtime.lock_memory``: ``mlockall(MCL_CURRENT | MCL_FUTURE)``.
+- ``realtime.freeze_gc``: one full garbage collection, then ``gc.freeze()``: every object of the
+  start-up (the model, the solver, rclpy's) moves to the permanent generation, so the collector's
+  later full passes skip them (a first full pass took 12-24 ms per node, measured: on the wall
+  clock, a burst of misses).
 
 Not permitted (no CAP_SYS_NICE and an ``rtprio`` limit below the priority, or RLIMIT_MEMLOCK):
 a warning that says how to allow it (README, "Real-time mode"), and the node runs on without
@@ -21,6 +25,7 @@ it.  A CPU the process may not use is a ConfigError.  No rclpy: the OS calls onl
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,10 +49,11 @@ class RtSettings:
     cpu_affinity: tuple[int, ...]
     """CPUs the process may run on; () = unchanged."""
     lock_memory: bool
+    freeze_gc: bool = False
 
     @property
     def any(self) -> bool:
-        return bool(self.priority or self.cpu_affinity or self.lock_memory)
+        return bool(self.priority or self.cpu_affinity or self.lock_memory or self.freeze_gc)
 
 
 def rt_settings_from(flat: Mapping, source: str) -> RtSettings:
@@ -60,7 +66,7 @@ def rt_settings_from(flat: Mapping, source: str) -> RtSettings:
     if bad:
         raise ConfigError(source, "realtime.cpu_affinity", list(cpus), f"CPUs among {allowed} (this machine)")
     return RtSettings(priority=int(flat["realtime.priority"]), cpu_affinity=cpus,
-                      lock_memory=bool(flat["realtime.lock_memory"]))
+                      lock_memory=bool(flat["realtime.lock_memory"]), freeze_gc=bool(flat["realtime.freeze_gc"]))
 
 
 def thread_ids(pid: int | str = "self") -> list[int]:
@@ -71,7 +77,8 @@ def thread_ids(pid: int | str = "self") -> list[int]:
 def apply(settings: RtSettings, warn: Callable[[str], None], pid: int | str = "self") -> dict:
     """Apply ``settings`` to every thread of process ``pid``; what could not be done goes to
     ``warn`` with the way to allow it.  Returns ``{scheduler: 'fifo' | 'other', priority,
-    cpu_affinity: [...] | None, memory_locked}`` as it is after the call."""
+    cpu_affinity: [...] | None, memory_locked, gc_frozen}`` as it is after the call (the garbage
+    collector's freeze is this process's: ``pid`` 'self' only)."""
     tids = thread_ids(pid)
     fifo = False
     if settings.priority:
@@ -97,9 +104,14 @@ def apply(settings: RtSettings, warn: Callable[[str], None], pid: int | str = "s
         else:
             warn(f"memory locking (mlockall) failed: {os.strerror(ctypes.get_errno())}; running unlocked; "
                  + HINT_MEMLOCK)
+    frozen = 0
+    if settings.freeze_gc and pid == "self":
+        gc.collect()
+        gc.freeze()
+        frozen = gc.get_freeze_count()
     return {"scheduler": "fifo" if fifo else "other", "priority": settings.priority if fifo else 0,
             "cpu_affinity": sorted(os.sched_getaffinity(tids[0])) if settings.cpu_affinity else None,
-            "memory_locked": locked}
+            "memory_locked": locked, "gc_frozen": frozen}
 
 
 def _set_other(tid: int) -> None:
@@ -116,7 +128,7 @@ def for_node(node) -> dict | None:
     if node.param("sim.mode") != "realtime":
         return None
     settings = rt_settings_from({k: node.param(k) for k in ("realtime.priority", "realtime.cpu_affinity",
-                                                             "realtime.lock_memory")},
+                                                             "realtime.lock_memory", "realtime.freeze_gc")},
                                 f"parameters of node '{node.NAME}'")
     if not settings.any:
         return None
@@ -125,6 +137,7 @@ def for_node(node) -> dict | None:
     logger.info(f"real-time settings: scheduler {got['scheduler']}"
                 + (f" priority {got['priority']}" if got["priority"] else "")
                 + (f", CPUs {got['cpu_affinity']}" if got["cpu_affinity"] else "")
-                + (", memory locked" if got["memory_locked"] else ""))
+                + (", memory locked" if got["memory_locked"] else "")
+                + (f", {got['gc_frozen']} objects frozen for the garbage collector" if got["gc_frozen"] else ""))
     node.rt_applied = got
     return got

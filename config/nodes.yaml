@@ -27,6 +27,7 @@
       priority: 50                      # SCHED_FIFO priority of all the process's threads; 0 = the default scheduler
       cpu_affinity: []                  # CPUs the process may run on; [] = every CPU
       lock_memory: false                # mlockall (current and future pages)
+      freeze_gc: true                   # gc.collect() + gc.freeze() once the node is built
     rotorcraft:                         # the rotorcraft node
       start_armed: true                 # start running at the hover speeds (the simulation starts in hover)
       watchdog_timeout: 0.5             # s (simulated): older commands trip the input watchdog

@@ -92,7 +92,7 @@ def test_deadline_log_counts_round_trips_lateness_and_misses():
 
 def _flat(**kw):
     return {"realtime.priority": kw.get("priority", 50), "realtime.cpu_affinity": kw.get("cpus", []),
-            "realtime.lock_memory": kw.get("lock", False)}
+            "realtime.lock_memory": kw.get("lock", False), "realtime.freeze_gc": kw.get("freeze", False)}
 
 
 def test_rt_settings_are_validated_by_the_schema_and_against_this_machine():
@@ -118,7 +118,7 @@ def test_fifo_not_permitted_warns_and_leaves_the_default_scheduler(monkeypatch):
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
     warnings = []
     got = rt_setup.apply(rt_setup.RtSettings(priority=50, cpu_affinity=(), lock_memory=False), warnings.append)
-    assert got == {"scheduler": "other", "priority": 0, "cpu_affinity": None, "memory_locked": False}
+    assert got == {"scheduler": "other", "priority": 0, "cpu_affinity": None, "memory_locked": False, "gc_frozen": 0}
     assert len(warnings) == 1 and "rtprio" in warnings[0] and "not permitted" in warnings[0]
 
 
@@ -173,3 +173,14 @@ def test_realtime_rotorcraft_takes_the_newest_command_once():
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_freezing_the_garbage_collector_moves_the_start_up_objects_out_of_its_passes():
+    import gc
+
+    try:
+        got = rt_setup.apply(rt_setup.RtSettings(priority=0, cpu_affinity=(), lock_memory=False, freeze_gc=True),
+                             pytest.fail)
+        assert got["gc_frozen"] > 0 and got["gc_frozen"] == gc.get_freeze_count() and got["scheduler"] == "other"
+    finally:
+        gc.unfreeze()

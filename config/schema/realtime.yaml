@@ -15,3 +15,7 @@ realtime:
     type: bool
     unit: "-"
     description: Lock the process's memory (mlockall, current and future pages) in realtime mode so no page fault waits for the disk; not permitted (RLIMIT_MEMLOCK) -> a warning, and the node runs unlocked. Ignored in lockstep.
+  freeze_gc:
+    type: bool
+    unit: "-"
+    description: In realtime mode, after the node is built, one full garbage collection and then gc.freeze(), so the collector's later full passes skip every object of the start-up (a full pass over them took 12-24 ms per node, a burst of deadline misses). Ignored in lockstep.

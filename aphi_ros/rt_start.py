@@ -90,8 +90,8 @@ class RealtimeStart:
         if waited <= limit:
             return None
         return (f"real-time start: warm-up period {self.stepped + 1} of {self.periods} not completed "
-                f"after {waited:.1f} s (bound {limit:g} s): no {' and no '.join(missing)}; the graph is not "
-                f"ready (a node stopped, or is still starting)")
+                f"after {waited:.2f} s (bound {limit:g} s), still missing {' and '.join(missing)}: the graph "
+                f"is not ready (a node stopped, or is still starting)")
 
     def summary(self) -> dict:
         """``{warmup_periods, warmup_wall_s}`` (the wall time from t = 0 to the anchor; None before)."""

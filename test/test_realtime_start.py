@@ -184,3 +184,36 @@ def test_freezing_the_garbage_collector_moves_the_start_up_objects_out_of_its_pa
         assert got["gc_frozen"] > 0 and gc.get_freeze_count() > 0 and got["scheduler"] == "other"
     finally:
         gc.unfreeze()
+
+
+def test_the_simulator_stops_with_an_error_when_the_warmup_does_not_complete():
+    """The real-time start in the simulator node: a warm-up period is stepped once its speeds are
+    there; one that waits past its bound ends the node with exit code 1 and an error (no hang)."""
+    import time
+
+    import rclpy
+
+    from aphi_ros import conversions as cv
+    from aphi_sim.nodes.simulator_node import SimulatorNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = SimulatorNode(context=ctx, cli_args=["--ros-args", "-p", "sim.mode:=realtime",
+                                                "-p", "sim.wait_for_graph:=false", "-p", "sim.start_delay:=0.0",
+                                                "-p", "sim.realtime_warmup:=3", "-p", "sim.lockstep_timeout:=0.01"])
+    try:
+        node._on_wall_timer()
+        node._on_wall_timer()  # t = 0 out
+        speeds = cv.RotorSpeedsCdr(cv.rotor_names(node.n_rotors)).cdr
+        for j in range(1, node.n_sub + 1):  # the rotorcraft's answer to t = 0 (the nmpc has not commanded yet)
+            node._on_speed(speeds(j * node.dt_ns, node.hover_speed))
+        node._on_realtime_tick()
+        assert node.rt_start.stepped == 1 and node.t_ns == node.period_ns and not node.finished
+        node._on_realtime_tick()  # nothing for the next period: waiting, within the bound
+        assert node.rt_start.stepped == 1 and not node.finished
+        time.sleep(0.02)
+        node._on_realtime_tick()
+        assert node.finished and node.exit_code == 1 and node.counters["deadline_misses"] == 0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

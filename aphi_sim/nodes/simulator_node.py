@@ -12,7 +12,11 @@ Modes (``sim.mode``):
   ``sim.lockstep_timeout`` wall seconds without it the missing speeds are held (the last one
   applied) and the timeout is counted.
 - realtime: a wall timer steps every T_s / ``sim.real_time_factor``; speeds missing at the tick
-  are held and counted as deadline misses.
+  are held and counted as deadline misses.  The first ``sim.realtime_warmup`` periods are stepped
+  as the chain completes each, at most one per tick, before the wall clock anchors
+  (:mod:`aphi_ros.rt_start`: the rotorcraft's speeds and the nmpc's command, read through a polled
+  reader during the warm-up; a period overdue stops the node with an error); every period on the
+  wall clock is accounted in :mod:`aphi_ros.deadlines` (tick lateness, round trip, misses).
 
 ``sim.rotor_input = hover`` applies the hover speeds open loop (no rotorcraft; estimator tests);
 the lockstep barrier is then pom's odometry stamped t_k.
@@ -320,7 +324,8 @@ class SimulatorNode(c.AphiNode):
 
         A timer tick can come late (a busy core); the periods it missed are stepped at once, and
         each of them whose speeds are not there yet counts as a deadline miss (``catch_up_periods``
-        counts the extra periods), so simulated time never drifts behind the wall clock."""
+        counts the extra periods), so simulated time never drifts behind the wall clock.  Before
+        that, the warm-up's ticks (:meth:`_warmup_tick`); the schedule anchors at its end."""
         if not self.started or self.finished or not self.context.ok():
             return
         now = time.monotonic()
@@ -338,8 +343,8 @@ class SimulatorNode(c.AphiNode):
                 self.counters["catch_up_periods"] += 1
             misses = self.counters["deadline_misses"]
             self._advance()
-            due = self._tick0 + (self.counters["periods"] - self._periods0) * period_wall
-            self.deadlines.stepped(self.t_ns, due, time.monotonic())
+            due_wall = self._tick0 + (self.counters["periods"] - self._periods0) * period_wall
+            self.deadlines.stepped(self.t_ns, due_wall, time.monotonic())
             if self.counters["deadline_misses"] > misses:
                 self.deadlines.missed(self.t_ns - self.period_ns)
             if self.finished:

@@ -18,7 +18,9 @@ Ready, for a real-time run, is decided in two steps:
    first solve) happens in periods that wait for it, so none of it shows up as a deadline miss
    or a stale input to the supervisor; then the wall clock anchors and real time begins.
 
-Bounded: a warm-up period still incomplete ``first_timeout_s`` (the first period) or
+While a period waits, the simulator re-sends its batch every ``sim.resend_after`` (the lockstep
+heal: a reader whose first messages were lost, matched late, gets them; the nodes answer a re-sent
+period with their recorded outputs).  Bounded: a warm-up period still incomplete ``first_timeout_s`` (the first period) or
 ``timeout_s`` (any other) wall seconds after it became due is an error naming what did not come
 (:meth:`RealtimeStart.overdue`); the simulator stops with it instead of waiting forever.
 """

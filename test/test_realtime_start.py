@@ -188,7 +188,8 @@ def test_freezing_the_garbage_collector_moves_the_start_up_objects_out_of_its_pa
 
 def test_the_simulator_stops_with_an_error_when_the_warmup_does_not_complete():
     """The real-time start in the simulator node: a warm-up period is stepped once its speeds are
-    there; one that waits past its bound ends the node with exit code 1 and an error (no hang)."""
+    there; one that waits is re-sent after sim.resend_after, and past its bound it ends the node
+    with exit code 1 and an error (no hang)."""
     import time
 
     import rclpy
@@ -200,7 +201,8 @@ def test_the_simulator_stops_with_an_error_when_the_warmup_does_not_complete():
     rclpy.init(context=ctx)
     node = SimulatorNode(context=ctx, cli_args=["--ros-args", "-p", "sim.mode:=realtime",
                                                 "-p", "sim.wait_for_graph:=false", "-p", "sim.start_delay:=0.0",
-                                                "-p", "sim.realtime_warmup:=3", "-p", "sim.lockstep_timeout:=0.01"])
+                                                "-p", "sim.realtime_warmup:=3", "-p", "sim.lockstep_timeout:=0.05",
+                                                "-p", "sim.resend_after:=0.01"])
     try:
         node._on_wall_timer()
         node._on_wall_timer()  # t = 0 out
@@ -210,8 +212,11 @@ def test_the_simulator_stops_with_an_error_when_the_warmup_does_not_complete():
         node._on_realtime_tick()
         assert node.rt_start.stepped == 1 and node.t_ns == node.period_ns and not node.finished
         node._on_realtime_tick()  # nothing for the next period: waiting, within the bound
-        assert node.rt_start.stepped == 1 and not node.finished
+        assert node.rt_start.stepped == 1 and not node.finished and node.counters["resends"] == 0
         time.sleep(0.02)
+        node._on_realtime_tick()  # waited past sim.resend_after: the period is re-sent (the heal)
+        assert node.counters["resends"] == 1 and not node.finished
+        time.sleep(0.04)
         node._on_realtime_tick()
         assert node.finished and node.exit_code == 1 and node.counters["deadline_misses"] == 0
     finally:

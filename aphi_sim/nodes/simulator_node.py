@@ -180,7 +180,9 @@ class SimulatorNode(c.AphiNode):
 
     def _warmup_tick(self, now: float) -> None:
         """A wall tick of the warm-up: step the next period if the chain has completed the last
-        one (at most one per tick); stop with an error when it has waited past its bound."""
+        one (at most one per tick); re-send the last batch every ``sim.resend_after`` while it waits
+        (the lockstep heal, :meth:`_resend`: a reader matched late gets the period, and a node whose
+        inputs all came late steps on the re-sent ones); stop with an error past the bound."""
         st = self.rt_start
         if st.wall_start is None:
             st.begin(self._wall0)
@@ -196,6 +198,8 @@ class SimulatorNode(c.AphiNode):
             if error is not None:
                 self.get_logger().error(error)
                 self.exit_code, self.finished = 1, True
+            elif now - self._sent_at > self.config["resend_after"]:
+                self._resend()  # the lockstep heal: a reader that lost the period's first messages
             return
         self._advance()
         if st.step(time.monotonic()):

@@ -17,8 +17,9 @@ Output: each child's stdout / stderr line goes to the launcher's stdout / stderr
 DIR/launch.json holds the domain, the commands and, at the end, the status.  With recording on,
 ``python -m aphi.tools.recorder`` writes DIR/run.mcap.
 
-The run ends at the scenario's duration in sim time (the launcher watches /clock), on Ctrl-C,
-or when a node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
+The run ends at the scenario's duration in sim time (the launcher watches /clock; in realtime
+mode the simulator gets it as ``sim.duration`` and ends its run itself), on Ctrl-C, or when a
+node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
 timeouts, and stops the recorder last so that it flushes everything.  Exit status: 0 when the
 scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock stalled
 (``aphi: node 'pom' exited with code -9``), 2 for usage errors.

@@ -126,6 +126,7 @@ class SimulatorNode(c.AphiNode):
         self._wall0 = None
         self._tick0 = None            # real time: wall time of the tick before the first one
         self._periods0 = 0            # real time: periods stepped before the wall clock anchored (warm-up)
+        self._tick_phase = None       # real time: the wall timer's phase, from the warm-up's ticks (s)
         self.truth_log = TruthLog() if cfg["truth_log"] else None
         self.deadlines = DeadlineLog(self.period_ns, cfg["T_s"] / cfg["rtf"]) if self.mode == "realtime" else None
 
@@ -186,6 +187,7 @@ class SimulatorNode(c.AphiNode):
         st = self.rt_start
         if st.wall_start is None:
             st.begin(self._wall0)
+        self._note_tick_phase(now)
         if self._command_reader is not None:
             for msg in self._command_reader.take():
                 try:
@@ -208,6 +210,18 @@ class SimulatorNode(c.AphiNode):
                                    f"t = {self.t_ns * 1e-9:.3f} s")
             if self._command_reader is not None:
                 self._command_reader.destroy()
+
+    def _note_tick_phase(self, now: float) -> None:
+        """The wall timer's phase (s): the earliest of its ticks on the lattice of wall periods (a
+        tick is never early, only late), so that a late anchor tick does not shift the schedule
+        (every later tick would look early, and its jitter would cross the rounding of the period
+        it is for: a double step and a miss)."""
+        period_wall = self.config["T_s"] / self.config["rtf"]
+        if self._tick_phase is None:
+            self._tick_phase = now
+        else:
+            k = round((now - self._tick_phase) / period_wall)
+            self._tick_phase = min(self._tick_phase, now - k * period_wall)
 
     # ------------------------------------------------------------------ start gate
     def _expected_endpoints(self):
@@ -338,7 +352,10 @@ class SimulatorNode(c.AphiNode):
             return
         period_wall = self.config["T_s"] / self.config["rtf"]
         if self._tick0 is None:  # the schedule is anchored on the timer's own ticks, so a tick a
-            self._tick0 = now - period_wall  # little early or late is still the period it is for
+            nominal = now  # little early or late is still the period it is for (the phase: warm-up's ticks)
+            if self._tick_phase is not None:
+                nominal = self._tick_phase + round((now - self._tick_phase) / period_wall) * period_wall
+            self._tick0 = nominal - period_wall
             self._periods0 = self.counters["periods"]  # (after the warm-up's)
         due = int((now - self._tick0) / period_wall + 0.5)
         behind = due - (self.counters["periods"] - self._periods0)

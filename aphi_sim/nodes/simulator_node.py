@@ -64,6 +64,10 @@ FIRST_PERIOD_TIMEOUT_S = 30.0
 """Lockstep timeout of the first period (wall s): the controller's first step is slow once."""
 GATE_REPORT_S = 30.0
 """Wall s between two start-gate reports of the endpoints it still waits for."""
+TICK_PHASE_TOLERANCE = 0.1
+"""Real-time mode: the fraction of a wall period a tick may come before the schedule's time for it
+(the error of the phase estimate: a timer tick is never early).  A tick later than its time by
+less than a period is still that period's; later than that, the timer skipped one: catch-up."""
 MAX_CATCH_UP_PERIODS = 25
 """Real-time mode: most periods stepped in one timer tick (0.1 s of simulated time at T_s = 4 ms)."""
 
@@ -214,8 +218,8 @@ class SimulatorNode(c.AphiNode):
     def _note_tick_phase(self, now: float) -> None:
         """The wall timer's phase (s): the earliest of its ticks on the lattice of wall periods (a
         tick is never early, only late), so that a late anchor tick does not shift the schedule
-        (every later tick would look early, and its jitter would cross the rounding of the period
-        it is for: a double step and a miss)."""
+        (every later tick would look early against the schedule, and a jittered one could be taken
+        for the next period's: a double step and a miss)."""
         period_wall = self.config["T_s"] / self.config["rtf"]
         if self._tick_phase is None:
             self._tick_phase = now
@@ -357,8 +361,8 @@ class SimulatorNode(c.AphiNode):
                 nominal = self._tick_phase + round((now - self._tick_phase) / period_wall) * period_wall
             self._tick0 = nominal - period_wall
             self._periods0 = self.counters["periods"]  # (after the warm-up's)
-        due = int((now - self._tick0) / period_wall + 0.5)
-        behind = due - (self.counters["periods"] - self._periods0)
+        due = int((now - self._tick0) / period_wall + TICK_PHASE_TOLERANCE)  # a tick late by less than a
+        behind = due - (self.counters["periods"] - self._periods0)  # period is still its own period's
         for i in range(min(behind, MAX_CATCH_UP_PERIODS)):
             if i:
                 self.counters["catch_up_periods"] += 1

@@ -17,8 +17,9 @@ Output: each child's stdout / stderr line goes to the launcher's stdout / stderr
 DIR/launch.json holds the domain, the commands and, at the end, the status.  With recording on,
 ``python -m aphi.tools.recorder`` writes DIR/run.mcap.
 
-The run ends at the scenario's duration in sim time (the launcher watches /clock), on Ctrl-C,
-or when a node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
+The run ends at the scenario's duration in sim time (the launcher watches /clock; in realtime
+mode the simulator gets it as ``sim.duration`` and ends its run itself), on Ctrl-C, or when a
+node exits.  Stopping sends SIGINT to the nodes, then SIGTERM, then SIGKILL after
 timeouts, and stops the recorder last so that it flushes everything.  Exit status: 0 when the
 scenario completed, 130 after Ctrl-C, 1 when a node exited early or the clock stalled
 (``aphi: node 'pom' exited with code -9``), 2 for usage errors.
@@ -68,8 +69,10 @@ RECORDER = RECORDER_NODE
 LIVE_VIEW = "live_view"
 DEFAULT_FOXGLOVE_PORT = 8765  # aphi.tools.live_view.DEFAULT_PORT (not imported: it would load the recorder)
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
+CLOCK_DRAIN_S = 2.0  # wall s the launcher keeps taking /clock after the simulator exited 0
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
 TRUTH_LOG_PARAM = "sim.truth_log"
+DURATION_PARAM = "sim.duration"
 WAIT_FOR_RECORDER_PARAM = "sim.wait_for_recorder"
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -627,12 +630,24 @@ def _exit_result(children: list[Child], killed: dict, clock: _ClockWatch | None,
     dead = next((c for c in children if c.poll() is not None and c.name not in killed), None)
     if dead is None:
         return None
+    if dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0 and clock is not None:
+        _drain_clock(clock, until_sim_time)  # the last /clock may still be on its way to this (busy) process
     if (dead.name in (CLOCK_OWNER, COMPOSED) and dead.poll() == 0
             and clock is not None and clock.sim_time is not None
             and clock.sim_time >= until_sim_time - END_TOLERANCE_S):
         return _completed(clock.sim_time, killed)
     return LaunchResult("failed", EXIT_FAILED, ERR_NODE_EXIT.format(name=dead.name, code=dead.poll()),
                         failed_node=dead.name)
+
+
+def _drain_clock(clock: _ClockWatch, until_sim_time: float | None, wait_s: float = CLOCK_DRAIN_S) -> None:
+    """Take the /clock messages still arriving, for at most ``wait_s`` wall seconds or until the
+    clock is within END_TOLERANCE_S of ``until_sim_time`` (a real-time simulator ends its run
+    itself, and the launcher's watch may be behind on a busy machine)."""
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end and (clock.sim_time is None or until_sim_time is None
+                                      or clock.sim_time < until_sim_time - END_TOLERANCE_S):
+        clock.spin(0.05)
 
 
 def _clock_result(sim_time: float | None, since_start_s: float, since_change_s: float,
@@ -727,13 +742,15 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     truth_path.unlink(missing_ok=True)
     if CLOCK_OWNER in names:
         plan.node_params.setdefault(CLOCK_OWNER, {})[TRUTH_LOG_PARAM] = str(truth_path)
+        if mode == "realtime":  # real time: the simulator ends its run on time (no periods while the others stop)
+            plan.node_params[CLOCK_OWNER].setdefault(DURATION_PARAM, _run_end_s(sc, duration))
     scenario_params = _write_scenario_parameters(sc, out / SCENARIO_PARAMS_FILE)
     specs = graph_specs([Path(sc.source), scenario_params], mode=mode, seed=seed, nodes=names,
                         extra_params=extra_params, mcap_path=mcap_path, node_extra=plan.node_params,
                         compose=compose, namespace=namespace, foxglove_port=foxglove_port)
     until = None
     if "simulator" in names:
-        until = sc.duration_s if duration is None else min(float(duration), sc.duration_s)
+        until = _run_end_s(sc, duration)
     launch_json = out / "launch.json"
     with ros_env.claim_domain_id(domain_id) as claim:
         env = ros_env.ros_env(claim.domain_id)
@@ -776,6 +793,11 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 _END_KEYS = ("status", "exit_code", "message", "failed_node", "sim_time_s", "wall_time_s",
              "clock_wall_time_s", "real_time_factor", "exit_codes", "cpu_s", "killed")
 """The keys of run_graph's summary that DIR/launch.json gets at the end of the run."""
+
+
+def _run_end_s(sc, duration: float | None) -> float:
+    """The simulated time the run ends at (s): the scenario's duration, or ``duration`` if shorter."""
+    return sc.duration_s if duration is None else min(float(duration), sc.duration_s)
 
 
 def _check_kills(plan: FaultPlan, names: list[str]) -> None:

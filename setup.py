@@ -25,6 +25,7 @@ setup(
         "aphi_base": ["*.c"],
         "aphi_control": ["core/qp/*.c", "core/*.c"],
         "aphi_msgs_doc": ["*.yaml", "*.md"],
+        "aphi_ros": ["*.xml"],
         "aphi": ["tools/interfaces/*/msg/*.msg"],
     },
     data_files=[

@@ -109,8 +109,15 @@ def ament_prefixes(env: dict[str, str] | None = None) -> list[Path]:
     return prefixes
 
 
+FASTDDS_PROFILE = Path(__file__).resolve().parents[2] / "aphi_ros" / "fastdds_profile.xml"
+"""The graph's Fast DDS profile (the reliable protocol's timing, no QoS: docs/GRAPH_COST.md)."""
+FASTDDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+"""The variables Fast DDS reads its XML profile from; a profile the user gives is kept."""
+
+
 def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """A child-process environment: private domain, loopback discovery, unbuffered output."""
+    """A child-process environment: private domain, loopback discovery, unbuffered output, the
+    graph's Fast DDS profile (:data:`FASTDDS_PROFILE`, unless one is given)."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(check_domain_id(domain_id))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -118,6 +125,8 @@ def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(str(p) for p in ament_prefixes(env))
+    if not any(env.get(k) for k in FASTDDS_PROFILE_VARS):
+        env[FASTDDS_PROFILE_VARS[0]] = str(FASTDDS_PROFILE)
     return env
 
 

@@ -500,14 +500,34 @@ def _profiler():
     return prof
 
 
+SPIN_CHECK_S = 0.1
+"""Wall period (s, steady clock) of the spin loop's check for the end: ``node.finished``, a signal."""
+
+
 def spin_until_finished(executor, node: AphiNode, stop: list) -> None:
     """Spin until ``node`` is finished, a signal has been noted in ``stop`` or the context ends.
 
-    One ``spin_once`` per event: the executor's own loop (``spin_until_future_complete`` with a
-    timeout) does not come back while events keep coming (the EventsExecutor serves its timeout
-    behind them), so a node behind real time would not see a signal."""
-    while rclpy.ok() and not node.finished and not stop:
-        executor.spin_once(timeout_sec=0.1)
+    The executor's own loop (``spin_until_future_complete``: the EventsExecutor dispatches in
+    C++, some 15 us of CPU less per delivery than a Python loop of ``spin_once``,
+    docs/GRAPH_COST.md) runs until a future completes; a steady timer of the node checks every
+    :data:`SPIN_CHECK_S` whether the loop must end and completes it.  (A signal's Python handler
+    runs in this thread between callbacks, so the timer also bounds how long a signal waits when
+    no message comes; a run that has ended stops within one period of the timer.)"""
+    from rclpy.clock import Clock as RosClock, ClockType
+    from rclpy.task import Future
+
+    done = Future()
+
+    def check() -> None:
+        if (node.finished or stop or not rclpy.ok()) and not done.done():
+            done.set_result(True)
+
+    timer = node.create_timer(SPIN_CHECK_S, check, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+    try:
+        while rclpy.ok() and not node.finished and not stop:
+            executor.spin_until_future_complete(done, timeout_sec=1.0)
+    finally:
+        node.destroy_timer(timer)
 
 
 def run_node(cls, args=None) -> int:

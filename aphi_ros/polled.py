@@ -82,11 +82,13 @@ class PeriodInputs:
         self._waiting_ns: int | None = None
         node.create_timer(self.RETRY_S, self._retry, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
-    def on_clock(self, t_ns: int | None) -> None:
-        """Period t_k (ns; None: a /clock that did not convert, the arrivals are taken all the same)."""
+    def on_clock(self, t_ns: int | None, expected: bool = True) -> None:
+        """Period t_k (ns; None: a /clock that did not convert, the arrivals are taken all the same).
+        ``expected`` False: the period's inputs are known not to be all there at its /clock (a
+        node's first period waiting for an output of t_0): waited for by the retry, not counted."""
         self._take()
         if t_ns is not None and t_ns > self._last_ns() and self._started():
-            self.late_periods += 1
+            self.late_periods += 1 if expected else 0
             self._waiting_ns = t_ns
 
     def _retry(self) -> None:

@@ -34,6 +34,7 @@ class AdmittanceNode(c.AphiNode):
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.adm = Admittance(self.config["imp"], self.config["surface"].R_world_surface)
+        self.adm.coefficients(self.config["T_s"])  # discretised here (scipy's import, ~0.5 s), not in the first period
         self.lockstep = self.config["mode"] == "lockstep"
         self.desired: dict[int, bytes] = {}  # serialized, by stamp
         self.forces: dict[int, np.ndarray] = {}

@@ -6,10 +6,13 @@ first one); in lockstep a sample waits until that odometry has arrived, so the r
 depend on arrival order.  In real-time mode the newest attitude is used.  The filtered contact
 force is published at every control instant t_k (the sample stamped t_k), frame ``surface``.
 The raw samples come from a polled reader (aphi_ros/polled.py), taken when the period's /clock
-arrives (the simulator publishes it after the samples) and with every odometry: one executor
-delivery per period for them instead of one per sample; a sample not there yet at its /clock is
-taken by a retry every ``PeriodInputs.RETRY_S`` wall seconds (aphi_ros/polled.py; counted:
-``late_input_periods``).
+arrives (the simulator publishes it after the samples): one executor delivery per period for them
+instead of one per sample.  In lockstep pom's odometry is polled too, taken before the samples on
+the same /clock: the odometry of t_{k-1}, which the samples of period k need, went out before the
+simulator stepped to t_k, so it is there (a period whose force cannot be computed yet, a sample
+or its attitude not arrived, is taken by a retry every ``PeriodInputs.RETRY_S`` wall seconds,
+aphi_ros/polled.py; counted: ``late_input_periods``).  In real-time mode the odometry is a
+subscription, and the samples are also taken with every odometry.
 Service ~/tare (std_srvs/Trigger; /ft_bridge/tare without a namespace) starts a tare over ft_filter.tare_samples samples.
 
 Diagnostics ``ft_bridge: contact force``: every ``ft_bridge.diagnostics_every`` periods, and at the
@@ -67,13 +70,17 @@ class FtBridgeNode(c.AphiNode):
         self._diag_counters: tuple | None = None   # the counters of the last diagnostics published
         self._diag_at = 0                          # self.published at that publication
         self.last_raw_ns = -1
+        self.last_filtered_ns = -1                 # the newest sample filtered (its attitude was there)
         self.replay = Replay()
         self.pub = self.publisher(WrenchStamped, c.T.contact_wrench)
         self.pub_diag = self.publisher(DiagnosticArray, c.T.diagnostics)
-        self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
-        # the raw samples are taken on the period's /clock (published after them) and on every odometry
+        # the raw samples (and in lockstep the odometry) are taken on the period's /clock (published after them)
+        self.odom_reader = self.polled(Odometry, c.T.pom_odometry) if self.lockstep else None
+        if self.odom_reader is None:
+            self.subscription(Odometry, c.T.pom_odometry, self._on_odom, raw=True)
         self.raw_reader = self.polled(WrenchStamped, c.T.ft_raw)
-        self.inputs = PeriodInputs(self, self._take_raw, lambda: self.last_raw_ns, lambda: self.last_raw_ns >= 0)
+        self.inputs = PeriodInputs(self, self._take_inputs, lambda: self.last_filtered_ns,
+                                   lambda: self.last_raw_ns >= 0)
         self.subscription(Clock, c.T.clock, self._on_clock, raw=True)
         self.create_service(Trigger, "~/tare", self._srv_tare)
 
@@ -89,14 +96,26 @@ class FtBridgeNode(c.AphiNode):
         return self.rejected["raw wrench"]
 
     def _on_clock(self, msg: bytes) -> None:
-        self.inputs.on_clock(self.decode("clock", cv.clock_from_cdr, msg))
+        t_ns = self.decode("clock", cv.clock_from_cdr, msg)
+        # (the force of t = 0 waits for pom's odometry of t = 0, sent on the same /clock)
+        self.inputs.on_clock(t_ns, expected=self.odom_reader is None or t_ns != 0)
 
     def _take_raw(self) -> None:
         for msg in self.raw_reader.take():
             self._on_raw(msg)
 
+    def _take_inputs(self) -> None:
+        """The polled odometry (lockstep), then the polled raw samples."""
+        if self.odom_reader is not None:
+            for msg in self.odom_reader.take():
+                self._add_attitude(msg)
+        self._take_raw()
+
     def _on_odom(self, msg: bytes) -> None:
         self._take_raw()
+        self._add_attitude(msg)
+
+    def _add_attitude(self, msg: bytes) -> None:
         got = self.decode("odometry", cv.odometry_from_cdr, msg)
         if got is None:
             return
@@ -143,6 +162,7 @@ class FtBridgeNode(c.AphiNode):
             if R is None:
                 return
             self.pending.popleft()
+            self.last_filtered_ns = t_ns
             self.filter.update(t_ns * 1e-9, f, tq, R, self.R_world_surface)
             if t_ns % self.period_ns == 0:  # the output of the period's last sample only
                 out = self.filter.output()

@@ -135,26 +135,26 @@ class SceneWriter:
             self._write(self._static, self._static_msg, t_ns)
 
     def _force_reference(self):
-        """f_r (F_S, N) of the latest desired trajectory's first point (joint contact_force)."""
+        """f_r (F_S, N) of the latest desired trajectory's first point (joint contact_force), read
+        with the codec's horizon reader (aphi_ros/conversions.py: a fraction of deserializing the
+        message); None without one or for a horizon the codec refuses."""
         if self._desired is None:
             return None
-        from rclpy.serialization import deserialize_message
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
+        from aphi_ros.conversions import ConversionError, horizon_first_point_from_cdr
 
-        from aphi_ros.conversions import JOINT_FORCE
-
-        msg = deserialize_message(self._desired, MultiDOFJointTrajectory)
-        if JOINT_FORCE not in msg.joint_names or not msg.points:
+        try:
+            return tuple(float(x) for x in horizon_first_point_from_cdr(self._desired, None)[3])
+        except ConversionError:
             return None
-        t = msg.points[0].transforms[list(msg.joint_names).index(JOINT_FORCE)].translation
-        return (t.x, t.y, t.z)
 
     def _predicted(self):
-        """The predicted end-effector positions (F_W, m) of the latest NMPC prediction."""
+        """The predicted end-effector positions (F_W, m) of the latest NMPC prediction (None
+        without one or for a path the codec refuses)."""
         if self._prediction is None:
             return None
-        from nav_msgs.msg import Path
-        from rclpy.serialization import deserialize_message
+        from aphi_ros.conversions import ConversionError, path_from_cdr
 
-        msg = deserialize_message(self._prediction, Path)
-        return [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in msg.poses]
+        try:
+            return [tuple(p) for p in path_from_cdr(self._prediction, None)[1].tolist()]
+        except ConversionError:
+            return None

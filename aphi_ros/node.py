@@ -511,8 +511,9 @@ def spin_until_finished(executor, node: AphiNode, stop: list) -> None:
     C++, some 15 us of CPU less per delivery than a Python loop of ``spin_once``,
     docs/GRAPH_COST.md) runs until a future completes; a steady timer of the node checks every
     :data:`SPIN_CHECK_S` whether the loop must end and completes it.  (A signal's Python handler
-    runs in this thread between callbacks, so the timer also bounds how long a signal waits when
-    no message comes; a run that has ended stops within one period of the timer.)"""
+    runs in this thread between callbacks: it completes the future at once, as the loop of
+    ``spin_once`` stopped after the callback a signal came in; the timer bounds how long a signal
+    waits when no message comes.)"""
     from rclpy.clock import Clock as RosClock, ClockType
     from rclpy.task import Future
 
@@ -523,10 +524,22 @@ def spin_until_finished(executor, node: AphiNode, stop: list) -> None:
             done.set_result(True)
 
     timer = node.create_timer(SPIN_CHECK_S, check, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def on_signal(signum, frame) -> None:  # the caller's handler, then the loop ends after this callback
+        handler = previous[signum]
+        if callable(handler):
+            handler(signum, frame)
+        check()
+
+    for sig in previous:
+        signal.signal(sig, on_signal)
     try:
         while rclpy.ok() and not node.finished and not stop:
             executor.spin_until_future_complete(done, timeout_sec=1.0)
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         node.destroy_timer(timer)
 
 

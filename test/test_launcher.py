@@ -457,3 +457,20 @@ def test_real_graph_node_kill_fault_kills_by_name_and_the_nmpc_retracts(tmp_path
     assert row["detected"] is None and row["reason"] == "no baseline" and row["detector"] == "nmpc.reference_down"
     assert row["killed_node"] == "maneuver" and row["final_mode"] == "safe_retract"
     assert 0.0 <= row["safe_retract_at_s"] < 0.2 and row["nonfinite_commands"] == 0 and row["collision"] is False
+
+
+def test_children_get_the_graphs_fast_dds_profile_unless_one_is_given():
+    import xml.etree.ElementTree as ET
+
+    base = {k: v for k, v in os.environ.items() if k not in ros_env.FASTDDS_PROFILE_VARS}
+    env = ros_env.ros_env(7, base)
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(ros_env.FASTDDS_PROFILE)
+    ns = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
+    root = ET.parse(ros_env.FASTDDS_PROFILE).getroot()  # well-formed, and no QoS policy in it
+    writer = root.find(f"{ns}data_writer")
+    assert writer.get("is_default_profile") == "true" and writer.find(f"{ns}qos") is None
+    nack = writer.find(f"{ns}times/{ns}nackSupressionDuration")
+    assert (int(nack.find(f"{ns}sec").text), int(nack.find(f"{ns}nanosec").text)) == (0, 20_000_000)
+    for var in ros_env.FASTDDS_PROFILE_VARS:  # a profile of the user's is kept
+        env = ros_env.ros_env(7, {**base, var: "/x/mine.xml"})
+        assert env[var] == "/x/mine.xml" and all(env.get(v) in (None, "/x/mine.xml") for v in ros_env.FASTDDS_PROFILE_VARS)

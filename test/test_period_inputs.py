@@ -65,3 +65,14 @@ def test_no_lateness_before_the_stream_started_and_none_for_an_unconverted_clock
     s.inbox = [4_000_000]
     gate.on_clock(None)  # a /clock that did not convert: the arrivals are taken all the same
     assert s.handled == [4_000_000] and gate.late_periods == 0
+
+
+def test_a_first_period_known_to_wait_is_retried_but_not_counted_late():
+    node, s, gate = _gate()
+    gate.on_clock(0, expected=False)  # ft_bridge's t = 0: pom's odometry of t_0 follows the same /clock
+    assert gate.late_periods == 0 and s.handled == []
+    s.inbox = [0]
+    node.retry()
+    assert s.handled == [0]
+    gate.on_clock(4_000_000)  # the next period is expected at its /clock again
+    assert gate.late_periods == 1

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from aphi.cli import main as aphi_main
 from aphi.tools.launcher import run_graph
@@ -67,3 +69,48 @@ def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     assert k >= round(DURATION_S / T_S)
     for key in a:
         assert np.array_equal(a[key][:k], b[key][:k], equal_nan=True), key
+
+
+def test_bench_graph_removes_its_own_folder_after_a_completed_run_and_keeps_a_failed_ones(tmp_path, monkeypatch):
+    """Without --out the run's temporary folder goes once the document is built; a failed run's
+    stays (the error names its logs); a folder given with --out is never removed."""
+    import aphi.tools.launcher as launcher
+    from aphi.tools import bench_graph as bg
+
+    class Sampler:
+        cpu_at_start, own_cpu_at_start = {}, 0.0
+
+        def __init__(self, out):
+            pass
+
+        def start(self, children):
+            pass
+
+        def stop(self):
+            pass
+
+    made = []
+    status = {"status": "completed"}
+
+    def mkdtemp(prefix):
+        made.append(tmp_path / f"{prefix}{len(made)}")
+        made[-1].mkdir()
+        return str(made[-1])
+
+    def run_graph(source, out, **kwargs):
+        (Path(out) / "log").mkdir(parents=True)
+        return {**status, "message": "the simulator exited 1", "log_dir": str(Path(out) / "log")}
+
+    monkeypatch.setattr(bg, "ClockCpuSampler", Sampler)
+    monkeypatch.setattr(bg, "_document", lambda *a, **k: {"scenario": SCENARIO})
+    monkeypatch.setattr(bg.tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.setattr(launcher, "run_graph", run_graph)
+    assert bg.bench_graph(SCENARIO, duration=DURATION_S) == {"scenario": SCENARIO}
+    assert not made[0].exists()
+    kept = tmp_path / "given"
+    bg.bench_graph(SCENARIO, duration=DURATION_S, out=kept)
+    assert (kept / "log").is_dir()
+    status["status"] = "failed"
+    with pytest.raises(RuntimeError, match="logs in .*aphi_bench_graph_1"):
+        bg.bench_graph(SCENARIO, duration=DURATION_S)
+    assert (made[1] / "log").is_dir()

@@ -38,6 +38,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -156,6 +157,7 @@ def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None,
 
     sc = load_scenario(scenario)
     T_s = sc.apply_overrides(load_nmpc(controller=sc.controller)).T_s
+    temporary = out is None  # a folder of our own: removed after a completed run, kept for a failed one's logs
     out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="aphi_bench_graph_"))
     stats_dir = out / "node_stats"
     for stale in stats_dir.glob("*.json"):
@@ -177,8 +179,11 @@ def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None,
     if summary["status"] != "completed" or sampler.cpu_at_start is None:
         raise RuntimeError(f"aphi bench --graph: the run {summary['status']}: {summary['message']} "
                            f"(logs in {summary['log_dir']})")
-    return _document(sc.name, summary, read_node_stats(stats_dir), sampler.cpu_at_start, T_s,
-                     record=record, mode=mode, compose=compose)
+    doc = _document(sc.name, summary, read_node_stats(stats_dir), sampler.cpu_at_start, T_s,
+                    record=record, mode=mode, compose=compose)
+    if temporary:
+        shutil.rmtree(out, ignore_errors=True)
+    return doc
 
 
 def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: float, *,
@@ -264,10 +269,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario name (default {DEFAULT_SCENARIO})")
     ap.add_argument("--duration", type=float, default=None, metavar="S",
                     help="simulated seconds (default: the scenario's duration)")
-    ap.add_argument("--record", action="store_true", help="run the recorder too (DIR/run.mcap)")
+    ap.add_argument("--record", action="store_true", help="run the recorder too (DIR/run.mcap: give --out to keep it)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--compose", action="store_true", help="all nodes in one process (aphi launch --compose)")
-    ap.add_argument("--out", default=None, help="the run's directory (default: a new temporary one)")
+    ap.add_argument("--out", default=None,
+                    help="the run's directory, kept (default: a new temporary one, removed after a completed run, "
+                         "kept with its logs after a failed one)")
     ap.add_argument("--echo", action="store_true", help="show the nodes' log lines")
     from aphi import overrides
 

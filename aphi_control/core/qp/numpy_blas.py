@@ -53,10 +53,9 @@ def _matches_numpy(fn) -> bool:
     return True
 
 
-def numpy_symbol_address(symbols: tuple) -> int | None:
-    """The address of the first of ``symbols`` found in the BLAS libraries numpy loaded (e.g.
-    ``("scipy_cblas_dgemm64_", "cblas_dgemm64_")``), or None; the caller checks it against numpy."""
-    np.ones((3, 3)) @ np.ones((3, 3))  # numpy's BLAS is loaded with numpy; make sure it is in use
+def _symbol_addresses(symbols: tuple):
+    """The non-null addresses of ``symbols`` in the BLAS libraries numpy loaded, library by
+    library and in the order of ``symbols`` within each (a generator: the caller stops at the one it takes)."""
     for path in _loaded_blas_paths():
         try:
             lib = ctypes.CDLL(path)
@@ -67,24 +66,18 @@ def numpy_symbol_address(symbols: tuple) -> int | None:
             if entry is not None:
                 address = ctypes.cast(entry, ctypes.c_void_p).value
                 if address:
-                    return address
-    return None
+                    yield address
+
+
+def numpy_symbol_address(symbols: tuple) -> int | None:
+    """The address of the first of ``symbols`` found in the BLAS libraries numpy loaded (e.g.
+    ``("scipy_cblas_dgemm64_", "cblas_dgemm64_")``), or None; the caller checks it against numpy."""
+    np.ones((3, 3)) @ np.ones((3, 3))  # numpy's BLAS is loaded with numpy; make sure it is in use
+    return next(_symbol_addresses(symbols), None)
 
 
 @functools.lru_cache(maxsize=None)
 def numpy_dgemv_address() -> int | None:
     """The address of numpy's CBLAS dgemv (64-bit integers), or None if not found or not numpy's."""
     np.ones((3, 3)) @ np.ones(3)  # numpy's BLAS is loaded with numpy; make sure it is in use
-    for path in _loaded_blas_paths():
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for name in SYMBOLS:
-            entry = getattr(lib, name, None)
-            if entry is None:
-                continue
-            address = ctypes.cast(entry, ctypes.c_void_p).value
-            if address and _matches_numpy(_DGEMV(address)):
-                return address
-    return None
+    return next((a for a in _symbol_addresses(SYMBOLS) if _matches_numpy(_DGEMV(a))), None)

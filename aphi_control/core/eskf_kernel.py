@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, load_kernel
-from aphi_control.core.eskf_covariance import (ACCEPTED, GATED, MEAS_IDX, NONFINITE_D2, NONFINITE_POST,  # noqa: F401
-                                              SINGULAR, UNDECIDED, _corrected, propagate_numpy)
+from aphi_control.core.eskf_covariance import (ACCEPTED, GATED, NONFINITE_D2, NONFINITE_POST, SINGULAR,  # noqa: F401
+                                              UNDECIDED, gain_numpy, propagate_numpy)
 from aphi_control.core.qp.numpy_blas import numpy_symbol_address
 
 _SOURCE = Path(__file__).with_name("eskf_kernel.c")
@@ -68,18 +68,6 @@ class EskfKernel:
         return out
 
 
-def _reference_gain(P, y, R):
-    """The numpy code of Eskf.update_mocap / _corrected (d2, dx, P_post), for the load check."""
-    PHt = P.take(MEAS_IDX, axis=1)
-    S = PHt.take(MEAS_IDX, axis=0) + R
-    rhs = np.empty((6, 16))
-    rhs[:, 0] = y
-    rhs[:, 1:] = PHt.T
-    X = np.linalg.solve(S, rhs)
-    dx, P_post = _corrected(P, PHt, X)
-    return float(y @ X[:, 0]), dx, P_post
-
-
 def _matches_numpy(k: EskfKernel) -> bool:
     """The kernel's gain and propagation equal numpy's bit for bit on fixed random inputs
     (covariances of the filter's scale, innovations with and without the attitude reset)."""
@@ -104,9 +92,9 @@ def _matches_numpy(k: EskfKernel) -> bool:
         P = A @ A.T + np.eye(15) * 1e-6
         P = 0.5 * (P + P.T)
         y = rng.normal(size=6) * (1e-3 if trial % 2 else 5e-2)
-        d2, dx, P_post = _reference_gain(P, y, R)
+        want, d2, dx, P_post = gain_numpy(P, y, R, 1e30)
         code = k.gain(P, y, R, 1e30, out)
-        if code != ACCEPTED or out[0] != d2 or out[1:16].tobytes() != dx.tobytes() \
+        if want != ACCEPTED or code != ACCEPTED or out[0] != d2 or out[1:16].tobytes() != dx.tobytes() \
                 or out[16:].tobytes() != P_post.tobytes():
             return False
         n = 1 + trial % 12

@@ -217,9 +217,9 @@ class ClosedLoop:
         """Commands with a non-finite element that reached the command stream (the supervisor blocks them)."""
         self._ref = ReferenceHorizon.hold(np.zeros(3), 0.0, N, T_st)
         self._nmpc = self.supervisor.inner
+        """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
         self._kernel = eskf_kernel.enabled_kernel() if feedback == "estimated" else None
         """The estimated feedback's C kernel (None: off or not loaded; the numpy code)."""
-        """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
 
     # ------------------------------------------------------------------ feedback
 

@@ -203,13 +203,14 @@ class MocapModel:
         """The steps at the times ``ts`` in order: at each, the capture of ``captures`` ((step,
         p, q), increasing steps) scheduled there with its 6 normals of ``poses``, then
         :meth:`deliver`; the (step, MocapSample) of the deliveries."""
-        out, c, queue, latency = [], 0, self._queue, self.latency_s
+        out, c = [], 0
         for j, t in enumerate(ts):
             if c < len(captures) and captures[c][0] == j:
                 self.capture(t, captures[c][1], captures[c][2], poses[c])
                 c += 1
-            if queue and queue[0][0] + latency <= t + 1e-9:  # deliver()'s test: a sample is due
-                out.append((j, self.deliver(t)))
+            delivered = self.deliver(t)
+            if delivered is not None:
+                out.append((j, delivered))
         return out
 
     def deliver(self, t: float) -> MocapSample | None:

@@ -366,12 +366,9 @@ class SimulatorNode(c.AphiNode):
         for i in range(min(behind, MAX_CATCH_UP_PERIODS)):
             if i:
                 self.counters["catch_up_periods"] += 1
-            misses = self.counters["deadline_misses"]
             self._advance()
             due_wall = self._tick0 + (self.counters["periods"] - self._periods0) * period_wall
             self.deadlines.stepped(self.t_ns, due_wall, time.monotonic())
-            if self.counters["deadline_misses"] > misses:
-                self.deadlines.missed(self.t_ns - self.period_ns)
             if self.finished:
                 return
 
@@ -398,6 +395,7 @@ class SimulatorNode(c.AphiNode):
             self.counters["held_steps"] += missing
             if self.mode == "realtime":
                 self.counters["deadline_misses"] += 1
+                self.deadlines.missed(self.t_ns)  # (the period's start: t_ns advances below)
         self.t_ns += self.period_ns
         for k in [k for k in self.speeds if k <= self.t_ns]:
             del self.speeds[k]

@@ -43,7 +43,10 @@ def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     assert set(cpu) == set(NODES) | {"total"} and set(dl) == set(NODES) | {"total"}
     assert all(cpu[n] > 0 for n in NODES) and cpu["total"] == math.fsum(cpu[n] for n in NODES)
     assert dl["total"] == math.fsum(dl[n] for n in NODES)  # exactly rounded: any order
-    periods = round(doc["sim_time_s"] / T_S)
+    # the periods the simulator stepped (its own count): the launcher's /clock watch stops at the
+    # end it saw, while the graph runs on until the nodes take the stop (more periods on a fast run)
+    periods = json.loads((tmp_path / "processes" / "node_stats" / "simulator.json").read_text())["counters"]["periods"]
+    assert periods >= round(doc["sim_time_s"] / T_S)
     for name in NODES:
         stats = json.loads((tmp_path / "processes" / "node_stats" / f"{name}.json").read_text())
         clock = stats["deliveries_by_topic"].get(TOPICS.clock, 0)

@@ -83,13 +83,7 @@ def test_bench_graph_removes_its_own_folder_after_a_completed_run_and_keeps_a_fa
     class Sampler:
         cpu_at_start, own_cpu_at_start = {}, 0.0
 
-        def __init__(self, out):
-            pass
-
-        def start(self, children):
-            pass
-
-        def stop(self):
+        def __call__(self, children):
             pass
 
     made = []
@@ -104,7 +98,7 @@ def test_bench_graph_removes_its_own_folder_after_a_completed_run_and_keeps_a_fa
         (Path(out) / "log").mkdir(parents=True)
         return {**status, "message": "the simulator exited 1", "log_dir": str(Path(out) / "log")}
 
-    monkeypatch.setattr(bg, "ClockCpuSampler", Sampler)
+    monkeypatch.setattr(bg, "FirstClockCpu", Sampler)
     monkeypatch.setattr(bg, "_document", lambda *a, **k: {"scenario": SCENARIO})
     monkeypatch.setattr(bg.tempfile, "mkdtemp", mkdtemp)
     monkeypatch.setattr(launcher, "run_graph", run_graph)

@@ -41,71 +41,30 @@ import os
 import shutil
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 DEFAULT_SCENARIO = "hybrid_push_low"
 
 
-class ClockCpuSampler:
-    """Samples the CPU seconds of every child process at the first /clock of the graph.
+class FirstClockCpu:
+    """The CPU seconds of every child process, and of this one, at the graph's first /clock.
 
-    Started by the launcher's ``on_started`` hook (the domain is in DIR/launch.json by then): a
-    best-effort /clock subscriber in the graph's domain, in a thread.
+    Called by the launcher's clock watch (``run_graph(on_first_clock=...)``), a reader of /clock
+    since before the first process started, so that a run of any length is sampled: a reader of
+    its own, started with the children, could still be in discovery when a short run ended.
     """
 
-    def __init__(self, out: Path) -> None:
-        self.out = out
+    def __init__(self) -> None:
         self.cpu_at_start: dict[str, float | None] | None = None
         self.wall_at_start: float | None = None
         self.own_cpu_at_start: float | None = None
         """This process's CPU seconds (the launcher's, the benchmark's) at the first /clock."""
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self, children) -> None:
-        domain = int(json.loads((self.out / "launch.json").read_text())["domain_id"])
-        self._thread = threading.Thread(target=self._run, args=(domain, list(children)), daemon=True)
-        self._thread.start()
-
-    def _run(self, domain: int, children) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-        from rosgraph_msgs.msg import Clock
-
-        from aphi_msgs_doc.contract import TOPICS
-
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        node = rclpy.create_node("aphi_bench_graph", context=ctx, enable_rosout=False,
-                                 start_parameter_services=False)
-
-        def on_clock(msg) -> None:  # noqa: ARG001
-            if self.cpu_at_start is None:
-                self.cpu_at_start = {c.name: c.cpu_seconds() for c in children}
-                self.wall_at_start = time.monotonic()
-                self.own_cpu_at_start = time.process_time()
-
-        node.create_subscription(Clock, TOPICS.clock, on_clock,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        try:
-            while not self._stop.is_set() and self.cpu_at_start is None:
-                ex.spin_once(timeout_sec=0.1)
-        finally:
-            ex.shutdown()
-            node.destroy_node()
-            ctx.try_shutdown()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
+    def __call__(self, children) -> None:
+        self.cpu_at_start = {c.name: c.cpu_seconds() for c in children}
+        self.wall_at_start = time.monotonic()
+        self.own_cpu_at_start = time.process_time()
 
 
 def read_node_stats(stats_dir: Path) -> dict[str, dict]:
@@ -162,16 +121,15 @@ def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None,
     stats_dir = out / "node_stats"
     for stale in stats_dir.glob("*.json"):
         stale.unlink()
-    sampler = ClockCpuSampler(out)
+    sampler = FirstClockCpu()
     previous = os.environ.get(STATS_ENV)
     os.environ[STATS_ENV] = str(stats_dir)
     try:
         kwargs = {"compose": True} if compose else {}
         summary = run_graph(sc.source, out, mode=mode, record=record, duration=duration, echo=echo,
-                            on_started=sampler.start, **kwargs)
+                            on_first_clock=sampler, **kwargs)
         summary["launcher_cpu_s"] = time.process_time() - (sampler.own_cpu_at_start or 0.0)
     finally:
-        sampler.stop()
         if previous is None:
             os.environ.pop(STATS_ENV, None)
         else:

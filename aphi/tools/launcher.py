@@ -485,10 +485,12 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
               domain_id: int, log_dir: Path | None = None, echo: bool = True,
               stdout=None, stderr=None, startup_timeout: float = 600.0,
               stall_timeout: float = 60.0, ready_timeout: float = 15.0,
-              on_started=None, kills=(), namespace: str = "") -> LaunchResult:
+              on_started=None, on_first_clock=None, kills=(), namespace: str = "") -> LaunchResult:
     """Start ``specs`` in order, watch them, stop them; see the module docstring.
 
-    ``namespace``: the graph's (its clock is ``/NS/clock``).
+    ``namespace``: the graph's (its clock is ``/NS/clock``).  ``on_started(children)``: called once
+    every process is started; ``on_first_clock(children)``: called when the clock watch (a reader
+    since before the first process started) first sees /clock.
 
     ``kills``: ((node, T (s), spec text), ...): planned kills once /clock has reached T (needs
     ``until_sim_time``, i.e. a clock watch).
@@ -510,7 +512,7 @@ def supervise(specs: list[ChildSpec], env: dict[str, str], *, until_sim_time: fl
         output.say(f"started {', '.join(names)} (ROS_DOMAIN_ID={domain_id})")
         result = _watch(children, clock, interrupts, output, until_sim_time=until_sim_time, t0=t0,
                         startup_timeout=startup_timeout, stall_timeout=stall_timeout,
-                        pending_kills=pending_kills, killed=killed)
+                        pending_kills=pending_kills, killed=killed, on_first_clock=on_first_clock)
         output.say(result.message + ": stopping")
     finally:
         cpu = {c.name: c.cpu_seconds() for c in children}
@@ -590,10 +592,11 @@ def _start_in_order(specs: list[ChildSpec], env: dict[str, str], log_dir: Path |
 
 def _watch(children: list[Child], clock: _ClockWatch | None, interrupts: _Interrupts, output: _Output, *,
            until_sim_time: float | None, t0: float, startup_timeout: float, stall_timeout: float,
-           pending_kills: list, killed: dict) -> LaunchResult:
+           pending_kills: list, killed: dict, on_first_clock=None) -> LaunchResult:
     """Every 50 ms until the run ends: follow /clock, carry out the planned kills that are due,
     and end on an interrupt, a node's exit (:func:`_exit_result`) or the clock
-    (:func:`_clock_result`); the result carries the wall time since the first /clock."""
+    (:func:`_clock_result`); the result carries the wall time since the first /clock, at which
+    ``on_first_clock(children)`` is called."""
     t_clock_change, last_clock, t_first_clock = time.monotonic(), None, None
     while True:
         if clock is not None:
@@ -613,7 +616,10 @@ def _watch(children: list[Child], clock: _ClockWatch | None, interrupts: _Interr
         now = time.monotonic()
         if clock.sim_time != last_clock:
             last_clock, t_clock_change = clock.sim_time, now
-            t_first_clock = now if t_first_clock is None else t_first_clock
+            if t_first_clock is None:
+                t_first_clock = now
+                if on_first_clock is not None:
+                    on_first_clock(children)
         result = _clock_result(clock.sim_time, now - t0, now - t_clock_change, until_sim_time,
                                startup_timeout, stall_timeout, killed)
         if result is not None:
@@ -702,7 +708,7 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
               extra_params: dict[str, object] | None = None, nodes: list[str] | None = None,
               domain_id: int | None = None, duration: float | None = None, echo: bool = True,
               stall_timeout: float = 60.0, startup_timeout: float = 600.0, on_started=None,
-              faults=(), kill_node: str = DEFAULT_KILL_NODE, compose: bool = False,
+              on_first_clock=None, faults=(), kill_node: str = DEFAULT_KILL_NODE, compose: bool = False,
               namespace: str = "", foxglove_port: int | None = None) -> dict:
     """Run ``scenario`` through the multi-process graph until its end; return what happened.
 
@@ -710,7 +716,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
     the node of node_kill; ``compose``: every node in one process (aphi/tools/compose.py);
     ``namespace``: the graph's (topics, services and nodes under /NS, so that graphs of several
     namespaces share a ROS domain); ``foxglove_port``: serve the graph live to Foxglove on
-    ws://127.0.0.1:PORT (aphi/tools/live_view.py).  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
+    ws://127.0.0.1:PORT (aphi/tools/live_view.py); ``on_started``, ``on_first_clock``: hooks called
+    with the child processes, as :func:`supervise` says.  Returns a dict: ``status`` ('completed' | 'interrupted' | 'failed'),
     ``exit_code``, ``message``, ``failed_node``, ``out_dir``, ``mcap`` (DIR/run.mcap or None),
     ``log_dir``, ``launch_json``, ``domain_id``, ``mode``, ``seed``, ``scenario`` (file),
     ``sim_time_s``, ``wall_time_s`` (from the first start), ``clock_wall_time_s`` (from the first
@@ -769,7 +776,8 @@ def run_graph(scenario: str, out_dir: str | Path, seed: int | None = None, *,
 
         res = supervise(specs, env, until_sim_time=until, domain_id=claim.domain_id,
                         log_dir=log_dir, echo=echo, stall_timeout=stall_timeout,
-                        startup_timeout=startup_timeout, on_started=started, kills=plan.kills,
+                        startup_timeout=startup_timeout, on_started=started,
+                        on_first_clock=on_first_clock, kills=plan.kills,
                         namespace=namespace)
     rtf = (res.sim_time_s / res.clock_wall_time_s) if res.sim_time_s and res.clock_wall_time_s \
         else None

@@ -46,7 +46,9 @@ def test_bench_graph_json_and_compose_reach_the_same_states(tmp_path):
     # the periods the simulator stepped (its own count): the launcher's /clock watch stops at the
     # end it saw, while the graph runs on until the nodes take the stop (more periods on a fast run)
     periods = json.loads((tmp_path / "processes" / "node_stats" / "simulator.json").read_text())["counters"]["periods"]
-    assert periods >= round(doc["sim_time_s"] / T_S)
+    assert periods >= round(doc["sim_time_s"] / T_S) and doc["periods_stepped"] == periods  # the rates' base
+    assert math.isclose(dl["simulator"], json.loads((tmp_path / "processes" / "node_stats" / "simulator.json")
+                                                    .read_text())["deliveries"] / periods)
     for name in NODES:
         stats = json.loads((tmp_path / "processes" / "node_stats" / f"{name}.json").read_text())
         clock = stats["deliveries_by_topic"].get(TOPICS.clock, 0)

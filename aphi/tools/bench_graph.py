@@ -10,9 +10,12 @@ graph's real-time factor (simulated time / wall time from the first /clock).
 How it is measured.  CPU: each process's user + system time (Linux /proc) when the bench first
 sees /clock, subtracted from the node's own ``time.process_time()`` at its exit (the nodes write
 it with :data:`aphi_ros.node.STATS_ENV` set) or, for the recorder, the launcher's sample at
-the end of the run; start-up (imports, parameters, solver build) is left out.  Deliveries: every
-subscription callback of every node is counted by topic (the time source's /clock too) while
-:data:`~aphi_ros.node.STATS_ENV` is set, divided by the periods simulated (sim time / T_s); the
+the end of the run; start-up (imports, parameters, solver build) is left out.  A node's CPU runs to
+its exit, past the end the launcher's /clock watch saw, while the stop reaches it: it is divided
+by the simulated time the simulator stepped (its count of periods x T_s); the recorder's, sampled
+at the watch's end, by the watch's simulated time.  Deliveries: every subscription callback of
+every node is counted by topic (the time source's /clock too) while
+:data:`~aphi_ros.node.STATS_ENV` is set, divided by the periods the simulator stepped; the
 recorder's are not counted.  With ``--mode realtime`` the table gives the simulator's deadline
 misses (periods whose rotor speeds were not all there at the tick), held steps, catch-up periods
 and whether the supervisor retracted, instead of the real-time factor.
@@ -20,7 +23,9 @@ and whether the supervisor retracted, instead of the real-time factor.
 JSON: ``{scenario, duration_s, record, realtime_factor, cpu_s_per_sim_s: {node: value, ...,
 total}, deliveries_per_period: {node: value, ..., total}}`` (+ ``polled_per_period``: the
 messages taken from polled readers (:mod:`aphi_ros.polled`, no executor delivery), ``mode``, ``compose``,
-``sim_time_s``, ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
+``sim_time_s`` (the end the launcher's /clock watch saw), ``periods_stepped`` (the simulator's count, the
+base of every per-second and per-period rate: the nodes run on past the watch's end until the stop
+reaches them), ``nodes_total``: the total without the recorder, ``launcher_cpu_s_per_sim_s``: this
 process (the launcher's /clock watch, its supervision and the stopping), ``startup_cpu_s``: {process:
 CPU-s before the first /clock (imports, parameters, solver build, discovery), ..., total}, and with ``--mode realtime``
 ``periods`` (all, the warm-up's included), ``deadline_misses``, ``deadline_miss_fraction``, ``holds``,
@@ -147,9 +152,13 @@ def bench_graph(scenario: str = DEFAULT_SCENARIO, duration: float | None = None,
 def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: float, *,
               record: bool, mode: str, compose: bool) -> dict:
     sim_s = float(summary["sim_time_s"])
-    periods = sim_s / T_s
+    stepped = stats.get("simulator", {}).get("counters", {}).get("periods")
+    # the rates' base: the periods the simulator stepped (the nodes' CPU and deliveries run to their
+    # exit, past the end the launcher's watch saw while the stop reached them); the watch's if unknown
+    periods = int(stepped) if stepped else sim_s / T_s
+    base_s = periods * T_s
     cpu = cpu_per_node(summary, stats, cpu_at_start)
-    cpu_rate = {n: v / sim_s for n, v in cpu.items()}
+    cpu_rate = {n: v / (base_s if n in stats else sim_s) for n, v in cpu.items()}
     deliveries = {n: s["deliveries"] / periods for n, s in stats.items() if "deliveries" in s}
     polled = {n: s.get("polled", 0) / periods for n, s in stats.items() if "deliveries" in s}
     doc = {"scenario": name, "duration_s": sim_s, "record": record,
@@ -157,9 +166,9 @@ def _document(name: str, summary: dict, stats: dict, cpu_at_start: dict, T_s: fl
            "cpu_s_per_sim_s": {**cpu_rate, "total": math.fsum(cpu_rate.values())},
            "deliveries_per_period": {**deliveries, "total": math.fsum(deliveries.values())},
            "polled_per_period": {**polled, "total": math.fsum(polled.values())},
-           "mode": mode, "compose": compose, "sim_time_s": sim_s,
+           "mode": mode, "compose": compose, "sim_time_s": sim_s, "periods_stepped": stepped,
            "nodes_total": math.fsum(v for n, v in cpu_rate.items() if n != "recorder"),
-           "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / sim_s,
+           "launcher_cpu_s_per_sim_s": summary["launcher_cpu_s"] / base_s,
            "startup_cpu_s": {**cpu_at_start, "total": math.fsum(cpu_at_start.values())}}
     if mode == "realtime":
         doc.update(realtime_report(stats))

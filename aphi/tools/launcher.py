@@ -421,15 +421,21 @@ def stop_children(children: list[Child], output: _Output, *, sigint_timeout: flo
 # --------------------------------------------------------------------------- the clock
 
 class _ClockWatch:
-    """A minimal rclpy node in the launcher that follows /clock."""
+    """A minimal rclpy node in the launcher that follows /clock.
+
+    Its subscription is a polled reader (aphi_ros/polled.py): the launcher's 50 ms tick takes what
+    has arrived and keeps the newest, instead of an executor waking the launcher for each of the
+    250 messages per simulated second (measured: 0.09-0.12 CPU-s per simulated second of the
+    two cores the graph runs on, against ~0.02 polled)."""
 
     def __init__(self, domain_id: int, namespace: str = "") -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
+
+        from aphi_ros.polled import PolledReader
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ.pop("ROS_LOCALHOST_ONLY", None)
@@ -440,22 +446,23 @@ class _ClockWatch:
                                        enable_rosout=False, start_parameter_services=False)
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, in_namespace(TOPICS.clock, namespace), self._on_clock, qos,
-                                       raw=True)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
+        self._reader = PolledReader(self._node, Clock, in_namespace(TOPICS.clock, namespace), qos)
 
-    def _on_clock(self, data: bytes) -> None:
+    def _take(self) -> None:
         from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp: no message object
 
-        sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
-        self.sim_time = sec + 1e-9 * nanosec
+        taken = self._reader.take()
+        if taken:
+            sec, nanosec = divmod(stamp_from_cdr(taken[-1]), 1_000_000_000)
+            self.sim_time = sec + 1e-9 * nanosec
 
     def spin(self, timeout: float) -> None:
-        self._executor.spin_once(timeout_sec=timeout)
+        """Wait ``timeout`` s, then take the /clock messages that have arrived."""
+        time.sleep(timeout)
+        self._take()
 
     def close(self) -> None:
-        self._executor.shutdown()
+        self._reader.destroy()
         self._node.destroy_node()
         self._context.try_shutdown()
 

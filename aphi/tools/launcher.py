@@ -68,6 +68,9 @@ CLOCK_OWNER = "simulator"
 RECORDER = RECORDER_NODE
 LIVE_VIEW = "live_view"
 DEFAULT_FOXGLOVE_PORT = 8765  # aphi.tools.live_view.DEFAULT_PORT (not imported: it would load the recorder)
+NEAR_END_WALL_S = 0.2
+"""The clock watch polls /clock every NEAR_END_POLL_S once the end is this close in wall time."""
+NEAR_END_POLL_S = 0.001
 END_TOLERANCE_S = 0.1  # s of sim time: a simulator exiting 0 this close to the end completed
 CLOCK_DRAIN_S = 2.0  # wall s the launcher keeps taking /clock after the simulator exited 0
 SCENARIO_PARAMS_FILE = "scenario_params.yaml"
@@ -447,6 +450,9 @@ class _ClockWatch:
         self.sim_time: float | None = None
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._reader = PolledReader(self._node, Clock, in_namespace(TOPICS.clock, namespace), qos)
+        self._t_take = time.monotonic()
+        self._rate: float | None = None
+        """The fastest the clock advanced between two takes (simulated s per wall s)."""
 
     def _take(self) -> None:
         from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp: no message object
@@ -456,10 +462,20 @@ class _ClockWatch:
             sec, nanosec = divmod(stamp_from_cdr(taken[-1]), 1_000_000_000)
             self.sim_time = sec + 1e-9 * nanosec
 
-    def spin(self, timeout: float) -> None:
-        """Wait ``timeout`` s, then take the /clock messages that have arrived."""
+    def spin(self, timeout: float, until_sim_time: float | None = None) -> None:
+        """Wait, then take the /clock messages that have arrived: ``timeout`` s, or
+        :data:`NEAR_END_POLL_S` once the clock is within :data:`NEAR_END_WALL_S` of wall time of
+        ``until_sim_time`` at the rate it advanced since the last take (so that the launcher sees
+        the end within a period or so, as a reader woken by every message did)."""
+        if until_sim_time is not None and self.sim_time is not None and self._rate is not None:
+            if until_sim_time - self.sim_time <= self._rate * NEAR_END_WALL_S:
+                timeout = min(timeout, NEAR_END_POLL_S)
         time.sleep(timeout)
+        before, t_before = self.sim_time, self._t_take
         self._take()
+        self._t_take = time.monotonic()
+        if before is not None and self.sim_time is not None and self._t_take > t_before:
+            self._rate = max((self.sim_time - before) / (self._t_take - t_before), self._rate or 0.0)
 
     def close(self) -> None:
         self._reader.destroy()
@@ -607,7 +623,7 @@ def _watch(children: list[Child], clock: _ClockWatch | None, interrupts: _Interr
     t_clock_change, last_clock, t_first_clock = time.monotonic(), None, None
     while True:
         if clock is not None:
-            clock.spin(0.05)
+            clock.spin(0.05, until_sim_time)
         else:
             time.sleep(0.05)
         if interrupts.count:
@@ -660,7 +676,7 @@ def _drain_clock(clock: _ClockWatch, until_sim_time: float | None, wait_s: float
     end = time.monotonic() + wait_s
     while time.monotonic() < end and (clock.sim_time is None or until_sim_time is None
                                       or clock.sim_time < until_sim_time - END_TOLERANCE_S):
-        clock.spin(0.05)
+        clock.spin(0.05, until_sim_time)
 
 
 def _clock_result(sim_time: float | None, since_start_s: float, since_change_s: float,

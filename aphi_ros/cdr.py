@@ -25,6 +25,8 @@ import importlib
 import struct
 from operator import itemgetter
 
+import numpy as np
+
 from rclpy.serialization import deserialize_message, serialize_message
 
 ENCAPSULATION = b"\x00\x01\x00\x00"
@@ -248,16 +250,18 @@ class Layout:
                     for e in item:
                         sub._shape_of(e, shape)
 
-    def _compile(self, shape, c: _Compiler, ref: str) -> list:
-        """Compile this layout (record ``ref``) for ``shape`` into ``c``; returns the writer's
-        argument expressions (the reader's record items go to ``c.items``)."""
+    def _compile(self, shape, c: _Compiler, ref: str, path: tuple = ()) -> list:
+        """Compile this layout (record ``ref``, at ``path`` in the outer record) for ``shape``
+        into ``c``; returns the writer's argument expressions (the reader's record items go to
+        ``c.items``, each number's byte offset by its record path to ``c.offsets``)."""
         args = []
         for op, i in zip(self.ops, self._index):
             kind, item = op[0], f"{ref}[{i}]"
             if kind == _RUN:
-                start = c.j
+                start, m = c.j, i
                 for code, n in op[1]:
-                    c.emit(code, n)
+                    c.emit(code, n, [path + (m + k,) for k in range(n)])
+                    m += n
                 args.append(f"*{ref}" if self.fixed else f"*{ref}[{i}:{i + op[2]}]")
                 c.items.append(f"*v[{start}:{c.j}]")
             elif kind == _STR:
@@ -267,7 +271,7 @@ class Layout:
                 n = c.count(shape)
                 start = c.j
                 if n:
-                    c.emit(op[1], n)
+                    c.emit(op[1], n, [path + (i, k) for k in range(n)])
                 args.append(f"{n}, *{item}")
                 c.items.append(f"list(v[{start}:{c.j}])")
             elif kind == _SEQ_STR:
@@ -280,7 +284,7 @@ class Layout:
                 outer, elements = c.items, []
                 for k in range(n):
                     c.items = []
-                    args += op[1]._compile(shape, c, f"{item}[{k}]")
+                    args += op[1]._compile(shape, c, f"{item}[{k}]", path + (i, k))
                     # a fixed-size element is one run: its tuple slice of the unpacked values
                     elements.append(c.items[0][1:] if op[1].fixed else f"[{', '.join(c.items)}]")
                 c.items = outer
@@ -290,13 +294,16 @@ class Layout:
 
 class _Compiled:
     """One shape of a layout: its struct, the positions of its length fields among the unpacked
-    values, the reader (unpacked values -> record) and the writer (record -> packed bytes)."""
+    values, the reader (unpacked values -> record) and the writer (record -> packed bytes); and
+    where each number sits (``offsets``: record path -> byte offset after the encapsulation) and
+    the byte ranges of the lengths and strings (``structure``)."""
 
-    __slots__ = ("struct", "lengths", "record", "pack")
+    __slots__ = ("struct", "lengths", "record", "pack", "offsets", "structure")
 
     def __init__(self, layout: Layout, shape: tuple) -> None:
         c = _Compiler()
         args = layout._compile(iter(shape), c, "r")
+        self.offsets, self.structure = c.offsets, c.structure
         self.struct = struct.Struct("".join(c.fmt))
         p = c.lengths
         self.lengths = (lambda v: ()) if not p else (lambda v: (v[p[0]],)) if len(p) == 1 else itemgetter(*p)
@@ -308,32 +315,90 @@ class _Compiler:
     """The state of compiling a shape: struct format, length positions, reader items, byte offset
     and value index."""
 
-    __slots__ = ("fmt", "lengths", "items", "off", "j")
+    __slots__ = ("fmt", "lengths", "items", "off", "j", "offsets", "structure")
 
     def __init__(self) -> None:
         self.fmt, self.lengths, self.items, self.off, self.j = ["<"], [], [], 0, 0
+        self.offsets: dict = {}     # record path of a number -> its byte offset
+        self.structure: list = []   # (offset, bytes) of every length and string
 
-    def emit(self, code: str, count: int) -> None:
+    def emit(self, code: str, count: int, paths=None) -> None:
         size = struct.calcsize(code)
         pad = _align(self.off, size)
         if pad:
             self.fmt.append(f"{pad}x")
         self.fmt.append(f"{count}{code}" if count != 1 else code)
+        if paths is not None:
+            self.offsets.update(zip(paths, range(self.off + pad, self.off + pad + size * count, size)))
         self.off += pad + size * count
         self.j += count
 
     def count(self, shape) -> int:
         self.emit("I", 1)
         self.lengths.append(self.j - 1)
+        self.structure.append((self.off - 4, 4))
         return next(shape)
 
     def string(self, shape) -> str:
         """A string's length and bytes (with the NUL); returns the reader's expression of its text."""
         n = self.count(shape)
         self.fmt.append(f"{n}s")
+        self.structure.append((self.off, n))
         self.off += n
         self.j += 1
         return f"t(v[{self.j - 1}])"
+
+
+class Fixed:
+    """One shape of a layout as a byte template, for the messages a node writes or reads every
+    period in the same shape (a horizon, a path, an odometry): ``data``, the bytes of a record
+    (:meth:`Layout.pack`), and where its numbers sit, so that they are written into (or read from)
+    a copy with one numpy operation per group of fields instead of a record packed value by value.
+
+    :meth:`index` gives the positions of numbers (by record path, as ``Layout.at`` addresses
+    them: a tuple of record indices, through sequence elements) in a view from byte 4 of the
+    message; :meth:`same_structure` tells whether a buffer has this shape and the template's
+    strings (every length and string byte equal; padding and numbers not compared)."""
+
+    def __init__(self, layout: Layout, record: list) -> None:
+        self.data = layout.pack(record)
+        shape: list = []
+        layout._shape_of(record, shape)
+        c = layout._compiled(tuple(shape))
+        self._offsets = c.offsets
+        positions = [4 + off + b for off, n in c.structure for b in range(n)]
+        self._structure = np.array(positions, dtype=np.intp)
+        self._expected = np.frombuffer(self.data, dtype=np.uint8)[self._structure]
+
+    def index(self, paths, itemsize: int) -> np.ndarray:
+        """The positions of the numbers at ``paths`` (any nested list of record paths; the
+        result has its shape) in an array of ``itemsize``-byte items from byte 4 of the message
+        (``np.frombuffer(data, dtype, offset=4)``); ValueError if one is not aligned to it."""
+        flat = [self._offsets[p] for p in _leaves(paths)]
+        if any(off % itemsize for off in flat):
+            raise ValueError(f"{itemsize}-byte items not aligned in this layout")
+        return np.array(flat, dtype=np.intp).reshape(_shape_of_paths(paths)) // itemsize
+
+    def same_structure(self, data) -> bool:
+        """``data`` has this template's length, encapsulation, lengths and strings."""
+        if len(data) != len(self.data) or data[:4] != self.data[:4]:
+            return False
+        return bool(np.array_equal(np.frombuffer(data, dtype=np.uint8)[self._structure], self._expected))
+
+
+def _leaves(paths):
+    """The record paths (tuples of ints) of a nested list of them, in order."""
+    if isinstance(paths, tuple):
+        yield paths
+        return
+    for p in paths:
+        yield from _leaves(p)
+
+
+def _shape_of_paths(paths) -> tuple:
+    if isinstance(paths, tuple):
+        return ()
+    return (len(paths),) + (_shape_of_paths(paths[0]) if len(paths) else ())
 
 
 _TEXT: dict = {}

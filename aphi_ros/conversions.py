@@ -46,7 +46,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from aphi_base.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from aphi_base.rotation import euler_to_quat, euler_to_quat_rows, quat_to_euler, quat_to_matrix
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_ros import cdr
 
@@ -662,7 +662,7 @@ def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
 
 
 def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
-    """(points N+1, step ns, the arrays of _HORIZON_ARRAYS as lists of float rows), checked: every
+    """(points N+1, step ns, the arrays of _HORIZON_ARRAYS, float64 (N+1, 3)), checked: every
     array (N+1, 3) numbers, all finite, T_st a number > 0 of at least 1 ns, N T_st a Duration."""
     arrays = []
     for name in _HORIZON_ARRAYS:
@@ -696,23 +696,89 @@ def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
         raise ConversionError(f"horizon.T_st: {T!r} s rounds to 0 ns")
     if (n - 1) * step > MAX_NS:
         raise ConversionError(f"horizon.T_st: N T_st = {n - 1} x {T!r} s is beyond the int32 seconds of a Duration")
-    return n, step, [a.tolist() for a in arrays]
+    return n, step, arrays
+
+
+def _horizon_record(head: list, P, Q, F, V, W, A, WD, times) -> list:
+    """The MultiDOFJointTrajectory record of a horizon: rows (lists) of positions, quaternions
+    [w, x, y, z], forces, velocities, rates, accelerations, angular accelerations and the points'
+    (sec, nanosec); records in .msg field order (transforms, velocities, accelerations, time)."""
+    points = [[[P[k] + [q[1], q[2], q[3], q[0]], F[k] + _IDENTITY_XYZW], [V[k] + W[k], _ZERO6],
+               [A[k] + WD[k], _ZERO6], *times[k]] for k, q in enumerate(Q)]
+    return head + [[JOINT_EE, JOINT_FORCE], points]
+
+
+class _HorizonShape:
+    """The horizons of n points in one frame (joints end_effector and contact_force) as a
+    :class:`aphi_ros.cdr.Fixed` template: the 22 numbers of a point that the codec writes and
+    reads (columns as horizon_from_cdr's rows: transforms[0] translation and rotation x, y, z, w,
+    transforms[1].translation, velocities[0], accelerations[0]) at fixed places; joint 1's
+    rotation (identity), velocity and acceleration (zero) are the template's."""
+
+    def __init__(self, n: int, frame_id: str) -> None:
+        zeros = [[0.0] * 3] * n
+        record = _horizon_record([0, 0, frame_id], zeros, [[1.0, 0.0, 0.0, 0.0]] * n, zeros, zeros, zeros,
+                                 zeros, zeros, [(0, 0)] * n)
+        self.fixed = cdr.Fixed(_HORIZON, record)
+        pt = _HORIZON.at["points"]
+        cols = [(0, 0, m) for m in range(7)] + [(0, 1, m) for m in range(3)] + [
+            (1, 0, m) for m in range(6)] + [(2, 0, m) for m in range(6)]
+        self.values = self.fixed.index([[(pt, k) + c for c in cols] for k in range(n)], 8)
+        self.times = self.fixed.index([[(pt, k, 3), (pt, k, 4)] for k in range(n)], 4)
+        self._count64 = (len(self.fixed.data) - 4) // 8
+        self._time_rows: dict = {}
+
+    def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
+        """The bytes of a horizon of rows M (n, 22) at t0 with points k step ns apart (checked)."""
+        buf = bytearray(self.fixed.data)
+        _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
+        np.frombuffer(buf, dtype="<f8", offset=4, count=self._count64)[self.values] = M
+        times = self._time_rows.get(step)
+        if times is None:
+            ns = np.arange(len(M), dtype=np.int64) * step
+            times = self._time_rows[step] = np.stack([ns // NS_PER_S, ns % NS_PER_S], axis=1)
+        np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = times
+        return bytes(buf)
+
+    def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
+        """(t0_ns, rows (n, 22), time_from_start (n,) s) of a buffer of this shape."""
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        a = np.frombuffer(data, dtype="<f8", offset=4, count=self._count64)[self.values]
+        words = (len(data) - 4) // 4
+        secs = np.frombuffer(data, dtype="<i4", offset=4, count=words)[self.times[:, 0]]
+        nanos = np.frombuffer(data, dtype="<u4", offset=4, count=words)[self.times[:, 1]]
+        return sec * NS_PER_S + nanosec, a, secs + nanos * 1e-9
+
+
+_HORIZON_SHAPES: dict = {}   # (points, frame id) -> _HorizonShape
+_HORIZON_READS: dict = {}    # (bytes, frame id asked) -> _HorizonShape of buffers of that length
+
+
+def _horizon_shape(n: int, frame_id: str) -> _HorizonShape:
+    shape = _HORIZON_SHAPES.get((n, frame_id))
+    if shape is None:
+        if len(_HORIZON_SHAPES) >= 64:
+            _HORIZON_SHAPES.clear()
+            _HORIZON_READS.clear()
+        shape = _HORIZON_SHAPES[(n, frame_id)] = _HorizonShape(n, frame_id)
+    return shape
 
 
 def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
-    """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force)."""
+    """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force).
+
+    The numbers go into the :class:`_HorizonShape` template of (N+1, frame) (the bytes of the
+    general record encoder, :func:`_horizon_record`, for the same horizon)."""
     n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
-    head = _head(t0_ns, frame_id)
-    points = []  # records in .msg field order: transforms, velocities, accelerations, time_from_start
-    for k in range(n):
-        q, ns = _euler_to_quat_list(ETA[k]), k * step
-        points.append([[P[k] + [q[1], q[2], q[3], q[0]], F[k] + _IDENTITY_XYZW], [V[k] + W[k], _ZERO6],
-                       [A[k] + WD[k], _ZERO6], ns // NS_PER_S, ns % NS_PER_S])
-    return _HORIZON.encode({"header": head, "joint_names": [JOINT_EE, JOINT_FORCE], "points": points})
+    _head(t0_ns, frame_id)
+    Q = np.array([_euler_to_quat_list(row) for row in ETA.tolist()])
+    M = np.concatenate([P, Q[:, 1:], Q[:, :1], F, V, W, A, WD], axis=1)
+    return _horizon_shape(n, frame_id).pack(t0_ns, step, M)
 
 
-def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
-    """MultiDOFJointTrajectory -> (t0_ns, ReferenceHorizon); T_st from the points' time_from_start."""
+def _horizon_rows(data, frame_id: str | None) -> tuple[int, np.ndarray, np.ndarray]:
+    """(t0_ns, rows (n, 22), time_from_start (n,) s) of a serialized horizon read as a record,
+    its frame, joint names and points checked (the general reader, for any shape)."""
     r = _read(_HORIZON, data)
     _frame("horizon.header.frame_id", r[2], frame_id)
     names = r[_HORIZON.at["joint_names"]]
@@ -727,7 +793,33 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
             raise ConversionError(f"horizon.points[{k}]: expected 2 transforms, velocities and accelerations")
         rows.append(tfs[0] + tfs[1][:3] + vels[0] + accs[0])
         times.append(sec + nanosec * 1e-9)
-    a = np.array(rows, dtype=float)
+    key = (len(data), frame_id)
+    if key not in _HORIZON_READS and len(data) == len(_horizon_shape(len(points), r[2]).fixed.data):
+        _HORIZON_READS[key] = _horizon_shape(len(points), r[2])  # the next buffer of this length: read directly
+    return _ns(r), np.array(rows, dtype=float), np.array(times)
+
+
+def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
+    """MultiDOFJointTrajectory -> (t0_ns, ReferenceHorizon); T_st from the points' time_from_start.
+
+    A buffer of a shape read before (the same length, frame, joint names and point structure) is
+    read directly from its :class:`_HorizonShape`; any other as a record; the same checks follow."""
+    shape = _HORIZON_READS.get((len(data), frame_id))
+    if shape is not None and shape.fixed.same_structure(data):
+        t0, a, times = shape.read(data)
+    else:
+        t0, a, times = _horizon_rows(data, frame_id)
+    return t0, _horizon_of_rows(t0, a, times)
+
+
+_ETA_OF_ROTATIONS: dict = {}  # bytes of a horizon's rotations (n, 4) [w, x, y, z] -> its eta (n, 3)
+_STEP_OF_TIMES: dict = {}     # bytes of a horizon's time_from_start (n,) -> its T_st
+
+
+def _horizon_of_rows(t0: int, a: np.ndarray, times: np.ndarray) -> ReferenceHorizon:
+    """The ReferenceHorizon of a horizon's rows (n, 22) and time_from_start (n,) s, checked:
+    finite, no zero quaternion, times k T_st.  A block of rotations or of times seen before (a
+    sliding horizon repeats them) is not converted or checked again: its result is remembered."""
     ok = np.isfinite(a)
     if not ok.all():
         for name, cols in _HORIZON_COLUMNS:
@@ -735,17 +827,27 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
             if bad.any():
                 raise ConversionError(f"horizon.points[{int(np.argmax(bad))}].{name}: non-finite value")
     Q = a[:, [6, 3, 4, 5]]
-    qn = np.linalg.norm(Q, axis=1)
-    if np.any(qn < 1e-6):
-        raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-    times = np.array(times)
-    steps = np.diff(times)
-    if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
-        raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
-    eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
-    t0 = _ns(r)
-    return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), a[:, 0:3].copy(), a[:, 10:13].copy(),
-                                a[:, 16:19].copy(), eta, a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
+    key = Q.tobytes()
+    eta = _ETA_OF_ROTATIONS.get(key)
+    if eta is None:
+        qn = np.linalg.norm(Q, axis=1)
+        if np.any(qn < 1e-6):
+            raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
+        eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
+        if len(_ETA_OF_ROTATIONS) >= 256:
+            _ETA_OF_ROTATIONS.clear()
+        _ETA_OF_ROTATIONS[key] = eta
+    T_st = _STEP_OF_TIMES.get(times.tobytes())
+    if T_st is None:
+        steps = np.diff(times)
+        if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
+            raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
+        T_st = float(steps.mean())
+        if len(_STEP_OF_TIMES) >= 256:
+            _STEP_OF_TIMES.clear()
+        _STEP_OF_TIMES[times.tobytes()] = T_st
+    return ReferenceHorizon(t0 * 1e-9, T_st, a[:, 0:3].copy(), a[:, 10:13].copy(), a[:, 16:19].copy(),
+                            eta.copy(), a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
 
 
 def horizon_first_point_from_cdr(data, frame_id: str | None = FRAME_WORLD):
@@ -783,13 +885,58 @@ def _path_arrays(p_world_ee, eta) -> tuple[np.ndarray, np.ndarray]:
     return P, E
 
 
+class _PathShape:
+    """The paths of K poses in one frame as a :class:`aphi_ros.cdr.Fixed` template: each pose's
+    stamp (sec, nanosec) and its seven numbers (position, orientation x, y, z, w) at fixed places."""
+
+    def __init__(self, k: int, frame_id: str) -> None:
+        pose = [0, 0, frame_id] + [0.0] * 6 + [1.0]
+        self.fixed = cdr.Fixed(_PATH, [0, 0, frame_id, [pose] * k])
+        i = _PATH.at["poses"]
+        self.values = self.fixed.index([[(i, j, m) for m in range(3, 10)] for j in range(k)], 8)
+        self.stamps = self.fixed.index([[(i, j, 0), (i, j, 1)] for j in range(k)], 4)
+
+    def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
+        """The bytes of a path of rows M (K, 7) stamped t0 + k step (checked by the caller)."""
+        buf = bytearray(self.fixed.data)
+        _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
+        np.frombuffer(buf, dtype="<f8", offset=4, count=(len(buf) - 4) // 8)[self.values] = M
+        ns = t0_ns + np.arange(len(M), dtype=np.int64) * step
+        stamps = np.stack([ns // NS_PER_S, ns % NS_PER_S], axis=1)
+        np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.stamps] = stamps
+        return bytes(buf)
+
+
+_PATH_SHAPES: dict = {}  # (poses, frame id) -> _PathShape
+
+
 def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
-    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st."""
+    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st.
+
+    The quaternions are euler_to_quat_rows of the angles (euler_to_quat per row, vectorised),
+    normalised as _unit_quat does; the numbers go into the :class:`_PathShape` template of
+    (K, frame) (the bytes of the general record encoder, :func:`_path_record`).  Positions that
+    are not finite or stamps beyond the int32 seconds: the record encoder's error."""
     P, E = _path_arrays(p_world_ee, eta)
     step = sec_to_ns(T_st)
-    head = _head(t0_ns, frame_id)
-    poses = [_pose_record(t0_ns + k * step, P[k], _euler_to_quat_list(E[k]), frame_id) for k in range(len(P))]
-    return _PATH.encode({"header": head, "poses": poses})
+    _head(t0_ns, frame_id)
+    if not np.isfinite(P).all() or t0_ns + (len(P) - 1) * step > MAX_NS:
+        _path_record(t0_ns, step, P, E, frame_id)  # raises the error naming the pose and field
+    Q = euler_to_quat_rows(E)
+    Q = Q / np.sqrt(((Q[:, 0] * Q[:, 0] + Q[:, 1] * Q[:, 1]) + Q[:, 2] * Q[:, 2]) + Q[:, 3] * Q[:, 3])[:, None]
+    shape = _PATH_SHAPES.get((len(P), frame_id))
+    if shape is None:
+        if len(_PATH_SHAPES) >= 64:
+            _PATH_SHAPES.clear()
+        shape = _PATH_SHAPES[(len(P), frame_id)] = _PathShape(len(P), frame_id)
+    return shape.pack(t0_ns, step, np.concatenate([P, Q[:, 1:], Q[:, :1]], axis=1))
+
+
+def _path_record(t0_ns: int, step: int, P: np.ndarray, E: np.ndarray, frame_id: str) -> list:
+    """The nav_msgs/Path record of poses P and angles E (K, 3), stamped t0 + k step, every pose
+    checked (the general encoder: the reference of path_to_cdr's template)."""
+    poses = [_pose_record(t0_ns + k * step, P[k], euler_to_quat(E[k]), frame_id) for k in range(len(P))]
+    return _head(t0_ns, frame_id) + [poses]
 
 
 def path_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -368,13 +368,17 @@ class Fixed:
         self._offsets = c.offsets
         positions = [4 + off + b for off, n in c.structure for b in range(n)]
         self._structure = np.array(positions, dtype=np.intp)
-        self._expected = np.frombuffer(self.data, dtype=np.uint8)[self._structure]
+        self._expected = np.frombuffer(self.data, dtype=np.uint8)[self._structure].tobytes()
+
+    def offset(self, path: tuple) -> int:
+        """The byte offset in the message of the number at record path ``path``."""
+        return 4 + self._offsets[path]
 
     def index(self, paths, itemsize: int) -> np.ndarray:
         """The positions of the numbers at ``paths`` (any nested list of record paths; the
         result has its shape) in an array of ``itemsize``-byte items from byte 4 of the message
         (``np.frombuffer(data, dtype, offset=4)``); ValueError if one is not aligned to it."""
-        flat = [self._offsets[p] for p in _leaves(paths)]
+        flat = [self._offsets[p] for p in _leaves(paths)]  # (from byte 4)
         if any(off % itemsize for off in flat):
             raise ValueError(f"{itemsize}-byte items not aligned in this layout")
         return np.array(flat, dtype=np.intp).reshape(_shape_of_paths(paths)) // itemsize
@@ -383,7 +387,7 @@ class Fixed:
         """``data`` has this template's length, encapsulation, lengths and strings."""
         if len(data) != len(self.data) or data[:4] != self.data[:4]:
             return False
-        return bool(np.array_equal(np.frombuffer(data, dtype=np.uint8)[self._structure], self._expected))
+        return np.frombuffer(data, dtype=np.uint8)[self._structure].tobytes() == self._expected
 
 
 def _leaves(paths):

@@ -117,7 +117,7 @@ def _frame(field: str, frame_id: str, expected: str | None = None) -> str:
 
 def _unit_quat(field: str, q) -> np.ndarray:
     q = _vec(field, q, 4)
-    n = float(np.linalg.norm(q))
+    n = math.sqrt(q.dot(q))  # np.linalg.norm of a float vector: sqrt of its dot with itself
     if n < 1e-6:
         raise ConversionError(f"{field}: zero quaternion")
     if n == math.inf:  # the squares overflow (components beyond ~1.3e154): scale by max|q| first
@@ -406,6 +406,51 @@ def _world_velocity(R: np.ndarray, v_body: np.ndarray) -> np.ndarray:
     return v
 
 
+_EYE6 = np.eye(6)
+
+
+class _OdometryShape:
+    """The odometries of one (frame, child frame): the record of the constant fields compiled
+    once (:class:`_Template`, the bytes of ``Layout.encode``) and, for reading, a
+    :class:`aphi_ros.cdr.Fixed` template: the stamp and the 13 numbers of the pose and twist at
+    fixed offsets of a buffer with these frames."""
+
+    _VALUES = ("pose.pose.position", "pose.pose.orientation", "twist.twist.linear", "twist.twist.angular")
+
+    def __init__(self, frame_id: str, child_frame_id: str) -> None:
+        self.template = _Template(_ODOM, {"header.frame_id": frame_id, "child_frame_id": child_frame_id},
+                                  ("pose.pose.position", "pose.pose.orientation", "pose.covariance",
+                                   "twist.twist.linear", "twist.twist.angular", "twist.covariance"))
+        record = _ODOM.default()
+        record[2], record[_ODOM.at["child_frame_id"]] = frame_id, child_frame_id
+        self.fixed = cdr.Fixed(_ODOM, record)
+        first = [self.fixed.offset((_ODOM.at[f].start,)) for f in self._VALUES]
+        sizes = [_ODOM.at[f].stop - _ODOM.at[f].start for f in self._VALUES]
+        if any(first[i] + 8 * sizes[i] != first[i + 1] for i in (0, 2)):
+            raise AssertionError("Odometry: pose and twist numbers not contiguous")  # (never: the .msg order)
+        self._pose = (first[0], struct.Struct("<7d"))
+        self._twist = (first[2], struct.Struct("<6d"))
+
+    def read(self, data) -> tuple[int, tuple, tuple]:
+        """(t_ns, position + orientation x, y, z, w (7 floats), twist linear + angular (6 floats))
+        of a buffer with this shape's frames (``fixed.same_structure``)."""
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        (po, ps), (to, ts) = self._pose, self._twist
+        return sec * NS_PER_S + nanosec, ps.unpack_from(data, po), ts.unpack_from(data, to)
+
+
+_ODOM_SHAPES: dict = {}  # (frame, child frame) -> _OdometryShape
+
+
+def _odometry_shape(frame_id: str, child_frame_id: str) -> _OdometryShape:
+    shape = _ODOM_SHAPES.get((frame_id, child_frame_id))
+    if shape is None:
+        if len(_ODOM_SHAPES) >= 64:
+            _ODOM_SHAPES.clear()
+        shape = _ODOM_SHAPES[(frame_id, child_frame_id)] = _OdometryShape(frame_id, child_frame_id)
+    return shape
+
+
 def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
                     pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
                     child_frame_id: str = FRAME_BODY) -> bytes:
@@ -414,37 +459,50 @@ def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_b
     ``pose_cov``: 6x6 over [position in F_W, rotation about the F_W axes]; ``twist_cov_world``:
     6x6 over [v in F_W, omega in F_B]; the velocity block is rotated into F_B.
     """
-    head = _head(t_ns, frame_id)
+    _head(t_ns, frame_id)
     child = _frame("odometry.child_frame_id", child_frame_id)
     p = _vec("odometry.pose.position", p_world_body, 3)
     q = _unit_quat("odometry.pose.orientation", q_world_body)
     v = _vec("odometry.twist.linear", v_world_body, 3)
     w = _vec("odometry.twist.angular", omega_body, 3)
     R = quat_to_matrix(q)
-    fields = {"header": head, "child_frame_id": child, "pose.pose.position": p.tolist(),
-              "pose.pose.orientation": _xyzw(_unit_quat("odometry.pose.orientation", q)),
-              "twist.twist.linear": _v3vals("odometry.twist.linear", R.T @ v),
-              "twist.twist.angular": _v3vals("odometry.twist.angular", w)}
-    if pose_cov is not None:
-        fields["pose.covariance"] = _vec("odometry.pose.covariance", pose_cov, 36).tolist()
+    q_unit = q / math.sqrt(q.dot(q))  # _unit_quat of the unit q (as it was written: the same floats)
+    v_body = (R.T @ v).tolist()
+    if not all(map(_isfinite, v_body)):
+        raise ConversionError(f"odometry.twist.linear: non-finite value {v_body}")
+    pc = _ZERO36 if pose_cov is None else _vec("odometry.pose.covariance", pose_cov, 36).tolist()
+    tc = _ZERO36
     if twist_cov_world is not None:
         C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
-        T = np.eye(6)
+        T = _EYE6.copy()
         T[:3, :3] = R.T
-        fields["twist.covariance"] = _rotated_twist_cov(T, C)
-    return _ODOM.encode(fields)
+        tc = _rotated_twist_cov(T, C)
+    return _odometry_shape(frame_id, child).template.pack(t_ns, p.tolist(), _xyzw(q_unit), pc, v_body,
+                                                          w.tolist(), tc)
 
 
 def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
-    """nav_msgs/Odometry -> (t_ns, p_world_body, q_world_body [w,x,y,z], v_world_body, omega_body)."""
-    r, at = _read(_ODOM, data), _ODOM.at
-    _frame("odometry.header.frame_id", r[2], frame_id)
-    _frame("odometry.child_frame_id", r[at["child_frame_id"]], child_frame_id)
-    p = _finite("odometry.pose.position", r[at["pose.pose.position"]])
-    q = _unit_quat("odometry.pose.orientation", _wxyz(r[at["pose.pose.orientation"]]))
-    v_body = _finite("odometry.twist.linear", r[at["twist.twist.linear"]])
-    w = _finite("odometry.twist.angular", r[at["twist.twist.angular"]])
-    return _ns(r), p, q, _world_velocity(quat_to_matrix(q), v_body), w
+    """nav_msgs/Odometry -> (t_ns, p_world_body, q_world_body [w,x,y,z], v_world_body, omega_body).
+
+    A buffer with the frames asked for is read at the fixed offsets of its :class:`_OdometryShape`;
+    any other as a record; the same checks either way."""
+    shape = _ODOM_SHAPES.get((frame_id, child_frame_id)) if frame_id and child_frame_id else None
+    if shape is not None and shape.fixed.same_structure(data):
+        t_ns, pose, twist = shape.read(data)
+        p, q_xyzw, v_body, w = pose[:3], pose[3:], twist[:3], twist[3:]
+    else:
+        r, at = _read(_ODOM, data), _ODOM.at
+        _frame("odometry.header.frame_id", r[2], frame_id)
+        _frame("odometry.child_frame_id", r[at["child_frame_id"]], child_frame_id)
+        if frame_id and child_frame_id:
+            _odometry_shape(frame_id, child_frame_id)  # the next one of these frames: read directly
+        t_ns, p, q_xyzw = _ns(r), r[at["pose.pose.position"]], r[at["pose.pose.orientation"]]
+        v_body, w = r[at["twist.twist.linear"]], r[at["twist.twist.angular"]]
+    p = _finite("odometry.pose.position", p)
+    q = _unit_quat("odometry.pose.orientation", _wxyz(q_xyzw))
+    v_body = _finite("odometry.twist.linear", v_body)
+    w = _finite("odometry.twist.angular", w)
+    return t_ns, p, q, _world_velocity(quat_to_matrix(q), v_body), w
 
 
 def odometry_covariances(msg: Odometry) -> tuple[np.ndarray, np.ndarray]:

@@ -118,7 +118,7 @@ def euler_to_quat_rows(eta_rows) -> np.ndarray:
     row as there; :func:`matrix_to_quat`'s trace branch for the rows with trace > 0, the norm as
     the four squares summed in order, as numpy's dot of four floats sums them; matrix_to_quat
     itself for the other rows).  Bit-equal to euler_to_quat row by row on this project's numpy
-    and OpenBLAS (test_rotation_rows compares 30000 rows); a BLAS that sums a 3x3 product or a
+    and OpenBLAS (test/test_fixed_shapes.py compares 12000 rows); a BLAS that sums a 3x3 product or a
     4-dot in another order would differ by rounding (a few 1e-16)."""
     E = np.asarray(eta_rows, dtype=float).reshape(-1, 3)
     flat = E.ravel().tolist()

@@ -116,7 +116,11 @@ def _frame(field: str, frame_id: str, expected: str | None = None) -> str:
 
 
 def _unit_quat(field: str, q) -> np.ndarray:
-    q = _vec(field, q, 4)
+    return _normalised(field, _vec(field, q, 4))
+
+
+def _normalised(field: str, q: np.ndarray) -> np.ndarray:
+    """A finite float quaternion (4,) divided by its norm (ConversionError if it is ~0)."""
     n = math.sqrt(q.dot(q))  # np.linalg.norm of a float vector: sqrt of its dot with itself
     if n < 1e-6:
         raise ConversionError(f"{field}: zero quaternion")
@@ -168,8 +172,15 @@ def stamp_to_ns(stamp: Time) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
+_MAX_S = MAX_NS / NS_PER_S
+
+
 def sec_to_ns(t: float) -> int:
     """Seconds (finite, >= 0) -> integer nanoseconds, rounded."""
+    if type(t) is float and 0.0 <= t <= _MAX_S:  # the usual case, checked as below (NaN fails both)
+        ns = int(round(t * NS_PER_S))
+        if ns <= MAX_NS:
+            return ns
     try:
         ok = isinstance(t, (int, float, np.floating)) and math.isfinite(float(t)) and t >= 0
     except OverflowError:
@@ -243,6 +254,86 @@ def clock_from_msg(msg: Clock) -> int:
     return stamp_to_ns(msg.clock)
 
 
+# --------------------------------------------------------------------------- fixed shapes (aphi_ros.cdr.Fixed)
+
+
+def _runs(fixed: cdr.Fixed, layout: cdr.Layout, paths) -> list[tuple[int, int]]:
+    """(byte offset, doubles) of each field at ``paths`` (``layout.at`` names of runs of
+    doubles), checked contiguous and in increasing order."""
+    runs = []
+    for path in paths:
+        sl = layout.at[path]
+        offsets = [fixed.offset((i,)) for i in range(sl.start, sl.stop)]
+        after = runs[-1][0] + 8 * runs[-1][1] if runs else 0
+        if offsets != list(range(offsets[0], offsets[0] + 8 * len(offsets), 8)) or offsets[0] < after:
+            raise ValueError(f"{layout.msg_type.__name__}.{path}: not a run of doubles after the previous one")
+        runs.append((offsets[0], len(offsets)))
+    return runs
+
+
+class _Template:
+    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
+    bytes of the record of the constant fields (``fields``) cut around the stamp and the runs of
+    doubles at ``variable``; :meth:`pack` joins the constant pieces with the stamp and the runs
+    given (the bytes ``Layout.encode`` writes for the same fields)."""
+
+    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
+        record = layout.default()
+        for path, value in fields.items():
+            record[layout.at[path]] = value
+        fixed = cdr.Fixed(layout, record)
+        if (fixed.offset((0,)), fixed.offset((1,))) != (4, 8):
+            raise ValueError(f"{layout.msg_type.__name__}: no header stamp first")
+        runs = _runs(fixed, layout, variable)
+        cuts = [12] + [x for off, n in runs for x in (off, off + 8 * n)] + [len(fixed.data)]
+        self._pieces = [fixed.data[cuts[i]:cuts[i + 1]] for i in range(0, len(cuts), 2)]
+        self._runs = [struct.Struct(f"<{n}d") for _, n in runs]
+
+    def pack(self, t_ns: int, *runs) -> bytes:
+        parts = [cdr.ENCAPSULATION, _STAMP.pack(*_sec_nanosec(t_ns))]
+        for piece, st, values in zip(self._pieces, self._runs, runs):
+            parts += (piece, st.pack(*values))
+        parts.append(self._pieces[-1])
+        return b"".join(parts)
+
+
+class _Reader:
+    """Reading one message type of fixed shape whose strings are those of ``record`` (a frame
+    id): the stamp and the doubles of the runs at ``paths``, in one unpack at fixed offsets, from
+    a buffer with the record's structure (:meth:`aphi_ros.cdr.Fixed.same_structure`)."""
+
+    def __init__(self, layout: cdr.Layout, record: list, paths: tuple) -> None:
+        self.fixed = cdr.Fixed(layout, record)
+        runs = _runs(self.fixed, layout, paths)
+        fmt, end = ["<"], runs[0][0]
+        for off, n in runs:
+            fmt.append(f"{off - end}x{n}d")
+            end = off + 8 * n
+        self._start, self._values = runs[0][0], struct.Struct("".join(fmt))
+
+    def read(self, data) -> tuple[int, tuple] | None:
+        """(t_ns, the doubles of the runs in order), or None for a buffer of another structure."""
+        if not self.fixed.same_structure(data):
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec * NS_PER_S + nanosec, self._values.unpack_from(data, self._start)
+
+
+_READERS: dict = {}  # (layout, frame id, paths) -> _Reader (a record of the default message with that frame)
+
+
+def _reader(layout: cdr.Layout, frame_id: str, paths: tuple) -> _Reader:
+    key = (layout.msg_type, frame_id, paths)
+    reader = _READERS.get(key)
+    if reader is None:
+        if len(_READERS) >= 64:
+            _READERS.clear()
+        record = layout.default()
+        record[2] = frame_id
+        reader = _READERS[key] = _Reader(layout, record, paths)
+    return reader
+
+
 # --------------------------------------------------------------------------- IMU
 
 
@@ -281,8 +372,18 @@ def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str 
                         "linear_acceleration": f, "linear_acceleration_covariance": _diag3(va)})
 
 
+_IMU_RUNS = ("angular_velocity", "linear_acceleration")
+
+
 def imu_from_cdr(data, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
-    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s))."""
+    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s)).
+
+    A buffer in the frame asked for is read at fixed offsets (:class:`_Reader`); one that is not,
+    or has a non-finite value, through the record (its error)."""
+    got = _reader(_IMU, frame_id, _IMU_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[3:]), np.array(v[:3])
     r = _read(_IMU, data)
     _frame("imu.header.frame_id", r[2], frame_id)
     f = _finite("imu.linear_acceleration", r[_IMU.at["linear_acceleration"]])
@@ -314,6 +415,9 @@ def _pose_record(t_ns: int, p, q_wxyz, frame_id: str) -> list:
     return head + p.tolist() + _xyzw(_unit_quat("pose.orientation", q_wxyz))
 
 
+_POSE_RUNS = ("pose.position", "pose.orientation")
+
+
 def _pose_values(r: list, frame_id: str | None) -> tuple[int, np.ndarray, np.ndarray]:
     _frame("pose.header.frame_id", r[2], frame_id)
     p = _finite("pose.position", r[_POSE.at["pose.position"]])
@@ -325,7 +429,12 @@ def pose_to_cdr(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> bytes:
 
 
 def pose_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised)."""
+    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised); a buffer in the
+    frame asked for read at fixed offsets (:class:`_Reader`), the same checks."""
+    got = _reader(_POSE, frame_id, _POSE_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[:3]), _normalised("pose.orientation", np.array(_wxyz(v[3:])))
     return _pose_values(_read(_POSE, data), frame_id)
 
 
@@ -346,8 +455,16 @@ def wrench_to_cdr(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAM
     return _WRENCH.encode({"header": head, "wrench.force": f, "wrench.torque": tq})
 
 
+_WRENCH_RUNS = ("wrench.force", "wrench.torque")
+
+
 def wrench_from_cdr(data, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``."""
+    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``; a
+    buffer in the frame asked for read at fixed offsets (:class:`_Reader`), the same checks."""
+    got = _reader(_WRENCH, frame_id, _WRENCH_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[:3]), np.array(v[3:])
     r = _read(_WRENCH, data)
     _frame("wrench.header.frame_id", r[2], frame_id)
     return (_ns(r), _finite("wrench.force", r[_WRENCH.at["wrench.force"]]),
@@ -410,12 +527,9 @@ _EYE6 = np.eye(6)
 
 
 class _OdometryShape:
-    """The odometries of one (frame, child frame): the record of the constant fields compiled
-    once (:class:`_Template`, the bytes of ``Layout.encode``) and, for reading, a
-    :class:`aphi_ros.cdr.Fixed` template: the stamp and the 13 numbers of the pose and twist at
-    fixed offsets of a buffer with these frames."""
-
-    _VALUES = ("pose.pose.position", "pose.pose.orientation", "twist.twist.linear", "twist.twist.angular")
+    """The odometries of one (frame, child frame): the constant fields laid out once
+    (:class:`_Template`, the bytes of ``Layout.encode``) and a :class:`_Reader` of the stamp and
+    the 13 numbers of the pose and twist of a buffer with these frames."""
 
     def __init__(self, frame_id: str, child_frame_id: str) -> None:
         self.template = _Template(_ODOM, {"header.frame_id": frame_id, "child_frame_id": child_frame_id},
@@ -423,20 +537,8 @@ class _OdometryShape:
                                    "twist.twist.linear", "twist.twist.angular", "twist.covariance"))
         record = _ODOM.default()
         record[2], record[_ODOM.at["child_frame_id"]] = frame_id, child_frame_id
-        self.fixed = cdr.Fixed(_ODOM, record)
-        first = [self.fixed.offset((_ODOM.at[f].start,)) for f in self._VALUES]
-        sizes = [_ODOM.at[f].stop - _ODOM.at[f].start for f in self._VALUES]
-        if any(first[i] + 8 * sizes[i] != first[i + 1] for i in (0, 2)):
-            raise AssertionError("Odometry: pose and twist numbers not contiguous")  # (never: the .msg order)
-        self._pose = (first[0], struct.Struct("<7d"))
-        self._twist = (first[2], struct.Struct("<6d"))
-
-    def read(self, data) -> tuple[int, tuple, tuple]:
-        """(t_ns, position + orientation x, y, z, w (7 floats), twist linear + angular (6 floats))
-        of a buffer with this shape's frames (``fixed.same_structure``)."""
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        (po, ps), (to, ts) = self._pose, self._twist
-        return sec * NS_PER_S + nanosec, ps.unpack_from(data, po), ts.unpack_from(data, to)
+        self.reader = _Reader(_ODOM, record, ("pose.pose.position", "pose.pose.orientation",
+                                              "twist.twist.linear", "twist.twist.angular"))
 
 
 _ODOM_SHAPES: dict = {}  # (frame, child frame) -> _OdometryShape
@@ -487,9 +589,10 @@ def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: 
     A buffer with the frames asked for is read at the fixed offsets of its :class:`_OdometryShape`;
     any other as a record; the same checks either way."""
     shape = _ODOM_SHAPES.get((frame_id, child_frame_id)) if frame_id and child_frame_id else None
-    if shape is not None and shape.fixed.same_structure(data):
-        t_ns, pose, twist = shape.read(data)
-        p, q_xyzw, v_body, w = pose[:3], pose[3:], twist[:3], twist[3:]
+    got = shape.reader.read(data) if shape is not None else None
+    if got is not None:
+        t_ns, v = got
+        p, q_xyzw, v_body, w = v[:3], v[3:7], v[7:10], v[10:]
     else:
         r, at = _read(_ODOM, data), _ODOM.at
         _frame("odometry.header.frame_id", r[2], frame_id)
@@ -499,7 +602,9 @@ def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: 
         t_ns, p, q_xyzw = _ns(r), r[at["pose.pose.position"]], r[at["pose.pose.orientation"]]
         v_body, w = r[at["twist.twist.linear"]], r[at["twist.twist.angular"]]
     p = _finite("odometry.pose.position", p)
-    q = _unit_quat("odometry.pose.orientation", _wxyz(q_xyzw))
+    q_wxyz = _wxyz(q_xyzw)
+    q = (_normalised("odometry.pose.orientation", np.array(q_wxyz)) if all(map(_isfinite, q_wxyz))
+         else _unit_quat("odometry.pose.orientation", q_wxyz))
     v_body = _finite("odometry.twist.linear", v_body)
     w = _finite("odometry.twist.angular", w)
     return t_ns, p, q, _world_velocity(quat_to_matrix(q), v_body), w
@@ -604,29 +709,6 @@ class RotorSpeedsCdr:
             if all(map(_isfinite, w)):
                 return sec * NS_PER_S + nanosec, np.array(w)
         return rotor_speeds_from_cdr(data, n)
-
-
-class _Template:
-    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
-    record of the constant fields built and its layout compiled once; :meth:`pack` writes the
-    stamp and the given runs of numbers into it (the bytes ``Layout.encode`` writes for the same
-    fields, without its per-call dict merge and shape walk)."""
-
-    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
-        self._record = layout.default()
-        for path, value in fields.items():
-            self._record[layout.at[path]] = value
-        shape: list = []
-        layout._shape_of(self._record, shape)
-        self._pack = layout._compiled(tuple(shape)).pack
-        self._slices = [layout.at[path] for path in variable]
-
-    def pack(self, t_ns: int, *runs) -> bytes:
-        r = self._record
-        r[0], r[1] = _sec_nanosec(t_ns)
-        for sl, values in zip(self._slices, runs):
-            r[sl] = values
-        return cdr.ENCAPSULATION + self._pack(r)
 
 
 class ImuCdr:

@@ -31,6 +31,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.clock import ClockType
+from rclpy.time import Time as RosTime
+from rclpy.time_source import TimeSource
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from aphi_base.config_reader import config_dir, flatten, packaged_parameters, unflatten
@@ -455,6 +458,10 @@ def _deserializing(callback, msg_type):
 
         from aphi_ros.conversions import stamp_from_cdr  # Clock's CDR is a header's stamp
 
+        source = getattr(callback, "__self__", None)
+        if type(source) is TimeSource and hasattr(source, "_associated_clocks"):
+            return _sim_time_setter(source, stamp_from_cdr)
+
         def from_stamp(data):
             sec, nanosec = divmod(stamp_from_cdr(data), 1_000_000_000)
             return callback(Clock(clock=TimeMsg(sec=sec, nanosec=nanosec)))
@@ -466,6 +473,19 @@ def _deserializing(callback, msg_type):
         return callback(deserialize_message(data, msg_type))
 
     return deserialized
+
+
+def _sim_time_setter(source, stamp_from_cdr):
+    """The sim-time source's handler of /clock bytes: what ``TimeSource.clock_callback`` does
+    with the message (the time of every associated clock set to the stamp), from the stamp
+    itself, without building the Clock message and its Time for it (rclpy 4, Jazzy)."""
+    def set_time(data):
+        t = RosTime(nanoseconds=stamp_from_cdr(data), clock_type=ClockType.ROS_TIME)
+        source._last_time_set = t
+        for clock in source._associated_clocks:
+            clock.set_ros_time_override(t)
+
+    return set_time
 
 
 def write_stats(node: "AphiNode", cpu_spin_s: float | None) -> None:

@@ -111,6 +111,13 @@ def euler_to_quat(eta) -> np.ndarray:
     return matrix_to_quat(euler_to_matrix(eta))
 
 
+_FACTORS: dict = {}  # K -> (3, K, 9) zeros with the ones of Rx, Ry, Rz (flattened 3x3)
+_FACTOR_AT = (np.array([0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2]), np.array([4, 5, 7, 8, 0, 2, 6, 8, 0, 1, 3, 4]))
+_FACTOR_OF = np.array([0, 6, 3, 0, 1, 4, 7, 1, 2, 8, 5, 2])
+"""Entries of Rx (c, -s, s, c at (1,1) (1,2) (2,1) (2,2)), Ry (c, s, -s, c at (0,0) (0,2) (2,0) (2,2)),
+Rz (c, -s, s, c at (0,0) (0,1) (1,0) (1,1)), as rows of [cos phi, theta, psi; sin ...; -sin ...]."""
+
+
 def euler_to_quat_rows(eta_rows) -> np.ndarray:
     """Quaternions [w, x, y, z] (K, 4) of K rows of ZYX Euler angles (K, 3): :func:`euler_to_quat`
     of every row, vectorised with the same operations in the same order (math.cos / math.sin,
@@ -118,24 +125,26 @@ def euler_to_quat_rows(eta_rows) -> np.ndarray:
     row as there; :func:`matrix_to_quat`'s trace branch for the rows with trace > 0, the norm as
     the four squares summed in order, as numpy's dot of four floats sums them; matrix_to_quat
     itself for the other rows).  Bit-equal to euler_to_quat row by row on this project's numpy
-    and OpenBLAS (test/test_fixed_shapes.py compares 12000 rows); a BLAS that sums a 3x3 product or a
-    4-dot in another order would differ by rounding (a few 1e-16)."""
+    and OpenBLAS (test/test_fixed_shapes.py compares 12000 rows); a BLAS that sums a 3x3
+    product or a 4-dot in another order would differ by rounding (a few 1e-16)."""
     E = np.asarray(eta_rows, dtype=float).reshape(-1, 3)
-    flat = E.ravel().tolist()
-    c = np.array(list(map(math.cos, flat))).reshape(-1, 3)
-    s = np.array(list(map(math.sin, flat))).reshape(-1, 3)
     K = len(E)
-    Rx, Ry, Rz = np.zeros((K, 3, 3)), np.zeros((K, 3, 3)), np.zeros((K, 3, 3))
-    Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1.0, c[:, 0], -s[:, 0], s[:, 0], c[:, 0]
-    Ry[:, 1, 1], Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 2, 0], Ry[:, 2, 2] = 1.0, c[:, 1], s[:, 1], -s[:, 1], c[:, 1]
-    Rz[:, 2, 2], Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = 1.0, c[:, 2], -s[:, 2], s[:, 2], c[:, 2]
-    R = Rz @ Ry @ Rx
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    with np.errstate(invalid="ignore", divide="ignore"):  # rows with trace <= 0: replaced below
-        sq = np.sqrt(tr + 1.0) * 2.0
-        Q = np.stack([0.25 * sq, (R[:, 2, 1] - R[:, 1, 2]) / sq, (R[:, 0, 2] - R[:, 2, 0]) / sq,
-                      (R[:, 1, 0] - R[:, 0, 1]) / sq], axis=1)
-        Q /= np.sqrt(((Q[:, 0] * Q[:, 0] + Q[:, 1] * Q[:, 1]) + Q[:, 2] * Q[:, 2]) + Q[:, 3] * Q[:, 3])[:, None]
+    angles = E.T.ravel().tolist()  # phi of every row, then theta, then psi
+    sines = list(map(math.sin, angles))
+    V = np.array(list(map(math.cos, angles)) + sines + [-x for x in sines]).reshape(9, K)
+    F = _FACTORS.get(K)
+    if F is None:
+        F = _FACTORS[K] = np.zeros((3, K, 9))
+        F[0, :, 0] = F[1, :, 4] = F[2, :, 8] = 1.0
+    F = F.copy()
+    F[_FACTOR_AT[0], :, _FACTOR_AT[1]] = V[_FACTOR_OF]
+    R = F[2].reshape(K, 3, 3) @ F[1].reshape(K, 3, 3) @ F[0].reshape(K, 3, 3)
+    Rf = R.reshape(K, 9)
+    tr = Rf[:, 0] + Rf[:, 4] + Rf[:, 8]
+    sq = np.sqrt(np.maximum(tr + 1.0, 1.0)) * 2.0  # (rows with trace <= 0: replaced below)
+    Q = np.concatenate([0.25 * sq[:, None], (Rf[:, [7, 2, 3]] - Rf[:, [5, 6, 1]]) / sq[:, None]], axis=1)
+    Q2 = Q * Q
+    Q /= np.sqrt(((Q2[:, 0] + Q2[:, 1]) + Q2[:, 2]) + Q2[:, 3])[:, None]
     for k in np.flatnonzero(~(tr > 0.0)):
         Q[k] = matrix_to_quat(R[k])
     return Q  # (w = sq / 4 > 0 on the trace branch: no sign flip)

@@ -86,14 +86,21 @@ def _v3vals(field: str, a, finite: bool = True) -> tuple:
     return x, y, z
 
 
+_F8 = np.dtype(float)
+_all_true = np.logical_and.reduce
+
+
 def _vec(field: str, value, n: int) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
+    if type(value) is np.ndarray and value.dtype == _F8 and value.shape == (n,):
+        a = value.view()  # (what asarray + reshape give for it, without the two calls)
+    else:
+        try:
+            a = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError, OverflowError):
+            raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
     if a.shape != (n,):
         raise ConversionError(f"{field}: expected {n} numbers, got {a.size}")
-    if not np.isfinite(a).all():
+    if not _all_true(np.isfinite(a)):
         raise ConversionError(f"{field}: non-finite value {a.tolist()}")
     return a
 
@@ -866,18 +873,22 @@ class _HorizonShape:
         self.values = self.fixed.index([[(pt, k) + c for c in cols] for k in range(n)], 8)
         self.times = self.fixed.index([[(pt, k, 3), (pt, k, 4)] for k in range(n)], 4)
         self._count64 = (len(self.fixed.data) - 4) // 8
-        self._time_rows: dict = {}
+        self._time_rows: dict = {}  # step ns -> the template's bytes with those times
 
     def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
         """The bytes of a horizon of rows M (n, 22) at t0 with points k step ns apart (checked)."""
-        buf = bytearray(self.fixed.data)
+        data = self._time_rows.get(step)
+        if data is None:  # the template with the points' time_from_start of this step
+            buf = bytearray(self.fixed.data)
+            ns = np.arange(len(M), dtype=np.int64) * step
+            np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = np.stack(
+                [ns // NS_PER_S, ns % NS_PER_S], axis=1)
+            if len(self._time_rows) >= 16:
+                self._time_rows.clear()
+            data = self._time_rows[step] = bytes(buf)
+        buf = bytearray(data)
         _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
         np.frombuffer(buf, dtype="<f8", offset=4, count=self._count64)[self.values] = M
-        times = self._time_rows.get(step)
-        if times is None:
-            ns = np.arange(len(M), dtype=np.int64) * step
-            times = self._time_rows[step] = np.stack([ns // NS_PER_S, ns % NS_PER_S], axis=1)
-        np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = times
         return bytes(buf)
 
     def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:

@@ -194,15 +194,10 @@ class PomNode(c.AphiNode):
     def _publish(self, t_ns: int) -> None:
         s = self.eskf.state()
         P = s.covariance
-        pose_cov = np.zeros((6, 6))
-        pose_cov[:3, :3] = P[0:3, 0:3]
-        pose_cov[:3, 3:] = P[0:3, 6:9]
-        pose_cov[3:, :3] = P[6:9, 0:3]
-        pose_cov[3:, 3:] = P[6:9, 6:9]
-        twist_cov = np.zeros((6, 6))
-        twist_cov[:3, :3] = P[3:6, 3:6]
+        pose_cov = P[_POSE_BLOCKS]  # [position, attitude] rows and columns of P
+        twist_cov = np.where(_TWIST_DIAGONAL, P[_TWIST_BLOCKS], 0.0)  # velocity, gyro bias; no cross terms
         gn = self.config["est"].gyro_noise_radps
-        twist_cov[3:, 3:] = P[12:15, 12:15] + np.eye(3) * gn * gn
+        twist_cov[3:, 3:] += np.eye(3) * gn * gn
         try:
             odom = cv.odometry_to_cdr(t_ns, s.p_world_body, s.q_world_body, s.v_world_body,
                                       s.omega_body, pose_cov.reshape(-1), twist_cov.reshape(-1))
@@ -256,6 +251,14 @@ class PomNode(c.AphiNode):
                       replays=self.replay.replays)
         return cv.diagnostics_to_msg(t_ns, [(f"{self.NAME}: estimate", level, "valid" if s.valid else "invalid",
                                              values)])
+
+
+_POSE_BLOCKS = np.ix_([0, 1, 2, 6, 7, 8], [0, 1, 2, 6, 7, 8])
+"""The pose covariance's entries of the error state's P: position (0:3) and attitude (6:9)."""
+_TWIST_BLOCKS = np.ix_([3, 4, 5, 12, 13, 14], [3, 4, 5, 12, 13, 14])
+"""The twist covariance's: velocity (3:6) and the gyro bias (12:15), the rate's uncertainty."""
+_TWIST_DIAGONAL = np.kron(np.eye(2, dtype=bool), np.ones((3, 3), dtype=bool))
+"""Its two diagonal blocks (the cross terms are not published: zero)."""
 
 
 def _stamp(msg: bytes) -> int:

@@ -369,6 +369,11 @@ class Fixed:
         positions = [4 + off + b for off, n in c.structure for b in range(n)]
         self._structure = np.array(positions, dtype=np.intp)
         self._expected = np.frombuffer(self.data, dtype=np.uint8)[self._structure].tobytes()
+        # the bytes from the first length to the last string byte, padding included: equal in a
+        # buffer of this writer (zero padding), tried first where they hold no number
+        lo, hi = (min(positions), max(positions) + 1) if positions else (4, 4)
+        numbers = any(lo <= 4 + off < hi for off in self._offsets.values())
+        self._span = None if numbers else (lo, hi, self.data[lo:hi])
 
     def offset(self, path: tuple) -> int:
         """The byte offset in the message of the number at record path ``path``."""
@@ -387,6 +392,9 @@ class Fixed:
         """``data`` has this template's length, encapsulation, lengths and strings."""
         if len(data) != len(self.data) or data[:4] != self.data[:4]:
             return False
+        span = self._span
+        if span is not None and data[span[0]:span[1]] == span[2]:
+            return True
         return np.frombuffer(data, dtype=np.uint8)[self._structure].tobytes() == self._expected
 
 

@@ -187,10 +187,10 @@ def test_fixed_reads_only_buffers_of_its_structure():
     assert not fixed.same_structure(cv.wrench_to_cdr(5, (1.0, 2.0, 3.0), frame_id="eE"))
     assert not fixed.same_structure(data[:-1]) and not fixed.same_structure(b"\x01" + data[1:])
     odom = cv.odometry_to_cdr(5, np.zeros(3), [1.0, 0, 0, 0], np.zeros(3), np.zeros(3))
-    fixed = cv._odometry_shape("world", "body").reader.fixed
+    ofixed = cv._odometry_shape("world", "body").reader.fixed
     padded = bytearray(odom)
     padded[22:24] = b"\xab\xcd"  # the padding before child_frame_id: rclpy leaves it uninitialised
-    assert fixed.same_structure(odom) and fixed.same_structure(bytes(padded))
-    assert not fixed.same_structure(odom.replace(b"body", b"bodY"))
+    assert ofixed.same_structure(odom) and ofixed.same_structure(bytes(padded))
+    assert not ofixed.same_structure(odom.replace(b"body", b"bodY"))
     with pytest.raises(ValueError, match="aligned"):
         fixed.index([(cv._WRENCH.at["wrench.torque"].start,)], 16)  # (at 40 from byte 4)

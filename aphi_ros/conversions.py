@@ -46,7 +46,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from aphi_base.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from aphi_base.rotation import euler_to_quat, euler_to_quat_rows, quat_to_euler, quat_to_matrix
 from aphi_base.trajectory import ReferenceHorizon
 from aphi_ros import cdr
 
@@ -86,14 +86,21 @@ def _v3vals(field: str, a, finite: bool = True) -> tuple:
     return x, y, z
 
 
+_F8 = np.dtype(float)
+_all_true = np.logical_and.reduce
+
+
 def _vec(field: str, value, n: int) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
+    if type(value) is np.ndarray and value.dtype == _F8 and value.shape == (n,):
+        a = value.view()  # (what asarray + reshape give for it, without the two calls)
+    else:
+        try:
+            a = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError, OverflowError):
+            raise ConversionError(f"{field}: expected {n} numbers, got {value!r:.200}") from None
     if a.shape != (n,):
         raise ConversionError(f"{field}: expected {n} numbers, got {a.size}")
-    if not np.isfinite(a).all():
+    if not _all_true(np.isfinite(a)):
         raise ConversionError(f"{field}: non-finite value {a.tolist()}")
     return a
 
@@ -116,8 +123,12 @@ def _frame(field: str, frame_id: str, expected: str | None = None) -> str:
 
 
 def _unit_quat(field: str, q) -> np.ndarray:
-    q = _vec(field, q, 4)
-    n = float(np.linalg.norm(q))
+    return _normalised(field, _vec(field, q, 4))
+
+
+def _normalised(field: str, q: np.ndarray) -> np.ndarray:
+    """A finite float quaternion (4,) divided by its norm (ConversionError if it is ~0)."""
+    n = math.sqrt(q.dot(q))  # np.linalg.norm of a float vector: sqrt of its dot with itself
     if n < 1e-6:
         raise ConversionError(f"{field}: zero quaternion")
     if n == math.inf:  # the squares overflow (components beyond ~1.3e154): scale by max|q| first
@@ -168,8 +179,15 @@ def stamp_to_ns(stamp: Time) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
+_MAX_S = MAX_NS / NS_PER_S
+
+
 def sec_to_ns(t: float) -> int:
     """Seconds (finite, >= 0) -> integer nanoseconds, rounded."""
+    if type(t) is float and 0.0 <= t <= _MAX_S:  # the usual case, checked as below (NaN fails both)
+        ns = int(round(t * NS_PER_S))
+        if ns <= MAX_NS:
+            return ns
     try:
         ok = isinstance(t, (int, float, np.floating)) and math.isfinite(float(t)) and t >= 0
     except OverflowError:
@@ -243,6 +261,86 @@ def clock_from_msg(msg: Clock) -> int:
     return stamp_to_ns(msg.clock)
 
 
+# --------------------------------------------------------------------------- fixed shapes (aphi_ros.cdr.Fixed)
+
+
+def _runs(fixed: cdr.Fixed, layout: cdr.Layout, paths) -> list[tuple[int, int]]:
+    """(byte offset, doubles) of each field at ``paths`` (``layout.at`` names of runs of
+    doubles), checked contiguous and in increasing order."""
+    runs = []
+    for path in paths:
+        sl = layout.at[path]
+        offsets = [fixed.offset((i,)) for i in range(sl.start, sl.stop)]
+        after = runs[-1][0] + 8 * runs[-1][1] if runs else 0
+        if offsets != list(range(offsets[0], offsets[0] + 8 * len(offsets), 8)) or offsets[0] < after:
+            raise ValueError(f"{layout.msg_type.__name__}.{path}: not a run of doubles after the previous one")
+        runs.append((offsets[0], len(offsets)))
+    return runs
+
+
+class _Template:
+    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
+    bytes of the record of the constant fields (``fields``) cut around the stamp and the runs of
+    doubles at ``variable``; :meth:`pack` joins the constant pieces with the stamp and the runs
+    given (the bytes ``Layout.encode`` writes for the same fields)."""
+
+    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
+        record = layout.default()
+        for path, value in fields.items():
+            record[layout.at[path]] = value
+        fixed = cdr.Fixed(layout, record)
+        if (fixed.offset((0,)), fixed.offset((1,))) != (4, 8):
+            raise ValueError(f"{layout.msg_type.__name__}: no header stamp first")
+        runs = _runs(fixed, layout, variable)
+        cuts = [12] + [x for off, n in runs for x in (off, off + 8 * n)] + [len(fixed.data)]
+        self._pieces = [fixed.data[cuts[i]:cuts[i + 1]] for i in range(0, len(cuts), 2)]
+        self._runs = [struct.Struct(f"<{n}d") for _, n in runs]
+
+    def pack(self, t_ns: int, *runs) -> bytes:
+        parts = [cdr.ENCAPSULATION, _STAMP.pack(*_sec_nanosec(t_ns))]
+        for piece, st, values in zip(self._pieces, self._runs, runs):
+            parts += (piece, st.pack(*values))
+        parts.append(self._pieces[-1])
+        return b"".join(parts)
+
+
+class _Reader:
+    """Reading one message type of fixed shape whose strings are those of ``record`` (a frame
+    id): the stamp and the doubles of the runs at ``paths``, in one unpack at fixed offsets, from
+    a buffer with the record's structure (:meth:`aphi_ros.cdr.Fixed.same_structure`)."""
+
+    def __init__(self, layout: cdr.Layout, record: list, paths: tuple) -> None:
+        self.fixed = cdr.Fixed(layout, record)
+        runs = _runs(self.fixed, layout, paths)
+        fmt, end = ["<"], runs[0][0]
+        for off, n in runs:
+            fmt.append(f"{off - end}x{n}d")
+            end = off + 8 * n
+        self._start, self._values = runs[0][0], struct.Struct("".join(fmt))
+
+    def read(self, data) -> tuple[int, tuple] | None:
+        """(t_ns, the doubles of the runs in order), or None for a buffer of another structure."""
+        if not self.fixed.same_structure(data):
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec * NS_PER_S + nanosec, self._values.unpack_from(data, self._start)
+
+
+_READERS: dict = {}  # (layout, frame id, paths) -> _Reader (a record of the default message with that frame)
+
+
+def _reader(layout: cdr.Layout, frame_id: str, paths: tuple) -> _Reader:
+    key = (layout.msg_type, frame_id, paths)
+    reader = _READERS.get(key)
+    if reader is None:
+        if len(_READERS) >= 64:
+            _READERS.clear()
+        record = layout.default()
+        record[2] = frame_id
+        reader = _READERS[key] = _Reader(layout, record, paths)
+    return reader
+
+
 # --------------------------------------------------------------------------- IMU
 
 
@@ -281,8 +379,18 @@ def imu_to_cdr(t_ns: int, specific_force_body, angular_rate_body, frame_id: str 
                         "linear_acceleration": f, "linear_acceleration_covariance": _diag3(va)})
 
 
+_IMU_RUNS = ("angular_velocity", "linear_acceleration")
+
+
 def imu_from_cdr(data, frame_id: str | None = FRAME_BODY) -> tuple[int, np.ndarray, np.ndarray]:
-    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s))."""
+    """sensor_msgs/Imu -> (t_ns, specific force in F_B (m/s^2), angular rate in F_B (rad/s)).
+
+    A buffer in the frame asked for is read at fixed offsets (:class:`_Reader`); one that is not,
+    or has a non-finite value, through the record (its error)."""
+    got = _reader(_IMU, frame_id, _IMU_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[3:]), np.array(v[:3])
     r = _read(_IMU, data)
     _frame("imu.header.frame_id", r[2], frame_id)
     f = _finite("imu.linear_acceleration", r[_IMU.at["linear_acceleration"]])
@@ -314,6 +422,9 @@ def _pose_record(t_ns: int, p, q_wxyz, frame_id: str) -> list:
     return head + p.tolist() + _xyzw(_unit_quat("pose.orientation", q_wxyz))
 
 
+_POSE_RUNS = ("pose.position", "pose.orientation")
+
+
 def _pose_values(r: list, frame_id: str | None) -> tuple[int, np.ndarray, np.ndarray]:
     _frame("pose.header.frame_id", r[2], frame_id)
     p = _finite("pose.position", r[_POSE.at["pose.position"]])
@@ -325,7 +436,12 @@ def pose_to_cdr(t_ns: int, p, q_wxyz, frame_id: str = FRAME_WORLD) -> bytes:
 
 
 def pose_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised)."""
+    """geometry_msgs/PoseStamped -> (t_ns, p (3,), q [w, x, y, z] normalised); a buffer in the
+    frame asked for read at fixed offsets (:class:`_Reader`), the same checks."""
+    got = _reader(_POSE, frame_id, _POSE_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[:3]), _normalised("pose.orientation", np.array(_wxyz(v[3:])))
     return _pose_values(_read(_POSE, data), frame_id)
 
 
@@ -346,8 +462,16 @@ def wrench_to_cdr(t_ns: int, force, torque=(0.0, 0.0, 0.0), frame_id: str = FRAM
     return _WRENCH.encode({"header": head, "wrench.force": f, "wrench.torque": tq})
 
 
+_WRENCH_RUNS = ("wrench.force", "wrench.torque")
+
+
 def wrench_from_cdr(data, frame_id: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``."""
+    """geometry_msgs/WrenchStamped -> (t_ns, force (N), torque (N m)) in ``header.frame_id``; a
+    buffer in the frame asked for read at fixed offsets (:class:`_Reader`), the same checks."""
+    got = _reader(_WRENCH, frame_id, _WRENCH_RUNS).read(data) if frame_id else None
+    if got is not None and all(map(_isfinite, got[1])):
+        v = got[1]
+        return got[0], np.array(v[:3]), np.array(v[3:])
     r = _read(_WRENCH, data)
     _frame("wrench.header.frame_id", r[2], frame_id)
     return (_ns(r), _finite("wrench.force", r[_WRENCH.at["wrench.force"]]),
@@ -406,6 +530,36 @@ def _world_velocity(R: np.ndarray, v_body: np.ndarray) -> np.ndarray:
     return v
 
 
+_EYE6 = np.eye(6)
+
+
+class _OdometryShape:
+    """The odometries of one (frame, child frame): the constant fields laid out once
+    (:class:`_Template`, the bytes of ``Layout.encode``) and a :class:`_Reader` of the stamp and
+    the 13 numbers of the pose and twist of a buffer with these frames."""
+
+    def __init__(self, frame_id: str, child_frame_id: str) -> None:
+        self.template = _Template(_ODOM, {"header.frame_id": frame_id, "child_frame_id": child_frame_id},
+                                  ("pose.pose.position", "pose.pose.orientation", "pose.covariance",
+                                   "twist.twist.linear", "twist.twist.angular", "twist.covariance"))
+        record = _ODOM.default()
+        record[2], record[_ODOM.at["child_frame_id"]] = frame_id, child_frame_id
+        self.reader = _Reader(_ODOM, record, ("pose.pose.position", "pose.pose.orientation",
+                                              "twist.twist.linear", "twist.twist.angular"))
+
+
+_ODOM_SHAPES: dict = {}  # (frame, child frame) -> _OdometryShape
+
+
+def _odometry_shape(frame_id: str, child_frame_id: str) -> _OdometryShape:
+    shape = _ODOM_SHAPES.get((frame_id, child_frame_id))
+    if shape is None:
+        if len(_ODOM_SHAPES) >= 64:
+            _ODOM_SHAPES.clear()
+        shape = _ODOM_SHAPES[(frame_id, child_frame_id)] = _OdometryShape(frame_id, child_frame_id)
+    return shape
+
+
 def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
                     pose_cov=None, twist_cov_world=None, frame_id: str = FRAME_WORLD,
                     child_frame_id: str = FRAME_BODY) -> bytes:
@@ -414,37 +568,53 @@ def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_b
     ``pose_cov``: 6x6 over [position in F_W, rotation about the F_W axes]; ``twist_cov_world``:
     6x6 over [v in F_W, omega in F_B]; the velocity block is rotated into F_B.
     """
-    head = _head(t_ns, frame_id)
+    _head(t_ns, frame_id)
     child = _frame("odometry.child_frame_id", child_frame_id)
     p = _vec("odometry.pose.position", p_world_body, 3)
     q = _unit_quat("odometry.pose.orientation", q_world_body)
     v = _vec("odometry.twist.linear", v_world_body, 3)
     w = _vec("odometry.twist.angular", omega_body, 3)
     R = quat_to_matrix(q)
-    fields = {"header": head, "child_frame_id": child, "pose.pose.position": p.tolist(),
-              "pose.pose.orientation": _xyzw(_unit_quat("odometry.pose.orientation", q)),
-              "twist.twist.linear": _v3vals("odometry.twist.linear", R.T @ v),
-              "twist.twist.angular": _v3vals("odometry.twist.angular", w)}
-    if pose_cov is not None:
-        fields["pose.covariance"] = _vec("odometry.pose.covariance", pose_cov, 36).tolist()
+    q_unit = q / math.sqrt(q.dot(q))  # _unit_quat of the unit q (as it was written: the same floats)
+    v_body = (R.T @ v).tolist()
+    if not all(map(_isfinite, v_body)):
+        raise ConversionError(f"odometry.twist.linear: non-finite value {v_body}")
+    pc = _ZERO36 if pose_cov is None else _vec("odometry.pose.covariance", pose_cov, 36).tolist()
+    tc = _ZERO36
     if twist_cov_world is not None:
         C = _vec("odometry.twist.covariance", twist_cov_world, 36).reshape(6, 6)
-        T = np.eye(6)
+        T = _EYE6.copy()
         T[:3, :3] = R.T
-        fields["twist.covariance"] = _rotated_twist_cov(T, C)
-    return _ODOM.encode(fields)
+        tc = _rotated_twist_cov(T, C)
+    return _odometry_shape(frame_id, child).template.pack(t_ns, p.tolist(), _xyzw(q_unit), pc, v_body,
+                                                          w.tolist(), tc)
 
 
 def odometry_from_cdr(data, frame_id: str | None = FRAME_WORLD, child_frame_id: str | None = FRAME_BODY):
-    """nav_msgs/Odometry -> (t_ns, p_world_body, q_world_body [w,x,y,z], v_world_body, omega_body)."""
-    r, at = _read(_ODOM, data), _ODOM.at
-    _frame("odometry.header.frame_id", r[2], frame_id)
-    _frame("odometry.child_frame_id", r[at["child_frame_id"]], child_frame_id)
-    p = _finite("odometry.pose.position", r[at["pose.pose.position"]])
-    q = _unit_quat("odometry.pose.orientation", _wxyz(r[at["pose.pose.orientation"]]))
-    v_body = _finite("odometry.twist.linear", r[at["twist.twist.linear"]])
-    w = _finite("odometry.twist.angular", r[at["twist.twist.angular"]])
-    return _ns(r), p, q, _world_velocity(quat_to_matrix(q), v_body), w
+    """nav_msgs/Odometry -> (t_ns, p_world_body, q_world_body [w,x,y,z], v_world_body, omega_body).
+
+    A buffer with the frames asked for is read at the fixed offsets of its :class:`_OdometryShape`;
+    any other as a record; the same checks either way."""
+    shape = _ODOM_SHAPES.get((frame_id, child_frame_id)) if frame_id and child_frame_id else None
+    got = shape.reader.read(data) if shape is not None else None
+    if got is not None:
+        t_ns, v = got
+        p, q_xyzw, v_body, w = v[:3], v[3:7], v[7:10], v[10:]
+    else:
+        r, at = _read(_ODOM, data), _ODOM.at
+        _frame("odometry.header.frame_id", r[2], frame_id)
+        _frame("odometry.child_frame_id", r[at["child_frame_id"]], child_frame_id)
+        if frame_id and child_frame_id:
+            _odometry_shape(frame_id, child_frame_id)  # the next one of these frames: read directly
+        t_ns, p, q_xyzw = _ns(r), r[at["pose.pose.position"]], r[at["pose.pose.orientation"]]
+        v_body, w = r[at["twist.twist.linear"]], r[at["twist.twist.angular"]]
+    p = _finite("odometry.pose.position", p)
+    q_wxyz = _wxyz(q_xyzw)
+    q = (_normalised("odometry.pose.orientation", np.array(q_wxyz)) if all(map(_isfinite, q_wxyz))
+         else _unit_quat("odometry.pose.orientation", q_wxyz))
+    v_body = _finite("odometry.twist.linear", v_body)
+    w = _finite("odometry.twist.angular", w)
+    return t_ns, p, q, _world_velocity(quat_to_matrix(q), v_body), w
 
 
 def odometry_covariances(msg: Odometry) -> tuple[np.ndarray, np.ndarray]:
@@ -548,29 +718,6 @@ class RotorSpeedsCdr:
         return rotor_speeds_from_cdr(data, n)
 
 
-class _Template:
-    """One message type with its strings and sequences of fixed lengths (a fixed frame id): the
-    record of the constant fields built and its layout compiled once; :meth:`pack` writes the
-    stamp and the given runs of numbers into it (the bytes ``Layout.encode`` writes for the same
-    fields, without its per-call dict merge and shape walk)."""
-
-    def __init__(self, layout: cdr.Layout, fields: dict, variable: tuple) -> None:
-        self._record = layout.default()
-        for path, value in fields.items():
-            self._record[layout.at[path]] = value
-        shape: list = []
-        layout._shape_of(self._record, shape)
-        self._pack = layout._compiled(tuple(shape)).pack
-        self._slices = [layout.at[path] for path in variable]
-
-    def pack(self, t_ns: int, *runs) -> bytes:
-        r = self._record
-        r[0], r[1] = _sec_nanosec(t_ns)
-        for sl, values in zip(self._slices, runs):
-            r[sl] = values
-        return cdr.ENCAPSULATION + self._pack(r)
-
-
 class ImuCdr:
     """:func:`imu_to_cdr` of a fixed frame and noise (the simulator's 1 kHz samples): same bytes,
     same checks of the sample, the constant fields laid out once."""
@@ -662,7 +809,7 @@ def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
 
 
 def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
-    """(points N+1, step ns, the arrays of _HORIZON_ARRAYS as lists of float rows), checked: every
+    """(points N+1, step ns, the arrays of _HORIZON_ARRAYS, float64 (N+1, 3)), checked: every
     array (N+1, 3) numbers, all finite, T_st a number > 0 of at least 1 ns, N T_st a Duration."""
     arrays = []
     for name in _HORIZON_ARRAYS:
@@ -696,23 +843,93 @@ def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
         raise ConversionError(f"horizon.T_st: {T!r} s rounds to 0 ns")
     if (n - 1) * step > MAX_NS:
         raise ConversionError(f"horizon.T_st: N T_st = {n - 1} x {T!r} s is beyond the int32 seconds of a Duration")
-    return n, step, [a.tolist() for a in arrays]
+    return n, step, arrays
+
+
+def _horizon_record(head: list, P, Q, F, V, W, A, WD, times) -> list:
+    """The MultiDOFJointTrajectory record of a horizon: rows (lists) of positions, quaternions
+    [w, x, y, z], forces, velocities, rates, accelerations, angular accelerations and the points'
+    (sec, nanosec); records in .msg field order (transforms, velocities, accelerations, time)."""
+    points = [[[P[k] + [q[1], q[2], q[3], q[0]], F[k] + _IDENTITY_XYZW], [V[k] + W[k], _ZERO6],
+               [A[k] + WD[k], _ZERO6], *times[k]] for k, q in enumerate(Q)]
+    return head + [[JOINT_EE, JOINT_FORCE], points]
+
+
+class _HorizonShape:
+    """The horizons of n points in one frame (joints end_effector and contact_force) as a
+    :class:`aphi_ros.cdr.Fixed` template: the 22 numbers of a point that the codec writes and
+    reads (columns as horizon_from_cdr's rows: transforms[0] translation and rotation x, y, z, w,
+    transforms[1].translation, velocities[0], accelerations[0]) at fixed places; joint 1's
+    rotation (identity), velocity and acceleration (zero) are the template's."""
+
+    def __init__(self, n: int, frame_id: str) -> None:
+        zeros = [[0.0] * 3] * n
+        record = _horizon_record([0, 0, frame_id], zeros, [[1.0, 0.0, 0.0, 0.0]] * n, zeros, zeros, zeros,
+                                 zeros, zeros, [(0, 0)] * n)
+        self.fixed = cdr.Fixed(_HORIZON, record)
+        pt = _HORIZON.at["points"]
+        cols = [(0, 0, m) for m in range(7)] + [(0, 1, m) for m in range(3)] + [
+            (1, 0, m) for m in range(6)] + [(2, 0, m) for m in range(6)]
+        self.values = self.fixed.index([[(pt, k) + c for c in cols] for k in range(n)], 8)
+        self.times = self.fixed.index([[(pt, k, 3), (pt, k, 4)] for k in range(n)], 4)
+        self._count64 = (len(self.fixed.data) - 4) // 8
+        self._time_rows: dict = {}  # step ns -> the template's bytes with those times
+
+    def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
+        """The bytes of a horizon of rows M (n, 22) at t0 with points k step ns apart (checked)."""
+        data = self._time_rows.get(step)
+        if data is None:  # the template with the points' time_from_start of this step
+            buf = bytearray(self.fixed.data)
+            ns = np.arange(len(M), dtype=np.int64) * step
+            np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = np.stack(
+                [ns // NS_PER_S, ns % NS_PER_S], axis=1)
+            if len(self._time_rows) >= 16:
+                self._time_rows.clear()
+            data = self._time_rows[step] = bytes(buf)
+        buf = bytearray(data)
+        _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
+        np.frombuffer(buf, dtype="<f8", offset=4, count=self._count64)[self.values] = M
+        return bytes(buf)
+
+    def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
+        """(t0_ns, rows (n, 22), time_from_start (n,) s) of a buffer of this shape."""
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        a = np.frombuffer(data, dtype="<f8", offset=4, count=self._count64)[self.values]
+        words = (len(data) - 4) // 4
+        secs = np.frombuffer(data, dtype="<i4", offset=4, count=words)[self.times[:, 0]]
+        nanos = np.frombuffer(data, dtype="<u4", offset=4, count=words)[self.times[:, 1]]
+        return sec * NS_PER_S + nanosec, a, secs + nanos * 1e-9
+
+
+_HORIZON_SHAPES: dict = {}   # (points, frame id) -> _HorizonShape
+_HORIZON_READS: dict = {}    # (bytes, frame id asked) -> _HorizonShape of buffers of that length
+
+
+def _horizon_shape(n: int, frame_id: str) -> _HorizonShape:
+    shape = _HORIZON_SHAPES.get((n, frame_id))
+    if shape is None:
+        if len(_HORIZON_SHAPES) >= 64:
+            _HORIZON_SHAPES.clear()
+            _HORIZON_READS.clear()
+        shape = _HORIZON_SHAPES[(n, frame_id)] = _HorizonShape(n, frame_id)
+    return shape
 
 
 def horizon_to_cdr(t0_ns: int, ref: ReferenceHorizon, frame_id: str = FRAME_WORLD) -> bytes:
-    """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force)."""
+    """ReferenceHorizon -> MultiDOFJointTrajectory (joints end_effector and contact_force).
+
+    The numbers go into the :class:`_HorizonShape` template of (N+1, frame) (the bytes of the
+    general record encoder, :func:`_horizon_record`, for the same horizon)."""
     n, step, (P, V, A, ETA, W, WD, F) = _horizon_inputs(ref)
-    head = _head(t0_ns, frame_id)
-    points = []  # records in .msg field order: transforms, velocities, accelerations, time_from_start
-    for k in range(n):
-        q, ns = _euler_to_quat_list(ETA[k]), k * step
-        points.append([[P[k] + [q[1], q[2], q[3], q[0]], F[k] + _IDENTITY_XYZW], [V[k] + W[k], _ZERO6],
-                       [A[k] + WD[k], _ZERO6], ns // NS_PER_S, ns % NS_PER_S])
-    return _HORIZON.encode({"header": head, "joint_names": [JOINT_EE, JOINT_FORCE], "points": points})
+    _head(t0_ns, frame_id)
+    Q = np.array([_euler_to_quat_list(row) for row in ETA.tolist()])
+    M = np.concatenate([P, Q[:, 1:], Q[:, :1], F, V, W, A, WD], axis=1)
+    return _horizon_shape(n, frame_id).pack(t0_ns, step, M)
 
 
-def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
-    """MultiDOFJointTrajectory -> (t0_ns, ReferenceHorizon); T_st from the points' time_from_start."""
+def _horizon_rows(data, frame_id: str | None) -> tuple[int, np.ndarray, np.ndarray]:
+    """(t0_ns, rows (n, 22), time_from_start (n,) s) of a serialized horizon read as a record,
+    its frame, joint names and points checked (the general reader, for any shape)."""
     r = _read(_HORIZON, data)
     _frame("horizon.header.frame_id", r[2], frame_id)
     names = r[_HORIZON.at["joint_names"]]
@@ -727,7 +944,33 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
             raise ConversionError(f"horizon.points[{k}]: expected 2 transforms, velocities and accelerations")
         rows.append(tfs[0] + tfs[1][:3] + vels[0] + accs[0])
         times.append(sec + nanosec * 1e-9)
-    a = np.array(rows, dtype=float)
+    key = (len(data), frame_id)
+    if key not in _HORIZON_READS and len(data) == len(_horizon_shape(len(points), r[2]).fixed.data):
+        _HORIZON_READS[key] = _horizon_shape(len(points), r[2])  # the next buffer of this length: read directly
+    return _ns(r), np.array(rows, dtype=float), np.array(times)
+
+
+def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, ReferenceHorizon]:
+    """MultiDOFJointTrajectory -> (t0_ns, ReferenceHorizon); T_st from the points' time_from_start.
+
+    A buffer of a shape read before (the same length, frame, joint names and point structure) is
+    read directly from its :class:`_HorizonShape`; any other as a record; the same checks follow."""
+    shape = _HORIZON_READS.get((len(data), frame_id))
+    if shape is not None and shape.fixed.same_structure(data):
+        t0, a, times = shape.read(data)
+    else:
+        t0, a, times = _horizon_rows(data, frame_id)
+    return t0, _horizon_of_rows(t0, a, times)
+
+
+_ETA_OF_ROTATIONS: dict = {}  # bytes of a horizon's rotations (n, 4) [w, x, y, z] -> its eta (n, 3)
+_STEP_OF_TIMES: dict = {}     # bytes of a horizon's time_from_start (n,) -> its T_st
+
+
+def _horizon_of_rows(t0: int, a: np.ndarray, times: np.ndarray) -> ReferenceHorizon:
+    """The ReferenceHorizon of a horizon's rows (n, 22) and time_from_start (n,) s, checked:
+    finite, no zero quaternion, times k T_st.  A block of rotations or of times seen before (a
+    sliding horizon repeats them) is not converted or checked again: its result is remembered."""
     ok = np.isfinite(a)
     if not ok.all():
         for name, cols in _HORIZON_COLUMNS:
@@ -735,17 +978,27 @@ def horizon_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[int, Ref
             if bad.any():
                 raise ConversionError(f"horizon.points[{int(np.argmax(bad))}].{name}: non-finite value")
     Q = a[:, [6, 3, 4, 5]]
-    qn = np.linalg.norm(Q, axis=1)
-    if np.any(qn < 1e-6):
-        raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-    times = np.array(times)
-    steps = np.diff(times)
-    if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
-        raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
-    eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
-    t0 = _ns(r)
-    return t0, ReferenceHorizon(t0 * 1e-9, float(steps.mean()), a[:, 0:3].copy(), a[:, 10:13].copy(),
-                                a[:, 16:19].copy(), eta, a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
+    key = Q.tobytes()
+    eta = _ETA_OF_ROTATIONS.get(key)
+    if eta is None:
+        qn = np.linalg.norm(Q, axis=1)
+        if np.any(qn < 1e-6):
+            raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
+        eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
+        if len(_ETA_OF_ROTATIONS) >= 256:
+            _ETA_OF_ROTATIONS.clear()
+        _ETA_OF_ROTATIONS[key] = eta
+    T_st = _STEP_OF_TIMES.get(times.tobytes())
+    if T_st is None:
+        steps = np.diff(times)
+        if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
+            raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
+        T_st = float(steps.mean())
+        if len(_STEP_OF_TIMES) >= 256:
+            _STEP_OF_TIMES.clear()
+        _STEP_OF_TIMES[times.tobytes()] = T_st
+    return ReferenceHorizon(t0 * 1e-9, T_st, a[:, 0:3].copy(), a[:, 10:13].copy(), a[:, 16:19].copy(),
+                            eta.copy(), a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
 
 
 def horizon_first_point_from_cdr(data, frame_id: str | None = FRAME_WORLD):
@@ -783,13 +1036,58 @@ def _path_arrays(p_world_ee, eta) -> tuple[np.ndarray, np.ndarray]:
     return P, E
 
 
+class _PathShape:
+    """The paths of K poses in one frame as a :class:`aphi_ros.cdr.Fixed` template: each pose's
+    stamp (sec, nanosec) and its seven numbers (position, orientation x, y, z, w) at fixed places."""
+
+    def __init__(self, k: int, frame_id: str) -> None:
+        pose = [0, 0, frame_id] + [0.0] * 6 + [1.0]
+        self.fixed = cdr.Fixed(_PATH, [0, 0, frame_id, [pose] * k])
+        i = _PATH.at["poses"]
+        self.values = self.fixed.index([[(i, j, m) for m in range(3, 10)] for j in range(k)], 8)
+        self.stamps = self.fixed.index([[(i, j, 0), (i, j, 1)] for j in range(k)], 4)
+
+    def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
+        """The bytes of a path of rows M (K, 7) stamped t0 + k step (checked by the caller)."""
+        buf = bytearray(self.fixed.data)
+        _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
+        np.frombuffer(buf, dtype="<f8", offset=4, count=(len(buf) - 4) // 8)[self.values] = M
+        ns = t0_ns + np.arange(len(M), dtype=np.int64) * step
+        stamps = np.stack([ns // NS_PER_S, ns % NS_PER_S], axis=1)
+        np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.stamps] = stamps
+        return bytes(buf)
+
+
+_PATH_SHAPES: dict = {}  # (poses, frame id) -> _PathShape
+
+
 def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_WORLD) -> bytes:
-    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st."""
+    """Predicted end-effector poses (K, 3) + ZYX angles (K, 3) -> nav_msgs/Path at t0 + k T_st.
+
+    The quaternions are euler_to_quat_rows of the angles (euler_to_quat per row, vectorised),
+    normalised as _unit_quat does; the numbers go into the :class:`_PathShape` template of
+    (K, frame) (the bytes of the general record encoder, :func:`_path_record`).  Positions that
+    are not finite or stamps beyond the int32 seconds: the record encoder's error."""
     P, E = _path_arrays(p_world_ee, eta)
     step = sec_to_ns(T_st)
-    head = _head(t0_ns, frame_id)
-    poses = [_pose_record(t0_ns + k * step, P[k], _euler_to_quat_list(E[k]), frame_id) for k in range(len(P))]
-    return _PATH.encode({"header": head, "poses": poses})
+    _head(t0_ns, frame_id)
+    if not np.isfinite(P).all() or t0_ns + (len(P) - 1) * step > MAX_NS:
+        _path_record(t0_ns, step, P, E, frame_id)  # raises the error naming the pose and field
+    Q = euler_to_quat_rows(E)
+    Q = Q / np.sqrt(((Q[:, 0] * Q[:, 0] + Q[:, 1] * Q[:, 1]) + Q[:, 2] * Q[:, 2]) + Q[:, 3] * Q[:, 3])[:, None]
+    shape = _PATH_SHAPES.get((len(P), frame_id))
+    if shape is None:
+        if len(_PATH_SHAPES) >= 64:
+            _PATH_SHAPES.clear()
+        shape = _PATH_SHAPES[(len(P), frame_id)] = _PathShape(len(P), frame_id)
+    return shape.pack(t0_ns, step, np.concatenate([P, Q[:, 1:], Q[:, :1]], axis=1))
+
+
+def _path_record(t0_ns: int, step: int, P: np.ndarray, E: np.ndarray, frame_id: str) -> list:
+    """The nav_msgs/Path record of poses P and angles E (K, 3), stamped t0 + k step, every pose
+    checked (the general encoder: the reference of path_to_cdr's template)."""
+    poses = [_pose_record(t0_ns + k * step, P[k], euler_to_quat(E[k]), frame_id) for k in range(len(P))]
+    return _head(t0_ns, frame_id) + [poses]
 
 
 def path_from_cdr(data, frame_id: str | None = FRAME_WORLD) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -139,30 +139,6 @@ def test_mcap_file_writes_what_the_reader_decodes(tmp_path):
         _assert_same(g.ros_msg, m, "WrenchStamped")
 
 
-def test_mcap_file_messages_are_the_librarys_bytes(tmp_path):
-    """McapFile's inlined message path (_ChunkMessages) writes the file mcap's Writer.add_message
-    writes for the same messages: statistics, chunks (several: a small chunk size), indexes."""
-    import numpy as np
-
-    rng = np.random.default_rng(1)
-    plan = [(int(rng.integers(3)), bytes(rng.integers(0, 256, int(rng.integers(12, 300)), dtype=np.uint8)),
-             int(rng.integers(0, 10 ** 12)), bool(rng.integers(2))) for _ in range(400)]
-    paths = []
-    for inline in (True, False):
-        path = tmp_path / f"{inline}.mcap"
-        f = McapFile(path, chunk_size=4096)
-        assert (f._messages is not None) is True
-        if not inline:
-            f._messages = None
-        chs = [f.channel(t, "geometry_msgs/msg/WrenchStamped") for t in ("/a", "/b", "/c")]
-        for k, data, t, given in plan:
-            f.write(chs[k], data, t, t + 7 if given else None)
-        f.close()
-        paths.append(path)
-    assert paths[0].read_bytes() == paths[1].read_bytes()
-    assert paths[0].read_bytes().count(b"zstd") > 3  # several chunks
-
-
 # --------------------------------------------------------------------------- a recording
 
 @pytest.fixture

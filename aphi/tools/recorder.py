@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import re
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
@@ -153,7 +152,6 @@ class McapFile:
         """pkg/msg/Type -> its ros2msg definition (for encoders of derived messages)."""
         self.message_count = 0
         self._closed = False
-        self._messages = _ChunkMessages.of(self._writer)
 
     def channel(self, topic: str, type_name: str, qos_profiles: list[dict] | None = None) -> int:
         """The channel id for ``topic`` (registering the schema and channel on first use).
@@ -192,12 +190,10 @@ class McapFile:
               publish_time_ns: int | None = None) -> None:
         seq = self._sequence[channel_id]
         self._sequence[channel_id] = seq + 1
-        publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        if self._messages is not None:
-            self._messages.add(channel_id, log_time_ns, bytes(data), publish, seq)
-        else:
-            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=bytes(data),
-                                     publish_time=publish, sequence=seq)
+        self._writer.add_message(
+            channel_id=channel_id, log_time=log_time_ns, data=bytes(data),
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=seq)
         self.message_count += 1
 
     def record(self, channel_id: int, data: bytes, receive_time_ns: int) -> None:
@@ -222,60 +218,6 @@ class McapFile:
                                       {"ROS_DISTRO": rosbag2_meta.ROS_DISTRO})
             self._writer.finish()
             self._stream.close()
-
-
-class _ChunkMessages:
-    """``Writer.add_message`` of mcap 1.6.0 (the version requirements.txt pins) for a chunked
-    writer, in one place: the same statistics, chunk bounds, message index entry and Message
-    record (opcode 0x05, length, channel, sequence, log and publish time, data) written with one
-    pack instead of the library's per-field writes, and the chunk finished when it is full, as
-    there.  :meth:`of` gives None (the library's own add_message is used) for another version or
-    an unchunked writer.  test_recorder compares the files both write."""
-
-    _HEAD = struct.Struct("<BQHIQQ")
-
-    def __init__(self, writer) -> None:
-        from mcap.records import MessageIndex
-
-        self._index = MessageIndex
-        self._writer = writer
-        self._stats = writer._Writer__statistics
-        self._chunk = writer._Writer__chunk_builder
-        self._buffer = self._chunk.record_writer._buffer
-        self._size = writer._Writer__chunk_size
-        self._finish = writer._Writer__finalize_chunk
-
-    @classmethod
-    def of(cls, writer) -> "_ChunkMessages | None":
-        import mcap
-
-        if getattr(mcap, "__version__", None) != "1.6.0" or not getattr(writer, "_Writer__chunk_builder", None):
-            return None
-        return cls(writer)
-
-    def add(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int) -> None:
-        st, ch = self._stats, self._chunk
-        st.message_start_time = log_time if st.message_count == 0 else min(log_time, st.message_start_time)
-        st.message_end_time = max(log_time, st.message_end_time)
-        st.channel_message_counts[channel_id] += 1
-        st.message_count += 1
-        ch.message_start_time = log_time if ch.num_messages == 0 else min(ch.message_start_time, log_time)
-        ch.message_end_time = max(ch.message_end_time, log_time)
-        index = ch.message_indices.get(channel_id)
-        if not index:
-            index = ch.message_indices[channel_id] = self._index(channel_id=channel_id, records=[])
-        buf = self._buffer if self._buffer is ch.record_writer._buffer else self._rebind()
-        index.records.append((log_time, buf.tell()))
-        ch.num_messages += 1
-        buf.write(self._HEAD.pack(0x05, 22 + len(data), channel_id, sequence, log_time, publish_time))
-        buf.write(data)
-        if buf.tell() > self._size:
-            self._finish()
-
-    def _rebind(self):
-        """The chunk's buffer after the library started a new one (its ``end`` replaces it)."""
-        self._buffer = self._chunk.record_writer._buffer
-        return self._buffer
 
 
 # --------------------------------------------------------------------------- the recorder

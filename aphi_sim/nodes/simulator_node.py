@@ -429,11 +429,12 @@ class SimulatorNode(c.AphiNode):
         tr = outs[-1].truth
         if self.truth_log is not None:
             self.truth_log.append(self.t_ns, tr, collided)
+        self.waiting_since = self._sent_at = time.monotonic()
+        send(self.pub_clock, cv.clock_to_cdr(self.t_ns))
+        # the observers' messages after /clock: the chain's period starts while they are built
         self._publish_truth(tr)
         if self.counters["periods"] % self.config["diagnostics_every"] == 0:
             self._publish_diagnostics()
-        self.waiting_since = self._sent_at = time.monotonic()
-        send(self.pub_clock, cv.clock_to_cdr(self.t_ns))
         dur = self.config["duration"]
         if dur > 0 and self.t_ns >= cv.sec_to_ns(dur):
             self.finished = True

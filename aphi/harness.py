@@ -28,7 +28,7 @@ from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
 from aphi_control.core import eskf_kernel
 from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
 from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost, load_safety_params
-from aphi_control.core.state import ControllerInput, all_finite, controller_input_with_attitude
+from aphi_control.core.state import ControllerInput, is_plain_vector, all_finite, controller_input_with_attitude
 from aphi_faults import GRAPH_ONLY_FAULTS, CommandStall, FaultyController, SensorFaults, parse_faults, rotor_loss_from
 
 FEEDBACKS = ("truth", "estimated")
@@ -220,6 +220,9 @@ class ClosedLoop:
         """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
         self._kernel = eskf_kernel.enabled_kernel() if feedback == "estimated" else None
         """The estimated feedback's C kernel (None: off or not loaded; the numpy code)."""
+        fused = getattr(estimator, "feedback_input", None)
+        self._feedback_input = fused if self._kernel is not None and is_plain_vector(self.o_be, 3) else None
+        """The estimator's feedback converted in its kernel (Eskf.feedback_input; None: not there or off)."""
 
     # ------------------------------------------------------------------ feedback
 
@@ -246,10 +249,16 @@ class ClosedLoop:
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
-        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values (new arrays)
         f = self.ft_filter.force_surface() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         if f is None:
             f = np.zeros(3)
+        fused = self._feedback_input(self.o_be) if self._feedback_input is not None else None
+        if fused is not None:  # Eskf.feedback and controller_input_with_attitude in one kernel call
+            t, x, valid = fused
+            self._R_est = x[0:9].reshape(3, 3)
+            return ControllerInput(t=t, p_world_ee=x[9:12], v_world_ee=x[12:15], eta=x[15:18], omega_body=x[22:25],
+                                   f_contact_surface=f, valid=bool(valid), q_world_body=x[18:22])
+        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values (new arrays)
         inp, self._R_est = controller_input_with_attitude(t, p, v, q, omega, f, self.o_be, valid=bool(valid),
                                                            kernel=self._kernel)
         return inp

@@ -229,3 +229,22 @@ int aphi_input_from_body(const void *blas, const double *q_in, const double *p, 
         out[18 + i] = q_in[i] / norm;
     return 1;
 }
+
+/* Eskf.feedback's body state of the latest history row (31 columns: p at 8, v at 11, q at 14; q
+ * on the hemisphere q_w >= 0 by negation, omega = w_last - bg of the Python floats) through
+ * aphi_input_from_body.  wb (6): w_last, bg.  out (25): aphi_input_from_body's 22, then omega.
+ * Returns 0 (the caller runs the Python code) unless every value is finite. */
+int aphi_feedback_input(const void *blas, const double *row, const double *wb, const double *o, double *out)
+{
+    double q[4], om[3];
+    const int flip = row[14] < 0.0;
+    for (int i = 0; i < 4; ++i)
+        q[i] = flip ? -row[14 + i] : row[14 + i];
+    for (int i = 0; i < 3; ++i)
+        om[i] = wb[i] - wb[3 + i];
+    if (!aphi_input_from_body(blas, q, row + 8, row + 11, om, o, out))
+        return 0;
+    for (int i = 0; i < 3; ++i)
+        out[22 + i] = om[i];
+    return 1;
+}

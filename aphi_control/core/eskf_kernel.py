@@ -44,6 +44,11 @@ class EskfKernel:
         self._propagate = lib.aphi_eskf_propagate
         self._gain = lib.aphi_eskf_gain
         self._input = lib.aphi_input_from_body
+        self.feedback_input = functools.partial(lib.aphi_feedback_input, self.blas)
+        """feedback_input(row, wb, o, out) -> 1 (0: a non-finite value, nothing done): the
+        body state of an Eskf history row (31,) converted as :meth:`input_from_body` (q on the
+        hemisphere q_w >= 0; omega = wb[0:3] - wb[3:6]) into out (25,) = its 22 and omega
+        (addresses as ints; see eskf_kernel.c)."""
 
     def propagate(self, H: np.ndarray, P: np.ndarray, par: np.ndarray) -> np.ndarray | None:
         """phi P phi^T + Q over the history rows ``H`` (n, 31), as Eskf._propagate; None if not covered."""
@@ -83,7 +88,7 @@ def _matches_numpy(k: EskfKernel) -> bool:
         inp = controller_input_from_body(0.0, p, v, q, w, np.zeros(3), o, R_world_body=R)
         got = k.input_from_body(q, p, v, w, o)
         want = np.concatenate((R.reshape(9), inp.p_world_ee, inp.v_world_ee, inp.eta, inp.q_world_body))
-        if got is None or got.tobytes() != want.tobytes():
+        if got is None or got.tobytes() != want.tobytes() or not _feedback_matches(k, q, p, v, w, o, rng):
             return False
     R = np.diag([1e-6] * 3 + [3e-6] * 3)
     out = np.empty(241)
@@ -108,6 +113,27 @@ def _matches_numpy(k: EskfKernel) -> bool:
     return True
 
 
+def _feedback_matches(k: EskfKernel, q, p, v, w, o, rng) -> bool:
+    """:meth:`EskfKernel.feedback_input` of a history row holding p, v, q equals Eskf.feedback's
+    values (q on the hemisphere q_w >= 0, omega = w_last - bg) converted by the numpy code."""
+    from aphi_control.core.state import controller_input_from_body
+    from aphi_base.rotation import quat_to_matrix
+
+    row, bg = rng.normal(size=31), rng.normal(size=3) * 0.01
+    row[8:11], row[11:14], row[14:18] = p, v, q
+    qh = row[14:18].copy()
+    if qh[0] < 0.0:
+        qh = -qh
+    omega = np.array([a - b for a, b in zip(w.tolist(), bg.tolist())])
+    R = quat_to_matrix(qh)
+    inp = controller_input_from_body(0.0, row[8:11].copy(), row[11:14].copy(), qh, omega, np.zeros(3), o,
+                                     R_world_body=R)
+    want = np.concatenate((R.reshape(9), inp.p_world_ee, inp.v_world_ee, inp.eta, inp.q_world_body, omega))
+    wb, out = np.concatenate((w, bg)), np.empty(25)
+    return k.feedback_input(row.ctypes.data, wb.ctypes.data, o.ctypes.data, out.ctypes.data) == 1 \
+        and out.tobytes() == want.tobytes()
+
+
 @functools.lru_cache(maxsize=None)
 def load() -> EskfKernel | None:
     """The kernel if enabled, compiled and equal to numpy on the check; None otherwise."""
@@ -120,6 +146,7 @@ def load() -> EskfKernel | None:
     lib.aphi_eskf_propagate.restype, lib.aphi_eskf_propagate.argtypes = _I, [_P, _P, _I, _P, _P, _P]
     lib.aphi_eskf_gain.restype, lib.aphi_eskf_gain.argtypes = _I, [_P, _P, _P, _P, _D, _P]
     lib.aphi_input_from_body.restype, lib.aphi_input_from_body.argtypes = _I, [_P] * 7
+    lib.aphi_feedback_input.restype, lib.aphi_feedback_input.argtypes = _I, [_P] * 5
     kernel = EskfKernel(lib, addresses)
     return kernel if _matches_numpy(kernel) else None
 

@@ -235,13 +235,15 @@ class Eskf(rate_kernel.PointerCache):
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
 
-    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
+    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar", "_kwb_ptr": "_kwb", "_kfb_ptr": "_kfb"}  # the C kernels' arrays
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
-    _DERIVED = ("_var_P", "_var_P_addr", "_ek")  # the last snapshot the position-variance kernel read, its address; the covariance kernel
+    _DERIVED = ("_var_P", "_var_P_addr", "_ek", "_o_arr", "_o_addr")
+    """The last snapshot the position-variance kernel read, its address; the covariance kernel; the
+    tip offset :meth:`feedback_input` read last, its address."""
 
     def _cache_pointers(self) -> None:
         super()._cache_pointers()
-        self._var_P = self._var_P_addr = None
+        self._var_P = self._var_P_addr = self._o_arr = self._o_addr = None
         self._ek = eskf_kernel.enabled_kernel()
 
     def __init__(self, params: EstimatorParams) -> None:
@@ -256,6 +258,7 @@ class Eskf(rate_kernel.PointerCache):
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
+        self._kwb, self._kfb = np.zeros(6), np.zeros(25)  # feedback_input's w_last and bg, its output
         self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
         rate_kernel.preload()
@@ -606,12 +609,33 @@ class Eskf(rate_kernel.PointerCache):
         m = self._m
         row = self._h[m - self._base]
         q, omega = self._attitude_and_rate(row)
+        return self._t, row[_P].copy(), row[_V].copy(), q, omega, self._feedback_valid(row)
+
+    def _feedback_valid(self, row: np.ndarray) -> bool:
+        """:meth:`feedback`'s ``valid`` of the latest history ``row``."""
         within = self._position_std_within()
         if within is None:
-            valid = self._cache.valid if self._cache is not None else self._valid(row)
-        else:
-            valid = within and self._t - self._t_mocap <= self.params.max_mocap_age_s
-        return self._t, row[_P].copy(), row[_V].copy(), q, omega, valid
+            return self._cache.valid if self._cache is not None else self._valid(row)
+        return within and self._t - self._t_mocap <= self.params.max_mocap_age_s
+
+    def feedback_input(self, o_body_ee: np.ndarray) -> tuple | None:
+        """:meth:`feedback` converted as ``state.controller_input_with_attitude`` does it, in one
+        call of the covariance kernel (:meth:`~aphi_control.core.eskf_kernel.EskfKernel.feedback_input`):
+        (t, out (25,) = R_world_body (9, row-major), p_world_ee, v_world_ee, eta, the unit q (4),
+        omega_body (3), valid), the same values; ``o_body_ee`` (3,) float64 contiguous, the tip
+        offset in F_B (m).  None without the kernel, before initialisation or for a non-finite
+        state (the caller then converts :meth:`feedback`'s values)."""
+        k = self._ek
+        if k is None or not self._initialized:
+            return None
+        if o_body_ee is not self._o_arr:
+            self._o_arr, self._o_addr = o_body_ee, rate_kernel.address(o_body_ee)
+        self._kwb[:] = (*self._w_last, *self._bg)
+        m = self._m
+        if not k.feedback_input(self._h_ptr + self._h.strides[0] * (m - self._base), self._kwb_ptr, self._o_addr,
+                                self._kfb_ptr):
+            return None
+        return self._t, self._kfb.copy(), self._feedback_valid(self._h[m - self._base])
 
     def _position_std_within(self) -> bool | None:
         """Whether the position standard deviations of the covariance at the latest row are all

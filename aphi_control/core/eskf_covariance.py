@@ -1,6 +1,7 @@
 """The ESKF's covariance arithmetic in numpy (aphi_control/core/estimator.py uses it; the C
 kernel of :mod:`~aphi_control.core.eskf_kernel` stands for it and checks itself against it):
-the propagation of a chunk of stored IMU samples and the motion-capture gain and correction.
+the propagation of a chunk of stored IMU samples and the motion-capture gain and correction, and
+the re-integration of the nominal state over stored samples after a correction.
 
 The covariance is that of the error state [dp, dv, dtheta, dba, dbg] (15), the attitude error
 about the F_W axes; the history rows have the estimator's 31 columns (t, dt, f, w, p, v, q, the
@@ -116,3 +117,85 @@ def _corrected(P: np.ndarray, PHt: np.ndarray, X: np.ndarray) -> tuple[np.ndarra
         G[6:9, 6:9] += 0.5 * _skew(dth)
         P_post = G @ P_post @ G.T
     return dx, 0.5 * (P_post + P_post.T)
+
+
+def _qq_to_r() -> np.ndarray:
+    """(16, 9): row-major R of a unit quaternion as a linear map of its outer product q q^T."""
+    C = np.zeros((16, 9))
+    w, x, y, z = range(4)
+
+    def put(entry, terms):
+        for coef, i, k in terms:
+            C[4 * i + k, entry] += coef
+
+    put(0, [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)])
+    put(1, [(2, x, y), (-2, w, z)])
+    put(2, [(2, x, z), (2, w, y)])
+    put(3, [(2, x, y), (2, w, z)])
+    put(4, [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)])
+    put(5, [(2, y, z), (-2, w, x)])
+    put(6, [(2, x, z), (-2, w, y)])
+    put(7, [(2, y, z), (2, w, x)])
+    put(8, [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)])
+    return C
+
+
+QQ_TO_R = _qq_to_r()
+"""(16, 9): the row-major rotation matrix of a unit quaternion q as a linear map of q q^T."""
+
+
+def qmul(a, b) -> list:
+    """Hamilton product of two quaternions [w, x, y, z] given as sequences of floats."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
+def qmul_unit(a, b) -> list:
+    """``qmul(a, b)`` renormalised to unit length (one step of the attitude integration)."""
+    w, x, y, z = qmul(a, b)
+    k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return [w * k, x * k, y * k, z * k]
+
+
+def rewrite_numpy(H: np.ndarray, p, v, q, ba, bg, g: float) -> tuple:
+    """Re-integrate the n >= 1 history rows ``H`` in place after a row set to p, v (3,) and q
+    (4 floats) with the biases ``ba``, ``bg`` (3 floats) and gravity ``g``: the rotation
+    increments, the attitudes, mean rotations, F_W specific forces, velocities and positions of
+    the IMU integration (:meth:`~aphi_control.core.estimator.Eskf.predict`) in vector form.
+    Returns the rotation of the last attitude (9 floats, row-major)."""
+    n = len(H)
+    dt = H[:, 1]
+    rot = (H[:, 5:8] - np.array(bg)) * dt[:, None]
+    th = np.sqrt(np.einsum("ij,ij->i", rot, rot))
+    inc = np.empty((n, 4))
+    inc[:, 0] = np.cos(0.5 * th)
+    th = np.maximum(th, 1e-30)  # sin(th / 2) / th -> 1/2 at th = 0
+    np.multiply(rot, (np.sin(0.5 * th) / th)[:, None], out=inc[:, 1:])
+    qs = np.empty((n + 1, 4))
+    q_k = [float(x) for x in q]
+    qs[0] = q_k
+    for k, b in enumerate(inc.tolist(), start=1):
+        q_k = qmul_unit(q_k, b)
+        qs[k] = q_k
+    Rs = (qs[:, :, None] * qs[:, None, :]).reshape(n + 1, 16) @ QQ_TO_R
+    Rb = 0.5 * (Rs[:-1] + Rs[1:])
+    u = H[:, 2:5] - np.array(ba)
+    a = np.matmul(Rb.reshape(n, 3, 3), u[:, :, None])[:, :, 0]
+    acc = a.copy()
+    acc[:, 2] -= g
+    dv = acc * dt[:, None]
+    vel = np.asarray(v, dtype=float) + np.cumsum(dv, axis=0)
+    # p_k = p_{k-1} + v_{k-1} dt + acc dt^2 / 2 = p_{k-1} + (v_k - dv / 2) dt
+    pos = np.asarray(p, dtype=float) + np.cumsum((vel - 0.5 * dv) * dt[:, None], axis=0)
+    H[:, 8:11] = pos
+    H[:, 11:14] = vel
+    H[:, 14:18] = qs[1:]
+    H[:, 18:21] = a
+    H[:, 21:30] = Rb
+    return tuple(Rs[-1].tolist())

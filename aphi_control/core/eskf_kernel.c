@@ -8,6 +8,7 @@
  * arithmetic in numpy's order (compiled without fused multiply-adds or fast math), so the results
  * are the same bit for bit (test/test_eskf_kernel.py). */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef long long blas_int;
@@ -246,5 +247,90 @@ int aphi_feedback_input(const void *blas, const double *row, const double *wb, c
         return 0;
     for (int i = 0; i < 3; ++i)
         out[22 + i] = om[i];
+    return 1;
+}
+
+/* _qmul_unit(a, b) of estimator.py (Python floats): the Hamilton product a b renormalised */
+static void qmul_unit(const double *a, const double *b, double *out)
+{
+    const double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    const double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    const double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    const double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+    const double k = 1.0 / sqrt(w * w + x * x + y * y + z * z);
+    out[0] = w * k; out[1] = x * k; out[2] = y * k; out[3] = z * k;
+}
+
+/* Eskf._rewrite_from's re-integration of the n >= 1 history rows H (31 columns each, contiguous)
+ * after the row whose state was set to x = p (3), v (3), q (4): the rotation increments (numpy's
+ * elementwise products, einsum's sum of the three squares, sqrt, cos, max(th, 1e-30), sin), the
+ * attitudes by _qmul_unit in order, their rotation matrices (the outer products q q^T times
+ * QQ (16, 9) through numpy's dgemm), the mean rotations, the specific force in F_W (numpy's
+ * batched matmul: one dgemv per row), the velocities and positions by numpy's cumsum; written into
+ * the rows' p, v, q, a and mean-rotation columns.  bias = ba (3), bg (3); g the gravity; QQ the
+ * estimator's _QQ_TO_R; R_last (9) the rotation of the last attitude.  Returns 0 (nothing done)
+ * if the work space cannot be allocated. */
+int aphi_eskf_rewrite(const void *blas, double *H, int n, const double *x, const double *bias, double g,
+                      const double *QQ, double *R_last)
+{
+    const Blas *b = (const Blas *)blas;
+    if (n < 1)
+        return 0;
+    double *work = (double *)malloc(sizeof(double) * (size_t)(4 * n + 41 * (n + 1)));
+    if (!work)
+        return 0;
+    double *inc = work, *qs = inc + 4 * n, *qq = qs + 4 * (n + 1), *Rs = qq + 16 * (n + 1);
+    const double *ba = bias, *bg = bias + 3;
+    for (int r = 0; r < n; ++r) {
+        const double *h = H + 31 * r;
+        const double dt = h[1];
+        double rot[3];
+        for (int i = 0; i < 3; ++i)
+            rot[i] = (h[5 + i] - bg[i]) * dt;
+        double th = sqrt((rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2]) + 0.0);
+        inc[4 * r] = cos(0.5 * th);
+        th = (th > 1e-30 || isnan(th)) ? th : 1e-30;  /* np.maximum(th, 1e-30): NaN passes */
+        const double s = sin(0.5 * th) / th;
+        for (int i = 0; i < 3; ++i)
+            inc[4 * r + 1 + i] = rot[i] * s;
+    }
+    for (int i = 0; i < 4; ++i)
+        qs[i] = x[6 + i];
+    for (int r = 0; r < n; ++r)
+        qmul_unit(qs + 4 * r, inc + 4 * r, qs + 4 * (r + 1));
+    for (int r = 0; r <= n; ++r)
+        for (int i = 0; i < 4; ++i)
+            for (int k = 0; k < 4; ++k)
+                qq[16 * r + 4 * i + k] = qs[4 * r + i] * qs[4 * r + k];
+    matmul(b, n + 1, 9, 16, qq, 16, QQ, 9, 0, Rs);
+    double vel[3] = {0.0, 0.0, 0.0}, dpos[3] = {0.0, 0.0, 0.0};  /* the two cumsums */
+    for (int r = 0; r < n; ++r) {
+        double *h = H + 31 * r;
+        const double dt = h[1];
+        double Rb[9], u[3], a[3];
+        for (int i = 0; i < 9; ++i)
+            Rb[i] = 0.5 * (Rs[9 * r + i] + Rs[9 * (r + 1) + i]);
+        for (int i = 0; i < 3; ++i)
+            u[i] = h[2 + i] - ba[i];
+        b->gemv(COL_MAJOR, TRANS, 3, 3, 1.0, Rb, 3, u, 1, 0.0, a, 1);
+        for (int i = 0; i < 3; ++i) {
+            const double acc = i == 2 ? a[2] - g : a[i];
+            const double dv = acc * dt;
+            vel[i] = r ? vel[i] + dv : dv;
+            const double v_k = x[3 + i] + vel[i];
+            const double step = (v_k - 0.5 * dv) * dt;
+            dpos[i] = r ? dpos[i] + step : step;
+            h[8 + i] = x[i] + dpos[i];
+            h[11 + i] = v_k;
+            h[18 + i] = a[i];
+        }
+        for (int i = 0; i < 4; ++i)
+            h[14 + i] = qs[4 * (r + 1) + i];
+        for (int i = 0; i < 9; ++i)
+            h[21 + i] = Rb[i];
+    }
+    for (int i = 0; i < 9; ++i)
+        R_last[i] = Rs[9 * n + i];
+    free(work);
     return 1;
 }

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,7 @@ class EskfKernel:
         self._propagate = lib.aphi_eskf_propagate
         self._gain = lib.aphi_eskf_gain
         self._input = lib.aphi_input_from_body
+        self._rewrite = lib.aphi_eskf_rewrite
         self.feedback_input = functools.partial(lib.aphi_feedback_input, self.blas)
         """feedback_input(row, wb, o, out) -> 1 (0: a non-finite value, nothing done): the
         body state of an Eskf history row (31,) converted as :meth:`input_from_body` (q on the
@@ -73,6 +75,38 @@ class EskfKernel:
         return out
 
 
+    def rewrite(self, H: np.ndarray, x: np.ndarray, bias: np.ndarray, g: float, QQ: np.ndarray,
+                R_last: np.ndarray) -> bool:
+        """Eskf._rewrite_from's re-integration of the history rows ``H`` (n >= 1, 31) in place from
+        x (10,) = the p, v, q set before them, bias (6,) = ba, bg; the last rotation (9,) into
+        ``R_last``; False if nothing was done."""
+        return self._rewrite(self.blas, H.ctypes.data, len(H), x.ctypes.data, bias.ctypes.data, g, QQ.ctypes.data,
+                             R_last.ctypes.data) == 1
+
+
+def _rewrite_matches(k: EskfKernel, rng) -> bool:
+    """:meth:`EskfKernel.rewrite` equals the numpy re-integration of Eskf._rewrite_from on random
+    history rows (eskf_covariance.rewrite_numpy)."""
+    from aphi_control.core.eskf_covariance import QQ_TO_R, rewrite_numpy
+
+    for n in (1, 2, 7, 30):
+        H = rng.normal(size=(n, 31))
+        H[:, 1] = 1e-3 + rng.normal(size=n) * 1e-5
+        H[:, 5:8] *= 3.0
+        if n == 7:
+            H[3, 5:8] = 0.0  # a zero rotation: th = 0
+        q = rng.normal(size=4)
+        q /= math.sqrt(float(q @ q))
+        p, v, ba, bg = (rng.normal(size=3) for _ in range(4))
+        want = H.copy()
+        R_want = rewrite_numpy(want, p, v, q.tolist(), ba.tolist(), bg.tolist(), 9.81)
+        x, bias, R_got = np.concatenate((p, v, q)), np.concatenate((ba, bg)), np.empty(9)
+        if not k.rewrite(H, x, bias, 9.81, QQ_TO_R, R_got) or H.tobytes() != want.tobytes() \
+                or R_got.tolist() != list(R_want):
+            return False
+    return True
+
+
 def _matches_numpy(k: EskfKernel) -> bool:
     """The kernel's gain and propagation equal numpy's bit for bit on fixed random inputs
     (covariances of the filter's scale, innovations with and without the attitude reset)."""
@@ -90,6 +124,8 @@ def _matches_numpy(k: EskfKernel) -> bool:
         want = np.concatenate((R.reshape(9), inp.p_world_ee, inp.v_world_ee, inp.eta, inp.q_world_body))
         if got is None or got.tobytes() != want.tobytes() or not _feedback_matches(k, q, p, v, w, o, rng):
             return False
+    if not _rewrite_matches(k, rng):
+        return False
     R = np.diag([1e-6] * 3 + [3e-6] * 3)
     out = np.empty(241)
     for trial in range(40):
@@ -147,6 +183,7 @@ def load() -> EskfKernel | None:
     lib.aphi_eskf_gain.restype, lib.aphi_eskf_gain.argtypes = _I, [_P, _P, _P, _P, _D, _P]
     lib.aphi_input_from_body.restype, lib.aphi_input_from_body.argtypes = _I, [_P] * 7
     lib.aphi_feedback_input.restype, lib.aphi_feedback_input.argtypes = _I, [_P] * 5
+    lib.aphi_eskf_rewrite.restype, lib.aphi_eskf_rewrite.argtypes = _I, [_P, _P, _I, _P, _P, _D, _P, _P]
     kernel = EskfKernel(lib, addresses)
     return kernel if _matches_numpy(kernel) else None
 

@@ -33,7 +33,8 @@ from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import eskf_kernel, rate_kernel
-from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, gain_numpy, propagate_numpy
+from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, QQ_TO_R as _QQ_TO_R, gain_numpy
+from aphi_control.core.eskf_covariance import propagate_numpy, qmul as _qmul, qmul_unit as _qmul_unit, rewrite_numpy
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -195,30 +196,6 @@ class EstimatorState:
 # --------------------------------------------------------------------------- filter
 
 
-def _qq_to_r() -> np.ndarray:
-    """(16, 9): row-major R of a unit quaternion as a linear map of its outer product q q^T."""
-    C = np.zeros((16, 9))
-    w, x, y, z = range(4)
-
-    def put(entry, terms):
-        for coef, i, k in terms:
-            C[4 * i + k, entry] += coef
-
-    put(0, [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)])
-    put(1, [(2, x, y), (-2, w, z)])
-    put(2, [(2, x, z), (2, w, y)])
-    put(3, [(2, x, y), (2, w, z)])
-    put(4, [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)])
-    put(5, [(2, y, z), (-2, w, x)])
-    put(6, [(2, x, z), (-2, w, y)])
-    put(7, [(2, y, z), (2, w, x)])
-    put(8, [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)])
-    return C
-
-
-_QQ_TO_R = _qq_to_r()
-
-
 def _quat_to_tuple9(w, x, y, z):
     return (
         1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
@@ -259,6 +236,7 @@ class Eskf(rate_kernel.PointerCache):
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
         self._kwb, self._kfb = np.zeros(6), np.zeros(25)  # feedback_input's w_last and bg, its output
+        self._krw = (np.zeros(10), np.zeros(6), np.zeros(9))  # the re-integration kernel's p v q, biases, last R
         self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
         rate_kernel.preload()
@@ -715,39 +693,12 @@ class Eskf(rate_kernel.PointerCache):
         n = self._m - j
         if n > 0:
             H = h[j + 1 - b: self._m + 1 - b]
-            dt = H[:, _DT]
-            rot = (H[:, _W] - np.array(self._bg)) * dt[:, None]
-            th = np.sqrt(np.einsum("ij,ij->i", rot, rot))
-            inc = np.empty((n, 4))
-            inc[:, 0] = np.cos(0.5 * th)
-            th = np.maximum(th, 1e-30)  # sin(th / 2) / th -> 1/2 at th = 0
-            np.multiply(rot, (np.sin(0.5 * th) / th)[:, None], out=inc[:, 1:])
-            qs = np.empty((n + 1, 4))
-            q_k = [float(x) for x in q]
-            qs[0] = q_k
-            for k, b in enumerate(inc.tolist(), start=1):
-                q_k = _qmul_unit(q_k, b)
-                qs[k] = q_k
-            Rs = (qs[:, :, None] * qs[:, None, :]).reshape(n + 1, 16) @ _QQ_TO_R
-            Rb = 0.5 * (Rs[:-1] + Rs[1:])
-            u = H[:, _F] - np.array(self._ba)
-            a = np.matmul(Rb.reshape(n, 3, 3), u[:, :, None])[:, :, 0]
-            acc = a.copy()
-            acc[:, 2] -= self._g
-            dv = acc * dt[:, None]
-            vel = np.asarray(v, dtype=float) + np.cumsum(dv, axis=0)
-            # p_k = p_{k-1} + v_{k-1} dt + acc dt^2 / 2 = p_{k-1} + (v_k - dv / 2) dt
-            pos = np.asarray(p, dtype=float) + np.cumsum((vel - 0.5 * dv) * dt[:, None], axis=0)
-            H[:, _P] = pos
-            H[:, _V] = vel
-            H[:, _Q] = qs[1:]
-            H[:, _A] = a
-            H[:, _RB] = Rb
+            R_last = self._rewrite_rows(H, p, v, q)
             last = H[-1]
             self._p = last[_P].tolist()
             self._v = last[_V].tolist()
             self._q = last[_Q].tolist()
-            self._R = tuple(Rs[-1].tolist())
+            self._R = R_last
         else:
             self._p = list(map(float, p))
             self._v = list(map(float, v))
@@ -755,6 +706,18 @@ class Eskf(rate_kernel.PointerCache):
             self._R = _quat_to_tuple9(*self._q)
         self._snaps = [(j, P_j)]
         self._cache = None
+
+    def _rewrite_rows(self, H: np.ndarray, p, v, q) -> tuple:
+        """The re-integration of :meth:`_rewrite_from` (:func:`rewrite_numpy`; in the C kernel when
+        it is loaded, the same values): the rows ``H`` in place, the last rotation (9 floats)."""
+        k = self._ek
+        if k is not None:
+            x, bias, R_last = self._krw
+            x[0:3], x[3:6], x[6:10] = p, v, q
+            bias[0:3], bias[3:6] = self._ba, self._bg
+            if k.rewrite(H, x, bias, self._g, _QQ_TO_R, R_last):
+                return tuple(R_last.tolist())
+        return rewrite_numpy(H, p, v, q, self._ba, self._bg, self._g)
 
     def _reinitialize(self, j: int, p_m: np.ndarray, q_m: np.ndarray, t_c: float) -> None:
         """Reset the pose at row ``j`` to the measurement with the initial covariance."""
@@ -783,25 +746,6 @@ def _finite_pose(t_capture, p_world_body, q_world_body):
 
 
 # --------------------------------------------------------------------------- quaternions
-
-
-def _qmul(a, b) -> list:
-    """Hamilton product of two quaternions [w, x, y, z] given as sequences of floats."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return [
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ]
-
-
-def _qmul_unit(a, b) -> list:
-    """``_qmul(a, b)`` renormalised to unit length (one step of the attitude integration)."""
-    w, x, y, z = _qmul(a, b)
-    k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return [w * k, x * k, y * k, z * k]
 
 
 def _qconj(q) -> list:

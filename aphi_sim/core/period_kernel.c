@@ -14,12 +14,14 @@
  * period (steps), [4] c_f, [5] w_max, [6] gamma_min - 1e-9, [7] gamma_max + 1e-9, [8] the
  * contact threshold (N), [9] body index, [10] contact-force sensor address (after "found"),
  * [11] crash sensor address, [12] 1: count contacts here (R_S = I), 0: leave them to Python (the
- * body collisions are counted here either way);
+ * body collisions are counted here either way), [13] the tip site's index;
  * [16..27] sign, [28..39] bias, [40..51] sigma of the 12 readings; out: [60] thrusts outside
  * the bounds, [61] contact steps, [62] body-collision steps.
  * buf (doubles), S rows each: w (S n) in, then thrust (S n), speed (S n), z (the period's
  * standard normals, 12 per step and 6 more after a capture step's 12) in, y (S 12) the readings,
- * pose (S 7: p, q of a capture step), fc (S 4: ncon > 0, the contact force in F_W).
+ * pose (S 7: p, q of a capture step), fc (S 4: ncon > 0, the contact force in F_W), then the
+ * ground truth of the last step (19): the body's xpos, xquat, qvel[0:6], the tip site's xpos and
+ * its linear velocity (mj_objectVelocity, world frame: what Simulator._truth copies).
  * Returns 0, or -1 (nothing done) when a speed is not finite. */
 int aphi_sim_period(const mjModel* m, mjData* d, double* par, double* buf)
 {
@@ -27,6 +29,7 @@ int aphi_sim_period(const mjModel* m, mjData* d, double* par, double* buf)
     const long k0 = (long)par[2];
     const double cf = par[4], wmax = par[5], tlo = par[6], thi = par[7], thr = par[8];
     const int body = (int)par[9], sc = (int)par[10], crash = (int)par[11], count = (int)par[12] != 0;
+    const int site = (int)par[13];
     const double* sign = par + 16, * bias = par + 28, * sigma = par + 40;
     double* w = buf, * th = buf + S * n, * sp = buf + 2 * S * n, * z = buf + 3 * S * n;
     double* y = z + 18 * S, * pose = y + 12 * S, * fc = pose + 7 * S;
@@ -82,6 +85,18 @@ int aphi_sim_period(const mjModel* m, mjData* d, double* par, double* buf)
             collisions += d->sensordata[crash] > 0.0;
         }
     }
+    double* tr = fc + 4 * S, vel6[6];
+    for (int i = 0; i < 3; ++i)
+        tr[i] = d->xpos[3 * body + i];
+    for (int i = 0; i < 4; ++i)
+        tr[3 + i] = d->xquat[4 * body + i];
+    for (int i = 0; i < 6; ++i)
+        tr[7 + i] = d->qvel[i];
+    for (int i = 0; i < 3; ++i)
+        tr[13 + i] = d->site_xpos[3 * site + i];
+    mj_objectVelocity(m, d, mjOBJ_SITE, site, vel6, 0);
+    for (int i = 0; i < 3; ++i)
+        tr[16 + i] = vel6[3 + i];
     par[60] = bad;
     par[61] = contacts;
     par[62] = collisions;

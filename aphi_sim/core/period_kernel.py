@@ -30,6 +30,9 @@ ENABLED = C_KERNELS
 PAR_SIGN, PAR_BIAS, PAR_SIGMA = 16, 28, 40
 PAR_BAD, PAR_CONTACTS, PAR_COLLISIONS = 60, 61, 62
 PAR_SIZE = 64
+#: The last step's ground truth after the rows: p_world_body (3), q_world_body (4), v_world_body,
+#: omega_body, p_world_ee, v_world_ee (3 each).
+TRUTH_SIZE = 19
 
 
 def _libmujoco() -> Path:
@@ -65,7 +68,7 @@ class PeriodKernel:
 
     def __init__(self, model, data, *, n_rotors: int, mocap_period: int, c_f: float, w_max: float,
                  gamma_min: float, gamma_max: float, threshold_n: float, body: int, contact_adr: int,
-                 crash_adr: int, count_contacts: bool, sign, bias, sigma) -> None:
+                 crash_adr: int, count_contacts: bool, sign, bias, sigma, site: int) -> None:
         self._fn = load().aphi_sim_period
         self._model, self._data = model, data  # kept alive with their addresses
         self._m = ctypes.c_void_p(model._address)
@@ -73,8 +76,8 @@ class PeriodKernel:
         self.n = n_rotors
         par = self.par = np.zeros(PAR_SIZE)
         par[1:2] = n_rotors
-        par[3:13] = (mocap_period, c_f, w_max, gamma_min - 1e-9, gamma_max + 1e-9, threshold_n, body, contact_adr,
-                     crash_adr, 1.0 if count_contacts else 0.0)
+        par[3:14] = (mocap_period, c_f, w_max, gamma_min - 1e-9, gamma_max + 1e-9, threshold_n, body, contact_adr,
+                     crash_adr, 1.0 if count_contacts else 0.0, site)
         par[PAR_SIGN:PAR_SIGN + 12] = sign
         par[PAR_BIAS:PAR_BIAS + 12] = bias
         par[PAR_SIGMA:PAR_SIGMA + 12] = sigma
@@ -84,30 +87,31 @@ class PeriodKernel:
 
     def _grow(self, S: int) -> None:
         n = self.n
-        self.buf = np.zeros(S * (3 * n + 18 + 12 + 7 + 4))
+        self.buf = np.zeros(S * (3 * n + 18 + 12 + 7 + 4) + TRUTH_SIZE)
         self._buf = ctypes.c_void_p(self.buf.ctypes.data)
         self.views = {}
         self._rows = S
 
     def _split(self, S: int) -> tuple:
-        """(w, thrust, speed, z, y, pose, fc) views of the first S rows' layout."""
+        """(w, thrust, speed, z, y, pose, fc, truth) views of the first S rows' layout."""
         views = self.views.get(S)
         if views is None:
             n, b = self.n, self.buf
             o = [0, S * n, 2 * S * n, 3 * S * n, 3 * S * n + 18 * S, 3 * S * n + 30 * S, 3 * S * n + 37 * S,
-                 3 * S * n + 41 * S]
-            shapes = [(S, n), (S, n), (S, n), (18 * S,), (S, 12), (S, 7), (S, 4)]
-            views = self.views[S] = tuple(b[o[i]:o[i + 1]].reshape(shapes[i]) for i in range(7))
+                 3 * S * n + 41 * S, 3 * S * n + 41 * S + TRUTH_SIZE]
+            shapes = [(S, n), (S, n), (S, n), (18 * S,), (S, 12), (S, 7), (S, 4), (TRUTH_SIZE,)]
+            views = self.views[S] = tuple(b[o[i]:o[i + 1]].reshape(shapes[i]) for i in range(8))
         return views
 
     def run(self, w: np.ndarray, k: int, z: np.ndarray):
         """The physics steps k + 1 .. k + S with the speeds ``w`` ((S, n) Hz) and the period's
         standard normals ``z``; None (nothing done) when a speed is not finite, else the views
-        (thrust, speed, y, pose, fc) of the S rows (valid until the next call)."""
+        (thrust, speed, y, pose, fc, truth) of the S rows and the last step's ground truth
+        (:data:`TRUTH_SIZE`; valid until the next call)."""
         S = len(w)
         if S > self._rows:
             self._grow(S)
-        wv, th, sp, zv, y, pose, fc = self._split(S)
+        wv, th, sp, zv, y, pose, fc, truth = self._split(S)
         wv[:] = w
         zv[:len(z)] = z
         par = self.par
@@ -115,4 +119,4 @@ class PeriodKernel:
         par[2] = k
         if self._fn(self._m, self._d, self._par, self._buf):
             return None
-        return th, sp, y, pose, fc
+        return th, sp, y, pose, fc, truth

@@ -153,7 +153,8 @@ class Simulator:
             m, self._data, n_rotors=self.n_rotors, mocap_period=self._mocap.period, c_f=self._cf, w_max=self._wmax,
             gamma_min=self._tmin, gamma_max=self._tmax, threshold_n=CONTACT_THRESHOLD_N, body=self._body,
             contact_adr=int(contact_sensor.adr[0]) + 1, crash_adr=int(m.sensor(mjcf.CRASH_SENSOR).adr[0]),
-            count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma)
+            count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma,
+            site=self._ee_site)
 
     # ------------------------------------------------------------------ accessors (dm_control style)
     @property
@@ -286,7 +287,7 @@ class Simulator:
         out = self._kernel.run(w, self._k, z)
         if out is None:  # unreachable: w.sum() is finite
             raise RuntimeError("period kernel rejected finite speeds")
-        th, sp, y, pose, fc = out
+        th, sp, y, pose, fc, truth = out
         self._k += S
         par = self._kernel.par
         bad = int(par[period_kernel.PAR_BAD])
@@ -304,7 +305,8 @@ class Simulator:
         self._speed[:] = sp[-1]
         captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
         poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
-        samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses, self._truth(self._contact_state()))
+        samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses,
+                                       self._truth_of(truth.copy(), self._contact_state()))
         self._last, self._last_block = None, samples
         return samples
 
@@ -442,6 +444,13 @@ class Simulator:
         every = list(range(S))
         return PeriodSamples(ts, y, every if imu == 1 else [j for j in every if (k0 + j) % imu == 0],
                              every[:] if ft == 1 else [j for j in every if (k0 + j) % ft == 0], mocap, speeds, truth)
+
+    def _truth_of(self, x: np.ndarray, contact: tuple) -> GroundTruth:
+        """:meth:`_truth` of the period kernel's ground truth ``x`` (period_kernel.TRUTH_SIZE, its
+        own array: the vectors are views of it) with its ``contact`` (no disturbances)."""
+        f_c, fn, coll, in_contact = contact
+        return GroundTruth(self._k * self.dt, x[0:3], x[3:7], x[7:10], x[10:13], x[13:16], x[16:19],
+                           np.zeros(3) if f_c is None else f_c, fn, bool(in_contact), coll, self._thrust.copy(), None)
 
     def _truth(self, contact: tuple) -> GroundTruth:
         """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""

@@ -125,6 +125,25 @@ def address(array) -> int:
     return array.__array_interface__["data"][0]
 
 
+_addressof, _char_from_buffer = None, None
+
+
+def data_address(array) -> int:
+    """:func:`address` of a C-contiguous array, for a call's arguments: through the buffer
+    protocol (``ctypes.c_char.from_buffer``: about a fifth of the cost of ``array.ctypes.data``
+    or ``__array_interface__``, which build an object or a dict per call); a read-only array
+    through ``ctypes.data``."""
+    global _addressof, _char_from_buffer
+    if _addressof is None:
+        import ctypes
+
+        _addressof, _char_from_buffer = ctypes.addressof, ctypes.c_char.from_buffer
+    try:
+        return _addressof(_char_from_buffer(array))
+    except (TypeError, ValueError, BufferError):  # read-only, empty or not contiguous
+        return array.ctypes.data
+
+
 class PointerCache:
     """A mixin for objects that keep the data addresses of their own arrays for C kernels
     (``_POINTERS``: address attribute -> array attribute, a Python int; ``_CTYPES``: the same as

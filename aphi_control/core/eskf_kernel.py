@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, load_kernel
+from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, data_address as _a, load_kernel
 from aphi_control.core.eskf_covariance import (ACCEPTED, GATED, NONFINITE_D2, NONFINITE_POST, SINGULAR,  # noqa: F401
                                               UNDECIDED, gain_numpy, propagate_numpy)
 from aphi_control.core.qp.numpy_blas import numpy_symbol_address
@@ -55,13 +55,13 @@ class EskfKernel:
     def propagate(self, H: np.ndarray, P: np.ndarray, par: np.ndarray) -> np.ndarray | None:
         """phi P phi^T + Q over the history rows ``H`` (n, 31), as Eskf._propagate; None if not covered."""
         Pn = np.empty((15, 15))
-        if not self._propagate(self.blas, H.ctypes.data, len(H), P.ctypes.data, Pn.ctypes.data, par.ctypes.data):
+        if not self._propagate(self.blas, _a(H), len(H), _a(P), _a(Pn), _a(par)):
             return None
         return Pn
 
     def gain(self, P: np.ndarray, y: np.ndarray, R: np.ndarray, gate: float, out: np.ndarray) -> int:
         """d2, dx (15,) and P_post (15, 15) into ``out`` (241,); the return code (ACCEPTED ...)."""
-        return self._gain(self.blas, P.ctypes.data, y.ctypes.data, R.ctypes.data, gate, out.ctypes.data)
+        return self._gain(self.blas, _a(P), _a(y), _a(R), gate, _a(out))
 
 
     def input_from_body(self, q: np.ndarray, p: np.ndarray, v: np.ndarray, omega: np.ndarray,
@@ -69,8 +69,7 @@ class EskfKernel:
         """(22,): R_world_body (9, row-major), p_world_ee, v_world_ee, eta, the unit q of
         ``controller_input_from_body`` (float64 contiguous inputs); None for a non-finite input."""
         out = np.empty(22)
-        if not self._input(self.blas, q.ctypes.data, p.ctypes.data, v.ctypes.data, omega.ctypes.data, o.ctypes.data,
-                           out.ctypes.data):
+        if not self._input(self.blas, _a(q), _a(p), _a(v), _a(omega), _a(o), _a(out)):
             return None
         return out
 
@@ -80,8 +79,7 @@ class EskfKernel:
         """Eskf._rewrite_from's re-integration of the history rows ``H`` (n >= 1, 31) in place from
         x (10,) = the p, v, q set before them, bias (6,) = ba, bg; the last rotation (9,) into
         ``R_last``; False if nothing was done."""
-        return self._rewrite(self.blas, H.ctypes.data, len(H), x.ctypes.data, bias.ctypes.data, g, QQ.ctypes.data,
-                             R_last.ctypes.data) == 1
+        return self._rewrite(self.blas, _a(H), len(H), _a(x), _a(bias), g, _a(QQ), _a(R_last)) == 1
 
 
 def _rewrite_matches(k: EskfKernel, rng) -> bool:

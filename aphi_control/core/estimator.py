@@ -214,7 +214,7 @@ class Eskf(rate_kernel.PointerCache):
 
     _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar", "_kwb_ptr": "_kwb", "_kfb_ptr": "_kfb"}  # the C kernels' arrays
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
-    _DERIVED = ("_var_P", "_var_P_addr", "_ek", "_o_arr", "_o_addr")
+    _DERIVED = ("_var_P", "_var_P_addr", "_ek", "_o_arr", "_o_addr", "_position_within")
     """The last snapshot the position-variance kernel read, its address; the covariance kernel; the
     tip offset :meth:`feedback_input` read last, its address."""
 
@@ -222,6 +222,7 @@ class Eskf(rate_kernel.PointerCache):
         super()._cache_pointers()
         self._var_P = self._var_P_addr = self._o_arr = self._o_addr = None
         self._ek = eskf_kernel.enabled_kernel()
+        self._position_within = None  # rate_kernel's aphi_eskf_position_within, found at the first use
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -623,17 +624,13 @@ class Eskf(rate_kernel.PointerCache):
         n = self._m - s_idx
         if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
             return None
-        out = self._kvar
         if s_P is not self._var_P:  # the snapshot's address, looked up once per snapshot
             self._var_P, self._var_P_addr = s_P, rate_kernel.address(s_P)
-        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n,
-                                                         self._var_P_addr, self._var_a, self._kvar_ptr):
-            return None
-        bound = self.params.max_position_std_m ** 2
-        var, total = out[:3].tolist(), out[3:].tolist()
-        if any(abs(v - bound) <= 1e-9 * (a + bound) for v, a in zip(var, total)):
-            return None
-        return max(var) < bound
+        if self._position_within is None:
+            self._position_within = rate_kernel.load().aphi_eskf_position_within
+        code = self._position_within(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n, self._var_P_addr,
+                                     self._var_a, self.params.max_position_std_m ** 2, self._kvar_ptr)
+        return None if code < 0 else code == 1
 
     # ------------------------------------------------------------------ internals
 

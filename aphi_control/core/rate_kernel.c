@@ -255,3 +255,17 @@ int aphi_eskf_position_var(const double* H, int n, const double* P, double var_a
     }
     return 1;
 }
+
+/* Eskf._position_std_within's decision from aphi_eskf_position_var (same arguments, out (6) its
+ * output) and bound = max_position_std_m ** 2: 1 when every variance is below the bound, 0 when
+ * one is not, each farther from it than 1e-9 of its absolute sum plus the bound; -1 undecided
+ * (or not covered: the caller decides with the covariance). */
+int aphi_eskf_position_within(const double* H, int n, const double* P, double var_a, double bound, double* out)
+{
+    if (!aphi_eskf_position_var(H, n, P, var_a, out))
+        return -1;
+    for (int i = 0; i < 3; ++i)
+        if (fabs(out[i] - bound) <= 1e-9 * (out[3 + i] + bound))
+            return -1;
+    return out[0] < bound && out[1] < bound && out[2] < bound;
+}

@@ -37,7 +37,8 @@ def load() -> ctypes.CDLL:
     lib = load_kernel(_SOURCE, tag="aphi_rate_kernel", cflags=EXACT_CFLAGS)
     for name, args in (("aphi_eskf_predict", [_P] * 4), ("aphi_ft_update", [_P] * 6),
                        ("aphi_esc_period", [_P] * 6),
-                       ("aphi_eskf_position_var", [_P, _I, _P, _D, _P])):
+                       ("aphi_eskf_position_var", [_P, _I, _P, _D, _P]),
+                       ("aphi_eskf_position_within", [_P, _I, _P, _D, _D, _P])):
         f = getattr(lib, name)
         f.restype, f.argtypes = _I, args
     return lib

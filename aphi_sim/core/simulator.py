@@ -274,28 +274,32 @@ class Simulator:
         w = np.asarray(rotor_speed_hz, dtype=float)
         if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
             raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
-        if self._kernel is not None and self._dist is None and math.isfinite(float(w.sum())):
-            return self._advance_kernel(w)
+        if self._kernel is not None and self._dist is None:
+            samples = self._advance_kernel(w)
+            if samples is not None:
+                return samples
         return self._advance(*self._speed_rows(w), True, block=True)
 
-    def _advance_kernel(self, w: np.ndarray) -> PeriodSamples:
+    def _advance_kernel(self, w: np.ndarray) -> PeriodSamples | None:
         """:meth:`_advance` (block) of finite speeds without disturbances in the C kernel: the
-        same MuJoCo calls, speed rows, noise draw, readings and counters."""
+        same MuJoCo calls, speed rows, noise draw, readings and counters.  None (nothing done,
+        the noise stream where it was) when a speed is not finite."""
         S, k0, period = len(w), self._k + 1, self._mocap.period
-        cap = [j for j in range(S) if (k0 + j) % period == 0]
-        z = self._normals(12 * S + 6 * len(cap))
+        cap = list(range((-k0) % period, S, period))  # the steps k0 + j with (k0 + j) % period == 0
+        n_normals = 12 * S + 6 * len(cap)
+        z = self._normals(n_normals)
         out = self._kernel.run(w, self._k, z)
-        if out is None:  # unreachable: w.sum() is finite
-            raise RuntimeError("period kernel rejected finite speeds")
+        if out is None:  # the Python path (_speed_rows) draws the same normals again
+            self._normals_at -= n_normals
+            return None
         th, sp, y, pose, fc, truth = out
         self._k += S
-        par = self._kernel.par
-        bad = int(par[period_kernel.PAR_BAD])
+        bad, contacts, collisions = self._kernel.par[period_kernel.PAR_BAD:period_kernel.PAR_COLLISIONS + 1].tolist()
         if bad:
-            self.thrust_violations += bad
-        self.body_collision_steps += int(par[period_kernel.PAR_COLLISIONS])
+            self.thrust_violations += int(bad)
+        self.body_collision_steps += int(collisions)
         if self._R_S is None:
-            self.contact_steps += int(par[period_kernel.PAR_CONTACTS])
+            self.contact_steps += int(contacts)
         else:  # the rotated force through numpy's product, as _contact
             for j in range(S):
                 if fc[j, 0]:

@@ -235,6 +235,7 @@ class Eskf(rate_kernel.PointerCache):
         self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
+        self._k_state = None  # the state objects the kernel left in _kst (_kernel_state)
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
         self._kwb, self._kfb = np.zeros(6), np.zeros(25)  # feedback_input's w_last and bg, its output
         self._krw = (np.zeros(10), np.zeros(6), np.zeros(9))  # the re-integration kernel's p v q, biases, last R
@@ -412,15 +413,22 @@ class Eskf(rate_kernel.PointerCache):
                 st = self._kernel_state()
 
     def _kernel_state(self) -> np.ndarray:
-        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last."""
+        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last (written
+        unless it holds them already: the objects the kernel's last run left, every Python change
+        assigns new ones)."""
         st = self._kst
-        st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
+        kept = self._k_state
+        if kept is None or kept[0] != self._t or kept[1] is not self._p or kept[2] is not self._v \
+                or kept[3] is not self._q or kept[4] is not self._R or kept[5] is not self._ba \
+                or kept[6] is not self._bg or kept[7] is not self._w_last:
+            st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
         return st
 
     def _from_kernel_state(self, st: np.ndarray) -> None:
         x = st.tolist()
         self._t = x[0]
         self._p, self._v, self._q, self._R, self._w_last = x[1:4], x[4:7], x[7:11], tuple(x[11:20]), x[26:29]
+        self._k_state = (self._t, self._p, self._v, self._q, self._R, self._ba, self._bg, self._w_last)
         self._cache = None
 
     # ------------------------------------------------------------------ motion capture

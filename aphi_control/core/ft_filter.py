@@ -145,6 +145,9 @@ class FtFilter(rate_kernel.PointerCache):
         self._sections = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
         self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
         self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
+        self._k_state = None
+        """(samples, bias, last good, last surface force, low-pass state) after the kernel's last run:
+        while they are the filter's (no sample since, the same lists) _kst still holds them."""
         self._kbuf = rate_kernel.SampleBuffer()
         p = params  # update_block's scalars: sections, samples, saturation, spike threshold^2, then R (9)
         self._kpar = np.array([len(sos), 0.0, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2]
@@ -275,8 +278,12 @@ class FtFilter(rate_kernel.PointerCache):
     def _kernel_run(self, rows, S: int) -> int:
         """The good samples among the S buffered from ``rows`` (a pointer) on through the kernel; how many."""
         st = self._kst
-        st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
-        st[15:] = [x for zs in self._z for half in zs for x in half]
+        kept = self._k_state
+        if kept is None or kept[0] != self.samples or kept[1] is not self._bias or kept[2] is not self._last_good \
+                or kept[3] is not self._last_fs_raw or kept[4] is not self._z:
+            # (else _kst holds the state the kernel left: no sample since, every Python one counts)
+            st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
+            st[15:] = [x for zs in self._z for half in zs for x in half]
         out, counts = self._kout, self._kcounts
         counts[0] = 0
         self._kpar[1] = S
@@ -288,6 +295,7 @@ class FtFilter(rate_kernel.PointerCache):
         self._last_good, self._last_fs_raw = x[6:12], x[12:15]
         self._z = [[x[15 + 12 * k: 21 + 12 * k], x[21 + 12 * k: 27 + 12 * k]] for k in range(len(self._sections))]
         self.samples += n
+        self._k_state = (self.samples, self._bias, self._last_good, self._last_fs_raw, self._z)
         self.saturated_samples += int(counts[0])
         self._spike_run = 0
         y = out.tolist()

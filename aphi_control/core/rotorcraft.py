@@ -154,6 +154,8 @@ class Rotorcraft(rate_kernel.PointerCache):
         self.command_rate = RateWatchdog(params.command_rate, "command")
         self._kst, self._krotor = np.zeros((7, self.n)), np.zeros(1, dtype=np.intc)  # the C kernel's state
         self._kout, self._kpar = np.empty((params.steps_per_period, self.n)), np.zeros(6)  # its speeds, scalars
+        self._k_consts = None
+        """(S, dt, detector params) behind _kpar's constants."""
         self._cache_pointers()
         rate_kernel.preload()
         self.reset()
@@ -279,7 +281,12 @@ class Rotorcraft(rate_kernel.PointerCache):
         if len(self._kout) != S:
             self._kout = np.empty((S, n))
             self._cache_pointers()
-        self._kpar[:] = (S, n, t, dt, det.params.residual_threshold_hz, det.persistence_limit_s)
+        par = self._kpar
+        if self._k_consts != (S, dt, det.params):
+            par[:] = (S, n, t, dt, det.params.residual_threshold_hz, det.persistence_limit_s)
+            self._k_consts = (S, dt, det.params)
+        else:
+            par[2] = t
         failed = rate_kernel.load().aphi_esc_period(self._kst_cp, esc.kernel_coefficients_ptr(),
                                                     desc.kernel_coefficients_ptr(), self._kout_cp, self._krotor_cp,
                                                     self._kpar_cp)

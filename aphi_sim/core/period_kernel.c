@@ -10,16 +10,58 @@
 #include <math.h>
 #include <mujoco/mujoco.h>
 
+/* MocapModel.capture's noise (aphi_sim/core/sensors.py): p + sigma_p n[0:3]; with sigma_a > 0 the
+ * attitude q times small_rotation_quat(sigma_a n[3:6]) (libm's sqrt, sin and cos, as Python's
+ * math), divided by sqrt(q . q) (numpy's q @ q of the four squares in order) and on the
+ * hemisphere q_w >= 0.  out (7): the noisy p, q. */
+static void mocap_noise(const double* p, const double* q, const double* n6, double sp, double sa, double* out)
+{
+    for (int i = 0; i < 3; ++i)
+        out[i] = p[i] + sp * n6[i];
+    if (!(sa > 0.0)) {
+        for (int i = 0; i < 4; ++i)
+            out[3 + i] = q[i];
+        return;
+    }
+    const double x = sa * n6[3], y = sa * n6[4], z = sa * n6[5];
+    const double a = sqrt(x * x + y * y + z * z);
+    double r[4];
+    if (a < 1e-12) {
+        r[0] = 1.0; r[1] = 0.5 * x; r[2] = 0.5 * y; r[3] = 0.5 * z;
+    } else {
+        const double s = sin(0.5 * a) / a;
+        r[0] = cos(0.5 * a); r[1] = s * x; r[2] = s * y; r[3] = s * z;
+    }
+    double m[4];
+    m[0] = q[0] * r[0] - q[1] * r[1] - q[2] * r[2] - q[3] * r[3];
+    m[1] = q[0] * r[1] + q[1] * r[0] + q[2] * r[3] - q[3] * r[2];
+    m[2] = q[0] * r[2] - q[1] * r[3] + q[2] * r[0] + q[3] * r[1];
+    m[3] = q[0] * r[3] + q[1] * r[2] - q[2] * r[1] + q[3] * r[0];
+    const double nn = sqrt(((m[0] * m[0] + m[1] * m[1]) + m[2] * m[2]) + m[3] * m[3]);
+    for (int i = 0; i < 4; ++i)
+        m[i] = m[i] / nn;
+    const int flip = m[0] < 0.0;
+    for (int i = 0; i < 4; ++i)
+        out[3 + i] = flip ? -m[i] : m[i];
+}
+
+/* mocap_noise for the load-time check against the Python code */
+void aphi_mocap_noise(const double* p, const double* q, const double* n6, double sp, double sa, double* out)
+{
+    mocap_noise(p, q, n6, sp, sa, out);
+}
+
 /* par (doubles): [0] S, [1] n, [2] k (the step count before the period), [3] motion-capture
  * period (steps), [4] c_f, [5] w_max, [6] gamma_min - 1e-9, [7] gamma_max + 1e-9, [8] the
  * contact threshold (N), [9] body index, [10] contact-force sensor address (after "found"),
  * [11] crash sensor address, [12] 1: count contacts here (R_S = I), 0: leave them to Python (the
- * body collisions are counted here either way), [13] the tip site's index;
+ * body collisions are counted here either way), [13] the tip site's index, [14] sigma_p, [15]
+ * sigma_a of the motion capture, [52] 1: the captured poses with their noise (mocap_noise);
  * [16..27] sign, [28..39] bias, [40..51] sigma of the 12 readings; out: [60] thrusts outside
  * the bounds, [61] contact steps, [62] body-collision steps.
  * buf (doubles), S rows each: w (S n) in, then thrust (S n), speed (S n), z (the period's
  * standard normals, 12 per step and 6 more after a capture step's 12) in, y (S 12) the readings,
- * pose (S 7: p, q of a capture step), fc (S 4: ncon > 0, the contact force in F_W), then the
+ * pose (S 7: p, q of a capture step, noisy with par[52]), fc (S 4: ncon > 0, the contact force in F_W), then the
  * ground truth of the last step (19): the body's xpos, xquat, qvel[0:6], the tip site's xpos and
  * its linear velocity (mj_objectVelocity, world frame: what Simulator._truth copies).
  * Returns 0, or -1 (nothing done) when a speed is not finite. */
@@ -29,7 +71,8 @@ int aphi_sim_period(const mjModel* m, mjData* d, double* par, double* buf)
     const long k0 = (long)par[2];
     const double cf = par[4], wmax = par[5], tlo = par[6], thi = par[7], thr = par[8];
     const int body = (int)par[9], sc = (int)par[10], crash = (int)par[11], count = (int)par[12] != 0;
-    const int site = (int)par[13];
+    const int site = (int)par[13], noisy = (int)par[52] != 0;
+    const double sig_p = par[14], sig_a = par[15];
     const double* sign = par + 16, * bias = par + 28, * sigma = par + 40;
     double* w = buf, * th = buf + S * n, * sp = buf + 2 * S * n, * z = buf + 3 * S * n;
     double* y = z + 18 * S, * pose = y + 12 * S, * fc = pose + 7 * S;
@@ -65,10 +108,14 @@ int aphi_sim_period(const mjModel* m, mjData* d, double* par, double* buf)
         zn += 12;
         if (k % period == 0) {
             double* pj = pose + 7 * j;
-            for (int i = 0; i < 3; ++i)
-                pj[i] = d->xpos[3 * body + i];
-            for (int i = 0; i < 4; ++i)
-                pj[3 + i] = d->xquat[4 * body + i];
+            if (noisy) {
+                mocap_noise(d->xpos + 3 * body, d->xquat + 4 * body, zn, sig_p, sig_a, pj);
+            } else {
+                for (int i = 0; i < 3; ++i)
+                    pj[i] = d->xpos[3 * body + i];
+                for (int i = 0; i < 4; ++i)
+                    pj[3 + i] = d->xquat[4 * body + i];
+            }
             zn += 6;
         }
         double* fj = fc + 4 * j;

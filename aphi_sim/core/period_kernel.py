@@ -28,6 +28,7 @@ ENABLED = C_KERNELS
 
 #: The parameter array's layout (period_kernel.c): scalars, the readings' sign / bias / sigma, outputs.
 PAR_SIGN, PAR_BIAS, PAR_SIGMA = 16, 28, 40
+PAR_NOISY = 52
 PAR_BAD, PAR_CONTACTS, PAR_COLLISIONS = 60, 61, 62
 PAR_SIZE = 64
 #: The last step's ground truth after the rows: p_world_body (3), q_world_body (4), v_world_body,
@@ -52,7 +53,26 @@ def load() -> ctypes.CDLL:
                          extra_hash=mujoco.__version__)
     f = kernel.aphi_sim_period
     f.restype, f.argtypes = ctypes.c_int, [ctypes.c_void_p] * 4
+    f = kernel.aphi_mocap_noise
+    f.restype, f.argtypes = None, [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
     return kernel
+
+
+def noise_matches(mocap) -> bool:
+    """The kernel's motion-capture noise (aphi_mocap_noise) equals ``mocap.noisy_pose``
+    (:class:`~aphi_sim.core.sensors.MocapModel`) bit for bit on fixed random poses and normals."""
+    sp, sa = mocap.noise_std
+    fn = load().aphi_mocap_noise
+    rng = np.random.default_rng(20261218)
+    out = np.empty(7)
+    for trial in range(200):
+        p, q, n6 = rng.normal(size=3), rng.normal(size=4), rng.normal(size=6) * (1e-9 if trial == 7 else 1.0)
+        q /= np.sqrt(q @ q)
+        fn(p.ctypes.data, q.ctypes.data, n6.ctypes.data, sp, sa, out.ctypes.data)
+        p_want, q_want = mocap.noisy_pose(p, q, n6)
+        if out.tobytes() != np.concatenate((p_want, q_want)).tobytes():
+            return False
+    return True
 
 
 def enabled() -> bool:
@@ -68,7 +88,7 @@ class PeriodKernel:
 
     def __init__(self, model, data, *, n_rotors: int, mocap_period: int, c_f: float, w_max: float,
                  gamma_min: float, gamma_max: float, threshold_n: float, body: int, contact_adr: int,
-                 crash_adr: int, count_contacts: bool, sign, bias, sigma, site: int) -> None:
+                 crash_adr: int, count_contacts: bool, sign, bias, sigma, site: int, mocap=None) -> None:
         self._fn = load().aphi_sim_period
         self._model, self._data = model, data  # kept alive with their addresses
         self._m = ctypes.c_void_p(model._address)
@@ -81,6 +101,12 @@ class PeriodKernel:
         par[PAR_SIGN:PAR_SIGN + 12] = sign
         par[PAR_BIAS:PAR_BIAS + 12] = bias
         par[PAR_SIGMA:PAR_SIGMA + 12] = sigma
+        self.noisy_poses = mocap is not None and noise_matches(mocap)
+        """Whether the captured poses come with their motion-capture noise (``mocap.noisy_pose``
+        in C, accepted after :func:`noise_matches`); else raw, the caller adds it."""
+        if self.noisy_poses:
+            par[14:16] = mocap.noise_std
+            par[PAR_NOISY] = 1.0
         self._par = ctypes.c_void_p(par.ctypes.data)
         self._rows = 0
         self._grow(4)

@@ -186,8 +186,14 @@ class MocapModel:
     def reset(self) -> None:
         self._queue.clear()
 
-    def capture(self, t: float, p_world_body: np.ndarray, q_world_body: np.ndarray, noise6: np.ndarray) -> None:
-        """Store a pose captured at ``t``; ``noise6`` holds 6 standard normals."""
+    @property
+    def noise_std(self) -> tuple[float, float]:
+        """(position noise (m), attitude noise (rad)) standard deviations."""
+        return self._sp, self._sa
+
+    def noisy_pose(self, p_world_body: np.ndarray, q_world_body: np.ndarray,
+                   noise6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The captured pose with its noise (new arrays); ``noise6`` holds 6 standard normals."""
         p = p_world_body + self._sp * noise6[:3]
         q = q_world_body
         if self._sa > 0.0:
@@ -197,16 +203,24 @@ class MocapModel:
                 q = -q
         else:
             q = q.copy()
-        self._queue.append((t, p, q))
+        return p, q
 
-    def run_steps(self, ts: list, captures: list, poses: list) -> list:
+    def capture(self, t: float, p_world_body: np.ndarray, q_world_body: np.ndarray, noise6: np.ndarray) -> None:
+        """Store a pose captured at ``t``; ``noise6`` holds 6 standard normals."""
+        self._queue.append((t, *self.noisy_pose(p_world_body, q_world_body, noise6)))
+
+    def run_steps(self, ts: list, captures: list, poses: list | None) -> list:
         """The steps at the times ``ts`` in order: at each, the capture of ``captures`` ((step,
-        p, q), increasing steps) scheduled there with its 6 normals of ``poses``, then
-        :meth:`deliver`; the (step, MocapSample) of the deliveries."""
+        p, q), increasing steps) scheduled there with its 6 normals of ``poses`` (None: the
+        poses carry their noise already, :meth:`noisy_pose`'s values), then :meth:`deliver`; the
+        (step, MocapSample) of the deliveries."""
         out, c = [], 0
         for j, t in enumerate(ts):
             if c < len(captures) and captures[c][0] == j:
-                self.capture(t, captures[c][1], captures[c][2], poses[c])
+                if poses is None:
+                    self._queue.append((t, captures[c][1], captures[c][2]))
+                else:
+                    self.capture(t, captures[c][1], captures[c][2], poses[c])
                 c += 1
             delivered = self.deliver(t)
             if delivered is not None:

@@ -154,7 +154,7 @@ class Simulator:
             gamma_min=self._tmin, gamma_max=self._tmax, threshold_n=CONTACT_THRESHOLD_N, body=self._body,
             contact_adr=int(contact_sensor.adr[0]) + 1, crash_adr=int(m.sensor(mjcf.CRASH_SENSOR).adr[0]),
             count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma,
-            site=self._ee_site)
+            site=self._ee_site, mocap=self._mocap)
 
     # ------------------------------------------------------------------ accessors (dm_control style)
     @property
@@ -307,8 +307,11 @@ class Simulator:
                     self.contact_steps += max(fn, 0.0) > CONTACT_THRESHOLD_N
         self._thrust[:] = th[-1]
         self._speed[:] = sp[-1]
-        captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
-        poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
+        if self._kernel.noisy_poses:  # with their noise: views of one copy of each row
+            captures, poses = [(j, x[0:3], x[3:7]) for j, x in zip(cap, pose[cap])], None
+        else:
+            captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
+            poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
         samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses,
                                        self._truth_of(truth.copy(), self._contact_state()))
         self._last, self._last_block = None, samples
@@ -436,7 +439,7 @@ class Simulator:
         y += self._sens_sigma * noise
         return self._period_samples(k0, y, speeds, captures, poses, truth)
 
-    def _period_samples(self, k0: int, y: np.ndarray, speeds: np.ndarray, captures: list, poses: list,
+    def _period_samples(self, k0: int, y: np.ndarray, speeds: np.ndarray, captures: list, poses: list | None,
                         truth: GroundTruth | None) -> PeriodSamples:
         """The :class:`PeriodSamples` of the steps k0 .. k0 + S - 1 from their readings ``y``
         ((S, 12)), the captured poses and their 6 standard normals each (``poses``): the

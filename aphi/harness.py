@@ -309,8 +309,7 @@ class ClosedLoop:
         they are rotated with is the same for the whole period) in one block."""
         t, y = samples.t, samples.readings
         imu = samples.imu_steps
-        for j in imu:
-            self.rotorcraft.note_imu(t[j])
+        self.rotorcraft.note_imu_block(t if len(imu) == len(t) else [t[j] for j in imu])
         if self.feedback != "estimated":
             return
         est, ts, start = self.estimator, np.array(t), 0

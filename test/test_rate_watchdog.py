@@ -164,3 +164,17 @@ def test_bad_parameters_name_the_key(kwargs, key):
     with pytest.raises(ConfigError) as e:
         dataclasses.replace(load_rate_watchdog_params(1000.0), source="test.yaml", **kwargs)
     assert e.value.key == key and "test.yaml" in str(e.value)
+
+
+def test_sample_block_counts_as_samples_one_by_one():
+    blocks = [[0.001, 0.002, 0.003, 0.004], [0.005, 0.006], [0.006, 0.007], [0.009, math.nan, 0.010],
+              [0.011, 0.0105, 0.012], [0.013, math.inf], [True, 0.02], [0.021, 0.022]]
+    one, block = _imu(), _imu()
+    for b in blocks:
+        for t in b:
+            one.sample(t)
+        block.sample_block(b)
+        state = lambda wd: (wd.samples, wd.duplicates, wd.rejected, wd._t_last_sample, wd._t_start,  # noqa: E731
+                            list(wd._stamps))
+        assert state(block) == state(one)
+    assert one.duplicates >= 2 and one.rejected >= 3

@@ -17,6 +17,7 @@ stamps are bounded); only rates below nominal matter here.
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -137,6 +138,20 @@ class RateWatchdog:
         self._stamps.append(t)
         self.samples += 1
         return True
+
+    def sample_block(self, stamps: list) -> None:
+        """:meth:`sample` of each stamp in order, the same counts; strictly increasing finite
+        Python floats after the last counted one are counted in one step."""
+        if stamps and all(type(t) is float for t in stamps) and stamps[0] > self._t_last_sample \
+                and math.isfinite(stamps[0]) and math.isfinite(stamps[-1]) and all(map(operator.lt, stamps[:-1], stamps[1:])):
+            self._t_last_sample = stamps[-1]  # increasing between two finite ends: all finite
+            if self._t_start is None:
+                self._t_start = stamps[0]
+            self._stamps.extend(stamps)
+            self.samples += len(stamps)
+            return
+        for t in stamps:
+            self.sample(t)
 
     def update(self, now_s: float) -> bool:
         """Measure the rate over (now - window, now] at ``now_s`` (s) and judge it.

@@ -231,6 +231,10 @@ class Rotorcraft(rate_kernel.PointerCache):
         """An IMU sample stamped ``t`` (s) arrived (the IMU rate watchdog counts it once)."""
         self.imu_rate.sample(t)
 
+    def note_imu_block(self, stamps: list) -> None:
+        """:meth:`note_imu` of each stamp (s) in order."""
+        self.imu_rate.sample_block(stamps)
+
     # ------------------------------------------------------------------ the period
     def period(self, t: float, command_hz=None) -> np.ndarray:
         """Process period ``t`` (s) with its command (Hz, (n,)) or None; the speeds of its physics steps.

@@ -21,8 +21,9 @@ def _filter(enabled: bool, monkeypatch) -> Eskf:
     return est
 
 
-def _feed(est: Eskf, seed: int = 3, periods: int = 150) -> list:
-    """IMU blocks, delayed captures (one far off: the attitude reset; one gated), the results."""
+def _feed(est: Eskf, seed: int = 3, periods: int = 150, delay: float = 0.011) -> list:
+    """IMU blocks, captures ``delay`` s old (one far off: the attitude reset; one gated; 0: at the
+    latest row, Eskf._update_latest), the results."""
     rng = np.random.default_rng(seed)
     accepted = []
     for k in range(periods):
@@ -32,7 +33,7 @@ def _feed(est: Eskf, seed: int = 3, periods: int = 150) -> list:
         if k % 2 == 0:
             q = [1.0, 0.05 if k == 40 else 2e-4, -1e-4, 0.0]  # k = 40: dtheta > 1 mrad (reset Jacobian)
             p = [1e-4 * k, 5.0 if k == 90 else 0.0, 1.0]  # k = 90: gated
-            accepted.append(est.update_mocap(ts[-1] - 0.011, p, q))
+            accepted.append(est.update_mocap(ts[-1] - delay, p, [-x for x in q] if k == 60 else q))
     return accepted
 
 
@@ -53,6 +54,24 @@ def test_filter_with_the_kernel_equals_numpy(monkeypatch):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
     assert (a.mocap_rejected_gate, a.mocap_accepted) == (b.mocap_rejected_gate, b.mocap_accepted)
     assert a.mocap_rejected_gate >= 1
+
+
+@pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")
+def test_captures_at_the_latest_row_with_the_kernel_equal_numpy(monkeypatch):
+    calls = []
+    monkeypatch.setattr(Eskf, "_gain", lambda self, *a: calls.append(1) or estimator.gain_numpy(*a, self._R_meas,
+                                                                                               self.params.gate_chi2))
+    ref = _filter(False, monkeypatch)
+    ok_ref = _feed(ref, delay=0.0)
+    fast = _filter(True, monkeypatch)
+    n_numpy = len(calls)
+    ok_fast = _feed(fast, delay=0.0)
+    assert len(calls) == n_numpy  # every capture of the kernel run went through update_latest
+    assert ok_fast == ok_ref and not all(ok_ref) and any(ok_ref)
+    a, b = ref.state(), fast.state()
+    for name in ("p_world_body", "v_world_body", "q_world_body", "accel_bias", "gyro_bias", "covariance"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    assert (a.mocap_rejected_gate, a.mocap_accepted) == (b.mocap_rejected_gate, b.mocap_accepted)
 
 
 @pytest.mark.skipif(KERNEL is None, reason="hardware: numpy's OpenBLAS functions not found")

@@ -334,3 +334,70 @@ int aphi_eskf_rewrite(const void *blas, double *H, int n, const double *x, const
     free(work);
     return 1;
 }
+
+/* Eskf.update_mocap of a capture at the latest history row (estimator.py, the Python floats of
+ * _qmul, _qconj, _qlog, _qexp and _qmul_unit; libm's sqrt, atan2, sin, cos as Python's math):
+ * the covariance of the newest snapshot Ps propagated over its ns later rows Hs (ns = 0: Ps
+ * itself), the innovation y = [p_m - p, qlog(q_m q^-1)], the gain (aphi_eskf_gain: d2, dx, P_post
+ * into out (241)) and, when accepted, the correction of the row (31 columns: p, v, q) and of the
+ * biases bias (6: ba, bg, in place).  par = var_a, var_g, var_ba, var_bg (the propagation).
+ * Returns aphi_eskf_gain's code (the row and biases changed only on 0, accepted), or 6: not
+ * covered (a chunk over 64 rows), nothing done. */
+int aphi_eskf_update_latest(const void *blas, const double *Hs, int ns, const double *Ps, double *row,
+                            const double *pm, const double *qm, const double *Rm, double gate, const double *par,
+                            double *bias, double *out)
+{
+    double Pc[225];
+    const double *P = Ps;
+    if (ns > 0) {
+        if (!aphi_eskf_propagate(blas, Hs, ns, Ps, Pc, par))
+            return 6;
+        P = Pc;
+    }
+    double y[6];
+    for (int i = 0; i < 3; ++i)
+        y[i] = pm[i] - row[8 + i];
+    const double *q = row + 14;
+    const double c[4] = {q[0], -q[1], -q[2], -q[3]};
+    double e[4];  /* _qmul(q_m, conj(q)) */
+    e[0] = qm[0] * c[0] - qm[1] * c[1] - qm[2] * c[2] - qm[3] * c[3];
+    e[1] = qm[0] * c[1] + qm[1] * c[0] + qm[2] * c[3] - qm[3] * c[2];
+    e[2] = qm[0] * c[2] - qm[1] * c[3] + qm[2] * c[0] + qm[3] * c[1];
+    e[3] = qm[0] * c[3] + qm[1] * c[2] - qm[2] * c[1] + qm[3] * c[0];
+    if (e[0] < 0.0)
+        for (int i = 0; i < 4; ++i)
+            e[i] = -e[i];
+    const double n = sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3]);
+    if (n < 1e-12) {
+        for (int i = 0; i < 3; ++i)
+            y[3 + i] = 2.0 * e[1 + i];
+    } else {
+        const double k = 2.0 * atan2(n, e[0]) / n;
+        for (int i = 0; i < 3; ++i)
+            y[3 + i] = k * e[1 + i];
+    }
+    const int code = aphi_eskf_gain(blas, P, y, Rm, gate, out);
+    if (code != 0)
+        return code;
+    const double *dx = out + 1;
+    double r[4];  /* _qexp(dx[6:9]) */
+    const double x = dx[6], yy = dx[7], z = dx[8];
+    const double th = sqrt(x * x + yy * yy + z * z);
+    if (th < 1e-12) {
+        r[0] = 1.0; r[1] = 0.5 * x; r[2] = 0.5 * yy; r[3] = 0.5 * z;
+    } else {
+        const double s = sin(0.5 * th) / th;
+        r[0] = cos(0.5 * th); r[1] = s * x; r[2] = s * yy; r[3] = s * z;
+    }
+    double qn[4];
+    qmul_unit(r, q, qn);
+    for (int i = 0; i < 3; ++i) {
+        row[8 + i] = row[8 + i] + dx[i];
+        row[11 + i] = row[11 + i] + dx[3 + i];
+    }
+    for (int i = 0; i < 4; ++i)
+        row[14 + i] = qn[i];
+    for (int i = 0; i < 6; ++i)
+        bias[i] = bias[i] + dx[9 + i];
+    return 0;
+}

@@ -22,6 +22,9 @@ import numpy as np
 from aphi_base.cbuild import C_KERNELS, EXACT_CFLAGS, data_address as _a, load_kernel
 from aphi_control.core.eskf_covariance import (ACCEPTED, GATED, NONFINITE_D2, NONFINITE_POST, SINGULAR,  # noqa: F401
                                               UNDECIDED, gain_numpy, propagate_numpy)
+
+NOT_COVERED = 6
+"""update_latest's code for a chunk longer than the kernel's 64 rows (nothing done)."""
 from aphi_control.core.qp.numpy_blas import numpy_symbol_address
 
 _SOURCE = Path(__file__).with_name("eskf_kernel.c")
@@ -46,6 +49,11 @@ class EskfKernel:
         self._gain = lib.aphi_eskf_gain
         self._input = lib.aphi_input_from_body
         self._rewrite = lib.aphi_eskf_rewrite
+        self.update_latest = functools.partial(lib.aphi_eskf_update_latest, self.blas)
+        """update_latest(Hs, ns, Ps, row, pm, qm, Rm, gate, par, bias, out) -> code: Eskf.update_mocap
+        of a capture at the latest history row (addresses as ints, see eskf_kernel.c): the gain's
+        codes (ACCEPTED: ``row``'s p, v, q and ``bias`` corrected; d2, dx, P_post in ``out``),
+        NOT_COVERED: nothing done."""
         self.feedback_input = functools.partial(lib.aphi_feedback_input, self.blas)
         """feedback_input(row, wb, o, out) -> 1 (0: a non-finite value, nothing done): the
         body state of an Eskf history row (31,) converted as :meth:`input_from_body` (q on the
@@ -80,6 +88,55 @@ class EskfKernel:
         x (10,) = the p, v, q set before them, bias (6,) = ba, bg; the last rotation (9,) into
         ``R_last``; False if nothing was done."""
         return self._rewrite(self.blas, _a(H), len(H), _a(x), _a(bias), g, _a(QQ), _a(R_last)) == 1
+
+
+def _update_latest_matches(k: EskfKernel, rng) -> bool:
+    """:meth:`EskfKernel.update_latest` equals Eskf.update_mocap's numpy and Python-float steps at
+    the latest row (the covariance propagated from a snapshot, the innovation, the gain, the
+    correction) on random rows, covariances and captures (accepted, gated, with and without the
+    propagation)."""
+    from aphi_control.core.estimator import _qconj, _qexp, _qlog, _qmul, _qmul_unit
+
+    Rm = np.diag([1e-6] * 3 + [3e-6] * 3)
+    par = np.array([1e-4, 1e-6, 1e-8, 1e-10])
+    out = np.empty(241)
+    for trial in range(12):
+        ns = trial % 4 * 3
+        H = rng.normal(size=(ns + 1, 31))
+        H[:, 0] = np.cumsum(np.full(ns + 1, 1e-3))
+        H[:, 1] = 1e-3
+        row = H[-1]
+        q = rng.normal(size=4)
+        row[14:18] = q / math.sqrt(float(q @ q))
+        A = rng.normal(size=(15, 15)) * 1e-2
+        Ps = A @ A.T + np.eye(15) * 1e-6
+        pm = row[8:11] + rng.normal(size=3) * (1e-3 if trial != 5 else 1.0)  # trial 5: gated
+        qm = np.array(_qmul_unit(row[14:18].tolist(), [1.0, *(rng.normal(size=3) * 1e-3).tolist()]))
+        if trial == 2:
+            qm = -qm  # the other hemisphere
+        bias = rng.normal(size=6) * 1e-3
+        P = propagate_numpy(H[1:], Ps, *par.tolist()) if ns else Ps
+        y = np.empty(6)
+        y[:3] = pm - row[8:11]
+        y[3:] = _qlog(_qmul(qm.tolist(), _qconj(row[14:18].tolist())))
+        code, d2, dx, P_post = gain_numpy(P, y, Rm, 22.458)
+        got_row, got_bias = row.copy(), bias.copy()
+        got = k.update_latest(H[1:].ctypes.data if ns else 0, ns, Ps.ctypes.data, got_row.ctypes.data, pm.ctypes.data,
+                              qm.ctypes.data, Rm.ctypes.data, 22.458, par.ctypes.data, got_bias.ctypes.data,
+                              out.ctypes.data)
+        if got != code or (trial == 5) != (code == GATED):
+            return False
+        if code != ACCEPTED:
+            continue
+        want_row = row.copy()
+        want_row[8:11] = row[8:11] + dx[0:3]
+        want_row[11:14] = row[11:14] + dx[3:6]
+        want_row[14:18] = _qmul_unit(_qexp(dx[6:9].tolist()), row[14:18].tolist())
+        want_bias = [a + b for a, b in zip(bias.tolist(), dx[9:15].tolist())]
+        if got_row.tobytes() != want_row.tobytes() or got_bias.tolist() != want_bias or out[0] != d2 \
+                or out[1:16].tobytes() != dx.tobytes() or out[16:].tobytes() != P_post.tobytes():
+            return False
+    return True
 
 
 def _rewrite_matches(k: EskfKernel, rng) -> bool:
@@ -122,7 +179,7 @@ def _matches_numpy(k: EskfKernel) -> bool:
         want = np.concatenate((R.reshape(9), inp.p_world_ee, inp.v_world_ee, inp.eta, inp.q_world_body))
         if got is None or got.tobytes() != want.tobytes() or not _feedback_matches(k, q, p, v, w, o, rng):
             return False
-    if not _rewrite_matches(k, rng):
+    if not (_rewrite_matches(k, rng) and _update_latest_matches(k, rng)):
         return False
     R = np.diag([1e-6] * 3 + [3e-6] * 3)
     out = np.empty(241)
@@ -182,6 +239,8 @@ def load() -> EskfKernel | None:
     lib.aphi_input_from_body.restype, lib.aphi_input_from_body.argtypes = _I, [_P] * 7
     lib.aphi_feedback_input.restype, lib.aphi_feedback_input.argtypes = _I, [_P] * 5
     lib.aphi_eskf_rewrite.restype, lib.aphi_eskf_rewrite.argtypes = _I, [_P, _P, _I, _P, _P, _D, _P, _P]
+    lib.aphi_eskf_update_latest.restype = _I
+    lib.aphi_eskf_update_latest.argtypes = [_P, _P, _I, _P, _P, _P, _P, _P, _D, _P, _P, _P]
     kernel = EskfKernel(lib, addresses)
     return kernel if _matches_numpy(kernel) else None
 

@@ -29,6 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from aphi_base.cbuild import data_address
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
@@ -212,7 +213,8 @@ class Eskf(rate_kernel.PointerCache):
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
 
-    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar", "_kwb_ptr": "_kwb", "_kfb_ptr": "_kfb"}  # the C kernels' arrays
+    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar", "_kwb_ptr": "_kwb", "_kfb_ptr": "_kfb",  # the C kernels' arrays
+                 "_kbias_ptr": "_kbias"}
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
     _DERIVED = ("_var_P", "_var_P_addr", "_ek", "_o_arr", "_o_addr", "_position_within")
     """The last snapshot the position-variance kernel read, its address; the covariance kernel; the
@@ -239,6 +241,7 @@ class Eskf(rate_kernel.PointerCache):
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
         self._kwb, self._kfb = np.zeros(6), np.zeros(25)  # feedback_input's w_last and bg, its output
         self._krw = (np.zeros(10), np.zeros(6), np.zeros(9))  # the re-integration kernel's p v q, biases, last R
+        self._kbias = np.zeros(6)  # update_latest's ba, bg
         self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
         rate_kernel.preload()
@@ -458,6 +461,10 @@ class Eskf(rate_kernel.PointerCache):
         if j is None or j < self._snaps[0][0]:
             self.mocap_rejected_stale += 1
             return False
+        if j == self._m and self._ek is not None:
+            done = self._update_latest(j, t_c, p_m, q_m)
+            if done is not None:
+                return done
         P = self._covariance_at(j)
         row = self._h[j - self._base]
         # innovation: position, and the F_W rotation from the estimate to the measurement
@@ -475,6 +482,43 @@ class Eskf(rate_kernel.PointerCache):
             self.mocap_rejected_nonfinite += 1
             return False
         self._apply_correction(j, dx, P_post)
+        self._t_mocap = max(self._t_mocap, t_c)
+        self._gate_run = 0
+        self.mocap_accepted += 1
+        return True
+
+    def _update_latest(self, j: int, t_c: float, p_m: np.ndarray, q_m: np.ndarray) -> bool | None:
+        """The rest of :meth:`update_mocap` for a capture at the latest row ``j`` in one kernel call
+        (:meth:`~aphi_control.core.eskf_kernel.EskfKernel.update_latest`: the covariance, the
+        innovation, the gain and the correction, the same values); None (nothing done) when the
+        kernel does not decide it (the Python code then runs)."""
+        s_idx, s_P = self._snaps[-1]
+        if not s_P.flags.c_contiguous:
+            return None
+        stride, b = self._h.strides[0], self._base
+        out, bias = np.empty(241), self._kbias
+        bias[0:3], bias[3:6] = self._ba, self._bg
+        code = self._ek.update_latest(self._h_ptr + stride * (s_idx + 1 - b), j - s_idx, data_address(s_P),
+                                      self._h_ptr + stride * (j - b), data_address(p_m), data_address(q_m),
+                                      data_address(self._R_meas), self.params.gate_chi2, data_address(self._epar), self._kbias_ptr,
+                                      data_address(out))
+        if code == UNDECIDED or code == eskf_kernel.NOT_COVERED:
+            return None
+        if code == GATED:
+            self.mocap_rejected_gate += 1
+            self._gate_run += 1
+            if 0 < self.params.gate_reset_count <= self._gate_run:
+                self._reinitialize(j, p_m, q_m, t_c)
+            return False
+        if code != ACCEPTED:
+            self.mocap_rejected_nonfinite += 1
+            return False
+        row = self._h[j - b]  # p, v, q corrected (the rows after it: none)
+        self._ba, self._bg = bias[0:3].tolist(), bias[3:6].tolist()
+        self._p, self._v, self._q = row[_P].tolist(), row[_V].tolist(), row[_Q].tolist()
+        self._R = _quat_to_tuple9(*self._q)
+        self._snaps = [(j, out[16:].reshape(15, 15))]
+        self._cache = None
         self._t_mocap = max(self._t_mocap, t_c)
         self._gate_run = 0
         self.mocap_accepted += 1

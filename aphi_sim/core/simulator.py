@@ -307,8 +307,10 @@ class Simulator:
                     self.contact_steps += max(fn, 0.0) > CONTACT_THRESHOLD_N
         self._thrust[:] = th[-1]
         self._speed[:] = sp[-1]
-        if self._kernel.noisy_poses:  # with their noise: views of one copy of each row
-            captures, poses = [(j, x[0:3], x[3:7]) for j, x in zip(cap, pose[cap])], None
+        if not cap:
+            captures, poses = [], None
+        elif self._kernel.noisy_poses:  # with their noise: views of one copy of each row
+            captures, poses = [(j, x[0:3], x[3:7]) for j in cap for x in (pose[j].copy(),)], None
         else:
             captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
             poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]

@@ -362,15 +362,15 @@ class NmpcController:
         self._consecutive_failures = 0
         if excess > BOUND_TOL:
             counters.bound_guard += 1
-        gamma = kernel.gamma_next.copy()
-        self.gamma_cmd = gamma
+        self.gamma_cmd = kernel.gamma_next.copy()
+        u0, gamma, speed, X_pred, U_pred = kernel.split_outputs(kernel.outputs.copy())  # the results in one copy
         t_total = time.perf_counter() - t0
         return StepResult(
-            t=float(inp.t), u=kernel.u0.copy(), gamma_cmd_n=gamma.copy(), rotor_speed_cmd_hz=kernel.speed.copy(),
+            t=float(inp.t), u=u0, gamma_cmd_n=gamma, rotor_speed_cmd_hz=speed,
             status=STATUS_OK, qp_status=int(qp_status), qp_iterations=int(qp_iter), kappa=int(self.kappa),
             fallback=None, t_solve_ms=t_total * 1e3, t_lin_ms=t_lin * 1e3, t_qp_ms=t_qp * 1e3,
-            t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=kernel.X_pred.copy(),
-            U_pred=kernel.U_pred.copy(), counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
+            t_other_ms=(t_total - t_lin - t_qp) * 1e3, cost=cost, X_pred=X_pred,
+            U_pred=U_pred, counters=counters.as_dict(), u_solver=kernel.U_pred[0].copy(),
             disturbance_estimate=None if self.observer is None else self.observer.estimate.copy(),
         )
 

@@ -204,7 +204,8 @@ class RtiKernel:
 
     Buffers owned here: ``x_hat`` (nx,) and ``extra`` (n_extra,) (one block: the inputs whose
     finiteness :meth:`inputs_finite` checks), and the command outputs ``u0``, ``gamma_next``,
-    ``speed`` (nu,) (N/s, N, Hz), ``X_pred`` (N+1, nx), ``U_pred`` (N, nu); ``stats`` (8,), see
+    ``speed`` (nu,) (N/s, N, Hz), ``X_pred`` (N+1, nx), ``U_pred`` (N, nu) (views of one block,
+    ``outputs``); ``stats`` (8,), see
     ``aphi_rti_step`` in rti_kernel.c.
     """
 
@@ -227,8 +228,11 @@ class RtiKernel:
         self._inputs = np.zeros(nx + n_extra)
         self.x_hat = self._inputs[:nx]
         self.extra = self._inputs[nx:]
-        self.u0, self.gamma_next, self.speed = np.zeros(nu), np.zeros(nu), np.zeros(nu)
-        self.X_pred, self.U_pred = np.zeros((N + 1, nx)), np.zeros((N, nu))
+        self.nu, self.nx, self.N = nu, nx, N
+        self.outputs = np.zeros(3 * nu + (N + 1) * nx + N * nu)
+        """u0, gamma_next, speed, X_pred, U_pred in one block (:meth:`split_outputs`: one copy of a
+        step's results)."""
+        self.u0, self.gamma_next, self.speed, self.X_pred, self.U_pred = self.split_outputs(self.outputs)
         self.stats = np.zeros(NSTATS)
         self._domain = np.array(consts.domain, dtype=float)
         self._keep = (qp, lin, X, U, P, phi, cost)  # everything C holds a pointer into
@@ -267,6 +271,14 @@ class RtiKernel:
         self.inputs_finite = lambda: finite(ref) == 1
         """True if x_hat and extra are all finite (after the admittance's fill, once bound)."""
         self.admittance_bound = False
+
+    def split_outputs(self, block: np.ndarray) -> tuple:
+        """(u0, gamma_next, speed, X_pred, U_pred): the views of an :attr:`outputs` block (the
+        kernel's own, or a copy of it)."""
+        nu, nx, N = self.nu, self.nx, self.N
+        a, b = 3 * nu, 3 * nu + (N + 1) * nx
+        return (block[0:nu], block[nu:2 * nu], block[2 * nu:a], block[a:b].reshape(N + 1, nx),
+                block[b:].reshape(N, nu))
 
     def bind_admittance(self, a: KernelAdmittance, state: np.ndarray, gemv: int) -> None:
         """From now on :meth:`inputs_finite` first fills x_hat's f_c and admittance state from extra

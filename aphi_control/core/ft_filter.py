@@ -146,8 +146,8 @@ class FtFilter(rate_kernel.PointerCache):
         self._sections_c = np.array(self._sections)  # the same coefficients for the C kernel (update_block)
         self._kst, self._kout, self._kcounts = np.zeros(15 + 12 * len(sos)), np.zeros(13), np.zeros(2, dtype=np.intc)
         self._k_state = None
-        """(samples, bias, last good, last surface force, low-pass state) after the kernel's last run:
-        while they are the filter's (no sample since, the same lists) _kst still holds them."""
+        """(samples, bias, last good, last surface force) after the kernel's last run: while they are
+        the filter's (no sample since, the same lists) _kst still holds them."""
         self._kbuf = rate_kernel.SampleBuffer()
         p = params  # update_block's scalars: sections, samples, saturation, spike threshold^2, then R (9)
         self._kpar = np.array([len(sos), 0.0, p.saturation_force_n, p.saturation_torque_nm, p.spike_threshold_n ** 2]
@@ -157,6 +157,9 @@ class FtFilter(rate_kernel.PointerCache):
         # state of a section for a unit constant input (steady state of the whole cascade)
         self._zi_unit = zi_unit.tolist()
         self._z: list | None = None  # per section: [z1 (6 channels), z2 (6 channels)]
+        self._z_in_kst = False
+        """The low-pass state is in the kernel's state array (_kst[15:]), not in ``_z`` (a stale list,
+        not None) since the kernel's last run."""
         self._bias = [0.0] * 6
         self._tare_left = 0
         self._tare_n = 0
@@ -204,6 +207,7 @@ class FtFilter(rate_kernel.PointerCache):
     def _set_bias(self, bias: list) -> None:
         self._bias = bias
         self._z = None  # restart the low-pass at the next sample: no transient from the jump
+        self._z_in_kst = False
 
     # ------------------------------------------------------------------ processing
 
@@ -280,9 +284,10 @@ class FtFilter(rate_kernel.PointerCache):
         st = self._kst
         kept = self._k_state
         if kept is None or kept[0] != self.samples or kept[1] is not self._bias or kept[2] is not self._last_good \
-                or kept[3] is not self._last_fs_raw or kept[4] is not self._z:
+                or kept[3] is not self._last_fs_raw:
             # (else _kst holds the state the kernel left: no sample since, every Python one counts)
             st[:15] = [*self._bias, *self._last_good, *(self._last_fs_raw or (0.0, 0.0, 0.0))]
+        if not self._z_in_kst:
             st[15:] = [x for zs in self._z for half in zs for x in half]
         out, counts = self._kout, self._kcounts
         counts[0] = 0
@@ -293,9 +298,9 @@ class FtFilter(rate_kernel.PointerCache):
             return 0
         x = st.tolist()
         self._last_good, self._last_fs_raw = x[6:12], x[12:15]
-        self._z = [[x[15 + 12 * k: 21 + 12 * k], x[21 + 12 * k: 27 + 12 * k]] for k in range(len(self._sections))]
+        self._z_in_kst = True  # the low-pass state stays in _kst until the Python code needs it (_lowpass)
         self.samples += n
-        self._k_state = (self.samples, self._bias, self._last_good, self._last_fs_raw, self._z)
+        self._k_state = (self.samples, self._bias, self._last_good, self._last_fs_raw)
         self.saturated_samples += int(counts[0])
         self._spike_run = 0
         y = out.tolist()
@@ -370,6 +375,10 @@ class FtFilter(rate_kernel.PointerCache):
 
     def _lowpass(self, x: list) -> list:
         """One step of the cascade (transposed direct form II), six channels."""
+        if self._z_in_kst:  # the kernel's low-pass state back into lists
+            st = self._kst.tolist()
+            self._z = [[st[15 + 12 * k: 21 + 12 * k], st[21 + 12 * k: 27 + 12 * k]] for k in range(len(self._sections))]
+            self._z_in_kst = False
         z = self._z
         if z is None:
             # start at the steady state of the first input: no start-up transient

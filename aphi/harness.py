@@ -312,6 +312,14 @@ class ClosedLoop:
         self.rotorcraft.note_imu_block(t if len(imu) == len(t) else [t[j] for j in imu])
         if self.feedback != "estimated":
             return
+        if len(imu) == len(t) and len(samples.ft_steps) == len(t):  # every step samples both: rows are steps
+            self._feed_every_step(samples)
+        else:
+            self._feed_indexed(samples)
+
+    def _feed_indexed(self, samples) -> None:
+        """:meth:`_feed_block` of any period: the IMU and F/T rows by their step lists."""
+        t, y, imu = samples.t, samples.readings, samples.imu_steps
         est, ts, start = self.estimator, np.array(t), 0
         for j, m in samples.mocap:
             stop = start
@@ -328,6 +336,21 @@ class ClosedLoop:
             rows = _rows(ft)
             self.ft_filter.update_block(ts[rows], y[rows, 6:9], y[rows, 9:12], self._R_est, self._R_S)
             self._ft_fed = True
+
+    def _feed_every_step(self, samples) -> None:
+        """:meth:`_feed_block` of a period whose every step has an IMU and an F/T sample (the rows
+        of the readings are the steps): the same blocks, sliced without an index list."""
+        t, y, est = samples.t, samples.readings, self.estimator
+        start = 0
+        for j, m in samples.mocap:  # the IMU samples up to the delivery's step, the delivery
+            if j >= start:
+                est.predict_block(t[start:j + 1], y[start:j + 1, 0:3], y[start:j + 1, 3:6])
+            est.update_mocap(m.t_capture, m.p_world_body, m.q_world_body)
+            start = max(start, j + 1)
+        if start < len(t):
+            est.predict_block(t[start:], y[start:, 0:3], y[start:, 3:6])
+        self.ft_filter.update_block(t, y[:, 6:9], y[:, 9:12], self._R_est, self._R_S)
+        self._ft_fed = True
 
     def _predict(self, ts: np.ndarray, y: np.ndarray, steps: list) -> None:
         rows = _rows(steps)

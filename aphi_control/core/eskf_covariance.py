@@ -199,3 +199,30 @@ def rewrite_numpy(H: np.ndarray, p, v, q, ba, bg, g: float) -> tuple:
     H[:, 18:21] = a
     H[:, 21:30] = Rb
     return tuple(Rs[-1].tolist())
+
+
+def qconj(q) -> list:
+    """The conjugate [w, -x, -y, -z] (the inverse of a unit quaternion)."""
+    return [q[0], -q[1], -q[2], -q[3]]
+
+
+def qlog(q) -> list:
+    """Rotation vector (rad) of a unit quaternion; the sign ambiguity is resolved (angle <= pi)."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < 1e-12:
+        return [2.0 * x, 2.0 * y, 2.0 * z]
+    k = 2.0 * math.atan2(n, w) / n
+    return [k * x, k * y, k * z]
+
+
+def qexp(r) -> list:
+    """Unit quaternion [w, x, y, z] of a rotation vector (rad)."""
+    x, y, z = r
+    th = math.sqrt(x * x + y * y + z * z)
+    if th < 1e-12:
+        return [1.0, 0.5 * x, 0.5 * y, 0.5 * z]
+    s = math.sin(0.5 * th) / th
+    return [math.cos(0.5 * th), s * x, s * y, s * z]

@@ -95,7 +95,8 @@ def _update_latest_matches(k: EskfKernel, rng) -> bool:
     the latest row (the covariance propagated from a snapshot, the innovation, the gain, the
     correction) on random rows, covariances and captures (accepted, gated, with and without the
     propagation)."""
-    from aphi_control.core.estimator import _qconj, _qexp, _qlog, _qmul, _qmul_unit
+    from aphi_control.core.eskf_covariance import qconj as _qconj, qexp as _qexp, qlog as _qlog, qmul as _qmul
+    from aphi_control.core.eskf_covariance import qmul_unit as _qmul_unit
 
     Rm = np.diag([1e-6] * 3 + [3e-6] * 3)
     par = np.array([1e-4, 1e-6, 1e-8, 1e-10])

@@ -35,7 +35,8 @@ from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import eskf_kernel, rate_kernel
 from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, QQ_TO_R as _QQ_TO_R, gain_numpy
-from aphi_control.core.eskf_covariance import propagate_numpy, qmul as _qmul, qmul_unit as _qmul_unit, rewrite_numpy
+from aphi_control.core.eskf_covariance import propagate_numpy, qconj as _qconj, qexp as _qexp, qlog as _qlog  # noqa: F401
+from aphi_control.core.eskf_covariance import qmul as _qmul, qmul_unit as _qmul_unit, rewrite_numpy  # noqa: F401
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -795,32 +796,6 @@ def _finite_pose(t_capture, p_world_body, q_world_body):
 
 
 # --------------------------------------------------------------------------- quaternions
-
-
-def _qconj(q) -> list:
-    return [q[0], -q[1], -q[2], -q[3]]
-
-
-def _qlog(q) -> list:
-    """Rotation vector (rad) of a unit quaternion; the sign ambiguity is resolved (angle <= pi)."""
-    w, x, y, z = q
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(x * x + y * y + z * z)
-    if n < 1e-12:
-        return [2.0 * x, 2.0 * y, 2.0 * z]
-    k = 2.0 * math.atan2(n, w) / n
-    return [k * x, k * y, k * z]
-
-
-def _qexp(r) -> list:
-    """Unit quaternion [w, x, y, z] of a rotation vector (rad)."""
-    x, y, z = r
-    th = math.sqrt(x * x + y * y + z * z)
-    if th < 1e-12:
-        return [1.0, 0.5 * x, 0.5 * y, 0.5 * z]
-    s = math.sin(0.5 * th) / th
-    return [math.cos(0.5 * th), s * x, s * y, s * z]
 
 
 __all__: Sequence[str] = (

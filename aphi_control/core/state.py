@@ -23,11 +23,15 @@ def all_finite(a: np.ndarray) -> bool:
 
 
 def _all_finite_values(values) -> bool:
-    """Whether every element of every item of ``values`` (arrays or array-likes) is finite."""
+    """Whether every element of every item of ``values`` (arrays or array-likes) is finite (the
+    1-D float arrays' elements through one pass over their Python floats)."""
+    floats = []
     for v in values:
-        if not all_finite(v if isinstance(v, np.ndarray) else np.asarray(v)):
+        if type(v) is np.ndarray and v.ndim == 1 and v.dtype.kind == "f":
+            floats += v.tolist()
+        elif not all_finite(v if isinstance(v, np.ndarray) else np.asarray(v)):
             return False
-    return True
+    return all(map(math.isfinite, floats))
 
 
 @dataclass

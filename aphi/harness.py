@@ -369,7 +369,7 @@ class ClosedLoop:
             for observer in self.observers:
                 observer(self, t, inp)
             ref = self.trajectory.horizon(t, self.N, self.T_st, self._ref)
-            gamma_prev = self.controller_gamma()
+            gamma_prev = self._nmpc.gamma_cmd  # the step assigns a new array (logged by value, as a copy would be)
             res = self.controller.step(inp, ref, now=t)
             self._log_step(log, k, out, inp, ref, gamma_prev, res)
             out, log.body_collision[k] = self._actuate(t, self._command(t, res))

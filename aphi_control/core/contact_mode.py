@@ -71,9 +71,12 @@ class ContactModeSwitch:
         return f_norm, n0 * (p0 - r0) + n1 * (p1 - r1) + n2 * (p2 - r2)
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _vector3(a) -> bool:
-    """Whether ``a`` is a float64 ndarray of shape (3,)."""
-    return type(a) is np.ndarray and a.shape == (3,) and a.dtype == np.float64
+    """Whether ``a`` is a (native) float64 ndarray of shape (3,)."""
+    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == (3,)
 
 
 def _dots_match_numpy() -> bool:

@@ -35,7 +35,8 @@ from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import eskf_kernel, rate_kernel
 from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, QQ_TO_R as _QQ_TO_R, gain_numpy
-from aphi_control.core.eskf_covariance import propagate_numpy, qconj as _qconj, qexp as _qexp, qlog as _qlog  # noqa: F401
+from aphi_control.core.eskf_covariance import propagate_numpy, qconj as _qconj, qexp as _qexp  # noqa: F401
+from aphi_control.core.eskf_covariance import qlog as _qlog  # noqa: F401
 from aphi_control.core.eskf_covariance import qmul as _qmul, qmul_unit as _qmul_unit, rewrite_numpy  # noqa: F401
 
 NODE_NAME = "pom"
@@ -501,8 +502,8 @@ class Eskf(rate_kernel.PointerCache):
         bias[0:3], bias[3:6] = self._ba, self._bg
         code = self._ek.update_latest(self._h_ptr + stride * (s_idx + 1 - b), j - s_idx, data_address(s_P),
                                       self._h_ptr + stride * (j - b), data_address(p_m), data_address(q_m),
-                                      data_address(self._R_meas), self.params.gate_chi2, data_address(self._epar), self._kbias_ptr,
-                                      data_address(out))
+                                      data_address(self._R_meas), self.params.gate_chi2, data_address(self._epar),
+                                      self._kbias_ptr, data_address(out))
         if code == UNDECIDED or code == eskf_kernel.NOT_COVERED:
             return None
         if code == GATED:

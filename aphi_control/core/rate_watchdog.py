@@ -143,7 +143,8 @@ class RateWatchdog:
         """:meth:`sample` of each stamp in order, the same counts; strictly increasing finite
         Python floats after the last counted one are counted in one step."""
         if stamps and all(type(t) is float for t in stamps) and stamps[0] > self._t_last_sample \
-                and math.isfinite(stamps[0]) and math.isfinite(stamps[-1]) and all(map(operator.lt, stamps[:-1], stamps[1:])):
+                and math.isfinite(stamps[0]) and math.isfinite(stamps[-1]) \
+                and all(map(operator.lt, stamps[:-1], stamps[1:])):
             self._t_last_sample = stamps[-1]  # increasing between two finite ends: all finite
             if self._t_start is None:
                 self._t_start = stamps[0]

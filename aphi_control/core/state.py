@@ -101,8 +101,9 @@ def controller_input_with_attitude(t, p_world_body, v_world_body, q_world_body, 
     or None) when the vectors are float arrays of their shapes, ``omega_body`` and
     ``f_contact_surface`` then used as given (the caller passes arrays of its own)."""
     k = kernel
-    if k is not None and is_plain_vector(q_world_body, 4) and is_plain_vector(p_world_body, 3) and is_plain_vector(v_world_body, 3) \
-            and is_plain_vector(omega_body, 3) and is_plain_vector(o_body_ee, 3) and is_plain_vector(f_contact_surface, 3):
+    plain = is_plain_vector
+    if k is not None and plain(q_world_body, 4) and plain(p_world_body, 3) and plain(v_world_body, 3) \
+            and plain(omega_body, 3) and plain(o_body_ee, 3) and plain(f_contact_surface, 3):
         out = k.input_from_body(q_world_body, p_world_body, v_world_body, omega_body, o_body_ee)
         if out is not None:
             return ControllerInput(t=float(t), p_world_ee=out[9:12], v_world_ee=out[12:15], eta=out[15:18],

@@ -201,8 +201,7 @@ class ClosedLoop:
         self.sensor_faults = SensorFaults(faults)
         self.command_stall = CommandStall(faults)
         self.faulty = FaultyController(controller, faults, target=innermost(controller))
-        wrapped = self.faulty if self.faulty.faults else controller  # without a controller fault: a pass-through
-        self.supervisor = SafetySupervisor(wrapped, safety if safety is not None else dataclasses.replace(
+        self.supervisor = SafetySupervisor(self.faulty, safety if safety is not None else dataclasses.replace(
             load_safety_params(), control_period_s=T_s,
             surface_normal_world=tuple(float(x) for x in world.wall.normal_world)))
         self._R_S = None if world.wall.is_identity else world.wall.R_world_surface

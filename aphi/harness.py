@@ -28,7 +28,7 @@ from aphi_base.trajectory import ReferenceHorizon, WaypointTrajectory
 from aphi_control.core import eskf_kernel
 from aphi_control.core.rotorcraft import Rotorcraft, load_rotorcraft_params
 from aphi_control.core.safety import SafetyParams, SafetySupervisor, innermost, load_safety_params
-from aphi_control.core.state import ControllerInput, all_finite, controller_input_with_attitude
+from aphi_control.core.state import ControllerInput, is_plain_vector, all_finite, controller_input_with_attitude
 from aphi_faults import GRAPH_ONLY_FAULTS, CommandStall, FaultyController, SensorFaults, parse_faults, rotor_loss_from
 
 FEEDBACKS = ("truth", "estimated")
@@ -220,6 +220,9 @@ class ClosedLoop:
         """The innermost controller (owner of gamma_cmd), found once: the wrappers do not change."""
         self._kernel = eskf_kernel.enabled_kernel() if feedback == "estimated" else None
         """The estimated feedback's C kernel (None: off or not loaded; the numpy code)."""
+        fused = getattr(estimator, "feedback_input", None)
+        self._feedback_input = fused if self._kernel is not None and is_plain_vector(self.o_be, 3) else None
+        """The estimator's feedback converted in its kernel (Eskf.feedback_input; None: not there or off)."""
 
     # ------------------------------------------------------------------ feedback
 
@@ -246,10 +249,16 @@ class ClosedLoop:
             self._ft_fed = True
 
     def _input_estimated(self, out) -> ControllerInput:
-        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values (new arrays)
         f = self.ft_filter.force_surface() if self._ft_fed else None  # the newest sample's (FtFilter.update)
         if f is None:
             f = np.zeros(3)
+        fused = self._feedback_input(self.o_be) if self._feedback_input is not None else None
+        if fused is not None:  # Eskf.feedback and controller_input_with_attitude in one kernel call
+            t, x, valid = fused
+            self._R_est = x[0:9].reshape(3, 3)
+            return ControllerInput(t=t, p_world_ee=x[9:12], v_world_ee=x[12:15], eta=x[15:18], omega_body=x[22:25],
+                                   f_contact_surface=f, valid=bool(valid), q_world_body=x[18:22])
+        t, p, v, q, omega, valid = self.estimator.feedback()  # Eskf.state()'s values (new arrays)
         inp, self._R_est = controller_input_with_attitude(t, p, v, q, omega, f, self.o_be, valid=bool(valid),
                                                            kernel=self._kernel)
         return inp
@@ -300,10 +309,17 @@ class ClosedLoop:
         they are rotated with is the same for the whole period) in one block."""
         t, y = samples.t, samples.readings
         imu = samples.imu_steps
-        for j in imu:
-            self.rotorcraft.note_imu(t[j])
+        self.rotorcraft.note_imu_block(t if len(imu) == len(t) else [t[j] for j in imu])
         if self.feedback != "estimated":
             return
+        if len(imu) == len(t) and len(samples.ft_steps) == len(t):  # every step samples both: rows are steps
+            self._feed_every_step(samples)
+        else:
+            self._feed_indexed(samples)
+
+    def _feed_indexed(self, samples) -> None:
+        """:meth:`_feed_block` of any period: the IMU and F/T rows by their step lists."""
+        t, y, imu = samples.t, samples.readings, samples.imu_steps
         est, ts, start = self.estimator, np.array(t), 0
         for j, m in samples.mocap:
             stop = start
@@ -320,6 +336,21 @@ class ClosedLoop:
             rows = _rows(ft)
             self.ft_filter.update_block(ts[rows], y[rows, 6:9], y[rows, 9:12], self._R_est, self._R_S)
             self._ft_fed = True
+
+    def _feed_every_step(self, samples) -> None:
+        """:meth:`_feed_block` of a period whose every step has an IMU and an F/T sample (the rows
+        of the readings are the steps): the same blocks, sliced without an index list."""
+        t, y, est = samples.t, samples.readings, self.estimator
+        start = 0
+        for j, m in samples.mocap:  # the IMU samples up to the delivery's step, the delivery
+            if j >= start:
+                est.predict_block(t[start:j + 1], y[start:j + 1, 0:3], y[start:j + 1, 3:6])
+            est.update_mocap(m.t_capture, m.p_world_body, m.q_world_body)
+            start = max(start, j + 1)
+        if start < len(t):
+            est.predict_block(t[start:], y[start:, 0:3], y[start:, 3:6])
+        self.ft_filter.update_block(t, y[:, 6:9], y[:, 9:12], self._R_est, self._R_S)
+        self._ft_fed = True
 
     def _predict(self, ts: np.ndarray, y: np.ndarray, steps: list) -> None:
         rows = _rows(steps)
@@ -338,7 +369,7 @@ class ClosedLoop:
             for observer in self.observers:
                 observer(self, t, inp)
             ref = self.trajectory.horizon(t, self.N, self.T_st, self._ref)
-            gamma_prev = self.controller_gamma()
+            gamma_prev = self._nmpc.gamma_cmd  # the step assigns a new array (logged by value, as a copy would be)
             res = self.controller.step(inp, ref, now=t)
             self._log_step(log, k, out, inp, ref, gamma_prev, res)
             out, log.body_collision[k] = self._actuate(t, self._command(t, res))

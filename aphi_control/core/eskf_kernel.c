@@ -8,6 +8,7 @@
  * arithmetic in numpy's order (compiled without fused multiply-adds or fast math), so the results
  * are the same bit for bit (test/test_eskf_kernel.py). */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef long long blas_int;
@@ -228,4 +229,175 @@ int aphi_input_from_body(const void *blas, const double *q_in, const double *p, 
     for (int i = 0; i < 4; ++i)
         out[18 + i] = q_in[i] / norm;
     return 1;
+}
+
+/* Eskf.feedback's body state of the latest history row (31 columns: p at 8, v at 11, q at 14; q
+ * on the hemisphere q_w >= 0 by negation, omega = w_last - bg of the Python floats) through
+ * aphi_input_from_body.  wb (6): w_last, bg.  out (25): aphi_input_from_body's 22, then omega.
+ * Returns 0 (the caller runs the Python code) unless every value is finite. */
+int aphi_feedback_input(const void *blas, const double *row, const double *wb, const double *o, double *out)
+{
+    double q[4], om[3];
+    const int flip = row[14] < 0.0;
+    for (int i = 0; i < 4; ++i)
+        q[i] = flip ? -row[14 + i] : row[14 + i];
+    for (int i = 0; i < 3; ++i)
+        om[i] = wb[i] - wb[3 + i];
+    if (!aphi_input_from_body(blas, q, row + 8, row + 11, om, o, out))
+        return 0;
+    for (int i = 0; i < 3; ++i)
+        out[22 + i] = om[i];
+    return 1;
+}
+
+/* _qmul_unit(a, b) of estimator.py (Python floats): the Hamilton product a b renormalised */
+static void qmul_unit(const double *a, const double *b, double *out)
+{
+    const double w = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    const double x = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    const double y = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    const double z = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+    const double k = 1.0 / sqrt(w * w + x * x + y * y + z * z);
+    out[0] = w * k; out[1] = x * k; out[2] = y * k; out[3] = z * k;
+}
+
+/* Eskf._rewrite_from's re-integration of the n >= 1 history rows H (31 columns each, contiguous)
+ * after the row whose state was set to x = p (3), v (3), q (4): the rotation increments (numpy's
+ * elementwise products, einsum's sum of the three squares, sqrt, cos, max(th, 1e-30), sin), the
+ * attitudes by _qmul_unit in order, their rotation matrices (the outer products q q^T times
+ * QQ (16, 9) through numpy's dgemm), the mean rotations, the specific force in F_W (numpy's
+ * batched matmul: one dgemv per row), the velocities and positions by numpy's cumsum; written into
+ * the rows' p, v, q, a and mean-rotation columns.  bias = ba (3), bg (3); g the gravity; QQ the
+ * estimator's _QQ_TO_R; R_last (9) the rotation of the last attitude.  Returns 0 (nothing done)
+ * if the work space cannot be allocated. */
+int aphi_eskf_rewrite(const void *blas, double *H, int n, const double *x, const double *bias, double g,
+                      const double *QQ, double *R_last)
+{
+    const Blas *b = (const Blas *)blas;
+    if (n < 1)
+        return 0;
+    double *work = (double *)malloc(sizeof(double) * (size_t)(4 * n + 41 * (n + 1)));
+    if (!work)
+        return 0;
+    double *inc = work, *qs = inc + 4 * n, *qq = qs + 4 * (n + 1), *Rs = qq + 16 * (n + 1);
+    const double *ba = bias, *bg = bias + 3;
+    for (int r = 0; r < n; ++r) {
+        const double *h = H + 31 * r;
+        const double dt = h[1];
+        double rot[3];
+        for (int i = 0; i < 3; ++i)
+            rot[i] = (h[5 + i] - bg[i]) * dt;
+        double th = sqrt((rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2]) + 0.0);
+        inc[4 * r] = cos(0.5 * th);
+        th = (th > 1e-30 || isnan(th)) ? th : 1e-30;  /* np.maximum(th, 1e-30): NaN passes */
+        const double s = sin(0.5 * th) / th;
+        for (int i = 0; i < 3; ++i)
+            inc[4 * r + 1 + i] = rot[i] * s;
+    }
+    for (int i = 0; i < 4; ++i)
+        qs[i] = x[6 + i];
+    for (int r = 0; r < n; ++r)
+        qmul_unit(qs + 4 * r, inc + 4 * r, qs + 4 * (r + 1));
+    for (int r = 0; r <= n; ++r)
+        for (int i = 0; i < 4; ++i)
+            for (int k = 0; k < 4; ++k)
+                qq[16 * r + 4 * i + k] = qs[4 * r + i] * qs[4 * r + k];
+    matmul(b, n + 1, 9, 16, qq, 16, QQ, 9, 0, Rs);
+    double vel[3] = {0.0, 0.0, 0.0}, dpos[3] = {0.0, 0.0, 0.0};  /* the two cumsums */
+    for (int r = 0; r < n; ++r) {
+        double *h = H + 31 * r;
+        const double dt = h[1];
+        double Rb[9], u[3], a[3];
+        for (int i = 0; i < 9; ++i)
+            Rb[i] = 0.5 * (Rs[9 * r + i] + Rs[9 * (r + 1) + i]);
+        for (int i = 0; i < 3; ++i)
+            u[i] = h[2 + i] - ba[i];
+        b->gemv(COL_MAJOR, TRANS, 3, 3, 1.0, Rb, 3, u, 1, 0.0, a, 1);
+        for (int i = 0; i < 3; ++i) {
+            const double acc = i == 2 ? a[2] - g : a[i];
+            const double dv = acc * dt;
+            vel[i] = r ? vel[i] + dv : dv;
+            const double v_k = x[3 + i] + vel[i];
+            const double step = (v_k - 0.5 * dv) * dt;
+            dpos[i] = r ? dpos[i] + step : step;
+            h[8 + i] = x[i] + dpos[i];
+            h[11 + i] = v_k;
+            h[18 + i] = a[i];
+        }
+        for (int i = 0; i < 4; ++i)
+            h[14 + i] = qs[4 * (r + 1) + i];
+        for (int i = 0; i < 9; ++i)
+            h[21 + i] = Rb[i];
+    }
+    for (int i = 0; i < 9; ++i)
+        R_last[i] = Rs[9 * n + i];
+    free(work);
+    return 1;
+}
+
+/* Eskf.update_mocap of a capture at the latest history row (estimator.py, the Python floats of
+ * _qmul, _qconj, _qlog, _qexp and _qmul_unit; libm's sqrt, atan2, sin, cos as Python's math):
+ * the covariance of the newest snapshot Ps propagated over its ns later rows Hs (ns = 0: Ps
+ * itself), the innovation y = [p_m - p, qlog(q_m q^-1)], the gain (aphi_eskf_gain: d2, dx, P_post
+ * into out (241)) and, when accepted, the correction of the row (31 columns: p, v, q) and of the
+ * biases bias (6: ba, bg, in place).  par = var_a, var_g, var_ba, var_bg (the propagation).
+ * Returns aphi_eskf_gain's code (the row and biases changed only on 0, accepted), or 6: not
+ * covered (a chunk over 64 rows), nothing done. */
+int aphi_eskf_update_latest(const void *blas, const double *Hs, int ns, const double *Ps, double *row,
+                            const double *pm, const double *qm, const double *Rm, double gate, const double *par,
+                            double *bias, double *out)
+{
+    double Pc[225];
+    const double *P = Ps;
+    if (ns > 0) {
+        if (!aphi_eskf_propagate(blas, Hs, ns, Ps, Pc, par))
+            return 6;
+        P = Pc;
+    }
+    double y[6];
+    for (int i = 0; i < 3; ++i)
+        y[i] = pm[i] - row[8 + i];
+    const double *q = row + 14;
+    const double c[4] = {q[0], -q[1], -q[2], -q[3]};
+    double e[4];  /* _qmul(q_m, conj(q)) */
+    e[0] = qm[0] * c[0] - qm[1] * c[1] - qm[2] * c[2] - qm[3] * c[3];
+    e[1] = qm[0] * c[1] + qm[1] * c[0] + qm[2] * c[3] - qm[3] * c[2];
+    e[2] = qm[0] * c[2] - qm[1] * c[3] + qm[2] * c[0] + qm[3] * c[1];
+    e[3] = qm[0] * c[3] + qm[1] * c[2] - qm[2] * c[1] + qm[3] * c[0];
+    if (e[0] < 0.0)
+        for (int i = 0; i < 4; ++i)
+            e[i] = -e[i];
+    const double n = sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3]);
+    if (n < 1e-12) {
+        for (int i = 0; i < 3; ++i)
+            y[3 + i] = 2.0 * e[1 + i];
+    } else {
+        const double k = 2.0 * atan2(n, e[0]) / n;
+        for (int i = 0; i < 3; ++i)
+            y[3 + i] = k * e[1 + i];
+    }
+    const int code = aphi_eskf_gain(blas, P, y, Rm, gate, out);
+    if (code != 0)
+        return code;
+    const double *dx = out + 1;
+    double r[4];  /* _qexp(dx[6:9]) */
+    const double x = dx[6], yy = dx[7], z = dx[8];
+    const double th = sqrt(x * x + yy * yy + z * z);
+    if (th < 1e-12) {
+        r[0] = 1.0; r[1] = 0.5 * x; r[2] = 0.5 * yy; r[3] = 0.5 * z;
+    } else {
+        const double s = sin(0.5 * th) / th;
+        r[0] = cos(0.5 * th); r[1] = s * x; r[2] = s * yy; r[3] = s * z;
+    }
+    double qn[4];
+    qmul_unit(r, q, qn);
+    for (int i = 0; i < 3; ++i) {
+        row[8 + i] = row[8 + i] + dx[i];
+        row[11 + i] = row[11 + i] + dx[3 + i];
+    }
+    for (int i = 0; i < 4; ++i)
+        row[14 + i] = qn[i];
+    for (int i = 0; i < 6; ++i)
+        bias[i] = bias[i] + dx[9 + i];
+    return 0;
 }

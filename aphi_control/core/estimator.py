@@ -29,11 +29,15 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from aphi_base.cbuild import data_address
 from aphi_base.config_reader import load_config
 from aphi_base.errors import SensorDataError, sample_values
 from aphi_base.schema import section_values
 from aphi_control.core import eskf_kernel, rate_kernel
-from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, gain_numpy, propagate_numpy
+from aphi_control.core.eskf_covariance import ACCEPTED, GATED, UNDECIDED, QQ_TO_R as _QQ_TO_R, gain_numpy
+from aphi_control.core.eskf_covariance import propagate_numpy, qconj as _qconj, qexp as _qexp  # noqa: F401
+from aphi_control.core.eskf_covariance import qlog as _qlog  # noqa: F401
+from aphi_control.core.eskf_covariance import qmul as _qmul, qmul_unit as _qmul_unit, rewrite_numpy  # noqa: F401
 
 NODE_NAME = "pom"
 SECTION = "estimator"
@@ -195,30 +199,6 @@ class EstimatorState:
 # --------------------------------------------------------------------------- filter
 
 
-def _qq_to_r() -> np.ndarray:
-    """(16, 9): row-major R of a unit quaternion as a linear map of its outer product q q^T."""
-    C = np.zeros((16, 9))
-    w, x, y, z = range(4)
-
-    def put(entry, terms):
-        for coef, i, k in terms:
-            C[4 * i + k, entry] += coef
-
-    put(0, [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)])
-    put(1, [(2, x, y), (-2, w, z)])
-    put(2, [(2, x, z), (2, w, y)])
-    put(3, [(2, x, y), (2, w, z)])
-    put(4, [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)])
-    put(5, [(2, y, z), (-2, w, x)])
-    put(6, [(2, x, z), (-2, w, y)])
-    put(7, [(2, y, z), (2, w, x)])
-    put(8, [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)])
-    return C
-
-
-_QQ_TO_R = _qq_to_r()
-
-
 def _quat_to_tuple9(w, x, y, z):
     return (
         1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
@@ -235,14 +215,18 @@ class Eskf(rate_kernel.PointerCache):
     filter).  Before :meth:`initialize` the first motion-capture sample initialises the filter.
     """
 
-    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar"}  # the C kernels' arrays
+    _POINTERS = {"_h_ptr": "_h", "_kvar_ptr": "_kvar", "_kwb_ptr": "_kwb", "_kfb_ptr": "_kfb",  # the C kernels' arrays
+                 "_kbias_ptr": "_kbias"}
     _CTYPES = {"_h_cp": "_h", "_kst_cp": "_kst", "_kpar_cp": "_kpar"}
-    _DERIVED = ("_var_P", "_var_P_addr", "_ek")  # the last snapshot the position-variance kernel read, its address; the covariance kernel
+    _DERIVED = ("_var_P", "_var_P_addr", "_ek", "_o_arr", "_o_addr", "_position_within")
+    """The last snapshot the position-variance kernel read, its address; the covariance kernel; the
+    tip offset :meth:`feedback_input` read last, its address."""
 
     def _cache_pointers(self) -> None:
         super()._cache_pointers()
-        self._var_P = self._var_P_addr = None
+        self._var_P = self._var_P_addr = self._o_arr = self._o_addr = None
         self._ek = eskf_kernel.enabled_kernel()
+        self._position_within = None  # rate_kernel's aphi_eskf_position_within, found at the first use
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
@@ -255,7 +239,11 @@ class Eskf(rate_kernel.PointerCache):
         self._hist_rows = int(math.ceil(pr.history_length_s * pr.imu_rate_hz * 1.5)) + 2 * self._cov_rows + 4
         self._h = np.zeros((2 * self._hist_rows, _NCOL))
         self._kst, self._kbuf = np.zeros(29), rate_kernel.SampleBuffer()  # predict_block's state and samples
+        self._k_state = None  # the state objects the kernel left in _kst (_kernel_state)
         self._kvar = np.zeros(6)  # feedback()'s position variances and their absolute sums
+        self._kwb, self._kfb = np.zeros(6), np.zeros(25)  # feedback_input's w_last and bg, its output
+        self._krw = (np.zeros(10), np.zeros(6), np.zeros(9))  # the re-integration kernel's p v q, biases, last R
+        self._kbias = np.zeros(6)  # update_latest's ba, bg
         self._kpar = np.array([0.0, 0.0, 0.0, 0.0, self._g, self._max_f2, self._max_w2])  # predict_block's scalars
         self._cache_pointers()
         rate_kernel.preload()
@@ -430,15 +418,22 @@ class Eskf(rate_kernel.PointerCache):
                 st = self._kernel_state()
 
     def _kernel_state(self) -> np.ndarray:
-        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last."""
+        """The nominal state in the kernel's layout (29): t, p, v, q, R, ba, bg, w_last (written
+        unless it holds them already: the objects the kernel's last run left, every Python change
+        assigns new ones)."""
         st = self._kst
-        st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
+        kept = self._k_state
+        if kept is None or kept[0] != self._t or kept[1] is not self._p or kept[2] is not self._v \
+                or kept[3] is not self._q or kept[4] is not self._R or kept[5] is not self._ba \
+                or kept[6] is not self._bg or kept[7] is not self._w_last:
+            st[:] = [self._t, *self._p, *self._v, *self._q, *self._R, *self._ba, *self._bg, *self._w_last]
         return st
 
     def _from_kernel_state(self, st: np.ndarray) -> None:
         x = st.tolist()
         self._t = x[0]
         self._p, self._v, self._q, self._R, self._w_last = x[1:4], x[4:7], x[7:11], tuple(x[11:20]), x[26:29]
+        self._k_state = (self._t, self._p, self._v, self._q, self._R, self._ba, self._bg, self._w_last)
         self._cache = None
 
     # ------------------------------------------------------------------ motion capture
@@ -468,6 +463,10 @@ class Eskf(rate_kernel.PointerCache):
         if j is None or j < self._snaps[0][0]:
             self.mocap_rejected_stale += 1
             return False
+        if j == self._m and self._ek is not None:
+            done = self._update_latest(j, t_c, p_m, q_m)
+            if done is not None:
+                return done
         P = self._covariance_at(j)
         row = self._h[j - self._base]
         # innovation: position, and the F_W rotation from the estimate to the measurement
@@ -485,6 +484,43 @@ class Eskf(rate_kernel.PointerCache):
             self.mocap_rejected_nonfinite += 1
             return False
         self._apply_correction(j, dx, P_post)
+        self._t_mocap = max(self._t_mocap, t_c)
+        self._gate_run = 0
+        self.mocap_accepted += 1
+        return True
+
+    def _update_latest(self, j: int, t_c: float, p_m: np.ndarray, q_m: np.ndarray) -> bool | None:
+        """The rest of :meth:`update_mocap` for a capture at the latest row ``j`` in one kernel call
+        (:meth:`~aphi_control.core.eskf_kernel.EskfKernel.update_latest`: the covariance, the
+        innovation, the gain and the correction, the same values); None (nothing done) when the
+        kernel does not decide it (the Python code then runs)."""
+        s_idx, s_P = self._snaps[-1]
+        if not s_P.flags.c_contiguous:
+            return None
+        stride, b = self._h.strides[0], self._base
+        out, bias = np.empty(241), self._kbias
+        bias[0:3], bias[3:6] = self._ba, self._bg
+        code = self._ek.update_latest(self._h_ptr + stride * (s_idx + 1 - b), j - s_idx, data_address(s_P),
+                                      self._h_ptr + stride * (j - b), data_address(p_m), data_address(q_m),
+                                      data_address(self._R_meas), self.params.gate_chi2, data_address(self._epar),
+                                      self._kbias_ptr, data_address(out))
+        if code == UNDECIDED or code == eskf_kernel.NOT_COVERED:
+            return None
+        if code == GATED:
+            self.mocap_rejected_gate += 1
+            self._gate_run += 1
+            if 0 < self.params.gate_reset_count <= self._gate_run:
+                self._reinitialize(j, p_m, q_m, t_c)
+            return False
+        if code != ACCEPTED:
+            self.mocap_rejected_nonfinite += 1
+            return False
+        row = self._h[j - b]  # p, v, q corrected (the rows after it: none)
+        self._ba, self._bg = bias[0:3].tolist(), bias[3:6].tolist()
+        self._p, self._v, self._q = row[_P].tolist(), row[_V].tolist(), row[_Q].tolist()
+        self._R = _quat_to_tuple9(*self._q)
+        self._snaps = [(j, out[16:].reshape(15, 15))]
+        self._cache = None
         self._t_mocap = max(self._t_mocap, t_c)
         self._gate_run = 0
         self.mocap_accepted += 1
@@ -606,12 +642,33 @@ class Eskf(rate_kernel.PointerCache):
         m = self._m
         row = self._h[m - self._base]
         q, omega = self._attitude_and_rate(row)
+        return self._t, row[_P].copy(), row[_V].copy(), q, omega, self._feedback_valid(row)
+
+    def _feedback_valid(self, row: np.ndarray) -> bool:
+        """:meth:`feedback`'s ``valid`` of the latest history ``row``."""
         within = self._position_std_within()
         if within is None:
-            valid = self._cache.valid if self._cache is not None else self._valid(row)
-        else:
-            valid = within and self._t - self._t_mocap <= self.params.max_mocap_age_s
-        return self._t, row[_P].copy(), row[_V].copy(), q, omega, valid
+            return self._cache.valid if self._cache is not None else self._valid(row)
+        return within and self._t - self._t_mocap <= self.params.max_mocap_age_s
+
+    def feedback_input(self, o_body_ee: np.ndarray) -> tuple | None:
+        """:meth:`feedback` converted as ``state.controller_input_with_attitude`` does it, in one
+        call of the covariance kernel (:meth:`~aphi_control.core.eskf_kernel.EskfKernel.feedback_input`):
+        (t, out (25,) = R_world_body (9, row-major), p_world_ee, v_world_ee, eta, the unit q (4),
+        omega_body (3), valid), the same values; ``o_body_ee`` (3,) float64 contiguous, the tip
+        offset in F_B (m).  None without the kernel, before initialisation or for a non-finite
+        state (the caller then converts :meth:`feedback`'s values)."""
+        k = self._ek
+        if k is None or not self._initialized:
+            return None
+        if o_body_ee is not self._o_arr:
+            self._o_arr, self._o_addr = o_body_ee, rate_kernel.address(o_body_ee)
+        self._kwb[:] = (*self._w_last, *self._bg)
+        m = self._m
+        if not k.feedback_input(self._h_ptr + self._h.strides[0] * (m - self._base), self._kwb_ptr, self._o_addr,
+                                self._kfb_ptr):
+            return None
+        return self._t, self._kfb.copy(), self._feedback_valid(self._h[m - self._base])
 
     def _position_std_within(self) -> bool | None:
         """Whether the position standard deviations of the covariance at the latest row are all
@@ -621,17 +678,13 @@ class Eskf(rate_kernel.PointerCache):
         n = self._m - s_idx
         if n <= 0 or not rate_kernel.enabled() or not s_P.flags.c_contiguous:
             return None
-        out = self._kvar
         if s_P is not self._var_P:  # the snapshot's address, looked up once per snapshot
             self._var_P, self._var_P_addr = s_P, rate_kernel.address(s_P)
-        if not rate_kernel.load().aphi_eskf_position_var(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n,
-                                                         self._var_P_addr, self._var_a, self._kvar_ptr):
-            return None
-        bound = self.params.max_position_std_m ** 2
-        var, total = out[:3].tolist(), out[3:].tolist()
-        if any(abs(v - bound) <= 1e-9 * (a + bound) for v, a in zip(var, total)):
-            return None
-        return max(var) < bound
+        if self._position_within is None:
+            self._position_within = rate_kernel.load().aphi_eskf_position_within
+        code = self._position_within(self._h_ptr + self._h.strides[0] * (s_idx + 1 - self._base), n, self._var_P_addr,
+                                     self._var_a, self.params.max_position_std_m ** 2, self._kvar_ptr)
+        return None if code < 0 else code == 1
 
     # ------------------------------------------------------------------ internals
 
@@ -691,39 +744,12 @@ class Eskf(rate_kernel.PointerCache):
         n = self._m - j
         if n > 0:
             H = h[j + 1 - b: self._m + 1 - b]
-            dt = H[:, _DT]
-            rot = (H[:, _W] - np.array(self._bg)) * dt[:, None]
-            th = np.sqrt(np.einsum("ij,ij->i", rot, rot))
-            inc = np.empty((n, 4))
-            inc[:, 0] = np.cos(0.5 * th)
-            th = np.maximum(th, 1e-30)  # sin(th / 2) / th -> 1/2 at th = 0
-            np.multiply(rot, (np.sin(0.5 * th) / th)[:, None], out=inc[:, 1:])
-            qs = np.empty((n + 1, 4))
-            q_k = [float(x) for x in q]
-            qs[0] = q_k
-            for k, b in enumerate(inc.tolist(), start=1):
-                q_k = _qmul_unit(q_k, b)
-                qs[k] = q_k
-            Rs = (qs[:, :, None] * qs[:, None, :]).reshape(n + 1, 16) @ _QQ_TO_R
-            Rb = 0.5 * (Rs[:-1] + Rs[1:])
-            u = H[:, _F] - np.array(self._ba)
-            a = np.matmul(Rb.reshape(n, 3, 3), u[:, :, None])[:, :, 0]
-            acc = a.copy()
-            acc[:, 2] -= self._g
-            dv = acc * dt[:, None]
-            vel = np.asarray(v, dtype=float) + np.cumsum(dv, axis=0)
-            # p_k = p_{k-1} + v_{k-1} dt + acc dt^2 / 2 = p_{k-1} + (v_k - dv / 2) dt
-            pos = np.asarray(p, dtype=float) + np.cumsum((vel - 0.5 * dv) * dt[:, None], axis=0)
-            H[:, _P] = pos
-            H[:, _V] = vel
-            H[:, _Q] = qs[1:]
-            H[:, _A] = a
-            H[:, _RB] = Rb
+            R_last = self._rewrite_rows(H, p, v, q)
             last = H[-1]
             self._p = last[_P].tolist()
             self._v = last[_V].tolist()
             self._q = last[_Q].tolist()
-            self._R = tuple(Rs[-1].tolist())
+            self._R = R_last
         else:
             self._p = list(map(float, p))
             self._v = list(map(float, v))
@@ -731,6 +757,18 @@ class Eskf(rate_kernel.PointerCache):
             self._R = _quat_to_tuple9(*self._q)
         self._snaps = [(j, P_j)]
         self._cache = None
+
+    def _rewrite_rows(self, H: np.ndarray, p, v, q) -> tuple:
+        """The re-integration of :meth:`_rewrite_from` (:func:`rewrite_numpy`; in the C kernel when
+        it is loaded, the same values): the rows ``H`` in place, the last rotation (9 floats)."""
+        k = self._ek
+        if k is not None:
+            x, bias, R_last = self._krw
+            x[0:3], x[3:6], x[6:10] = p, v, q
+            bias[0:3], bias[3:6] = self._ba, self._bg
+            if k.rewrite(H, x, bias, self._g, _QQ_TO_R, R_last):
+                return tuple(R_last.tolist())
+        return rewrite_numpy(H, p, v, q, self._ba, self._bg, self._g)
 
     def _reinitialize(self, j: int, p_m: np.ndarray, q_m: np.ndarray, t_c: float) -> None:
         """Reset the pose at row ``j`` to the measurement with the initial covariance."""
@@ -759,51 +797,6 @@ def _finite_pose(t_capture, p_world_body, q_world_body):
 
 
 # --------------------------------------------------------------------------- quaternions
-
-
-def _qmul(a, b) -> list:
-    """Hamilton product of two quaternions [w, x, y, z] given as sequences of floats."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return [
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ]
-
-
-def _qmul_unit(a, b) -> list:
-    """``_qmul(a, b)`` renormalised to unit length (one step of the attitude integration)."""
-    w, x, y, z = _qmul(a, b)
-    k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return [w * k, x * k, y * k, z * k]
-
-
-def _qconj(q) -> list:
-    return [q[0], -q[1], -q[2], -q[3]]
-
-
-def _qlog(q) -> list:
-    """Rotation vector (rad) of a unit quaternion; the sign ambiguity is resolved (angle <= pi)."""
-    w, x, y, z = q
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(x * x + y * y + z * z)
-    if n < 1e-12:
-        return [2.0 * x, 2.0 * y, 2.0 * z]
-    k = 2.0 * math.atan2(n, w) / n
-    return [k * x, k * y, k * z]
-
-
-def _qexp(r) -> list:
-    """Unit quaternion [w, x, y, z] of a rotation vector (rad)."""
-    x, y, z = r
-    th = math.sqrt(x * x + y * y + z * z)
-    if th < 1e-12:
-        return [1.0, 0.5 * x, 0.5 * y, 0.5 * z]
-    s = math.sin(0.5 * th) / th
-    return [math.cos(0.5 * th), s * x, s * y, s * z]
 
 
 __all__: Sequence[str] = (

@@ -153,7 +153,8 @@ class Simulator:
             m, self._data, n_rotors=self.n_rotors, mocap_period=self._mocap.period, c_f=self._cf, w_max=self._wmax,
             gamma_min=self._tmin, gamma_max=self._tmax, threshold_n=CONTACT_THRESHOLD_N, body=self._body,
             contact_adr=int(contact_sensor.adr[0]) + 1, crash_adr=int(m.sensor(mjcf.CRASH_SENSOR).adr[0]),
-            count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma)
+            count_contacts=self._R_S is None, sign=self._sens_sign, bias=self._sens_bias, sigma=self._sens_sigma,
+            site=self._ee_site, mocap=self._mocap)
 
     # ------------------------------------------------------------------ accessors (dm_control style)
     @property
@@ -273,28 +274,32 @@ class Simulator:
         w = np.asarray(rotor_speed_hz, dtype=float)
         if w.ndim != 2 or len(w) == 0 or w.shape[1] != self.n_rotors:
             raise ConfigError("Simulator.step_period", "rotor_speed_hz", w.shape, f"shape (S >= 1, {self.n_rotors})")
-        if self._kernel is not None and self._dist is None and math.isfinite(float(w.sum())):
-            return self._advance_kernel(w)
+        if self._kernel is not None and self._dist is None:
+            samples = self._advance_kernel(w)
+            if samples is not None:
+                return samples
         return self._advance(*self._speed_rows(w), True, block=True)
 
-    def _advance_kernel(self, w: np.ndarray) -> PeriodSamples:
+    def _advance_kernel(self, w: np.ndarray) -> PeriodSamples | None:
         """:meth:`_advance` (block) of finite speeds without disturbances in the C kernel: the
-        same MuJoCo calls, speed rows, noise draw, readings and counters."""
+        same MuJoCo calls, speed rows, noise draw, readings and counters.  None (nothing done,
+        the noise stream where it was) when a speed is not finite."""
         S, k0, period = len(w), self._k + 1, self._mocap.period
-        cap = [j for j in range(S) if (k0 + j) % period == 0]
-        z = self._normals(12 * S + 6 * len(cap))
+        cap = list(range((-k0) % period, S, period))  # the steps k0 + j with (k0 + j) % period == 0
+        n_normals = 12 * S + 6 * len(cap)
+        z = self._normals(n_normals)
         out = self._kernel.run(w, self._k, z)
-        if out is None:  # unreachable: w.sum() is finite
-            raise RuntimeError("period kernel rejected finite speeds")
-        th, sp, y, pose, fc = out
+        if out is None:  # the Python path (_speed_rows) draws the same normals again
+            self._normals_at -= n_normals
+            return None
+        th, sp, y, pose, fc, truth = out
         self._k += S
-        par = self._kernel.par
-        bad = int(par[period_kernel.PAR_BAD])
+        bad, contacts, collisions = self._kernel.par[period_kernel.PAR_BAD:period_kernel.PAR_COLLISIONS + 1].tolist()
         if bad:
-            self.thrust_violations += bad
-        self.body_collision_steps += int(par[period_kernel.PAR_COLLISIONS])
+            self.thrust_violations += int(bad)
+        self.body_collision_steps += int(collisions)
         if self._R_S is None:
-            self.contact_steps += int(par[period_kernel.PAR_CONTACTS])
+            self.contact_steps += int(contacts)
         else:  # the rotated force through numpy's product, as _contact
             for j in range(S):
                 if fc[j, 0]:
@@ -302,9 +307,15 @@ class Simulator:
                     self.contact_steps += max(fn, 0.0) > CONTACT_THRESHOLD_N
         self._thrust[:] = th[-1]
         self._speed[:] = sp[-1]
-        captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
-        poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
-        samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses, self._truth(self._contact_state()))
+        if not cap:
+            captures, poses = [], None
+        elif self._kernel.noisy_poses:  # with their noise: views of one copy of each row
+            captures, poses = [(j, x[0:3], x[3:7]) for j in cap for x in (pose[j].copy(),)], None
+        else:
+            captures = [(j, pose[j, 0:3].copy(), pose[j, 3:7].copy()) for j in cap]
+            poses = [z[12 * (j + 1) + 6 * c:12 * (j + 1) + 6 * c + 6] for c, j in enumerate(cap)]
+        samples = self._period_samples(k0, y.copy(), sp.copy(), captures, poses,
+                                       self._truth_of(truth.copy(), self._contact_state()))
         self._last, self._last_block = None, samples
         return samples
 
@@ -430,7 +441,7 @@ class Simulator:
         y += self._sens_sigma * noise
         return self._period_samples(k0, y, speeds, captures, poses, truth)
 
-    def _period_samples(self, k0: int, y: np.ndarray, speeds: np.ndarray, captures: list, poses: list,
+    def _period_samples(self, k0: int, y: np.ndarray, speeds: np.ndarray, captures: list, poses: list | None,
                         truth: GroundTruth | None) -> PeriodSamples:
         """The :class:`PeriodSamples` of the steps k0 .. k0 + S - 1 from their readings ``y``
         ((S, 12)), the captured poses and their 6 standard normals each (``poses``): the
@@ -442,6 +453,13 @@ class Simulator:
         every = list(range(S))
         return PeriodSamples(ts, y, every if imu == 1 else [j for j in every if (k0 + j) % imu == 0],
                              every[:] if ft == 1 else [j for j in every if (k0 + j) % ft == 0], mocap, speeds, truth)
+
+    def _truth_of(self, x: np.ndarray, contact: tuple) -> GroundTruth:
+        """:meth:`_truth` of the period kernel's ground truth ``x`` (period_kernel.TRUTH_SIZE, its
+        own array: the vectors are views of it) with its ``contact`` (no disturbances)."""
+        f_c, fn, coll, in_contact = contact
+        return GroundTruth(self._k * self.dt, x[0:3], x[3:7], x[7:10], x[10:13], x[13:16], x[16:19],
+                           np.zeros(3) if f_c is None else f_c, fn, bool(in_contact), coll, self._thrust.copy(), None)
 
     def _truth(self, contact: tuple) -> GroundTruth:
         """The ground truth of the current state with its ``contact`` (:meth:`_contact`)."""

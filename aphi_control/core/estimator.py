@@ -474,20 +474,31 @@ class Eskf(rate_kernel.PointerCache):
         y[:3] = p_m - row[_P]
         y[3:] = _qlog(_qmul(q_m.tolist(), _qconj(row[_Q].tolist())))
         code, d2, dx, P_post = self._gain(P, y)
+        if self._counted_rejection(code, j, p_m, q_m, t_c):
+            return False
+        self._apply_correction(j, dx, P_post)
+        self._count_acceptance(t_c)
+        return True
+
+    def _counted_rejection(self, code: int, j: int, p_m: np.ndarray, q_m: np.ndarray, t_c: float) -> bool:
+        """Whether the gain's ``code`` rejects the capture at row ``j``, counted: gated (and after
+        ``gate_reset_count`` gated captures in a row the pose re-initialised to it) or non-finite."""
         if code == GATED:
             self.mocap_rejected_gate += 1
             self._gate_run += 1
             if 0 < self.params.gate_reset_count <= self._gate_run:
                 self._reinitialize(j, p_m, q_m, t_c)
-            return False
+            return True
         if code != ACCEPTED:
             self.mocap_rejected_nonfinite += 1
-            return False
-        self._apply_correction(j, dx, P_post)
+            return True
+        return False
+
+    def _count_acceptance(self, t_c: float) -> None:
+        """A capture taken at ``t_c`` (s) corrected the estimate."""
         self._t_mocap = max(self._t_mocap, t_c)
         self._gate_run = 0
         self.mocap_accepted += 1
-        return True
 
     def _update_latest(self, j: int, t_c: float, p_m: np.ndarray, q_m: np.ndarray) -> bool | None:
         """The rest of :meth:`update_mocap` for a capture at the latest row ``j`` in one kernel call
@@ -506,14 +517,7 @@ class Eskf(rate_kernel.PointerCache):
                                       self._kbias_ptr, data_address(out))
         if code == UNDECIDED or code == eskf_kernel.NOT_COVERED:
             return None
-        if code == GATED:
-            self.mocap_rejected_gate += 1
-            self._gate_run += 1
-            if 0 < self.params.gate_reset_count <= self._gate_run:
-                self._reinitialize(j, p_m, q_m, t_c)
-            return False
-        if code != ACCEPTED:
-            self.mocap_rejected_nonfinite += 1
+        if self._counted_rejection(code, j, p_m, q_m, t_c):
             return False
         row = self._h[j - b]  # p, v, q corrected (the rows after it: none)
         self._ba, self._bg = bias[0:3].tolist(), bias[3:6].tolist()
@@ -521,9 +525,7 @@ class Eskf(rate_kernel.PointerCache):
         self._R = _quat_to_tuple9(*self._q)
         self._snaps = [(j, out[16:].reshape(15, 15))]
         self._cache = None
-        self._t_mocap = max(self._t_mocap, t_c)
-        self._gate_run = 0
-        self.mocap_accepted += 1
+        self._count_acceptance(t_c)
         return True
 
     def _gain(self, P: np.ndarray, y: np.ndarray) -> tuple:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from aphi_control.core.nmpc_config import ContactSwitchParams
+from aphi_control.core.state import is_plain_vector
 
 
 class ContactModeSwitch:
@@ -31,7 +32,8 @@ class ContactModeSwitch:
 
     def update(self, f_contact_surface: np.ndarray, p_world_ee: np.ndarray, p_ref_world: np.ndarray) -> int:
         """New kappa from the measured contact force (N, F_S) and the normal position error."""
-        if _FLOAT_DOTS and _vector3(f_contact_surface) and _vector3(p_world_ee) and _vector3(p_ref_world):
+        if _FLOAT_DOTS and is_plain_vector(f_contact_surface, 3) and is_plain_vector(p_world_ee, 3) \
+                and is_plain_vector(p_ref_world, 3):
             f_norm, e_n = self._norm_and_error_floats(f_contact_surface, p_world_ee, p_ref_world)
         else:
             f_norm, e_n = self._norm_and_error(f_contact_surface, p_world_ee, p_ref_world)
@@ -69,14 +71,6 @@ class ContactModeSwitch:
         r0, r1, r2 = p_ref_world.tolist()
         n0, n1, n2 = self.normal_world.tolist()
         return f_norm, n0 * (p0 - r0) + n1 * (p1 - r1) + n2 * (p2 - r2)
-
-
-_F64 = np.dtype(np.float64)
-
-
-def _vector3(a) -> bool:
-    """Whether ``a`` is a (native) float64 ndarray of shape (3,)."""
-    return type(a) is np.ndarray and a.dtype is _F64 and a.shape == (3,)
 
 
 def _dots_match_numpy() -> bool:

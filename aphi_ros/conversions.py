@@ -326,19 +326,28 @@ class _Reader:
         return sec * NS_PER_S + nanosec, self._values.unpack_from(data, self._start)
 
 
+def _memo(cache: dict, limit: int, key, build, *args):
+    """``cache[key]``, or ``build(*args)`` stored under ``key`` (the cache emptied first once it
+    holds ``limit`` entries): the codec's memos of shapes, readers and converted blocks."""
+    value = cache.get(key)
+    if value is None:
+        if len(cache) >= limit:
+            cache.clear()
+        value = cache[key] = build(*args)
+    return value
+
+
 _READERS: dict = {}  # (layout, frame id, paths) -> _Reader (a record of the default message with that frame)
 
 
 def _reader(layout: cdr.Layout, frame_id: str, paths: tuple) -> _Reader:
-    key = (layout.msg_type, frame_id, paths)
-    reader = _READERS.get(key)
-    if reader is None:
-        if len(_READERS) >= 64:
-            _READERS.clear()
-        record = layout.default()
-        record[2] = frame_id
-        reader = _READERS[key] = _Reader(layout, record, paths)
-    return reader
+    return _memo(_READERS, 64, (layout.msg_type, frame_id, paths), _new_reader, layout, frame_id, paths)
+
+
+def _new_reader(layout: cdr.Layout, frame_id: str, paths: tuple) -> _Reader:
+    record = layout.default()
+    record[2] = frame_id
+    return _Reader(layout, record, paths)
 
 
 # --------------------------------------------------------------------------- IMU
@@ -552,12 +561,7 @@ _ODOM_SHAPES: dict = {}  # (frame, child frame) -> _OdometryShape
 
 
 def _odometry_shape(frame_id: str, child_frame_id: str) -> _OdometryShape:
-    shape = _ODOM_SHAPES.get((frame_id, child_frame_id))
-    if shape is None:
-        if len(_ODOM_SHAPES) >= 64:
-            _ODOM_SHAPES.clear()
-        shape = _ODOM_SHAPES[(frame_id, child_frame_id)] = _OdometryShape(frame_id, child_frame_id)
-    return shape
+    return _memo(_ODOM_SHAPES, 64, (frame_id, child_frame_id), _OdometryShape, frame_id, child_frame_id)
 
 
 def odometry_to_cdr(t_ns: int, p_world_body, q_world_body, v_world_body, omega_body,
@@ -789,23 +793,15 @@ _E_CACHE: dict = {}
 
 def _euler_to_quat_list(eta_row) -> list:
     """euler_to_quat(eta).tolist(), memoised (a reference horizon repeats the same few attitudes)."""
-    key = tuple(eta_row)
-    q = _Q_CACHE.get(key)
-    if q is None:
-        if len(_Q_CACHE) > 4096:
-            _Q_CACHE.clear()
-        q = _Q_CACHE[key] = euler_to_quat(eta_row).tolist()
-    return q
+    return _memo(_Q_CACHE, 4097, tuple(eta_row), _quat_list_of, eta_row)
+
+
+def _quat_list_of(eta_row) -> list:
+    return euler_to_quat(eta_row).tolist()
 
 
 def _quat_to_euler_cached(q: np.ndarray) -> np.ndarray:
-    key = tuple(q.tolist())
-    e = _E_CACHE.get(key)
-    if e is None:
-        if len(_E_CACHE) > 4096:
-            _E_CACHE.clear()
-        e = _E_CACHE[key] = quat_to_euler(q)
-    return e
+    return _memo(_E_CACHE, 4097, tuple(q.tolist()), quat_to_euler, q)
 
 
 def _horizon_inputs(ref: ReferenceHorizon) -> tuple[int, int, list]:
@@ -877,18 +873,17 @@ class _HorizonShape:
 
     def pack(self, t0_ns: int, step: int, M: np.ndarray) -> bytes:
         """The bytes of a horizon of rows M (n, 22) at t0 with points k step ns apart (checked)."""
-        data = self._time_rows.get(step)
-        if data is None:  # the template with the points' time_from_start of this step
-            buf = bytearray(self.fixed.data)
-            ns = np.arange(len(M), dtype=np.int64) * step
-            np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = np.stack(
-                [ns // NS_PER_S, ns % NS_PER_S], axis=1)
-            if len(self._time_rows) >= 16:
-                self._time_rows.clear()
-            data = self._time_rows[step] = bytes(buf)
-        buf = bytearray(data)
+        buf = bytearray(_memo(self._time_rows, 16, step, self._with_times, step, len(M)))
         _STAMP.pack_into(buf, 4, *_sec_nanosec(t0_ns))
         np.frombuffer(buf, dtype="<f8", offset=4, count=self._count64)[self.values] = M
+        return bytes(buf)
+
+    def _with_times(self, step: int, n: int) -> bytes:
+        """The template with the time_from_start of its n points k step ns apart."""
+        buf = bytearray(self.fixed.data)
+        ns = np.arange(n, dtype=np.int64) * step
+        np.frombuffer(buf, dtype="<u4", offset=4, count=(len(buf) - 4) // 4)[self.times] = np.stack(
+            [ns // NS_PER_S, ns % NS_PER_S], axis=1)
         return bytes(buf)
 
     def read(self, data) -> tuple[int, np.ndarray, np.ndarray]:
@@ -967,6 +962,22 @@ _ETA_OF_ROTATIONS: dict = {}  # bytes of a horizon's rotations (n, 4) [w, x, y, 
 _STEP_OF_TIMES: dict = {}     # bytes of a horizon's time_from_start (n,) -> its T_st
 
 
+def _eta_of_rotations(Q: np.ndarray) -> np.ndarray:
+    """The ZYX angles (n, 3) of a horizon's rotations Q (n, 4) [w, x, y, z]; a zero quaternion is an error."""
+    qn = np.linalg.norm(Q, axis=1)
+    if np.any(qn < 1e-6):
+        raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
+    return np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
+
+
+def _step_of_times(times: np.ndarray) -> float:
+    """T_st (s) of a horizon's time_from_start (n,) s, which must be k T_st."""
+    steps = np.diff(times)
+    if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
+        raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
+    return float(steps.mean())
+
+
 def _horizon_of_rows(t0: int, a: np.ndarray, times: np.ndarray) -> ReferenceHorizon:
     """The ReferenceHorizon of a horizon's rows (n, 22) and time_from_start (n,) s, checked:
     finite, no zero quaternion, times k T_st.  A block of rotations or of times seen before (a
@@ -978,25 +989,8 @@ def _horizon_of_rows(t0: int, a: np.ndarray, times: np.ndarray) -> ReferenceHori
             if bad.any():
                 raise ConversionError(f"horizon.points[{int(np.argmax(bad))}].{name}: non-finite value")
     Q = a[:, [6, 3, 4, 5]]
-    key = Q.tobytes()
-    eta = _ETA_OF_ROTATIONS.get(key)
-    if eta is None:
-        qn = np.linalg.norm(Q, axis=1)
-        if np.any(qn < 1e-6):
-            raise ConversionError(f"horizon.points[{int(np.argmin(qn))}].transforms[0].rotation: zero quaternion")
-        eta = np.array([_quat_to_euler_cached(q) for q in _unit_rows(Q, qn)])
-        if len(_ETA_OF_ROTATIONS) >= 256:
-            _ETA_OF_ROTATIONS.clear()
-        _ETA_OF_ROTATIONS[key] = eta
-    T_st = _STEP_OF_TIMES.get(times.tobytes())
-    if T_st is None:
-        steps = np.diff(times)
-        if times[0] != 0.0 or not np.all(steps > 0) or np.ptp(steps) > 1e-6:
-            raise ConversionError(f"horizon.points.time_from_start: expected k T_st, got {times.tolist()}")
-        T_st = float(steps.mean())
-        if len(_STEP_OF_TIMES) >= 256:
-            _STEP_OF_TIMES.clear()
-        _STEP_OF_TIMES[times.tobytes()] = T_st
+    eta = _memo(_ETA_OF_ROTATIONS, 256, Q.tobytes(), _eta_of_rotations, Q)
+    T_st = _memo(_STEP_OF_TIMES, 256, times.tobytes(), _step_of_times, times)
     return ReferenceHorizon(t0 * 1e-9, T_st, a[:, 0:3].copy(), a[:, 10:13].copy(), a[:, 16:19].copy(),
                             eta.copy(), a[:, 13:16].copy(), a[:, 19:22].copy(), a[:, 7:10].copy())
 
@@ -1075,11 +1069,7 @@ def path_to_cdr(t0_ns: int, T_st: float, p_world_ee, eta, frame_id: str = FRAME_
         _path_record(t0_ns, step, P, E, frame_id)  # raises the error naming the pose and field
     Q = euler_to_quat_rows(E)
     Q = Q / np.sqrt(((Q[:, 0] * Q[:, 0] + Q[:, 1] * Q[:, 1]) + Q[:, 2] * Q[:, 2]) + Q[:, 3] * Q[:, 3])[:, None]
-    shape = _PATH_SHAPES.get((len(P), frame_id))
-    if shape is None:
-        if len(_PATH_SHAPES) >= 64:
-            _PATH_SHAPES.clear()
-        shape = _PATH_SHAPES[(len(P), frame_id)] = _PathShape(len(P), frame_id)
+    shape = _memo(_PATH_SHAPES, 64, (len(P), frame_id), _PathShape, len(P), frame_id)
     return shape.pack(t0_ns, step, np.concatenate([P, Q[:, 1:], Q[:, :1]], axis=1))
 
 
